@@ -1,0 +1,104 @@
+"""The planned sequence handed from the sequencer to the simulation: per-arm references and timed events."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from impactctl.skills.base import Event, WorldState
+
+
+@dataclass(frozen=True)
+class TimedEvent:
+    """An event at an absolute time of the sequence.
+
+    Attributes:
+        time_s: When the command is issued [s] (already shifted by any release delay).
+        kind: ``attach``, ``release``, ``impact``, ``contact`` or ``lift``.
+        robots: Arms involved.
+        object: Object involved, or None.
+        step_index: Index of the step that owns the event.
+        data: Skill-specific values (e.g. ``tool_T_object`` for attach, ``squeeze_force`` for contact).
+    """
+
+    time_s: float
+    kind: Event
+    robots: tuple[str, ...]
+    object: str | None
+    step_index: int
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A stretch of the timeline on which some arms follow one (stacked) trajectory.
+
+    ``trajectory`` is an :class:`impactctl.steering.trajectory.Trajectory` over the DoFs of ``robots``
+    stacked in order, starting at local time 0 = ``t0_s``.
+    """
+
+    t0_s: float
+    robots: tuple[str, ...]
+    trajectory: Any  # impactctl.steering.trajectory.Trajectory
+    step_index: int
+    phase: str = ""  # e.g. "approach", "retreat", "hold"
+
+    @property
+    def t1_s(self) -> float:
+        return self.t0_s + float(self.trajectory.duration)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """Planning result of one step, as the report shows it (predicted fields only)."""
+
+    index: int
+    skill: str
+    robots: tuple[str, ...]
+    t_start_s: float
+    t_end_s: float
+    via_points: list[dict[str, Any]]  # {"robot", "time_s", "q", "qd", "event"}
+    trajectory_duration_s: float
+    lower_bound_s: float
+    planning_time_s: float
+    prediction: dict[str, Any]
+    data: dict[str, Any] = field(default_factory=dict)
+    status: str = "ok"
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class SequencePlan:
+    """A whole planned task: every arm has a reference at every time in [0, duration_s].
+
+    Attributes:
+        arm_names: All arms of the cell, in cell order.
+        dof: DoF per arm.
+        pieces: Per arm, its pieces sorted by time, contiguous (continuous q and qd).
+        events: Timed events sorted by time.
+        steps: One record per task step.
+        initial: The world at time 0.
+        duration_s: End of the last piece.
+    """
+
+    arm_names: tuple[str, ...]
+    dof: dict[str, int]
+    pieces: dict[str, list[Piece]]
+    events: list[TimedEvent]
+    steps: list[StepRecord]
+    initial: WorldState
+    duration_s: float
+
+    def reference(self, arm: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference (q, qd, qdd) of ``arm`` at absolute time ``t`` [s] (held at the ends)."""
+        pieces = self.pieces[arm]
+        t = min(max(t, 0.0), self.duration_s)
+        for p in pieces:
+            if t <= p.t1_s or p is pieces[-1]:
+                q, qd, qdd = p.trajectory.at_time(min(max(t - p.t0_s, 0.0), p.trajectory.duration))
+                i = p.robots.index(arm)
+                sl = slice(sum(self.dof[r] for r in p.robots[:i]), sum(self.dof[r] for r in p.robots[: i + 1]))
+                return np.asarray(q)[sl], np.asarray(qd)[sl], np.asarray(qdd)[sl]
+        raise KeyError(arm)

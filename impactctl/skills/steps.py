@@ -1,0 +1,121 @@
+"""Step models of the built-in skills (the task-file contract, DESIGN.md §4).
+
+Each built-in skill's ``Step`` class is defined here so that ``impactctl validate`` can check a task file
+without importing the skills' numerical code. Field units are in brackets. Cross-field checks that need
+the whole task file (robot and object names) live in :mod:`impactctl.taskfile`; physics checks in each
+skill's ``check``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from impactctl.skills.base import StepModel
+
+Vec3 = tuple[float, float, float]
+
+
+class PoseSpec(BaseModel):
+    """A pose in the world frame: position [m] and roll-pitch-yaw [rad] (XYZ fixed axes)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    position: Vec3
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+
+
+class TossTarget(BaseModel):
+    """Landing target: the CoM position at landing [m] and, optionally, the landing orientation [rad]."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    position: Vec3
+    rpy: Vec3 | None = None
+
+
+class TossWeights(BaseModel):
+    """Weights w1, w2, w3 of the release-state optimisation (eq. 12)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    position: float = Field(1000.0, ge=0)
+    orientation: float = Field(0.0, ge=0)
+    velocity: float = Field(1.0, ge=0)
+
+
+class _OneOrTwoArms(StepModel):
+    robot: str | None = None
+    robots: list[str] | None = Field(None, min_length=1, max_length=2)
+
+    @model_validator(mode="after")
+    def _exactly_one(self):
+        if (self.robot is None) == (self.robots is None):
+            raise ValueError("give exactly one of `robot` (one arm) or `robots` (a list of arms)")
+        if self.robots is not None and len(set(self.robots)) != len(self.robots):
+            raise ValueError("`robots` lists an arm twice")
+        return self
+
+
+class MoveStep(_OneOrTwoArms):
+    """Reach a joint target ``q`` or a tool pose ``pose``, optionally with a joint velocity ``qd``."""
+
+    skill: Literal["move"] = "move"
+    q: list[float] | None = None  # [rad], stacked over `robots`
+    pose: PoseSpec | None = None  # tool pose (single arm only)
+    qd: list[float] | None = None  # [rad/s] velocity at the target, default 0
+
+    @model_validator(mode="after")
+    def _target(self):
+        if (self.q is None) == (self.pose is None):
+            raise ValueError("give exactly one of `q` (joint target) or `pose` (tool pose)")
+        if self.pose is not None and self.robots is not None and len(self.robots) > 1:
+            raise ValueError("`pose` targets one arm; use `q` for several arms")
+        return self
+
+
+class PickStep(StepModel):
+    """Reach the object's top face with the suction tool and attach it at zero relative velocity."""
+
+    skill: Literal["pick"] = "pick"
+    robot: str
+    object: str
+    approach_height: float = Field(0.10, gt=0, le=0.5)  # [m] pre-grasp height above the top face
+
+
+class TossStep(_OneOrTwoArms):
+    """Throw a held object so that its CoM lands at ``target`` with ``landing_velocity``."""
+
+    skill: Literal["toss"] = "toss"
+    object: str
+    target: TossTarget
+    landing_velocity: Vec3 | None = None  # [m/s] desired CoM velocity at landing
+    weights: TossWeights = TossWeights()
+    release_delay_s: float = Field(0.0, ge=0, le=1.0)  # [s] release command issued this early
+    tolerance_m: float = Field(0.02, gt=0)  # [m] landing position tolerance
+    speed_tolerance: float = Field(0.05, gt=0, le=1)  # relative landing-speed tolerance
+    safe_q: list[float] | None = None  # [rad] back-to-safety target (default: home)
+
+
+class BoxStep(StepModel):
+    """Tilt a resting parcel with one impulse about its far bottom edge (paper sec. VI)."""
+
+    skill: Literal["box"] = "box"
+    robot: str
+    object: str
+    tilt: float = Field(math.pi / 2, gt=0, le=math.pi)  # [rad] desired rotation about the pivot edge
+    push_direction: tuple[float, float] | None = None  # world xy direction of the push; default: away from the arm's base
+    impact_height_ratio: float = Field(0.75, gt=0, lt=1)  # impact height l as a fraction of the face height
+    energy_margin: float = Field(0.15, ge=0, le=2)  # relative extra kinetic energy over eq. 17's minimum
+    safe_q: list[float] | None = None
+
+
+class GrabStep(StepModel):
+    """Two arms hit the parcel on opposite faces at the same instant and hold it (paper sec. V)."""
+
+    skill: Literal["grab"] = "grab"
+    robots: list[str] = Field(min_length=2, max_length=2)
+    object: str
+    impact_velocity: float = Field(0.2, gt=0, le=1.0)  # [m/s] along the face normals
+    squeeze_force: float = Field(20.0, gt=0, le=80)  # [N] normal force each pad applies while holding
+    lift_height: float = Field(0.10, ge=0, le=0.5)  # [m]
+    axis: Literal["x", "y", "auto"] = "auto"  # object axis whose faces are contacted

@@ -1,0 +1,389 @@
+"""Collision checking with coal (through Pinocchio): self, arm-arm, fixtures, free and held objects.
+
+All arms of the cell are merged into one Pinocchio model (names prefixed ``arm/``) with one geometry
+model holding the URDF collision meshes, the fixtures (boxes; containers = a floor plate and four walls)
+and the objects (boxes, free or held by a tool). Which pairs are checked:
+
+* within an arm: every pair on different joints, minus the pairs the SRDF disables (adjacent links, ...);
+* arm vs arm (if the cell's ``arm_arm_collision``): every link pair;
+* arms and held objects vs fixtures and free objects;
+* a held object vs everything except the links rigidly attached to its holder's last joint
+  (link7, hand, fingers), which touch it by design.
+
+Pairs whose two geometries never move relative to each other (bases, fixtures, free objects, arms held
+still) are checked once at construction instead of every call: a base standing on a fixture (its origin
+within 2 cm of the fixture's top face, inside its footprint) is its support and allowed; any other such
+intersection is a modelling error (RobotModelError). Planned joints are read from ``q_stacked`` in the
+order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or at home.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from impactctl.errors import RobotModelError
+from impactctl.robot.cell import Cell
+
+SUPPORT_TOLERANCE = 0.02  # [m] a base origin this close to a fixture's top face stands on it
+
+
+def _size(name: str, size, n: int = 3) -> np.ndarray:
+    arr = np.asarray(size, dtype=float).reshape(-1)
+    if arr.shape != (n,) or not np.isfinite(arr).all() or np.any(arr <= 0):
+        raise RobotModelError(f"{name}: size must be {n} finite values > 0 [m], got {arr.tolist()}")
+    return arr
+
+
+def _pose(name: str, pose) -> pin.SE3:
+    if not isinstance(pose, pin.SE3):
+        raise RobotModelError(f"{name}: pose must be a pinocchio.SE3, got {type(pose).__name__}")
+    if not (np.isfinite(pose.translation).all() and np.isfinite(pose.rotation).all()):
+        raise RobotModelError(f"{name}: pose is not finite")
+    return pose
+
+
+@dataclass(frozen=True)
+class BoxGeometry:
+    """A box: edge lengths ``size`` [m] and the world pose of its centre (a fixture or a free object)."""
+
+    name: str
+    size: np.ndarray
+    pose: pin.SE3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", _size(self.name, self.size))
+        _pose(self.name, self.pose)
+
+    def parts(self) -> list[tuple[str, np.ndarray, pin.SE3]]:
+        return [(self.name, self.size, self.pose)]
+
+
+@dataclass(frozen=True)
+class ContainerGeometry:
+    """An open-top container: outer ``size`` [m], wall and floor thickness ``wall`` [m].
+
+    ``pose`` is the world pose of the centre of the container's *bottom face* (it stands on pose.z).
+    """
+
+    name: str
+    size: np.ndarray
+    wall: float
+    pose: pin.SE3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", _size(self.name, self.size))
+        _pose(self.name, self.pose)
+        sx, sy, sz = self.size
+        if not (np.isfinite(self.wall) and 0 < self.wall < min(sx, sy, 2 * sz) / 2):
+            raise RobotModelError(f"{self.name}: wall = {self.wall} m must be > 0 and thinner than half the size")
+
+    def parts(self) -> list[tuple[str, np.ndarray, pin.SE3]]:
+        sx, sy, sz = self.size
+        w = float(self.wall)
+
+        def at(x, y, z):
+            return self.pose * pin.SE3(np.eye(3), np.array([x, y, z]))
+        return [(f"{self.name}/floor", np.array([sx, sy, w]), at(0, 0, w / 2)),
+                (f"{self.name}/wall+x", np.array([w, sy, sz]), at(sx / 2 - w / 2, 0, sz / 2)),
+                (f"{self.name}/wall-x", np.array([w, sy, sz]), at(-sx / 2 + w / 2, 0, sz / 2)),
+                (f"{self.name}/wall+y", np.array([sx - 2 * w, w, sz]), at(0, sy / 2 - w / 2, sz / 2)),
+                (f"{self.name}/wall-y", np.array([sx - 2 * w, w, sz]), at(0, -sy / 2 + w / 2, sz / 2))]
+
+
+@dataclass(frozen=True)
+class AttachedObject:
+    """A box of edge lengths ``size`` [m] held by ``arm``'s tool; ``tool_T_object``: its centre in the tool frame."""
+
+    name: str
+    size: np.ndarray
+    arm: str
+    tool_T_object: pin.SE3 = field(default_factory=pin.SE3.Identity)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", _size(self.name, self.size))
+        _pose(self.name, self.tool_T_object)
+
+
+Fixture = BoxGeometry | ContainerGeometry
+
+
+def _prefixed(arm, prefix: str) -> tuple[pin.Model, pin.GeometryModel]:
+    model, geom = arm.model.copy(), arm.geometry.copy()
+    for i in range(model.njoints):
+        model.names[i] = f"{prefix}/{model.names[i]}"
+    for frame in model.frames:
+        frame.name = f"{prefix}/{frame.name}"
+    for obj in geom.geometryObjects:
+        obj.name = f"{prefix}/{obj.name}"
+    return model, geom
+
+
+class CollisionChecker:
+    """Validity of stacked configurations of ``arm_names`` in a cell with fixtures and objects.
+
+    Args:
+        cell: The loaded cell.
+        arm_names: Planned arms, in the order of ``q_stacked`` (default: all arms of the cell).
+        fixtures: Static geometry (:class:`BoxGeometry`, :class:`ContainerGeometry`).
+        objects: Free :class:`BoxGeometry` objects and held :class:`AttachedObject` objects.
+        fixed_arms: ``{arm: q}`` for arms not planned, held still (obstacles). Others not planned: at home.
+        margin: Security margin [m]: geometries closer than this count as colliding.
+    """
+
+    def __init__(self, cell: Cell, arm_names: Sequence[str] | None = None, fixtures: Sequence[Fixture] = (),
+                 objects: Sequence[BoxGeometry | AttachedObject] = (), fixed_arms: dict | None = None,
+                 margin: float = 0.0) -> None:
+        self.cell = cell
+        self.arm_names = cell._select(arm_names)
+        fixed_arms = dict(fixed_arms or {})
+        for name, q in fixed_arms.items():
+            if name in self.arm_names:
+                raise RobotModelError(f"arm {name} is both planned and fixed")
+            if name not in cell.arms:
+                raise RobotModelError(f"cell {cell.name} has no arm {name!r}", hint=f"arms: {cell.arm_names}")
+            fixed_arms[name] = cell.arms[name].check_q(q, f"fixed_arms[{name}]")
+        if not (np.isfinite(margin) and margin >= 0):
+            raise RobotModelError(f"margin = {margin} must be finite and >= 0 [m]")
+        self.margin = float(margin)
+        self._fixed = fixed_arms
+        self.fixtures = list(fixtures)
+        self._free = [o for o in objects if isinstance(o, BoxGeometry)]
+        self._attached = [o for o in objects if isinstance(o, AttachedObject)]
+        self.limits = cell.limits(self.arm_names)
+        self._build_arms()
+        self._rebuild()
+
+    # ------------------------------------------------------------------ construction
+    def _build_arms(self) -> None:
+        cell = self.cell
+        model = geom = None
+        self._geom_arm: list[str] = []
+        for name in cell.arm_names:  # all arms: the unplanned ones are obstacles
+            m, g = _prefixed(cell.arms[name], name)
+            if model is None:
+                model, geom = m, g
+            else:
+                model, geom = pin.appendModel(model, m, geom, g, 0, pin.SE3.Identity())
+        self.model, self._arm_geom = model, geom
+        self.data = model.createData()
+        self._q_full = np.zeros(model.nq)
+        self._planned_idx = []
+        for name in cell.arm_names:
+            arm = cell.arms[name]
+            first = model.joints[model.getJointId(f"{name}/{arm.model.names[1]}")].idx_q
+            idx = np.arange(first, first + arm.nq)
+            if name in self.arm_names:
+                self._planned_idx.append(idx)
+            else:
+                self._q_full[idx] = self._fixed.get(name, arm.home)
+        self._planned_idx = np.concatenate(self._planned_idx)
+        self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
+        self._lo, self._hi = self.limits.q_min, self.limits.q_max
+        # owner arm of every arm geometry, and the SRDF-filtered self pairs by name
+        self._self_pairs = set()
+        for name in cell.arm_names:
+            g = cell.arms[name].geometry
+            for cp in g.collisionPairs:
+                a, b = g.geometryObjects[cp.first].name, g.geometryObjects[cp.second].name
+                self._self_pairs.add(frozenset((f"{name}/{a}", f"{name}/{b}")))
+
+    def _rebuild(self) -> None:
+        geom = self._arm_geom.copy()
+        model = self.model
+        owner: list[tuple[str, str]] = []  # (kind, owner) per geometry object: kind in arm/fixture/free/held
+        for obj in geom.geometryObjects:
+            owner.append(("arm", obj.name.split("/", 1)[0]))
+        for fixture in self.fixtures:
+            for part, size, pose in fixture.parts():
+                geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
+                owner.append(("fixture", fixture.name))
+        for obj in self._free:
+            geom.addGeometryObject(pin.GeometryObject(obj.name, 0, 0, obj.pose, coal.Box(*obj.size)))
+            owner.append(("free", obj.name))
+        for obj in self._attached:
+            if obj.arm not in self.cell.arms:
+                raise RobotModelError(f"object {obj.name} is held by unknown arm {obj.arm!r}",
+                                      hint=f"arms: {self.cell.arm_names}")
+            arm = self.cell.arms[obj.arm]
+            tool = arm.model.frames[arm.tool_frame_id]
+            joint = model.getJointId(f"{obj.arm}/{arm.model.names[tool.parentJoint]}")
+            geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
+                                                      coal.Box(*obj.size)))
+            owner.append(("held", obj.arm))
+        moving = {name for name in self.arm_names}
+        objs = geom.geometryObjects
+        static_pairs, pairs = [], []
+        for i in range(len(objs)):
+            for j in range(i + 1, len(objs)):
+                if not self._pair_wanted(objs[i], objs[j], owner[i], owner[j]):
+                    continue
+                moves = any(self._moves(objs[k], owner[k], moving) for k in (i, j))
+                (pairs if moves else static_pairs).append((i, j))
+        self._check_static(geom, owner, static_pairs)
+        for i, j in pairs:
+            geom.addCollisionPair(pin.CollisionPair(i, j))
+        self.geometry = geom
+        self.geom_data = pin.GeometryData(geom)
+        for req in self.geom_data.collisionRequests:
+            req.security_margin = self.margin
+            req.enable_contact = False
+        self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
+        self.n_pairs = len(pairs)
+
+    def _moves(self, obj, owner, moving) -> bool:
+        return owner[0] in ("arm", "held") and owner[1] in moving and obj.parentJoint != 0
+
+    def _pair_wanted(self, a, b, oa, ob) -> bool:
+        kinds = {oa[0], ob[0]}
+        if oa[0] == "arm" and ob[0] == "arm":
+            if oa[1] == ob[1]:
+                return frozenset((a.name, b.name)) in self._self_pairs
+            return self.cell.description.arm_arm_collision
+        if kinds <= {"fixture", "free"}:
+            return False  # static scenery never moves relative to itself
+        if "held" in kinds:
+            held, other, o_other = (a, b, ob) if oa[0] == "held" else (b, a, oa)
+            if o_other[0] == "arm" and other.parentJoint == held.parentJoint:
+                return False  # the holder's last links carry it
+        return True
+
+    def _check_static(self, geom, owner, static_pairs) -> None:
+        """Pairs that never move relative to each other: checked once; only a base on its support may touch."""
+        if not static_pairs:
+            return
+        data = self.model.createData()
+        gdata = pin.GeometryData(geom)
+        pin.updateGeometryPlacements(self.model, data, geom, gdata, self._full(self.cell.home(self.arm_names)))
+        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        objs = geom.geometryObjects
+        for i, j in static_pairs:
+            res.clear()
+            if not coal.collide(objs[i].geometry, coal.Transform3s(gdata.oMg[i].rotation, gdata.oMg[i].translation),
+                                objs[j].geometry, coal.Transform3s(gdata.oMg[j].rotation, gdata.oMg[j].translation), req, res):
+                continue
+            base_vs_scenery = {owner[i][0], owner[j][0]} in ({"arm", "fixture"}, {"arm", "free"}) and (
+                objs[i].parentJoint == 0 and objs[j].parentJoint == 0)
+            if not base_vs_scenery or self._is_support(objs[i], objs[j], owner[i], owner[j]):
+                continue  # an arm held still touching things is not this checker's business
+            raise RobotModelError(f"{objs[i].name} intersects {objs[j].name} whatever the arms do",
+                                  hint="move the fixture/object, or the arm's base (a base may only stand on "
+                                       "the top face of a fixture)")
+
+    def _is_support(self, a, b, oa, ob) -> bool:
+        if {oa[0], ob[0]} != {"arm", "fixture"}:
+            return False
+        arm_obj, fix_obj, arm_name = (a, b, oa[1]) if oa[0] == "arm" else (b, a, ob[1])
+        if arm_obj.parentJoint != 0 or not isinstance(fix_obj.geometry, coal.Box):
+            return False
+        base = self.cell.arms[arm_name].base
+        local = fix_obj.placement.actInv(base.translation)
+        half = np.asarray(fix_obj.geometry.halfSide)
+        return bool(np.all(np.abs(local[:2]) <= half[:2]) and abs(local[2] - half[2]) <= SUPPORT_TOLERANCE)
+
+    # ------------------------------------------------------------------ updates between steps
+    def set_objects(self, objects: Sequence[BoxGeometry | AttachedObject]) -> None:
+        """Replace all objects (free boxes and held objects)."""
+        self._free = [o for o in objects if isinstance(o, BoxGeometry)]
+        self._attached = [o for o in objects if isinstance(o, AttachedObject)]
+        self._rebuild()
+
+    def set_attached(self, attached: Sequence[AttachedObject]) -> None:
+        """Replace the held objects, keeping the free ones."""
+        self._attached = list(attached)
+        self._rebuild()
+
+    def set_fixed_arms(self, fixed_arms: dict) -> None:
+        """Move the arms held still (obstacles) to new configurations."""
+        for name, q in fixed_arms.items():
+            if name in self.arm_names or name not in self.cell.arms:
+                raise RobotModelError(f"{name!r} is not an unplanned arm of cell {self.cell.name}")
+            self._fixed[name] = self.cell.arms[name].check_q(q, f"fixed_arms[{name}]")
+        self._build_arms()
+        self._rebuild()
+
+    # ------------------------------------------------------------------ queries
+    def _full(self, q_stacked) -> np.ndarray:
+        q = np.asarray(q_stacked, dtype=float)
+        if q.shape != self._planned_idx.shape:
+            raise RobotModelError(f"q has shape {q.shape}, expected {self._planned_idx.shape} for arms "
+                                  f"{self.arm_names}")
+        if self._identity:
+            return q
+        self._q_full[self._planned_idx] = q
+        return self._q_full
+
+    def _in_limits(self, q: np.ndarray) -> bool:
+        return bool((self._lo <= q).all() and (q <= self._hi).all())  # False for NaN too
+
+    def is_valid(self, q_stacked) -> bool:
+        """Within joint limits and collision-free (raises RobotModelError on NaN/inf or a wrong shape)."""
+        q = np.asarray(q_stacked, dtype=float)
+        q_full = self._full(q)
+        if not self._in_limits(q):
+            if not np.isfinite(q).all():
+                raise RobotModelError(f"q = {q.tolist()} is not finite")
+            return False
+        return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
+
+    def first_collision(self, q_stacked) -> str | None:
+        """``'a <-> b'`` for the first colliding pair (or the violated joint limit), None if q is valid."""
+        q = np.asarray(q_stacked, dtype=float)
+        q_full = self._full(q)
+        if not self._in_limits(q):
+            k = int(np.flatnonzero((q < self.limits.q_min) | (q > self.limits.q_max))[0])
+            return (f"joint limit: {self.limits.names[k]} = {q[k]:.4f} outside "
+                    f"[{self.limits.q_min[k]}, {self.limits.q_max[k]}]")
+        if not pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, True):
+            return None
+        for k, res in enumerate(self.geom_data.collisionResults):
+            if res.isCollision():
+                cp = self.geometry.collisionPairs[k]
+                objs = self.geometry.geometryObjects
+                return f"{objs[cp.first].name} <-> {objs[cp.second].name}"
+        return None
+
+    def edge_valid(self, q_a, q_b, resolution: float = 0.02) -> bool:
+        """Whether the straight joint-space segment q_a -> q_b is valid, sampled every ``resolution`` [rad].
+
+        Checks q_b, then the interior in bisection order, then q_a; consecutive checked configurations
+        differ by at most ``resolution`` in every joint.
+        """
+        if not (np.isfinite(resolution) and resolution > 0):
+            raise RobotModelError(f"resolution = {resolution} must be > 0 [rad]")
+        qa, qb = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
+        n = max(1, int(np.ceil(np.abs(qb - qa).max() / resolution)))
+        if not self.is_valid(qb):
+            return False
+        for k in _bisection_order(n):
+            if not self.is_valid(qa + (qb - qa) * (k / n)):
+                return False
+        return self.is_valid(qa)
+
+    def path_valid(self, Q, resolution: float = 0.02) -> bool:
+        """Whether every straight segment between consecutive rows of Q (m, n) is valid."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[0] < 1:
+            raise RobotModelError(f"Q must be an (m, n) array of configurations, got shape {Q.shape}")
+        if Q.shape[0] == 1:
+            return self.is_valid(Q[0])
+        return all(self.edge_valid(Q[i], Q[i + 1], resolution) for i in range(Q.shape[0] - 1))
+
+
+def _bisection_order(n: int) -> list[int]:
+    """Interior indices 1..n-1 ordered coarse to fine (midpoints first), so collisions are found early."""
+    out, queue = [], deque([(0, n)])
+    while queue:
+        a, b = queue.popleft()
+        if b - a < 2:
+            continue
+        m = (a + b) // 2
+        out.append(m)
+        queue.append((a, m))
+        queue.append((m, b))
+    return out

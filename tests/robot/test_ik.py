@@ -1,0 +1,106 @@
+"""IK round trips on random reachable poses, and joint velocities for tool twists."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from impactctl.errors import RobotModelError
+from impactctl.robot import load_robot
+from impactctl.robot.ik import TwistSolution
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_robot("dual_panda").arms["left"]  # a rotated, displaced base: the harder case
+
+
+def test_ik_round_trip_200_poses(arm):
+    rng = np.random.default_rng(2024)
+    n_poses, found, multi, n_solutions = 200, 0, 0, 0
+    t0 = time.perf_counter()
+    for _ in range(n_poses):
+        q_true = rng.uniform(arm.limits.q_min, arm.limits.q_max)
+        target = arm.fk(q_true)
+        sols = arm.ik(target, rng, n_solutions=2, max_restarts=20)
+        found += bool(sols)
+        multi += len(sols) >= 2
+        n_solutions += len(sols)
+        for q in sols:
+            err = pin.log6(arm.fk(q).actInv(target)).vector
+            assert np.abs(err[:3]).max() < 1e-6 and np.abs(err[3:]).max() < 1e-6
+            assert np.all(q >= arm.limits.q_min) and np.all(q <= arm.limits.q_max)
+        for a in range(len(sols)):
+            for b in range(a + 1, len(sols)):
+                assert np.abs(sols[a] - sols[b]).max() >= 1e-2  # deduplicated
+    elapsed = time.perf_counter() - t0
+    print(f"\nIK: {found}/{n_poses} poses solved, {multi}/{n_poses} with >= 2 distinct solutions, "
+          f"{elapsed / max(n_solutions, 1) * 1e3:.2f} ms per solution")
+    assert found >= 0.97 * n_poses
+    assert multi >= 0.9 * n_poses
+
+
+def test_ik_sorted_by_seed_and_deterministic(arm):
+    target = arm.fk(np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.4]))
+    seed = np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.4]) + 0.05
+    a = arm.ik(target, np.random.default_rng(7), n_solutions=4, q_seed=seed)
+    b = arm.ik(target, np.random.default_rng(7), n_solutions=4, q_seed=seed)
+    assert len(a) == 4
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    d = [np.linalg.norm(s - seed) for s in a]
+    assert d == sorted(d)
+    assert d[0] < 0.2  # from the seed, the nearby solution is found first
+
+
+def test_ik_unreachable_returns_empty(arm):
+    far = pin.SE3(np.eye(3), np.array([2.0, 2.0, 2.0]))
+    assert arm.ik(far, np.random.default_rng(0), max_restarts=5) == []
+    with pytest.raises(RobotModelError, match="rotation"):
+        arm.ik(pin.SE3(2 * np.eye(3), np.zeros(3)), np.random.default_rng(0))
+    with pytest.raises(RobotModelError, match="Generator"):
+        arm.ik(arm.fk(arm.home), 0)
+
+
+def test_twist_achievable(arm):
+    q = arm.home
+    twist = np.array([0.3, -0.2, 0.1, 0.2, 0.1, -0.3])
+    sol = arm.joint_velocity_for_twist(q, twist)
+    assert isinstance(sol, TwistSolution) and sol.achievable and sol.message == ""
+    np.testing.assert_allclose(arm.jacobian(q) @ sol.qd, twist, atol=1e-9)
+    assert sol.residual < 1e-9
+
+
+def test_twist_uses_redundancy_within_velocity_limits(arm):
+    q = arm.home
+    # a fast twist whose minimum-norm solution exceeds some joint limit but which the null space can fix
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        twist = np.r_[rng.uniform(-1, 1, 3) * 1.6 / np.sqrt(3), rng.uniform(-1, 1, 3) * 2.4 / np.sqrt(3)]
+        qd_min = np.linalg.pinv(arm.jacobian(q)) @ twist
+        if np.any(np.abs(qd_min) > arm.limits.v_max):
+            sol = arm.joint_velocity_for_twist(q, twist)
+            assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12)
+            if sol.achievable:
+                np.testing.assert_allclose(arm.jacobian(q) @ sol.qd, twist, atol=1e-5)
+            else:
+                assert sol.residual > 1e-6 and "residual" in sol.message
+
+
+def test_twist_not_achievable(arm):
+    q = arm.home
+    too_fast = arm.joint_velocity_for_twist(q, np.array([2.0, 0, 0, 0, 0, 0]))
+    assert not too_fast.achievable and "1.7 m/s" in too_fast.message
+    # within the Cartesian limit but beyond the joint velocity limits
+    sol = arm.joint_velocity_for_twist(q, np.array([0, 0, 0, 0, 0, 2.49]))
+    assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12)
+    # straight arm (q4 near its upper limit, singular): no motion along the arm
+    q_sing = np.array([0.0, 0.0, 0.0, -0.0698, 0.0, 0.0698, 0.0])
+    axis = arm.fk(q_sing).translation - arm.frame_pose(q_sing, "panda_link2").translation
+    along = np.r_[axis / np.linalg.norm(axis) * 0.5, 0, 0, 0]
+    sol = arm.joint_velocity_for_twist(q_sing, along)
+    assert not sol.achievable and sol.residual > 0.01
+    with pytest.raises(RobotModelError, match="6 finite"):
+        arm.joint_velocity_for_twist(q, [0, 0, np.inf, 0, 0, 0])

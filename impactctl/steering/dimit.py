@@ -1,0 +1,219 @@
+"""Double Integrator Minimum Time (DIMIT) steering (paper sec. III, eqs. 1-8, corrected).
+
+Acceleration-limited, velocity-limited steering between joint states with non-zero velocities:
+
+* :func:`min_time` — 1-DoF minimum time (bang-coast-bang), numpy-broadcasting.
+* :func:`infeasible_interval` — the blocked durations of a DoF (Kunz & Stilman 2014, sec. IV-C).
+* :func:`sync_time` / :func:`goto_time` — smallest common duration of all DoFs (one state, or a batch
+  of tree nodes for nearest-neighbour search).
+* :func:`steer` — the synchronised trajectory: each DoF's fixed-time minimum-acceleration profile.
+
+The math is in ``docs/steering.md``; the vectorised kernels are in :mod:`impactctl.steering.profile1d`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from impactctl.errors import SteeringError
+from impactctl.steering.profile1d import (fixed_time_core, infeasible_core, min_time_core, profile_state,
+                                          sync_batch, sync_core)
+from impactctl.steering.trajectory import Segment
+from impactctl.types import JointLimits, JointState
+
+#: Boundary velocities may exceed vmax by this relative amount (rounding); they are then clipped.
+VEL_RTOL = 1e-9
+#: Tolerance [rad] on position limits.
+POS_ATOL = 1e-9
+
+
+def _joint_name(limits: JointLimits | None, i: int) -> str:
+    if limits is not None and limits.names:
+        return f"joint {i} ({limits.names[i]})"
+    return f"joint {i}"
+
+
+def _check_finite(name: str, arr: np.ndarray, limits: JointLimits | None = None) -> None:
+    bad = np.argwhere(~np.isfinite(np.atleast_1d(arr)))
+    if bad.size:
+        idx = tuple(int(k) for k in bad[0]) if arr.ndim else ()
+        where = _joint_name(limits, idx[-1]) if arr.ndim else "value"
+        raise SteeringError(f"{name}{list(idx)} = {arr[idx]} is not finite ({where})",
+                            hint="every state and limit must be a finite number")
+
+
+def _check_velocity(name: str, v: np.ndarray, vmax: np.ndarray, limits: JointLimits | None = None):
+    over = np.abs(v) > vmax * (1.0 + VEL_RTOL)
+    if over.any():
+        idx = tuple(int(k) for k in np.argwhere(np.atleast_1d(over))[0]) if v.ndim else ()
+        where = _joint_name(limits, idx[-1]) if v.ndim else "value"
+        vm = np.broadcast_to(vmax, v.shape)[idx]
+        raise SteeringError(f"{name}{list(idx)} = {v[idx]} exceeds the velocity limit {vm} ({where})",
+                            hint="boundary velocities must satisfy |v| <= v_max")
+    return np.clip(v, -vmax, vmax)
+
+
+def _arrays(p0, v0, p1, v1, vmax, amax):
+    arrs = [np.asarray(x, dtype=float) for x in (p0, v0, p1, v1, vmax, amax)]
+    try:
+        arrs = np.broadcast_arrays(*arrs)
+    except ValueError as exc:
+        shapes = ", ".join(str(a.shape) for a in arrs)
+        raise SteeringError(f"inputs do not broadcast: shapes {shapes}") from exc
+    for name, a in zip(("p0", "v0", "p1", "v1", "vmax", "amax"), arrs):
+        _check_finite(name, a)
+    p0, v0, p1, v1, vmax, amax = arrs
+    for name, a in (("vmax", vmax), ("amax", amax)):
+        bad = np.argwhere(np.atleast_1d(a) <= 0)
+        if bad.size:
+            idx = tuple(int(k) for k in bad[0]) if a.ndim else ()
+            raise SteeringError(f"{name}{list(idx)} = {a[idx]} must be > 0")
+    v0 = _check_velocity("v0", v0, vmax)
+    v1 = _check_velocity("v1", v1, vmax)
+    return p0, v0, p1, v1, vmax, amax
+
+
+def _scalar_or_array(x: np.ndarray):
+    return float(x) if x.ndim == 0 else x
+
+
+def min_time(p0, v0, p1, v1, vmax, amax):
+    """Minimum time [s] from (p0 [rad], v0 [rad/s]) to (p1, v1) with |v| <= vmax, |a| <= amax.
+
+    Broadcasts over numpy arrays (eqs. 1-7, corrected). Raises :class:`SteeringError` on non-finite
+    input, non-positive limits or ``|v| > vmax``. Returns a float for scalar input.
+    """
+    p0, v0, p1, v1, vmax, amax = _arrays(p0, v0, p1, v1, vmax, amax)
+    return _scalar_or_array(min_time_core(p1 - p0, v0, v1, vmax, amax))
+
+
+def infeasible_interval(p0, v0, p1, v1, vmax, amax):
+    """Open interval (lo, hi) [s] of durations > the minimum time with no bounded profile (nan if none)."""
+    p0, v0, p1, v1, vmax, amax = _arrays(p0, v0, p1, v1, vmax, amax)
+    lo, hi = infeasible_core(p1 - p0, v0, v1, vmax, amax)
+    return _scalar_or_array(lo), _scalar_or_array(hi)
+
+
+def _states(start: JointState, goal: JointState, limits: JointLimits):
+    if not isinstance(start, JointState) or not isinstance(goal, JointState):
+        raise SteeringError("start and goal must be JointState values")
+    if not isinstance(limits, JointLimits):
+        raise SteeringError("limits must be a JointLimits value")
+    n = limits.dof
+    for name, s in (("start", start), ("goal", goal)):
+        if s.dof != n:
+            raise SteeringError(f"{name} has {s.dof} joints, the limits have {n}")
+    v0 = _check_velocity("start.qd", start.qd, limits.v_max, limits)
+    v1 = _check_velocity("goal.qd", goal.qd, limits.v_max, limits)
+    return start.q, v0, goal.q, v1
+
+
+def sync_time(start: JointState, goal: JointState, limits: JointLimits) -> float:
+    """Smallest common duration [s] >= max_i T_i outside every DoF's infeasible interval."""
+    p0, v0, p1, v1 = _states(start, goal, limits)
+    d = p1 - p0
+    t_min = min_time_core(d, v0, v1, limits.v_max, limits.a_max)
+    lo, hi = infeasible_core(d, v0, v1, limits.v_max, limits.a_max)
+    return float(sync_core(t_min, lo, hi))
+
+
+def goto_time(q0, v0, q1, v1, limits: JointLimits, synchronised: bool = True) -> np.ndarray:
+    """Go-to time [s] from each row of (q0, v0) to each row of (q1, v1), in one vectorised call.
+
+    Args:
+        q0, v0: Start positions [rad] and velocities [rad/s], shape (N, n) or (n,).
+        q1, v1: Goal positions and velocities, shape (N, n) or (n,).
+        limits: Joint limits (v_max, a_max are used).
+        synchronised: True: the exact synchronised minimum duration (infeasible intervals skipped);
+            False: the cheap lower bound max_i T_i.
+
+    Returns:
+        (N,) array (a 0-d array when every input is (n,)); inf where no profile exists (|v| > v_max).
+    """
+    n = limits.dof
+    arrs = [np.asarray(x, dtype=float) for x in (q0, v0, q1, v1)]
+    for name, a in zip(("q0", "v0", "q1", "v1"), arrs):
+        if a.ndim not in (1, 2) or a.shape[-1] != n:
+            raise SteeringError(f"{name} has shape {a.shape}, expected (N, {n}) or ({n},)")
+        _check_finite(name, a, limits)
+    try:
+        q0, v0, q1, v1 = np.broadcast_arrays(*arrs)
+    except ValueError as exc:
+        raise SteeringError("q0, v0, q1, v1 do not broadcast: shapes "
+                            + ", ".join(str(a.shape) for a in arrs)) from exc
+    # Work in (n, N) layout: numpy broadcasts a length-n limit over a long last axis much faster.
+    shape = q0.shape[:-1]
+    q0, v0, q1, v1 = (np.ascontiguousarray(a.reshape(-1, n).T) for a in (q0, v0, q1, v1))
+    vmax, amax = limits.v_max[:, None], limits.a_max[:, None]
+    lim = vmax * (1.0 + VEL_RTOL)
+    bad = ((np.abs(v0) > lim) | (np.abs(v1) > lim)).any(axis=0)
+    if bad.any():
+        v0 = np.clip(v0, -vmax, vmax)
+        v1 = np.clip(v1, -vmax, vmax)
+    d = q1 - q0
+    if synchronised:
+        t = sync_batch(d, v0, v1, vmax, amax)
+    else:
+        t = min_time_core(d, v0, v1, vmax, amax, precise=False).max(axis=0)
+    if bad.any():
+        t[bad] = np.inf
+    return t.reshape(shape)
+
+
+def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration: float | None = None,
+          check_position_limits: bool = True) -> Segment | None:
+    """Time-synchronised acceleration-limited segment from ``start`` to ``goal``.
+
+    Args:
+        start, goal: Boundary states (q [rad], qd [rad/s]); accelerations are ignored.
+        limits: Joint limits; v_max, a_max bound the profile, q_min/q_max are checked if asked.
+        duration: Requested duration [s]; default: :func:`sync_time`.
+        check_position_limits: Reject (return None) a segment whose analytic position extrema leave
+            [q_min, q_max] (by more than ``POS_ATOL``).
+
+    Returns:
+        The :class:`Segment`, or None when no bounded profile of the requested duration exists or the
+        profile leaves the position limits.
+    """
+    p0, v0, p1, v1 = _states(start, goal, limits)
+    vmax, amax = limits.v_max, limits.a_max
+    d = p1 - p0
+    if duration is None:
+        t_min = min_time_core(d, v0, v1, vmax, amax)
+        lo, hi = infeasible_core(d, v0, v1, vmax, amax)
+        T = float(sync_core(t_min, lo, hi))
+    else:
+        T = float(duration)
+        if not np.isfinite(T) or T < 0:
+            raise SteeringError(f"duration = {duration} must be a finite number >= 0 [s]")
+    if T == 0.0:
+        if np.any(d != 0.0) or np.any(v0 != v1):
+            return None
+        return Segment.constant(p0, v0)
+    prof = fixed_time_core(d, v0, v1, vmax, amax, T)
+    if not prof.feasible.all():
+        return None
+    seg = _segment_from_profiles(p0, v0, p1, v1, prof, T)
+    if check_position_limits:
+        qlo, qhi = seg.position_extrema()
+        if np.any(qlo < limits.q_min - POS_ATOL) or np.any(qhi > limits.q_max + POS_ATOL):
+            return None
+    return seg
+
+
+def _segment_from_profiles(p0, v0, p1, v1, prof, T: float) -> Segment:
+    """Quadratic pieces on the union of every DoF's switch times."""
+    cuts = np.concatenate(([0.0, T], prof.t1, prof.t2))
+    cuts = np.unique(np.clip(cuts, 0.0, T))
+    keep = np.concatenate(([True], np.diff(cuts) > 1e-13 * max(T, 1.0)))
+    cuts = cuts[keep]
+    cuts[-1] = T
+    if cuts.size < 2:
+        cuts = np.array([0.0, T])
+    starts = cuts[:-1, None]
+    mids = 0.5 * (cuts[:-1] + cuts[1:])[:, None]
+    # State at each piece start, with the phase taken at the piece's midpoint (exact polynomial per piece).
+    q, v, a = profile_state(p0, v0, p1, v1, prof, starts, mids)
+    coeffs = np.stack([q, v, 0.5 * a, np.zeros_like(q)], axis=-1)
+    return Segment(cuts, coeffs, order=2)
+

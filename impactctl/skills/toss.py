@@ -1,0 +1,395 @@
+"""The `toss` skill (paper sec. IV): throw a held object so that its CoM lands at a target.
+
+The release state (the via-point: joint position **and** velocity) solves eq. 12 (:mod:`toss_nlp`) from
+several initial guesses: the arm's current state, its home, random configurations from ``ctx.rng`` and
+the instance's previous solutions, each "aimed" (a joint velocity that throws the CoM along the slowest
+ballistic arc to the target). Each guess is solved twice: the weighted problem of eq. 12, then — when it
+lands within ``POLISH_RADIUS_M`` — a polish with the landing position as an equality, so the weighted
+sum never trades millimetres of landing position for landing velocity. Every result is re-checked with
+the arm's numeric (Pinocchio) kinematics and the numpy ballistics; the distinct ones landing within
+``GOOD_TOL_M`` become the via-point's candidates, best (lowest objective) first. When none does, the
+target is outside the tossing workspace and :class:`UnreachableTarget` names the best landing point.
+
+Two arms (``robots: [a, b]``) hold the object rigidly and release it at one instant: the NLP runs over
+the stacked 14-DoF state with the second arm's grasp as equality constraints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.skills import toss_nlp
+from impactctl.skills.ballistics import G, Landing, ballistic_state, landing, landing_time, rigid_body_orientation
+from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.geometry import inverse, matrix_to_rpy, rpy_to_matrix, se3_to_matrix
+from impactctl.skills.steps import TossStep
+from impactctl.types import JointState
+
+GOOD_TOL_M = 1e-3  # [m] a candidate must land this close to the target (by the numpy ballistics)
+POLISH_RADIUS_M = 0.05  # [m] polish (exact landing position) weighted solutions landing this close
+DISTINCT_TOL = 1e-2  # [rad, rad/s] candidates closer than this (max norm over q, q̇) are the same
+BOUND_TOL = 1e-6  # tolerance of the numeric re-check of the NLP's bounds
+N_RANDOM_STARTS = 6
+MAX_CANDIDATES = 4  # stop the multi-start once this many distinct good candidates are found
+N_ARC = 50  # samples of the predicted arc (logging)
+PANDA_REACH_M = 0.95  # [m] upper bound of the Panda tool point's distance from its shoulder (joint 2)
+PANDA_SHOULDER_M = 0.333  # [m] shoulder height above the base
+
+
+@dataclass(frozen=True)
+class ReleaseCandidate:
+    """One release state and its predicted flight.
+
+    Attributes:
+        state: Stacked joint state (q, q̇) of the throwing arms.
+        objective: Value of eq. 12's objective at the state.
+        object_pose: World pose of the object (CoM frame) at release (4x4).
+        object_twist: CoM twist at release [v (m/s); w (rad/s)], world axes.
+        tool_twists: Per arm, the tool twist [v; w] at release.
+        tool_positions: Per arm, the tool point position [m].
+        landing: Predicted landing of the CoM (eq. 9).
+        landing_rotation: Predicted object orientation at landing (eq. 10).
+        position_error_m: Distance between the predicted landing and the target [m].
+    """
+
+    state: JointState
+    objective: float
+    object_pose: np.ndarray
+    object_twist: np.ndarray
+    tool_twists: tuple[np.ndarray, ...]
+    tool_positions: tuple[np.ndarray, ...]
+    landing: Landing
+    landing_rotation: np.ndarray | None  # filled in for the accepted candidates only
+    position_error_m: float
+
+
+def object_release_state(arms, qs, qds, tool_T_object: np.ndarray):
+    """Object pose (4x4), CoM twist [v; w] and per-arm tool (positions, twists) at release, numerically.
+
+    The object is rigidly held at ``tool_T_object`` of the first arm (the CoM velocity includes w x r).
+    """
+    positions, twists = [], []
+    for arm, q, qd in zip(arms, qs, qds):
+        positions.append(arm.fk(q).translation.copy())
+        twists.append(arm.twist(q, qd))
+    T_tool = se3_to_matrix(arms[0].fk(qs[0]))
+    T_obj = T_tool @ tool_T_object
+    lever = T_obj[:3, 3] - T_tool[:3, 3]
+    v, w = twists[0][:3], twists[0][3:]
+    return T_obj, np.concatenate([v + np.cross(w, lever), w]), tuple(positions), tuple(twists)
+
+
+def _within_bounds(nlp: toss_nlp.TossNLP, arms, x: np.ndarray, twists) -> bool:
+    if np.any(x < nlp.lbx - BOUND_TOL) or np.any(x > nlp.ubx + BOUND_TOL):
+        return False
+    return all(np.linalg.norm(t[:3]) <= a.ee_v_max + BOUND_TOL and np.linalg.norm(t[3:]) <= a.ee_w_max + BOUND_TOL
+               for a, t in zip(arms, twists))
+
+
+@dataclass(frozen=True)
+class ReleaseSolution:
+    """Result of :meth:`ReleaseSolver.solve`: the good candidates (best first) and the best attempt."""
+
+    candidates: tuple[ReleaseCandidate, ...]
+    best_attempt: ReleaseCandidate | None  # lowest landing error, good or not (for "closest")
+
+
+class ReleaseSolver:
+    """Multi-start eq. 12 solves for a set of arms holding one object (NLPs are cached per arm set).
+
+    Args:
+        arms: The throwing arms (1 or 2 :class:`~impactctl.robot.model.Arm`); the object pose is
+            defined by the first one.
+    """
+
+    def __init__(self, arms) -> None:
+        self.arms = tuple(arms)
+        if len(self.arms) not in (1, 2):
+            raise InfeasibleSkill(f"toss uses one or two arms, got {len(self.arms)}")
+        self.key = toss_nlp.register_arms(self.arms)
+        self.previous: list[np.ndarray] = []  # earlier solutions (initial guesses of later solves)
+
+    def nlp(self, with_orientation: bool) -> toss_nlp.TossNLP:
+        return toss_nlp.cached_nlp(self.key, with_orientation)
+
+    # ------------------------------------------------------------------ initial guesses
+    def _aim(self, qs: list[np.ndarray], tool_T_object, target, grasp2) -> np.ndarray:
+        """Joint velocities throwing the CoM from configuration(s) ``qs`` along the slowest arc to ``target``."""
+        a1 = self.arms[0]
+        T_tool = se3_to_matrix(a1.fk(qs[0]))
+        T_obj = T_tool @ tool_T_object
+        lever = T_obj[:3, 3] - T_tool[:3, 3]
+        d = np.asarray(target) - T_obj[:3, 3]
+        ts = np.linspace(0.15, 1.5, 28)
+        V = np.stack([d[0] / ts, d[1] / ts, (d[2] + 0.5 * G * ts**2) / ts], axis=1)
+        v = V[int(np.argmin(np.linalg.norm(V, axis=1)))]
+        J1 = a1.jacobian(qs[0])
+        A = np.hstack([np.eye(3), _skew(lever)]) @ J1  # v_obj = v_tool - r x w
+        qd1 = np.linalg.lstsq(A, v, rcond=None)[0]
+        qds = [qd1]
+        if len(self.arms) == 2:
+            tw1 = J1 @ qd1
+            v_o = tw1[:3] + np.cross(tw1[3:], lever)
+            p2 = (T_obj @ grasp2)[:3, 3]
+            tw2 = np.concatenate([v_o + np.cross(tw1[3:], p2 - T_obj[:3, 3]), tw1[3:]])
+            qds.append(np.linalg.lstsq(self.arms[1].jacobian(qs[1]), tw2, rcond=None)[0])
+        scale = 1.0
+        for arm, q, qd in zip(self.arms, qs, qds):
+            tw = arm.jacobian(q) @ qd
+            scale = max(scale, float(np.max(np.abs(qd) / (0.85 * arm.limits.v_max))),
+                        np.linalg.norm(tw[:3]) / (0.95 * arm.ee_v_max), np.linalg.norm(tw[3:]) / (0.95 * arm.ee_w_max))
+        return np.concatenate([np.concatenate([q, qd / scale]) for q, qd in zip(qs, qds)])
+
+    def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object, target,
+                        grasp2=None, n_random: int = N_RANDOM_STARTS) -> list[np.ndarray]:
+        """Aimed guesses from the current state, home, random configurations, plus previous solutions."""
+        seeds: list[list[np.ndarray]] = [list(current)]
+        if len(self.arms) == 1:
+            seeds.append([self.arms[0].home.copy()])
+            lim = self.arms[0].limits
+            seeds += [[rng.uniform(lim.q_min, lim.q_max)] for _ in range(n_random)]
+        else:  # random configurations would break the grasp: perturb the current (consistent) one
+            seeds += [[q + rng.normal(0.0, 0.15, q.size) for q in current] for _ in range(n_random // 2)]
+        guesses = [self._aim(qs, tool_T_object, target, grasp2) for qs in seeds]
+        return list(reversed(self.previous[-3:])) + guesses
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
+              target, v_desired, weights, inertia, R_desired: np.ndarray | None,
+              object_T_tool2: np.ndarray | None = None, n_random: int = N_RANDOM_STARTS) -> ReleaseSolution:
+        """Candidates of release states landing the CoM at ``target`` [m] (see the module doc).
+
+        Args:
+            current: Current configuration of each arm [rad] (a consistent grasp for two arms).
+            tool_T_object: Object pose in the first arm's tool frame (4x4).
+            target: Landing CoM position [m]; v_desired: desired CoM velocity at landing [m/s].
+            weights: (w1, w2, w3) of eq. 12; w2 is used only when ``R_desired`` is given.
+            inertia: Principal moments of the object about its CoM [kg m^2].
+            R_desired: Desired landing orientation of the object, or None.
+            object_T_tool2: Second arm's tool pose in the object frame (two arms only).
+        """
+        with_o = R_desired is not None and weights[1] > 0
+        nlp = self.nlp(with_o)
+        w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)
+        params = toss_nlp.pack_parameters(target, v_desired, w, tool_T_object, inertia,
+                                          np.eye(3) if R_desired is None else R_desired, object_T_tool2)
+        target = np.asarray(target, dtype=float)
+        good: list[ReleaseCandidate] = []
+        best: ReleaseCandidate | None = None
+        for x0 in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random):
+            res = toss_nlp.solve(nlp, x0, params, exact_position=False)
+            cand = self._evaluate(nlp, res, tool_T_object, target, inertia)
+            if cand is not None and 1e-4 < cand.position_error_m < POLISH_RADIUS_M:
+                polished = self._evaluate(nlp, toss_nlp.solve(nlp, res.x, params, exact_position=True),
+                                          tool_T_object, target, inertia)
+                if polished is not None and polished.position_error_m <= cand.position_error_m:
+                    cand = polished
+            if cand is None:
+                continue
+            if best is None or cand.position_error_m < best.position_error_m:
+                best = cand
+            if cand.position_error_m <= GOOD_TOL_M and self._grasp_ok(cand, tool_T_object, object_T_tool2):
+                x = np.concatenate([cand.state.q, cand.state.qd])
+                if all(np.max(np.abs(x - np.concatenate([d.state.q, d.state.qd]))) > DISTINCT_TOL for d in good):
+                    rot = rigid_body_orientation(cand.object_pose[:3, :3], cand.object_twist[3:], inertia,
+                                                 cand.landing.time_s, steps=100).rotation  # eq. 10
+                    good.append(replace(cand, landing_rotation=rot))
+                if len(good) >= MAX_CANDIDATES:
+                    break
+        distinct = sorted(good, key=lambda c: c.objective)
+        if distinct:
+            self.previous.append(_stack(distinct[0].state, len(self.arms)))
+            self.previous = self.previous[-8:]
+        return ReleaseSolution(tuple(distinct), best)
+
+    def _evaluate(self, nlp, res: toss_nlp.NLPResult, tool_T_object, target, inertia) -> ReleaseCandidate | None:
+        """Numeric re-check of an NLP result: None if it violates a bound or never reaches the target height."""
+        x = res.x
+        if not np.isfinite(x).all():
+            return None
+        n = self.arms[0].nq
+        qs = [x[2 * n * i:2 * n * i + n] for i in range(len(self.arms))]
+        qds = [x[2 * n * i + n:2 * n * (i + 1)] for i in range(len(self.arms))]
+        T_obj, twist, positions, twists = object_release_state(self.arms, qs, qds, tool_T_object)
+        if not _within_bounds(nlp, self.arms, x, twists):
+            return None
+        if landing_time(T_obj[:3, 3], twist[:3], target[2]) is None:
+            return None
+        land = landing(T_obj[:3, 3], twist[:3], target[2])
+        state = JointState(np.concatenate(qs), np.concatenate(qds))
+        return ReleaseCandidate(state, res.objective, T_obj, twist, twists, positions, land, None,
+                                float(np.linalg.norm(land.position - target)))
+
+    def _grasp_ok(self, cand: ReleaseCandidate, tool_T_object, object_T_tool2) -> bool:
+        """Two arms: the second tool is where the rigid grasp puts it, moving with the object (1e-6)."""
+        if len(self.arms) == 1:
+            return True
+        n = self.arms[1].nq
+        q2, qd2 = cand.state.q[n:], cand.state.qd[n:]
+        T2 = se3_to_matrix(self.arms[1].fk(q2))
+        want = cand.object_pose @ object_T_tool2
+        tw_want = np.concatenate([cand.object_twist[:3] + np.cross(cand.object_twist[3:], want[:3, 3]
+                                                                    - cand.object_pose[:3, 3]), cand.object_twist[3:]])
+        return bool(np.abs(T2 - want).max() < 1e-6 and np.abs(self.arms[1].twist(q2, qd2) - tw_want).max() < 1e-6)
+
+
+def _skew(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def _stack(state: JointState, n_arms: int) -> np.ndarray:
+    parts = []
+    for q, qd in zip(np.split(state.q, n_arms), np.split(state.qd, n_arms)):
+        parts += [q, qd]
+    return np.concatenate(parts)
+
+
+class TossSkill(Skill):
+    """Throw a held object so that its CoM lands at ``target`` with ``landing_velocity`` (paper sec. IV).
+
+    A TossSkill instance reuses its previous release states as initial guesses of later solves (the
+    registry creates a fresh instance per step, so a plan stays reproducible for a given seed).
+    """
+
+    name = "toss"
+    summary = "throw a held object to land at a target with a chosen landing velocity (sec. IV, eq. 12)"
+    Step = TossStep
+
+    def __init__(self) -> None:
+        self._solvers: dict[tuple[int, ...], ReleaseSolver] = {}
+
+    # ------------------------------------------------------------------ validate-time checks
+    def check(self, step: TossStep, task) -> list[StepIssue]:
+        """Cheap physics checks (no NLP): landing velocity descending and reachable, target within reach."""
+        issues: list[StepIssue] = []
+        target = np.asarray(step.target.position, dtype=float)
+        if step.weights.position <= 0:
+            issues.append(StepIssue("weights.position", "the landing position weight must be > 0 "
+                                    "(with 0 the landing point is not controlled)"))
+        try:
+            desc = task.cell_description()
+        except Exception:  # the cell itself is reported by the task-file checks
+            return issues
+        arms = [desc.arms[a] for a in step.robots_used() if a in desc.arms]
+        if not arms:
+            return issues
+        v_max = min(a.limits.ee_linear_velocity for a in arms)
+        w_max = min(a.limits.ee_angular_velocity for a in arms)
+        lever = 0.0
+        if task is not None and step.object in getattr(task, "objects", {}):
+            lever = 0.5 * float(np.linalg.norm(task.objects[step.object].size)) + 0.05
+        v_obj = v_max + w_max * lever  # fastest possible CoM release speed [m/s]
+        z_release_max = max(a.base.position[2] for a in arms) + PANDA_SHOULDER_M + PANDA_REACH_M + lever
+        z_apex = z_release_max + v_obj**2 / (2 * G)
+        if target[2] >= z_apex:
+            issues.append(StepIssue("target.position", f"landing height z = {target[2]:.3f} m is above the "
+                                    f"highest point the object can reach ({z_apex:.2f} m); lower the target"))
+            return issues
+        # Farthest horizontal throw from a release at z_release_max with speed v_obj (upper bound).
+        t_fall = (v_obj + np.sqrt(v_obj**2 + 2 * G * (z_release_max - target[2]))) / G
+        reach = PANDA_REACH_M + lever + v_obj * t_fall
+        dist = min(float(np.linalg.norm(target[:2] - np.asarray(a.base.position[:2]))) for a in arms)
+        if dist > reach:
+            issues.append(StepIssue("target.position", f"landing target is {dist:.2f} m from the nearest arm base; "
+                                    f"no throw reaches farther than {reach:.2f} m"))
+        if step.landing_velocity is not None:
+            v = np.asarray(step.landing_velocity, dtype=float)
+            if v[2] >= 0:
+                issues.append(StepIssue("landing_velocity", f"landing velocity z = {v[2]} m/s must be < 0 "
+                                        "(the object lands descending through the target height)"))
+            v_land_max = np.sqrt(v_obj**2 + 2 * G * max(z_release_max - target[2], 0.0))
+            if np.linalg.norm(v) > v_land_max:
+                issues.append(StepIssue("landing_velocity", f"landing speed {np.linalg.norm(v):.2f} m/s exceeds "
+                                        f"the fastest possible landing ({v_land_max:.2f} m/s) at this height"))
+        return issues
+
+    # ------------------------------------------------------------------ planning
+    def _solver(self, arms) -> ReleaseSolver:
+        key = tuple(id(a) for a in arms)
+        if key not in self._solvers:
+            self._solvers[key] = ReleaseSolver(arms)
+        return self._solvers[key]
+
+    def plan(self, step: TossStep, ctx: SkillContext) -> SkillPlan:
+        names = step.robots_used()
+        where = f"steps[{ctx.step_index}]"
+        obj = ctx.world.objects.get(step.object)
+        if obj is None:
+            raise InfeasibleSkill(f"{where}: no object {step.object!r} in the world")
+        if set(obj.held_by) != set(names):
+            held = ", ".join(obj.held_by) or "nobody"
+            raise InfeasibleSkill(f"{where}.robots: {step.object} is held by {held}, the toss uses "
+                                  f"{', '.join(names)}", hint="pick (or grab) the object with these arms first",
+                                  condition="held")
+        arms = [ctx.cell.arms[n] for n in names]
+        spec = ctx.task.objects[step.object]
+        inertia = np.asarray(spec.principal_inertia(), dtype=float)
+        tool_T_obj = np.asarray(obj.tool_T_object[names[0]], dtype=float)
+        grasp2 = None
+        if len(names) == 2:
+            grasp2 = inverse(np.asarray(obj.tool_T_object[names[1]], dtype=float))  # object_T_tool2
+        target = np.asarray(step.target.position, dtype=float)
+        v_des = np.zeros(3) if step.landing_velocity is None else np.asarray(step.landing_velocity, dtype=float)
+        R_d = None if step.target.rpy is None else rpy_to_matrix(step.target.rpy)
+        w = (step.weights.position, step.weights.orientation, step.weights.velocity)
+        current = [np.asarray(ctx.world.robots[n].q, dtype=float) for n in names]
+        sol = self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d, grasp2)
+        if not sol.candidates:
+            closest = None if sol.best_attempt is None else sol.best_attempt.landing.position
+            txt = "none found" if closest is None else "[" + ", ".join(f"{c:.3f}" for c in closest) + "]"
+            raise UnreachableTarget(
+                f"{where}.target: landing target {np.round(target, 3).tolist()} is outside the tossing "
+                f"workspace of {', '.join(names)} (closest reachable: {txt})",
+                hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
+                     "shows the workspace)", closest=closest)
+        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d)
+
+    def _skill_plan(self, step, ctx, names, obj, cands, target, v_des, R_d) -> SkillPlan:
+        best = cands[0]
+        vp = ViaPoint(robots=tuple(names), candidates=tuple(c.state for c in cands), event="release",
+                      label=f"release {step.object}", tool_twists=tuple(c.tool_twists for c in cands),
+                      tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s)
+        retreat: dict[str, JointState | None] = {}
+        safe = None if step.safe_q is None else np.asarray(step.safe_q, dtype=float)
+        offset = 0
+        for n in names:
+            arm = ctx.cell.arms[n]
+            if safe is None:
+                retreat[n] = JointState(arm.home.copy())
+            else:
+                if safe.size not in (arm.nq, arm.nq * len(names)):
+                    raise InfeasibleSkill(f"steps[{ctx.step_index}].safe_q has {safe.size} values, expected "
+                                          f"{arm.nq * len(names)} (stacked over robots)")
+                q_safe = safe if safe.size == arm.nq else safe[offset:offset + arm.nq]
+                retreat[n] = JointState(q_safe)
+            offset += arm.nq
+        land = best.landing
+        prediction = {
+            "target_position": target.tolist(),
+            "predicted_landing_position": land.position.tolist(),
+            "predicted_landing_error_m": best.position_error_m,
+            "desired_landing_velocity": None if step.landing_velocity is None else v_des.tolist(),
+            "predicted_landing_velocity": land.velocity.tolist(),
+            "landing_time_s": land.time_s,
+            "release_position": best.object_pose[:3, 3].tolist(),
+            "release_velocity": best.object_twist[:3].tolist(),
+            "release_candidates": len(cands),
+        }
+        if R_d is not None:
+            prediction["target_rpy"] = list(step.target.rpy)
+            prediction["predicted_landing_rpy"] = matrix_to_rpy(best.landing_rotation).tolist()
+        ts = np.linspace(0.0, land.time_s, N_ARC)
+        arc, _ = ballistic_state(best.object_pose[:3, 3], best.object_twist[:3], ts)
+        after = ObjectState(obj.name, Pose(land.position.copy(), best.landing_rotation.copy()), resting=False)
+        data = {
+            "object": obj.name,
+            "object_release_states": [{"pose": c.object_pose, "twist": c.object_twist} for c in cands],
+            "landing_times_s": [c.landing.time_s for c in cands],
+            "arc_times_s": ts,
+            "arc": arc,
+        }
+        return SkillPlan(via_points=(vp,), retreat=retreat, prediction=prediction,
+                         objects_after={obj.name: after}, data=data)

@@ -1,0 +1,264 @@
+"""The release-state optimisation of the toss skill (paper eq. 12), in CasADi + IPOPT.
+
+Decision variables: the stacked (q, q̇) of the throwing arm(s), x = [q_1, q̇_1, (q_2, q̇_2)].
+
+    min  w1 ||e_p||^2 + w2 ||e_o||^2 + w3 ||v_desired - v_impact||^2                      (eq. 12)
+    s.t. q_min + m <= q <= q_max - m,  |q̇| <= 0.9 q̇_max (room to decelerate),
+         [v_ee; w_ee] = J(q) q̇,  ||v_ee|| <= v_max,  ||w_ee|| <= w_max    (every arm),
+         D = v_z^2 + 2 g (z_0 - z_d) >= D_min,  t_l >= t_min                (a real, future landing),
+         dual arm: fk_2(q_2) = T_obj obj_T_tool2 and J_2 q̇_2 = the tool twist of the rigid grasp.
+
+The object's CoM is held at ``tool_T_object`` of the first arm: p_o = p_1 + R_1 r, R_o = R_1 R_1o,
+v_o = v_1 + w_1 x (R_1 r), w_o = w_1. The landing time is the closed form of eq. 9 (the larger root),
+t_l = (v_z + sqrt(D)) / g, smooth on D > 0; the landing z equals z_d by construction, so e_p is the
+horizontal miss and v_impact = [v_x, v_y, -sqrt(D)].
+
+Orientation (only built when asked): eq. 10 is integrated symbolically with N fixed RK4 steps of t_l/N
+from the body-frame rotation Q = identity, R_tl = R_o R(Q(t_l)). Instead of Im[Q_d ⊙ Q_tl^-1] itself
+(eq. 11), whose quaternion would need a branchy matrix-to-quaternion conversion, the objective uses its
+squared norm in closed form, ||e_o||^2 = sin^2(θ/2) = (3 - tr(R_d^T R_tl)) / 4 — the same value.
+
+The constraint ``e_p`` has bounds chosen per solve: (-inf, inf) for the weighted problem of eq. 12, 0 for
+the *polish* solve that makes the landing position exact and minimises the remaining terms.
+All target/task values are CasADi parameters, so each NLP is built once per arm set and reused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from impactctl.skills.ballistics import G
+
+D_MIN = 1e-3  # [m^2/s^2] smallest discriminant of eq. 9 (keeps sqrt(D) smooth; |v_z| at landing >= 3 cm/s)
+T_MIN = 0.05  # [s] shortest flight
+Q_MARGIN = 0.02  # [rad] margin inside the joint position limits
+QD_FRACTION = 0.9  # |q̇| <= 0.9 q̇_max: the release state leaves room to decelerate
+N_RK4 = 10  # RK4 steps of eq. 10 inside the NLP
+MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the others are abandoned)
+
+# Parameter layout: target (3), v_desired (3), weights (3), R_1o (9, column-major), r_1o (3),
+# inertia (3), R_d (9, column-major), then for two arms R_o2 (9), r_o2 (3) (obj_T_tool2).
+_NP_SINGLE = 33
+_NP_DUAL = _NP_SINGLE + 12
+
+
+@dataclass(frozen=True)
+class ArmKinematics:
+    """What the NLP needs of one arm: CasADi FK/Jacobian functions and its limits."""
+
+    fk_fun: ca.Function  # q -> (p (3,1), R (3,3)) world frame
+    jac_fun: ca.Function  # q -> J (6, n) world-aligned [v; w]
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    ee_v_max: float
+    ee_w_max: float
+
+    @property
+    def nq(self) -> int:
+        return int(self.q_min.size)
+
+
+@dataclass(frozen=True)
+class TossNLP:
+    """A built release-state NLP: the IPOPT solver, variable bounds and constraint layout.
+
+    Attributes:
+        solver: ``casadi.nlpsol`` (IPOPT).
+        lbx, ubx: Variable bounds.
+        lbg, ubg: Constraint bounds of the weighted problem (the first two rows are e_p).
+        n_arms: 1 or 2.
+        nq: Joints per arm.
+        with_orientation: Whether the objective includes the eq. 10/11 orientation term.
+        evaluate: ``casadi.Function`` (x, p) -> (t_l, p_land (3), v_land (3), f) for diagnostics.
+    """
+
+    solver: ca.Function
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    n_arms: int
+    nq: int
+    with_orientation: bool
+    evaluate: ca.Function
+
+    @property
+    def nx(self) -> int:
+        return 2 * self.nq * self.n_arms
+
+
+def _rotation_of_quat(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def _free_body_rhs(s, inertia):
+    """Eq. 10 with τ = 0: Q̇ = 1/2 Q ⊙ [0; ω_b], ω̇_b = -I^-1 (ω_b x I ω_b)."""
+    q, w = s[:4], s[4:]
+    qv = q[1:]
+    qdot = 0.5 * ca.vertcat(-ca.dot(qv, w), q[0] * w + ca.cross(qv, w))
+    wdot = -ca.cross(w, inertia * w) / inertia
+    return ca.vertcat(qdot, wdot)
+
+
+def landing_rotation_expr(R_o, omega_world, inertia, t_l, n_steps: int = N_RK4):
+    """Symbolic R(t_l) of the torque-free body released with R_o, ω (world) — eq. 10, RK4."""
+    s = ca.vertcat(1.0, 0.0, 0.0, 0.0, ca.mtimes(R_o.T, omega_world))
+    h = t_l / n_steps
+    for _ in range(n_steps):
+        k1 = _free_body_rhs(s, inertia)
+        k2 = _free_body_rhs(s + 0.5 * h * k1, inertia)
+        k3 = _free_body_rhs(s + 0.5 * h * k2, inertia)
+        k4 = _free_body_rhs(s + h * k3, inertia)
+        s = s + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        s = ca.vertcat(s[:4] / ca.norm_2(s[:4]), s[4:])
+    return ca.mtimes(R_o, _rotation_of_quat(s[:4]))
+
+
+def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
+                   n_rk4: int = N_RK4, g: float = G) -> TossNLP:
+    """Build the eq. 12 NLP for one arm or two arms rigidly holding one object (see module doc)."""
+    n_arms = len(arms)
+    nq = arms[0].nq
+    xs = [ca.SX.sym(f"x{i}", 2 * a.nq) for i, a in enumerate(arms)]
+    x = ca.vertcat(*xs)
+    P = ca.SX.sym("p", _NP_DUAL if n_arms == 2 else _NP_SINGLE)
+    target, v_des, w = P[0:3], P[3:6], P[6:9]
+    R_1o, r_1o = ca.reshape(P[9:18], 3, 3), P[18:21]
+    inertia, R_d = P[21:24], ca.reshape(P[24:33], 3, 3)
+
+    tools = []
+    for a, xi in zip(arms, xs):
+        q, qd = xi[:a.nq], xi[a.nq:]
+        p, R = a.fk_fun(q)
+        twist = ca.mtimes(a.jac_fun(q), qd)
+        tools.append((p, R, twist[:3], twist[3:]))
+    p1, R1, v1, w1 = tools[0]
+    lever = ca.mtimes(R1, r_1o)
+    p_o = p1 + lever
+    R_o = ca.mtimes(R1, R_1o)
+    v_o = v1 + ca.cross(w1, lever)
+    w_o = w1
+
+    # Eq. 9, closed form of the descending crossing of z_d.
+    D = v_o[2] ** 2 + 2.0 * g * (p_o[2] - target[2])
+    sqrtD = ca.sqrt(ca.fmax(D, 1e-12))
+    t_l = (v_o[2] + sqrtD) / g
+    e_p = p_o[:2] + v_o[:2] * t_l - target[:2]
+    v_imp = ca.vertcat(v_o[0], v_o[1], -sqrtD)
+    dv = v_des - v_imp
+    f = w[0] * ca.sumsqr(e_p) + w[2] * ca.sumsqr(dv)
+    if with_orientation:  # eqs. 10-11
+        R_tl = landing_rotation_expr(R_o, w_o, inertia, t_l, n_rk4)
+        f = f + w[1] * (3.0 - ca.sum1(ca.sum2(R_d * R_tl))) / 4.0
+
+    g_rows = [e_p, D, t_l]
+    lbg = [-np.inf, -np.inf, D_MIN, T_MIN]
+    ubg = [np.inf, np.inf, np.inf, np.inf]
+    for a, (_, _, v, wv) in zip(arms, tools):
+        g_rows += [ca.sumsqr(v), ca.sumsqr(wv)]
+        lbg += [-np.inf, -np.inf]
+        ubg += [a.ee_v_max**2, a.ee_w_max**2]
+    if n_arms == 2:  # the second arm's tool is rigidly attached to the object
+        R_o2, r_o2 = ca.reshape(P[33:42], 3, 3), P[42:45]
+        p2, R2, v2, w2 = tools[1]
+        p2_want = p_o + ca.mtimes(R_o, r_o2)
+        R2_want = ca.mtimes(R_o, R_o2)
+        E = ca.mtimes(R2_want.T, R2)  # identity when the grasp holds
+        skew = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+        v2_want = v_o + ca.cross(w_o, p2_want - p_o)
+        g_rows += [p2 - p2_want, skew, v2 - v2_want, w2 - w_o, ca.trace(E)]
+        lbg += [0.0] * 12 + [2.0]
+        ubg += [0.0] * 12 + [np.inf]
+
+    gexpr = ca.vertcat(*g_rows)
+    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
+            "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
+    solver = ca.nlpsol("toss_release", "ipopt", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
+    lbx, ubx = [], []
+    for a in arms:
+        lbx += [a.q_min + Q_MARGIN, -QD_FRACTION * a.v_max]
+        ubx += [a.q_max - Q_MARGIN, QD_FRACTION * a.v_max]
+    evaluate = ca.Function("toss_eval", [x, P], [t_l, ca.vertcat(p_o[:2] + v_o[:2] * t_l, target[2]),
+                                                 v_imp, f])
+    return TossNLP(solver, np.concatenate(lbx), np.concatenate(ubx), np.array(lbg, float),
+                   np.array(ubg, float), n_arms, nq, with_orientation, evaluate)
+
+
+def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inertia, R_desired,
+                    object_T_tool2: np.ndarray | None = None) -> np.ndarray:
+    """The NLP parameter vector (layout in the module source)."""
+    T = np.asarray(tool_T_object, dtype=float)
+    parts = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
+             T[:3, :3].flatten(order="F"), T[:3, 3], np.asarray(inertia, float),
+             np.asarray(R_desired, float).flatten(order="F")]
+    if object_T_tool2 is not None:
+        T2 = np.asarray(object_T_tool2, dtype=float)
+        parts += [T2[:3, :3].flatten(order="F"), T2[:3, 3]]
+    return np.concatenate(parts)
+
+
+@dataclass(frozen=True)
+class NLPResult:
+    """One IPOPT solve: the stacked x = [q, q̇, ...], the objective, and whether IPOPT succeeded."""
+
+    x: np.ndarray
+    objective: float
+    success: bool
+    status: str
+
+
+def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool) -> NLPResult:
+    """One solve from ``x0``; ``exact_position`` turns e_p into an equality (the polish solve)."""
+    lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
+    if exact_position:
+        lbg[:2] = 0.0
+        ubg[:2] = 0.0
+    x0 = np.clip(x0, nlp.lbx, nlp.ubx)
+    sol = nlp.solver(x0=x0, p=params, lbx=nlp.lbx, ubx=nlp.ubx, lbg=lbg, ubg=ubg)
+    stats = nlp.solver.stats()
+    x = np.asarray(sol["x"], dtype=float).reshape(-1)
+    return NLPResult(x, float(sol["f"]), bool(stats["success"]), str(stats["return_status"]))
+
+
+@lru_cache(maxsize=16)
+def cached_nlp(key: tuple, with_orientation: bool) -> TossNLP:
+    """The NLP for an arm set (built on the first call, then reused); ``key`` from :func:`register_arms`."""
+    return build_toss_nlp(_REGISTERED[key], with_orientation)
+
+
+_REGISTERED: dict[tuple, tuple[ArmKinematics, ...]] = {}
+
+
+def register_arms(arms) -> tuple:
+    """A hashable key for :func:`cached_nlp` of these :class:`~impactctl.robot.model.Arm` objects.
+
+    Arms with the same URDF, base pose, tool frame and limits share one key (and one built NLP), even
+    across freshly loaded cells.
+    """
+    parts = []
+    for arm in arms:
+        frame = arm.model.frames[arm.tool_frame_id]
+        lim = arm.limits
+        parts.append((str(arm.urdf_path), np.round(arm.base.homogeneous, 12).tobytes(), frame.parentJoint,
+                      np.round(frame.placement.homogeneous, 12).tobytes(), lim.q_min.tobytes(),
+                      lim.q_max.tobytes(), lim.v_max.tobytes(), arm.ee_v_max, arm.ee_w_max))
+    key = tuple(parts)
+    if key not in _REGISTERED:
+        kin = []
+        for arm in arms:
+            fns = arm.symbolic().functions
+            kin.append(ArmKinematics(fns.fk_fun, fns.jac_fun, arm.limits.q_min.copy(), arm.limits.q_max.copy(),
+                                     arm.limits.v_max.copy(), arm.ee_v_max, arm.ee_w_max))
+        _REGISTERED[key] = tuple(kin)
+    return key

@@ -1,0 +1,97 @@
+"""Ballistics of the toss skill: eq. 9 against its closed form, eq. 10 against conservation laws."""
+
+import numpy as np
+import pytest
+
+from impactctl.errors import ImpactError, UnreachableTarget
+from impactctl.skills.ballistics import (G, ballistic_state, landing, landing_time, landing_times, matrix_to_quat,
+                                         orientation_error, quat_multiply, quat_to_matrix, rigid_body_orientation)
+
+
+def test_ballistic_state_is_the_closed_form():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        p0, v0, t = rng.normal(size=3), rng.normal(size=3) * 2, rng.uniform(0, 2)
+        p, v = ballistic_state(p0, v0, t)
+        expect = np.array([v0[0] * t + p0[0], v0[1] * t + p0[1], -0.5 * G * t**2 + v0[2] * t + p0[2]])  # eq. 9
+        np.testing.assert_allclose(p, expect, atol=1e-14)
+        np.testing.assert_allclose(v, v0 + np.array([0, 0, -G * t]), atol=1e-14)
+    ps, vs = ballistic_state([0, 0, 1], [1, 0, 0], np.array([0.0, 0.5]))
+    assert ps.shape == (2, 3) and vs.shape == (2, 3)
+
+
+def test_landing_is_the_descending_crossing():
+    # Thrown up from below the target: crosses it twice, landing is the second (descending) crossing.
+    p0, v0, zt = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.5, 4.0]), 0.5
+    t = landing_time(p0, v0, zt)
+    disc = v0[2] ** 2 + 2 * G * (p0[2] - zt)
+    assert t == pytest.approx((v0[2] + np.sqrt(disc)) / G, abs=1e-15)
+    L = landing(p0, v0, zt)
+    assert L.position[2] == pytest.approx(zt, abs=1e-12)
+    assert L.velocity[2] == pytest.approx(-np.sqrt(disc), abs=1e-12) and L.velocity[2] < 0
+    np.testing.assert_allclose(L.position[:2], v0[:2] * t, atol=1e-14)
+
+
+def test_no_landing_when_the_height_is_never_reached():
+    assert landing_time([0, 0, 0], [1, 0, 1.0], 1.0) is None  # apex 0.051 m
+    assert landing_time([0, 0, 0], [1, 0, -1.0], 0.1) is None  # below it, going down
+    assert landing_time([0, 0, 0], [0, 0, 0.0], 0.0) is None  # grazing: not a crossing
+    with pytest.raises(UnreachableTarget) as exc:
+        landing([0, 0, 0], [1, 0, 1.0], 1.0)
+    assert exc.value.closest[2] == pytest.approx(1.0 / (2 * G))
+    with pytest.raises(ImpactError):
+        landing_time([0, 0, np.nan], [0, 0, 0], 0.0)
+
+
+def test_vectorised_landing_times_match_the_scalar_one():
+    rng = np.random.default_rng(1)
+    p0, v0 = rng.normal(size=(200, 3)), rng.normal(size=(200, 3)) * 3
+    ts = landing_times(p0, v0, 0.2)
+    for p, v, t in zip(p0, v0, ts):
+        ref = landing_time(p, v, 0.2)
+        assert (ref is None and np.isnan(t)) or t == pytest.approx(ref, abs=1e-14)
+
+
+def test_torque_free_body_conserves_energy_and_angular_momentum():
+    rng = np.random.default_rng(2)
+    inertia = np.array([0.0013, 0.0021, 0.0026])
+    R0 = quat_to_matrix(rng.normal(size=4))
+    w0 = rng.normal(size=3) * 3
+    L0 = R0 @ (inertia * (R0.T @ w0))
+    E0 = 0.5 * (R0.T @ w0) @ (inertia * (R0.T @ w0))
+    for t in (0.1, 0.4, 1.0):
+        s = rigid_body_orientation(R0, w0, inertia, t, steps=400)
+        L = s.rotation @ (inertia * s.omega_body)
+        E = 0.5 * s.omega_body @ (inertia * s.omega_body)
+        np.testing.assert_allclose(L, L0, atol=1e-9)
+        assert E == pytest.approx(E0, rel=1e-9)
+        np.testing.assert_allclose(s.rotation.T @ s.rotation, np.eye(3), atol=1e-12)
+    # Converged in the step count (RK4: error ~ h^4).
+    a = rigid_body_orientation(R0, w0, inertia, 1.0, steps=200).rotation
+    b = rigid_body_orientation(R0, w0, inertia, 1.0, steps=800).rotation
+    assert np.abs(a - b).max() < 1e-8
+
+
+def test_symmetric_body_spins_about_a_fixed_axis():
+    axis = np.array([0.0, 0.6, 0.8])
+    s = rigid_body_orientation(np.eye(3), 2.0 * axis, [1e-3, 1e-3, 1e-3], 0.7, steps=100)
+    theta = 1.4
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    R = np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
+    np.testing.assert_allclose(s.rotation, R, atol=1e-10)
+
+
+def test_quaternion_helpers_round_trip_and_eq_11():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        q = q if q[0] >= 0 else -q
+        np.testing.assert_allclose(matrix_to_quat(quat_to_matrix(q)), q, atol=1e-12)
+        np.testing.assert_allclose(orientation_error(q, q), 0.0, atol=1e-15)
+        r = rng.normal(size=4)
+        r /= np.linalg.norm(r)
+        e = orientation_error(q, r)  # |e_o|^2 = sin^2(theta/2) = (3 - tr(R_d R^T)) / 4
+        Rd, Ra = quat_to_matrix(q), quat_to_matrix(r)
+        assert e @ e == pytest.approx((3 - np.trace(Rd @ Ra.T)) / 4, abs=1e-12)
+        np.testing.assert_allclose(quat_to_matrix(quat_multiply(q, r)), Rd @ Ra, atol=1e-12)

@@ -66,18 +66,17 @@ def rpy_matrix(rpy) -> np.ndarray:
 def container_boxes(size, wall: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """The 5 boxes of an open-top container, as (centre in the container frame [m], edge lengths [m]).
 
-    The container frame is at the centre of its *bottom face* (a container stands on ``pose.z``, the
-    convention of :class:`impactctl.robot.collision.ContainerGeometry`): a floor of thickness ``wall``
-    and four walls of full height.
+    The container frame is at the centre of the outer bounding box (``FixtureSpec.pose``): a floor of
+    thickness ``wall`` at the bottom and four walls of full height.
     """
     sx, sy, sz = (float(v) for v in size)
     w = float(wall)
     return [
-        (np.array([0.0, 0.0, 0.5 * w]), np.array([sx, sy, w])),  # floor
-        (np.array([0.5 * (sx - w), 0.0, 0.5 * sz]), np.array([w, sy, sz])),  # +x wall
-        (np.array([-0.5 * (sx - w), 0.0, 0.5 * sz]), np.array([w, sy, sz])),  # -x wall
-        (np.array([0.0, 0.5 * (sy - w), 0.5 * sz]), np.array([sx - 2 * w, w, sz])),  # +y wall
-        (np.array([0.0, -0.5 * (sy - w), 0.5 * sz]), np.array([sx - 2 * w, w, sz])),  # -y wall
+        (np.array([0.0, 0.0, -0.5 * sz + 0.5 * w]), np.array([sx, sy, w])),  # floor
+        (np.array([0.5 * (sx - w), 0.0, 0.0]), np.array([w, sy, sz])),  # +x wall
+        (np.array([-0.5 * (sx - w), 0.0, 0.0]), np.array([w, sy, sz])),  # -x wall
+        (np.array([0.0, 0.5 * (sy - w), 0.0]), np.array([sx - 2 * w, w, sz])),  # +y wall
+        (np.array([0.0, -0.5 * (sy - w), 0.0]), np.array([sx - 2 * w, w, sz])),  # -y wall
     ]
 
 

@@ -256,10 +256,10 @@ def test_works_with_any_cell_offering_link_poses(tmp_path):
 def test_geometry_helpers():
     boxes = container_boxes((0.35, 0.35, 0.15), 0.01)
     assert len(boxes) == 5
-    # the union of the 5 boxes spans exactly the outer bounding box, standing on the frame's origin
+    # the union of the 5 boxes spans exactly the outer bounding box
     lo = np.min([c - s / 2 for c, s in boxes], axis=0)
     hi = np.max([c + s / 2 for c, s in boxes], axis=0)
-    assert np.allclose(lo, [-0.175, -0.175, 0.0]) and np.allclose(hi, [0.175, 0.175, 0.15])
+    assert np.allclose(lo, [-0.175, -0.175, -0.075]) and np.allclose(hi, [0.175, 0.175, 0.075])
     R = rpy_matrix((0.1, -0.4, 2.0))
     assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     assert np.allclose(rpy_matrix((0, 0, math.pi / 2)) @ [1, 0, 0], [0, 1, 0])

@@ -102,3 +102,39 @@ class SequencePlan:
                 sl = slice(sum(self.dof[r] for r in p.robots[:i]), sum(self.dof[r] for r in p.robots[: i + 1]))
                 return np.asarray(q)[sl], np.asarray(qd)[sl], np.asarray(qdd)[sl]
         raise KeyError(arm)
+
+
+def sample_arm(plan: SequencePlan, arm: str, dt: float = 1e-3) -> tuple[np.ndarray, ...]:
+    """(t, Q, QD, QDD) of ``arm``'s reference on the grid 0, dt, ..., duration_s [s] (vectorised per piece)."""
+    n_ticks = int(np.floor(plan.duration_s / dt + 1e-9)) + 1
+    t = np.arange(n_ticks) * dt
+    dof = plan.dof[arm]
+    Q, QD, QDD = (np.empty((n_ticks, dof)) for _ in range(3))
+    pieces = plan.pieces[arm]
+    ends = np.array([p.t1_s for p in pieces])
+    which = np.minimum(np.searchsorted(ends, t, side="left"), len(pieces) - 1)
+    for k, p in enumerate(pieces):
+        mask = which == k
+        if not np.any(mask):
+            continue
+        local = np.clip(t[mask] - p.t0_s, 0.0, p.trajectory.duration)
+        q, qd, qdd = p.trajectory.at_time(local)
+        i = p.robots.index(arm)
+        lo = sum(plan.dof[r] for r in p.robots[:i])
+        Q[mask], QD[mask], QDD[mask] = q[:, lo:lo + dof], qd[:, lo:lo + dof], qdd[:, lo:lo + dof]
+    return t, Q, QD, QDD
+
+
+def plan_to_dict(plan: SequencePlan, dt: float = 1e-3) -> dict[str, Any]:
+    """The ``plan --out`` document: per arm the segment representation of every piece and dt samples."""
+    arms = {}
+    for arm in plan.arm_names:
+        t, Q, QD, QDD = sample_arm(plan, arm, dt)
+        arms[arm] = {
+            "pieces": [{"t0_s": p.t0_s, "robots": list(p.robots), "step_index": p.step_index,
+                        "phase": p.phase, "trajectory": p.trajectory.to_dict()} for p in plan.pieces[arm]],
+            "samples": {"dt_s": dt, "t": t.tolist(), "q": Q.tolist(), "qd": QD.tolist(), "qdd": QDD.tolist()},
+        }
+    return {"duration_s": plan.duration_s, "arms": arms,
+            "events": [{"time_s": e.time_s, "kind": e.kind, "robots": list(e.robots), "object": e.object,
+                        "step_index": e.step_index} for e in plan.events]}

@@ -1,0 +1,7 @@
+cell: panda
+steps:
+  - {skill: move, robot: panda, q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}
+controller:
+  kp: 400.0
+  rate_hz: 500
+planner: {steering: rrt, seed: -1}

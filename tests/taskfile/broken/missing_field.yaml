@@ -1,0 +1,7 @@
+cell: panda
+objects:
+  parcel:
+    size: [0.1, 0.1, 0.1]
+    pose: {position: [0.5, 0.0, 0.05]}
+steps:
+  - {skill: pick, robot: panda, object: parcel}

@@ -1,0 +1,189 @@
+"""The ``grab`` skill (paper sec. V): two arms hit a parcel on opposite faces at the same instant and hold it.
+
+* Contacts: the centres of the two faces normal to the chosen object axis (``x``/``y``, or ``auto``: the
+  axis most aligned with the line between the two arm bases) — symmetric about the CoM, so the parcel is
+  balanced when lifted. Each arm takes the face nearer to its base.
+* Tools: the tool z-axis is the inward face normal; the impact twist is [v_imp n; 0].
+* Synchronisation: both arms are in *one* 14-DoF via-point, so the planner makes them arrive together
+  (planned arrival-time difference 0).
+* Impact-velocity bound (momentum conservation): if one arm arrives first by up to Δt (the arrival
+  tolerance), it pushes the parcel alone. With the arm's effective mass along the normal
+  m_eff = 1 / (nᵀ J_v M⁻¹ J_vᵀ n) and the restitution e, the parcel leaves at v_o = (1+e) m_eff v / (m_eff + m);
+  it must move less than the slip tolerance before the other pad arrives: v_o Δt <= δ. The requested
+  impact velocity is clamped to that bound (with a warning in the prediction).
+* Hold: the pads' friction must carry the parcel during the lift: 2 μ F_squeeze >= m (g + a_lift).
+* Then lift by ``lift_height``: the second via-point (event ``lift``); the leg to it is a dual-arm carry in
+  the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``data["object_states"]``.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
+from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.cooperative import CarryLimits, carry
+from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
+from impactctl.skills.steps import GrabStep
+from impactctl.types import JointState
+
+GRAVITY = 9.81  # [m/s^2]
+#: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
+ARRIVAL_TOLERANCE_S = 2e-3
+#: Largest displacement of the parcel before the second pad touches it [m].
+SLIP_TOLERANCE_M = 1e-3
+
+
+def effective_mass(arm, q, n) -> float:
+    """Effective mass [kg] of the arm's tool point along the unit direction ``n`` (operational-space inertia)."""
+    Jv = arm.jacobian(q)[:3]
+    Minv = np.linalg.inv(arm.mass_matrix(q))
+    lam_inv = float(n @ Jv @ Minv @ Jv.T @ n)
+    return 1.0 / lam_inv if lam_inv > 0 else np.inf
+
+
+def velocity_cap(m_eff: float, mass: float, restitution: float, dt: float = ARRIVAL_TOLERANCE_S,
+                 slip: float = SLIP_TOLERANCE_M) -> float:
+    """Largest impact speed [m/s] with v_o dt <= slip, v_o = (1+e) m_eff v / (m_eff + m)."""
+    ratio = (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass))
+    return slip / (ratio * dt)
+
+
+def object_velocity(m_eff: float, mass: float, restitution: float, v: float) -> float:
+    """Parcel speed [m/s] after one arm of effective mass m_eff hits it alone at speed v (Newton's restitution)."""
+    return (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass)) * v
+
+
+def grab_axis(R_world_obj, base0, base1, axis: str) -> int:
+    """Object axis index whose two faces are contacted (``auto``: most aligned with the bases' line, horizontally)."""
+    if axis in ("x", "y"):
+        return "xy".index(axis)
+    d = np.asarray(base1, float) - np.asarray(base0, float)
+    d[2] = 0.0
+    d = unit(d, "line between the arm bases")
+    return int(np.argmax([abs(float(np.asarray(R_world_obj)[:, k] @ d)) for k in range(3)]))
+
+
+def contact_faces(T_world_obj, size, k: int, base0, base1):
+    """((point, inward normal) for arm 0, (point, inward normal) for arm 1): each arm takes its nearer face."""
+    faces = [f for f in box_faces(T_world_obj, size) if f.axis == k]
+    plus, minus = (faces[0], faces[1]) if faces[0].sign > 0 else (faces[1], faces[0])
+    b0, b1 = np.asarray(base0, float), np.asarray(base1, float)
+    straight = np.linalg.norm(plus.centre - b0) + np.linalg.norm(minus.centre - b1)
+    crossed = np.linalg.norm(minus.centre - b0) + np.linalg.norm(plus.centre - b1)
+    f0, f1 = (plus, minus) if straight <= crossed else (minus, plus)
+    return (f0.centre, -f0.normal), (f1.centre, -f1.normal)
+
+
+class GrabSkill(Skill):
+    name = "grab"
+    summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
+    Step = GrabStep
+
+    def check(self, step: GrabStep, task) -> list[StepIssue]:
+        spec = task.objects.get(step.object)
+        if spec is None:
+            return []
+        need = spec.mass * (GRAVITY + CarryLimits().a_lin)
+        if 2.0 * spec.friction * step.squeeze_force < need:
+            return [StepIssue("squeeze_force", f"2 μ F = {2 * spec.friction * step.squeeze_force:.2f} N cannot "
+                                               f"carry {spec.mass} kg at up to {CarryLimits().a_lin} m/s^2 "
+                                               f"(needs {need:.2f} N): squeeze harder")]
+        return []
+
+    def plan(self, step: GrabStep, ctx: SkillContext) -> SkillPlan:
+        a0, a1 = step.robots
+        A0, A1 = ctx.cell.arms[a0], ctx.cell.arms[a1]
+        obj = ctx.world.objects[step.object]
+        if obj.held_by:
+            raise InfeasibleSkill(f"{step.object} is already held by {list(obj.held_by)}", condition="resting")
+        spec = ctx.task.objects[step.object]
+        for issue in self.check(step, ctx.task):
+            raise InfeasibleSkill(issue.message, condition="hold (friction)")
+        T_obj = obj.pose.as_matrix()
+        size = np.asarray(spec.size, float)
+        k = grab_axis(T_obj[:3, :3], A0.base.translation, A1.base.translation, step.axis)
+        (p0, n0), (p1, n1) = contact_faces(T_obj, size, k, A0.base.translation, A1.base.translation)
+        n_max = ctx.task.planner.ik_solutions
+        per_arm = []
+        for name, A, p, n in ((a0, A0, p0, n0), (a1, A1, p1, n1)):
+            q_now = ctx.world.robots[name].q
+            sols = []
+            for R in tool_orientations(n, [0.0, 0.0, -1.0], 4):
+                sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=2, q_seed=q_now)]
+            if not sols:
+                raise UnreachableTarget(f"arm {name} cannot reach the face of {step.object} at "
+                                        f"{np.round(p, 3).tolist()} with the tool along {np.round(n, 3).tolist()}",
+                                        closest=p, hint="place the parcel between the arms, within reach")
+            sols.sort(key=lambda s: float(np.linalg.norm(s[0] - q_now)))
+            per_arm.append(sols[:n_max])
+        m_eff = [max(effective_mass(A, q, n) for q, _ in sols)
+                 for A, n, sols in ((A0, n0, per_arm[0]), (A1, n1, per_arm[1]))]
+        cap = min(velocity_cap(m, spec.mass, spec.restitution) for m in m_eff)
+        v = float(step.impact_velocity)
+        warnings = []
+        if v > cap:
+            warnings.append(f"impact_velocity {v:.3f} m/s clamped to {cap:.3f} m/s: an arm arriving "
+                            f"{ARRIVAL_TOLERANCE_S * 1e3:.0f} ms early would push the parcel more than "
+                            f"{SLIP_TOLERANCE_M * 1e3:.0f} mm (momentum conservation, m_eff = "
+                            f"{max(m_eff):.2f} kg)")
+            v = cap
+        tw0 = np.concatenate([v * n0, np.zeros(3)])
+        tw1 = np.concatenate([v * n1, np.zeros(3)])
+        vel = []
+        for A, tw, sols in ((A0, tw0, per_arm[0]), (A1, tw1, per_arm[1])):
+            ok = []
+            for q, R in sols:
+                s = A.joint_velocity_for_twist(q, tw)
+                if s.achievable:
+                    ok.append((q, s.qd, R))
+            vel.append(ok)
+        if not vel[0] or not vel[1]:
+            bad = a0 if not vel[0] else a1
+            raise UnreachableTarget(f"arm {bad} cannot reach the contact on {step.object} with {v:.3f} m/s along "
+                                    "the face normal within its joint velocity limits", closest=p0 if bad == a0 else p1)
+        q_ref = np.concatenate([ctx.world.robots[a0].q, ctx.world.robots[a1].q])
+        pairs = sorted(itertools.product(vel[0], vel[1]),
+                       key=lambda c: float(np.linalg.norm(np.concatenate([c[0][0], c[1][0]]) - q_ref)))[:n_max]
+        contact = tuple(JointState(np.concatenate([c0[0], c1[0]]), np.concatenate([c0[1], c1[1]])) for c0, c1 in pairs)
+        # Lift: the object raised by lift_height, each tool at its grasp pose, at rest. The leg is a carry
+        # in the object's task space; contact candidates whose arms cannot follow it are dropped.
+        T_lift = T_obj.copy()
+        T_lift[2, 3] += step.lift_height
+        lift, lift_pairs, kept, failures = [], [], [], []
+        for (c0, c1), cand in zip(pairs, contact):
+            G = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
+            try:
+                res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng)
+            except (PlanningError, UnreachableTarget) as err:
+                failures.append(str(err))
+                continue
+            lift.append(JointState(res.trajectory.end_state.q))
+            lift_pairs.append((c0, c1))
+            kept.append(cand)
+        if not lift:
+            raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
+                                    f"{len(pairs)} grasp candidates: {failures[0]}", closest=T_lift[:3, 3],
+                                    hint="lower lift_height or place the parcel where both arms have room")
+        contact = tuple(kept)
+        c0, c1 = lift_pairs[0]
+        grasps = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
+        zero = np.zeros(6)
+        vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
+                         tuple((p0, p1) for _ in contact)),
+                ViaPoint((a0, a1), tuple(lift), "lift", "lift", tuple((zero, zero) for _ in lift),
+                         tuple((p0 + T_lift[:3, 3] - T_obj[:3, 3], p1 + T_lift[:3, 3] - T_obj[:3, 3]) for _ in lift)))
+        v_o = max(object_velocity(m, spec.mass, spec.restitution, v) for m in m_eff)
+        prediction = {"impact_velocities_m_s": [v, v], "arrival_time_difference_s": 0.0,
+                      "lift_height": step.lift_height, "requested_impact_velocity_m_s": float(step.impact_velocity),
+                      "impact_velocity_cap_m_s": cap, "effective_masses_kg": m_eff,
+                      "object_velocity_if_one_arm_first_m_s": v_o, "warnings": warnings}
+        data = {"contact_points": [p0, p1], "normals": [n0, n1], "squeeze_force": step.squeeze_force,
+                "tool_T_object": grasps, "object_states": [{"pose": T_lift, "twist": np.zeros(6)}],
+                "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M}
+        # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
+        # the squeeze from it); the lifted pose is data["object_states"][0].
+        held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False)
+        return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data)

@@ -1,0 +1,97 @@
+"""The ``pick`` skill: suction-attach a resting object by its top face, so one arm can toss several parcels.
+
+Via-points (all at rest): pre-grasp (tool ``approach_height`` above the top face centre, tool z-axis
+pointing down onto the face), contact (tool point at the face centre; event ``attach``) and lift (back to
+the pre-grasp pose, object attached, so the arm clears the table before the next step). The retreat is
+None: the next step (typically ``toss``) continues from the lifted state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
+from impactctl.skills.steps import PickStep
+from impactctl.types import JointState
+
+
+def suction_grasp(size) -> np.ndarray:
+    """``tool_T_object`` of a suction grasp at the centre of the object's +z face (4x4).
+
+    The tool z-axis points into the object along its -z axis, the tool x-axis is the object's x-axis;
+    the object's centre lies ``size[2] / 2`` beyond the tool point.
+    """
+    s = np.asarray(size, float)
+    if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise InfeasibleSkill(f"object size {s.tolist()} must be three positive lengths [m]", condition="input")
+    return transform(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.5 * s[2]])
+
+
+def top_face_grasp(T_world_obj, size, yaw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(world pose of the tool at the top face centre, outward top normal) for a suction pick.
+
+    The top face is the one whose outward normal is closest to world +z; the tool z-axis is its inward
+    normal; the tool x-axis is the face's first in-plane box axis, turned by ``yaw`` [rad] about tool z.
+    """
+    top = face_along(T_world_obj, size, [0.0, 0.0, 1.0])
+    R = frame_from_z(-top.normal, top.in_plane[0]) @ rot_z(yaw)
+    return transform(R, top.centre), top.normal
+
+
+class PickSkill(Skill):
+    name = "pick"
+    summary = "suction-attach a resting object by its top face (pre-grasp, contact, lift)"
+    Step = PickStep
+
+    def check(self, step: PickStep, task) -> list[StepIssue]:
+        spec = task.objects.get(step.object)
+        if spec is not None and spec.held_by is not None:
+            me = next((i for i, s in enumerate(task.steps) if s is step), len(task.steps))
+            if not any(step.object in s.objects_used() for s in task.steps[:me]):
+                return [StepIssue("object", f"{step.object} is already held by {spec.held_by} at the start")]
+        return []
+
+    def plan(self, step: PickStep, ctx: SkillContext) -> SkillPlan:
+        arm = ctx.cell.arms[step.robot]
+        obj = ctx.world.objects[step.object]
+        if obj.held_by:
+            raise InfeasibleSkill(f"{step.object} is held by {list(obj.held_by)}; pick needs it free and resting",
+                                  condition="resting")
+        spec = ctx.task.objects[step.object]
+        T_obj = obj.pose.as_matrix()
+        q_now = ctx.world.robots[step.robot].q
+        n_max = ctx.task.planner.ik_solutions
+        for yaw in (0.0, np.pi / 2, np.pi, -np.pi / 2):  # one tool orientation for all candidates
+            T_contact, n_top = top_face_grasp(T_obj, spec.size, yaw)
+            T_pre = T_contact.copy()
+            T_pre[:3, 3] += step.approach_height * n_top
+            pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
+            contact = []
+            for q in pre:
+                sols = arm.ik(matrix_to_se3(T_contact), ctx.rng, n_solutions=1, max_restarts=3, q_seed=q)
+                if sols:
+                    contact.append(sols[0])
+            if pre and contact:
+                break
+        else:
+            raise UnreachableTarget(f"arm {step.robot} cannot reach the top face of {step.object} at "
+                                    f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3],
+                                    hint="place the object within the arm's reach")
+        tool_T_obj = inverse(T_contact) @ T_obj
+        zero = np.zeros(6)
+        vias = (
+            ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "pre-grasp",
+                     tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
+            ViaPoint((step.robot,), tuple(JointState(q) for q in contact), "attach", "attach",
+                     tuple((zero,) for _ in contact), tuple((T_contact[:3, 3],) for _ in contact)),
+            ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "lift",
+                     tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
+        )
+        held = ObjectState(step.object, obj.pose, held_by=(step.robot,), tool_T_object={step.robot: tool_T_obj},
+                           resting=False)
+        prediction = {"contact_point": T_contact[:3, 3].tolist(), "approach_height": step.approach_height,
+                      "tool_T_object": tool_T_obj.tolist()}
+        data = {"tool_T_object": {step.robot: tool_T_obj}, "contact_point": T_contact[:3, 3]}
+        return SkillPlan(vias, {step.robot: None}, prediction, {step.object: held}, data)

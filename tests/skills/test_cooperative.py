@@ -1,0 +1,110 @@
+"""Dual-arm carry in the object's task space: the grasp is kept, the joint limits are respected."""
+
+import numpy as np
+import pytest
+
+from impactctl.errors import PlanningError, UnreachableTarget
+from impactctl.robot import load_robot
+from impactctl.sequencer import initial_world
+from impactctl.skills.base import SkillContext
+from impactctl.skills.cooperative import CarryLimits, carry
+from impactctl.skills.geometry import inverse, rot_z, se3_to_matrix, transform
+from impactctl.skills.grab import GrabSkill
+from impactctl.taskfile import parse_taskfile
+from impactctl.types import JointState
+
+TASK = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel}
+"""
+ARMS = ("left", "right")
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cell = load_robot("dual_panda")
+    task = parse_taskfile(TASK)
+    world = initial_world(task, cell)
+    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
+    q0 = plan.via_points[0].candidates[0].q  # the grasp, at rest after the squeeze
+    T0 = world.objects["parcel"].pose.as_matrix()
+    G = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(q0, 2))}
+    return cell, JointState(q0), T0, G
+
+
+def tool_poses(cell, q):
+    return [se3_to_matrix(cell.arms[a].fk(qa)) for a, qa in zip(ARMS, np.split(q, 2))]
+
+
+def check_carry(cell, res, start, G, goal):
+    rel0 = None
+    for q in res.q_samples:  # relative tool pose constant at every sample
+        Tl, Tr = tool_poses(cell, q)
+        rel = inverse(Tl) @ Tr
+        rel0 = rel if rel0 is None else rel0
+        np.testing.assert_allclose(rel, rel0, atol=1e-6)
+    np.testing.assert_allclose(res.trajectory.start_state.q, start.q, atol=1e-12)
+    np.testing.assert_allclose(res.trajectory.start_state.qd, start.qd, atol=1e-12)
+    for T, a in zip(tool_poses(cell, res.trajectory.end_state.q), ARMS):
+        np.testing.assert_allclose(T @ G[a], goal, atol=1e-6)
+    lim = cell.limits(list(ARMS))
+    lo, hi = res.trajectory.position_extrema()
+    assert np.all(lo >= lim.q_min - 1e-9) and np.all(hi <= lim.q_max + 1e-9)
+    assert res.max_velocity_ratio <= 1.0 and res.max_acceleration_ratio <= 1.0
+    # the exact per-piece bound agrees with dense sampling
+    _, _, QD, QDD = res.trajectory.sample(1e-3)
+    assert np.all(np.abs(QD) <= lim.v_max * (1 + 1e-9)) and np.all(np.abs(QDD) <= lim.a_max * (1 + 1e-9))
+    assert res.max_speed <= res.limits.v_max + 1e-9
+
+
+def test_lift_keeps_relative_tool_poses_and_joint_limits(setup):
+    cell, start, T0, G = setup
+    goal = T0.copy()
+    goal[2, 3] += 0.1
+    res = carry(cell, ARMS, G, start, T0, goal, rng=np.random.default_rng(0))
+    check_carry(cell, res, start, G, goal)
+    assert res.duration == pytest.approx(res.lower_bound_s)
+    # between samples the Hermite interpolation keeps the grasp to well below a millimetre
+    Q = res.trajectory.at_time(np.linspace(0, res.duration, 97))[0]
+    rel = [inverse(a) @ b for a, b in (tool_poses(cell, q) for q in Q)]
+    assert max(np.abs(r - rel[0]).max() for r in rel) < 1e-4
+
+
+def test_carry_with_rotation_to_a_moving_goal(setup):
+    cell, start, T0, G = setup
+    goal = transform(rot_z(0.15) @ T0[:3, :3], T0[:3, 3] + [0.02, 0.0, 0.08])
+    twist = np.array([0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
+    res = carry(cell, ARMS, G, start, T0, {"pose": goal, "twist": twist}, rng=np.random.default_rng(1))
+    check_carry(cell, res, start, G, goal)
+    end = res.trajectory.end_state
+    for a, q, qd in zip(ARMS, np.split(end.q, 2), np.split(end.qd, 2)):
+        A = cell.arms[a]
+        tw = A.twist(q, qd)
+        np.testing.assert_allclose(tw[:3], twist[:3], atol=1e-6)  # no rotation at the goal: same v everywhere
+        np.testing.assert_allclose(tw[3:], 0.0, atol=1e-6)
+
+
+def test_unreachable_carry_is_refused(setup):
+    cell, start, T0, G = setup
+    far = T0.copy()
+    far[2, 3] += 1.2
+    with pytest.raises((UnreachableTarget, PlanningError)):
+        carry(cell, ARMS, G, start, T0, far, rng=np.random.default_rng(0), limits=CarryLimits(a_lin=2.0))
+
+
+def test_grasp_must_match_the_start_state(setup):
+    cell, start, T0, G = setup
+    moved = T0.copy()
+    moved[0, 3] += 0.01
+    with pytest.raises(PlanningError, match="tool_T_object"):
+        carry(cell, ARMS, G, start, moved, T0, rng=np.random.default_rng(0))
+
+
+def test_zero_length_carry_is_a_hold(setup):
+    cell, start, T0, G = setup
+    res = carry(cell, ARMS, G, start, T0, T0, rng=np.random.default_rng(0))
+    assert res.duration == 0.0
+    np.testing.assert_allclose(res.trajectory.end_state.q, start.q)

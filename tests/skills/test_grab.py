@@ -1,0 +1,119 @@
+"""The grab skill on dual_panda: symmetric contacts, one synchronised via-point, bounded impact velocity."""
+
+import numpy as np
+import pytest
+
+from impactctl.robot import load_robot
+from impactctl.sequencer import initial_world
+from impactctl.skills.base import SkillContext
+from impactctl.skills.geometry import se3_to_matrix
+from impactctl.skills.grab import (ARRIVAL_TOLERANCE_S, SLIP_TOLERANCE_M, GrabSkill, effective_mass, grab_axis,
+                                   object_velocity, velocity_cap)
+from impactctl.taskfile import parse_taskfile
+
+TASK = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel, impact_velocity: %s}
+"""
+C = np.array([0.0, 0.0, 0.075])
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_robot("dual_panda")
+
+
+def plan_for(cell, v=0.2, seed=0):
+    task = parse_taskfile(TASK % v)
+    world = initial_world(task, cell)
+    return GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(seed)))
+
+
+@pytest.fixture(scope="module")
+def planned(cell):
+    return plan_for(cell)
+
+
+def test_contacts_are_symmetric_about_the_com_with_opposite_normals(planned):
+    p0, p1 = planned.data["contact_points"]
+    n0, n1 = planned.data["normals"]
+    np.testing.assert_allclose(0.5 * (p0 + p1), C, atol=1e-12)
+    np.testing.assert_allclose(n0, -n1, atol=1e-12)
+    np.testing.assert_allclose(p0, [0.0, 0.05, 0.075], atol=1e-12)  # left arm (y = +0.45) takes the +y face
+    np.testing.assert_allclose(n0, [0.0, -1.0, 0.0], atol=1e-12)  # inward
+
+
+def test_one_via_point_for_both_arms_tools_normal_to_the_faces(cell, planned):
+    contact, lift = planned.via_points
+    assert contact.robots == ("left", "right") and contact.event == "contact"
+    assert lift.robots == ("left", "right") and lift.event == "lift"
+    assert planned.prediction["arrival_time_difference_s"] == 0.0
+    v = planned.prediction["impact_velocities_m_s"]
+    assert v == [0.2, 0.2]
+    points, normals = planned.data["contact_points"], planned.data["normals"]
+    for cand in contact.candidates:
+        for k, (arm, q, qd) in enumerate(zip(("left", "right"), np.split(cand.q, 2), np.split(cand.qd, 2))):
+            A = cell.arms[arm]
+            T = A.fk(q)
+            np.testing.assert_allclose(T.translation, points[k], atol=1e-6)
+            np.testing.assert_allclose(T.rotation[:, 2], normals[k], atol=1e-6)  # tool z = inward normal
+            np.testing.assert_allclose(A.twist(q, qd), np.concatenate([v[k] * normals[k], np.zeros(3)]), atol=1e-6)
+            assert A.within_limits(q) and np.all(np.abs(qd) <= A.limits.v_max)
+
+
+def test_lift_keeps_the_grasp_and_raises_the_object(cell, planned):
+    contact, lift = planned.via_points
+    G = planned.data["tool_T_object"]
+    goal = planned.data["object_states"][0]["pose"]
+    assert goal[2, 3] == pytest.approx(C[2] + 0.1)
+    for cand in lift.candidates:
+        np.testing.assert_allclose(cand.qd, 0.0)
+    # the first lift candidate belongs to the first contact candidate, whose grasp is data["tool_T_object"]
+    for arm, q in zip(("left", "right"), np.split(lift.candidates[0].q, 2)):
+        np.testing.assert_allclose(se3_to_matrix(cell.arms[arm].fk(q)) @ G[arm], goal, atol=1e-6)
+    for arm, q in zip(("left", "right"), np.split(contact.candidates[0].q, 2)):
+        T_obj = se3_to_matrix(cell.arms[arm].fk(q)) @ G[arm]
+        np.testing.assert_allclose(T_obj[:3, 3], C, atol=1e-6)
+    after = planned.objects_after["parcel"]
+    assert after.held_by == ("left", "right") and not after.resting
+    assert planned.retreat == {"left": None, "right": None}
+
+
+def test_impact_velocity_is_capped_by_momentum_conservation(cell):
+    plan = plan_for(cell, v=0.9, seed=3)
+    cap = plan.prediction["impact_velocity_cap_m_s"]
+    assert cap < 0.9
+    assert plan.prediction["impact_velocities_m_s"] == [pytest.approx(cap)] * 2
+    assert plan.prediction["warnings"] and "clamped" in plan.prediction["warnings"][0]
+    # at the cap, the object pushed by the heavier arm moves exactly the slip tolerance in the arrival tolerance
+    m_eff = max(plan.prediction["effective_masses_kg"])
+    v_o = object_velocity(m_eff, 0.5, 0.1, cap)
+    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M)
+
+
+def test_effective_mass_is_the_response_to_a_unit_impulse(cell):
+    arm = cell.arms["right"]
+    q = arm.home
+    n = np.array([0.0, 1.0, 0.0])
+    # an impulse P n at the tool changes the joint velocity by M^-1 J^T n P and the tool speed along n by P / m_eff
+    J = arm.jacobian(q)[:3]
+    dqd = np.linalg.solve(arm.mass_matrix(q), J.T @ n)
+    assert n @ J @ dqd == pytest.approx(1.0 / effective_mass(arm, q, n), rel=1e-10)
+    assert velocity_cap(np.inf, 0.5, 0.0) == pytest.approx(SLIP_TOLERANCE_M / ARRIVAL_TOLERANCE_S)
+
+
+def test_auto_axis_follows_the_line_between_the_bases():
+    Rz90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert grab_axis(np.eye(3), [0, 0.45, 0], [0, -0.45, 0], "auto") == 1
+    assert grab_axis(Rz90, [0, 0.45, 0], [0, -0.45, 0], "auto") == 0
+    assert grab_axis(np.eye(3), [0, 0.45, 0], [0, -0.45, 0], "x") == 0
+
+
+def test_check_refuses_a_squeeze_too_weak_to_hold():
+    task = parse_taskfile(TASK % 0.2)
+    weak = task.steps[0].model_copy(update={"squeeze_force": 2.0})
+    issues = GrabSkill().check(weak, task)
+    assert issues and issues[0].field == "squeeze_force"

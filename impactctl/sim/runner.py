@@ -1,0 +1,518 @@
+"""Execute a planned sequence in the PyBullet world: 1 kHz QP tracking, timed events, measured outcomes.
+
+Per tick (t = k dt): fire the events due (attach, release, contact, lift, impact), read the arms' joint
+states, evaluate the references, solve the tracking QP (eq. 23) with the squeeze feed-forward, apply the
+torques, record, step the physics, feed the outcome monitors. After the plan's end the arms hold their
+final reference for ``settle_time_s``, and longer while a monitor is not done (landing not seen, parcel
+not settled, lift not checked), up to ``TAIL_MARGIN_S`` more.
+
+Events (see :mod:`impactctl.sim.world` for the tool models):
+* ``attach``: from the start of the attaching step the hand and fingers do not collide with the object
+  (the suction cup is at the tool point); at the event, a suction constraint at the planned
+  ``tool_T_object`` (event data; else the measured relative pose). If the planned grasp is farther than
+  ``ATTACH_SNAP_M``/``ATTACH_SNAP_RAD`` from the object's real pose (the tool missed), the grasp is made
+  where the object is; the step outcome reports ``attach_offset_m``/``attach_offset_rad``. The object's
+  mass and inertia are added to the holding arm's dynamics model in the tracker.
+* ``release``: ``TimedEvent.time_s`` is the *command* time (shifted earlier by the suction cup's delay); the
+  cup lets go ``release_delay_s`` later (event data, else the gap to the step's matching release
+  via-point). Squeeze forces of the releasing arms stop at the command.
+* ``contact`` (grab): every arm in the event adds a task-space squeeze force Jᵀ (F n) along the pad's
+  inward normal n (event ``normals``, oriented towards the object, kept fixed in the object frame),
+  F = ``squeeze_force``, until the object is released.
+* ``lift``: the object's mass (shared equally) is added to the holding arms' dynamics models.
+* ``impact``: recorded only (boxing needs no mode switch).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from impactctl.errors import SimulationError
+from impactctl.sim.outcomes import (TILT_TOLERANCE_RAD, BoxMonitor, GrabMonitor, TossMonitor)
+from impactctl.sim.tracker import build_tracker, tracked_arms
+from impactctl.sim.world import build_world, matrix_from_quat, pose_matrix
+
+#: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
+TAIL_MARGIN_S = 1.0
+#: Largest offset between the planned grasp and the object's real pose that is snapped to the plan at
+#: `attach` [m], [rad]; beyond it the suction grasp is made where the object is (and reported).
+ATTACH_SNAP_M = 0.005
+ATTACH_SNAP_RAD = 0.05
+#: Skip OSQP on ticks where q̈_d already meets every constraint (exact; see Tracker.skip_unconstrained).
+SKIP_UNCONSTRAINED = True
+
+
+@dataclass(frozen=True)
+class TrackingStats:
+    """Tracking quality of one step (its arms, over its time window) [rad, rad/s, m, m/s]."""
+
+    max_position_error_rad: float
+    max_velocity_error_rad_s: float
+    via_point_position_error_m: float | None
+    via_point_velocity_error_m_s: float | None
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Measured results of one step: tracking and the skill's measured outcome fields."""
+
+    index: int
+    skill: str
+    robots: tuple[str, ...]
+    tracking: TrackingStats
+    outcome: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A whole simulated run.
+
+    Attributes:
+        steps: One result per plan step.
+        simulated_time_s: Simulated time [s] (plan duration + tail).
+        wall_time_s: Wall-clock time of the tick loop [s].
+        ticks: Number of 1 kHz ticks.
+        qp_solves: Ticks on which OSQP was called (the others were unconstrained).
+        cpu_time_s: CPU time of this process during the tick loop [s] (wall time minus waiting for a
+            shared core).
+    """
+
+    steps: list[StepResult]
+    simulated_time_s: float
+    wall_time_s: float
+    ticks: int
+    qp_solves: int = 0
+    cpu_time_s: float = 0.0
+
+    @property
+    def ticks_per_s(self) -> float:
+        return self.ticks / self.wall_time_s if self.wall_time_s > 0 else float("inf")
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.simulated_time_s / self.wall_time_s if self.wall_time_s > 0 else float("inf")
+
+
+def _as_T(value) -> np.ndarray:
+    T = np.asarray(value, dtype=float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise SimulationError(f"tool_T_object {np.asarray(value).tolist()} is not a finite 4x4 matrix")
+    return T
+
+
+def _per_robot(value, robots: tuple[str, ...], robot: str):
+    """Event data given per robot as a dict, as a list aligned with ``robots``, or one value for all."""
+    if value is None:
+        return None
+    if isinstance(value, dict):
+        return value.get(robot)
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 3 and arr.shape[0] == len(robots):  # one 4x4 per robot
+        return arr[robots.index(robot)]
+    if arr.ndim == 2 and arr.shape != (4, 4) and arr.shape[0] == len(robots):  # one vector per robot
+        return arr[robots.index(robot)]
+    return arr
+
+
+class _References:
+    """Every arm's reference at a tick, evaluating each (stacked) piece once per tick.
+
+    Same values as :meth:`SequencePlan.reference` (time clamped to [0, duration], first piece whose end is
+    at or after t), for non-decreasing t: each arm keeps its current piece index instead of searching.
+    """
+
+    def __init__(self, plan, slices: dict[str, slice]) -> None:
+        self.plan = plan
+        self.names = list(plan.arm_names)
+        self.slices = slices
+        self.idx = {a: 0 for a in self.names}
+        self.local: dict[str, list[slice]] = {}
+        for a in self.names:
+            rows = []
+            for piece in plan.pieces[a]:
+                i = piece.robots.index(a)
+                start = sum(plan.dof[r] for r in piece.robots[:i])
+                rows.append(slice(start, start + plan.dof[a]))
+            self.local[a] = rows
+
+    def fill(self, t: float, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> None:
+        t = min(max(t, 0.0), self.plan.duration_s)
+        cache: dict[int, tuple] = {}
+        for a in self.names:
+            pieces = self.plan.pieces[a]
+            i = self.idx[a]
+            while i < len(pieces) - 1 and t > pieces[i].t1_s:
+                i += 1
+            self.idx[a] = i
+            piece = pieces[i]
+            val = cache.get(id(piece))
+            if val is None:
+                tr = piece.trajectory
+                val = tr.at_time(min(max(t - piece.t0_s, 0.0), float(tr.duration)))
+                cache[id(piece)] = val
+            loc, s = self.local[a][i], self.slices[a]
+            q_ref[s], qd_ref[s], qdd_ref[s] = val[0][loc], val[1][loc], val[2][loc]
+
+
+class _Run:
+    def __init__(self, task, cell, plan, world, progress, recorder) -> None:
+        self.task, self.cell, self.plan, self.world = task, cell, plan, world
+        self.progress, self.recorder = progress, recorder
+        self.dt = world.dt
+        self.names = list(plan.arm_names)
+        self.tracker = build_tracker(tracked_arms(cell, self.names), kp=task.controller.kp, kd=task.controller.kd,
+                                     dt=self.dt, skip_unconstrained=SKIP_UNCONSTRAINED)
+        self.sl = {a: self.tracker.arm_slice(a) for a in self.names}
+        self.n = self.tracker.n
+        self.squeeze: dict[str, tuple[str, float, np.ndarray]] = {}  # arm -> (object, F [N], n in object frame)
+        self.holders: dict[str, tuple[str, ...]] = {}  # object -> arms carrying its mass in the tracker
+        self.deferred: list[tuple[float, Any]] = []  # (time, release event) the suction cup lets go at
+        self.events = sorted(plan.events, key=lambda e: e.time_s)
+        self.ev_i = 0
+        # Suction grasps: the cup sits at the tool point, so the hand and fingers must not collide with
+        # the object it is about to pick (from the start of the attaching step until the attach).
+        starts = {st.index: st.t_start_s for st in plan.steps}
+        self.pre_attach = sorted((starts.get(e.step_index, 0.0), a, e.object) for e in self.events
+                                 if e.kind == "attach" and e.object is not None for a in e.robots)
+        self.pending: set[tuple[str, str]] = set()
+        self.attach_info: dict[int, dict] = {}
+        self._monitors()
+        self._vias()
+        for name, obj in plan.initial.objects.items():
+            if obj.held_by:
+                for arm in obj.held_by:
+                    self._add_payload(arm, name, _as_T(obj.tool_T_object[arm]), len(obj.held_by))
+
+    # ------------------------------------------------------------------ setup
+    def _monitors(self) -> None:
+        self.toss: dict[int, TossMonitor] = {}
+        self.box: dict[int, BoxMonitor] = {}
+        self.grab: dict[int, GrabMonitor] = {}
+        self.step_t0: dict[int, float] = {}
+        for st in self.plan.steps:
+            self.step_t0[st.index] = st.t_start_s
+            evs = [e for e in self.plan.events if e.step_index == st.index and e.object is not None]
+            obj = st.data.get("object") or (evs[0].object if evs else None)
+            if obj is None or obj not in self.world.objects:
+                continue
+            if st.skill == "toss" and st.prediction.get("target_position") is not None:
+                self.toss[st.index] = TossMonitor(obj, st.prediction["target_position"])
+            elif st.skill == "box":
+                self.box[st.index] = BoxMonitor(obj, st.data.get("axis"), st.prediction.get("desired_tilt_rad"),
+                                                float(st.data.get("tilt_tolerance_rad", TILT_TOLERANCE_RAD)),
+                                                float(self.task.sim.settle_time_s), self.dt)
+            elif st.skill == "grab":
+                self.grab[st.index] = GrabMonitor(obj, tuple(st.robots), st.t_start_s)
+
+    def _vias(self) -> None:
+        """Via-points to measure: (time, step, robot, planned tool position, planned tool velocity)."""
+        rows = []
+        for st in self.plan.steps:
+            for v in st.via_points:
+                arm = self.cell.arms[v["robot"]]
+                q, qd = np.asarray(v["q"], dtype=float), np.asarray(v["qd"], dtype=float)
+                rows.append((float(v["time_s"]), st.index, v["robot"], arm.fk(q).translation.copy(),
+                             (arm.jacobian(q) @ qd)[:3]))
+        self.via_rows = sorted(rows, key=lambda r: r[0])
+        self.via_i = 0
+        self.via_err: dict[int, list[tuple[float, float]]] = {}
+
+    # ------------------------------------------------------------------ helpers
+    def _tool_T(self, arm: str, q_arm) -> np.ndarray:
+        M = self.cell.arms[arm].fk(q_arm)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = M.rotation, M.translation
+        return T
+
+    def _object_T(self, obj: str) -> np.ndarray:
+        return pose_matrix(*self.world.object_pose(obj))
+
+    def _add_payload(self, arm: str, obj: str, tool_T_object: np.ndarray, share: int) -> None:
+        spec = self.task.objects[obj]
+        self.tracker.set_payload(arm, spec.mass / share, spec.principal_inertia(), tool_T_object)
+        self.holders[obj] = tuple(sorted(set(self.holders.get(obj, ())) | {arm}))
+
+    def _drop_payload(self, obj: str) -> None:
+        for arm in self.holders.pop(obj, ()):
+            self.tracker.clear_payload(arm)
+
+    # ------------------------------------------------------------------ events
+    def _fire(self, t: float, q: np.ndarray) -> None:
+        while self.pre_attach and self.pre_attach[0][0] <= t + 1e-9:
+            _, arm, obj = self.pre_attach.pop(0)
+            self.world.set_tool_collision(arm, obj, False)
+            self.pending.add((arm, obj))
+        while self.ev_i < len(self.events) and self.events[self.ev_i].time_s <= t + 1e-9:
+            ev = self.events[self.ev_i]
+            self.ev_i += 1
+            if self.recorder is not None:
+                self.recorder.on_event(t, ev)
+            getattr(self, f"_on_{ev.kind}", self._on_other)(t, ev, q)
+        for item in [d for d in self.deferred if d[0] <= t + 1e-9]:
+            self.deferred.remove(item)
+            self._detach(t, item[1])
+
+    def _on_attach(self, t, ev, q) -> None:
+        obj = ev.object
+        T_now = self._object_T(obj)
+        for arm in ev.robots:
+            given = _per_robot(ev.data.get("tool_T_object"), tuple(ev.robots), arm)
+            T_tool = self._tool_T(arm, q[self.sl[arm]])
+            measured = np.linalg.inv(T_tool) @ T_now
+            rel = _as_T(given) if given is not None else measured
+            # The planned grasp differs from where the object really is by the tracking error: a small
+            # offset is snapped to the plan, a large one (the tool missed) grasps the object where it is.
+            d = np.linalg.inv(T_now) @ (T_tool @ rel)
+            off_m = float(np.linalg.norm(d[:3, 3]))
+            off_rad = float(np.arccos(np.clip((np.trace(d[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+            snap = off_m <= ATTACH_SNAP_M and off_rad <= ATTACH_SNAP_RAD
+            if not snap:
+                rel = measured
+            self.attach_info.setdefault(ev.step_index, {}).update(
+                {"attach_offset_m": off_m, "attach_offset_rad": off_rad,
+                 "attached_at": "planned" if snap else "measured"})
+            self.world.attach(arm, obj, T_tool @ rel)
+            self.pending.discard((arm, obj))
+            self._add_payload(arm, obj, rel, len(ev.robots))
+
+    def _on_release(self, t, ev, q) -> None:
+        for arm in ev.robots:
+            self.squeeze.pop(arm, None)
+        delay = ev.data.get("release_delay_s")
+        if delay is None:  # the gap to the step's release via-point is the suction cup's delay
+            st = next((s for s in self.plan.steps if s.index == ev.step_index), None)
+            times = [float(v["time_s"]) for v in (st.via_points if st else []) if v.get("event") == "release"]
+            later = [x for x in times if x >= ev.time_s - 1e-9]
+            delay = (min(later) - ev.time_s) if later else 0.0
+        if delay > 0.5 * self.dt and self.world.attached(ev.object):
+            self.deferred.append((ev.time_s + float(delay), ev))
+        else:
+            self._detach(t, ev)
+
+    def _detach(self, t, ev) -> None:
+        obj = ev.object
+        self.world.release(obj)
+        self._drop_payload(obj)
+        pos, _ = self.world.object_pose(obj)
+        vel, _ = self.world.object_velocity(obj)
+        for m in self.toss.values():
+            if m.obj == obj and m.released_at is None:
+                m.on_release(t, pos, vel)
+
+    def _on_contact(self, t, ev, q) -> None:
+        obj = ev.object
+        F = float(ev.data.get("squeeze_force", 0.0))
+        if not (math.isfinite(F) and F >= 0):
+            raise SimulationError(f"squeeze_force {F} must be a finite value >= 0")
+        T_obj = self._object_T(obj)
+        for arm in ev.robots:
+            p_tool = self._tool_T(arm, q[self.sl[arm]])[:3, 3]
+            inward = T_obj[:3, 3] - p_tool
+            given = _per_robot(ev.data.get("normals"), tuple(ev.robots), arm)
+            n = np.asarray(given, dtype=float).reshape(3) if given is not None else inward
+            if not (np.isfinite(n).all() and np.linalg.norm(n) > 0):
+                raise SimulationError(f"squeeze normal {n.tolist()} of {arm} is not a finite nonzero vector")
+            n = n / np.linalg.norm(n)
+            if np.dot(n, inward) < 0:
+                n = -n  # the pad pushes into the object
+            if F > 0:
+                self.squeeze[arm] = (obj, F, T_obj[:3, :3].T @ n)
+
+    def _on_lift(self, t, ev, q) -> None:
+        obj = ev.object
+        T_obj = self._object_T(obj)
+        for arm in ev.robots:
+            rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
+            self._add_payload(arm, obj, rel, len(ev.robots))
+        for m in self.grab.values():
+            if m.obj == obj:
+                m.on_lift(t)
+
+    def _on_impact(self, t, ev, q) -> None:
+        m = self.box.get(ev.step_index)
+        if m is not None:
+            m.on_impact(t)
+
+    def _on_other(self, t, ev, q) -> None:
+        pass
+
+    # ------------------------------------------------------------------ one run
+    def run(self):
+        plan, world, tracker, dt = self.plan, self.world, self.tracker, self.dt
+        names, sl, n = self.names, self.sl, self.n
+        end_plan = plan.duration_s
+        t_settle = end_plan + float(self.task.sim.settle_time_s)
+        t_max = t_settle + TAIL_MARGIN_S
+        cap = int(math.ceil(t_max / dt)) + 2
+        e_q = np.zeros((cap, n))
+        e_qd = np.zeros((cap, n))
+        q = np.zeros(n)
+        qd = np.zeros(n)
+        q_ref = np.zeros(n)
+        qd_ref = np.zeros(n)
+        qdd_ref = np.zeros(n)
+        for a in names:
+            _, _, qdd0 = plan.reference(a, 0.0)
+            qdd_ref[sl[a]] = qdd0
+        tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
+        arms = {a: self.cell.arms[a] for a in names}
+        refs = _References(plan, sl)
+        qp_solves = 0
+        k = 0
+        wall0 = time.perf_counter()
+        cpu0 = time.process_time()
+        while True:
+            t = k * dt
+            if t > t_settle - 1e-9 and (self._monitors_done() or t >= t_max - 1e-9):
+                break
+            if k >= cap:
+                break
+            for a in names:
+                world.read_arm_into(a, q, qd, sl[a])
+            if not math.isfinite(q.sum() + qd.sum()):
+                raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
+            self._fire(t, q)
+            refs.fill(t, q_ref, qd_ref, qdd_ref)
+            tau_ff = None
+            if self.squeeze:
+                tau_ff = np.zeros(n)
+                for a, (obj, F, n_obj) in self.squeeze.items():
+                    _, quat = world.object_pose(obj)
+                    force = F * (matrix_from_quat(quat) @ n_obj)
+                    tau_ff[sl[a]] = arms[a].jacobian(q[sl[a]])[:3].T @ force
+            out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)
+            if out.iterations:
+                qp_solves += 1
+            for a in names:
+                world.apply_torques(a, out.tau[sl[a]])
+            e_q[k] = q - q_ref
+            e_qd[k] = qd - qd_ref
+            while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + 0.5 * dt:
+                self._measure_via(q, qd)
+            if self.recorder is not None:
+                self._record(t, q, qd, q_ref, qd_ref, qdd_ref, out)
+            world.step()
+            k += 1
+            self._sample(k * dt, q)
+            if world._no_collide and k % 20 == 0:
+                world.restore_collisions(keep=self.pending)
+            if self.progress is not None and k % 100 == 0:
+                self.progress(min(1.0, k * dt / max(end_plan, dt)))
+        wall = time.perf_counter() - wall0
+        self.cpu_time_s = time.process_time() - cpu0
+        self._finalize(k * dt)
+        if self.progress is not None:
+            self.progress(1.0)
+        return self._results(e_q[:k], e_qd[:k], k, wall, qp_solves)
+
+    def _monitors_done(self) -> bool:
+        return (all(m.done for m in self.toss.values()) and all(m.done for m in self.box.values())
+                and all(m.done or m.lift_at is None for m in self.grab.values()))
+
+    def _measure_via(self, q, qd) -> None:
+        t_v, step, robot, p_plan, v_plan = self.via_rows[self.via_i]
+        self.via_i += 1
+        arm = self.cell.arms[robot]
+        s = self.sl[robot]
+        p_meas = arm.fk(q[s]).translation
+        v_meas = (arm.jacobian(q[s]) @ qd[s])[:3]
+        self.via_err.setdefault(step, []).append((float(np.linalg.norm(p_meas - p_plan)),
+                                                  float(np.linalg.norm(v_meas - v_plan))))
+
+    def _sample(self, t: float, q) -> None:
+        """Feed the monitors with the state after the physics step (time t)."""
+        world = self.world
+        for m in self.toss.values():
+            if m.released_at is not None and not m.done:
+                pos, _ = world.object_pose(m.obj)
+                v, _ = world.object_velocity(m.obj)
+                m.update(t, pos, v)
+        for idx, m in self.box.items():
+            if not m.done and t >= self.step_t0[idx]:
+                _, quat = world.object_pose(m.obj)
+                v, w = world.object_velocity(m.obj)
+                m.update(t, quat, v, w)
+        for m in self.grab.values():
+            if m.done or t < m.t_start:
+                continue
+            if m.needs_contacts:
+                for a in m.arms:
+                    if a not in m.contact_at and world.tool_contacts(a, m.obj) > 0:
+                        m.on_contact(t, a)
+            if m.lift_at is not None:
+                pos, _ = world.object_pose(m.obj)
+                tools = [self.cell.arms[a].fk(q[self.sl[a]]).translation for a in m.arms]
+                touching = all(world.tool_contacts(a, m.obj) > 0 for a in m.arms)
+                m.update(t, pos, tools, touching)
+
+    def _finalize(self, t: float) -> None:
+        for m in self.box.values():
+            if not m.done:
+                _, quat = self.world.object_pose(m.obj)
+                m.finalize(t, quat)
+
+    def _record(self, t, q, qd, q_ref, qd_ref, qdd_ref, out) -> None:
+        sl = self.sl
+        states = {a: (q[sl[a]].copy(), qd[sl[a]].copy(), out.qdd[sl[a]].copy(), out.tau[sl[a]].copy())
+                  for a in self.names}
+        refs = {a: (q_ref[sl[a]].copy(), qd_ref[sl[a]].copy(), qdd_ref[sl[a]].copy()) for a in self.names}
+        poses = {name: self.world.object_pose(name) for name in self.world.objects}
+        self.recorder.on_tick(t, states, refs, poses)
+
+    def _results(self, e_q, e_qd, ticks, wall, qp_solves) -> SimResult:
+        dt = self.dt
+        steps = []
+        for st in self.plan.steps:
+            i0 = max(int(math.floor(st.t_start_s / dt)), 0)
+            i1 = min(int(math.ceil(st.t_end_s / dt)) + 1, ticks)
+            cols = np.concatenate([np.arange(self.sl[a].start, self.sl[a].stop) for a in st.robots]) \
+                if st.robots else np.arange(self.n)
+            eq = float(np.abs(e_q[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
+            eqd = float(np.abs(e_qd[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
+            vias = self.via_err.get(st.index, [])
+            tracking = TrackingStats(eq, eqd, max((v[0] for v in vias), default=None),
+                                     max((v[1] for v in vias), default=None))
+            outcome: dict[str, Any] = {}
+            if st.index in self.toss:
+                outcome = self.toss[st.index].result().to_dict()
+            elif st.index in self.box:
+                outcome = self.box[st.index].result().to_dict()
+            elif st.index in self.grab:
+                outcome = self.grab[st.index].result().to_dict()
+            outcome.update(self.attach_info.get(st.index, {}))
+            steps.append(StepResult(st.index, st.skill, tuple(st.robots), tracking, outcome))
+        return SimResult(steps, ticks * dt, wall, ticks, qp_solves, self.cpu_time_s)
+
+
+def run_sequence(task, cell, plan, *, gui: bool = False, progress: Callable[[float], None] | None = None,
+                 recorder=None) -> SimResult:
+    """Simulate ``plan`` on ``task``'s world with the 1 kHz tracking QP and measure every step.
+
+    Args:
+        task: The validated :class:`impactctl.taskfile.TaskFile` (objects, fixtures, controller, sim options).
+        cell: The loaded :class:`impactctl.robot.Cell`.
+        plan: The :class:`impactctl.plan_types.SequencePlan` to execute.
+        gui: Open the PyBullet GUI (also when ``task.sim.gui``).
+        progress: Called with the fraction of the plan simulated, every 100 ticks.
+        recorder: Optional; ``recorder.on_tick(t, arm_states, refs, object_poses)`` every tick with
+            ``arm_states[arm] = (q, qd, qdd_cmd, tau)``, ``refs[arm] = (q_ref, qd_ref, qdd_ref)``,
+            ``object_poses[name] = (position, quat_xyzw)``; ``recorder.on_event(t, event)`` per TimedEvent.
+
+    Raises:
+        TrackingError: The tracking QP became infeasible (names the tick and the constraint).
+        SimulationError: A non-finite state or input entered the simulation.
+    """
+    world = build_world(task, cell, plan.initial, gui=gui or bool(task.sim.gui), dt=1.0 / task.controller.rate_hz)
+    try:
+        return _Run(task, cell, plan, world, progress, recorder).run()
+    finally:
+        world.close()

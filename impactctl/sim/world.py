@@ -1,0 +1,410 @@
+"""The PyBullet world of a task: the cell's arms (the same URDFs as Pinocchio), objects, fixtures, ground.
+
+* Arms: ``arm.urdf_path`` loaded with fixed bases at the cell's base poses and the URDF inertias
+  (``URDF_USE_INERTIA_FROM_FILE``; PyBullet resolves the ERD URDF's ``package://`` meshes itself). Joint
+  damping and link damping are zeroed and the default velocity motors disabled, so the arm joints move
+  only under the torques the tracker applies (``TORQUE_CONTROL``). The finger joints are held by stiff
+  position motors at the value the Pinocchio reduced model locks them at.
+* Tools: the hand and fingers are the tool. Suction (pick/toss) is a fixed constraint created between
+  the last arm link and the object at the planned relative pose (:meth:`SimWorld.attach`); for grabbing,
+  the hand and finger links get a high lateral friction (``PAD_FRICTION``); the boxing pusher is the rigid
+  hand itself.
+* Objects: boxes with the task's size, mass, principal inertia (``localInertiaDiagonal``), friction and
+  restitution, no damping. Fixtures: static boxes; a container is a floor plate plus four walls inside its
+  outer bounding box (pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
+  bottom of the lowest fixture when that is lower (:func:`ground_height`).
+* Contact combination: Bullet multiplies the two bodies' friction and restitution coefficients, so the
+  ground and the fixtures get friction 1 and restitution 1: an object–support contact uses the object's
+  friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
+  field is not used here. Object–pad contacts get ``PAD_FRICTION`` × the object's friction.
+* 1 kHz fixed steps; the base links' contacts with the ground and the fixtures are filtered out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from impactctl.errors import SimulationError
+
+#: Lateral friction of the hand and finger links (the grab pads) [-].
+PAD_FRICTION = 1.5
+#: Force of the finger position motors that keep the fingers at their locked value [N].
+FINGER_FORCE = 200.0
+#: Maximum force of a suction (fixed) constraint [N].
+ATTACH_FORCE = 2000.0
+#: Constraint-solver iterations per step (stable stacking and resting contacts at 1 ms).
+SOLVER_ITERATIONS = 100
+
+
+def check_finite(what: str, value) -> np.ndarray:
+    """``value`` as a float array, all finite; raises SimulationError otherwise (PyBullet passes NaN on)."""
+    arr = np.asarray(value, dtype=float)
+    if not np.isfinite(arr).all():
+        raise SimulationError(f"{what} = {arr.tolist()} is not finite",
+                              hint="a NaN/inf entered the simulation; check the plan and the task file")
+    return arr
+
+
+def quat_from_matrix(R) -> np.ndarray:
+    """Rotation matrix -> quaternion (x, y, z, w), PyBullet's order."""
+    return np.asarray(pin.Quaternion(np.asarray(R, dtype=float)).coeffs(), dtype=float)
+
+
+def matrix_from_quat(quat) -> np.ndarray:
+    """Quaternion (x, y, z, w) -> rotation matrix."""
+    x, y, z, w = (float(v) for v in quat)
+    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+
+
+def pose_matrix(position, quat) -> np.ndarray:
+    """4x4 homogeneous matrix from a position and an (x, y, z, w) quaternion."""
+    T = np.eye(4)
+    T[:3, :3] = matrix_from_quat(quat)
+    T[:3, 3] = position
+    return T
+
+
+def container_parts(size, wall: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(half extents, centre in the container frame) of the floor plate and four walls [m]."""
+    sx, sy, sz = (float(v) for v in size)
+    w = float(wall)
+    hz = (sz - w) / 2  # walls stand on the floor plate
+    return [
+        (np.array([sx / 2, sy / 2, w / 2]), np.array([0.0, 0.0, -sz / 2 + w / 2])),  # floor
+        (np.array([w / 2, sy / 2, hz]), np.array([sx / 2 - w / 2, 0.0, w / 2])),  # +x wall
+        (np.array([w / 2, sy / 2, hz]), np.array([-sx / 2 + w / 2, 0.0, w / 2])),  # -x wall
+        (np.array([sx / 2 - w, w / 2, hz]), np.array([0.0, sy / 2 - w / 2, w / 2])),  # +y wall
+        (np.array([sx / 2 - w, w / 2, hz]), np.array([0.0, -sy / 2 + w / 2, w / 2])),  # -y wall
+    ]
+
+
+@dataclass
+class ArmHandle:
+    """One arm in PyBullet.
+
+    Attributes:
+        name: Arm name in the cell.
+        body: PyBullet body id.
+        joints: PyBullet joint indices of the 7 arm joints, in Pinocchio order.
+        last_link: PyBullet link index of the last arm link (parent of suction constraints).
+        pad_links: Link indices of the hand and fingers (the tool surfaces).
+    """
+
+    name: str
+    body: int
+    joints: list[int]
+    last_link: int
+    pad_links: tuple[int, ...]
+    fingers: list[int] = field(default_factory=list)
+    finger_values: list[float] = field(default_factory=list)
+
+
+class SimWorld:
+    """A built PyBullet world. Create it with :func:`build_world`; call :meth:`close` when done."""
+
+    def __init__(self, p, client: int, dt: float) -> None:
+        self.p = p
+        self.client = client
+        self.dt = dt
+        self.arms: dict[str, ArmHandle] = {}
+        self.objects: dict[str, int] = {}
+        self.fixtures: dict[str, list[int]] = {}
+        self.ground = -1
+        self.ground_z = 0.0
+        self._constraints: dict[str, list[tuple[str, int]]] = {}  # object -> [(arm, constraint id)]
+        self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
+
+    # ------------------------------------------------------------------ arms
+    def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
+        """Measured joint position [rad] and velocity [rad/s] of ``arm``."""
+        h = self.arms[arm]
+        states = self.p.getJointStates(h.body, h.joints, physicsClientId=self.client)
+        q = np.fromiter((s[0] for s in states), float, len(states))
+        qd = np.fromiter((s[1] for s in states), float, len(states))
+        return q, qd
+
+    def read_arm_into(self, arm: str, q: np.ndarray, qd: np.ndarray, sl: slice) -> None:
+        """Write ``arm``'s measured joint position/velocity into ``q[sl]``, ``qd[sl]`` (the runner's hot path)."""
+        h = self.arms[arm]
+        states = self.p.getJointStates(h.body, h.joints, physicsClientId=self.client)
+        q[sl] = [s[0] for s in states]
+        qd[sl] = [s[1] for s in states]
+
+    def set_arm_state(self, arm: str, q, qd=None) -> None:
+        """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
+        h = self.arms[arm]
+        q = check_finite(f"{arm} q", q)
+        qd = np.zeros_like(q) if qd is None else check_finite(f"{arm} qd", qd)
+        for j, qi, vi in zip(h.joints, q, qd):
+            self.p.resetJointState(h.body, j, float(qi), float(vi), physicsClientId=self.client)
+        for j, v in zip(h.fingers, h.finger_values):
+            self.p.resetJointState(h.body, j, v, 0.0, physicsClientId=self.client)
+
+    def apply_torques(self, arm: str, tau) -> None:
+        """Command joint torques [N m] for the next step."""
+        forces = np.asarray(tau, dtype=float).tolist()
+        if not math.isfinite(sum(forces)):
+            raise SimulationError(f"{arm}: torque {forces} is not finite")
+        h = self.arms[arm]
+        self.p.setJointMotorControlArray(h.body, h.joints, self.p.TORQUE_CONTROL, forces=forces,
+                                         physicsClientId=self.client)
+
+    def link_frame(self, arm: str, link: int) -> np.ndarray:
+        """World pose (4x4) of a link's URDF frame."""
+        s = self.p.getLinkState(self.arms[arm].body, link, computeForwardKinematics=True,
+                                physicsClientId=self.client)
+        return pose_matrix(s[4], s[5])
+
+    # ------------------------------------------------------------------ objects
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World position [m] and (x, y, z, w) quaternion of an object's CoM frame."""
+        pos, quat = self.p.getBasePositionAndOrientation(self.objects[name], physicsClientId=self.client)
+        return np.array(pos), np.array(quat)
+
+    def object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World linear [m/s] and angular [rad/s] velocity of an object."""
+        v, w = self.p.getBaseVelocity(self.objects[name], physicsClientId=self.client)
+        return np.array(v), np.array(w)
+
+    def set_object_pose(self, name: str, T, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)) -> None:
+        T = check_finite(f"{name} pose", T)
+        body = self.objects[name]
+        self.p.resetBasePositionAndOrientation(body, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
+                                               physicsClientId=self.client)
+        self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
+                                 physicsClientId=self.client)
+
+    def attach(self, arm: str, obj: str, world_T_object) -> None:
+        """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
+
+        The constraint's relative pose is computed from the last link's current frame and ``world_T_object``
+        (the planned pose); collisions between the arm's tool links and the object are disabled while held.
+        """
+        p, c = self.p, self.client
+        h = self.arms[arm]
+        T = check_finite(f"{obj} attach pose", world_T_object)
+        s = p.getLinkState(h.body, h.last_link, computeForwardKinematics=True, physicsClientId=c)
+        com_T_world = np.linalg.inv(pose_matrix(s[0], s[1]))  # constraint frames are CoM frames
+        rel = com_T_world @ T
+        cid = p.createConstraint(h.body, h.last_link, self.objects[obj], -1, p.JOINT_FIXED, [0, 0, 0],
+                                 rel[:3, 3].tolist(), [0, 0, 0], quat_from_matrix(rel[:3, :3]).tolist(),
+                                 [0, 0, 0, 1], physicsClientId=c)
+        p.changeConstraint(cid, maxForce=ATTACH_FORCE, physicsClientId=c)
+        self._constraints.setdefault(obj, []).append((arm, cid))
+        self.set_tool_collision(arm, obj, False)
+
+    def release(self, obj: str) -> list[str]:
+        """Remove every suction constraint on ``obj``; returns the arms that held it."""
+        arms = []
+        for arm, cid in self._constraints.pop(obj, []):
+            self.p.removeConstraint(cid, physicsClientId=self.client)
+            arms.append(arm)
+        return arms
+
+    def attached(self, obj: str) -> tuple[str, ...]:
+        return tuple(a for a, _ in self._constraints.get(obj, []))
+
+    def set_tool_collision(self, arm: str, obj: str, enable: bool) -> None:
+        """Enable/disable collisions between the arm's last link, hand and fingers and an object."""
+        h = self.arms[arm]
+        for link in (h.last_link, *h.pad_links):
+            self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
+                                          physicsClientId=self.client)
+        if enable and (arm, obj) in self._no_collide:
+            self._no_collide.remove((arm, obj))
+        elif not enable and (arm, obj) not in self._no_collide:
+            self._no_collide.append((arm, obj))
+
+    def restore_collisions(self, clearance: float = 0.005, keep=()) -> None:
+        """Re-enable tool–object collisions of released objects once they are ``clearance`` [m] apart
+        (except the (arm, object) pairs in ``keep``, e.g. a suction grasp about to be made)."""
+        for arm, obj in list(self._no_collide):
+            if (obj in self._constraints and arm in self.attached(obj)) or (arm, obj) in keep:
+                continue
+            h = self.arms[arm]
+            pts = self.p.getClosestPoints(h.body, self.objects[obj], clearance, physicsClientId=self.client)
+            if not pts:
+                self.set_tool_collision(arm, obj, True)
+
+    def tool_contacts(self, arm: str, obj: str) -> int:
+        """Number of contact points between the arm's hand/finger links and the object (last step)."""
+        h = self.arms[arm]
+        pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
+        return sum(1 for pt in pts if pt[3] in h.pad_links)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        self.p.stepSimulation(physicsClientId=self.client)
+
+    def close(self) -> None:
+        if self.client >= 0:
+            try:
+                self.p.disconnect(physicsClientId=self.client)
+            finally:
+                self.client = -1
+
+    def __enter__(self) -> "SimWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------------------------------------- build
+def _static_box(p, c, half, T, friction: float, color) -> int:
+    half = check_finite("fixture half extents", half)
+    T = check_finite("fixture pose", T)
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
+    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=color, physicsClientId=c)
+    body = p.createMultiBody(0.0, col, vis, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
+                             physicsClientId=c)
+    # Bullet multiplies the two bodies' coefficients: 1.0 here makes object-fixture contacts use the
+    # object's friction and restitution (the "parcel-table" values the skills plan with).
+    p.changeDynamics(body, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
+    return body
+
+
+def _pose_T(pose) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = pin.rpy.rpyToMatrix(*check_finite("rpy", pose.rpy))
+    T[:3, 3] = check_finite("position", pose.position)
+    return T
+
+
+def _add_arm(p, c, arm) -> ArmHandle:
+    base = arm.base
+    body = p.loadURDF(str(arm.urdf_path), check_finite("base position", base.translation).tolist(),
+                      quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
+                      flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+    by_name: dict[str, int] = {}
+    link_by_name: dict[str, int] = {}
+    for j in range(p.getNumJoints(body, physicsClientId=c)):
+        info = p.getJointInfo(body, j, physicsClientId=c)
+        by_name[info[1].decode()] = j
+        link_by_name[info[12].decode()] = j
+    try:
+        joints = [by_name[n] for n in arm.joint_names]
+    except KeyError as exc:
+        raise SimulationError(f"arm {arm.name}: PyBullet's model of {arm.urdf_path} has no joint {exc}") from exc
+    locked = dict(arm.description.locked_joints)
+    fingers = [by_name[n] for n in locked]
+    finger_values = [float(v) for v in locked.values()]
+    pads = tuple(link_by_name[n] for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+                 if n in link_by_name)
+    p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+    for j in range(p.getNumJoints(body, physicsClientId=c)):
+        p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+    for link in pads:
+        p.changeDynamics(body, link, lateralFriction=PAD_FRICTION, physicsClientId=c)
+    # Disable the default velocity motors (they act as joint friction), then the joints are torque driven.
+    p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=c)
+    if fingers:
+        p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=finger_values,
+                                    forces=[FINGER_FORCE] * len(fingers), physicsClientId=c)
+    h = ArmHandle(arm.name, body, joints, joints[-1], pads, fingers, finger_values)
+    return h
+
+
+def ground_height(task) -> float:
+    """Height of the ground plane [m]: z = 0 (where the bases stand), or lower, at the bottom of the lowest
+    fixture (a container standing on a floor below the robot's table)."""
+    z = 0.0
+    for fx in task.fixtures.values():
+        T = _pose_T(fx.pose)
+        half = np.asarray(fx.size, dtype=float) / 2
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        z = min(z, float((corners @ T[:3, :3].T + T[:3, 3])[:, 2].min()))
+    return z
+
+
+def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3) -> SimWorld:
+    """Build the PyBullet world of ``task`` on ``cell``.
+
+    Args:
+        task: The validated :class:`impactctl.taskfile.TaskFile`.
+        cell: The loaded :class:`impactctl.robot.Cell` (arm URDFs, base poses, locked fingers).
+        initial: The :class:`~impactctl.skills.base.WorldState` at t = 0 (arm states, object poses incl.
+            held objects); default: arms at home, objects at their task-file poses.
+        gui: Open the PyBullet GUI instead of DIRECT.
+        dt: Physics step [s].
+
+    Objects held at the start (``held_by``) are attached (suction constraint) at their initial pose.
+    """
+    import pybullet as p
+
+    c = p.connect(p.GUI if gui else p.DIRECT)
+    if c < 0:
+        raise SimulationError("cannot connect to PyBullet" + (" (GUI needs a display)" if gui else ""))
+    world = SimWorld(p, c, dt)
+    try:
+        _populate(world, task, cell, initial)
+    except Exception:
+        world.close()
+        raise
+    return world
+
+
+def _populate(world: SimWorld, task, cell, initial) -> None:
+    p, c = world.p, world.client
+    p.resetSimulation(physicsClientId=c)
+    p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
+    p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
+                                deterministicOverlappingPairs=1, physicsClientId=c)
+    plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+    world.ground_z = ground_height(task)
+    world.ground = p.createMultiBody(0.0, plane, -1, [0.0, 0.0, world.ground_z], [0, 0, 0, 1], physicsClientId=c)
+    p.changeDynamics(world.ground, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
+
+    for name, fx in task.fixtures.items():
+        T = _pose_T(fx.pose)
+        if fx.kind == "container":
+            bodies = []
+            for half, centre in container_parts(fx.size, fx.wall):
+                Tp = T.copy()
+                Tp[:3, 3] = T[:3, :3] @ centre + T[:3, 3]
+                bodies.append(_static_box(p, c, half, Tp, fx.friction, [0.55, 0.45, 0.3, 1.0]))
+            world.fixtures[name] = bodies
+        else:
+            world.fixtures[name] = [_static_box(p, c, np.asarray(fx.size) / 2, T, fx.friction,
+                                                [0.7, 0.7, 0.7, 1.0])]
+
+    for name, arm in cell.arms.items():
+        h = _add_arm(p, c, arm)
+        world.arms[name] = h
+        state = initial.robots.get(name) if initial is not None else None
+        world.set_arm_state(name, arm.home if state is None else state.q, None if state is None else state.qd)
+        statics = [world.ground] + [b for bodies in world.fixtures.values() for b in bodies]
+        for link in (-1, 0):  # the base links stand on (or in) the ground/table: filter those pairs
+            for s in statics:
+                p.setCollisionFilterPair(h.body, s, link, -1, 0, physicsClientId=c)
+
+    for name, obj in task.objects.items():
+        half = check_finite(f"{name} size", obj.size) / 2
+        inertia = check_finite(f"{name} inertia", obj.principal_inertia())
+        mass = float(check_finite(f"{name} mass", obj.mass))
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.8, 0.6, 0.3, 1.0],
+                                  physicsClientId=c)
+        body = p.createMultiBody(mass, col, vis, [0.0, 0.0, 1.0], [0, 0, 0, 1], physicsClientId=c)
+        p.changeDynamics(body, -1, localInertiaDiagonal=inertia.tolist(),
+                         lateralFriction=float(check_finite("friction", obj.friction)),
+                         restitution=float(check_finite("restitution", obj.restitution)),
+                         linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        world.objects[name] = body
+        ostate = initial.objects.get(name) if initial is not None else None
+        if ostate is not None:
+            T = ostate.pose.as_matrix()
+        elif obj.pose is not None:
+            T = _pose_T(obj.pose)
+        else:
+            arm = cell.arms[obj.held_by]
+            T = np.eye(4)  # held at the tool frame origin when no grasp is known
+            T[:3, :3], T[:3, 3] = arm.fk(arm.home).rotation, arm.fk(arm.home).translation
+        world.set_object_pose(name, T)
+        held = tuple(ostate.held_by) if ostate is not None else ((obj.held_by,) if obj.held_by else ())
+        for arm in held:
+            world.attach(arm, name, T)

@@ -1,0 +1,90 @@
+"""Outcome monitors on synthetic samples (no PyBullet): landing interpolation, tilt angle, grab hold."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from impactctl.sim.outcomes import BoxMonitor, GrabMonitor, TossMonitor, twist_angle
+
+G = np.array([0.0, 0.0, -9.81])
+
+
+def test_toss_landing_is_interpolated_between_the_bracketing_samples():
+    p0, v0 = np.array([0.0, 0.0, 0.5]), np.array([1.0, 0.5, 1.0])
+    target = np.array([0.7, 0.35, 0.05])
+    mon = TossMonitor("box", target)
+    dt = 1e-3
+    mon.update(0.0, p0, v0)  # before the release: ignored
+    mon.on_release(0.0, p0, v0)
+    for k in range(1, 2000):
+        t = k * dt
+        mon.update(t, p0 + v0 * t + 0.5 * G * t * t, v0 + G * t)
+        if mon.done:
+            break
+    out = mon.result()
+    t_land = (v0[2] + math.sqrt(v0[2] ** 2 + 2 * 9.81 * (p0[2] - 0.05))) / 9.81
+    exact = p0 + v0 * t_land + 0.5 * G * t_land**2
+    assert out.landing_position[2] == pytest.approx(0.05, abs=1e-12)
+    assert np.linalg.norm(out.landing_position - exact) < 1e-5  # chord error of a 1 ms parabola arc
+    assert out.landing_time_s == pytest.approx(t_land, abs=1e-5)
+    assert out.landing_error_m == pytest.approx(np.linalg.norm(exact - target), abs=1e-5)
+    assert np.allclose(out.landing_velocity, v0 + G * t_land, atol=1e-9)
+
+
+def test_toss_without_crossing_has_no_landing():
+    mon = TossMonitor("box", [0.0, 0.0, 1.0])
+    mon.on_release(0.0)
+    for k in range(100):
+        mon.update(k * 1e-3, np.array([0.0, 0.0, 0.5]), np.zeros(3))  # rests below the target height
+    out = mon.result()
+    assert out.landing_position is None and out.landing_error_m is None and not mon.done
+
+
+@pytest.mark.parametrize("angle", [0.3, 1.5708, -0.7, 3.0])
+def test_twist_angle_about_an_axis(angle):
+    axis = np.array([0.0, 1.0, 0.0])
+    q = np.array([*(math.sin(angle / 2) * axis), math.cos(angle / 2)])
+    assert twist_angle(q, axis) == pytest.approx(angle)
+    # a swing about a perpendicular axis does not count as tilt
+    other = np.array([*(math.sin(0.4 / 2) * np.array([0.0, 0.0, 1.0])), math.cos(0.2)])
+    assert twist_angle(other, axis) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_box_monitor_waits_for_settling():
+    axis = np.array([1.0, 0.0, 0.0])
+    mon = BoxMonitor("parcel", axis, desired_tilt=math.pi / 2, tolerance=0.1, settle_time_s=2.0, dt=1e-3)
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    mon.update(0.0, ident, np.zeros(3), np.zeros(3))  # start pose
+    mon.on_impact(0.1)
+    t = 0.1
+    for k in range(400):  # rotating about x at 4 rad/s up to ~pi/2
+        t += 1e-3
+        ang = min(4.0 * (t - 0.1), math.pi / 2)
+        w = 4.0 if ang < math.pi / 2 else 0.0
+        quat = np.array([math.sin(ang / 2), 0.0, 0.0, math.cos(ang / 2)])
+        mon.update(t, quat, np.zeros(3), np.array([w, 0.0, 0.0]))
+    assert not mon.done  # still 0.2 s of stillness to wait for
+    for k in range(300):
+        t += 1e-3
+        mon.update(t, quat, np.zeros(3), np.zeros(3))
+    out = mon.result()
+    assert out.settled and out.tilted and out.final_tilt_rad == pytest.approx(math.pi / 2, abs=1e-9)
+
+
+def test_grab_monitor_contacts_and_slip():
+    mon = GrabMonitor("parcel", ("left", "right"), 0.0)
+    mon.on_contact(1.002, "left")
+    mon.on_contact(1.000, "right")
+    mon.on_contact(1.010, "left")  # later contacts do not move the first one
+    mon.on_lift(1.2)
+    for k in range(1100):
+        t = 1.2 + k * 1e-3
+        tools = [np.array([0.0, 0.1, 0.2 + 0.05 * (t - 1.2)]), np.array([0.0, -0.1, 0.2 + 0.05 * (t - 1.2)])]
+        slip = 0.0 if t < 1.9 else 0.1 * (t - 1.9)  # the parcel starts sliding down after 0.7 s
+        mon.update(t, np.array([0.0, 0.0, 0.2 + 0.05 * (t - 1.2) - slip]), tools, True)
+    out = mon.result()
+    assert out.arrival_time_difference_s == pytest.approx(0.002)
+    assert not out.held and out.max_slip_m == pytest.approx(0.1 * 0.3, abs=1e-3)

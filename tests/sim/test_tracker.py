@@ -1,0 +1,189 @@
+"""The tracking QP (eq. 23) on its own, without PyBullet: limits hold, failures are named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impactctl.errors import TrackingError
+from impactctl.sim.tracker import TrackedArm, build_tracker, tracked_arms
+from impactctl.types import JointLimits
+
+DT = 1e-3
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def arm(panda_cell):
+    return panda_cell.arms["panda"]
+
+
+def _tracker(arm, limits=None, **kw):
+    return build_tracker(TrackedArm("panda", arm.model, limits or arm.limits, arm.tool_frame_id), dt=DT, **kw)
+
+
+def _check_limits(tr, arm, q, qd, out, qdd_prev):
+    lim = tr.limits
+    x = out.qdd
+    assert np.all(np.abs(x) <= lim.a_max + TOL)
+    q_next = q + qd * DT + 0.5 * x * DT**2
+    assert np.all(q_next <= lim.q_max + TOL) and np.all(q_next >= lim.q_min - TOL)
+    v_next = qd + x * DT
+    assert np.all(np.abs(v_next) <= lim.v_max + 1e-6)
+    if qdd_prev is not None:
+        assert np.all(np.abs(x - qdd_prev) <= lim.j_max * DT + 1e-5)
+    M = arm.mass_matrix(q)
+    h = arm.nonlinear_effects(q, qd)
+    tau = M @ x + h
+    assert np.allclose(tau, out.tau, atol=1e-9)
+    assert np.all(np.abs(tau) <= lim.tau_max + 1e-4)
+
+
+def test_limits_hold_on_random_demanding_states(arm):
+    rng = np.random.default_rng(3)
+    tr = _tracker(arm)
+    lim = arm.limits
+    n_bound = 0
+    for k in range(300):
+        q = rng.uniform(lim.q_min + 0.01, lim.q_max - 0.01)
+        # states the limits can still recover from: inside the braking curve towards either limit
+        room = np.sqrt(2 * 0.5 * lim.a_max * np.minimum(lim.q_max - q, q - lim.q_min)) * 0.8
+        qd = rng.uniform(-1, 1, 7) * np.minimum(0.9 * lim.v_max, room)
+        q_ref = q + rng.normal(0, 0.3, 7)  # far references: q̈_d far outside the box
+        qd_ref = rng.uniform(-1, 1, 7) * lim.v_max
+        qdd_ref = rng.normal(0, 20, 7)
+        prev = None if k % 5 == 0 else rng.uniform(-0.5, 0.5) * lim.a_max
+        tr.reset(prev)
+        out = tr.step(k, q, qd, q_ref, qd_ref, qdd_ref)
+        _check_limits(tr, arm, q, qd, out, prev)
+        n_bound += not np.allclose(out.qdd, out.qdd_desired, atol=1e-6)
+    assert n_bound > 250  # the test really exercises active constraints
+
+
+def test_unconstrained_solution_is_the_target(arm):
+    tr = _tracker(arm)
+    fast = _tracker(arm, skip_unconstrained=True)
+    q = arm.home.copy()
+    qd = np.full(7, 0.1)
+    qdd_ref = np.full(7, 0.5)
+    q_ref = q + 1e-3
+    for t in (tr, fast):
+        t.reset(None)
+    a = tr.step(0, q, qd, q_ref, qd, qdd_ref)
+    b = fast.step(0, q, qd, q_ref, qd, qdd_ref)
+    expected = qdd_ref - 400.0 * (q - q_ref)  # Eq. 23 with qd = qd_ref
+    assert b.status == "unconstrained" and a.status == "solved"
+    assert np.allclose(b.qdd, expected, atol=1e-12)
+    assert np.allclose(a.qdd, expected, atol=1e-4)
+
+
+def test_position_limit_is_enforced_with_braking(arm):
+    """A reference far past q_max: the integrated joint stops inside the limit, never beyond."""
+    tr = _tracker(arm)
+    lim = arm.limits
+    q = arm.home.copy()
+    qd = np.zeros(7)
+    q_ref = q.copy()
+    q_ref[0] = lim.q_max[0] + 1.0
+    peak = -np.inf
+    for k in range(3000):
+        out = tr.step(k, q, qd, q_ref, np.zeros(7), np.zeros(7))
+        q, qd = q + qd * DT + 0.5 * out.qdd * DT**2, qd + out.qdd * DT
+        peak = max(peak, q[0])
+        assert np.all(np.abs(qd) <= lim.v_max + 1e-6)
+    assert peak <= lim.q_max[0] + 1e-9
+    assert q[0] > lim.q_max[0] - 0.02  # and it gets close (the margin is not overly conservative)
+    assert abs(qd[0]) < 1e-3
+
+
+def test_torque_limit_binds(arm):
+    lim = arm.limits
+    q = arm.home.copy()
+    qd = np.zeros(7)
+    demand = np.array([15, -7.5, 10, -12.5, 15, 20, 20.0])
+    h = arm.nonlinear_effects(q, qd)
+    need = arm.mass_matrix(q) @ demand + h
+    tau_max = np.maximum(np.abs(h) + 0.5, 0.5 * np.abs(need))  # feasible at rest, too tight for the demand
+    tight = JointLimits(lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, tau_max, lim.names)
+    out = _tracker(arm, tight).step(0, q, qd, q, qd, demand)
+    tau = arm.mass_matrix(q) @ out.qdd + h
+    assert np.all(np.abs(tau) <= tau_max + 1e-4)
+    assert np.any(np.isclose(np.abs(tau), tau_max, atol=1e-3))  # it is active
+    assert not np.allclose(out.qdd, demand, atol=1e-2)
+
+
+def test_infeasible_torque_raises_with_tick_and_constraint(arm):
+    lim = arm.limits
+    weak = JointLimits(lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, np.full(7, 0.5), lim.names)
+    tr = _tracker(arm, weak)
+    q = arm.home.copy()  # gravity needs ~tens of N m at joints 2 and 4
+    with pytest.raises(TrackingError) as info:
+        tr.step(17, q, np.zeros(7), q, np.zeros(7), np.zeros(7))
+    assert info.value.tick == 17
+    assert info.value.constraint == "torque"
+    assert "tick 17" in str(info.value)
+
+
+def test_state_past_the_braking_curve_brakes_within_jerk(arm):
+    """At the velocity limit while still accelerating: no infeasibility, the hardest braking jerk allows."""
+    tr = _tracker(arm)
+    lim = arm.limits
+    q = arm.home.copy()
+    qd = np.zeros(7)
+    qd[1] = 1.2 * lim.v_max[1]  # beyond the limit (e.g. after an impact) ...
+    prev = np.where(np.arange(7) == 1, lim.a_max[1], 0.0)  # ... and still accelerating at a_max
+    tr.reset(prev)
+    out = tr.step(5, q, qd, q, qd, np.zeros(7))
+    assert np.isclose(out.qdd[1], prev[1] - lim.j_max[1] * DT)  # brakes as hard as the jerk limit allows
+    assert np.all(np.abs(out.qdd - prev) <= lim.j_max * DT + 1e-9)
+
+
+@pytest.mark.parametrize("which", [0, 1, 2, 3, 4])
+def test_nan_input_raises(arm, which):
+    tr = _tracker(arm)
+    vecs = [arm.home.copy(), np.zeros(7), arm.home.copy(), np.zeros(7), np.zeros(7)]
+    vecs[which][3] = np.nan
+    with pytest.raises(TrackingError) as info:
+        tr.step(2, *vecs)
+    assert info.value.constraint == "input" and info.value.tick == 2
+
+
+def test_payload_adds_its_weight_at_the_tool(arm):
+    """With a point-like payload at the tool point: Δτ = −J_vᵀ m g (independent formula)."""
+    tr = _tracker(arm)
+    q = np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.5])
+    zero = np.zeros(7)
+    tau0 = tr.step(0, q, zero, q, zero, zero).tau
+    m = 0.8
+    tr.set_payload("panda", m, [1e-9] * 3, np.eye(4))
+    tr.reset(None)
+    tau1 = tr.step(1, q, zero, q, zero, zero).tau
+    J = arm.jacobian(q)[:3]
+    expected = -J.T @ (m * np.array([0.0, 0.0, -9.81]))
+    assert np.allclose(tau1 - tau0, expected, atol=1e-6)
+    tr.clear_payload("panda")
+    tr.reset(None)
+    assert np.allclose(tr.step(2, q, zero, q, zero, zero).tau, tau0, atol=1e-9)
+
+
+def test_stacked_dual_arm_qp_is_block_diagonal(dual_cell):
+    """One stacked QP for two arms gives each arm the solution of its own QP."""
+    both = build_tracker(tracked_arms(dual_cell), dt=DT)
+    left = build_tracker(tracked_arms(dual_cell, ["left"]), dt=DT)
+    right = build_tracker(tracked_arms(dual_cell, ["right"]), dt=DT)
+    rng = np.random.default_rng(0)
+    q = dual_cell.home() + rng.normal(0, 0.1, 14)
+    qd = rng.normal(0, 0.5, 14)
+    q_ref = q + rng.normal(0, 0.05, 14)
+    out = both.step(0, q, qd, q_ref, np.zeros(14), np.zeros(14))
+    a = left.step(0, q[:7], qd[:7], q_ref[:7], np.zeros(7), np.zeros(7))
+    b = right.step(0, q[7:], qd[7:], q_ref[7:], np.zeros(7), np.zeros(7))
+    assert np.allclose(out.qdd, np.concatenate([a.qdd, b.qdd]), atol=1e-3)
+    assert np.allclose(out.tau, np.concatenate([a.tau, b.tau]), rtol=1e-3, atol=1e-3)
+
+
+def test_bad_gains_rejected(arm):
+    with pytest.raises(TrackingError):
+        _tracker(arm, kp=np.nan)
+    with pytest.raises(TrackingError):
+        _tracker(arm, kd=-1.0)

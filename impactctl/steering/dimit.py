@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from impactctl.errors import SteeringError
+from impactctl.steering.batch import goto_batch
 from impactctl.steering.profile1d import (fixed_time_core, infeasible_core, min_time_core, profile_state,
-                                          sync_batch, sync_core)
+                                          sync_core)
 from impactctl.steering.trajectory import Segment
 from impactctl.types import JointLimits, JointState
 
@@ -135,28 +136,20 @@ def goto_time(q0, v0, q1, v1, limits: JointLimits, synchronised: bool = True) ->
     for name, a in zip(("q0", "v0", "q1", "v1"), arrs):
         if a.ndim not in (1, 2) or a.shape[-1] != n:
             raise SteeringError(f"{name} has shape {a.shape}, expected (N, {n}) or ({n},)")
-        _check_finite(name, a, limits)
+        # A sum is finite when every term is (cheap, no temporary); locate the culprit only if not
+        # (a sum of huge finite values may overflow: then the element-wise check finds nothing).
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = a.sum()
+        if not np.isfinite(total):
+            _check_finite(name, a, limits)
     try:
-        q0, v0, q1, v1 = np.broadcast_arrays(*arrs)
+        shape = np.broadcast_shapes(*(a.shape for a in arrs))[:-1]
     except ValueError as exc:
         raise SteeringError("q0, v0, q1, v1 do not broadcast: shapes "
                             + ", ".join(str(a.shape) for a in arrs)) from exc
-    # Work in (n, N) layout: numpy broadcasts a length-n limit over a long last axis much faster.
-    shape = q0.shape[:-1]
-    q0, v0, q1, v1 = (np.ascontiguousarray(a.reshape(-1, n).T) for a in (q0, v0, q1, v1))
-    vmax, amax = limits.v_max[:, None], limits.a_max[:, None]
-    lim = vmax * (1.0 + VEL_RTOL)
-    bad = ((np.abs(v0) > lim) | (np.abs(v1) > lim)).any(axis=0)
-    if bad.any():
-        v0 = np.clip(v0, -vmax, vmax)
-        v1 = np.clip(v1, -vmax, vmax)
-    d = q1 - q0
-    if synchronised:
-        t = sync_batch(d, v0, v1, vmax, amax)
-    else:
-        t = min_time_core(d, v0, v1, vmax, amax, precise=False).max(axis=0)
-    if bad.any():
-        t[bad] = np.inf
+    # Chunked (n, m) kernel; one-state sides stay (1, n) rows and are broadcast (see steering.batch).
+    rows = [a.reshape(-1, n) for a in arrs]
+    t = goto_batch(*rows, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
     return t.reshape(shape)
 
 

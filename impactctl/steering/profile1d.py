@@ -94,7 +94,9 @@ def infeasible_core(d, v0, v1, vmax, amax) -> tuple[np.ndarray, np.ndarray]:
 def sync_batch(d, v0, v1, vmax, amax) -> np.ndarray:
     """Synchronised minimum time of each column of (n, N) arrays (``vmax``, ``amax`` shape (n, 1)).
 
-    Infeasible intervals are rare, so they are computed only for the columns that have one.
+    Infeasible intervals are rare, so they are computed only for the columns that have one. This is
+    the plain reference; :func:`impactctl.steering.dimit.goto_time` uses the chunked, allocation-free
+    :func:`impactctl.steering.batch.goto_batch` (same results, tested against this function).
     """
     t_min = min_time_core(d, v0, v1, vmax, amax, precise=False)
     t = t_min.max(axis=0)

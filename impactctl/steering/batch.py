@@ -152,6 +152,9 @@ def goto_batch(q0, v0, q1, v1, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndar
         np.multiply(B, A, out=B)
         np.divide(B, two_a, out=B)  # divide (not multiply by 1/(2 amax)): same rounding as profile1d
         np.subtract(D, B, out=B)  # X
+        np.equal(B, 0.0, out=M0)  # X = 0 (a pure ramp): s follows the motion, sgn(v0 + v1)
+        if M0.any():
+            np.copyto(B, A, where=M0)
         np.bitwise_and(IB, _SIGN, out=IB)  # sign bit of X: s y = y XOR it
         np.bitwise_xor(IA, IB, out=IA)  # s (v0 + v1)
         np.bitwise_xor(ID, IB, out=IB)  # s d

@@ -34,7 +34,10 @@ def min_time_core(d, v0, v1, vmax, amax, precise: bool = True) -> np.ndarray:
     """
     vsum = v0 + v1
     dv = v1 - v0
-    s = np.copysign(1.0, d - vsum * np.abs(dv) / (2.0 * amax))  # Eq. (1), (2).
+    x = d - vsum * np.abs(dv) / (2.0 * amax)
+    # Eq. (1), (2). At X = 0 the optimum is a single ramp v0 -> v1; only the mirror that follows the
+    # motion, s = sgn(v0 + v1), represents it (sgn(+0) = +1 would add a needless reversal).
+    s = np.copysign(1.0, np.where(x == 0.0, vsum, x))
     ae = amax * (s * d)
     r = 0.5 * (v0 * v0 + v1 * v1) + ae
     coast = np.maximum(r - vmax * vmax, 0.0) / (amax * vmax)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from impactctl.steering import dimit
+from impactctl.types import JointLimits
 from impactctl.steering.profile1d import fixed_time_core, profile_state
 
 from .conftest import random_1dof, ruckig_durations
@@ -101,3 +102,15 @@ def test_target_behind_forces_direction_reversal():
     T = dimit.min_time(0.0, 1.0, -1.0, 0.0, 10.0, 2.0)
     assert T == pytest.approx(0.5 + 2 * np.sqrt(1.25 / 2.0))
     assert T == pytest.approx(ruckig_durations(0.0, 1.0, -1.0, 0.0, 10.0, 2.0)[0], rel=1e-12)
+
+
+def test_pure_ramp_with_negative_velocities_is_not_reversed():
+    """X = 0 in eq. (1) (displacement equal to the ramp distance) with v0 + v1 < 0: a single ramp."""
+    from impactctl.steering import dimit
+
+    assert dimit.min_time(0.0, -1.0, 0.0, -1.0, 2.0, 1.0) == 0.0  # equal moving states
+    assert abs(dimit.min_time(0.0, -2.0, -1.5, -1.0, 3.0, 1.0) - 1.0) < 1e-12  # mirror of the next line
+    assert abs(dimit.min_time(0.0, 2.0, 1.5, 1.0, 3.0, 1.0) - 1.0) < 1e-12
+    lim = JointLimits([-5.0], [5.0], [2.0], [1.0])
+    t = dimit.goto_time(np.zeros((2, 1)), np.array([[-1.0], [-2.0]]), np.zeros(1), np.array([-1.0]), lim)
+    assert t[0] == 0.0

@@ -35,27 +35,28 @@ fixtures:
   bin_high: {kind: container, size: [0.30, 0.30, 0.15], pose: {position: [0.75, 0.50, 0.10]}}
 
 steps:
-  # Each target is where the parcel's CoM rests on the container floor:
-  # centre z - 0.075 (half height) + 0.01 (floor) + 0.03 (parcel half height) = centre z - 0.035.
+  # Each target is the centre of a container's opening, at its rim height (centre z + 0.075): landing
+  # is the instant the CoM descends through that plane (DESIGN.md sec. 4), before the parcel touches
+  # anything, so the measured landing is the free flight's, not a bounce's.
   - {skill: pick, robot: panda, object: small, approach_height: 0.10}     # [m] pre-grasp height
   - skill: toss
     robot: panda
     object: small
-    target: {position: [0.20, 0.75, -0.235]}
-    landing_velocity: [0.23, 0.87, -3.5]   # [m/s], steep: the low bin is 0.64 m below the release
+    target: {position: [0.20, 0.75, -0.125]}
+    landing_velocity: [0.23, 0.87, -3.2]   # [m/s], steep: the low bin's rim is 0.5 m below the release
     tolerance_m: 0.03                      # [m] landing position tolerance
   - {skill: pick, robot: panda, object: medium}
   - skill: toss
     robot: panda
     object: medium
-    target: {position: [0.20, -0.75, -0.035]}
-    landing_velocity: [0.28, -1.06, -2.9]  # [m/s]
+    target: {position: [0.20, -0.75, 0.075]}
+    landing_velocity: [0.28, -1.06, -2.5]  # [m/s]
   - {skill: pick, robot: panda, object: heavy}
   - skill: toss
     robot: panda
     object: heavy
-    target: {position: [0.75, 0.50, 0.065]}
-    landing_velocity: [0.83, 0.55, -2.9]   # [m/s], the flattest throw
+    target: {position: [0.75, 0.50, 0.175]}
+    landing_velocity: [0.83, 0.55, -2.5]   # [m/s], the flattest throw
     weights: {position: 1000.0, velocity: 2.0}   # eq. 12 weights: favour the landing velocity a little more
     safe_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # [rad] back to home after the last release
 

@@ -465,7 +465,8 @@ class _Run:
         states = {a: (q[sl[a]].copy(), qd[sl[a]].copy(), out.qdd[sl[a]].copy(), out.tau[sl[a]].copy())
                   for a in self.names}
         refs = {a: (q_ref[sl[a]].copy(), qd_ref[sl[a]].copy(), qdd_ref[sl[a]].copy()) for a in self.names}
-        poses = {name: self.world.object_pose(name) for name in self.world.objects}
+        poses = {name: (*self.world.object_pose(name), *self.world.object_velocity(name))
+                 for name in self.world.objects}
         self.recorder.on_tick(t, states, refs, poses)
 
     def _results(self, e_q, e_qd, ticks, wall, qp_solves) -> SimResult:

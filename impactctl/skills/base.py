@@ -108,6 +108,9 @@ class ViaPoint:
         tool_positions: Per candidate and arm, the intended tool point position [m].
         event_delay_s: The event command is issued this long *before* the via-point time
             (e.g. the suction cup's release delay) [s].
+        candidate_predictions: Optional, per candidate, the prediction fields (and ``data`` entries
+            under the key ``"data"``) that hold when the planner picks that candidate; the sequencer
+            merges the chosen one into the step's prediction.
     """
 
     robots: tuple[str, ...]
@@ -117,6 +120,7 @@ class ViaPoint:
     tool_twists: tuple[tuple[np.ndarray, ...], ...] = ()
     tool_positions: tuple[tuple[np.ndarray, ...], ...] = ()
     event_delay_s: float = 0.0
+    candidate_predictions: tuple[dict[str, Any], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -349,9 +349,29 @@ class TossSkill(Skill):
 
     def _skill_plan(self, step, ctx, names, obj, cands, target, v_des, R_d) -> SkillPlan:
         best = cands[0]
+
+        def predicted(c) -> dict:
+            land = c.landing
+            ts = np.linspace(0.0, land.time_s, N_ARC)
+            arc, _ = ballistic_state(c.object_pose[:3, 3], c.object_twist[:3], ts)
+            d = {
+                "predicted_landing_position": land.position.tolist(),
+                "predicted_landing_error_m": c.position_error_m,
+                "predicted_landing_velocity": land.velocity.tolist(),
+                "landing_time_s": land.time_s,
+                "release_position": c.object_pose[:3, 3].tolist(),
+                "release_velocity": c.object_twist[:3].tolist(),
+                "data": {"arc_times_s": ts, "arc": arc},
+            }
+            if R_d is not None:
+                d["predicted_landing_rpy"] = matrix_to_rpy(c.landing_rotation).tolist()
+            return d
+
+        per_candidate = tuple(predicted(c) for c in cands)
         vp = ViaPoint(robots=tuple(names), candidates=tuple(c.state for c in cands), event="release",
                       label=f"release {step.object}", tool_twists=tuple(c.tool_twists for c in cands),
-                      tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s)
+                      tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s,
+                      candidate_predictions=per_candidate)
         retreat: dict[str, JointState | None] = {}
         safe = None if step.safe_q is None else np.asarray(step.safe_q, dtype=float)
         offset = 0
@@ -367,29 +387,22 @@ class TossSkill(Skill):
                 retreat[n] = JointState(q_safe)
             offset += arm.nq
         land = best.landing
+        best_pred = {k: v for k, v in per_candidate[0].items() if k != "data"}
         prediction = {
             "target_position": target.tolist(),
-            "predicted_landing_position": land.position.tolist(),
-            "predicted_landing_error_m": best.position_error_m,
             "desired_landing_velocity": None if step.landing_velocity is None else v_des.tolist(),
-            "predicted_landing_velocity": land.velocity.tolist(),
-            "landing_time_s": land.time_s,
-            "release_position": best.object_pose[:3, 3].tolist(),
-            "release_velocity": best.object_twist[:3].tolist(),
+            **best_pred,
             "release_candidates": len(cands),
         }
         if R_d is not None:
             prediction["target_rpy"] = list(step.target.rpy)
-            prediction["predicted_landing_rpy"] = matrix_to_rpy(best.landing_rotation).tolist()
-        ts = np.linspace(0.0, land.time_s, N_ARC)
-        arc, _ = ballistic_state(best.object_pose[:3, 3], best.object_twist[:3], ts)
         after = ObjectState(obj.name, Pose(land.position.copy(), best.landing_rotation.copy()), resting=False)
         data = {
             "object": obj.name,
             "object_release_states": [{"pose": c.object_pose, "twist": c.object_twist} for c in cands],
             "landing_times_s": [c.landing.time_s for c in cands],
-            "arc_times_s": ts,
-            "arc": arc,
+            "release_delay_s": step.release_delay_s,
+            **per_candidate[0]["data"],
         }
         return SkillPlan(via_points=(vp,), retreat=retreat, prediction=prediction,
                          objects_after={obj.name: after}, data=data)

@@ -1,0 +1,378 @@
+"""The sequencer: chains the skills of a task file into one non-stop plan (DESIGN.md §2).
+
+For each step, the step's skill computes its via-points from the world's current state (M2); the
+sequencer plans from the arms' current *end state* (which may be moving) through every via-point and on
+to the skill's retreat states (M1), so the robots never stop between skills. Arms a step does not use
+hold still and are obstacles. While two arms hold one object, joint-space planning would break the grasp,
+so those legs are generated in the object's task space (:func:`impactctl.skills.cooperative.carry`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from impactctl.errors import PlanningError
+from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
+from impactctl.planning import BiRRT, PlannerOptions, PlanResult
+from impactctl.robot import Cell
+from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
+from impactctl.skills import registry
+from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
+from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, rpy_to_matrix, se3_to_matrix
+from impactctl.steering import dimit
+from impactctl.steering.trajectory import Segment, Trajectory
+from impactctl.taskfile import TaskFile
+from impactctl.types import JointState
+
+#: A held object is collision-checked this much smaller on every side [m] (it touches its support
+#: at the moment it is attached).
+HELD_CLEARANCE = 0.005
+#: Velocity below which an arm counts as at rest [rad/s].
+REST_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class StepFailure:
+    """A step whose planning failed: the sequence is cut there (exit code 1)."""
+
+    index: int
+    message: str
+
+
+def _planner_options(task: TaskFile) -> PlannerOptions:
+    p = task.planner
+    return PlannerOptions(steering=p.steering, max_iterations=p.max_iterations, time_budget_s=p.time_budget_s,
+                          edge_resolution_rad=p.edge_resolution_rad, shortcut_iterations=p.shortcut_iterations,
+                          seed=p.seed)
+
+
+def initial_world(task: TaskFile, cell: Cell) -> WorldState:
+    """The world at t = 0: every arm at home and at rest, objects where the task file puts them."""
+    from impactctl.skills.pick import suction_grasp  # the default grasp of an object held at the start
+
+    robots = {name: JointState(arm.home) for name, arm in cell.arms.items()}
+    objects: dict[str, ObjectState] = {}
+    for name, spec in task.objects.items():
+        if spec.pose is not None:
+            T = se3_to_matrix(pose_to_se3(spec.pose))
+            objects[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=True)
+        else:
+            arm = cell.arms[spec.held_by]
+            tool_T_obj = suction_grasp(np.asarray(spec.size))
+            T = se3_to_matrix(arm.fk(arm.home)) @ tool_T_obj
+            objects[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), held_by=(spec.held_by,),
+                                        tool_T_object={spec.held_by: tool_T_obj}, resting=False)
+    return WorldState(0.0, robots, objects)
+
+
+class Sequencer:
+    """Plans a whole task file.
+
+    Args:
+        task: The validated task file.
+        cell: The loaded cell named by the task file.
+        seed: Seed of the random generator (IK restarts, sampling); overrides ``task.planner.seed``.
+        progress: Optional callback ``progress(step_index, n_steps, label)``.
+    """
+
+    def __init__(self, task: TaskFile, cell: Cell, seed: int | None = None,
+                 progress: Callable[[int, int, str], None] | None = None) -> None:
+        self.task = task
+        self.cell = cell
+        self.seed = task.planner.seed if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.options = replace(_planner_options(task), seed=self.seed)
+        self.progress = progress
+        self.fixtures = []
+        for name, f in task.fixtures.items():
+            se3 = pose_to_se3(f.pose)
+            if f.kind == "container":  # task-file pose: centre of the outer box; collision: bottom face
+                bottom = se3 * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * f.size[2]]))
+                self.fixtures.append(ContainerGeometry(name, np.asarray(f.size), f.wall, bottom))
+            else:
+                self.fixtures.append(BoxGeometry(name, np.asarray(f.size), se3))
+
+    # ------------------------------------------------------------------ collision
+    def _checker(self, arms: tuple[str, ...], world: WorldState, exclude: set[str]) -> CollisionChecker:
+        """Validity checker for planning ``arms``: the other arms hold still; free objects are obstacles
+        except those the step manipulates (``exclude``: it touches them on purpose)."""
+        fixed = {n: world.robots[n].q for n in self.cell.arm_names if n not in arms}
+        free, attached = [], []
+        for name, obj in world.objects.items():
+            size = np.asarray(self.task.objects[name].size)
+            if obj.held_by:
+                # a held object starts where it rested (touching its support): it is checked shrunk by
+                # HELD_CLEARANCE on every side, so lifting it off the table is not a collision
+                size = np.maximum(size - 2.0 * HELD_CLEARANCE, 1e-3)
+                for arm in obj.held_by:
+                    if arm in arms or arm in fixed:
+                        attached.append(AttachedObject(name, size, arm, matrix_to_se3(obj.tool_T_object[arm])))
+                        break
+            elif name not in exclude:
+                free.append(BoxGeometry(name, size, _pose_se3(obj.pose)))
+        return CollisionChecker(self.cell, arm_names=list(arms), fixtures=self.fixtures + free,
+                                objects=attached, fixed_arms=fixed)
+
+    # ------------------------------------------------------------------ main loop
+    def plan(self) -> SequencePlan:
+        """Plan every step; raises :class:`PlanningError` naming the step whose plan failed."""
+        task, cell = self.task, self.cell
+        world = initial_world(task, cell)
+        initial = world
+        pieces: dict[str, list[Piece]] = {n: [] for n in cell.arm_names}
+        events: list[TimedEvent] = []
+        records: list[StepRecord] = []
+        n_steps = len(task.steps)
+        for i, step in enumerate(task.steps):
+            if self.progress:
+                self.progress(i, n_steps, step.skill)
+            t_plan0 = time.perf_counter()
+            skill = registry.get(step.skill)
+            arms = step.robots_used()
+            for n in cell.arm_names:
+                if n not in arms and np.any(np.abs(world.robots[n].qd) > REST_TOL):
+                    raise PlanningError(
+                        f"steps[{i}]: arm {n!r} is still moving when step {i} ({step.skill}) starts without it",
+                        hint="end the previous step of that arm at rest (a retreat or a move with qd = 0)")
+            ctx = SkillContext(cell, task, world, i, self.rng)
+            splan: SkillPlan = skill.plan(step, ctx)
+            step_pieces, step_events, vias, lower, objects, pred, pdata = self._plan_step(i, step, arms, splan,
+                                                                                        world)
+            t0 = world.time
+            duration = sum(p.trajectory.duration for p in step_pieces)
+            # append this step's pieces for the moving arms, holds for the others
+            t = t0
+            for p in step_pieces:
+                placed = Piece(t, p.robots, p.trajectory, i, p.phase)
+                for arm in p.robots:
+                    pieces[arm].append(placed)
+                t += p.trajectory.duration
+            end_states = self._end_states(step_pieces, world)
+            for n in cell.arm_names:
+                if n not in arms and duration > 0:
+                    pieces[n].append(Piece(t0, (n,), _hold(world.robots[n], duration), i, "hold"))
+            events.extend(replace(e, time_s=e.time_s + t0) for e in step_events)
+            via_rows = [dict(v, time_s=v["time_s"] + t0) for v in vias]
+            records.append(StepRecord(
+                index=i, skill=step.skill, robots=tuple(arms), t_start_s=t0, t_end_s=t0 + duration,
+                via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=lower,
+                planning_time_s=time.perf_counter() - t_plan0, prediction={**splan.prediction, **pred},
+                data=_jsonable_data({**splan.data, **pdata})))
+            world = WorldState(t0 + duration, end_states, objects)
+        if self.progress:
+            self.progress(n_steps, n_steps, "done")
+        total = world.time
+        for n in cell.arm_names:  # an arm never used still needs a reference
+            if not pieces[n]:
+                pieces[n].append(Piece(0.0, (n,), _hold(initial.robots[n], max(total, 1e-3)), 0, "hold"))
+        events.sort(key=lambda e: e.time_s)
+        return SequencePlan(tuple(cell.arm_names), {n: cell.arms[n].nq for n in cell.arm_names}, pieces,
+                            events, records, initial, total)
+
+    # ------------------------------------------------------------------ one step
+    def _plan_step(self, i: int, step, arms: tuple[str, ...], splan: SkillPlan, world: WorldState):
+        """Legs of one step: start → via-points (in order) → retreat. Times are relative to the step start."""
+        cell = self.cell
+        objects = dict(world.objects)
+        manipulated = set(step.objects_used())
+        state = JointState.concat(*(world.robots[a] for a in arms))
+        legs: list[Piece] = []
+        events: list[TimedEvent] = []
+        vias: list[dict] = []
+        lower_total = 0.0
+        t = 0.0
+        chosen_prediction: dict = {}
+        chosen_data: dict = {}
+        live = WorldState(world.time, dict(world.robots), objects)
+        for k, vp in enumerate(splan.via_points):
+            vp_arms = tuple(vp.robots)
+            if vp_arms != arms:
+                raise PlanningError(f"steps[{i}]: via-point {k} concerns arms {vp_arms}, the step moves {arms}")
+            held_by_all = [o for o in objects.values() if len(o.held_by) > 1 and set(o.held_by) <= set(arms)]
+            if held_by_all:
+                traj, c_index, lower = self._carry(i, k, vp, held_by_all[0], state, splan)
+            else:
+                checker = self._checker(arms, live, manipulated)
+                res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
+                                  checker)
+                traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
+            chosen = vp.candidates[c_index]
+            if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
+                extra = dict(vp.candidate_predictions[c_index])
+                chosen_data.update(extra.pop("data", {}))
+                chosen_prediction.update(extra)
+            legs.append(Piece(t, arms, traj, i, vp.label or (vp.event or "approach")))
+            t += traj.duration
+            lower_total += lower
+            end = traj.end_state
+            for a, s in zip(arms, end.split([cell.arms[a].nq for a in arms])):
+                vias.append({"robot": a, "time_s": t, "q": s.q.tolist(), "qd": s.qd.tolist(),
+                             "event": vp.event})
+            if vp.event is not None:
+                events.append(TimedEvent(max(t - vp.event_delay_s, 0.0), vp.event, arms,
+                                         next(iter(manipulated), None), i,
+                                         self._event_data(vp, splan, chosen)))
+            state = end
+            objects = self._carried(objects, end, arms)
+            live = WorldState(world.time + t, {**live.robots, **dict(zip(arms, end.split(
+                [cell.arms[a].nq for a in arms])))}, objects)
+            objects = self._apply_event(vp, objects, splan, end, arms)
+            live = WorldState(live.time, live.robots, objects)
+            if vp.event == "contact":  # pads press into the faces and stop: the squeeze
+                stop = self._stop_leg(state, arms)
+                legs.append(Piece(t, arms, stop, i, "squeeze"))
+                t += stop.duration
+                state = stop.end_state
+                objects = self._regrasp(objects, state, arms)
+                live = WorldState(world.time + t, {**live.robots, **dict(zip(arms, state.split(
+                    [cell.arms[a].nq for a in arms])))}, objects)
+        # objects the step leaves free take the skill's predicted state; held ones were tracked above
+        objects = {**objects, **{k: v for k, v in splan.objects_after.items()
+                                 if not (k in objects and objects[k].held_by and v.held_by)}}
+        objects = self._carried(objects, state, arms)
+        # retreat: every arm with a retreat state goes there and ends at rest
+        targets = {a: splan.retreat.get(a) for a in arms}
+        if any(s is not None for s in targets.values()):
+            goal_parts = [targets[a] if targets[a] is not None else None for a in arms]
+            if any(g is None for g in goal_parts):
+                raise PlanningError(f"steps[{i}]: the skill gives a retreat for some of its arms only")
+            goal = JointState.concat(*goal_parts)
+            checker = self._checker(arms, live, manipulated)
+            res = self._birrt(i, len(splan.via_points), "retreat", state, [goal], arms, checker)
+            legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
+            t += res.trajectory.duration
+            lower_total += res.lower_bound
+        return legs, events, vias, lower_total, objects, chosen_prediction, chosen_data
+
+    def _carried(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
+        """Held objects move with their (first) holder: pose = FK(q) · tool_T_object."""
+        out = dict(objects)
+        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms])))
+        for name, obj in objects.items():
+            holder = next((a for a in obj.held_by if a in qs), None)
+            if holder is not None:
+                T = se3_to_matrix(self.cell.arms[holder].fk(qs[holder].q)) @ obj.tool_T_object[holder]
+                out[name] = replace(obj, pose=Pose(T[:3, 3], T[:3, :3]))
+        return out
+
+    def _end_states(self, legs: list[Piece], world: WorldState) -> dict[str, JointState]:
+        robots = dict(world.robots)
+        for p in legs:
+            parts = p.trajectory.end_state.split([self.cell.arms[a].nq for a in p.robots])
+            robots.update(zip(p.robots, parts))
+        return robots
+
+    def _birrt(self, i, k, label, start, goals, arms, checker) -> PlanResult:
+        limits = self.cell.limits(list(arms))
+        res = BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng)
+        if not res.found:
+            where = checker.first_collision(start.q) if res.status.name == "START_INVALID" else None
+            detail = f" (start collides: {where})" if where else ""
+            raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
+                                f"{res.status.name}{detail}",
+                                hint="raise planner.time_budget_s, or move the target away from obstacles")
+        return res
+
+    def _carry(self, i, k, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan):
+        """Dual-arm carrying leg in the object's task space, to the via-point's object state."""
+        from impactctl.skills.cooperative import carry
+
+        releases = splan.data.get("object_release_states") or splan.data.get("object_states")
+        if not releases:
+            raise PlanningError(f"steps[{i}]: via-point {k} moves an object held by two arms, but the skill "
+                                "gives no object state to carry it to")
+        last_err = None
+        for c, target in enumerate(releases):
+            try:
+                res = carry(self.cell, tuple(vp.robots), obj.tool_T_object, state, obj, target,
+                            rng=self.rng)
+            except PlanningError as err:  # try the next candidate
+                last_err = err
+                continue
+            return res.trajectory, c, res.lower_bound_s
+        raise PlanningError(f"steps[{i}]: cannot carry {obj.name} to any candidate: {last_err}")
+
+    def _stop_leg(self, state: JointState, arms) -> Trajectory:
+        """Minimum-time stop from the contact state, continuing along the motion (the pads' squeeze)."""
+        limits = self.cell.limits(list(arms))
+        # braking distance per joint at its acceleration limit, then synchronised to the slowest
+        goal_q = state.q + state.qd * np.abs(state.qd) / (2.0 * limits.a_max)
+        seg = dimit.steer(state, JointState(goal_q), limits, check_position_limits=True)
+        if seg is None:
+            raise PlanningError("cannot stop after contact within the joint limits")
+        return Trajectory([seg])
+
+    def _regrasp(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
+        """After the squeeze, the grasp is where the tools actually are relative to the object."""
+        out = dict(objects)
+        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms])))
+        for name, obj in objects.items():
+            if obj.held_by and set(obj.held_by) <= set(arms):
+                T_obj = obj.pose.as_matrix()
+                grasps = {a: np.linalg.inv(se3_to_matrix(self.cell.arms[a].fk(qs[a].q))) @ T_obj
+                          for a in obj.held_by}
+                out[name] = replace(obj, tool_T_object=grasps)
+        return out
+
+    def _apply_event(self, vp: ViaPoint, objects, splan: SkillPlan, end: JointState, arms):
+        """Object bookkeeping when a via-point's event fires (attach/contact: held; release: free)."""
+        out = dict(objects)
+        qs = dict(zip(arms, end.split([self.cell.arms[a].nq for a in arms])))
+        if vp.event in ("attach", "contact"):
+            for name, after in splan.objects_after.items():
+                if after.held_by:
+                    out[name] = after
+        elif vp.event == "release":
+            for name, obj in objects.items():
+                if obj.held_by and set(obj.held_by) & set(arms):
+                    arm = obj.held_by[0]
+                    T = se3_to_matrix(self.cell.arms[arm].fk(qs[arm].q)) @ obj.tool_T_object[arm]
+                    out[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=False)
+        return out
+
+    def _event_data(self, vp: ViaPoint, splan: SkillPlan, chosen: JointState) -> dict:
+        data = {k: v for k, v in splan.data.items() if k in ("squeeze_force", "normals", "contact_points",
+                                                             "tool_T_object", "impact_point")}
+        if vp.event == "release":
+            data["release_delay_s"] = vp.event_delay_s
+        return _jsonable_data(data)
+
+
+def _pose_se3(pose: Pose):
+    import pinocchio as pin
+
+    return pin.SE3(np.asarray(pose.rotation), np.asarray(pose.position))
+
+
+def _hold(state: JointState, duration: float) -> Trajectory:
+    """A constant trajectory at ``state`` (at rest) lasting ``duration`` [s]."""
+    q = state.q
+    coeffs = np.stack([q, np.zeros_like(q), np.zeros_like(q), np.zeros_like(q)], axis=-1)[None]
+    return Trajectory([Segment(np.array([0.0, float(duration)]), coeffs)])
+
+
+def _jsonable_data(data: dict) -> dict:
+    def conv(v):
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+        if isinstance(v, dict):
+            return {str(k): conv(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        if isinstance(v, (np.floating, np.integer)):
+            return v.item()
+        return v
+    return {str(k): conv(v) for k, v in data.items()}
+
+
+def plan_task(task: TaskFile, cell: Cell, seed: int | None = None, progress=None) -> SequencePlan:
+    """Plan every step of ``task`` non-stop (see :class:`Sequencer`)."""
+    return Sequencer(task, cell, seed, progress).plan()
+
+
+__all__ = ["Sequencer", "plan_task", "initial_world", "StepFailure", "rpy_to_matrix"]

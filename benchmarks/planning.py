@@ -1,0 +1,179 @@
+"""Benchmark of the kinodynamic BiRRT (impactctl.planning) on joint-space scenes with the Panda's limits.
+
+Scenes (7-DoF, limits of the Franka Panda; start q_min + 0.15 (q_max - q_min) at rest, goal
+q_max - 0.15 (q_max - q_min) with a random velocity of up to 0.5 v_max per joint):
+
+  free     no obstacle
+  spheres  four 7-D spheres of radius 0.6 rad centred on the straight line start -> goal (at 1/5 .. 4/5)
+  wall     |q1| < 0.2 rad is blocked except a gap |q2 - 0.8| < 0.6, |q3 + 0.8| < 0.6 [rad]
+  narrow   the same wall with a gap of half-width 0.3 rad
+  cell     the real Panda (example-robot-data meshes, coal) next to a table and a shelf
+
+The planner checks obstacles inflated by a margin (its edge resolution in the joint-space scenes,
+2 cm in the cell); every found trajectory is then verified at 1 kHz against the exact obstacles.
+Planning times are wall-clock (the machine may be shared).
+
+Run:  .venv/bin/python benchmarks/planning.py [--seeds 20] [--steering dimit|ruckig] [--scenes free,wall]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from impactctl.planning import BiRRT, PlannerOptions
+from impactctl.types import JointLimits, JointState
+
+Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
+Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
+V_MAX = np.array([2.175] * 4 + [2.61] * 3)
+A_MAX = np.array([15, 7.5, 10, 12.5, 15, 20, 20], dtype=float)
+J_MAX = np.array([7500, 3750, 5000, 6250, 7500, 10000, 10000], dtype=float)
+PANDA = JointLimits(Q_MIN, Q_MAX, V_MAX, A_MAX, J_MAX)
+START = Q_MIN + 0.15 * (Q_MAX - Q_MIN)
+GOAL = Q_MAX - 0.15 * (Q_MAX - Q_MIN)
+
+
+def free(q: np.ndarray) -> bool:
+    return True
+
+
+def make_spheres(radius: float = 0.6, margin: float = 0.0):
+    """``margin`` [rad] inflates the spheres so that every configuration within ``margin`` of a valid
+    one (each joint, inf-norm) is valid in the true scene: radius + margin sqrt(7)."""
+    centres = np.array([START + f * (GOAL - START) for f in (0.2, 0.4, 0.6, 0.8)])
+    r2 = (radius + margin * np.sqrt(7.0)) ** 2
+
+    def spheres(q: np.ndarray) -> bool:
+        d = centres - q
+        return bool(np.einsum("ij,ij->i", d, d).min() > r2)
+
+    return spheres
+
+
+def make_wall(half_gap: float, margin: float = 0.0):
+    """``margin`` [rad] inflates the wall and shrinks the gap (inf-norm), as for the spheres."""
+    def wall(q: np.ndarray) -> bool:
+        if abs(q[0]) >= 0.2 + margin:
+            return True
+        return abs(q[1] - 0.8) < half_gap - margin and abs(q[2] + 0.8) < half_gap - margin
+
+    return wall
+
+
+def make_cell():
+    """The Panda next to a table and a shelf (a vertical board plus a shelf plank) between start and goal.
+
+    Returns (limits, is_valid with a 2 cm margin, is_valid exact, start_q, goal_q); raises if the robot
+    layer is missing.
+    """
+    import pinocchio as pin
+
+    from impactctl.robot import load_robot
+    from impactctl.robot.collision import BoxGeometry, CollisionChecker
+
+    cell = load_robot("panda")
+    fixtures = [
+        BoxGeometry("table", [0.8, 1.2, 0.02], pin.SE3(np.eye(3), np.array([0.6, 0.0, -0.011]))),
+        BoxGeometry("shelf_board", [0.3, 0.02, 0.6], pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.3]))),
+        BoxGeometry("shelf_plank", [0.3, 0.3, 0.02], pin.SE3(np.eye(3), np.array([0.6, 0.0, 0.45]))),
+    ]
+    planning = CollisionChecker(cell, fixtures=fixtures, margin=0.02)
+    exact = CollisionChecker(cell, fixtures=fixtures)
+    limits = cell.limits()
+    start = np.array([-0.9, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785])
+    goal = np.array([0.9, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785])
+    return limits, planning.is_valid, exact.is_valid, start, goal
+
+
+def run_scene(name: str, is_valid, true_valid, limits: JointLimits, start_q, goal_q, seeds: int,
+              options: PlannerOptions, vel_scale: float = 0.5) -> dict:
+    """Plan with ``is_valid`` (obstacles inflated by a margin), verify with ``true_valid`` at 1 kHz."""
+    rows = []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        qd_goal = rng.uniform(-vel_scale, vel_scale, limits.dof) * limits.v_max
+        start, goal = JointState(start_q), JointState(goal_q, qd_goal)
+        planner = BiRRT(limits, is_valid, PlannerOptions(**{**options.to_dict(), "seed": seed}))
+        res = planner.plan(start, [goal], rng)
+        row = {"found": res.found, "time": res.planning_time_s, "iterations": res.iterations,
+               "nodes": res.n_nodes_forward + res.n_nodes_backward}
+        if res.found:
+            _, q, qd, qdd = res.trajectory.sample(1e-3)
+            row.update(valid=all(true_valid(x) for x in q),duration=res.trajectory.duration, rho=res.trajectory.duration / res.lower_bound,
+                       rho_dimit=res.ratio, v=float((np.abs(qd) / limits.v_max).max()),
+                       a=float((np.abs(qdd) / limits.a_max).max()))
+        rows.append(row)
+    ok = [r for r in rows if r["found"]]
+    t = np.array([r["time"] for r in rows])
+
+    def stat(key, fn):
+        return float(fn([r[key] for r in ok])) if ok else float("nan")
+
+    return {
+        "scene": name, "seeds": seeds, "success": len(ok) / seeds,
+        "valid_1khz": sum(r["valid"] for r in ok) / max(len(ok), 1),
+        "time_median_ms": 1e3 * float(np.median(t)), "time_p90_ms": 1e3 * float(np.percentile(t, 90)),
+        "duration_median_s": stat("duration", np.median), "rho_median": stat("rho", np.median),
+        "rho_max": stat("rho", np.max), "iterations_median": float(np.median([r["iterations"] for r in rows])),
+        "v_peak": stat("v", np.max), "a_peak": stat("a", np.max),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--steering", choices=["dimit", "ruckig"], default="dimit")
+    ap.add_argument("--scenes", default="free,spheres,wall,narrow,cell")
+    ap.add_argument("--margin", type=float, default=None,
+                    help="obstacle inflation [rad] of the joint-space scenes (default: edge_resolution_rad)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a PlannerOptions field (repeatable), e.g. --option stall_iterations=20")
+    args = ap.parse_args(argv)
+    overrides = {}
+    for item in args.option:
+        key, _, value = item.partition("=")
+        overrides[key] = None if value == "None" else type(getattr(PlannerOptions(), key) or 0)(value)
+    options = PlannerOptions(steering=args.steering, **overrides)
+    # Planner margin = its resolution: 1 kHz validity in the exact scene is then guaranteed.
+    m = options.edge_resolution_rad if args.margin is None else args.margin
+    scenes = {"free": (free, free), "spheres": (make_spheres(margin=m), make_spheres()),
+              "wall": (make_wall(0.6, m), make_wall(0.6)), "narrow": (make_wall(0.3, m), make_wall(0.3))}
+    out = []
+    for name in args.scenes.split(","):
+        if name == "cell":
+            try:
+                limits, is_valid, true_valid, sq, gq = make_cell()
+            except Exception as exc:  # report, do not hide: the robot layer may be missing
+                print(f"cell scene skipped: {type(exc).__name__}: {exc}", file=sys.stderr)
+                continue
+            out.append(run_scene("cell", is_valid, true_valid, limits, sq, gq, args.seeds, options,
+                                 vel_scale=0.2))
+        else:
+            out.append(run_scene(name, *scenes[name], PANDA, START, GOAL, args.seeds, options))
+        print(f"{name}: done", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"steering": args.steering, "results": out}))
+        return 0
+    print(f"steering={args.steering}, seeds={args.seeds}, margin={m} rad, options={options.to_dict()}")
+    head = ("scene", "success", "valid @1 kHz", "t med [ms]", "t p90 [ms]", "duration [s]", "rho med", "rho max",
+            "iters", "peak qd/vmax", "peak qdd/amax")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for r in out:
+        print(f"| {r['scene']} | {100 * r['success']:.0f} % | {100 * r['valid_1khz']:.0f} % | {r['time_median_ms']:.0f} | {r['time_p90_ms']:.0f} | "
+              f"{r['duration_median_s']:.3f} | {r['rho_median']:.3f} | {r['rho_max']:.3f} | "
+              f"{r['iterations_median']:.0f} | {r['v_peak']:.4f} | {r['a_peak']:.4f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    t0 = time.perf_counter()
+    code = main()
+    print(f"(total {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    sys.exit(code)

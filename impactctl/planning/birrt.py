@@ -1,0 +1,296 @@
+"""Kinodynamic bidirectional RRT with go-to-time steering (paper sec. III, Algorithm 1).
+
+A forward tree grows from the start state (possibly moving) and a backward tree from the goal states
+(alternative IK solutions of one via-point, all roots of that tree). Each iteration samples a state,
+steers into the first tree from its nearest node (go-to time), and -- when that edge is valid -- into
+the second tree; a sample added to both trees closes a start -> goal path whose cost (its duration) is
+recorded. The trees swap roles each iteration (Algorithm 1, lines 31-32). The search is anytime: it
+keeps the cheapest path, then shortcutting (:mod:`impactctl.planning.shortcut`) shortens it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from impactctl.errors import PlanningError
+from impactctl.planning.options import PlannerOptions
+from impactctl.planning.result import PlanResult, PlanStatus
+from impactctl.planning.retime import jerk_steer, retime_jerk_limited
+from impactctl.planning.shortcut import shortcut
+from impactctl.planning.validity import edge_is_valid
+from impactctl.steering import dimit
+from impactctl.steering.trajectory import Trajectory
+from impactctl.types import JointLimits, JointState
+
+#: Tolerance on limits when accepting start and goal states (rounding of upstream computations).
+STATE_TOL = 1e-9
+
+
+class _Tree:
+    """Append-only tree in preallocated arrays (grown by doubling).
+
+    ``edges[i]`` is the segment between node i and its parent, always in forward time: parent -> i in
+    the forward tree, i -> parent in the backward tree. ``cost[i]`` is the time to the root [s].
+    """
+
+    def __init__(self, n: int, capacity: int) -> None:
+        capacity = max(int(capacity), 4)
+        self.Q = np.empty((capacity, n))
+        self.QD = np.empty((capacity, n))
+        self.parent = np.empty(capacity, dtype=np.int64)
+        self.cost = np.empty(capacity)
+        self.root = np.empty(capacity, dtype=np.int64)
+        self.edges: list = []
+        self.size = 0
+
+    def _grow(self) -> None:
+        cap = 2 * self.cost.size
+        for name in ("Q", "QD"):
+            old = getattr(self, name)
+            new = np.empty((cap, old.shape[1]))
+            new[: self.size] = old[: self.size]
+            setattr(self, name, new)
+        for name in ("parent", "cost", "root"):
+            old = getattr(self, name)
+            new = np.empty(cap, dtype=old.dtype)
+            new[: self.size] = old[: self.size]
+            setattr(self, name, new)
+
+    def add(self, q: np.ndarray, qd: np.ndarray, parent: int, cost: float, root: int, edge) -> int:
+        if self.size == self.cost.size:
+            self._grow()
+        i = self.size
+        self.Q[i] = q
+        self.QD[i] = qd
+        self.parent[i] = parent
+        self.cost[i] = cost
+        self.root[i] = root
+        self.edges.append(edge)
+        self.size += 1
+        return i
+
+    def state(self, i: int) -> JointState:
+        return JointState(self.Q[i], self.QD[i])
+
+    def branch(self, i: int) -> list:
+        """Edges from node i up to its root (node i's edge first)."""
+        out = []
+        while self.parent[i] >= 0:
+            out.append(self.edges[i])
+            i = int(self.parent[i])
+        return out
+
+
+class BiRRT:
+    """Kinodynamic BiRRT planner (Algorithm 1) for one robot or a stacked joint space.
+
+    Args:
+        limits: Joint limits (q, v, a; j for ``steering="ruckig"``).
+        is_valid: Configuration validity check ``q -> bool`` (collisions, any callable).
+        options: :class:`PlannerOptions`.
+    """
+
+    def __init__(self, limits: JointLimits, is_valid: Callable[[np.ndarray], bool],
+                 options: PlannerOptions = PlannerOptions()) -> None:
+        if not isinstance(limits, JointLimits):
+            raise PlanningError("limits must be a JointLimits value")
+        if not callable(is_valid):
+            raise PlanningError("is_valid must be a callable q -> bool")
+        if not isinstance(options, PlannerOptions):
+            raise PlanningError("options must be a PlannerOptions value")
+        if options.steering == "ruckig" and limits.j_max is None:
+            raise PlanningError("steering='ruckig' needs jerk limits", hint="set JointLimits.j_max")
+        self.limits = limits
+        self.is_valid = is_valid
+        self.options = options
+        self._v_bound = float(limits.v_max.max())
+
+    # ----------------------------------------------------------------------------------------- checks
+    def _valid(self, q: np.ndarray) -> bool:
+        return bool(self.is_valid(np.asarray(q, dtype=float)))
+
+    def _in_limits(self, s: JointState) -> bool:
+        lim = self.limits
+        return bool(np.all(s.q >= lim.q_min - STATE_TOL) and np.all(s.q <= lim.q_max + STATE_TOL)
+                    and np.all(np.abs(s.qd) <= lim.v_max * (1.0 + STATE_TOL))
+                    and np.all(np.abs(s.acceleration) <= lim.a_max * (1.0 + STATE_TOL)))
+
+    def _check_dof(self, name: str, s) -> None:
+        if not isinstance(s, JointState):
+            raise PlanningError(f"{name} must be a JointState, got {type(s).__name__}")
+        if s.dof != self.limits.dof:
+            raise PlanningError(f"{name} has {s.dof} joints, the limits have {self.limits.dof}")
+
+    def edge_valid(self, segment) -> bool:
+        """Configuration validity along ``segment`` at ``options.edge_resolution_rad``."""
+        return edge_is_valid(segment, self._valid, self.options.edge_resolution_rad, self._v_bound)
+
+    # -------------------------------------------------------------------------------------- sampling
+    def _sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """q uniform in the limits; qd uniform among velocities from which each joint can still stop
+        inside its limits: |qd| <= min(vmax, sqrt(2 amax * distance to the limit ahead)), scaled by
+        ``options.sample_velocity_scale``."""
+        lim = self.limits
+        q = rng.uniform(lim.q_min, lim.q_max)
+        u = rng.uniform(0.0, 1.0, lim.dof)
+        b_pos = np.minimum(lim.v_max, np.sqrt(2.0 * lim.a_max * (lim.q_max - q)))
+        b_neg = np.minimum(lim.v_max, np.sqrt(2.0 * lim.a_max * (q - lim.q_min)))
+        return q, self.options.sample_velocity_scale * (-b_neg + u * (b_pos + b_neg))
+
+    # --------------------------------------------------------------------------------------- extend
+    def _extend(self, tree: _Tree, forward: bool, q: np.ndarray, qd: np.ndarray):
+        """Connect the state (q, qd) to ``tree`` from its nearest node by go-to time.
+
+        Cheap lower bound max_i T_i for every node in one call, exact synchronised time for the k best;
+        up to ``parent_attempts`` of them are tried, nearest first, until an edge stays in the limits
+        and is valid.
+
+        Returns:
+            (node index, cost-to-root [s]) or None.
+        """
+        lim, m = self.limits, tree.size
+        Q, QD = tree.Q[:m], tree.QD[:m]
+        lb = dimit.goto_time(Q, QD, q, qd, lim, False) if forward else dimit.goto_time(q, qd, Q, QD, lim,
+                                                                                        False)
+        k = min(self.options.k_nearest_exact, m)
+        cand = np.argpartition(lb, k - 1)[:k] if k < m else np.arange(m)
+        cand = np.sort(cand[np.isfinite(lb[cand])])
+        if cand.size == 0:
+            return None
+        if forward:
+            exact = dimit.goto_time(tree.Q[cand], tree.QD[cand], q, qd, lim, True)
+        else:
+            exact = dimit.goto_time(q, qd, tree.Q[cand], tree.QD[cand], lim, True)
+        sample = JointState(q, qd)
+        for j in np.lexsort((cand, exact))[: self.options.parent_attempts]:
+            t_go = float(exact[j])
+            if not math.isfinite(t_go):
+                break
+            node = int(cand[j])
+            a, b = (tree.state(node), sample) if forward else (sample, tree.state(node))
+            seg = dimit.steer(a, b, lim, duration=t_go)
+            if seg is None:
+                continue
+            if self.edge_valid(seg):
+                cost = float(tree.cost[node]) + t_go
+                return tree.add(q, qd, node, cost, int(tree.root[node]), seg), cost
+        return None
+
+    # ------------------------------------------------------------------------------------------ plan
+    def plan(self, start: JointState, goals: list[JointState], rng: np.random.Generator) -> PlanResult:
+        """Plan a minimum-time valid trajectory from ``start`` to the cheapest of ``goals``.
+
+        Args:
+            start: Start state (q [rad], qd [rad/s], optional qdd [rad/s^2]); may be moving.
+            goals: Alternative goal states (e.g. several IK solutions of one via-point).
+            rng: Source of all randomness.
+
+        Returns:
+            A :class:`PlanResult`; failures (invalid start, no goal, budget exhausted) are statuses.
+        """
+        t_start = time.perf_counter()
+        opt, lim = self.options, self.limits
+        if not isinstance(rng, np.random.Generator):
+            raise PlanningError("rng must be a numpy.random.Generator", hint="use np.random.default_rng(seed)")
+        self._check_dof("start", start)
+        goals = list(goals)
+        for i, g in enumerate(goals):
+            self._check_dof(f"goals[{i}]", g)
+
+        def result(status, traj=None, duration=math.inf, lower=math.inf, nf=0, nb=0, it=0, gi=None,
+                   jerk=None, n_sc=0):
+            return PlanResult(status, traj, float(duration), float(lower), time.perf_counter() - t_start,
+                              nf, nb, it, opt.seed, gi, jerk, n_sc)
+
+        if not self._in_limits(start) or not self._valid(start.q):
+            return result(PlanStatus.START_INVALID)
+        if not goals:
+            return result(PlanStatus.NO_GOAL)
+        ok = [i for i, g in enumerate(goals) if self._in_limits(g) and self._valid(g.q)]
+        if not ok:
+            return result(PlanStatus.GOAL_INVALID)
+
+        gq = np.array([goals[i].q for i in ok])
+        gqd = np.array([np.clip(goals[i].qd, -lim.v_max, lim.v_max) for i in ok])
+        sq, sqd = start.q, np.clip(start.qd, -lim.v_max, lim.v_max)
+        t_direct = np.atleast_1d(dimit.goto_time(sq, sqd, gq, gqd, lim, True))
+        lower = float(t_direct.min())
+
+        best_cost, best_traj, best_goal, best_pair = math.inf, None, None, None
+        # Direct steer start -> each goal, fastest first (Fig. 3: the IK solutions are tried first).
+        for j in np.lexsort((np.arange(len(ok)), t_direct)):
+            if not math.isfinite(t_direct[j]):
+                break
+            seg = dimit.steer(JointState(sq, sqd), JointState(gq[j], gqd[j]), lim, duration=float(t_direct[j]))
+            if seg is not None and self.edge_valid(seg):
+                best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory([seg]), ok[j]
+                break
+
+        fwd = _Tree(lim.dof, min(opt.max_iterations, 4096) + 1)
+        bwd = _Tree(lim.dof, min(opt.max_iterations, 4096) + len(ok))
+        fwd.add(sq, sqd, -1, 0.0, -1, None)
+        for j, i in enumerate(ok):
+            bwd.add(gq[j], gqd[j], -1, 0.0, i, None)
+
+        it = 0
+        if best_cost > lower * (1.0 + 1e-12):  # the direct steer is optimal when valid and fastest
+            it_best = 0
+            forward_first = True
+            while it < opt.max_iterations:
+                if best_pair is not None or best_traj is not None:
+                    if opt.stall_iterations is not None and it - it_best >= opt.stall_iterations:
+                        break
+                if time.perf_counter() - t_start >= opt.time_budget_s:
+                    break
+                it += 1
+                q, qd = self._sample(rng)
+                if self._valid(q):
+                    first, second = (fwd, bwd) if forward_first else (bwd, fwd)
+                    ext = self._extend(first, first is fwd, q, qd)
+                    if ext is not None:
+                        ext2 = self._extend(second, second is fwd, q, qd)
+                        if ext2 is not None and ext[1] + ext2[1] < best_cost:
+                            best_cost, it_best = ext[1] + ext2[1], it
+                            ia, ib = (ext[0], ext2[0]) if first is fwd else (ext2[0], ext[0])
+                            best_pair, best_traj = (ia, ib), None
+                forward_first = not forward_first  # Algorithm 1, lines 31-32.
+
+        if best_pair is not None:
+            ia, ib = best_pair
+            best_traj = Trajectory(fwd.branch(ia)[::-1] + bwd.branch(ib))
+            best_goal = int(bwd.root[ib])
+        if best_traj is None:
+            return result(PlanStatus.TIMEOUT, lower=lower, nf=fwd.size, nb=bwd.size, it=it)
+
+        def goto(q0, v0, q1, v1):
+            return dimit.goto_time(q0, v0, q1, v1, lim)
+
+        traj, n_sc = best_traj, 0
+        if opt.shortcut_iterations > 0 and best_cost > lower * (1.0 + 1e-9):
+            traj, n_sc = shortcut(traj, lambda a, b, t: dimit.steer(a, b, lim, duration=t), self.edge_valid,
+                                  rng, opt.shortcut_iterations, opt.shortcut_time_s, goto_time=goto,
+                                  stall=opt.shortcut_stall)
+        duration, jerk = float(traj.duration), None
+        if opt.steering == "ruckig":
+            # Retime the tree path (its waypoints are slow sampled states); the shortcut path's joins
+            # often lie on vmax-coasting stretches where Ruckig's DoF synchronisation needs much longer
+            # durations, so it is only the fallback. Then shortcut again with the jerk-limited steer.
+            goal = goals[best_goal]
+            jl = None
+            for path in (best_traj, traj):
+                jl = retime_jerk_limited(path, start, goal, lim, self.edge_valid)
+                if jl is not None:
+                    break
+            if jl is None:
+                return result(PlanStatus.TIMEOUT, lower=lower, nf=fwd.size, nb=bwd.size, it=it, n_sc=n_sc)
+            if opt.shortcut_iterations > 0:
+                jl, n_jl = shortcut(jl, lambda a, b, t: jerk_steer(a, b, lim), self.edge_valid, rng,
+                                    opt.shortcut_iterations, opt.shortcut_time_s, goto_time=goto,
+                                    stall=opt.shortcut_stall)
+                n_sc += n_jl
+            traj, jerk = jl, float(jl.duration)
+        return result(PlanStatus.FOUND, traj, duration, lower, fwd.size, bwd.size, it, best_goal, jerk, n_sc)

@@ -1,0 +1,94 @@
+"""What a planner run returns: a status (failure is a value, not an exception) and the trajectory."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+class PlanStatus(str, enum.Enum):
+    """Outcome of one planning query.
+
+    FOUND: a valid trajectory start -> one of the goals was found.
+    TIMEOUT: the iteration cap or the time budget ran out before a valid trajectory was found.
+    START_INVALID: the start state is outside the limits (q, qd, qdd) or ``is_valid(start.q)`` is False.
+    GOAL_INVALID: every goal state is outside the limits or in collision.
+    NO_GOAL: the list of goals is empty.
+    """
+
+    FOUND = "found"
+    TIMEOUT = "timeout"
+    START_INVALID = "start_invalid"
+    GOAL_INVALID = "goal_invalid"
+    NO_GOAL = "no_goal"
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Result of :meth:`impactctl.planning.BiRRT.plan`.
+
+    Attributes:
+        status: See :class:`PlanStatus`.
+        trajectory: The planned :class:`impactctl.steering.trajectory.Trajectory` (None unless FOUND). In
+            ``steering="ruckig"`` mode this is the jerk-limited retimed trajectory.
+        duration: Duration of the planned acceleration-limited (DIMIT) path [s] (inf unless FOUND).
+        lower_bound: Obstacle-free minimum time [s]: the synchronised DIMIT minimum time of the direct
+            steer start -> best goal (the smallest over the valid goals; inf if none has a profile).
+        planning_time_s: Wall-clock time spent in ``plan`` [s].
+        n_nodes_forward: Nodes of the forward tree (rooted at the start).
+        n_nodes_backward: Nodes of the backward tree (rooted at the goals).
+        iterations: BiRRT iterations run (0 when the direct steer was optimal and valid).
+        seed: ``PlannerOptions.seed`` (recorded, informative), or None.
+        goal_index: Index into ``goals`` of the goal that was reached (None unless FOUND).
+        jerk_limited_duration: Duration of the jerk-limited retimed trajectory [s] (None in dimit mode).
+        shortcut_iterations: Shortcut attempts made (for replaying a run; see docs/planning.md).
+    """
+
+    status: PlanStatus
+    trajectory: Any | None  # impactctl.steering.trajectory.Trajectory
+    duration: float
+    lower_bound: float
+    planning_time_s: float
+    n_nodes_forward: int
+    n_nodes_backward: int
+    iterations: int
+    seed: int | None
+    goal_index: int | None
+    jerk_limited_duration: float | None = None
+    shortcut_iterations: int = 0
+
+    @property
+    def found(self) -> bool:
+        return self.status is PlanStatus.FOUND
+
+    @property
+    def ratio(self) -> float:
+        """duration / lower_bound (>= 1 up to rounding; inf unless FOUND)."""
+        if not self.found or not math.isfinite(self.lower_bound) or self.lower_bound <= 0.0:
+            return math.inf if not self.found else 1.0
+        return self.duration / self.lower_bound
+
+    def to_dict(self, include_trajectory: bool = False) -> dict:
+        """JSON-ready summary (inf becomes None); the trajectory only when asked for."""
+        def num(x):
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        d = {
+            "status": self.status.value,
+            "found": self.found,
+            "duration": num(self.duration),
+            "lower_bound": num(self.lower_bound),
+            "planning_time_s": float(self.planning_time_s),
+            "n_nodes_forward": int(self.n_nodes_forward),
+            "n_nodes_backward": int(self.n_nodes_backward),
+            "iterations": int(self.iterations),
+            "shortcut_iterations": int(self.shortcut_iterations),
+            "seed": self.seed,
+            "goal_index": self.goal_index,
+            "jerk_limited_duration": num(self.jerk_limited_duration),
+        }
+        if include_trajectory and self.trajectory is not None:
+            d["trajectory"] = self.trajectory.to_dict()
+        return d

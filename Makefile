@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/impactctl validate tasks/box_grab_toss.yaml
+	$(BIN)/impactctl run tasks/box_grab_toss.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2

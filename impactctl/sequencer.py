@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from impactctl.errors import PlanningError
+from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.robot import Cell
@@ -279,23 +279,40 @@ class Sequencer:
         return res
 
     def _carry(self, i, k, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan):
-        """Dual-arm carrying leg in the object's task space, to the via-point's object state."""
-        from impactctl.skills.cooperative import carry
+        """Dual-arm carrying leg in the object's task space, to one of the via-point's object states.
+
+        A moving goal (a dual-arm release) is reached in two carries: to a wind-up pose at rest, then a
+        straight run-up that accelerates uniformly into the goal's velocity (each object-space axis a
+        single ramp), so the object never backs off or dips on the way to the release.
+        Returns (trajectory, chosen candidate index, lower bound [s]).
+        """
+        from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
 
         releases = splan.data.get("object_release_states") or splan.data.get("object_states")
         if not releases:
             raise PlanningError(f"steps[{i}]: via-point {k} moves an object held by two arms, but the skill "
                                 "gives no object state to carry it to")
+        lim = CarryLimits()
         last_err = None
+        arms = tuple(vp.robots)
         for c, target in enumerate(releases):
+            goal = ObjectTarget.of(target)
             try:
-                res = carry(self.cell, tuple(vp.robots), obj.tool_T_object, state, obj, target,
-                            rng=self.rng)
-            except PlanningError as err:  # try the next candidate
+                if np.any(goal.twist != 0.0):
+                    windup = _windup(goal, lim)
+                    first = carry(self.cell, arms, obj.tool_T_object, state, obj, windup, rng=self.rng)
+                    # no slowed-down retries: at lower accelerations the straight run-up would not fit
+                    run = carry(self.cell, arms, obj.tool_T_object, first.trajectory.end_state, windup, goal,
+                                rng=self.rng, max_retries=0)
+                    return Trajectory.concat(first.trajectory, run.trajectory), c, \
+                        first.lower_bound_s + run.lower_bound_s
+                res = carry(self.cell, arms, obj.tool_T_object, state, obj, goal, rng=self.rng)
+            except (PlanningError, UnreachableTarget) as err:  # try the next candidate
                 last_err = err
                 continue
             return res.trajectory, c, res.lower_bound_s
-        raise PlanningError(f"steps[{i}]: cannot carry {obj.name} to any candidate: {last_err}")
+        raise PlanningError(f"steps[{i}]: the arms cannot carry {obj.name} to any of the {len(releases)} "
+                            f"candidate states of via-point {k}: {last_err}")
 
     def _stop_leg(self, state: JointState, arms) -> Trajectory:
         """Minimum-time stop from the contact state, continuing along the motion (the pads' squeeze)."""
@@ -341,6 +358,24 @@ class Sequencer:
         if vp.event == "release":
             data["release_delay_s"] = vp.event_delay_s
         return _jsonable_data(data)
+
+
+def _windup(goal, lim) -> np.ndarray:
+    """Object pose (4x4, at rest) from which a uniform acceleration reaches ``goal`` (pose, twist).
+
+    Run-up time tau: the largest per-axis ramp time |rate| / (limit / sqrt 3) (the carry's per-axis
+    bounds); position tau v / 2 behind the goal, orientation turned back by tau w / 2.
+    """
+    from impactctl.skills.cooperative import _exp3
+
+    v, w = goal.twist[:3], goal.twist[3:]
+    k = 1.0 / np.sqrt(3.0)
+    tau = max(float(np.max(np.abs(v))) / (lim.a_lin * k), float(np.max(np.abs(w))) / (lim.a_ang * k), 1e-3)
+    T = np.array(goal.pose, dtype=float)
+    T_w = np.eye(4)
+    T_w[:3, 3] = T[:3, 3] - 0.5 * tau * v
+    T_w[:3, :3] = _exp3(-0.5 * tau * w) @ T[:3, :3]
+    return T_w
 
 
 def _pose_se3(pose: Pose):

@@ -1,16 +1,16 @@
-# Two Franka Panda arms facing each other across a 0.9 m work area centred on the world origin:
-#   left  at y = +0.45 m, yawed -90 deg, so its x axis (its "front") points along world -y;
-#   right at y = -0.45 m, yawed +90 deg, so its x axis points along world +y.
-# Both bases stand at z = 0 (e.g. on a table whose top is z = 0). A parcel at the origin on that table
-# is 0.45 m in front of each base, well inside both workspaces; at `home` the two tool points are
-# 0.29 m apart at z = 0.49 m. Fingers are locked closed (0.0 m). Limits: DESIGN.md sec. 5.
+# Two Franka Panda arms side by side, 0.9 m apart, both facing +x over a shared work area in front of them:
+#   left  at y = +0.45 m, right at y = -0.45 m, bases at z = 0 (on a table whose top is z = 0), no yaw.
+# A parcel at about x = 0.45-0.6 m, y = 0 is in front of both: the right arm can push it along +x (box),
+# and both arms can press pads on its +-y faces (grab) with the tools pointing sideways, a well-conditioned
+# posture (facing arms would have to point their tools radially outwards, next to the Panda's joint 4-6
+# limits). Fingers are locked closed (0.0 m). Limits: DESIGN.md sec. 5.
 name: dual_panda
-summary: Two Franka Panda arms facing each other across a 0.9 m work area.
+summary: Two Franka Panda arms side by side, 0.9 m apart, facing a shared work area.
 arms:
   left:
     urdf: panda_description/urdf/panda.urdf     # relative to example-robot-data's share/example-robot-data/robots
     srdf: panda_description/srdf/panda.srdf
-    base: {position: [0.0, 0.45, 0.0], rpy: [0.0, 0.0, -1.5707963267948966]}
+    base: {position: [0.0, 0.45, 0.0], rpy: [0.0, 0.0, 0.0]}
     tool_frame: panda_hand_tcp
     tool_offset: {position: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
     home: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
@@ -25,7 +25,7 @@ arms:
   right:
     urdf: panda_description/urdf/panda.urdf
     srdf: panda_description/srdf/panda.srdf
-    base: {position: [0.0, -0.45, 0.0], rpy: [0.0, 0.0, 1.5707963267948966]}
+    base: {position: [0.0, -0.45, 0.0], rpy: [0.0, 0.0, 0.0]}
     tool_frame: panda_hand_tcp
     tool_offset: {position: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
     home: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]

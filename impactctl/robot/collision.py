@@ -173,16 +173,17 @@ class CollisionChecker:
         self.model, self._arm_geom = model, geom
         self.data = model.createData()
         self._q_full = np.zeros(model.nq)
-        self._planned_idx = []
+        idx_of = {}
         for name in cell.arm_names:
             arm = cell.arms[name]
             first = model.joints[model.getJointId(f"{name}/{arm.model.names[1]}")].idx_q
             idx = np.arange(first, first + arm.nq)
             if name in self.arm_names:
-                self._planned_idx.append(idx)
+                idx_of[name] = idx
             else:
                 self._q_full[idx] = self._fixed.get(name, arm.home)
-        self._planned_idx = np.concatenate(self._planned_idx)
+        # q_stacked is in the order of arm_names, whatever the cell's order
+        self._planned_idx = np.concatenate([idx_of[name] for name in self.arm_names])
         self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
         # owner arm of every arm geometry, and the SRDF-filtered self pairs by name

@@ -50,7 +50,7 @@ class CarryLimits:
 
     v_max: float = 1.7
     w_max: float = 2.5
-    a_lin: float = 4.0
+    a_lin: float = 4.0  # = impactctl.skills.toss_nlp.DUAL_RUNUP_ACCELERATION * sqrt(3)
     a_ang: float = 8.0
 
     def scaled(self, k: float) -> "CarryLimits":
@@ -252,6 +252,31 @@ def carry(cell, arms, grasps: dict, start: JointState, start_object, goal, *, li
                         hint="carry a shorter distance or ask for a lower goal velocity")
 
 
+def _follow_ik(arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
+               tol: float = 1e-10, max_iter: int = 30) -> np.ndarray | None:
+    """Tool pose ``T_des`` reached from the previous sample of a carry, on the same IK branch.
+
+    Predictor ``q_prev + dt qd_prev`` then unclipped Gauss-Newton (minimum-norm steps) on the
+    world-aligned pose error [p_des - p; log(R_des R^T)]; the limits are checked on the converged
+    configuration (projecting every iterate onto the limits, as the global IK does, stalls next to a
+    limit that the solution itself respects). None when it does not converge, or converges outside.
+    """
+    import pinocchio as pin
+
+    q = q_prev + dt * qd_prev
+    for _ in range(max_iter):
+        M = arm.fk(q)
+        e = np.concatenate([T_des[:3, 3] - M.translation, pin.log3(T_des[:3, :3] @ M.rotation.T)])
+        if float(e @ e) < tol * tol:
+            break
+        q = q + np.linalg.lstsq(arm.jacobian(q), e, rcond=None)[0]
+    else:
+        return None
+    if np.any(q < arm.limits.q_min) or np.any(q > arm.limits.q_max):
+        return None
+    return q
+
+
 def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt) -> CarryResult:
     seg, R0 = _steer_object(T0, tw0, target.pose, target.twist, lim)
     T = seg.duration
@@ -264,6 +289,8 @@ def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt
     X, XD, _ = seg.at_time(times)
     Qs, QDs, poses, speeds, wspeeds = [], [], [], [], []
     q_prev = list(q_start)
+    qd_prev = list(start.split([cell.arms[a].nq for a in arms]))
+    qd_prev = [s.qd for s in qd_prev]
     over, why = 0.0, ""
     for k, t in enumerate(times):
         p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
@@ -282,7 +309,9 @@ def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt
             if k == 0:
                 q = q_start[i]
             else:
-                sols = A.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2, q_seed=q_prev[i])
+                q_f = _follow_ik(A, T_tool, q_prev[i], qd_prev[i], times[k] - times[k - 1])
+                sols = [q_f] if q_f is not None else A.ik(matrix_to_se3(T_tool), rng, n_solutions=1,
+                                                          max_restarts=2, q_seed=q_prev[i])
                 if not sols or np.abs(sols[0] - q_prev[i]).max() > MAX_JOINT_STEP:
                     raise UnreachableTarget(
                         f"arm {a} cannot follow the carried object at t = {t:.3f} s (object at "
@@ -297,6 +326,7 @@ def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt
                 over = max(over, float(np.max(np.abs(qd_free) / A.limits.v_max)), 1.0 + 1e-6)
                 why = f"arm {a} at t = {t:.3f} s: {sol.message}"
             q_prev[i] = q
+            qd_prev[i] = sol.qd
             q_row.append(q)
             qd_row.append(sol.qd)
         Qs.append(np.concatenate(q_row))

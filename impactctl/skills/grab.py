@@ -112,12 +112,19 @@ class GrabSkill(Skill):
             q_now = ctx.world.robots[name].q
             sols = []
             for R in tool_orientations(n, [0.0, 0.0, -1.0], 4):
-                sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=2, q_seed=q_now)]
+                sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=4, q_seed=q_now)]
             if not sols:
                 raise UnreachableTarget(f"arm {name} cannot reach the face of {step.object} at "
                                         f"{np.round(p, 3).tolist()} with the tool along {np.round(n, 3).tolist()}",
                                         closest=p, hint="place the parcel between the arms, within reach")
-            sols.sort(key=lambda s: float(np.linalg.norm(s[0] - q_now)))
+            # Prefer the grasps with the most room on every joint: the lift and a toss's run-up move the
+            # arms on from there, and a grasp next to a wrist limit cannot follow the parcel.
+            lim = A.limits
+
+            def key(sol, lim=lim):  # the smallest joint-limit margin, relative to each joint's half range
+                half = 0.5 * (lim.q_max - lim.q_min)
+                return -float(np.min(np.minimum(sol[0] - lim.q_min, lim.q_max - sol[0]) / half))
+            sols.sort(key=key)
             per_arm.append(sols[:n_max])
         m_eff = [max(effective_mass(A, q, n) for q, _ in sols)
                  for A, n, sols in ((A0, n0, per_arm[0]), (A1, n1, per_arm[1]))]

@@ -143,6 +143,30 @@ class ReleaseSolver:
                         np.linalg.norm(tw[:3]) / (0.95 * arm.ee_v_max), np.linalg.norm(tw[3:]) / (0.95 * arm.ee_w_max))
         return np.concatenate([np.concatenate([q, qd / scale]) for q, qd in zip(qs, qds)])
 
+    def _carried_seeds(self, current, rng, tool_T_object, target, grasp2) -> list[list[np.ndarray]]:
+        """... and, first, the parcel carried (same orientation) towards the target and up: both arms'
+        grasp-consistent IK near their current configurations (a natural two-arm swing)."""
+        from impactctl.skills.geometry import matrix_to_se3
+
+        T_now = np.asarray(self.arms[0].fk(current[0]).homogeneous) @ np.asarray(tool_T_object)
+        d = np.asarray(target, dtype=float)[:2] - T_now[:2, 3]
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        tool1 = np.linalg.inv(np.asarray(tool_T_object))
+        seeds = []
+        for ahead, up in ((0.10, 0.15), (0.15, 0.25), (0.05, 0.30), (0.20, 0.10)):
+            T = T_now.copy()
+            T[:2, 3] += ahead * d
+            T[2, 3] += up
+            qs = []
+            for arm, q0, T_tool in ((self.arms[0], current[0], T @ tool1), (self.arms[1], current[1], T @ grasp2)):
+                sol = arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=3, q_seed=q0)
+                if not sol:
+                    break
+                qs.append(sol[0])
+            if len(qs) == 2:
+                seeds.append(qs)
+        return seeds
+
     def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object, target,
                         grasp2=None, n_random: int = N_RANDOM_STARTS) -> list[np.ndarray]:
         """Aimed guesses from the current state, home, random configurations, plus previous solutions."""
@@ -151,8 +175,9 @@ class ReleaseSolver:
             seeds.append([self.arms[0].home.copy()])
             lim = self.arms[0].limits
             seeds += [[rng.uniform(lim.q_min, lim.q_max)] for _ in range(n_random)]
-        else:  # random configurations would break the grasp: perturb the current (consistent) one
+        else:  # random configurations would break the grasp: perturb the current (consistent) one ...
             seeds += [[q + rng.normal(0.0, 0.15, q.size) for q in current] for _ in range(n_random // 2)]
+            seeds = self._carried_seeds(current, rng, tool_T_object, target, grasp2) + seeds
         guesses = [self._aim(qs, tool_T_object, target, grasp2) for qs in seeds]
         return list(reversed(self.previous[-3:])) + guesses
 
@@ -174,8 +199,14 @@ class ReleaseSolver:
         with_o = R_desired is not None and weights[1] > 0
         nlp = self.nlp(with_o)
         w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)
+        R_current, z_current = None, -np.inf
+        if object_T_tool2 is not None:  # two arms: the object's pose now (bounds its turn and run-up)
+            M = self.arms[0].fk(current[0])
+            T_now = np.asarray(M.homogeneous) @ np.asarray(tool_T_object)
+            R_current, z_current = T_now[:3, :3], float(T_now[2, 3])
         params = toss_nlp.pack_parameters(target, v_desired, w, tool_T_object, inertia,
-                                          np.eye(3) if R_desired is None else R_desired, object_T_tool2)
+                                          np.eye(3) if R_desired is None else R_desired, object_T_tool2,
+                                          R_current, z_current)
         target = np.asarray(target, dtype=float)
         good: list[ReleaseCandidate] = []
         best: ReleaseCandidate | None = None

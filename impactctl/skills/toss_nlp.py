@@ -43,7 +43,7 @@ MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the 
 # Parameter layout: target (3), v_desired (3), weights (3), R_1o (9, column-major), r_1o (3),
 # inertia (3), R_d (9, column-major), then for two arms R_o2 (9), r_o2 (3) (obj_T_tool2).
 _NP_SINGLE = 33
-_NP_DUAL = _NP_SINGLE + 12
+_NP_DUAL = _NP_SINGLE + 22  # + object_T_tool2 (12), the object's current orientation (9) and height (1)
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,15 @@ def _free_body_rhs(s, inertia):
     qdot = 0.5 * ca.vertcat(-ca.dot(qv, w), q[0] * w + ca.cross(qv, w))
     wdot = -ca.cross(w, inertia * w) / inertia
     return ca.vertcat(qdot, wdot)
+
+
+#: Largest angular speed of an object released by two arms [rad/s].
+DUAL_W_MAX = 0.5
+#: Per-axis acceleration of the two-arm run-up to the release [m/s^2] (the carry's default linear
+#: limit over sqrt(3), see impactctl.skills.cooperative.CarryLimits).
+DUAL_RUNUP_ACCELERATION = 4.0 / np.sqrt(3.0)
+#: Largest rotation of an object held by two arms between its current and its release orientation [rad].
+DUAL_TURN_MAX = 0.35
 
 
 def landing_rotation_expr(R_o, omega_world, inertia, t_l, n_steps: int = N_RK4):
@@ -179,6 +188,21 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         g_rows += [p2 - p2_want, skew, v2 - v2_want, w2 - w_o, ca.trace(E)]
         lbg += [0.0] * 12 + [2.0]
         ubg += [0.0] * 12 + [np.inf]
+        # Two pads squeezing a parcel release it cleanly only if it barely spins, and the two-arm
+        # run-up (a carry in the object's task space) stays short: bound the release spin.
+        # ... and turn the parcel little from its current orientation R_cur: trace(R_cur^T R_o) =
+        # 1 + 2 cos(angle) >= 1 + 2 cos(DUAL_TURN_MAX).
+        R_cur = ca.reshape(P[45:54], 3, 3)
+        g_rows += [ca.sumsqr(w_o), ca.trace(ca.mtimes(R_cur.T, R_o))]
+        lbg += [-np.inf, 1.0 + 2.0 * np.cos(DUAL_TURN_MAX)]
+        ubg += [DUAL_W_MAX**2, np.inf]
+        # The two-arm run-up accelerates uniformly along a straight line into the release velocity
+        # (impactctl.sequencer); it must start above the parcel's current height z_cur:
+        # z_o - v_z^2 / (2 a) >= z_cur.
+        z_cur = P[54]
+        g_rows += [p_o[2] - z_cur - v_o[2] ** 2 / (2.0 * DUAL_RUNUP_ACCELERATION)]
+        lbg += [0.0]
+        ubg += [np.inf]
 
     gexpr = ca.vertcat(*g_rows)
     opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -196,7 +220,8 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
 
 
 def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inertia, R_desired,
-                    object_T_tool2: np.ndarray | None = None) -> np.ndarray:
+                    object_T_tool2: np.ndarray | None = None, R_current: np.ndarray | None = None,
+                    z_current: float = -np.inf) -> np.ndarray:
     """The NLP parameter vector (layout in the module source)."""
     T = np.asarray(tool_T_object, dtype=float)
     parts = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
@@ -204,7 +229,9 @@ def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inert
              np.asarray(R_desired, float).flatten(order="F")]
     if object_T_tool2 is not None:
         T2 = np.asarray(object_T_tool2, dtype=float)
-        parts += [T2[:3, :3].flatten(order="F"), T2[:3, 3]]
+        R_c = np.eye(3) if R_current is None else np.asarray(R_current, dtype=float)
+        parts += [T2[:3, :3].flatten(order="F"), T2[:3, 3], R_c.flatten(order="F"),
+                  [max(float(z_current), -1e3)]]
     return np.concatenate(parts)
 
 

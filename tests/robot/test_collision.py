@@ -118,13 +118,13 @@ def test_dual_arm_arm_collision(dual, table):
     rng = np.random.default_rng(0)
     cc = CollisionChecker(dual, fixtures=[table])
     assert cc.is_valid(dual.home())
-    same = at(0.0, 0.0, 0.3, DOWN)  # both tools at the same point: the wrists collide
+    same = at(0.45, 0.0, 0.3, DOWN)  # both tools at the same point: the wrists collide
     q = np.r_[left.ik(same, rng, n_solutions=1)[0], right.ik(same, rng, n_solutions=1)[0]]
     assert cc.is_valid(q[:7].tolist() + dual.home("right").tolist()) and not cc.is_valid(q)
     a, b = cc.first_collision(q).split(" <-> ")
     assert a.startswith("left/") and b.startswith("right/")
-    apart = np.r_[left.ik(at(0, 0.12, 0.3, DOWN), rng, n_solutions=1)[0],
-                  right.ik(at(0, -0.12, 0.3, DOWN), rng, n_solutions=1)[0]]
+    apart = np.r_[left.ik(at(0.45, 0.12, 0.3, DOWN), rng, n_solutions=1)[0],
+                  right.ik(at(0.45, -0.12, 0.3, DOWN), rng, n_solutions=1)[0]]
     assert cc.is_valid(apart)
     # planning one arm with the other held still as an obstacle
     single = CollisionChecker(dual, arm_names=["right"], fixtures=[table], fixed_arms={"left": q[:7]})

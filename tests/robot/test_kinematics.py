@@ -71,13 +71,14 @@ def test_fk_matches_pinocchio_with_base(dual, raw_panda):
             np.testing.assert_allclose(poses["panda_hand_tcp"].homogeneous, got.homogeneous, atol=1e-12)
 
 
-def test_bases_face_each_other(dual):
+def test_bases_side_by_side(dual):
     left, right = dual.arms["left"], dual.arms["right"]
     np.testing.assert_allclose(left.base.translation, [0, 0.45, 0])
-    np.testing.assert_allclose(left.base.rotation[:, 0], [0, -1, 0], atol=1e-12)  # left's front: -y
-    np.testing.assert_allclose(right.base.rotation[:, 0], [0, 1, 0], atol=1e-12)  # right's front: +y
-    # A parcel top at the origin is reachable by both with the tool pointing down.
-    down = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0, 0), np.array([0.0, 0.0, 0.10]))
+    np.testing.assert_allclose(right.base.translation, [0, -0.45, 0])
+    np.testing.assert_allclose(left.base.rotation[:, 0], [1, 0, 0], atol=1e-12)  # both face +x
+    np.testing.assert_allclose(right.base.rotation[:, 0], [1, 0, 0], atol=1e-12)
+    # A parcel top in the shared work area in front of the arms is reachable by both, tool down.
+    down = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0, 0), np.array([0.5, 0.0, 0.10]))
     rng = np.random.default_rng(0)
     assert left.ik(down, rng, n_solutions=1) and right.ik(down, rng, n_solutions=1)
 

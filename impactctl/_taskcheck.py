@@ -404,3 +404,22 @@ def _check_steps(doc: _Document, data: dict) -> list[CheckedStep]:
         if step is not None:
             out.append(CheckedStep(i, step))
     return out
+
+
+def locate(path: str | Path, yaml_path: str, message: str) -> ErrorLocation:
+    """``FILE:LINE:COL`` of ``yaml_path`` (e.g. ``steps[2].target``) in the task file ``path``.
+
+    Used for problems found after validation (a skill's unreachable target): the value's position, or
+    its nearest existing ancestor's; line 1, column 1 when the file cannot be read again.
+    """
+    errors: list[ErrorLocation] = []
+    doc = _Document(str(path), errors)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError:
+        return ErrorLocation(str(path), 1, 1, yaml_path, message)
+    ok, _ = doc.parse(text)
+    node = doc.nearest(parse_path(yaml_path)) if ok else None
+    mark = None if node is None else node.start_mark
+    line, col = (mark.line + 1, mark.column + 1) if mark is not None else (1, 1)
+    return ErrorLocation(str(path), line, col, yaml_path, message)

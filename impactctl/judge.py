@@ -14,6 +14,9 @@ import numpy as np
 
 from impactctl.report import StepMeasurement
 
+#: Largest tool position error at a move/pick via-point for the step to count as reached [m] (an impact
+#: skill's via-point error is not judged: its contact can come early, its outcome is what counts).
+VIA_POINT_TOLERANCE_M = 0.01
 #: Largest first-contact time difference of the two pads for a grab to count as simultaneous [s].
 GRAB_ARRIVAL_TOLERANCE_S = 2e-3
 
@@ -22,10 +25,18 @@ def _finite(x) -> bool:
     return x is not None and all(math.isfinite(float(v)) for v in np.atleast_1d(np.asarray(x, dtype=float)))
 
 
-def judge_step(step, measured_outcome: dict[str, Any], prediction: dict[str, Any]) -> tuple[str, str]:
-    """(status, message) of one step from its task-file step, the measured outcome and the prediction."""
+def judge_step(step, measured_outcome: dict[str, Any], prediction: dict[str, Any],
+               tracking: dict[str, Any] | None = None) -> tuple[str, str]:
+    """(status, message) of one step from its task-file step, the measured outcome, the prediction and
+    the tracking numbers."""
     skill = step.skill
     problems: list[str] = []
+    if skill in ("move", "pick") and tracking is not None:
+        err = tracking.get("via_point_position_error_m")
+        if _finite(err) and err > VIA_POINT_TOLERANCE_M:
+            problems.append(f"the tool missed its via-point by {err:.3f} m (> {VIA_POINT_TOLERANCE_M:.3f} m): "
+                            f"the arm could not track the plan (max joint error "
+                            f"{tracking.get('max_position_error_rad', float('nan')):.3f} rad)")
     if skill == "toss":
         err = measured_outcome.get("landing_error_m")
         if not _finite(err):
@@ -71,7 +82,8 @@ def measurements(task, plan, sim_result) -> list[StepMeasurement]:
     out = []
     for r in sim_result.steps:
         step = task.steps[r.index]
-        status, message = judge_step(step, r.outcome, records[r.index].prediction)
-        out.append(StepMeasurement(index=r.index, tracking=r.tracking.to_dict(), outcome=dict(r.outcome),
+        tracking = r.tracking.to_dict()
+        status, message = judge_step(step, r.outcome, records[r.index].prediction, tracking)
+        out.append(StepMeasurement(index=r.index, tracking=tracking, outcome=dict(r.outcome),
                                    status=status, message=message))
     return out

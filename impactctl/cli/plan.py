@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 
 import typer
 
 from impactctl.cli.common import console, print_json
+from impactctl.errors import ImpactError, InfeasibleSkill, TaskFileError, UnreachableTarget
 
 
 def load_and_plan(file: Path, seed: int | None):
@@ -33,8 +35,22 @@ def load_and_plan(file: Path, seed: int | None):
         def progress(i: int, n: int, label: str) -> None:
             bar.update(job, completed=i, description=f"step {min(i + 1, n)}/{n} {label}")
 
-        plan = Sequencer(task, cell, seed, progress).plan()
+        try:
+            plan = Sequencer(task, cell, seed, progress).plan()
+        except (UnreachableTarget, InfeasibleSkill) as err:
+            raise located(file, err) from err
     return task, cell, plan, seed, time.perf_counter() - t0
+
+
+def located(file: Path, err: ImpactError) -> ImpactError:
+    """A skill's bad-input error whose message starts with a YAML path (``steps[2].target: ...``) as a
+    ``FILE:LINE:COL: steps[2].target: ...`` task-file error (exit code 2); others unchanged."""
+    from impactctl._taskcheck import locate
+
+    m = re.match(r"^(steps\[\d+\](?:\.[A-Za-z_][\w]*|\[\d+\])*):? (.*)$", err.message, re.S)
+    if m is None:
+        return err
+    return TaskFileError([locate(file, m.group(1), m.group(2))], hint=err.hint)
 
 
 def plan(file: Path = typer.Argument(..., help="Task file (YAML)."),

@@ -27,7 +27,7 @@ from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, rpy_to_matrix,
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
-from impactctl.types import JointState
+from impactctl.types import JointLimits, JointState
 
 #: A held object is collision-checked this much smaller on every side [m] (it touches its support
 #: at the moment it is attached).
@@ -96,6 +96,13 @@ class Sequencer:
                 self.fixtures.append(ContainerGeometry(name, np.asarray(f.size), f.wall, bottom))
             else:
                 self.fixtures.append(BoxGeometry(name, np.asarray(f.size), se3))
+
+    def planning_limits(self, arms) -> JointLimits:
+        """The arms' joint limits with the acceleration bound scaled by ``planner.acceleration_fraction``:
+        a minimum-time trajectory rides its limits, and the 1 kHz tracker needs headroom to correct
+        errors (the tracker itself enforces the full limits)."""
+        lim = self.cell.limits(list(arms))
+        return replace(lim, a_max=lim.a_max * self.task.planner.acceleration_fraction)
 
     # ------------------------------------------------------------------ collision
     def _checker(self, arms: tuple[str, ...], world: WorldState, exclude: set[str]) -> CollisionChecker:
@@ -268,7 +275,7 @@ class Sequencer:
         return robots
 
     def _birrt(self, i, k, label, start, goals, arms, checker) -> PlanResult:
-        limits = self.cell.limits(list(arms))
+        limits = self.planning_limits(arms)
         res = BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng)
         if not res.found:
             where = checker.first_collision(start.q) if res.status.name == "START_INVALID" else None
@@ -316,7 +323,7 @@ class Sequencer:
 
     def _stop_leg(self, state: JointState, arms) -> Trajectory:
         """Minimum-time stop from the contact state, continuing along the motion (the pads' squeeze)."""
-        limits = self.cell.limits(list(arms))
+        limits = self.planning_limits(arms)
         # braking distance per joint at its acceleration limit, then synchronised to the slowest
         goal_q = state.q + state.qd * np.abs(state.qd) / (2.0 * limits.a_max)
         seg = dimit.steer(state, JointState(goal_q), limits, check_position_limits=True)

@@ -151,6 +151,8 @@ class PlannerOptions(_Spec):
         edge_resolution_rad: Maximum joint-space step between collision checks along an edge [rad].
         ik_solutions: Number of IK solutions tried per task-space via-point.
         shortcut_iterations: Shortcutting passes on the found path.
+        acceleration_fraction: Fraction of the joint acceleration limits the planner may use; the rest
+            is headroom for the tracking controller (which enforces the full limits).
     """
 
     steering: Literal["dimit", "ruckig"] = "dimit"
@@ -160,6 +162,7 @@ class PlannerOptions(_Spec):
     edge_resolution_rad: float = Field(0.02, gt=0)
     ik_solutions: int = Field(4, ge=1)
     shortcut_iterations: int = Field(200, ge=0)
+    acceleration_fraction: float = Field(0.9, gt=0, le=1)
 
 
 class ControllerOptions(_Spec):

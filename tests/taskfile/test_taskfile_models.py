@@ -98,7 +98,8 @@ def test_thin_plate_meets_triangle_with_equality():
 def test_option_defaults():
     assert PlannerOptions().model_dump() == {"steering": "dimit", "seed": 0, "time_budget_s": 2.0,
                                              "max_iterations": 5000, "edge_resolution_rad": 0.02,
-                                             "ik_solutions": 4, "shortcut_iterations": 200}
+                                             "ik_solutions": 4, "shortcut_iterations": 200,
+                                             "acceleration_fraction": 0.9}
     assert ControllerOptions().model_dump() == {"kp": 400.0, "kd": 40.0, "rate_hz": 1000}
     assert SimOptions().model_dump() == {"settle_time_s": 1.5, "gui": False, "real_time": False}
     assert FixtureSpec(kind="container", size=(0.3, 0.3, 0.1), pose={"position": (0, 0, 0)}).wall == 0.01

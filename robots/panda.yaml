@@ -10,7 +10,7 @@ arms:
     srdf: panda_description/srdf/panda.srdf
     base: {position: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
     tool_frame: panda_hand_tcp                   # between the finger tips, 0.1034 m beyond the hand flange
-    tool_offset: {position: [0.0, 0.0, 0.0], rpy: [0.0, 0.0, 0.0]}
+    tool_offset: {position: [0.0, 0.0, 0.0095], rpy: [0.0, 0.0, 0.0]}   # [m] the closed fingertips' face: pad, pusher, suction
     home: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
     locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}   # [m] fingers closed
     limits:

@@ -86,6 +86,7 @@ class GrabOutcome:
     contact_times_s: dict
     held: bool
     max_slip_m: float | None
+    impact_velocities_m_s: list | None = None  # tool speed per arm at its first contact [m/s]
 
     def to_dict(self) -> dict:
         return _jsonable(asdict(self))
@@ -228,6 +229,7 @@ class GrabMonitor:
         self.arms = tuple(arms)
         self.t_start = t_start
         self.contact_at: dict[str, float] = {}
+        self.contact_speed: dict[str, float | None] = {}
         self.lift_at: float | None = None
         self._offset0: np.ndarray | None = None
         self._slip = 0.0
@@ -242,8 +244,11 @@ class GrabMonitor:
     def done(self) -> bool:
         return self._finished
 
-    def on_contact(self, t: float, arm: str) -> None:
-        self.contact_at.setdefault(arm, t)
+    def on_contact(self, t: float, arm: str, speed: float | None = None) -> None:
+        """First contact of ``arm`` at time t [s], with its tool speed then [m/s]."""
+        if arm not in self.contact_at:
+            self.contact_at[arm] = t
+            self.contact_speed[arm] = speed
 
     def on_lift(self, t: float) -> None:
         if self.lift_at is None:
@@ -265,5 +270,7 @@ class GrabMonitor:
         times = [self.contact_at.get(a) for a in self.arms]
         diff = None if any(x is None for x in times) else float(abs(times[0] - times[-1]))
         held = self._finished and not self._lost and self._slip <= HOLD_TOLERANCE_M
+        speeds = [self.contact_speed.get(a) for a in self.arms]
         return GrabOutcome(diff, dict(self.contact_at), bool(held),
-                           None if self._offset0 is None else self._slip)
+                           None if self._offset0 is None else self._slip,
+                           None if any(v is None for v in speeds) else speeds)

@@ -402,7 +402,7 @@ class _Run:
                 self._record(t, q, qd, q_ref, qd_ref, qdd_ref, out)
             world.step()
             k += 1
-            self._sample(k * dt, q)
+            self._sample(k * dt, q, qd)
             if world._no_collide and k % 20 == 0:
                 world.restore_collisions(keep=self.pending)
             if self.progress is not None and k % 100 == 0:
@@ -428,8 +428,9 @@ class _Run:
         self.via_err.setdefault(step, []).append((float(np.linalg.norm(p_meas - p_plan)),
                                                   float(np.linalg.norm(v_meas - v_plan))))
 
-    def _sample(self, t: float, q) -> None:
-        """Feed the monitors with the state after the physics step (time t)."""
+    def _sample(self, t: float, q, qd) -> None:
+        """Feed the monitors with the state after the physics step (time t); q, qd: the state the
+        torques of this step were computed from."""
         world = self.world
         for m in self.toss.values():
             if m.released_at is not None and not m.done:
@@ -447,7 +448,9 @@ class _Run:
             if m.needs_contacts:
                 for a in m.arms:
                     if a not in m.contact_at and world.tool_contacts(a, m.obj) > 0:
-                        m.on_contact(t, a)
+                        s = self.sl[a]
+                        v_tool = (self.cell.arms[a].jacobian(q[s]) @ qd[s])[:3]  # just before the impact
+                        m.on_contact(t, a, float(np.linalg.norm(v_tool)))
             if m.lift_at is not None:
                 pos, _ = world.object_pose(m.obj)
                 tools = [self.cell.arms[a].fk(q[self.sl[a]]).translation for a in m.arms]

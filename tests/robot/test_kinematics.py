@@ -60,7 +60,8 @@ def test_fk_matches_pinocchio_with_base(dual, raw_panda):
     for name, arm in dual.arms.items():
         for q in _random_qs(arm, 20, 1):
             pin.framesForwardKinematics(model, data, q)
-            expected = arm.base * data.oMf[tcp]
+            offset = pin.SE3(np.eye(3), np.array(arm.description.tool_offset.position))  # the tool point
+            expected = arm.base * data.oMf[tcp] * offset
             got = arm.fk(q)
             np.testing.assert_allclose(got.translation, expected.translation, atol=1e-12)
             np.testing.assert_allclose(got.rotation, expected.rotation, atol=1e-12)
@@ -68,7 +69,7 @@ def test_fk_matches_pinocchio_with_base(dual, raw_panda):
             np.testing.assert_allclose(arm.frame_pose(q, "panda_link3").homogeneous, link3.homogeneous, atol=1e-12)
             poses = arm.link_poses(q)
             np.testing.assert_allclose(poses["panda_link0"].homogeneous, arm.base.homogeneous, atol=1e-15)
-            np.testing.assert_allclose(poses["panda_hand_tcp"].homogeneous, got.homogeneous, atol=1e-12)
+            np.testing.assert_allclose((poses["panda_hand_tcp"] * offset).homogeneous, got.homogeneous, atol=1e-12)
 
 
 def test_bases_side_by_side(dual):
@@ -86,7 +87,7 @@ def test_bases_side_by_side(dual):
 def test_tool_offset(tmp_path):
     src = Path(__file__).resolve().parents[2] / "robots" / "panda.yaml"
     (tmp_path / "c.yaml").write_text(src.read_text().replace(
-        "tool_offset: {position: [0.0, 0.0, 0.0]", "tool_offset: {position: [0.0, 0.0, 0.05]"))
+        "tool_offset: {position: [0.0, 0.0, 0.0095]", "tool_offset: {position: [0.0, 0.0, 0.0595]"))
     base = load_robot("panda").arms["panda"]
     off = load_robot(tmp_path / "c.yaml").arms["panda"]
     q = base.home

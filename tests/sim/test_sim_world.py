@@ -198,7 +198,7 @@ def test_contact_event_adds_the_squeeze_feed_forward(panda_cell):
     R = arm.fk(arm.home).rotation
     rng = np.random.default_rng(0)
     q_pre = arm.ik(pin.SE3(R, np.array([0.5, 0.0, 0.16])), rng, n_solutions=1, q_seed=arm.home)[0]
-    q_on = arm.ik(pin.SE3(R, np.array([0.5, 0.0, 0.105])), rng, n_solutions=1, q_seed=q_pre)[0]
+    q_on = arm.ik(pin.SE3(R, np.array([0.5, 0.0, 0.095])), rng, n_solutions=1, q_seed=q_pre)[0]  # 5 mm in
     traj = CosineMove(q_pre, (q_on - q_pre) / 2, [np.pi / 0.8] * 7, 1.4)  # reaches q_on at 0.8 s, stays
     traj_at = traj.at_time
     traj.at_time = lambda t: traj_at(min(t, 0.8)) if t < 0.8 else (q_on, np.zeros(7), np.zeros(7))

@@ -13,7 +13,7 @@ from impactctl.taskfile import parse_taskfile
 TASK = """
 cell: dual_panda
 objects:
-  parcel: {{size: {size}, mass: 0.5, friction: {mu}, pose: {{position: [0.0, 0.0, {z}]}}}}
+  parcel: {{size: {size}, mass: 0.5, friction: {mu}, pose: {{position: [0.0, 0.05, {z}]}}}}
 steps:
   - {{skill: box, robot: right, object: parcel{extra}}}
 """
@@ -31,7 +31,7 @@ def unchecked(size, mu):
     """A task whose parcel violates a condition (built past the validation that would refuse it)."""
     task = make()
     spec = task.objects["parcel"]
-    pose = spec.pose.model_copy(update={"position": (0.0, 0.0, size[2] / 2)})
+    pose = spec.pose.model_copy(update={"position": (0.0, 0.05, size[2] / 2)})
     bad = spec.model_copy(update={"size": tuple(size), "friction": mu, "pose": pose})
     return task.model_copy(update={"objects": {"parcel": bad}})
 
@@ -57,7 +57,7 @@ def test_via_point_hits_M_with_the_impact_velocity(cell, planned):
     v = np.array(plan.prediction["impact_velocity"])
     assert plan.prediction["tool_velocity_model"] == "sticking"  # the tool moves with v_M+ itself
     np.testing.assert_allclose(v, plan.prediction["contact_point_velocity"], atol=1e-12)
-    np.testing.assert_allclose(M, [0.0, -0.05, 0.15], atol=1e-12)  # near face (facing the right arm)
+    np.testing.assert_allclose(M, [0.0, 0.0, 0.15], atol=1e-12)  # near face (facing the right arm)
     arm = cell.arms["right"]
     for c in via.candidates:
         T = arm.fk(c.q)
@@ -78,7 +78,7 @@ def test_prediction_retreat_and_object_after(cell, planned):
     np.testing.assert_allclose(plan.retreat["right"].qd, 0.0)
     after = plan.objects_after["parcel"]
     assert after.resting and not after.held_by
-    np.testing.assert_allclose(after.pose.position, [0.0, 0.15, 0.05], atol=1e-12)
+    np.testing.assert_allclose(after.pose.position, [0.0, 0.2, 0.05], atol=1e-12)
 
 
 def test_check_reports_conditions_on_fields():
@@ -114,7 +114,7 @@ def test_push_direction_override(cell):
     ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(1))
     plan = BoxSkill().plan(task.steps[0], ctx)
     np.testing.assert_allclose(plan.data["push_direction"], [1.0, 0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(plan.prediction["impact_point"], [-0.05, 0.0, 0.15], atol=1e-12)
+    np.testing.assert_allclose(plan.prediction["impact_point"], [-0.05, 0.05, 0.15], atol=1e-12)
 
 
 def test_normal_velocity_fallback_close_to_the_base():

@@ -308,6 +308,8 @@ def _fmt(v: Any, digits: int = 3) -> str:
 def outcome_summary(skill: str, outcome: Mapping[str, Any], measured: bool = True) -> str:
     """Key outcome numbers next to their prediction (``measured=False``: the prediction only)."""
     o = outcome
+    if skill == "move":  # a plain reach: its target is in the task file, its error in the tracking columns
+        return "—"
     if not measured:
         shown = [f"{k} {_fmt(v)}" for k, v in o.items()
                  if isinstance(v, (int, float, bool, list)) or v is None]

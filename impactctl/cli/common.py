@@ -20,6 +20,8 @@ from impactctl.errors import ImpactError
 
 #: Progress bars, tables for humans and logs: stderr, so stdout stays data only.
 console = Console(stderr=True, highlight=False)
+#: Tables for humans on stdout (a pipe or a CI log gets 150 columns instead of rich's default 80).
+table_console = Console(highlight=False, width=None if sys.stdout.isatty() else 150)
 
 
 class CommandFailed(ImpactError):

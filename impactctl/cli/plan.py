@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import console, print_json
+from impactctl.cli.common import console, print_json, table_console
 from impactctl.errors import ImpactError, InfeasibleSkill, TaskFileError, UnreachableTarget
 
 
@@ -69,4 +69,4 @@ def plan(file: Path = typer.Argument(..., help="Task file (YAML)."),
     if as_json:
         print_json(report)
     else:
-        render_table(report, console)
+        render_table(report, table_console)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import console, print_json
+from impactctl.cli.common import console, print_json, table_console
 
 
 def run(file: Path = typer.Argument(..., help="Task file (YAML)."),
@@ -54,6 +54,6 @@ def run(file: Path = typer.Argument(..., help="Task file (YAML)."),
     if as_json:
         print_json(rep)
     else:
-        render_table(rep, console)
+        render_table(rep, table_console)
     if not rep.success:
         raise typer.Exit(1)

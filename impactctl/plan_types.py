@@ -92,9 +92,16 @@ class SequencePlan:
     duration_s: float
 
     def reference(self, arm: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Reference (q, qd, qdd) of ``arm`` at absolute time ``t`` [s] (held at the ends)."""
+        """Reference (q, qd, qdd) of ``arm`` at absolute time ``t`` [s].
+
+        Before 0 and after ``duration_s`` the reference holds the end state with zero acceleration (the
+        last piece's final acceleration is that of a bang-bang stop, not of holding still).
+        """
         pieces = self.pieces[arm]
-        t = min(max(t, 0.0), self.duration_s)
+        if t >= self.duration_s:
+            q, qd, _ = self.reference(arm, self.duration_s - 1e-12)
+            return q, qd, np.zeros_like(q)
+        t = max(t, 0.0)
         for p in pieces:
             if t <= p.t1_s or p is pieces[-1]:
                 q, qd, qdd = p.trajectory.at_time(min(max(t - p.t0_s, 0.0), p.trajectory.duration))

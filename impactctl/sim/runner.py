@@ -127,7 +127,8 @@ class _References:
     """Every arm's reference at a tick, evaluating each (stacked) piece once per tick.
 
     Same values as :meth:`SequencePlan.reference` (time clamped to [0, duration], first piece whose end is
-    at or after t), for non-decreasing t: each arm keeps its current piece index instead of searching.
+    at or after t, zero acceleration once the plan is over), for non-decreasing t: each arm keeps its
+    current piece index instead of searching.
     """
 
     def __init__(self, plan, slices: dict[str, slice]) -> None:
@@ -145,6 +146,7 @@ class _References:
             self.local[a] = rows
 
     def fill(self, t: float, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> None:
+        after_end = t >= self.plan.duration_s  # holding the end state: zero acceleration
         t = min(max(t, 0.0), self.plan.duration_s)
         cache: dict[int, tuple] = {}
         for a in self.names:
@@ -161,6 +163,8 @@ class _References:
                 cache[id(piece)] = val
             loc, s = self.local[a][i], self.slices[a]
             q_ref[s], qd_ref[s], qdd_ref[s] = val[0][loc], val[1][loc], val[2][loc]
+            if after_end:
+                qdd_ref[s] = 0.0
 
 
 class _Run:

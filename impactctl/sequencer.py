@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -23,7 +23,7 @@ from impactctl.robot import Cell
 from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
-from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, rpy_to_matrix, se3_to_matrix
+from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
@@ -34,14 +34,6 @@ from impactctl.types import JointLimits, JointState
 HELD_CLEARANCE = 0.005
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
-
-
-@dataclass(frozen=True)
-class StepFailure:
-    """A step whose planning failed: the sequence is cut there (exit code 1)."""
-
-    index: int
-    message: str
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
@@ -208,7 +200,6 @@ class Sequencer:
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
                                   checker)
                 traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
-            chosen = vp.candidates[c_index]
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
                 extra = dict(vp.candidate_predictions[c_index])
                 chosen_data.update(extra.pop("data", {}))
@@ -223,7 +214,7 @@ class Sequencer:
             if vp.event is not None:
                 events.append(TimedEvent(max(t - vp.event_delay_s, 0.0), vp.event, arms,
                                          next(iter(manipulated), None), i,
-                                         self._event_data(vp, splan, chosen)))
+                                         self._event_data(vp, splan)))
             state = end
             objects = self._carried(objects, end, arms)
             live = WorldState(world.time + t, {**live.robots, **dict(zip(arms, end.split(
@@ -359,7 +350,7 @@ class Sequencer:
                     out[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=False)
         return out
 
-    def _event_data(self, vp: ViaPoint, splan: SkillPlan, chosen: JointState) -> dict:
+    def _event_data(self, vp: ViaPoint, splan: SkillPlan) -> dict:
         data = {k: v for k, v in splan.data.items() if k in ("squeeze_force", "normals", "contact_points",
                                                              "tool_T_object", "impact_point")}
         if vp.event == "release":
@@ -417,4 +408,4 @@ def plan_task(task: TaskFile, cell: Cell, seed: int | None = None, progress=None
     return Sequencer(task, cell, seed, progress).plan()
 
 
-__all__ = ["Sequencer", "plan_task", "initial_world", "StepFailure", "rpy_to_matrix"]
+__all__ = ["Sequencer", "plan_task", "initial_world"]

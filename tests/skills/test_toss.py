@@ -10,7 +10,7 @@ from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.robot import load_robot
 from impactctl.skills.ballistics import landing, landing_time, rigid_body_orientation
 from impactctl.skills.base import ObjectState, Pose, SkillContext, WorldState
-from impactctl.skills.geometry import rpy_to_matrix, se3_to_matrix
+from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.steps import TossStep
 from impactctl.skills.toss import GOOD_TOL_M, ReleaseSolver, TossSkill, object_release_state
 from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION

@@ -31,7 +31,11 @@ from impactctl.types import JointLimits, JointState
 
 #: A held object is collision-checked this much smaller on every side [m] (it touches its support
 #: at the moment it is attached).
-HELD_CLEARANCE = 0.005
+HELD_CLEARANCE = 0.008
+#: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
+#: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
+#: would refuse the low grasps of a parcel lying on the table).
+PLANNING_MARGIN = 0.005
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
 
@@ -106,7 +110,7 @@ class Sequencer:
             size = np.asarray(self.task.objects[name].size)
             if obj.held_by:
                 # a held object starts where it rested (touching its support): it is checked shrunk by
-                # HELD_CLEARANCE on every side, so lifting it off the table is not a collision
+                # HELD_CLEARANCE (> PLANNING_MARGIN) on every side, so lifting it off is not a collision
                 size = np.maximum(size - 2.0 * HELD_CLEARANCE, 1e-3)
                 for arm in obj.held_by:
                     if arm in arms or arm in fixed:
@@ -115,7 +119,7 @@ class Sequencer:
             elif name not in exclude:
                 free.append(BoxGeometry(name, size, _pose_se3(obj.pose)))
         return CollisionChecker(self.cell, arm_names=list(arms), fixtures=self.fixtures + free,
-                                objects=attached, fixed_arms=fixed)
+                                objects=attached, fixed_arms=fixed, margin=PLANNING_MARGIN)
 
     # ------------------------------------------------------------------ main loop
     def plan(self) -> SequencePlan:

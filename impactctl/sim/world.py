@@ -275,11 +275,14 @@ def _pose_T(pose) -> np.ndarray:
     return T
 
 
-def _add_arm(p, c, arm) -> ArmHandle:
+def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
     base = arm.base
+    flags = p.URDF_USE_INERTIA_FROM_FILE
+    if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
+        flags |= p.URDF_IGNORE_VISUAL_SHAPES
     body = p.loadURDF(str(arm.urdf_path), check_finite("base position", base.translation).tolist(),
                       quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
-                      flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+                      flags=flags, physicsClientId=c)
     by_name: dict[str, int] = {}
     link_by_name: dict[str, int] = {}
     for j in range(p.getNumJoints(body, physicsClientId=c)):
@@ -341,14 +344,14 @@ def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3
         raise SimulationError("cannot connect to PyBullet" + (" (GUI needs a display)" if gui else ""))
     world = SimWorld(p, c, dt)
     try:
-        _populate(world, task, cell, initial)
+        _populate(world, task, cell, initial, visuals=gui)
     except Exception:
         world.close()
         raise
     return world
 
 
-def _populate(world: SimWorld, task, cell, initial) -> None:
+def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> None:
     p, c = world.p, world.client
     p.resetSimulation(physicsClientId=c)
     p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
@@ -373,7 +376,7 @@ def _populate(world: SimWorld, task, cell, initial) -> None:
                                                 [0.7, 0.7, 0.7, 1.0])]
 
     for name, arm in cell.arms.items():
-        h = _add_arm(p, c, arm)
+        h = _add_arm(p, c, arm, visuals)
         world.arms[name] = h
         state = initial.robots.get(name) if initial is not None else None
         world.set_arm_state(name, arm.home if state is None else state.q, None if state is None else state.qd)

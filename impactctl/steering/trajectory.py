@@ -8,6 +8,8 @@ DIMIT segments have quadratic pieces (``order=2``: q, qd continuous), Ruckig seg
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -24,6 +26,8 @@ JOIN_RTOL = 1e-9
 
 
 def _eval(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t):
+    if np.ndim(t) == 0:  # one time: the 1 kHz tracker's hot path, without array bookkeeping
+        return _eval_scalar(breaks, coeffs, duration, float(t))
     t = np.asarray(t, dtype=float)
     if not np.all(np.isfinite(t)):
         raise SteeringError("time contains non-finite values")
@@ -36,6 +40,22 @@ def _eval(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t):
     c = coeffs[idx]
     c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
     q = c0 + tau * (c1 + tau * (c2 + tau * c3))
+    qd = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
+    qdd = 2.0 * c2 + 6.0 * tau * c3
+    return q, qd, qdd
+
+
+def _eval_scalar(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t: float):
+    if not math.isfinite(t):
+        raise SteeringError("time contains non-finite values")
+    if t < -TIME_ATOL or t > duration + TIME_ATOL:
+        raise SteeringError(f"time {t} [s] is outside [0, {duration}]")
+    t = min(max(t, 0.0), duration)
+    i = min(max(int(np.searchsorted(breaks, t, side="right")) - 1, 0), coeffs.shape[0] - 1)
+    tau = t - float(breaks[i])
+    c = coeffs[i]
+    c1, c2, c3 = c[:, 1], c[:, 2], c[:, 3]
+    q = c[:, 0] + tau * (c1 + tau * (c2 + tau * c3))
     qd = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
     qdd = 2.0 * c2 + 6.0 * tau * c3
     return q, qd, qdd
@@ -212,7 +232,7 @@ class Trajectory:
         """Start time [s] of each segment."""
         return np.concatenate(([0.0], np.cumsum([s.duration for s in self.segments])[:-1]))
 
-    @property
+    @cached_property
     def duration(self) -> float:
         return float(sum(s.duration for s in self.segments))
 

@@ -47,10 +47,11 @@ def make_spheres(radius: float = 0.6, margin: float = 0.0):
     one (each joint, inf-norm) is valid in the true scene: radius + margin sqrt(7)."""
     centres = np.array([START + f * (GOAL - START) for f in (0.2, 0.4, 0.6, 0.8)])
     r2 = (radius + margin * np.sqrt(7.0)) ** 2
+    cc = (centres * centres).sum(axis=1)
+    c2 = 2.0 * centres
 
-    def spheres(q: np.ndarray) -> bool:
-        d = centres - q
-        return bool(np.einsum("ij,ij->i", d, d).min() > r2)
+    def spheres(q: np.ndarray) -> bool:  # |q - c|^2 = q.q - 2 c.q + c.c, one small matrix-vector product
+        return bool((float(q @ q) - c2 @ q + cc).min() > r2)
 
     return spheres
 

@@ -17,8 +17,8 @@ import numpy as np
 
 from impactctl.errors import SteeringError
 from impactctl.steering.batch import goto_batch
-from impactctl.steering.profile1d import (fixed_time_core, infeasible_core, min_time_core, profile_state,
-                                          sync_core)
+from impactctl.steering.profile1d import (fixed_time_core, fixed_time_scalar, infeasible_core, min_time_core,
+                                          profile_extrema, profile_state, sync_core)
 from impactctl.steering.trajectory import Segment
 from impactctl.types import JointLimits, JointState
 
@@ -26,6 +26,8 @@ from impactctl.types import JointLimits, JointState
 VEL_RTOL = 1e-9
 #: Tolerance [rad] on position limits.
 POS_ATOL = 1e-9
+#: Up to this many DoF, :func:`steer` computes the profiles DoF by DoF in plain floats.
+SCALAR_MAX_DOF = 32
 
 
 def _joint_name(limits: JointLimits | None, i: int) -> str:
@@ -183,15 +185,17 @@ def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration:
         if np.any(d != 0.0) or np.any(v0 != v1):
             return None
         return Segment.constant(p0, v0)
-    prof = fixed_time_core(d, v0, v1, vmax, amax, T)
+    # A few DoF: plain floats beat numpy's per-call overhead (the same maths, see profile1d).
+    small = d.size <= SCALAR_MAX_DOF
+    prof = (fixed_time_scalar if small else fixed_time_core)(d, v0, v1, vmax, amax, T)
     if not prof.feasible.all():
         return None
-    seg = _segment_from_profiles(p0, v0, p1, v1, prof, T)
-    if check_position_limits:
-        qlo, qhi = seg.position_extrema()
+    if check_position_limits:  # analytic extrema of the profile itself, before building the segment
+        qlo, qhi = profile_extrema(p0, v0, p1, v1, prof) if small else \
+            _segment_from_profiles(p0, v0, p1, v1, prof, T).position_extrema()
         if np.any(qlo < limits.q_min - POS_ATOL) or np.any(qhi > limits.q_max + POS_ATOL):
             return None
-    return seg
+    return _segment_from_profiles(p0, v0, p1, v1, prof, T)
 
 
 def _segment_from_profiles(p0, v0, p1, v1, prof, T: float) -> Segment:

@@ -9,6 +9,7 @@ acceleration ``a3`` on ``[t2, T]`` (paper sec. III, Fig. 4: P+ L+ P-, P- L- P+, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -238,3 +239,81 @@ def profile_state(p0, v0, p1, v1, prof: Profile1D, t, t_phase=None
     v = np.where(in3 & ~in1, v1 - a3 * r, v)
     a = np.where(in1, a1, np.where(in3, a3, 0.0))
     return q, v, a
+
+
+def fixed_time_scalar(d, v0, v1, vmax, amax, T: float, *, rtol: float = 1e-7) -> Profile1D:
+    """:func:`fixed_time_core` for one steer (a few DoF), in plain floats: the same candidates and
+    tests, DoF by DoF, without numpy's per-call overhead on tiny arrays (the planner's inner loop)."""
+    n = len(d)
+    out = [[0.0] * n for _ in range(4)]  # t1, t2, a1, a3
+    feas = [False] * n
+    T = float(T)
+    T2 = T * T
+    ttol = 1e-12 * max(T, 1e-300)
+    for i in range(n):
+        di, u0, u1, vm, am = float(d[i]), float(v0[i]), float(v1[i]), float(vmax[i]), float(amax[i])
+        vtol = 1e-9 * vm
+        dv, vsum = u1 - u0, u0 + u1
+        best, t1, t2, a1, a3 = math.inf, 0.0, 0.0, 0.0, 0.0
+        # Two phases, eq. (8) (stable quadratic roots of T^2 b^2 + B b + C = 0).
+        B = 2.0 * T * vsum - 4.0 * di
+        C = -dv * dv
+        disc = math.sqrt(B * B - 4.0 * T2 * C)
+        qr = -0.5 * (B + (disc if B >= 0.0 else -disc))
+        for b in ((qr / T2, C / qr) if qr != 0.0 else (0.0, 0.0)):
+            ab = abs(b)
+            zero = ab * T <= 1e-14 * (abs(vsum) + vm)
+            tb = 0.5 * T if zero else 0.5 * T + 0.5 * dv / b
+            vp = u0 if zero else 0.5 * (b * T + vsum)
+            ok = -ttol <= tb <= T + ttol and abs(vp) <= vm + vtol
+            if zero:
+                ok = ok and abs(dv) <= vtol and abs(di - u0 * T) <= 1e-9 * (abs(di) + vm * T)
+            if ok and ab < best:
+                best = ab
+                tb = min(max(tb, 0.0), T)
+                t1 = t2 = tb
+                a1, a3 = (0.0, 0.0) if zero else (b, -b)
+        # Three phases: accelerate, coast at s*vmax, decelerate (same magnitude).
+        for s in (1.0, -1.0):
+            g0, g1 = vm - s * u0, vm - s * u1
+            num = g0 * g0 + g1 * g1
+            den = 2.0 * (vm * T - s * di)
+            if not (num > 0.0 and den > 0.0):
+                continue
+            a = num / den
+            ta = g0 / a
+            tc = T - ta - g1 / a
+            if tc >= -ttol and a < best:
+                best = a
+                t1 = min(max(ta, 0.0), T)
+                t2 = min(max(ta + max(tc, 0.0), 0.0), T)
+                a1, a3 = s * a, -s * a
+        feas[i] = math.isfinite(best) and best <= am * (1.0 + rtol)
+        out[0][i], out[1][i] = t1, t2
+        out[2][i], out[3][i] = min(max(a1, -am), am), min(max(a3, -am), am)
+    return Profile1D(np.array(out[0]), np.array(out[1]), np.array(out[2]), np.array(out[3]),
+                     np.full(n, T), np.array(feas))
+
+
+def profile_extrema(p0, v0, p1, v1, prof: Profile1D) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic (min, max) position of each DoF's profile: end points, phase boundaries, and the
+    stationary points of the two parabolic phases (phase 1 forward from p0, phase 3 backward from p1)."""
+    n = len(p0)
+    lo, hi = np.empty(n), np.empty(n)
+    for i in range(n):
+        q0, u0, q1, u1 = float(p0[i]), float(v0[i]), float(p1[i]), float(v1[i])
+        t1, t2, a1, a3, T = (float(prof.t1[i]), float(prof.t2[i]), float(prof.a1[i]), float(prof.a3[i]),
+                             float(prof.duration[i]))
+        pc = q0 + u0 * t1 + 0.5 * a1 * t1 * t1  # end of phase 1 (the coast is linear from there)
+        r3 = T - t2
+        cands = [q0, q1, pc, q1 - u1 * r3 + 0.5 * a3 * r3 * r3]
+        if a1 != 0.0:
+            ts = -u0 / a1
+            if 0.0 < ts < t1:
+                cands.append(q0 + u0 * ts + 0.5 * a1 * ts * ts)
+        if a3 != 0.0:
+            rs = u1 / a3
+            if 0.0 < rs < r3:
+                cands.append(q1 - u1 * rs + 0.5 * a3 * rs * rs)
+        lo[i], hi[i] = min(cands), max(cands)
+    return lo, hi

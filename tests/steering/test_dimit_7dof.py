@@ -177,3 +177,35 @@ def test_goto_time_inf_when_velocity_exceeds(panda):
     v = np.zeros((2, 7)); v[1, 0] = 5.0
     T = dimit.goto_time(np.zeros((2, 7)), v, np.full(7, 0.1), np.zeros(7), panda)
     assert np.isfinite(T[0]) and np.isinf(T[1])
+
+
+def test_scalar_steer_path_equals_the_vectorised_one(panda):
+    """steer() computes small problems DoF by DoF in floats: same profiles and extrema as the vectorised
+    kernels (fixed_time_core, Segment.position_extrema) on random 7-DoF cases, including rejected ones."""
+    from impactctl.steering.dimit import _segment_from_profiles
+    from impactctl.steering.profile1d import (fixed_time_core, fixed_time_scalar, infeasible_core,
+                                              min_time_core, profile_extrema, sync_core)
+
+    rng = np.random.default_rng(11)
+    lim = panda
+    n_checked = 0
+    for _ in range(2000):
+        p0, p1 = rng.uniform(lim.q_min, lim.q_max), rng.uniform(lim.q_min, lim.q_max)
+        v0, v1 = rng.uniform(-1, 1, 7) * lim.v_max, rng.uniform(-1, 1, 7) * lim.v_max
+        d = p1 - p0
+        T = float(sync_core(min_time_core(d, v0, v1, lim.v_max, lim.a_max),
+                            *infeasible_core(d, v0, v1, lim.v_max, lim.a_max)))
+        T *= rng.choice([1.0, 1.0 + rng.uniform(0, 0.5)])  # the synchronised time, or a longer one
+        a = fixed_time_core(d, v0, v1, lim.v_max, lim.a_max, T)
+        b = fixed_time_scalar(d, v0, v1, lim.v_max, lim.a_max, T)
+        np.testing.assert_array_equal(a.feasible, b.feasible)
+        for f in ("t1", "t2", "a1", "a3"):
+            np.testing.assert_allclose(getattr(b, f)[a.feasible], getattr(a, f)[a.feasible], rtol=1e-12,
+                                       atol=1e-12)
+        if a.feasible.all():
+            n_checked += 1
+            lo, hi = _segment_from_profiles(p0, v0, p1, v1, a, T).position_extrema()
+            lo2, hi2 = profile_extrema(p0, v0, p1, v1, b)
+            np.testing.assert_allclose(lo2, lo, atol=1e-9)
+            np.testing.assert_allclose(hi2, hi, atol=1e-9)
+    assert n_checked > 1000

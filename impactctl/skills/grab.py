@@ -77,6 +77,39 @@ def contact_faces(T_world_obj, size, k: int, base0, base1):
     return (f0.centre, -f0.normal), (f1.centre, -f1.normal)
 
 
+#: Constant offsets [rad] of the mirrored arm's last joint that are tried (its flange is not symmetric,
+#: so some offsets collide where others do not).
+MIRROR_WRIST_OFFSETS = (0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi)
+#: At most this many mirrored contact pairs are handed to the planner (it drops the colliding ones).
+MAX_MIRRORED = 8
+
+
+def _mirrored_pairs(cell, a0: str, a1: str, first: list, p1, n1, tw1) -> list:
+    """Contact pairs whose second arm is the mirror image of the first (when the arms and the contacts are
+    mirror-symmetric): a parcel held that way can be carried and tossed in the symmetry plane by mirrored
+    joint motions (see :mod:`impactctl.skills.mirror`). When there are any, they are the candidates."""
+    from impactctl.skills.mirror import mirror_plane
+
+    plane = mirror_plane(cell, a0, a1)
+    if plane is None:
+        return []
+    A1 = cell.arms[a1]
+    out = []
+    for (q0, qd0, R0), c in itertools.product(first, MIRROR_WRIST_OFFSETS):
+        # the last joint turns the tool about its own axis: any constant offset keeps the mirror property
+        q1, qd1 = plane.signs * q0, plane.signs * qd0
+        q1 = q1 + np.r_[np.zeros(q1.size - 1), c]
+        M = A1.fk(q1)
+        if not (A1.within_limits(q1) and np.all(np.abs(qd1) <= A1.limits.v_max)):
+            continue
+        if np.abs(M.translation - p1).max() > 1e-7 or np.abs(M.rotation[:, 2] - n1).max() > 1e-7:
+            continue  # the contacts are not mirror images of each other
+        if np.abs(A1.twist(q1, qd1) - tw1).max() > 1e-7:
+            continue
+        out.append(((q0, qd0, R0), (q1, qd1, np.asarray(M.rotation))))
+    return out
+
+
 class GrabSkill(Skill):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
@@ -154,6 +187,7 @@ class GrabSkill(Skill):
         q_ref = np.concatenate([ctx.world.robots[a0].q, ctx.world.robots[a1].q])
         pairs = sorted(itertools.product(vel[0], vel[1]),
                        key=lambda c: float(np.linalg.norm(np.concatenate([c[0][0], c[1][0]]) - q_ref)))[:n_max]
+        pairs = _mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)[:MAX_MIRRORED] or pairs
         contact = tuple(JointState(np.concatenate([c0[0], c1[0]]), np.concatenate([c0[1], c1[1]])) for c0, c1 in pairs)
         # Lift: the object raised by lift_height, each tool at its grasp pose, at rest. The leg is a carry
         # in the object's task space; contact candidates whose arms cannot follow it are dropped.

@@ -143,6 +143,22 @@ class ReleaseSolver:
                         np.linalg.norm(tw[:3]) / (0.95 * arm.ee_v_max), np.linalg.norm(tw[3:]) / (0.95 * arm.ee_w_max))
         return np.concatenate([np.concatenate([q, qd / scale]) for q, qd in zip(qs, qds)])
 
+    def mirror_offset(self, current, target) -> np.ndarray | None:
+        """The last-joint offset when the two arms hold the parcel as mirror images of each other about
+        their symmetry plane and the target lies in that plane (then the release is searched among mirrored
+        states, see toss_nlp); None otherwise."""
+        from impactctl.skills.mirror import PANDA_MIRROR, mirror_plane_of
+
+        if len(self.arms) != 2:
+            return None
+        plane = mirror_plane_of(self.arms[0], self.arms[1])
+        if plane is None or abs(plane.distance(target)) > 1e-6:
+            return None
+        off = np.asarray(current[1]) - PANDA_MIRROR * np.asarray(current[0])
+        if np.abs(off[:-1]).max() > 1e-6:
+            return None
+        return np.r_[np.zeros(off.size - 1), off[-1]]
+
     def _carried_seeds(self, current, rng, tool_T_object, target, grasp2) -> list[list[np.ndarray]]:
         """... and, first, the parcel carried (same orientation) towards the target and up: both arms'
         grasp-consistent IK near their current configurations (a natural two-arm swing)."""
@@ -199,14 +215,15 @@ class ReleaseSolver:
         with_o = R_desired is not None and weights[1] > 0
         nlp = self.nlp(with_o)
         w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)
-        R_current, z_current = None, -np.inf
+        R_current, z_current, mirror_offset = None, -np.inf, None
         if object_T_tool2 is not None:  # two arms: the object's pose now (bounds its turn and run-up)
             M = self.arms[0].fk(current[0])
             T_now = np.asarray(M.homogeneous) @ np.asarray(tool_T_object)
             R_current, z_current = T_now[:3, :3], float(T_now[2, 3])
+            mirror_offset = self.mirror_offset(current, target)
         params = toss_nlp.pack_parameters(target, v_desired, w, tool_T_object, inertia,
                                           np.eye(3) if R_desired is None else R_desired, object_T_tool2,
-                                          R_current, z_current)
+                                          R_current, z_current, mirror_offset)
         target = np.asarray(target, dtype=float)
         good: list[ReleaseCandidate] = []
         best: ReleaseCandidate | None = None

@@ -43,7 +43,7 @@ MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the 
 # Parameter layout: target (3), v_desired (3), weights (3), R_1o (9, column-major), r_1o (3),
 # inertia (3), R_d (9, column-major), then for two arms R_o2 (9), r_o2 (3) (obj_T_tool2).
 _NP_SINGLE = 33
-_NP_DUAL = _NP_SINGLE + 22  # + object_T_tool2 (12), the object's current orientation (9) and height (1)
+_NP_DUAL = _NP_SINGLE + 30  # + object_T_tool2 (12), current orientation (9), height (1), mirror (8)
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,10 @@ def _free_body_rhs(s, inertia):
     return ca.vertcat(qdot, wdot)
 
 
+#: Weight of the joint-speed penalty of two-arm release states [per (rad/s)^2].
+DUAL_QD_WEIGHT = 0.05
+#: Joint-space reflection of a Panda (impactctl.skills.mirror.PANDA_MIRROR).
+MIRROR_SIGNS = [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]
 #: Largest angular speed of an object released by two arms [rad/s].
 DUAL_W_MAX = 0.5
 #: Per-axis acceleration of the two-arm run-up to the release [m/s^2] (the carry's default linear
@@ -203,6 +207,20 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         g_rows += [p_o[2] - z_cur - v_o[2] ** 2 / (2.0 * DUAL_RUNUP_ACCELERATION)]
         lbg += [0.0]
         ubg += [np.inf]
+        # Mirror mode (flag P[55] = 1): the second arm is the mirror image of the first,
+        # q_2 = signs q_1 + offset, qd_2 = signs qd_1 (impactctl.skills.mirror); with the grasp constraints
+        # this keeps the parcel in the symmetry plane, and the two-arm run-up is a mirrored joint motion.
+        flag, offset = P[55], P[56:63]
+        n0 = arms[0].nq
+        signs = ca.DM(MIRROR_SIGNS)
+        q_1, qd_1 = xs[0][:n0], xs[0][n0:]
+        q_2, qd_2 = xs[1][:n0], xs[1][n0:]
+        g_rows += [flag * (q_2 - signs * q_1 - offset), flag * (qd_2 - signs * qd_1)]
+        # prefer well-conditioned releases: a small penalty on joint speed (the carry into the release
+        # must reach it within the joint acceleration limits)
+        f = f + DUAL_QD_WEIGHT * (ca.sumsqr(qd_1) + ca.sumsqr(qd_2))
+        lbg += [0.0] * (2 * n0)
+        ubg += [0.0] * (2 * n0)
 
     gexpr = ca.vertcat(*g_rows)
     opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -221,7 +239,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
 
 def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inertia, R_desired,
                     object_T_tool2: np.ndarray | None = None, R_current: np.ndarray | None = None,
-                    z_current: float = -np.inf) -> np.ndarray:
+                    z_current: float = -np.inf, mirror_offset: np.ndarray | None = None) -> np.ndarray:
     """The NLP parameter vector (layout in the module source)."""
     T = np.asarray(tool_T_object, dtype=float)
     parts = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
@@ -231,7 +249,9 @@ def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inert
         T2 = np.asarray(object_T_tool2, dtype=float)
         R_c = np.eye(3) if R_current is None else np.asarray(R_current, dtype=float)
         parts += [T2[:3, :3].flatten(order="F"), T2[:3, 3], R_c.flatten(order="F"),
-                  [max(float(z_current), -1e3)]]
+                  [max(float(z_current), -1e3)],
+                  [0.0 if mirror_offset is None else 1.0],
+                  np.zeros(7) if mirror_offset is None else np.asarray(mirror_offset, dtype=float)]
     return np.concatenate(parts)
 
 

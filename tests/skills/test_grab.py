@@ -117,3 +117,24 @@ def test_check_refuses_a_squeeze_too_weak_to_hold():
     weak = task.steps[0].model_copy(update={"squeeze_force": 2.0})
     issues = GrabSkill().check(weak, task)
     assert issues and issues[0].field == "squeeze_force"
+
+
+def test_mirror_image_arms_get_mirrored_contact_pairs(cell):
+    """dual_panda's arms are mirror images about y = 0 and the parcel sits on that plane: every contact
+    candidate is a mirrored pair (q_right = signs * q_left, up to a constant last-joint offset), and the
+    lift (an object-space carry) keeps it mirrored."""
+    from impactctl.skills.mirror import PANDA_MIRROR, mirror_plane
+
+    plane = mirror_plane(cell, "left", "right")
+    assert plane is not None
+    np.testing.assert_allclose(np.abs(plane.normal), [0.0, 1.0, 0.0], atol=1e-12)
+    task = parse_taskfile((TASK % 0.2).replace("position: [0.0, 0.0, 0.075]", "position: [0.55, 0.0, 0.075]"))
+    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, initial_world(task, cell), 0,
+                                                        np.random.default_rng(0)))
+    contact, lift = plan.via_points
+    for via in (contact, lift):
+        for cand in via.candidates:
+            q_l, q_r = np.split(cand.q, 2)
+            qd_l, qd_r = np.split(cand.qd, 2)
+            np.testing.assert_allclose((q_r - PANDA_MIRROR * q_l)[:6], 0.0, atol=1e-6)
+            np.testing.assert_allclose(qd_r, PANDA_MIRROR * qd_l, atol=1e-6)

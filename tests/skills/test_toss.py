@@ -209,3 +209,45 @@ steps:
         np.testing.assert_allclose(right.twist(qR, qdR), want, atol=1e-6)
         got = landing(T[:3, 3], v, 0.0)
         assert np.linalg.norm(got.position - [0.6, 0.0, 0.0]) <= GOOD_TOL_M
+
+
+def test_two_mirror_image_arms_release_in_mirror_mode():
+    """A parcel held between dual_panda's mirror-image arms, tossed to a target on their symmetry plane:
+    the release states are mirrored pairs (toss_nlp mirror mode) and the parcel moves in that plane."""
+    import dataclasses
+
+    from impactctl.robot import load_robot
+    from impactctl.sequencer import initial_world
+    from impactctl.skills.base import SkillContext, WorldState
+    from impactctl.skills.grab import GrabSkill
+    from impactctl.skills.mirror import PANDA_MIRROR
+    from impactctl.skills.toss import TossSkill
+    from impactctl.taskfile import parse_taskfile
+    from impactctl.types import JointState
+
+    cell = load_robot("dual_panda")
+    task = parse_taskfile("""
+cell: dual_panda
+objects:
+  parcel: {size: [0.16, 0.2, 0.10], mass: 0.5, pose: {position: [0.58, 0.0, 0.05]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel}
+  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.84, 0.0, 0.0]}}
+""")
+    rng = np.random.default_rng(0)
+    grab = GrabSkill().plan(task.steps[0], SkillContext(cell, task, initial_world(task, cell), 0, rng))
+    lift = grab.via_points[1].candidates[0]
+    q_l, q_r = lift.split([7, 7])
+    obj = grab.objects_after["parcel"]
+    T_obj = se3_to_matrix(cell.arms["left"].fk(q_l.q)) @ obj.tool_T_object["left"]
+    grasps = {a: np.linalg.inv(se3_to_matrix(cell.arms[a].fk(s.q))) @ T_obj for a, s in (("left", q_l),
+                                                                                           ("right", q_r))}
+    obj = dataclasses.replace(obj, tool_T_object=grasps)
+    world = WorldState(0.0, {"left": JointState(q_l.q), "right": JointState(q_r.q)}, {"parcel": obj})
+    plan = TossSkill().plan(task.steps[1], SkillContext(cell, task, world, 1, rng))
+    (via,) = plan.via_points
+    for cand, rel in zip(via.candidates, plan.data["object_release_states"]):
+        a, b = cand.split([7, 7])
+        np.testing.assert_allclose((b.q - PANDA_MIRROR * a.q)[:6], 0.0, atol=1e-6)
+        np.testing.assert_allclose(b.qd, PANDA_MIRROR * a.qd, atol=1e-6)
+        assert abs(rel["pose"][1, 3]) < 1e-6 and abs(rel["twist"][1]) < 1e-6  # in the plane y = 0

@@ -195,7 +195,36 @@ def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration:
             _segment_from_profiles(p0, v0, p1, v1, prof, T).position_extrema()
         if np.any(qlo < limits.q_min - POS_ATOL) or np.any(qhi > limits.q_max + POS_ATOL):
             return None
-    return _segment_from_profiles(p0, v0, p1, v1, prof, T)
+    return (_segment_small if small else _segment_from_profiles)(p0, v0, p1, v1, prof, T)
+
+
+def _segment_small(p0, v0, p1, v1, prof, T: float) -> Segment:
+    """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas, DoF by DoF)."""
+    t1s, t2s, a1s, a3s = prof.t1.tolist(), prof.t2.tolist(), prof.a1.tolist(), prof.a3.tolist()
+    raw = sorted({min(max(x, 0.0), T) for x in [0.0, T, *t1s, *t2s]})
+    tol = 1e-13 * max(T, 1.0)
+    cuts = [raw[0]] + [b for a, b in zip(raw[:-1], raw[1:]) if b - a > tol]
+    cuts[-1] = T
+    if len(cuts) < 2:
+        cuts = [0.0, T]
+    m, n = len(cuts) - 1, len(t1s)
+    coeffs = np.zeros((m, n, 4))
+    P0, V0, P1, V1 = p0.tolist(), v0.tolist(), p1.tolist(), v1.tolist()
+    for i in range(n):
+        q0, u0, q1, u1, t1, t2, a1, a3 = P0[i], V0[i], P1[i], V1[i], t1s[i], t2s[i], a1s[i], a3s[i]
+        vc = u0 + a1 * t1
+        pc = q0 + u0 * t1 + 0.5 * a1 * t1 * t1
+        for k in range(m):
+            t, mid = cuts[k], 0.5 * (cuts[k] + cuts[k + 1])
+            r = T - t
+            if mid < t1:
+                q, v, a = q0 + u0 * t + 0.5 * a1 * t * t, u0 + a1 * t, a1
+            elif mid >= t2:
+                q, v, a = q1 - u1 * r + 0.5 * a3 * r * r, u1 - a3 * r, a3
+            else:
+                q, v, a = pc + vc * (t - t1), vc, 0.0
+            coeffs[k, i, 0], coeffs[k, i, 1], coeffs[k, i, 2] = q, v, 0.5 * a
+    return Segment(np.array(cuts), coeffs, order=2)
 
 
 def _segment_from_profiles(p0, v0, p1, v1, prof, T: float) -> Segment:

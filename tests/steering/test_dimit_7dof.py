@@ -209,3 +209,22 @@ def test_scalar_steer_path_equals_the_vectorised_one(panda):
             np.testing.assert_allclose(lo2, lo, atol=1e-9)
             np.testing.assert_allclose(hi2, hi, atol=1e-9)
     assert n_checked > 1000
+
+
+def test_small_segment_builder_equals_the_vectorised_one(panda):
+    """The plain-float segment builder of small steers gives the vectorised builder's pieces."""
+    from impactctl.steering.dimit import _segment_from_profiles, _segment_small
+    from impactctl.steering.profile1d import fixed_time_core, infeasible_core, min_time_core, sync_core
+
+    rng = np.random.default_rng(5)
+    lim = panda
+    for _ in range(500):
+        p0, p1 = rng.uniform(lim.q_min, lim.q_max), rng.uniform(lim.q_min, lim.q_max)
+        v0, v1 = rng.uniform(-1, 1, 7) * lim.v_max, rng.uniform(-1, 1, 7) * lim.v_max
+        d = p1 - p0
+        T = float(sync_core(min_time_core(d, v0, v1, lim.v_max, lim.a_max),
+                            *infeasible_core(d, v0, v1, lim.v_max, lim.a_max)))
+        prof = fixed_time_core(d, v0, v1, lim.v_max, lim.a_max, T)
+        a, b = _segment_from_profiles(p0, v0, p1, v1, prof, T), _segment_small(p0, v0, p1, v1, prof, T)
+        np.testing.assert_allclose(b.breaks, a.breaks, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(b.coeffs, a.coeffs, rtol=1e-13, atol=1e-13)

@@ -20,4 +20,4 @@ def test_readme_task_example_is_valid():
     text = README.read_text()
     example = re.search(r"## A task file\s+```yaml\n(.*?)```", text, re.S).group(1)
     task = parse_taskfile(example, "README.md", base_dir=README.parent)
-    assert [s.skill for s in task.steps] == ["box", "pick", "toss", "grab"]
+    assert [s.skill for s in task.steps] == ["box", "grab", "toss", "move"]

@@ -230,6 +230,7 @@ class GrabMonitor:
         self.t_start = t_start
         self.contact_at: dict[str, float] = {}
         self.contact_speed: dict[str, float | None] = {}
+        self.released_at: float | None = None
         self.lift_at: float | None = None
         self._offset0: np.ndarray | None = None
         self._slip = 0.0
@@ -253,6 +254,13 @@ class GrabMonitor:
     def on_lift(self, t: float) -> None:
         if self.lift_at is None:
             self.lift_at = t
+
+    def on_release(self, t: float) -> None:
+        """The arms let the parcel go (e.g. a two-arm toss) before the hold check ended: the check ends
+        here; ``held`` then means held from the lift until the release."""
+        if self.lift_at is not None and not self._finished:
+            self.released_at = t
+            self._finished = True
 
     def update(self, t: float, obj_pos: np.ndarray, tool_positions: list[np.ndarray], touching: bool) -> None:
         if self.lift_at is None or self._finished:

@@ -289,8 +289,6 @@ class _Run:
             self._add_payload(arm, obj, rel, len(ev.robots))
 
     def _on_release(self, t, ev, q) -> None:
-        for arm in ev.robots:
-            self.squeeze.pop(arm, None)
         delay = ev.data.get("release_delay_s")
         if delay is None:  # the gap to the step's release via-point is the suction cup's delay
             st = next((s for s in self.plan.steps if s.index == ev.step_index), None)
@@ -304,6 +302,14 @@ class _Run:
 
     def _detach(self, t, ev) -> None:
         obj = ev.object
+        for arm in ev.robots:
+            if self.squeeze.pop(arm, None) is not None:
+                # two pads let go by opening: their contact with the parcel is off until they are apart
+                # (world.restore_collisions), instead of dragging it by the residual squeeze
+                self.world.set_tool_collision(arm, obj, False)
+        for m in self.grab.values():
+            if m.obj == obj:
+                m.on_release(t)
         self.world.release(obj)
         self._drop_payload(obj)
         pos, _ = self.world.object_pose(obj)

@@ -50,7 +50,7 @@ class CarryLimits:
 
     v_max: float = 1.7
     w_max: float = 2.5
-    a_lin: float = 4.0  # = impactctl.skills.toss_nlp.DUAL_RUNUP_ACCELERATION * sqrt(3)
+    a_lin: float = 3.0  # = impactctl.skills.toss_nlp.DUAL_RUNUP_ACCELERATION * sqrt(3)
     a_ang: float = 8.0
 
     def scaled(self, k: float) -> "CarryLimits":

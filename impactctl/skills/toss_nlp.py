@@ -37,6 +37,9 @@ D_MIN = 1e-3  # [m^2/s^2] smallest discriminant of eq. 9 (keeps sqrt(D) smooth; 
 T_MIN = 0.05  # [s] shortest flight
 Q_MARGIN = 0.02  # [rad] margin inside the joint position limits
 QD_FRACTION = 0.9  # |q̇| <= 0.9 q̇_max: the release state leaves room to decelerate
+#: Two arms: |q̇| <= 0.5 q̇_max at the release, so that the carry's run-up into it (in the object's task
+#: space, uniformly accelerated) stays within the joint acceleration limits.
+DUAL_QD_FRACTION = 0.5
 N_RK4 = 10  # RK4 steps of eq. 10 inside the NLP
 MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the others are abandoned)
 
@@ -118,7 +121,7 @@ MIRROR_SIGNS = [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]
 DUAL_W_MAX = 0.5
 #: Per-axis acceleration of the two-arm run-up to the release [m/s^2] (the carry's default linear
 #: limit over sqrt(3), see impactctl.skills.cooperative.CarryLimits).
-DUAL_RUNUP_ACCELERATION = 4.0 / np.sqrt(3.0)
+DUAL_RUNUP_ACCELERATION = 3.0 / np.sqrt(3.0)
 #: Largest rotation of an object held by two arms between its current and its release orientation [rad].
 DUAL_TURN_MAX = 0.35
 
@@ -204,9 +207,9 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         # (impactctl.sequencer); it must start above the parcel's current height z_cur:
         # z_o - v_z^2 / (2 a) >= z_cur.
         z_cur = P[54]
-        g_rows += [p_o[2] - z_cur - v_o[2] ** 2 / (2.0 * DUAL_RUNUP_ACCELERATION)]
-        lbg += [0.0]
-        ubg += [np.inf]
+        g_rows += [p_o[2] - z_cur - v_o[2] ** 2 / (2.0 * DUAL_RUNUP_ACCELERATION), v_o[2]]
+        lbg += [0.0, 0.0]  # ... and rise (v_z >= 0): a falling release would need a wind-up above it
+        ubg += [np.inf, np.inf]
         # Mirror mode (flag P[55] = 1): the second arm is the mirror image of the first,
         # q_2 = signs q_1 + offset, qd_2 = signs qd_1 (impactctl.skills.mirror); with the grasp constraints
         # this keeps the parcel in the symmetry plane, and the two-arm run-up is a mirrored joint motion.
@@ -229,8 +232,9 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
     solver = ca.nlpsol("toss_release", "ipopt", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
     lbx, ubx = [], []
     for a in arms:
-        lbx += [a.q_min + Q_MARGIN, -QD_FRACTION * a.v_max]
-        ubx += [a.q_max - Q_MARGIN, QD_FRACTION * a.v_max]
+        frac = QD_FRACTION if n_arms == 1 else DUAL_QD_FRACTION
+        lbx += [a.q_min + Q_MARGIN, -frac * a.v_max]
+        ubx += [a.q_max - Q_MARGIN, frac * a.v_max]
     evaluate = ca.Function("toss_eval", [x, P], [t_l, ca.vertcat(p_o[:2] + v_o[:2] * t_l, target[2]),
                                                  v_imp, f])
     return TossNLP(solver, np.concatenate(lbx), np.concatenate(ubx), np.array(lbg, float),

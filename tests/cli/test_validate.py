@@ -30,7 +30,7 @@ def test_console_script_validates_combined_scenario():
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert lines[0].startswith("tasks/box_grab_toss.yaml: valid") and "dual_panda" in lines[0]
-    assert [line.split()[1] for line in lines[1:]] == ["box", "pick", "toss", "grab"]
+    assert [line.split()[1] for line in lines[1:]] == ["box", "grab", "toss", "move"]
     assert "Traceback" not in proc.stderr
 
 
@@ -77,9 +77,9 @@ def test_validate_json_valid(capsys):
     assert doc["valid"] is True and doc["errors"] == [] and doc["cell"] == "dual_panda"
     assert doc["steps"] == [
         {"index": 0, "skill": "box", "robots": ["right"], "object": "parcel"},
-        {"index": 1, "skill": "pick", "robots": ["left"], "object": "small"},
-        {"index": 2, "skill": "toss", "robots": ["left"], "object": "small"},
-        {"index": 3, "skill": "grab", "robots": ["left", "right"], "object": "parcel"}]
+        {"index": 1, "skill": "grab", "robots": ["left", "right"], "object": "parcel"},
+        {"index": 2, "skill": "toss", "robots": ["left", "right"], "object": "parcel"},
+        {"index": 3, "skill": "move", "robots": ["left", "right"], "object": None}]
     assert captured.err == ""
 
 

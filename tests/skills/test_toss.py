@@ -232,7 +232,7 @@ objects:
   parcel: {size: [0.16, 0.2, 0.10], mass: 0.5, pose: {position: [0.58, 0.0, 0.05]}}
 steps:
   - {skill: grab, robots: [left, right], object: parcel}
-  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.84, 0.0, 0.0]}}
+  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.80, 0.0, 0.0]}}
 """)
     rng = np.random.default_rng(0)
     grab = GrabSkill().plan(task.steps[0], SkillContext(cell, task, initial_world(task, cell), 0, rng))

@@ -51,9 +51,9 @@ def test_every_example_validates(path):
 def test_combined_scenario_contents():
     task = load_taskfile(REPO / "tasks" / "box_grab_toss.yaml")
     assert task.cell == "dual_panda"
-    assert [s.skill for s in task.steps] == ["box", "pick", "toss", "grab"]
-    assert task.steps[3].robots == ["left", "right"] and task.steps[2].robots_used() == ("left",)
-    assert task.steps[0].push_direction == (1.0, 0.0)
+    assert [s.skill for s in task.steps] == ["box", "grab", "toss", "move"]
+    assert task.steps[1].robots == ["left", "right"] and task.steps[2].robots_used() == ("left", "right")
+    assert task.steps[0].push_direction == (1.0, 0.0) and len(task.steps[3].q) == 14
     assert task.fixtures["bin"].kind == "container"
     assert task.source == (REPO / "tasks" / "box_grab_toss.yaml").resolve()
     assert task.base_dir == (REPO / "tasks").resolve()

@@ -26,6 +26,11 @@ from impactctl.taskfile import load_taskfile
 CONTACT_SKILLS = {"box", "grab", "pick"}  # steps whose tracking includes an impact or a pressing contact
 
 
+def in_contact(step) -> bool:
+    """Steps whose tracking includes an impact or pads pressing a parcel (a two-arm toss carries it)."""
+    return step.skill in CONTACT_SKILLS or (step.skill == "toss" and len(step.robots_used()) > 1)
+
+
 def run_one(path: str, seed: int | None) -> dict:
     task = load_taskfile(path)
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
@@ -36,8 +41,8 @@ def run_one(path: str, seed: int | None) -> dict:
     res = run_sequence(task, cell, plan)
     t_sim = time.perf_counter() - t0
     meas = measurements(task, plan, res)
-    free = [m.tracking for m in meas if task.steps[m.index].skill not in CONTACT_SKILLS]
-    contact = [m.tracking for m in meas if task.steps[m.index].skill in CONTACT_SKILLS]
+    free = [m.tracking for m in meas if not in_contact(task.steps[m.index])]
+    contact = [m.tracking for m in meas if in_contact(task.steps[m.index])]
     toss = [(m, task.steps[m.index], plan.steps[m.index].prediction) for m in meas
             if task.steps[m.index].skill == "toss"]
     landing = [m.outcome.get("landing_error_m") for m, _, _ in toss]

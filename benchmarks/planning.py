@@ -139,7 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {}
     for item in args.option:
         key, _, value = item.partition("=")
-        overrides[key] = None if value == "None" else type(getattr(PlannerOptions(), key) or 0)(value)
+        default = getattr(PlannerOptions(), key)
+        if value == "None":
+            overrides[key] = None
+        elif isinstance(default, bool):
+            overrides[key] = value.lower() in ("1", "true", "yes")
+        else:
+            overrides[key] = type(default or 0)(value)
     options = PlannerOptions(steering=args.steering, **overrides)
     # Planner margin = its resolution: 1 kHz validity in the exact scene is then guaranteed.
     m = options.edge_resolution_rad if args.margin is None else args.margin

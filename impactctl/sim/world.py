@@ -38,6 +38,9 @@ FINGER_FORCE = 200.0
 ATTACH_FORCE = 2000.0
 #: Constraint-solver iterations per step (stable stacking and resting contacts at 1 ms).
 SOLVER_ITERATIONS = 100
+#: Residual at which the contact solver stops iterating (PyBullet's default 1e-7 runs all iterations while
+#: pads press a parcel: ~1.8x slower there for the same grasp slip, 0.1 mm in tasks/grab.yaml).
+SOLVER_RESIDUAL = 1e-5
 
 
 def check_finite(what: str, value) -> np.ndarray:
@@ -356,7 +359,8 @@ def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> No
     p.resetSimulation(physicsClientId=c)
     p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
     p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
-                                deterministicOverlappingPairs=1, physicsClientId=c)
+                                solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
+                                physicsClientId=c)
     plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
     world.ground_z = ground_height(task)
     world.ground = p.createMultiBody(0.0, plane, -1, [0.0, 0.0, world.ground_z], [0, 0, 0, 1], physicsClientId=c)

@@ -132,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", default="free,spheres,wall,narrow,cell")
     ap.add_argument("--margin", type=float, default=None,
                     help="obstacle inflation [rad] of the joint-space scenes (default: edge_resolution_rad)")
+    ap.add_argument("--time-budget", type=float, default=6.0,
+                    help="planner time budget per query [s] (a cap; the times reported are medians and p90; "
+                         "in the narrow scene one seed in 20 needs more than the task-file default of 2 s)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="override a PlannerOptions field (repeatable), e.g. --option stall_iterations=20")
@@ -146,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides[key] = value.lower() in ("1", "true", "yes")
         else:
             overrides[key] = type(default or 0)(value)
+    overrides.setdefault("time_budget_s", args.time_budget)
     options = PlannerOptions(steering=args.steering, **overrides)
     # Planner margin = its resolution: 1 kHz validity in the exact scene is then guaranteed.
     m = options.edge_resolution_rad if args.margin is None else args.margin

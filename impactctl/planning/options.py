@@ -25,7 +25,8 @@ class PlannerOptions:
         shortcut_iterations: Shortcut attempts at most (Hauser & Ng-Thow-Hing 2010).
         shortcut_time_s: Wall-clock cap of shortcutting [s].
         shortcut_stall: Stop shortcutting after this many consecutive batches of 16 pairs without a kept
-            shortcut (None: use the whole ``shortcut_iterations``).
+            shortcut (None: use the whole ``shortcut_iterations``). Default 10: on the benchmark scenes
+            the same durations in (a)-(c) and the cell at ~2/3 of the time (docs/benchmarks.md).
         k_nearest_exact: Nodes (best cheap lower bounds) whose exact synchronised go-to time is computed;
             they are also the parents tried, nearest first, until one edge is valid.
         parent_attempts: Of those, how many are steered and checked at most per extension.
@@ -49,7 +50,7 @@ class PlannerOptions:
     edge_resolution_rad: float = 0.05
     shortcut_iterations: int = 300
     shortcut_time_s: float = 0.3
-    shortcut_stall: int | None = None
+    shortcut_stall: int | None = 10
     k_nearest_exact: int = 8
     parent_attempts: int = 2
     sample_velocity_scale: float = 0.2

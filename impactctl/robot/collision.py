@@ -19,7 +19,6 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -28,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from impactctl.errors import RobotModelError
+from impactctl.planning.validity import bisection_order
 from impactctl.robot.cell import Cell
 
 SUPPORT_TOLERANCE = 0.02  # [m] a base origin this close to a fixture's top face stands on it
@@ -361,7 +361,7 @@ class CollisionChecker:
         n = max(1, int(np.ceil(np.abs(qb - qa).max() / resolution)))
         if not self.is_valid(qb):
             return False
-        for k in _bisection_order(n):
+        for k in bisection_order(n):
             if not self.is_valid(qa + (qb - qa) * (k / n)):
                 return False
         return self.is_valid(qa)
@@ -375,16 +375,3 @@ class CollisionChecker:
             return self.is_valid(Q[0])
         return all(self.edge_valid(Q[i], Q[i + 1], resolution) for i in range(Q.shape[0] - 1))
 
-
-def _bisection_order(n: int) -> list[int]:
-    """Interior indices 1..n-1 ordered coarse to fine (midpoints first), so collisions are found early."""
-    out, queue = [], deque([(0, n)])
-    while queue:
-        a, b = queue.popleft()
-        if b - a < 2:
-            continue
-        m = (a + b) // 2
-        out.append(m)
-        queue.append((a, m))
-        queue.append((m, b))
-    return out

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from impactctl.skills.ballistics import G
+from impactctl.skills.mirror import PANDA_MIRROR
 
 D_MIN = 1e-3  # [m^2/s^2] smallest discriminant of eq. 9 (keeps sqrt(D) smooth; |v_z| at landing >= 3 cm/s)
 T_MIN = 0.05  # [s] shortest flight
@@ -115,8 +116,6 @@ def _free_body_rhs(s, inertia):
 
 #: Weight of the joint-speed penalty of two-arm release states [per (rad/s)^2].
 DUAL_QD_WEIGHT = 0.05
-#: Joint-space reflection of a Panda (impactctl.skills.mirror.PANDA_MIRROR).
-MIRROR_SIGNS = [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]
 #: Largest angular speed of an object released by two arms [rad/s].
 DUAL_W_MAX = 0.5
 #: Per-axis acceleration of the two-arm run-up to the release [m/s^2] (the carry's default linear
@@ -215,7 +214,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         # this keeps the parcel in the symmetry plane, and the two-arm run-up is a mirrored joint motion.
         flag, offset = P[55], P[56:63]
         n0 = arms[0].nq
-        signs = ca.DM(MIRROR_SIGNS)
+        signs = ca.DM(PANDA_MIRROR)
         q_1, qd_1 = xs[0][:n0], xs[0][n0:]
         q_2, qd_2 = xs[1][:n0], xs[1][n0:]
         g_rows += [flag * (q_2 - signs * q_1 - offset), flag * (qd_2 - signs * qd_1)]

@@ -191,6 +191,12 @@ class Sequencer:
         t = 0.0
         chosen_prediction: dict = {}
         chosen_data: dict = {}
+        sizes = [cell.arms[a].nq for a in arms]
+
+        def moved(base: WorldState, at: float, s: JointState, objs) -> WorldState:
+            """``base`` with the step's arms in state ``s`` at step time ``at`` [s]."""
+            return WorldState(world.time + at, {**base.robots, **dict(zip(arms, s.split(sizes)))}, objs)
+
         live = WorldState(world.time, dict(world.robots), objects)
         for k, vp in enumerate(splan.via_points):
             vp_arms = tuple(vp.robots)
@@ -212,7 +218,7 @@ class Sequencer:
             t += traj.duration
             lower_total += lower
             end = traj.end_state
-            for a, s in zip(arms, end.split([cell.arms[a].nq for a in arms])):
+            for a, s in zip(arms, end.split(sizes)):
                 vias.append({"robot": a, "time_s": t, "q": s.q.tolist(), "qd": s.qd.tolist(),
                              "event": vp.event})
             if vp.event is not None:
@@ -221,26 +227,22 @@ class Sequencer:
                                          self._event_data(vp, splan)))
             state = end
             objects = self._carried(objects, end, arms)
-            live = WorldState(world.time + t, {**live.robots, **dict(zip(arms, end.split(
-                [cell.arms[a].nq for a in arms])))}, objects)
             objects = self._apply_event(vp, objects, splan, end, arms)
-            live = WorldState(live.time, live.robots, objects)
+            live = moved(live, t, end, objects)
             if vp.event == "contact":  # pads press into the faces and stop: the squeeze
                 stop = self._stop_leg(state, arms)
                 legs.append(Piece(t, arms, stop, i, "squeeze"))
                 t += stop.duration
                 state = stop.end_state
                 objects = self._regrasp(objects, state, arms)
-                live = WorldState(world.time + t, {**live.robots, **dict(zip(arms, state.split(
-                    [cell.arms[a].nq for a in arms])))}, objects)
+                live = moved(live, t, state, objects)
         # objects the step leaves free take the skill's predicted state; held ones were tracked above
         objects = {**objects, **{k: v for k, v in splan.objects_after.items()
                                  if not (k in objects and objects[k].held_by and v.held_by)}}
         objects = self._carried(objects, state, arms)
         # retreat: every arm with a retreat state goes there and ends at rest
-        targets = {a: splan.retreat.get(a) for a in arms}
-        if any(s is not None for s in targets.values()):
-            goal_parts = [targets[a] if targets[a] is not None else None for a in arms]
+        goal_parts = [splan.retreat.get(a) for a in arms]
+        if any(g is not None for g in goal_parts):
             if any(g is None for g in goal_parts):
                 raise PlanningError(f"steps[{i}]: the skill gives a retreat for some of its arms only")
             goal = JointState.concat(*goal_parts)

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, field_validator
+
+from impactctl.jsonable import to_jsonable
 
 # Documented outcome keys per skill; "measured" ones appear only in the run report.
 OUTCOME_KEYS: dict[str, tuple[str, ...]] = {
@@ -168,25 +169,11 @@ class _Notes:
         self.items: list[str] = []
 
     def clean(self, value: Any, path: str) -> Any:
-        """``value`` as plain JSON data: numpy → Python, non-finite floats → None (noted)."""
-        if isinstance(value, np.ndarray):
-            value = value.tolist()
-        elif isinstance(value, np.generic):
-            value = value.item()
-        if isinstance(value, bool) or value is None or isinstance(value, (str, int)):
-            return value
-        if isinstance(value, float):
-            if math.isfinite(value):
-                return value
-            self.items.append(f"{path} is {value} (reported as null)")
-            return None
-        if isinstance(value, Mapping):
-            return {str(k): self.clean(v, f"{path}.{k}") for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [self.clean(v, f"{path}[{i}]") for i, v in enumerate(value)]
-        if isinstance(value, Path):
-            return str(value)
-        return str(value)
+        """``value`` as plain JSON data (:func:`impactctl.jsonable.to_jsonable`), each NaN/inf noted."""
+        return to_jsonable(value, path=path, on_non_finite=self._note)
+
+    def _note(self, path: str, value: float) -> None:
+        self.items.append(f"{path} is {value} (reported as null)")
 
     def message(self, base: str) -> str:
         parts = [base] if base else []

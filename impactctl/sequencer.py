@@ -16,7 +16,8 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 
-from impactctl.errors import PlanningError, UnreachableTarget
+from impactctl.errors import PlanningError, StepError, UnreachableTarget
+from impactctl.jsonable import to_jsonable
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.robot import Cell
@@ -123,13 +124,27 @@ class Sequencer:
 
     # ------------------------------------------------------------------ main loop
     def plan(self) -> SequencePlan:
-        """Plan every step; raises :class:`PlanningError` naming the step whose plan failed."""
+        """Plan every step.
+
+        Raises:
+            PlanningError: A step's plan failed; ``err.step_index`` names it, ``err.planned`` holds the
+                records of the steps planned before it.
+            StepError: A skill refused its step (bad input); ``err.yaml_path`` starts with ``steps[i]``.
+        """
+        records: list[StepRecord] = []  # filled step by step: on a failure, the steps planned before it
+        try:
+            return self._plan(records)
+        except PlanningError as err:
+            raise err.at_step(len(records), records) from None
+        except StepError as err:
+            raise err.at_step(len(records)) from None
+
+    def _plan(self, records: list[StepRecord]) -> SequencePlan:
         task, cell = self.task, self.cell
         world = initial_world(task, cell)
         initial = world
         pieces: dict[str, list[Piece]] = {n: [] for n in cell.arm_names}
         events: list[TimedEvent] = []
-        records: list[StepRecord] = []
         n_steps = len(task.steps)
         for i, step in enumerate(task.steps):
             if self.progress:
@@ -165,7 +180,7 @@ class Sequencer:
                 index=i, skill=step.skill, robots=tuple(arms), t_start_s=t0, t_end_s=t0 + duration,
                 via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=lower,
                 planning_time_s=time.perf_counter() - t_plan0, prediction={**splan.prediction, **pred},
-                data=_jsonable_data({**splan.data, **pdata})))
+                data=to_jsonable({**splan.data, **pdata})))
             world = WorldState(t0 + duration, end_states, objects)
         if self.progress:
             self.progress(n_steps, n_steps, "done")
@@ -275,11 +290,9 @@ class Sequencer:
         limits = self.planning_limits(arms)
         res = BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng)
         if not res.found:
-            where = checker.first_collision(start.q) if res.status.name == "START_INVALID" else None
-            detail = f" (start collides: {where})" if where else ""
+            detail, hint = _failure_cause(res.status.name, start, goals, checker, self.options)
             raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
-                                f"{res.status.name}{detail}",
-                                hint="raise planner.time_budget_s, or move the target away from obstacles")
+                                f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
 
     def _carry(self, i, k, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan):
@@ -361,7 +374,25 @@ class Sequencer:
                                                              "tool_T_object", "impact_point")}
         if vp.event == "release":
             data["release_delay_s"] = vp.event_delay_s
-        return _jsonable_data(data)
+        return to_jsonable(data)
+
+
+def _failure_cause(status: str, start: JointState, goals: list[JointState], checker: CollisionChecker,
+                   options: PlannerOptions) -> tuple[str, str]:
+    """(detail for the message, hint) naming the actual cause of a failed planning query."""
+    if status == "START_INVALID":
+        where = checker.first_collision(start.q)
+        return (f" (start collides: {where})" if where else " (start outside the limits)",
+                "the previous step ends in collision or outside the limits: change that step")
+    if status == "GOAL_INVALID":
+        causes = sorted({c for g in goals if (c := checker.first_collision(g.q)) is not None})
+        what = "; ".join(causes) if causes else "outside the velocity/acceleration limits"
+        return (f" (every goal state of the {len(goals)} is invalid: {what})",
+                "move the target (or the fixture) so that the arm and what it holds clear it")
+    if status == "TIMEOUT":
+        return (f" (after the time budget {options.time_budget_s:g} s / {options.max_iterations} iterations)",
+                "raise planner.time_budget_s (or planner.max_iterations), or move the target away from obstacles")
+    return "", "check the skill's via-points"
 
 
 def _windup(goal, lim) -> np.ndarray:
@@ -393,20 +424,6 @@ def _hold(state: JointState, duration: float) -> Trajectory:
     q = state.q
     coeffs = np.stack([q, np.zeros_like(q), np.zeros_like(q), np.zeros_like(q)], axis=-1)[None]
     return Trajectory([Segment(np.array([0.0, float(duration)]), coeffs)])
-
-
-def _jsonable_data(data: dict) -> dict:
-    def conv(v):
-        if isinstance(v, np.ndarray):
-            return v.tolist()
-        if isinstance(v, dict):
-            return {str(k): conv(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [conv(x) for x in v]
-        if isinstance(v, (np.floating, np.integer)):
-            return v.item()
-        return v
-    return {str(k): conv(v) for k, v in data.items()}
 
 
 def plan_task(task: TaskFile, cell: Cell, seed: int | None = None, progress=None) -> SequencePlan:

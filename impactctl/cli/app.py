@@ -1,8 +1,9 @@
 """The ``impactctl`` Typer app and the ONE place that maps exceptions to exit codes.
 
-Exit codes (DESIGN.md §4): 0 success; 1 the run finished but a step failed (or an internal error);
-2 bad input (file, arguments, infeasible request); 130 interrupted. Never a traceback, unless the
-environment variable ``IMPACTCTL_DEBUG=1`` is set.
+Exit codes (the CLI contract, README "Commands"): 0 success; 1 planning failed, or the run finished but a
+step failed (or an internal error); 2 bad input (file, arguments, infeasible request, an output path that
+cannot be written — checked before any work); 130 interrupted. Never a traceback, unless the environment
+variable ``IMPACTCTL_DEBUG=1`` is set.
 
 Adding a command is one line in :data:`COMMANDS`: ``(name, module, function)``; the module holds a thin
 Typer command function (arguments as ``typer.Argument``/``typer.Option`` defaults).

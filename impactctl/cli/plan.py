@@ -1,72 +1,42 @@
-"""``impactctl plan FILE [--out plan.json] [--json] [--seed N]``: via-points and trajectories, no simulation."""
+"""``impactctl plan FILE [--out plan.json] [--json] [--seed N] [--quiet]``: via-points and trajectories, no
+simulation.
+
+The work is :func:`impactctl.pipeline.plan_file`; this command checks the output path, shows progress,
+prints warnings and the report, and maps a planning failure to exit code 1 (after writing its report).
+"""
 
 from __future__ import annotations
 
 import json
-import re
-import time
 from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import console, print_json, table_console
-from impactctl.errors import ImpactError, InfeasibleSkill, TaskFileError, UnreachableTarget
-
-
-def load_and_plan(file: Path, seed: int | None):
-    """Validate ``file``, load its cell and plan every step with a progress display on stderr.
-
-    Returns (task, cell, plan, seed, planning_time_s).
-    """
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from impactctl.robot import load_robot
-    from impactctl.sequencer import Sequencer
-    from impactctl.taskfile import load_taskfile
-
-    task = load_taskfile(file)
-    cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    seed = task.planner.seed if seed is None else seed
-    t0 = time.perf_counter()
-    with Progress(TextColumn("planning"), BarColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
-                  console=console, transient=True, disable=not console.is_terminal) as bar:
-        job = bar.add_task("", total=len(task.steps))
-
-        def progress(i: int, n: int, label: str) -> None:
-            bar.update(job, completed=i, description=f"step {min(i + 1, n)}/{n} {label}")
-
-        try:
-            plan = Sequencer(task, cell, seed, progress).plan()
-        except (UnreachableTarget, InfeasibleSkill) as err:
-            raise located(file, err) from err
-    return task, cell, plan, seed, time.perf_counter() - t0
-
-
-def located(file: Path, err: ImpactError) -> ImpactError:
-    """A skill's bad-input error whose message starts with a YAML path (``steps[2].target: ...``) as a
-    ``FILE:LINE:COL: steps[2].target: ...`` task-file error (exit code 2); others unchanged."""
-    from impactctl._taskcheck import locate
-
-    m = re.match(r"^(steps\[\d+\](?:\.[A-Za-z_][\w]*|\[\d+\])*):? (.*)$", err.message, re.S)
-    if m is None:
-        return err
-    return TaskFileError([locate(file, m.group(1), m.group(2))], hint=err.hint)
+from impactctl.cli.common import QUIET, ProgressDisplay, check_writable, fail, print_json, table_console, warn
 
 
 def plan(file: Path = typer.Argument(..., help="Task file (YAML)."),
-         out: Path | None = typer.Option(None, "--out", help="Write the trajectories (segments + 1 kHz samples)."),
+         out: Path | None = typer.Option(None, "--out", help="Write the trajectories (segments + 1 kHz samples); "
+                                         "on a planning failure, the plan report (success: false)."),
          as_json: bool = typer.Option(False, "--json", help="Print the plan report as one JSON object."),
-         seed: int | None = typer.Option(None, "--seed", min=0, help="Random seed (default: planner.seed).")) -> None:
+         seed: int | None = typer.Option(None, "--seed", min=0, help="Random seed (default: planner.seed)."),
+         quiet: bool = QUIET) -> None:
     """Compute every step's via-points and the non-stop joint trajectories (no simulation)."""
     from impactctl.atomic import atomic_write_text
+    from impactctl.pipeline import plan_file
     from impactctl.plan_types import plan_to_dict
-    from impactctl.report import plan_report, render_table
+    from impactctl.report import render_table
 
-    task, cell, seq, seed, planning_time = load_and_plan(file, seed)
-    report = plan_report(task, seq, seed, planning_time)
+    check_writable(out, "--out")
+    with ProgressDisplay(quiet) as progress:
+        planned = plan_file(file, seed, progress)
+    warn(planned.warnings, quiet)
     if out is not None:
-        atomic_write_text(out, json.dumps(plan_to_dict(seq), allow_nan=False))
+        doc = planned.report.model_dump(mode="json") if planned.plan is None else plan_to_dict(planned.plan)
+        atomic_write_text(out, json.dumps(doc, allow_nan=False))
     if as_json:
-        print_json(report)
+        print_json(planned.report)
     else:
-        render_table(report, table_console)
+        render_table(planned.report, table_console)
+    if planned.failure is not None:
+        fail(1, planned.failure.message, hint=planned.failure.hint)

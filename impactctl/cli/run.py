@@ -1,20 +1,20 @@
-"""``impactctl run FILE [--report report.json] [--log run.mcap] [--seed N] [--gui]``.
+"""``impactctl run FILE [--report report.json] [--log run.mcap] [--json] [--seed N] [--gui] [--quiet]``.
 
-Plans every step (non-stop), runs the whole sequence in one PyBullet simulation with the 1 kHz QP tracker,
-measures the outcomes, prints the per-step table, and writes the report and the MCAP log — each under a
-temporary name, renamed when complete. Exit 1 when a step misses its tolerance.
+The work is :func:`impactctl.pipeline.run_file`: plan every step (non-stop), run the whole sequence in one
+PyBullet simulation with the 1 kHz QP tracker, measure and judge the outcomes. This command checks the
+output paths before any work, shows progress, prints warnings and the per-step table (or the JSON report),
+and writes the report — under a temporary name, renamed when complete (the MCAP log likewise). Exit 1
+when planning failed (the report says where, with ``success: false``) or a step missed its tolerance.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import time
 from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import console, print_json, table_console
+from impactctl.cli.common import QUIET, ProgressDisplay, check_writable, fail, print_json, table_console, warn
 
 
 def run(file: Path = typer.Argument(..., help="Task file (YAML)."),
@@ -22,38 +22,27 @@ def run(file: Path = typer.Argument(..., help="Task file (YAML)."),
         log: Path | None = typer.Option(None, "--log", help="Write an MCAP log (open it in Foxglove)."),
         seed: int | None = typer.Option(None, "--seed", min=0, help="Random seed (default: planner.seed)."),
         gui: bool = typer.Option(False, "--gui", help="Show the PyBullet GUI (needs a display)."),
-        as_json: bool = typer.Option(False, "--json", help="Print the run report as one JSON object.")) -> None:
+        as_json: bool = typer.Option(False, "--json", help="Print the run report as one JSON object."),
+        quiet: bool = QUIET) -> None:
     """Plan, simulate headless (PyBullet DIRECT), measure and log the whole task."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from impactctl.atomic import atomic_write_text
-    from impactctl.cli.plan import load_and_plan
-    from impactctl.judge import SimulatedRun, measurements
-    from impactctl.report import render_table, run_report
-    from impactctl.sim.runner import run_sequence
+    from impactctl.pipeline import plan_file, run_planned
+    from impactctl.report import render_table
 
-    wall0 = time.perf_counter()
-    task, cell, plan, seed, planning_time = load_and_plan(file, seed)
-    with contextlib.ExitStack() as stack:
-        recorder = None
-        if log is not None:
-            from impactctl.recording.mcap_ import McapRecorder
-
-            recorder = stack.enter_context(McapRecorder(log, cell, task, plan, seed=seed))
-        with Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.2f}/{task.total:.2f} s"),
-                      TimeElapsedColumn(), console=console, transient=True,
-                      disable=not console.is_terminal) as bar:
-            job = bar.add_task("", total=plan.duration_s)
-            result = run_sequence(task, cell, plan, gui=gui or task.sim.gui,
-                                  progress=lambda t: bar.update(job, completed=t), recorder=recorder)
-    judged = SimulatedRun(measurements(task, plan, result), result.simulated_time_s)
-    rep = run_report(task, plan, judged, seed, planning_time_s=planning_time,
-                     wall_time_s=time.perf_counter() - wall0)
+    check_writable(report, "--report")
+    check_writable(log, "--log")
+    with ProgressDisplay(quiet) as progress:
+        planned = plan_file(file, seed, progress)
+        warn(planned.warnings, quiet)
+        outcome = run_planned(planned, log, progress, gui=gui)
+    rep = outcome.report
     if report is not None:
         atomic_write_text(report, json.dumps(rep.model_dump(mode="json"), indent=2, allow_nan=False))
     if as_json:
         print_json(rep)
     else:
         render_table(rep, table_console)
+    if outcome.failure is not None:
+        fail(1, outcome.failure.message, hint=outcome.failure.hint)
     if not rep.success:
         raise typer.Exit(1)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import console, fail, out, print_json
+from impactctl.cli.common import QUIET, console, fail, out, print_json
 
 
 def _parse_target(text: str) -> list[float]:
@@ -35,6 +35,7 @@ def workspace(
     target: str | None = typer.Option(None, "--target", help="x,y,z [m]: is this target tossable? (exit 0/2)"),
     seed: int = typer.Option(0, "--seed", help="Seed of the Monte Carlo samples."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+    quiet: bool = QUIET,
 ) -> None:
     """Reachable workspace with task velocity bounds and, with --toss, the tossing workspace per layer."""
     for name, val in (("--z-min", z_min), ("--z-max", z_max), ("--step", step), ("--resolution", resolution)):
@@ -54,6 +55,8 @@ def workspace(
         fail(2, "--target and --out need --toss", hint="add --toss")
     goal = None if target is None else _parse_target(target)
 
+    import contextlib
+
     import numpy as np
     from rich.progress import Progress
 
@@ -64,7 +67,8 @@ def workspace(
     arms = list(cell.arms.values())
     rng = np.random.default_rng(seed)
     if not toss:
-        with console.status("sampling the reachable workspace"):
+        show = console.is_terminal and not quiet
+        with console.status("sampling the reachable workspace") if show else contextlib.nullcontext():
             reach = ws_mod.reachable_workspace(arms, rng, samples, velocities)
         speeds = np.linalg.norm(reach.velocities, axis=2)
         lo, hi = reach.positions.min(axis=0), reach.positions.max(axis=0)
@@ -80,7 +84,7 @@ def workspace(
                 f"mean {summary['mean_launch_speed_m_s']:.2f} m/s")
         return
 
-    with Progress(console=console, transient=True) as bar:
+    with Progress(console=console, transient=True, disable=quiet or not console.is_terminal) as bar:
         task_id = bar.add_task("tossing workspace (layers)", total=None)
 
         def progress(done: int, total: int) -> None:

@@ -340,8 +340,9 @@ def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3
 
     Objects held at the start (``held_by``) are attached (suction constraint) at their initial pose.
     """
-    import pybullet as p
+    from impactctl.sim.pybullet_ import load
 
+    p = load()
     c = p.connect(p.GUI if gui else p.DIRECT)
     if c < 0:
         raise SimulationError("cannot connect to PyBullet" + (" (GUI needs a display)" if gui else ""))

@@ -363,15 +363,14 @@ class TossSkill(Skill):
 
     def plan(self, step: TossStep, ctx: SkillContext) -> SkillPlan:
         names = step.robots_used()
-        where = f"steps[{ctx.step_index}]"
         obj = ctx.world.objects.get(step.object)
         if obj is None:
-            raise InfeasibleSkill(f"{where}: no object {step.object!r} in the world")
+            raise InfeasibleSkill(f"no object {step.object!r} in the world", field="object")
         if set(obj.held_by) != set(names):
             held = ", ".join(obj.held_by) or "nobody"
-            raise InfeasibleSkill(f"{where}.robots: {step.object} is held by {held}, the toss uses "
+            raise InfeasibleSkill(f"{step.object} is held by {held}, the toss uses "
                                   f"{', '.join(names)}", hint="pick (or grab) the object with these arms first",
-                                  condition="held")
+                                  condition="held", field="robots")
         arms = [ctx.cell.arms[n] for n in names]
         spec = ctx.task.objects[step.object]
         inertia = np.asarray(spec.principal_inertia(), dtype=float)
@@ -389,10 +388,10 @@ class TossSkill(Skill):
             closest = None if sol.best_attempt is None else sol.best_attempt.landing.position
             txt = "none found" if closest is None else "[" + ", ".join(f"{c:.3f}" for c in closest) + "]"
             raise UnreachableTarget(
-                f"{where}.target: landing target {np.round(target, 3).tolist()} is outside the tossing "
+                f"landing target {np.round(target, 3).tolist()} is outside the tossing "
                 f"workspace of {', '.join(names)} (closest reachable: {txt})",
                 hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
-                     "shows the workspace)", closest=closest)
+                     "shows the workspace)", closest=closest, field="target")
         return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d)
 
     def _skill_plan(self, step, ctx, names, obj, cands, target, v_des, R_d) -> SkillPlan:
@@ -429,8 +428,8 @@ class TossSkill(Skill):
                 retreat[n] = JointState(arm.home.copy())
             else:
                 if safe.size not in (arm.nq, arm.nq * len(names)):
-                    raise InfeasibleSkill(f"steps[{ctx.step_index}].safe_q has {safe.size} values, expected "
-                                          f"{arm.nq * len(names)} (stacked over robots)")
+                    raise InfeasibleSkill(f"safe_q has {safe.size} values, expected "
+                                          f"{arm.nq * len(names)} (stacked over robots)", field="safe_q")
                 q_safe = safe if safe.size == arm.nq else safe[offset:offset + arm.nq]
                 retreat[n] = JointState(q_safe)
             offset += arm.nq

@@ -217,19 +217,24 @@ def plan_file(path: str | Path, seed: int | None = None, progress: Progress | No
     """
     task = load_taskfile(path)
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    return plan_loaded(task, cell, seed, progress)
+    return _plan(task, cell, seed, progress, path)
 
 
 def plan_loaded(task: TaskFile, cell: Cell, seed: int | None = None,
                 progress: Progress | None = None) -> PlannedTask:
     """:func:`plan_file` for a task file already loaded (``task.source`` locates a skill's refusal)."""
+    return _plan(task, cell, seed, progress, task.source)
+
+
+def _plan(task: TaskFile, cell: Cell, seed: int | None, progress: Progress | None,
+          source: str | Path | None) -> PlannedTask:
     progress = progress or NO_PROGRESS
     seed = task.planner.seed if seed is None else int(seed)
     t0 = time.perf_counter()
     try:
         plan = Sequencer(task, cell, seed, progress.planning).plan()
     except StepError as err:
-        raise _located(task, err) from err
+        raise _located(source, err) from err
     except PlanningError as err:
         failure = PlanFailure.of(err, task)
         elapsed = time.perf_counter() - t0
@@ -239,10 +244,10 @@ def plan_loaded(task: TaskFile, cell: Cell, seed: int | None = None,
     return PlannedTask(task, cell, seed, plan, elapsed, plan_report(task, plan, seed, elapsed))
 
 
-def _located(task: TaskFile, err: StepError) -> TaskFileError:
-    """A skill's refusal as a task-file error at the FILE:LINE:COL of its ``yaml_path``."""
-    source = task.source if task.source is not None else "<memory>"
-    return TaskFileError([locate(source, err.yaml_path or "steps", err.message)], hint=err.hint)
+def _located(source: str | Path | None, err: StepError) -> TaskFileError:
+    """A skill's refusal as a task-file error at the FILE:LINE:COL of its ``yaml_path`` in ``source``."""
+    where = "<memory>" if source is None else source
+    return TaskFileError([locate(where, err.yaml_path or "steps", err.message)], hint=err.hint)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import os
 import subprocess
 import sys
@@ -10,8 +12,12 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from rich.console import Console
 
+import impactctl.cli.common as common
+import impactctl.sequencer as sequencer
 from impactctl.cli.app import main
+from impactctl.planning import BiRRT, PlanResult, PlanStatus
 
 DATA = Path(__file__).parent / "data"
 
@@ -29,10 +35,42 @@ def toss_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path, Path]
     return proc, report, log
 
 
+def _stderr_is_warnings_only(stderr: str) -> bool:
+    """Piped stderr holds warnings and nothing else: no progress display, no PyBullet banner."""
+    return all(line.startswith("warning: ") for line in stderr.splitlines())
+
+
+def _planner_times_out_from_step(monkeypatch: pytest.MonkeyPatch, failing_step: int) -> None:
+    """Every planner query from step ``failing_step`` on returns TIMEOUT (the sequencer reports the step)."""
+    current = {"step": 0}
+    real = sequencer.Sequencer.plan
+
+    def plan(self):  # noqa: ANN001, ANN202 — wraps Sequencer.plan
+        outer = self.progress
+
+        def progress(i: int, n: int, label: str) -> None:
+            current["step"] = i
+            if outer is not None:
+                outer(i, n, label)
+
+        self.progress = progress
+        return real(self)
+
+    class FailingBiRRT(BiRRT):
+        def plan(self, start, goals, rng) -> PlanResult:  # noqa: ANN001
+            if current["step"] < failing_step:
+                return super().plan(start, goals, rng)
+            return PlanResult(PlanStatus.TIMEOUT, None, math.inf, math.inf, 0.0, 1, 1, 0, None, None)
+
+    monkeypatch.setattr(sequencer.Sequencer, "plan", plan)
+    monkeypatch.setattr(sequencer, "BiRRT", FailingBiRRT)
+
+
 def test_run_exits_0_and_the_toss_lands_within_tolerance(toss_run):
     proc, report, _ = toss_run
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
+    assert _stderr_is_warnings_only(proc.stderr), proc.stderr  # piped: no progress, no "pybullet build time"
     doc = json.loads(report.read_text())
     assert set(doc) == {"task_file", "seed", "success", "planning_time_s", "simulated_time_s", "wall_time_s",
                         "steps"}
@@ -127,3 +165,76 @@ def test_toss_outside_the_workspace_is_bad_input_with_the_closest_point(capsys):
     err = capsys.readouterr().err
     assert f"{DATA / 'far_toss.yaml'}:12:13: steps[0].target: landing target" in err
     assert "closest reachable: [" in err and "Traceback" not in err
+
+
+def test_plan_piped_prints_json_only_and_no_progress():
+    proc = _cli("plan", str(DATA / "small_toss.yaml"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["success"] is True
+    assert _stderr_is_warnings_only(proc.stderr), proc.stderr
+
+
+def _terminal(monkeypatch: pytest.MonkeyPatch) -> io.StringIO:
+    """Make the CLI's stderr console a terminal writing into the returned buffer."""
+    buf = io.StringIO()
+    monkeypatch.setattr(common, "console", Console(file=buf, force_terminal=True, width=100))
+    return buf
+
+
+def test_progress_is_shown_on_a_terminal_and_quiet_silences_it(monkeypatch, capsys):
+    buf = _terminal(monkeypatch)
+    assert main(["plan", str(DATA / "small_toss.yaml"), "--json"]) == 0
+    assert "planning" in buf.getvalue()  # the progress display was drawn
+    capsys.readouterr()
+    buf = _terminal(monkeypatch)
+    assert main(["plan", str(DATA / "small_toss.yaml"), "--json", "--quiet"]) == 0
+    assert buf.getvalue() == ""
+    captured = capsys.readouterr()
+    assert captured.err == "" and json.loads(captured.out)["success"] is True
+
+
+def test_unwritable_report_path_is_exit_2_before_planning(tmp_path, monkeypatch, capsys):
+    def never(self):  # noqa: ANN001, ANN202
+        raise AssertionError("planning started before the output path was checked")
+
+    monkeypatch.setattr(sequencer.Sequencer, "plan", never)
+    missing = tmp_path / "no such dir" / "r.json"
+    assert main(["run", str(DATA / "small_toss.yaml"), "--report", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: --report {missing}:" in err and "does not exist" in err
+    assert main(["plan", str(DATA / "small_toss.yaml"), "--out", str(tmp_path)]) == 2  # a directory
+    assert "error: --out" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # nothing written, no partial files
+
+
+def test_failed_plan_with_report_writes_the_report_and_exits_1(tmp_path, monkeypatch, capsys):
+    _planner_times_out_from_step(monkeypatch, failing_step=1)
+    report, log = tmp_path / "r.json", tmp_path / "run.mcap"
+    assert main(["run", str(DATA / "small_toss.yaml"), "--report", str(report), "--log", str(log)]) == 1
+    err = capsys.readouterr().err
+    assert "error: steps[1]: no trajectory" in err and "TIMEOUT" in err
+    assert "hint: raise planner.time_budget_s" in err
+    doc = json.loads(report.read_text())
+    assert doc["success"] is False and doc["simulated_time_s"] == 0.0
+    assert [(s["index"], s["status"]) for s in doc["steps"]] == [(0, "ok"), (1, "failed")]
+    assert "TIMEOUT" in doc["steps"][1]["message"]
+    assert not log.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+
+
+def test_failed_plan_json_and_out_hold_the_failure_report(tmp_path, monkeypatch, capsys):
+    _planner_times_out_from_step(monkeypatch, failing_step=1)
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(DATA / "small_toss.yaml"), "--json", "--out", str(out)]) == 1
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["success"] is False and printed["steps"][1]["status"] == "failed"
+    assert json.loads(out.read_text()) == printed
+
+
+def test_run_json_prints_the_run_report(monkeypatch, capsys):
+    _planner_times_out_from_step(monkeypatch, failing_step=0)  # the report's shape, without simulating
+    assert main(["run", str(DATA / "small_toss.yaml"), "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"task_file", "seed", "success", "planning_time_s", "simulated_time_s", "wall_time_s",
+                        "steps"}
+    assert doc["success"] is False and [s["status"] for s in doc["steps"]] == ["failed"]

@@ -58,7 +58,7 @@ def check_writable(path: Path | None, option: str) -> None:
     try:
         discard_partial(make_partial(path))
     except RecordingError as err:
-        fail(2, f"{option} {path}: {err.message}", hint=err.hint or "give a path in a writable directory")
+        fail(2, f"{option}: {err.message}", hint=err.hint or "give a path in a writable directory")
 
 
 def warn(lines: Iterable[object], quiet: bool = False) -> None:

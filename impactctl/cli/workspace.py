@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import QUIET, console, fail, out, print_json
+from impactctl.cli.common import QUIET, check_writable, console, fail, out, print_json
 
 
 def _parse_target(text: str) -> list[float]:
@@ -54,6 +54,8 @@ def workspace(
     if (target is not None or out_path is not None) and not toss:
         fail(2, "--target and --out need --toss", hint="add --toss")
     goal = None if target is None else _parse_target(target)
+    check_writable(out_path, "--out")
+    check_writable(plot, "--plot")
 
     import contextlib
 

@@ -201,7 +201,7 @@ def test_unwritable_report_path_is_exit_2_before_planning(tmp_path, monkeypatch,
     missing = tmp_path / "no such dir" / "r.json"
     assert main(["run", str(DATA / "small_toss.yaml"), "--report", str(missing)]) == 2
     err = capsys.readouterr().err
-    assert f"error: --report {missing}:" in err and "does not exist" in err
+    assert f"error: --report: {missing}: directory" in err and "does not exist" in err
     assert main(["plan", str(DATA / "small_toss.yaml"), "--out", str(tmp_path)]) == 2  # a directory
     assert "error: --out" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # nothing written, no partial files

@@ -238,3 +238,28 @@ def test_run_json_prints_the_run_report(monkeypatch, capsys):
     assert set(doc) == {"task_file", "seed", "success", "planning_time_s", "simulated_time_s", "wall_time_s",
                         "steps"}
     assert doc["success"] is False and [s["status"] for s in doc["steps"]] == ["failed"]
+
+
+def test_step_warnings_go_to_stderr_unless_quiet(monkeypatch, capsys):
+    import dataclasses
+
+    import impactctl.plan_types as plan_types
+
+    @dataclasses.dataclass(frozen=True)
+    class WarnedRecord(plan_types.StepRecord):
+        warnings: tuple[str, ...] = ()
+
+    real = sequencer.Sequencer.plan
+
+    def plan(self):  # noqa: ANN001, ANN202 — the steps' records with a warning on the toss
+        seq = real(self)
+        steps = [WarnedRecord(**{f.name: getattr(r, f.name) for f in dataclasses.fields(r)},
+                              warnings=("landing velocity out of reach",) if r.skill == "toss" else ())
+                 for r in seq.steps]
+        return dataclasses.replace(seq, steps=steps)
+
+    monkeypatch.setattr(sequencer.Sequencer, "plan", plan)
+    assert main(["plan", str(DATA / "small_toss.yaml"), "--json"]) == 0
+    assert capsys.readouterr().err == "warning: steps[1] (toss): landing velocity out of reach\n"
+    assert main(["plan", str(DATA / "small_toss.yaml"), "--json", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""

@@ -13,9 +13,16 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from impactctl.types import JointLimits
+
+RGBA = tuple[float, float, float, float]
 
 # ---------------------------------------------------------------------------------------------- pieces
 
@@ -118,8 +125,32 @@ JOINT_STATES = _obj("impactctl.JointStates", {
     "effort": _arr(_num(), "Joint torques [N m] (empty for a reference)"),
 }, description="Joint states of one arm (measured or reference)")
 
+JOINT_LIMITS = _obj("impactctl.JointLimits", {
+    "timestamp": TIME,
+    "name": _arr({"type": "string"}, "Joint names"),
+    "position_min": _arr(_num(), "Lower position limits [rad]"),
+    "position_max": _arr(_num(), "Upper position limits [rad]"),
+    "velocity_min": _arr(_num(), "-velocity_max [rad/s] (a line to plot)"),
+    "velocity_max": _arr(_num(), "Velocity limits [rad/s]"),
+    "acceleration_max": _arr(_num(), "Acceleration limits [rad/s^2]"),
+    "jerk_max": _arr(_num(), "Jerk limits [rad/s^3] (empty: none)"),
+    "effort_max": _arr(_num(), "Torque limits [N m] (empty: none)"),
+}, description="Joint limits of one arm, repeated at a low rate so that a Plot panel draws them as lines")
+
+TOOL_STATE = _obj("impactctl.ToolState", {
+    "timestamp": TIME,
+    "position": VECTOR3,
+    "reference_position": VECTOR3,
+    "speed": _num("Measured tool point speed [m/s]"),
+    "reference_speed": _num("Planned tool point speed [m/s]"),
+    "speed_limit": _num("Tool point speed limit [m/s]"),
+}, description="Tool point of one arm in the world frame, measured and planned")
+
+#: ROS 2's std_msgs/msg/String: Foxglove's URDF layer reads the ``data`` of ``/robot_description``.
+STRING = _obj("std_msgs/msg/String", {"data": {"type": "string"}}, description="A string (ROS 2 std_msgs)")
+
 SCHEMAS: dict[str, dict[str, Any]] = {
-    s["title"]: s for s in (FRAME_TRANSFORMS, SCENE_UPDATE, LOG, JOINT_STATES)
+    s["title"]: s for s in (FRAME_TRANSFORMS, SCENE_UPDATE, LOG, JOINT_STATES, JOINT_LIMITS, TOOL_STATE, STRING)
 }
 
 
@@ -184,19 +215,19 @@ def stamp(t_ns: int) -> dict[str, int]:
     return {"sec": sec, "nsec": nsec}
 
 
-def vec3(v) -> dict[str, float]:
-    x, y, z = (float(c) for c in v)
+def vec3(v: npt.ArrayLike) -> dict[str, float]:
+    x, y, z = (float(c) for c in np.asarray(v, dtype=float).reshape(3))
     return {"x": x, "y": y, "z": z}
 
 
-def quat(xyzw) -> dict[str, float]:
-    x, y, z, w = (float(c) for c in xyzw)
+def quat(xyzw: npt.ArrayLike) -> dict[str, float]:
+    x, y, z, w = (float(c) for c in np.asarray(xyzw, dtype=float).reshape(4))
     return {"x": x, "y": y, "z": z, "w": w}
 
 
-def quat_from_matrix(R) -> np.ndarray:
+def quat_from_matrix(rotation: npt.ArrayLike) -> np.ndarray:
     """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
-    R = np.asarray(R, dtype=float)
+    R = np.asarray(rotation, dtype=float)
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0.0:
         s = 2.0 * math.sqrt(1.0 + tr)
@@ -210,12 +241,12 @@ def quat_from_matrix(R) -> np.ndarray:
     else:
         s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
         q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    out = np.array(q)
+    out /= np.linalg.norm(out)
+    return -out if out[3] < 0 else out
 
 
-def pose(position, xyzw=(0.0, 0.0, 0.0, 1.0)) -> dict[str, Any]:
+def pose(position: npt.ArrayLike, xyzw: npt.ArrayLike = (0.0, 0.0, 0.0, 1.0)) -> dict[str, Any]:
     return {"position": vec3(position), "orientation": quat(xyzw)}
 
 
@@ -223,33 +254,45 @@ def color(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
     return {"r": float(r), "g": float(g), "b": float(b), "a": float(a)}
 
 
-def frame_transform(t_ns: int, parent: str, child: str, translation, xyzw) -> dict[str, Any]:
+def frame_transform(t_ns: int, parent: str, child: str, translation: npt.ArrayLike,
+                    xyzw: npt.ArrayLike) -> dict[str, Any]:
     return {"timestamp": stamp(t_ns), "parent_frame_id": parent, "child_frame_id": child,
             "translation": vec3(translation), "rotation": quat(xyzw)}
 
 
-def cube(position, xyzw, size, rgba) -> dict[str, Any]:
+def cube(position: npt.ArrayLike, xyzw: npt.ArrayLike, size: npt.ArrayLike, rgba: RGBA) -> dict[str, Any]:
     return {"pose": pose(position, xyzw), "size": vec3(size), "color": color(*rgba)}
 
 
-def sphere(position, diameter: float, rgba) -> dict[str, Any]:
+def sphere(position: npt.ArrayLike, diameter: float, rgba: RGBA) -> dict[str, Any]:
     return {"pose": pose(position), "size": vec3((diameter,) * 3), "color": color(*rgba)}
 
 
-def line_strip(points, thickness: float, rgba) -> dict[str, Any]:
+def line_strip(points: npt.ArrayLike, thickness: float, rgba: RGBA) -> dict[str, Any]:
     return {"type": LINE_TYPE["LINE_STRIP"], "pose": pose((0.0, 0.0, 0.0)), "thickness": float(thickness),
-            "scale_invariant": False, "points": [vec3(p) for p in points], "color": color(*rgba),
+            "scale_invariant": False,
+            "points": [vec3(p) for p in np.asarray(points, dtype=float).reshape(-1, 3)], "color": color(*rgba),
             "colors": [], "indices": []}
 
 
-def entity(t_ns: int, frame_id: str, entity_id: str, *, cubes=(), spheres=(), lines=(),
-           metadata: dict[str, str] | None = None) -> dict[str, Any]:
-    """A SceneEntity with every required field (empty lists for unused primitive kinds)."""
+def model(position: npt.ArrayLike, xyzw: npt.ArrayLike, data_b64: str, media_type: str, rgba: RGBA) -> dict[str, Any]:
+    """A ModelPrimitive with embedded data (base64, the JSON encoding of ``bytes``), its own materials."""
+    return {"pose": pose(position, xyzw), "scale": vec3((1.0, 1.0, 1.0)), "color": color(*rgba),
+            "override_color": False, "url": "", "media_type": media_type, "data": data_b64}
+
+
+def entity(t_ns: int, frame_id: str, entity_id: str, *, cubes: Sequence[dict] = (), spheres: Sequence[dict] = (),
+           lines: Sequence[dict] = (), models: Sequence[dict] = (),
+           frame_locked: bool = False, metadata: dict[str, str] | None = None) -> dict[str, Any]:
+    """A SceneEntity with every required field (empty lists for unused primitive kinds).
+
+    ``frame_locked``: the entity moves with its frame (the link or object frame on ``/tf``).
+    """
     return {"timestamp": stamp(t_ns), "frame_id": frame_id, "id": entity_id, "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": False,
+            "frame_locked": bool(frame_locked),
             "metadata": [{"key": k, "value": v} for k, v in (metadata or {}).items()],
             "arrows": [], "cubes": list(cubes), "spheres": list(spheres), "cylinders": [], "lines": list(lines),
-            "triangles": [], "texts": [], "models": []}
+            "triangles": [], "texts": [], "models": list(models)}
 
 
 def log(t_ns: int, message: str, name: str, level: str = "INFO") -> dict[str, Any]:
@@ -257,7 +300,25 @@ def log(t_ns: int, message: str, name: str, level: str = "INFO") -> dict[str, An
             "file": "", "line": 0}
 
 
-def joint_states(t_ns: int, names, q, qd, qdd, tau=()) -> dict[str, Any]:
-    return {"timestamp": stamp(t_ns), "name": list(names), "position": [float(x) for x in q],
-            "velocity": [float(x) for x in qd], "acceleration": [float(x) for x in qdd],
-            "effort": [float(x) for x in tau]}
+def joint_limits(t_ns: int, names: Sequence[str], limits: JointLimits) -> dict[str, Any]:
+    """An ``impactctl.JointLimits`` message from a :class:`impactctl.types.JointLimits`."""
+    def floats(v: npt.ArrayLike | None) -> list[float]:
+        return [] if v is None else [float(x) for x in np.asarray(v).reshape(-1)]
+    return {"timestamp": stamp(t_ns), "name": list(names), "position_min": floats(limits.q_min),
+            "position_max": floats(limits.q_max), "velocity_min": [-x for x in floats(limits.v_max)],
+            "velocity_max": floats(limits.v_max), "acceleration_max": floats(limits.a_max),
+            "jerk_max": floats(limits.j_max), "effort_max": floats(limits.tau_max)}
+
+
+def tool_state(t_ns: int, position: npt.ArrayLike, reference_position: npt.ArrayLike, speed: float,
+               reference_speed: float, speed_limit: float) -> dict[str, Any]:
+    return {"timestamp": stamp(t_ns), "position": vec3(position), "reference_position": vec3(reference_position),
+            "speed": float(speed), "reference_speed": float(reference_speed), "speed_limit": float(speed_limit)}
+
+
+def joint_states(t_ns: int, names: Sequence[str], q: npt.ArrayLike, qd: npt.ArrayLike, qdd: npt.ArrayLike,
+                 tau: npt.ArrayLike = ()) -> dict[str, Any]:
+    def floats(v: npt.ArrayLike) -> list[float]:
+        return [float(x) for x in np.asarray(v, dtype=float).reshape(-1)]
+    return {"timestamp": stamp(t_ns), "name": list(names), "position": floats(q), "velocity": floats(qd),
+            "acceleration": floats(qdd), "effort": floats(tau)}

@@ -17,7 +17,7 @@ import fakes  # noqa: E402
 
 from impactctl.errors import RecordingError  # noqa: E402
 from impactctl.recording import McapRecorder  # noqa: E402
-from impactctl.recording.mcap_ import ballistic_arc, container_boxes, rpy_matrix  # noqa: E402
+from impactctl.recording.scene import ballistic_arc, container_boxes, rpy_matrix  # noqa: E402
 from impactctl.recording.schemas import SCHEMAS, quat_from_matrix, validate  # noqa: E402
 
 ARMS = ("left", "right")
@@ -55,26 +55,33 @@ def recorded(tmp_path_factory, cell):
     return (path, task, plan, rec) + _read(path)
 
 
+STATIC = ("/robot_description", "/robot_model", "/objects", "/fixtures", "/scene")
+
+
 def test_schemas_topics_and_counts(recorded):
     path, task, plan, rec, summary, msgs, meta = recorded
     schemas = {s.name: s for s in summary.schemas.values()}
-    assert set(schemas) == {"foxglove.FrameTransforms", "foxglove.SceneUpdate", "foxglove.Log",
-                            "impactctl.JointStates"}
+    assert set(schemas) == set(SCHEMAS)
     assert all(s.encoding == "jsonschema" for s in schemas.values())
     for name, s in schemas.items():
         assert json.loads(s.data) == SCHEMAS[name]
-    topics = {ch.topic: schemas_by_id for ch in summary.channels.values()
-              for schemas_by_id in [summary.schemas[ch.schema_id].name]}
-    assert topics == {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate", "/events": "foxglove.Log",
-                      "/left/joint_states": "impactctl.JointStates", "/left/joint_reference": "impactctl.JointStates",
-                      "/right/joint_states": "impactctl.JointStates", "/right/joint_reference": "impactctl.JointStates"}
+    topics = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+    expected = {"/robot_description": "std_msgs/msg/String", "/robot_model": "foxglove.SceneUpdate",
+                "/tf": "foxglove.FrameTransforms", "/objects": "foxglove.SceneUpdate",
+                "/fixtures": "foxglove.SceneUpdate", "/scene": "foxglove.SceneUpdate", "/events": "foxglove.Log"}
+    for arm in ARMS:
+        expected.update({f"/{arm}/joint_states": "impactctl.JointStates",
+                         f"/{arm}/joint_reference": "impactctl.JointStates",
+                         f"/{arm}/joint_limits": "impactctl.JointLimits", f"/{arm}/tool": "impactctl.ToolState"})
+    assert topics == expected
     assert all(ch.message_encoding == "json" for ch in summary.channels.values())
     counts = Counter(t for t, *_ in msgs)
-    # 1 s at 1 kHz ticks: visual topics at 100 Hz, joint topics at 250 Hz, every event once.
-    assert abs(counts["/tf"] - 100) <= 1 and abs(counts["/scene"] - 100) <= 1
+    # 1 s at 1 kHz ticks: /tf at 100 Hz, joint and tool topics at 250 Hz, limits at 10 Hz, static topics once.
+    assert counts["/tf"] == 100
+    assert all(counts[t] == 1 for t in STATIC)
     for arm in ARMS:
-        assert abs(counts[f"/{arm}/joint_states"] - 250) <= 1
-        assert abs(counts[f"/{arm}/joint_reference"] - 250) <= 1
+        assert counts[f"/{arm}/joint_states"] == counts[f"/{arm}/joint_reference"] == counts[f"/{arm}/tool"] == 250
+        assert counts[f"/{arm}/joint_limits"] == 10
     assert counts["/events"] == len(plan.events) == 3
     stats = summary.statistics
     assert stats.message_count == len(msgs)
@@ -92,57 +99,185 @@ def test_payloads_validate_against_their_schemas(recorded):
         assert validate(SCHEMAS[schema], data) == [], topic
 
 
+def _stamp(data):
+    for key in ("transforms", "entities"):
+        if key in data:
+            return data[key][0]["timestamp"]
+    return data.get("timestamp", {"sec": 0, "nsec": 0})
+
+
 def test_timestamps_and_log_times_agree_and_increase(recorded):
     *_, msgs, _meta = recorded
     last = {}
     for topic, _s, log_time, data in msgs:
-        ts = data["timestamp"] if "timestamp" in data else data["transforms"][0]["timestamp"] if "transforms" in data \
-            else data["entities"][0]["timestamp"]
+        ts = _stamp(data)
         assert ts["sec"] * 1_000_000_000 + ts["nsec"] == log_time
         assert log_time >= last.get(topic, -1)
         last[topic] = log_time
     tf_times = [t for top, _s, t, _d in msgs if top == "/tf"]
     assert np.allclose(np.diff(tf_times), 1e7, atol=2e6)  # 10 ms apart
+    assert all(t == 0 for top, _s, t, _d in msgs if top in STATIC)
 
 
-def test_tf_has_every_link_and_object_and_matches_fk(recorded, cell):
-    path, task, plan, rec, summary, msgs, meta = recorded
-    first = next(d for top, _s, t, d in msgs if top == "/tf")
-    by_child = {tr["child_frame_id"]: tr for tr in first["transforms"]}
-    assert all(tr["parent_frame_id"] == "world" for tr in first["transforms"])
-    for arm in ARMS:
-        links = cell.arms[arm].link_poses(fakes.HOME)
-        assert {f"{arm}/{k}" for k in links} <= set(by_child)
-    assert "parcel" in by_child
-    # t = 0: measured q = reference + 1e-3 (see fakes.drive); the hand frame is where Pinocchio puts it.
-    q, _, _ = plan.reference("right", 0.0)
-    T = cell.arms["right"].link_poses(q + 1e-3)["panda_hand"]
-    tr = by_child["right/panda_hand"]
-    assert np.allclose([tr["translation"][k] for k in "xyz"], T.translation, atol=1e-12)
-    xyzw = np.array([tr["rotation"][k] for k in "xyzw"])
-    assert np.isclose(np.linalg.norm(xyzw), 1.0)
-    assert np.allclose(np.abs(xyzw @ quat_from_matrix(T.rotation)), 1.0, atol=1e-12)
-    left_base = by_child["left/panda_link0"]["translation"]
-    right_base = by_child["right/panda_link0"]["translation"]
-    assert left_base != right_base  # arms placed at their own base poses
+def _urdf(msgs):
+    return next(d for top, _s, t, d in msgs if top == "/robot_description")["data"]
 
 
-def test_scene_content(recorded):
+def test_urdf_parses_has_prefixed_names_and_only_embedded_meshes(recorded, cell):
+    import xml.etree.ElementTree as ET
+
+    from impactctl.recording.meshes import decode_data_uri, read_glb
+
     *_, msgs, _meta = recorded
-    scene = next(d for top, _s, t, d in msgs if top == "/scene")
-    ents = {e["id"]: e for e in scene["entities"]}
-    assert len(ents["fixture/table"]["cubes"]) == 1
-    assert len(ents["fixture/container"]["cubes"]) == 5
-    assert ents["object/parcel"]["cubes"][0]["size"] == {"x": 0.2, "y": 0.15, "z": 0.1}
-    assert len(ents["via_points/step0"]["spheres"]) == 2
-    arc = ents["ballistic_arc/step0"]["lines"][0]
+    text = _urdf(msgs)
+    assert "package://" not in text and "file://" not in text
+    root = ET.fromstring(text)
+    links = {e.get("name") for e in root.iter("link")}
+    for arm in ARMS:
+        assert {f"{arm}_panda_link{i}" for i in range(9)} | {f"{arm}_panda_hand"} <= links
+        joints = {e.get("name") for e in root.iter("joint")}
+        assert {f"{arm}_panda_joint{i}" for i in range(1, 8)} <= joints
+    assert links == {"world"} | {n for n in links if n.startswith(("left_", "right_"))}
+    meshes = [m.get("filename") for m in root.iter("mesh")]
+    assert len(meshes) == 2 * 9  # link0..link7 and the hand, per arm
+    for uri in meshes:
+        media, data = decode_data_uri(uri)
+        assert media == "model/gltf-binary"
+        doc, vertices, faces = read_glb(data)
+        assert doc["asset"]["version"] == "2.0" and len(faces) >= 12 and len(vertices) >= 8
+    # Kinematics of the logged URDF = the cell's: Pinocchio puts the left hand where the cell does.
+    import pinocchio as pin
+
+    model = pin.buildModelFromXML(text)
+    data = model.createData()
+    q = pin.neutral(model)
+    for arm in ARMS:
+        for i in range(7):
+            q[model.joints[model.getJointId(f"{arm}_panda_joint{i + 1}")].idx_q] = fakes.HOME[i]
+    pin.framesForwardKinematics(model, data, q)
+    for arm in ARMS:
+        T = data.oMf[model.getFrameId(f"{arm}_panda_hand")]
+        assert np.allclose(T.homogeneous, cell.arms[arm].link_poses(fakes.HOME)["panda_hand"].homogeneous, atol=1e-12)
+
+
+def _compose(transforms):
+    """World poses (4x4) of every frame reachable from world through the logged transforms."""
+    import pinocchio as pin
+
+    rel = {}
+    for tr in transforms:
+        xyzw = np.array([tr["rotation"][k] for k in "xyzw"])
+        T = np.eye(4)
+        T[:3, :3] = pin.Quaternion(xyzw[3], *xyzw[:3]).toRotationMatrix()
+        T[:3, 3] = [tr["translation"][k] for k in "xyz"]
+        rel[tr["child_frame_id"]] = (tr["parent_frame_id"], T)
+    world = {"world": np.eye(4)}
+
+    def pose(frame):
+        if frame not in world:
+            parent, T = rel[frame]
+            world[frame] = pose(parent) @ T
+        return world[frame]
+    for frame in rel:
+        pose(frame)
+    return world
+
+
+def test_tf_tree_covers_every_urdf_link_and_matches_fk(recorded, cell):
+    import xml.etree.ElementTree as ET
+
+    path, task, plan, rec, summary, msgs, meta = recorded
+    links = {e.get("name") for e in ET.fromstring(_urdf(msgs)).iter("link")}
+    first = next(d for top, _s, t, d in msgs if top == "/tf")
+    children = [tr["child_frame_id"] for tr in first["transforms"]]
+    assert len(children) == len(set(children))  # one parent per frame: a tree
+    world = _compose(first["transforms"])
+    assert links <= set(world) and "parcel" in world
+    # t = 0: measured q = reference + 1e-3 (see fakes.drive); every link is where Pinocchio puts it.
+    for arm in ARMS:
+        q, _, _ = plan.reference(arm, 0.0)
+        for link, T in cell.arms[arm].link_poses(q + 1e-3).items():
+            assert np.allclose(world[f"{arm}_{link}"], T.homogeneous, atol=1e-12), link
+    parents = {tr["child_frame_id"]: tr["parent_frame_id"] for tr in first["transforms"]}
+    assert parents["left_panda_link3"] == "left_panda_link2" and parents["left_panda_link0"] == "world"
+
+
+def test_robot_model_fallback_is_frame_locked_to_logged_links(recorded):
+    *_, msgs, _meta = recorded
+    first_tf = next(d for top, _s, t, d in msgs if top == "/tf")
+    frames = {tr["child_frame_id"] for tr in first_tf["transforms"]}
+    ents = next(d for top, _s, t, d in msgs if top == "/robot_model")["entities"]
+    models = [m for e in ents for m in e["models"]]
+    assert len(models) == 2 * 9
+    assert all(e["frame_locked"] and e["frame_id"] in frames for e in ents)
+    assert all(m["media_type"] == "model/gltf-binary" and m["data"] and m["url"] == "" for m in models)
+    assert {e["frame_id"] for e in ents if e["cubes"]} >= {"left_panda_leftfinger", "right_panda_rightfinger"}
+
+
+def test_mesh_is_stored_y_up_for_gltf_viewers():
+    from impactctl.recording.meshes import TriangleMesh, glb_bytes, read_glb
+
+    mesh = TriangleMesh(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]]),
+                        np.array([[0, 1, 2], [0, 1, 3]]))
+    data = glb_bytes(mesh, (1.0, 1.0, 1.0, 1.0))
+    doc, zup, faces = read_glb(data)
+    assert np.allclose(zup, mesh.vertices) and np.array_equal(faces, mesh.faces)
+    # glTF positions are (x, z, -y): +z up in the link frame is +y in the file (Foxglove turns it back).
+    assert doc["accessors"][0]["max"] == [1.0, 3.0, 0.0] and doc["accessors"][0]["min"] == [0.0, 0.0, -2.0]
+
+
+def test_objects_fixtures_and_plan_topics(recorded):
+    *_, msgs, _meta = recorded
+
+    def entities(topic):
+        return {e["id"]: e for e in next(d for top, _s, t, d in msgs if top == topic)["entities"]}
+    fixtures, objects, overlay = entities("/fixtures"), entities("/objects"), entities("/scene")
+    assert set(fixtures) == {"fixture/table", "fixture/container"}
+    assert len(fixtures["fixture/table"]["cubes"]) == 1 and len(fixtures["fixture/container"]["cubes"]) == 5
+    parcel = objects["object/parcel"]
+    assert parcel["frame_id"] == "parcel" and parcel["frame_locked"]
+    assert parcel["cubes"][0]["size"] == {"x": 0.2, "y": 0.15, "z": 0.1}
+    assert len(overlay["via_points/step0"]["spheres"]) == 2
+    arc = overlay["ballistic_arc/step0"]["lines"][0]
     assert arc["type"] == 0 and len(arc["points"]) >= 10
     assert math.isclose(arc["points"][-1]["z"], 0.05, abs_tol=1e-9)  # lands at the target height
-    assert {"arm/left", "arm/right"} <= set(ents)
-    # the parcel cube follows the measured pose (z rises 0.3 m/s in the fake run)
-    last = [d for top, _s, t, d in msgs if top == "/scene"][-1]
-    z_last = next(e for e in last["entities"] if e["id"] == "object/parcel")["cubes"][0]["pose"]["position"]["z"]
+    # the parcel frame follows the measured pose (z rises 0.3 m/s in the fake run)
+    last = [d for top, _s, t, d in msgs if top == "/tf"][-1]
+    z_last = next(tr for tr in last["transforms"] if tr["child_frame_id"] == "parcel")["translation"]["z"]
     assert math.isclose(z_last, 0.05 + 0.3 * 0.99, abs_tol=1e-9)
+
+
+def test_limits_and_tool_topics(recorded, cell):
+    *_, msgs, meta = recorded
+    lim = next(d for top, _s, t, d in msgs if top == "/left/joint_limits")
+    assert lim["velocity_max"] == [2.175] * 4 + [2.61] * 3
+    assert lim["velocity_min"] == [-v for v in lim["velocity_max"]]
+    tool = next(d for top, _s, t, d in msgs if top == "/right/tool")
+    assert tool["speed_limit"] == 1.7
+    q, qd, _ = fakes.make_plan(ARMS).reference("right", 0.0)
+    v = cell.arms["right"].jacobian(q)[:3] @ qd
+    assert math.isclose(tool["reference_speed"], float(np.linalg.norm(v)), rel_tol=1e-12)
+    limits = json.loads(meta["impactctl.limits"]["left"])
+    assert limits["a_max"] == [15, 7.5, 10, 12.5, 15, 20, 20] and limits["ee_v_max"] == 1.7
+    scene = json.loads(meta["impactctl.scene"]["json"])
+    assert scene["tosses"][0]["target_position"] == [0.0, 0.85, 0.05] and scene["tosses"][0]["object"] == "parcel"
+    assert {f["name"] for f in scene["fixtures"]} == {"table", "container"}
+
+
+def test_layout_is_written_next_to_the_log(recorded):
+    from impactctl.recording.mcap_ import layout_path
+
+    path, *_rest, summary, msgs, _meta = recorded
+    layout = json.loads(layout_path(path).read_text())
+    assert layout_path(path).name == "run.layout.json"
+    config = layout["configById"]
+    assert config["RosOut!impactctl"]["topicToRender"] == "/events"
+    assert config["3D!impactctl"]["topics"]["/robot_description"]["visible"] is True
+    topics = {ch.topic for ch in summary.channels.values()}
+    paths = [p["value"] for c in config.values() for p in c.get("paths", [])]
+    assert len(paths) == 2 * (7 * 4 + 3)
+    assert {p.split(".")[0] for p in paths} <= topics
+    assert "/left/joint_limits.velocity_max[6]" in paths and "/right/joint_states.velocity[0]" in paths
 
 
 def test_joint_messages(recorded):
@@ -177,7 +312,7 @@ def test_bad_options_are_refused(tmp_path, cell, kw):
 
 
 def _leftovers(directory: Path) -> list[str]:
-    return sorted(p.name for p in directory.iterdir() if p.name != "task.yaml")
+    return sorted(p.name for p in directory.iterdir() if p.name not in ("task.yaml", "run.layout.json"))
 
 
 def test_exception_mid_recording_leaves_nothing(tmp_path, cell):
@@ -226,31 +361,6 @@ def test_time_going_backwards_is_refused(tmp_path, cell):
         with McapRecorder(tmp_path / "run.mcap", cell, task, plan) as rec:
             fakes.drive(rec, plan, 5)
             rec.on_tick(0.001, {}, {}, {})
-
-
-def test_works_with_any_cell_offering_link_poses(tmp_path):
-    """The recorder needs only ``cell.arms[a].link_poses(q)`` and ``.fk(q)``."""
-    from types import SimpleNamespace
-
-    class Pose:
-        def __init__(self, p):
-            self.translation, self.rotation = np.asarray(p, dtype=float), np.eye(3)
-
-    class Arm:
-        joint_names = tuple(f"j{i}" for i in range(7))
-
-        def link_poses(self, q):
-            return {f"link{i}": Pose([0.0, 0.0, 0.1 * i + q[0]]) for i in range(3)}
-
-        def fk(self, q):
-            return Pose([0.0, 0.0, 0.3 + q[0]])
-
-    fake = SimpleNamespace(name="fake", arms={"left": Arm(), "right": Arm()})
-    path, *_, rec = _record(tmp_path, fake, n_ticks=200)
-    _summary, msgs, _meta = _read(path)
-    tf = next(d for top, _s, t, d in msgs if top == "/tf")
-    assert {tr["child_frame_id"] for tr in tf["transforms"]} == \
-        {"left/link0", "left/link1", "left/link2", "right/link0", "right/link1", "right/link2", "parcel"}
 
 
 def test_geometry_helpers():

@@ -25,8 +25,13 @@ def test_names_and_required_fields_match_foxglove():
     assert S.LOG["required"] == ["timestamp", "level", "message", "name", "file", "line"]
     assert [alt["const"] for alt in S.LOG["properties"]["level"]["oneOf"] if alt["title"] == "INFO"] == [2]
     assert S.JOINT_STATES["required"] == ["timestamp", "name", "position", "velocity", "acceleration", "effort"]
+    model = ent["properties"]["models"]["items"]
+    assert model["title"] == "foxglove.ModelPrimitive"
+    assert model["required"] == ["pose", "scale", "color", "override_color", "url", "media_type", "data"]
+    assert S.STRING["title"] == "std_msgs/msg/String" and S.STRING["required"] == ["data"]
     assert set(S.SCHEMAS) == {"foxglove.FrameTransforms", "foxglove.SceneUpdate", "foxglove.Log",
-                              "impactctl.JointStates"}
+                              "impactctl.JointStates", "impactctl.JointLimits", "impactctl.ToolState",
+                              "std_msgs/msg/String"}
     for name in S.SCHEMAS:
         assert json.loads(S.schema_bytes(name))["title"] == name
 

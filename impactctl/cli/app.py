@@ -27,6 +27,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plan", "impactctl.cli.plan", "plan"),
     ("run", "impactctl.cli.run", "run"),
     ("workspace", "impactctl.cli.workspace", "workspace"),
+    ("export", "impactctl.cli.export", "export"),
     ("skills", "impactctl.cli.info", "skills"),
     ("robots", "impactctl.cli.info", "robots"),
 )
@@ -43,6 +44,7 @@ def _version(value: bool) -> None:
 def build_app() -> typer.Typer:
     """The Typer app with every command of :data:`COMMANDS` registered."""
     app = typer.Typer(name=PROG, add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                      rich_markup_mode=None,  # help texts are plain: "[m]" is a unit, not rich markup
                       help="Plan and execute impact-driven logistics tasks (toss, grab, box) for Franka Panda arms.")
 
     @app.callback()

@@ -28,6 +28,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("run", "impactctl.cli.run", "run"),
     ("workspace", "impactctl.cli.workspace", "workspace"),
     ("export", "impactctl.cli.export", "export"),
+    ("plot", "impactctl.cli.plot", "plot"),
+    ("layout", "impactctl.cli.layout", "layout"),
     ("skills", "impactctl.cli.info", "skills"),
     ("robots", "impactctl.cli.info", "robots"),
 )

@@ -11,28 +11,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from impactctl.cli.common import console, fail, out, print_json
-
-
-def check_output_dir(path: Path) -> None:
-    """Fail (exit 2) before any work unless ``path`` is a writable directory or can be created as one."""
-    if path.exists():
-        if not path.is_dir():
-            fail(2, f"--out {path} exists and is not a directory", hint="give a directory path")
-        if not os.access(path, os.W_OK | os.X_OK):
-            fail(2, f"--out {path} is not writable")
-        return
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        fail(2, f"--out {path}: the parent directory {parent} does not exist", hint=f"mkdir -p {parent}")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        fail(2, f"--out {path}: cannot create it, {parent} is not writable")
+from impactctl.cli.paths import check_output_dir
 
 
 def manifest(file: Path, seed: int, cell: Any, result: Any, files: list[str]) -> dict[str, Any]:

@@ -50,8 +50,16 @@ def workspace(
         fail(2, f"--samples ({samples}) and --velocities ({velocities}) must be >= 1")
     if seed < 0:
         fail(2, f"--seed = {seed} must be >= 0")
-    if (target is not None or out_path is not None) and not toss:
-        fail(2, "--target and --out need --toss", hint="add --toss")
+    if (target is not None or out_path is not None or plot is not None) and not toss:
+        fail(2, "--target, --out and --plot need --toss", hint="add --toss")
+    from impactctl.cli.paths import check_output_file
+    from impactctl.plotting import matplotlib_available
+
+    if plot is not None and not matplotlib_available():
+        fail(2, "--plot needs matplotlib", hint="pip install 'impactctl[plot]'")
+    for option, path in (("--out", out_path), ("--plot", plot)):
+        if path is not None:
+            check_output_file(path, option)
     goal = None if target is None else _parse_target(target)
 
     import numpy as np

@@ -15,7 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from impactctl.errors import RecordingError
+from impactctl.errors import ImpactError
+
+
+class LogReadError(ImpactError):
+    """The file is not a readable impactctl log (bad input: exit code 2)."""
+
+    exit_code = 2
 
 
 @dataclass(frozen=True)
@@ -108,7 +114,7 @@ def _tool(msgs: list[tuple[float, dict]]) -> ToolSeries:
 
 
 def read_log(path: str | Path) -> RunLog:
-    """Read an ``impactctl run --log`` file; raises RecordingError if it is not one."""
+    """Read an ``impactctl run --log`` file; raises :class:`LogReadError` if it is not one."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -122,12 +128,12 @@ def read_log(path: str | Path) -> RunLog:
             for _schema, channel, message in make_reader(f).iter_messages():
                 by_topic[channel.topic].append((message.log_time * 1e-9, json.loads(message.data)))
     except OSError as exc:
-        raise RecordingError(f"{path}: cannot read: {exc}") from exc
+        raise LogReadError(f"{path}: cannot read: {exc}") from exc
     except (McapError, ValueError, EOFError) as exc:
-        raise RecordingError(f"{path}: not a readable MCAP file ({exc})",
+        raise LogReadError(f"{path}: not a readable MCAP file ({exc})",
                              hint="pass a log written by `impactctl run --log`") from exc
     if "impactctl" not in metadata or "impactctl.limits" not in metadata:
-        raise RecordingError(f"{path}: no impactctl metadata", hint="pass a log written by `impactctl run --log`")
+        raise LogReadError(f"{path}: no impactctl metadata", hint="pass a log written by `impactctl run --log`")
     arms = {}
     for name in filter(None, metadata["impactctl"].get("arms", "").split(",")):
         limits = json.loads(metadata["impactctl.limits"].get(name, "{}"))

@@ -120,3 +120,24 @@ def test_unwritable_out_is_refused_before_planning(tmp_path, capsys):
     assert "not a directory" in capsys.readouterr().err
     assert main(["export", str(DATA / "slow_move.yaml"), "--out", str(tmp_path / "no" / "such")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_torque_carries_the_held_payload_between_attach_and_release(tmp_path):
+    sys.path.insert(0, str(ROOT / "tests" / "recording"))
+    import fakes
+
+    from impactctl.plan_types import TimedEvent
+    from impactctl.realrobot import inverse_dynamics, sample_plan
+    from impactctl.robot import load_robot
+
+    cell, task = load_robot("dual_panda"), fakes.make_task(tmp_path)
+    plan = fakes.make_plan(("left", "right"))
+    release = TimedEvent(0.4, "release", ("left", "right"), "parcel", 0, {"release_delay_s": 0.1})
+    loaded = dataclasses.replace(plan, events=[plan.events[0], release])
+    empty = dataclasses.replace(plan, events=[])
+    s = sample_plan(plan)["left"]
+    diff = np.abs(inverse_dynamics(cell, task, loaded, "left", s) - inverse_dynamics(cell, task, empty, "left", s))
+    held = (s.t >= 0.2 - 1e-9) & (s.t < 0.5 - 1e-9)  # attach at 0.2 s; the cup lets go at 0.4 + 0.1 s
+    assert diff[~held].max() == 0.0
+    # half of the 0.5 kg parcel per arm: 0.25 kg x 9.81 m/s^2 x a lever arm of about 0.35 m on joint 2
+    assert 0.8 < diff[held, 1].min() and diff[held, 1].max() < 1.0  # measured 0.85 to 0.94 N m

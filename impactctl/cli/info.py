@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import typer
 
 from impactctl.cli.common import out, print_json
@@ -25,7 +27,7 @@ def robots(as_json: bool = typer.Option(False, "--json", help="Print one JSON ob
     """List the built-in robot cells with their arms (joints, base position in metres)."""
     from impactctl.robot.description import builtin_names, load_description
 
-    cells = []
+    cells: list[dict[str, Any]] = []
     for name in builtin_names():
         desc = load_description(name)
         cells.append({"name": name, "summary": desc.summary,

@@ -4,7 +4,7 @@ Foxglove's 3D panel turns every glTF scene by +90° about x (glTF is y-up, the 3
 whatever its "mesh up axis" setting (which applies to STL and OBJ only). A GLB written here therefore holds
 the vertices converted to glTF's y-up axes, p_gltf = (x, z, -y): any glTF viewer, Foxglove included, shows
 the mesh z-up in its link frame. No normals are written: glTF viewers then shade the faces flat, which is
-what a coarse collision mesh should look like.
+what a decimated mesh should look like.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import json
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,38 +74,47 @@ def _indexed(corners: np.ndarray) -> TriangleMesh:
 
 def glb_bytes(mesh: TriangleMesh, rgba: tuple[float, float, float, float]) -> bytes:
     """A GLB (glTF 2.0 binary) of one mesh with one material of colour ``rgba`` (vertices turned y-up)."""
-    v = mesh.vertices
-    yup = np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1).astype("<f4")
-    small = len(v) < 65536
-    idx = mesh.faces.reshape(-1).astype("<u2" if small else "<u4")
-    pos_bytes, idx_bytes = yup.tobytes(), _pad(idx.tobytes(), b"\0")
-    doc = {
-        "asset": {"version": "2.0", "generator": "impactctl"},
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0}]}],
-        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [float(c) for c in rgba],
-                                                "metallicFactor": 0.0, "roughnessFactor": 0.7}}],
-        "buffers": [{"byteLength": len(pos_bytes) + len(idx_bytes)}],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": len(pos_bytes), "target": _ARRAY_BUFFER},
-            {"buffer": 0, "byteOffset": len(pos_bytes), "byteLength": idx.nbytes, "target": _ELEMENT_ARRAY_BUFFER},
-        ],
-        "accessors": [
-            {"bufferView": 0, "componentType": _FLOAT, "count": len(v), "type": "VEC3",
-             "min": yup.min(axis=0).tolist(), "max": yup.max(axis=0).tolist()},
-            {"bufferView": 1, "componentType": _UINT16 if small else _UINT32, "count": int(idx.size),
-             "type": "SCALAR"},
-        ],
-    }
+    return glb_parts([(mesh, rgba)])
+
+
+def glb_parts(parts: Sequence[tuple[TriangleMesh, tuple[float, float, float, float]]]) -> bytes:
+    """A GLB of one glTF mesh with one primitive (and material) per (mesh, colour) part, vertices y-up."""
+    parts = [(m, c) for m, c in parts if len(m.faces)]
+    if not parts:
+        raise RecordingError("a GLB needs at least one triangle")
+    blob = bytearray()
+    views: list[dict] = []
+    accessors: list[dict] = []
+    primitives: list[dict] = []
+    materials: list[dict] = []
+    for mesh, rgba in parts:
+        v = mesh.vertices
+        yup = np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1).astype("<f4")
+        small = len(v) < 65536
+        idx = mesh.faces.reshape(-1).astype("<u2" if small else "<u4")
+        for data, target in ((yup.tobytes(), _ARRAY_BUFFER), (idx.tobytes(), _ELEMENT_ARRAY_BUFFER)):
+            views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data), "target": target})
+            blob += _pad(data, b"\0")
+        accessors.append({"bufferView": len(views) - 2, "componentType": _FLOAT, "count": len(v), "type": "VEC3",
+                          "min": yup.min(axis=0).tolist(), "max": yup.max(axis=0).tolist()})
+        accessors.append({"bufferView": len(views) - 1, "componentType": _UINT16 if small else _UINT32,
+                          "count": int(idx.size), "type": "SCALAR"})
+        primitives.append({"attributes": {"POSITION": len(accessors) - 2}, "indices": len(accessors) - 1,
+                           "material": len(materials)})
+        materials.append({"pbrMetallicRoughness": {"baseColorFactor": [float(c) for c in rgba],
+                                                   "metallicFactor": 0.0, "roughnessFactor": 0.7}})
+    doc = {"asset": {"version": "2.0", "generator": "impactctl"}, "scene": 0, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0}], "meshes": [{"primitives": primitives}], "materials": materials,
+           "buffers": [{"byteLength": len(blob)}], "bufferViews": views, "accessors": accessors}
     json_chunk = _pad(json.dumps(doc, separators=(",", ":")).encode(), b" ")
-    bin_chunk = pos_bytes + idx_bytes
-    total = 12 + 8 + len(json_chunk) + 8 + len(bin_chunk)
+    total = 12 + 8 + len(json_chunk) + 8 + len(blob)
     return (struct.pack("<III", _GLB_MAGIC, 2, total) + struct.pack("<II", len(json_chunk), _CHUNK_JSON) + json_chunk
-            + struct.pack("<II", len(bin_chunk), _CHUNK_BIN) + bin_chunk)
+            + struct.pack("<II", len(blob), _CHUNK_BIN) + bytes(blob))
 
 
 def read_glb(data: bytes) -> tuple[dict, np.ndarray, np.ndarray]:
-    """(glTF JSON, vertices back in z-up axes (n, 3), faces (m, 3)) of a GLB written by :func:`glb_bytes`."""
+    """(glTF JSON, vertices back in z-up axes (n, 3), faces (m, 3)) of a GLB written by :func:`glb_parts`
+    (the primitives concatenated)."""
     magic, version, total = struct.unpack_from("<III", data, 0)
     if magic != _GLB_MAGIC or version != 2 or total != len(data):
         raise RecordingError("not a glTF 2.0 binary")
@@ -112,11 +122,18 @@ def read_glb(data: bytes) -> tuple[dict, np.ndarray, np.ndarray]:
     doc = json.loads(data[20:20 + json_len])
     bin_off = 20 + json_len + 8
     views, acc = doc["bufferViews"], doc["accessors"]
-    pos = np.frombuffer(data, "<f4", acc[0]["count"] * 3, bin_off + views[0]["byteOffset"]).reshape(-1, 3)
-    dtype = "<u2" if acc[1]["componentType"] == _UINT16 else "<u4"
-    idx = np.frombuffer(data, dtype, acc[1]["count"], bin_off + views[1]["byteOffset"]).reshape(-1, 3)
+    verts, faces, offset = [], [], 0
+    for prim in doc["meshes"][0]["primitives"]:
+        pa, ia = acc[prim["attributes"]["POSITION"]], acc[prim["indices"]]
+        pos = np.frombuffer(data, "<f4", pa["count"] * 3, bin_off + views[pa["bufferView"]]["byteOffset"])
+        dtype = "<u2" if ia["componentType"] == _UINT16 else "<u4"
+        idx = np.frombuffer(data, dtype, ia["count"], bin_off + views[ia["bufferView"]]["byteOffset"])
+        verts.append(pos.reshape(-1, 3))
+        faces.append(idx.reshape(-1, 3).astype(np.int64) + offset)
+        offset += pa["count"]
+    pos = np.concatenate(verts)
     zup = np.stack([pos[:, 0], -pos[:, 2], pos[:, 1]], axis=1)
-    return doc, zup, idx
+    return doc, zup, np.concatenate(faces)
 
 
 def data_uri(media_type: str, data: bytes) -> str:

@@ -3,10 +3,11 @@
 :func:`build_robot_model` reads each arm's URDF (the file Pinocchio loaded) and writes one ``<robot>``
 with a ``world`` link, a fixed joint ``<arm>_base_joint`` world → ``<arm>_<root link>`` at the arm's base
 pose, and every link and joint renamed ``<arm>_<name>`` (``left_panda_link3``, ``left_panda_joint3``). Each
-link's visual is its *collision* geometry: the collision STLs (0.12 MB for the Panda) become GLB ``data:``
-URIs (:mod:`impactctl.recording.meshes`), boxes, cylinders and spheres stay primitives; the Panda's
-10.5 MB of COLLADA visual meshes are not embedded. ``<collision>`` elements are dropped, so the URDF
-references no file at all.
+link's visual meshes become GLB ``data:`` URIs (:mod:`impactctl.recording.meshes`): COLLADA visuals
+decimated by vertex clustering with their own colours (:mod:`impactctl.recording.collada`; the Panda's
+10.5 MB of COLLADA become 0.2 MB of GLB per arm), STL meshes as they are. A link whose visual cannot be
+embedded is drawn with its collision geometry (STL meshes, primitives). ``<collision>`` elements are
+dropped, so the URDF references no file at all.
 
 The same description gives the transform tree logged on ``/tf`` (one :class:`TfEdge` per URDF joint, plus
 world → root) and the link visuals of the ``foxglove.SceneUpdate`` fallback.
@@ -17,19 +18,25 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from impactctl.errors import RecordingError
-from impactctl.recording.meshes import GLB_MEDIA_TYPE, data_uri, glb_bytes, read_stl
+from impactctl.recording.collada import decimate, read_dae
+from impactctl.recording.meshes import GLB_MEDIA_TYPE, TriangleMesh, data_uri, glb_parts, read_stl
 
 if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
     from impactctl.robot.model import Arm
 
 WORLD = "world"
+#: A visual mesh is decimated on a grid of cells of 1/DECIMATION of its largest extent (the Panda: 10.5 MB of
+#: COLLADA, 134 k triangles -> 15 k triangles, 0.2 MB of GLB per arm).
+DECIMATION = 20
+RGBA = tuple[float, float, float, float]
 #: Link colours: the Panda's white links, its dark base, hand and fingers.
 LINK_RGBA = (0.92, 0.92, 0.92, 1.0)
 DARK_RGBA = (0.25, 0.25, 0.28, 1.0)
@@ -113,26 +120,54 @@ def _resolve_mesh(filename: str, package_dirs: list[str], urdf_dir: Path) -> Pat
     return path if path.is_absolute() else urdf_dir / path
 
 
-class _MeshCache:
-    """GLB bytes per (mesh file, colour): every mesh is read and converted once."""
+@lru_cache(maxsize=64)
+def mesh_glb(path: str, scale: tuple[float, float, float], rgba: RGBA) -> bytes:
+    """The GLB of a mesh file, read and converted once per process: a COLLADA visual decimated by colour
+    (cells of 1/:data:`DECIMATION` of its largest extent, its own colours), an STL in colour ``rgba``."""
+    file = Path(path)
+    data = file.read_bytes()
+    k = np.asarray(scale, dtype=float)
+    if file.suffix.lower() == ".dae":
+        parts = read_dae(data)
+        pts = np.concatenate([p.corners for p in parts]).reshape(-1, 3) * k
+        cell = float((pts.max(axis=0) - pts.min(axis=0)).max()) / DECIMATION
+        return glb_parts([(decimate(p.corners * k, cell), p.rgba) for p in parts])
+    if file.suffix.lower() == ".stl":
+        mesh = read_stl(data)
+        return glb_parts([(TriangleMesh(mesh.vertices * k, mesh.faces), rgba)])
+    raise RecordingError(f"mesh {file.name}: only COLLADA (.dae) and STL meshes can be embedded")
 
-    def __init__(self) -> None:
-        self._glb: dict[tuple[str, tuple[float, ...]], bytes] = {}
 
-    def glb(self, path: Path, scale: tuple[float, float, float], rgba: tuple[float, float, float, float]) -> bytes:
-        key = (str(path), tuple(scale) + tuple(rgba))
-        if key not in self._glb:
-            if path.suffix.lower() != ".stl":
-                raise RecordingError(f"collision mesh {path.name}: only STL meshes can be embedded",
-                                     hint="use STL collision meshes in the URDF")
-            mesh = read_stl(path.read_bytes())
-            mesh = type(mesh)(mesh.vertices * np.asarray(scale, dtype=np.float32), mesh.faces)
-            self._glb[key] = glb_bytes(mesh, rgba)
-        return self._glb[key]
+def _geometry(elem: ET.Element) -> ET.Element | None:
+    geom = elem.find("geometry")
+    return None if geom is None else next(iter(geom), None)
 
 
-def _arm_elements(arm_name: str, arm: Arm,
-                  cache: _MeshCache) -> tuple[list[ET.Element], list[TfEdge], list[LinkVisual]]:
+def _link_visuals(link: ET.Element, arm: Arm, urdf_dir: Path) -> list[tuple[ET.Element, ET.Element, bytes | None]]:
+    """(source element, shape, GLB or None) of a link's drawing: its visuals when every visual mesh can be
+    embedded, else its collision geometry (STL meshes and primitives)."""
+    rgba = _rgba(link.get("name", ""))
+    for tag in ("visual", "collision"):
+        out = []
+        try:
+            for elem in link.findall(tag):
+                shape = _geometry(elem)
+                if shape is None:
+                    continue
+                glb = None
+                if shape.tag == "mesh":
+                    sx, sy, sz = (float(v) for v in shape.get("scale", "1 1 1").split())
+                    path = _resolve_mesh(shape.get("filename", ""), arm.package_dirs, urdf_dir)
+                    glb = mesh_glb(str(path), (sx, sy, sz), rgba)
+                out.append((elem, shape, glb))
+        except (RecordingError, OSError, ValueError):
+            continue
+        if out:
+            return out
+    return []
+
+
+def _arm_elements(arm_name: str, arm: Arm) -> tuple[list[ET.Element], list[TfEdge], list[LinkVisual]]:
     """The prefixed links and joints of one arm, its tree edges and its link visuals."""
     urdf_path = Path(arm.urdf_path)
     root = ET.parse(urdf_path).getroot()
@@ -143,30 +178,23 @@ def _arm_elements(arm_name: str, arm: Arm,
     if len(roots) != 1:
         raise RecordingError(f"{urdf_path}: expected one root link, found {roots}")
     for link in root.iter("link"):
-        name = link.get("name", "")
-        rgba = _rgba(name)
-        out = ET.Element("link", name=prefixed(arm_name, name))
-        for col in link.findall("collision"):
-            geom = col.find("geometry")
-            shape = None if geom is None else next(iter(geom), None)
-            if shape is None:
-                continue
-            origin = _origin_matrix(col.find("origin"))
+        frame = prefixed(arm_name, link.get("name", ""))
+        rgba = _rgba(link.get("name", ""))
+        out = ET.Element("link", name=frame)
+        for src, shape, glb in _link_visuals(link, arm, urdf_path.parent):
+            origin = _origin_matrix(src.find("origin"))
             vis = ET.SubElement(out, "visual")
-            if col.find("origin") is not None:
-                vis.append(col.find("origin"))  # type: ignore[arg-type]
+            if src.find("origin") is not None:
+                vis.append(src.find("origin"))  # type: ignore[arg-type]
             g = ET.SubElement(vis, "geometry")
-            if shape.tag == "mesh":
-                scale = tuple(float(v) for v in shape.get("scale", "1 1 1").split())
-                glb = cache.glb(_resolve_mesh(shape.get("filename", ""), arm.package_dirs, urdf_path.parent),
-                                scale, rgba)  # type: ignore[arg-type]
+            if glb is not None:  # the GLB's own materials colour it: no URDF <material>
                 ET.SubElement(g, "mesh", filename=data_uri(GLB_MEDIA_TYPE, glb))
-                visuals.append(LinkVisual(prefixed(arm_name, name), origin, rgba, glb=glb))
-            else:
-                g.append(shape)
-                if shape.tag == "box":
-                    size = tuple(float(v) for v in shape.get("size", "0 0 0").split())
-                    visuals.append(LinkVisual(prefixed(arm_name, name), origin, rgba, box=size))  # type: ignore[arg-type]
+                visuals.append(LinkVisual(frame, origin, rgba, glb=glb))
+                continue
+            g.append(shape)
+            if shape.tag == "box":
+                size = tuple(float(v) for v in shape.get("size", "0 0 0").split())
+                visuals.append(LinkVisual(frame, origin, rgba, box=size))  # type: ignore[arg-type]
             mat = ET.SubElement(vis, "material", name="impactctl_dark" if rgba == DARK_RGBA else "impactctl_white")
             ET.SubElement(mat, "color", rgba=" ".join(f"{c:g}" for c in rgba))
         elements.append(out)
@@ -189,11 +217,10 @@ def build_robot_model(cell: Cell) -> RobotModel:
     """The self-contained URDF of every arm of ``cell`` (an :class:`impactctl.robot.Cell`)."""
     robot = ET.Element("robot", name=str(getattr(cell, "name", "cell")))
     ET.SubElement(robot, "link", name=WORLD)
-    cache = _MeshCache()
     edges: list[TfEdge] = []
     visuals: list[LinkVisual] = []
     for arm_name, arm in cell.arms.items():
-        elements, arm_edges, arm_visuals = _arm_elements(arm_name, arm, cache)
+        elements, arm_edges, arm_visuals = _arm_elements(arm_name, arm)
         base = ET.SubElement(robot, "joint", name=prefixed(arm_name, "base_joint"), type="fixed")
         pose = arm.description.base
         ET.SubElement(base, "origin", xyz=" ".join(repr(float(v)) for v in pose.position),

@@ -139,12 +139,13 @@ def test_urdf_parses_has_prefixed_names_and_only_embedded_meshes(recorded, cell)
         assert {f"{arm}_panda_joint{i}" for i in range(1, 8)} <= joints
     assert links == {"world"} | {n for n in links if n.startswith(("left_", "right_"))}
     meshes = [m.get("filename") for m in root.iter("mesh")]
-    assert len(meshes) == 2 * 9  # link0..link7 and the hand, per arm
+    assert len(meshes) == 2 * 11  # link0..link7, the hand and the two fingers, per arm
     for uri in meshes:
         media, data = decode_data_uri(uri)
         assert media == "model/gltf-binary"
         doc, vertices, faces = read_glb(data)
-        assert doc["asset"]["version"] == "2.0" and len(faces) >= 12 and len(vertices) >= 8
+        assert doc["asset"]["version"] == "2.0" and len(faces) >= 100 and len(vertices) >= 50
+        assert np.ptp(vertices, axis=0).max() < 0.35  # a link in metres (link5 is the longest, 0.31 m)
     # Kinematics of the logged URDF = the cell's: Pinocchio puts the left hand where the cell does.
     import pinocchio as pin
 
@@ -208,10 +209,11 @@ def test_robot_model_fallback_is_frame_locked_to_logged_links(recorded):
     frames = {tr["child_frame_id"] for tr in first_tf["transforms"]}
     ents = next(d for top, _s, t, d in msgs if top == "/robot_model")["entities"]
     models = [m for e in ents for m in e["models"]]
-    assert len(models) == 2 * 9
+    assert len(models) == 2 * 11
     assert all(e["frame_locked"] and e["frame_id"] in frames for e in ents)
     assert all(m["media_type"] == "model/gltf-binary" and m["data"] and m["url"] == "" for m in models)
-    assert {e["frame_id"] for e in ents if e["cubes"]} >= {"left_panda_leftfinger", "right_panda_rightfinger"}
+    finger = next(e for e in ents if e["frame_id"] == "right_panda_rightfinger")["models"][0]["pose"]["orientation"]
+    assert np.allclose([finger[k] for k in "xyzw"], [0.0, 0.0, 1.0, 0.0], atol=1e-12)  # the URDF's rpy (0, 0, pi)
 
 
 def test_mesh_is_stored_y_up_for_gltf_viewers():
@@ -224,6 +226,28 @@ def test_mesh_is_stored_y_up_for_gltf_viewers():
     assert np.allclose(zup, mesh.vertices) and np.array_equal(faces, mesh.faces)
     # glTF positions are (x, z, -y): +z up in the link frame is +y in the file (Foxglove turns it back).
     assert doc["accessors"][0]["max"] == [1.0, 3.0, 0.0] and doc["accessors"][0]["min"] == [0.0, 0.0, -2.0]
+
+
+def test_panda_visuals_are_decimated_with_their_colours_and_fall_back_to_collision(cell):
+    import xml.etree.ElementTree as ET
+
+    from impactctl.recording.collada import read_dae
+    from impactctl.recording.meshes import read_glb
+    from impactctl.recording.urdf import _link_visuals, mesh_glb
+
+    arm = cell.arms["left"]
+    dae = Path(arm.package_dirs[0]) / "example-robot-data/robots/panda_description/meshes/visual/link1.dae"
+    full = sum(len(p.corners) for p in read_dae(dae.read_bytes()))
+    doc, vertices, faces = read_glb(mesh_glb(str(dae), (1.0, 1.0, 1.0), (1.0, 1.0, 1.0, 1.0)))
+    assert full == 12516 and 300 < len(faces) < full / 5  # decimated
+    stl = dae.parent.parent / "collision" / "link1.stl"
+    _d, hull, _f = read_glb(mesh_glb(str(stl), (1.0, 1.0, 1.0), (1.0, 1.0, 1.0, 1.0)))
+    assert np.allclose(vertices.min(axis=0), hull.min(axis=0), atol=0.01)  # same link, same frame
+    assert np.allclose(vertices.max(axis=0), hull.max(axis=0), atol=0.01)
+    link = ET.fromstring('<link name="x"><visual><geometry><mesh filename="model.obj"/></geometry></visual>'
+                         '<collision><geometry><box size="0.1 0.2 0.3"/></geometry></collision></link>')
+    [(src, shape, glb)] = _link_visuals(link, arm, Path("."))
+    assert src.tag == "collision" and shape.tag == "box" and glb is None
 
 
 def test_objects_fixtures_and_plan_topics(recorded):

@@ -2,7 +2,8 @@
 
 Per arm: ``<arm>_joints.png`` (q, q̇, q̈ of every joint, planned dashed against simulated, the limits as
 grey lines), ``<arm>_tool_speed.png`` (tool point speed against its limit, 1.7 m/s for the Panda) and
-``<arm>_tracking.png`` (|q - q_ref| and |q̇ - q̇_ref| per joint). For the cell: ``top_view.png``, the
+``<arm>_tracking.png`` (|q - q_ref| and |q̇ - q̇_ref| per joint), the arm's events (attach, contact, lift,
+release, ...) as dashed lines on the last two. For the cell: ``top_view.png``, the
 fixtures and containers seen from above with every object's track, and per toss the target, the
 predicted landing and the measured landing (the CoM descending through the target height).
 
@@ -12,12 +13,13 @@ matplotlib comes with the ``plot`` extra (``pip install 'impactctl[plot]'``); it
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from impactctl.recording.reading import ArmLog, RunLog, landing_point
+from impactctl.recording.reading import ArmLog, LoggedEvent, RunLog, landing_point
 
 _MEASURED, _PLANNED, _LIMIT = "#1f77b4", "#ff7f0e", "#7f7f7f"
 
@@ -42,6 +44,16 @@ def _limit_lines(ax: Any, lo: float | None, hi: float | None) -> None:
     for v in (lo, hi):
         if v is not None and math.isfinite(v):
             ax.axhline(v, color=_LIMIT, lw=0.8, ls=":")
+
+
+def _event_lines(ax: Any, events: Sequence[LoggedEvent], arm: str, label: bool = False) -> None:
+    """Vertical lines at the events of ``arm`` (their kinds written at the top when ``label``)."""
+    for ev in events:
+        if arm in ev.robots:
+            ax.axvline(ev.t, color="#2ca02c", lw=0.7, ls="--", alpha=0.6)
+            if label:
+                ax.annotate(ev.kind, (ev.t, 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=7,
+                            va="top", ha="right", color="#2ca02c")
 
 
 def plot_joints(arm: ArmLog, path: Path) -> Path:
@@ -70,10 +82,11 @@ def plot_joints(arm: ArmLog, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_tool_speed(arm: ArmLog, path: Path) -> Path:
-    """Tool point speed, planned vs simulated, against the tool speed limit."""
+def plot_tool_speed(arm: ArmLog, path: Path, events: Sequence[LoggedEvent] = ()) -> Path:
+    """Tool point speed, planned vs simulated, against the tool speed limit; the arm's events as lines."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 3.5))
+    _event_lines(ax, events, arm.name, label=True)
     ax.plot(arm.tool.t, arm.tool.speed, color=_MEASURED, label="simulated")
     ax.plot(arm.tool.t, arm.tool.reference_speed, color=_PLANNED, ls="--", label="planned")
     limit = float(arm.limits.get("ee_v_max", math.nan))
@@ -86,19 +99,20 @@ def plot_tool_speed(arm: ArmLog, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_tracking(arm: ArmLog, path: Path) -> Path:
-    """|q - q_ref| [rad] and |q̇ - q̇_ref| [rad/s] per joint (samples of the same ticks)."""
+def plot_tracking(arm: ArmLog, path: Path, events: Sequence[LoggedEvent] = ()) -> Path:
+    """|q - q_ref| [rad] and |q̇ - q̇_ref| [rad/s] per joint (samples of the same ticks); events as lines."""
     plt = _pyplot()
     meas, ref = arm.measured, arm.reference
     n = min(len(meas.t), len(ref.t))
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for ax, attr, label in ((axes[0], "q", "|q - q_ref| [rad]"), (axes[1], "qd", "|q̇ - q̇_ref| [rad/s]")):
         err = np.abs(getattr(meas, attr)[:n] - getattr(ref, attr)[:n])
         for j in range(err.shape[1] if err.ndim == 2 else 0):
             ax.plot(meas.t[:n], err[:, j], lw=0.9, label=f"joint {j + 1}")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=7, ncol=4)
+        _event_lines(ax, events, arm.name, label=ax is axes[0])
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     axes[1].set_xlabel("t [s]")
     fig.suptitle(f"{arm.name}: tracking error")
     return _save(fig, path)
@@ -164,8 +178,8 @@ def plot_run(log: RunLog, out_dir: Path) -> list[Path]:
     written = []
     for name, arm in log.arms.items():
         written.append(plot_joints(arm, out_dir / f"{name}_joints.png"))
-        written.append(plot_tool_speed(arm, out_dir / f"{name}_tool_speed.png"))
-        written.append(plot_tracking(arm, out_dir / f"{name}_tracking.png"))
+        written.append(plot_tool_speed(arm, out_dir / f"{name}_tool_speed.png", log.events))
+        written.append(plot_tracking(arm, out_dir / f"{name}_tracking.png", log.events))
     written.append(plot_top_view(log, out_dir / "top_view.png"))
     return written
 

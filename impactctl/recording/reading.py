@@ -8,6 +8,7 @@ scene metadata (fixtures, toss targets) and the URDF.
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,6 +81,12 @@ class LoggedEvent:
     @property
     def step(self) -> int:
         return int(self.name.split(".")[1].removeprefix("step"))
+
+    @property
+    def robots(self) -> tuple[str, ...]:
+        """The arms of the event, from the message ``step <i>: <kind> (robots: a, b; ...)`` the recorder writes."""
+        m = re.search(r"\(robots: ([^;)]*)", self.message)
+        return () if m is None or m.group(1) == "-" else tuple(r.strip() for r in m.group(1).split(","))
 
 
 @dataclass(frozen=True)

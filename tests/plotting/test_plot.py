@@ -41,6 +41,7 @@ def test_log_reads_back_into_arrays(log_path):
     assert left.tool.speed.shape == (150,) and left.measured.tau.shape == (150, 7)
     assert log.objects["parcel"].position.shape == (60, 3)  # /tf at 100 Hz
     assert [e.kind for e in log.events] == ["attach", "release"] and log.events[1].step == 0
+    assert log.events[0].robots == ("left", "right")
     assert log.scene["tosses"][0]["target_position"] == [0.0, 0.85, 0.05]
     assert log.robot_description.startswith("<?xml")
 

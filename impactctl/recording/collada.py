@@ -157,12 +157,22 @@ def read_dae(data: bytes) -> list[ColoredTriangles]:
     return out
 
 
+def _flat_keys(keys: np.ndarray) -> np.ndarray:
+    """Rows of non-negative integers (n, k) as one int64 each (mixed radix), for a fast 1-D ``np.unique``."""
+    keys = keys - keys.min(axis=0)
+    radix = keys.max(axis=0) + 1
+    flat = np.zeros(len(keys), dtype=np.int64)
+    for j in range(keys.shape[1]):
+        flat = flat * int(radix[j]) + keys[:, j]
+    return flat
+
+
 def decimate(corners: np.ndarray, cell_m: float) -> TriangleMesh:
     """Vertex clustering: corners in one grid cell of edge ``cell_m`` [m] merge into their mean; triangles
     that collapse, and repeated triangles, are dropped."""
     pts = corners.reshape(-1, 3)
-    keys = np.floor(pts / cell_m).astype(np.int64)
-    _, cluster, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    _, cluster, counts = np.unique(_flat_keys(np.floor(pts / cell_m).astype(np.int64)), return_inverse=True,
+                                   return_counts=True)
     cluster = cluster.reshape(-1)
     centres = np.zeros((counts.size, 3))
     np.add.at(centres, cluster, pts)
@@ -170,7 +180,9 @@ def decimate(corners: np.ndarray, cell_m: float) -> TriangleMesh:
     faces = cluster.reshape(-1, 3)
     keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
     faces = faces[keep]
-    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    if not len(faces):
+        return TriangleMesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+    _, first = np.unique(_flat_keys(np.sort(faces, axis=1)), return_index=True)
     faces = faces[np.sort(first)]
     used, faces = np.unique(faces, return_inverse=True)
     return TriangleMesh(centres[used], faces.reshape(-1, 3))

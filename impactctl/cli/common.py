@@ -4,8 +4,8 @@ Data goes to stdout (``print_json`` or plain lines via ``out``), progress, warni
 ``console`` (stderr). Progress is drawn only when stderr is a terminal and ``--quiet`` is not given;
 piped, a command writes nothing to stderr but its warnings and errors. A command fails with :func:`fail`
 (or by raising any :class:`~impactctl.errors.ImpactError`); :func:`impactctl.cli.app.main` turns it into
-``error: ...`` on stderr and the exit code. Output paths are checked with :func:`check_writable` before
-any work, so a failed command leaves no partial output.
+``error: ...`` on stderr and the exit code. Output paths are checked with
+:func:`impactctl.cli.paths.check_writable` before any work, so a failed command leaves no partial output.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Iterable
-from pathlib import Path
 from types import TracebackType
 from typing import Any, NoReturn
 
@@ -21,8 +20,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
-from impactctl.atomic import discard_partial, make_partial
-from impactctl.errors import ImpactError, RecordingError
+from impactctl.errors import ImpactError
 from impactctl.jsonable import to_jsonable
 
 #: Progress bars, tables for humans and logs: stderr, so stdout stays data only.
@@ -46,19 +44,6 @@ def fail(code: int, message: str, hint: str | None = None) -> NoReturn:
 
 #: The ``--quiet`` option of the commands that show progress or warnings.
 QUIET = typer.Option(False, "--quiet", "-q", help="No progress display and no warnings on stderr (errors only).")
-
-
-def check_writable(path: Path | None, option: str) -> None:
-    """Fail with exit code 2 unless a file can be created at ``path`` (tried, then removed); None passes.
-
-    Called for every output path before any work, so a bad path never costs a planning run.
-    """
-    if path is None:
-        return
-    try:
-        discard_partial(make_partial(path))
-    except RecordingError as err:
-        fail(2, f"{option}: {err.message}", hint=err.hint or "give a path in a writable directory")
 
 
 def warn(lines: Iterable[object], quiet: bool = False) -> None:

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import QUIET, ProgressDisplay, check_writable, fail, print_json, table_console, warn
+from impactctl.cli.common import QUIET, ProgressDisplay, fail, print_json, table_console, warn
+from impactctl.cli.paths import check_writable
 
 
 def plan(file: Path = typer.Argument(..., help="Task file (YAML)."),

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import typer
 
-from impactctl.cli.common import QUIET, check_writable, console, fail, out, print_json
+from impactctl.cli.common import QUIET, console, fail, out, print_json
+from impactctl.cli.paths import check_writable
 
 
 def _parse_target(text: str) -> list[float]:
@@ -51,11 +52,15 @@ def workspace(
         fail(2, f"--samples ({samples}) and --velocities ({velocities}) must be >= 1")
     if seed < 0:
         fail(2, f"--seed = {seed} must be >= 0")
-    if (target is not None or out_path is not None) and not toss:
-        fail(2, "--target and --out need --toss", hint="add --toss")
-    goal = None if target is None else _parse_target(target)
+    if (target is not None or out_path is not None or plot is not None) and not toss:
+        fail(2, "--target, --out and --plot need --toss", hint="add --toss")
+    from impactctl.plotting import matplotlib_available
+
+    if plot is not None and not matplotlib_available():
+        fail(2, "--plot needs matplotlib", hint="pip install 'impactctl[plot]'")
     check_writable(out_path, "--out")
     check_writable(plot, "--plot")
+    goal = None if target is None else _parse_target(target)
 
     import contextlib
 

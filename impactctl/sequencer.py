@@ -14,16 +14,15 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
-import pinocchio as pin
 
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.robot import Cell
-from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
+from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
-from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, se3_to_matrix
+from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
@@ -84,14 +83,7 @@ class Sequencer:
         self.rng = np.random.default_rng(self.seed)
         self.options = replace(_planner_options(task), seed=self.seed)
         self.progress = progress
-        self.fixtures = []
-        for name, f in task.fixtures.items():
-            se3 = pose_to_se3(f.pose)
-            if f.kind == "container":  # task-file pose: centre of the outer box; collision: bottom face
-                bottom = se3 * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * f.size[2]]))
-                self.fixtures.append(ContainerGeometry(name, np.asarray(f.size), f.wall, bottom))
-            else:
-                self.fixtures.append(BoxGeometry(name, np.asarray(f.size), se3))
+        self.fixtures = fixture_geometries(task.fixtures)
 
     def planning_limits(self, arms) -> JointLimits:
         """The arms' joint limits with the acceleration bound scaled by ``planner.acceleration_fraction``:
@@ -290,7 +282,7 @@ class Sequencer:
         single ramp), so the object never backs off or dips on the way to the release.
         Returns (trajectory, chosen candidate index, lower bound [s]).
         """
-        from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
+        from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
 
         releases = splan.data.get("object_release_states") or splan.data.get("object_states")
         if not releases:
@@ -370,7 +362,7 @@ def _windup(goal, lim) -> np.ndarray:
     Run-up time tau: the largest per-axis ramp time |rate| / (limit / sqrt 3) (the carry's per-axis
     bounds); position tau v / 2 behind the goal, orientation turned back by tau w / 2.
     """
-    from impactctl.skills.cooperative import _exp3
+    from impactctl.spatial import exp3 as _exp3
 
     v, w = goal.twist[:3], goal.twist[3:]
     k = 1.0 / np.sqrt(3.0)

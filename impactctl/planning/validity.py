@@ -3,35 +3,14 @@
 from __future__ import annotations
 
 import math
-from functools import lru_cache
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from impactctl.errors import PlanningError
+from impactctl.sampling import bisection_order
 
 Validity = Callable[[np.ndarray], bool]
-
-
-@lru_cache(maxsize=256)
-def bisection_order(n: int) -> tuple[int, ...]:
-    """Interior indices 1..n-1 of an edge sampled at n+1 points, coarse to fine (midpoint first).
-
-    Collisions are found after a few checks instead of a sweep from one end.
-    """
-    order: list[int] = []
-    queue = [(0, n)]
-    head = 0
-    while head < len(queue):
-        a, b = queue[head]
-        head += 1
-        if b - a < 2:
-            continue
-        m = (a + b) // 2
-        order.append(m)
-        queue.append((a, m))
-        queue.append((m, b))
-    return tuple(order)
 
 
 def check_count(duration: float, v_bound: float, resolution: float) -> int:

@@ -33,9 +33,9 @@ import numpy as np
 from impactctl.atomic import commit_partial, discard_partial, make_partial
 from impactctl.errors import RecordingError
 from impactctl.recording import schemas as S
+from impactctl.spatial import GRAVITY
 
 WORLD = "world"
-GRAVITY = 9.81  # [m/s^2], along -z
 TF_RATE_RANGE = (100.0, 250.0)  # [Hz] visual topics (DESIGN.md §6: not 1 kHz)
 _EPS = 1e-6  # tolerance on tick times when decimating [in periods]
 

@@ -1,14 +1,17 @@
 """Collision checking with coal (through Pinocchio): self, arm-arm, fixtures, free and held objects.
 
 All arms of the cell are merged into one Pinocchio model (names prefixed ``arm/``) with one geometry
-model holding the URDF collision meshes, the fixtures (boxes; containers = a floor plate and four walls)
-and the objects (boxes, free or held by a tool). Which pairs are checked:
+model holding the URDF collision meshes, the fixtures (split into boxes by :mod:`impactctl.scene`:
+containers = a floor plate and four walls), the ground (a large box whose top face is the ground plane,
+when ``ground_z`` is given) and the objects (boxes, free or held by a tool). Which pairs are checked:
 
 * within an arm: every pair on different joints, minus the pairs the SRDF disables (adjacent links, ...);
 * arm vs arm (if the cell's ``arm_arm_collision``): every link pair;
-* arms and held objects vs fixtures and free objects;
+* arms and held objects vs fixtures, free objects and the ground, except the arms' base and first links
+  against the ground (they stand on it; the simulation filters the same contacts);
 * a held object vs everything except the links rigidly attached to its holder's last joint
-  (link7, hand, fingers), which touch it by design.
+  (link7, hand, fingers), which touch it by design, and the scenery named in its ``exempt`` (the support
+  it rests on at the moment it is attached, see :func:`impactctl.planning.world_model.planning_checker`).
 
 Pairs whose two geometries never move relative to each other (bases, fixtures, free objects, arms held
 still) are checked once at construction instead of every call: a base standing on a fixture (its origin
@@ -19,28 +22,31 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import coal
 import numpy as np
 import pinocchio as pin
 
 from impactctl.errors import RobotModelError
-from impactctl.planning.validity import bisection_order
 from impactctl.robot.cell import Cell
+from impactctl.sampling import bisection_order
+from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
+from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
 
 SUPPORT_TOLERANCE = 0.02  # [m] a base origin this close to a fixture's top face stands on it
 
 
-def _size(name: str, size, n: int = 3) -> np.ndarray:
+def _size(name: str, size: Any, n: int = 3) -> np.ndarray:
     arr = np.asarray(size, dtype=float).reshape(-1)
     if arr.shape != (n,) or not np.isfinite(arr).all() or np.any(arr <= 0):
         raise RobotModelError(f"{name}: size must be {n} finite values > 0 [m], got {arr.tolist()}")
     return arr
 
 
-def _pose(name: str, pose) -> pin.SE3:
+def _pose(name: str, pose: Any) -> pin.SE3:
     if not isinstance(pose, pin.SE3):
         raise RobotModelError(f"{name}: pose must be a pinocchio.SE3, got {type(pose).__name__}")
     if not (np.isfinite(pose.translation).all() and np.isfinite(pose.rotation).all()):
@@ -68,7 +74,8 @@ class BoxGeometry:
 class ContainerGeometry:
     """An open-top container: outer ``size`` [m], wall and floor thickness ``wall`` [m].
 
-    ``pose`` is the world pose of the centre of the container's *bottom face* (it stands on pose.z).
+    ``pose`` is the world pose of the centre of the container's outer bounding box (the task file's
+    convention); the parts are those of :func:`impactctl.scene.fixture_boxes`.
     """
 
     name: str
@@ -84,16 +91,8 @@ class ContainerGeometry:
             raise RobotModelError(f"{self.name}: wall = {self.wall} m must be > 0 and thinner than half the size")
 
     def parts(self) -> list[tuple[str, np.ndarray, pin.SE3]]:
-        sx, sy, sz = self.size
-        w = float(self.wall)
-
-        def at(x, y, z):
-            return self.pose * pin.SE3(np.eye(3), np.array([x, y, z]))
-        return [(f"{self.name}/floor", np.array([sx, sy, w]), at(0, 0, w / 2)),
-                (f"{self.name}/wall+x", np.array([w, sy, sz]), at(sx / 2 - w / 2, 0, sz / 2)),
-                (f"{self.name}/wall-x", np.array([w, sy, sz]), at(-sx / 2 + w / 2, 0, sz / 2)),
-                (f"{self.name}/wall+y", np.array([sx - 2 * w, w, sz]), at(0, sy / 2 - w / 2, sz / 2)),
-                (f"{self.name}/wall-y", np.array([sx - 2 * w, w, sz]), at(0, -sy / 2 + w / 2, sz / 2))]
+        return [(b.name, b.size, matrix_to_se3(b.pose))
+                for b in fixture_boxes(self.name, "container", self.size, se3_to_matrix(self.pose), self.wall)]
 
 
 @dataclass(frozen=True)
@@ -104,6 +103,9 @@ class AttachedObject:
     size: np.ndarray
     arm: str
     tool_T_object: pin.SE3 = field(default_factory=pin.SE3.Identity)
+    #: Fixtures, free objects or :data:`impactctl.scene.GROUND` whose contact with this object is not
+    #: checked (its support, while it is being lifted off it).
+    exempt: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "size", _size(self.name, self.size))
@@ -111,6 +113,18 @@ class AttachedObject:
 
 
 Fixture = BoxGeometry | ContainerGeometry
+
+
+def fixture_geometries(fixtures: Mapping[str, FixtureLike]) -> list[Fixture]:
+    """The collision geometry of a task's fixtures (``task.fixtures``), poses as in the task file."""
+    out: list[Fixture] = []
+    for name, fx in fixtures.items():
+        se3 = pose_to_se3(fx.pose)
+        if fx.kind == "container":
+            out.append(ContainerGeometry(name, np.asarray(fx.size, dtype=float), float(fx.wall or 0.0), se3))
+        else:
+            out.append(BoxGeometry(name, np.asarray(fx.size, dtype=float), se3))
+    return out
 
 
 def _prefixed(arm, prefix: str) -> tuple[pin.Model, pin.GeometryModel]:
@@ -134,11 +148,12 @@ class CollisionChecker:
         objects: Free :class:`BoxGeometry` objects and held :class:`AttachedObject` objects.
         fixed_arms: ``{arm: q}`` for arms not planned, held still (obstacles). Others not planned: at home.
         margin: Security margin [m]: geometries closer than this count as colliding.
+        ground_z: Height of the ground plane [m] (:func:`impactctl.scene.ground_height`); None: no ground.
     """
 
     def __init__(self, cell: Cell, arm_names: Sequence[str] | None = None, fixtures: Sequence[Fixture] = (),
                  objects: Sequence[BoxGeometry | AttachedObject] = (), fixed_arms: dict | None = None,
-                 margin: float = 0.0) -> None:
+                 margin: float = 0.0, ground_z: float | None = None) -> None:
         self.cell = cell
         self.arm_names = cell._select(arm_names)
         fixed_arms = dict(fixed_arms or {})
@@ -151,6 +166,9 @@ class CollisionChecker:
         if not (np.isfinite(margin) and margin >= 0):
             raise RobotModelError(f"margin = {margin} must be finite and >= 0 [m]")
         self.margin = float(margin)
+        if ground_z is not None and not np.isfinite(ground_z):
+            raise RobotModelError(f"ground_z = {ground_z} must be finite [m] (or None: no ground)")
+        self.ground_z = None if ground_z is None else float(ground_z)
         self._fixed = fixed_arms
         self.fixtures = list(fixtures)
         self._free = [o for o in objects if isinstance(o, BoxGeometry)]
@@ -186,6 +204,10 @@ class CollisionChecker:
         self._planned_idx = np.concatenate([idx_of[name] for name in self.arm_names])
         self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
+        # joints whose links stand on the ground (the universe and every arm's first joint): not checked
+        # against it, as the simulation filters the base links' ground contacts
+        self._standing = {0} | {model.getJointId(f"{name}/{cell.arms[name].model.names[1]}")
+                                for name in cell.arm_names}
         # owner arm of every arm geometry, and the SRDF-filtered self pairs by name
         self._self_pairs = set()
         for name in cell.arm_names:
@@ -197,9 +219,14 @@ class CollisionChecker:
     def _rebuild(self) -> None:
         geom = self._arm_geom.copy()
         model = self.model
-        owner: list[tuple[str, str]] = []  # (kind, owner) per geometry object: kind in arm/fixture/free/held
+        # (kind, owner) per geometry object: kind in arm/fixture/ground/free/held
+        owner: list[tuple[str, str]] = []
         for obj in geom.geometryObjects:
             owner.append(("arm", obj.name.split("/", 1)[0]))
+        if self.ground_z is not None:
+            g = ground_box(self.ground_z)
+            geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, matrix_to_se3(g.pose), coal.Box(*g.size)))
+            owner.append(("ground", GROUND))
         for fixture in self.fixtures:
             for part, size, pose in fixture.parts():
                 geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
@@ -217,6 +244,8 @@ class CollisionChecker:
             geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
                                                       coal.Box(*obj.size)))
             owner.append(("held", obj.arm))
+        self._held_exempt = {o.name: set(o.exempt) for o in self._attached}
+        self._owner = owner
         moving = {name for name in self.arm_names}
         objs = geom.geometryObjects
         static_pairs, pairs = [], []
@@ -237,21 +266,27 @@ class CollisionChecker:
         self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
 
-    def _moves(self, obj, owner, moving) -> bool:
+    def _moves(self, obj: pin.GeometryObject, owner: tuple[str, str], moving: set[str]) -> bool:
         return owner[0] in ("arm", "held") and owner[1] in moving and obj.parentJoint != 0
 
-    def _pair_wanted(self, a, b, oa, ob) -> bool:
+    def _pair_wanted(self, a: pin.GeometryObject, b: pin.GeometryObject, oa: tuple[str, str],
+                     ob: tuple[str, str]) -> bool:
         kinds = {oa[0], ob[0]}
         if oa[0] == "arm" and ob[0] == "arm":
             if oa[1] == ob[1]:
                 return frozenset((a.name, b.name)) in self._self_pairs
             return self.cell.description.arm_arm_collision
-        if kinds <= {"fixture", "free"}:
+        if kinds <= {"fixture", "free", "ground"}:
             return False  # static scenery never moves relative to itself
+        if "ground" in kinds and "arm" in kinds:
+            arm_obj = a if oa[0] == "arm" else b
+            return arm_obj.parentJoint not in self._standing
         if "held" in kinds:
             held, other, o_other = (a, b, ob) if oa[0] == "held" else (b, a, oa)
             if o_other[0] == "arm" and other.parentJoint == held.parentJoint:
                 return False  # the holder's last links carry it
+            if o_other[0] != "arm" and o_other[1] in self._held_exempt.get(held.name, ()):
+                return False  # its support, while it is lifted off
         return True
 
     def _check_static(self, geom, owner, static_pairs) -> None:
@@ -348,6 +383,20 @@ class CollisionChecker:
                 objs = self.geometry.geometryObjects
                 return f"{objs[cp.first].name} <-> {objs[cp.second].name}"
         return None
+
+    def held_contacts(self, q_stacked: Any) -> dict[str, tuple[str, ...]]:
+        """Per held object, the fixtures, free objects and ground it touches (within the margin) at q."""
+        q_full = self._full(np.asarray(q_stacked, dtype=float))
+        pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, False)
+        objs, found = self.geometry.geometryObjects, {}
+        for k, res in enumerate(self.geom_data.collisionResults):
+            if not res.isCollision():
+                continue
+            cp = self.geometry.collisionPairs[k]
+            for held, other in ((cp.first, cp.second), (cp.second, cp.first)):
+                if self._owner[held][0] == "held" and self._owner[other][0] in ("fixture", "free", "ground"):
+                    found.setdefault(objs[held].name, set()).add(self._owner[other][1])
+        return {name: tuple(sorted(v)) for name, v in found.items()}
 
     def edge_valid(self, q_a, q_b, resolution: float = 0.02) -> bool:
         """Whether the straight joint-space segment q_a -> q_b is valid, sampled every ``resolution`` [rad].

@@ -36,7 +36,8 @@ import numpy as np
 from impactctl.errors import SimulationError
 from impactctl.sim.outcomes import (TILT_TOLERANCE_RAD, BoxMonitor, GrabMonitor, TossMonitor)
 from impactctl.sim.tracker import build_tracker, tracked_arms
-from impactctl.sim.world import build_world, matrix_from_quat, pose_matrix
+from impactctl.sim.world import build_world
+from impactctl.spatial import matrix_from_quat, pose_matrix, se3_to_matrix
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
 TAIL_MARGIN_S = 1.0
@@ -232,10 +233,7 @@ class _Run:
 
     # ------------------------------------------------------------------ helpers
     def _tool_T(self, arm: str, q_arm) -> np.ndarray:
-        M = self.cell.arms[arm].fk(q_arm)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = M.rotation, M.translation
-        return T
+        return se3_to_matrix(self.cell.arms[arm].fk(q_arm))
 
     def _object_T(self, obj: str) -> np.ndarray:
         return pose_matrix(*self.world.object_pose(obj))

@@ -10,9 +10,10 @@
   the hand and finger links get a high lateral friction (``PAD_FRICTION``); the boxing pusher is the rigid
   hand itself.
 * Objects: boxes with the task's size, mass, principal inertia (``localInertiaDiagonal``), friction and
-  restitution, no damping. Fixtures: static boxes; a container is a floor plate plus four walls inside its
-  outer bounding box (pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
-  bottom of the lowest fixture when that is lower (:func:`ground_height`).
+  restitution, no damping. Fixtures: static boxes, split by :func:`impactctl.scene.scene_boxes` exactly as
+  the planner's collision model splits them (a container is a floor plate plus four walls inside its outer
+  bounding box; pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
+  bottom of the lowest fixture when that is lower (:func:`ground_height`); the planner knows it there too.
 * Contact combination: Bullet multiplies the two bodies' friction and restitution coefficients, so the
   ground and the fixtures get friction 1 and restitution 1: an object–support contact uses the object's
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
@@ -26,9 +27,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
+from impactctl import scene
 from impactctl.errors import SimulationError
+from impactctl.spatial import GRAVITY, pose_matrix, pose_to_matrix, quat_from_matrix
 
 #: Lateral friction of the hand and finger links (the grab pads) [-].
 PAD_FRICTION = 1.5
@@ -50,39 +52,6 @@ def check_finite(what: str, value) -> np.ndarray:
         raise SimulationError(f"{what} = {arr.tolist()} is not finite",
                               hint="a NaN/inf entered the simulation; check the plan and the task file")
     return arr
-
-
-def quat_from_matrix(R) -> np.ndarray:
-    """Rotation matrix -> quaternion (x, y, z, w), PyBullet's order."""
-    return np.asarray(pin.Quaternion(np.asarray(R, dtype=float)).coeffs(), dtype=float)
-
-
-def matrix_from_quat(quat) -> np.ndarray:
-    """Quaternion (x, y, z, w) -> rotation matrix."""
-    x, y, z, w = (float(v) for v in quat)
-    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-
-
-def pose_matrix(position, quat) -> np.ndarray:
-    """4x4 homogeneous matrix from a position and an (x, y, z, w) quaternion."""
-    T = np.eye(4)
-    T[:3, :3] = matrix_from_quat(quat)
-    T[:3, 3] = position
-    return T
-
-
-def container_parts(size, wall: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(half extents, centre in the container frame) of the floor plate and four walls [m]."""
-    sx, sy, sz = (float(v) for v in size)
-    w = float(wall)
-    hz = (sz - w) / 2  # walls stand on the floor plate
-    return [
-        (np.array([sx / 2, sy / 2, w / 2]), np.array([0.0, 0.0, -sz / 2 + w / 2])),  # floor
-        (np.array([w / 2, sy / 2, hz]), np.array([sx / 2 - w / 2, 0.0, w / 2])),  # +x wall
-        (np.array([w / 2, sy / 2, hz]), np.array([-sx / 2 + w / 2, 0.0, w / 2])),  # -x wall
-        (np.array([sx / 2 - w, w / 2, hz]), np.array([0.0, sy / 2 - w / 2, w / 2])),  # +y wall
-        (np.array([sx / 2 - w, w / 2, hz]), np.array([0.0, -sy / 2 + w / 2, w / 2])),  # -y wall
-    ]
 
 
 @dataclass
@@ -250,7 +219,7 @@ class SimWorld:
             finally:
                 self.client = -1
 
-    def __enter__(self) -> "SimWorld":
+    def __enter__(self) -> SimWorld:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -269,13 +238,6 @@ def _static_box(p, c, half, T, friction: float, color) -> int:
     # object's friction and restitution (the "parcel-table" values the skills plan with).
     p.changeDynamics(body, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
     return body
-
-
-def _pose_T(pose) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = pin.rpy.rpyToMatrix(*check_finite("rpy", pose.rpy))
-    T[:3, 3] = check_finite("position", pose.position)
-    return T
 
 
 def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
@@ -317,14 +279,8 @@ def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
 
 def ground_height(task) -> float:
     """Height of the ground plane [m]: z = 0 (where the bases stand), or lower, at the bottom of the lowest
-    fixture (a container standing on a floor below the robot's table)."""
-    z = 0.0
-    for fx in task.fixtures.values():
-        T = _pose_T(fx.pose)
-        half = np.asarray(fx.size, dtype=float) / 2
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-        z = min(z, float((corners @ T[:3, :3].T + T[:3, 3])[:, 2].min()))
-    return z
+    fixture (a container standing on a floor below the robot's table); :func:`impactctl.scene.ground_height`."""
+    return scene.ground_height(task.fixtures)
 
 
 def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3) -> SimWorld:
@@ -357,7 +313,7 @@ def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3
 def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> None:
     p, c = world.p, world.client
     p.resetSimulation(physicsClientId=c)
-    p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
+    p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
     p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
                                 physicsClientId=c)
@@ -366,18 +322,11 @@ def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> No
     world.ground = p.createMultiBody(0.0, plane, -1, [0.0, 0.0, world.ground_z], [0, 0, 0, 1], physicsClientId=c)
     p.changeDynamics(world.ground, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
 
-    for name, fx in task.fixtures.items():
-        T = _pose_T(fx.pose)
-        if fx.kind == "container":
-            bodies = []
-            for half, centre in container_parts(fx.size, fx.wall):
-                Tp = T.copy()
-                Tp[:3, 3] = T[:3, :3] @ centre + T[:3, 3]
-                bodies.append(_static_box(p, c, half, Tp, fx.friction, [0.55, 0.45, 0.3, 1.0]))
-            world.fixtures[name] = bodies
-        else:
-            world.fixtures[name] = [_static_box(p, c, np.asarray(fx.size) / 2, T, fx.friction,
-                                                [0.7, 0.7, 0.7, 1.0])]
+    colours = {"container": [0.55, 0.45, 0.3, 1.0], "box": [0.7, 0.7, 0.7, 1.0]}
+    for box in scene.scene_boxes(task.fixtures):  # the planner's decomposition (containers: floor + walls)
+        fx = task.fixtures[box.fixture]
+        world.fixtures.setdefault(box.fixture, []).append(
+            _static_box(p, c, box.half_extents, box.pose, fx.friction, colours[fx.kind]))
 
     for name, arm in cell.arms.items():
         h = _add_arm(p, c, arm, visuals)
@@ -406,7 +355,7 @@ def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> No
         if ostate is not None:
             T = ostate.pose.as_matrix()
         elif obj.pose is not None:
-            T = _pose_T(obj.pose)
+            T = pose_to_matrix(obj.pose)
         else:
             arm = cell.arms[obj.held_by]
             T = np.eye(4)  # held at the tool frame origin when no grasp is known

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from impactctl.errors import ImpactError, UnreachableTarget
+from impactctl.spatial import GRAVITY
 
-G = 9.81  # [m/s^2] standard gravity used throughout impactctl
+G = GRAVITY  # [m/s^2] (impactctl.spatial.GRAVITY, kept under its Eq. 9 name)
 
 
 def _vec3(name: str, value) -> np.ndarray:

@@ -39,8 +39,8 @@ import numpy as np
 
 from impactctl.errors import InfeasibleSkill
 from impactctl.skills.geometry import axis_angle, face_along, transform, unit, up_axis
+from impactctl.spatial import GRAVITY
 
-GRAVITY = 9.81  # [m/s^2]
 #: Impact duration used for the mean force of eq. 19 [s] (rigid pad on cardboard: a few ms; longer is
 #: more conservative).
 IMPACT_DURATION_S = 0.01

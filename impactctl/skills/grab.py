@@ -27,9 +27,9 @@ from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, S
 from impactctl.skills.cooperative import CarryLimits, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
 from impactctl.skills.steps import GrabStep
+from impactctl.spatial import GRAVITY
 from impactctl.types import JointState
 
-GRAVITY = 9.81  # [m/s^2]
 #: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
 ARRIVAL_TOLERANCE_S = 2e-3
 #: Largest displacement of the parcel before the second pad touches it [m].

@@ -24,8 +24,8 @@ from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.skills import toss_nlp
 from impactctl.skills.ballistics import G, Landing, ballistic_state, landing, landing_time, rigid_body_orientation
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
-from impactctl.skills.geometry import inverse, matrix_to_rpy, rpy_to_matrix, se3_to_matrix
 from impactctl.skills.steps import TossStep
+from impactctl.spatial import inverse, matrix_to_rpy, rpy_to_matrix, se3_to_matrix, skew
 from impactctl.types import JointState
 
 GOOD_TOL_M = 1e-3  # [m] a candidate must land this close to the target (by the numpy ballistics)
@@ -127,7 +127,7 @@ class ReleaseSolver:
         V = np.stack([d[0] / ts, d[1] / ts, (d[2] + 0.5 * G * ts**2) / ts], axis=1)
         v = V[int(np.argmin(np.linalg.norm(V, axis=1)))]
         J1 = a1.jacobian(qs[0])
-        A = np.hstack([np.eye(3), _skew(lever)]) @ J1  # v_obj = v_tool - r x w
+        A = np.hstack([np.eye(3), skew(lever)]) @ J1  # v_obj = v_tool - r x w
         qd1 = np.linalg.lstsq(A, v, rcond=None)[0]
         qds = [qd1]
         if len(self.arms) == 2:
@@ -162,7 +162,7 @@ class ReleaseSolver:
     def _carried_seeds(self, current, rng, tool_T_object, target, grasp2) -> list[list[np.ndarray]]:
         """... and, first, the parcel carried (same orientation) towards the target and up: both arms'
         grasp-consistent IK near their current configurations (a natural two-arm swing)."""
-        from impactctl.skills.geometry import matrix_to_se3
+        from impactctl.spatial import matrix_to_se3
 
         T_now = np.asarray(self.arms[0].fk(current[0]).homogeneous) @ np.asarray(tool_T_object)
         d = np.asarray(target, dtype=float)[:2] - T_now[:2, 3]
@@ -282,10 +282,6 @@ class ReleaseSolver:
         tw_want = np.concatenate([cand.object_twist[:3] + np.cross(cand.object_twist[3:], want[:3, 3]
                                                                     - cand.object_pose[:3, 3]), cand.object_twist[3:]])
         return bool(np.abs(T2 - want).max() < 1e-6 and np.abs(self.arms[1].twist(q2, qd2) - tw_want).max() < 1e-6)
-
-
-def _skew(r: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
 
 def _stack(state: JointState, n_arms: int) -> np.ndarray:

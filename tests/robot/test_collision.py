@@ -84,7 +84,7 @@ def test_base_inside_a_fixture_is_an_error(panda):
 
 def test_container_is_open_at_the_top(panda, table):
     arm = panda.arms["panda"]
-    box = ContainerGeometry("bin", [0.3, 0.3, 0.2], 0.01, at(0.5, 0.0, 0.0))
+    box = ContainerGeometry("bin", [0.3, 0.3, 0.2], 0.01, at(0.5, 0.0, 0.1))  # pose: bounding-box centre
     cc = CollisionChecker(panda, fixtures=[table, box])
     rng = np.random.default_rng(0)
     inside = arm.ik(at(0.5, 0.0, 0.15, DOWN), rng, n_solutions=4)  # tool between the walls

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from simkit import CosineMove, simple_plan, task_text
+
+from impactctl import scene
 from impactctl.plan_types import TimedEvent
 from impactctl.sim.runner import run_sequence
-from impactctl.sim.world import build_world, container_parts
+from impactctl.sim.world import build_world
 from impactctl.skills.base import ObjectState, Pose
+from impactctl.spatial import GRAVITY as G
+from impactctl.spatial import pose_matrix
 from impactctl.taskfile import parse_taskfile
-
-G = 9.81
 
 
 def test_pinocchio_and_pybullet_agree_on_kinematics(panda_cell):
@@ -108,15 +109,23 @@ def test_resting_box_stays_put(panda_cell):
     assert np.linalg.norm(v) < 1e-3 and np.linalg.norm(w) < 1e-2
 
 
-def test_container_parts_tile_the_bounding_box():
-    size, wall = (0.35, 0.3, 0.15), 0.01
-    parts = container_parts(size, wall)
-    lo = np.min([c - h for h, c in parts], axis=0)
-    hi = np.max([c + h for h, c in parts], axis=0)
-    assert np.allclose(lo, -np.array(size) / 2) and np.allclose(hi, np.array(size) / 2)
-    vol = sum(np.prod(2 * h) for h, _ in parts)
-    inner = (size[0] - 2 * wall) * (size[1] - 2 * wall) * (size[2] - wall)
-    assert vol == pytest.approx(np.prod(size) - inner)  # no overlaps, no gaps
+def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_cell):
+    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition) and puts the
+    ground plane at scene.ground_height."""
+    fixtures = ("  bin: {kind: container, size: [0.35, 0.3, 0.15], wall: 0.01,\n"
+                "        pose: {position: [0.5, -0.4, -0.1], rpy: [0.0, 0.0, 0.5]}}\n"
+                "  table: {kind: box, size: [0.4, 0.4, 0.02], pose: {position: [0.5, 0.3, -0.01]}}\n")
+    task = parse_taskfile(task_text("panda", fixtures=fixtures))
+    boxes = scene.scene_boxes(task.fixtures)
+    with build_world(task, panda_cell) as world:
+        bodies = [b for name in task.fixtures for b in world.fixtures[name]]
+        assert len(bodies) == len(boxes) == 6
+        for body, box in zip(bodies, boxes, strict=True):
+            shape = world.p.getCollisionShapeData(body, -1, physicsClientId=world.client)[0]
+            np.testing.assert_allclose(np.array(shape[3]) / 2, box.half_extents, atol=1e-12)
+            pos, quat = world.p.getBasePositionAndOrientation(body, physicsClientId=world.client)
+            np.testing.assert_allclose(pose_matrix(pos, quat), box.pose, atol=1e-6)
+        assert world.ground_z == pytest.approx(-0.175) == scene.ground_height(task.fixtures)
 
 
 def test_dual_arm_cell_is_tracked_with_one_stacked_qp(dual_cell):

@@ -1,0 +1,326 @@
+"""Dual-arm carry planning: moving an object held by several arms without breaking the grasp.
+
+A joint-space interpolation of two arms that hold one rigid object would change the tools' relative pose
+(and crush or drop the object), so a carry is planned in the *object's* task space and mapped to the
+joints:
+
+1. The object's 6-D motion x = [p; φ] (position [m] and rotation vector φ [rad] of R0ᵀ R(t), i.e.
+   R(t) = R0 Exp(φ(t))) is one synchronised DIMIT steer (:func:`impactctl.steering.dimit.steer`) from
+   the start state to the goal state. Boundary rates: φ̇ = Jr(φ)⁻¹ Rᵀ ω (Jr = right Jacobian of Exp).
+2. At samples every ``dt`` the tool poses T_tool = T_obj · (tool_T_object)⁻¹ and twists
+   (v_tool = v + ω × (p_tool - p)) are mapped to joints by IK warm-started from the previous sample and
+   by :meth:`Arm.joint_velocity_for_twist`.
+3. The joint trajectory is the piecewise cubic Hermite interpolant of those (q, q̇) samples, checked
+   against the joint position, velocity and acceleration limits (exactly, per cubic piece). When it
+   breaks a velocity/acceleration limit (or a sample's twist needs joint velocities beyond the limits),
+   every Cartesian limit is halved and the carry re-planned (up to ``max_retries`` times).
+
+The relative tool poses are exact at the samples (IK to 1e-9) and within the interpolation error between
+them (O(dt^4) for a smooth motion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from impactctl.errors import PlanningError, UnreachableTarget
+from impactctl.spatial import exp3, inverse, log3, matrix_to_se3, right_jacobian, se3_to_matrix, transform
+from impactctl.steering import dimit
+from impactctl.steering.trajectory import Segment, Trajectory
+from impactctl.types import JointLimits, JointState
+
+#: Largest joint step between two samples before the IK branch is considered to have jumped [rad].
+MAX_JOINT_STEP = 0.25
+#: Tolerance on the start grasp consistency FK(q0) · tool_T_object = T_obj0 [m].
+GRASP_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class CarryLimits:
+    """Cartesian limits of the carried object's motion (norms; the tool is bounded at 1.7 m/s, 2.5 rad/s). The accelerations are chosen here: 4 m/s² and 8 rad/s² keep the Panda's joint
+    accelerations within limits for the carries of the built-in tasks, and a 0.5 kg parcel's inertial
+    load (2 N) well below a 20 N squeeze.
+
+    Attributes:
+        v_max: Linear speed [m/s]. w_max: angular speed [rad/s].
+        a_lin: Linear acceleration [m/s^2]. a_ang: angular acceleration [rad/s^2].
+    """
+
+    v_max: float = 1.7
+    w_max: float = 2.5
+    a_lin: float = 3.0  # = impactctl.skills.toss_nlp.DUAL_RUNUP_ACCELERATION * sqrt(3)
+    a_ang: float = 8.0
+
+    def scaled(self, k: float) -> CarryLimits:
+        """Every limit times k (the steer still admits the boundary velocities, see ``_steer_object``)."""
+        return CarryLimits(k * self.v_max, k * self.w_max, k * self.a_lin, k * self.a_ang)
+
+
+@dataclass(frozen=True)
+class ObjectTarget:
+    """A goal state of the carried object: world pose (4x4) and twist [v (m/s); w (rad/s)] at its CoM."""
+
+    pose: np.ndarray
+    twist: np.ndarray
+
+    @staticmethod
+    def of(value) -> ObjectTarget:
+        """From an ObjectTarget, a dict ``{"pose": 4x4, "twist": 6}``, an ObjectState, or a 4x4 (at rest)."""
+        if isinstance(value, ObjectTarget):
+            return value
+        if isinstance(value, dict):
+            pose, twist = value.get("pose"), value.get("twist", np.zeros(6))
+        elif hasattr(value, "pose") and hasattr(value.pose, "as_matrix"):
+            pose, twist = value.pose.as_matrix(), getattr(value, "twist", np.zeros(6))
+        else:
+            pose, twist = value, np.zeros(6)
+        pose = np.asarray(pose, float)
+        twist = np.asarray(twist, float).reshape(-1)
+        if pose.shape != (4, 4) or twist.shape != (6,) or not (np.isfinite(pose).all() and np.isfinite(twist).all()):
+            raise PlanningError(f"carry target must be a finite 4x4 pose and a 6-vector twist, got shapes "
+                                f"{pose.shape}, {twist.shape}")
+        return ObjectTarget(pose, twist)
+
+
+@dataclass(frozen=True)
+class CarryResult:
+    """A planned carry.
+
+    Attributes:
+        trajectory: Joint trajectory over the stacked DoF of ``arms`` (cubic Hermite pieces).
+        arms: Arm order of the stacking.
+        duration: [s]. lower_bound_s: the object-space minimum time under ``limits`` [s].
+        times: Sample times [s]; q_samples: (N, dof) joint samples; object_poses: (N, 4, 4).
+        max_velocity_ratio, max_acceleration_ratio: max over joints of |q̇|/v_max and |q̈|/a_max.
+        max_speed, max_angular_speed: of the object [m/s], [rad/s] at the samples.
+        limits: The Cartesian limits finally used.
+        note: Why the last attempt broke a joint limit (empty when it did not).
+    """
+
+    trajectory: Trajectory
+    arms: tuple[str, ...]
+    duration: float
+    lower_bound_s: float
+    times: np.ndarray
+    q_samples: np.ndarray
+    object_poses: np.ndarray
+    max_velocity_ratio: float
+    max_acceleration_ratio: float
+    max_speed: float
+    max_angular_speed: float
+    limits: CarryLimits
+    note: str = ""
+
+
+def _object_twist(cell, arms, grasps, state: JointState, T_obj) -> np.ndarray:
+    """Object twist from the arms' joint state (must agree between arms for a rigid grasp)."""
+    twists = []
+    for arm, qa, qda in zip(arms, *(_split(cell, arms, x) for x in (state.q, state.qd))):
+        A = cell.arms[arm]
+        tw = A.twist(qa, qda)
+        p_tool = A.fk(qa).translation
+        twists.append(np.concatenate([tw[:3] + np.cross(tw[3:], T_obj[:3, 3] - p_tool), tw[3:]]))
+    for arm, tw in zip(arms[1:], twists[1:]):
+        if np.abs(tw - twists[0]).max() > 1e-3 * (1.0 + np.abs(twists[0]).max()):
+            raise PlanningError(f"the arms' start velocities move the held object differently ({arms[0]}: "
+                                f"{np.round(twists[0], 4).tolist()}, {arm}: {np.round(tw, 4).tolist()})",
+                                hint="a dual-arm carry must start from a rigid grasp")
+    return twists[0]
+
+
+def _split(cell, arms, x):
+    sizes = np.cumsum([cell.arms[a].nq for a in arms])[:-1]
+    return np.split(np.asarray(x, float), sizes)
+
+
+def _steer_object(T0, tw0, T1, tw1, lim: CarryLimits):
+    R0, R1 = T0[:3, :3], T1[:3, :3]
+    phi1 = log3(R0.T @ R1)
+    x0 = np.concatenate([T0[:3, 3], np.zeros(3)])
+    x1 = np.concatenate([T1[:3, 3], phi1])
+    xd0 = np.concatenate([tw0[:3], R0.T @ tw0[3:]])  # Jr(0) = I
+    xd1 = np.concatenate([tw1[:3], np.linalg.solve(right_jacobian(phi1), R1.T @ tw1[3:])])
+    # Per-axis bounds: the norm bound / sqrt(3) (so the norm holds), widened to the boundary rates.
+    k = 1.0 / np.sqrt(3.0)
+    vmax = np.array([lim.v_max * k] * 3 + [lim.w_max * k] * 3)
+    vmax = np.maximum(vmax, np.abs(np.concatenate([xd0, xd1]).reshape(2, 6)).max(axis=0) * (1 + 1e-9))
+    amax = np.array([lim.a_lin * k] * 3 + [lim.a_ang * k] * 3)
+    lo = np.minimum(x0, x1) - 100.0
+    hi = np.maximum(x0, x1) + 100.0
+    seg = dimit.steer(JointState(x0, xd0), JointState(x1, xd1), JointLimits(lo, hi, vmax, amax),
+                      check_position_limits=False)
+    if seg is None:
+        raise PlanningError("no object-space steer between the carry's start and goal states")
+    return seg, R0
+
+
+def _hermite(times: np.ndarray, Q: np.ndarray, QD: np.ndarray) -> Segment:
+    h = np.diff(times)[:, None]
+    q0, q1, v0, v1 = Q[:-1], Q[1:], QD[:-1], QD[1:]
+    dq = q1 - q0
+    c2 = (3.0 * dq / h - 2.0 * v0 - v1) / h
+    c3 = (-2.0 * dq / h + v0 + v1) / (h * h)
+    # order=2: q and q̇ are continuous at the knots (q̈ is not).
+    return Segment(times - times[0], np.stack([q0, v0, c2, c3], axis=-1), order=2)
+
+
+def _ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
+    """Exact max |q̇|/v_max and |q̈|/a_max over the cubic pieces."""
+    h = np.diff(seg.breaks)[:, None]
+    c1, c2, c3 = seg.coeffs[..., 1], seg.coeffs[..., 2], seg.coeffs[..., 3]
+    acc = np.maximum(np.abs(2 * c2), np.abs(2 * c2 + 6 * c3 * h))
+    vel = np.maximum(np.abs(c1), np.abs(c1 + 2 * c2 * h + 3 * c3 * h * h))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ts = np.where(c3 != 0, -c2 / (3 * c3), -1.0)
+    inside = (ts > 0) & (ts < h)
+    vel = np.where(inside, np.maximum(vel, np.abs(c1 + 2 * c2 * ts + 3 * c3 * ts * ts)), vel)
+    return float((vel / limits.v_max).max()), float((acc / limits.a_max).max())
+
+
+def carry(cell, arms, grasps: dict, start: JointState, start_object, goal, *, limits: CarryLimits | None = None,
+          rng: np.random.Generator, dt: float = 0.01, max_retries: int = 4) -> CarryResult:
+    """Plan a carry of an object held by ``arms`` from the current state to ``goal``.
+
+    Args:
+        cell: The robot cell. arms: Arm names in stacking order.
+        grasps: Per arm, the object pose in its tool frame ``tool_T_object`` (4x4).
+        start: The arms' stacked joint state (the object's start twist follows from it).
+        start_object: The object's start pose: an ObjectState, a 4x4, or an :class:`ObjectTarget`.
+        goal: Object goal (anything :meth:`ObjectTarget.of` accepts): pose and twist.
+        limits: Cartesian limits (default :class:`CarryLimits`). rng: IK restarts.
+        dt: Sample spacing [s]. max_retries: Times the Cartesian accelerations may be halved.
+
+    Raises:
+        UnreachableTarget: IK fails or jumps branch along the carry (the object leaves the arms' workspace).
+        PlanningError: Joint limits cannot be met, or the start state is not a rigid grasp.
+    """
+    arms = tuple(arms)
+    if not isinstance(rng, np.random.Generator):
+        raise PlanningError("rng must be a numpy.random.Generator")
+    if not (np.isfinite(dt) and dt > 0):
+        raise PlanningError(f"dt = {dt} must be > 0 [s]")
+    missing = [a for a in arms if a not in grasps]
+    if missing:
+        raise PlanningError(f"no grasp (tool_T_object) for arm(s) {missing}")
+    lim = limits or CarryLimits()
+    for name in ("v_max", "w_max", "a_lin", "a_ang"):
+        v = getattr(lim, name)
+        if not (np.isfinite(v) and v > 0):
+            raise PlanningError(f"carry limit {name} = {v} must be > 0")
+    T0 = ObjectTarget.of(start_object).pose
+    target = ObjectTarget.of(goal)
+    q_start = _split(cell, arms, start.q)
+    G = {a: np.asarray(grasps[a], float) for a in arms}
+    for a, qa in zip(arms, q_start):
+        err = np.linalg.norm(se3_to_matrix(cell.arms[a].fk(qa)) @ G[a] - T0, axis=0)[3]
+        if not err <= GRASP_TOL:
+            raise PlanningError(f"arm {a}: FK(q) · tool_T_object is {err:.3g} m from the object's start pose",
+                                hint="the grasp offsets must be those of the current joint state")
+    tw0 = _object_twist(cell, arms, G, start, T0)
+    jl = cell.limits(list(arms))
+    last = None
+    for attempt in range(max_retries + 1):
+        res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt)
+        if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
+            return res
+        last = res
+        lim = lim.scaled(0.5)
+    raise PlanningError(f"the carry of arms {', '.join(arms)} exceeds the joint limits (velocity x"
+                        f"{last.max_velocity_ratio:.2f}, acceleration x{last.max_acceleration_ratio:.2f}) even with "
+                        f"the Cartesian limits down to {last.limits.v_max:.3g} m/s, {last.limits.a_lin:.3g} m/s^2"
+                        + (f"; {last.note}" if last.note else ""),
+                        hint="carry a shorter distance or ask for a lower goal velocity")
+
+
+def _follow_ik(arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
+               tol: float = 1e-10, max_iter: int = 30) -> np.ndarray | None:
+    """Tool pose ``T_des`` reached from the previous sample of a carry, on the same IK branch.
+
+    Predictor ``q_prev + dt qd_prev`` then unclipped Gauss-Newton (minimum-norm steps) on the
+    world-aligned pose error [p_des - p; log(R_des R^T)]; the limits are checked on the converged
+    configuration (projecting every iterate onto the limits, as the global IK does, stalls next to a
+    limit that the solution itself respects). None when it does not converge, or converges outside.
+    """
+    q = q_prev + dt * qd_prev
+    for _ in range(max_iter):
+        M = arm.fk(q)
+        e = np.concatenate([T_des[:3, 3] - M.translation, log3(T_des[:3, :3] @ M.rotation.T)])
+        if float(e @ e) < tol * tol:
+            break
+        q = q + np.linalg.lstsq(arm.jacobian(q), e, rcond=None)[0]
+    else:
+        return None
+    if np.any(q < arm.limits.q_min) or np.any(q > arm.limits.q_max):
+        return None
+    return q
+
+
+def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt) -> CarryResult:
+    seg, R0 = _steer_object(T0, tw0, target.pose, target.twist, lim)
+    T = seg.duration
+    if T <= 1e-9:  # already there (e.g. lift_height = 0): hold the start state
+        q0 = np.concatenate(q_start)
+        return CarryResult(Trajectory((Segment.constant(q0, start.qd),)), arms, 0.0, 0.0, np.zeros(1), q0[None],
+                           T0[None], float(np.max(np.abs(start.qd) / jl.v_max)), 0.0, 0.0, 0.0, lim)
+    n = max(int(np.ceil(T / dt)), 2)
+    times = np.linspace(0.0, T, n + 1)
+    X, XD, _ = seg.at_time(times)
+    Qs, QDs, poses, speeds, wspeeds = [], [], [], [], []
+    q_prev = list(q_start)
+    qd_prev = list(start.split([cell.arms[a].nq for a in arms]))
+    qd_prev = [s.qd for s in qd_prev]
+    over, why = 0.0, ""
+    for k, t in enumerate(times):
+        p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
+        R = R0 @ exp3(phi)
+        w = R @ (right_jacobian(phi) @ phid)
+        if k == len(times) - 1:  # land exactly on the goal
+            R, p, v, w = target.pose[:3, :3], target.pose[:3, 3], target.twist[:3], target.twist[3:]
+        T_obj = transform(R, p)
+        poses.append(T_obj)
+        speeds.append(float(np.linalg.norm(v)))
+        wspeeds.append(float(np.linalg.norm(w)))
+        q_row, qd_row = [], []
+        for i, a in enumerate(arms):
+            A = cell.arms[a]
+            T_tool = T_obj @ inverse(G[a])
+            if k == 0:
+                q = q_start[i]
+            else:
+                q_f = _follow_ik(A, T_tool, q_prev[i], qd_prev[i], times[k] - times[k - 1])
+                sols = [q_f] if q_f is not None else A.ik(matrix_to_se3(T_tool), rng, n_solutions=1,
+                                                          max_restarts=2, q_seed=q_prev[i])
+                if not sols or np.abs(sols[0] - q_prev[i]).max() > MAX_JOINT_STEP:
+                    raise UnreachableTarget(
+                        f"arm {a} cannot follow the carried object at t = {t:.3f} s (object at "
+                        f"{np.round(p, 3).tolist()}): " + ("no IK solution" if not sols else "the IK branch jumps"),
+                        closest=poses[-2][:3, 3] if k > 0 else None)
+                q = sols[0]
+            tw = np.concatenate([v + np.cross(w, T_tool[:3, 3] - p), w])
+            sol = A.joint_velocity_for_twist(q, tw)
+            if not sol.achievable:
+                # Too fast for the joint velocity limits here (or singular): the caller slows down.
+                qd_free = np.linalg.lstsq(A.jacobian(q), tw, rcond=None)[0]
+                over = max(over, float(np.max(np.abs(qd_free) / A.limits.v_max)), 1.0 + 1e-6)
+                why = f"arm {a} at t = {t:.3f} s: {sol.message}"
+            q_prev[i] = q
+            qd_prev[i] = sol.qd
+            q_row.append(q)
+            qd_row.append(sol.qd)
+        Qs.append(np.concatenate(q_row))
+        QDs.append(np.concatenate(qd_row))
+    Q, QD = np.array(Qs), np.array(QDs)
+    QD[0] = start.qd  # the trajectory must continue exactly from the arms' state
+    hseg = _hermite(times, Q, QD)
+    lo, hi = hseg.position_extrema()
+    if np.any(lo < jl.q_min - 1e-9) or np.any(hi > jl.q_max + 1e-9):
+        j = int(np.argmax(np.maximum(jl.q_min - lo, hi - jl.q_max)))
+        raise PlanningError(f"the carry leaves the position limits of {jl.names[j] if jl.names else j}")
+    vr, ar = _ratios(hseg, jl)
+    return CarryResult(Trajectory((hseg,)), arms, T, T, times, Q, np.array(poses), max(vr, over), ar,
+                       max(speeds), max(wspeeds), lim, why)
+
+
+__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry"]

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from impactctl import scene
 from impactctl.errors import ImpactError, TaskFileError
 from impactctl.skills import registry
 from impactctl.taskfile import CheckedStep, ObjectSpec, TaskFile, resolve_cell
@@ -109,6 +110,9 @@ def check(doc: "_Document", scope: Scope, steps: list[CheckedStep], task: TaskFi
             else:
                 holder_of[held_by] = name
 
+    for name, obj in (task.objects.items() if task is not None else ()):  # resting objects in free space
+        for msg in ([] if obj.pose is None else scene.object_problems(name, obj.size, obj.pose, task.fixtures)):
+            doc.value_error(("objects", name, "pose", "position"), msg)
     for cs in steps:
         _check_names(doc, scope, cs, arms)
     if arms is not None and len(scope.objects) == len(scope.object_names):

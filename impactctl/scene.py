@@ -28,11 +28,14 @@ from impactctl.spatial import pose_to_matrix, transform
 
 #: Name of the ground in collision reports (``"arm/panda_link5 <-> ground"``).
 GROUND = "ground"
+#: A point may be this far below the ground before validation refuses it [m] (rounding in task files).
+PLACEMENT_TOLERANCE = 1e-6
 #: Edge lengths of the box that models the ground's solid half-space [m] (top face at the ground height).
 GROUND_SIZE = (200.0, 200.0, 10.0)
 
 __all__ = ["GROUND", "GROUND_SIZE", "SceneBox", "FixtureLike", "fixture_boxes", "scene_boxes", "ground_height",
-           "ground_box", "below_ground", "point_in_fixtures", "box_contains"]
+           "ground_box", "below_ground", "point_in_fixtures", "box_contains", "placement_problems",
+           "object_problems"]
 
 
 class FixtureLike(Protocol):
@@ -135,3 +138,32 @@ def below_ground(point: Any, fixtures: Mapping[str, FixtureLike], margin: float 
     """How far ``point`` [m] is below the ground (+ ``margin``) of a task with these fixtures, or None."""
     depth = ground_height(fixtures) + margin - float(np.asarray(point, dtype=float).reshape(3)[2])
     return depth if depth > 0 else None
+
+
+def placement_problems(what: str, point: Any, fixtures: Mapping[str, FixtureLike],
+                       depth: float = 0.0) -> list[str]:
+    """Why ``point`` [m] cannot be where ``what`` is (a landing target, a resting object's centre), as
+    messages naming the obstacle and the fix; empty when it is in free space.
+
+    ``depth`` [m]: how far the thing reaches below ``point`` (half an object's height): its lowest point
+    must not be under the ground either. Used by ``validate`` (exit 2 before any planning).
+    """
+    p = np.asarray(point, dtype=float).reshape(3)
+    problems = []
+    under = below_ground(p - np.array([0.0, 0.0, depth]), fixtures, margin=-PLACEMENT_TOLERANCE)
+    if under is not None:
+        problems.append(f"{what} at z = {p[2]:.3f} m is {under:.3f} m below the ground (z = "
+                        f"{ground_height(fixtures):.3f} m); raise it above the ground")
+    inside = point_in_fixtures(p, fixtures)
+    if inside is not None:
+        problems.append(f"{what} {np.round(p, 3).tolist()} is inside fixture {inside}; move it into free "
+                        "space (an open container's inside is free)")
+    return problems
+
+
+def object_problems(name: str, size: Any, pose: Any, fixtures: Mapping[str, FixtureLike]) -> list[str]:
+    """:func:`placement_problems` of a resting object (box of edge lengths ``size`` [m] at task-file ``pose``):
+    its centre in free space, its lowest corner not under the ground."""
+    T = pose_to_matrix(pose)
+    depth = float(np.abs(T[2, :3]) @ (0.5 * np.asarray(size, dtype=float)))
+    return placement_problems(f"object {name!r}", T[:3, 3], fixtures, depth=depth)

@@ -18,19 +18,19 @@ import numpy as np
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
+from impactctl.planning.validity import accept_leg, require_clear
+from impactctl.planning.world_model import planning_checker
 from impactctl.robot import Cell
-from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, fixture_geometries
+from impactctl.robot.collision import CollisionChecker, fixture_geometries
+from impactctl.scene import ground_height
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
-from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
+from impactctl.spatial import pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
 from impactctl.types import JointLimits, JointState
 
-#: A held object is collision-checked this much smaller on every side [m] (it touches its support
-#: at the moment it is attached).
-HELD_CLEARANCE = 0.008
 #: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
 #: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
 #: would refuse the low grasps of a parcel lying on the table).
@@ -94,24 +94,10 @@ class Sequencer:
 
     # ------------------------------------------------------------------ collision
     def _checker(self, arms: tuple[str, ...], world: WorldState, exclude: set[str]) -> CollisionChecker:
-        """Validity checker for planning ``arms``: the other arms hold still; free objects are obstacles
-        except those the step manipulates (``exclude``: it touches them on purpose)."""
-        fixed = {n: world.robots[n].q for n in self.cell.arm_names if n not in arms}
-        free, attached = [], []
-        for name, obj in world.objects.items():
-            size = np.asarray(self.task.objects[name].size)
-            if obj.held_by:
-                # a held object starts where it rested (touching its support): it is checked shrunk by
-                # HELD_CLEARANCE (> PLANNING_MARGIN) on every side, so lifting it off is not a collision
-                size = np.maximum(size - 2.0 * HELD_CLEARANCE, 1e-3)
-                for arm in obj.held_by:
-                    if arm in arms or arm in fixed:
-                        attached.append(AttachedObject(name, size, arm, matrix_to_se3(obj.tool_T_object[arm])))
-                        break
-            elif name not in exclude:
-                free.append(BoxGeometry(name, size, _pose_se3(obj.pose)))
-        return CollisionChecker(self.cell, arm_names=list(arms), fixtures=self.fixtures + free,
-                                objects=attached, fixed_arms=fixed, margin=PLANNING_MARGIN)
+        """Validity checker for planning ``arms``: the simulation's world (:mod:`impactctl.planning.world_model`);
+        free objects are obstacles except those the step manipulates (``exclude``: it touches them on purpose)."""
+        return planning_checker(self.cell, arms, world, {n: o.size for n, o in self.task.objects.items()},
+                                self.fixtures, ground_height(self.task.fixtures), PLANNING_MARGIN, exclude)
 
     # ------------------------------------------------------------------ main loop
     def plan(self) -> SequencePlan:
@@ -197,6 +183,7 @@ class Sequencer:
             held_by_all = [o for o in objects.values() if len(o.held_by) > 1 and set(o.held_by) <= set(arms)]
             if held_by_all:
                 traj, c_index, lower = self._carry(i, k, vp, held_by_all[0], state, splan)
+                require_clear(traj, self._checker(arms, live, manipulated), f"steps[{i}]: the carry to via-point {k}")
             else:
                 checker = self._checker(arms, live, manipulated)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
@@ -265,7 +252,8 @@ class Sequencer:
 
     def _birrt(self, i, k, label, start, goals, arms, checker) -> PlanResult:
         limits = self.planning_limits(arms)
-        res = BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng)
+        res = accept_leg(lambda: BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng),
+                         checker, f"steps[{i}]: the leg to {label}")
         if not res.found:
             where = checker.first_collision(start.q) if res.status.name == "START_INVALID" else None
             detail = f" (start collides: {where})" if where else ""

@@ -1,9 +1,12 @@
-"""Edge validation at a stated resolution, and validity checkers of stacked (multi-arm) joint spaces."""
+"""Edge validation at a stated resolution, validity checkers of stacked (multi-arm) joint spaces, and the
+acceptance check of a planned leg at the tracker's rate (1 kHz)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -11,6 +14,31 @@ from impactctl.errors import PlanningError
 from impactctl.sampling import bisection_order
 
 Validity = Callable[[np.ndarray], bool]
+
+#: Period of the samples a leg is re-checked at before it is accepted [s]: the simulation's and the
+#: tracker's step (1 kHz), so no configuration the robot is commanded to is left unchecked.
+TRACKING_PERIOD_S = 1e-3
+
+
+class CollisionModel(Protocol):
+    """What the leg check needs of a collision checker (:class:`impactctl.robot.collision.CollisionChecker`)."""
+
+    def is_valid(self, q_stacked: Any) -> bool: ...
+
+    def first_collision(self, q_stacked: Any) -> str | None: ...
+
+
+@dataclass(frozen=True)
+class LegCollision:
+    """The first invalid sample of a leg: at ``time_s`` [s] from the leg's start, configuration ``q``,
+    ``what`` = ``"a <-> b"`` (the colliding geometries) or the violated joint limit."""
+
+    time_s: float
+    q: np.ndarray
+    what: str
+
+    def __str__(self) -> str:
+        return f"{self.what} at t = {self.time_s:.3f} s"
 
 
 def check_count(duration: float, v_bound: float, resolution: float) -> int:
@@ -89,3 +117,56 @@ def stacked_validity(checkers: Sequence[Validity], sizes: Sequence[int],
         return True if pair_check is None else bool(pair_check(parts))
 
     return is_valid
+
+
+def tracking_samples(duration: float, period: float = TRACKING_PERIOD_S) -> np.ndarray:
+    """The times a leg of ``duration`` [s] is commanded at: 0, period, 2 period, ... and the end [s]."""
+    n = int(math.floor(duration / period + 1e-9))
+    t = np.arange(n + 1) * period
+    return t if duration - t[-1] <= 1e-12 else np.append(t, duration)
+
+
+def leg_collision(trajectory: Any, checker: CollisionModel,
+                  period: float = TRACKING_PERIOD_S) -> LegCollision | None:
+    """The first sample of ``trajectory`` (every ``period`` [s], default 1 ms) that ``checker`` refuses, or None.
+
+    This is the acceptance check of a leg: the planner's edge checks are spaced by a joint-space
+    resolution; this check sees every configuration the 1 kHz tracker will be commanded to, against the
+    same geometry (ground, fixtures, objects, held objects at true size plus the margin).
+    """
+    if not (math.isfinite(period) and period > 0):
+        raise PlanningError(f"period = {period} must be > 0 [s]")
+    times = tracking_samples(float(trajectory.duration), period)
+    Q = np.atleast_2d(trajectory.at_time(times)[0])
+    for t, q in zip(times, Q, strict=True):
+        if not checker.is_valid(q):
+            return LegCollision(float(t), q.copy(), checker.first_collision(q) or "invalid configuration")
+    return None
+
+
+def accept_leg(plan: Callable[[], Any], checker: CollisionModel, what: str, attempts: int = 3) -> Any:
+    """Plan a leg with ``plan()`` (a :class:`~impactctl.planning.result.PlanResult`) until it passes
+    :func:`leg_collision`; re-plans up to ``attempts`` times (the planner is randomised).
+
+    Returns the first result that is not found (the caller reports the planner's status) or whose
+    trajectory is valid at every 1 ms sample. Raises PlanningError naming the colliding geometries when
+    every attempt collides between the planner's edge checks.
+    """
+    hit = None
+    for _ in range(max(1, attempts)):
+        res = plan()
+        if not res.found:
+            return res
+        hit = leg_collision(res.trajectory, checker)
+        if hit is None:
+            return res
+    raise PlanningError(f"{what}: every planned trajectory collides between the planner's edge checks "
+                        f"({attempts} attempts; last: {hit})",
+                        hint="lower planner.edge_resolution_rad, or give the obstacle named more room")
+
+
+def require_clear(trajectory: Any, checker: CollisionModel, what: str) -> None:
+    """Raise PlanningError naming what collides with what when ``trajectory`` fails :func:`leg_collision`."""
+    hit = leg_collision(trajectory, checker)
+    if hit is not None:
+        raise PlanningError(f"{what} collides: {hit}", hint="move the obstacle named, or the target, away")

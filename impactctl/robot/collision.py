@@ -9,7 +9,7 @@ when ``ground_z`` is given) and the objects (boxes, free or held by a tool). Whi
 * arm vs arm (if the cell's ``arm_arm_collision``): every link pair;
 * arms and held objects vs fixtures, free objects and the ground, except the arms' base and first links
   against the ground (they stand on it; the simulation filters the same contacts);
-* a held object vs everything except the links rigidly attached to its holder's last joint
+* a held object vs everything except the links rigidly attached to its holders' last joints
   (link7, hand, fingers), which touch it by design, and the scenery named in its ``exempt`` (the support
   it rests on at the moment it is attached, see :func:`impactctl.planning.world_model.planning_checker`).
 
@@ -37,6 +37,14 @@ from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
 from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
 
 SUPPORT_TOLERANCE = 0.02  # [m] a base origin this close to a fixture's top face stands on it
+#: [m] a held object whose bottom is at most this far below a box's top face rests on it (attach/lift-off)
+REST_TOLERANCE = 0.002
+
+
+def _extreme_z(placement: pin.SE3, box: coal.Box, sign: float) -> float:
+    """Highest (sign = 1) or lowest (sign = -1) world z of a box geometry at ``placement`` [m]."""
+    reach = float(np.abs(placement.rotation[2, :]) @ np.asarray(box.halfSide))
+    return float(placement.translation[2]) + sign * reach
 
 
 def _size(name: str, size: Any, n: int = 3) -> np.ndarray:
@@ -103,9 +111,12 @@ class AttachedObject:
     size: np.ndarray
     arm: str
     tool_T_object: pin.SE3 = field(default_factory=pin.SE3.Identity)
-    #: Fixtures, free objects or :data:`impactctl.scene.GROUND` whose contact with this object is not
-    #: checked (its support, while it is being lifted off it).
+    #: Scenery geometries (fixture parts such as ``table`` or ``bin/floor``, free objects,
+    #: :data:`impactctl.scene.GROUND`) whose contact with this object is not checked: what it rests on
+    #: while it is lifted off (:meth:`CollisionChecker.resting_contacts`).
     exempt: tuple[str, ...] = ()
+    #: Other arms holding it too (a dual-arm grasp): their last links touch it by design, as the holder's do.
+    co_holders: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "size", _size(self.name, self.size))
@@ -206,6 +217,7 @@ class CollisionChecker:
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
         # joints whose links stand on the ground (the universe and every arm's first joint): not checked
         # against it, as the simulation filters the base links' ground contacts
+        self._tool_joint = {name: self._joint_of_tool(name) for name in cell.arm_names}
         self._standing = {0} | {model.getJointId(f"{name}/{cell.arms[name].model.names[1]}")
                                 for name in cell.arm_names}
         # owner arm of every arm geometry, and the SRDF-filtered self pairs by name
@@ -215,6 +227,12 @@ class CollisionChecker:
             for cp in g.collisionPairs:
                 a, b = g.geometryObjects[cp.first].name, g.geometryObjects[cp.second].name
                 self._self_pairs.add(frozenset((f"{name}/{a}", f"{name}/{b}")))
+
+    def _joint_of_tool(self, arm_name: str) -> int:
+        """Id in the merged model of the joint carrying ``arm_name``'s tool frame (its last joint)."""
+        arm = self.cell.arms[arm_name]
+        joint = arm.model.frames[arm.tool_frame_id].parentJoint
+        return int(self.model.getJointId(f"{arm_name}/{arm.model.names[joint]}"))
 
     def _rebuild(self) -> None:
         geom = self._arm_geom.copy()
@@ -245,6 +263,8 @@ class CollisionChecker:
                                                       coal.Box(*obj.size)))
             owner.append(("held", obj.arm))
         self._held_exempt = {o.name: set(o.exempt) for o in self._attached}
+        self._held_tools = {o.name: {self._tool_joint[a] for a in (o.arm, *o.co_holders) if a in self._tool_joint}
+                            for o in self._attached}
         self._owner = owner
         moving = {name for name in self.arm_names}
         objs = geom.geometryObjects
@@ -283,9 +303,9 @@ class CollisionChecker:
             return arm_obj.parentJoint not in self._standing
         if "held" in kinds:
             held, other, o_other = (a, b, ob) if oa[0] == "held" else (b, a, oa)
-            if o_other[0] == "arm" and other.parentJoint == held.parentJoint:
-                return False  # the holder's last links carry it
-            if o_other[0] != "arm" and o_other[1] in self._held_exempt.get(held.name, ()):
+            if o_other[0] == "arm" and other.parentJoint in self._held_tools.get(held.name, ()):
+                return False  # the holders' last links carry it
+            if o_other[0] != "arm" and other.name in self._held_exempt.get(held.name, ()):
                 return False  # its support, while it is lifted off
         return True
 
@@ -384,8 +404,12 @@ class CollisionChecker:
                 return f"{objs[cp.first].name} <-> {objs[cp.second].name}"
         return None
 
-    def held_contacts(self, q_stacked: Any) -> dict[str, tuple[str, ...]]:
-        """Per held object, the fixtures, free objects and ground it touches (within the margin) at q."""
+    def resting_contacts(self, q_stacked: Any) -> dict[str, tuple[str, ...]]:
+        """Per held object, the scenery boxes it rests on at q: the fixture parts, free objects and ground
+        it touches (within the margin) whose top face its bottom lies on (within :data:`REST_TOLERANCE`).
+
+        A held object touching anything else (a wall beside it, a box it is pushed into) is not resting.
+        """
         q_full = self._full(np.asarray(q_stacked, dtype=float))
         pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, False)
         objs, found = self.geometry.geometryObjects, {}
@@ -394,8 +418,12 @@ class CollisionChecker:
                 continue
             cp = self.geometry.collisionPairs[k]
             for held, other in ((cp.first, cp.second), (cp.second, cp.first)):
-                if self._owner[held][0] == "held" and self._owner[other][0] in ("fixture", "free", "ground"):
-                    found.setdefault(objs[held].name, set()).add(self._owner[other][1])
+                if self._owner[held][0] != "held" or self._owner[other][0] not in ("fixture", "free", "ground"):
+                    continue
+                bottom = _extreme_z(self.geom_data.oMg[held], objs[held].geometry, -1.0)
+                top = _extreme_z(self.geom_data.oMg[other], objs[other].geometry, 1.0)
+                if bottom >= top - REST_TOLERANCE:
+                    found.setdefault(objs[held].name, set()).add(objs[other].name)
         return {name: tuple(sorted(v)) for name, v in found.items()}
 
     def edge_valid(self, q_a, q_b, resolution: float = 0.02) -> bool:

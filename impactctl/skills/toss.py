@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.scene import placement_problems
 from impactctl.skills import toss_nlp
 from impactctl.skills.ballistics import G, Landing, ballistic_state, landing, landing_time, rigid_body_orientation
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
@@ -310,6 +311,8 @@ class TossSkill(Skill):
         """Cheap physics checks (no NLP): landing velocity descending and reachable, target within reach."""
         issues: list[StepIssue] = []
         target = np.asarray(step.target.position, dtype=float)
+        for msg in placement_problems("the landing target", target, getattr(task, "fixtures", {})):
+            issues.append(StepIssue("target.position", msg))
         if step.weights.position <= 0:
             issues.append(StepIssue("weights.position", "the landing position weight must be > 0 "
                                     "(with 0 the landing point is not controlled)"))

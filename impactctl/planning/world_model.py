@@ -1,0 +1,75 @@
+"""The planner's collision model of a task's world at the start of a leg: the simulation's world, exactly.
+
+:func:`planning_checker` builds the :class:`~impactctl.robot.collision.CollisionChecker` for a leg from
+the world state the leg starts in. It contains what the simulation contains
+(:mod:`impactctl.sim.world`):
+
+* the ground plane at :func:`impactctl.scene.ground_height` (the arms' base links excepted, as in the
+  simulation) and the fixtures split by :func:`impactctl.scene.scene_boxes`;
+* the arms the leg does not move, held still where they are;
+* free objects at their current poses, except those the step manipulates (it touches them on purpose);
+* held objects at their **true size**, inflated like everything else by the planning margin.
+
+A held object still resting on a support at the leg's start (the leg right after a suction attach or a
+grasp, whose start is that contact) is exempt from collision with *that* support's box for the leg (the
+floor plate of a container, the table, the ground: :meth:`CollisionChecker.resting_contacts`), the
+contact the simulation resolves by lifting the object off it. Any other contact of a held object (a wall
+beside it, a box under it it was pushed into) is a collision.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, Fixture
+from impactctl.spatial import matrix_to_se3
+
+if TYPE_CHECKING:
+    from impactctl.robot.cell import Cell
+
+__all__ = ["planning_checker"]
+
+
+def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: Mapping[str, Any],
+                     fixtures: Sequence[Fixture], ground_z: float, margin: float,
+                     exclude: Iterable[str] = ()) -> CollisionChecker:
+    """Validity checker for a leg of ``arms`` starting in ``world``.
+
+    Args:
+        cell: The robot cell. arms: The planned arms, in the order of the stacked joint vector.
+        world: The world state at the leg's start (:class:`impactctl.skills.base.WorldState`: ``robots``
+            with ``q`` per arm, ``objects`` with ``pose``, ``held_by``, ``tool_T_object``).
+        object_sizes: Edge lengths (3,) [m] of every object, by name (``task.objects[name].size``).
+        fixtures: Fixture geometry (:func:`impactctl.robot.collision.fixture_geometries`).
+        ground_z: Height of the ground plane [m] (:func:`impactctl.scene.ground_height`).
+        margin: Planning margin [m]: geometries closer than this collide.
+        exclude: Free objects that are not obstacles (the step manipulates them).
+    """
+    arms = list(arms)
+    skip = set(exclude)
+    fixed = {n: world.robots[n].q for n in cell.arm_names if n not in arms}
+    free: list[BoxGeometry] = []
+    held: list[AttachedObject] = []
+    for name, obj in world.objects.items():
+        size = np.asarray(object_sizes[name], dtype=float)
+        if obj.held_by:
+            holder = next((a for a in obj.held_by if a in arms or a in fixed), None)
+            if holder is not None:
+                held.append(AttachedObject(name, size, holder, matrix_to_se3(obj.tool_T_object[holder]),
+                                           co_holders=tuple(a for a in obj.held_by if a != holder)))
+        elif name not in skip:
+            free.append(BoxGeometry(name, size, pin.SE3(np.asarray(obj.pose.rotation, dtype=float),
+                                                       np.asarray(obj.pose.position, dtype=float))))
+    checker = CollisionChecker(cell, arm_names=arms, fixtures=list(fixtures) + free, objects=held,
+                               fixed_arms=fixed, margin=margin, ground_z=ground_z)
+    if held:
+        q0 = np.concatenate([np.asarray(world.robots[a].q, dtype=float) for a in arms])
+        supports = checker.resting_contacts(q0)
+        if supports:
+            checker.set_attached([replace(o, exempt=supports.get(o.name, ())) for o in held])
+    return checker

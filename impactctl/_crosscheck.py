@@ -110,8 +110,9 @@ def check(doc: "_Document", scope: Scope, steps: list[CheckedStep], task: TaskFi
             else:
                 holder_of[held_by] = name
 
+    fixtures = task.fixtures if task is not None else {}
     for name, obj in (task.objects.items() if task is not None else ()):  # resting objects in free space
-        for msg in ([] if obj.pose is None else scene.object_problems(name, obj.size, obj.pose, task.fixtures)):
+        for msg in ([] if obj.pose is None else scene.object_problems(name, obj.size, obj.pose, fixtures)):
             doc.value_error(("objects", name, "pose", "position"), msg)
     for cs in steps:
         _check_names(doc, scope, cs, arms)

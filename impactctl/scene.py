@@ -41,10 +41,17 @@ __all__ = ["GROUND", "GROUND_SIZE", "SceneBox", "FixtureLike", "fixture_boxes", 
 class FixtureLike(Protocol):
     """What this module reads of a fixture (``impactctl.taskfile.FixtureSpec`` satisfies it)."""
 
-    kind: str
-    size: Any
-    wall: float | None
-    pose: Any
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def size(self) -> Any: ...
+
+    @property
+    def wall(self) -> float | None: ...
+
+    @property
+    def pose(self) -> Any: ...
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,9 @@ them (O(dt^4) for a smooth motion).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +33,10 @@ from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.types import JointLimits, JointState
 
+if TYPE_CHECKING:
+    from impactctl.robot.cell import Cell
+    from impactctl.robot.model import Arm
+
 #: Largest joint step between two samples before the IK branch is considered to have jumped [rad].
 MAX_JOINT_STEP = 0.25
 #: Tolerance on the start grasp consistency FK(q0) · tool_T_object = T_obj0 [m].
@@ -39,9 +45,11 @@ GRASP_TOL = 1e-4
 
 @dataclass(frozen=True)
 class CarryLimits:
-    """Cartesian limits of the carried object's motion (norms; the tool is bounded at 1.7 m/s, 2.5 rad/s). The accelerations are chosen here: 4 m/s² and 8 rad/s² keep the Panda's joint
-    accelerations within limits for the carries of the built-in tasks, and a 0.5 kg parcel's inertial
-    load (2 N) well below a 20 N squeeze.
+    """Cartesian limits of the carried object's motion (norms; the tool is bounded at 1.7 m/s, 2.5 rad/s).
+
+    The accelerations are chosen here: 3 m/s² and 8 rad/s² keep the Panda's joint accelerations within
+    limits for the carries of the built-in tasks, and a 0.5 kg parcel's inertial load (1.5 N) well below
+    a 20 N squeeze.
 
     Attributes:
         v_max: Linear speed [m/s]. w_max: angular speed [rad/s].
@@ -66,7 +74,7 @@ class ObjectTarget:
     twist: np.ndarray
 
     @staticmethod
-    def of(value) -> ObjectTarget:
+    def of(value: Any) -> ObjectTarget:
         """From an ObjectTarget, a dict ``{"pose": 4x4, "twist": 6}``, an ObjectState, or a 4x4 (at rest)."""
         if isinstance(value, ObjectTarget):
             return value
@@ -114,15 +122,16 @@ class CarryResult:
     note: str = ""
 
 
-def _object_twist(cell, arms, grasps, state: JointState, T_obj) -> np.ndarray:
+def _object_twist(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], state: JointState,
+                  T_obj: np.ndarray) -> np.ndarray:
     """Object twist from the arms' joint state (must agree between arms for a rigid grasp)."""
     twists = []
-    for arm, qa, qda in zip(arms, *(_split(cell, arms, x) for x in (state.q, state.qd))):
+    for arm, qa, qda in zip(arms, *(_split(cell, arms, x) for x in (state.q, state.qd)), strict=True):
         A = cell.arms[arm]
         tw = A.twist(qa, qda)
         p_tool = A.fk(qa).translation
         twists.append(np.concatenate([tw[:3] + np.cross(tw[3:], T_obj[:3, 3] - p_tool), tw[3:]]))
-    for arm, tw in zip(arms[1:], twists[1:]):
+    for arm, tw in zip(arms[1:], twists[1:], strict=True):
         if np.abs(tw - twists[0]).max() > 1e-3 * (1.0 + np.abs(twists[0]).max()):
             raise PlanningError(f"the arms' start velocities move the held object differently ({arms[0]}: "
                                 f"{np.round(twists[0], 4).tolist()}, {arm}: {np.round(tw, 4).tolist()})",
@@ -130,12 +139,13 @@ def _object_twist(cell, arms, grasps, state: JointState, T_obj) -> np.ndarray:
     return twists[0]
 
 
-def _split(cell, arms, x):
+def _split(cell: Cell, arms: Sequence[str], x: Any) -> list[np.ndarray]:
     sizes = np.cumsum([cell.arms[a].nq for a in arms])[:-1]
     return np.split(np.asarray(x, float), sizes)
 
 
-def _steer_object(T0, tw0, T1, tw1, lim: CarryLimits):
+def _steer_object(T0: np.ndarray, tw0: np.ndarray, T1: np.ndarray, tw1: np.ndarray,
+                  lim: CarryLimits) -> tuple[Segment, np.ndarray]:
     R0, R1 = T0[:3, :3], T1[:3, :3]
     phi1 = log3(R0.T @ R1)
     x0 = np.concatenate([T0[:3, 3], np.zeros(3)])
@@ -179,8 +189,9 @@ def _ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
     return float((vel / limits.v_max).max()), float((acc / limits.a_max).max())
 
 
-def carry(cell, arms, grasps: dict, start: JointState, start_object, goal, *, limits: CarryLimits | None = None,
-          rng: np.random.Generator, dt: float = 0.01, max_retries: int = 4) -> CarryResult:
+def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, start_object: Any, goal: Any, *,
+          limits: CarryLimits | None = None, rng: np.random.Generator, dt: float = 0.01,
+          max_retries: int = 4) -> CarryResult:
     """Plan a carry of an object held by ``arms`` from the current state to ``goal``.
 
     Args:
@@ -213,7 +224,7 @@ def carry(cell, arms, grasps: dict, start: JointState, start_object, goal, *, li
     target = ObjectTarget.of(goal)
     q_start = _split(cell, arms, start.q)
     G = {a: np.asarray(grasps[a], float) for a in arms}
-    for a, qa in zip(arms, q_start):
+    for a, qa in zip(arms, q_start, strict=True):
         err = np.linalg.norm(se3_to_matrix(cell.arms[a].fk(qa)) @ G[a] - T0, axis=0)[3]
         if not err <= GRASP_TOL:
             raise PlanningError(f"arm {a}: FK(q) · tool_T_object is {err:.3g} m from the object's start pose",
@@ -221,12 +232,13 @@ def carry(cell, arms, grasps: dict, start: JointState, start_object, goal, *, li
     tw0 = _object_twist(cell, arms, G, start, T0)
     jl = cell.limits(list(arms))
     last = None
-    for attempt in range(max_retries + 1):
+    for _ in range(max_retries + 1):
         res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt)
         if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
             return res
         last = res
         lim = lim.scaled(0.5)
+    assert last is not None  # the loop ran at least once
     raise PlanningError(f"the carry of arms {', '.join(arms)} exceeds the joint limits (velocity x"
                         f"{last.max_velocity_ratio:.2f}, acceleration x{last.max_acceleration_ratio:.2f}) even with "
                         f"the Cartesian limits down to {last.limits.v_max:.3g} m/s, {last.limits.a_lin:.3g} m/s^2"
@@ -234,7 +246,7 @@ def carry(cell, arms, grasps: dict, start: JointState, start_object, goal, *, li
                         hint="carry a shorter distance or ask for a lower goal velocity")
 
 
-def _follow_ik(arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
+def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
                tol: float = 1e-10, max_iter: int = 30) -> np.ndarray | None:
     """Tool pose ``T_des`` reached from the previous sample of a carry, on the same IK branch.
 
@@ -257,7 +269,9 @@ def _follow_ik(arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, 
     return q
 
 
-def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt) -> CarryResult:
+def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_start: list[np.ndarray],
+                start: JointState, T0: np.ndarray, tw0: np.ndarray, target: ObjectTarget, lim: CarryLimits,
+                jl: JointLimits, rng: np.random.Generator, dt: float) -> CarryResult:
     seg, R0 = _steer_object(T0, tw0, target.pose, target.twist, lim)
     T = seg.duration
     if T <= 1e-9:  # already there (e.g. lift_height = 0): hold the start state
@@ -269,8 +283,7 @@ def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt
     X, XD, _ = seg.at_time(times)
     Qs, QDs, poses, speeds, wspeeds = [], [], [], [], []
     q_prev = list(q_start)
-    qd_prev = list(start.split([cell.arms[a].nq for a in arms]))
-    qd_prev = [s.qd for s in qd_prev]
+    qd_prev = [s.qd for s in start.split([cell.arms[a].nq for a in arms])]
     over, why = 0.0, ""
     for k, t in enumerate(times):
         p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
@@ -296,7 +309,7 @@ def _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt
                     raise UnreachableTarget(
                         f"arm {a} cannot follow the carried object at t = {t:.3f} s (object at "
                         f"{np.round(p, 3).tolist()}): " + ("no IK solution" if not sols else "the IK branch jumps"),
-                        closest=poses[-2][:3, 3] if k > 0 else None)
+                        closest=poses[-2][:3, 3].tolist() if k > 0 else None)
                 q = sols[0]
             tw = np.concatenate([v + np.cross(w, T_tool[:3, 3] - p), w])
             sol = A.joint_velocity_for_twist(q, tw)

@@ -6,12 +6,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from impactctl.errors import PlanningError
 from impactctl.sampling import bisection_order
+
+if TYPE_CHECKING:
+    from impactctl.steering.trajectory import Segment
 
 Validity = Callable[[np.ndarray], bool]
 
@@ -52,7 +55,7 @@ def check_count(duration: float, v_bound: float, resolution: float) -> int:
     return max(1, int(math.ceil(duration * v_bound / resolution)))
 
 
-def speed_bound(segment, v_bound: float) -> float:
+def speed_bound(segment: Segment, v_bound: float) -> float:
     """Largest joint speed along ``segment`` [rad/s]: exact for quadratic pieces (velocity is linear, so
     its extremes are at piece ends), ``v_bound`` (the largest velocity limit) otherwise."""
     c = segment.coeffs
@@ -63,7 +66,7 @@ def speed_bound(segment, v_bound: float) -> float:
     return float(min(v.max(), v_bound))
 
 
-def edge_is_valid(segment, is_valid: Validity, resolution: float, v_bound: float,
+def edge_is_valid(segment: Segment, is_valid: Validity, resolution: float, v_bound: float,
                   check_start: bool = False, check_end: bool = False) -> bool:
     """True when ``is_valid`` holds at every check point of ``segment``.
 
@@ -112,7 +115,7 @@ def stacked_validity(checkers: Sequence[Validity], sizes: Sequence[int],
         if q.shape != (total,):
             raise PlanningError(f"stacked configuration has shape {q.shape}, expected ({total},)")
         parts = [q[bounds[i]:bounds[i + 1]] for i in range(len(sizes))]
-        if not all(bool(c(p)) for c, p in zip(checkers, parts)):
+        if not all(bool(c(p)) for c, p in zip(checkers, parts, strict=True)):
             return False
         return True if pair_check is None else bool(pair_check(parts))
 

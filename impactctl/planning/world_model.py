@@ -65,7 +65,7 @@ def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: 
         elif name not in skip:
             free.append(BoxGeometry(name, size, pin.SE3(np.asarray(obj.pose.rotation, dtype=float),
                                                        np.asarray(obj.pose.position, dtype=float))))
-    checker = CollisionChecker(cell, arm_names=arms, fixtures=list(fixtures) + free, objects=held,
+    checker = CollisionChecker(cell, arm_names=arms, fixtures=[*fixtures, *free], objects=held,
                                fixed_arms=fixed, margin=margin, ground_z=ground_z)
     if held:
         q0 = np.concatenate([np.asarray(world.robots[a].q, dtype=float) for a in arms])

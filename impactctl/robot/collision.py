@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from impactctl.errors import RobotModelError
 from impactctl.robot.cell import Cell
+from impactctl.robot.model import Arm
 from impactctl.sampling import bisection_order
 from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
 from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
@@ -138,7 +139,7 @@ def fixture_geometries(fixtures: Mapping[str, FixtureLike]) -> list[Fixture]:
     return out
 
 
-def _prefixed(arm, prefix: str) -> tuple[pin.Model, pin.GeometryModel]:
+def _prefixed(arm: Arm, prefix: str) -> tuple[pin.Model, pin.GeometryModel]:
     model, geom = arm.model.copy(), arm.geometry.copy()
     for i in range(model.njoints):
         model.names[i] = f"{prefix}/{model.names[i]}"
@@ -199,6 +200,7 @@ class CollisionChecker:
                 model, geom = m, g
             else:
                 model, geom = pin.appendModel(model, m, geom, g, 0, pin.SE3.Identity())
+        assert model is not None and geom is not None  # a cell has at least one arm
         self.model, self._arm_geom = model, geom
         self.data = model.createData()
         self._q_full = np.zeros(model.nq)
@@ -268,7 +270,8 @@ class CollisionChecker:
         self._owner = owner
         moving = {name for name in self.arm_names}
         objs = geom.geometryObjects
-        static_pairs, pairs = [], []
+        static_pairs: list[tuple[int, int]] = []
+        pairs: list[tuple[int, int]] = []
         for i in range(len(objs)):
             for j in range(i + 1, len(objs)):
                 if not self._pair_wanted(objs[i], objs[j], owner[i], owner[j]):
@@ -309,7 +312,8 @@ class CollisionChecker:
                 return False  # its support, while it is lifted off
         return True
 
-    def _check_static(self, geom, owner, static_pairs) -> None:
+    def _check_static(self, geom: pin.GeometryModel, owner: list[tuple[str, str]],
+                      static_pairs: list[tuple[int, int]]) -> None:
         """Pairs that never move relative to each other: checked once; only a base on its support may touch."""
         if not static_pairs:
             return
@@ -320,8 +324,9 @@ class CollisionChecker:
         objs = geom.geometryObjects
         for i, j in static_pairs:
             res.clear()
-            if not coal.collide(objs[i].geometry, coal.Transform3s(gdata.oMg[i].rotation, gdata.oMg[i].translation),
-                                objs[j].geometry, coal.Transform3s(gdata.oMg[j].rotation, gdata.oMg[j].translation), req, res):
+            Xi = coal.Transform3s(gdata.oMg[i].rotation, gdata.oMg[i].translation)
+            Xj = coal.Transform3s(gdata.oMg[j].rotation, gdata.oMg[j].translation)
+            if not coal.collide(objs[i].geometry, Xi, objs[j].geometry, Xj, req, res):
                 continue
             base_vs_scenery = {owner[i][0], owner[j][0]} in ({"arm", "fixture"}, {"arm", "free"}) and (
                 objs[i].parentJoint == 0 and objs[j].parentJoint == 0)
@@ -331,7 +336,8 @@ class CollisionChecker:
                                   hint="move the fixture/object, or the arm's base (a base may only stand on "
                                        "the top face of a fixture)")
 
-    def _is_support(self, a, b, oa, ob) -> bool:
+    def _is_support(self, a: pin.GeometryObject, b: pin.GeometryObject, oa: tuple[str, str],
+                    ob: tuple[str, str]) -> bool:
         if {oa[0], ob[0]} != {"arm", "fixture"}:
             return False
         arm_obj, fix_obj, arm_name = (a, b, oa[1]) if oa[0] == "arm" else (b, a, ob[1])
@@ -364,7 +370,7 @@ class CollisionChecker:
         self._rebuild()
 
     # ------------------------------------------------------------------ queries
-    def _full(self, q_stacked) -> np.ndarray:
+    def _full(self, q_stacked: Any) -> np.ndarray:
         q = np.asarray(q_stacked, dtype=float)
         if q.shape != self._planned_idx.shape:
             raise RobotModelError(f"q has shape {q.shape}, expected {self._planned_idx.shape} for arms "
@@ -377,7 +383,7 @@ class CollisionChecker:
     def _in_limits(self, q: np.ndarray) -> bool:
         return bool((self._lo <= q).all() and (q <= self._hi).all())  # False for NaN too
 
-    def is_valid(self, q_stacked) -> bool:
+    def is_valid(self, q_stacked: Any) -> bool:
         """Within joint limits and collision-free (raises RobotModelError on NaN/inf or a wrong shape)."""
         q = np.asarray(q_stacked, dtype=float)
         q_full = self._full(q)
@@ -387,7 +393,7 @@ class CollisionChecker:
             return False
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
 
-    def first_collision(self, q_stacked) -> str | None:
+    def first_collision(self, q_stacked: Any) -> str | None:
         """``'a <-> b'`` for the first colliding pair (or the violated joint limit), None if q is valid."""
         q = np.asarray(q_stacked, dtype=float)
         q_full = self._full(q)
@@ -412,7 +418,8 @@ class CollisionChecker:
         """
         q_full = self._full(np.asarray(q_stacked, dtype=float))
         pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, False)
-        objs, found = self.geometry.geometryObjects, {}
+        objs = self.geometry.geometryObjects
+        found: dict[str, set[str]] = {}
         for k, res in enumerate(self.geom_data.collisionResults):
             if not res.isCollision():
                 continue
@@ -426,7 +433,7 @@ class CollisionChecker:
                     found.setdefault(objs[held].name, set()).add(objs[other].name)
         return {name: tuple(sorted(v)) for name, v in found.items()}
 
-    def edge_valid(self, q_a, q_b, resolution: float = 0.02) -> bool:
+    def edge_valid(self, q_a: Any, q_b: Any, resolution: float = 0.02) -> bool:
         """Whether the straight joint-space segment q_a -> q_b is valid, sampled every ``resolution`` [rad].
 
         Checks q_b, then the interior in bisection order, then q_a; consecutive checked configurations
@@ -443,7 +450,7 @@ class CollisionChecker:
                 return False
         return self.is_valid(qa)
 
-    def path_valid(self, Q, resolution: float = 0.02) -> bool:
+    def path_valid(self, Q: Any, resolution: float = 0.02) -> bool:
         """Whether every straight segment between consecutive rows of Q (m, n) is valid."""
         Q = np.asarray(Q, dtype=float)
         if Q.ndim != 2 or Q.shape[0] < 1:

@@ -24,13 +24,21 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl import scene
 from impactctl.errors import SimulationError
-from impactctl.spatial import GRAVITY, pose_matrix, pose_to_matrix, quat_from_matrix
+from impactctl.spatial import GRAVITY, pose_matrix, pose_to_matrix, quat_from_matrix, se3_to_matrix
+
+if TYPE_CHECKING:
+    from impactctl.robot.cell import Cell
+    from impactctl.robot.model import Arm
+    from impactctl.skills.base import WorldState
+    from impactctl.taskfile import TaskFile
 
 #: Lateral friction of the hand and finger links (the grab pads) [-].
 PAD_FRICTION = 1.5
@@ -45,7 +53,7 @@ SOLVER_ITERATIONS = 100
 SOLVER_RESIDUAL = 1e-5
 
 
-def check_finite(what: str, value) -> np.ndarray:
+def check_finite(what: str, value: Any) -> np.ndarray:
     """``value`` as a float array, all finite; raises SimulationError otherwise (PyBullet passes NaN on)."""
     arr = np.asarray(value, dtype=float)
     if not np.isfinite(arr).all():
@@ -78,7 +86,7 @@ class ArmHandle:
 class SimWorld:
     """A built PyBullet world. Create it with :func:`build_world`; call :meth:`close` when done."""
 
-    def __init__(self, p, client: int, dt: float) -> None:
+    def __init__(self, p: Any, client: int, dt: float) -> None:
         self.p = p
         self.client = client
         self.dt = dt
@@ -106,17 +114,17 @@ class SimWorld:
         q[sl] = [s[0] for s in states]
         qd[sl] = [s[1] for s in states]
 
-    def set_arm_state(self, arm: str, q, qd=None) -> None:
+    def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
         h = self.arms[arm]
         q = check_finite(f"{arm} q", q)
         qd = np.zeros_like(q) if qd is None else check_finite(f"{arm} qd", qd)
-        for j, qi, vi in zip(h.joints, q, qd):
+        for j, qi, vi in zip(h.joints, q, qd, strict=True):
             self.p.resetJointState(h.body, j, float(qi), float(vi), physicsClientId=self.client)
-        for j, v in zip(h.fingers, h.finger_values):
+        for j, v in zip(h.fingers, h.finger_values, strict=True):
             self.p.resetJointState(h.body, j, v, 0.0, physicsClientId=self.client)
 
-    def apply_torques(self, arm: str, tau) -> None:
+    def apply_torques(self, arm: str, tau: Any) -> None:
         """Command joint torques [N m] for the next step."""
         forces = np.asarray(tau, dtype=float).tolist()
         if not math.isfinite(sum(forces)):
@@ -142,7 +150,7 @@ class SimWorld:
         v, w = self.p.getBaseVelocity(self.objects[name], physicsClientId=self.client)
         return np.array(v), np.array(w)
 
-    def set_object_pose(self, name: str, T, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)) -> None:
+    def set_object_pose(self, name: str, T: Any, v: Any = (0.0, 0.0, 0.0), w: Any = (0.0, 0.0, 0.0)) -> None:
         T = check_finite(f"{name} pose", T)
         body = self.objects[name]
         self.p.resetBasePositionAndOrientation(body, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
@@ -150,7 +158,7 @@ class SimWorld:
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
 
-    def attach(self, arm: str, obj: str, world_T_object) -> None:
+    def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
 
         The constraint's relative pose is computed from the last link's current frame and ``world_T_object``
@@ -191,7 +199,7 @@ class SimWorld:
         elif not enable and (arm, obj) not in self._no_collide:
             self._no_collide.append((arm, obj))
 
-    def restore_collisions(self, clearance: float = 0.005, keep=()) -> None:
+    def restore_collisions(self, clearance: float = 0.005, keep: Collection[tuple[str, str]] = ()) -> None:
         """Re-enable tool–object collisions of released objects once they are ``clearance`` [m] apart
         (except the (arm, object) pairs in ``keep``, e.g. a suction grasp about to be made)."""
         for arm, obj in list(self._no_collide):
@@ -222,12 +230,12 @@ class SimWorld:
     def __enter__(self) -> SimWorld:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
 # ---------------------------------------------------------------------------------------------- build
-def _static_box(p, c, half, T, friction: float, color) -> int:
+def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[float]) -> int:
     half = check_finite("fixture half extents", half)
     T = check_finite("fixture pose", T)
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
@@ -240,7 +248,7 @@ def _static_box(p, c, half, T, friction: float, color) -> int:
     return body
 
 
-def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
+def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
     base = arm.base
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
@@ -277,13 +285,14 @@ def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
     return h
 
 
-def ground_height(task) -> float:
+def ground_height(task: TaskFile) -> float:
     """Height of the ground plane [m]: z = 0 (where the bases stand), or lower, at the bottom of the lowest
     fixture (a container standing on a floor below the robot's table); :func:`impactctl.scene.ground_height`."""
     return scene.ground_height(task.fixtures)
 
 
-def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3) -> SimWorld:
+def build_world(task: TaskFile, cell: Cell, initial: WorldState | None = None, *, gui: bool = False,
+                dt: float = 1e-3) -> SimWorld:
     """Build the PyBullet world of ``task`` on ``cell``.
 
     Args:
@@ -310,7 +319,8 @@ def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3
     return world
 
 
-def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> None:
+def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState | None,
+              visuals: bool = False) -> None:
     p, c = world.p, world.client
     p.resetSimulation(physicsClientId=c)
     p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
@@ -357,10 +367,9 @@ def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> No
         elif obj.pose is not None:
             T = pose_to_matrix(obj.pose)
         else:
-            arm = cell.arms[obj.held_by]
-            T = np.eye(4)  # held at the tool frame origin when no grasp is known
-            T[:3, :3], T[:3, 3] = arm.fk(arm.home).rotation, arm.fk(arm.home).translation
+            holder = cell.arms[str(obj.held_by)]
+            T = se3_to_matrix(holder.fk(holder.home))  # held at the tool frame origin when no grasp is known
         world.set_object_pose(name, T)
         held = tuple(ostate.held_by) if ostate is not None else ((obj.held_by,) if obj.held_by else ())
-        for arm in held:
-            world.attach(arm, name, T)
+        for arm_name in held:
+            world.attach(arm_name, name, T)

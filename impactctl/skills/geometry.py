@@ -1,8 +1,8 @@
 """Shared geometry of the contact skills: box faces and tool frames (conversions: :mod:`impactctl.spatial`).
 
-Conventions are those of :mod:`impactctl.spatial` (4x4 transforms, fixed-axis rpy). A box's frame sits at its centre (the CoM), with
-axes along its edges; ``size = (sx, sy, sz)`` are the full edge lengths [m]. Tool frames follow the arm
-contract: the tool z-axis is the approach direction of the tool.
+Conventions are those of :mod:`impactctl.spatial` (4x4 transforms, fixed-axis rpy). A box's frame sits
+at its centre (the CoM), with axes along its edges; ``size = (sx, sy, sz)`` are the full edge lengths
+[m]. Tool frames follow the arm contract: the tool z-axis is the approach direction of the tool.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.validity import accept_leg, require_clear
-from impactctl.planning.world_model import planning_checker
+from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot import Cell
 from impactctl.robot.collision import CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
@@ -31,10 +31,6 @@ from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
 from impactctl.types import JointLimits, JointState
 
-#: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
-#: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
-#: would refuse the low grasps of a parcel lying on the table).
-PLANNING_MARGIN = 0.005
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
 
@@ -215,6 +211,7 @@ class Sequencer:
                 state = stop.end_state
                 objects = self._regrasp(objects, state, arms)
                 live = moved(live, t, state, objects)
+                require_clear(stop, self._checker(arms, live, manipulated), f"steps[{i}]: the squeeze")
         # objects the step leaves free take the skill's predicted state; held ones were tracked above
         objects = {**objects, **{k: v for k, v in splan.objects_after.items()
                                  if not (k in objects and objects[k].held_by and v.held_by)}}
@@ -360,12 +357,6 @@ def _windup(goal, lim) -> np.ndarray:
     T_w[:3, 3] = T[:3, 3] - 0.5 * tau * v
     T_w[:3, :3] = _exp3(-0.5 * tau * w) @ T[:3, :3]
     return T_w
-
-
-def _pose_se3(pose: Pose):
-    import pinocchio as pin
-
-    return pin.SE3(np.asarray(pose.rotation), np.asarray(pose.position))
 
 
 def _hold(state: JointState, duration: float) -> Trajectory:

@@ -26,13 +26,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, Fixture
+from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, Fixture, fixture_geometries
+from impactctl.scene import ground_height
 from impactctl.spatial import matrix_to_se3
 
 if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
+    from impactctl.taskfile import TaskFile
 
-__all__ = ["planning_checker"]
+__all__ = ["PLANNING_MARGIN", "planning_checker", "task_checker"]
+
+#: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
+#: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
+#: would refuse the low grasps of a parcel lying on the table).
+PLANNING_MARGIN = 0.005
 
 
 def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: Mapping[str, Any],
@@ -73,3 +80,15 @@ def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: 
         if supports:
             checker.set_attached([replace(o, exempt=supports.get(o.name, ())) for o in held])
     return checker
+
+
+def task_checker(task: TaskFile, cell: Cell, world: Any, arms: Sequence[str], exclude: Iterable[str] = (),
+                 margin: float = PLANNING_MARGIN) -> CollisionChecker:
+    """:func:`planning_checker` for a task file's world: its fixtures, its ground, its objects' sizes.
+
+    What the sequencer checks every leg with; skills can use it to drop candidates (IK solutions,
+    release states) that collide before handing them to the planner, e.g.
+    ``task_checker(ctx.task, ctx.cell, ctx.world, arms).first_collision(q)``.
+    """
+    return planning_checker(cell, arms, world, {n: o.size for n, o in task.objects.items()},
+                            fixture_geometries(task.fixtures), ground_height(task.fixtures), margin, exclude)

@@ -14,11 +14,10 @@ from impactctl.cli.app import main
 from impactctl.errors import PlanningError
 from impactctl.planning.result import PlanStatus
 from impactctl.planning.validity import accept_leg, leg_collision, tracking_samples
-from impactctl.planning.world_model import planning_checker
+from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker, task_checker
 from impactctl.robot import load_robot
-from impactctl.robot.collision import AttachedObject, CollisionChecker, ContainerGeometry, fixture_geometries
-from impactctl.scene import ground_height
-from impactctl.sequencer import PLANNING_MARGIN, initial_world, plan_task
+from impactctl.robot.collision import AttachedObject, CollisionChecker, ContainerGeometry
+from impactctl.sequencer import initial_world, plan_task
 from impactctl.skills.base import ObjectState, Pose, WorldState
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import parse_taskfile
@@ -85,15 +84,14 @@ def test_toss_with_a_held_cube_never_moves_a_link_below_the_ground(panda):
     low_origin, low_geom = _geometry_ground_clearance(panda, plan)
     assert low_origin > 0.0
     assert low_geom > 0.0
-    checker = planning_checker(panda, ["panda"], initial_world(task, panda), {"cube": (0.05,) * 3},
-                               fixture_geometries(task.fixtures), ground_height(task.fixtures), PLANNING_MARGIN)
+    checker = task_checker(task, panda, initial_world(task, panda), ["panda"])
     assert all(leg_collision(p.trajectory, checker) is None for p in plan.pieces["panda"] if p.phase != "hold")
 
 
 def test_the_old_leg_is_refused_by_the_task_checker(panda):
     task = parse_taskfile(CUBE_TOSS.format(extra=""))
-    checker = planning_checker(panda, ["panda"], initial_world(task, panda), {"cube": (0.05,) * 3},
-                               fixture_geometries(task.fixtures), ground_height(task.fixtures), PLANNING_MARGIN)
+    checker = task_checker(task, panda, initial_world(task, panda), ["panda"])
+    assert checker.margin == PLANNING_MARGIN and checker.ground_z == 0.0
     assert "ground" in checker.first_collision(OLD_LEG_Q)
 
 

@@ -17,6 +17,7 @@ from impactctl.planning.validity import accept_leg, leg_collision, tracking_samp
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker, task_checker
 from impactctl.robot import load_robot
 from impactctl.robot.collision import AttachedObject, CollisionChecker, ContainerGeometry
+from impactctl.scene import scene_boxes
 from impactctl.sequencer import initial_world, plan_task
 from impactctl.skills.base import ObjectState, Pose, WorldState
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -124,6 +125,39 @@ def test_held_parcel_in_a_bin_wall_is_refused_at_true_size(panda):
     q_clear = clear.robots["panda"].q
     assert planning_checker(panda, ["panda"], clear, {"parcel": (0.1, 0.1, 0.1)}, [bin_], 0.0,
                             PLANNING_MARGIN).is_valid(q_clear)
+
+
+BIN_TOSS = """cell: panda
+objects:
+  parcel: {size: [0.10, 0.08, 0.06], mass: 0.3, held_by: panda}
+fixtures:
+  bin: {kind: container, size: [0.30, 0.30, 0.2], pose: {position: [-0.45, 0.0, 0.1]}}
+steps:
+  - {skill: toss, robot: panda, object: parcel, target: {position: [-0.45, 0.0, 0.21]},
+     landing_velocity: [-0.5, 0.0, -2.0]}
+"""
+
+
+def test_toss_behind_the_base_keeps_the_held_parcel_clear_of_the_bin_wall(panda):
+    """Regression: with the held parcel checked under-size, this plan (seed 0) drove it 3.2 mm into the bin's
+    +x wall on the way to the release. Measured independently: true-size parcel box vs each wall box."""
+    task = parse_taskfile(BIN_TOSS)
+    plan = plan_task(task, panda, seed=0)
+    world = initial_world(task, panda)
+    grasp = world.objects["parcel"].tool_T_object["panda"]
+    t_release = next(e.time_s for e in plan.events if e.kind == "release")
+    parcel = coal.Box(0.10, 0.08, 0.06)
+    walls = [(b.name, coal.Box(*b.size), coal.Transform3s(b.pose[:3, :3], b.pose[:3, 3]))
+             for b in scene_boxes(task.fixtures)]
+    arm, closest = panda.arms["panda"], np.inf
+    for piece in plan.pieces["panda"]:
+        t = tracking_samples(piece.trajectory.duration)
+        for q in np.atleast_2d(piece.trajectory.at_time(t[piece.t0_s + t <= t_release])[0]):
+            T = arm.fk(q).homogeneous @ grasp
+            X = coal.Transform3s(T[:3, :3], T[:3, 3])
+            closest = min(closest, *(coal.distance(parcel, X, box, Xb, coal.DistanceRequest(), coal.DistanceResult())
+                                     for _, box, Xb in walls))
+    assert closest >= PLANNING_MARGIN - 1e-6  # every 1 ms sample keeps the margin to the walls
 
 
 def test_the_support_of_a_just_attached_object_is_exempt_for_that_leg_only(panda):

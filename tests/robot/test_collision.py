@@ -166,3 +166,26 @@ def test_edge_and_path(panda, table):
     assert not cc.edge_valid(b, down)
     with pytest.raises(RobotModelError, match="resolution"):
         cc.edge_valid(a, b, resolution=0.0)
+
+
+def test_fixture_geometries_are_the_scene_boxes_the_simulation_builds():
+    """One decomposition: the collision model's fixture parts are exactly impactctl.scene's boxes (the
+    simulation's bodies, tests/sim/test_sim_world.py), with the task file's pose convention."""
+    from types import SimpleNamespace
+
+    from impactctl.robot.collision import fixture_geometries
+    from impactctl.scene import scene_boxes
+
+    def pose(position, rpy):
+        return SimpleNamespace(position=position, rpy=rpy)
+
+    fixtures = {"bin": SimpleNamespace(kind="container", size=(0.35, 0.3, 0.15), wall=0.01,
+                                       pose=pose((0.5, -0.4, -0.1), (0.0, 0.1, 0.5))),
+                "table": SimpleNamespace(kind="box", size=(0.4, 0.4, 0.02), wall=None,
+                                         pose=pose((0.5, 0.3, -0.01), (0.0, 0.0, 0.0)))}
+    parts = [p for g in fixture_geometries(fixtures) for p in g.parts()]
+    boxes = scene_boxes(fixtures)
+    assert [name for name, _, _ in parts] == [b.name for b in boxes]
+    for (_, size, se3), box in zip(parts, boxes, strict=True):
+        np.testing.assert_allclose(size, box.size, atol=1e-15)
+        np.testing.assert_allclose(se3.homogeneous, box.pose, atol=1e-12)

@@ -14,29 +14,24 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
-import pinocchio as pin
 
 from impactctl.errors import PlanningError, StepError, UnreachableTarget
 from impactctl.jsonable import to_jsonable
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
+from impactctl.planning.validity import accept_leg, require_clear
+from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot import Cell
-from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
+from impactctl.robot.collision import CollisionChecker, fixture_geometries
+from impactctl.scene import ground_height
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
-from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, se3_to_matrix
+from impactctl.spatial import pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
 from impactctl.types import JointLimits, JointState
 
-#: A held object is collision-checked this much smaller on every side [m] (it touches its support
-#: at the moment it is attached).
-HELD_CLEARANCE = 0.008
-#: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
-#: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
-#: would refuse the low grasps of a parcel lying on the table).
-PLANNING_MARGIN = 0.005
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
 
@@ -85,14 +80,7 @@ class Sequencer:
         self.rng = np.random.default_rng(self.seed)
         self.options = replace(_planner_options(task), seed=self.seed)
         self.progress = progress
-        self.fixtures = []
-        for name, f in task.fixtures.items():
-            se3 = pose_to_se3(f.pose)
-            if f.kind == "container":  # task-file pose: centre of the outer box; collision: bottom face
-                bottom = se3 * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * f.size[2]]))
-                self.fixtures.append(ContainerGeometry(name, np.asarray(f.size), f.wall, bottom))
-            else:
-                self.fixtures.append(BoxGeometry(name, np.asarray(f.size), se3))
+        self.fixtures = fixture_geometries(task.fixtures)
 
     def planning_limits(self, arms) -> JointLimits:
         """The arms' joint limits with the acceleration bound scaled by ``planner.acceleration_fraction``:
@@ -103,24 +91,10 @@ class Sequencer:
 
     # ------------------------------------------------------------------ collision
     def _checker(self, arms: tuple[str, ...], world: WorldState, exclude: set[str]) -> CollisionChecker:
-        """Validity checker for planning ``arms``: the other arms hold still; free objects are obstacles
-        except those the step manipulates (``exclude``: it touches them on purpose)."""
-        fixed = {n: world.robots[n].q for n in self.cell.arm_names if n not in arms}
-        free, attached = [], []
-        for name, obj in world.objects.items():
-            size = np.asarray(self.task.objects[name].size)
-            if obj.held_by:
-                # a held object starts where it rested (touching its support): it is checked shrunk by
-                # HELD_CLEARANCE (> PLANNING_MARGIN) on every side, so lifting it off is not a collision
-                size = np.maximum(size - 2.0 * HELD_CLEARANCE, 1e-3)
-                for arm in obj.held_by:
-                    if arm in arms or arm in fixed:
-                        attached.append(AttachedObject(name, size, arm, matrix_to_se3(obj.tool_T_object[arm])))
-                        break
-            elif name not in exclude:
-                free.append(BoxGeometry(name, size, _pose_se3(obj.pose)))
-        return CollisionChecker(self.cell, arm_names=list(arms), fixtures=self.fixtures + free,
-                                objects=attached, fixed_arms=fixed, margin=PLANNING_MARGIN)
+        """Validity checker for planning ``arms``: the simulation's world (:mod:`impactctl.planning.world_model`);
+        free objects are obstacles except those the step manipulates (``exclude``: it touches them on purpose)."""
+        return planning_checker(self.cell, arms, world, {n: o.size for n, o in self.task.objects.items()},
+                                self.fixtures, ground_height(self.task.fixtures), PLANNING_MARGIN, exclude)
 
     # ------------------------------------------------------------------ main loop
     def plan(self) -> SequencePlan:
@@ -220,6 +194,7 @@ class Sequencer:
             held_by_all = [o for o in objects.values() if len(o.held_by) > 1 and set(o.held_by) <= set(arms)]
             if held_by_all:
                 traj, c_index, lower = self._carry(i, k, vp, held_by_all[0], state, splan)
+                require_clear(traj, self._checker(arms, live, manipulated), f"steps[{i}]: the carry to via-point {k}")
             else:
                 checker = self._checker(arms, live, manipulated)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
@@ -251,6 +226,7 @@ class Sequencer:
                 state = stop.end_state
                 objects = self._regrasp(objects, state, arms)
                 live = moved(live, t, state, objects)
+                require_clear(stop, self._checker(arms, live, manipulated), f"steps[{i}]: the squeeze")
         # objects the step leaves free take the skill's predicted state; held ones were tracked above
         objects = {**objects, **{k: v for k, v in splan.objects_after.items()
                                  if not (k in objects and objects[k].held_by and v.held_by)}}
@@ -288,7 +264,8 @@ class Sequencer:
 
     def _birrt(self, i, k, label, start, goals, arms, checker) -> PlanResult:
         limits = self.planning_limits(arms)
-        res = BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng)
+        res = accept_leg(lambda: BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng),
+                         checker, f"steps[{i}]: the leg to {label}")
         if not res.found:
             detail, hint = _failure_cause(res.status.name, start, goals, checker, self.options)
             raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
@@ -303,7 +280,7 @@ class Sequencer:
         single ramp), so the object never backs off or dips on the way to the release.
         Returns (trajectory, chosen candidate index, lower bound [s]).
         """
-        from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
+        from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
 
         releases = splan.data.get("object_release_states") or splan.data.get("object_states")
         if not releases:
@@ -401,7 +378,7 @@ def _windup(goal, lim) -> np.ndarray:
     Run-up time tau: the largest per-axis ramp time |rate| / (limit / sqrt 3) (the carry's per-axis
     bounds); position tau v / 2 behind the goal, orientation turned back by tau w / 2.
     """
-    from impactctl.skills.cooperative import _exp3
+    from impactctl.spatial import exp3 as _exp3
 
     v, w = goal.twist[:3], goal.twist[3:]
     k = 1.0 / np.sqrt(3.0)
@@ -411,12 +388,6 @@ def _windup(goal, lim) -> np.ndarray:
     T_w[:3, 3] = T[:3, 3] - 0.5 * tau * v
     T_w[:3, :3] = _exp3(-0.5 * tau * w) @ T[:3, :3]
     return T_w
-
-
-def _pose_se3(pose: Pose):
-    import pinocchio as pin
-
-    return pin.SE3(np.asarray(pose.rotation), np.asarray(pose.position))
 
 
 def _hold(state: JointState, duration: float) -> Trajectory:

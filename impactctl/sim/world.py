@@ -10,9 +10,10 @@
   the hand and finger links get a high lateral friction (``PAD_FRICTION``); the boxing pusher is the rigid
   hand itself.
 * Objects: boxes with the task's size, mass, principal inertia (``localInertiaDiagonal``), friction and
-  restitution, no damping. Fixtures: static boxes; a container is a floor plate plus four walls inside its
-  outer bounding box (pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
-  bottom of the lowest fixture when that is lower (:func:`ground_height`).
+  restitution, no damping. Fixtures: static boxes, split by :func:`impactctl.scene.scene_boxes` exactly as
+  the planner's collision model splits them (a container is a floor plate plus four walls inside its outer
+  bounding box; pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
+  bottom of the lowest fixture when that is lower (:func:`ground_height`); the planner knows it there too.
 * Contact combination: Bullet multiplies the two bodies' friction and restitution coefficients, so the
   ground and the fixtures get friction 1 and restitution 1: an object–support contact uses the object's
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
@@ -23,12 +24,21 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 
+from impactctl import scene
 from impactctl.errors import SimulationError
+from impactctl.spatial import GRAVITY, pose_matrix, pose_to_matrix, quat_from_matrix, se3_to_matrix
+
+if TYPE_CHECKING:
+    from impactctl.robot.cell import Cell
+    from impactctl.robot.model import Arm
+    from impactctl.skills.base import WorldState
+    from impactctl.taskfile import TaskFile
 
 #: Lateral friction of the hand and finger links (the grab pads) [-].
 PAD_FRICTION = 1.5
@@ -43,46 +53,13 @@ SOLVER_ITERATIONS = 100
 SOLVER_RESIDUAL = 1e-5
 
 
-def check_finite(what: str, value) -> np.ndarray:
+def check_finite(what: str, value: Any) -> np.ndarray:
     """``value`` as a float array, all finite; raises SimulationError otherwise (PyBullet passes NaN on)."""
     arr = np.asarray(value, dtype=float)
     if not np.isfinite(arr).all():
         raise SimulationError(f"{what} = {arr.tolist()} is not finite",
                               hint="a NaN/inf entered the simulation; check the plan and the task file")
     return arr
-
-
-def quat_from_matrix(R) -> np.ndarray:
-    """Rotation matrix -> quaternion (x, y, z, w), PyBullet's order."""
-    return np.asarray(pin.Quaternion(np.asarray(R, dtype=float)).coeffs(), dtype=float)
-
-
-def matrix_from_quat(quat) -> np.ndarray:
-    """Quaternion (x, y, z, w) -> rotation matrix."""
-    x, y, z, w = (float(v) for v in quat)
-    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-
-
-def pose_matrix(position, quat) -> np.ndarray:
-    """4x4 homogeneous matrix from a position and an (x, y, z, w) quaternion."""
-    T = np.eye(4)
-    T[:3, :3] = matrix_from_quat(quat)
-    T[:3, 3] = position
-    return T
-
-
-def container_parts(size, wall: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(half extents, centre in the container frame) of the floor plate and four walls [m]."""
-    sx, sy, sz = (float(v) for v in size)
-    w = float(wall)
-    hz = (sz - w) / 2  # walls stand on the floor plate
-    return [
-        (np.array([sx / 2, sy / 2, w / 2]), np.array([0.0, 0.0, -sz / 2 + w / 2])),  # floor
-        (np.array([w / 2, sy / 2, hz]), np.array([sx / 2 - w / 2, 0.0, w / 2])),  # +x wall
-        (np.array([w / 2, sy / 2, hz]), np.array([-sx / 2 + w / 2, 0.0, w / 2])),  # -x wall
-        (np.array([sx / 2 - w, w / 2, hz]), np.array([0.0, sy / 2 - w / 2, w / 2])),  # +y wall
-        (np.array([sx / 2 - w, w / 2, hz]), np.array([0.0, -sy / 2 + w / 2, w / 2])),  # -y wall
-    ]
 
 
 @dataclass
@@ -109,7 +86,7 @@ class ArmHandle:
 class SimWorld:
     """A built PyBullet world. Create it with :func:`build_world`; call :meth:`close` when done."""
 
-    def __init__(self, p, client: int, dt: float) -> None:
+    def __init__(self, p: Any, client: int, dt: float) -> None:
         self.p = p
         self.client = client
         self.dt = dt
@@ -137,17 +114,17 @@ class SimWorld:
         q[sl] = [s[0] for s in states]
         qd[sl] = [s[1] for s in states]
 
-    def set_arm_state(self, arm: str, q, qd=None) -> None:
+    def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
         h = self.arms[arm]
         q = check_finite(f"{arm} q", q)
         qd = np.zeros_like(q) if qd is None else check_finite(f"{arm} qd", qd)
-        for j, qi, vi in zip(h.joints, q, qd):
+        for j, qi, vi in zip(h.joints, q, qd, strict=True):
             self.p.resetJointState(h.body, j, float(qi), float(vi), physicsClientId=self.client)
-        for j, v in zip(h.fingers, h.finger_values):
+        for j, v in zip(h.fingers, h.finger_values, strict=True):
             self.p.resetJointState(h.body, j, v, 0.0, physicsClientId=self.client)
 
-    def apply_torques(self, arm: str, tau) -> None:
+    def apply_torques(self, arm: str, tau: Any) -> None:
         """Command joint torques [N m] for the next step."""
         forces = np.asarray(tau, dtype=float).tolist()
         if not math.isfinite(sum(forces)):
@@ -173,7 +150,7 @@ class SimWorld:
         v, w = self.p.getBaseVelocity(self.objects[name], physicsClientId=self.client)
         return np.array(v), np.array(w)
 
-    def set_object_pose(self, name: str, T, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)) -> None:
+    def set_object_pose(self, name: str, T: Any, v: Any = (0.0, 0.0, 0.0), w: Any = (0.0, 0.0, 0.0)) -> None:
         T = check_finite(f"{name} pose", T)
         body = self.objects[name]
         self.p.resetBasePositionAndOrientation(body, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
@@ -181,7 +158,7 @@ class SimWorld:
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
 
-    def attach(self, arm: str, obj: str, world_T_object) -> None:
+    def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
 
         The constraint's relative pose is computed from the last link's current frame and ``world_T_object``
@@ -222,7 +199,7 @@ class SimWorld:
         elif not enable and (arm, obj) not in self._no_collide:
             self._no_collide.append((arm, obj))
 
-    def restore_collisions(self, clearance: float = 0.005, keep=()) -> None:
+    def restore_collisions(self, clearance: float = 0.005, keep: Collection[tuple[str, str]] = ()) -> None:
         """Re-enable tool–object collisions of released objects once they are ``clearance`` [m] apart
         (except the (arm, object) pairs in ``keep``, e.g. a suction grasp about to be made)."""
         for arm, obj in list(self._no_collide):
@@ -250,15 +227,15 @@ class SimWorld:
             finally:
                 self.client = -1
 
-    def __enter__(self) -> "SimWorld":
+    def __enter__(self) -> SimWorld:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
 # ---------------------------------------------------------------------------------------------- build
-def _static_box(p, c, half, T, friction: float, color) -> int:
+def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[float]) -> int:
     half = check_finite("fixture half extents", half)
     T = check_finite("fixture pose", T)
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
@@ -271,14 +248,7 @@ def _static_box(p, c, half, T, friction: float, color) -> int:
     return body
 
 
-def _pose_T(pose) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = pin.rpy.rpyToMatrix(*check_finite("rpy", pose.rpy))
-    T[:3, 3] = check_finite("position", pose.position)
-    return T
-
-
-def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
+def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
     base = arm.base
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
@@ -315,19 +285,14 @@ def _add_arm(p, c, arm, visuals: bool = False) -> ArmHandle:
     return h
 
 
-def ground_height(task) -> float:
+def ground_height(task: TaskFile) -> float:
     """Height of the ground plane [m]: z = 0 (where the bases stand), or lower, at the bottom of the lowest
-    fixture (a container standing on a floor below the robot's table)."""
-    z = 0.0
-    for fx in task.fixtures.values():
-        T = _pose_T(fx.pose)
-        half = np.asarray(fx.size, dtype=float) / 2
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-        z = min(z, float((corners @ T[:3, :3].T + T[:3, 3])[:, 2].min()))
-    return z
+    fixture (a container standing on a floor below the robot's table); :func:`impactctl.scene.ground_height`."""
+    return scene.ground_height(task.fixtures)
 
 
-def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3) -> SimWorld:
+def build_world(task: TaskFile, cell: Cell, initial: WorldState | None = None, *, gui: bool = False,
+                dt: float = 1e-3) -> SimWorld:
     """Build the PyBullet world of ``task`` on ``cell``.
 
     Args:
@@ -355,10 +320,11 @@ def build_world(task, cell, initial=None, *, gui: bool = False, dt: float = 1e-3
     return world
 
 
-def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> None:
+def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState | None,
+              visuals: bool = False) -> None:
     p, c = world.p, world.client
     p.resetSimulation(physicsClientId=c)
-    p.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
+    p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
     p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
                                 physicsClientId=c)
@@ -367,18 +333,11 @@ def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> No
     world.ground = p.createMultiBody(0.0, plane, -1, [0.0, 0.0, world.ground_z], [0, 0, 0, 1], physicsClientId=c)
     p.changeDynamics(world.ground, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
 
-    for name, fx in task.fixtures.items():
-        T = _pose_T(fx.pose)
-        if fx.kind == "container":
-            bodies = []
-            for half, centre in container_parts(fx.size, fx.wall):
-                Tp = T.copy()
-                Tp[:3, 3] = T[:3, :3] @ centre + T[:3, 3]
-                bodies.append(_static_box(p, c, half, Tp, fx.friction, [0.55, 0.45, 0.3, 1.0]))
-            world.fixtures[name] = bodies
-        else:
-            world.fixtures[name] = [_static_box(p, c, np.asarray(fx.size) / 2, T, fx.friction,
-                                                [0.7, 0.7, 0.7, 1.0])]
+    colours = {"container": [0.55, 0.45, 0.3, 1.0], "box": [0.7, 0.7, 0.7, 1.0]}
+    for box in scene.scene_boxes(task.fixtures):  # the planner's decomposition (containers: floor + walls)
+        fx = task.fixtures[box.fixture]
+        world.fixtures.setdefault(box.fixture, []).append(
+            _static_box(p, c, box.half_extents, box.pose, fx.friction, colours[fx.kind]))
 
     for name, arm in cell.arms.items():
         h = _add_arm(p, c, arm, visuals)
@@ -407,12 +366,11 @@ def _populate(world: SimWorld, task, cell, initial, visuals: bool = False) -> No
         if ostate is not None:
             T = ostate.pose.as_matrix()
         elif obj.pose is not None:
-            T = _pose_T(obj.pose)
+            T = pose_to_matrix(obj.pose)
         else:
-            arm = cell.arms[obj.held_by]
-            T = np.eye(4)  # held at the tool frame origin when no grasp is known
-            T[:3, :3], T[:3, 3] = arm.fk(arm.home).rotation, arm.fk(arm.home).translation
+            holder = cell.arms[str(obj.held_by)]
+            T = se3_to_matrix(holder.fk(holder.home))  # held at the tool frame origin when no grasp is known
         world.set_object_pose(name, T)
         held = tuple(ostate.held_by) if ostate is not None else ((obj.held_by,) if obj.held_by else ())
-        for arm in held:
-            world.attach(arm, name, T)
+        for arm_name in held:
+            world.attach(arm_name, name, T)

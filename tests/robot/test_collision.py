@@ -84,7 +84,7 @@ def test_base_inside_a_fixture_is_an_error(panda):
 
 def test_container_is_open_at_the_top(panda, table):
     arm = panda.arms["panda"]
-    box = ContainerGeometry("bin", [0.3, 0.3, 0.2], 0.01, at(0.5, 0.0, 0.0))
+    box = ContainerGeometry("bin", [0.3, 0.3, 0.2], 0.01, at(0.5, 0.0, 0.1))  # pose: bounding-box centre
     cc = CollisionChecker(panda, fixtures=[table, box])
     rng = np.random.default_rng(0)
     inside = arm.ik(at(0.5, 0.0, 0.15, DOWN), rng, n_solutions=4)  # tool between the walls
@@ -166,3 +166,26 @@ def test_edge_and_path(panda, table):
     assert not cc.edge_valid(b, down)
     with pytest.raises(RobotModelError, match="resolution"):
         cc.edge_valid(a, b, resolution=0.0)
+
+
+def test_fixture_geometries_are_the_scene_boxes_the_simulation_builds():
+    """One decomposition: the collision model's fixture parts are exactly impactctl.scene's boxes (the
+    simulation's bodies, tests/sim/test_sim_world.py), with the task file's pose convention."""
+    from types import SimpleNamespace
+
+    from impactctl.robot.collision import fixture_geometries
+    from impactctl.scene import scene_boxes
+
+    def pose(position, rpy):
+        return SimpleNamespace(position=position, rpy=rpy)
+
+    fixtures = {"bin": SimpleNamespace(kind="container", size=(0.35, 0.3, 0.15), wall=0.01,
+                                       pose=pose((0.5, -0.4, -0.1), (0.0, 0.1, 0.5))),
+                "table": SimpleNamespace(kind="box", size=(0.4, 0.4, 0.02), wall=None,
+                                         pose=pose((0.5, 0.3, -0.01), (0.0, 0.0, 0.0)))}
+    parts = [p for g in fixture_geometries(fixtures) for p in g.parts()]
+    boxes = scene_boxes(fixtures)
+    assert [name for name, _, _ in parts] == [b.name for b in boxes]
+    for (_, size, se3), box in zip(parts, boxes, strict=True):
+        np.testing.assert_allclose(size, box.size, atol=1e-15)
+        np.testing.assert_allclose(se3.homogeneous, box.pose, atol=1e-12)

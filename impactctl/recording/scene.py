@@ -17,13 +17,14 @@ from impactctl.errors import RecordingError
 from impactctl.recording import schemas as S
 from impactctl.recording.meshes import GLB_MEDIA_TYPE
 from impactctl.recording.urdf import WORLD, RobotModel
+from impactctl.spatial import GRAVITY
 
 if TYPE_CHECKING:
     from impactctl.plan_types import SequencePlan, StepRecord
     from impactctl.robot.cell import Cell
     from impactctl.taskfile import TaskFile
 
-GRAVITY = 9.81  # [m/s^2], along -z
+
 _ARC_POINTS = 60
 _OBJECT_RGBA = (0.85, 0.6, 0.3, 1.0)
 _FIXTURE_RGBA = (0.55, 0.55, 0.6, 0.6)

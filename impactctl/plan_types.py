@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from impactctl.skills.base import Event, WorldState
+from impactctl.skills.payloads import EventData
 
 
 @dataclass(frozen=True)
@@ -20,7 +21,8 @@ class TimedEvent:
         robots: Arms involved.
         object: Object involved, or None.
         step_index: Index of the step that owns the event.
-        data: Skill-specific values (e.g. ``tool_T_object`` for attach, ``squeeze_force`` for contact).
+        data: The event's typed payload (:mod:`impactctl.skills.payloads`: the attach grasp, the squeeze
+            force and normals, the release delay, the impact point), or None.
     """
 
     time_s: float
@@ -28,7 +30,7 @@ class TimedEvent:
     robots: tuple[str, ...]
     object: str | None
     step_index: int
-    data: dict[str, Any] = field(default_factory=dict)
+    data: EventData | None = None
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,11 @@ class Piece:
 
 @dataclass(frozen=True)
 class StepRecord:
-    """Planning result of one step, as the report shows it (predicted fields only)."""
+    """Planning result of one step, as the report shows it (predicted fields only).
+
+    ``prediction`` holds the predicted outcome fields (``plan --json``); ``data`` the skill's values for its
+    own monitor and the log (not reported); ``warnings`` what the skill could not do as asked.
+    """
 
     index: int
     skill: str
@@ -67,6 +73,7 @@ class StepRecord:
     data: dict[str, Any] = field(default_factory=dict)
     status: str = "ok"
     message: str = ""
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

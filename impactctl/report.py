@@ -1,9 +1,12 @@
-"""The run report (DESIGN.md §4): pydantic models, builders from a plan and a simulation, a rich table.
+"""The run report: pydantic models, builders from a plan and a simulation, a rich table.
 
 ``RunReport`` is what ``impactctl run --report/--json`` writes; ``PlanReport`` is the same shape with the
 predicted fields only (no ``tracking``, no measured outcome fields, no simulated/wall times) for
-``impactctl plan --json``. JSON output holds finite numbers only: the builders turn a non-finite value
-into ``null`` and say so in the step's ``message``; the models reject NaN/inf outright.
+``impactctl plan --json``. Which outcome fields a step shows is declared by its skill
+(:attr:`impactctl.skills.base.Skill.outcome_fields`: predicted ``predicted_<name>`` fields next to the
+measured ``<name>``), as is its table cell (:meth:`~impactctl.skills.base.Skill.summarize`). Every step
+carries the skill's ``warnings``. JSON output holds finite numbers only: the builders turn a non-finite
+value into ``null`` and say so in the step's ``message``; the models reject NaN/inf outright.
 """
 
 from __future__ import annotations
@@ -17,18 +20,10 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, field_validator
 
-# Documented outcome keys per skill; "measured" ones appear only in the run report.
-OUTCOME_KEYS: dict[str, tuple[str, ...]] = {
-    "toss": ("target_position", "predicted_landing_position", "landing_position", "landing_error_m",
-             "desired_landing_velocity", "landing_velocity"),
-    "box": ("desired_tilt_rad", "final_tilt_rad", "tilted"),
-    "grab": ("arrival_time_difference_s", "impact_velocities_m_s", "held"),
-}
-MEASURED_KEYS: dict[str, frozenset[str]] = {
-    "toss": frozenset({"landing_position", "landing_error_m", "landing_velocity"}),
-    "box": frozenset({"final_tilt_rad", "tilted"}),
-    "grab": frozenset({"arrival_time_difference_s", "impact_velocities_m_s", "held"}),
-}
+from impactctl.skills import registry
+from impactctl.skills.base import Skill
+from impactctl.skills.lifecycle import OutcomeFields, fmt
+
 TRACKING_KEYS = ("max_position_error_rad", "max_velocity_error_rad_s", "via_point_position_error_m",
                  "via_point_velocity_error_m_s")
 
@@ -85,10 +80,11 @@ class PlanStepReport(_Model):
     trajectory_duration_s: float | None
     lower_bound_s: float | None
     outcome: dict[str, Any]
+    warnings: list[str] = []
 
     @field_validator("outcome")
     @classmethod
-    def _finite_outcome(cls, v):
+    def _finite_outcome(cls, v: dict[str, Any]) -> dict[str, Any]:
         return _reject_non_finite(v, "outcome")
 
 
@@ -112,7 +108,7 @@ class PlanReport(_Model):
 
 
 class RunReport(_Model):
-    """``impactctl run --report`` / ``--json`` (DESIGN.md §4)."""
+    """``impactctl run --report`` / ``--json``."""
 
     task_file: str
     seed: int | None
@@ -136,13 +132,13 @@ class StepMeasurement:
     Attributes:
         index: Step index (as in ``SequencePlan.steps``).
         tracking: The four :data:`TRACKING_KEYS` [rad, rad/s, m, m/s]; None if not measured.
-        outcome: Measured outcome fields (:data:`MEASURED_KEYS` of the skill; more are kept).
+        outcome: Measured outcome fields (the skill's ``outcome_fields.measured``; more are kept).
         status: ``ok`` when the outcome is within its tolerance, else ``failed``.
         message: Why it failed, or extra information.
     """
 
     index: int
-    tracking: dict[str, float] | None = None
+    tracking: dict[str, float | None] | None = None
     outcome: dict[str, Any] = field(default_factory=dict)
     status: Status = "ok"
     message: str = ""
@@ -213,17 +209,32 @@ def _via_points(rows: Sequence[Mapping[str, Any]], path: str, notes: _Notes) -> 
     return out
 
 
+def _skill(name: str) -> Skill | None:
+    """The registered skill of a step, or None (a report of a plan made with a plugin that is gone)."""
+    try:
+        return registry.get(name)
+    except registry.UnknownSkill:
+        return None
+
+
+def outcome_fields(skill: str) -> OutcomeFields:
+    """The outcome fields the skill ``skill`` declares (none for an unknown skill)."""
+    found = _skill(skill)
+    return OutcomeFields() if found is None else found.outcome_fields
+
+
 def _plan_outcome(skill: str, prediction: Mapping[str, Any], path: str, notes: _Notes) -> dict[str, Any]:
-    measured = MEASURED_KEYS.get(skill, frozenset())
+    fields = outcome_fields(skill)
+    measured = set(fields.measured)
     out = {k: notes.clean(v, f"{path}.outcome.{k}") for k, v in prediction.items() if k not in measured}
-    for k in OUTCOME_KEYS.get(skill, ()):
-        if k not in measured and k not in out:
+    for k in fields.predicted:
+        if k not in out:
             out[k] = None
             notes.items.append(f"{path}.outcome.{k} was not predicted (null)")
     return out
 
 
-def _plan_step(step, notes: _Notes) -> dict[str, Any]:
+def _plan_step(step: Any, notes: _Notes) -> dict[str, Any]:
     path = f"steps[{step.index}]"
     return dict(index=int(step.index), skill=str(step.skill), robots=[str(r) for r in step.robots],
                 status="ok" if step.status == "ok" else "failed",
@@ -231,10 +242,11 @@ def _plan_step(step, notes: _Notes) -> dict[str, Any]:
                 trajectory_duration_s=_float_or_none(step.trajectory_duration_s, f"{path}.trajectory_duration_s",
                                                      notes),
                 lower_bound_s=_float_or_none(step.lower_bound_s, f"{path}.lower_bound_s", notes),
-                outcome=_plan_outcome(step.skill, step.prediction, path, notes))
+                outcome=_plan_outcome(step.skill, step.prediction, path, notes),
+                warnings=[str(w) for w in getattr(step, "warnings", ())])
 
 
-def plan_report(task: Any, plan, seed: int | None, planning_time_s: float, *,
+def plan_report(task: Any, plan: Any, seed: int | None, planning_time_s: float, *,
                 task_file: str | Path | None = None) -> PlanReport:
     """The report of ``impactctl plan --json`` from a :class:`impactctl.plan_types.SequencePlan`."""
     steps = []
@@ -247,7 +259,7 @@ def plan_report(task: Any, plan, seed: int | None, planning_time_s: float, *,
                       steps=steps)
 
 
-def run_report(task: Any, plan, sim_result: SimOutcome, seed: int | None, *, planning_time_s: float,
+def run_report(task: Any, plan: Any, sim_result: SimOutcome, seed: int | None, *, planning_time_s: float,
                wall_time_s: float, task_file: str | Path | None = None) -> RunReport:
     """The run report from the plan and the simulation's per-step measurements.
 
@@ -277,7 +289,7 @@ def run_report(task: Any, plan, sim_result: SimOutcome, seed: int | None, *, pla
                                              for k in TRACKING_KEYS})
             for k, v in m.outcome.items():
                 fields["outcome"][k] = notes.clean(v, f"{path}.outcome.{k}")
-            for k in OUTCOME_KEYS.get(step.skill, ()):
+            for k in outcome_fields(step.skill).measured:
                 if k not in fields["outcome"]:
                     fields["outcome"][k] = None
                     notes.items.append(f"{path}.outcome.{k} was not measured (null)")
@@ -294,47 +306,20 @@ def run_report(task: Any, plan, sim_result: SimOutcome, seed: int | None, *, pla
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float)):
-        return f"{v:.{digits}g}" if abs(v) < 1e-3 and v != 0 else f"{v:.{digits}f}"
-    if isinstance(v, list):
-        return "(" + ", ".join(_fmt(x, digits) for x in v) + ")"
-    return str(v)
+    return fmt(v, digits)
 
 
 def outcome_summary(skill: str, outcome: Mapping[str, Any], measured: bool = True) -> str:
-    """Key outcome numbers next to their prediction (``measured=False``: the prediction only)."""
-    o = outcome
-    if skill == "move":  # a plain reach: its target is in the task file, its error in the tracking columns
-        return "—"
-    if not measured:
-        shown = [f"{k} {_fmt(v)}" for k, v in o.items()
-                 if isinstance(v, (int, float, bool, list)) or v is None]
-        return "\n".join(shown[:4]) or "—"
-    if skill == "toss":
-        parts = [f"land {_fmt(o.get('landing_position'))} / pred {_fmt(o.get('predicted_landing_position'))} "
-                 f"/ target {_fmt(o.get('target_position'))}"]
-        if "landing_error_m" in o:
-            parts.append(f"err {_fmt(o.get('landing_error_m'))} m")
-        if o.get("desired_landing_velocity") is not None or "landing_velocity" in o:
-            parts.append(f"v {_fmt(o.get('landing_velocity'))} / want {_fmt(o.get('desired_landing_velocity'))}")
-        return "\n".join(parts)
-    if skill == "box":
-        s = f"tilt {_fmt(o.get('final_tilt_rad'))} / want {_fmt(o.get('desired_tilt_rad'))} rad"
-        return s + (f", tilted {_fmt(o.get('tilted'))}" if "tilted" in o else "")
-    if skill == "grab":
-        if not any(k in o for k in MEASURED_KEYS["grab"]):
-            return ", ".join(f"{k} {_fmt(v)}" for k, v in o.items()) or "—"
-        return (f"Δt {_fmt(o.get('arrival_time_difference_s'))} s, v {_fmt(o.get('impact_velocities_m_s'))} m/s, "
-                f"held {_fmt(o.get('held'))}")
-    scalars = [f"{k} {_fmt(v)}" for k, v in o.items() if isinstance(v, (int, float, bool)) or v is None]
-    return ", ".join(scalars[:4]) or "—"
+    """Key outcome numbers next to their prediction (``measured=False``: the prediction only), as the
+    step's skill writes them (:meth:`impactctl.skills.base.Skill.summarize`)."""
+    found = _skill(skill)
+    if found is None:
+        scalars = [f"{k} {fmt(v)}" for k, v in outcome.items() if v is None or isinstance(v, (int, float, bool))]
+        return ", ".join(scalars[:4]) or "—"
+    return found.summarize(dict(outcome), measured)
 
 
-def render_table(report: RunReport | PlanReport, console) -> None:
+def render_table(report: RunReport | PlanReport, console: Any) -> None:
     """Print one row per step on a :class:`rich.console.Console` (index, skill, robots, status, duration,
     lower bound, outcome vs prediction, tracking errors), then a one-line summary."""
     from rich.markup import escape
@@ -353,6 +338,8 @@ def render_table(report: RunReport | PlanReport, console) -> None:
         status = "[green]ok[/green]" if s.status == "ok" else "[red]failed[/red]"
         if s.message:
             status += f"\n[dim]{escape(s.message)}[/dim]"
+        for w in s.warnings:
+            status += f"\n[yellow]warning: {escape(w)}[/yellow]"
         row = [str(s.index), escape(s.skill), escape(", ".join(s.robots)), status, _fmt(s.trajectory_duration_s),
                _fmt(s.lower_bound_s), escape(outcome_summary(s.skill, s.outcome, measured=is_run))]
         if is_run:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -24,6 +25,7 @@ from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChec
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, se3_to_matrix
+from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
@@ -38,6 +40,29 @@ HELD_CLEARANCE = 0.008
 PLANNING_MARGIN = 0.005
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class StepLegs:
+    """One planned step, times relative to its start [s].
+
+    Attributes:
+        pieces: The moving arms' trajectory pieces, in order (approach legs, squeezes, retreat).
+        events: The step's events (times relative to the step start).
+        via_points: Per via-point and arm: ``{"robot", "time_s", "q", "qd", "event"}`` as reported.
+        lower_bound_s: Sum of the legs' minimum-time lower bounds [s].
+        objects_after: The objects once the step is over.
+        chosen_prediction: Prediction fields of the via-point candidates the planner picked.
+        chosen_data: Skill data of the picked candidates.
+    """
+
+    pieces: list[Piece]
+    events: list[TimedEvent]
+    via_points: list[dict[str, Any]]
+    lower_bound_s: float
+    objects_after: dict[str, ObjectState]
+    chosen_prediction: dict[str, Any]
+    chosen_data: dict[str, Any]
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
@@ -144,29 +169,29 @@ class Sequencer:
                         hint="end the previous step of that arm at rest (a retreat or a move with qd = 0)")
             ctx = SkillContext(cell, task, world, i, self.rng)
             splan: SkillPlan = skill.plan(step, ctx)
-            step_pieces, step_events, vias, lower, objects, pred, pdata = self._plan_step(i, step, arms, splan,
-                                                                                        world)
+            legs = self._plan_step(i, step, arms, splan, world)
             t0 = world.time
-            duration = sum(p.trajectory.duration for p in step_pieces)
+            duration = sum(p.trajectory.duration for p in legs.pieces)
             # append this step's pieces for the moving arms, holds for the others
             t = t0
-            for p in step_pieces:
+            for p in legs.pieces:
                 placed = Piece(t, p.robots, p.trajectory, i, p.phase)
                 for arm in p.robots:
                     pieces[arm].append(placed)
                 t += p.trajectory.duration
-            end_states = self._end_states(step_pieces, world)
+            end_states = self._end_states(legs.pieces, world)
             for n in cell.arm_names:
                 if n not in arms and duration > 0:
                     pieces[n].append(Piece(t0, (n,), _hold(world.robots[n], duration), i, "hold"))
-            events.extend(replace(e, time_s=e.time_s + t0) for e in step_events)
-            via_rows = [dict(v, time_s=v["time_s"] + t0) for v in vias]
+            events.extend(replace(e, time_s=e.time_s + t0) for e in legs.events)
+            via_rows = [dict(v, time_s=v["time_s"] + t0) for v in legs.via_points]
             records.append(StepRecord(
                 index=i, skill=step.skill, robots=tuple(arms), t_start_s=t0, t_end_s=t0 + duration,
-                via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=lower,
-                planning_time_s=time.perf_counter() - t_plan0, prediction={**splan.prediction, **pred},
-                data=_jsonable_data({**splan.data, **pdata})))
-            world = WorldState(t0 + duration, end_states, objects)
+                via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=legs.lower_bound_s,
+                planning_time_s=time.perf_counter() - t_plan0,
+                prediction={**splan.prediction, **legs.chosen_prediction},
+                data=_jsonable_data({**splan.data, **legs.chosen_data}), warnings=tuple(splan.warnings)))
+            world = WorldState(t0 + duration, end_states, legs.objects_after)
         if self.progress:
             self.progress(n_steps, n_steps, "done")
         total = world.time
@@ -178,7 +203,7 @@ class Sequencer:
                             events, records, initial, total)
 
     # ------------------------------------------------------------------ one step
-    def _plan_step(self, i: int, step, arms: tuple[str, ...], splan: SkillPlan, world: WorldState):
+    def _plan_step(self, i: int, step: Any, arms: tuple[str, ...], splan: SkillPlan, world: WorldState) -> StepLegs:
         """Legs of one step: start → via-points (in order) → retreat. Times are relative to the step start."""
         cell = self.cell
         objects = dict(world.objects)
@@ -223,8 +248,7 @@ class Sequencer:
                              "event": vp.event})
             if vp.event is not None:
                 events.append(TimedEvent(max(t - vp.event_delay_s, 0.0), vp.event, arms,
-                                         next(iter(manipulated), None), i,
-                                         self._event_data(vp, splan)))
+                                         next(iter(manipulated), None), i, _event_data(vp)))
             state = end
             objects = self._carried(objects, end, arms)
             objects = self._apply_event(vp, objects, splan, end, arms)
@@ -251,7 +275,7 @@ class Sequencer:
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
             lower_total += res.lower_bound
-        return legs, events, vias, lower_total, objects, chosen_prediction, chosen_data
+        return StepLegs(legs, events, vias, lower_total, objects, chosen_prediction, chosen_data)
 
     def _carried(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
         """Held objects move with their (first) holder: pose = FK(q) · tool_T_object."""
@@ -290,17 +314,16 @@ class Sequencer:
         single ramp), so the object never backs off or dips on the way to the release.
         Returns (trajectory, chosen candidate index, lower bound [s]).
         """
-        from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
+        from impactctl.skills.cooperative import CarryLimits, carry
 
-        releases = splan.data.get("object_release_states") or splan.data.get("object_states")
+        releases = splan.carry_targets
         if not releases:
             raise PlanningError(f"steps[{i}]: via-point {k} moves an object held by two arms, but the skill "
                                 "gives no object state to carry it to")
         lim = CarryLimits()
         last_err = None
         arms = tuple(vp.robots)
-        for c, target in enumerate(releases):
-            goal = ObjectTarget.of(target)
+        for c, goal in enumerate(releases):
             try:
                 if np.any(goal.twist != 0.0):
                     windup = _windup(goal, lim)
@@ -356,12 +379,13 @@ class Sequencer:
                     out[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=False)
         return out
 
-    def _event_data(self, vp: ViaPoint, splan: SkillPlan) -> dict:
-        data = {k: v for k, v in splan.data.items() if k in ("squeeze_force", "normals", "contact_points",
-                                                             "tool_T_object", "impact_point")}
-        if vp.event == "release":
-            data["release_delay_s"] = vp.event_delay_s
-        return _jsonable_data(data)
+
+
+def _event_data(vp: ViaPoint) -> EventData | None:
+    """The via-point's event payload; a release without one is commanded ``event_delay_s`` early."""
+    if vp.event_data is None and vp.event == "release":
+        return ReleaseData(vp.event_delay_s)
+    return vp.event_data
 
 
 def _windup(goal, lim) -> np.ndarray:

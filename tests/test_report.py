@@ -14,12 +14,20 @@ from pydantic import ValidationError
 from rich.console import Console
 
 from impactctl.plan_types import StepRecord
-from impactctl.report import (PlanReport, RunReport, StepMeasurement, StepReport, TrackingReport, plan_report,
-                              render_table, run_report)
+from impactctl.report import (
+    PlanReport,
+    RunReport,
+    StepMeasurement,
+    StepReport,
+    TrackingReport,
+    plan_report,
+    render_table,
+    run_report,
+)
 
 RUN_KEYS = {"task_file", "seed", "success", "planning_time_s", "simulated_time_s", "wall_time_s", "steps"}
 STEP_KEYS = {"index", "skill", "robots", "status", "message", "via_points", "trajectory_duration_s",
-             "lower_bound_s", "tracking", "outcome"}
+             "lower_bound_s", "tracking", "outcome", "warnings"}
 VIA_KEYS = {"robot", "time_s", "q", "qd", "event"}
 TRACK_KEYS = {"max_position_error_rad", "max_velocity_error_rad_s", "via_point_position_error_m",
               "via_point_velocity_error_m_s"}
@@ -36,13 +44,21 @@ def _step(index, skill, robots, prediction, **kw):
     return StepRecord(**base)
 
 
+TOSS_PREDICTION = {"target_position": np.array([0.0, 0.85, 0.05]), "desired_landing_velocity": [0.0, 0.5, -2.0],
+                   "predicted_release_position": [0.0, 0.5, 0.3], "predicted_release_velocity": [0.0, 1.0, 1.0],
+                   "predicted_flight_time_s": 0.35, "predicted_landing_position": [0.0, 0.85, 0.05],
+                   "predicted_landing_velocity": [0.0, 0.5, -2.0], "predicted_landing_error_m": 1e-4}
+TOSS_MEASURED = {"released_at_s": 2.1, "release_position": [0.0, 0.5, 0.3], "release_velocity": [0.0, 1.0, 1.0],
+                 "flight_time_s": 0.36, "landing_time_s": 2.46, "landing_velocity": [0.0, 0.52, -1.98],
+                 "landing_rpy": [0.0, 0.0, 0.1], "landing_orientation_error_rad": None, "peak_height_m": 0.35}
+
+
 def _plan():
     steps = [
         _step(0, "box", ["right"], {"desired_tilt_rad": 1.5708, "impact_speed_m_s": np.float64(0.9)}),
-        _step(1, "grab", ["left", "right"], {"predicted_arrival_time_difference_s": 0.0}),
-        _step(2, "toss", ["left", "right"], {"target_position": np.array([0.0, 0.85, 0.05]),
-                                             "predicted_landing_position": [0.0, 0.85, 0.05],
-                                             "desired_landing_velocity": [0.0, 0.5, -2.0]}),
+        _step(1, "grab", ["left", "right"], {"predicted_arrival_time_difference_s": 0.0,
+                                             "predicted_impact_velocities_m_s": [0.2, 0.2]}),
+        _step(2, "toss", ["left", "right"], TOSS_PREDICTION, warnings=("v unreachable",)),
     ]
     return SimpleNamespace(steps=steps)
 
@@ -59,11 +75,12 @@ TRACK = {"max_position_error_rad": 2e-3, "max_velocity_error_rad_s": 1e-2, "via_
 
 def _sim(toss_error=0.012):
     return Sim([
-        StepMeasurement(0, TRACK, {"final_tilt_rad": 1.55, "tilted": True}),
+        StepMeasurement(0, TRACK, {"final_tilt_rad": 1.55, "tilted": True, "settled": True, "settle_time_s": 0.4}),
         StepMeasurement(1, TRACK, {"arrival_time_difference_s": 0.0008, "impact_velocities_m_s": [0.2, 0.19],
-                                   "held": np.bool_(True)}),
-        StepMeasurement(2, TRACK, {"landing_position": np.array([0.005, 0.86, 0.05]), "landing_error_m": toss_error,
-                                   "landing_velocity": [0.0, 0.52, -1.98]}),
+                                   "held": np.bool_(True), "contact_times_s": {"left": 1.0, "right": 1.0008},
+                                   "max_slip_m": 1e-4}),
+        StepMeasurement(2, TRACK, {**TOSS_MEASURED, "landing_position": np.array([0.005, 0.86, 0.05]),
+                                   "landing_error_m": toss_error}),
     ], simulated_time_s=3.0)
 
 
@@ -82,9 +99,12 @@ def test_run_report_has_exactly_the_documented_keys():
     box, grab, toss = (s["outcome"] for s in d["steps"])
     assert {"desired_tilt_rad", "final_tilt_rad", "tilted"} <= set(box) and box["tilted"] is True
     assert {"arrival_time_difference_s", "impact_velocities_m_s", "held"} <= set(grab) and grab["held"] is True
-    assert set(toss) == {"target_position", "predicted_landing_position", "landing_position", "landing_error_m",
-                         "desired_landing_velocity", "landing_velocity"}
+    assert set(toss) == set(TOSS_PREDICTION) | set(TOSS_MEASURED) | {"landing_position", "landing_error_m"}
     assert toss["landing_position"] == [0.005, 0.86, 0.05]
+    # a prediction is never replaced by a measurement: both are there, under their own names
+    assert toss["predicted_release_position"] == [0.0, 0.5, 0.3] and toss["release_position"] == [0.0, 0.5, 0.3]
+    assert toss["predicted_flight_time_s"] == 0.35 and toss["flight_time_s"] == 0.36
+    assert [s["warnings"] for s in d["steps"]] == [[], [], ["v unreachable"]]
 
 
 def test_plan_report_has_predicted_fields_only():
@@ -95,8 +115,10 @@ def test_plan_report_has_predicted_fields_only():
         assert set(s) == STEP_KEYS - {"tracking"}
     box, grab, toss = (s["outcome"] for s in d["steps"])
     assert set(box) == {"desired_tilt_rad", "impact_speed_m_s"}
-    assert set(toss) == {"target_position", "predicted_landing_position", "desired_landing_velocity"}
-    assert "held" not in grab
+    assert set(toss) == set(TOSS_PREDICTION)
+    assert "held" not in grab and set(grab) == {"predicted_arrival_time_difference_s",
+                                                     "predicted_impact_velocities_m_s"}
+    assert d["steps"][2]["warnings"] == ["v unreachable"]
     assert d["steps"][0]["via_points"][0]["q"] == Q
 
 
@@ -156,8 +178,18 @@ def test_render_table_shows_every_step():
     console = Console(file=buf, width=200, force_terminal=False)
     render_table(run_report(TASK, _plan(), _sim(), 3, planning_time_s=0.5, wall_time_s=4.0), console)
     out = buf.getvalue()
-    for text in ("box", "grab", "toss", "left, right", "1.550", "0.012", "success", "simulated 3.00 s"):
+    for text in ("box", "grab", "toss", "left, right", "1.550", "0.012", "success", "simulated 3.00 s",
+                 "warning: v unreachable"):
         assert text in out, text
     buf = io.StringIO()
     render_table(plan_report(TASK, _plan(), 3, 0.5), Console(file=buf, width=200))
     assert "tracking" not in buf.getvalue() and "toss" in buf.getvalue()
+
+
+def test_declared_fields_missing_from_a_plan_are_null_with_a_note():
+    plan = _plan()
+    plan.steps[2] = _step(2, "toss", ["left"], {"target_position": [0.0, 0.85, 0.05]})
+    d = json.loads(plan_report(TASK, plan, 3, 0.5).to_json())
+    toss = d["steps"][2]
+    assert toss["outcome"]["predicted_landing_velocity"] is None
+    assert "outcome.predicted_landing_velocity was not predicted (null)" in toss["message"]

@@ -23,6 +23,7 @@ Log times are simulation times (t = 0 is the start of the sequence) in nanosecon
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -279,8 +280,8 @@ class McapRecorder:
         text = f"step {event.step_index}: {event.kind} (robots: {robots}"
         text += f"; object: {event.object})" if event.object else ")"
         text += f" planned at {event.time_s:.4f} s"
-        if event.data:
-            text += "; data: " + ", ".join(sorted(str(k) for k in event.data))
+        if event.data is not None:
+            text += "; data: " + ", ".join(sorted(f.name for f in dataclasses.fields(event.data)))
         self._put("/events", t, S.log(_ns(t), text, name=f"impactctl.step{event.step_index}.{event.kind}"))
 
     # ------------------------------------------------------------------ writing

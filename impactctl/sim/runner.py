@@ -2,23 +2,26 @@
 
 Per tick (t = k dt): fire the events due (attach, release, contact, lift, impact), read the arms' joint
 states, evaluate the references, solve the tracking QP (eq. 23) with the squeeze feed-forward, apply the
-torques, record, step the physics, feed the outcome monitors. After the plan's end the arms hold their
-final reference for ``settle_time_s``, and longer while a monitor is not done (landing not seen, parcel
-not settled, lift not checked), up to ``TAIL_MARGIN_S`` more.
+torques, record, step the physics, feed the steps' monitors (each skill's own,
+:meth:`impactctl.skills.base.Skill.monitor`), check the divergence bounds
+(:mod:`impactctl.sim.outcomes`). After the plan's end the arms hold their final reference for
+``settle_time_s``, and longer while a monitor is not done (landing not seen, parcel not settled, lift not
+checked), up to ``TAIL_MARGIN_S`` more. A run that leaves the divergence bounds stops at once.
 
 Events (see :mod:`impactctl.sim.world` for the tool models):
 * ``attach``: from the start of the attaching step the hand and fingers do not collide with the object
   (the suction cup is at the tool point); at the event, a suction constraint at the planned
-  ``tool_T_object`` (event data; else the measured relative pose). If the planned grasp is farther than
+  ``tool_T_object`` (:class:`~impactctl.skills.payloads.AttachData`; else the measured relative pose).
+  If the planned grasp is farther than
   ``ATTACH_SNAP_M``/``ATTACH_SNAP_RAD`` from the object's real pose (the tool missed), the grasp is made
   where the object is; the step outcome reports ``attach_offset_m``/``attach_offset_rad``. The object's
   mass and inertia are added to the holding arm's dynamics model in the tracker.
 * ``release``: ``TimedEvent.time_s`` is the *command* time (shifted earlier by the suction cup's delay); the
-  cup lets go ``release_delay_s`` later (event data, else the gap to the step's matching release
-  via-point). Squeeze forces of the releasing arms stop at the command.
+  cup lets go ``release_delay_s`` later (:class:`~impactctl.skills.payloads.ReleaseData`). Squeeze forces
+  of the releasing arms stop at the command. Monitors see the release when the object really lets go.
 * ``contact`` (grab): every arm in the event adds a task-space squeeze force Jᵀ (F n) along the pad's
-  inward normal n (event ``normals``, oriented towards the object, kept fixed in the object frame),
-  F = ``squeeze_force``, until the object is released.
+  inward normal n (:class:`~impactctl.skills.payloads.ContactData` ``normals``, oriented towards the
+  object, kept fixed in the object frame), F = ``squeeze_force``, until the object is released.
 * ``lift``: the object's mass (shared equally) is added to the holding arms' dynamics models.
 * ``impact``: recorded only (boxing needs no mode switch).
 """
@@ -28,15 +31,27 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from impactctl.errors import SimulationError
-from impactctl.sim.outcomes import (TILT_TOLERANCE_RAD, BoxMonitor, GrabMonitor, TossMonitor)
+from impactctl.plan_types import SequencePlan, TimedEvent
+from impactctl.sim.outcomes import (
+    AttachOffset,
+    Divergence,
+    DivergenceGuard,
+    Recorder,
+    SimResult,
+    StepResult,
+    TrackingStats,
+    WorldView,
+)
 from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world, matrix_from_quat, pose_matrix
+from impactctl.skills import registry
+from impactctl.skills.lifecycle import Monitor, MonitorContext, SimEvent
+from impactctl.skills.payloads import AttachData, ContactData, ReleaseData
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
 TAIL_MARGIN_S = 1.0
@@ -48,79 +63,11 @@ ATTACH_SNAP_RAD = 0.05
 SKIP_UNCONSTRAINED = True
 
 
-@dataclass(frozen=True)
-class TrackingStats:
-    """Tracking quality of one step (its arms, over its time window) [rad, rad/s, m, m/s]."""
-
-    max_position_error_rad: float
-    max_velocity_error_rad_s: float
-    via_point_position_error_m: float | None
-    via_point_velocity_error_m_s: float | None
-
-    def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """Measured results of one step: tracking and the skill's measured outcome fields."""
-
-    index: int
-    skill: str
-    robots: tuple[str, ...]
-    tracking: TrackingStats
-    outcome: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class SimResult:
-    """A whole simulated run.
-
-    Attributes:
-        steps: One result per plan step.
-        simulated_time_s: Simulated time [s] (plan duration + tail).
-        wall_time_s: Wall-clock time of the tick loop [s].
-        ticks: Number of 1 kHz ticks.
-        qp_solves: Ticks on which OSQP was called (the others were unconstrained).
-        cpu_time_s: CPU time of this process during the tick loop [s] (wall time minus waiting for a
-            shared core).
-    """
-
-    steps: list[StepResult]
-    simulated_time_s: float
-    wall_time_s: float
-    ticks: int
-    qp_solves: int = 0
-    cpu_time_s: float = 0.0
-
-    @property
-    def ticks_per_s(self) -> float:
-        return self.ticks / self.wall_time_s if self.wall_time_s > 0 else float("inf")
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.simulated_time_s / self.wall_time_s if self.wall_time_s > 0 else float("inf")
-
-
-def _as_T(value) -> np.ndarray:
+def _as_T(value: Any) -> np.ndarray:
     T = np.asarray(value, dtype=float)
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise SimulationError(f"tool_T_object {np.asarray(value).tolist()} is not a finite 4x4 matrix")
     return T
-
-
-def _per_robot(value, robots: tuple[str, ...], robot: str):
-    """Event data given per robot as a dict, as a list aligned with ``robots``, or one value for all."""
-    if value is None:
-        return None
-    if isinstance(value, dict):
-        return value.get(robot)
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 3 and arr.shape[0] == len(robots):  # one 4x4 per robot
-        return arr[robots.index(robot)]
-    if arr.ndim == 2 and arr.shape != (4, 4) and arr.shape[0] == len(robots):  # one vector per robot
-        return arr[robots.index(robot)]
-    return arr
 
 
 class _References:
@@ -131,7 +78,7 @@ class _References:
     current piece index instead of searching.
     """
 
-    def __init__(self, plan, slices: dict[str, slice]) -> None:
+    def __init__(self, plan: SequencePlan, slices: dict[str, slice]) -> None:
         self.plan = plan
         self.names = list(plan.arm_names)
         self.slices = slices
@@ -168,7 +115,8 @@ class _References:
 
 
 class _Run:
-    def __init__(self, task, cell, plan, world, progress, recorder) -> None:
+    def __init__(self, task: Any, cell: Any, plan: SequencePlan, world: Any,
+                 progress: Callable[[float], None] | None, recorder: Recorder | None) -> None:
         self.task, self.cell, self.plan, self.world = task, cell, plan, world
         self.progress, self.recorder = progress, recorder
         self.dt = world.dt
@@ -179,7 +127,7 @@ class _Run:
         self.n = self.tracker.n
         self.squeeze: dict[str, tuple[str, float, np.ndarray]] = {}  # arm -> (object, F [N], n in object frame)
         self.holders: dict[str, tuple[str, ...]] = {}  # object -> arms carrying its mass in the tracker
-        self.deferred: list[tuple[float, Any]] = []  # (time, release event) the suction cup lets go at
+        self.deferred: list[tuple[float, TimedEvent]] = []  # (time, release event) the suction cup lets go at
         self.events = sorted(plan.events, key=lambda e: e.time_s)
         self.ev_i = 0
         # Suction grasps: the cup sits at the tool point, so the hand and fingers must not collide with
@@ -188,8 +136,16 @@ class _Run:
         self.pre_attach = sorted((starts.get(e.step_index, 0.0), a, e.object) for e in self.events
                                  if e.kind == "attach" and e.object is not None for a in e.robots)
         self.pending: set[tuple[str, str]] = set()
-        self.attach_info: dict[int, dict] = {}
-        self._monitors()
+        self.attach_info: dict[int, AttachOffset] = {}
+        self.view = WorldView(world, cell, self.sl)
+        ctx = MonitorContext(dt=self.dt, settle_time_s=float(task.sim.settle_time_s))
+        self.monitors: dict[int, Monitor] = {}
+        for st in plan.steps:
+            mon = registry.get(st.skill).monitor(st, ctx)
+            if mon is not None:
+                self.monitors[st.index] = mon
+        joint_names = [f"{a} joint {j + 1}" for a in self.names for j in range(self.sl[a].stop - self.sl[a].start)]
+        self.guard = DivergenceGuard(world, joint_names, self._step_at)
         self._vias()
         for name, obj in plan.initial.objects.items():
             if obj.held_by:
@@ -197,26 +153,6 @@ class _Run:
                     self._add_payload(arm, name, _as_T(obj.tool_T_object[arm]), len(obj.held_by))
 
     # ------------------------------------------------------------------ setup
-    def _monitors(self) -> None:
-        self.toss: dict[int, TossMonitor] = {}
-        self.box: dict[int, BoxMonitor] = {}
-        self.grab: dict[int, GrabMonitor] = {}
-        self.step_t0: dict[int, float] = {}
-        for st in self.plan.steps:
-            self.step_t0[st.index] = st.t_start_s
-            evs = [e for e in self.plan.events if e.step_index == st.index and e.object is not None]
-            obj = st.data.get("object") or (evs[0].object if evs else None)
-            if obj is None or obj not in self.world.objects:
-                continue
-            if st.skill == "toss" and st.prediction.get("target_position") is not None:
-                self.toss[st.index] = TossMonitor(obj, st.prediction["target_position"])
-            elif st.skill == "box":
-                self.box[st.index] = BoxMonitor(obj, st.data.get("axis"), st.prediction.get("desired_tilt_rad"),
-                                                float(st.data.get("tilt_tolerance_rad", TILT_TOLERANCE_RAD)),
-                                                float(self.task.sim.settle_time_s), self.dt)
-            elif st.skill == "grab":
-                self.grab[st.index] = GrabMonitor(obj, tuple(st.robots), st.t_start_s)
-
     def _vias(self) -> None:
         """Via-points to measure: (time, step, robot, planned tool position, planned tool velocity)."""
         rows = []
@@ -230,8 +166,13 @@ class _Run:
         self.via_i = 0
         self.via_err: dict[int, list[tuple[float, float]]] = {}
 
+    def _step_at(self, t: float) -> int:
+        """The step whose time window contains ``t`` [s] (the last one after the plan's end)."""
+        started = [st.index for st in self.plan.steps if st.t_start_s <= t + 1e-9]
+        return started[-1] if started else self.plan.steps[0].index
+
     # ------------------------------------------------------------------ helpers
-    def _tool_T(self, arm: str, q_arm) -> np.ndarray:
+    def _tool_T(self, arm: str, q_arm: np.ndarray) -> np.ndarray:
         M = self.cell.arms[arm].fk(q_arm)
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = M.rotation, M.translation
@@ -249,6 +190,12 @@ class _Run:
         for arm in self.holders.pop(obj, ()):
             self.tracker.clear_payload(arm)
 
+    def _tell(self, kind: Any, t: float, ev: TimedEvent) -> None:
+        """Every monitor sees the event as it happened (time t [s])."""
+        seen = SimEvent(kind, t, ev.object, tuple(ev.robots), ev.step_index)
+        for m in self.monitors.values():
+            m.on_event(seen, self.view)
+
     # ------------------------------------------------------------------ events
     def _fire(self, t: float, q: np.ndarray) -> None:
         while self.pre_attach and self.pre_attach[0][0] <= t + 1e-9:
@@ -260,16 +207,23 @@ class _Run:
             self.ev_i += 1
             if self.recorder is not None:
                 self.recorder.on_event(t, ev)
-            getattr(self, f"_on_{ev.kind}", self._on_other)(t, ev, q)
+            handler = {"attach": self._on_attach, "release": self._on_release, "contact": self._on_contact,
+                       "lift": self._on_lift}.get(ev.kind)
+            if handler is not None:
+                handler(t, ev, q)
+            if ev.kind != "release":  # a release is seen when the object lets go (_detach)
+                self._tell(ev.kind, t, ev)
         for item in [d for d in self.deferred if d[0] <= t + 1e-9]:
             self.deferred.remove(item)
             self._detach(t, item[1])
 
-    def _on_attach(self, t, ev, q) -> None:
+    def _on_attach(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
         obj = ev.object
+        assert obj is not None
         T_now = self._object_T(obj)
+        planned = ev.data.tool_T_object if isinstance(ev.data, AttachData) else {}
         for arm in ev.robots:
-            given = _per_robot(ev.data.get("tool_T_object"), tuple(ev.robots), arm)
+            given = planned.get(arm)
             T_tool = self._tool_T(arm, q[self.sl[arm]])
             measured = np.linalg.inv(T_tool) @ T_now
             rel = _as_T(given) if given is not None else measured
@@ -281,82 +235,58 @@ class _Run:
             snap = off_m <= ATTACH_SNAP_M and off_rad <= ATTACH_SNAP_RAD
             if not snap:
                 rel = measured
-            self.attach_info.setdefault(ev.step_index, {}).update(
-                {"attach_offset_m": off_m, "attach_offset_rad": off_rad,
-                 "attached_at": "planned" if snap else "measured"})
+            self.attach_info[ev.step_index] = AttachOffset(off_m, off_rad, "planned" if snap else "measured")
             self.world.attach(arm, obj, T_tool @ rel)
             self.pending.discard((arm, obj))
             self._add_payload(arm, obj, rel, len(ev.robots))
 
-    def _on_release(self, t, ev, q) -> None:
-        delay = ev.data.get("release_delay_s")
-        if delay is None:  # the gap to the step's release via-point is the suction cup's delay
-            st = next((s for s in self.plan.steps if s.index == ev.step_index), None)
-            times = [float(v["time_s"]) for v in (st.via_points if st else []) if v.get("event") == "release"]
-            later = [x for x in times if x >= ev.time_s - 1e-9]
-            delay = (min(later) - ev.time_s) if later else 0.0
-        if delay > 0.5 * self.dt and self.world.attached(ev.object):
+    def _on_release(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
+        delay = ev.data.release_delay_s if isinstance(ev.data, ReleaseData) else 0.0
+        if delay > 0.5 * self.dt and ev.object is not None and self.world.attached(ev.object):
             self.deferred.append((ev.time_s + float(delay), ev))
         else:
             self._detach(t, ev)
 
-    def _detach(self, t, ev) -> None:
+    def _detach(self, t: float, ev: TimedEvent) -> None:
         obj = ev.object
+        assert obj is not None
         for arm in ev.robots:
             if self.squeeze.pop(arm, None) is not None:
                 # two pads let go by opening: their contact with the parcel is off until they are apart
                 # (world.restore_collisions), instead of dragging it by the residual squeeze
                 self.world.set_tool_collision(arm, obj, False)
-        for m in self.grab.values():
-            if m.obj == obj:
-                m.on_release(t)
         self.world.release(obj)
         self._drop_payload(obj)
-        pos, _ = self.world.object_pose(obj)
-        vel, _ = self.world.object_velocity(obj)
-        for m in self.toss.values():
-            if m.obj == obj and m.released_at is None:
-                m.on_release(t, pos, vel)
+        self._tell("release", t, ev)
 
-    def _on_contact(self, t, ev, q) -> None:
+    def _on_contact(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
         obj = ev.object
-        F = float(ev.data.get("squeeze_force", 0.0))
-        if not (math.isfinite(F) and F >= 0):
-            raise SimulationError(f"squeeze_force {F} must be a finite value >= 0")
+        assert obj is not None
+        data = ev.data if isinstance(ev.data, ContactData) else ContactData(0.0, {})
         T_obj = self._object_T(obj)
         for arm in ev.robots:
             p_tool = self._tool_T(arm, q[self.sl[arm]])[:3, 3]
             inward = T_obj[:3, 3] - p_tool
-            given = _per_robot(ev.data.get("normals"), tuple(ev.robots), arm)
+            given = data.normals.get(arm)
             n = np.asarray(given, dtype=float).reshape(3) if given is not None else inward
             if not (np.isfinite(n).all() and np.linalg.norm(n) > 0):
                 raise SimulationError(f"squeeze normal {n.tolist()} of {arm} is not a finite nonzero vector")
             n = n / np.linalg.norm(n)
             if np.dot(n, inward) < 0:
                 n = -n  # the pad pushes into the object
-            if F > 0:
-                self.squeeze[arm] = (obj, F, T_obj[:3, :3].T @ n)
+            if data.squeeze_force > 0:
+                self.squeeze[arm] = (obj, float(data.squeeze_force), T_obj[:3, :3].T @ n)
 
-    def _on_lift(self, t, ev, q) -> None:
+    def _on_lift(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
         obj = ev.object
+        assert obj is not None
         T_obj = self._object_T(obj)
         for arm in ev.robots:
             rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
             self._add_payload(arm, obj, rel, len(ev.robots))
-        for m in self.grab.values():
-            if m.obj == obj:
-                m.on_lift(t)
-
-    def _on_impact(self, t, ev, q) -> None:
-        m = self.box.get(ev.step_index)
-        if m is not None:
-            m.on_impact(t)
-
-    def _on_other(self, t, ev, q) -> None:
-        pass
 
     # ------------------------------------------------------------------ one run
-    def run(self):
+    def run(self) -> SimResult:
         plan, world, tracker, dt = self.plan, self.world, self.tracker, self.dt
         names, sl, n = self.names, self.sl, self.n
         end_plan = plan.duration_s
@@ -376,6 +306,7 @@ class _Run:
         tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
         arms = {a: self.cell.arms[a] for a in names}
         refs = _References(plan, sl)
+        stopped: Divergence | None = None
         qp_solves = 0
         k = 0
         wall0 = time.perf_counter()
@@ -390,6 +321,7 @@ class _Run:
                 world.read_arm_into(a, q, qd, sl[a])
             if not math.isfinite(q.sum() + qd.sum()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
+            self.view.set_state(q, qd)
             self._fire(t, q)
             refs.fill(t, q_ref, qd_ref, qdd_ref)
             tau_ff = None
@@ -412,23 +344,27 @@ class _Run:
                 self._record(t, q, qd, q_ref, qd_ref, qdd_ref, out)
             world.step()
             k += 1
-            self._sample(k * dt, q, qd)
+            for m in self.monitors.values():
+                m.sample(k * dt, self.view)
+            stopped = self.guard.check(k * dt, e_q[k - 1])
+            if stopped is not None:
+                break
             if world._no_collide and k % 20 == 0:
                 world.restore_collisions(keep=self.pending)
             if self.progress is not None and k % 100 == 0:
                 self.progress(min(1.0, k * dt / max(end_plan, dt)))
         wall = time.perf_counter() - wall0
         self.cpu_time_s = time.process_time() - cpu0
-        self._finalize(k * dt)
+        for m in self.monitors.values():
+            m.finish(k * dt, self.view)
         if self.progress is not None:
             self.progress(1.0)
-        return self._results(e_q[:k], e_qd[:k], k, wall, qp_solves)
+        return self._results(e_q[:k], e_qd[:k], k, wall, qp_solves, stopped)
 
     def _monitors_done(self) -> bool:
-        return (all(m.done for m in self.toss.values()) and all(m.done for m in self.box.values())
-                and all(m.done or m.lift_at is None for m in self.grab.values()))
+        return all(m.done for m in self.monitors.values())
 
-    def _measure_via(self, q, qd) -> None:
+    def _measure_via(self, q: np.ndarray, qd: np.ndarray) -> None:
         t_v, step, robot, p_plan, v_plan = self.via_rows[self.via_i]
         self.via_i += 1
         arm = self.cell.arms[robot]
@@ -438,42 +374,9 @@ class _Run:
         self.via_err.setdefault(step, []).append((float(np.linalg.norm(p_meas - p_plan)),
                                                   float(np.linalg.norm(v_meas - v_plan))))
 
-    def _sample(self, t: float, q, qd) -> None:
-        """Feed the monitors with the state after the physics step (time t); q, qd: the state the
-        torques of this step were computed from."""
-        world = self.world
-        for m in self.toss.values():
-            if m.released_at is not None and not m.done:
-                pos, _ = world.object_pose(m.obj)
-                v, _ = world.object_velocity(m.obj)
-                m.update(t, pos, v)
-        for idx, m in self.box.items():
-            if not m.done and t >= self.step_t0[idx]:
-                _, quat = world.object_pose(m.obj)
-                v, w = world.object_velocity(m.obj)
-                m.update(t, quat, v, w)
-        for m in self.grab.values():
-            if m.done or t < m.t_start:
-                continue
-            if m.needs_contacts:
-                for a in m.arms:
-                    if a not in m.contact_at and world.tool_contacts(a, m.obj) > 0:
-                        s = self.sl[a]
-                        v_tool = (self.cell.arms[a].jacobian(q[s]) @ qd[s])[:3]  # just before the impact
-                        m.on_contact(t, a, float(np.linalg.norm(v_tool)))
-            if m.lift_at is not None:
-                pos, _ = world.object_pose(m.obj)
-                tools = [self.cell.arms[a].fk(q[self.sl[a]]).translation for a in m.arms]
-                touching = all(world.tool_contacts(a, m.obj) > 0 for a in m.arms)
-                m.update(t, pos, tools, touching)
-
-    def _finalize(self, t: float) -> None:
-        for m in self.box.values():
-            if not m.done:
-                _, quat = self.world.object_pose(m.obj)
-                m.finalize(t, quat)
-
-    def _record(self, t, q, qd, q_ref, qd_ref, qdd_ref, out) -> None:
+    def _record(self, t: float, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
+                qdd_ref: np.ndarray, out: Any) -> None:
+        assert self.recorder is not None
         sl = self.sl
         states = {a: (q[sl[a]].copy(), qd[sl[a]].copy(), out.qdd[sl[a]].copy(), out.tau[sl[a]].copy())
                   for a in self.names}
@@ -482,10 +385,13 @@ class _Run:
                  for name in self.world.objects}
         self.recorder.on_tick(t, states, refs, poses)
 
-    def _results(self, e_q, e_qd, ticks, wall, qp_solves) -> SimResult:
+    def _results(self, e_q: np.ndarray, e_qd: np.ndarray, ticks: int, wall: float, qp_solves: int,
+                 stopped: Divergence | None) -> SimResult:
         dt = self.dt
         steps = []
         for st in self.plan.steps:
+            if stopped is not None and st.index > stopped.step_index:
+                break  # not executed
             i0 = max(int(math.floor(st.t_start_s / dt)), 0)
             i1 = min(int(math.ceil(st.t_end_s / dt)) + 1, ticks)
             cols = np.concatenate([np.arange(self.sl[a].start, self.sl[a].stop) for a in st.robots]) \
@@ -495,20 +401,14 @@ class _Run:
             vias = self.via_err.get(st.index, [])
             tracking = TrackingStats(eq, eqd, max((v[0] for v in vias), default=None),
                                      max((v[1] for v in vias), default=None))
-            outcome: dict[str, Any] = {}
-            if st.index in self.toss:
-                outcome = self.toss[st.index].result().to_dict()
-            elif st.index in self.box:
-                outcome = self.box[st.index].result().to_dict()
-            elif st.index in self.grab:
-                outcome = self.grab[st.index].result().to_dict()
-            outcome.update(self.attach_info.get(st.index, {}))
-            steps.append(StepResult(st.index, st.skill, tuple(st.robots), tracking, outcome))
-        return SimResult(steps, ticks * dt, wall, ticks, qp_solves, self.cpu_time_s)
+            mon = self.monitors.get(st.index)
+            steps.append(StepResult(st.index, st.skill, tuple(st.robots), tracking,
+                                    None if mon is None else mon.result(), self.attach_info.get(st.index)))
+        return SimResult(steps, ticks * dt, wall, ticks, qp_solves, self.cpu_time_s, stopped)
 
 
-def run_sequence(task, cell, plan, *, gui: bool = False, progress: Callable[[float], None] | None = None,
-                 recorder=None) -> SimResult:
+def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,
+                 progress: Callable[[float], None] | None = None, recorder: Recorder | None = None) -> SimResult:
     """Simulate ``plan`` on ``task``'s world with the 1 kHz tracking QP and measure every step.
 
     Args:
@@ -517,9 +417,10 @@ def run_sequence(task, cell, plan, *, gui: bool = False, progress: Callable[[flo
         plan: The :class:`impactctl.plan_types.SequencePlan` to execute.
         gui: Open the PyBullet GUI (also when ``task.sim.gui``).
         progress: Called with the fraction of the plan simulated, every 100 ticks.
-        recorder: Optional; ``recorder.on_tick(t, arm_states, refs, object_poses)`` every tick with
-            ``arm_states[arm] = (q, qd, qdd_cmd, tau)``, ``refs[arm] = (q_ref, qd_ref, qdd_ref)``,
-            ``object_poses[name] = (position, quat_xyzw)``; ``recorder.on_event(t, event)`` per TimedEvent.
+        recorder: Optional log (:class:`impactctl.sim.outcomes.Recorder`).
+
+    Returns:
+        The per-step measurements; ``stopped`` is set when the divergence guard ended the run early.
 
     Raises:
         TrackingError: The tracking QP became infeasible (names the tick and the constraint).
@@ -530,3 +431,7 @@ def run_sequence(task, cell, plan, *, gui: bool = False, progress: Callable[[flo
         return _Run(task, cell, plan, world, progress, recorder).run()
     finally:
         world.close()
+
+
+__all__ = ["ATTACH_SNAP_M", "ATTACH_SNAP_RAD", "TAIL_MARGIN_S", "Recorder", "SimResult", "StepResult", "TrackingStats",
+           "run_sequence"]

@@ -239,6 +239,21 @@ class SimWorld:
         pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
         return sum(1 for pt in pts if pt[3] in h.pad_links)
 
+    def largest_contact_force(self) -> tuple[float, str, str]:
+        """(normal force [N] summed over the contact points of the pair of bodies that press hardest on
+        each other in the last step, name of one body, name of the other); (0, "", "") without contacts."""
+        totals: dict[tuple[int, int], float] = {}
+        for pt in self.p.getContactPoints(physicsClientId=self.client):
+            key = (min(pt[1], pt[2]), max(pt[1], pt[2]))
+            totals[key] = totals.get(key, 0.0) + float(pt[9])
+        if not totals:
+            return 0.0, "", ""
+        (a, b), force = max(totals.items(), key=lambda kv: kv[1])
+        names = {self.ground: "the ground", **{h.body: n for n, h in self.arms.items()},
+                 **{body: n for n, body in self.objects.items()},
+                 **{body: n for n, bodies in self.fixtures.items() for body in bodies}}
+        return force, names.get(a, f"body {a}"), names.get(b, f"body {b}")
+
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)

@@ -9,6 +9,11 @@ Data flow per step (:mod:`impactctl.sequencer`):
 ``Skill.plan(step, SkillContext) -> SkillPlan``; the sequencer plans from the world's current robot states
 through ``SkillPlan.via_points`` (each has alternative candidate states; the cheapest wins) and then to the
 retreat states, and updates the world with ``SkillPlan.objects_after``.
+
+After planning, the same skill measures and judges its step (:mod:`impactctl.skills.lifecycle`):
+``Skill.monitor(record, MonitorContext) -> Monitor`` is fed by the simulation, ``Skill.judge`` turns the
+measured outcome into a :class:`~impactctl.skills.lifecycle.Verdict`, and ``Skill.outcome_fields`` /
+``Skill.summarize`` say what the report and the table show.
 """
 
 from __future__ import annotations
@@ -20,10 +25,14 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, OutcomeFields, TrackingStats, Verdict, fmt
+from impactctl.skills.payloads import EventData
 from impactctl.types import JointState
 
 if TYPE_CHECKING:  # heavy imports only for type checkers
+    from impactctl.plan_types import StepRecord
     from impactctl.robot import Cell
+    from impactctl.skills.cooperative import ObjectTarget
     from impactctl.taskfile import TaskFile
 
 Event = Literal["attach", "release", "impact", "contact", "lift"]
@@ -111,6 +120,8 @@ class ViaPoint:
         candidate_predictions: Optional, per candidate, the prediction fields (and ``data`` entries
             under the key ``"data"``) that hold when the planner picks that candidate; the sequencer
             merges the chosen one into the step's prediction.
+        event_data: The event's payload for the simulation (attach grasp, squeeze force, ...); a release
+            without one gets ``ReleaseData(event_delay_s)``.
     """
 
     robots: tuple[str, ...]
@@ -121,6 +132,7 @@ class ViaPoint:
     tool_positions: tuple[tuple[np.ndarray, ...], ...] = ()
     event_delay_s: float = 0.0
     candidate_predictions: tuple[dict[str, Any], ...] = ()
+    event_data: EventData | None = None
 
 
 @dataclass(frozen=True)
@@ -134,7 +146,12 @@ class SkillPlan:
         prediction: Predicted outcome fields of the run report (JSON-serialisable).
         objects_after: Predicted object states once the step is over (e.g. the parcel tilted,
             held, or landed).
-        data: Skill-specific values the simulation needs (e.g. impact point, squeeze force).
+        data: Skill-specific values for the skill's own monitor and for the log (e.g. the predicted arc);
+            no other stage reads them.
+        warnings: What the skill could not do as asked (e.g. a request clamped to a limit), one line each;
+            shown on the step in ``plan --json`` and the run report.
+        carry_targets: Object states (pose, twist) a via-point may carry an object held by two arms to,
+            best first (the sequencer plans those legs in the object's task space).
     """
 
     via_points: tuple[ViaPoint, ...]
@@ -142,6 +159,8 @@ class SkillPlan:
     prediction: dict[str, Any]
     objects_after: dict[str, ObjectState]
     data: dict[str, Any] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    carry_targets: tuple[ObjectTarget, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -156,8 +175,8 @@ class SkillContext:
         rng: Random generator for IK restarts and initial guesses.
     """
 
-    cell: "Cell"
-    task: "TaskFile"
+    cell: Cell
+    task: TaskFile
     world: WorldState
     step_index: int
     rng: np.random.Generator
@@ -177,13 +196,15 @@ class StepIssue:
 
 
 class Skill(ABC):
-    """A skill plugin. Subclasses set ``name``, ``summary`` and ``Step`` (their pydantic step model)."""
+    """A skill plugin. Subclasses set ``name``, ``summary`` and ``Step`` (their pydantic step model), and
+    ``outcome_fields``; they override ``monitor``/``judge``/``summarize`` when they measure an outcome."""
 
     name: ClassVar[str]
     summary: ClassVar[str]
     Step: ClassVar[type[StepModel]]
+    outcome_fields: ClassVar[OutcomeFields] = OutcomeFields()
 
-    def check(self, step: StepModel, task: "TaskFile") -> list[StepIssue]:
+    def check(self, step: StepModel, task: TaskFile) -> list[StepIssue]:
         """Physics checks that need no planning (run by ``impactctl validate``). Default: none."""
         return []
 
@@ -195,3 +216,22 @@ class Skill(ABC):
             UnreachableTarget: The task-space goal cannot be reached (message names the closest).
             InfeasibleSkill: The skill's physical conditions are violated (message names the condition).
         """
+
+    def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:
+        """The step's outcome monitor for the simulation, or None when it measures nothing but tracking."""
+        return None
+
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None,
+              tracking: TrackingStats) -> Verdict:
+        """The measured outcome (None without a monitor) and the tracking against the step's tolerances.
+        Default: ok (nothing is promised beyond following the plan)."""
+        return Verdict()
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        """One table cell: the key outcome numbers (``measured=False``: the prediction only)."""
+        fields = self.outcome_fields
+        keys = (fields.measured + fields.predicted) if measured else fields.predicted
+        if not keys:  # nothing declared: the first few scalar fields
+            keys = tuple(k for k, v in outcome.items() if v is None or isinstance(v, (int, float, bool)))[:4]
+        shown = [f"{k} {fmt(outcome.get(k))}" for k in keys if k in outcome]
+        return ", ".join(shown) or "—"

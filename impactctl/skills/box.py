@@ -8,14 +8,22 @@ normal), the tool twist [v_M+; 0], one candidate per IK solution whose joint vel
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
-from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills import box_outcome
+from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.boxing import BoxingPrediction, boxing_impulse
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, tool_orientations, transform
+from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
+from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import BoxStep
 from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
 
 #: Which step field a violated condition is reported on by ``check``.
 _FIELD = {"tilt": "tilt", "eq. 20": "impact_height_ratio", "eq. 19 (thickness)": "impact_height_ratio",
@@ -45,6 +53,7 @@ class BoxSkill(Skill):
     name = "box"
     summary = "tilt a resting parcel about its far bottom edge with one impulse (paper sec. VI)"
     Step = BoxStep
+    outcome_fields = box_outcome.FIELDS
 
     def check(self, step: BoxStep, task) -> list[StepIssue]:
         """Eqs. 14, 19-22 at the object's task-file pose (skipped when an earlier step moves it)."""
@@ -116,7 +125,8 @@ class BoxSkill(Skill):
         cands.sort(key=lambda c: float(np.linalg.norm(c.q - q_now)))
         cands = cands[:n_max]
         via = ViaPoint((step.robot,), tuple(cands), event="impact", label="impact",
-                       tool_twists=tuple((twist,) for _ in cands), tool_positions=tuple((M,) for _ in cands))
+                       tool_twists=tuple((twist,) for _ in cands), tool_positions=tuple((M,) for _ in cands),
+                       event_data=ImpactData(impact_point=M, tool_velocity=v_tool))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")
         if not arm.within_limits(safe):
             raise InfeasibleSkill(f"safe_q = {list(safe)} is outside the joint limits", condition="safe_q")
@@ -125,8 +135,18 @@ class BoxSkill(Skill):
                       "contact_point_velocity": v_M.tolist(), "tool_velocity_model": model,
                       "omega_plus": pred.omega_plus, "energy_margin": pred.energy_margin, "psi_rad": pred.psi,
                       "predicted_pose_after": Ta.tolist()}
-        data = {"impact_point": M, "push_direction": u, "pivot": pred.pivot, "axis": pred.axis,
+        data = {"object": step.object, "impact_point": M, "push_direction": u, "pivot": pred.pivot, "axis": pred.axis,
                 "omega_plus": pred.omega_plus, "impact_velocity": v_tool, "tool_impulse": pred.tool_impulse,
                 "conditions": {c.name: c.ok for c in pred.conditions}}
         after = ObjectState(step.object, Pose(Ta[:3, 3], Ta[:3, :3]), resting=True)
         return SkillPlan((via,), {step.robot: JointState(safe)}, prediction, {step.object: after}, data)
+
+    # ------------------------------------------------------------------ lifecycle (box_outcome)
+    def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:
+        return box_outcome.box_monitor(record, ctx)
+
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        return box_outcome.judge_box(step, record, outcome, tracking)
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        return box_outcome.summarize_box(outcome, measured)

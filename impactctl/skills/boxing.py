@@ -59,7 +59,7 @@ class Condition:
     message: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class BoxingPrediction:
     """Result of :func:`boxing_impulse` (world frame unless stated; SI units).
 
@@ -262,5 +262,8 @@ def boxing_impulse(size, T_world_box, mass: float, inertia_com, friction: float,
     if tool_speed_limit is not None:
         conds.append(Condition("tool speed", v_norm <= tool_speed_limit,
                                f"|v_M+| = {v_norm:.3f} m/s exceeds the tool speed limit {tool_speed_limit} m/s"))
-    return BoxingPrediction(u, e, O, M, l, x_M, psi, d1, alpha1, d2, I_O, E_min, E, float(energy_margin), w, v_M,
-                            J_n, (R_u, R_z), need, F_mean, roll, float(tilt), pose_after, tuple(conds))
+    return BoxingPrediction(push_direction=u, axis=e, pivot=O, impact_point=M, impact_height=l, depth=x_M, psi=psi,
+                            d1=d1, alpha1=alpha1, d2=d2, inertia_pivot=I_O, energy_min=E_min, energy=E,
+                            energy_margin=float(energy_margin), omega_plus=w, impact_velocity=v_M, tool_impulse=J_n,
+                            table_impulse=(R_u, R_z), friction_needed=need, mean_force=F_mean,
+                            rollover_energy=roll, tilt=float(tilt), pose_after=pose_after, conditions=tuple(conds))

@@ -13,21 +13,28 @@
   impact velocity is clamped to that bound (with a warning in the prediction).
 * Hold: the pads' friction must carry the parcel during the lift: 2 μ F_squeeze >= m (g + a_lift).
 * Then lift by ``lift_height``: the second via-point (event ``lift``); the leg to it is a dual-arm carry in
-  the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``data["object_states"]``.
+  the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``SkillPlan.carry_targets``.
 """
 
 from __future__ import annotations
 
 import itertools
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
-from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
-from impactctl.skills.cooperative import CarryLimits, carry
+from impactctl.skills import grab_outcome
+from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
+from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
+from impactctl.skills.payloads import ContactData
 from impactctl.skills.steps import GrabStep
 from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
 
 GRAVITY = 9.81  # [m/s^2]
 #: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
@@ -114,6 +121,7 @@ class GrabSkill(Skill):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
     Step = GrabStep
+    outcome_fields = grab_outcome.FIELDS
 
     def check(self, step: GrabStep, task) -> list[StepIssue]:
         spec = task.objects.get(step.object)
@@ -212,19 +220,32 @@ class GrabSkill(Skill):
         c0, c1 = lift_pairs[0]
         grasps = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
         zero = np.zeros(6)
+        squeeze = ContactData(squeeze_force=float(step.squeeze_force), normals={a0: n0, a1: n1},
+                              contact_points={a0: p0, a1: p1})
         vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
-                         tuple((p0, p1) for _ in contact)),
+                         tuple((p0, p1) for _ in contact), event_data=squeeze),
                 ViaPoint((a0, a1), tuple(lift), "lift", "lift", tuple((zero, zero) for _ in lift),
                          tuple((p0 + T_lift[:3, 3] - T_obj[:3, 3], p1 + T_lift[:3, 3] - T_obj[:3, 3]) for _ in lift)))
         v_o = max(object_velocity(m, spec.mass, spec.restitution, v) for m in m_eff)
-        prediction = {"impact_velocities_m_s": [v, v], "arrival_time_difference_s": 0.0,
+        prediction = {"predicted_impact_velocities_m_s": [v, v], "predicted_arrival_time_difference_s": 0.0,
                       "lift_height": step.lift_height, "requested_impact_velocity_m_s": float(step.impact_velocity),
                       "impact_velocity_cap_m_s": cap, "effective_masses_kg": m_eff,
-                      "object_velocity_if_one_arm_first_m_s": v_o, "warnings": warnings}
-        data = {"contact_points": [p0, p1], "normals": [n0, n1], "squeeze_force": step.squeeze_force,
-                "tool_T_object": grasps, "object_states": [{"pose": T_lift, "twist": np.zeros(6)}],
+                      "object_velocity_if_one_arm_first_m_s": v_o}
+        data = {"object": step.object, "contact_points": [p0, p1], "normals": [n0, n1],
+                "squeeze_force": step.squeeze_force, "tool_T_object": grasps,
                 "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M}
         # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
-        # the squeeze from it); the lifted pose is data["object_states"][0].
+        # the squeeze from it); the lifted pose is the carry target.
         held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False)
-        return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data)
+        return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data,
+                         warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
+
+    # ------------------------------------------------------------------ lifecycle (grab_outcome)
+    def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:
+        return grab_outcome.grab_monitor(record, ctx)
+
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        return grab_outcome.judge_grab(step, record, outcome, tracking)
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        return grab_outcome.summarize_grab(outcome, measured)

@@ -4,13 +4,20 @@ optionally arriving with a joint velocity ``qd``. No event; no retreat (the arms
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
-from impactctl.skills.base import Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.base import Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.cooperative import ObjectTarget
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, transform
+from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, via_point_problems
 from impactctl.skills.steps import MoveStep
 from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
 
 
 def _arm_facts(task, arm: str):
@@ -29,6 +36,7 @@ class MoveSkill(Skill):
     name = "move"
     summary = "reach a joint target or a tool pose, optionally with a joint velocity"
     Step = MoveStep
+    outcome_fields = OutcomeFields()
 
     def check(self, step: MoveStep, task) -> list[StepIssue]:
         try:
@@ -101,15 +109,22 @@ class MoveSkill(Skill):
             twists.append(tuple(tw))
             points.append(tuple(pts))
         prediction["target_qd"] = qd.tolist()
-        data = {}
-        carried = carried_object_targets(ctx, arms, cands)
-        if carried:
-            data["object_states"] = carried
         via = ViaPoint(tuple(arms), cands, None, "move", tuple(twists), tuple(points))
-        return SkillPlan((via,), {a: None for a in arms}, prediction, {}, data)
+        return SkillPlan((via,), {a: None for a in arms}, prediction, {},
+                         carry_targets=tuple(carried_object_targets(ctx, arms, cands)))
+
+    # ------------------------------------------------------------------ lifecycle
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        """The tool passed the target within ``VIA_POINT_TOLERANCE_M``."""
+        return Verdict.of(via_point_problems(tracking))
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        """A plain reach: its target is in the task file, its error in the tracking columns."""
+        return "—"
 
 
-def carried_object_targets(ctx: SkillContext, arms, cands, tol: float = 1e-3) -> list[dict]:
+def carried_object_targets(ctx: SkillContext, arms: tuple[str, ...], cands: tuple[JointState, ...],
+                           tol: float = 1e-3) -> list[ObjectTarget]:
     """Object goal states implied by joint targets while the arms hold one object together.
 
     The sequencer moves such arms by a carry in the object's task space; the goal is the object pose
@@ -138,5 +153,5 @@ def carried_object_targets(ctx: SkillContext, arms, cands, tol: float = 1e-3) ->
             raise InfeasibleSkill(f"the joint target moves the arms holding {obj.name} apart (by {gap:.3g} m): "
                                   "it would break the grasp", condition="grasp",
                                   hint="give a target that keeps the tools' relative pose, e.g. from a carry")
-        out.append({"pose": poses[0], "twist": twists[0]})
+        out.append(ObjectTarget(poses[0], twists[0]))
     return out

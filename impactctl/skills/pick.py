@@ -8,13 +8,20 @@ None: the next step (typically ``toss``) continues from the lifted state.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
+from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, fmt, via_point_problems
+from impactctl.skills.payloads import AttachData
 from impactctl.skills.steps import PickStep
 from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
 
 
 def suction_grasp(size) -> np.ndarray:
@@ -44,6 +51,9 @@ class PickSkill(Skill):
     name = "pick"
     summary = "suction-attach a resting object by its top face (pre-grasp, contact, lift)"
     Step = PickStep
+    #: The simulation adds ``attach_offset_m``/``attach_offset_rad``/``attached_at`` to any attaching step.
+    outcome_fields = OutcomeFields(predicted=("contact_point", "approach_height"),
+                                   measured=("attach_offset_m", "attach_offset_rad", "attached_at"))
 
     def check(self, step: PickStep, task) -> list[StepIssue]:
         spec = task.objects.get(step.object)
@@ -85,7 +95,8 @@ class PickSkill(Skill):
             ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "pre-grasp",
                      tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
             ViaPoint((step.robot,), tuple(JointState(q) for q in contact), "attach", "attach",
-                     tuple((zero,) for _ in contact), tuple((T_contact[:3, 3],) for _ in contact)),
+                     tuple((zero,) for _ in contact), tuple((T_contact[:3, 3],) for _ in contact),
+                     event_data=AttachData({step.robot: tool_T_obj})),
             ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "lift",
                      tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
         )
@@ -93,5 +104,14 @@ class PickSkill(Skill):
                            resting=False)
         prediction = {"contact_point": T_contact[:3, 3].tolist(), "approach_height": step.approach_height,
                       "tool_T_object": tool_T_obj.tolist()}
-        data = {"tool_T_object": {step.robot: tool_T_obj}, "contact_point": T_contact[:3, 3]}
+        data = {"object": step.object, "tool_T_object": {step.robot: tool_T_obj}, "contact_point": T_contact[:3, 3]}
         return SkillPlan(vias, {step.robot: None}, prediction, {step.object: held}, data)
+
+    # ------------------------------------------------------------------ lifecycle
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        """The tool passed the pre-grasp, contact and lift via-points within ``VIA_POINT_TOLERANCE_M``."""
+        return Verdict.of(via_point_problems(tracking))
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        keys = ("attached_at", "attach_offset_m") if measured else ("contact_point",)
+        return ", ".join(f"{k} {fmt(outcome.get(k))}" for k in keys)

@@ -92,6 +92,7 @@ class TossStep(_OneOrTwoArms):
     weights: TossWeights = TossWeights()
     release_delay_s: float = Field(0.0, ge=0, le=1.0)  # [s] release command issued this early
     tolerance_m: float = Field(0.02, gt=0)  # [m] landing position tolerance
+    orientation_tolerance_rad: float = Field(0.26, gt=0, le=math.pi)  # [rad] landing vs target.rpy (~15 deg)
     speed_tolerance: float = Field(0.05, gt=0, le=1)  # relative landing-speed tolerance
     safe_q: list[float] | None = None  # [rad] back-to-safety target (default: home)
 

@@ -17,16 +17,22 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.skills import toss_nlp
+from impactctl.skills import toss_nlp, toss_outcome
 from impactctl.skills.ballistics import G, Landing, ballistic_state, landing, landing_time, rigid_body_orientation
-from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.cooperative import ObjectTarget
 from impactctl.skills.geometry import inverse, matrix_to_rpy, rpy_to_matrix, se3_to_matrix
+from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.steps import TossStep
 from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
 
 GOOD_TOL_M = 1e-3  # [m] a candidate must land this close to the target (by the numpy ballistics)
 POLISH_RADIUS_M = 0.05  # [m] polish (exact landing position) weighted solutions landing this close
@@ -305,6 +311,7 @@ class TossSkill(Skill):
     name = "toss"
     summary = "throw a held object to land at a target with a chosen landing velocity (sec. IV, eq. 12)"
     Step = TossStep
+    outcome_fields = toss_outcome.FIELDS
 
     def __init__(self) -> None:
         self._solvers: dict[tuple[int, ...], ReleaseSolver] = {}
@@ -406,9 +413,9 @@ class TossSkill(Skill):
                 "predicted_landing_position": land.position.tolist(),
                 "predicted_landing_error_m": c.position_error_m,
                 "predicted_landing_velocity": land.velocity.tolist(),
-                "landing_time_s": land.time_s,
-                "release_position": c.object_pose[:3, 3].tolist(),
-                "release_velocity": c.object_twist[:3].tolist(),
+                "predicted_flight_time_s": land.time_s,
+                "predicted_release_position": c.object_pose[:3, 3].tolist(),
+                "predicted_release_velocity": c.object_twist[:3].tolist(),
                 "data": {"arc_times_s": ts, "arc": arc},
             }
             if R_d is not None:
@@ -447,10 +454,20 @@ class TossSkill(Skill):
         after = ObjectState(obj.name, Pose(land.position.copy(), best.landing_rotation.copy()), resting=False)
         data = {
             "object": obj.name,
-            "object_release_states": [{"pose": c.object_pose, "twist": c.object_twist} for c in cands],
             "landing_times_s": [c.landing.time_s for c in cands],
             "release_delay_s": step.release_delay_s,
             **per_candidate[0]["data"],
         }
         return SkillPlan(via_points=(vp,), retreat=retreat, prediction=prediction,
-                         objects_after={obj.name: after}, data=data)
+                         objects_after={obj.name: after}, data=data,
+                         carry_targets=tuple(ObjectTarget(c.object_pose, c.object_twist) for c in cands))
+
+    # ------------------------------------------------------------------ lifecycle (toss_outcome)
+    def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:
+        return toss_outcome.toss_monitor(record, ctx)
+
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        return toss_outcome.judge_toss(step, record, outcome, tracking)
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        return toss_outcome.summarize_toss(outcome, measured)

@@ -8,6 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
+from impactctl.skills.payloads import ImpactData
 from impactctl.skills.base import ObjectState, Pose, WorldState
 from impactctl.skills.steps import PoseSpec
 from impactctl.taskfile import FixtureSpec, ObjectSpec
@@ -51,7 +52,8 @@ def make_plan(arms=("left", "right"), duration: float = 1.0) -> SequencePlan:
                                "release_velocity": [-0.8, 1.0, 1.5]}),
     ]
     events = [TimedEvent(0.2, "attach", tuple(arms), "parcel", 0), TimedEvent(0.5, "release", tuple(arms), "parcel", 0),
-              TimedEvent(0.9, "impact", (arms[0],), None, 0, {"impact_point": [0.1, 0.2, 0.3]})]
+              TimedEvent(0.9, "impact", (arms[0],), None, 0,
+                         ImpactData(np.array([0.1, 0.2, 0.3]), np.zeros(3)))]
     initial = WorldState(0.0, {a: JointState(HOME) for a in arms},
                          {"parcel": ObjectState("parcel", Pose(np.array([0.55, 0.0, 0.05])))})
     return SequencePlan(arm_names=tuple(arms), dof={a: 7 for a in arms}, pieces=pieces, events=events, steps=steps,

@@ -1,4 +1,5 @@
-"""Outcome monitors on synthetic samples (no PyBullet): landing interpolation, tilt angle, grab hold."""
+"""Outcome monitors on synthetic samples (no PyBullet): landing interpolation, first descent, peaking short,
+landing orientation, tilt angle, grab hold."""
 
 from __future__ import annotations
 
@@ -7,7 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from impactctl.sim.outcomes import BoxMonitor, GrabMonitor, TossMonitor, twist_angle
+from impactctl.skills.box_outcome import BoxMonitor, twist_angle
+from impactctl.skills.geometry import rot_z
+from impactctl.skills.grab_outcome import GrabMonitor
+from impactctl.skills.toss_outcome import LANDING_SLACK_M, TossMonitor
 
 G = np.array([0.0, 0.0, -9.81])
 
@@ -36,7 +40,7 @@ def test_toss_landing_is_interpolated_between_the_bracketing_samples():
 
 def test_toss_without_crossing_has_no_landing():
     mon = TossMonitor("box", [0.0, 0.0, 1.0])
-    mon.on_release(0.0)
+    mon.on_release(0.0, [0.0, 0.0, 0.5], np.zeros(3))
     for k in range(100):
         mon.update(k * 1e-3, np.array([0.0, 0.0, 0.5]), np.zeros(3))  # rests below the target height
     out = mon.result()
@@ -60,14 +64,14 @@ def test_box_monitor_waits_for_settling():
     mon.update(0.0, ident, np.zeros(3), np.zeros(3))  # start pose
     mon.on_impact(0.1)
     t = 0.1
-    for k in range(400):  # rotating about x at 4 rad/s up to ~pi/2
+    for _ in range(400):  # rotating about x at 4 rad/s up to ~pi/2
         t += 1e-3
         ang = min(4.0 * (t - 0.1), math.pi / 2)
         w = 4.0 if ang < math.pi / 2 else 0.0
         quat = np.array([math.sin(ang / 2), 0.0, 0.0, math.cos(ang / 2)])
         mon.update(t, quat, np.zeros(3), np.array([w, 0.0, 0.0]))
     assert not mon.done  # still 0.2 s of stillness to wait for
-    for k in range(300):
+    for _ in range(300):
         t += 1e-3
         mon.update(t, quat, np.zeros(3), np.zeros(3))
     out = mon.result()
@@ -88,3 +92,55 @@ def test_grab_monitor_contacts_and_slip():
     out = mon.result()
     assert out.arrival_time_difference_s == pytest.approx(0.002)
     assert not out.held and out.max_slip_m == pytest.approx(0.1 * 0.3, abs=1e-3)
+
+
+def _flight(mon, p0, v0, n=3000, dt=1e-3, floor=0.0, spin=0.0):
+    """Feed a ballistic flight that stops (touches down) on the floor z = floor; yaw rate ``spin`` [rad/s]."""
+    mon.on_release(0.0, p0, v0)
+    for k in range(1, n):
+        t = k * dt
+        p, v = p0 + v0 * t + 0.5 * G * t * t, v0 + G * t
+        if p[2] <= floor:
+            p, v = np.array([p[0], p[1], floor]), np.zeros(3)
+        yaw = spin * t
+        mon.update(t, p, v, np.array([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]))
+        if mon.done:
+            break
+    return mon.result()
+
+
+def test_toss_landing_is_the_first_descent_not_the_way_up():
+    p0, v0 = np.array([0.0, 0.0, 0.2]), np.array([0.5, 0.0, 2.0])  # released below the plane, rising through it
+    out = _flight(TossMonitor("box", [0.0, 0.0, 0.3]), p0, v0)
+    t_up = (v0[2] - math.sqrt(v0[2] ** 2 - 2 * 9.81 * 0.1)) / 9.81
+    t_down = (v0[2] + math.sqrt(v0[2] ** 2 - 2 * 9.81 * 0.1)) / 9.81
+    assert out.flight_time_s == pytest.approx(t_down, abs=1e-5) and out.flight_time_s > t_up + 0.1
+    assert out.landing_velocity[2] < 0
+    assert out.peak_height_m == pytest.approx(0.2 + v0[2] ** 2 / (2 * 9.81), abs=1e-5)
+
+
+def test_a_touchdown_below_the_target_plane_is_not_a_landing():
+    """Issue 10: a parcel peaking 0.4 mm short of z = 0.5 was reported as landed at z = 0.03."""
+    v_z = math.sqrt(2 * 9.81 * (0.5 - 0.0004 - 0.3))  # apex 0.4 mm below the plane
+    mon = TossMonitor("box", [0.2, 0.0, 0.5])
+    out = _flight(mon, np.array([0.0, 0.0, 0.3]), np.array([0.3, 0.0, v_z]), floor=0.03)
+    assert mon.done  # it touched down below the plane: nothing more to wait for
+    assert out.landing_position is None and out.landing_error_m is None and out.flight_time_s is None
+    assert out.peak_height_m == pytest.approx(0.5 - 0.0004, abs=1e-6)
+
+
+def test_a_touchdown_just_above_the_plane_counts_as_the_landing():
+    mon = TossMonitor("box", [0.3, 0.0, 0.05])
+    out = _flight(mon, np.array([0.0, 0.0, 0.3]), np.array([0.6, 0.0, 0.5]), floor=0.05 + 0.5 * LANDING_SLACK_M)
+    assert out.landing_position is not None and out.landing_position[2] > 0.05
+    assert out.landing_velocity[2] < -1.0  # the flight velocity, not the resting one
+
+
+def test_toss_landing_orientation_is_measured_against_target_rpy():
+    mon = TossMonitor("box", [0.5, 0.0, 0.05], target_rpy=[0.0, 0.0, 0.5])
+    out = _flight(mon, np.array([0.0, 0.0, 0.3]), np.array([1.0, 0.0, 1.0]), spin=1.0)
+    yaw = 1.0 * out.flight_time_s
+    assert out.landing_rpy[2] == pytest.approx(yaw, abs=1e-6)
+    assert np.allclose(rot_z(out.landing_rpy[2]), rot_z(yaw), atol=1e-6)
+    assert out.landing_orientation_error_rad == pytest.approx(abs(yaw - 0.5), abs=1e-6)
+    assert TossMonitor("box", [0.5, 0.0, 0.05]).result().landing_orientation_error_rad is None

@@ -7,6 +7,7 @@ import pytest
 
 from simkit import CosineMove, simple_plan, task_text
 from impactctl.plan_types import TimedEvent
+from impactctl.skills.payloads import AttachData, ContactData, ReleaseData
 from impactctl.sim.runner import run_sequence
 from impactctl.sim.world import build_world, container_parts
 from impactctl.skills.base import ObjectState, Pose
@@ -54,7 +55,7 @@ def _toss_plan(cell, release_time, target_z):
     T0 = arm.fk(q0).homogeneous @ tool_T_object
     obj = ObjectState("box", Pose(T0[:3, 3], T0[:3, :3]), held_by=("panda",),
                       tool_T_object={"panda": tool_T_object}, resting=False)
-    ev = TimedEvent(release_time, "release", ("panda",), "box", 0, {"release_delay_s": 0.0})
+    ev = TimedEvent(release_time, "release", ("panda",), "box", 0, ReleaseData(0.0))
     # closed-form landing from the planned release state (reference at the release time)
     q, qd, _ = traj.at_time(release_time)
     T = arm.fk(q).homogeneous @ tool_T_object
@@ -203,7 +204,7 @@ def test_contact_event_adds_the_squeeze_feed_forward(panda_cell):
     traj_at = traj.at_time
     traj.at_time = lambda t: traj_at(min(t, 0.8)) if t < 0.8 else (q_on, np.zeros(7), np.zeros(7))
     F = 20.0
-    ev = TimedEvent(0.9, "contact", ("panda",), "parcel", 0, {"squeeze_force": F, "normals": [[0, 0, 1.0]]})
+    ev = TimedEvent(0.9, "contact", ("panda",), "parcel", 0, ContactData(F, {"panda": np.array([0, 0, 1.0])}))
     log = _TauLog()
     plan = simple_plan(panda_cell, {"panda": traj}, skill="grab", events=[ev], data={"object": "parcel"})
     res = run_sequence(task, panda_cell, plan, recorder=log)
@@ -254,7 +255,7 @@ def test_attach_event_picks_the_parcel_up(panda_cell, grasp):
     tool_T_object = np.linalg.inv(arm.fk(q_on).homogeneous) @ T_obj  # grasp at the top face centre
     if grasp == "measured":
         tool_T_object = tool_T_object @ np.diag([1.0, -1.0, -1.0, 1.0])
-    ev = TimedEvent(0.85, "attach", ("panda",), "parcel", 0, {"tool_T_object": {"panda": tool_T_object}})
+    ev = TimedEvent(0.85, "attach", ("panda",), "parcel", 0, AttachData({"panda": tool_T_object}))
     plan = simple_plan(panda_cell, {"panda": traj}, skill="pick", events=[ev])
     res = run_sequence(task, panda_cell, plan)
     tr = res.steps[0].tracking

@@ -7,8 +7,15 @@ from impactctl.robot import load_robot
 from impactctl.sequencer import initial_world
 from impactctl.skills.base import SkillContext
 from impactctl.skills.geometry import se3_to_matrix
-from impactctl.skills.grab import (ARRIVAL_TOLERANCE_S, SLIP_TOLERANCE_M, GrabSkill, effective_mass, grab_axis,
-                                   object_velocity, velocity_cap)
+from impactctl.skills.grab import (
+    ARRIVAL_TOLERANCE_S,
+    SLIP_TOLERANCE_M,
+    GrabSkill,
+    effective_mass,
+    grab_axis,
+    object_velocity,
+    velocity_cap,
+)
 from impactctl.taskfile import parse_taskfile
 
 TASK = """
@@ -50,9 +57,13 @@ def test_one_via_point_for_both_arms_tools_normal_to_the_faces(cell, planned):
     contact, lift = planned.via_points
     assert contact.robots == ("left", "right") and contact.event == "contact"
     assert lift.robots == ("left", "right") and lift.event == "lift"
-    assert planned.prediction["arrival_time_difference_s"] == 0.0
-    v = planned.prediction["impact_velocities_m_s"]
+    assert planned.prediction["predicted_arrival_time_difference_s"] == 0.0
+    v = planned.prediction["predicted_impact_velocities_m_s"]
     assert v == [0.2, 0.2]
+    squeeze = contact.event_data  # the simulation's squeeze: typed, per arm
+    assert squeeze.squeeze_force == 20.0
+    np.testing.assert_allclose(squeeze.normals["left"], planned.data["normals"][0])
+    np.testing.assert_allclose(squeeze.normals["right"], planned.data["normals"][1])
     points, normals = planned.data["contact_points"], planned.data["normals"]
     for cand in contact.candidates:
         for k, (arm, q, qd) in enumerate(zip(("left", "right"), np.split(cand.q, 2), np.split(cand.qd, 2))):
@@ -67,7 +78,7 @@ def test_one_via_point_for_both_arms_tools_normal_to_the_faces(cell, planned):
 def test_lift_keeps_the_grasp_and_raises_the_object(cell, planned):
     contact, lift = planned.via_points
     G = planned.data["tool_T_object"]
-    goal = planned.data["object_states"][0]["pose"]
+    goal = planned.carry_targets[0].pose
     assert goal[2, 3] == pytest.approx(C[2] + 0.1)
     for cand in lift.candidates:
         np.testing.assert_allclose(cand.qd, 0.0)
@@ -86,8 +97,8 @@ def test_impact_velocity_is_capped_by_momentum_conservation(cell):
     plan = plan_for(cell, v=0.9, seed=3)
     cap = plan.prediction["impact_velocity_cap_m_s"]
     assert cap < 0.9
-    assert plan.prediction["impact_velocities_m_s"] == [pytest.approx(cap)] * 2
-    assert plan.prediction["warnings"] and "clamped" in plan.prediction["warnings"][0]
+    assert plan.prediction["predicted_impact_velocities_m_s"] == [pytest.approx(cap)] * 2
+    assert len(plan.warnings) == 1 and "clamped" in plan.warnings[0]
     # at the cap, the object pushed by the heavier arm moves exactly the slip tolerance in the arrival tolerance
     m_eff = max(plan.prediction["effective_masses_kg"])
     v_o = object_velocity(m_eff, 0.5, 0.1, cap)

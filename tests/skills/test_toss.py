@@ -123,14 +123,15 @@ def test_skill_plan_fields():
     assert len(vp.candidates) >= 1 and len(vp.tool_twists) == len(vp.candidates)
     p = plan.prediction
     for key in ("target_position", "predicted_landing_position", "desired_landing_velocity",
-                "predicted_landing_velocity", "landing_time_s", "release_position", "release_velocity"):
+                "predicted_landing_velocity", "predicted_flight_time_s", "predicted_release_position",
+                "predicted_release_velocity"):
         assert key in p
     assert np.linalg.norm(np.subtract(p["predicted_landing_position"], [0.9, 0.3, 0.0])) <= GOOD_TOL_M
     assert plan.data["arc"].shape == (50, 3)
-    np.testing.assert_allclose(plan.data["arc"][0], p["release_position"])
+    np.testing.assert_allclose(plan.data["arc"][0], p["predicted_release_position"])
     np.testing.assert_allclose(plan.data["arc"][-1], p["predicted_landing_position"], atol=1e-9)
-    rel = plan.data["object_release_states"]
-    assert len(rel) == len(vp.candidates) and rel[0]["pose"].shape == (4, 4) and rel[0]["twist"].shape == (6,)
+    rel = plan.carry_targets
+    assert len(rel) == len(vp.candidates) and rel[0].pose.shape == (4, 4) and rel[0].twist.shape == (6,)
     after = plan.objects_after["parcel"]
     assert after.held_by == () and not after.resting
     np.testing.assert_allclose(after.pose.position, p["predicted_landing_position"])
@@ -194,16 +195,16 @@ steps:
     plan = TossSkill().plan(task.steps[1], SkillContext(cell, task, world, 1, np.random.default_rng(0)))
     (vp,) = plan.via_points
     assert vp.robots == ("left", "right")
-    for cand, rel in zip(vp.candidates, plan.data["object_release_states"]):
+    for cand, rel in zip(vp.candidates, plan.carry_targets):
         assert cand.dof == 14
         (qL, qR), (qdL, qdR) = np.split(cand.q, 2), np.split(cand.qd, 2)
         _check_bounds(left, JointState(qL, qdL))
         _check_bounds(right, JointState(qR, qdR))
         T = se3_to_matrix(left.fk(qL)) @ grasps["left"]
-        np.testing.assert_allclose(T, rel["pose"], atol=1e-9)
+        np.testing.assert_allclose(T, rel.pose, atol=1e-9)
         # fk_R(q_R) = T_obj obj_T_toolR and J_R q̇_R = the tool twist induced by the object twist.
         np.testing.assert_allclose(se3_to_matrix(right.fk(qR)), T @ np.linalg.inv(grasps["right"]), atol=1e-6)
-        v, w = rel["twist"][:3], rel["twist"][3:]
+        v, w = rel.twist[:3], rel.twist[3:]
         pR = right.fk(qR).translation
         want = np.concatenate([v + np.cross(w, pR - T[:3, 3]), w])
         np.testing.assert_allclose(right.twist(qR, qdR), want, atol=1e-6)
@@ -246,8 +247,8 @@ steps:
     world = WorldState(0.0, {"left": JointState(q_l.q), "right": JointState(q_r.q)}, {"parcel": obj})
     plan = TossSkill().plan(task.steps[1], SkillContext(cell, task, world, 1, rng))
     (via,) = plan.via_points
-    for cand, rel in zip(via.candidates, plan.data["object_release_states"]):
+    for cand, rel in zip(via.candidates, plan.carry_targets):
         a, b = cand.split([7, 7])
         np.testing.assert_allclose((b.q - PANDA_MIRROR * a.q)[:6], 0.0, atol=1e-6)
         np.testing.assert_allclose(b.qd, PANDA_MIRROR * a.qd, atol=1e-6)
-        assert abs(rel["pose"][1, 3]) < 1e-6 and abs(rel["twist"][1]) < 1e-6  # in the plane y = 0
+        assert abs(rel.pose[1, 3]) < 1e-6 and abs(rel.twist[1]) < 1e-6  # in the plane y = 0

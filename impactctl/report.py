@@ -322,14 +322,15 @@ def outcome_summary(skill: str, outcome: Mapping[str, Any], measured: bool = Tru
 def render_table(report: RunReport | PlanReport, console: Any) -> None:
     """Print one row per step on a :class:`rich.console.Console` (index, skill, robots, status, duration,
     lower bound, outcome vs prediction, tracking errors), then a one-line summary."""
+    from rich.console import JustifyMethod
     from rich.markup import escape
     from rich.table import Table
 
     is_run = isinstance(report, RunReport)
     table = Table(title=escape(f"{'run' if is_run else 'plan'}: {report.task_file}"), show_lines=True)
-    columns = [("#", "right"), ("skill", "left"), ("robots", "left"), ("status", "left"),
-               ("duration [s]", "right"), ("lower bound [s]", "right"),
-               ("outcome (measured / predicted)" if is_run else "predicted outcome", "left")]
+    columns: list[tuple[str, JustifyMethod]] = [
+        ("#", "right"), ("skill", "left"), ("robots", "left"), ("status", "left"), ("duration [s]", "right"),
+        ("lower bound [s]", "right"), ("outcome (measured / predicted)" if is_run else "predicted outcome", "left")]
     if is_run:
         columns += [("max |e_q| [rad] / |e_q̇| [rad/s]", "right"), ("via-point error [m] / [m/s]", "right")]
     for col, justify in columns:
@@ -342,7 +343,7 @@ def render_table(report: RunReport | PlanReport, console: Any) -> None:
             status += f"\n[yellow]warning: {escape(w)}[/yellow]"
         row = [str(s.index), escape(s.skill), escape(", ".join(s.robots)), status, _fmt(s.trajectory_duration_s),
                _fmt(s.lower_bound_s), escape(outcome_summary(s.skill, s.outcome, measured=is_run))]
-        if is_run:
+        if isinstance(s, StepReport):
             t = s.tracking
             row += ["—" if t is None else f"{_fmt(t.max_position_error_rad)} / {_fmt(t.max_velocity_error_rad_s)}",
                     "—" if t is None else
@@ -351,6 +352,6 @@ def render_table(report: RunReport | PlanReport, console: Any) -> None:
     console.print(table)
     verdict = "[green]success[/green]" if report.success else "[red]failed[/red]"
     times = f"planning {report.planning_time_s:.2f} s"
-    if is_run:
+    if isinstance(report, RunReport):
         times += f", simulated {report.simulated_time_s:.2f} s, wall {report.wall_time_s:.2f} s"
     console.print(f"{verdict} — seed {report.seed}, {times}")

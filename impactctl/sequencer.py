@@ -10,7 +10,7 @@ so those legs are generated in the object's task space (:func:`impactctl.skills.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -24,8 +24,10 @@ from impactctl.robot import Cell
 from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
+from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
 from impactctl.skills.geometry import matrix_to_se3, pose_to_se3, se3_to_matrix
 from impactctl.skills.payloads import EventData, ReleaseData
+from impactctl.skills.pick import suction_grasp
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
@@ -74,15 +76,13 @@ def _planner_options(task: TaskFile) -> PlannerOptions:
 
 def initial_world(task: TaskFile, cell: Cell) -> WorldState:
     """The world at t = 0: every arm at home and at rest, objects where the task file puts them."""
-    from impactctl.skills.pick import suction_grasp  # the default grasp of an object held at the start
-
     robots = {name: JointState(arm.home) for name, arm in cell.arms.items()}
     objects: dict[str, ObjectState] = {}
     for name, spec in task.objects.items():
         if spec.pose is not None:
             T = se3_to_matrix(pose_to_se3(spec.pose))
             objects[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=True)
-        else:
+        elif spec.held_by is not None:  # the task file gives exactly one of pose and held_by
             arm = cell.arms[spec.held_by]
             tool_T_obj = suction_grasp(np.asarray(spec.size))
             T = se3_to_matrix(arm.fk(arm.home)) @ tool_T_obj
@@ -109,7 +109,7 @@ class Sequencer:
         self.rng = np.random.default_rng(self.seed)
         self.options = replace(_planner_options(task), seed=self.seed)
         self.progress = progress
-        self.fixtures = []
+        self.fixtures: list[BoxGeometry | ContainerGeometry] = []
         for name, f in task.fixtures.items():
             se3 = pose_to_se3(f.pose)
             if f.kind == "container":  # task-file pose: centre of the outer box; collision: bottom face
@@ -118,7 +118,7 @@ class Sequencer:
             else:
                 self.fixtures.append(BoxGeometry(name, np.asarray(f.size), se3))
 
-    def planning_limits(self, arms) -> JointLimits:
+    def planning_limits(self, arms: Sequence[str]) -> JointLimits:
         """The arms' joint limits with the acceleration bound scaled by ``planner.acceleration_fraction``:
         a minimum-time trajectory rides its limits, and the 1 kHz tracker needs headroom to correct
         errors (the tracker itself enforces the full limits)."""
@@ -143,7 +143,7 @@ class Sequencer:
                         break
             elif name not in exclude:
                 free.append(BoxGeometry(name, size, _pose_se3(obj.pose)))
-        return CollisionChecker(self.cell, arm_names=list(arms), fixtures=self.fixtures + free,
+        return CollisionChecker(self.cell, arm_names=list(arms), fixtures=[*self.fixtures, *free],
                                 objects=attached, fixed_arms=fixed, margin=PLANNING_MARGIN)
 
     # ------------------------------------------------------------------ main loop
@@ -218,9 +218,9 @@ class Sequencer:
         chosen_data: dict = {}
         sizes = [cell.arms[a].nq for a in arms]
 
-        def moved(base: WorldState, at: float, s: JointState, objs) -> WorldState:
+        def moved(base: WorldState, at: float, s: JointState, objs: dict[str, ObjectState]) -> WorldState:
             """``base`` with the step's arms in state ``s`` at step time ``at`` [s]."""
-            return WorldState(world.time + at, {**base.robots, **dict(zip(arms, s.split(sizes)))}, objs)
+            return WorldState(world.time + at, {**base.robots, **dict(zip(arms, s.split(sizes), strict=True))}, objs)
 
         live = WorldState(world.time, dict(world.robots), objects)
         for k, vp in enumerate(splan.via_points):
@@ -234,6 +234,7 @@ class Sequencer:
                 checker = self._checker(arms, live, manipulated)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
                                   checker)
+                assert res.trajectory is not None and res.goal_index is not None  # _birrt raises otherwise
                 traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
                 extra = dict(vp.candidate_predictions[c_index])
@@ -243,7 +244,7 @@ class Sequencer:
             t += traj.duration
             lower_total += lower
             end = traj.end_state
-            for a, s in zip(arms, end.split(sizes)):
+            for a, s in zip(arms, end.split(sizes), strict=True):
                 vias.append({"robot": a, "time_s": t, "q": s.q.tolist(), "qd": s.qd.tolist(),
                              "event": vp.event})
             if vp.event is not None:
@@ -269,18 +270,20 @@ class Sequencer:
         if any(g is not None for g in goal_parts):
             if any(g is None for g in goal_parts):
                 raise PlanningError(f"steps[{i}]: the skill gives a retreat for some of its arms only")
-            goal = JointState.concat(*goal_parts)
+            goal = JointState.concat(*(g for g in goal_parts if g is not None))
             checker = self._checker(arms, live, manipulated)
             res = self._birrt(i, len(splan.via_points), "retreat", state, [goal], arms, checker)
+            assert res.trajectory is not None  # _birrt raises otherwise
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
             lower_total += res.lower_bound
         return StepLegs(legs, events, vias, lower_total, objects, chosen_prediction, chosen_data)
 
-    def _carried(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
+    def _carried(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
+                 ) -> dict[str, ObjectState]:
         """Held objects move with their (first) holder: pose = FK(q) · tool_T_object."""
         out = dict(objects)
-        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms])))
+        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms]), strict=True))
         for name, obj in objects.items():
             holder = next((a for a in obj.held_by if a in qs), None)
             if holder is not None:
@@ -292,10 +295,11 @@ class Sequencer:
         robots = dict(world.robots)
         for p in legs:
             parts = p.trajectory.end_state.split([self.cell.arms[a].nq for a in p.robots])
-            robots.update(zip(p.robots, parts))
+            robots.update(zip(p.robots, parts, strict=True))
         return robots
 
-    def _birrt(self, i, k, label, start, goals, arms, checker) -> PlanResult:
+    def _birrt(self, i: int, k: int, label: str, start: JointState, goals: list[JointState], arms: Sequence[str],
+               checker: CollisionChecker) -> PlanResult:
         limits = self.planning_limits(arms)
         res = BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng)
         if not res.found:
@@ -306,7 +310,8 @@ class Sequencer:
                                 hint="raise planner.time_budget_s, or move the target away from obstacles")
         return res
 
-    def _carry(self, i, k, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan):
+    def _carry(self, i: int, k: int, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan
+               ) -> tuple[Trajectory, int, float]:
         """Dual-arm carrying leg in the object's task space, to one of the via-point's object states.
 
         A moving goal (a dual-arm release) is reached in two carries: to a wind-up pose at rest, then a
@@ -314,8 +319,6 @@ class Sequencer:
         single ramp), so the object never backs off or dips on the way to the release.
         Returns (trajectory, chosen candidate index, lower bound [s]).
         """
-        from impactctl.skills.cooperative import CarryLimits, carry
-
         releases = splan.carry_targets
         if not releases:
             raise PlanningError(f"steps[{i}]: via-point {k} moves an object held by two arms, but the skill "
@@ -341,7 +344,7 @@ class Sequencer:
         raise PlanningError(f"steps[{i}]: the arms cannot carry {obj.name} to any of the {len(releases)} "
                             f"candidate states of via-point {k}: {last_err}")
 
-    def _stop_leg(self, state: JointState, arms) -> Trajectory:
+    def _stop_leg(self, state: JointState, arms: Sequence[str]) -> Trajectory:
         """Minimum-time stop from the contact state, continuing along the motion (the pads' squeeze)."""
         limits = self.planning_limits(arms)
         # braking distance per joint at its acceleration limit, then synchronised to the slowest
@@ -349,12 +352,13 @@ class Sequencer:
         seg = dimit.steer(state, JointState(goal_q), limits, check_position_limits=True)
         if seg is None:
             raise PlanningError("cannot stop after contact within the joint limits")
-        return Trajectory([seg])
+        return Trajectory((seg,))
 
-    def _regrasp(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
+    def _regrasp(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
+                 ) -> dict[str, ObjectState]:
         """After the squeeze, the grasp is where the tools actually are relative to the object."""
         out = dict(objects)
-        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms])))
+        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms]), strict=True))
         for name, obj in objects.items():
             if obj.held_by and set(obj.held_by) <= set(arms):
                 T_obj = obj.pose.as_matrix()
@@ -363,10 +367,11 @@ class Sequencer:
                 out[name] = replace(obj, tool_T_object=grasps)
         return out
 
-    def _apply_event(self, vp: ViaPoint, objects, splan: SkillPlan, end: JointState, arms):
+    def _apply_event(self, vp: ViaPoint, objects: dict[str, ObjectState], splan: SkillPlan, end: JointState,
+                     arms: Sequence[str]) -> dict[str, ObjectState]:
         """Object bookkeeping when a via-point's event fires (attach/contact: held; release: free)."""
         out = dict(objects)
-        qs = dict(zip(arms, end.split([self.cell.arms[a].nq for a in arms])))
+        qs = dict(zip(arms, end.split([self.cell.arms[a].nq for a in arms]), strict=True))
         if vp.event in ("attach", "contact"):
             for name, after in splan.objects_after.items():
                 if after.held_by:
@@ -388,27 +393,23 @@ def _event_data(vp: ViaPoint) -> EventData | None:
     return vp.event_data
 
 
-def _windup(goal, lim) -> np.ndarray:
+def _windup(goal: ObjectTarget, lim: CarryLimits) -> np.ndarray:
     """Object pose (4x4, at rest) from which a uniform acceleration reaches ``goal`` (pose, twist).
 
     Run-up time tau: the largest per-axis ramp time |rate| / (limit / sqrt 3) (the carry's per-axis
     bounds); position tau v / 2 behind the goal, orientation turned back by tau w / 2.
     """
-    from impactctl.skills.cooperative import _exp3
-
     v, w = goal.twist[:3], goal.twist[3:]
     k = 1.0 / np.sqrt(3.0)
     tau = max(float(np.max(np.abs(v))) / (lim.a_lin * k), float(np.max(np.abs(w))) / (lim.a_ang * k), 1e-3)
     T = np.array(goal.pose, dtype=float)
     T_w = np.eye(4)
     T_w[:3, 3] = T[:3, 3] - 0.5 * tau * v
-    T_w[:3, :3] = _exp3(-0.5 * tau * w) @ T[:3, :3]
+    T_w[:3, :3] = np.asarray(pin.exp3(-0.5 * tau * w), dtype=float) @ T[:3, :3]
     return T_w
 
 
-def _pose_se3(pose: Pose):
-    import pinocchio as pin
-
+def _pose_se3(pose: Pose) -> pin.SE3:
     return pin.SE3(np.asarray(pose.rotation), np.asarray(pose.position))
 
 
@@ -416,11 +417,11 @@ def _hold(state: JointState, duration: float) -> Trajectory:
     """A constant trajectory at ``state`` (at rest) lasting ``duration`` [s]."""
     q = state.q
     coeffs = np.stack([q, np.zeros_like(q), np.zeros_like(q), np.zeros_like(q)], axis=-1)[None]
-    return Trajectory([Segment(np.array([0.0, float(duration)]), coeffs)])
+    return Trajectory((Segment(np.array([0.0, float(duration)]), coeffs),))
 
 
-def _jsonable_data(data: dict) -> dict:
-    def conv(v):
+def _jsonable_data(data: dict[str, Any]) -> dict[str, Any]:
+    def conv(v: Any) -> Any:
         if isinstance(v, np.ndarray):
             return v.tolist()
         if isinstance(v, dict):
@@ -433,7 +434,8 @@ def _jsonable_data(data: dict) -> dict:
     return {str(k): conv(v) for k, v in data.items()}
 
 
-def plan_task(task: TaskFile, cell: Cell, seed: int | None = None, progress=None) -> SequencePlan:
+def plan_task(task: TaskFile, cell: Cell, seed: int | None = None,
+              progress: Callable[[int, int, str], None] | None = None) -> SequencePlan:
     """Plan every step of ``task`` non-stop (see :class:`Sequencer`)."""
     return Sequencer(task, cell, seed, progress).plan()
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
 from impactctl.skills import box_outcome
@@ -24,6 +25,7 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.taskfile import ObjectSpec, TaskFile
 
 #: Which step field a violated condition is reported on by ``check``.
 _FIELD = {"tilt": "tilt", "eq. 20": "impact_height_ratio", "eq. 19 (thickness)": "impact_height_ratio",
@@ -32,7 +34,8 @@ _FIELD = {"tilt": "tilt", "eq. 20": "impact_height_ratio", "eq. 19 (thickness)":
           "eq. 14 (unilateral)": "object", "resting": "object", "input": ""}
 
 
-def predict(step: BoxStep, spec, T_world_box: np.ndarray, base_position, tool_speed_limit: float | None
+def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_position: ArrayLike,
+            tool_speed_limit: float | None
             ) -> BoxingPrediction:
     """The boxing prediction for a step, an object spec (task file) and the parcel's current pose."""
     if step.push_direction is not None:
@@ -55,7 +58,7 @@ class BoxSkill(Skill):
     Step = BoxStep
     outcome_fields = box_outcome.FIELDS
 
-    def check(self, step: BoxStep, task) -> list[StepIssue]:
+    def check(self, step: BoxStep, task: TaskFile) -> list[StepIssue]:
         """Eqs. 14, 19-22 at the object's task-file pose (skipped when an earlier step moves it)."""
         spec = task.objects.get(step.object)
         if spec is None or spec.pose is None:
@@ -106,7 +109,7 @@ class BoxSkill(Skill):
         # produce it; otherwise only its normal component (l w+ along u): with a frictionless pad the
         # impulse is along u (the model's J_t = 0) and the normal velocity alone sets w+ = v_n / l.
         reasons = []
-        for model, v_tool in (("sticking", v_M), ("normal", (v_M @ u) * u)):
+        for model, v_tool in (("sticking", v_M), ("normal", (v_M @ u) * u)):  # noqa: B007 - reported below
             twist = np.concatenate([v_tool, np.zeros(3)])
             cands = []
             for q in sols:

@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill
 from impactctl.skills.geometry import axis_angle, face_along, transform, unit, up_axis
@@ -136,9 +137,10 @@ def _planar(v: np.ndarray, e: np.ndarray) -> np.ndarray:
     return v - (v @ e) * e
 
 
-def boxing_impulse(size, T_world_box, mass: float, inertia_com, friction: float, restitution: float,
-                   push_direction, impact_height_ratio: float = 0.75, energy_margin: float = 0.15,
-                   tilt: float = np.pi / 2, com_offset=(0.0, 0.0, 0.0), tool_speed_limit: float | None = None,
+def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia_com: ArrayLike, friction: float,
+                   restitution: float, push_direction: ArrayLike, impact_height_ratio: float = 0.75,
+                   energy_margin: float = 0.15, tilt: float = np.pi / 2,
+                   com_offset: ArrayLike = (0.0, 0.0, 0.0), tool_speed_limit: float | None = None,
                    impact_duration: float = IMPACT_DURATION_S,
                    min_impact_height: float = MIN_IMPACT_HEIGHT_M, g: float = GRAVITY) -> BoxingPrediction:
     """Impact point, post-impact velocity and feasibility of tilting a resting box (eqs. 13-22).
@@ -203,10 +205,10 @@ def boxing_impulse(size, T_world_box, mass: float, inertia_com, friction: float,
     h = float(s[k_up])  # height
     G = c + R @ off
     # Pivot O: on the far bottom edge, in line with the CoM along ê; M in the same vertical plane.
-    O = c + 0.5 * x_M * u - 0.5 * h * zw
-    O = O + ((G - O) @ e) * e
+    O = c + 0.5 * x_M * u - 0.5 * h * zw  # noqa: E741 - the paper's pivot O
+    O = O + ((G - O) @ e) * e  # noqa: E741
     O2 = O + h * zw  # next pivot: the far top edge
-    l = impact_height_ratio * h
+    l = impact_height_ratio * h  # noqa: E741 - the paper's impact height l
     M = O - x_M * u + l * zw
     rG, rG2, rM = _planar(G - O, e), _planar(G - O2, e), _planar(M - O, e)
     g_u, g_z = float(-(rG @ u)), float(rG @ zw)

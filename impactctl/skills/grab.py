@@ -22,6 +22,7 @@ import itertools
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
 from impactctl.skills import grab_outcome
@@ -35,6 +36,9 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.robot import Cell
+    from impactctl.robot.model import Arm
+    from impactctl.taskfile import TaskFile
 
 GRAVITY = 9.81  # [m/s^2]
 #: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
@@ -43,7 +47,7 @@ ARRIVAL_TOLERANCE_S = 2e-3
 SLIP_TOLERANCE_M = 1e-3
 
 
-def effective_mass(arm, q, n) -> float:
+def effective_mass(arm: Arm, q: np.ndarray, n: np.ndarray) -> float:
     """Effective mass [kg] of the arm's tool point along the unit direction ``n`` (operational-space inertia)."""
     Jv = arm.jacobian(q)[:3]
     Minv = np.linalg.inv(arm.mass_matrix(q))
@@ -63,7 +67,7 @@ def object_velocity(m_eff: float, mass: float, restitution: float, v: float) -> 
     return (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass)) * v
 
 
-def grab_axis(R_world_obj, base0, base1, axis: str) -> int:
+def grab_axis(R_world_obj: ArrayLike, base0: ArrayLike, base1: ArrayLike, axis: str) -> int:
     """Object axis index whose two faces are contacted (``auto``: most aligned with the bases' line, horizontally)."""
     if axis in ("x", "y"):
         return "xy".index(axis)
@@ -73,7 +77,8 @@ def grab_axis(R_world_obj, base0, base1, axis: str) -> int:
     return int(np.argmax([abs(float(np.asarray(R_world_obj)[:, k] @ d)) for k in range(3)]))
 
 
-def contact_faces(T_world_obj, size, k: int, base0, base1):
+def contact_faces(T_world_obj: ArrayLike, size: ArrayLike, k: int, base0: ArrayLike, base1: ArrayLike
+                  ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """((point, inward normal) for arm 0, (point, inward normal) for arm 1): each arm takes its nearer face."""
     faces = [f for f in box_faces(T_world_obj, size) if f.axis == k]
     plus, minus = (faces[0], faces[1]) if faces[0].sign > 0 else (faces[1], faces[0])
@@ -91,7 +96,8 @@ MIRROR_WRIST_OFFSETS = (0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi)
 MAX_MIRRORED = 8
 
 
-def _mirrored_pairs(cell, a0: str, a1: str, first: list, p1, n1, tw1) -> list:
+def _mirrored_pairs(cell: Cell, a0: str, a1: str, first: list[Any], p1: np.ndarray, n1: np.ndarray,
+                    tw1: np.ndarray) -> list[Any]:
     """Contact pairs whose second arm is the mirror image of the first (when the arms and the contacts are
     mirror-symmetric): a parcel held that way can be carried and tossed in the symmetry plane by mirrored
     joint motions (see :mod:`impactctl.skills.mirror`). When there are any, they are the candidates."""
@@ -123,7 +129,7 @@ class GrabSkill(Skill):
     Step = GrabStep
     outcome_fields = grab_outcome.FIELDS
 
-    def check(self, step: GrabStep, task) -> list[StepIssue]:
+    def check(self, step: GrabStep, task: TaskFile) -> list[StepIssue]:
         spec = task.objects.get(step.object)
         if spec is None:
             return []
@@ -162,7 +168,8 @@ class GrabSkill(Skill):
             # arms on from there, and a grasp next to a wrist limit cannot follow the parcel.
             lim = A.limits
 
-            def key(sol, lim=lim):  # the smallest joint-limit margin, relative to each joint's half range
+            def key(sol: tuple[np.ndarray, np.ndarray], lim: Any = lim) -> float:
+                """The smallest joint-limit margin, relative to each joint's half range (negated)."""
                 half = 0.5 * (lim.q_max - lim.q_min)
                 return -float(np.min(np.minimum(sol[0] - lim.q_min, lim.q_max - sol[0]) / half))
             sols.sort(key=key)
@@ -202,7 +209,7 @@ class GrabSkill(Skill):
         T_lift = T_obj.copy()
         T_lift[2, 3] += step.lift_height
         lift, lift_pairs, kept, failures = [], [], [], []
-        for (c0, c1), cand in zip(pairs, contact):
+        for (c0, c1), cand in zip(pairs, contact, strict=True):
             G = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
             try:
                 res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng)

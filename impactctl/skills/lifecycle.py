@@ -156,7 +156,9 @@ class MonitorContext:
 class Monitor(ABC):
     """Measures one step in the simulation. The runner calls, in time order, :meth:`on_event` for every
     event of the run (of any step: a monitor filters what concerns it), :meth:`sample` after every physics
-    step while not :attr:`done`, :meth:`finish` once at the end, then :meth:`result`."""
+    step of the whole run (a monitor ignores the samples it does not need), :meth:`finish` once at the end,
+    then :meth:`result`. After the plan the run goes on (up to a margin) while some monitor is not
+    :attr:`done`."""
 
     @property
     @abstractmethod

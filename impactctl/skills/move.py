@@ -18,9 +18,10 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.taskfile import TaskFile
 
 
-def _arm_facts(task, arm: str):
+def _arm_facts(task: TaskFile, arm: str) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """(joint names, q_min, q_max, v_max) of an arm from the light description (no Pinocchio)."""
     from impactctl.robot.description import erd_robots_dir, urdf_joints
 
@@ -38,7 +39,7 @@ class MoveSkill(Skill):
     Step = MoveStep
     outcome_fields = OutcomeFields()
 
-    def check(self, step: MoveStep, task) -> list[StepIssue]:
+    def check(self, step: MoveStep, task: TaskFile) -> list[StepIssue]:
         try:
             facts = [_arm_facts(task, a) for a in step.robots_used()]
         except (ImpactError, KeyError, AttributeError, IndexError):
@@ -102,7 +103,8 @@ class MoveSkill(Skill):
         twists, points = [], []
         for c in cands:
             tw, pts = [], []
-            for a, qa, qda in zip(arms, ctx.cell.split(c.q, list(arms)), ctx.cell.split(c.qd, list(arms))):
+            for a, qa, qda in zip(arms, ctx.cell.split(c.q, list(arms)), ctx.cell.split(c.qd, list(arms)),
+                                  strict=True):
                 A = ctx.cell.arms[a]
                 tw.append(A.twist(qa, qda))
                 pts.append(A.fk(qa).translation.copy())
@@ -139,8 +141,8 @@ def carried_object_targets(ctx: SkillContext, arms: tuple[str, ...], cands: tupl
     obj = held[0]
     out = []
     for c in cands:
-        qs = dict(zip(arms, ctx.cell.split(c.q, list(arms))))
-        qds = dict(zip(arms, ctx.cell.split(c.qd, list(arms))))
+        qs = dict(zip(arms, ctx.cell.split(c.q, list(arms)), strict=True))
+        qds = dict(zip(arms, ctx.cell.split(c.qd, list(arms)), strict=True))
         poses, twists = [], []
         for a in obj.held_by:
             A = ctx.cell.arms[a]

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
@@ -22,9 +23,10 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.taskfile import TaskFile
 
 
-def suction_grasp(size) -> np.ndarray:
+def suction_grasp(size: ArrayLike) -> np.ndarray:
     """``tool_T_object`` of a suction grasp at the centre of the object's +z face (4x4).
 
     The tool z-axis points into the object along its -z axis, the tool x-axis is the object's x-axis;
@@ -36,7 +38,7 @@ def suction_grasp(size) -> np.ndarray:
     return transform(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.5 * s[2]])
 
 
-def top_face_grasp(T_world_obj, size, yaw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def top_face_grasp(T_world_obj: ArrayLike, size: ArrayLike, yaw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(world pose of the tool at the top face centre, outward top normal) for a suction pick.
 
     The top face is the one whose outward normal is closest to world +z; the tool z-axis is its inward
@@ -55,7 +57,7 @@ class PickSkill(Skill):
     outcome_fields = OutcomeFields(predicted=("contact_point", "approach_height"),
                                    measured=("attach_offset_m", "attach_offset_rad", "attached_at"))
 
-    def check(self, step: PickStep, task) -> list[StepIssue]:
+    def check(self, step: PickStep, task: TaskFile) -> list[StepIssue]:
         spec = task.objects.get(step.object)
         if spec is not None and spec.held_by is not None:
             me = next((i for i, s in enumerate(task.steps) if s is step), len(task.steps))

@@ -66,7 +66,8 @@ def test_one_via_point_for_both_arms_tools_normal_to_the_faces(cell, planned):
     np.testing.assert_allclose(squeeze.normals["right"], planned.data["normals"][1])
     points, normals = planned.data["contact_points"], planned.data["normals"]
     for cand in contact.candidates:
-        for k, (arm, q, qd) in enumerate(zip(("left", "right"), np.split(cand.q, 2), np.split(cand.qd, 2))):
+        per_arm = zip(("left", "right"), np.split(cand.q, 2), np.split(cand.qd, 2), strict=True)
+        for k, (arm, q, qd) in enumerate(per_arm):
             A = cell.arms[arm]
             T = A.fk(q)
             np.testing.assert_allclose(T.translation, points[k], atol=1e-6)
@@ -83,9 +84,9 @@ def test_lift_keeps_the_grasp_and_raises_the_object(cell, planned):
     for cand in lift.candidates:
         np.testing.assert_allclose(cand.qd, 0.0)
     # the first lift candidate belongs to the first contact candidate, whose grasp is data["tool_T_object"]
-    for arm, q in zip(("left", "right"), np.split(lift.candidates[0].q, 2)):
+    for arm, q in zip(("left", "right"), np.split(lift.candidates[0].q, 2), strict=True):
         np.testing.assert_allclose(se3_to_matrix(cell.arms[arm].fk(q)) @ G[arm], goal, atol=1e-6)
-    for arm, q in zip(("left", "right"), np.split(contact.candidates[0].q, 2)):
+    for arm, q in zip(("left", "right"), np.split(contact.candidates[0].q, 2), strict=True):
         T_obj = se3_to_matrix(cell.arms[arm].fk(q)) @ G[arm]
         np.testing.assert_allclose(T_obj[:3, 3], C, atol=1e-6)
     after = planned.objects_after["parcel"]
@@ -99,10 +100,14 @@ def test_impact_velocity_is_capped_by_momentum_conservation(cell):
     assert cap < 0.9
     assert plan.prediction["predicted_impact_velocities_m_s"] == [pytest.approx(cap)] * 2
     assert len(plan.warnings) == 1 and "clamped" in plan.warnings[0]
-    # at the cap, the object pushed by the heavier arm moves exactly the slip tolerance in the arrival tolerance
-    m_eff = max(plan.prediction["effective_masses_kg"])
-    v_o = object_velocity(m_eff, 0.5, 0.1, cap)
-    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M)
+    # at the cap, the parcel (0.5 kg, e = 0.1) pushed by the heavier arm alone moves exactly the slip tolerance
+    # in the arrival tolerance; its speed from first principles: momentum m_eff v = m_eff v_arm + m v_o and
+    # Newton's restitution v_o - v_arm = e v, solved for (v_arm, v_o)
+    m_eff, m, e = max(plan.prediction["effective_masses_kg"]), 0.5, 0.1
+    v_arm, v_o = np.linalg.solve([[m_eff, m], [-1.0, 1.0]], [m_eff * cap, e * cap])
+    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M, rel=1e-9)
+    assert 0.0 < v_arm < cap  # the arm slows down and keeps pushing in the same direction
+    assert object_velocity(m_eff, m, e, cap) == pytest.approx(v_o, rel=1e-12)
 
 
 def test_effective_mass_is_the_response_to_a_unit_impulse(cell):

@@ -44,7 +44,7 @@ PLANNING_MARGIN = 0.005
 REST_TOL = 1e-9
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StepLegs:
     """One planned step, times relative to its start [s].
 
@@ -277,7 +277,8 @@ class Sequencer:
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
             lower_total += res.lower_bound
-        return StepLegs(legs, events, vias, lower_total, objects, chosen_prediction, chosen_data)
+        return StepLegs(pieces=legs, events=events, via_points=vias, lower_bound_s=lower_total, objects_after=objects,
+                        chosen_prediction=chosen_prediction, chosen_data=chosen_data)
 
     def _carried(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
                  ) -> dict[str, ObjectState]:

@@ -8,13 +8,15 @@ stated bounds (:class:`DivergenceGuard`) and holds what a run returns (:class:`S
 it stops, the step whose time window contains the instant is failed with the reason, later steps are not
 executed):
 
-* ``MAX_TRACKING_ERROR_RAD`` = 0.2 rad on any joint: the tracked runs stay below 0.03 rad (impacts and
-  squeezes included); 0.2 rad moves the Panda's tool by some 15 cm.
+* ``MAX_TRACKING_ERROR_RAD`` = 0.2 rad on any joint: the runs of ``tasks/*.yaml`` stay below 0.06 rad
+  (impacts and squeezes included); 0.2 rad moves the Panda's tool by some 15 cm.
 * ``MAX_OBJECT_SPEED_M_S`` = 20 m/s for any object: no throw within the Panda's 1.7 m/s tool speed reaches
   it from any height of the cell (free fall from 20 m).
-* ``MAX_CONTACT_FORCE_N`` = 2000 N summed over the contact points of any pair of bodies: a 15 kg parcel
-  resting on a face weighs 150 N; the pads squeeze with at most 80 N; a body pushed through another one
-  (penetration) shows thousands of newtons.
+* ``MAX_CONTACT_FORCE_N`` = 2000 N summed over the contact points of any pair of bodies, for
+  ``CONTACT_FORCE_HOLD_S`` = 5 ms on end: a 15 kg parcel resting on a face weighs 150 N, the pads squeeze
+  with at most 80 N; an impact (a pad hitting a parcel, a parcel landing in a bin) is a spike of one tick
+  (up to 1.4 kN in ``tasks/*.yaml``), while a body driven into another one (penetration) presses for as
+  long as it is driven.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from impactctl.skills.lifecycle import ArmView, Outcome, TrackingStats
 MAX_TRACKING_ERROR_RAD = 0.2
 MAX_OBJECT_SPEED_M_S = 20.0
 MAX_CONTACT_FORCE_N = 2000.0
+CONTACT_FORCE_HOLD_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -166,9 +169,11 @@ class DivergenceGuard:
 
     def __init__(self, world: Any, joint_names: list[str], step_at: Callable[[float], int],
                  max_error_rad: float = MAX_TRACKING_ERROR_RAD, max_speed: float = MAX_OBJECT_SPEED_M_S,
-                 max_force: float = MAX_CONTACT_FORCE_N) -> None:
+                 max_force: float = MAX_CONTACT_FORCE_N, force_hold_s: float = CONTACT_FORCE_HOLD_S) -> None:
         self.world, self.joint_names, self.step_at = world, joint_names, step_at
         self.max_error_rad, self.max_speed, self.max_force = max_error_rad, max_speed, max_force
+        self.force_hold_s = force_hold_s
+        self._pressed_since: float | None = None  # start of the current stretch above max_force [s]
 
     def check(self, t: float, e_q: np.ndarray) -> Divergence | None:
         """A :class:`Divergence` when a bound is exceeded at time ``t`` [s] (``e_q``: joint errors [rad])."""
@@ -182,13 +187,20 @@ class DivergenceGuard:
             if speed > self.max_speed:
                 return self._stop(t, f"{name} moves at {speed:.1f} m/s > {self.max_speed} m/s")
         force, a, b = self.world.largest_contact_force()
-        if force > self.max_force:
-            return self._stop(t, f"contact force between {a} and {b} = {force:.0f} N > {self.max_force:.0f} N")
+        if force <= self.max_force:
+            self._pressed_since = None
+            return None
+        if self._pressed_since is None:
+            self._pressed_since = t
+        if t - self._pressed_since >= self.force_hold_s - 1e-9:
+            return self._stop(t, f"contact force between {a} and {b} = {force:.0f} N > {self.max_force:.0f} N "
+                                 f"for {1e3 * (t - self._pressed_since):.0f} ms")
         return None
 
     def _stop(self, t: float, reason: str) -> Divergence:
         return Divergence(self.step_at(t), t, reason)
 
 
-__all__ = ["MAX_CONTACT_FORCE_N", "MAX_OBJECT_SPEED_M_S", "MAX_TRACKING_ERROR_RAD", "AttachOffset", "Divergence",
-           "DivergenceGuard", "Recorder", "SimResult", "StepResult", "TrackingStats", "WorldView"]
+__all__ = ["CONTACT_FORCE_HOLD_S", "MAX_CONTACT_FORCE_N", "MAX_OBJECT_SPEED_M_S", "MAX_TRACKING_ERROR_RAD",
+           "AttachOffset", "Divergence", "DivergenceGuard", "Recorder", "SimResult", "StepResult", "TrackingStats",
+           "WorldView"]

@@ -402,9 +402,11 @@ class _Run:
             tracking = TrackingStats(eq, eqd, max((v[0] for v in vias), default=None),
                                      max((v[1] for v in vias), default=None))
             mon = self.monitors.get(st.index)
-            steps.append(StepResult(st.index, st.skill, tuple(st.robots), tracking,
-                                    None if mon is None else mon.result(), self.attach_info.get(st.index)))
-        return SimResult(steps, ticks * dt, wall, ticks, qp_solves, self.cpu_time_s, stopped)
+            steps.append(StepResult(index=st.index, skill=st.skill, robots=tuple(st.robots), tracking=tracking,
+                                    measured=None if mon is None else mon.result(),
+                                    attach=self.attach_info.get(st.index)))
+        return SimResult(steps=steps, simulated_time_s=ticks * dt, wall_time_s=wall, ticks=ticks, qp_solves=qp_solves,
+                         cpu_time_s=self.cpu_time_s, stopped=stopped)
 
 
 def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,

@@ -132,8 +132,10 @@ class GrabMonitor(Monitor):
         diff = None if any(x is None for x in times) else float(abs(times[0] - times[-1]))  # type: ignore[operator]
         held = self._finished and not self._lost and self._slip <= HOLD_TOLERANCE_M
         speeds = [self.contact_speed.get(a) for a in self.arms]
-        return GrabOutcome(diff, dict(self.contact_at), bool(held), None if self._offset0 is None else self._slip,
-                           None if any(v is None for v in speeds) else [float(v) for v in speeds if v is not None])
+        return GrabOutcome(arrival_time_difference_s=diff, contact_times_s=dict(self.contact_at), held=bool(held),
+                           max_slip_m=None if self._offset0 is None else self._slip,
+                           impact_velocities_m_s=None if any(v is None for v in speeds)
+                           else [float(v) for v in speeds if v is not None])
 
 
 def grab_monitor(record: Any, ctx: MonitorContext) -> GrabMonitor:

@@ -11,7 +11,13 @@ from simkit import CosineMove, simple_plan, task_text
 
 from impactctl.judge import judge_run
 from impactctl.report import run_report
-from impactctl.sim.outcomes import MAX_TRACKING_ERROR_RAD
+from impactctl.sim.outcomes import (
+    CONTACT_FORCE_HOLD_S,
+    MAX_CONTACT_FORCE_N,
+    MAX_OBJECT_SPEED_M_S,
+    MAX_TRACKING_ERROR_RAD,
+    DivergenceGuard,
+)
 from impactctl.sim.runner import run_sequence
 from impactctl.sim.world import build_world
 from impactctl.taskfile import parse_taskfile
@@ -54,3 +60,50 @@ def test_largest_contact_force_names_the_bodies(panda_cell):
     assert {a, b} == {"parcel", "table"}
     assert force == pytest.approx(0.5 * 9.81, rel=0.05)  # the parcel's weight, at rest
     assert np.isfinite(force)
+
+
+class _World:
+    """A stand-in world for the guard: one object's velocity and the hardest-pressing pair of bodies."""
+
+    def __init__(self):
+        self.objects = {"parcel": 0}
+        self.v = np.zeros(3)
+        self.force = 0.0
+
+    def object_velocity(self, name):
+        return self.v, np.zeros(3)
+
+    def largest_contact_force(self):
+        return self.force, "parcel", "bin"
+
+
+def _guard(world):
+    return DivergenceGuard(world, [f"panda joint {j + 1}" for j in range(7)], lambda t: 3 if t > 1.0 else 2)
+
+
+def test_an_impact_spike_is_not_a_divergence_but_a_sustained_force_is():
+    world, dt = _World(), 1e-3
+    guard = _guard(world)
+    world.force = 5.0 * MAX_CONTACT_FORCE_N  # one tick: an impact
+    assert guard.check(0.5, np.zeros(7)) is None
+    world.force = 10.0
+    assert guard.check(0.5 + dt, np.zeros(7)) is None
+    world.force = 1.2 * MAX_CONTACT_FORCE_N  # pressed on end: a body driven into another
+    n = round(CONTACT_FORCE_HOLD_S / dt)
+    stops = [guard.check(1.1 + k * dt, np.zeros(7)) for k in range(n + 1)]
+    assert all(s is None for s in stops[:n]) and stops[n] is not None
+    assert stops[n].step_index == 3 and stops[n].time_s == pytest.approx(1.1 + n * dt)
+    assert stops[n].reason == f"contact force between parcel and bin = 2400 N > 2000 N for {n} ms"
+
+
+def test_object_speed_and_tracking_error_bounds():
+    world = _World()
+    guard = _guard(world)
+    world.v = np.array([0.0, 0.0, -1.01 * MAX_OBJECT_SPEED_M_S])
+    assert guard.check(0.2, np.zeros(7)).reason == "parcel moves at 20.2 m/s > 20.0 m/s"
+    world.v = np.zeros(3)
+    e_q = np.zeros(7)
+    e_q[4] = -1.05 * MAX_TRACKING_ERROR_RAD
+    assert guard.check(0.2, e_q).reason == "tracking error |e_q| of panda joint 5 = 0.210 rad > 0.2 rad"
+    e_q[4] = 0.99 * MAX_TRACKING_ERROR_RAD
+    assert guard.check(0.2, e_q) is None

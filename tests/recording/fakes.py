@@ -8,8 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
-from impactctl.skills.payloads import ImpactData
 from impactctl.skills.base import ObjectState, Pose, WorldState
+from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import PoseSpec
 from impactctl.taskfile import FixtureSpec, ObjectSpec
 from impactctl.types import JointState

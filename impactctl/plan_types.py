@@ -53,6 +53,18 @@ class Piece:
 
 
 @dataclass(frozen=True)
+class ViaPointRecord:
+    """A planned via-point of one arm: when it is passed [s] (absolute in a :class:`SequencePlan`), its joint
+    position [rad] and velocity [rad/s], and the event it fires (or None)."""
+
+    robot: str
+    time_s: float
+    q: tuple[float, ...]
+    qd: tuple[float, ...]
+    event: Event | None = None
+
+
+@dataclass(frozen=True)
 class StepRecord:
     """Planning result of one step, as the report shows it (predicted fields only).
 
@@ -65,7 +77,7 @@ class StepRecord:
     robots: tuple[str, ...]
     t_start_s: float
     t_end_s: float
-    via_points: list[dict[str, Any]]  # {"robot", "time_s", "q", "qd", "event"}
+    via_points: list[ViaPointRecord]
     trajectory_duration_s: float
     lower_bound_s: float
     planning_time_s: float

@@ -20,6 +20,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, field_validator
 
+from impactctl.plan_types import ViaPointRecord
 from impactctl.skills import registry
 from impactctl.skills.base import Skill
 from impactctl.skills.lifecycle import OutcomeFields, fmt
@@ -200,12 +201,13 @@ def _float_or_none(value: Any, path: str, notes: _Notes) -> float | None:
     return None if v is None else float(v)
 
 
-def _via_points(rows: Sequence[Mapping[str, Any]], path: str, notes: _Notes) -> list[ViaPointReport]:
+def _via_points(rows: Sequence[ViaPointRecord], path: str, notes: _Notes) -> list[ViaPointReport]:
     out = []
-    for k, row in enumerate(rows):
-        r = notes.clean(dict(row), f"{path}.via_points[{k}]")
-        out.append(ViaPointReport(robot=str(r["robot"]), time_s=r["time_s"], q=r["q"], qd=r["qd"],
-                                  event=r.get("event")))
+    for k, v in enumerate(rows):
+        where = f"{path}.via_points[{k}]"
+        out.append(ViaPointReport(robot=str(v.robot), time_s=notes.clean(v.time_s, f"{where}.time_s"),
+                                  q=notes.clean(list(v.q), f"{where}.q"), qd=notes.clean(list(v.qd), f"{where}.qd"),
+                                  event=v.event))
     return out
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from impactctl.errors import PlanningError, UnreachableTarget
-from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
+from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.robot import Cell
 from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
@@ -51,7 +51,7 @@ class StepLegs:
     Attributes:
         pieces: The moving arms' trajectory pieces, in order (approach legs, squeezes, retreat).
         events: The step's events (times relative to the step start).
-        via_points: Per via-point and arm: ``{"robot", "time_s", "q", "qd", "event"}`` as reported.
+        via_points: Per via-point and arm, the planned state (times relative to the step start).
         lower_bound_s: Sum of the legs' minimum-time lower bounds [s].
         objects_after: The objects once the step is over.
         chosen_prediction: Prediction fields of the via-point candidates the planner picked.
@@ -60,7 +60,7 @@ class StepLegs:
 
     pieces: list[Piece]
     events: list[TimedEvent]
-    via_points: list[dict[str, Any]]
+    via_points: list[ViaPointRecord]
     lower_bound_s: float
     objects_after: dict[str, ObjectState]
     chosen_prediction: dict[str, Any]
@@ -184,7 +184,7 @@ class Sequencer:
                 if n not in arms and duration > 0:
                     pieces[n].append(Piece(t0, (n,), _hold(world.robots[n], duration), i, "hold"))
             events.extend(replace(e, time_s=e.time_s + t0) for e in legs.events)
-            via_rows = [dict(v, time_s=v["time_s"] + t0) for v in legs.via_points]
+            via_rows = [replace(v, time_s=v.time_s + t0) for v in legs.via_points]
             records.append(StepRecord(
                 index=i, skill=step.skill, robots=tuple(arms), t_start_s=t0, t_end_s=t0 + duration,
                 via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=legs.lower_bound_s,
@@ -211,7 +211,7 @@ class Sequencer:
         state = JointState.concat(*(world.robots[a] for a in arms))
         legs: list[Piece] = []
         events: list[TimedEvent] = []
-        vias: list[dict] = []
+        vias: list[ViaPointRecord] = []
         lower_total = 0.0
         t = 0.0
         chosen_prediction: dict = {}
@@ -245,8 +245,7 @@ class Sequencer:
             lower_total += lower
             end = traj.end_state
             for a, s in zip(arms, end.split(sizes), strict=True):
-                vias.append({"robot": a, "time_s": t, "q": s.q.tolist(), "qd": s.qd.tolist(),
-                             "event": vp.event})
+                vias.append(ViaPointRecord(a, t, tuple(s.q.tolist()), tuple(s.qd.tolist()), vp.event))
             if vp.event is not None:
                 events.append(TimedEvent(max(t - vp.event_delay_s, 0.0), vp.event, arms,
                                          next(iter(manipulated), None), i, _event_data(vp)))

@@ -13,7 +13,7 @@ import pytest
 from pydantic import ValidationError
 from rich.console import Console
 
-from impactctl.plan_types import StepRecord
+from impactctl.plan_types import StepRecord, ViaPointRecord
 from impactctl.report import (
     PlanReport,
     RunReport,
@@ -35,8 +35,7 @@ Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 
 
 def _step(index, skill, robots, prediction, **kw):
-    vias = [{"robot": r, "time_s": 0.5 + index, "q": np.array(Q), "qd": np.full(7, 0.1), "event": "impact"}
-            for r in robots]
+    vias = [ViaPointRecord(r, 0.5 + index, tuple(Q), (0.1,) * 7, "impact") for r in robots]
     base = dict(index=index, skill=skill, robots=tuple(robots), t_start_s=float(index), t_end_s=index + 1.0,
                 via_points=vias, trajectory_duration_s=1.0, lower_bound_s=0.7, planning_time_s=0.01,
                 prediction=prediction)

@@ -383,9 +383,8 @@ class McapRecorder:
         for step in self.plan.steps:
             spheres = []
             for vp in step.via_points:
-                arm = vp["robot"]
-                pos = self.cell.arms[arm].fk(np.asarray(vp["q"], dtype=float)).translation
-                spheres.append(S.sphere(pos, _VIA_DIAMETER, _VIA_RGBA.get(vp.get("event"), _VIA_DEFAULT_RGBA)))
+                pos = self.cell.arms[vp.robot].fk(np.asarray(vp.q, dtype=float)).translation
+                spheres.append(S.sphere(pos, _VIA_DIAMETER, _VIA_RGBA.get(vp.event, _VIA_DEFAULT_RGBA)))
             if spheres:
                 out.append(S.entity(0, WORLD, f"via_points/step{step.index}", spheres=spheres,
                                     metadata={"skill": step.skill}))

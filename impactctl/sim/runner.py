@@ -158,9 +158,9 @@ class _Run:
         rows = []
         for st in self.plan.steps:
             for v in st.via_points:
-                arm = self.cell.arms[v["robot"]]
-                q, qd = np.asarray(v["q"], dtype=float), np.asarray(v["qd"], dtype=float)
-                rows.append((float(v["time_s"]), st.index, v["robot"], arm.fk(q).translation.copy(),
+                arm = self.cell.arms[v.robot]
+                q, qd = np.asarray(v.q, dtype=float), np.asarray(v.qd, dtype=float)
+                rows.append((float(v.time_s), st.index, v.robot, arm.fk(q).translation.copy(),
                              (arm.jacobian(q) @ qd)[:3]))
         self.via_rows = sorted(rows, key=lambda r: r[0])
         self.via_i = 0

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
+from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.skills.base import ObjectState, Pose, WorldState
 from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import PoseSpec
@@ -43,7 +43,7 @@ def make_task(tmp_path):
 
 def make_plan(arms=("left", "right"), duration: float = 1.0) -> SequencePlan:
     pieces = {a: [Piece(0.0, (a,), SineTrajectory(HOME, duration), 0, "approach")] for a in arms}
-    vias = [{"robot": a, "time_s": 0.5, "q": HOME.tolist(), "qd": [0.1] * 7, "event": "release"} for a in arms]
+    vias = [ViaPointRecord(a, 0.5, tuple(HOME.tolist()), (0.1,) * 7, "release") for a in arms]
     steps = [
         StepRecord(index=0, skill="toss", robots=tuple(arms), t_start_s=0.0, t_end_s=duration, via_points=vias,
                    trajectory_duration_s=duration, lower_bound_s=0.8 * duration, planning_time_s=0.01,

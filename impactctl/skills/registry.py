@@ -1,4 +1,9 @@
-"""Skill registry: plugins found through the entry-point group ``impactctl.skills``."""
+"""Skill registry: plugins found through the entry-point group ``impactctl.skills``.
+
+A plugin is a :class:`~impactctl.skills.base.Skill` subclass; it plans its steps and, through the same
+class, measures, judges and reports them (:mod:`impactctl.skills.lifecycle`). The registry is read once
+per process (``available.cache_clear()`` re-reads it, e.g. after installing a plugin at run time).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,7 @@ from importlib.metadata import entry_points
 
 from impactctl.errors import ImpactError
 from impactctl.skills.base import Skill
+from impactctl.skills.lifecycle import OutcomeFields
 
 GROUP = "impactctl.skills"
 
@@ -23,6 +29,10 @@ def available() -> dict[str, type[Skill]]:
         cls = ep.load()
         if not (isinstance(cls, type) and issubclass(cls, Skill)):
             raise ImpactError(f"entry point {ep.name!r} in group {GROUP!r} is not a Skill subclass: {cls!r}")
+        if not isinstance(cls.outcome_fields, OutcomeFields):
+            raise ImpactError(f"skill {ep.name!r} ({cls.__module__}.{cls.__qualname__}): outcome_fields is "
+                              f"{cls.outcome_fields!r}, not an OutcomeFields",
+                              hint="declare outcome_fields = OutcomeFields(predicted=(...), measured=(...))")
         found[ep.name] = cls
     return found
 

@@ -15,7 +15,7 @@ import textwrap
 import pytest
 from rich.console import Console
 
-from impactctl.errors import TaskFileError
+from impactctl.errors import ImpactError, TaskFileError
 from impactctl.judge import judge_run
 from impactctl.report import plan_report, render_table, run_report
 from impactctl.robot import load_robot
@@ -124,6 +124,20 @@ def plugin(tmp_path, monkeypatch):
     registry.available.cache_clear()
     yield tmp_path
     registry.available.cache_clear()
+
+
+def test_a_plugin_with_malformed_outcome_fields_is_refused_at_once(plugin):
+    pkg = plugin / "site"
+    (pkg / "bad_plugin.py").write_text(PLUGIN.replace(
+        'outcome_fields = OutcomeFields(predicted=("predicted_tool_position",),',
+        'outcome_fields = dict(predicted=("predicted_tool_position",),'))
+    info = pkg / "bad_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bad-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[impactctl.skills]\nbad = bad_plugin:ReachAndCheck\n")
+    registry.available.cache_clear()
+    with pytest.raises(ImpactError, match="skill 'bad' .*outcome_fields is .* not an OutcomeFields"):
+        registry.available()
 
 
 def test_entry_point_skill_is_validated_planned_monitored_judged_and_reported(plugin):

@@ -1,9 +1,12 @@
-"""The run report (DESIGN.md §4): pydantic models, builders from a plan and a simulation, a rich table.
+"""The run report: pydantic models, builders from a plan and a simulation, a rich table.
 
 ``RunReport`` is what ``impactctl run --report/--json`` writes; ``PlanReport`` is the same shape with the
 predicted fields only (no ``tracking``, no measured outcome fields, no simulated/wall times) for
-``impactctl plan --json``. JSON output holds finite numbers only: the builders turn a non-finite value
-into ``null`` and say so in the step's ``message``; the models reject NaN/inf outright.
+``impactctl plan --json``. Which outcome fields a step shows is declared by its skill
+(:attr:`impactctl.skills.base.Skill.outcome_fields`: predicted ``predicted_<name>`` fields next to the
+measured ``<name>``), as is its table cell (:meth:`~impactctl.skills.base.Skill.summarize`). Every step
+carries the skill's ``warnings``. JSON output holds finite numbers only: the builders turn a non-finite
+value into ``null`` and say so in the step's ``message``; the models reject NaN/inf outright.
 """
 
 from __future__ import annotations
@@ -17,19 +20,11 @@ from typing import Any, Literal, Protocol
 from pydantic import BaseModel, ConfigDict, field_validator
 
 from impactctl.jsonable import to_jsonable
+from impactctl.plan_types import ViaPointRecord
+from impactctl.skills import registry
+from impactctl.skills.base import Skill
+from impactctl.skills.lifecycle import OutcomeFields, fmt
 
-# Documented outcome keys per skill; "measured" ones appear only in the run report.
-OUTCOME_KEYS: dict[str, tuple[str, ...]] = {
-    "toss": ("target_position", "predicted_landing_position", "landing_position", "landing_error_m",
-             "desired_landing_velocity", "landing_velocity"),
-    "box": ("desired_tilt_rad", "final_tilt_rad", "tilted"),
-    "grab": ("arrival_time_difference_s", "impact_velocities_m_s", "held"),
-}
-MEASURED_KEYS: dict[str, frozenset[str]] = {
-    "toss": frozenset({"landing_position", "landing_error_m", "landing_velocity"}),
-    "box": frozenset({"final_tilt_rad", "tilted"}),
-    "grab": frozenset({"arrival_time_difference_s", "impact_velocities_m_s", "held"}),
-}
 TRACKING_KEYS = ("max_position_error_rad", "max_velocity_error_rad_s", "via_point_position_error_m",
                  "via_point_velocity_error_m_s")
 
@@ -86,10 +81,11 @@ class PlanStepReport(_Model):
     trajectory_duration_s: float | None
     lower_bound_s: float | None
     outcome: dict[str, Any]
+    warnings: list[str] = []
 
     @field_validator("outcome")
     @classmethod
-    def _finite_outcome(cls, v):
+    def _finite_outcome(cls, v: dict[str, Any]) -> dict[str, Any]:
         return _reject_non_finite(v, "outcome")
 
 
@@ -113,7 +109,7 @@ class PlanReport(_Model):
 
 
 class RunReport(_Model):
-    """``impactctl run --report`` / ``--json`` (DESIGN.md §4)."""
+    """``impactctl run --report`` / ``--json``."""
 
     task_file: str
     seed: int | None
@@ -137,13 +133,13 @@ class StepMeasurement:
     Attributes:
         index: Step index (as in ``SequencePlan.steps``).
         tracking: The four :data:`TRACKING_KEYS` [rad, rad/s, m, m/s]; None if not measured.
-        outcome: Measured outcome fields (:data:`MEASURED_KEYS` of the skill; more are kept).
+        outcome: Measured outcome fields (the skill's ``outcome_fields.measured``; more are kept).
         status: ``ok`` when the outcome is within its tolerance, else ``failed``.
         message: Why it failed, or extra information.
     """
 
     index: int
-    tracking: dict[str, float] | None = None
+    tracking: dict[str, float | None] | None = None
     outcome: dict[str, Any] = field(default_factory=dict)
     status: Status = "ok"
     message: str = ""
@@ -191,26 +187,42 @@ def _float_or_none(value: Any, path: str, notes: _Notes) -> float | None:
     return None if v is None else float(v)
 
 
-def _via_points(rows: Sequence[Mapping[str, Any]], path: str, notes: _Notes) -> list[ViaPointReport]:
+def _via_points(rows: Sequence[ViaPointRecord], path: str, notes: _Notes) -> list[ViaPointReport]:
     out = []
-    for k, row in enumerate(rows):
-        r = notes.clean(dict(row), f"{path}.via_points[{k}]")
-        out.append(ViaPointReport(robot=str(r["robot"]), time_s=r["time_s"], q=r["q"], qd=r["qd"],
-                                  event=r.get("event")))
+    for k, v in enumerate(rows):
+        where = f"{path}.via_points[{k}]"
+        out.append(ViaPointReport(robot=str(v.robot), time_s=notes.clean(v.time_s, f"{where}.time_s"),
+                                  q=notes.clean(list(v.q), f"{where}.q"), qd=notes.clean(list(v.qd), f"{where}.qd"),
+                                  event=v.event))
     return out
 
 
+def _skill(name: str) -> Skill | None:
+    """The registered skill of a step, or None (a report of a plan made with a plugin that is gone)."""
+    try:
+        return registry.get(name)
+    except registry.UnknownSkill:
+        return None
+
+
+def outcome_fields(skill: str) -> OutcomeFields:
+    """The outcome fields the skill ``skill`` declares (none for an unknown skill)."""
+    found = _skill(skill)
+    return OutcomeFields() if found is None else found.outcome_fields
+
+
 def _plan_outcome(skill: str, prediction: Mapping[str, Any], path: str, notes: _Notes) -> dict[str, Any]:
-    measured = MEASURED_KEYS.get(skill, frozenset())
+    fields = outcome_fields(skill)
+    measured = set(fields.measured)
     out = {k: notes.clean(v, f"{path}.outcome.{k}") for k, v in prediction.items() if k not in measured}
-    for k in OUTCOME_KEYS.get(skill, ()):
-        if k not in measured and k not in out:
+    for k in fields.predicted:
+        if k not in out:
             out[k] = None
             notes.items.append(f"{path}.outcome.{k} was not predicted (null)")
     return out
 
 
-def _plan_step(step, notes: _Notes) -> dict[str, Any]:
+def _plan_step(step: Any, notes: _Notes) -> dict[str, Any]:
     path = f"steps[{step.index}]"
     return dict(index=int(step.index), skill=str(step.skill), robots=[str(r) for r in step.robots],
                 status="ok" if step.status == "ok" else "failed",
@@ -218,10 +230,11 @@ def _plan_step(step, notes: _Notes) -> dict[str, Any]:
                 trajectory_duration_s=_float_or_none(step.trajectory_duration_s, f"{path}.trajectory_duration_s",
                                                      notes),
                 lower_bound_s=_float_or_none(step.lower_bound_s, f"{path}.lower_bound_s", notes),
-                outcome=_plan_outcome(step.skill, step.prediction, path, notes))
+                outcome=_plan_outcome(step.skill, step.prediction, path, notes),
+                warnings=[str(w) for w in getattr(step, "warnings", ())])
 
 
-def plan_report(task: Any, plan, seed: int | None, planning_time_s: float, *,
+def plan_report(task: Any, plan: Any, seed: int | None, planning_time_s: float, *,
                 task_file: str | Path | None = None) -> PlanReport:
     """The report of ``impactctl plan --json`` from a :class:`impactctl.plan_types.SequencePlan`."""
     steps = []
@@ -234,7 +247,7 @@ def plan_report(task: Any, plan, seed: int | None, planning_time_s: float, *,
                       steps=steps)
 
 
-def run_report(task: Any, plan, sim_result: SimOutcome, seed: int | None, *, planning_time_s: float,
+def run_report(task: Any, plan: Any, sim_result: SimOutcome, seed: int | None, *, planning_time_s: float,
                wall_time_s: float, task_file: str | Path | None = None) -> RunReport:
     """The run report from the plan and the simulation's per-step measurements.
 
@@ -264,7 +277,7 @@ def run_report(task: Any, plan, sim_result: SimOutcome, seed: int | None, *, pla
                                              for k in TRACKING_KEYS})
             for k, v in m.outcome.items():
                 fields["outcome"][k] = notes.clean(v, f"{path}.outcome.{k}")
-            for k in OUTCOME_KEYS.get(step.skill, ()):
+            for k in outcome_fields(step.skill).measured:
                 if k not in fields["outcome"]:
                     fields["outcome"][k] = None
                     notes.items.append(f"{path}.outcome.{k} was not measured (null)")
@@ -281,57 +294,31 @@ def run_report(task: Any, plan, sim_result: SimOutcome, seed: int | None, *, pla
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float)):
-        return f"{v:.{digits}g}" if abs(v) < 1e-3 and v != 0 else f"{v:.{digits}f}"
-    if isinstance(v, list):
-        return "(" + ", ".join(_fmt(x, digits) for x in v) + ")"
-    return str(v)
+    return fmt(v, digits)
 
 
 def outcome_summary(skill: str, outcome: Mapping[str, Any], measured: bool = True) -> str:
-    """Key outcome numbers next to their prediction (``measured=False``: the prediction only)."""
-    o = outcome
-    if skill == "move":  # a plain reach: its target is in the task file, its error in the tracking columns
-        return "—"
-    if not measured:
-        shown = [f"{k} {_fmt(v)}" for k, v in o.items()
-                 if isinstance(v, (int, float, bool, list)) or v is None]
-        return "\n".join(shown[:4]) or "—"
-    if skill == "toss":
-        parts = [f"land {_fmt(o.get('landing_position'))} / pred {_fmt(o.get('predicted_landing_position'))} "
-                 f"/ target {_fmt(o.get('target_position'))}"]
-        if "landing_error_m" in o:
-            parts.append(f"err {_fmt(o.get('landing_error_m'))} m")
-        if o.get("desired_landing_velocity") is not None or "landing_velocity" in o:
-            parts.append(f"v {_fmt(o.get('landing_velocity'))} / want {_fmt(o.get('desired_landing_velocity'))}")
-        return "\n".join(parts)
-    if skill == "box":
-        s = f"tilt {_fmt(o.get('final_tilt_rad'))} / want {_fmt(o.get('desired_tilt_rad'))} rad"
-        return s + (f", tilted {_fmt(o.get('tilted'))}" if "tilted" in o else "")
-    if skill == "grab":
-        if not any(k in o for k in MEASURED_KEYS["grab"]):
-            return ", ".join(f"{k} {_fmt(v)}" for k, v in o.items()) or "—"
-        return (f"Δt {_fmt(o.get('arrival_time_difference_s'))} s, v {_fmt(o.get('impact_velocities_m_s'))} m/s, "
-                f"held {_fmt(o.get('held'))}")
-    scalars = [f"{k} {_fmt(v)}" for k, v in o.items() if isinstance(v, (int, float, bool)) or v is None]
-    return ", ".join(scalars[:4]) or "—"
+    """Key outcome numbers next to their prediction (``measured=False``: the prediction only), as the
+    step's skill writes them (:meth:`impactctl.skills.base.Skill.summarize`)."""
+    found = _skill(skill)
+    if found is None:
+        scalars = [f"{k} {fmt(v)}" for k, v in outcome.items() if v is None or isinstance(v, (int, float, bool))]
+        return ", ".join(scalars[:4]) or "—"
+    return found.summarize(dict(outcome), measured)
 
 
-def render_table(report: RunReport | PlanReport, console) -> None:
+def render_table(report: RunReport | PlanReport, console: Any) -> None:
     """Print one row per step on a :class:`rich.console.Console` (index, skill, robots, status, duration,
     lower bound, outcome vs prediction, tracking errors), then a one-line summary."""
+    from rich.console import JustifyMethod
     from rich.markup import escape
     from rich.table import Table
 
     is_run = isinstance(report, RunReport)
     table = Table(title=escape(f"{'run' if is_run else 'plan'}: {report.task_file}"), show_lines=True)
-    columns = [("#", "right"), ("skill", "left"), ("robots", "left"), ("status", "left"),
-               ("duration [s]", "right"), ("lower bound [s]", "right"),
-               ("outcome (measured / predicted)" if is_run else "predicted outcome", "left")]
+    columns: list[tuple[str, JustifyMethod]] = [
+        ("#", "right"), ("skill", "left"), ("robots", "left"), ("status", "left"), ("duration [s]", "right"),
+        ("lower bound [s]", "right"), ("outcome (measured / predicted)" if is_run else "predicted outcome", "left")]
     if is_run:
         columns += [("max |e_q| [rad] / |e_q̇| [rad/s]", "right"), ("via-point error [m] / [m/s]", "right")]
     for col, justify in columns:
@@ -340,9 +327,11 @@ def render_table(report: RunReport | PlanReport, console) -> None:
         status = "[green]ok[/green]" if s.status == "ok" else "[red]failed[/red]"
         if s.message:
             status += f"\n[dim]{escape(s.message)}[/dim]"
+        for w in s.warnings:
+            status += f"\n[yellow]warning: {escape(w)}[/yellow]"
         row = [str(s.index), escape(s.skill), escape(", ".join(s.robots)), status, _fmt(s.trajectory_duration_s),
                _fmt(s.lower_bound_s), escape(outcome_summary(s.skill, s.outcome, measured=is_run))]
-        if is_run:
+        if isinstance(s, StepReport):
             t = s.tracking
             row += ["—" if t is None else f"{_fmt(t.max_position_error_rad)} / {_fmt(t.max_velocity_error_rad_s)}",
                     "—" if t is None else
@@ -351,6 +340,6 @@ def render_table(report: RunReport | PlanReport, console) -> None:
     console.print(table)
     verdict = "[green]success[/green]" if report.success else "[red]failed[/red]"
     times = f"planning {report.planning_time_s:.2f} s"
-    if is_run:
+    if isinstance(report, RunReport):
         times += f", simulated {report.simulated_time_s:.2f} s, wall {report.wall_time_s:.2f} s"
     console.print(f"{verdict} — seed {report.seed}, {times}")

@@ -10,15 +10,17 @@ so those legs are generated in the object's task space (:func:`impactctl.skills.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from impactctl.errors import PlanningError, StepError, UnreachableTarget
 from impactctl.jsonable import to_jsonable
-from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
+from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
+from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot import Cell
@@ -26,7 +28,9 @@ from impactctl.robot.collision import CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
-from impactctl.spatial import pose_to_se3, se3_to_matrix
+from impactctl.skills.payloads import EventData, ReleaseData
+from impactctl.skills.pick import suction_grasp
+from impactctl.spatial import exp3, pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import TaskFile
@@ -34,6 +38,29 @@ from impactctl.types import JointLimits, JointState
 
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepLegs:
+    """One planned step, times relative to its start [s].
+
+    Attributes:
+        pieces: The moving arms' trajectory pieces, in order (approach legs, squeezes, retreat).
+        events: The step's events (times relative to the step start).
+        via_points: Per via-point and arm, the planned state (times relative to the step start).
+        lower_bound_s: Sum of the legs' minimum-time lower bounds [s].
+        objects_after: The objects once the step is over.
+        chosen_prediction: Prediction fields of the via-point candidates the planner picked.
+        chosen_data: Skill data of the picked candidates.
+    """
+
+    pieces: list[Piece]
+    events: list[TimedEvent]
+    via_points: list[ViaPointRecord]
+    lower_bound_s: float
+    objects_after: dict[str, ObjectState]
+    chosen_prediction: dict[str, Any]
+    chosen_data: dict[str, Any]
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
@@ -45,15 +72,13 @@ def _planner_options(task: TaskFile) -> PlannerOptions:
 
 def initial_world(task: TaskFile, cell: Cell) -> WorldState:
     """The world at t = 0: every arm at home and at rest, objects where the task file puts them."""
-    from impactctl.skills.pick import suction_grasp  # the default grasp of an object held at the start
-
     robots = {name: JointState(arm.home) for name, arm in cell.arms.items()}
     objects: dict[str, ObjectState] = {}
     for name, spec in task.objects.items():
         if spec.pose is not None:
             T = se3_to_matrix(pose_to_se3(spec.pose))
             objects[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=True)
-        else:
+        elif spec.held_by is not None:  # the task file gives exactly one of pose and held_by
             arm = cell.arms[spec.held_by]
             tool_T_obj = suction_grasp(np.asarray(spec.size))
             T = se3_to_matrix(arm.fk(arm.home)) @ tool_T_obj
@@ -82,7 +107,7 @@ class Sequencer:
         self.progress = progress
         self.fixtures = fixture_geometries(task.fixtures)
 
-    def planning_limits(self, arms) -> JointLimits:
+    def planning_limits(self, arms: Sequence[str]) -> JointLimits:
         """The arms' joint limits with the acceleration bound scaled by ``planner.acceleration_fraction``:
         a minimum-time trajectory rides its limits, and the 1 kHz tracker needs headroom to correct
         errors (the tracker itself enforces the full limits)."""
@@ -133,29 +158,29 @@ class Sequencer:
                         hint="end the previous step of that arm at rest (a retreat or a move with qd = 0)")
             ctx = SkillContext(cell, task, world, i, self.rng)
             splan: SkillPlan = skill.plan(step, ctx)
-            step_pieces, step_events, vias, lower, objects, pred, pdata = self._plan_step(i, step, arms, splan,
-                                                                                        world)
+            legs = self._plan_step(i, step, arms, splan, world)
             t0 = world.time
-            duration = sum(p.trajectory.duration for p in step_pieces)
+            duration = sum(p.trajectory.duration for p in legs.pieces)
             # append this step's pieces for the moving arms, holds for the others
             t = t0
-            for p in step_pieces:
+            for p in legs.pieces:
                 placed = Piece(t, p.robots, p.trajectory, i, p.phase)
                 for arm in p.robots:
                     pieces[arm].append(placed)
                 t += p.trajectory.duration
-            end_states = self._end_states(step_pieces, world)
+            end_states = self._end_states(legs.pieces, world)
             for n in cell.arm_names:
                 if n not in arms and duration > 0:
                     pieces[n].append(Piece(t0, (n,), _hold(world.robots[n], duration), i, "hold"))
-            events.extend(replace(e, time_s=e.time_s + t0) for e in step_events)
-            via_rows = [dict(v, time_s=v["time_s"] + t0) for v in vias]
+            events.extend(replace(e, time_s=e.time_s + t0) for e in legs.events)
+            via_rows = [replace(v, time_s=v.time_s + t0) for v in legs.via_points]
             records.append(StepRecord(
                 index=i, skill=step.skill, robots=tuple(arms), t_start_s=t0, t_end_s=t0 + duration,
-                via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=lower,
-                planning_time_s=time.perf_counter() - t_plan0, prediction={**splan.prediction, **pred},
-                data=to_jsonable({**splan.data, **pdata})))
-            world = WorldState(t0 + duration, end_states, objects)
+                via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=legs.lower_bound_s,
+                planning_time_s=time.perf_counter() - t_plan0,
+                prediction={**splan.prediction, **legs.chosen_prediction},
+                data=to_jsonable({**splan.data, **legs.chosen_data}), warnings=tuple(splan.warnings)))
+            world = WorldState(t0 + duration, end_states, legs.objects_after)
         if self.progress:
             self.progress(n_steps, n_steps, "done")
         total = world.time
@@ -167,7 +192,7 @@ class Sequencer:
                             events, records, initial, total)
 
     # ------------------------------------------------------------------ one step
-    def _plan_step(self, i: int, step, arms: tuple[str, ...], splan: SkillPlan, world: WorldState):
+    def _plan_step(self, i: int, step: Any, arms: tuple[str, ...], splan: SkillPlan, world: WorldState) -> StepLegs:
         """Legs of one step: start → via-points (in order) → retreat. Times are relative to the step start."""
         cell = self.cell
         objects = dict(world.objects)
@@ -175,16 +200,16 @@ class Sequencer:
         state = JointState.concat(*(world.robots[a] for a in arms))
         legs: list[Piece] = []
         events: list[TimedEvent] = []
-        vias: list[dict] = []
+        vias: list[ViaPointRecord] = []
         lower_total = 0.0
         t = 0.0
         chosen_prediction: dict = {}
         chosen_data: dict = {}
         sizes = [cell.arms[a].nq for a in arms]
 
-        def moved(base: WorldState, at: float, s: JointState, objs) -> WorldState:
+        def moved(base: WorldState, at: float, s: JointState, objs: dict[str, ObjectState]) -> WorldState:
             """``base`` with the step's arms in state ``s`` at step time ``at`` [s]."""
-            return WorldState(world.time + at, {**base.robots, **dict(zip(arms, s.split(sizes)))}, objs)
+            return WorldState(world.time + at, {**base.robots, **dict(zip(arms, s.split(sizes), strict=True))}, objs)
 
         live = WorldState(world.time, dict(world.robots), objects)
         for k, vp in enumerate(splan.via_points):
@@ -199,6 +224,7 @@ class Sequencer:
                 checker = self._checker(arms, live, manipulated)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
                                   checker)
+                assert res.trajectory is not None and res.goal_index is not None  # _birrt raises otherwise
                 traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
                 extra = dict(vp.candidate_predictions[c_index])
@@ -208,13 +234,11 @@ class Sequencer:
             t += traj.duration
             lower_total += lower
             end = traj.end_state
-            for a, s in zip(arms, end.split(sizes)):
-                vias.append({"robot": a, "time_s": t, "q": s.q.tolist(), "qd": s.qd.tolist(),
-                             "event": vp.event})
+            for a, s in zip(arms, end.split(sizes), strict=True):
+                vias.append(ViaPointRecord(a, t, tuple(s.q.tolist()), tuple(s.qd.tolist()), vp.event))
             if vp.event is not None:
                 events.append(TimedEvent(max(t - vp.event_delay_s, 0.0), vp.event, arms,
-                                         next(iter(manipulated), None), i,
-                                         self._event_data(vp, splan)))
+                                         next(iter(manipulated), None), i, _event_data(vp)))
             state = end
             objects = self._carried(objects, end, arms)
             objects = self._apply_event(vp, objects, splan, end, arms)
@@ -236,18 +260,21 @@ class Sequencer:
         if any(g is not None for g in goal_parts):
             if any(g is None for g in goal_parts):
                 raise PlanningError(f"steps[{i}]: the skill gives a retreat for some of its arms only")
-            goal = JointState.concat(*goal_parts)
+            goal = JointState.concat(*(g for g in goal_parts if g is not None))
             checker = self._checker(arms, live, manipulated)
             res = self._birrt(i, len(splan.via_points), "retreat", state, [goal], arms, checker)
+            assert res.trajectory is not None  # _birrt raises otherwise
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
             lower_total += res.lower_bound
-        return legs, events, vias, lower_total, objects, chosen_prediction, chosen_data
+        return StepLegs(pieces=legs, events=events, via_points=vias, lower_bound_s=lower_total, objects_after=objects,
+                        chosen_prediction=chosen_prediction, chosen_data=chosen_data)
 
-    def _carried(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
+    def _carried(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
+                 ) -> dict[str, ObjectState]:
         """Held objects move with their (first) holder: pose = FK(q) · tool_T_object."""
         out = dict(objects)
-        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms])))
+        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms]), strict=True))
         for name, obj in objects.items():
             holder = next((a for a in obj.held_by if a in qs), None)
             if holder is not None:
@@ -259,10 +286,11 @@ class Sequencer:
         robots = dict(world.robots)
         for p in legs:
             parts = p.trajectory.end_state.split([self.cell.arms[a].nq for a in p.robots])
-            robots.update(zip(p.robots, parts))
+            robots.update(zip(p.robots, parts, strict=True))
         return robots
 
-    def _birrt(self, i, k, label, start, goals, arms, checker) -> PlanResult:
+    def _birrt(self, i: int, k: int, label: str, start: JointState, goals: list[JointState], arms: Sequence[str],
+               checker: CollisionChecker) -> PlanResult:
         limits = self.planning_limits(arms)
         res = accept_leg(lambda: BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng),
                          checker, f"steps[{i}]: the leg to {label}")
@@ -272,7 +300,8 @@ class Sequencer:
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
 
-    def _carry(self, i, k, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan):
+    def _carry(self, i: int, k: int, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan
+               ) -> tuple[Trajectory, int, float]:
         """Dual-arm carrying leg in the object's task space, to one of the via-point's object states.
 
         A moving goal (a dual-arm release) is reached in two carries: to a wind-up pose at rest, then a
@@ -280,17 +309,14 @@ class Sequencer:
         single ramp), so the object never backs off or dips on the way to the release.
         Returns (trajectory, chosen candidate index, lower bound [s]).
         """
-        from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
-
-        releases = splan.data.get("object_release_states") or splan.data.get("object_states")
+        releases = splan.carry_targets
         if not releases:
             raise PlanningError(f"steps[{i}]: via-point {k} moves an object held by two arms, but the skill "
                                 "gives no object state to carry it to")
         lim = CarryLimits()
         last_err = None
         arms = tuple(vp.robots)
-        for c, target in enumerate(releases):
-            goal = ObjectTarget.of(target)
+        for c, goal in enumerate(releases):
             try:
                 if np.any(goal.twist != 0.0):
                     windup = _windup(goal, lim)
@@ -308,7 +334,7 @@ class Sequencer:
         raise PlanningError(f"steps[{i}]: the arms cannot carry {obj.name} to any of the {len(releases)} "
                             f"candidate states of via-point {k}: {last_err}")
 
-    def _stop_leg(self, state: JointState, arms) -> Trajectory:
+    def _stop_leg(self, state: JointState, arms: Sequence[str]) -> Trajectory:
         """Minimum-time stop from the contact state, continuing along the motion (the pads' squeeze)."""
         limits = self.planning_limits(arms)
         # braking distance per joint at its acceleration limit, then synchronised to the slowest
@@ -316,12 +342,13 @@ class Sequencer:
         seg = dimit.steer(state, JointState(goal_q), limits, check_position_limits=True)
         if seg is None:
             raise PlanningError("cannot stop after contact within the joint limits")
-        return Trajectory([seg])
+        return Trajectory((seg,))
 
-    def _regrasp(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
+    def _regrasp(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
+                 ) -> dict[str, ObjectState]:
         """After the squeeze, the grasp is where the tools actually are relative to the object."""
         out = dict(objects)
-        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms])))
+        qs = dict(zip(arms, state.split([self.cell.arms[a].nq for a in arms]), strict=True))
         for name, obj in objects.items():
             if obj.held_by and set(obj.held_by) <= set(arms):
                 T_obj = obj.pose.as_matrix()
@@ -330,10 +357,11 @@ class Sequencer:
                 out[name] = replace(obj, tool_T_object=grasps)
         return out
 
-    def _apply_event(self, vp: ViaPoint, objects, splan: SkillPlan, end: JointState, arms):
+    def _apply_event(self, vp: ViaPoint, objects: dict[str, ObjectState], splan: SkillPlan, end: JointState,
+                     arms: Sequence[str]) -> dict[str, ObjectState]:
         """Object bookkeeping when a via-point's event fires (attach/contact: held; release: free)."""
         out = dict(objects)
-        qs = dict(zip(arms, end.split([self.cell.arms[a].nq for a in arms])))
+        qs = dict(zip(arms, end.split([self.cell.arms[a].nq for a in arms]), strict=True))
         if vp.event in ("attach", "contact"):
             for name, after in splan.objects_after.items():
                 if after.held_by:
@@ -345,14 +373,6 @@ class Sequencer:
                     T = se3_to_matrix(self.cell.arms[arm].fk(qs[arm].q)) @ obj.tool_T_object[arm]
                     out[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=False)
         return out
-
-    def _event_data(self, vp: ViaPoint, splan: SkillPlan) -> dict:
-        data = {k: v for k, v in splan.data.items() if k in ("squeeze_force", "normals", "contact_points",
-                                                             "tool_T_object", "impact_point")}
-        if vp.event == "release":
-            data["release_delay_s"] = vp.event_delay_s
-        return to_jsonable(data)
-
 
 def _failure_cause(status: str, start: JointState, goals: list[JointState], checker: CollisionChecker,
                    options: PlannerOptions) -> tuple[str, str]:
@@ -372,21 +392,26 @@ def _failure_cause(status: str, start: JointState, goals: list[JointState], chec
     return "", "check the skill's via-points"
 
 
-def _windup(goal, lim) -> np.ndarray:
+def _event_data(vp: ViaPoint) -> EventData | None:
+    """The via-point's event payload; a release without one is commanded ``event_delay_s`` early."""
+    if vp.event_data is None and vp.event == "release":
+        return ReleaseData(vp.event_delay_s)
+    return vp.event_data
+
+
+def _windup(goal: ObjectTarget, lim: CarryLimits) -> np.ndarray:
     """Object pose (4x4, at rest) from which a uniform acceleration reaches ``goal`` (pose, twist).
 
     Run-up time tau: the largest per-axis ramp time |rate| / (limit / sqrt 3) (the carry's per-axis
     bounds); position tau v / 2 behind the goal, orientation turned back by tau w / 2.
     """
-    from impactctl.spatial import exp3 as _exp3
-
     v, w = goal.twist[:3], goal.twist[3:]
     k = 1.0 / np.sqrt(3.0)
     tau = max(float(np.max(np.abs(v))) / (lim.a_lin * k), float(np.max(np.abs(w))) / (lim.a_ang * k), 1e-3)
     T = np.array(goal.pose, dtype=float)
     T_w = np.eye(4)
     T_w[:3, 3] = T[:3, 3] - 0.5 * tau * v
-    T_w[:3, :3] = _exp3(-0.5 * tau * w) @ T[:3, :3]
+    T_w[:3, :3] = exp3(-0.5 * tau * w) @ T[:3, :3]
     return T_w
 
 
@@ -394,10 +419,11 @@ def _hold(state: JointState, duration: float) -> Trajectory:
     """A constant trajectory at ``state`` (at rest) lasting ``duration`` [s]."""
     q = state.q
     coeffs = np.stack([q, np.zeros_like(q), np.zeros_like(q), np.zeros_like(q)], axis=-1)[None]
-    return Trajectory([Segment(np.array([0.0, float(duration)]), coeffs)])
+    return Trajectory((Segment(np.array([0.0, float(duration)]), coeffs),))
 
 
-def plan_task(task: TaskFile, cell: Cell, seed: int | None = None, progress=None) -> SequencePlan:
+def plan_task(task: TaskFile, cell: Cell, seed: int | None = None,
+              progress: Callable[[int, int, str], None] | None = None) -> SequencePlan:
     """Plan every step of ``task`` non-stop (see :class:`Sequencer`)."""
     return Sequencer(task, cell, seed, progress).plan()
 

@@ -17,6 +17,7 @@ from impactctl.errors import RecordingError
 from impactctl.recording import schemas as S
 from impactctl.recording.meshes import GLB_MEDIA_TYPE
 from impactctl.recording.urdf import WORLD, RobotModel
+from impactctl.scene import scene_boxes
 from impactctl.spatial import GRAVITY
 
 if TYPE_CHECKING:
@@ -32,32 +33,6 @@ _VIA_RGBA = {"impact": (1.0, 0.2, 0.2, 0.9), "release": (0.2, 0.8, 0.2, 0.9), "a
 _VIA_DEFAULT_RGBA = (1.0, 1.0, 0.2, 0.9)
 _ARC_RGBA = (0.1, 0.7, 1.0, 1.0)
 _VIA_DIAMETER = 0.03  # [m]
-
-
-def rpy_matrix(rpy: npt.ArrayLike) -> np.ndarray:
-    """Rotation matrix of roll-pitch-yaw [rad] about fixed X, Y, Z: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (float(a) for a in np.asarray(rpy, dtype=float).reshape(3))
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-def container_boxes(size: npt.ArrayLike, wall: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The 5 boxes of an open-top container, as (centre in the container frame [m], edge lengths [m]).
-
-    The container frame is at the centre of the outer bounding box (``FixtureSpec.pose``): a floor of
-    thickness ``wall`` at the bottom and four walls of full height.
-    """
-    sx, sy, sz = (float(v) for v in np.asarray(size, dtype=float).reshape(3))
-    w = float(wall)
-    return [
-        (np.array([0.0, 0.0, -0.5 * sz + 0.5 * w]), np.array([sx, sy, w])),  # floor
-        (np.array([0.5 * (sx - w), 0.0, 0.0]), np.array([w, sy, sz])),  # +x wall
-        (np.array([-0.5 * (sx - w), 0.0, 0.0]), np.array([w, sy, sz])),  # -x wall
-        (np.array([0.0, 0.5 * (sy - w), 0.0]), np.array([sx - 2 * w, w, sz])),  # +y wall
-        (np.array([0.0, -0.5 * (sy - w), 0.0]), np.array([sx - 2 * w, w, sz])),  # -y wall
-    ]
 
 
 def ballistic_arc(p0: npt.ArrayLike, v0: npt.ArrayLike, z_land: float | None = None, duration_s: float | None = None,
@@ -110,17 +85,15 @@ def object_entities(task: TaskFile) -> list[dict[str, Any]]:
 
 
 def fixture_entities(task: TaskFile) -> list[dict[str, Any]]:
-    """Fixtures in the world frame: a box is one cube, a container 5 (floor and walls)."""
-    out = []
-    for name, fx in getattr(task, "fixtures", {}).items():
-        R = rpy_matrix(fx.pose.rpy)
-        c = np.asarray(fx.pose.position, dtype=float)
-        qt = S.quat_from_matrix(R)
-        boxes = [(np.zeros(3), np.asarray(fx.size, dtype=float))] if fx.kind == "box" \
-            else container_boxes(fx.size, fx.wall)
-        cubes = [S.cube(c + R @ off, qt, size, _FIXTURE_RGBA) for off, size in boxes]
-        out.append(S.entity(0, WORLD, f"fixture/{name}", cubes=cubes, metadata={"kind": fx.kind}))
-    return out
+    """Fixtures in the world frame, as the planner and the simulation see them (:func:`impactctl.scene.scene_boxes`):
+    a box is one cube, a container 5 (floor and walls)."""
+    fixtures = getattr(task, "fixtures", {})
+    boxes: dict[str, list[dict[str, Any]]] = {name: [] for name in fixtures}
+    for box in scene_boxes(fixtures):
+        boxes[box.fixture].append(S.cube(box.pose[:3, 3], S.quat_from_matrix(box.pose[:3, :3]), box.size,
+                                         _FIXTURE_RGBA))
+    return [S.entity(0, WORLD, f"fixture/{name}", cubes=boxes[name], metadata={"kind": fx.kind})
+            for name, fx in fixtures.items()]
 
 
 def plan_entities(cell: Cell, plan: SequencePlan) -> list[dict[str, Any]]:
@@ -129,8 +102,8 @@ def plan_entities(cell: Cell, plan: SequencePlan) -> list[dict[str, Any]]:
     for step in plan.steps:
         spheres = []
         for vp in step.via_points:
-            pos = cell.arms[vp["robot"]].fk(np.asarray(vp["q"], dtype=float)).translation
-            spheres.append(S.sphere(pos, _VIA_DIAMETER, _VIA_RGBA.get(str(vp.get("event")), _VIA_DEFAULT_RGBA)))
+            pos = cell.arms[vp.robot].fk(np.asarray(vp.q, dtype=float)).translation
+            spheres.append(S.sphere(pos, _VIA_DIAMETER, _VIA_RGBA.get(str(vp.event), _VIA_DEFAULT_RGBA)))
         if spheres:
             out.append(S.entity(0, WORLD, f"via_points/step{step.index}", spheres=spheres,
                                 metadata={"skill": step.skill}))
@@ -142,19 +115,18 @@ def plan_entities(cell: Cell, plan: SequencePlan) -> list[dict[str, Any]]:
 
 
 def predicted_arc(step: StepRecord) -> np.ndarray | None:
-    """The predicted flight of a toss step from its prediction/data, or None.
+    """The predicted flight of an object released by a step, from its prediction/data, or None.
 
-    Uses ``ballistic_arc`` / ``arc`` (a list of points) if the skill gave one; otherwise ``release_position`` and
-    ``release_velocity`` (object CoM [m], [m/s]) with the landing height ``target_position[2]``.
+    Uses ``ballistic_arc`` / ``arc`` (a list of points) if the skill gave one; otherwise
+    ``predicted_release_position`` and ``predicted_release_velocity`` (object CoM [m], [m/s]) with the landing
+    height ``target_position[2]`` or the ``predicted_flight_time_s``. Any skill may provide these fields.
     """
-    if step.skill != "toss":
-        return None
     src = {**getattr(step, "data", {}), **step.prediction}
     given = src.get("ballistic_arc", src.get("arc"))  # the toss skill puts its sampled arc in data["arc"]
     if given is not None:
         arc = np.asarray(given, dtype=float)
         return arc if arc.ndim == 2 and arc.shape[1] == 3 and np.isfinite(arc).all() else None
-    p0, v0 = src.get("release_position"), src.get("release_velocity")
+    p0, v0 = src.get("predicted_release_position"), src.get("predicted_release_velocity")
     if p0 is None or v0 is None:
         return None
     p, v = np.asarray(p0, dtype=float), np.asarray(v0, dtype=float)
@@ -162,7 +134,7 @@ def predicted_arc(step: StepRecord) -> np.ndarray | None:
         return None
     target = src.get("target_position")
     z_land = float(target[2]) if target is not None else None
-    flight = src.get("flight_time_s")
+    flight = src.get("predicted_flight_time_s")
     if z_land is None and flight is None:
         return None
     return ballistic_arc(p, v, z_land=z_land, duration_s=flight)

@@ -13,22 +13,33 @@
   impact velocity is clamped to that bound (with a warning in the prediction).
 * Hold: the pads' friction must carry the parcel during the lift: 2 μ F_squeeze >= m (g + a_lift).
 * Then lift by ``lift_height``: the second via-point (event ``lift``); the leg to it is a dual-arm carry in
-  the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``data["object_states"]``.
+  the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``SkillPlan.carry_targets``.
 """
 
 from __future__ import annotations
 
 import itertools
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
-from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
-from impactctl.skills.cooperative import CarryLimits, carry
+from impactctl.skills import grab_outcome
+from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
+from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
+from impactctl.skills.payloads import ContactData
 from impactctl.skills.steps import GrabStep
 from impactctl.spatial import GRAVITY
 from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
+    from impactctl.robot import Cell
+    from impactctl.robot.model import Arm
+    from impactctl.taskfile import TaskFile
 
 #: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
 ARRIVAL_TOLERANCE_S = 2e-3
@@ -36,7 +47,7 @@ ARRIVAL_TOLERANCE_S = 2e-3
 SLIP_TOLERANCE_M = 1e-3
 
 
-def effective_mass(arm, q, n) -> float:
+def effective_mass(arm: Arm, q: np.ndarray, n: np.ndarray) -> float:
     """Effective mass [kg] of the arm's tool point along the unit direction ``n`` (operational-space inertia)."""
     Jv = arm.jacobian(q)[:3]
     Minv = np.linalg.inv(arm.mass_matrix(q))
@@ -56,7 +67,7 @@ def object_velocity(m_eff: float, mass: float, restitution: float, v: float) -> 
     return (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass)) * v
 
 
-def grab_axis(R_world_obj, base0, base1, axis: str) -> int:
+def grab_axis(R_world_obj: ArrayLike, base0: ArrayLike, base1: ArrayLike, axis: str) -> int:
     """Object axis index whose two faces are contacted (``auto``: most aligned with the bases' line, horizontally)."""
     if axis in ("x", "y"):
         return "xy".index(axis)
@@ -66,7 +77,8 @@ def grab_axis(R_world_obj, base0, base1, axis: str) -> int:
     return int(np.argmax([abs(float(np.asarray(R_world_obj)[:, k] @ d)) for k in range(3)]))
 
 
-def contact_faces(T_world_obj, size, k: int, base0, base1):
+def contact_faces(T_world_obj: ArrayLike, size: ArrayLike, k: int, base0: ArrayLike, base1: ArrayLike
+                  ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """((point, inward normal) for arm 0, (point, inward normal) for arm 1): each arm takes its nearer face."""
     faces = [f for f in box_faces(T_world_obj, size) if f.axis == k]
     plus, minus = (faces[0], faces[1]) if faces[0].sign > 0 else (faces[1], faces[0])
@@ -84,7 +96,8 @@ MIRROR_WRIST_OFFSETS = (0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi)
 MAX_MIRRORED = 8
 
 
-def _mirrored_pairs(cell, a0: str, a1: str, first: list, p1, n1, tw1) -> list:
+def _mirrored_pairs(cell: Cell, a0: str, a1: str, first: list[Any], p1: np.ndarray, n1: np.ndarray,
+                    tw1: np.ndarray) -> list[Any]:
     """Contact pairs whose second arm is the mirror image of the first (when the arms and the contacts are
     mirror-symmetric): a parcel held that way can be carried and tossed in the symmetry plane by mirrored
     joint motions (see :mod:`impactctl.skills.mirror`). When there are any, they are the candidates."""
@@ -114,8 +127,9 @@ class GrabSkill(Skill):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
     Step = GrabStep
+    outcome_fields = grab_outcome.FIELDS
 
-    def check(self, step: GrabStep, task) -> list[StepIssue]:
+    def check(self, step: GrabStep, task: TaskFile) -> list[StepIssue]:
         spec = task.objects.get(step.object)
         if spec is None:
             return []
@@ -154,7 +168,8 @@ class GrabSkill(Skill):
             # arms on from there, and a grasp next to a wrist limit cannot follow the parcel.
             lim = A.limits
 
-            def key(sol, lim=lim):  # the smallest joint-limit margin, relative to each joint's half range
+            def key(sol: tuple[np.ndarray, np.ndarray], lim: Any = lim) -> float:
+                """The smallest joint-limit margin, relative to each joint's half range (negated)."""
                 half = 0.5 * (lim.q_max - lim.q_min)
                 return -float(np.min(np.minimum(sol[0] - lim.q_min, lim.q_max - sol[0]) / half))
             sols.sort(key=key)
@@ -194,7 +209,7 @@ class GrabSkill(Skill):
         T_lift = T_obj.copy()
         T_lift[2, 3] += step.lift_height
         lift, lift_pairs, kept, failures = [], [], [], []
-        for (c0, c1), cand in zip(pairs, contact):
+        for (c0, c1), cand in zip(pairs, contact, strict=True):
             G = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
             try:
                 res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng)
@@ -212,19 +227,32 @@ class GrabSkill(Skill):
         c0, c1 = lift_pairs[0]
         grasps = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
         zero = np.zeros(6)
+        squeeze = ContactData(squeeze_force=float(step.squeeze_force), normals={a0: n0, a1: n1},
+                              contact_points={a0: p0, a1: p1})
         vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
-                         tuple((p0, p1) for _ in contact)),
+                         tuple((p0, p1) for _ in contact), event_data=squeeze),
                 ViaPoint((a0, a1), tuple(lift), "lift", "lift", tuple((zero, zero) for _ in lift),
                          tuple((p0 + T_lift[:3, 3] - T_obj[:3, 3], p1 + T_lift[:3, 3] - T_obj[:3, 3]) for _ in lift)))
         v_o = max(object_velocity(m, spec.mass, spec.restitution, v) for m in m_eff)
-        prediction = {"impact_velocities_m_s": [v, v], "arrival_time_difference_s": 0.0,
+        prediction = {"predicted_impact_velocities_m_s": [v, v], "predicted_arrival_time_difference_s": 0.0,
                       "lift_height": step.lift_height, "requested_impact_velocity_m_s": float(step.impact_velocity),
                       "impact_velocity_cap_m_s": cap, "effective_masses_kg": m_eff,
-                      "object_velocity_if_one_arm_first_m_s": v_o, "warnings": warnings}
-        data = {"contact_points": [p0, p1], "normals": [n0, n1], "squeeze_force": step.squeeze_force,
-                "tool_T_object": grasps, "object_states": [{"pose": T_lift, "twist": np.zeros(6)}],
+                      "object_velocity_if_one_arm_first_m_s": v_o}
+        data = {"object": step.object, "contact_points": [p0, p1], "normals": [n0, n1],
+                "squeeze_force": step.squeeze_force, "tool_T_object": grasps,
                 "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M}
         # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
-        # the squeeze from it); the lifted pose is data["object_states"][0].
+        # the squeeze from it); the lifted pose is the carry target.
         held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False)
-        return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data)
+        return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data,
+                         warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
+
+    # ------------------------------------------------------------------ lifecycle (grab_outcome)
+    def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:
+        return grab_outcome.grab_monitor(record, ctx)
+
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        return grab_outcome.judge_grab(step, record, outcome, tracking)
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        return grab_outcome.summarize_grab(outcome, measured)

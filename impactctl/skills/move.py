@@ -4,16 +4,24 @@ optionally arriving with a joint velocity ``qd``. No event; no retreat (the arms
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
-from impactctl.skills.base import Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.base import Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.cooperative import ObjectTarget
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, transform
+from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, via_point_problems
 from impactctl.skills.steps import MoveStep
 from impactctl.types import JointState
 
+if TYPE_CHECKING:
+    from impactctl.plan_types import StepRecord
+    from impactctl.taskfile import TaskFile
 
-def _arm_facts(task, arm: str):
+
+def _arm_facts(task: TaskFile, arm: str) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """(joint names, q_min, q_max, v_max) of an arm from the light description (no Pinocchio)."""
     from impactctl.robot.description import erd_robots_dir, urdf_joints
 
@@ -29,8 +37,9 @@ class MoveSkill(Skill):
     name = "move"
     summary = "reach a joint target or a tool pose, optionally with a joint velocity"
     Step = MoveStep
+    outcome_fields = OutcomeFields()
 
-    def check(self, step: MoveStep, task) -> list[StepIssue]:
+    def check(self, step: MoveStep, task: TaskFile) -> list[StepIssue]:
         try:
             facts = [_arm_facts(task, a) for a in step.robots_used()]
         except (ImpactError, KeyError, AttributeError, IndexError):
@@ -94,22 +103,30 @@ class MoveSkill(Skill):
         twists, points = [], []
         for c in cands:
             tw, pts = [], []
-            for a, qa, qda in zip(arms, ctx.cell.split(c.q, list(arms)), ctx.cell.split(c.qd, list(arms))):
+            for a, qa, qda in zip(arms, ctx.cell.split(c.q, list(arms)), ctx.cell.split(c.qd, list(arms)),
+                                  strict=True):
                 A = ctx.cell.arms[a]
                 tw.append(A.twist(qa, qda))
                 pts.append(A.fk(qa).translation.copy())
             twists.append(tuple(tw))
             points.append(tuple(pts))
         prediction["target_qd"] = qd.tolist()
-        data = {}
-        carried = carried_object_targets(ctx, arms, cands)
-        if carried:
-            data["object_states"] = carried
         via = ViaPoint(tuple(arms), cands, None, "move", tuple(twists), tuple(points))
-        return SkillPlan((via,), {a: None for a in arms}, prediction, {}, data)
+        return SkillPlan((via,), {a: None for a in arms}, prediction, {},
+                         carry_targets=tuple(carried_object_targets(ctx, arms, cands)))
+
+    # ------------------------------------------------------------------ lifecycle
+    def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
+        """The tool passed the target within ``VIA_POINT_TOLERANCE_M``."""
+        return Verdict.of(via_point_problems(tracking))
+
+    def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
+        """A plain reach: its target is in the task file, its error in the tracking columns."""
+        return "—"
 
 
-def carried_object_targets(ctx: SkillContext, arms, cands, tol: float = 1e-3) -> list[dict]:
+def carried_object_targets(ctx: SkillContext, arms: tuple[str, ...], cands: tuple[JointState, ...],
+                           tol: float = 1e-3) -> list[ObjectTarget]:
     """Object goal states implied by joint targets while the arms hold one object together.
 
     The sequencer moves such arms by a carry in the object's task space; the goal is the object pose
@@ -124,8 +141,8 @@ def carried_object_targets(ctx: SkillContext, arms, cands, tol: float = 1e-3) ->
     obj = held[0]
     out = []
     for c in cands:
-        qs = dict(zip(arms, ctx.cell.split(c.q, list(arms))))
-        qds = dict(zip(arms, ctx.cell.split(c.qd, list(arms))))
+        qs = dict(zip(arms, ctx.cell.split(c.q, list(arms)), strict=True))
+        qds = dict(zip(arms, ctx.cell.split(c.qd, list(arms)), strict=True))
         poses, twists = [], []
         for a in obj.held_by:
             A = ctx.cell.arms[a]
@@ -138,5 +155,5 @@ def carried_object_targets(ctx: SkillContext, arms, cands, tol: float = 1e-3) ->
             raise InfeasibleSkill(f"the joint target moves the arms holding {obj.name} apart (by {gap:.3g} m): "
                                   "it would break the grasp", condition="grasp",
                                   hint="give a target that keeps the tools' relative pose, e.g. from a carry")
-        out.append({"pose": poses[0], "twist": twists[0]})
+        out.append(ObjectTarget(poses[0], twists[0]))
     return out

@@ -7,8 +7,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent
+from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.skills.base import ObjectState, Pose, WorldState
+from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import PoseSpec
 from impactctl.taskfile import FixtureSpec, ObjectSpec
 from impactctl.types import JointState
@@ -42,7 +43,7 @@ def make_task(tmp_path):
 
 def make_plan(arms=("left", "right"), duration: float = 1.0) -> SequencePlan:
     pieces = {a: [Piece(0.0, (a,), SineTrajectory(HOME, duration), 0, "approach")] for a in arms}
-    vias = [{"robot": a, "time_s": 0.5, "q": HOME.tolist(), "qd": [0.1] * 7, "event": "release"} for a in arms]
+    vias = [ViaPointRecord(a, 0.5, tuple(HOME.tolist()), (0.1,) * 7, "release") for a in arms]
     steps = [
         StepRecord(index=0, skill="toss", robots=tuple(arms), t_start_s=0.0, t_end_s=duration, via_points=vias,
                    trajectory_duration_s=duration, lower_bound_s=0.8 * duration, planning_time_s=0.01,
@@ -51,7 +52,8 @@ def make_plan(arms=("left", "right"), duration: float = 1.0) -> SequencePlan:
                                "release_velocity": [-0.8, 1.0, 1.5]}),
     ]
     events = [TimedEvent(0.2, "attach", tuple(arms), "parcel", 0), TimedEvent(0.5, "release", tuple(arms), "parcel", 0),
-              TimedEvent(0.9, "impact", (arms[0],), None, 0, {"impact_point": [0.1, 0.2, 0.3]})]
+              TimedEvent(0.9, "impact", (arms[0],), None, 0,
+                         ImpactData(np.array([0.1, 0.2, 0.3]), np.zeros(3)))]
     initial = WorldState(0.0, {a: JointState(HOME) for a in arms},
                          {"parcel": ObjectState("parcel", Pose(np.array([0.55, 0.0, 0.05])))})
     return SequencePlan(arm_names=tuple(arms), dof={a: 7 for a in arms}, pieces=pieces, events=events, steps=steps,

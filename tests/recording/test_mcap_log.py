@@ -17,7 +17,8 @@ import fakes  # noqa: E402
 
 from impactctl.errors import RecordingError  # noqa: E402
 from impactctl.recording import McapRecorder  # noqa: E402
-from impactctl.recording.scene import ballistic_arc, container_boxes, rpy_matrix  # noqa: E402
+from impactctl.recording.scene import ballistic_arc  # noqa: E402
+from impactctl.spatial import rpy_to_matrix as rpy_matrix  # noqa: E402
 from impactctl.recording.schemas import SCHEMAS, quat_from_matrix, validate  # noqa: E402
 
 ARMS = ("left", "right")
@@ -388,12 +389,6 @@ def test_time_going_backwards_is_refused(tmp_path, cell):
 
 
 def test_geometry_helpers():
-    boxes = container_boxes((0.35, 0.35, 0.15), 0.01)
-    assert len(boxes) == 5
-    # the union of the 5 boxes spans exactly the outer bounding box
-    lo = np.min([c - s / 2 for c, s in boxes], axis=0)
-    hi = np.max([c + s / 2 for c, s in boxes], axis=0)
-    assert np.allclose(lo, [-0.175, -0.175, -0.075]) and np.allclose(hi, [0.175, 0.175, 0.075])
     R = rpy_matrix((0.1, -0.4, 2.0))
     assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     assert np.allclose(rpy_matrix((0, 0, math.pi / 2)) @ [1, 0, 0], [0, 1, 0])

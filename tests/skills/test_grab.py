@@ -7,8 +7,15 @@ from impactctl.robot import load_robot
 from impactctl.sequencer import initial_world
 from impactctl.skills.base import SkillContext
 from impactctl.skills.geometry import se3_to_matrix
-from impactctl.skills.grab import (ARRIVAL_TOLERANCE_S, SLIP_TOLERANCE_M, GrabSkill, effective_mass, grab_axis,
-                                   object_velocity, velocity_cap)
+from impactctl.skills.grab import (
+    ARRIVAL_TOLERANCE_S,
+    SLIP_TOLERANCE_M,
+    GrabSkill,
+    effective_mass,
+    grab_axis,
+    object_velocity,
+    velocity_cap,
+)
 from impactctl.taskfile import parse_taskfile
 
 TASK = """
@@ -50,12 +57,17 @@ def test_one_via_point_for_both_arms_tools_normal_to_the_faces(cell, planned):
     contact, lift = planned.via_points
     assert contact.robots == ("left", "right") and contact.event == "contact"
     assert lift.robots == ("left", "right") and lift.event == "lift"
-    assert planned.prediction["arrival_time_difference_s"] == 0.0
-    v = planned.prediction["impact_velocities_m_s"]
+    assert planned.prediction["predicted_arrival_time_difference_s"] == 0.0
+    v = planned.prediction["predicted_impact_velocities_m_s"]
     assert v == [0.2, 0.2]
+    squeeze = contact.event_data  # the simulation's squeeze: typed, per arm
+    assert squeeze.squeeze_force == 20.0
+    np.testing.assert_allclose(squeeze.normals["left"], planned.data["normals"][0])
+    np.testing.assert_allclose(squeeze.normals["right"], planned.data["normals"][1])
     points, normals = planned.data["contact_points"], planned.data["normals"]
     for cand in contact.candidates:
-        for k, (arm, q, qd) in enumerate(zip(("left", "right"), np.split(cand.q, 2), np.split(cand.qd, 2))):
+        per_arm = zip(("left", "right"), np.split(cand.q, 2), np.split(cand.qd, 2), strict=True)
+        for k, (arm, q, qd) in enumerate(per_arm):
             A = cell.arms[arm]
             T = A.fk(q)
             np.testing.assert_allclose(T.translation, points[k], atol=1e-6)
@@ -67,14 +79,14 @@ def test_one_via_point_for_both_arms_tools_normal_to_the_faces(cell, planned):
 def test_lift_keeps_the_grasp_and_raises_the_object(cell, planned):
     contact, lift = planned.via_points
     G = planned.data["tool_T_object"]
-    goal = planned.data["object_states"][0]["pose"]
+    goal = planned.carry_targets[0].pose
     assert goal[2, 3] == pytest.approx(C[2] + 0.1)
     for cand in lift.candidates:
         np.testing.assert_allclose(cand.qd, 0.0)
     # the first lift candidate belongs to the first contact candidate, whose grasp is data["tool_T_object"]
-    for arm, q in zip(("left", "right"), np.split(lift.candidates[0].q, 2)):
+    for arm, q in zip(("left", "right"), np.split(lift.candidates[0].q, 2), strict=True):
         np.testing.assert_allclose(se3_to_matrix(cell.arms[arm].fk(q)) @ G[arm], goal, atol=1e-6)
-    for arm, q in zip(("left", "right"), np.split(contact.candidates[0].q, 2)):
+    for arm, q in zip(("left", "right"), np.split(contact.candidates[0].q, 2), strict=True):
         T_obj = se3_to_matrix(cell.arms[arm].fk(q)) @ G[arm]
         np.testing.assert_allclose(T_obj[:3, 3], C, atol=1e-6)
     after = planned.objects_after["parcel"]
@@ -86,12 +98,16 @@ def test_impact_velocity_is_capped_by_momentum_conservation(cell):
     plan = plan_for(cell, v=0.9, seed=3)
     cap = plan.prediction["impact_velocity_cap_m_s"]
     assert cap < 0.9
-    assert plan.prediction["impact_velocities_m_s"] == [pytest.approx(cap)] * 2
-    assert plan.prediction["warnings"] and "clamped" in plan.prediction["warnings"][0]
-    # at the cap, the object pushed by the heavier arm moves exactly the slip tolerance in the arrival tolerance
-    m_eff = max(plan.prediction["effective_masses_kg"])
-    v_o = object_velocity(m_eff, 0.5, 0.1, cap)
-    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M)
+    assert plan.prediction["predicted_impact_velocities_m_s"] == [pytest.approx(cap)] * 2
+    assert len(plan.warnings) == 1 and "clamped" in plan.warnings[0]
+    # at the cap, the parcel (0.5 kg, e = 0.1) pushed by the heavier arm alone moves exactly the slip tolerance
+    # in the arrival tolerance; its speed from first principles: momentum m_eff v = m_eff v_arm + m v_o and
+    # Newton's restitution v_o - v_arm = e v, solved for (v_arm, v_o)
+    m_eff, m, e = max(plan.prediction["effective_masses_kg"]), 0.5, 0.1
+    v_arm, v_o = np.linalg.solve([[m_eff, m], [-1.0, 1.0]], [m_eff * cap, e * cap])
+    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M, rel=1e-9)
+    assert 0.0 < v_arm < cap  # the arm slows down and keeps pushing in the same direction
+    assert object_velocity(m_eff, m, e, cap) == pytest.approx(v_o, rel=1e-12)
 
 
 def test_effective_mass_is_the_response_to_a_unit_impulse(cell):

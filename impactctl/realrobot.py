@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from impactctl.errors import ImpactError
+from impactctl.skills.payloads import AttachData, ReleaseData
 
 if TYPE_CHECKING:
     from impactctl.plan_types import SequencePlan
@@ -166,16 +167,13 @@ def _payload_windows(task: TaskFile, plan: SequencePlan, arm: str) -> list[tuple
             continue
         spec = task.objects[ev.object]
         if ev.kind in ("attach", "lift"):
-            given = ev.data.get("tool_T_object")
-            if isinstance(given, dict):
-                given = given.get(arm)
-            elif given is not None and np.asarray(given).ndim == 3:
-                given = np.asarray(given)[ev.robots.index(arm)]
+            given = ev.data.tool_T_object.get(arm) if isinstance(ev.data, AttachData) else None
             T = np.eye(4) if given is None else np.asarray(given, dtype=float)
             held[ev.object] = (ev.time_s, spec.mass / len(ev.robots), np.asarray(spec.principal_inertia()), T)
         elif ev.kind == "release" and ev.object in held:
             t0, m, inertia, T = held.pop(ev.object)
-            out.append((t0, ev.time_s + float(ev.data.get("release_delay_s") or 0.0), m, inertia, T))
+            delay = ev.data.release_delay_s if isinstance(ev.data, ReleaseData) else 0.0
+            out.append((t0, ev.time_s + delay, m, inertia, T))
     out += [(t0, math.inf, m, inertia, T) for t0, m, inertia, T in held.values()]
     return out
 

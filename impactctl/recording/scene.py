@@ -147,10 +147,10 @@ def scene_metadata(task: TaskFile, plan: SequencePlan) -> dict[str, Any]:
                 for n, fx in getattr(task, "fixtures", {}).items()]
     objects = [{"name": n, "size": list(spec.size)} for n, spec in getattr(task, "objects", {}).items()]
     tosses = []
-    for step in plan.steps:
-        if step.skill != "toss":
-            continue
+    for step in plan.steps:  # every step that throws something: a target and a predicted landing
         pred = step.prediction
+        if pred.get("target_position") is None or pred.get("predicted_landing_position") is None:
+            continue
         arc = predicted_arc(step)
         tosses.append({"step": step.index, "robots": list(step.robots), "object": _step_object(plan, step.index),
                        "target_position": _floats(pred.get("target_position")),

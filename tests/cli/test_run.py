@@ -243,18 +243,11 @@ def test_run_json_prints_the_run_report(monkeypatch, capsys):
 def test_step_warnings_go_to_stderr_unless_quiet(monkeypatch, capsys):
     import dataclasses
 
-    import impactctl.plan_types as plan_types
-
-    @dataclasses.dataclass(frozen=True)
-    class WarnedRecord(plan_types.StepRecord):
-        warnings: tuple[str, ...] = ()
-
     real = sequencer.Sequencer.plan
 
     def plan(self):  # noqa: ANN001, ANN202 — the steps' records with a warning on the toss
         seq = real(self)
-        steps = [WarnedRecord(**{f.name: getattr(r, f.name) for f in dataclasses.fields(r)},
-                              warnings=("landing velocity out of reach",) if r.skill == "toss" else ())
+        steps = [dataclasses.replace(r, warnings=("landing velocity out of reach",) if r.skill == "toss" else ())
                  for r in seq.steps]
         return dataclasses.replace(seq, steps=steps)
 

@@ -128,11 +128,12 @@ def test_torque_carries_the_held_payload_between_attach_and_release(tmp_path):
 
     from impactctl.plan_types import TimedEvent
     from impactctl.realrobot import inverse_dynamics, sample_plan
+    from impactctl.skills.payloads import ReleaseData
     from impactctl.robot import load_robot
 
     cell, task = load_robot("dual_panda"), fakes.make_task(tmp_path)
     plan = fakes.make_plan(("left", "right"))
-    release = TimedEvent(0.4, "release", ("left", "right"), "parcel", 0, {"release_delay_s": 0.1})
+    release = TimedEvent(0.4, "release", ("left", "right"), "parcel", 0, ReleaseData(0.1))
     loaded = dataclasses.replace(plan, events=[plan.events[0], release])
     empty = dataclasses.replace(plan, events=[])
     s = sample_plan(plan)["left"]

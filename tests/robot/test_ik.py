@@ -49,7 +49,7 @@ def test_ik_sorted_by_seed_and_deterministic(arm):
     a = arm.ik(target, np.random.default_rng(7), n_solutions=4, q_seed=seed)
     b = arm.ik(target, np.random.default_rng(7), n_solutions=4, q_seed=seed)
     assert len(a) == 4
-    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     d = [np.linalg.norm(s - seed) for s in a]
     assert d == sorted(d)
     assert d[0] < 0.2  # from the seed, the nearby solution is found first
@@ -73,29 +73,66 @@ def test_twist_achievable(arm):
     assert sol.residual < 1e-9
 
 
+def _max_twist_scale(arm, q, direction) -> float:
+    """Largest s such that some joint velocity within the limits gives the tool twist s * direction: a
+    linear program (scipy's HiGHS), independent of the bounded least squares under test."""
+    from scipy.optimize import linprog
+
+    J, vmax = arm.jacobian(q), arm.limits.v_max
+    res = linprog(np.r_[np.zeros(arm.nq), -1.0], A_eq=np.c_[J, -np.asarray(direction, dtype=float)],
+                  b_eq=np.zeros(6), bounds=[(-v, v) for v in vmax] + [(0, None)])
+    assert res.status == 0, res.message
+    return float(res.x[-1])
+
+
 def test_twist_uses_redundancy_within_velocity_limits(arm):
     q = arm.home
-    # a fast twist whose minimum-norm solution exceeds some joint limit but which the null space can fix
+    # tool speed along world y: the minimum-norm joint velocity J^+ twist exceeds a joint limit at 0.98 of
+    # the largest feasible speed (1.36 m/s, by the LP), but the null space brings it within the limits
+    along_y = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    twist = 0.98 * _max_twist_scale(arm, q, along_y) * along_y
+    assert np.linalg.norm(twist[:3]) < arm.ee_v_max
+    assert np.any(np.abs(np.linalg.pinv(arm.jacobian(q)) @ twist) > arm.limits.v_max)  # min-norm violates
+    sol = arm.joint_velocity_for_twist(q, twist)
+    assert sol.achievable, sol.message
+    assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12)
+    np.testing.assert_allclose(arm.jacobian(q) @ sol.qd, twist, atol=1e-9)
+
+
+def test_twist_achievability_agrees_with_a_linear_program(arm):
+    # random twists within the Cartesian limits whose minimum-norm solution violates a joint limit:
+    # achievable exactly when the LP finds a joint velocity within the limits (closest case: 0.4 % from
+    # the boundary, far above the 1e-6 tolerance)
+    q = arm.home
     rng = np.random.default_rng(11)
+    verdicts = []
     for _ in range(200):
         twist = np.r_[rng.uniform(-1, 1, 3) * 1.6 / np.sqrt(3), rng.uniform(-1, 1, 3) * 2.4 / np.sqrt(3)]
-        qd_min = np.linalg.pinv(arm.jacobian(q)) @ twist
-        if np.any(np.abs(qd_min) > arm.limits.v_max):
-            sol = arm.joint_velocity_for_twist(q, twist)
-            assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12)
-            if sol.achievable:
-                np.testing.assert_allclose(arm.jacobian(q) @ sol.qd, twist, atol=1e-5)
-            else:
-                assert sol.residual > 1e-6 and "residual" in sol.message
+        if not np.any(np.abs(np.linalg.pinv(arm.jacobian(q)) @ twist) > arm.limits.v_max):
+            continue  # the minimum-norm solution is within the limits: covered by test_twist_achievable
+        sol = arm.joint_velocity_for_twist(q, twist)
+        feasible = _max_twist_scale(arm, q, twist) >= 1.0
+        assert sol.achievable == feasible, (twist, sol.residual)
+        assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12)
+        assert sol.achievable or (sol.residual > 1e-6 and "residual" in sol.message)
+        verdicts.append(sol.achievable)
+    assert len(verdicts) == 104 and sum(verdicts) == 1  # measured: both verdicts occur
 
 
 def test_twist_not_achievable(arm):
     q = arm.home
     too_fast = arm.joint_velocity_for_twist(q, np.array([2.0, 0, 0, 0, 0, 0]))
     assert not too_fast.achievable and "1.7 m/s" in too_fast.message
-    # within the Cartesian limit but beyond the joint velocity limits
-    sol = arm.joint_velocity_for_twist(q, np.array([0, 0, 0, 0, 0, 2.49]))
-    assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12)
+    # within the Cartesian limit but beyond the joint velocity limits: 1.2 x the largest feasible tool
+    # speed along world x (0.69 m/s by the LP), i.e. 0.83 m/s < 1.7 m/s
+    along_x = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    twist = 1.2 * _max_twist_scale(arm, q, along_x) * along_x
+    assert np.linalg.norm(twist[:3]) < arm.ee_v_max
+    sol = arm.joint_velocity_for_twist(q, twist)
+    assert not sol.achievable and "joint velocity limits" in sol.message
+    assert np.all(np.abs(sol.qd) <= arm.limits.v_max + 1e-12) and sol.residual > 0.1  # measured 0.131
+    # the same direction at 0.9 x the largest feasible speed (0.75 x 1.2) is achievable
+    assert arm.joint_velocity_for_twist(q, 0.75 * twist).achievable
     # straight arm (q4 near its upper limit, singular): no motion along the arm
     q_sing = np.array([0.0, 0.0, 0.0, -0.0698, 0.0, 0.0698, 0.0])
     axis = arm.fk(q_sing).translation - arm.frame_pose(q_sing, "panda_link2").translation

@@ -130,10 +130,11 @@ def test_normal_velocity_fallback_close_to_the_base():
     pr = plan.prediction
     v_M, v_tool = np.array(pr["contact_point_velocity"]), np.array(pr["impact_velocity"])
     u = plan.data["push_direction"]
-    l = pr["impact_point"][2]  # the table top is z = 0
-    if pr["tool_velocity_model"] == "normal":
-        np.testing.assert_allclose(v_tool, (v_M @ u) * u, atol=1e-12)
-    assert v_tool @ u == pytest.approx(l * pr["omega_plus"])  # the normal speed sets w+ = v_n / l
+    height = pr["impact_point"][2]  # the table top is z = 0
+    assert pr["tool_velocity_model"] == "normal"  # the full v_M+ is out of the arm's reach here
+    assert np.linalg.norm(v_M - (v_M @ u) * u) > 0.25  # measured 0.55 m/s upwards: the fallback drops it
+    np.testing.assert_allclose(v_tool, (v_M @ u) * u, atol=1e-12)
+    assert v_tool @ u == pytest.approx(height * pr["omega_plus"])  # the normal speed sets w+ = v_n / l
     arm = cell.arms["panda"]
     for c in plan.via_points[0].candidates:
         np.testing.assert_allclose(arm.twist(c.q, c.qd)[:3], v_tool, atol=1e-6)

@@ -105,7 +105,21 @@ def test_feasibility_table(label, kw, violated):
         with pytest.raises(InfeasibleSkill) as err:
             p.raise_if_infeasible()
         assert err.value.condition == violated
-        assert violated in str(err.value) or "cannot be boxed" in str(err.value)
+        msg = str(err.value)
+        assert msg.startswith("the parcel cannot be boxed: ")
+        assert VIOLATION_WORDS[violated] in msg.split(": ", 1)[1].split(" (also: ")[0], msg  # its own reason first
+
+
+# What the message of each violated condition must say (the first violation's reason, in words).
+VIOLATION_WORDS = {
+    "eq. 19 (thickness)": "the parcel is too thin",
+    "eq. 20": "≤ π/4",
+    "eq. 14 (no sliding)": "slides on the table at the pivot",
+    "eq. 22": "would tip over the next edge",
+    "S2 roll-over": "J needed to tip over the next edge",
+    "tilt": "one impulse tips the parcel by one quarter turn",
+    "tool speed": "exceeds the tool speed limit",
+}
 
 
 def test_eq20_message_names_the_numbers():

@@ -8,7 +8,7 @@ from impactctl.sequencer import initial_world
 from impactctl.skills.base import SkillContext
 from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.grab import (ARRIVAL_TOLERANCE_S, SLIP_TOLERANCE_M, GrabSkill, effective_mass, grab_axis,
-                                   object_velocity, velocity_cap)
+                                   velocity_cap)
 from impactctl.taskfile import parse_taskfile
 
 TASK = """
@@ -88,10 +88,15 @@ def test_impact_velocity_is_capped_by_momentum_conservation(cell):
     assert cap < 0.9
     assert plan.prediction["impact_velocities_m_s"] == [pytest.approx(cap)] * 2
     assert plan.prediction["warnings"] and "clamped" in plan.prediction["warnings"][0]
-    # at the cap, the object pushed by the heavier arm moves exactly the slip tolerance in the arrival tolerance
-    m_eff = max(plan.prediction["effective_masses_kg"])
-    v_o = object_velocity(m_eff, 0.5, 0.1, cap)
-    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M)
+    # at the cap, the parcel (0.5 kg, restitution 0.1) hit by the heavier arm alone moves exactly the slip
+    # tolerance (1 mm) within the arrival tolerance (2 ms). The collision solved from first principles,
+    # momentum m_a v = m_a v_a' + m v_o and restitution v_o - v_a' = e v, as a linear system in (v_a', v_o):
+    m_a, m, e = max(plan.prediction["effective_masses_kg"]), 0.5, 0.1
+    _, v_o = np.linalg.solve([[m_a, m], [-1.0, 1.0]], [m_a * cap, e * cap])
+    assert v_o * 2e-3 == pytest.approx(1e-3, rel=1e-9)
+    # by hand: m_a = 5.135 kg (measured) -> v_o / v = 1.1 * 5.135 / 5.635 = 1.0024 -> cap = 1 mm / 2 ms / 1.0024
+    assert m_a == pytest.approx(5.135, abs=1e-3)
+    assert cap == pytest.approx(0.4988, abs=1e-4)
 
 
 def test_effective_mass_is_the_response_to_a_unit_impulse(cell):

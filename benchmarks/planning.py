@@ -14,6 +14,7 @@ The planner checks obstacles inflated by a margin (its edge resolution in the jo
 Planning times are wall-clock (the machine may be shared).
 
 Run:  .venv/bin/python benchmarks/planning.py [--seeds 20] [--steering dimit|ruckig] [--scenes free,wall]
+      .venv/bin/python benchmarks/planning.py --budget-overrun   (wall time of a query that times out)
 """
 
 from __future__ import annotations
@@ -125,6 +126,24 @@ def run_scene(name: str, is_valid, true_valid, limits: JointLimits, start_q, goa
     }
 
 
+def budget_overrun(budgets=(0.1, 0.3, 1.0)) -> None:
+    """Wall-clock time of queries that can only time out (every state but start and goal invalid)
+    against their time budget: how far the planner overshoots its cap."""
+    start, goal = JointState(START), JointState(GOAL)
+
+    def only_ends(q: np.ndarray) -> bool:
+        return bool(np.array_equal(q, start.q) or np.array_equal(q, goal.q))
+
+    print("| budget [s] | wall [s] | reported [s] | wall / budget | iterations |")
+    print("|---|---|---|---|---|")
+    for budget in budgets:
+        opts = PlannerOptions(max_iterations=10**9, time_budget_s=budget)
+        t0 = time.perf_counter()
+        res = BiRRT(PANDA, only_ends, opts).plan(start, [goal], np.random.default_rng(0))
+        wall = time.perf_counter() - t0
+        print(f"| {budget:.1f} | {wall:.3f} | {res.planning_time_s:.3f} | {wall / budget:.3f} | {res.iterations} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20)
@@ -138,7 +157,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="override a PlannerOptions field (repeatable), e.g. --option stall_iterations=20")
+    ap.add_argument("--budget-overrun", action="store_true",
+                    help="only measure how far a query that times out overshoots its time budget")
     args = ap.parse_args(argv)
+    if args.budget_overrun:
+        budget_overrun()
+        return 0
     overrides = {}
     for item in args.option:
         key, _, value = item.partition("=")

@@ -40,11 +40,11 @@ def test_run_exits_0_and_the_toss_lands_within_tolerance(toss_run):
     pick, toss = doc["steps"]
     assert (pick["skill"], toss["skill"]) == ("pick", "toss")
     out = toss["outcome"]
-    assert out["landing_error_m"] <= 0.02  # the step's tolerance_m (default)
+    assert out["landing_error_m"] <= 1e-3  # measured 0.27 mm (the step's tolerance_m: 0.02 m, the default)
     speed = sum(v * v for v in out["landing_velocity"]) ** 0.5
     want = sum(v * v for v in out["desired_landing_velocity"]) ** 0.5
-    assert abs(speed - want) / want <= 0.05
-    assert toss["tracking"]["max_position_error_rad"] < 0.05
+    assert abs(speed - want) / want <= 0.005  # measured 0.18 % (the step's speed_tolerance: 5 %)
+    assert toss["tracking"]["max_position_error_rad"] < 2e-3  # measured 8.0e-4 rad
     assert [v["event"] for v in toss["via_points"]] == ["release"]
     assert doc["simulated_time_s"] >= toss["via_points"][0]["time_s"]
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -84,7 +83,7 @@ def test_same_seed_same_trajectory():
     assert a.found and b.found and a.seed == 7
     assert a.iterations == b.iterations and a.shortcut_iterations == b.shortcut_iterations
     assert len(a.trajectory.segments) == len(b.trajectory.segments)
-    for sa, sb in zip(a.trajectory.segments, b.trajectory.segments):
+    for sa, sb in zip(a.trajectory.segments, b.trajectory.segments, strict=True):
         assert np.array_equal(sa.breaks, sb.breaks) and np.array_equal(sa.coeffs, sb.coeffs)
     # A different seed explores differently.
     rng = np.random.default_rng(8)
@@ -110,20 +109,40 @@ def test_several_goals_cheapest_wins():
     assert_valid_along(res2.trajectory, wall(0.6))
 
 
-def test_timeout_within_budget_when_everything_but_start_and_goal_is_invalid():
+class _TickingClock:
+    """A stand-in for the ``time`` module: every ``perf_counter()`` call advances by ``tick`` [s]."""
+
+    def __init__(self, tick: float) -> None:
+        self.tick, self.calls = tick, 0
+
+    def perf_counter(self) -> float:
+        self.calls += 1
+        return self.calls * self.tick
+
+
+def test_timeout_stops_the_search_at_the_budget(monkeypatch):
+    """Everything but start and goal is invalid: the search stops once its clock passes the budget.
+
+    The clock is a fake that advances 1 ms per reading, so the stop is asserted as behaviour (iterations,
+    reported time), independent of the machine's speed; the wall-clock overshoot is measured by
+    ``benchmarks/planning.py --budget-overrun``."""
+    from impactctl.planning import birrt
+
     start, goal = JointState(START_Q), JointState(GOAL_Q)
 
     def only_ends(q) -> bool:
         return bool(np.array_equal(q, start.q) or np.array_equal(q, goal.q))
 
-    budget = 0.3
+    budget, tick = 0.3, 1e-3
+    clock = _TickingClock(tick)
+    monkeypatch.setattr(birrt, "time", clock)
     opts = PlannerOptions(max_iterations=10**9, time_budget_s=budget)
-    t0 = time.perf_counter()
     res = BiRRT(PANDA, only_ends, opts).plan(start, [goal], np.random.default_rng(0))
-    wall_time = time.perf_counter() - t0
     assert res.status is PlanStatus.TIMEOUT and not res.found and res.trajectory is None
-    assert res.iterations > 0
-    assert wall_time <= 1.1 * budget and res.planning_time_s <= 1.1 * budget
+    # one clock reading per iteration: ~budget / tick iterations, then it stops (not at max_iterations)
+    assert res.iterations == pytest.approx(budget / tick, abs=5)
+    assert budget <= res.planning_time_s <= budget + 5 * tick
+    assert clock.calls <= budget / tick + 10
     assert math.isinf(res.duration) and res.lower_bound > 0
 
 

@@ -40,8 +40,8 @@ def test_smooth_trajectory_is_tracked(panda_cell):
     tr = res.steps[0].tracking
     print(f"panda tracking: |e_q| <= {tr.max_position_error_rad:.2e} rad, |e_qd| <= "
           f"{tr.max_velocity_error_rad_s:.2e} rad/s, {res.ticks_per_s:.0f} ticks/s")
-    assert tr.max_position_error_rad <= 1e-3
-    assert tr.max_velocity_error_rad_s <= 1e-2
+    assert tr.max_position_error_rad <= 5e-4  # measured 1.8e-4 rad (the paper's robot: 1e-3)
+    assert tr.max_velocity_error_rad_s <= 5e-3  # measured 1.7e-3 rad/s
     assert res.ticks == pytest.approx(1500 + 500, abs=1)  # plan + settle_time_s (no monitor to wait for)
 
 
@@ -89,8 +89,8 @@ def test_released_object_flies_ballistically(panda_cell):
     assert err < 0.5 * G * 1e-3 * t_f + 2e-4
     assert np.linalg.norm(np.array(out["landing_position"])[:2] - expected[:2]) < 2e-4  # horizontal: exact
     assert np.allclose(out["landing_velocity"], v0 + np.array([0, 0, -G]) * t_f, atol=2e-2)
-    # and against the plan (tracking + suction + flight): within a few mm
-    assert out["landing_error_m"] < 5e-3
+    # and against the plan (tracking + suction + flight)
+    assert out["landing_error_m"] < 1e-3  # measured 0.36 mm
 
 
 def test_resting_box_stays_put(panda_cell):
@@ -259,7 +259,8 @@ def test_attach_event_picks_the_parcel_up(panda_cell, grasp):
     res = run_sequence(task, panda_cell, plan)
     tr = res.steps[0].tracking
     print(f"pick: |e_q| <= {tr.max_position_error_rad:.2e} rad, |e_qd| <= {tr.max_velocity_error_rad_s:.2e} rad/s")
-    assert tr.max_position_error_rad < 2e-3  # the hand never pushes on the parcel (suction at the tool point)
+    # the hand never pushes on the parcel (suction at the tool point): measured 1.5e-4 / 1.7e-4 rad
+    assert tr.max_position_error_rad < 5e-4
     assert res.steps[0].outcome["attached_at"] == grasp
     assert res.steps[0].outcome["attach_offset_m"] < 1e-3
     # the parcel now hangs at the tool: re-run the world to read its pose at the end

@@ -1,10 +1,9 @@
-"""Tossing workspace (Algorithm 3) and the `impactctl workspace` command function."""
+"""Tossing workspace (Algorithm 3) and `impactctl workspace` through the real CLI (impactctl.cli.app.main)."""
 
 import numpy as np
 import pytest
-import typer
-from typer.testing import CliRunner
 
+from impactctl.cli.app import main
 from impactctl.errors import ImpactError
 from impactctl.robot import load_robot
 from impactctl.skills.ballistics import landing
@@ -30,8 +29,14 @@ def test_launch_velocities_respect_the_task_bounds(arm):
 def test_layers_and_coverage(ws):
     np.testing.assert_allclose(ws.z_layers, [-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3], atol=1e-12)
     cov = ws.coverage()
-    assert all(c.area_m2 > 0.5 and 0 <= c.r_min < c.r_max < 1.6 for c in cov)
-    assert cov[0].area_m2 > cov[-1].area_m2  # lower layers are reached farther
+    # measured (seed 0, 400 x 8 launches): a Monte Carlo estimate, deterministic under its seed; asserted
+    # within 3 % (areas) and 2 % (ranges): a 20 % lower tool speed limit moves r_max by 3.3 %
+    areas, r_max = [c.area_m2 for c in cov], [c.r_max for c in cov]
+    np.testing.assert_allclose(areas, [2.7175, 2.62, 2.5975, 2.485, 2.38, 2.2725, 2.1525], rtol=0.03)
+    np.testing.assert_allclose(r_max, [1.142, 1.119, 1.096, 1.072, 1.048, 1.022, 0.996], rtol=0.02)
+    assert all(0 <= c.r_min < 0.03 for c in cov)  # measured <= 0.011 m: a drop right next to the base
+    # every higher layer is reached less far and covers less: the same launches fall a shorter height
+    assert areas == sorted(areas, reverse=True) and r_max == sorted(r_max, reverse=True)
 
 
 def test_contains_and_closest(ws, arm):
@@ -62,32 +67,19 @@ def test_layer_heights_reject_bad_input():
             layer_heights(*args)
 
 
-def _runner():
-    from impactctl.cli.workspace import workspace
-
-    app = typer.Typer()
-    app.command("workspace")(workspace)
-    app.callback()(lambda: None)
-    return app
-
-
 @pytest.mark.parametrize("args", [["--z-min", "1", "--z-max", "0"], ["--step", "0"], ["--samples", "0"],
                                   ["--z-min", "nan"], ["--target", "1,2"]])
-def test_cli_rejects_bad_numbers(args):
-    from impactctl.cli.common import CommandFailed
+def test_cli_rejects_bad_numbers(args, capsys):
+    assert main(["workspace", "--toss", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "internal error" not in err
 
-    res = CliRunner().invoke(_runner(), ["workspace", "--toss", *args])
-    assert isinstance(res.exception, CommandFailed) and res.exception.exit_code == 2
 
-
-def test_cli_answers_is_this_target_tossable(tmp_path):
-    from impactctl.cli.common import CommandFailed
-
+def test_cli_answers_is_this_target_tossable(tmp_path, capsys):
     base = ["workspace", "--toss", "--z-min", "-0.1", "--z-max", "0.1", "--samples", "300", "--velocities", "8"]
-    res = CliRunner().invoke(_runner(), base + ["--target", "0.6,0.0,0.0", "--out", str(tmp_path / "w.npz"),
-                                                "--plot", str(tmp_path / "w.png")])
-    assert res.exit_code == 0, res.output
-    assert "is tossable" in res.output and (tmp_path / "w.png").stat().st_size > 1000
-    res = CliRunner().invoke(_runner(), base + ["--target", "3,0,0"])
-    assert isinstance(res.exception, CommandFailed) and res.exception.exit_code == 2
-    assert "closest reachable" in res.exception.message
+    assert main(base + ["--target", "0.6,0.0,0.0", "--out", str(tmp_path / "w.npz"),
+                        "--plot", str(tmp_path / "w.png")]) == 0
+    assert "is tossable" in capsys.readouterr().out and (tmp_path / "w.png").stat().st_size > 1000
+    assert TossWorkspace.load_npz(tmp_path / "w.npz").contains([0.6, 0.0, 0.0])
+    assert main(base + ["--target", "3,0,0"]) == 2
+    assert "closest reachable" in capsys.readouterr().err

@@ -1,0 +1,138 @@
+"""CI smoke runs: every ``tasks/*.yaml`` planned and simulated end to end through the real CLI.
+
+One test per task file (``make demo`` runs ``tasks/box_grab_toss.yaml``). Each run must exit 0 with every
+step ``ok``, and its measured outcomes must stay within about 2-3x of what they measure now (the
+numbers in docs/benchmarks.md, "Simulation"): far tighter than the steps' own tolerances, so a
+regression shows long before a step fails. The measured values (seed from the file) are in the comments.
+A new task file fails here until its expectations are added to :data:`EXPECTED`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from impactctl.cli.app import main
+
+TASKS = Path(__file__).resolve().parents[1] / "tasks"
+
+
+@dataclass(frozen=True)
+class Expected:
+    """What a task file's run must show: its steps' skills in order and bounds on their outcomes.
+
+    Attributes:
+        skills: The skill of every step, in order.
+        landing_error_m: Largest landing error of its tosses [m].
+        landing_speed_error: Largest relative landing-speed error of its tosses.
+        tilt_error_rad: Largest |final tilt - desired tilt| of its box steps [rad].
+        grab_arrival_s: Largest first-contact time difference of its grabs [s] (1 ms = one tick).
+        pad_speed_error: Largest relative difference of a pad's speed at contact to ``impact_velocity``.
+        move_error_rad: Largest joint tracking error of its move steps [rad].
+        via_point_error_m: Largest tool error at a move or pick via-point [m].
+    """
+
+    skills: tuple[str, ...]
+    landing_error_m: float | None = None
+    landing_speed_error: float | None = None
+    tilt_error_rad: float | None = None
+    grab_arrival_s: float | None = None
+    pad_speed_error: float | None = None
+    move_error_rad: float | None = None
+    via_point_error_m: float | None = None
+
+
+ONE_TICK_S = 1e-3 + 1e-9  # contacts are detected per 1 ms physics step
+
+EXPECTED: dict[str, Expected] = {
+    # tilt 1.570778 rad for 1.5708 (2.2e-5 rad off)
+    "box.yaml": Expected(skills=("box",), tilt_error_rad=6e-5),
+    # tilt 2.3e-5 rad off; grab 1.0 ms apart, pads at 0.20004 / 0.19997 m/s (2.0e-4); two-arm toss lands
+    # 1.71 mm off, speed 0.05 % off; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
+    "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=6e-5,
+                                   grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, landing_error_m=4e-3,
+                                   landing_speed_error=1.5e-3, move_error_rad=1e-3, via_point_error_m=4e-4),
+    # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4)
+    "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3),
+    # |e_q| <= 7.3e-4 rad, via-points <= 3.4e-4 m
+    "move.yaml": Expected(skills=("move",) * 4, move_error_rad=2e-3, via_point_error_m=1e-3),
+    # landings 0.93 / 0.58 / 0.74 mm off, speeds <= 0.23 % off; picks' via-points <= 1.6e-4 m
+    "toss.yaml": Expected(skills=("pick", "toss") * 3, landing_error_m=2.5e-3, landing_speed_error=5e-3,
+                          via_point_error_m=5e-4),
+}
+
+
+def _norm(v: list[float]) -> float:
+    return math.sqrt(sum(x * x for x in v))
+
+
+def _bound(value: float | None, name: str, file: str) -> float:
+    assert value is not None, f"{file}: a step needs Expected.{name} (measure it and add it to EXPECTED)"
+    return value
+
+
+def check_toss(step: dict, spec: dict, exp: Expected, file: str) -> None:
+    o = step["outcome"]
+    assert o["landing_error_m"] <= _bound(exp.landing_error_m, "landing_error_m", file), o
+    want = _norm(o["desired_landing_velocity"])
+    assert abs(_norm(o["landing_velocity"]) - want) / want <= _bound(exp.landing_speed_error,
+                                                                     "landing_speed_error", file), o
+
+
+def check_box(step: dict, spec: dict, exp: Expected, file: str) -> None:
+    o = step["outcome"]
+    assert o["tilted"] is True
+    assert o["desired_tilt_rad"] == pytest.approx(spec.get("tilt", math.pi / 2))
+    assert abs(o["final_tilt_rad"] - o["desired_tilt_rad"]) <= _bound(exp.tilt_error_rad, "tilt_error_rad", file)
+
+
+def check_grab(step: dict, spec: dict, exp: Expected, file: str) -> None:
+    o = step["outcome"]
+    assert o["held"] is True
+    assert 0.0 <= o["arrival_time_difference_s"] <= _bound(exp.grab_arrival_s, "grab_arrival_s", file)
+    request = spec.get("impact_velocity", 0.2)  # the documented default [m/s]
+    assert len(o["impact_velocities_m_s"]) == 2
+    for v in o["impact_velocities_m_s"]:
+        assert abs(v - request) / request <= _bound(exp.pad_speed_error, "pad_speed_error", file), o
+
+
+def check_move(step: dict, spec: dict, exp: Expected, file: str) -> None:
+    t = step["tracking"]
+    assert t["max_position_error_rad"] <= _bound(exp.move_error_rad, "move_error_rad", file), t
+    check_pick(step, spec, exp, file)
+
+
+def check_pick(step: dict, spec: dict, exp: Expected, file: str) -> None:
+    t = step["tracking"]
+    assert t["via_point_position_error_m"] <= _bound(exp.via_point_error_m, "via_point_error_m", file), t
+
+
+CHECKS = {"toss": check_toss, "box": check_box, "grab": check_grab, "move": check_move, "pick": check_pick}
+
+
+def test_every_task_file_has_expectations() -> None:
+    assert sorted(p.name for p in TASKS.glob("*.yaml")) == sorted(EXPECTED)
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in TASKS.glob("*.yaml")))
+def test_task_file_runs_with_its_documented_outcomes(name: str, tmp_path: Path, capsys) -> None:
+    path = TASKS / name
+    doc: dict[str, Any] = yaml.safe_load(path.read_text(encoding="utf-8"))
+    seed = (doc.get("planner") or {}).get("seed", 0)
+    report = tmp_path / "r.json"
+    code = main(["run", str(path), "--report", str(report), "--seed", str(seed)])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    rep = json.loads(report.read_text(encoding="utf-8"))
+    assert rep["success"] is True and rep["seed"] == seed
+    exp = EXPECTED[name]
+    assert tuple(s["skill"] for s in rep["steps"]) == exp.skills
+    for step, spec in zip(rep["steps"], doc["steps"], strict=True):
+        assert step["status"] == "ok", step["message"]
+        CHECKS[step["skill"]](step, spec, exp, name)

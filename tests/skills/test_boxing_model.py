@@ -135,8 +135,8 @@ def test_sliding_condition_is_the_friction_cone_of_the_pivot_impulse():
     R_u, R_z = p.table_impulse
     assert R_z > 0
     # uniform box: R_u / w = m h/2 - I_O / l ; R_z / w = m a/2
-    w, m, a, h, l = p.omega_plus, 0.5, 0.1, 0.2, 0.15
-    assert R_u == pytest.approx(w * (m * h / 2 - p.inertia_pivot / l))
+    w, m, a, h, l_imp = p.omega_plus, 0.5, 0.1, 0.2, 0.15  # l_imp: the impact height l
+    assert R_u == pytest.approx(w * (m * h / 2 - p.inertia_pivot / l_imp))
     assert R_z == pytest.approx(w * m * a / 2)
     assert p.friction_needed == pytest.approx(abs(R_u) / R_z)
     # at the centre of percussion l* = I_O / (m h/2) no friction is needed

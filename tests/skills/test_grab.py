@@ -100,14 +100,17 @@ def test_impact_velocity_is_capped_by_momentum_conservation(cell):
     assert cap < 0.9
     assert plan.prediction["predicted_impact_velocities_m_s"] == [pytest.approx(cap)] * 2
     assert len(plan.warnings) == 1 and "clamped" in plan.warnings[0]
-    # at the cap, the parcel (0.5 kg, e = 0.1) pushed by the heavier arm alone moves exactly the slip tolerance
-    # in the arrival tolerance; its speed from first principles: momentum m_eff v = m_eff v_arm + m v_o and
-    # Newton's restitution v_o - v_arm = e v, solved for (v_arm, v_o)
-    m_eff, m, e = max(plan.prediction["effective_masses_kg"]), 0.5, 0.1
-    v_arm, v_o = np.linalg.solve([[m_eff, m], [-1.0, 1.0]], [m_eff * cap, e * cap])
-    assert v_o * ARRIVAL_TOLERANCE_S == pytest.approx(SLIP_TOLERANCE_M, rel=1e-9)
+    # at the cap, the parcel (0.5 kg, restitution 0.1) hit by the heavier arm alone moves exactly the slip
+    # tolerance (1 mm) within the arrival tolerance (2 ms). The collision solved from first principles,
+    # momentum m_a v = m_a v_a' + m v_o and restitution v_o - v_a' = e v, as a linear system in (v_a', v_o):
+    m_a, m, e = max(plan.prediction["effective_masses_kg"]), 0.5, 0.1
+    v_arm, v_o = np.linalg.solve([[m_a, m], [-1.0, 1.0]], [m_a * cap, e * cap])
+    assert v_o * 2e-3 == pytest.approx(1e-3, rel=1e-9)
     assert 0.0 < v_arm < cap  # the arm slows down and keeps pushing in the same direction
-    assert object_velocity(m_eff, m, e, cap) == pytest.approx(v_o, rel=1e-12)
+    assert object_velocity(m_a, m, e, cap) == pytest.approx(v_o, rel=1e-12)
+    # by hand: m_a = 5.135 kg (measured) -> v_o / v = 1.1 * 5.135 / 5.635 = 1.0024 -> cap = 1 mm / 2 ms / 1.0024
+    assert m_a == pytest.approx(5.135, abs=1e-3)
+    assert cap == pytest.approx(0.4988, abs=1e-4)
 
 
 def test_effective_mass_is_the_response_to_a_unit_impulse(cell):

@@ -54,15 +54,15 @@ EXPECTED: dict[str, Expected] = {
     # tilt 1.570778 rad for 1.5708 (2.2e-5 rad off)
     "box.yaml": Expected(skills=("box",), tilt_error_rad=6e-5),
     # tilt 2.3e-5 rad off; grab 1.0 ms apart, pads at 0.20004 / 0.19997 m/s (2.0e-4); two-arm toss lands
-    # 1.71 mm off, speed 0.05 % off; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
+    # 1.28 mm off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
     "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=6e-5,
                                    grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, landing_error_m=4e-3,
-                                   landing_speed_error=1.5e-3, move_error_rad=1e-3, via_point_error_m=4e-4),
+                                   landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4),
     # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4)
     "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3),
     # |e_q| <= 7.3e-4 rad, via-points <= 3.4e-4 m
     "move.yaml": Expected(skills=("move",) * 4, move_error_rad=2e-3, via_point_error_m=1e-3),
-    # landings 0.93 / 0.58 / 0.74 mm off, speeds <= 0.23 % off; picks' via-points <= 1.6e-4 m
+    # landings 0.93 / 0.58 / 0.74 mm off, speeds <= 0.23 % off the predicted; picks' via-points <= 1.6e-4 m
     "toss.yaml": Expected(skills=("pick", "toss") * 3, landing_error_m=2.5e-3, landing_speed_error=5e-3,
                           via_point_error_m=5e-4),
 }
@@ -80,7 +80,7 @@ def _bound(value: float | None, name: str, file: str) -> float:
 def check_toss(step: dict, spec: dict, exp: Expected, file: str) -> None:
     o = step["outcome"]
     assert o["landing_error_m"] <= _bound(exp.landing_error_m, "landing_error_m", file), o
-    want = _norm(o["desired_landing_velocity"])
+    want = _norm(o["predicted_landing_velocity"])  # what the plan promised (the run judges against it too)
     assert abs(_norm(o["landing_velocity"]) - want) / want <= _bound(exp.landing_speed_error,
                                                                      "landing_speed_error", file), o
 

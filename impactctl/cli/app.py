@@ -26,6 +26,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("validate", "impactctl.cli.validate", "validate"),
     ("plan", "impactctl.cli.plan", "plan"),
     ("run", "impactctl.cli.run", "run"),
+    ("sweep", "impactctl.cli.sweep", "sweep"),
     ("workspace", "impactctl.cli.workspace", "workspace"),
     ("skills", "impactctl.cli.info", "skills"),
     ("robots", "impactctl.cli.info", "robots"),

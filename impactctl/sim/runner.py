@@ -508,7 +508,7 @@ class _Run:
 
 
 def run_sequence(task, cell, plan, *, gui: bool = False, progress: Callable[[float], None] | None = None,
-                 recorder=None) -> SimResult:
+                 recorder=None, world_task=None) -> SimResult:
     """Simulate ``plan`` on ``task``'s world with the 1 kHz tracking QP and measure every step.
 
     Args:
@@ -520,12 +520,15 @@ def run_sequence(task, cell, plan, *, gui: bool = False, progress: Callable[[flo
         recorder: Optional; ``recorder.on_tick(t, arm_states, refs, object_poses)`` every tick with
             ``arm_states[arm] = (q, qd, qdd_cmd, tau)``, ``refs[arm] = (q_ref, qd_ref, qdd_ref)``,
             ``object_poses[name] = (position, quat_xyzw)``; ``recorder.on_event(t, event)`` per TimedEvent.
+        world_task: The task the simulated world is built from, when it differs from the one the controller
+            knows (a Monte Carlo sample's true masses, frictions, restitutions); default ``task``.
 
     Raises:
         TrackingError: The tracking QP became infeasible (names the tick and the constraint).
         SimulationError: A non-finite state or input entered the simulation.
     """
-    world = build_world(task, cell, plan.initial, gui=gui or bool(task.sim.gui), dt=1.0 / task.controller.rate_hz)
+    world = build_world(task if world_task is None else world_task, cell, plan.initial,
+                        gui=gui or bool(task.sim.gui), dt=1.0 / task.controller.rate_hz)
     try:
         return _Run(task, cell, plan, world, progress, recorder).run()
     finally:

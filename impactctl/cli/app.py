@@ -27,6 +27,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("validate", "impactctl.cli.validate", "validate"),
     ("plan", "impactctl.cli.plan", "plan"),
     ("run", "impactctl.cli.run", "run"),
+    ("sweep", "impactctl.cli.sweep", "sweep"),
     ("workspace", "impactctl.cli.workspace", "workspace"),
     ("export", "impactctl.cli.export", "export"),
     ("plot", "impactctl.cli.plot", "plot"),

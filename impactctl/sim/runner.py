@@ -408,7 +408,8 @@ class _Run:
 
 
 def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,
-                 progress: Callable[[float], None] | None = None, recorder: Recorder | None = None) -> SimResult:
+                 progress: Callable[[float], None] | None = None, recorder: Recorder | None = None,
+                 world_task: Any = None) -> SimResult:
     """Simulate ``plan`` on ``task``'s world with the 1 kHz tracking QP and measure every step.
 
     Args:
@@ -418,6 +419,8 @@ def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,
         gui: Open the PyBullet GUI (also when ``task.sim.gui``).
         progress: Called with the fraction of the plan simulated, every 100 ticks.
         recorder: Optional log (:class:`impactctl.sim.outcomes.Recorder`).
+        world_task: The task the simulated world is built from, when it differs from the one the controller
+            knows (a Monte Carlo sample's true masses, frictions, restitutions); default ``task``.
 
     Returns:
         The per-step measurements; ``stopped`` is set when the divergence guard ended the run early.
@@ -426,7 +429,8 @@ def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,
         TrackingError: The tracking QP became infeasible (names the tick and the constraint).
         SimulationError: A non-finite state or input entered the simulation.
     """
-    world = build_world(task, cell, plan.initial, gui=gui or bool(task.sim.gui), dt=1.0 / task.controller.rate_hz)
+    world = build_world(task if world_task is None else world_task, cell, plan.initial,
+                        gui=gui or bool(task.sim.gui), dt=1.0 / task.controller.rate_hz)
     try:
         return _Run(task, cell, plan, world, progress, recorder).run()
     finally:

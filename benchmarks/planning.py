@@ -13,7 +13,13 @@ The planner checks obstacles inflated by a margin (its edge resolution in the jo
 2 cm in the cell); every found trajectory is then verified at 1 kHz against the exact obstacles.
 Planning times are wall-clock (the machine may be shared).
 
+With ``--peer PATH`` (a checkout of github.com/cc299792458/dimt-rrt, a Python reproduction of Kunz &
+Stilman's DIMT-RRT; see benchmarks/planning_peer.py) the peer plans every query right after ours, in the
+same process, and a second table puts both side by side: success, time to the first solution, final
+planning time, path duration.
+
 Run:  .venv/bin/python benchmarks/planning.py [--seeds 20] [--steering dimit|ruckig] [--scenes free,wall]
+                                              [--peer /tmp/dimt-rrt]
 """
 
 from __future__ import annotations
@@ -92,37 +98,80 @@ def make_cell():
 
 
 def run_scene(name: str, is_valid, true_valid, limits: JointLimits, start_q, goal_q, seeds: int,
-              options: PlannerOptions, vel_scale: float = 0.5) -> dict:
-    """Plan with ``is_valid`` (obstacles inflated by a margin), verify with ``true_valid`` at 1 kHz."""
-    rows = []
+              options: PlannerOptions, vel_scale: float = 0.5, peer=None) -> dict:
+    """Plan with ``is_valid`` (obstacles inflated by a margin), verify with ``true_valid`` at 1 kHz.
+
+    With ``peer`` (a :class:`planning_peer.Peer`), the peer plans the same query right after ours (same
+    start, goal, limits, validity check and time budget), seed by seed.
+    """
+    rows, peer_runs = [], []
     for seed in range(seeds):
         rng = np.random.default_rng(seed)
         qd_goal = rng.uniform(-vel_scale, vel_scale, limits.dof) * limits.v_max
         start, goal = JointState(start_q), JointState(goal_q, qd_goal)
         planner = BiRRT(limits, is_valid, PlannerOptions(**{**options.to_dict(), "seed": seed}))
         res = planner.plan(start, [goal], rng)
-        row = {"found": res.found, "time": res.planning_time_s, "iterations": res.iterations,
-               "nodes": res.n_nodes_forward + res.n_nodes_backward}
+        row = {"found": res.found, "time": res.planning_time_s, "first_time": res.first_solution_time_s,
+               "iterations": res.iterations, "nodes": res.n_nodes_forward + res.n_nodes_backward}
         if res.found:
             _, q, qd, qdd = res.trajectory.sample(1e-3)
-            row.update(valid=all(true_valid(x) for x in q),duration=res.trajectory.duration, rho=res.trajectory.duration / res.lower_bound,
+            row.update(valid=all(true_valid(x) for x in q), duration=res.trajectory.duration,
+                       first_duration=res.first_solution_duration, rho=res.trajectory.duration / res.lower_bound,
                        rho_dimit=res.ratio, v=float((np.abs(qd) / limits.v_max).max()),
                        a=float((np.abs(qdd) / limits.a_max).max()))
         rows.append(row)
+        if peer is not None:
+            peer_runs.append(peer.plan(limits, is_valid, true_valid, start_q, goal_q, qd_goal, seed,
+                                       options.time_budget_s, options.max_iterations))
     ok = [r for r in rows if r["found"]]
     t = np.array([r["time"] for r in rows])
+    # Time to the first solution; a query without one counts at the time it used (a lower bound).
+    t_first = np.array([r["first_time"] if r["found"] else r["time"] for r in rows])
 
     def stat(key, fn):
         return float(fn([r[key] for r in ok])) if ok else float("nan")
 
-    return {
+    out = {
         "scene": name, "seeds": seeds, "success": len(ok) / seeds,
         "valid_1khz": sum(r["valid"] for r in ok) / max(len(ok), 1),
         "time_median_ms": 1e3 * float(np.median(t)), "time_p90_ms": 1e3 * float(np.percentile(t, 90)),
-        "duration_median_s": stat("duration", np.median), "rho_median": stat("rho", np.median),
+        "time_max_ms": 1e3 * float(np.max(t)),
+        "first_median_ms": 1e3 * float(np.median(t_first)), "first_max_ms": 1e3 * float(np.max(t_first)),
+        "duration_median_s": stat("duration", np.median), "duration_mean_s": stat("duration", np.mean),
+        "first_duration_median_s": stat("first_duration", np.median),
+        "rho_median": stat("rho", np.median),
         "rho_max": stat("rho", np.max), "iterations_median": float(np.median([r["iterations"] for r in rows])),
         "v_peak": stat("v", np.max), "a_peak": stat("a", np.max),
     }
+    if peer is not None:
+        solved = [p for p in peer_runs if p.found]
+        pt = np.array([p.time_s for p in peer_runs])
+        out["peer"] = {
+            "success": len(solved) / seeds, "valid_1khz": sum(p.valid_1khz for p in solved) / max(len(solved), 1),
+            "time_median_ms": 1e3 * float(np.median(pt)), "time_max_ms": 1e3 * float(np.max(pt)),
+            "duration_median_s": float(np.median([p.duration_s for p in solved])) if solved else float("nan"),
+            "errors": sorted({p.error for p in peer_runs if p.error}),
+        }
+    return out
+
+
+def print_side_by_side(results: list[dict]) -> None:
+    """Ours against the peer, scene by scene (the peer stops at its first solution: one time)."""
+    head = ("scene", "success ours / peer", "first solution ours / peer [ms]", "ratio (target <= 1/5)",
+            "final ours [ms]", "final <= peer first", "duration ours / peer [s]", "valid @1 kHz ours / peer")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for r in results:
+        p = r["peer"]
+        ratio = r["first_median_ms"] / p["time_median_ms"]
+        final_ok = "yes" if r["time_median_ms"] <= p["time_median_ms"] else "**no**"
+        print(f"| {r['scene']} | {100 * r['success']:.0f} % / {100 * p['success']:.0f} % | "
+              f"{r['first_median_ms']:.1f} / {p['time_median_ms']:.1f} | 1/{1 / ratio:.1f} | "
+              f"{r['time_median_ms']:.1f} | {final_ok} | {r['duration_median_s']:.3f} / {p['duration_median_s']:.3f} | "
+              f"{100 * r['valid_1khz']:.0f} % / {100 * p['valid_1khz']:.0f} % |")
+    for r in results:
+        if r["peer"]["errors"]:
+            print(f"peer errors in {r['scene']}: {'; '.join(r['peer']['errors'])}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,6 +185,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="planner time budget per query [s] (a cap; the times reported are medians and p90; "
                          "in the narrow scene one seed in 20 needs more than the task-file default of 2 s)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--peer", metavar="PATH", default=None,
+                    help="also run the peer DIMT-RRT from this checkout of github.com/cc299792458/dimt-rrt on "
+                         "the same queries (same budget) and print both side by side")
     ap.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                     help="override a PlannerOptions field (repeatable), e.g. --option stall_iterations=20")
     args = ap.parse_args(argv)
@@ -153,6 +205,15 @@ def main(argv: list[str] | None = None) -> int:
     options = PlannerOptions(steering=args.steering, **overrides)
     # Planner margin = its resolution: 1 kHz validity in the exact scene is then guaranteed.
     m = options.edge_resolution_rad if args.margin is None else args.margin
+    peer = None
+    if args.peer is not None:
+        from planning_peer import Peer
+
+        try:
+            peer = Peer(args.peer)
+        except FileNotFoundError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     scenes = {"free": (free, free), "spheres": (make_spheres(margin=m), make_spheres()),
               "wall": (make_wall(0.6, m), make_wall(0.6)), "narrow": (make_wall(0.3, m), make_wall(0.3))}
     out = []
@@ -164,22 +225,28 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"cell scene skipped: {type(exc).__name__}: {exc}", file=sys.stderr)
                 continue
             out.append(run_scene("cell", is_valid, true_valid, limits, sq, gq, args.seeds, options,
-                                 vel_scale=0.2))
+                                 vel_scale=0.2, peer=peer))
         else:
-            out.append(run_scene(name, *scenes[name], PANDA, START, GOAL, args.seeds, options))
+            out.append(run_scene(name, *scenes[name], PANDA, START, GOAL, args.seeds, options, peer=peer))
         print(f"{name}: done", file=sys.stderr)
     if args.json:
-        print(json.dumps({"steering": args.steering, "results": out}))
+        print(json.dumps({"steering": args.steering, "options": options.to_dict(), "results": out}))
         return 0
     print(f"steering={args.steering}, seeds={args.seeds}, margin={m} rad, options={options.to_dict()}")
-    head = ("scene", "success", "valid @1 kHz", "t med [ms]", "t p90 [ms]", "duration [s]", "rho med", "rho max",
-            "iters", "peak qd/vmax", "peak qdd/amax")
+    head = ("scene", "success", "valid @1 kHz", "first [ms]", "t med [ms]", "t p90 [ms]", "t max [ms]",
+            "duration [s]", "first duration [s]", "rho med", "rho max", "iters", "peak qd/vmax", "peak qdd/amax")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for r in out:
-        print(f"| {r['scene']} | {100 * r['success']:.0f} % | {100 * r['valid_1khz']:.0f} % | {r['time_median_ms']:.0f} | {r['time_p90_ms']:.0f} | "
-              f"{r['duration_median_s']:.3f} | {r['rho_median']:.3f} | {r['rho_max']:.3f} | "
+        print(f"| {r['scene']} | {100 * r['success']:.0f} % | {100 * r['valid_1khz']:.0f} % | "
+              f"{r['first_median_ms']:.1f} | {r['time_median_ms']:.1f} | {r['time_p90_ms']:.1f} | "
+              f"{r['time_max_ms']:.0f} | {r['duration_median_s']:.3f} | {r['first_duration_median_s']:.3f} | "
+              f"{r['rho_median']:.3f} | {r['rho_max']:.3f} | "
               f"{r['iterations_median']:.0f} | {r['v_peak']:.4f} | {r['a_peak']:.4f} |")
+    if peer is not None:
+        print(f"\nside by side with the peer DIMT-RRT ({peer.folder.name}; medians over {args.seeds} seeds; "
+              "a query not solved counts at the time it used):")
+        print_side_by_side(out)
     return 0
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,11 +23,20 @@ from impactctl.planning.retime import jerk_steer, retime_jerk_limited
 from impactctl.planning.shortcut import shortcut
 from impactctl.planning.validity import edge_is_valid
 from impactctl.steering import dimit
-from impactctl.steering.trajectory import Trajectory
+from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.types import JointLimits, JointState
 
 #: Tolerance on limits when accepting start and goal states (rounding of upstream computations).
 STATE_TOL = 1e-9
+
+
+def _stall_after_first(opt: PlannerOptions, it_first: int) -> int | None:
+    """Iterations without improvement after which the tree search stops, once the first solution came
+    at iteration ``it_first``: ``stall_fraction`` of the iterations that solution took, at least one and
+    at most ``stall_iterations`` (an anytime budget relative to the effort of the first solution)."""
+    if opt.stall_iterations is None or opt.stall_fraction is None:
+        return opt.stall_iterations
+    return min(opt.stall_iterations, max(1, math.ceil(opt.stall_fraction * it_first)))
 
 
 class _Tree:
@@ -60,7 +69,8 @@ class _Tree:
             new[: self.size] = old[: self.size]
             setattr(self, name, new)
 
-    def add(self, q: np.ndarray, qd: np.ndarray, parent: int, cost: float, root: int, edge) -> int:
+    def add(self, q: np.ndarray, qd: np.ndarray, parent: int, cost: float, root: int,
+            edge: Segment | None) -> int:
         if self.size == self.cost.size:
             self._grow()
         i = self.size
@@ -108,9 +118,11 @@ class BiRRT:
         self.is_valid = is_valid
         self.options = options
         self._v_bound = float(limits.v_max.max())
+        self._checks = 0  # validity checks made (the planner's unit of effort)
 
     # ----------------------------------------------------------------------------------------- checks
     def _valid(self, q: np.ndarray) -> bool:
+        self._checks += 1
         return bool(self.is_valid(np.asarray(q, dtype=float)))
 
     def _in_limits(self, s: JointState) -> bool:
@@ -119,13 +131,13 @@ class BiRRT:
                     and np.all(np.abs(s.qd) <= lim.v_max * (1.0 + STATE_TOL))
                     and np.all(np.abs(s.acceleration) <= lim.a_max * (1.0 + STATE_TOL)))
 
-    def _check_dof(self, name: str, s) -> None:
+    def _check_dof(self, name: str, s: object) -> None:
         if not isinstance(s, JointState):
             raise PlanningError(f"{name} must be a JointState, got {type(s).__name__}")
         if s.dof != self.limits.dof:
             raise PlanningError(f"{name} has {s.dof} joints, the limits have {self.limits.dof}")
 
-    def edge_valid(self, segment) -> bool:
+    def edge_valid(self, segment: Segment) -> bool:
         """Configuration validity along ``segment`` at ``options.edge_resolution_rad``."""
         return edge_is_valid(segment, self._valid, self.options.edge_resolution_rad, self._v_bound)
 
@@ -142,10 +154,11 @@ class BiRRT:
         return q, self.options.sample_velocity_scale * (-b_neg + u * (b_pos + b_neg))
 
     # --------------------------------------------------------------------------------------- extend
-    def _extend(self, tree: _Tree, forward: bool, q: np.ndarray, qd: np.ndarray):
+    def _extend(self, tree: _Tree, forward: bool, q: np.ndarray, qd: np.ndarray) -> tuple[int, float] | None:
         """Connect the state (q, qd) to ``tree`` from its nearest node by go-to time.
 
-        Cheap lower bound max_i T_i for every node in one call, exact synchronised time for the k best;
+        Cheap lower bound max_i T_i for every node in one call, exact synchronised time for the k best
+        (for all nodes at once while the tree has at most k);
         up to ``parent_attempts`` of them are tried, nearest first, until an edge stays in the limits
         and is valid.
 
@@ -154,13 +167,16 @@ class BiRRT:
         """
         lim, m = self.limits, tree.size
         Q, QD = tree.Q[:m], tree.QD[:m]
-        lb = dimit.goto_time(Q, QD, q, qd, lim, False) if forward else dimit.goto_time(q, qd, Q, QD, lim,
-                                                                                        False)
         k = min(self.options.k_nearest_exact, m)
-        cand = np.argpartition(lb, k - 1)[:k] if k < m else np.arange(m)
-        cand = np.sort(cand[np.isfinite(lb[cand])])
-        if cand.size == 0:
-            return None
+        if k < m:
+            lb = dimit.goto_time(Q, QD, q, qd, lim, False) if forward else \
+                dimit.goto_time(q, qd, Q, QD, lim, False)
+            cand = np.argpartition(lb, k - 1)[:k]
+            cand = np.sort(cand[np.isfinite(lb[cand])])
+            if cand.size == 0:
+                return None
+        else:  # a small tree: every node is a candidate, the lower bound would select nothing
+            cand = np.arange(m)
         if forward:
             exact = dimit.goto_time(tree.Q[cand], tree.QD[cand], q, qd, lim, True)
         else:
@@ -201,10 +217,14 @@ class BiRRT:
         for i, g in enumerate(goals):
             self._check_dof(f"goals[{i}]", g)
 
-        def result(status, traj=None, duration=math.inf, lower=math.inf, nf=0, nb=0, it=0, gi=None,
-                   jerk=None, n_sc=0):
+        first_time, first_cost = math.inf, math.inf  # when the first solution was found, its duration
+        checks0, first_checks = self._checks, 0
+
+        def result(status: PlanStatus, traj: Trajectory | None = None, duration: float = math.inf,
+                   lower: float = math.inf, nf: int = 0, nb: int = 0, it: int = 0, gi: int | None = None,
+                   jerk: float | None = None, n_sc: int = 0) -> PlanResult:
             return PlanResult(status, traj, float(duration), float(lower), time.perf_counter() - t_start,
-                              nf, nb, it, opt.seed, gi, jerk, n_sc)
+                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost)
 
         if not self._in_limits(start) or not self._valid(start.q):
             return result(PlanStatus.START_INVALID)
@@ -227,7 +247,9 @@ class BiRRT:
                 break
             seg = dimit.steer(JointState(sq, sqd), JointState(gq[j], gqd[j]), lim, duration=float(t_direct[j]))
             if seg is not None and self.edge_valid(seg):
-                best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory([seg]), ok[j]
+                best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory((seg,)), ok[j]
+                first_time, first_cost = time.perf_counter() - t_start, best_cost
+                first_checks = self._checks - checks0
                 break
 
         fwd = _Tree(lim.dof, min(opt.max_iterations, 4096) + 1)
@@ -238,11 +260,11 @@ class BiRRT:
 
         it = 0
         if best_cost > lower * (1.0 + 1e-12):  # the direct steer is optimal when valid and fastest
-            it_best = 0
+            it_best, stall = 0, opt.stall_iterations
             forward_first = True
             while it < opt.max_iterations:
                 if best_pair is not None or best_traj is not None:
-                    if opt.stall_iterations is not None and it - it_best >= opt.stall_iterations:
+                    if stall is not None and it - it_best >= stall:
                         break
                 if time.perf_counter() - t_start >= opt.time_budget_s:
                     break
@@ -255,30 +277,41 @@ class BiRRT:
                         ext2 = self._extend(second, second is fwd, q, qd)
                         if ext2 is not None and ext[1] + ext2[1] < best_cost:
                             best_cost, it_best = ext[1] + ext2[1], it
+                            if not math.isfinite(first_time):
+                                first_time, first_cost = time.perf_counter() - t_start, best_cost
+                                first_checks = self._checks - checks0
+                                stall = _stall_after_first(opt, it)
                             ia, ib = (ext[0], ext2[0]) if first is fwd else (ext2[0], ext[0])
                             best_pair, best_traj = (ia, ib), None
                 forward_first = not forward_first  # Algorithm 1, lines 31-32.
 
         if best_pair is not None:
             ia, ib = best_pair
-            best_traj = Trajectory(fwd.branch(ia)[::-1] + bwd.branch(ib))
+            best_traj = Trajectory(tuple(fwd.branch(ia)[::-1] + bwd.branch(ib)))
             best_goal = int(bwd.root[ib])
         if best_traj is None:
             return result(PlanStatus.TIMEOUT, lower=lower, nf=fwd.size, nb=bwd.size, it=it)
 
-        def goto(q0, v0, q1, v1):
+        def goto(q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray) -> np.ndarray:
             return dimit.goto_time(q0, v0, q1, v1, lim)
 
         traj, n_sc = best_traj, 0
+        sc_checks0 = self._checks
+        sc_budget = None if opt.shortcut_effort is None else opt.shortcut_effort * first_checks
+
+        def spent() -> bool:  # the shortcut's effort budget, relative to the first solution's
+            return sc_budget is not None and self._checks - sc_checks0 >= sc_budget
+
         if opt.shortcut_iterations > 0 and best_cost > lower * (1.0 + 1e-9):
             traj, n_sc = shortcut(traj, lambda a, b, t: dimit.steer(a, b, lim, duration=t), self.edge_valid,
                                   rng, opt.shortcut_iterations, opt.shortcut_time_s, goto_time=goto,
-                                  stall=opt.shortcut_stall)
+                                  stall=opt.shortcut_stall, tries=opt.shortcut_tries, stop=spent)
         duration, jerk = float(traj.duration), None
         if opt.steering == "ruckig":
             # Retime the tree path (its waypoints are slow sampled states); the shortcut path's joins
             # often lie on vmax-coasting stretches where Ruckig's DoF synchronisation needs much longer
             # durations, so it is only the fallback. Then shortcut again with the jerk-limited steer.
+            assert best_goal is not None  # set together with best_traj
             goal = goals[best_goal]
             jl = None
             for path in (best_traj, traj):

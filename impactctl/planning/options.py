@@ -34,6 +34,16 @@ class PlannerOptions:
             (|qd| <= min(vmax, sqrt(2 amax d)), d the distance to the limit ahead); 1 samples the whole
             range. Slower samples give straighter edges that pass narrow passages more often (the
             trajectory still reaches vmax between nodes).
+        stall_fraction: Anytime budget of the tree search relative to the first solution: once the
+            first solution came at iteration i1, the search stops after
+            ``min(stall_iterations, max(1, ceil(stall_fraction * i1)))`` iterations without improvement
+            -- little further growth where the first solution came at once, up to ``stall_iterations``
+            where it was hard to find (narrow passages). None: ``stall_iterations`` alone.
+        shortcut_effort: Anytime budget of shortcutting relative to the first solution: it stops once it
+            has made ``shortcut_effort`` times the validity checks the first solution needed (checks are
+            the planner's unit of effort; deterministic, unlike a wall-clock budget). None: no such cap.
+        shortcut_tries: Shortcut pairs steered and checked at most per batch of 16 (largest saving
+            first; a pair overlapping a stretch already replaced in the batch is skipped).
         seed: Recorded in the result (the randomness itself comes from the ``rng`` given to ``plan``).
 
     Determinism: the result is a function of the inputs, the options and the rng state whenever the
@@ -51,6 +61,9 @@ class PlannerOptions:
     shortcut_iterations: int = 300
     shortcut_time_s: float = 0.3
     shortcut_stall: int | None = 10
+    stall_fraction: float | None = 0.1
+    shortcut_effort: float | None = 2.0
+    shortcut_tries: int = 4
     k_nearest_exact: int = 8
     parent_attempts: int = 2
     sample_velocity_scale: float = 0.2
@@ -79,6 +92,13 @@ class PlannerOptions:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or math.isnan(v) or v < 0:
                 raise PlanningError(f"{name} = {v!r} [s] must be >= 0 (inf allowed)")
+        for name in ("stall_fraction", "shortcut_effort"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v)
+                                  or v < 0):
+                raise PlanningError(f"{name} = {v!r} must be a finite number >= 0 or None")
+        if not isinstance(self.shortcut_tries, int) or self.shortcut_tries < 1:
+            raise PlanningError(f"shortcut_tries = {self.shortcut_tries!r} must be an integer >= 1")
         v = self.sample_velocity_scale
         if not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
             raise PlanningError(f"sample_velocity_scale = {v!r} must be in [0, 1]")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 
-class PlanStatus(str, enum.Enum):
+class PlanStatus(enum.StrEnum):
     """Outcome of one planning query.
 
     FOUND: a valid trajectory start -> one of the goals was found.
@@ -44,6 +44,10 @@ class PlanResult:
         goal_index: Index into ``goals`` of the goal that was reached (None unless FOUND).
         jerk_limited_duration: Duration of the jerk-limited retimed trajectory [s] (None in dimit mode).
         shortcut_iterations: Shortcut attempts made (for replaying a run; see docs/planning.md).
+        first_solution_time_s: Wall-clock time from the call to the first valid start -> goal path [s]
+            (the direct steer or the first tree connection; inf when none was found).
+        first_solution_duration: Duration of that first path [s], before any improvement (inf when
+            none was found).
     """
 
     status: PlanStatus
@@ -58,6 +62,8 @@ class PlanResult:
     goal_index: int | None
     jerk_limited_duration: float | None = None
     shortcut_iterations: int = 0
+    first_solution_time_s: float = math.inf
+    first_solution_duration: float = math.inf
 
     @property
     def found(self) -> bool:
@@ -72,7 +78,7 @@ class PlanResult:
 
     def to_dict(self, include_trajectory: bool = False) -> dict:
         """JSON-ready summary (inf becomes None); the trajectory only when asked for."""
-        def num(x):
+        def num(x: float | None) -> float | None:
             return None if x is None or not math.isfinite(x) else float(x)
 
         d = {
@@ -88,6 +94,8 @@ class PlanResult:
             "seed": self.seed,
             "goal_index": self.goal_index,
             "jerk_limited_duration": num(self.jerk_limited_duration),
+            "first_solution_time_s": num(self.first_solution_time_s),
+            "first_solution_duration": num(self.first_solution_duration),
         }
         if include_trajectory and self.trajectory is not None:
             d["trajectory"] = self.trajectory.to_dict()

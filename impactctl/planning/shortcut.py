@@ -9,7 +9,7 @@ passes its via-points exactly.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -36,7 +36,8 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
              edge_valid: Callable[[Segment], bool], rng: np.random.Generator, iterations: int,
              time_s: float = float("inf"), *,
              goto_time: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-             batch: int = 16, tries: int = 3, stall: int | None = None) -> tuple[Trajectory, int]:
+             batch: int = 16, tries: int = 3, stall: int | None = None,
+             stop: Callable[[], bool] | None = None) -> tuple[Trajectory, int]:
     """Shorten ``traj`` by direct steers between random pairs of its states.
 
     Pairs are drawn ``batch`` at a time; their exact synchronised go-to times come from one vectorised
@@ -67,7 +68,8 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
     path = _merge(list(traj.segments))
     joins = np.asarray(traj.segment_starts[1:], dtype=float)
     changed, done, idle = False, 0, 0
-    while done < iterations and time.perf_counter() < t_end and (stall is None or idle < stall):
+    while (done < iterations and time.perf_counter() < t_end and (stall is None or idle < stall)
+           and (stop is None or not stop())):
         b = min(batch, iterations - done)
         done += b
         T = path.duration
@@ -78,8 +80,15 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
         gain = (t[:, 1] - t[:, 0]) - t_go
         idle += 1
         ok = (t[:, 1] - t[:, 0] >= MIN_SPAN_S) & (gain > MIN_GAIN_S) & np.isfinite(t_go)
-        for j in np.flatnonzero(ok)[np.argsort(-gain[ok], kind="stable")][:tries]:
+        kept: list[tuple[float, float, float]] = []  # (t_a, t_b, time saved) in this batch's time frame
+        tried = 0
+        for j in np.flatnonzero(ok)[np.argsort(-gain[ok], kind="stable")]:
+            if tried >= tries:
+                break
             ta, tb = float(t[j, 0]), float(t[j, 1])
+            if any(ta < kb and tb > ka for ka, kb, _ in kept):
+                continue  # overlaps a stretch replaced in this batch: its states are gone
+            tried += 1
             if path.order == 3:  # jerk-limited: the states carry their accelerations
                 a, z = JointState(q[j, 0], qd[j, 0], qdd[j, 0]), JointState(q[j, 1], qd[j, 1], qdd[j, 1])
             else:
@@ -87,14 +96,18 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
             seg = steer(a, z, float(t_go[j]))
             if seg is None or seg.duration > (tb - ta) - MIN_GAIN_S or not edge_valid(seg):
                 continue
-            parts = [p for p in (path.sub(0.0, ta), seg, path.sub(tb, T)) if p.duration > 0.0]
+            # A pair before or after the stretches replaced earlier in the batch still holds; later
+            # stretches moved earlier by what those saved.
+            off = sum(saved for _, kb, saved in kept if kb <= ta)
+            ca, cb, T = ta - off, tb - off, path.duration
+            parts = [p for p in (path.sub(0.0, ca), seg, path.sub(min(cb, T), T)) if p.duration > 0.0]
             path = _merge(parts)
-            shift = seg.duration - (tb - ta)
-            joins = np.concatenate((joins[joins < ta], [ta, ta + seg.duration], joins[joins > tb] + shift))
+            saved = (tb - ta) - seg.duration
+            joins = np.concatenate((joins[joins < ca], [ca, ca + seg.duration], joins[joins > cb] - saved))
+            kept.append((ta, tb, saved))
             changed, idle = True, 0
-            break
     if not changed:
         return traj, done
     T = path.duration
     cuts = np.unique(np.concatenate(([0.0], joins[(joins > 0.0) & (joins < T)], [T])))
-    return Trajectory(tuple(path.sub(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a)), done
+    return Trajectory(tuple(path.sub(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a)), done

@@ -61,13 +61,13 @@ class PlannerOptions:
     shortcut_iterations: int = 300
     shortcut_time_s: float = 0.3
     shortcut_stall: int | None = 10
-    stall_fraction: float | None = 0.1
-    shortcut_effort: float | None = 2.0
-    shortcut_tries: int = 4
     k_nearest_exact: int = 8
     parent_attempts: int = 2
     sample_velocity_scale: float = 0.2
     seed: int | None = None
+    stall_fraction: float | None = 0.1
+    shortcut_effort: float | None = 2.0
+    shortcut_tries: int = 4
 
     def __post_init__(self) -> None:
         if self.steering not in STEERINGS:

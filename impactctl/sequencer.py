@@ -41,10 +41,7 @@ REST_TOL = 1e-9
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
-    p = task.planner
-    return PlannerOptions(steering=p.steering, max_iterations=p.max_iterations, time_budget_s=p.time_budget_s,
-                          edge_resolution_rad=p.edge_resolution_rad, shortcut_iterations=p.shortcut_iterations,
-                          seed=p.seed)
+    return task.planner.library_options()  # every library option, as the task file's planner section sets it
 
 
 def initial_world(task: TaskFile, cell: Cell) -> WorldState:

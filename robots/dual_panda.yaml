@@ -3,7 +3,7 @@
 # A parcel at about x = 0.45-0.6 m, y = 0 is in front of both: the right arm can push it along +x (box),
 # and both arms can press pads on its +-y faces (grab) with the tools pointing sideways, a well-conditioned
 # posture (facing arms would have to point their tools radially outwards, next to the Panda's joint 4-6
-# limits). Fingers are locked closed (0.0 m). Limits: DESIGN.md sec. 5.
+# limits). Fingers are locked closed (0.0 m). Limits: the Franka FCI datasheet (also payload_kg: 3 kg).
 name: dual_panda
 summary: Two Franka Panda arms side by side, 0.9 m apart, facing a shared work area.
 arms:
@@ -22,6 +22,7 @@ arms:
       torque: [87, 87, 87, 87, 12, 12, 12]                               # [N m]
       ee_linear_velocity: 1.7                                            # [m/s]
       ee_angular_velocity: 2.5                                           # [rad/s]
+    payload_kg: 3.0                              # [kg] rated payload (Franka datasheet)
   right:
     urdf: panda_description/urdf/panda.urdf
     srdf: panda_description/srdf/panda.srdf
@@ -37,4 +38,5 @@ arms:
       torque: [87, 87, 87, 87, 12, 12, 12]
       ee_linear_velocity: 1.7
       ee_angular_velocity: 2.5
+    payload_kg: 3.0
 arm_arm_collision: true          # check every left link against every right link (and held objects)

@@ -1,6 +1,6 @@
 # One Franka Panda arm named `panda`, base at the world origin (z up, the arm's x axis along world x).
 # Geometry, masses and joint position limits: the example-robot-data URDF (nothing is vendored); the
-# fingers are locked closed (0.0 m), so the model has the 7 arm joints. Limits below: DESIGN.md sec. 5
+# fingers are locked closed (0.0 m), so the model has the 7 arm joints. Limits below (and payload_kg)
 # (Franka FCI datasheet).
 name: panda
 summary: One Franka Panda arm at the world origin.
@@ -20,3 +20,4 @@ arms:
       torque: [87, 87, 87, 87, 12, 12, 12]                               # [N m]
       ee_linear_velocity: 1.7                                            # [m/s]
       ee_angular_velocity: 2.5                                           # [rad/s]
+    payload_kg: 3.0                              # [kg] rated payload (Franka datasheet)

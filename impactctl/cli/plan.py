@@ -45,7 +45,7 @@ def load_and_plan(file: Path, seed: int | None):
 def located(file: Path, err: ImpactError) -> ImpactError:
     """A skill's bad-input error whose message starts with a YAML path (``steps[2].target: ...``) as a
     ``FILE:LINE:COL: steps[2].target: ...`` task-file error (exit code 2); others unchanged."""
-    from impactctl._taskcheck import locate
+    from impactctl.taskfile import locate
 
     m = re.match(r"^(steps\[\d+\](?:\.[A-Za-z_][\w]*|\[\d+\])*):? (.*)$", err.message, re.S)
     if m is None:

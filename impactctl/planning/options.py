@@ -1,13 +1,23 @@
-"""Options of the kinodynamic BiRRT (one frozen value, validated on construction)."""
+"""Options of the kinodynamic BiRRT (one frozen value, validated on construction).
+
+This dataclass is the single source of the planner's options and defaults: the task file's ``planner:``
+section (:class:`impactctl.taskfile.PlannerOptions`) is generated from its fields, so an option added
+here is settable from task files too. Defaults are those task runs use.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any, Literal, get_args
 
 from impactctl.errors import PlanningError
 
-STEERINGS = ("dimit", "ruckig")
+__all__ = ["STEERINGS", "PlannerOptions", "Steering"]
+
+#: Steering functions of the trees: acceleration-limited minimum time, or its jerk-limited retiming.
+Steering = Literal["dimit", "ruckig"]
+STEERINGS: tuple[str, ...] = get_args(Steering)
 
 
 @dataclass(frozen=True)
@@ -43,12 +53,12 @@ class PlannerOptions:
     budgets) reproduces it bit for bit.
     """
 
-    steering: str = "dimit"
-    max_iterations: int = 3000
+    steering: Steering = "dimit"
+    max_iterations: int = 5000
     time_budget_s: float = 2.0
     stall_iterations: int | None = 5
-    edge_resolution_rad: float = 0.05
-    shortcut_iterations: int = 300
+    edge_resolution_rad: float = 0.02
+    shortcut_iterations: int = 200
     shortcut_time_s: float = 0.3
     shortcut_stall: int | None = 10
     k_nearest_exact: int = 8
@@ -86,5 +96,5 @@ class PlannerOptions:
         if not isinstance(r, (int, float)) or not math.isfinite(r) or r <= 0:
             raise PlanningError(f"edge_resolution_rad = {r!r} [rad] must be a finite number > 0")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -1,8 +1,8 @@
 """Schema of the robot/cell description files ``robots/*.yaml`` (pydantic, no Pinocchio).
 
 A description names one or more arms; each arm points at an example-robot-data URDF/SRDF, places its base
-in the world, names the tool frame and carries the limits of DESIGN.md sec. 5. Joint position limits come
-from the URDF. This module stays light (yaml, pydantic, xml.etree) so that ``impactctl validate`` does not
+in the world, names the tool frame and carries the datasheet limits and rated payload. Joint position
+limits come from the URDF. This module stays light (yaml, pydantic, xml.etree) so that ``impactctl validate`` does not
 import Pinocchio; the kinematic model is built by :mod:`impactctl.robot.cell`.
 
 Built-in names (``panda``, ``dual_panda``) resolve to the files shipped as the package
@@ -20,7 +20,16 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from impactctl.errors import ErrorLocation, RobotModelError, TaskFileError
 
@@ -94,7 +103,7 @@ def _positive_list(name: str, values: list[float]) -> list[float]:
 
 
 class ArmLimits(_Strict):
-    """Joint and Cartesian limits (DESIGN.md sec. 5); joint position limits come from the URDF.
+    """Joint and Cartesian limits (the Franka FCI datasheet for the Panda); joint position limits come from the URDF.
 
     Attributes:
         velocity: Joint velocity limits [rad/s].
@@ -114,8 +123,8 @@ class ArmLimits(_Strict):
 
     @field_validator("velocity", "acceleration", "jerk", "torque")
     @classmethod
-    def _positive(cls, v, info):
-        return None if v is None else _positive_list(info.field_name, v)
+    def _positive(cls, v: list[float] | None, info: ValidationInfo) -> list[float] | None:
+        return None if v is None else _positive_list(str(info.field_name), v)
 
 
 class ArmDescription(_Strict):
@@ -130,6 +139,8 @@ class ArmDescription(_Strict):
         locked_joints: Joints removed from the model, with the position they are locked at
             (the Panda fingers: [m]).
         limits: See :class:`ArmLimits`.
+        payload_kg: Rated payload at the tool [kg] (the Franka Panda: 3 kg). ``impactctl validate``
+            refuses an object heavier than the payload of the arms that carry it.
     """
 
     urdf: str
@@ -140,9 +151,10 @@ class ArmDescription(_Strict):
     home: list[float]
     locked_joints: dict[str, float] = Field(default_factory=dict)
     limits: ArmLimits
+    payload_kg: float = Field(gt=0.0)
 
     @model_validator(mode="after")
-    def _lengths(self):
+    def _lengths(self) -> ArmDescription:
         n = len(self.home)
         for field in ("velocity", "acceleration", "jerk", "torque"):
             values = getattr(self.limits, field)
@@ -190,9 +202,13 @@ def urdf_joints(urdf_path: str) -> tuple[tuple[str, str, float, float], ...]:
     return tuple(out)
 
 
+@lru_cache(maxsize=16)
 def urdf_frames(urdf_path: str) -> frozenset[str]:
     """Link and joint names of a URDF (valid ``tool_frame`` values)."""
-    root = ET.parse(urdf_path).getroot()
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise RobotModelError(f"cannot read URDF {urdf_path}: {exc}") from exc
     return frozenset([e.get("name", "") for e in root.iter("link")] + [e.get("name", "") for e in root.iter("joint")])
 
 
@@ -210,7 +226,8 @@ def _check_arm_files(arm_name: str, arm: ArmDescription, problems: list[tuple[tu
     names = [j[0] for j in joints]
     for jname, value in arm.locked_joints.items():
         if jname not in names:
-            problems.append((where + ("locked_joints", jname), f"URDF has no movable joint {jname!r}; movable: {names}"))
+            problems.append((where + ("locked_joints", jname),
+                             f"URDF has no movable joint {jname!r}; movable: {names}"))
         elif not math.isfinite(value):
             problems.append((where + ("locked_joints", jname), f"{value} is not finite"))
     free = [j for j in joints if j[0] not in arm.locked_joints]
@@ -218,7 +235,7 @@ def _check_arm_files(arm_name: str, arm: ArmDescription, problems: list[tuple[tu
         problems.append((where + ("home",), f"home has {len(arm.home)} entries, the URDF has {len(free)} unlocked "
                          f"joints ({', '.join(j[0] for j in free)})"))
         return
-    for i, ((jname, _, lo, hi), value) in enumerate(zip(free, arm.home)):
+    for i, ((jname, _, lo, hi), value) in enumerate(zip(free, arm.home, strict=True)):
         if not lo <= value <= hi:
             problems.append((where + ("home", i), f"home[{i}] = {value} is outside the URDF limits of {jname} "
                              f"[{lo}, {hi}]"))
@@ -232,8 +249,9 @@ def _marks(node: yaml.Node, path: tuple, out: dict) -> None:
     out.setdefault(path, node.start_mark)
     if isinstance(node, yaml.MappingNode):
         for key, value in node.value:
-            out[path + (key.value,)] = key.start_mark
-            _marks(value, path + (key.value,), out)
+            name = key.value if isinstance(key, yaml.ScalarNode) else repr(key.value)
+            out[path + (name,)] = key.start_mark
+            _marks(value, path + (name,), out)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
             _marks(item, path + (i,), out)
@@ -265,6 +283,9 @@ def parse_description(text: str, file: str = "<string>") -> CellDescription:
         mark = getattr(exc, "problem_mark", None)
         line, col = (mark.line + 1, mark.column + 1) if mark is not None else (1, 1)
         raise TaskFileError([ErrorLocation(file, line, col, "", f"invalid YAML: {exc}")]) from None
+    except (RecursionError, ValueError, TypeError, AttributeError, OverflowError) as exc:  # deep nesting, bad tags
+        raise TaskFileError([ErrorLocation(file, 1, 1, "", f"invalid YAML: {type(exc).__name__}: {exc}"[:300])],
+                            hint="see robots/panda.yaml for the schema") from None
     marks: dict = {}
     if node is not None:
         _marks(node, (), marks)
@@ -294,9 +315,27 @@ def load_description(name_or_path: str | Path, base_dir: str | Path | None = Non
     """Read and validate a cell description (a built-in name or a path); raises TaskFileError."""
     path = resolve_description_path(name_or_path, base_dir)
     try:
-        text = path.read_text(encoding="utf-8")
+        stat = path.stat()
     except OSError as exc:
         raise RobotModelError(f"cannot read robot description {path}: {exc}") from exc
+    return _load_file(path, stat.st_mtime_ns, stat.st_size)
+
+
+#: Largest description file read [bytes].
+MAX_DESCRIPTION_BYTES = 1024 * 1024
+
+
+@lru_cache(maxsize=32)
+def _load_file(path: Path, mtime_ns: int, size: int) -> CellDescription:
+    """One parse per file version (``validate`` and every later stage share it; descriptions are frozen)."""
+    if size > MAX_DESCRIPTION_BYTES:
+        raise RobotModelError(f"robot description {path} is larger than {MAX_DESCRIPTION_BYTES // 1024} KB",
+                              hint="is `cell:` the right file?")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotModelError(f"cannot read robot description {path}: {exc}"[:300],
+                              hint="a description is a UTF-8 YAML file like robots/panda.yaml") from None
     desc = parse_description(text, str(path))
     desc._source = path
     return desc

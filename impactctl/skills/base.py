@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
 
+from impactctl.taskfile.step import StepIssue, StepModel  # the step contract, re-exported for skills
 from impactctl.types import JointState
 
 if TYPE_CHECKING:  # heavy imports only for type checkers
@@ -27,28 +27,6 @@ if TYPE_CHECKING:  # heavy imports only for type checkers
     from impactctl.taskfile import TaskFile
 
 Event = Literal["attach", "release", "impact", "contact", "lift"]
-
-
-class StepModel(BaseModel):
-    """Base of every step model. Subclasses add their fields and set ``skill: Literal["name"]``."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    skill: str
-    label: str | None = None  # optional human-readable name of the step
-
-    def robots_used(self) -> tuple[str, ...]:
-        """Names of the arms this step moves (fields ``robot`` or ``robots``)."""
-        robots = getattr(self, "robots", None)
-        if robots is not None:
-            return tuple(robots)
-        robot = getattr(self, "robot", None)
-        return (robot,) if robot is not None else ()
-
-    def objects_used(self) -> tuple[str, ...]:
-        """Names of the objects this step refers to (field ``object``)."""
-        obj = getattr(self, "object", None)
-        return (obj,) if obj is not None else ()
 
 
 @dataclass(frozen=True)
@@ -161,19 +139,6 @@ class SkillContext:
     world: WorldState
     step_index: int
     rng: np.random.Generator
-
-
-@dataclass(frozen=True)
-class StepIssue:
-    """A physics/consistency problem of one step found without planning (reported by ``validate``).
-
-    Attributes:
-        field: Field of the step the problem is attached to (e.g. ``target.position``), or "" for the step.
-        message: What is wrong and what would be right.
-    """
-
-    field: str
-    message: str
 
 
 class Skill(ABC):

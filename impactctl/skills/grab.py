@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
@@ -30,6 +31,8 @@ from impactctl.skills.steps import GrabStep
 from impactctl.types import JointState
 
 GRAVITY = 9.81  # [m/s^2]
+#: Friction must hold this many times the carried load, 2 μ F >= HOLD_SAFETY m (g + a) (validate and plan).
+HOLD_SAFETY = 1.5
 #: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
 ARRIVAL_TOLERANCE_S = 2e-3
 #: Largest displacement of the parcel before the second pad touches it [m].
@@ -119,11 +122,16 @@ class GrabSkill(Skill):
         spec = task.objects.get(step.object)
         if spec is None:
             return []
-        need = spec.mass * (GRAVITY + CarryLimits().a_lin)
+        a = CarryLimits().a_lin  # friction of both pads holds the weight and the carry's acceleration
+        need = HOLD_SAFETY * spec.mass * (GRAVITY + a)
         if 2.0 * spec.friction * step.squeeze_force < need:
+            force = need / (2.0 * spec.friction) if spec.friction > 0 else math.inf
+            fix = (f"set squeeze_force >= {force:.1f} N" if force <= 80.0 else
+                   "the pads cannot squeeze that hard (80 N at most): a lighter parcel or more friction")
             return [StepIssue("squeeze_force", f"2 μ F = {2 * spec.friction * step.squeeze_force:.2f} N cannot "
-                                               f"carry {spec.mass} kg at up to {CarryLimits().a_lin} m/s^2 "
-                                               f"(needs {need:.2f} N): squeeze harder")]
+                                               f"hold {spec.mass} kg carried at up to {a} m/s^2 with a safety "
+                                               f"margin of {HOLD_SAFETY} (needs 2 μ F >= {HOLD_SAFETY} m (g + a) = "
+                                               f"{need:.2f} N): {fix}")]
         return []
 
     def plan(self, step: GrabStep, ctx: SkillContext) -> SkillPlan:

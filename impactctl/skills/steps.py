@@ -1,29 +1,22 @@
-"""Step models of the built-in skills (the task-file contract, DESIGN.md §4).
+"""Step models of the built-in skills (the task-file contract, documented in ``docs/taskfile.md``).
 
 Each built-in skill's ``Step`` class is defined here so that ``impactctl validate`` can check a task file
 without importing the skills' numerical code. Field units are in brackets. Cross-field checks that need
-the whole task file (robot and object names) live in :mod:`impactctl.taskfile`; physics checks in each
-skill's ``check``.
+the whole task file (robot and object names, who holds what, from each model's ``holding``) live in
+:mod:`impactctl.taskfile.crosscheck`; physics checks in each skill's ``check``. The step contract
+(``StepModel``, ``PoseSpec``) is :mod:`impactctl.taskfile.step`, re-exported here.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from impactctl.skills.base import StepModel
+from impactctl.taskfile.step import Holding, PoseSpec, StepModel, Vec3
 
-Vec3 = tuple[float, float, float]
-
-
-class PoseSpec(BaseModel):
-    """A pose in the world frame: position [m] and roll-pitch-yaw [rad] (XYZ fixed axes)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    position: Vec3
-    rpy: Vec3 = (0.0, 0.0, 0.0)
+__all__ = ["BoxStep", "GrabStep", "MoveStep", "PickStep", "PoseSpec", "TossStep", "TossTarget", "TossWeights"]
 
 
 class TossTarget(BaseModel):
@@ -48,7 +41,7 @@ class _OneOrTwoArms(StepModel):
     robots: list[str] | None = Field(None, min_length=1, max_length=2)
 
     @model_validator(mode="after")
-    def _exactly_one(self):
+    def _exactly_one(self) -> _OneOrTwoArms:
         if (self.robot is None) == (self.robots is None):
             raise ValueError("give exactly one of `robot` (one arm) or `robots` (a list of arms)")
         if self.robots is not None and len(set(self.robots)) != len(self.robots):
@@ -65,7 +58,7 @@ class MoveStep(_OneOrTwoArms):
     qd: list[float] | None = None  # [rad/s] velocity at the target, default 0
 
     @model_validator(mode="after")
-    def _target(self):
+    def _target(self) -> MoveStep:
         if (self.q is None) == (self.pose is None):
             raise ValueError("give exactly one of `q` (joint target) or `pose` (tool pose)")
         if self.pose is not None and self.robots is not None and len(self.robots) > 1:
@@ -76,6 +69,7 @@ class MoveStep(_OneOrTwoArms):
 class PickStep(StepModel):
     """Reach the object's top face with the suction tool and attach it at zero relative velocity."""
 
+    holding: ClassVar[Holding | None] = "attach"
     skill: Literal["pick"] = "pick"
     robot: str
     object: str
@@ -85,6 +79,7 @@ class PickStep(StepModel):
 class TossStep(_OneOrTwoArms):
     """Throw a held object so that its CoM lands at ``target`` with ``landing_velocity``."""
 
+    holding: ClassVar[Holding | None] = "release"
     skill: Literal["toss"] = "toss"
     object: str
     target: TossTarget
@@ -99,11 +94,12 @@ class TossStep(_OneOrTwoArms):
 class BoxStep(StepModel):
     """Tilt a resting parcel with one impulse about its far bottom edge (paper sec. VI)."""
 
+    holding: ClassVar[Holding | None] = "contact"
     skill: Literal["box"] = "box"
     robot: str
     object: str
     tilt: float = Field(math.pi / 2, gt=0, le=math.pi)  # [rad] desired rotation about the pivot edge
-    push_direction: tuple[float, float] | None = None  # world xy direction of the push; default: away from the arm's base
+    push_direction: tuple[float, float] | None = None  # world xy push direction; default: away from the arm's base
     impact_height_ratio: float = Field(0.75, gt=0, lt=1)  # impact height l as a fraction of the face height
     energy_margin: float = Field(0.15, ge=0, le=2)  # relative extra kinetic energy over eq. 17's minimum
     safe_q: list[float] | None = None
@@ -112,6 +108,7 @@ class BoxStep(StepModel):
 class GrabStep(StepModel):
     """Two arms hit the parcel on opposite faces at the same instant and hold it (paper sec. V)."""
 
+    holding: ClassVar[Holding | None] = "attach"
     skill: Literal["grab"] = "grab"
     robots: list[str] = Field(min_length=2, max_length=2)
     object: str

@@ -26,13 +26,13 @@ CASES: dict[str, list[tuple[int, int, str, str]]] = {
     "unknown_object.yaml": [(5, 41, "steps[0].object", "unknown object 'box1' (objects: parcel")],
     "non_finite.yaml": [(4, 17, "objects.parcel.size[1]", ".inf is not a finite number"),
                         (5, 11, "objects.parcel.mass", ".nan is not a finite number")],
-    "negative_size.yaml": [(4, 17, "objects.parcel.size[1]", "greater than 0, got -0.1"),
-                           (5, 11, "objects.parcel.mass", "greater than 0, got 0.0")],
+    "negative_size.yaml": [(4, 17, "objects.parcel.size[1]", "greater than or equal to 0.001, got -0.1"),
+                           (5, 11, "objects.parcel.mass", "greater than or equal to 0.001, got 0.0")],
     "inertia_triangle.yaml": [(6, 14, "objects.rod.inertia", "Ixx + Iyy = 0.002 < Izz = 0.005")],
     "missing_field.yaml": [(4, 5, "objects.parcel.mass", "missing required field `mass`")],
     "move_q_length.yaml": [(5, 8, "steps[0].q", "`q` has 6 values, expected 7")],
     "held_by_unknown.yaml": [(3, 56, "objects.parcel.held_by", "unknown arm 'middle' in cell 'dual_panda'")],
-    "grab_same_arm.yaml": [(5, 34, "steps[0].robots[1]", "grab needs two different arms")],
+    "grab_same_arm.yaml": [(5, 34, "steps[0].robots[1]", "arm 'left' is listed twice")],
     "landing_upward.yaml": [(9, 34, "steps[0].landing_velocity[2]", "landing velocity z = 0.5 m/s must be < 0")],
     "controller_rate.yaml": [(6, 12, "controller.rate_hz", "only rate_hz: 1000 is allowed, got 500"),
                              (7, 21, "planner.steering", "'dimit' or 'ruckig', got 'rrt'"),
@@ -60,7 +60,7 @@ def test_exact_positions(name):
     assert not check.valid and check.task is None
     got = [(e.line, e.column, e.path) for e in check.errors]
     assert got == [(line, col, path) for line, col, path, _ in CASES[name]], [str(e) for e in check.errors]
-    for err, (_, _, _, text) in zip(check.errors, CASES[name]):
+    for err, (_, _, _, text) in zip(check.errors, CASES[name], strict=True):
         assert text in err.message, str(err)
         assert err.file == str(BROKEN / name)
 

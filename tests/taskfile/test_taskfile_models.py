@@ -11,8 +11,16 @@ import pytest
 
 from impactctl.errors import TaskFileError
 from impactctl.skills.steps import MoveStep, PickStep, TossStep
-from impactctl.taskfile import (ControllerOptions, FixtureSpec, ObjectSpec, PlannerOptions, SimOptions,
-                                check_taskfile, load_taskfile, parse_taskfile)
+from impactctl.taskfile import (
+    ControllerOptions,
+    FixtureSpec,
+    ObjectSpec,
+    PlannerOptions,
+    SimOptions,
+    check_taskfile,
+    load_taskfile,
+    parse_taskfile,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 TASKS = sorted((REPO / "tasks").glob("*.yaml"))
@@ -90,7 +98,7 @@ def test_uniform_box_inertia_default():
 
 def test_thin_plate_meets_triangle_with_equality():
     # A thin square plate: Izz = Ixx + Iyy exactly; must be accepted.
-    ObjectSpec(size=(0.2, 0.2, 1e-6), mass=1.0, inertia=(1.0 / 300, 1.0 / 300, 2.0 / 300), held_by="panda")
+    ObjectSpec(size=(0.2, 0.2, 1e-3), mass=1.0, inertia=(1.0 / 300, 1.0 / 300, 2.0 / 300), held_by="panda")
     with pytest.raises(ValueError, match="triangle inequality"):
         ObjectSpec(size=(0.2, 0.2, 0.01), mass=1.0, inertia=(1.0, 1.0, 2.1), held_by="panda")
 
@@ -99,7 +107,9 @@ def test_option_defaults():
     assert PlannerOptions().model_dump() == {"steering": "dimit", "seed": 0, "time_budget_s": 2.0,
                                              "max_iterations": 5000, "edge_resolution_rad": 0.02,
                                              "ik_solutions": 4, "shortcut_iterations": 200,
-                                             "acceleration_fraction": 0.9}
+                                             "acceleration_fraction": 0.9, "stall_iterations": 5,
+                                             "shortcut_time_s": 0.3, "shortcut_stall": 10, "k_nearest_exact": 8,
+                                             "parent_attempts": 2, "sample_velocity_scale": 0.2}
     assert ControllerOptions().model_dump() == {"kp": 400.0, "kd": 40.0, "rate_hz": 1000}
     assert SimOptions().model_dump() == {"settle_time_s": 1.5, "gui": False, "real_time": False}
     assert FixtureSpec(kind="container", size=(0.3, 0.3, 0.1), pose={"position": (0, 0, 0)}).wall == 0.01
@@ -227,7 +237,7 @@ def test_grab_in_single_arm_cell(tmp_path):
         """)
     paths = [path for _, _, path, _ in got]
     assert paths == ["steps[0].robots", "steps[0].robots[1]"]
-    assert "grab needs two arms; cell 'panda' has 1" in got[0][3]
+    assert "this grab step uses 2 arms; cell 'panda' has 1" in got[0][3]
 
 
 def test_hold_sequence(tmp_path):
@@ -331,3 +341,25 @@ def test_one_bad_object_does_not_hide_the_others(tmp_path):
         (*col(src, 4, "-1"), "objects.bad.mass"), (*col(src, 4, "nobody"), "objects.bad.held_by"),
         (*col(src, 6, "lefty"), "steps[0].robot"), (*col(src, 6, "gone"), "steps[0].object")]
     assert "objects: good, bad" in got[3][3]
+
+
+# ------------------------------------------------------------------------------------ docs/taskfile.md
+DOC = (REPO / "docs" / "taskfile.md").read_text(encoding="utf-8")
+
+
+def test_doc_lead_example_is_the_combined_scenario():
+    import yaml
+
+    lead = DOC.split("```yaml\n", 1)[1].split("```", 1)[0]
+    assert yaml.safe_load(lead) == yaml.safe_load((REPO / "tasks" / "box_grab_toss.yaml").read_text())
+    parse_taskfile(lead, "docs/taskfile.md")
+
+
+def test_doc_planner_table_lists_every_option():
+    table = DOC.split("## `planner`", 1)[1].split("\n## ", 1)[0]
+    rows = {line.split("`")[1] for line in table.splitlines() if line.startswith("| `")}
+    assert rows == set(PlannerOptions.model_fields), "add a row per planner option to docs/taskfile.md"
+    for name, field in PlannerOptions.model_fields.items():
+        row = next(line for line in table.splitlines() if line.startswith(f"| `{name}`"))
+        default = "null" if field.default is None else field.default
+        assert f"| {default} |" in row or f"| `{default}` |" in row, (name, default, row)

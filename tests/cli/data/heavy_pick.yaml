@@ -1,6 +1,7 @@
 # A 15 kg brick on a Panda (payload 3 kg): planned (the planner ignores dynamics), but the torque-limited
-# tracker cannot follow the plan; the run must fail with exit code 1 and a message.
-cell: panda
+# tracker cannot follow the plan; the run must fail with exit code 1 and a message. `validate` refuses the
+# brick on the real cell (payload check), so this file uses a copy whose payload_kg is overrated.
+cell: overrated_panda.yaml
 objects:
   brick:
     size: [0.10, 0.08, 0.06]

@@ -1,40 +1,43 @@
-"""Task files: YAML → validated pydantic models, every problem reported as ``FILE:LINE:COL: path: message``.
+"""The task file's data: objects, fixtures, controller and simulation options, and the whole file.
 
-The contract is DESIGN.md §4 (documented field by field in ``docs/taskfile.md``). Loading runs in phases
-and collects *all* problems before raising one :class:`~impactctl.errors.TaskFileError`:
-
-1. YAML: syntax errors (at the problem mark), duplicate keys, non-finite numbers (``.nan``, ``.inf``).
-2. Schema: each section validated with pydantic (strict types, ``extra="forbid"``); each step with the
-   ``Step`` model of its skill, found through the registry (:mod:`impactctl.skills.registry`).
-3. Cross-checks against the cell description (:func:`impactctl.robot.description.load_description`):
-   arm and object names, joint-vector lengths and limits, who holds which object at each step.
-4. Each clean step's ``Skill.check(step, task)``; a :class:`~impactctl.skills.base.StepIssue` is
-   reported at ``steps[i].<field>``.
-
-Pydantic error locations are mapped back to YAML node marks: a wrong value is reported at the value, an
-unknown key at the key, a missing field at the mapping that lacks it.
+The contract is documented field by field in ``docs/taskfile.md``. Every model is frozen and forbids
+unknown keys; :mod:`impactctl.taskfile.check` builds them from YAML with every problem located. The
+``planner:`` section is generated from the library's options (:mod:`impactctl.taskfile.planner`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, SerializeAsAny, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    SerializeAsAny,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
-from impactctl.errors import ErrorLocation, TaskFileError
-from impactctl.skills.base import StepModel
-from impactctl.skills.steps import PoseSpec
+from impactctl.robot.description import CellDescription, load_description
+from impactctl.taskfile.planner import PlannerOptions
+from impactctl.taskfile.step import PoseSpec, StepModel
 
-if TYPE_CHECKING:
-    from impactctl.robot.description import CellDescription
+__all__ = ["ControllerOptions", "ENTRY_MODELS", "FixtureSpec", "ObjectSpec", "SECTION_MODELS", "SimOptions",
+           "TOP_LEVEL_KEYS", "TaskFile", "resolve_cell"]
 
-__all__ = ["CheckedStep", "ControllerOptions", "FixtureSpec", "ObjectSpec", "PlannerOptions", "SimOptions",
-           "TaskCheck", "TaskFile", "check_taskfile", "load_taskfile", "parse_taskfile", "resolve_cell"]
+#: Physical ranges where values enter (outside them the mechanics divides by ~0 or overflows).
+OBJECT_SIZE_M = (1e-3, 10.0)
+OBJECT_MASS_KG = (1e-3, 1000.0)
+INERTIA_KG_M2 = (1e-12, 1e6)
+FIXTURE_SIZE_M = (1e-4, 100.0)
+MAX_FRICTION = 10.0
 
-PositiveFloat = Annotated[float, Field(gt=0)]
-PositiveVec3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+ObjectLength = Annotated[float, Field(ge=OBJECT_SIZE_M[0], le=OBJECT_SIZE_M[1])]
+Moment = Annotated[float, Field(ge=INERTIA_KG_M2[0], le=INERTIA_KG_M2[1])]
+FixtureLength = Annotated[float, Field(ge=FIXTURE_SIZE_M[0], le=FIXTURE_SIZE_M[1])]
 
 # Relative slack of the inertia triangle inequality: a thin plate meets it with equality.
 _TRIANGLE_RTOL = 1e-9
@@ -60,33 +63,34 @@ class ObjectSpec(_Spec):
     """A movable rigid box (parcel).
 
     Attributes:
-        size: Edge lengths x, y, z of the box [m], each > 0.
-        mass: Mass [kg], > 0.
-        inertia: Principal moments of inertia about the CoM along the box axes [kg m^2]; default: the
-            uniform box (see :meth:`principal_inertia`).
-        friction: Coulomb friction coefficient (>= 0).
+        size: Edge lengths x, y, z of the box [m], each in [0.001, 10].
+        mass: Mass [kg] in [0.001, 1000] (the arms that carry it must have the payload, ``payload_kg``
+            of the cell).
+        inertia: Principal moments of inertia about the CoM along the box axes [kg m^2], each in
+            [1e-12, 1e6]; default: the uniform box (see :meth:`principal_inertia`).
+        friction: Coulomb friction coefficient in [0, 10].
         restitution: Coefficient of restitution in [0, 1].
         pose: World pose of the box centre (= CoM) [m, rad]; exclusive with ``held_by``.
         held_by: Name of the arm whose tool holds the object at the start; exclusive with ``pose``.
     """
 
-    size: PositiveVec3
-    mass: PositiveFloat
-    inertia: PositiveVec3 | None = None
-    friction: float = Field(0.6, ge=0)
+    size: tuple[ObjectLength, ObjectLength, ObjectLength]
+    mass: float = Field(ge=OBJECT_MASS_KG[0], le=OBJECT_MASS_KG[1])
+    inertia: tuple[Moment, Moment, Moment] | None = None
+    friction: float = Field(0.6, ge=0, le=MAX_FRICTION)
     restitution: float = Field(0.1, ge=0, le=1)
     pose: PoseSpec | None = None
     held_by: str | None = None
 
     @field_validator("inertia")
     @classmethod
-    def _inertia(cls, value):
+    def _inertia(cls, value: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
         if value is not None:
             _check_inertia(value)
         return value
 
     @model_validator(mode="after")
-    def _placement(self):
+    def _placement(self) -> ObjectSpec:
         if (self.pose is None) == (self.held_by is None):
             raise ValueError("give exactly one of `pose` (resting in the world) or `held_by` (attached to an "
                              "arm's tool)")
@@ -95,7 +99,7 @@ class ObjectSpec(_Spec):
     def principal_inertia(self) -> tuple[float, float, float]:
         """Principal moments [kg m^2]: ``inertia`` if given, else the uniform box m/12 (b² + c²), ..."""
         if self.inertia is not None:
-            return tuple(float(v) for v in self.inertia)  # type: ignore[return-value]
+            return (float(self.inertia[0]), float(self.inertia[1]), float(self.inertia[2]))
         a, b, c = self.size
         k = self.mass / 12.0
         return (k * (b * b + c * c), k * (a * a + c * c), k * (a * a + b * b))
@@ -106,22 +110,22 @@ class FixtureSpec(_Spec):
 
     Attributes:
         kind: ``box`` (a solid box: table, obstacle) or ``container`` (an open-top box with walls and floor).
-        size: Outer edge lengths x, y, z [m], each > 0.
+        size: Outer edge lengths x, y, z [m], each in [0.0001, 100].
         wall: Wall and floor thickness of a container [m]; > 0 and < half the smaller horizontal size;
             default 0.01 for containers, not allowed for boxes.
         pose: World pose of the centre of the outer bounding box [m, rad].
-        friction: Coulomb friction coefficient (>= 0).
+        friction: Coulomb friction coefficient in [0, 10].
     """
 
     kind: Literal["box", "container"]
-    size: PositiveVec3
+    size: tuple[FixtureLength, FixtureLength, FixtureLength]
     wall: float | None = Field(None, validate_default=True)
     pose: PoseSpec
-    friction: float = Field(0.6, ge=0)
+    friction: float = Field(0.6, ge=0, le=MAX_FRICTION)
 
     @field_validator("wall")
     @classmethod
-    def _wall(cls, value, info):
+    def _wall(cls, value: float | None, info: ValidationInfo) -> float | None:
         kind, size = info.data.get("kind"), info.data.get("size")
         if kind == "box":
             if value is not None:
@@ -139,32 +143,6 @@ class FixtureSpec(_Spec):
         return value
 
 
-class PlannerOptions(_Spec):
-    """Options of the kinodynamic BiRRT (paper sec. III).
-
-    Attributes:
-        steering: ``dimit`` (acceleration-limited, double-integrator minimum time) or ``ruckig``
-            (jerk-limited).
-        seed: Seed of the planner's random generator (same seed ⇒ same plan).
-        time_budget_s: Wall-clock budget per planning query [s].
-        max_iterations: Maximum tree extensions per query.
-        edge_resolution_rad: Maximum joint-space step between collision checks along an edge [rad].
-        ik_solutions: Number of IK solutions tried per task-space via-point.
-        shortcut_iterations: Shortcutting passes on the found path.
-        acceleration_fraction: Fraction of the joint acceleration limits the planner may use; the rest
-            is headroom for the tracking controller (which enforces the full limits).
-    """
-
-    steering: Literal["dimit", "ruckig"] = "dimit"
-    seed: int = Field(0, ge=0)
-    time_budget_s: float = Field(2.0, gt=0)
-    max_iterations: int = Field(5000, ge=1)
-    edge_resolution_rad: float = Field(0.02, gt=0)
-    ik_solutions: int = Field(4, ge=1)
-    shortcut_iterations: int = Field(200, ge=0)
-    acceleration_fraction: float = Field(0.9, gt=0, le=1)
-
-
 class ControllerOptions(_Spec):
     """Gains of the QP posture tracker (paper sec. VII-A).
 
@@ -180,7 +158,7 @@ class ControllerOptions(_Spec):
 
     @field_validator("rate_hz")
     @classmethod
-    def _rate(cls, value):
+    def _rate(cls, value: int) -> int:
         if value != 1000:
             raise ValueError(f"the tracking controller runs at a fixed 1000 Hz (1 ms physics step); only "
                              f"rate_hz: 1000 is allowed, got {value}")
@@ -202,7 +180,8 @@ class SimOptions(_Spec):
 
 
 class TaskFile(_Spec):
-    """A validated task file. Build it with :func:`load_taskfile` (which also runs the cross-checks).
+    """A validated task file. Build it with :func:`impactctl.taskfile.load_taskfile` (which also runs the
+    cross-checks).
 
     Attributes:
         cell: A built-in cell name (``panda``, ``dual_panda``) or a path relative to the task file.
@@ -218,9 +197,9 @@ class TaskFile(_Spec):
     objects: dict[str, ObjectSpec] = Field(default_factory=dict)
     fixtures: dict[str, FixtureSpec] = Field(default_factory=dict)
     steps: list[SerializeAsAny[StepModel]] = Field(min_length=1)
-    planner: PlannerOptions = PlannerOptions()
-    controller: ControllerOptions = ControllerOptions()
-    sim: SimOptions = SimOptions()
+    planner: PlannerOptions = Field(default_factory=PlannerOptions)
+    controller: ControllerOptions = ControllerOptions.model_validate({})
+    sim: SimOptions = SimOptions.model_validate({})
     _source: Path | None = PrivateAttr(default=None)
     _base_dir: Path | None = PrivateAttr(default=None)
     _description: Any = PrivateAttr(default=None)
@@ -241,17 +220,21 @@ class TaskFile(_Spec):
         """``cell`` as a built-in name (str) or an absolute path (a value with ``/`` or a .yaml suffix)."""
         return resolve_cell(self.cell, self.base_dir)
 
-    def cell_description(self) -> "CellDescription":
+    def cell_description(self) -> CellDescription:
         """The cell description (loaded once, cached). Raises TaskFileError/RobotModelError."""
         if self._description is None:
-            from impactctl.robot.description import load_description
             self._description = load_description(self.cell_path_or_name())
         return self._description
 
-    def with_source(self, source: str | Path | None, base_dir: str | Path | None = None) -> "TaskFile":
+    def with_source(self, source: str | Path | None, base_dir: str | Path | None = None) -> TaskFile:
         """Set where the file came from (used by the loader); returns self."""
         self._source = None if source is None else Path(source).resolve()
         self._base_dir = None if base_dir is None else Path(base_dir).resolve()
+        return self
+
+    def with_description(self, description: CellDescription) -> TaskFile:
+        """Cache the already loaded cell description (used by the checker); returns self."""
+        self._description = description
         return self
 
 
@@ -268,59 +251,3 @@ ENTRY_MODELS: dict[str, type[BaseModel]] = {"objects": ObjectSpec, "fixtures": F
 SECTION_MODELS: dict[str, type[BaseModel]] = {"planner": PlannerOptions, "controller": ControllerOptions,
                                               "sim": SimOptions}
 TOP_LEVEL_KEYS = tuple(TaskFile.model_fields)
-
-
-@dataclass(frozen=True)
-class CheckedStep:
-    """A step that passed schema validation: its index in ``steps`` and its model."""
-
-    index: int
-    step: StepModel
-
-
-@dataclass(frozen=True)
-class TaskCheck:
-    """Everything ``impactctl validate`` reports about one file.
-
-    Attributes:
-        file: The file as named by the caller.
-        errors: Every located problem, sorted by position (empty when valid).
-        task: The task file when valid, else None.
-        cell: The ``cell`` value when it is a string, else None.
-        steps: The steps that passed schema validation (all steps when valid).
-    """
-
-    file: str
-    errors: tuple[ErrorLocation, ...]
-    task: TaskFile | None
-    cell: str | None
-    steps: tuple[CheckedStep, ...]
-
-    @property
-    def valid(self) -> bool:
-        return not self.errors and self.task is not None
-
-    def raise_for_errors(self) -> TaskFile:
-        """The task file, or raise TaskFileError with every problem."""
-        if self.task is None or self.errors:
-            raise TaskFileError(self.errors, hint="the task file format is described in docs/taskfile.md")
-        return self.task
-
-
-def check_taskfile(path: str | Path) -> TaskCheck:
-    """Read and check a task file without raising for its problems (``impactctl validate``)."""
-    from impactctl import _taskcheck  # the checking machinery (YAML marks, cross-checks)
-
-    return _taskcheck.check_file(path)
-
-
-def load_taskfile(path: str | Path) -> TaskFile:
-    """Read and validate a task file. Raises TaskFileError listing every problem (``FILE:LINE:COL: ...``)."""
-    return check_taskfile(path).raise_for_errors()
-
-
-def parse_taskfile(text: str, file: str = "<string>", base_dir: str | Path | None = None) -> TaskFile:
-    """Validate task-file YAML text (relative ``cell:`` paths resolve against ``base_dir``, default cwd)."""
-    from impactctl import _taskcheck
-
-    return _taskcheck.check_text(text, file, source=None, base_dir=base_dir).raise_for_errors()

@@ -6,6 +6,7 @@ The contract is documented field by field in ``docs/taskfile.md``. Layout (impor
   ``StepIssue``);
 - :mod:`~impactctl.taskfile.planner` — the ``planner:`` section, generated from the library's options;
 - :mod:`~impactctl.taskfile.models` — objects, fixtures, option sections, the whole :class:`TaskFile`;
+- :mod:`~impactctl.taskfile.loader` — the safe, depth-limited YAML loaders (libyaml when possible);
 - :mod:`~impactctl.taskfile.document` — YAML text → data and node positions, YAML paths, :func:`locate`;
 - :mod:`~impactctl.taskfile.schema` — pydantic validation with located errors;
 - :mod:`~impactctl.taskfile.catalogue` — the registered skills' step models and checks;

@@ -21,9 +21,7 @@ from typing import Any
 import yaml
 
 from impactctl.errors import ErrorLocation
-
-#: libyaml's parser, or None when PyYAML was built without it (the pure-Python loader does everything).
-CParser: Any = getattr(getattr(yaml, "cyaml", None), "CParser", None)
+from impactctl.taskfile.loader import MAX_DEPTH, SLOW_LIMIT, TooDeep, compose, reader_message, syntax_message
 
 __all__ = ["MAX_DEPTH", "MAX_MAGNITUDE", "MAX_VALUES", "Document", "Loc", "describe", "locate", "parse_path",
            "path_str"]
@@ -31,14 +29,10 @@ __all__ = ["MAX_DEPTH", "MAX_MAGNITUDE", "MAX_VALUES", "Document", "Loc", "descr
 #: A YAML path: str keys and int indices, e.g. ``("steps", 2, "target")``.
 Loc = tuple[str | int, ...]
 
-#: Deepest nesting of mappings and lists accepted (a task file needs 5).
-MAX_DEPTH = 64
 #: Largest magnitude of a decimal number (larger ones are typos, and overflow the physics).
 MAX_MAGNITUDE = 1e9
 #: Most values an alias may repeat in one file (each use of an anchor counts its values again).
 MAX_VALUES = 100_000
-#: Longest text PyYAML re-reads for its messages after libyaml found a problem [characters].
-_SLOW_LIMIT = 512 * 1024
 #: Most parts of a YAML path shown in a message about nesting.
 _PATH_LIMIT = 8
 #: Longest text quoted back in a message [characters].
@@ -47,8 +41,6 @@ _QUOTE_LIMIT = 60
 _FLOAT_TAG = "tag:yaml.org,2002:float"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
 _MAP_TAG = "tag:yaml.org,2002:map"
-#: ``1e-3``, ``-2E+6``, ``1.5e3``: numbers in YAML 1.2, text for PyYAML's YAML 1.1 resolver.
-_EXPONENT_FLOAT = re.compile(r"^[-+]?[0-9][0-9_]*(\.[0-9_]*)?[eE][-+]?[0-9]+$")
 _SEQ_TAG = "tag:yaml.org,2002:seq"
 
 
@@ -80,75 +72,6 @@ def describe(value: Any) -> str:  # noqa: ANN401 — any YAML value
         return text
     size = f"{len(value)} characters" if isinstance(value, str) else f"{len(text)} characters as text"
     return f"{text[:_QUOTE_LIMIT - 5]}...{text[-2:]} ({size})"
-
-
-class _TooDeep(Exception):
-    """Nesting beyond MAX_DEPTH while composing (carries the mark of the offending node)."""
-
-    def __init__(self, mark: Any) -> None:  # noqa: ANN401 — a yaml Mark
-        super().__init__("too deep")
-        self.mark = mark
-
-
-class _DepthLimit:
-    """A nesting limit while composing (PyYAML's composer is recursive)."""
-
-    depth = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:  # noqa: ANN401 — PyYAML's untyped API
-        self.depth += 1
-        try:
-            if self.depth > MAX_DEPTH:
-                raise _TooDeep(self.peek_event().start_mark)  # type: ignore[attr-defined]
-            return super().compose_node(parent, index)  # type: ignore[misc]
-        finally:
-            self.depth -= 1
-
-
-class _Loader(_DepthLimit, yaml.SafeLoader):
-    """The pure-Python safe loader: PyYAML's own messages and positions for every problem."""
-
-
-class _Resolver(yaml.resolver.Resolver):
-    """YAML 1.1 plus the exponent forms of YAML 1.2 (``1e-3``, ``2.5E6``): numbers, not text."""
-
-
-for _cls in (_Loader, _Resolver):
-    _cls.add_implicit_resolver(_FLOAT_TAG, _EXPONENT_FLOAT, list("-+0123456789"))
-
-
-_FastLoader: Any = None
-if CParser is not None:
-    class _FastLoader(_DepthLimit, yaml.composer.Composer, CParser,  # type: ignore[no-redef]
-                      yaml.constructor.SafeConstructor, _Resolver):
-        """The safe loader with libyaml's scanner and parser (about 10x faster; used when it finds no problem)."""
-
-        def __init__(self, text: str) -> None:
-            CParser.__init__(self, text)
-            yaml.constructor.SafeConstructor.__init__(self)
-            _Resolver.__init__(self)
-            yaml.composer.Composer.__init__(self)
-
-
-def _compose(text: str) -> tuple[Any, Any]:  # noqa: ANN401 — a loader and its root node (or None)
-    """(loader, root node): libyaml when it parses the text; PyYAML to report a problem (it raises)."""
-    if _FastLoader is not None:
-        fast = _FastLoader(text)
-        try:
-            return fast, fast.get_single_node()
-        except yaml.YAMLError:
-            fast.dispose()
-            if len(text) > _SLOW_LIMIT:
-                raise  # libyaml's message: PyYAML would take minutes to reach the problem
-        except BaseException:
-            fast.dispose()
-            raise
-    slow = _Loader(text)  # checks every character first (ReaderError)
-    try:
-        return slow, slow.get_single_node()
-    except BaseException:
-        slow.dispose()
-        raise
 
 
 class Document:
@@ -206,25 +129,25 @@ class Document:
         """(ok, data); problems are appended to ``errors``."""
         loader = None
         try:
-            loader, root = _compose(text)
+            loader, root = compose(text)
             if root is None:
                 self.errors.append(ErrorLocation(self.file, 1, 1, "", "the task file is empty (expected a "
                                                  "mapping with at least `cell` and `steps`)"))
                 return False, None
             return True, self._build(loader, root, ())
-        except _TooDeep as exc:
+        except TooDeep as exc:
             self.error_at(exc.mark, (), f"the YAML is nested deeper than {MAX_DEPTH} levels (a task file needs 5)")
         except _Abort:
             pass  # located already
         except yaml.constructor.ConstructorError as exc:
-            self.error_at(exc.problem_mark or exc.context_mark, (), f"YAML error: {_syntax_message(exc)}; task "
+            self.error_at(exc.problem_mark or exc.context_mark, (), f"YAML error: {syntax_message(exc)}; task "
                                                                     "files use plain YAML values (no tags)")
         except yaml.MarkedYAMLError as exc:
-            self.error_at(exc.problem_mark or exc.context_mark, (), f"YAML syntax error: {_syntax_message(exc)}")
+            self.error_at(exc.problem_mark or exc.context_mark, (), f"YAML syntax error: {syntax_message(exc)}")
         except yaml.reader.ReaderError as exc:  # a character YAML does not allow (NUL, other controls)
-            position = exc.position if len(text) <= _SLOW_LIMIT else \
+            position = exc.position if len(text) <= SLOW_LIMIT else \
                 len(text.encode("utf-8")[:exc.position].decode("utf-8", errors="ignore"))  # libyaml: bytes
-            self.text_error(text, position, f"{_reader_message(exc)}; remove it (task files are YAML text)")
+            self.text_error(text, position, f"{reader_message(exc)}; remove it (task files are YAML text)")
         except yaml.YAMLError as exc:
             self.errors.append(ErrorLocation(self.file, 1, 1, "", f"YAML error: {describe(str(exc))}"))
         finally:
@@ -310,25 +233,6 @@ class Document:
 
 class _Abort(Exception):
     """Stop building: the problem is located already."""
-
-
-def _syntax_message(exc: yaml.MarkedYAMLError) -> str:
-    what = exc.problem or "invalid YAML"
-    at = f" at line {exc.context_mark.line + 1}" if exc.context_mark is not None else ""
-    if exc.context and what.startswith("but "):  # "expected a single document", "but found ..."
-        what = f"{exc.context}{at}, {what}"
-    elif exc.context:
-        what = f"{what} ({exc.context}{at})"
-    if "block" in what:
-        what += "; check the indentation"
-    return what
-
-
-def _reader_message(exc: yaml.reader.ReaderError) -> str:
-    char = exc.character
-    code = ord(char) if isinstance(char, str) else int(char)
-    name = {0: "NUL"}.get(code, "control" if code < 0x20 or 0x7F <= code < 0xA0 else "special")
-    return f"{name} character U+{code:04X} is not allowed in YAML"
 
 
 def locate(file: str | Path, yaml_path: str, message: str) -> ErrorLocation:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from impactctl.cli.app import COMMANDS, main
+from impactctl.errors import TaskFileError
 
 REPO = Path(__file__).resolve().parents[2]
 BROKEN = REPO / "tests" / "taskfile" / "broken"
@@ -181,3 +182,27 @@ def test_impact_error_and_fail_and_interrupt(capsys, monkeypatch):
 @pytest.mark.parametrize("path", sorted((REPO / "tasks").glob("*.yaml")), ids=lambda p: p.name)
 def test_every_task_file_validates_via_cli(path, capsys):
     assert main(["validate", str(path)]) == 0, capsys.readouterr().err
+
+
+def test_nul_byte_is_a_located_exit_2(tmp_path, capsys):
+    path = tmp_path / "nul.yaml"
+    path.write_bytes(b"cell: panda\nsteps:\n  - {skill: move, robot: panda,\x00 q: [0, 0, 0, 0, 0, 0, 0]}\n")
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[0] == (f"{path}:3:32: NUL character U+0000 is not allowed in YAML; remove it (task "
+                                   "files are YAML text)")
+    assert "internal error" not in err
+
+
+def test_parcel_beyond_the_panda_payload_is_refused_by_validate():
+    # the 15 kg brick of tests/cli/data/heavy_pick.yaml, on the real Panda (payload 3 kg)
+    text = (REPO / "tests" / "cli" / "data" / "heavy_pick.yaml").read_text().replace(
+        "cell: overrated_panda.yaml", "cell: panda")
+    path = REPO / "tests" / "cli" / "data" / "heavy_pick.yaml"
+    from impactctl.taskfile import parse_taskfile
+
+    with pytest.raises(TaskFileError) as info:
+        parse_taskfile(text, str(path))
+    (err,) = info.value.errors
+    assert err.path == "steps[0].object"
+    assert "'brick' weighs 15 kg, more than the step's arms can carry: payload 3 kg (panda) = 3 kg" in err.message

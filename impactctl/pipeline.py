@@ -31,14 +31,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
-from impactctl._taskcheck import locate
 from impactctl.errors import PlanningError, StepError, TaskFileError
 from impactctl.judge import SimulatedRun, measurements
 from impactctl.plan_types import SequencePlan, StepRecord
 from impactctl.report import PlanReport, PlanStepReport, RunReport, StepReport, plan_report, run_report
 from impactctl.robot import Cell, load_robot
 from impactctl.sequencer import Sequencer
-from impactctl.taskfile import TaskFile, load_taskfile
+from impactctl.taskfile import TaskFile, load_taskfile, locate
 
 if TYPE_CHECKING:
     from impactctl.sim.runner import SimResult

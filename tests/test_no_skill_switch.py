@@ -7,10 +7,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).parents[1] / "impactctl"
-#: Known exceptions, each with its reason (to be removed by their owners).
-ALLOWED = {
-    "_crosscheck.py": "the task-file cross-checks are being replaced",
-}
+#: Known exceptions, each with its reason (none left).
+ALLOWED: dict[str, str] = {}
 
 
 def _on_skill(node: ast.AST) -> bool:

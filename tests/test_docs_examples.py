@@ -24,9 +24,7 @@ DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w+)\n(.*?)^```", re.S | re.M)
 
 #: (document, index of the yaml block in it) -> why it does not plan.
-KNOWN_NOT_PLANNING = {
-    ("docs/taskfile.md", 0): "GOAL_INVALID: the box impact pose of steps[0] puts link 6 into link 0",
-}
+KNOWN_NOT_PLANNING: dict[tuple[str, int], str] = {}
 
 
 def _blocks(language: str) -> list[tuple[str, int, str]]:

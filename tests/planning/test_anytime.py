@@ -97,7 +97,8 @@ def test_shortcut_effort_is_a_multiple_of_the_first_solutions_checks():
     none = _plan(PlannerOptions(shortcut_effort=0.0, **REPLAY))
     assert none.found and none.shortcut_iterations == 0  # a zero budget: no shortcut at all
     assert none.duration <= none.first_solution_duration
-    small, large = (_plan(PlannerOptions(shortcut_effort=e, **REPLAY)) for e in (0.5, None))
+    # (a pair cap far above what either budget spends, so the effort is what stops them)
+    small, large = (_plan(PlannerOptions(shortcut_effort=e, shortcut_iterations=1000, **REPLAY)) for e in (0.5, None))
     assert 0 < small.shortcut_iterations < large.shortcut_iterations
     assert large.duration <= small.duration
     assert_valid_along(small.trajectory, wall(0.6))

@@ -121,9 +121,9 @@ def plugin(tmp_path, monkeypatch):
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: reach-plugin\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[impactctl.skills]\nreach_and_check = reach_plugin:ReachAndCheck\n")
     monkeypatch.syspath_prepend(str(pkg))
-    registry.available.cache_clear()
+    registry.refresh()
     yield tmp_path
-    registry.available.cache_clear()
+    registry.refresh()
 
 
 def test_a_plugin_with_malformed_outcome_fields_is_refused_at_once(plugin):
@@ -135,7 +135,7 @@ def test_a_plugin_with_malformed_outcome_fields_is_refused_at_once(plugin):
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bad-plugin\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[impactctl.skills]\nbad = bad_plugin:ReachAndCheck\n")
-    registry.available.cache_clear()
+    registry.refresh()
     with pytest.raises(ImpactError, match="skill 'bad' .*outcome_fields is .* not an OutcomeFields"):
         registry.available()
 

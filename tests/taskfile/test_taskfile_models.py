@@ -109,7 +109,8 @@ def test_option_defaults():
                                              "ik_solutions": 4, "shortcut_iterations": 200,
                                              "acceleration_fraction": 0.9, "stall_iterations": 5,
                                              "shortcut_time_s": 0.3, "shortcut_stall": 10, "k_nearest_exact": 8,
-                                             "parent_attempts": 2, "sample_velocity_scale": 0.2}
+                                             "parent_attempts": 2, "sample_velocity_scale": 0.2,
+                                             "stall_fraction": 0.1, "shortcut_effort": 2.0, "shortcut_tries": 4}
     assert ControllerOptions().model_dump() == {"kp": 400.0, "kd": 40.0, "rate_hz": 1000}
     assert SimOptions().model_dump() == {"settle_time_s": 1.5, "gui": False, "real_time": False}
     assert FixtureSpec(kind="container", size=(0.3, 0.3, 0.1), pose={"position": (0, 0, 0)}).wall == 0.01

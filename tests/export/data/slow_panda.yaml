@@ -7,6 +7,7 @@ arms:
     urdf: panda_description/urdf/panda.urdf
     srdf: panda_description/srdf/panda.srdf
     tool_frame: panda_hand_tcp
+    payload_kg: 3.0                              # [kg] rated payload
     home: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
     locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}
     limits:

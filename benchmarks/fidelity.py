@@ -190,7 +190,7 @@ def run_case(case: TaskCase, workdir: Path, index: int, seed: int, timeout_s: fl
     exe = [sys.executable, "-m", "impactctl", "run", str(path), "--report", str(rep_path), "--seed", str(seed)]
     t0 = time.perf_counter()
     try:
-        proc = subprocess.run(exe, capture_output=True, text=True, timeout=timeout_s, cwd=ROOT)
+        proc = subprocess.run(exe, capture_output=True, text=True, timeout=timeout_s, cwd=workdir)
         rc, stderr = proc.returncode, proc.stderr
     except subprocess.TimeoutExpired:
         rc, stderr = -1, f"timeout after {timeout_s:.0f} s"

@@ -142,7 +142,8 @@ class Sequencer:
                     raise PlanningError(
                         f"steps[{i}]: arm {n!r} is still moving when step {i} ({step.skill}) starts without it",
                         hint="end the previous step of that arm at rest (a retreat or a move with qd = 0)")
-            ctx = SkillContext(cell, task, world, i, self.rng)
+            ctx = SkillContext(cell, task, world, i, self.rng,
+                               checker=lambda w=world, a=arms, s=step: self._checker(a, w, set(s.objects_used())))
             splan: SkillPlan = skill.plan(step, ctx)
             step_pieces, step_events, vias, lower, objects, pred, pdata = self._plan_step(i, step, arms, splan,
                                                                                         world)
@@ -236,6 +237,12 @@ class Sequencer:
                 state = stop.end_state
                 objects = self._regrasp(objects, state, arms)
                 live = moved(live, t, state, objects)
+            if vp.event == "release" and len(arms) == 1 and k == len(splan.via_points) - 1:
+                brake = self._release_brake(state, arms)  # to rest, then back to safety from rest
+                legs.append(Piece(t, arms, brake, i, "brake"))
+                t += brake.duration
+                state = brake.end_state
+                live = moved(live, t, state, objects)
         # objects the step leaves free take the skill's predicted state; held ones were tracked above
         objects = {**objects, **{k: v for k, v in splan.objects_after.items()
                                  if not (k in objects and objects[k].held_by and v.held_by)}}
@@ -327,6 +334,13 @@ class Sequencer:
         if seg is None:
             raise PlanningError("cannot stop after contact within the joint limits")
         return Trajectory([seg])
+
+    def _release_brake(self, state: JointState, arms: tuple[str, ...]) -> Trajectory:
+        """Every joint brakes at 0.9 of its acceleration limit after a one-arm release (the toss skill
+        keeps that stop inside the position limits and checks it against the world and the parcel)."""
+        from impactctl.skills.toss_clearance import BRAKE_FRACTION, braking_trajectory
+
+        return braking_trajectory(state, BRAKE_FRACTION * self.cell.limits(list(arms)).a_max)
 
     def _regrasp(self, objects, state: JointState, arms) -> dict[str, ObjectState]:
         """After the squeeze, the grasp is where the tools actually are relative to the object."""

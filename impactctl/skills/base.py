@@ -14,6 +14,7 @@ retreat states, and updates the world with ``SkillPlan.objects_after``.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -135,6 +136,7 @@ class SkillPlan:
         objects_after: Predicted object states once the step is over (e.g. the parcel tilted,
             held, or landed).
         data: Skill-specific values the simulation needs (e.g. impact point, squeeze force).
+        warnings: What the skill could not do as asked (e.g. a landing velocity out of reach).
     """
 
     via_points: tuple[ViaPoint, ...]
@@ -142,6 +144,7 @@ class SkillPlan:
     prediction: dict[str, Any]
     objects_after: dict[str, ObjectState]
     data: dict[str, Any] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -154,6 +157,8 @@ class SkillContext:
         world: The world at the start of the step.
         step_index: Index of the step in ``task.steps``.
         rng: Random generator for IK restarts and initial guesses.
+        checker: Builds the validity checker the planner uses for the step's arms in ``world`` (the
+            same geometry), or None.
     """
 
     cell: "Cell"
@@ -161,6 +166,7 @@ class SkillContext:
     world: WorldState
     step_index: int
     rng: np.random.Generator
+    checker: Callable[[], Any] | None = None
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,9 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +28,13 @@ from impactctl.skills.ballistics import G, Landing, ballistic_state, landing, la
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
 from impactctl.skills.geometry import inverse, matrix_to_rpy, rpy_to_matrix, se3_to_matrix
 from impactctl.skills.steps import TossStep
+from impactctl.skills.toss_clearance import ReleaseClearance
+from impactctl.skills.toss_limits import (
+    DEFAULT_ORIENTATION_WEIGHT,
+    ORIENTATION_WARN_RAD,
+    binding_limit,
+    orientation_error_rad,
+)
 from impactctl.types import JointState
 
 GOOD_TOL_M = 1e-3  # [m] a candidate must land this close to the target (by the numpy ballistics)
@@ -37,6 +46,11 @@ MAX_CANDIDATES = 4  # stop the multi-start once this many distinct good candidat
 N_ARC = 50  # samples of the predicted arc (logging)
 PANDA_REACH_M = 0.95  # [m] upper bound of the Panda tool point's distance from its shoulder (joint 2)
 PANDA_SHOULDER_M = 0.333  # [m] shoulder height above the base
+#: The default throw (no landing_velocity; docs/skills.md): tried in order until a candidate is clear —
+#: descending >= 30 deg at >= 1 m/s released >= 0.2 m from the target, then steeper (over a rim), then,
+#: with a warning, a flatter one.
+DEFAULT_THROWS = (toss_nlp.ThrowCriterion(30.0, 1.0, 0.20), toss_nlp.ThrowCriterion(55.0, 1.5, 0.15),
+                  toss_nlp.ThrowCriterion(15.0, 0.5, 0.10))
 
 
 @dataclass(frozen=True)
@@ -91,10 +105,12 @@ def _within_bounds(nlp: toss_nlp.TossNLP, arms, x: np.ndarray, twists) -> bool:
 
 @dataclass(frozen=True)
 class ReleaseSolution:
-    """Result of :meth:`ReleaseSolver.solve`: the good candidates (best first) and the best attempt."""
+    """Result of :meth:`ReleaseSolver.solve`: the good candidates (best first), the best attempt and why
+    the good-but-refused ones were refused (by ``accept``)."""
 
     candidates: tuple[ReleaseCandidate, ...]
     best_attempt: ReleaseCandidate | None  # lowest landing error, good or not (for "closest")
+    refusals: tuple[str, ...] = ()
 
 
 class ReleaseSolver:
@@ -200,7 +216,9 @@ class ReleaseSolver:
     # ------------------------------------------------------------------ solve
     def solve(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
               target, v_desired, weights, inertia, R_desired: np.ndarray | None,
-              object_T_tool2: np.ndarray | None = None, n_random: int = N_RANDOM_STARTS) -> ReleaseSolution:
+              object_T_tool2: np.ndarray | None = None, n_random: int = N_RANDOM_STARTS,
+              throw: toss_nlp.ThrowCriterion | None = None,
+              accept: Callable[[ReleaseCandidate], str | None] | None = None) -> ReleaseSolution:
         """Candidates of release states landing the CoM at ``target`` [m] (see the module doc).
 
         Args:
@@ -211,6 +229,8 @@ class ReleaseSolver:
             inertia: Principal moments of the object about its CoM [kg m^2].
             R_desired: Desired landing orientation of the object, or None.
             object_T_tool2: Second arm's tool pose in the object frame (two arms only).
+            throw: The default throw's criterion (no desired landing velocity), or None.
+            accept: Called on every good candidate: None to keep it, else why it is refused.
         """
         with_o = R_desired is not None and weights[1] > 0
         nlp = self.nlp(with_o)
@@ -223,9 +243,10 @@ class ReleaseSolver:
             mirror_offset = self.mirror_offset(current, target)
         params = toss_nlp.pack_parameters(target, v_desired, w, tool_T_object, inertia,
                                           np.eye(3) if R_desired is None else R_desired, object_T_tool2,
-                                          R_current, z_current, mirror_offset)
+                                          R_current, z_current, mirror_offset, throw)
         target = np.asarray(target, dtype=float)
         good: list[ReleaseCandidate] = []
+        refusals: list[str] = []
         best: ReleaseCandidate | None = None
         for x0 in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random):
             res = toss_nlp.solve(nlp, x0, params, exact_position=False)
@@ -242,6 +263,10 @@ class ReleaseSolver:
             if cand.position_error_m <= GOOD_TOL_M and self._grasp_ok(cand, tool_T_object, object_T_tool2):
                 x = np.concatenate([cand.state.q, cand.state.qd])
                 if all(np.max(np.abs(x - np.concatenate([d.state.q, d.state.qd]))) > DISTINCT_TOL for d in good):
+                    why = None if accept is None else accept(cand)
+                    if why is not None:
+                        refusals.append(why)
+                        continue
                     rot = rigid_body_orientation(cand.object_pose[:3, :3], cand.object_twist[3:], inertia,
                                                  cand.landing.time_s, steps=100).rotation  # eq. 10
                     good.append(replace(cand, landing_rotation=rot))
@@ -251,7 +276,7 @@ class ReleaseSolver:
         if distinct:
             self.previous.append(_stack(distinct[0].state, len(self.arms)))
             self.previous = self.previous[-8:]
-        return ReleaseSolution(tuple(distinct), best)
+        return ReleaseSolution(tuple(distinct), best, tuple(refusals))
 
     def _evaluate(self, nlp, res: toss_nlp.NLPResult, tool_T_object, target, inertia) -> ReleaseCandidate | None:
         """Numeric re-check of an NLP result: None if it violates a bound or never reaches the target height."""
@@ -382,20 +407,105 @@ class TossSkill(Skill):
         target = np.asarray(step.target.position, dtype=float)
         v_des = np.zeros(3) if step.landing_velocity is None else np.asarray(step.landing_velocity, dtype=float)
         R_d = None if step.target.rpy is None else rpy_to_matrix(step.target.rpy)
-        w = (step.weights.position, step.weights.orientation, step.weights.velocity)
+        w_o = step.weights.orientation
+        if R_d is not None and "orientation" not in step.weights.model_fields_set:
+            w_o = DEFAULT_ORIENTATION_WEIGHT  # target.rpy given: honour it
+        w = (step.weights.position, w_o, step.weights.velocity)
         current = [np.asarray(ctx.world.robots[n].q, dtype=float) for n in names]
-        sol = self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d, grasp2)
-        if not sol.candidates:
-            closest = None if sol.best_attempt is None else sol.best_attempt.landing.position
+        clearance = self._clearance(step, ctx, names, obj, spec, inertia, tool_T_obj) if len(names) == 1 else None
+        accept = None if clearance is None else (
+            lambda c: clearance.refusal(c.state, c.object_pose, c.object_twist, c.landing.time_s))
+        throws: tuple[toss_nlp.ThrowCriterion | None, ...] = (None,)
+        if step.landing_velocity is None and len(names) == 1:
+            throws = DEFAULT_THROWS
+        refusals: list[str] = []
+        best_attempt = None
+        sol = None
+        for throw in throws:
+            for n_random in (N_RANDOM_STARTS, 3 * N_RANDOM_STARTS):  # more IK branches when all are refused
+                sol = self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d, grasp2,
+                                               n_random=n_random, throw=throw, accept=accept)
+                refusals += sol.refusals
+                if sol.best_attempt is not None and (best_attempt is None or sol.best_attempt.position_error_m
+                                                     < best_attempt.position_error_m):
+                    best_attempt = sol.best_attempt
+                if sol.candidates or not sol.refusals:
+                    break
+            if sol.candidates:
+                break
+        if sol is None or not sol.candidates:
+            if refusals:
+                common = max(set(refusals), key=refusals.count)
+                raise InfeasibleSkill(
+                    f"{where}: every release state that lands {step.object} at {np.round(target, 3).tolist()} "
+                    f"is refused ({len(refusals)} candidates); most often: {common}",
+                    hint="move the target or the obstacle, or give another safe landing_velocity",
+                    condition="collision-free release")
+            closest = None if best_attempt is None else best_attempt.landing.position
             txt = "none found" if closest is None else "[" + ", ".join(f"{c:.3f}" for c in closest) + "]"
             raise UnreachableTarget(
                 f"{where}.target: landing target {np.round(target, 3).tolist()} is outside the tossing "
                 f"workspace of {', '.join(names)} (closest reachable: {txt})",
                 hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
                      "shows the workspace)", closest=closest)
-        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d)
+        warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
+        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings)
 
-    def _skill_plan(self, step, ctx, names, obj, cands, target, v_des, R_d) -> SkillPlan:
+    def _clearance(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
+                   spec: Any, inertia: np.ndarray, tool_T_obj: np.ndarray) -> ReleaseClearance:
+        """The release checks of a one-arm toss in the planner's world (ctx.checker) or the task's fixtures."""
+        from impactctl.robot.collision import BoxGeometry, ContainerGeometry
+        from impactctl.sim.world import ground_height
+        from impactctl.skills.geometry import pose_to_se3
+
+        arm = ctx.cell.arms[names[0]]
+        held = free = None
+        if ctx.checker is not None:
+            held = ctx.checker()
+            free = ctx.checker()
+            free.set_attached([])
+            scenery = list(held.fixtures) + list(held._free)
+        else:
+            import pinocchio as pin
+
+            scenery = []
+            for name, f in ctx.task.fixtures.items():
+                se3 = pose_to_se3(f.pose)
+                if f.kind == "container":
+                    bottom = se3 * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * f.size[2]]))
+                    scenery.append(ContainerGeometry(name, np.asarray(f.size), f.wall, bottom))
+                else:
+                    scenery.append(BoxGeometry(name, np.asarray(f.size), se3))
+        a_brake = toss_nlp.BRAKE_FRACTION * arm.limits.a_max
+        return ReleaseClearance(arm, names[0], held, free, scenery, ground_height(ctx.task),
+                                np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,
+                                float(step.target.position[2]))
+
+    def _warnings(self, step: TossStep, arms: list, best: ReleaseCandidate, v_des: np.ndarray,
+                  R_d: np.ndarray | None, throw: toss_nlp.ThrowCriterion | None) -> tuple[str, ...]:
+        """What the plan does not do as asked (landing velocity, orientation, the throw's criterion)."""
+        out = []
+        v = best.landing.velocity
+        limit = binding_limit(arms[0], JointState(best.state.q[:arms[0].nq], best.state.qd[:arms[0].nq]),
+                              best.tool_twists[0])
+        if step.landing_velocity is not None:
+            if np.linalg.norm(v - v_des) > step.speed_tolerance * max(float(np.linalg.norm(v_des)), 1e-9):
+                out.append(f"landing velocity {_fmt(v_des)} out of reach: achievable {_fmt(v)} "
+                           f"(binding limit: {limit})")
+        elif throw is not None and throw != DEFAULT_THROWS[0] and throw.descent_deg < DEFAULT_THROWS[0].descent_deg:
+            angle = np.degrees(np.arctan2(-v[2], np.linalg.norm(v[:2])))
+            out.append(f"no collision-free throw descends {DEFAULT_THROWS[0].descent_deg:g} deg at "
+                       f"{DEFAULT_THROWS[0].descent_speed:g} m/s: this one lands {angle:.0f} deg below "
+                       f"horizontal at {-v[2]:.2f} m/s")
+        if R_d is not None and best.landing_rotation is not None:
+            err = orientation_error_rad(R_d, best.landing_rotation)
+            tol = float(getattr(step, "orientation_tolerance_rad", ORIENTATION_WARN_RAD))
+            if err > tol:
+                out.append(f"landing orientation {np.degrees(err):.0f} deg from target.rpy (> "
+                           f"{np.degrees(tol):.0f} deg; binding limit: {limit})")
+        return tuple(out)
+
+    def _skill_plan(self, step, ctx, names, obj, cands, target, v_des, R_d, warnings=()) -> SkillPlan:
         best = cands[0]
 
         def predicted(c) -> dict:
@@ -453,4 +563,8 @@ class TossSkill(Skill):
             **per_candidate[0]["data"],
         }
         return SkillPlan(via_points=(vp,), retreat=retreat, prediction=prediction,
-                         objects_after={obj.name: after}, data=data)
+                         objects_after={obj.name: after}, data=data, warnings=tuple(warnings))
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:.2f}" for x in np.asarray(v, float)) + "]"

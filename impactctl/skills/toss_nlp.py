@@ -4,6 +4,9 @@ Decision variables: the stacked (q, q̇) of the throwing arm(s), x = [q_1, q̇_1
 
     min  w1 ||e_p||^2 + w2 ||e_o||^2 + w3 ||v_desired - v_impact||^2                      (eq. 12)
     s.t. q_min + m <= q <= q_max - m,  |q̇| <= 0.9 q̇_max (room to decelerate),
+         one arm: q ± q̇|q̇| / (2 a_r) within [q_min + m, q_max - m], a_r = 0.5 q̈_max (every joint can
+              brake to rest after the release, and accelerate into it, inside its position limits, on the
+              1 kHz tracker's braking curve, so the tracker never clamps the release),
          [v_ee; w_ee] = J(q) q̇,  ||v_ee|| <= v_max,  ||w_ee|| <= w_max    (every arm),
          D = v_z^2 + 2 g (z_0 - z_d) >= D_min,  t_l >= t_min                (a real, future landing),
          dual arm: fk_2(q_2) = T_obj obj_T_tool2 and J_2 q̇_2 = the tool twist of the rigid grasp.
@@ -17,6 +20,13 @@ Orientation (only built when asked): eq. 10 is integrated symbolically with N fi
 from the body-frame rotation Q = identity, R_tl = R_o R(Q(t_l)). Instead of Im[Q_d ⊙ Q_tl^-1] itself
 (eq. 11), whose quaternion would need a branchy matrix-to-quaternion conversion, the objective uses its
 squared norm in closed form, ||e_o||^2 = sin^2(θ/2) = (3 - tr(R_d^T R_tl)) / 4 — the same value.
+
+*Default throw* (one arm, no desired landing velocity; parameter flag = 1): the w3 term is replaced by
+w_s · S, S = σ_t² ||∂p_l/∂t_r||² + σ_v² ||∂p_l/∂v_0||_F², the expected squared landing miss (eq. 9
+linearised) for a release σ_t late (the CoM moves on with v_0) and a release velocity off by σ_v per
+axis: with τ = 1 + v_z / sqrt(D), ∂p_l/∂t_r = v_xy τ and ∂p_l/∂v_0 = [t_l I_2 | v_xy τ / g]; and the
+landing must be a throw: sqrt(D) >= tan(θ_min) ||v_xy|| (descent angle), D >= v_z,min², and the release
+at least d_min (horizontally) from the target. See docs/skills.md for the numbers.
 
 The constraint ``e_p`` has bounds chosen per solve: (-inf, inf) for the weighted problem of eq. 12, 0 for
 the *polish* solve that makes the landing position exact and minimises the remaining terms.
@@ -44,10 +54,19 @@ DUAL_QD_FRACTION = 0.5
 N_RK4 = 10  # RK4 steps of eq. 10 inside the NLP
 MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the others are abandoned)
 
+BRAKE_FRACTION = 0.9  # the braking leg after a release decelerates at 0.9 of the acceleration limits
+#: Braking room of a release state: it can stop at this fraction of the acceleration limits (the 1 kHz
+#: tracker's braking curve, impactctl.sim.tracker ``braking_fraction``; stricter than BRAKE_FRACTION).
+ROOM_FRACTION = 0.5
+SIGMA_T = 0.005  # [s] release-time error of the default throw's sensitivity S
+SIGMA_V = 0.05  # [m/s] per-axis release-velocity error of S
+
 # Parameter layout: target (3), v_desired (3), weights (3), R_1o (9, column-major), r_1o (3),
-# inertia (3), R_d (9, column-major), then for two arms R_o2 (9), r_o2 (3) (obj_T_tool2).
+# inertia (3), R_d (9, column-major), then for two arms R_o2 (9), r_o2 (3) (obj_T_tool2), ...; last
+# the default throw's (flag, tan^2 theta_min, v_z,min^2, d_min^2, w_s).
 _NP_SINGLE = 33
 _NP_DUAL = _NP_SINGLE + 30  # + object_T_tool2 (12), current orientation (9), height (1), mirror (8)
+_NP_THROW = 5
 
 
 @dataclass(frozen=True)
@@ -61,6 +80,7 @@ class ArmKinematics:
     v_max: np.ndarray
     ee_v_max: float
     ee_w_max: float
+    a_max: np.ndarray
 
     @property
     def nq(self) -> int:
@@ -146,7 +166,9 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
     nq = arms[0].nq
     xs = [ca.SX.sym(f"x{i}", 2 * a.nq) for i, a in enumerate(arms)]
     x = ca.vertcat(*xs)
-    P = ca.SX.sym("p", _NP_DUAL if n_arms == 2 else _NP_SINGLE)
+    n_base = _NP_DUAL if n_arms == 2 else _NP_SINGLE
+    P = ca.SX.sym("p", n_base + _NP_THROW)
+    throw, tan2, vz2, d2, w_s = (P[n_base + k] for k in range(_NP_THROW))
     target, v_des, w = P[0:3], P[3:6], P[6:9]
     R_1o, r_1o = ca.reshape(P[9:18], 3, 3), P[18:21]
     inertia, R_d = P[21:24], ca.reshape(P[24:33], 3, 3)
@@ -171,7 +193,9 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
     e_p = p_o[:2] + v_o[:2] * t_l - target[:2]
     v_imp = ca.vertcat(v_o[0], v_o[1], -sqrtD)
     dv = v_des - v_imp
-    f = w[0] * ca.sumsqr(e_p) + w[2] * ca.sumsqr(dv)
+    tau = 1.0 + v_o[2] / sqrtD
+    sens = SIGMA_T**2 * ca.sumsqr(v_o[:2] * tau) + SIGMA_V**2 * (2.0 * t_l**2 + ca.sumsqr(v_o[:2] * tau / g))
+    f = w[0] * ca.sumsqr(e_p) + (1.0 - throw) * w[2] * ca.sumsqr(dv) + throw * w_s * sens
     if with_orientation:  # eqs. 10-11
         R_tl = landing_rotation_expr(R_o, w_o, inertia, t_l, n_rk4)
         f = f + w[1] * (3.0 - ca.sum1(ca.sum2(R_d * R_tl))) / 4.0
@@ -179,6 +203,18 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
     g_rows = [e_p, D, t_l]
     lbg = [-np.inf, -np.inf, D_MIN, T_MIN]
     ubg = [np.inf, np.inf, np.inf, np.inf]
+    # the default throw (flag = 1): descent angle, descent speed, release distance from the target
+    g_rows += [throw * (D - tan2 * ca.sumsqr(v_o[:2])), throw * (D - vz2),
+               throw * (ca.sumsqr(p_o[:2] - target[:2]) - d2)]
+    lbg += [0.0, 0.0, 0.0]
+    ubg += [np.inf, np.inf, np.inf]
+    if n_arms == 1:  # braking (and run-up) room inside the position limits
+        a = arms[0]
+        q, qd = xs[0][:a.nq], xs[0][a.nq:]
+        room = qd * ca.fabs(qd) / (2.0 * ROOM_FRACTION * a.a_max)
+        g_rows += [q + room, q - room]
+        lbg += list(a.q_min + Q_MARGIN) * 2
+        ubg += list(a.q_max - Q_MARGIN) * 2
     for a, (_, _, v, wv) in zip(arms, tools):
         g_rows += [ca.sumsqr(v), ca.sumsqr(wv)]
         lbg += [-np.inf, -np.inf]
@@ -240,10 +276,32 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
                    np.array(ubg, float), n_arms, nq, with_orientation, evaluate)
 
 
+@dataclass(frozen=True)
+class ThrowCriterion:
+    """The default throw's constraints and sensitivity weight (module doc).
+
+    Attributes:
+        descent_deg: Smallest descent angle below horizontal at landing [deg].
+        descent_speed: Smallest |v_z| at landing [m/s].
+        release_distance_m: Smallest horizontal distance of the release from the target [m].
+        weight: w_s of the sensitivity term [1/m^2].
+    """
+
+    descent_deg: float
+    descent_speed: float
+    release_distance_m: float
+    weight: float = 1000.0
+
+    def values(self) -> list[float]:
+        return [1.0, float(np.tan(np.radians(self.descent_deg)) ** 2), self.descent_speed**2,
+                self.release_distance_m**2, self.weight]
+
+
 def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inertia, R_desired,
                     object_T_tool2: np.ndarray | None = None, R_current: np.ndarray | None = None,
-                    z_current: float = -np.inf, mirror_offset: np.ndarray | None = None) -> np.ndarray:
-    """The NLP parameter vector (layout in the module source)."""
+                    z_current: float = -np.inf, mirror_offset: np.ndarray | None = None,
+                    throw: ThrowCriterion | None = None) -> np.ndarray:
+    """The NLP parameter vector (layout in the module source); ``throw``: the default throw's criterion."""
     T = np.asarray(tool_T_object, dtype=float)
     parts = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
              T[:3, :3].flatten(order="F"), T[:3, 3], np.asarray(inertia, float),
@@ -255,6 +313,7 @@ def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inert
                   [max(float(z_current), -1e3)],
                   [0.0 if mirror_offset is None else 1.0],
                   np.zeros(7) if mirror_offset is None else np.asarray(mirror_offset, dtype=float)]
+    parts.append([0.0] * _NP_THROW if throw is None else throw.values())
     return np.concatenate(parts)
 
 
@@ -302,13 +361,14 @@ def register_arms(arms) -> tuple:
         lim = arm.limits
         parts.append((str(arm.urdf_path), np.round(arm.base.homogeneous, 12).tobytes(), frame.parentJoint,
                       np.round(frame.placement.homogeneous, 12).tobytes(), lim.q_min.tobytes(),
-                      lim.q_max.tobytes(), lim.v_max.tobytes(), arm.ee_v_max, arm.ee_w_max))
+                      lim.q_max.tobytes(), lim.v_max.tobytes(), lim.a_max.tobytes(), arm.ee_v_max, arm.ee_w_max))
     key = tuple(parts)
     if key not in _REGISTERED:
         kin = []
         for arm in arms:
             fns = arm.symbolic().functions
             kin.append(ArmKinematics(fns.fk_fun, fns.jac_fun, arm.limits.q_min.copy(), arm.limits.q_max.copy(),
-                                     arm.limits.v_max.copy(), arm.ee_v_max, arm.ee_w_max))
+                                     arm.limits.v_max.copy(), arm.ee_v_max, arm.ee_w_max,
+                                     arm.limits.a_max.copy()))
         _REGISTERED[key] = tuple(kin)
     return key

@@ -113,7 +113,7 @@ def _panda_world(cell):
 
 def test_skill_plan_fields():
     cell = load_robot("panda")
-    task = _panda_task([0.9, 0.3, 0.0], [1.0, 0.3, -2.5])
+    task = _panda_task([0.9, 0.3, 0.1], [1.0, 0.3, -2.5])  # the parcel lands above the ground (z = 0)
     step = task.steps[0]
     skill = TossSkill()
     assert skill.check(step, task) == []
@@ -125,7 +125,7 @@ def test_skill_plan_fields():
     for key in ("target_position", "predicted_landing_position", "desired_landing_velocity",
                 "predicted_landing_velocity", "landing_time_s", "release_position", "release_velocity"):
         assert key in p
-    assert np.linalg.norm(np.subtract(p["predicted_landing_position"], [0.9, 0.3, 0.0])) <= GOOD_TOL_M
+    assert np.linalg.norm(np.subtract(p["predicted_landing_position"], [0.9, 0.3, 0.1])) <= GOOD_TOL_M
     assert plan.data["arc"].shape == (50, 3)
     np.testing.assert_allclose(plan.data["arc"][0], p["release_position"])
     np.testing.assert_allclose(plan.data["arc"][-1], p["predicted_landing_position"], atol=1e-9)

@@ -1,0 +1,249 @@
+"""What a toss's release must leave clear: a way to stop, the parcel's flight, and the arm after release.
+
+* **Braking leg** (:func:`braking_trajectory`): from the release state every joint decelerates on its own
+  at ``BRAKE_FRACTION`` of its acceleration limit until it stops (q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t²,
+  t ≤ |q̇_i| / a_i). It stops at q + q̇|q̇| / (2a); the release NLP keeps that inside the position
+  limits (and, for the approach, q − q̇|q̇| / (2a) too), so the leg always exists and is analytic.
+  The sequencer runs it right after a release and plans back to safety from rest.
+* **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
+  oriented box is tested against every fixture part (separating-axis test) and the ground from the release
+  to the landing.
+* **Arm after release** (:func:`arm_hits_parcel`): along the braking leg, for the first
+  ``AFTER_RELEASE_S``, the arm's collision geometry is tested against the flying parcel (the tool must move
+  out of its way); the parcel starts on the tool face, so only parcel poses that have left the face by
+  ``SEPARATION_M`` are tested, and a parcel that comes back towards the face is a hit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from impactctl.skills.ballistics import G, quat_to_matrix
+from impactctl.skills.toss_nlp import BRAKE_FRACTION
+from impactctl.steering.trajectory import Segment, Trajectory
+from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.robot.collision import BoxGeometry, CollisionChecker, ContainerGeometry
+    from impactctl.robot.model import Arm
+
+    Fixture = BoxGeometry | ContainerGeometry
+
+AFTER_RELEASE_S = 0.3  # [s] the arm is checked against the flying parcel this long after the release
+SEPARATION_M = 0.01  # [m] the parcel counts as off the tool face once this far from where it was held
+FLIGHT_DT = 0.01  # [s] sampling of the flight
+PARCEL_MARGIN_M = 0.005  # [m] the flying parcel is checked this much larger on every side
+
+__all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_trajectory",
+           "flight_poses", "flight_clash", "obb_overlap"]
+
+
+def braking_trajectory(state: JointState, a_max: np.ndarray) -> Trajectory:
+    """Every joint brakes independently at ``a_max`` [rad/s^2] from ``state`` to rest (a piecewise
+    quadratic :class:`Trajectory`, breakpoints at the joints' stop times)."""
+    q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)
+    a = np.asarray(a_max, float) * np.sign(qd)
+    t_stop = np.abs(qd) / np.asarray(a_max, float)
+    breaks = np.unique(np.concatenate([[0.0], t_stop[t_stop > 1e-12]]))
+    if breaks.size == 1:
+        breaks = np.array([0.0, 1e-3])
+    coeffs = np.zeros((breaks.size - 1, q.size, 4))
+    for k, t0 in enumerate(breaks[:-1]):
+        tt = np.minimum(t0, t_stop)
+        pos = q + qd * tt - 0.5 * a * tt**2
+        vel = np.where(t0 < t_stop, qd - a * tt, 0.0)
+        acc = np.where(t0 < t_stop, -a, 0.0)
+        coeffs[k, :, 0], coeffs[k, :, 1], coeffs[k, :, 2] = pos, vel, 0.5 * acc
+    return Trajectory([Segment(breaks, coeffs)])
+
+
+def braking_stop(state: JointState, a_max: np.ndarray) -> np.ndarray:
+    """Where the braking leg stops: q + q̇|q̇| / (2a) [rad]."""
+    return np.asarray(state.q) + np.asarray(state.qd) * np.abs(state.qd) / (2.0 * np.asarray(a_max))
+
+
+@dataclass(frozen=True)
+class FlightSample:
+    """Parcel poses along its flight: times [s] (k,), CoM positions [m] (k, 3), rotations (k, 3, 3)."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+
+
+def flight_poses(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, t_end: float,
+                 dt: float = FLIGHT_DT) -> FlightSample:
+    """CoM (eq. 9) and orientation (eq. 10, RK4 of the torque-free body) every ``dt`` up to ``t_end``."""
+    from impactctl.skills.ballistics import _free_body_rhs, matrix_to_quat
+
+    n = max(2, int(np.ceil(t_end / dt)) + 1)
+    ts = np.linspace(0.0, t_end, n)
+    p0, v0 = T_release[:3, 3], twist[:3]
+    pos = p0 + v0 * ts[:, None] + 0.5 * np.array([0.0, 0.0, -G]) * ts[:, None] ** 2
+    R0 = T_release[:3, :3]
+    x = np.concatenate([matrix_to_quat(R0), R0.T @ twist[3:]])
+    inertia = np.asarray(inertia, float)
+    rots = np.empty((n, 3, 3))
+    rots[0] = R0
+    for k in range(1, n):
+        h = (ts[k] - ts[k - 1]) / 2
+        for _ in range(2):
+            k1 = _free_body_rhs(x, inertia)
+            k2 = _free_body_rhs(x + 0.5 * h * k1, inertia)
+            k3 = _free_body_rhs(x + 0.5 * h * k2, inertia)
+            k4 = _free_body_rhs(x + h * k3, inertia)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x[:4] /= np.linalg.norm(x[:4])
+        rots[k] = quat_to_matrix(x[:4])
+    return FlightSample(ts, pos, rots)
+
+
+def obb_overlap(c1: np.ndarray, R1: np.ndarray, h1: np.ndarray, c2: np.ndarray, R2: np.ndarray,
+                h2: np.ndarray) -> bool:
+    """Whether two oriented boxes (centre, rotation, half extents) overlap (separating-axis test, 15 axes)."""
+    axes = [R1[:, i] for i in range(3)] + [R2[:, i] for i in range(3)]
+    axes += [np.cross(R1[:, i], R2[:, j]) for i in range(3) for j in range(3)]
+    d = c2 - c1
+    for ax in axes:
+        nrm = np.linalg.norm(ax)
+        if nrm < 1e-9:
+            continue
+        ax = ax / nrm
+        r1 = np.sum(h1 * np.abs(R1.T @ ax))
+        r2 = np.sum(h2 * np.abs(R2.T @ ax))
+        if abs(d @ ax) > r1 + r2:
+            return False
+    return True
+
+
+@dataclass(frozen=True)
+class Clash:
+    """What the parcel's flight (or the arm) meets: the other party's name and the time after release [s]."""
+
+    what: str
+    time_s: float
+
+
+def flight_clash(flight: FlightSample, size: np.ndarray, parts: Sequence[tuple[str, np.ndarray, pin.SE3]],
+                 ground_z: float, margin: float = PARCEL_MARGIN_M) -> Clash | None:
+    """The first fixture part (name, size, pose) or the ground the flying parcel (edge lengths ``size``)
+    meets before the landing, or None."""
+    h = 0.5 * np.asarray(size, float) + margin
+    for t, c, R in zip(flight.times, flight.positions, flight.rotations, strict=True):
+        if c[2] - np.sum(h * np.abs(R[2, :])) < ground_z:
+            return Clash("the ground", float(t))
+        for name, psize, pose in parts:
+            if obb_overlap(c, R, h, np.asarray(pose.translation), np.asarray(pose.rotation), 0.5 * psize):
+                return Clash(str(name), float(t))
+    return None
+
+
+def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], brake: Trajectory, flight: FlightSample,
+                    size: np.ndarray, held_at: np.ndarray, outward: np.ndarray,
+                    margin: float = PARCEL_MARGIN_M) -> Clash | None:
+    """The first link of ``arm_names`` (in ``checker``'s geometry, at the braking leg's configurations) that
+    meets the flying parcel within ``AFTER_RELEASE_S``, or None.
+
+    ``held_at`` (k, 3) is where the parcel's CoM would be, at the flight's times, if it were still held by
+    the braking tool, ``outward`` (k, 3) the unit direction from the tool point to it. A parcel moving
+    towards the tool (its displacement from ``held_at`` has a negative ``outward`` component) is pushed by
+    the hand; otherwise it is tested against every link once it is ``SEPARATION_M`` away.
+    """
+    box = coal.Box(*(np.asarray(size, float) + 2 * margin))
+    req, res = coal.CollisionRequest(), coal.CollisionResult()
+    geom, model = checker.geometry, checker.model
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    prefixes = tuple(f"{a}/" for a in arm_names)
+    links = [k for k, o in enumerate(geom.geometryObjects) if o.parentJoint != 0 and o.name.startswith(prefixes)]
+    for k, t in enumerate(flight.times):
+        if t > AFTER_RELEASE_S:
+            break
+        delta = flight.positions[k] - held_at[k]
+        if float(delta @ outward[k]) < -1e-3:
+            return Clash("the tool (it runs into the parcel after the release)", float(t))
+        if float(np.linalg.norm(delta)) < SEPARATION_M:
+            continue
+        q = brake.state_at(min(float(t), brake.duration)).q
+        pin.updateGeometryPlacements(model, data, geom, gdata, checker._full(q))
+        tf = coal.Transform3s(flight.rotations[k], flight.positions[k])
+        for i in links:
+            res.clear()
+            oMg = gdata.oMg[i]
+            if coal.collide(geom.geometryObjects[i].geometry, coal.Transform3s(oMg.rotation, oMg.translation),
+                            box, tf, req, res):
+                return Clash(geom.geometryObjects[i].name, float(t))
+    return None
+
+
+class ReleaseClearance:
+    """Accepts or refuses release candidates of one toss (see the module doc); built once per toss step.
+
+    Args:
+        arm: The throwing :class:`~impactctl.robot.model.Arm`.
+        arm_name: Its name in the cell.
+        held_checker: Validity checker of the arm with the parcel held (the sequencer's), or None.
+        free_checker: The same world without the held parcel (the arm after the release), or None.
+        fixtures: Fixture and free-object geometry (``parts()``) the parcel's flight must clear.
+        ground_z: Height of the ground plane [m].
+        size: Parcel edge lengths [m]; inertia: its principal moments [kg m^2].
+        tool_T_object: The parcel's pose in the tool frame (4x4).
+        a_brake: Joint decelerations of the braking leg [rad/s^2].
+        target_z: Landing height [m].
+    """
+
+    def __init__(self, arm: Arm, arm_name: str, held_checker: CollisionChecker | None,
+                 free_checker: CollisionChecker | None, fixtures: Sequence[Fixture], ground_z: float,
+                 size: np.ndarray, inertia: np.ndarray, tool_T_object: np.ndarray, a_brake: np.ndarray,
+                 target_z: float) -> None:
+        self.arm, self.arm_name = arm, arm_name
+        self.held_checker, self.free_checker = held_checker, free_checker
+        self.parts = [p for f in fixtures for p in f.parts()]
+        self.ground_z = float(ground_z)
+        self.size, self.inertia = np.asarray(size, float), np.asarray(inertia, float)
+        self.tool_T_object = np.asarray(tool_T_object, float)
+        self.a_brake = np.asarray(a_brake, float)
+        self.target_z = float(target_z)
+
+    def refusal(self, state: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
+        """None when the release state is clear, else what collides with what."""
+        lim = self.arm.limits
+        stop = braking_stop(state, self.a_brake)
+        if np.any(stop < lim.q_min) or np.any(stop > lim.q_max):
+            k = int(np.flatnonzero((stop < lim.q_min) | (stop > lim.q_max))[0])
+            return f"the arm cannot brake before the position limit of {lim.names[k]}"
+        if self.held_checker is not None and not self.held_checker.is_valid(state.q):
+            return f"release state in collision: {self.held_checker.first_collision(state.q)}"
+        brake = braking_trajectory(state, self.a_brake)
+        if self.free_checker is not None:
+            ts = np.linspace(0.0, brake.duration, 12)
+            Q = np.array([brake.state_at(float(t)).q for t in ts])
+            if not self.free_checker.path_valid(Q):
+                bad = next((q for q in Q if not self.free_checker.is_valid(q)), Q[-1])
+                return f"braking after the release: {self.free_checker.first_collision(bad) or 'a link collides'}"
+        flight = flight_poses(T_release, twist, self.inertia, max(t_land - 0.005, 0.0))
+        clash = flight_clash(flight, self.size, self.parts, self.ground_z)
+        if clash is not None:
+            return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
+        if self.free_checker is not None:
+            clash = self._arm_clash(brake, flight)
+            if clash is not None:
+                return f"after the release, {clash.what} meets the flying parcel ({clash.time_s:.2f} s)"
+        return None
+
+    def _arm_clash(self, brake: Trajectory, flight: FlightSample) -> Clash | None:
+        held, out = [], []
+        for t in flight.times:
+            q = brake.state_at(min(float(t), brake.duration)).q
+            T_tool = np.asarray(self.arm.fk(q).homogeneous)
+            p = (T_tool @ self.tool_T_object)[:3, 3]
+            held.append(p)
+            d = p - T_tool[:3, 3]
+            out.append(d / max(float(np.linalg.norm(d)), 1e-9))
+        return arm_hits_parcel(self.free_checker, [self.arm_name], brake, flight, self.size, np.array(held),
+                               np.array(out))

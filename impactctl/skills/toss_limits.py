@@ -1,0 +1,61 @@
+"""What a toss could not do as asked: the binding limit of a release state and the step's warnings.
+
+A release state (eq. 12's optimum) that misses the requested landing velocity or orientation is pinned
+against some limit of the NLP's constraints; :func:`binding_limit` names the tightest one, so that a
+warning says what to change ("tool speed 1.7 m/s").
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION
+from impactctl.types import JointLimits, JointState
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+
+#: A constraint counts as binding when the state uses at least this fraction of it.
+BINDING_FRACTION = 0.98
+#: Default orientation weight w2 of eq. 12 when ``target.rpy`` is given and the weight is not set.
+DEFAULT_ORIENTATION_WEIGHT = 100.0
+#: Predicted landing orientations farther than this from ``target.rpy`` are warned about [rad].
+ORIENTATION_WARN_RAD = 0.1
+
+__all__ = ["DEFAULT_ORIENTATION_WEIGHT", "ORIENTATION_WARN_RAD", "binding_limit", "orientation_error_rad"]
+
+
+def _joint(lim: JointLimits, k: int) -> str:
+    return lim.names[k] if lim.names else f"joint {k + 1}"
+
+
+def binding_limit(arm: Arm, state: JointState, tool_twist: np.ndarray) -> str:
+    """The tightest constraint of a one-arm release state, as a phrase ("tool speed 1.7 m/s")."""
+    lim = arm.limits
+    q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)
+    usage: list[tuple[float, str]] = [
+        (float(np.linalg.norm(tool_twist[:3])) / arm.ee_v_max, f"tool speed {arm.ee_v_max:g} m/s"),
+        (float(np.linalg.norm(tool_twist[3:])) / arm.ee_w_max, f"tool angular speed {arm.ee_w_max:g} rad/s"),
+    ]
+    for k in range(q.size):
+        vmax = QD_FRACTION * lim.v_max[k]
+        usage.append((abs(qd[k]) / vmax, f"{_joint(lim, k)} speed {vmax:.2f} rad/s ({QD_FRACTION:g} of its limit)"))
+        room = qd[k] * abs(qd[k]) / (2.0 * ROOM_FRACTION * lim.a_max[k])
+        lo, hi = lim.q_min[k] + Q_MARGIN, lim.q_max[k] - Q_MARGIN
+        span = 0.5 * (hi - lo)
+        mid = 0.5 * (hi + lo)
+        reach = max(abs(q[k] + room - mid), abs(q[k] - room - mid)) / span
+        what = "braking room" if abs(room) > 1e-6 else "position limit"
+        usage.append((reach, f"{_joint(lim, k)} {what} (stops at its position limit)"))
+    frac, name = max(usage)
+    if frac < BINDING_FRACTION:
+        return "no limit is binding: the landing position's weight wins"
+    return name
+
+
+def orientation_error_rad(R_desired: np.ndarray, R: np.ndarray) -> float:
+    """Angle of the rotation between two orientations [rad] (the ||e_o|| of eq. 11 is sin of half of it)."""
+    c = (float(np.trace(np.asarray(R_desired).T @ np.asarray(R))) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))

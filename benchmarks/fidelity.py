@@ -37,6 +37,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 HOME_Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 GROUND_Z = 0.0  # [m] the simulation's ground plane (where the base stands)
+BASE_CLEARANCE_M = 0.25  # [m] a container's corners stay this far from the arm's base axis
 
 
 @dataclass(frozen=True)
@@ -96,8 +97,10 @@ def _parcel(rng: np.random.Generator) -> dict:
     return {"size": size.tolist(), "mass": float(round(rng.uniform(0.05, 1.5), 3))}
 
 
-def _target(rng: np.random.Generator, ctx: Context, min_z: float) -> tuple[np.ndarray, np.ndarray]:
-    idx = np.flatnonzero(ctx.targets[:, 2] >= min_z)
+def _target(rng: np.random.Generator, ctx: Context, min_z: float,
+            min_radius: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A landing point of the workspace samples at least ``min_z`` high and ``min_radius`` from the base."""
+    idx = np.flatnonzero((ctx.targets[:, 2] >= min_z) & (np.linalg.norm(ctx.targets[:, :2], axis=1) >= min_radius))
     i = int(rng.choice(idx))
     return ctx.targets[i].round(3), ctx.velocities[i].round(2)
 
@@ -127,8 +130,8 @@ def family_toss_container(rng: np.random.Generator, ctx: Context) -> TaskCase:
     obj = _parcel(rng)
     inner = float(max(obj["size"][:2])) + rng.uniform(0.12, 0.25)
     depth = float(round(rng.uniform(0.10, 0.2), 3))
-    target, v = _target(rng, ctx, GROUND_Z + depth)
     side = round(inner + 0.02, 3)
+    target, v = _target(rng, ctx, GROUND_Z + depth, min_radius=BASE_CLEARANCE_M + side / np.sqrt(2))
     bin_ = {"kind": "container", "size": [side, side, depth], "wall": 0.01,
             "pose": {"position": [float(target[0]), float(target[1]), float(round(target[2] - 0.5 * depth, 3))]}}
     step = _toss_step(rng, target, v)
@@ -149,13 +152,16 @@ def family_pick_toss(rng: np.random.Generator, ctx: Context) -> TaskCase:
     obj["pose"] = {"position": [*xy, round(0.5 * obj["size"][2], 4)]}
     fixtures: dict = {"table": table}
     min_z = GROUND_Z + 0.5 * float(np.linalg.norm(obj["size"])) + 0.02
-    for _ in range(200):  # a target away from the table
-        target, v = _target(rng, ctx, min_z)
-        if not (0.25 <= target[0] <= 0.75 and abs(target[1]) <= 0.35):
+    with_bin = rng.uniform() < 0.5
+    side = round(float(max(obj["size"][:2])) + 0.2, 3)
+    reach = (BASE_CLEARANCE_M + side / np.sqrt(2)) if with_bin else 0.0
+    for _ in range(200):  # a target (and its bin) away from the table
+        target, v = _target(rng, ctx, min_z, min_radius=reach)
+        pad = side / 2 if with_bin else 0.0
+        if not (0.3 - pad <= target[0] <= 0.7 + pad and abs(target[1]) <= 0.3 + pad):
             break
-    if rng.uniform() < 0.5:
+    if with_bin:
         depth = 0.12
-        side = round(float(max(obj["size"][:2])) + 0.2, 3)
         fixtures["bin"] = {"kind": "container", "size": [side, side, depth], "wall": 0.01,
                            "pose": {"position": [float(target[0]), float(target[1]),
                                                  float(round(target[2] - 0.5 * depth, 3))]}}

@@ -107,18 +107,17 @@ def flight_poses(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, 
 def obb_overlap(c1: np.ndarray, R1: np.ndarray, h1: np.ndarray, c2: np.ndarray, R2: np.ndarray,
                 h2: np.ndarray) -> bool:
     """Whether two oriented boxes (centre, rotation, half extents) overlap (separating-axis test, 15 axes)."""
-    axes = [R1[:, i] for i in range(3)] + [R2[:, i] for i in range(3)]
-    axes += [np.cross(R1[:, i], R2[:, j]) for i in range(3) for j in range(3)]
-    d = c2 - c1
-    for ax in axes:
-        nrm = np.linalg.norm(ax)
-        if nrm < 1e-9:
-            continue
-        ax = ax / nrm
-        r1 = np.sum(h1 * np.abs(R1.T @ ax))
-        r2 = np.sum(h2 * np.abs(R2.T @ ax))
-        if abs(d @ ax) > r1 + r2:
-            return False
+    d = np.asarray(c2, float) - np.asarray(c1, float)
+    if float(d @ d) > (float(np.linalg.norm(h1)) + float(np.linalg.norm(h2))) ** 2:
+        return False  # bounding spheres apart
+    A, B = R1.T, R2.T  # rows: the boxes' axes
+    axes = np.concatenate([A, B, np.cross(A[:, None, :], B[None, :, :]).reshape(9, 3)])
+    norms = np.linalg.norm(axes, axis=1)
+    axes = axes[norms > 1e-9] / norms[norms > 1e-9, None]
+    r1 = np.abs(axes @ R1) @ h1
+    r2 = np.abs(axes @ R2) @ h2
+    if np.any(np.abs(axes @ d) > r1 + r2):
+        return False
     return True
 
 

@@ -1,0 +1,78 @@
+"""What a toss's release leaves clear: the braking leg, the parcel's flight against fixtures, box overlap."""
+
+import numpy as np
+import pinocchio as pin
+
+from impactctl.robot.collision import ContainerGeometry
+from impactctl.skills.geometry import rpy_to_matrix
+from impactctl.skills.toss_clearance import braking_stop, braking_trajectory, flight_clash, flight_poses, obb_overlap
+from impactctl.types import JointState
+
+
+def test_obb_overlap_matches_point_sampling():
+    rng = np.random.default_rng(0)
+    agree = 0
+    for _ in range(200):
+        R1, R2 = rpy_to_matrix(rng.uniform(-3, 3, 3)), rpy_to_matrix(rng.uniform(-3, 3, 3))
+        h1, h2 = rng.uniform(0.02, 0.2, 3), rng.uniform(0.02, 0.2, 3)
+        c1, c2 = rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.3, 0.3, 3)
+        pts = c1 + (rng.uniform(-1, 1, (4000, 3)) * h1) @ R1.T
+        inside = bool(np.all(np.abs((pts - c2) @ R2) <= h2, axis=1).any())
+        if inside:  # a sampled point of box 1 inside box 2: they overlap
+            assert obb_overlap(c1, R1, h1, c2, R2, h2)
+            agree += 1
+    assert agree > 20
+    eye = np.eye(3)
+    h = np.full(3, 0.05)
+    assert not obb_overlap(np.zeros(3), eye, h, np.array([0.1001, 0, 0]), eye, h)
+    assert obb_overlap(np.zeros(3), eye, h, np.array([0.0999, 0, 0]), eye, h)
+    # rotated 45 deg about z: the corner reaches 0.05 * sqrt(2) = 0.0707
+    Rz = rpy_to_matrix([0, 0, np.pi / 4])
+    assert obb_overlap(np.zeros(3), Rz, h, np.array([0.12, 0, 0]), eye, h)
+    assert not obb_overlap(np.zeros(3), Rz, h, np.array([0.1215, 0, 0]), eye, h)
+
+
+def test_braking_leg_decelerates_every_joint_to_rest_where_it_stops():
+    a = np.array([15, 7.5, 10, 12.5, 15, 20, 20]) * 0.9
+    state = JointState(np.linspace(-1, 1, 7), np.array([1.5, -0.8, 0.0, 2.0, -2.5, 0.3, 1.0]))
+    traj = braking_trajectory(state, a)
+    np.testing.assert_allclose(traj.start_state.q, state.q)
+    np.testing.assert_allclose(traj.start_state.qd, state.qd)
+    np.testing.assert_allclose(traj.end_state.qd, 0.0, atol=1e-12)
+    np.testing.assert_allclose(traj.end_state.q, braking_stop(state, a), atol=1e-12)
+    assert traj.duration == np.max(np.abs(state.qd) / a)
+    ts = np.linspace(0, traj.duration, 400)
+    _, qd, qdd = traj.at_time(ts)
+    assert np.all(np.abs(qdd) <= a + 1e-9)
+    assert np.all(qd * np.sign(state.qd) >= -1e-12)  # never reverses
+
+
+def _bin() -> ContainerGeometry:
+    return ContainerGeometry("bin", np.array([0.3, 0.3, 0.15]), 0.01, pin.SE3(np.eye(3), np.array([0.8, 0.0, 0.0])))
+
+
+def test_flight_into_a_container_clears_it_and_a_clipped_rim_is_named():
+    size = np.array([0.08, 0.08, 0.08])
+    target = np.array([0.8, 0.0, 0.15])  # the opening's centre at rim height
+
+    def flight(v_xy: float, t: float):
+        """A launch that lands at ``target`` after ``t`` with horizontal speed ``v_xy`` along x."""
+        p0 = target - np.array([v_xy * t, 0.0, 0.0])
+        p0[2] = target[2] + 0.5 * 9.81 * t**2 - 0.0  # v_z = 0 at release
+        T = np.eye(4)
+        T[:3, 3] = p0
+        return flight_poses(T, np.array([v_xy, 0.0, 0.0, 0.0, 0.0, 0.0]), np.full(3, 1e-3), t - 0.005)
+
+    steep = flight(0.3, 0.30)  # drops in nearly vertically
+    assert flight_clash(steep, size, _bin().parts(), ground_z=0.0) is None
+    flat = flight(3.0, 0.12)  # 0.36 m horizontal in 0.12 s, 7 cm drop: through the near wall
+    clash = flight_clash(flat, size, _bin().parts(), ground_z=0.0)
+    assert clash is not None and clash.what == "bin/wall-x"
+
+
+def test_flight_below_the_ground_is_named():
+    T = np.eye(4)
+    T[:3, 3] = [0.5, 0.0, 0.3]
+    fl = flight_poses(T, np.zeros(6), np.full(3, 1e-3), 0.25)  # falls 0.31 m: through z = 0
+    clash = flight_clash(fl, np.full(3, 0.06), [], ground_z=0.0)
+    assert clash is not None and clash.what == "the ground"

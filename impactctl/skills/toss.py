@@ -431,7 +431,7 @@ class TossSkill(Skill):
                     best_attempt = sol.best_attempt
                 if sol.candidates or not sol.refusals:
                     break
-            if sol.candidates:
+            if sol is not None and sol.candidates:
                 break
         if sol is None or not sol.candidates:
             if refusals:
@@ -448,6 +448,7 @@ class TossSkill(Skill):
                 f"workspace of {', '.join(names)} (closest reachable: {txt})",
                 hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
                      "shows the workspace)", closest=closest)
+        assert sol is not None
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
         return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings)
 
@@ -473,7 +474,8 @@ class TossSkill(Skill):
                 se3 = pose_to_se3(f.pose)
                 if f.kind == "container":
                     bottom = se3 * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * f.size[2]]))
-                    scenery.append(ContainerGeometry(name, np.asarray(f.size), f.wall, bottom))
+                    wall = 0.01 if f.wall is None else float(f.wall)
+                    scenery.append(ContainerGeometry(name, np.asarray(f.size), wall, bottom))
                 else:
                     scenery.append(BoxGeometry(name, np.asarray(f.size), se3))
         a_brake = toss_nlp.BRAKE_FRACTION * arm.limits.a_max

@@ -60,7 +60,7 @@ def braking_trajectory(state: JointState, a_max: np.ndarray) -> Trajectory:
         vel = np.where(t0 < t_stop, qd - a * tt, 0.0)
         acc = np.where(t0 < t_stop, -a, 0.0)
         coeffs[k, :, 0], coeffs[k, :, 1], coeffs[k, :, 2] = pos, vel, 0.5 * acc
-    return Trajectory([Segment(breaks, coeffs)])
+    return Trajectory((Segment(breaks, coeffs),))
 
 
 def braking_stop(state: JointState, a_max: np.ndarray) -> np.ndarray:
@@ -157,6 +157,7 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], brake: 
     box = coal.Box(*(np.asarray(size, float) + 2 * margin))
     req, res = coal.CollisionRequest(), coal.CollisionResult()
     geom, model = checker.geometry, checker.model
+    assert model is not None
     data, gdata = model.createData(), pin.GeometryData(geom)
     prefixes = tuple(f"{a}/" for a in arm_names)
     links = [k for k, o in enumerate(geom.geometryObjects) if o.parentJoint != 0 and o.name.startswith(prefixes)]
@@ -236,6 +237,7 @@ class ReleaseClearance:
         return None
 
     def _arm_clash(self, brake: Trajectory, flight: FlightSample) -> Clash | None:
+        assert self.free_checker is not None
         held, out = [], []
         for t in flight.times:
             q = brake.state_at(min(float(t), brake.duration)).q

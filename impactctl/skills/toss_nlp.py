@@ -313,7 +313,7 @@ def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inert
                   [max(float(z_current), -1e3)],
                   [0.0 if mirror_offset is None else 1.0],
                   np.zeros(7) if mirror_offset is None else np.asarray(mirror_offset, dtype=float)]
-    parts.append([0.0] * _NP_THROW if throw is None else throw.values())
+    parts.append(np.zeros(_NP_THROW) if throw is None else np.asarray(throw.values()))
     return np.concatenate(parts)
 
 

@@ -3,8 +3,9 @@
 1. Reachable workspace with task velocity bounds (Algorithm 3, line 1): joint configurations sampled
    uniformly within the limits give tool positions; for each, launch velocities are sampled from the
    tool velocities the arm can produce there: a random direction d, the minimum-norm joint velocity
-   q̇ = J_v^+ d, scaled up to the largest factor that keeps |q̇| <= 0.9 q̇_max, ||v|| <= v_max and
-   ||J_w q̇|| <= ω_max, then a random fraction of it (uniform in the ball of speeds). The minimum-norm
+   q̇ = J_v^+ d, scaled up to the largest factor that keeps |q̇| <= 0.9 q̇_max, ||v|| <= v_max,
+   ||J_w q̇|| <= ω_max and the release NLP's braking room (q ± q̇|q̇| / (2 a_r) inside the limits), then a
+   random fraction of it (uniform in the ball of speeds). The minimum-norm
    choice makes this an inner approximation of the achievable velocity set.
 2. Tossing workspace per height layer z (lines 2-6): every launch sample's landing point (x, y) at z
    (eq. 9, the CoM descending through z) is marked in a 2-D occupancy grid (``resolution``, 5 cm).
@@ -23,8 +24,7 @@ import numpy as np
 
 from impactctl.errors import ImpactError
 from impactctl.skills.ballistics import G, landing_times
-
-QD_FRACTION = 0.9  # same joint-velocity margin as the release-state NLP
+from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,10 @@ def reachable_workspace(arms: Sequence, rng: np.random.Generator, samples: int =
         with np.errstate(divide="ignore"):
             s_joint = np.min(QD_FRACTION * lim.v_max / np.maximum(np.abs(qd_unit), 1e-12), axis=2)
             s_w = arm.ee_w_max / np.maximum(w_unit, 1e-12)
-        s_max = np.minimum(np.minimum(s_joint, s_w), arm.ee_v_max)  # [m/s] largest speed along d
+            room = np.minimum(Q - lim.q_min - Q_MARGIN, lim.q_max - Q_MARGIN - Q)  # (n, nq) [rad]
+            qd_room = np.sqrt(2.0 * ROOM_FRACTION * lim.a_max * np.maximum(room, 0.0))  # can still stop
+            s_room = np.min(qd_room[:, None, :] / np.maximum(np.abs(qd_unit), 1e-12), axis=2)
+        s_max = np.minimum(np.minimum(np.minimum(s_joint, s_w), s_room), arm.ee_v_max)  # [m/s] along d
         speed = s_max * rng.uniform(size=s_max.shape) ** (1.0 / 3.0)
         pos_all.append(P)
         vel_all.append(d * speed[..., None])

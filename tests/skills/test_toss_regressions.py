@@ -134,7 +134,7 @@ def test_unreachable_landing_velocity_is_warned_with_the_binding_limit(cell):
     assert re.search(r"binding limit: (tool speed 1\.7 m/s|panda_joint\d speed [\d.]+ rad/s)", warning), warning
 
 
-def test_reachable_landing_velocity_gives_no_warning(cell):
+def test_default_throw_in_the_open_gives_no_warning(cell):
     plan = _skill_plan(cell, _task_text([0.8, 0.3, 0.2]))
     assert plan.warnings == ()
 

@@ -19,6 +19,7 @@ measured outcome into a :class:`~impactctl.skills.lifecycle.Verdict`, and ``Skil
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -151,6 +152,8 @@ class SkillContext:
         world: The world at the start of the step.
         step_index: Index of the step in ``task.steps``.
         rng: Random generator for IK restarts and initial guesses.
+        checker: Builds the validity checker the planner uses for the step's arms in ``world`` (the
+            same geometry), or None.
     """
 
     cell: Cell
@@ -158,6 +161,7 @@ class SkillContext:
     world: WorldState
     step_index: int
     rng: np.random.Generator
+    checker: Callable[[], Any] | None = None
 
 
 class Skill(ABC):

@@ -48,18 +48,21 @@ def braking_trajectory(state: JointState, a_max: np.ndarray) -> Trajectory:
     """Every joint brakes independently at ``a_max`` [rad/s^2] from ``state`` to rest (a piecewise
     quadratic :class:`Trajectory`, breakpoints at the joints' stop times)."""
     q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)
-    a = np.asarray(a_max, float) * np.sign(qd)
     t_stop = np.abs(qd) / np.asarray(a_max, float)
-    breaks = np.unique(np.concatenate([[0.0], t_stop[t_stop > 1e-12]]))
+    moving = t_stop > 1e-12  # a joint at rest to rounding (|q̇| ~ 1e-16) stays at rest: no braking at all
+    t_stop = np.where(moving, t_stop, 0.0)
+    a = np.where(moving, np.asarray(a_max, float) * np.sign(qd), 0.0)
+    qd = np.where(moving, qd, 0.0)
+    breaks = np.unique(np.concatenate([[0.0], t_stop[moving]]))
     if breaks.size == 1:
         breaks = np.array([0.0, 1e-3])
     coeffs = np.zeros((breaks.size - 1, q.size, 4))
-    for k, t0 in enumerate(breaks[:-1]):
+    for k, (t0, t1) in enumerate(zip(breaks[:-1], breaks[1:], strict=True)):
         tt = np.minimum(t0, t_stop)
-        pos = q + qd * tt - 0.5 * a * tt**2
-        vel = np.where(t0 < t_stop, qd - a * tt, 0.0)
-        acc = np.where(t0 < t_stop, -a, 0.0)
-        coeffs[k, :, 0], coeffs[k, :, 1], coeffs[k, :, 2] = pos, vel, 0.5 * acc
+        braking = t_stop >= t1 - 1e-12  # still braking over the whole of [t0, t1]
+        coeffs[k, :, 0] = q + qd * tt - 0.5 * a * tt**2
+        coeffs[k, :, 1] = np.where(braking, qd - a * tt, 0.0)
+        coeffs[k, :, 2] = np.where(braking, -0.5 * a, 0.0)
     return Trajectory((Segment(breaks, coeffs),))
 
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pinocchio as pin
+import pytest
 
 from impactctl.robot.collision import ContainerGeometry
 from impactctl.skills.geometry import rpy_to_matrix
@@ -48,7 +49,8 @@ def test_braking_leg_decelerates_every_joint_to_rest_where_it_stops():
 
 
 def _bin() -> ContainerGeometry:
-    return ContainerGeometry("bin", np.array([0.3, 0.3, 0.15]), 0.01, pin.SE3(np.eye(3), np.array([0.8, 0.0, 0.0])))
+    # pose: the centre of the outer bounding box (bottom at z = 0, rim at z = 0.15)
+    return ContainerGeometry("bin", np.array([0.3, 0.3, 0.15]), 0.01, pin.SE3(np.eye(3), np.array([0.8, 0.0, 0.075])))
 
 
 def test_flight_into_a_container_clears_it_and_a_clipped_rim_is_named():
@@ -76,3 +78,17 @@ def test_flight_below_the_ground_is_named():
     fl = flight_poses(T, np.zeros(6), np.full(3, 1e-3), 0.25)  # falls 0.31 m: through z = 0
     clash = flight_clash(fl, np.full(3, 0.06), [], ground_z=0.0)
     assert clash is not None and clash.what == "the ground"
+
+
+def test_braking_leaves_joints_at_rest_alone_and_stops_the_others():
+    # a release state whose resting joints carry rounding noise (|q̇| ~ 1e-16): they must not be "braked"
+    # at the full deceleration for the whole leg (that reversed them at 13.5 rad/s^2 in a simulated toss)
+    qd = np.array([2.7e-16, 1.472, -5.6e-16, 1.78, 0.0, 2.07, -1.8e-11])
+    a_max = np.array([13.5, 6.75, 9.0, 11.25, 13.5, 18.0, 18.0])
+    traj = braking_trajectory(JointState(np.zeros(7), qd), a_max)
+    t = np.linspace(0.0, traj.duration, 400)
+    _, v, acc = traj.at_time(t)
+    assert np.abs(v[:, [0, 2, 4, 6]]).max() < 1e-10 and np.abs(acc[:, [0, 2, 4, 6]]).max() == 0.0
+    np.testing.assert_allclose(v[-1], 0.0, atol=1e-12)
+    assert traj.duration == pytest.approx(float(np.max(np.abs(qd) / a_max)), rel=1e-9)  # joint 4 stops last
+    assert (np.abs(acc) <= a_max + 1e-9).all()

@@ -29,10 +29,11 @@ def test_launch_velocities_respect_the_task_bounds(arm):
 def test_layers_and_coverage(ws):
     np.testing.assert_allclose(ws.z_layers, [-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3], atol=1e-12)
     cov = ws.coverage()
-    # measured (seed 0, 400 x 8 launches): a Monte Carlo estimate, deterministic under its seed; asserted
+    # measured (seed 0, 400 x 8 launches; launch speeds within the release's braking room): a Monte Carlo
+    # estimate, deterministic under its seed; asserted
     # within 3 % (areas) and 2 % (ranges): a 20 % lower tool speed limit moves r_max by 3.3 %
     areas, r_max = [c.area_m2 for c in cov], [c.r_max for c in cov]
-    np.testing.assert_allclose(areas, [2.7175, 2.62, 2.5975, 2.485, 2.38, 2.2725, 2.1525], rtol=0.03)
+    np.testing.assert_allclose(areas, [2.63, 2.56, 2.54, 2.425, 2.325, 2.2425, 2.075], rtol=0.03)
     np.testing.assert_allclose(r_max, [1.142, 1.119, 1.096, 1.072, 1.048, 1.022, 0.996], rtol=0.02)
     assert all(0 <= c.r_min < 0.03 for c in cov)  # measured <= 0.011 m: a drop right next to the base
     # every higher layer is reached less far and covers less: the same launches fall a shorter height

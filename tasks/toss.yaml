@@ -36,7 +36,7 @@ fixtures:
 
 steps:
   # Each target is the centre of a container's opening, at its rim height (centre z + 0.075): landing
-  # is the instant the CoM descends through that plane (DESIGN.md sec. 4), before the parcel touches
+  # is the instant the CoM descends through that plane (docs/skills.md), before the parcel touches
   # anything, so the measured landing is the free flight's, not a bounce's.
   - {skill: pick, robot: panda, object: small, approach_height: 0.10}     # [m] pre-grasp height
   - skill: toss

@@ -33,7 +33,7 @@ from impactctl.skills.pick import suction_grasp
 from impactctl.spatial import exp3, pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
-from impactctl.taskfile import TaskFile
+from impactctl.taskfile import StepModel, TaskFile
 from impactctl.types import JointLimits, JointState
 
 #: Velocity below which an arm counts as at rest [rad/s].
@@ -153,8 +153,12 @@ class Sequencer:
                     raise PlanningError(
                         f"steps[{i}]: arm {n!r} is still moving when step {i} ({step.skill}) starts without it",
                         hint="end the previous step of that arm at rest (a retreat or a move with qd = 0)")
-            ctx = SkillContext(cell, task, world, i, self.rng,
-                               checker=lambda w=world, a=arms, s=step: self._checker(a, w, set(s.objects_used())))
+
+            def step_checker(w: WorldState = world, a: tuple[str, ...] = arms,
+                             s: StepModel = step) -> CollisionChecker:
+                return self._checker(a, w, set(s.objects_used()))
+
+            ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker)
             splan: SkillPlan = skill.plan(step, ctx)
             legs = self._plan_step(i, step, arms, splan, world)
             t0 = world.time

@@ -9,7 +9,7 @@ import typer
 
 from impactctl.cli.common import out, print_json
 from impactctl.errors import TaskFileError
-from impactctl.taskfile import TaskCheck
+from impactctl.taskfile import StepModel, TaskCheck
 
 
 def step_summary(check: TaskCheck) -> list[dict[str, Any]]:
@@ -26,7 +26,7 @@ def check_json(check: TaskCheck) -> dict[str, Any]:
             "cell": check.cell, "steps": step_summary(check)}
 
 
-def _detail(step) -> str:
+def _detail(step: StepModel) -> str:
     """A few salient parameters of a step for the one-line summary."""
     keys = ("tilt", "impact_velocity", "target", "landing_velocity", "q", "pose", "qd")
     parts = []
@@ -55,6 +55,7 @@ def validate(file: Path = typer.Argument(..., help="Task file (YAML)."),
     if as_json:
         return
     task = check.task
+    assert task is not None  # check.valid implies a parsed task file
     arms = ", ".join(task.cell_description().arms)
     out(f"{check.file}: valid — cell {task.cell} (arms: {arms}), {len(task.objects)} object(s), "
         f"{len(task.fixtures)} fixture(s), {len(task.steps)} step(s)")

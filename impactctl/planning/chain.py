@@ -8,8 +8,8 @@ the planner picks the cheapest. The legs are joined into one continuous trajecto
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -102,6 +102,7 @@ def plan_through(start: JointState, via_goal_sets: list[list[JointState]], final
         if not res.found:
             return ChainResult(res.status, None, tuple(via_times), tuple(choices), tuple(legs), k)
         traj = res.trajectory
+        assert traj is not None and res.goal_index is not None  # a FOUND result carries both
         pieces.append(traj)
         t += float(traj.duration)
         g = goals[res.goal_index]

@@ -5,7 +5,10 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from impactctl.steering.trajectory import Trajectory
 
 
 class PlanStatus(enum.StrEnum):
@@ -51,7 +54,7 @@ class PlanResult:
     """
 
     status: PlanStatus
-    trajectory: Any | None  # impactctl.steering.trajectory.Trajectory
+    trajectory: Trajectory | None
     duration: float
     lower_bound: float
     planning_time_s: float
@@ -76,12 +79,12 @@ class PlanResult:
             return math.inf if not self.found else 1.0
         return self.duration / self.lower_bound
 
-    def to_dict(self, include_trajectory: bool = False) -> dict:
+    def to_dict(self, include_trajectory: bool = False) -> dict[str, Any]:
         """JSON-ready summary (inf becomes None); the trajectory only when asked for."""
         def num(x: float | None) -> float | None:
             return None if x is None or not math.isfinite(x) else float(x)
 
-        d = {
+        d: dict[str, Any] = {
             "status": self.status.value,
             "found": self.found,
             "duration": num(self.duration),

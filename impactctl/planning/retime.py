@@ -10,7 +10,7 @@ collision is split at the middle of the planned path between its waypoints and r
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

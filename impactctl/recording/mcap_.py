@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, Literal
 
@@ -196,7 +197,8 @@ class McapRecorder:
         self.closed = True
 
     # ------------------------------------------------------------------ simulation callbacks
-    def on_tick(self, t: float, arm_states: dict, refs: dict, object_poses: dict) -> None:
+    def on_tick(self, t: float, arm_states: Mapping[str, tuple[np.ndarray, ...]],
+                refs: Mapping[str, tuple[np.ndarray, ...]], object_poses: Mapping[str, tuple[np.ndarray, ...]]) -> None:
         """One control tick at simulation time ``t`` [s].
 
         Args:
@@ -273,7 +275,8 @@ class McapRecorder:
                                 ("/scene", scene.plan_entities(self.cell, self.plan))):
             self._put(topic, 0.0, {"deletions": [], "entities": entities})
 
-    def _write_tf(self, t: float, arm_states: dict, object_poses: dict) -> None:
+    def _write_tf(self, t: float, arm_states: Mapping[str, tuple[np.ndarray, ...]],
+                  object_poses: Mapping[str, tuple[np.ndarray, ...]]) -> None:
         ns = _ns(t)
         poses = {arm: self.cell.arms[arm].link_poses(_finite(f"{arm}: q", state[0]))
                  for arm, state in arm_states.items()}
@@ -293,7 +296,8 @@ class McapRecorder:
             transforms.append(S.frame_transform(ns, WORLD, name, p, qt / norm))
         self._put("/tf", t, {"transforms": transforms})
 
-    def _write_joints(self, t: float, arm_states: dict, refs: dict) -> None:
+    def _write_joints(self, t: float, arm_states: Mapping[str, tuple[np.ndarray, ...]],
+                      refs: Mapping[str, tuple[np.ndarray, ...]]) -> None:
         ns = _ns(t)
         for arm, (q, qd, qdd, tau) in arm_states.items():
             self._put(f"/{arm}/joint_states", t, S.joint_states(

@@ -19,7 +19,7 @@ _LAZY = {"Cell": "impactctl.robot.cell", "load_robot": "impactctl.robot.cell", "
          "TwistSolution": "impactctl.robot.ik", "load_description": "impactctl.robot.description"}
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name in _LAZY:
         import importlib
         return getattr(importlib.import_module(_LAZY[name]), name)

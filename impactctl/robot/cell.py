@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import RobotModelError
 from impactctl.robot.description import CellDescription, load_description
@@ -62,7 +63,7 @@ class Cell:
     def dof(self, arm_names: Sequence[str] | str | None = None) -> int:
         return sum(self.arms[n].nq for n in self._select(arm_names))
 
-    def split(self, q_stacked, arm_names: Sequence[str] | str | None = None) -> list[np.ndarray]:
+    def split(self, q_stacked: npt.ArrayLike, arm_names: Sequence[str] | str | None = None) -> list[np.ndarray]:
         """Split a stacked vector (q, qd, ...) into one array per arm of ``arm_names``."""
         names = self._select(arm_names)
         q = np.asarray(q_stacked, dtype=float).reshape(-1)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 from impactctl.errors import RobotModelError
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
 _LOCAL = pin.ReferenceFrame.LOCAL
 
 
-def _check_pose(pose) -> pin.SE3:
+def _check_pose(pose: object) -> pin.SE3:
     if not isinstance(pose, pin.SE3):
         raise RobotModelError(f"IK target must be a pinocchio.SE3, got {type(pose).__name__}")
     if not (np.isfinite(pose.translation).all() and np.isfinite(pose.rotation).all()):
@@ -33,12 +34,12 @@ def _check_pose(pose) -> pin.SE3:
     return pose
 
 
-def pose_error(arm: "Arm", q, pose: pin.SE3) -> np.ndarray:
+def pose_error(arm: Arm, q: npt.ArrayLike, pose: pin.SE3) -> np.ndarray:
     """(6,) SE(3) log of current^-1 * target for the tool point: [translation (m); rotation (rad)] (local)."""
     return pin.log6(arm.fk(q).actInv(pose)).vector
 
 
-def _solve_from(arm: "Arm", target: pin.SE3, q0: np.ndarray, tol: float, max_iter: int) -> np.ndarray | None:
+def _solve_from(arm: Arm, target: pin.SE3, q0: np.ndarray, tol: float, max_iter: int) -> np.ndarray | None:
     """One Levenberg-Marquardt run from q0; the converged configuration or None."""
     model, data, fid = arm.model, arm.data, arm.tool_frame_id
     lo, hi = arm.limits.q_min, arm.limits.q_max
@@ -66,8 +67,9 @@ def _solve_from(arm: "Arm", target: pin.SE3, q0: np.ndarray, tol: float, max_ite
     return q if float(err @ err) < tol * tol else None
 
 
-def solve_ik(arm: "Arm", pose: pin.SE3, rng: np.random.Generator, n_solutions: int = 4, max_restarts: int = 50,
-             tol: float = 1e-9, q_seed=None, distinct_tol: float = 1e-2, max_iter: int = 100) -> list[np.ndarray]:
+def solve_ik(arm: Arm, pose: pin.SE3, rng: np.random.Generator, n_solutions: int = 4, max_restarts: int = 50,
+             tol: float = 1e-9, q_seed: npt.ArrayLike | None = None, distinct_tol: float = 1e-2,
+             max_iter: int = 100) -> list[np.ndarray]:
     """Up to ``n_solutions`` distinct joint configurations whose tool pose equals ``pose`` (world frame).
 
     Args:
@@ -124,7 +126,7 @@ class TwistSolution:
     message: str = ""
 
 
-def joint_velocity_for_twist(arm: "Arm", q, twist, rel_tol: float = 1e-6) -> TwistSolution:
+def joint_velocity_for_twist(arm: Arm, q: npt.ArrayLike, twist: npt.ArrayLike, rel_tol: float = 1e-6) -> TwistSolution:
     """Least-squares joint velocity for a tool twist [v (m/s); w (rad/s)] in world axes, |qd| <= v_max.
 
     First the minimum-norm solution qd = J^+ twist; if it violates a joint velocity limit, a bounded

@@ -8,13 +8,19 @@ The tool point is an extra frame ``tool`` = ``tool_frame`` * ``tool_offset`` add
 from __future__ import annotations
 
 from functools import cached_property, lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 from impactctl.errors import RobotModelError
 from impactctl.robot.description import ArmDescription, Pose, erd_robots_dir, erd_share_dir
 from impactctl.types import JointLimits
+
+if TYPE_CHECKING:
+    from impactctl.robot.ik import TwistSolution
+    from impactctl.robot.symbolic import SymbolicArm
 
 TOOL_FRAME = "tool"
 
@@ -25,7 +31,8 @@ def pose_to_se3(pose: Pose) -> pin.SE3:
 
 
 @lru_cache(maxsize=8)
-def _load_reduced(urdf: str, srdf: str, locked: tuple[tuple[str, float], ...]):
+def _load_reduced(urdf: str, srdf: str,
+                  locked: tuple[tuple[str, float], ...]) -> tuple[pin.Model, pin.GeometryModel]:
     """Parse the URDF once per (URDF, SRDF, locked joints): reduced model + collision geometry (SRDF pairs)."""
     share = str(erd_share_dir())
     try:
@@ -87,7 +94,10 @@ class Arm:
         lim = desc.limits
         self.joint_names = tuple(self.model.names[i] for i in range(1, self.model.njoints))
         self.limits = JointLimits(self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy(),
-                                  lim.velocity, lim.acceleration, lim.jerk, lim.torque, self.joint_names)
+                                  np.asarray(lim.velocity, dtype=float), np.asarray(lim.acceleration, dtype=float),
+                                  None if lim.jerk is None else np.asarray(lim.jerk, dtype=float),
+                                  None if lim.torque is None else np.asarray(lim.torque, dtype=float),
+                                  self.joint_names)
         self.ee_v_max = float(lim.ee_linear_velocity)
         self.ee_w_max = float(lim.ee_angular_velocity)
         self.home = np.array(desc.home, dtype=float)
@@ -97,7 +107,7 @@ class Arm:
         return f"Arm({self.name!r}, nq={self.nq}, base={self.base.translation.tolist()})"
 
     # ------------------------------------------------------------------ checks
-    def check_q(self, q, what: str = "q") -> np.ndarray:
+    def check_q(self, q: npt.ArrayLike, what: str = "q") -> np.ndarray:
         """``q`` as a float array of shape (nq,), all finite; raises RobotModelError otherwise."""
         arr = np.asarray(q, dtype=float)
         if arr.shape != (self.nq,):
@@ -106,19 +116,19 @@ class Arm:
             raise RobotModelError(f"arm {self.name}: {what} = {arr.tolist()} is not finite")
         return arr
 
-    def within_limits(self, q, tol: float = 0.0) -> bool:
+    def within_limits(self, q: npt.ArrayLike, tol: float = 0.0) -> bool:
         """Whether q is within the URDF position limits (widened by ``tol`` [rad])."""
-        q = np.asarray(q, dtype=float)
-        return bool(np.all(q >= self.limits.q_min - tol) and np.all(q <= self.limits.q_max + tol))
+        arr = np.asarray(q, dtype=float)
+        return bool(np.all(arr >= self.limits.q_min - tol) and np.all(arr <= self.limits.q_max + tol))
 
     # ------------------------------------------------------------------ kinematics
-    def fk(self, q) -> pin.SE3:
+    def fk(self, q: npt.ArrayLike) -> pin.SE3:
         """World pose of the tool point at configuration ``q`` [rad]."""
         q = self.check_q(q)
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.tool_frame_id).copy()
 
-    def frame_pose(self, q, frame_name: str) -> pin.SE3:
+    def frame_pose(self, q: npt.ArrayLike, frame_name: str) -> pin.SE3:
         """World pose of any model frame (link, joint or ``tool``)."""
         q = self.check_q(q)
         if not self.model.existFrame(frame_name):
@@ -126,62 +136,63 @@ class Arm:
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.model.getFrameId(frame_name)).copy()
 
-    def link_poses(self, q) -> dict[str, pin.SE3]:
+    def link_poses(self, q: npt.ArrayLike) -> dict[str, pin.SE3]:
         """World pose of every link (body) frame, for logging."""
         q = self.check_q(q)
         pin.framesForwardKinematics(self.model, self.data, q)
         return {f.name: self.data.oMf[i].copy() for i, f in enumerate(self.model.frames)
                 if f.type == pin.FrameType.BODY}
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: npt.ArrayLike) -> np.ndarray:
         """(6, nq) Jacobian of the tool point, world-aligned (LOCAL_WORLD_ALIGNED), rows [v; w]."""
         q = self.check_q(q)
         return pin.computeFrameJacobian(self.model, self.data, q, self.tool_frame_id,
                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
-    def twist(self, q, qd) -> np.ndarray:
+    def twist(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> np.ndarray:
         """(6,) tool point twist [v (m/s); w (rad/s)] in world axes at (q, qd)."""
         qd = self.check_q(qd, "qd")
         return self.jacobian(q) @ qd
 
     # ------------------------------------------------------------------ dynamics (Pinocchio RNEA/CRBA)
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q: npt.ArrayLike) -> np.ndarray:
         """Generalised gravity torques g(q) [N m]."""
         return pin.computeGeneralizedGravity(self.model, self.data, self.check_q(q)).copy()
 
-    def mass_matrix(self, q) -> np.ndarray:
+    def mass_matrix(self, q: npt.ArrayLike) -> np.ndarray:
         """Joint-space inertia matrix M(q) (symmetric, CRBA)."""
         M = pin.crba(self.model, self.data, self.check_q(q))
         return np.triu(M) + np.triu(M, 1).T
 
-    def nonlinear_effects(self, q, qd) -> np.ndarray:
+    def nonlinear_effects(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> np.ndarray:
         """Coriolis, centrifugal and gravity torques h(q, qd) = C(q, qd) qd + g(q) [N m]."""
         return pin.nonLinearEffects(self.model, self.data, self.check_q(q), self.check_q(qd, "qd")).copy()
 
     # ------------------------------------------------------------------ IK and symbolic model
     def ik(self, pose: pin.SE3, rng: np.random.Generator, n_solutions: int = 4, max_restarts: int = 50,
-           tol: float = 1e-9, q_seed=None) -> list[np.ndarray]:
+           tol: float = 1e-9, q_seed: npt.ArrayLike | None = None) -> list[np.ndarray]:
         """Several distinct IK solutions for a world pose of the tool point; see :func:`impactctl.robot.ik.solve_ik`."""
         from impactctl.robot.ik import solve_ik
         return solve_ik(self, pose, rng, n_solutions=n_solutions, max_restarts=max_restarts, tol=tol,
                         q_seed=q_seed)
 
-    def joint_velocity_for_twist(self, q, twist):
+    def joint_velocity_for_twist(self, q: npt.ArrayLike, twist: npt.ArrayLike) -> TwistSolution:
         """Joint velocity for a desired tool twist; see :func:`impactctl.robot.ik.joint_velocity_for_twist`."""
         from impactctl.robot.ik import joint_velocity_for_twist
         return joint_velocity_for_twist(self, q, twist)
 
-    def symbolic(self):
+    def symbolic(self) -> SymbolicArm:
         """The cached CasADi model (:class:`impactctl.robot.symbolic.SymbolicArm`)."""
         return self._symbolic
 
     @cached_property
-    def _symbolic(self):
+    def _symbolic(self) -> SymbolicArm:
         from impactctl.robot.symbolic import SymbolicArm
         return SymbolicArm(self)
 
 
-def _place_base(model0: pin.Model, geom0: pin.GeometryModel, base: pin.SE3):
+def _place_base(model0: pin.Model, geom0: pin.GeometryModel,
+                base: pin.SE3) -> tuple[pin.Model, pin.GeometryModel]:
     """Copies of model and geometry with the base pose baked in (universe frame = world frame)."""
     model = model0.copy()
     geom = geom0.copy()

@@ -14,10 +14,11 @@ joint axis in world axes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import RobotModelError
 
@@ -27,7 +28,7 @@ if TYPE_CHECKING:
 _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
 
 
-def _joint_kind(joint) -> tuple[str, np.ndarray]:
+def _joint_kind(joint: Any) -> tuple[str, np.ndarray]:
     """("revolute" | "prismatic", unit axis in the joint frame) of a 1-DoF Pinocchio joint."""
     short = joint.shortname()
     if short in ("JointModelRX", "JointModelRY", "JointModelRZ"):
@@ -40,7 +41,7 @@ def _joint_kind(joint) -> tuple[str, np.ndarray]:
     raise RobotModelError(f"symbolic kinematics supports 1-DoF revolute/prismatic joints, not {short}")
 
 
-def _axis_rotation(axis: np.ndarray, angle):
+def _axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
     """Rotation by ``angle`` about a unit ``axis`` (Rodrigues), exact for the coordinate axes."""
     c, s = ca.cos(angle), ca.sin(angle)
     if np.count_nonzero(axis) == 1:  # coordinate axis: the textbook matrix, no round-off from K^2
@@ -54,7 +55,7 @@ def _axis_rotation(axis: np.ndarray, angle):
     return ca.DM.eye(3) + s * K + (1.0 - c) * ca.mtimes(K, K)
 
 
-def _rot_entry(r: int, col: int, i: int, j: int, k: int, c, s):
+def _rot_entry(r: int, col: int, i: int, j: int, k: int, c: ca.SX, s: ca.SX) -> ca.SX | float:
     """Entry (r, col) of the rotation about coordinate axis i (cyclic j, k) by an angle with cos c, sin s."""
     if r == i and col == i:
         return 1.0
@@ -76,7 +77,7 @@ class SymbolicFunctions:
 class SymbolicArm:
     """CasADi FK and Jacobian of an :class:`~impactctl.robot.model.Arm` tool point, in the world frame."""
 
-    def __init__(self, arm: "Arm") -> None:
+    def __init__(self, arm: Arm) -> None:
         model = arm.model
         self.nq = int(model.nq)
         self.arm_name = arm.name
@@ -100,9 +101,9 @@ class SymbolicArm:
             jac_fun=ca.Function("tool_jacobian", [q], [J], ["q"], ["J"]),
         )
 
-    def _chain(self, q):
+    def _chain(self, q: ca.SX) -> list[tuple[ca.SX | ca.DM, ca.SX | ca.DM]]:
         """World poses (R, p) of every joint frame, index 0 = universe."""
-        poses = [(ca.DM.eye(3), ca.DM.zeros(3, 1))]
+        poses: list[tuple[ca.SX | ca.DM, ca.SX | ca.DM]] = [(ca.DM.eye(3), ca.DM.zeros(3, 1))]
         for parent, iq, kind, axis, Rj, pj in self._joints:
             R0, p0 = poses[parent]
             Rm = ca.mtimes(R0, ca.DM(Rj))
@@ -113,16 +114,16 @@ class SymbolicArm:
                 poses.append((Rm, pm + ca.mtimes(Rm, ca.DM(axis)) * q[iq]))
         return poses
 
-    def _fk_expr(self, q):
+    def _fk_expr(self, q: ca.SX) -> tuple[ca.SX, ca.SX]:
         poses = self._chain(q)
         R0, p0 = poses[self._tool_parent]
         return p0 + ca.mtimes(R0, ca.DM(self._tool_p)), ca.mtimes(R0, ca.DM(self._tool_R))
 
-    def _jac_expr(self, q):
+    def _jac_expr(self, q: ca.SX) -> ca.SX:
         poses = self._chain(q)
         R0, p0 = poses[self._tool_parent]
         p_tool = p0 + ca.mtimes(R0, ca.DM(self._tool_p))
-        cols = [ca.DM.zeros(6, 1) for _ in range(self.nq)]
+        cols: list[ca.SX | ca.DM] = [ca.DM.zeros(6, 1) for _ in range(self.nq)]
         ancestors = set()
         j = self._tool_parent
         while j > 0:  # only the joints between the root and the tool frame move it
@@ -138,7 +139,7 @@ class SymbolicArm:
                 cols[iq] = ca.vertcat(a, ca.DM.zeros(3, 1))
         return ca.horzcat(*cols)
 
-    def _check(self, q):
+    def _check(self, q: ca.SX | ca.MX | ca.DM | npt.ArrayLike) -> ca.SX | ca.MX | ca.DM | np.ndarray:
         if isinstance(q, (ca.SX, ca.MX, ca.DM)):
             if q.shape not in ((self.nq, 1), (1, self.nq)):
                 raise RobotModelError(f"symbolic q has shape {q.shape}, expected ({self.nq}, 1)")
@@ -148,10 +149,11 @@ class SymbolicArm:
             raise RobotModelError(f"q must be {self.nq} finite values")
         return arr
 
-    def fk(self, q):
+    def fk(self, q: ca.SX | ca.MX | ca.DM | npt.ArrayLike) -> tuple[Any, Any]:
         """Tool point (p (3,1), R (3,3)) in the world frame, for a casadi SX/MX/DM or numeric q [rad]."""
-        return self.functions.fk_fun(self._check(q))
+        # casadi's stubs type a Function call as one matrix; a two-output Function returns a (p, R) tuple.
+        return cast("tuple[Any, Any]", self.functions.fk_fun(self._check(q)))
 
-    def jacobian(self, q):
+    def jacobian(self, q: ca.SX | ca.MX | ca.DM | npt.ArrayLike) -> Any:
         """(6, nq) world-aligned tool Jacobian [v; w] for a casadi SX/MX/DM or numeric q."""
         return self.functions.jac_fun(self._check(q))

@@ -29,17 +29,21 @@ met (the torque rows; in degenerate cases position against velocity) raises
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import math
+from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 import scipy.sparse as sp
 
 from impactctl.errors import TrackingError
 from impactctl.types import JointLimits
+
+if TYPE_CHECKING:
+    from impactctl.robot.cell import Cell
 
 _OK = ("solved", "solved inaccurate")
 
@@ -194,7 +198,7 @@ class Tracker:
         raise TrackingError(f"the tracker has no arm {arm!r}", hint=f"arms: {list(self.arm_names)}",
                             constraint="arm")
 
-    def set_payload(self, arm: str, mass: float, inertia, tool_T_object) -> None:
+    def set_payload(self, arm: str, mass: float, inertia: npt.ArrayLike, tool_T_object: npt.ArrayLike) -> None:
         """Carry a rigid object at ``arm``'s tool: its inertia is added to the last body of the model copy.
 
         Args:
@@ -229,12 +233,12 @@ class Tracker:
         self._arm(arm)
         return self._slices[arm]
 
-    def reset(self, qdd_prev=None) -> None:
+    def reset(self, qdd_prev: npt.ArrayLike | None = None) -> None:
         """Forget the previous acceleration (jerk constraint) or set it [rad/s²]."""
         self.qdd_prev = None if qdd_prev is None else np.array(qdd_prev, dtype=float)
 
     # ------------------------------------------------------------------ bounds
-    def box_bounds(self, q, qd) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    def box_bounds(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Per-group (lower, upper) bounds on q̈ [rad/s²] at state (q, qd), before clamping (diagnosis)."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
@@ -279,7 +283,8 @@ class Tracker:
         return lo, hi
 
     # ------------------------------------------------------------------ one tick
-    def step(self, tick: int, q, qd, q_ref, qd_ref, qdd_ref, tau_ff=None) -> TrackerOutput:
+    def step(self, tick: int, q: npt.ArrayLike, qd: npt.ArrayLike, q_ref: npt.ArrayLike, qd_ref: npt.ArrayLike,
+             qdd_ref: npt.ArrayLike, tau_ff: npt.ArrayLike | None = None) -> TrackerOutput:
         """Solve eq. 23 at the measured state and return the torques to apply (stacked vectors).
 
         Args:
@@ -319,18 +324,18 @@ class Tracker:
         if (lo > hi + 1e-9).any():
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 
-        torque = self.tau_max is not None
+        tau_max = self.tau_max
         if self.skip_unconstrained and ((qdd_d >= lo) & (qdd_d <= hi)).all():
             tau = M @ qdd_d + h + ff
-            if not torque or (np.abs(tau) <= self.tau_max).all():
+            if tau_max is None or (np.abs(tau) <= tau_max).all():
                 self.qdd_prev = qdd_d
                 return TrackerOutput(qdd_d, tau, qdd_d, 0, "unconstrained")
 
         self._l[:n], self._u[:n] = lo, hi
-        if torque:
+        if tau_max is not None:
             hf = h + ff
-            self._l[n:] = -self.tau_max - hf
-            self._u[n:] = self.tau_max - hf
+            self._l[n:] = -tau_max - hf
+            self._u[n:] = tau_max - hf
             self._Ax[self._m_slots] = M.ravel()[self._m_src]
         x, status, iters = self._solve(-qdd_d)
         if status not in _OK or x is None or not np.isfinite(x).all():
@@ -358,7 +363,8 @@ class Tracker:
         return (None if res.x is None else np.array(res.x)), str(res.info.status), int(res.info.iter)
 
     # ------------------------------------------------------------------ diagnosis
-    def _raise_box_conflict(self, tick, groups, lo, hi) -> None:
+    def _raise_box_conflict(self, tick: int, groups: dict[str, tuple[np.ndarray, np.ndarray]], lo: np.ndarray,
+                            hi: np.ndarray) -> NoReturn:
         j = int(np.argmax(lo - hi))
         g_lo = max(groups, key=lambda g: groups[g][0][j])
         g_hi = min(groups, key=lambda g: groups[g][1][j])
@@ -369,7 +375,7 @@ class Tracker:
             tick=tick, constraint=g_lo if g_lo == g_hi else f"{g_lo}/{g_hi}",
             hint="the reference or the measured state violates the limits; check the planned trajectory")
 
-    def _raise_infeasible(self, tick: int, status: str) -> None:
+    def _raise_infeasible(self, tick: int, status: str) -> NoReturn:
         # The box part was checked feasible, so only the torque rows can be in conflict with it: relax
         # them (re-solve without them) to tell "torque" from a solver failure.
         constraint, culprit = "solver", ""
@@ -390,7 +396,8 @@ class Tracker:
                             else "OSQP did not converge; check the inputs")
 
 
-def build_tracker(arms: Sequence[TrackedArm] | TrackedArm, *, kp=400.0, kd=40.0, dt: float = 1e-3,
+def build_tracker(arms: Sequence[TrackedArm] | TrackedArm, *, kp: float | Sequence[float] | np.ndarray = 400.0,
+                  kd: float | Sequence[float] | np.ndarray = 40.0, dt: float = 1e-3,
                   braking_fraction: float = 0.5, skip_unconstrained: bool = False,
                   eps: float = 1e-6) -> Tracker:
     """Set up the tracking QP once (OSQP ``setup``, ≈ 1 ms).
@@ -430,7 +437,7 @@ def build_tracker(arms: Sequence[TrackedArm] | TrackedArm, *, kp=400.0, kd=40.0,
     return Tracker(arms, kp_v, kd_v, float(dt), float(braking_fraction), bool(skip_unconstrained), settings)
 
 
-def tracked_arms(cell, arm_names: Sequence[str] | None = None) -> list[TrackedArm]:
+def tracked_arms(cell: Cell, arm_names: Sequence[str] | None = None) -> list[TrackedArm]:
     """The :class:`TrackedArm` list of a :class:`impactctl.robot.Cell` (default: all its arms)."""
     names = list(cell.arms) if arm_names is None else list(arm_names)
     return [TrackedArm(nm, cell.arms[nm].model, cell.arms[nm].limits, cell.arms[nm].tool_frame_id) for nm in names]

@@ -128,8 +128,8 @@ def test_torque_carries_the_held_payload_between_attach_and_release(tmp_path):
 
     from impactctl.plan_types import TimedEvent
     from impactctl.realrobot import inverse_dynamics, sample_plan
-    from impactctl.skills.payloads import ReleaseData
     from impactctl.robot import load_robot
+    from impactctl.skills.payloads import ReleaseData
 
     cell, task = load_robot("dual_panda"), fakes.make_task(tmp_path)
     plan = fakes.make_plan(("left", "right"))

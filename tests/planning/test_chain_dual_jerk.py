@@ -26,12 +26,12 @@ def test_plan_through_passes_each_via_point_exactly_and_ends_at_rest():
     traj = out.trajectory
     assert len(out.legs) == 3 and len(out.via_times) == 2 and len(out.via_choices) == 2
     assert 0.0 < out.via_times[0] < out.via_times[1] < traj.duration
-    for t, choice, cands in zip(out.via_times, out.via_choices, [via1, via2]):
+    for t, choice, cands in zip(out.via_times, out.via_choices, [via1, via2], strict=True):
         s = traj.state_at(t)
         np.testing.assert_allclose(s.q, cands[choice].q, atol=1e-9, rtol=0)
         np.testing.assert_allclose(s.qd, cands[choice].qd, atol=1e-9, rtol=0)
     # Each leg starts at the previous leg's exact end state; the whole is one continuous trajectory.
-    for a, b in zip(out.legs[:-1], out.legs[1:]):
+    for a, b in zip(out.legs[:-1], out.legs[1:], strict=True):
         np.testing.assert_allclose(b.trajectory.start_state.q, a.trajectory.end_state.q, atol=1e-9, rtol=0)
         np.testing.assert_allclose(b.trajectory.start_state.qd, a.trajectory.end_state.qd, atol=1e-9, rtol=0)
     end = traj.end_state

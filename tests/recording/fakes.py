@@ -47,8 +47,10 @@ def make_plan(arms=("left", "right"), duration: float = 1.0) -> SequencePlan:
     steps = [
         StepRecord(index=0, skill="toss", robots=tuple(arms), t_start_s=0.0, t_end_s=duration, via_points=vias,
                    trajectory_duration_s=duration, lower_bound_s=0.8 * duration, planning_time_s=0.01,
-                   prediction={"target_position": [0.0, 0.85, 0.05], "predicted_landing_position": [0.0, 0.85, 0.05],
-                               "desired_landing_velocity": [0.0, 0.5, -2.0], "predicted_release_position": [0.5, 0.2, 0.6],
+                   prediction={"target_position": [0.0, 0.85, 0.05],
+                               "predicted_landing_position": [0.0, 0.85, 0.05],
+                               "desired_landing_velocity": [0.0, 0.5, -2.0],
+                               "predicted_release_position": [0.5, 0.2, 0.6],
                                "predicted_release_velocity": [-0.8, 1.0, 1.5]}),
     ]
     events = [TimedEvent(0.2, "attach", tuple(arms), "parcel", 0), TimedEvent(0.5, "release", tuple(arms), "parcel", 0),

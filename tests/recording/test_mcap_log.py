@@ -18,8 +18,8 @@ import fakes  # noqa: E402
 from impactctl.errors import RecordingError  # noqa: E402
 from impactctl.recording import McapRecorder  # noqa: E402
 from impactctl.recording.scene import ballistic_arc  # noqa: E402
-from impactctl.spatial import rpy_to_matrix as rpy_matrix  # noqa: E402
 from impactctl.recording.schemas import SCHEMAS, quat_from_matrix, validate  # noqa: E402
+from impactctl.spatial import rpy_to_matrix as rpy_matrix  # noqa: E402
 
 ARMS = ("left", "right")
 

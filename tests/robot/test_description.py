@@ -60,7 +60,7 @@ def test_unknown_key_is_located():
     text = (ROBOTS / "panda.yaml").read_text().replace("    tool_frame: panda_hand_tcp",
                                                        "    tool_frame: panda_hand_tcp\n    colour: red")
     err = _error(text)
-    line = next(i for i, l in enumerate(text.splitlines(), 1) if "colour" in l)
+    line = next(i for i, row in enumerate(text.splitlines(), 1) if "colour" in row)
     assert str(err.errors[0]) == f"cell.yaml:{line}:5: arms.panda.colour: unknown key 'colour'"
 
 

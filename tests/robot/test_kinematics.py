@@ -57,7 +57,7 @@ def test_cell_structure(dual):
 def test_fk_matches_pinocchio_with_base(dual, raw_panda):
     model, data = raw_panda
     tcp = model.getFrameId("panda_hand_tcp")
-    for name, arm in dual.arms.items():
+    for arm in dual.arms.values():
         for q in _random_qs(arm, 20, 1):
             pin.framesForwardKinematics(model, data, q)
             offset = pin.SE3(np.eye(3), np.array(arm.description.tool_offset.position))  # the tool point

@@ -8,10 +8,10 @@ from simkit import CosineMove, simple_plan, task_text
 
 from impactctl import scene
 from impactctl.plan_types import TimedEvent
-from impactctl.skills.payloads import AttachData, ContactData, ReleaseData
 from impactctl.sim.runner import run_sequence
 from impactctl.sim.world import build_world
 from impactctl.skills.base import ObjectState, Pose
+from impactctl.skills.payloads import AttachData, ContactData, ReleaseData
 from impactctl.spatial import GRAVITY as G
 from impactctl.spatial import pose_matrix
 from impactctl.taskfile import parse_taskfile

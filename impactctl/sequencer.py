@@ -1,4 +1,4 @@
-"""The sequencer: chains the skills of a task file into one non-stop plan (DESIGN.md §2).
+"""The sequencer: chains the skills of a task file into one non-stop plan (docs/architecture.md).
 
 For each step, the step's skill computes its via-points from the world's current state (M2); the
 sequencer plans from the arms' current *end state* (which may be moving) through every via-point and on

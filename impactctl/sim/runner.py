@@ -307,6 +307,7 @@ class _Run:
         stopped: Divergence | None = None
         qp_solves = 0
         k = 0
+        pace = bool(self.task.sim.real_time)
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
         while True:
@@ -342,6 +343,10 @@ class _Run:
                 self._record(t, q, qd, q_ref, qd_ref, qdd_ref, out)
             world.step()
             k += 1
+            if pace:  # sim.real_time: never ahead of the wall clock
+                ahead = k * dt - (time.perf_counter() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
             for m in self.monitors.values():
                 m.sample(k * dt, self.view)
             stopped = self.guard.check(k * dt, e_q[k - 1])

@@ -303,7 +303,11 @@ class Tracker:
             raise TrackingError(f"tick {tick}: expected 5 vectors of {n} entries, got {stacked.size} values",
                                 tick=tick, constraint="input")
         if tau_ff is not None:
-            stacked = np.concatenate((stacked, tau_ff))
+            ff_in = np.asarray(tau_ff, dtype=float).reshape(-1)
+            if ff_in.shape != (n,):
+                raise TrackingError(f"tick {tick}: tau_ff has {ff_in.size} entries, expected {n}", tick=tick,
+                                    constraint="input")
+            stacked = np.concatenate((stacked, ff_in))
         if not math.isfinite(stacked.sum()) and not np.isfinite(stacked).all():
             i = int(np.flatnonzero(~np.isfinite(stacked))[0])
             what = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_ff")[i // n]

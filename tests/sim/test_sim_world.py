@@ -289,3 +289,25 @@ def test_attach_event_picks_the_parcel_up(panda_cell, grasp):
     expected = (arm.fk(seen["q"]).homogeneous @ tool_T_object)[:3, 3]  # same position either way
     assert np.linalg.norm(seen["pos"] - expected) < 2e-3
     assert seen["pos"][2] > 0.15
+
+
+@pytest.mark.parametrize("real_time", [False, True])
+def test_real_time_paces_the_ticks_on_the_wall_clock(panda_cell, monkeypatch, real_time):
+    """``sim.real_time``: after each tick the runner waits until the wall clock has caught up with the
+    simulated time (a frozen fake clock makes every wait the tick's whole simulated time)."""
+    import impactctl.sim.runner as runner
+
+    waits: list[float] = []
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: 100.0)
+    monkeypatch.setattr(runner.time, "sleep", waits.append)
+    text = task_text("panda", settle=0.05).replace("sim: {settle_time_s: 0.05}",
+                                                   f"sim: {{settle_time_s: 0.05, real_time: {str(real_time).lower()}}}")
+    task = parse_taskfile(text)
+    q0 = panda_cell.arms["panda"].home
+    traj = CosineMove(q0, [0.1] * 7, [2.0] * 7, 0.05)
+    res = run_sequence(task, panda_cell, simple_plan(panda_cell, {"panda": traj}))
+    if not real_time:
+        assert waits == []
+        return
+    assert len(waits) == res.ticks
+    np.testing.assert_allclose(waits, 1e-3 * np.arange(1, res.ticks + 1), atol=1e-12)

@@ -187,3 +187,11 @@ def test_bad_gains_rejected(arm):
         _tracker(arm, kp=np.nan)
     with pytest.raises(TrackingError):
         _tracker(arm, kd=-1.0)
+
+
+def test_feed_forward_of_the_wrong_length_is_a_tracking_error(arm):
+    tr = _tracker(arm)
+    q = arm.home.copy()
+    with pytest.raises(TrackingError, match="tau_ff has 3 entries, expected 7") as info:
+        tr.step(4, q, np.zeros(7), q, np.zeros(7), np.zeros(7), np.zeros(3))
+    assert info.value.constraint == "input" and info.value.tick == 4

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import SteeringError
 
 
-def _vec(name: str, value, n: int | None = None) -> np.ndarray:
+def _vec(name: str, value: npt.ArrayLike, n: int | None = None) -> np.ndarray:
     arr = np.array(value, dtype=float, copy=True).reshape(-1)
     if n is not None and arr.shape != (n,):
         raise SteeringError(f"{name} has shape {arr.shape}, expected ({n},)")
@@ -52,14 +54,14 @@ class JointState:
         return d
 
     @staticmethod
-    def concat(*states: "JointState") -> "JointState":
+    def concat(*states: JointState) -> JointState:
         """Stack several robots' states into one (e.g. two 7-DoF arms into 14 DoF)."""
         qdd = None
         if any(s.qdd is not None for s in states):
             qdd = np.concatenate([s.acceleration for s in states])
         return JointState(np.concatenate([s.q for s in states]), np.concatenate([s.qd for s in states]), qdd)
 
-    def split(self, sizes: list[int]) -> list["JointState"]:
+    def split(self, sizes: list[int]) -> list[JointState]:
         """Inverse of :meth:`concat`."""
         out, i = [], 0
         for n in sizes:
@@ -116,20 +118,23 @@ class JointLimits:
         return int(self.q_min.size)
 
     @staticmethod
-    def stack(*limits: "JointLimits") -> "JointLimits":
+    def stack(*limits: JointLimits) -> JointLimits:
         """Limits of the stacked joint space of several robots."""
-        def cat(attr):
+        def cat(attr: str) -> np.ndarray:
+            return np.concatenate([getattr(lim, attr) for lim in limits])
+
+        def cat_optional(attr: str) -> np.ndarray | None:
             vals = [getattr(lim, attr) for lim in limits]
             return None if any(v is None for v in vals) else np.concatenate(vals)
         names: tuple[str, ...] = ()
         if all(lim.names for lim in limits):
             names = tuple(n for lim in limits for n in lim.names)
-        return JointLimits(cat("q_min"), cat("q_max"), cat("v_max"), cat("a_max"), cat("j_max"),
-                           cat("tau_max"), names)
+        return JointLimits(cat("q_min"), cat("q_max"), cat("v_max"), cat("a_max"), cat_optional("j_max"),
+                           cat_optional("tau_max"), names)
 
-    def subset(self, index) -> "JointLimits":
+    def subset(self, index: slice | Sequence[int] | np.ndarray) -> JointLimits:
         """Limits of the joints selected by ``index`` (slice or index array)."""
-        def sel(v):
+        def sel(v: np.ndarray | None) -> np.ndarray | None:
             return None if v is None else v[index]
         names = tuple(np.array(self.names, dtype=object)[index]) if self.names else ()
         return JointLimits(self.q_min[index], self.q_max[index], self.v_max[index], self.a_max[index],

@@ -44,14 +44,15 @@ class _Workspace:
     chunk width m of a call: a ufunc on a strided ``[:, :m]`` slice runs ~2.5x slower.
     """
 
-    def __init__(self, n: int, cap: int):
+    def __init__(self, n: int, cap: int) -> None:
         self.n, self.cap = n, cap
         self.f = np.empty((10, n * cap))
         self.c = np.empty((8, n * cap))
         self.b = np.empty((2, n * cap), dtype=bool)
-        self.key = None
+        self.key: tuple[int, bytes, bytes, bytes] | None = None
 
-    def views(self, m: int, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndarray):
+    def views(self, m: int, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndarray
+              ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
         """(n, m) views: working floats, constants (amax, 2 amax, vmax^2, 1/(amax vmax), vmax, 1/amax,
         vlim^2, 16 (1 + 1e-9)/amax^2), booleans."""
         k = self.n * m
@@ -61,7 +62,7 @@ class _Workspace:
         key = (m, vmax.tobytes(), amax.tobytes(), vlim.tobytes())
         if key != self.key:
             for buf, col in zip(c, (amax, 2.0 * amax, vmax * vmax, 1.0 / (amax * vmax), vmax, 1.0 / amax,
-                                    vlim * vlim, 16.0 * (1.0 + _FILTER_RTOL) / (amax * amax))):
+                                    vlim * vlim, 16.0 * (1.0 + _FILTER_RTOL) / (amax * amax)), strict=True):
                 buf[...] = col[:, None]
             self.key = key
         return f, c, b
@@ -77,8 +78,8 @@ def _workspace(n: int) -> _Workspace:
     return ws
 
 
-def goto_batch(q0, v0, q1, v1, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndarray,
-               synchronised: bool) -> np.ndarray:
+def goto_batch(q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray, vmax: np.ndarray,
+               amax: np.ndarray, vlim: np.ndarray, synchronised: bool) -> np.ndarray:
     """Go-to time [s] of each pair; every input is an (N, n) array or an (1, n) row (broadcast).
 
     Args:
@@ -108,9 +109,9 @@ def goto_batch(q0, v0, q1, v1, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndar
     q0 = np.broadcast_to(q0, (N, n))  # q0 is always copied chunk-wise into D (stride 0 if one state)
     # One-state sides: check, clip and fill once (a velocity beyond the limit makes every row infinite).
     all_bad = False
-    big = {}
-    for key, a, buf in (("q0", q0, None), ("v0", v0, V0), ("q1", q1, Q), ("v1", v1, V1)):
-        if a.shape[0] != 1 or key == "q0":
+    big: dict[str, np.ndarray] = {"q0": q0}
+    for key, a, buf in (("v0", v0, V0), ("q1", q1, Q), ("v1", v1, V1)):
+        if a.shape[0] != 1:
             big[key] = a
             continue
         c = a[0]
@@ -124,8 +125,8 @@ def goto_batch(q0, v0, q1, v1, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndar
     v0col, v1col = "v0" not in big, "v1" not in big
     q1big = big.get("q1")
     g, h, k = np.empty(C), np.empty(C), np.empty(C, dtype=bool)
-    picked = []
-    bad_rows = []
+    picked: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    bad_rows: list[np.ndarray] = []
     for start in starts:
         stop = start + C
         # d = q1 - q0 (q0 is always taken row-wise; a one-state q1 sits in Q).
@@ -196,10 +197,11 @@ def goto_batch(q0, v0, q1, v1, vmax: np.ndarray, amax: np.ndarray, vlim: np.ndar
         if bad is not None:
             bad_rows.append(start + np.flatnonzero(bad))
     if picked:
-        idx, d, w0, w1 = zip(*picked)
-        idx, d = np.concatenate(idx), np.concatenate(d, axis=-1)
-        w0 = w0[0].copy() if v0col else np.concatenate(w0, axis=-1)  # a one-state side stays (n, 1)
-        w1 = w1[0].copy() if v1col else np.concatenate(w1, axis=-1)
+        idx_parts, d_parts, w0_parts, w1_parts = zip(*picked, strict=True)
+        idx, d = np.concatenate(idx_parts), np.concatenate(d_parts, axis=-1)
+        # A one-state side stays (n, 1).
+        w0 = w0_parts[0].copy() if v0col else np.concatenate(w0_parts, axis=-1)
+        w1 = w1_parts[0].copy() if v1col else np.concatenate(w1_parts, axis=-1)
         lo, hi = infeasible_core(d, w0, w1, vmax[:, None], amax[:, None])  # nan where no interval
         # sync_core starts at max_i t_min = lb (only the maximum of t_min enters); (k, n) views of
         # (n, k) C-order arrays, so its reductions over n run along memory.

@@ -14,11 +14,20 @@ The math is in ``docs/steering.md``; the vectorised kernels are in :mod:`impactc
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import SteeringError
 from impactctl.steering.batch import goto_batch
-from impactctl.steering.profile1d import (fixed_time_core, fixed_time_scalar, infeasible_core, min_time_core,
-                                          profile_extrema, profile_state, sync_core)
+from impactctl.steering.profile1d import (
+    Profile1D,
+    fixed_time_core,
+    fixed_time_scalar,
+    infeasible_core,
+    min_time_core,
+    profile_extrema,
+    profile_state,
+    sync_core,
+)
 from impactctl.steering.trajectory import Segment
 from impactctl.types import JointLimits, JointState
 
@@ -45,7 +54,7 @@ def _check_finite(name: str, arr: np.ndarray, limits: JointLimits | None = None)
                             hint="every state and limit must be a finite number")
 
 
-def _check_velocity(name: str, v: np.ndarray, vmax: np.ndarray, limits: JointLimits | None = None):
+def _check_velocity(name: str, v: np.ndarray, vmax: np.ndarray, limits: JointLimits | None = None) -> np.ndarray:
     over = np.abs(v) > vmax * (1.0 + VEL_RTOL)
     if over.any():
         idx = tuple(int(k) for k in np.argwhere(np.atleast_1d(over))[0]) if v.ndim else ()
@@ -56,48 +65,53 @@ def _check_velocity(name: str, v: np.ndarray, vmax: np.ndarray, limits: JointLim
     return np.clip(v, -vmax, vmax)
 
 
-def _arrays(p0, v0, p1, v1, vmax, amax):
-    arrs = [np.asarray(x, dtype=float) for x in (p0, v0, p1, v1, vmax, amax)]
+def _arrays(p0: npt.ArrayLike, v0: npt.ArrayLike, p1: npt.ArrayLike, v1: npt.ArrayLike, vmax: npt.ArrayLike,
+            amax: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    given = [np.asarray(x, dtype=float) for x in (p0, v0, p1, v1, vmax, amax)]
     try:
-        arrs = np.broadcast_arrays(*arrs)
+        arrs = np.broadcast_arrays(*given)
     except ValueError as exc:
-        shapes = ", ".join(str(a.shape) for a in arrs)
+        shapes = ", ".join(str(a.shape) for a in given)
         raise SteeringError(f"inputs do not broadcast: shapes {shapes}") from exc
-    for name, a in zip(("p0", "v0", "p1", "v1", "vmax", "amax"), arrs):
+    for name, a in zip(("p0", "v0", "p1", "v1", "vmax", "amax"), arrs, strict=True):
         _check_finite(name, a)
-    p0, v0, p1, v1, vmax, amax = arrs
-    for name, a in (("vmax", vmax), ("amax", amax)):
+    p0a, v0a, p1a, v1a, vmaxa, amaxa = arrs
+    for name, a in (("vmax", vmaxa), ("amax", amaxa)):
         bad = np.argwhere(np.atleast_1d(a) <= 0)
         if bad.size:
             idx = tuple(int(k) for k in bad[0]) if a.ndim else ()
             raise SteeringError(f"{name}{list(idx)} = {a[idx]} must be > 0")
-    v0 = _check_velocity("v0", v0, vmax)
-    v1 = _check_velocity("v1", v1, vmax)
-    return p0, v0, p1, v1, vmax, amax
+    v0a = _check_velocity("v0", v0a, vmaxa)
+    v1a = _check_velocity("v1", v1a, vmaxa)
+    return p0a, v0a, p1a, v1a, vmaxa, amaxa
 
 
-def _scalar_or_array(x: np.ndarray):
+def _scalar_or_array(x: np.ndarray) -> float | np.ndarray:
     return float(x) if x.ndim == 0 else x
 
 
-def min_time(p0, v0, p1, v1, vmax, amax):
+def min_time(p0: npt.ArrayLike, v0: npt.ArrayLike, p1: npt.ArrayLike, v1: npt.ArrayLike, vmax: npt.ArrayLike,
+             amax: npt.ArrayLike) -> float | np.ndarray:
     """Minimum time [s] from (p0 [rad], v0 [rad/s]) to (p1, v1) with |v| <= vmax, |a| <= amax.
 
     Broadcasts over numpy arrays (eqs. 1-7, corrected). Raises :class:`SteeringError` on non-finite
     input, non-positive limits or ``|v| > vmax``. Returns a float for scalar input.
     """
-    p0, v0, p1, v1, vmax, amax = _arrays(p0, v0, p1, v1, vmax, amax)
-    return _scalar_or_array(min_time_core(p1 - p0, v0, v1, vmax, amax))
+    p0a, v0a, p1a, v1a, vmaxa, amaxa = _arrays(p0, v0, p1, v1, vmax, amax)
+    return _scalar_or_array(min_time_core(p1a - p0a, v0a, v1a, vmaxa, amaxa))
 
 
-def infeasible_interval(p0, v0, p1, v1, vmax, amax):
+def infeasible_interval(p0: npt.ArrayLike, v0: npt.ArrayLike, p1: npt.ArrayLike, v1: npt.ArrayLike,
+                        vmax: npt.ArrayLike, amax: npt.ArrayLike
+                        ) -> tuple[float | np.ndarray, float | np.ndarray]:
     """Open interval (lo, hi) [s] of durations > the minimum time with no bounded profile (nan if none)."""
-    p0, v0, p1, v1, vmax, amax = _arrays(p0, v0, p1, v1, vmax, amax)
-    lo, hi = infeasible_core(p1 - p0, v0, v1, vmax, amax)
+    p0a, v0a, p1a, v1a, vmaxa, amaxa = _arrays(p0, v0, p1, v1, vmax, amax)
+    lo, hi = infeasible_core(p1a - p0a, v0a, v1a, vmaxa, amaxa)
     return _scalar_or_array(lo), _scalar_or_array(hi)
 
 
-def _states(start: JointState, goal: JointState, limits: JointLimits):
+def _states(start: JointState, goal: JointState, limits: JointLimits
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     if not isinstance(start, JointState) or not isinstance(goal, JointState):
         raise SteeringError("start and goal must be JointState values")
     if not isinstance(limits, JointLimits):
@@ -120,7 +134,8 @@ def sync_time(start: JointState, goal: JointState, limits: JointLimits) -> float
     return float(sync_core(t_min, lo, hi))
 
 
-def goto_time(q0, v0, q1, v1, limits: JointLimits, synchronised: bool = True) -> np.ndarray:
+def goto_time(q0: npt.ArrayLike, v0: npt.ArrayLike, q1: npt.ArrayLike, v1: npt.ArrayLike, limits: JointLimits,
+              synchronised: bool = True) -> np.ndarray:
     """Go-to time [s] from each row of (q0, v0) to each row of (q1, v1), in one vectorised call.
 
     Args:
@@ -135,7 +150,7 @@ def goto_time(q0, v0, q1, v1, limits: JointLimits, synchronised: bool = True) ->
     """
     n = limits.dof
     arrs = [np.asarray(x, dtype=float) for x in (q0, v0, q1, v1)]
-    for name, a in zip(("q0", "v0", "q1", "v1"), arrs):
+    for name, a in zip(("q0", "v0", "q1", "v1"), arrs, strict=True):
         if a.ndim not in (1, 2) or a.shape[-1] != n:
             raise SteeringError(f"{name} has shape {a.shape}, expected (N, {n}) or ({n},)")
         # A sum is finite when every term is (cheap, no temporary); locate the culprit only if not
@@ -150,8 +165,8 @@ def goto_time(q0, v0, q1, v1, limits: JointLimits, synchronised: bool = True) ->
         raise SteeringError("q0, v0, q1, v1 do not broadcast: shapes "
                             + ", ".join(str(a.shape) for a in arrs)) from exc
     # Chunked (n, m) kernel; one-state sides stay (1, n) rows and are broadcast (see steering.batch).
-    rows = [a.reshape(-1, n) for a in arrs]
-    t = goto_batch(*rows, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
+    q0r, v0r, q1r, v1r = (a.reshape(-1, n) for a in arrs)
+    t = goto_batch(q0r, v0r, q1r, v1r, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
     return t.reshape(shape)
 
 
@@ -198,12 +213,13 @@ def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration:
     return (_segment_small if small else _segment_from_profiles)(p0, v0, p1, v1, prof, T)
 
 
-def _segment_small(p0, v0, p1, v1, prof, T: float) -> Segment:
+def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
+                   T: float) -> Segment:
     """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas, DoF by DoF)."""
     t1s, t2s, a1s, a3s = prof.t1.tolist(), prof.t2.tolist(), prof.a1.tolist(), prof.a3.tolist()
     raw = sorted({min(max(x, 0.0), T) for x in [0.0, T, *t1s, *t2s]})
     tol = 1e-13 * max(T, 1.0)
-    cuts = [raw[0]] + [b for a, b in zip(raw[:-1], raw[1:]) if b - a > tol]
+    cuts = [raw[0]] + [b for a, b in zip(raw[:-1], raw[1:], strict=True) if b - a > tol]
     cuts[-1] = T
     if len(cuts) < 2:
         cuts = [0.0, T]
@@ -227,7 +243,8 @@ def _segment_small(p0, v0, p1, v1, prof, T: float) -> Segment:
     return Segment(np.array(cuts), coeffs, order=2)
 
 
-def _segment_from_profiles(p0, v0, p1, v1, prof, T: float) -> Segment:
+def _segment_from_profiles(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
+                           T: float) -> Segment:
     """Quadratic pieces on the union of every DoF's switch times."""
     cuts = np.concatenate(([0.0, T], prof.t1, prof.t2))
     cuts = np.unique(np.clip(cuts, 0.0, T))

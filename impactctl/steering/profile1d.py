@@ -13,12 +13,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 #: Relative tolerance on velocities used to accept a profile branch that rounding made slightly invalid.
 _VTOL = 1e-12
 
 
-def min_time_core(d, v0, v1, vmax, amax, precise: bool = True) -> np.ndarray:
+def min_time_core(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
+                  precise: bool = True) -> np.ndarray:
     """Minimum time [s] of the bang(-coast)-bang profile (eqs. 1-7, corrected), branch-free.
 
     Eq. (1): the first acceleration has sign ``s = sgn(d - dq_acc)`` with ``dq_acc = (v0+v1)|v1-v0|/(2amax)``
@@ -58,7 +60,7 @@ def min_time_core(d, v0, v1, vmax, amax, precise: bool = True) -> np.ndarray:
     return np.maximum((g[0] + g[1]) / amax + coast, 0.0)
 
 
-def interval_mask(d, v0, v1, amax) -> np.ndarray:
+def interval_mask(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, amax: np.ndarray) -> np.ndarray:
     """Where a DoF has an infeasible interval (see :func:`infeasible_core`)."""
     s = np.copysign(1.0, v0 + v1)
     u0, u1, e = s * v0, s * v1, s * d
@@ -67,7 +69,8 @@ def interval_mask(d, v0, v1, amax) -> np.ndarray:
             & (e < (u0 * u0 + u1 * u1) / two_a))
 
 
-def infeasible_core(d, v0, v1, vmax, amax) -> tuple[np.ndarray, np.ndarray]:
+def infeasible_core(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, amax: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Open interval ``(lo, hi)`` [s] of durations for which no bounded profile exists (nan where none).
 
     Mirror so that ``u0 + u1 >= 0`` (``u = s v``, ``e = s d``). The smallest displacement reachable in time
@@ -95,7 +98,7 @@ def infeasible_core(d, v0, v1, vmax, amax) -> tuple[np.ndarray, np.ndarray]:
     return np.where(has, lo, np.nan), np.where(has, hi, np.nan)
 
 
-def sync_batch(d, v0, v1, vmax, amax) -> np.ndarray:
+def sync_batch(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> np.ndarray:
     """Synchronised minimum time of each column of (n, N) arrays (``vmax``, ``amax`` shape (n, 1)).
 
     Infeasible intervals are rare, so they are computed only for the columns that have one. This is
@@ -145,7 +148,8 @@ class Profile1D:
     feasible: np.ndarray
 
 
-def fixed_time_core(d, v0, v1, vmax, amax, T, *, rtol: float = 1e-7) -> Profile1D:
+def fixed_time_core(d: npt.ArrayLike, v0: npt.ArrayLike, v1: npt.ArrayLike, vmax: npt.ArrayLike,
+                    amax: npt.ArrayLike, T: npt.ArrayLike, *, rtol: float = 1e-7) -> Profile1D:
     """Minimum-acceleration profile of duration ``T`` [s] for each DoF.
 
     Candidates (the valid one with the smallest |a| wins):
@@ -217,8 +221,8 @@ def fixed_time_core(d, v0, v1, vmax, amax, T, *, rtol: float = 1e-7) -> Profile1
     return Profile1D(t1, t2, a1, a3, T, feasible)
 
 
-def profile_state(p0, v0, p1, v1, prof: Profile1D, t, t_phase=None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def profile_state(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
+                  t: np.ndarray, t_phase: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity and acceleration of ``prof`` at times ``t`` [s] (broadcast with the profile).
 
     Phase 1 is integrated forward from ``(p0, v0)``, phase 3 backward from ``(p1, v1)`` so the end state is
@@ -241,7 +245,8 @@ def profile_state(p0, v0, p1, v1, prof: Profile1D, t, t_phase=None
     return q, v, a
 
 
-def fixed_time_scalar(d, v0, v1, vmax, amax, T: float, *, rtol: float = 1e-7) -> Profile1D:
+def fixed_time_scalar(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
+                      T: float, *, rtol: float = 1e-7) -> Profile1D:
     """:func:`fixed_time_core` for one steer (a few DoF), in plain floats: the same candidates and
     tests, DoF by DoF, without numpy's per-call overhead on tiny arrays (the planner's inner loop)."""
     n = len(d)
@@ -295,7 +300,8 @@ def fixed_time_scalar(d, v0, v1, vmax, amax, T: float, *, rtol: float = 1e-7) ->
                      np.full(n, T), np.array(feas))
 
 
-def profile_extrema(p0, v0, p1, v1, prof: Profile1D) -> tuple[np.ndarray, np.ndarray]:
+def profile_extrema(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Analytic (min, max) position of each DoF's profile: end points, phase boundaries, and the
     stationary points of the two parabolic phases (phase 1 forward from p0, phase 3 backward from p1)."""
     n = len(p0)

@@ -8,6 +8,8 @@ test oracle of :mod:`impactctl.steering.dimit`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from impactctl.errors import SteeringError
@@ -15,13 +17,17 @@ from impactctl.steering.dimit import POS_ATOL, VEL_RTOL, _states
 from impactctl.steering.trajectory import Segment
 from impactctl.types import JointLimits, JointState
 
+if TYPE_CHECKING:  # ruckig ships no type information: these are Any to mypy, names for the reader
+    from ruckig import InputParameter, Ruckig
+    from ruckig import Trajectory as RuckigTrajectory
+
 #: Phase boundaries closer than this [s] are merged.
 _T_MERGE = 1e-12
 
-_SOLVERS: dict[int, tuple] = {}
+_SOLVERS: dict[int, tuple[Ruckig, InputParameter, RuckigTrajectory]] = {}
 
 
-def _solver(n: int):
+def _solver(n: int) -> tuple[Ruckig, InputParameter, RuckigTrajectory]:
     """One Ruckig, InputParameter, Trajectory triple per DoF count (built once, reused)."""
     if n not in _SOLVERS:
         from ruckig import InputParameter, Ruckig, Trajectory
@@ -29,7 +35,8 @@ def _solver(n: int):
     return _SOLVERS[n]
 
 
-def _calculate(start: JointState, goal: JointState, limits: JointLimits, jerk: bool):
+def _calculate(start: JointState, goal: JointState, limits: JointLimits, jerk: bool
+               ) -> RuckigTrajectory | None:
     """Run Ruckig; returns its Trajectory, or None when it finds no trajectory."""
     from ruckig import Result
 
@@ -74,7 +81,7 @@ def min_time(start: JointState, goal: JointState, limits: JointLimits, jerk: boo
     return float("inf") if traj is None else float(traj.duration)
 
 
-def _breaks(traj) -> np.ndarray:
+def _breaks(traj: RuckigTrajectory) -> np.ndarray:
     """Union of every DoF's phase boundaries: pre-brake, the 7 phases, post-profile."""
     T = float(traj.duration)
     cuts = [0.0, T]
@@ -90,7 +97,7 @@ def _breaks(traj) -> np.ndarray:
     return c if c.size >= 2 else np.array([0.0, T])
 
 
-def _to_segment(traj, jerk: bool, j_max=None) -> Segment:
+def _to_segment(traj: RuckigTrajectory, jerk: bool, j_max: np.ndarray | None = None) -> Segment:
     """Cubic pieces: (p, v, a) at each piece start from ``at_time``, jerk from the acceleration at its middle."""
     b = _breaks(traj)
     starts, ends = b[:-1], b[1:]

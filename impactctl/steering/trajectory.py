@@ -9,12 +9,12 @@ DIMIT segments have quadratic pieces (``order=2``: q, qd continuous), Ruckig seg
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import SteeringError
 from impactctl.types import JointState
@@ -25,7 +25,8 @@ TIME_ATOL = 1e-9
 JOIN_RTOL = 1e-9
 
 
-def _eval(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t):
+def _eval(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t: float | np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if np.ndim(t) == 0:  # one time: the 1 kHz tracker's hot path, without array bookkeeping
         return _eval_scalar(breaks, coeffs, duration, float(t))
     t = np.asarray(t, dtype=float)
@@ -45,7 +46,8 @@ def _eval(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t):
     return q, qd, qdd
 
 
-def _eval_scalar(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t: float):
+def _eval_scalar(breaks: np.ndarray, coeffs: np.ndarray, duration: float, t: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if not math.isfinite(t):
         raise SteeringError("time contains non-finite values")
     if t < -TIME_ATOL or t > duration + TIME_ATOL:
@@ -124,7 +126,8 @@ class Segment:
         object.__setattr__(self, "coeffs", c)
 
     @staticmethod
-    def constant(q, qd=None, qdd=None, order: int = 2) -> "Segment":
+    def constant(q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
+                 order: int = 2) -> Segment:
         """A zero-duration segment at state (q, qd, qdd) (the steer between equal states)."""
         q = np.asarray(q, dtype=float)
         qd = np.zeros_like(q) if qd is None else np.asarray(qd, dtype=float)
@@ -141,7 +144,7 @@ class Segment:
     def dof(self) -> int:
         return int(self.coeffs.shape[1])
 
-    def at_time(self, t):
+    def at_time(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, qd, qdd) at time(s) ``t`` [s]; shape (n,) for scalar t, (len(t), n) for arrays."""
         return _eval(self.breaks, self.coeffs, self.duration, t)
 
@@ -157,7 +160,8 @@ class Segment:
     def end_state(self) -> JointState:
         return self.state_at(self.duration)
 
-    def sample(self, dt: float, include_end: bool = True):
+    def sample(self, dt: float, include_end: bool = True
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, Q, QD, QDD) on the grid 0, dt, 2dt, ... (plus the end time if ``include_end``)."""
         t = _sample_times(self.duration, dt, include_end)
         return (t, *self.at_time(t))
@@ -166,7 +170,7 @@ class Segment:
         """Analytic (min (n,), max (n,)) position over the whole segment [rad]."""
         return _extrema(self.breaks, self.coeffs)
 
-    def sub(self, t0: float, t1: float) -> "Segment":
+    def sub(self, t0: float, t1: float) -> Segment:
         """The piece between ``t0`` and ``t1`` [s], re-based to start at 0."""
         t0, t1 = float(t0), float(t1)
         if not (-TIME_ATOL <= t0 <= t1 + TIME_ATOL and t1 <= self.duration + TIME_ATOL):
@@ -188,7 +192,7 @@ class Segment:
         return {"order": self.order, "breaks": self.breaks.tolist(), "coeffs": self.coeffs.tolist()}
 
     @staticmethod
-    def from_dict(d: dict) -> "Segment":
+    def from_dict(d: dict) -> Segment:
         try:
             return Segment(np.asarray(d["breaks"], float), np.asarray(d["coeffs"], float), int(d["order"]))
         except (KeyError, TypeError, ValueError) as exc:
@@ -209,7 +213,7 @@ class Trajectory:
         segs = tuple(self.segments)
         if not segs or not all(isinstance(s, Segment) for s in segs):
             raise SteeringError("a Trajectory needs at least one Segment")
-        for i, (a, b) in enumerate(zip(segs[:-1], segs[1:])):
+        for i, (a, b) in enumerate(zip(segs[:-1], segs[1:], strict=True)):
             if a.dof != b.dof:
                 raise SteeringError(f"segment {i + 1} has {b.dof} DoF, segment {i} has {a.dof}")
             qa, va, aa = a.at_time(a.duration)
@@ -224,7 +228,7 @@ class Trajectory:
     @cached_property
     def _pp(self) -> tuple[np.ndarray, np.ndarray]:
         offs = self.segment_starts
-        breaks = [np.array([0.0])] + [s.breaks[1:] + o for s, o in zip(self.segments, offs)]
+        breaks = [np.array([0.0])] + [s.breaks[1:] + o for s, o in zip(self.segments, offs, strict=True)]
         return np.concatenate(breaks), np.concatenate([s.coeffs for s in self.segments])
 
     @cached_property
@@ -244,7 +248,7 @@ class Trajectory:
     def order(self) -> int:
         return 3 if all(s.order == 3 for s in self.segments) else 2
 
-    def at_time(self, t):
+    def at_time(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, qd, qdd) at time(s) ``t`` [s]; shape (n,) for scalar t, (len(t), n) for arrays."""
         b, c = self._pp
         return _eval(b, c, self.duration, t)
@@ -261,7 +265,8 @@ class Trajectory:
     def end_state(self) -> JointState:
         return self.segments[-1].end_state
 
-    def sample(self, dt: float, include_end: bool = True):
+    def sample(self, dt: float, include_end: bool = True
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, Q, QD, QDD) on the grid 0, dt, 2dt, ... (plus the end time if ``include_end``)."""
         t = _sample_times(self.duration, dt, include_end)
         return (t, *self.at_time(t))
@@ -270,19 +275,19 @@ class Trajectory:
         """Analytic (min (n,), max (n,)) position over the whole trajectory [rad]."""
         return _extrema(*self._pp)
 
-    def append(self, other: "Segment | Trajectory") -> "Trajectory":
+    def append(self, other: Segment | Trajectory) -> Trajectory:
         """A new trajectory: this one followed by ``other`` (must start where this one ends)."""
         more = (other,) if isinstance(other, Segment) else tuple(other.segments)
         return Trajectory(self.segments + more)
 
     @staticmethod
-    def concat(*parts: "Segment | Trajectory") -> "Trajectory":
+    def concat(*parts: Segment | Trajectory) -> Trajectory:
         segs: list[Segment] = []
         for p in parts:
             segs.extend([p] if isinstance(p, Segment) else p.segments)
         return Trajectory(tuple(segs))
 
-    def sub(self, t0: float, t1: float) -> "Trajectory":
+    def sub(self, t0: float, t1: float) -> Trajectory:
         """The part between ``t0`` and ``t1`` [s] as a new trajectory starting at time 0."""
         T = self.duration
         if not (-TIME_ATOL <= t0 <= t1 + TIME_ATOL and t1 <= T + TIME_ATOL):
@@ -290,7 +295,7 @@ class Trajectory:
         t0 = min(max(float(t0), 0.0), T)
         t1 = min(max(float(t1), t0), T)
         out = []
-        for s, o in zip(self.segments, self.segment_starts):
+        for s, o in zip(self.segments, self.segment_starts, strict=True):
             a, b = max(t0, o), min(t1, o + s.duration)
             if b > a:
                 out.append(s.sub(a - o, b - o))
@@ -305,7 +310,7 @@ class Trajectory:
         return {"segments": [s.to_dict() for s in self.segments]}
 
     @staticmethod
-    def from_dict(d: dict) -> "Trajectory":
+    def from_dict(d: dict) -> Trajectory:
         try:
             segs = d["segments"]
         except (KeyError, TypeError) as exc:
@@ -318,10 +323,10 @@ class Trajectory:
             arrays[f"breaks_{i}"] = s.breaks
             arrays[f"coeffs_{i}"] = s.coeffs
             arrays[f"order_{i}"] = np.array(s.order)
-        np.savez(path, **arrays)
+        np.savez(path, allow_pickle=True, **arrays)  # the default, explicit: **arrays then only fills **kwds
 
     @staticmethod
-    def load_npz(path: str | Path) -> "Trajectory":
+    def load_npz(path: str | Path) -> Trajectory:
         with np.load(path) as z:
             try:
                 n = int(z["n_segments"])

@@ -32,7 +32,8 @@ def bench(cell_name: str, duration: float = 3.0, skip: bool = True):
     total = time.perf_counter() - t0
     tr = res.steps[0].tracking
     print(f"{cell_name:10s} skip_unconstrained={skip!s:5s}: {res.ticks_per_s:7.0f} ticks/s "
-          f"({res.real_time_factor:.2f}x real time; {res.ticks / res.cpu_time_s:.0f} ticks per CPU s; QP solved on {res.qp_solves}/{res.ticks} ticks; "
+          f"({res.real_time_factor:.2f}x real time; {res.ticks / res.cpu_time_s:.0f} ticks per CPU s; "
+          f"QP solved on {res.qp_solves}/{res.ticks} ticks; "
           f"with world build {total:.2f} s)  |e_q| <= {tr.max_position_error_rad:.2e} rad, "
           f"|e_qd| <= {tr.max_velocity_error_rad_s:.2e} rad/s")
     return res

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from impactctl.steering import dimit
-from impactctl.types import JointLimits
 from impactctl.steering.profile1d import fixed_time_core, profile_state
+from impactctl.types import JointLimits
 
 from .conftest import random_1dof, ruckig_durations
 

@@ -141,7 +141,9 @@ def test_position_limits_reject(panda):
 
 
 def test_direction_reversal_7dof(panda):
-    q = np.zeros(7); q[3] = -1.5; q[5] = 1.5
+    q = np.zeros(7)
+    q[3] = -1.5
+    q[5] = 1.5
     s, g = JointState(q, np.r_[1.0, np.zeros(6)]), JointState(q - np.r_[0.5, np.zeros(6)], np.zeros(7))
     seg = dimit.steer(s, g, panda)
     _, Q, QD, _ = seg.sample(1e-3)
@@ -159,14 +161,16 @@ def test_min_time_bad_input(bad, match):
 
 
 def test_steer_bad_input_names_joint(panda):
-    v = np.zeros(7); v[4] = 3.0
+    v = np.zeros(7)
+    v[4] = 3.0
     with pytest.raises(SteeringError, match=r"joint 4.*velocity limit|velocity limit.*joint 4"):
         dimit.steer(JointState(np.zeros(7), v), JointState(np.zeros(7)), panda)
     with pytest.raises(SteeringError, match="6 joints"):
         dimit.steer(JointState(np.zeros(6)), JointState(np.zeros(7)), panda)
     with pytest.raises(SteeringError, match="shape"):
         dimit.goto_time(np.zeros((3, 6)), np.zeros((3, 6)), np.zeros(7), np.zeros(7), panda)
-    q = np.zeros((3, 7)); q[1, 2] = np.nan
+    q = np.zeros((3, 7))
+    q[1, 2] = np.nan
     with pytest.raises(SteeringError, match="not finite"):
         dimit.goto_time(q, np.zeros((3, 7)), np.zeros(7), np.zeros(7), panda)
     with pytest.raises(SteeringError):
@@ -174,7 +178,8 @@ def test_steer_bad_input_names_joint(panda):
 
 
 def test_goto_time_inf_when_velocity_exceeds(panda):
-    v = np.zeros((2, 7)); v[1, 0] = 5.0
+    v = np.zeros((2, 7))
+    v[1, 0] = 5.0
     T = dimit.goto_time(np.zeros((2, 7)), v, np.full(7, 0.1), np.zeros(7), panda)
     assert np.isfinite(T[0]) and np.isinf(T[1])
 
@@ -183,8 +188,14 @@ def test_scalar_steer_path_equals_the_vectorised_one(panda):
     """steer() computes small problems DoF by DoF in floats: same profiles and extrema as the vectorised
     kernels (fixed_time_core, Segment.position_extrema) on random 7-DoF cases, including rejected ones."""
     from impactctl.steering.dimit import _segment_from_profiles
-    from impactctl.steering.profile1d import (fixed_time_core, fixed_time_scalar, infeasible_core,
-                                              min_time_core, profile_extrema, sync_core)
+    from impactctl.steering.profile1d import (
+        fixed_time_core,
+        fixed_time_scalar,
+        infeasible_core,
+        min_time_core,
+        profile_extrema,
+        sync_core,
+    )
 
     rng = np.random.default_rng(11)
     lim = panda

@@ -87,7 +87,8 @@ def test_non_finite_and_huge_inputs(panda):
     rng = np.random.default_rng(23)
     q0, v0, q1, v1 = _random(rng, 50)
     for bad in (np.nan, np.inf, -np.inf):
-        v = v0.copy(); v[17, 3] = bad
+        v = v0.copy()
+        v[17, 3] = bad
         with pytest.raises(SteeringError, match=r"v0\[17, 3\].*not finite"):
             dimit.goto_time(q0, v, q1[0], v1[0], panda)
     q = np.full((4, 7), 1e308)  # the sum overflows, every value is finite: no error
@@ -110,5 +111,5 @@ def test_threads_do_not_share_buffers(panda):
         t.start()
     for t in threads:
         t.join()
-    for g, w in zip(got, want):
+    for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)

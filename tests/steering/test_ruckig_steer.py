@@ -65,7 +65,8 @@ def test_ruckig_needs_jerk_limits():
     lim = JointLimits(Q_MIN, Q_MAX, V_MAX, A_MAX)
     with pytest.raises(SteeringError, match="j_max"):
         ruckig_.steer(JointState(np.zeros(7)), JointState(np.full(7, 0.1)), lim)
-    qdd = np.zeros(7); qdd[2] = 50.0
+    qdd = np.zeros(7)
+    qdd[2] = 50.0
     with pytest.raises(SteeringError, match="acceleration limit"):
         ruckig_.min_time(JointState(np.zeros(7), None, qdd), JointState(np.zeros(7)),
                          JointLimits(Q_MIN, Q_MAX, V_MAX, A_MAX, J_MAX))

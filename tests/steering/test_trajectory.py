@@ -13,7 +13,7 @@ def _chain(panda, rng, k=4):
     for _ in range(k):
         q = states[-1].q + rng.uniform(-0.3, 0.3, 7)
         states.append(JointState(q, rng.uniform(-0.5, 0.5, 7)))
-    segs = [dimit.steer(a, b, panda) for a, b in zip(states[:-1], states[1:])]
+    segs = [dimit.steer(a, b, panda) for a, b in zip(states[:-1], states[1:], strict=True)]
     assert all(s is not None for s in segs)
     return Trajectory(tuple(segs)), states
 
@@ -24,7 +24,7 @@ def test_chain_continuity_and_states(panda):
     t, Q, QD, QDD = traj.sample(1e-3)
     assert Q.shape == (t.size, 7) and t[-1] == traj.duration
     np.testing.assert_allclose(traj.end_state.q, states[-1].q, atol=1e-9)
-    for off, st in zip(np.cumsum([s.duration for s in traj.segments]), states[1:]):
+    for off, st in zip(np.cumsum([s.duration for s in traj.segments]), states[1:], strict=True):
         np.testing.assert_allclose(traj.state_at(off).q, st.q, atol=1e-9)
         np.testing.assert_allclose(traj.state_at(off).qd, st.qd, atol=1e-9)
     # velocity continuous on the 1 kHz grid: |dqd| <= amax dt
@@ -48,7 +48,7 @@ def test_sub_trajectory(panda):
     sub = traj.sub(t0, t1)
     assert sub.duration == pytest.approx(t1 - t0)
     for t in np.linspace(0, sub.duration, 37):
-        for x, y in zip(sub.at_time(t), traj.at_time(t + t0)):
+        for x, y in zip(sub.at_time(t), traj.at_time(t + t0), strict=True):
             np.testing.assert_allclose(x, y, atol=1e-10)
     assert traj.sub(t0, t0).duration == 0.0
 
@@ -76,7 +76,7 @@ def test_serialisation_roundtrip(panda, tmp_path):
     back2 = Trajectory.load_npz(tmp_path / "t.npz")
     t = np.linspace(0, traj.duration, 101)
     for other in (back, back2):
-        for x, y in zip(other.at_time(t), traj.at_time(t)):
+        for x, y in zip(other.at_time(t), traj.at_time(t), strict=True):
             np.testing.assert_array_equal(x, y)
     with pytest.raises(SteeringError):
         Trajectory.from_dict({"segments": [{"breaks": [0, 1], "coeffs": [[[0, 1, 0]]], "order": 2}]})

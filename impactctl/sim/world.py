@@ -375,7 +375,10 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
         p.changeDynamics(body, -1, localInertiaDiagonal=inertia.tolist(),
                          lateralFriction=float(check_finite("friction", obj.friction)),
                          restitution=float(check_finite("restitution", obj.restitution)),
-                         linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+                         linearDamping=0.0, angularDamping=0.0,
+                         # a parcel at rest sleeps (its contacts are not solved every tick) until something
+                         # touches it: the cost of a tick stays flat in the number of resting parcels
+                         activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
         world.objects[name] = body
         ostate = initial.objects.get(name) if initial is not None else None
         if ostate is not None:

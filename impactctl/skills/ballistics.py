@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import ImpactError, UnreachableTarget
 from impactctl.spatial import GRAVITY
@@ -20,7 +21,7 @@ from impactctl.spatial import GRAVITY
 G = GRAVITY  # [m/s^2] (impactctl.spatial.GRAVITY, kept under its Eq. 9 name)
 
 
-def _vec3(name: str, value) -> np.ndarray:
+def _vec3(name: str, value: npt.ArrayLike) -> np.ndarray:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (3,):
         raise ImpactError(f"{name} has shape {arr.shape}, expected (3,)")
@@ -29,7 +30,7 @@ def _vec3(name: str, value) -> np.ndarray:
     return arr
 
 
-def _scalar(name: str, value, positive: bool = False) -> float:
+def _scalar(name: str, value: float, positive: bool = False) -> float:
     x = float(value)
     if not np.isfinite(x) or (positive and x <= 0):
         raise ImpactError(f"{name} = {x} must be a finite{' positive' if positive else ''} number")
@@ -37,7 +38,7 @@ def _scalar(name: str, value, positive: bool = False) -> float:
 
 
 # ---------------------------------------------------------------------------------------------- eq. 9
-def landing_time(p0, v0, z_target: float, g: float = G) -> float | None:
+def landing_time(p0: npt.ArrayLike, v0: npt.ArrayLike, z_target: float, g: float = G) -> float | None:
     """Time [s] at which the CoM descends through ``z_target`` [m], or None if it never does.
 
     Eq. 9 (corrected): z(t) = -1/2 g t^2 + v_z t + z0 = z_target has the roots
@@ -70,7 +71,8 @@ def landing_times(p0: np.ndarray, v0: np.ndarray, z_target: float, g: float = G)
     return np.where(t > 0.0, t, np.nan)
 
 
-def ballistic_state(p0, v0, t, g: float = G) -> tuple[np.ndarray, np.ndarray]:
+def ballistic_state(p0: npt.ArrayLike, v0: npt.ArrayLike, t: npt.ArrayLike,
+                    g: float = G) -> tuple[np.ndarray, np.ndarray]:
     """CoM position [m] and velocity [m/s] at time(s) ``t`` [s] after release (eq. 9).
 
     ``t`` may be a scalar (returns shapes (3,)) or an array of n times (returns shapes (n, 3)).
@@ -98,7 +100,7 @@ class Landing:
     velocity: np.ndarray
 
 
-def landing(p0, v0, z_target: float, g: float = G) -> Landing:
+def landing(p0: npt.ArrayLike, v0: npt.ArrayLike, z_target: float, g: float = G) -> Landing:
     """The landing (CoM descending through ``z_target``) of a release at ``p0`` [m] with ``v0`` [m/s].
 
     Raises:
@@ -110,7 +112,7 @@ def landing(p0, v0, z_target: float, g: float = G) -> Landing:
         t_apex = max(float(v0[2]) / g, 0.0)
         apex, _ = ballistic_state(p0, v0, t_apex, g)
         raise UnreachableTarget(f"the object never descends through z = {z_target:.3f} m "
-                                f"(its highest point is z = {apex[2]:.3f} m)", closest=apex)
+                                f"(its highest point is z = {apex[2]:.3f} m)", closest=apex.tolist())
     p, v = ballistic_state(p0, v0, t, g)
     return Landing(t, p, v)
 
@@ -199,7 +201,8 @@ def _free_body_rhs(state: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     ])
 
 
-def rigid_body_orientation(orientation0, omega0_world, inertia_body_principal, t: float,
+def rigid_body_orientation(orientation0: npt.ArrayLike, omega0_world: npt.ArrayLike,
+                           inertia_body_principal: npt.ArrayLike, t: float,
                            steps: int = 200) -> RigidBodyState:
     """Orientation of a torque-free rigid body after ``t`` [s] (eq. 10, RK4 with ``steps`` steps).
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 
@@ -37,6 +37,8 @@ if TYPE_CHECKING:  # heavy imports only for type checkers
     from impactctl.taskfile import TaskFile
 
 Event = Literal["attach", "release", "impact", "contact", "lift"]
+#: The step model a skill plans (``Skill[TossStep]`` plans ``TossStep`` steps).
+StepT = TypeVar("StepT", bound=StepModel)
 
 
 @dataclass(frozen=True)
@@ -164,21 +166,22 @@ class SkillContext:
     checker: Callable[[], Any] | None = None
 
 
-class Skill(ABC):
-    """A skill plugin. Subclasses set ``name``, ``summary`` and ``Step`` (their pydantic step model), and
-    ``outcome_fields``; they override ``monitor``/``judge``/``summarize`` when they measure an outcome."""
+class Skill(ABC, Generic[StepT]):
+    """A skill plugin. Subclasses set ``name``, ``summary`` and ``Step`` (their pydantic step model, also the
+    type parameter: ``class TossSkill(Skill[TossStep])``), and ``outcome_fields``; they override
+    ``monitor``/``judge``/``summarize`` when they measure an outcome."""
 
     name: ClassVar[str]
     summary: ClassVar[str]
     Step: ClassVar[type[StepModel]]
     outcome_fields: ClassVar[OutcomeFields] = OutcomeFields()
 
-    def check(self, step: StepModel, task: TaskFile) -> list[StepIssue]:
+    def check(self, step: StepT, task: TaskFile) -> list[StepIssue]:
         """Physics checks that need no planning (run by ``impactctl validate``). Default: none."""
         return []
 
     @abstractmethod
-    def plan(self, step: StepModel, ctx: SkillContext) -> SkillPlan:
+    def plan(self, step: StepT, ctx: SkillContext) -> SkillPlan:
         """Compute the step's via-points, retreat and predicted outcome.
 
         Raises:

@@ -52,7 +52,7 @@ def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_posit
                           tool_speed_limit=tool_speed_limit)
 
 
-class BoxSkill(Skill):
+class BoxSkill(Skill[BoxStep]):
     name = "box"
     summary = "tilt a resting parcel about its far bottom edge with one impulse (paper sec. VI)"
     Step = BoxStep
@@ -103,7 +103,7 @@ class BoxSkill(Skill):
             sols += arm.ik(matrix_to_se3(transform(R, M)), ctx.rng, n_solutions=3, q_seed=q_now)
         if not sols:
             raise UnreachableTarget(f"arm {step.robot} cannot place its tool at M = {np.round(M, 3).tolist()} "
-                                    f"pushing along {np.round(u, 3).tolist()}", closest=M,
+                                    f"pushing along {np.round(u, 3).tolist()}", closest=M.tolist(),
                                     hint="move the parcel into the arm's reach or change push_direction")
         # Tool velocity: the contact point's full post-impact velocity v_M+ (sticking pad) if the arm can
         # produce it; otherwise only its normal component (l w+ along u): with a frictionless pad the
@@ -123,7 +123,7 @@ class BoxSkill(Skill):
         else:
             raise UnreachableTarget(f"arm {step.robot} cannot hit {step.object} at M = {np.round(M, 3).tolist()} "
                                     f"with v = {np.round(v_M, 3).tolist()} m/s (nor with its normal component "
-                                    f"{v_M @ u:.3f} m/s): {reasons[-1]}", closest=M,
+                                    f"{v_M @ u:.3f} m/s): {reasons[-1]}", closest=M.tolist(),
                                     hint="move the parcel farther from the arm's base or change push_direction")
         cands.sort(key=lambda c: float(np.linalg.norm(c.q - q_now)))
         cands = cands[:n_max]

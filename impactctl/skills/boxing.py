@@ -170,10 +170,12 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     I_c = np.asarray(inertia_com, float)
     if I_c.shape == (3,):
         I_c = np.diag(I_c)
-    scalars = {"mass": mass, "friction": friction, "restitution": restitution,
+    scalars: dict[str, float] = {"mass": mass, "friction": friction, "restitution": restitution,
                "impact_height_ratio": impact_height_ratio, "energy_margin": energy_margin, "tilt": tilt,
                "impact_duration": impact_duration, "g": g}
-    for name, arr in (("size", s), ("pose", T), ("com_offset", off), ("inertia", I_c), *scalars.items()):
+    inputs: tuple[tuple[str, ArrayLike], ...] = (("size", s), ("pose", T), ("com_offset", off), ("inertia", I_c),
+                                                 *scalars.items())
+    for name, arr in inputs:
         if not np.all(np.isfinite(arr)):
             raise InfeasibleSkill(f"{name} = {np.asarray(arr).tolist()} is not finite", condition="input")
     if s.shape != (3,) or T.shape != (4, 4) or off.shape != (3,) or I_c.shape != (3, 3):

@@ -126,7 +126,7 @@ def _mirrored_pairs(cell: Cell, a0: str, a1: str, first: list[Any], p1: np.ndarr
     return out
 
 
-class GrabSkill(Skill):
+class GrabSkill(Skill[GrabStep]):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
     Step = GrabStep
@@ -171,7 +171,7 @@ class GrabSkill(Skill):
             if not sols:
                 raise UnreachableTarget(f"arm {name} cannot reach the face of {step.object} at "
                                         f"{np.round(p, 3).tolist()} with the tool along {np.round(n, 3).tolist()}",
-                                        closest=p, hint="place the parcel between the arms, within reach")
+                                        closest=p.tolist(), hint="place the parcel between the arms, within reach")
             # Prefer the grasps with the most room on every joint: the lift and a toss's run-up move the
             # arms on from there, and a grasp next to a wrist limit cannot follow the parcel.
             lim = A.limits
@@ -206,7 +206,8 @@ class GrabSkill(Skill):
         if not vel[0] or not vel[1]:
             bad = a0 if not vel[0] else a1
             raise UnreachableTarget(f"arm {bad} cannot reach the contact on {step.object} with {v:.3f} m/s along "
-                                    "the face normal within its joint velocity limits", closest=p0 if bad == a0 else p1)
+                                    "the face normal within its joint velocity limits",
+                                    closest=(p0 if bad == a0 else p1).tolist())
         q_ref = np.concatenate([ctx.world.robots[a0].q, ctx.world.robots[a1].q])
         pairs = sorted(itertools.product(vel[0], vel[1]),
                        key=lambda c: float(np.linalg.norm(np.concatenate([c[0][0], c[1][0]]) - q_ref)))[:n_max]
@@ -229,7 +230,7 @@ class GrabSkill(Skill):
             kept.append(cand)
         if not lift:
             raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
-                                    f"{len(pairs)} grasp candidates: {failures[0]}", closest=T_lift[:3, 3],
+                                    f"{len(pairs)} grasp candidates: {failures[0]}", closest=T_lift[:3, 3].tolist(),
                                     hint="lower lift_height or place the parcel where both arms have room")
         contact = tuple(kept)
         c0, c1 = lift_pairs[0]

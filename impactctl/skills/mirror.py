@@ -11,8 +11,14 @@ tool frame up to a constant turn about its z-axis, and the tool twist reflects (
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from impactctl.robot import Cell
+    from impactctl.robot.model import Arm
 
 #: Sign pattern of the joint-space reflection of a Panda arm.
 PANDA_MIRROR = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
@@ -26,27 +32,27 @@ class MirrorPlane:
     normal: np.ndarray
     signs: np.ndarray  # joint-space reflection: q_second = signs * q_first
 
-    def reflect_point(self, p) -> np.ndarray:
+    def reflect_point(self, p: npt.ArrayLike) -> np.ndarray:
         p = np.asarray(p, dtype=float)
         return p - 2.0 * float(np.dot(p - self.point, self.normal)) * self.normal
 
-    def reflect_vector(self, v) -> np.ndarray:
+    def reflect_vector(self, v: npt.ArrayLike) -> np.ndarray:
         v = np.asarray(v, dtype=float)
         return v - 2.0 * float(np.dot(v, self.normal)) * self.normal
 
-    def distance(self, p) -> float:
+    def distance(self, p: npt.ArrayLike) -> float:
         return float(np.dot(np.asarray(p, dtype=float) - self.point, self.normal))
 
 
 _CACHE: dict[tuple, MirrorPlane | None] = {}
 
 
-def mirror_plane(cell, first: str, second: str, tol: float = 1e-9) -> MirrorPlane | None:
+def mirror_plane(cell: Cell, first: str, second: str, tol: float = 1e-9) -> MirrorPlane | None:
     """The plane about which arm ``second`` of ``cell`` is the mirror image of arm ``first``, or None."""
     return mirror_plane_of(cell.arms[first], cell.arms[second], tol)
 
 
-def mirror_plane_of(A, B, tol: float = 1e-9) -> MirrorPlane | None:
+def mirror_plane_of(A: Arm, B: Arm, tol: float = 1e-9) -> MirrorPlane | None:
     """The plane about which arm ``B`` is the mirror image of arm ``A``, or None.
 
     Checked at a few fixed configurations: tool point, tool z-axis and tool twist of ``B`` at the

@@ -33,7 +33,7 @@ def _arm_facts(task: TaskFile, arm: str) -> tuple[int, np.ndarray, np.ndarray, n
     return n, lo, hi, np.asarray(desc.limits.velocity, float)
 
 
-class MoveSkill(Skill):
+class MoveSkill(Skill[MoveStep]):
     name = "move"
     summary = "reach a joint target or a tool pose, optionally with a joint velocity"
     Step = MoveStep
@@ -90,14 +90,16 @@ class MoveSkill(Skill):
             qs = [q]
             prediction = {"target_q": q.tolist()}
         else:
+            pose = step.pose
+            assert pose is not None  # MoveStep's validator requires exactly one of q and pose
             arm = ctx.cell.arms[arms[0]]
-            T = transform(rpy_to_matrix(step.pose.rpy), step.pose.position)
+            T = transform(rpy_to_matrix(pose.rpy), pose.position)
             qs = arm.ik(matrix_to_se3(T), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
                         q_seed=ctx.world.robots[arms[0]].q)
             if not qs:
                 raise UnreachableTarget(f"arm {arms[0]} has no IK solution for the pose at "
-                                        f"{list(step.pose.position)} rpy {list(step.pose.rpy)}",
-                                        closest=step.pose.position, hint="move the target into the arm's reach")
+                                        f"{list(pose.position)} rpy {list(pose.rpy)}",
+                                        closest=pose.position, hint="move the target into the arm's reach")
             prediction = {"target_pose": T.tolist()}
         cands = tuple(JointState(q, qd) for q in qs)
         twists, points = [], []

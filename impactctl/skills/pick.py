@@ -49,7 +49,7 @@ def top_face_grasp(T_world_obj: ArrayLike, size: ArrayLike, yaw: float = 0.0) ->
     return transform(R, top.centre), top.normal
 
 
-class PickSkill(Skill):
+class PickSkill(Skill[PickStep]):
     name = "pick"
     summary = "suction-attach a resting object by its top face (pre-grasp, contact, lift)"
     Step = PickStep
@@ -89,7 +89,7 @@ class PickSkill(Skill):
                 break
         else:
             raise UnreachableTarget(f"arm {step.robot} cannot reach the top face of {step.object} at "
-                                    f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3],
+                                    f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3].tolist(),
                                     hint="place the object within the arm's reach")
         tool_T_obj = inverse(T_contact) @ T_obj
         zero = np.zeros(6)

@@ -31,9 +31,9 @@ class TossWeights(BaseModel):
     """Weights w1, w2, w3 of the release-state optimisation (eq. 12)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    position: float = Field(1000.0, ge=0)
-    orientation: float = Field(0.0, ge=0)
-    velocity: float = Field(1.0, ge=0)
+    position: float = Field(default=1000.0, ge=0)
+    orientation: float = Field(default=0.0, ge=0)
+    velocity: float = Field(default=1.0, ge=0)
 
 
 class _OneOrTwoArms(StepModel):

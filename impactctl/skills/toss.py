@@ -16,11 +16,12 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.scene import placement_problems
@@ -42,6 +43,8 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.robot.model import Arm
+    from impactctl.taskfile import TaskFile
 
 GOOD_TOL_M = 1e-3  # [m] a candidate must land this close to the target (by the numpy ballistics)
 POLISH_RADIUS_M = 0.05  # [m] polish (exact landing position) weighted solutions landing this close
@@ -86,13 +89,15 @@ class ReleaseCandidate:
     position_error_m: float
 
 
-def object_release_state(arms, qs, qds, tool_T_object: np.ndarray):
+def object_release_state(arms: Sequence[Arm], qs: Sequence[np.ndarray], qds: Sequence[np.ndarray],
+                         tool_T_object: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """Object pose (4x4), CoM twist [v; w] and per-arm tool (positions, twists) at release, numerically.
 
     The object is rigidly held at ``tool_T_object`` of the first arm (the CoM velocity includes w x r).
     """
     positions, twists = [], []
-    for arm, q, qd in zip(arms, qs, qds):
+    for arm, q, qd in zip(arms, qs, qds, strict=True):
         positions.append(arm.fk(q).translation.copy())
         twists.append(arm.twist(q, qd))
     T_tool = se3_to_matrix(arms[0].fk(qs[0]))
@@ -102,11 +107,11 @@ def object_release_state(arms, qs, qds, tool_T_object: np.ndarray):
     return T_obj, np.concatenate([v + np.cross(w, lever), w]), tuple(positions), tuple(twists)
 
 
-def _within_bounds(nlp: toss_nlp.TossNLP, arms, x: np.ndarray, twists) -> bool:
+def _within_bounds(nlp: toss_nlp.TossNLP, arms: Sequence[Arm], x: np.ndarray, twists: Sequence[np.ndarray]) -> bool:
     if np.any(x < nlp.lbx - BOUND_TOL) or np.any(x > nlp.ubx + BOUND_TOL):
         return False
     return all(np.linalg.norm(t[:3]) <= a.ee_v_max + BOUND_TOL and np.linalg.norm(t[3:]) <= a.ee_w_max + BOUND_TOL
-               for a, t in zip(arms, twists))
+               for a, t in zip(arms, twists, strict=True))
 
 
 @dataclass(frozen=True)
@@ -127,7 +132,7 @@ class ReleaseSolver:
             defined by the first one.
     """
 
-    def __init__(self, arms) -> None:
+    def __init__(self, arms: Iterable[Arm]) -> None:
         self.arms = tuple(arms)
         if len(self.arms) not in (1, 2):
             raise InfeasibleSkill(f"toss uses one or two arms, got {len(self.arms)}")
@@ -138,7 +143,8 @@ class ReleaseSolver:
         return toss_nlp.cached_nlp(self.key, with_orientation)
 
     # ------------------------------------------------------------------ initial guesses
-    def _aim(self, qs: list[np.ndarray], tool_T_object, target, grasp2) -> np.ndarray:
+    def _aim(self, qs: list[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
+             grasp2: np.ndarray | None) -> np.ndarray:
         """Joint velocities throwing the CoM from configuration(s) ``qs`` along the slowest arc to ``target``."""
         a1 = self.arms[0]
         T_tool = se3_to_matrix(a1.fk(qs[0]))
@@ -159,13 +165,14 @@ class ReleaseSolver:
             tw2 = np.concatenate([v_o + np.cross(tw1[3:], p2 - T_obj[:3, 3]), tw1[3:]])
             qds.append(np.linalg.lstsq(self.arms[1].jacobian(qs[1]), tw2, rcond=None)[0])
         scale = 1.0
-        for arm, q, qd in zip(self.arms, qs, qds):
+        for arm, q, qd in zip(self.arms, qs, qds, strict=True):
             tw = arm.jacobian(q) @ qd
             scale = max(scale, float(np.max(np.abs(qd) / (0.85 * arm.limits.v_max))),
-                        np.linalg.norm(tw[:3]) / (0.95 * arm.ee_v_max), np.linalg.norm(tw[3:]) / (0.95 * arm.ee_w_max))
-        return np.concatenate([np.concatenate([q, qd / scale]) for q, qd in zip(qs, qds)])
+                        float(np.linalg.norm(tw[:3])) / (0.95 * arm.ee_v_max),
+                        float(np.linalg.norm(tw[3:])) / (0.95 * arm.ee_w_max))
+        return np.concatenate([np.concatenate([q, qd / scale]) for q, qd in zip(qs, qds, strict=True)])
 
-    def mirror_offset(self, current, target) -> np.ndarray | None:
+    def mirror_offset(self, current: Sequence[np.ndarray], target: npt.ArrayLike) -> np.ndarray | None:
         """The last-joint offset when the two arms hold the parcel as mirror images of each other about
         their symmetry plane and the target lies in that plane (then the release is searched among mirrored
         states, see toss_nlp); None otherwise."""
@@ -181,7 +188,8 @@ class ReleaseSolver:
             return None
         return np.r_[np.zeros(off.size - 1), off[-1]]
 
-    def _carried_seeds(self, current, rng, tool_T_object, target, grasp2) -> list[list[np.ndarray]]:
+    def _carried_seeds(self, current: Sequence[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
+                       target: npt.ArrayLike, grasp2: np.ndarray) -> list[list[np.ndarray]]:
         """... and, first, the parcel carried (same orientation) towards the target and up: both arms'
         grasp-consistent IK near their current configurations (a natural two-arm swing)."""
         from impactctl.spatial import matrix_to_se3
@@ -205,8 +213,9 @@ class ReleaseSolver:
                 seeds.append(qs)
         return seeds
 
-    def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object, target,
-                        grasp2=None, n_random: int = N_RANDOM_STARTS) -> list[np.ndarray]:
+    def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
+                        target: npt.ArrayLike, grasp2: np.ndarray | None = None,
+                        n_random: int = N_RANDOM_STARTS) -> list[np.ndarray]:
         """Aimed guesses from the current state, home, random configurations, plus previous solutions."""
         seeds: list[list[np.ndarray]] = [list(current)]
         if len(self.arms) == 1:
@@ -215,13 +224,15 @@ class ReleaseSolver:
             seeds += [[rng.uniform(lim.q_min, lim.q_max)] for _ in range(n_random)]
         else:  # random configurations would break the grasp: perturb the current (consistent) one ...
             seeds += [[q + rng.normal(0.0, 0.15, q.size) for q in current] for _ in range(n_random // 2)]
+            assert grasp2 is not None  # two arms: solve() passes the second arm's grasp (object_T_tool2)
             seeds = self._carried_seeds(current, rng, tool_T_object, target, grasp2) + seeds
         guesses = [self._aim(qs, tool_T_object, target, grasp2) for qs in seeds]
         return list(reversed(self.previous[-3:])) + guesses
 
     # ------------------------------------------------------------------ solve
     def solve(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
-              target, v_desired, weights, inertia, R_desired: np.ndarray | None,
+              target: npt.ArrayLike, v_desired: npt.ArrayLike, weights: Sequence[float], inertia: npt.ArrayLike,
+              R_desired: np.ndarray | None,
               object_T_tool2: np.ndarray | None = None, n_random: int = N_RANDOM_STARTS,
               throw: toss_nlp.ThrowCriterion | None = None,
               accept: Callable[[ReleaseCandidate], str | None] | None = None) -> ReleaseSolution:
@@ -284,7 +295,8 @@ class ReleaseSolver:
             self.previous = self.previous[-8:]
         return ReleaseSolution(tuple(distinct), best, tuple(refusals))
 
-    def _evaluate(self, nlp, res: toss_nlp.NLPResult, tool_T_object, target, inertia) -> ReleaseCandidate | None:
+    def _evaluate(self, nlp: toss_nlp.TossNLP, res: toss_nlp.NLPResult, tool_T_object: np.ndarray,
+                  target: np.ndarray, inertia: npt.ArrayLike) -> ReleaseCandidate | None:
         """Numeric re-check of an NLP result: None if it violates a bound or never reaches the target height."""
         x = res.x
         if not np.isfinite(x).all():
@@ -302,7 +314,7 @@ class ReleaseSolver:
         return ReleaseCandidate(state, res.objective, T_obj, twist, twists, positions, land, None,
                                 float(np.linalg.norm(land.position - target)))
 
-    def _grasp_ok(self, cand: ReleaseCandidate, tool_T_object, object_T_tool2) -> bool:
+    def _grasp_ok(self, cand: ReleaseCandidate, tool_T_object: np.ndarray, object_T_tool2: np.ndarray | None) -> bool:
         """Two arms: the second tool is where the rigid grasp puts it, moving with the object (1e-6)."""
         if len(self.arms) == 1:
             return True
@@ -317,12 +329,12 @@ class ReleaseSolver:
 
 def _stack(state: JointState, n_arms: int) -> np.ndarray:
     parts = []
-    for q, qd in zip(np.split(state.q, n_arms), np.split(state.qd, n_arms)):
+    for q, qd in zip(np.split(state.q, n_arms), np.split(state.qd, n_arms), strict=True):
         parts += [q, qd]
     return np.concatenate(parts)
 
 
-class TossSkill(Skill):
+class TossSkill(Skill[TossStep]):
     """Throw a held object so that its CoM lands at ``target`` with ``landing_velocity`` (paper sec. IV).
 
     A TossSkill instance reuses its previous release states as initial guesses of later solves (the
@@ -338,7 +350,7 @@ class TossSkill(Skill):
         self._solvers: dict[tuple[int, ...], ReleaseSolver] = {}
 
     # ------------------------------------------------------------------ validate-time checks
-    def check(self, step: TossStep, task) -> list[StepIssue]:
+    def check(self, step: TossStep, task: TaskFile) -> list[StepIssue]:
         """Cheap physics checks (no NLP): landing velocity descending and reachable, target within reach."""
         issues: list[StepIssue] = []
         target = np.asarray(step.target.position, dtype=float)
@@ -385,7 +397,7 @@ class TossSkill(Skill):
         return issues
 
     # ------------------------------------------------------------------ planning
-    def _solver(self, arms) -> ReleaseSolver:
+    def _solver(self, arms: Sequence[Arm]) -> ReleaseSolver:
         key = tuple(id(a) for a in arms)
         if key not in self._solvers:
             self._solvers[key] = ReleaseSolver(arms)
@@ -445,7 +457,7 @@ class TossSkill(Skill):
                     f"is refused ({len(refusals)} candidates); most often: {common}",
                     hint="move the target or the obstacle, or give another safe landing_velocity",
                     condition="collision-free release", field="target")
-            closest = None if best_attempt is None else best_attempt.landing.position
+            closest = None if best_attempt is None else best_attempt.landing.position.tolist()
             txt = "none found" if closest is None else "[" + ", ".join(f"{c:.3f}" for c in closest) + "]"
             raise UnreachableTarget(
                 f"landing target {np.round(target, 3).tolist()} is outside the tossing "
@@ -511,10 +523,12 @@ class TossSkill(Skill):
                            f"{np.degrees(tol):.0f} deg; binding limit: {limit})")
         return tuple(out)
 
-    def _skill_plan(self, step, ctx, names, obj, cands, target, v_des, R_d, warnings=()) -> SkillPlan:
+    def _skill_plan(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
+                    cands: Sequence[ReleaseCandidate], target: np.ndarray, v_des: np.ndarray, R_d: np.ndarray | None,
+                    warnings: Sequence[str] = ()) -> SkillPlan:
         best = cands[0]
 
-        def predicted(c) -> dict:
+        def predicted(c: ReleaseCandidate) -> dict[str, Any]:
             land = c.landing
             ts = np.linspace(0.0, land.time_s, N_ARC)
             arc, _ = ballistic_state(c.object_pose[:3, 3], c.object_twist[:3], ts)
@@ -558,8 +572,9 @@ class TossSkill(Skill):
             **best_pred,
             "release_candidates": len(cands),
         }
-        if R_d is not None:
+        if R_d is not None and step.target.rpy is not None:  # R_d is given exactly when target.rpy is
             prediction["target_rpy"] = list(step.target.rpy)
+        assert best.landing_rotation is not None  # filled in for every accepted candidate (ReleaseSolver.solve)
         after = ObjectState(obj.name, Pose(land.position.copy(), best.landing_rotation.copy()), resting=False)
         data = {
             "object": obj.name,

@@ -35,14 +35,20 @@ All target/task values are CasADi parameters, so each NLP is built once per arm 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 from impactctl.skills.ballistics import G
 from impactctl.skills.mirror import PANDA_MIRROR
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
 
 D_MIN = 1e-3  # [m^2/s^2] smallest discriminant of eq. 9 (keeps sqrt(D) smooth; |v_z| at landing >= 3 cm/s)
 T_MIN = 0.05  # [s] shortest flight
@@ -116,7 +122,7 @@ class TossNLP:
         return 2 * self.nq * self.n_arms
 
 
-def _rotation_of_quat(q):
+def _rotation_of_quat(q: ca.SX) -> ca.SX:
     w, x, y, z = q[0], q[1], q[2], q[3]
     return ca.vertcat(
         ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
@@ -125,7 +131,7 @@ def _rotation_of_quat(q):
     )
 
 
-def _free_body_rhs(s, inertia):
+def _free_body_rhs(s: ca.SX, inertia: ca.SX) -> ca.SX:
     """Eq. 10 with τ = 0: Q̇ = 1/2 Q ⊙ [0; ω_b], ω̇_b = -I^-1 (ω_b x I ω_b)."""
     q, w = s[:4], s[4:]
     qv = q[1:]
@@ -145,7 +151,8 @@ DUAL_RUNUP_ACCELERATION = 3.0 / np.sqrt(3.0)
 DUAL_TURN_MAX = 0.35
 
 
-def landing_rotation_expr(R_o, omega_world, inertia, t_l, n_steps: int = N_RK4):
+def landing_rotation_expr(R_o: ca.SX, omega_world: ca.SX, inertia: ca.SX, t_l: ca.SX,
+                          n_steps: int = N_RK4) -> ca.SX:
     """Symbolic R(t_l) of the torque-free body released with R_o, ω (world) — eq. 10, RK4."""
     s = ca.vertcat(1.0, 0.0, 0.0, 0.0, ca.mtimes(R_o.T, omega_world))
     h = t_l / n_steps
@@ -174,7 +181,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
     inertia, R_d = P[21:24], ca.reshape(P[24:33], 3, 3)
 
     tools = []
-    for a, xi in zip(arms, xs):
+    for a, xi in zip(arms, xs, strict=True):
         q, qd = xi[:a.nq], xi[a.nq:]
         p, R = a.fk_fun(q)
         twist = ca.mtimes(a.jac_fun(q), qd)
@@ -215,7 +222,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         g_rows += [q + room, q - room]
         lbg += list(a.q_min + Q_MARGIN) * 2
         ubg += list(a.q_max - Q_MARGIN) * 2
-    for a, (_, _, v, wv) in zip(arms, tools):
+    for a, (_, _, v, wv) in zip(arms, tools, strict=True):
         g_rows += [ca.sumsqr(v), ca.sumsqr(wv)]
         lbg += [-np.inf, -np.inf]
         ubg += [a.ee_v_max**2, a.ee_w_max**2]
@@ -261,7 +268,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         ubg += [0.0] * (2 * n0)
 
     gexpr = ca.vertcat(*g_rows)
-    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+    opts: dict[str, str | int | float | bool] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
             "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
     solver = ca.nlpsol("toss_release", "ipopt", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
@@ -297,13 +304,14 @@ class ThrowCriterion:
                 self.release_distance_m**2, self.weight]
 
 
-def pack_parameters(target, v_desired, weights, tool_T_object: np.ndarray, inertia, R_desired,
+def pack_parameters(target: npt.ArrayLike, v_desired: npt.ArrayLike, weights: npt.ArrayLike,
+                    tool_T_object: np.ndarray, inertia: npt.ArrayLike, R_desired: npt.ArrayLike,
                     object_T_tool2: np.ndarray | None = None, R_current: np.ndarray | None = None,
                     z_current: float = -np.inf, mirror_offset: np.ndarray | None = None,
                     throw: ThrowCriterion | None = None) -> np.ndarray:
     """The NLP parameter vector (layout in the module source); ``throw``: the default throw's criterion."""
     T = np.asarray(tool_T_object, dtype=float)
-    parts = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
+    parts: list[npt.ArrayLike] = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
              T[:3, :3].flatten(order="F"), T[:3, 3], np.asarray(inertia, float),
              np.asarray(R_desired, float).flatten(order="F")]
     if object_T_tool2 is not None:
@@ -349,7 +357,7 @@ def cached_nlp(key: tuple, with_orientation: bool) -> TossNLP:
 _REGISTERED: dict[tuple, tuple[ArmKinematics, ...]] = {}
 
 
-def register_arms(arms) -> tuple:
+def register_arms(arms: Iterable[Arm]) -> tuple:
     """A hashable key for :func:`cached_nlp` of these :class:`~impactctl.robot.model.Arm` objects.
 
     Arms with the same URDF, base pose, tool frame and limits share one key (and one built NLP), even

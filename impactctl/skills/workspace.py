@@ -118,21 +118,21 @@ class TossWorkspace:
         i = int(np.argmin(np.abs(self.z_layers - z)))
         return i if abs(self.z_layers[i] - z) <= 0.5 * self.step + 1e-9 else None
 
-    def _cell(self, xy) -> tuple[int, int] | None:
+    def _cell(self, xy: Sequence[float] | np.ndarray) -> tuple[int, int] | None:
         ij = np.floor((np.asarray(xy, float) - self.origin) / self.resolution).astype(int)
         nx, ny = self.occupancy.shape[1:]
         if 0 <= ij[0] < nx and 0 <= ij[1] < ny:
             return int(ij[0]), int(ij[1])
         return None
 
-    def contains(self, target_xyz) -> bool:
+    def contains(self, target_xyz: Sequence[float] | np.ndarray) -> bool:
         """Whether ``target_xyz`` [m] lies in an occupied cell of its height layer."""
         t = _finite3(target_xyz)
         k = self.layer_index(t[2])
         cell = None if k is None else self._cell(t[:2])
         return bool(cell is not None and self.occupancy[k, cell[0], cell[1]])
 
-    def closest(self, target_xyz) -> np.ndarray:
+    def closest(self, target_xyz: Sequence[float] | np.ndarray) -> np.ndarray:
         """Centre (x, y, z_layer) of the occupied cell nearest to ``target_xyz`` [m] (3-D distance)."""
         t = _finite3(target_xyz)
         k, i, j = np.nonzero(self.occupancy)
@@ -146,7 +146,7 @@ class TossWorkspace:
         """Per layer: occupied area, landing radius range, number of occupied cells."""
         cells = self.occupancy.sum(axis=(1, 2))
         return [LayerCoverage(float(z), float(c) * self.resolution**2, float(a), float(b), int(c))
-                for z, c, a, b in zip(self.z_layers, cells, self.r_min, self.r_max)]
+                for z, c, a, b in zip(self.z_layers, cells, self.r_min, self.r_max, strict=True)]
 
     def save_npz(self, path: str | Path) -> None:
         """Write to a compressed ``.npz`` file."""
@@ -155,7 +155,7 @@ class TossWorkspace:
                             reach_points=self.reach_points, n_launches=self.n_launches)
 
     @staticmethod
-    def load_npz(path: str | Path) -> "TossWorkspace":
+    def load_npz(path: str | Path) -> TossWorkspace:
         """Read a file written by :meth:`save_npz`."""
         try:
             with np.load(path) as f:
@@ -165,7 +165,7 @@ class TossWorkspace:
             raise ImpactError(f"cannot read a tossing workspace from {path}: {exc}") from exc
 
 
-def _finite3(v) -> np.ndarray:
+def _finite3(v: Sequence[float] | np.ndarray) -> np.ndarray:
     a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape != (3,) or not np.isfinite(a).all():
         raise ImpactError(f"target {v} must be 3 finite numbers [m]")
@@ -247,9 +247,13 @@ def plot_workspace(ws: TossWorkspace, path: str | Path) -> None:
         sub = slice(None, None, max(1, i.size // 800))
         ax.scatter(x[sub], y[sub], np.full(x[sub].shape, z), s=2, color=col, alpha=0.4)
         ax2.scatter(x, y, s=3, color=col, alpha=0.25, label=f"z = {z:+.2f} m")
-    ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
     ax.set_title("reachable workspace and tossing layers")
-    ax2.set_aspect("equal"); ax2.set_xlabel("x [m]"); ax2.set_ylabel("y [m]")
+    ax2.set_aspect("equal")
+    ax2.set_xlabel("x [m]")
+    ax2.set_ylabel("y [m]")
     ax2.set_title(f"landing regions per layer ({ws.resolution * 100:.0f} cm grid)")
     ax2.legend(fontsize=6, markerscale=3, loc="upper right")
     fig.tight_layout()

@@ -4,8 +4,18 @@ import numpy as np
 import pytest
 
 from impactctl.errors import ImpactError, UnreachableTarget
-from impactctl.skills.ballistics import (G, ballistic_state, landing, landing_time, landing_times, matrix_to_quat,
-                                         orientation_error, quat_multiply, quat_to_matrix, rigid_body_orientation)
+from impactctl.skills.ballistics import (
+    G,
+    ballistic_state,
+    landing,
+    landing_time,
+    landing_times,
+    matrix_to_quat,
+    orientation_error,
+    quat_multiply,
+    quat_to_matrix,
+    rigid_body_orientation,
+)
 
 
 def test_ballistic_state_is_the_closed_form():
@@ -47,7 +57,7 @@ def test_vectorised_landing_times_match_the_scalar_one():
     rng = np.random.default_rng(1)
     p0, v0 = rng.normal(size=(200, 3)), rng.normal(size=(200, 3)) * 3
     ts = landing_times(p0, v0, 0.2)
-    for p, v, t in zip(p0, v0, ts):
+    for p, v, t in zip(p0, v0, ts, strict=True):
         ref = landing_time(p, v, 0.2)
         assert (ref is None and np.isnan(t)) or t == pytest.approx(ref, abs=1e-14)
 

@@ -4,9 +4,19 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from impactctl.skills.geometry import (axis_angle, box_faces, face_along, frame_from_z, matrix_to_rpy,
-                                       matrix_to_se3, rpy_to_matrix, se3_to_matrix, tool_orientations, twist_at,
-                                       up_axis)
+from impactctl.skills.geometry import (
+    axis_angle,
+    box_faces,
+    face_along,
+    frame_from_z,
+    matrix_to_rpy,
+    matrix_to_se3,
+    rpy_to_matrix,
+    se3_to_matrix,
+    tool_orientations,
+    twist_at,
+    up_axis,
+)
 
 
 @pytest.mark.parametrize("seed", range(5))

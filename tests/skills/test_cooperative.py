@@ -31,12 +31,12 @@ def setup():
     plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
     q0 = plan.via_points[0].candidates[0].q  # the grasp, at rest after the squeeze
     T0 = world.objects["parcel"].pose.as_matrix()
-    G = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(q0, 2))}
+    G = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(q0, 2), strict=True)}
     return cell, JointState(q0), T0, G
 
 
 def tool_poses(cell, q):
-    return [se3_to_matrix(cell.arms[a].fk(qa)) for a, qa in zip(ARMS, np.split(q, 2))]
+    return [se3_to_matrix(cell.arms[a].fk(qa)) for a, qa in zip(ARMS, np.split(q, 2), strict=True)]
 
 
 def check_carry(cell, res, start, G, goal):
@@ -48,7 +48,7 @@ def check_carry(cell, res, start, G, goal):
         np.testing.assert_allclose(rel, rel0, atol=1e-6)
     np.testing.assert_allclose(res.trajectory.start_state.q, start.q, atol=1e-12)
     np.testing.assert_allclose(res.trajectory.start_state.qd, start.qd, atol=1e-12)
-    for T, a in zip(tool_poses(cell, res.trajectory.end_state.q), ARMS):
+    for T, a in zip(tool_poses(cell, res.trajectory.end_state.q), ARMS, strict=True):
         np.testing.assert_allclose(T @ G[a], goal, atol=1e-6)
     lim = cell.limits(list(ARMS))
     lo, hi = res.trajectory.position_extrema()
@@ -80,7 +80,7 @@ def test_carry_with_rotation_to_a_moving_goal(setup):
     res = carry(cell, ARMS, G, start, T0, {"pose": goal, "twist": twist}, rng=np.random.default_rng(1))
     check_carry(cell, res, start, G, goal)
     end = res.trajectory.end_state
-    for a, q, qd in zip(ARMS, np.split(end.q, 2), np.split(end.qd, 2)):
+    for a, q, qd in zip(ARMS, np.split(end.q, 2), np.split(end.qd, 2), strict=True):
         A = cell.arms[a]
         tw = A.twist(q, qd)
         np.testing.assert_allclose(tw[:3], twist[:3], atol=1e-6)  # no rotation at the goal: same v everywhere

@@ -34,7 +34,8 @@ def _random_release(arm, rng, z_range=(-0.3, 0.3)):
         q = rng.uniform(lim.q_min + Q_MARGIN + 0.05, lim.q_max - Q_MARGIN - 0.05)
         qd = rng.uniform(-0.8 * lim.v_max, 0.8 * lim.v_max)
         tw = arm.twist(q, qd)
-        qd = qd / max(1.0, np.linalg.norm(tw[:3]) / (0.95 * arm.ee_v_max), np.linalg.norm(tw[3:]) / (0.95 * arm.ee_w_max))
+        qd = qd / max(1.0, np.linalg.norm(tw[:3]) / (0.95 * arm.ee_v_max),
+                      np.linalg.norm(tw[3:]) / (0.95 * arm.ee_w_max))
         T, twist, _, _ = object_release_state([arm], [q], [qd], GRASP)
         z = rng.uniform(*z_range)
         t = landing_time(T[:3, 3], twist[:3], z)
@@ -195,7 +196,7 @@ steps:
     plan = TossSkill().plan(task.steps[1], SkillContext(cell, task, world, 1, np.random.default_rng(0)))
     (vp,) = plan.via_points
     assert vp.robots == ("left", "right")
-    for cand, rel in zip(vp.candidates, plan.carry_targets):
+    for cand, rel in zip(vp.candidates, plan.carry_targets, strict=True):
         assert cand.dof == 14
         (qL, qR), (qdL, qdR) = np.split(cand.q, 2), np.split(cand.qd, 2)
         _check_bounds(left, JointState(qL, qdL))
@@ -247,7 +248,7 @@ steps:
     world = WorldState(0.0, {"left": JointState(q_l.q), "right": JointState(q_r.q)}, {"parcel": obj})
     plan = TossSkill().plan(task.steps[1], SkillContext(cell, task, world, 1, rng))
     (via,) = plan.via_points
-    for cand, rel in zip(via.candidates, plan.carry_targets):
+    for cand, rel in zip(via.candidates, plan.carry_targets, strict=True):
         a, b = cand.split([7, 7])
         np.testing.assert_allclose((b.q - PANDA_MIRROR * a.q)[:6], 0.0, atol=1e-6)
         np.testing.assert_allclose(b.qd, PANDA_MIRROR * a.qd, atol=1e-6)

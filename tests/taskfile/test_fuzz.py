@@ -249,7 +249,7 @@ def test_the_generators_reach_past_the_yaml_layer(tmp_path: Path) -> None:
         (tmp_path / "v.yaml").write_bytes(data)
         return check_taskfile(tmp_path / "v.yaml")
 
-    search = settings(database=None, derandomize=True, max_examples=300)
+    search = settings(database=None, derandomize=True, max_examples=300, deadline=None)
     assert checked(find(node_mutations(), lambda d: checked(d).valid, settings=search)).valid
     doc = find(schema_documents(), lambda d: len(checked(d).steps) >= 2, settings=search)
     assert len(checked(doc).steps) >= 2

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.scene import placement_problems
 from impactctl.skills import toss_nlp, toss_outcome
@@ -465,15 +466,31 @@ class TossSkill(Skill[TossStep]):
                 hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
                      "shows the workspace)", closest=closest, field="target")
         assert sol is not None
+        if R_d is not None:  # target.rpy with its tolerance: a candidate that lands otherwise is no option
+            sol = self._oriented(step, sol, R_d)
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
         return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings)
+
+    @staticmethod
+    def _oriented(step: TossStep, sol: ReleaseSolution, R_d: np.ndarray) -> ReleaseSolution:
+        """The candidates whose predicted landing orientation (eq. 10) is within ``orientation_tolerance_rad``
+        of ``target.rpy``; none → InfeasibleSkill naming the best achievable orientation error."""
+        errors = [orientation_error_rad(R_d, c.landing_rotation) if c.landing_rotation is not None else np.inf
+                  for c in sol.candidates]
+        kept = tuple(c for c, e in zip(sol.candidates, errors, strict=True) if e <= step.orientation_tolerance_rad)
+        if not kept:
+            raise InfeasibleSkill(
+                f"no release lands {step.object} within orientation_tolerance_rad = "
+                f"{step.orientation_tolerance_rad:.3f} rad of target.rpy: the best of {len(errors)} candidates "
+                f"lands {min(errors):.3f} rad from it",
+                hint="give a target.rpy closer to how the parcel flies, a larger orientation_tolerance_rad, "
+                     "or omit target.rpy", condition="landing orientation", field="target.rpy")
+        return replace(sol, candidates=kept)
 
     def _clearance(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                    spec: Any, inertia: np.ndarray, tool_T_obj: np.ndarray) -> ReleaseClearance:
         """The release checks of a one-arm toss in the planner's world (ctx.checker) or the task's fixtures."""
-        from impactctl.robot.collision import BoxGeometry, ContainerGeometry
-        from impactctl.sim.world import ground_height
-        from impactctl.skills.geometry import pose_to_se3
+        from impactctl.robot.collision import fixture_geometries
 
         arm = ctx.cell.arms[names[0]]
         held = free = None
@@ -482,20 +499,10 @@ class TossSkill(Skill[TossStep]):
             free = ctx.checker()
             free.set_attached([])
             scenery = list(held.fixtures) + list(held._free)
-        else:
-            import pinocchio as pin
-
-            scenery = []
-            for name, f in ctx.task.fixtures.items():
-                se3 = pose_to_se3(f.pose)
-                if f.kind == "container":
-                    bottom = se3 * pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5 * f.size[2]]))
-                    wall = 0.01 if f.wall is None else float(f.wall)
-                    scenery.append(ContainerGeometry(name, np.asarray(f.size), wall, bottom))
-                else:
-                    scenery.append(BoxGeometry(name, np.asarray(f.size), se3))
+        else:  # the same fixture boxes as the planner and the simulation (impactctl.scene)
+            scenery = list(fixture_geometries(ctx.task.fixtures))
         a_brake = toss_nlp.BRAKE_FRACTION * arm.limits.a_max
-        return ReleaseClearance(arm, names[0], held, free, scenery, ground_height(ctx.task),
+        return ReleaseClearance(arm, names[0], held, free, scenery, scene.ground_height(ctx.task.fixtures),
                                 np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,
                                 float(step.target.position[2]))
 

@@ -35,7 +35,7 @@ GROUND_SIZE = (200.0, 200.0, 10.0)
 
 __all__ = ["GROUND", "GROUND_SIZE", "SceneBox", "FixtureLike", "fixture_boxes", "scene_boxes", "ground_height",
            "ground_box", "below_ground", "point_in_fixtures", "box_contains", "placement_problems",
-           "object_problems"]
+           "object_problems", "support_height"]
 
 
 class FixtureLike(Protocol):
@@ -123,6 +123,21 @@ def ground_box(ground_z: float) -> SceneBox:
     """The ground as a :data:`GROUND_SIZE` box whose top face is the plane z = ``ground_z``."""
     size = np.array(GROUND_SIZE, dtype=float)
     return SceneBox(GROUND, GROUND, size, transform(np.eye(3), [0.0, 0.0, ground_z - 0.5 * size[2]]))
+
+
+def support_height(point: Any, fixtures: Mapping[str, FixtureLike]) -> float:
+    """Height [m] of the highest static surface at or below ``point`` [m] straight underneath it: the top of a
+    fixture box (a table, a container's floor) whose footprint contains the point, else the ground. Where a
+    parcel that lands at ``point`` comes to rest (straight down; a rest on a wall's rim is not modelled)."""
+    p = np.asarray(point, dtype=float).reshape(3)
+    best = ground_height(fixtures)
+    for box in scene_boxes(fixtures):
+        R, c, h = box.pose[:3, :3], box.pose[:3, 3], box.half_extents
+        reach = np.abs(R) @ h  # the box's axis-aligned half extents
+        top = float(c[2] + reach[2])
+        if np.all(np.abs(p[:2] - c[:2]) <= reach[:2]) and best < top <= p[2] + 1e-9:
+            best = top
+    return best
 
 
 def box_contains(box: SceneBox, point: Any, margin: float = 0.0) -> bool:

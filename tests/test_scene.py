@@ -66,3 +66,23 @@ def test_box_contains_respects_rotation():
     box = scene.SceneBox("b", "b", np.array([1.0, 0.1, 0.1]), transform(rpy_to_matrix([0, 0, np.pi / 2]), [0, 0, 0]))
     assert scene.box_contains(box, [0.0, 0.45, 0.0])
     assert not scene.box_contains(box, [0.45, 0.0, 0.0])
+
+
+def test_support_height_is_the_highest_surface_below():
+    from impactctl.taskfile import parse_taskfile
+
+    task = parse_taskfile("""\
+cell: panda
+fixtures:
+  table: {kind: box, size: [0.4, 0.4, 0.02], pose: {position: [0.5, 0.0, -0.01]}}
+  bin: {kind: container, size: [0.3, 0.3, 0.15], wall: 0.01, pose: {position: [0.2, 0.75, -0.2]}}
+steps:
+  - {skill: move, robot: panda, q: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]}
+""")
+    # inside the bin at its rim plane: the floor's top (bottom -0.275 + 0.01)
+    assert scene.support_height([0.2, 0.75, -0.125], task.fixtures) == pytest.approx(-0.265, abs=1e-12)
+    assert scene.support_height([0.5, 0.1, 0.3], task.fixtures) == pytest.approx(0.0, abs=1e-12)  # the table
+    # beside everything: the ground (here the bin's bottom, below the base's z = 0)
+    assert scene.support_height([-0.5, -0.5, 0.3], task.fixtures) == pytest.approx(-0.275, abs=1e-12)
+    # under the table, not on it
+    assert scene.support_height([0.5, 0.0, -0.1], task.fixtures) == pytest.approx(-0.275, abs=1e-12)

@@ -472,6 +472,17 @@ class TossSkill(Skill[TossStep]):
         return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings)
 
     @staticmethod
+    def _settled(ctx: SkillContext, name: str, landing: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Where the parcel is after the step, for the steps that follow (an obstacle for them): straight below
+        its landing point, its lowest corner on the surface underneath (a container's floor, a table, the
+        ground) — not hanging at the landing plane, where it would block the next toss into the same bin."""
+        half = 0.5 * np.asarray(ctx.task.objects[name].size, dtype=float)
+        drop = float((np.abs(rotation) @ half)[2])
+        rest = np.asarray(landing, dtype=float).copy()
+        rest[2] = scene.support_height(landing, ctx.task.fixtures) + drop
+        return rest
+
+    @staticmethod
     def _oriented(step: TossStep, sol: ReleaseSolution, R_d: np.ndarray) -> ReleaseSolution:
         """The candidates whose predicted landing orientation (eq. 10) is within ``orientation_tolerance_rad``
         of ``target.rpy``; none → InfeasibleSkill naming the best achievable orientation error."""
@@ -582,7 +593,8 @@ class TossSkill(Skill[TossStep]):
         if R_d is not None and step.target.rpy is not None:  # R_d is given exactly when target.rpy is
             prediction["target_rpy"] = list(step.target.rpy)
         assert best.landing_rotation is not None  # filled in for every accepted candidate (ReleaseSolver.solve)
-        after = ObjectState(obj.name, Pose(land.position.copy(), best.landing_rotation.copy()), resting=False)
+        after = ObjectState(obj.name, Pose(self._settled(ctx, obj.name, land.position, best.landing_rotation),
+                                           best.landing_rotation.copy()), resting=False)
         data = {
             "object": obj.name,
             "landing_times_s": [c.landing.time_s for c in cands],

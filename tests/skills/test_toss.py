@@ -135,7 +135,11 @@ def test_skill_plan_fields():
     assert len(rel) == len(vp.candidates) and rel[0].pose.shape == (4, 4) and rel[0].twist.shape == (6,)
     after = plan.objects_after["parcel"]
     assert after.held_by == () and not after.resting
-    np.testing.assert_allclose(after.pose.position, p["predicted_landing_position"])
+    # where the parcel rests for the later steps: straight below the landing, its lowest corner on the
+    # surface underneath (no fixtures here: the ground at z = 0)
+    np.testing.assert_allclose(after.pose.position[:2], p["predicted_landing_position"][:2])
+    half = 0.5 * np.asarray(task.objects["parcel"].size)
+    assert after.pose.position[2] == pytest.approx(float((np.abs(after.pose.rotation) @ half)[2]), abs=1e-12)
     np.testing.assert_allclose(plan.retreat["panda"].q, cell.arms["panda"].home)
     assert np.all(plan.retreat["panda"].qd == 0)
 

@@ -201,6 +201,18 @@ def _free_body_rhs(state: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     ])
 
 
+
+def free_body_step(state: np.ndarray, h: float, inertia: np.ndarray) -> np.ndarray:
+    """One classical Runge–Kutta step of length ``h`` [s] of the torque-free rigid body (eq. 10) from
+    ``state`` = [Q (w, x, y, z); ω_b], the quaternion renormalised after the step."""
+    k1 = _free_body_rhs(state, inertia)
+    k2 = _free_body_rhs(state + 0.5 * h * k1, inertia)
+    k3 = _free_body_rhs(state + 0.5 * h * k2, inertia)
+    k4 = _free_body_rhs(state + h * k3, inertia)
+    x = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x[:4] /= np.linalg.norm(x[:4])
+    return x
+
 def rigid_body_orientation(orientation0: npt.ArrayLike, omega0_world: npt.ArrayLike,
                            inertia_body_principal: npt.ArrayLike, t: float,
                            steps: int = 200) -> RigidBodyState:
@@ -236,12 +248,7 @@ def rigid_body_orientation(orientation0: npt.ArrayLike, omega0_world: npt.ArrayL
     x = np.concatenate([q, w_body])
     h = t / steps
     for _ in range(steps):
-        k1 = _free_body_rhs(x, inertia)
-        k2 = _free_body_rhs(x + 0.5 * h * k1, inertia)
-        k3 = _free_body_rhs(x + 0.5 * h * k2, inertia)
-        k4 = _free_body_rhs(x + h * k3, inertia)
-        x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        x[:4] /= np.linalg.norm(x[:4])
+        x = free_body_step(x, h, inertia)
     q = x[:4] if x[0] >= 0 else -x[:4]
     R = quat_to_matrix(q)
     return RigidBodyState(q, R, x[4:].copy(), R @ x[4:])

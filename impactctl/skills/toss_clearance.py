@@ -83,7 +83,7 @@ class FlightSample:
 def flight_poses(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, t_end: float,
                  dt: float = FLIGHT_DT) -> FlightSample:
     """CoM (eq. 9) and orientation (eq. 10, RK4 of the torque-free body) every ``dt`` up to ``t_end``."""
-    from impactctl.skills.ballistics import _free_body_rhs, matrix_to_quat
+    from impactctl.skills.ballistics import free_body_step, matrix_to_quat
 
     n = max(2, int(np.ceil(t_end / dt)) + 1)
     ts = np.linspace(0.0, t_end, n)
@@ -97,12 +97,7 @@ def flight_poses(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, 
     for k in range(1, n):
         h = (ts[k] - ts[k - 1]) / 2
         for _ in range(2):
-            k1 = _free_body_rhs(x, inertia)
-            k2 = _free_body_rhs(x + 0.5 * h * k1, inertia)
-            k3 = _free_body_rhs(x + 0.5 * h * k2, inertia)
-            k4 = _free_body_rhs(x + h * k3, inertia)
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            x[:4] /= np.linalg.norm(x[:4])
+            x = free_body_step(x, h, inertia)
         rots[k] = quat_to_matrix(x[:4])
     return FlightSample(ts, pos, rots)
 

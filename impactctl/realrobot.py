@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from impactctl.errors import ImpactError
-from impactctl.skills.payloads import AttachData, ReleaseData
+from impactctl.skills.payloads import AttachData, release_delay_s
 
 if TYPE_CHECKING:
     from impactctl.plan_types import SequencePlan
@@ -172,8 +172,7 @@ def _payload_windows(task: TaskFile, plan: SequencePlan, arm: str) -> list[tuple
             held[ev.object] = (ev.time_s, spec.mass / len(ev.robots), np.asarray(spec.principal_inertia()), T)
         elif ev.kind == "release" and ev.object in held:
             t0, m, inertia, T = held.pop(ev.object)
-            delay = ev.data.release_delay_s if isinstance(ev.data, ReleaseData) else 0.0
-            out.append((t0, ev.time_s + delay, m, inertia, T))
+            out.append((t0, ev.time_s + release_delay_s(ev.data), m, inertia, T))
     out += [(t0, math.inf, m, inertia, T) for t0, m, inertia, T in held.values()]
     return out
 

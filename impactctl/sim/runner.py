@@ -51,7 +51,7 @@ from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world
 from impactctl.skills import registry
 from impactctl.skills.lifecycle import Monitor, MonitorContext, SimEvent
-from impactctl.skills.payloads import AttachData, ContactData, ReleaseData
+from impactctl.skills.payloads import AttachData, ContactData, release_delay_s
 from impactctl.spatial import matrix_from_quat, pose_matrix, se3_to_matrix
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
@@ -239,7 +239,7 @@ class _Run:
             self._add_payload(arm, obj, rel, len(ev.robots))
 
     def _on_release(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
-        delay = ev.data.release_delay_s if isinstance(ev.data, ReleaseData) else 0.0
+        delay = release_delay_s(ev.data)
         if delay > 0.5 * self.dt and ev.object is not None and self.world.attached(ev.object):
             self.deferred.append((ev.time_s + float(delay), ev))
         else:

@@ -58,4 +58,9 @@ class ImpactData:
 EventData = AttachData | ContactData | ReleaseData | ImpactData
 
 
-__all__ = ["AttachData", "ContactData", "EventData", "ImpactData", "ReleaseData"]
+def release_delay_s(data: EventData | None) -> float:
+    """How long after its command a release lets go [s]: the :class:`ReleaseData` delay, 0 without one."""
+    return data.release_delay_s if isinstance(data, ReleaseData) else 0.0
+
+
+__all__ = ["AttachData", "ContactData", "EventData", "ImpactData", "ReleaseData", "release_delay_s"]

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from impactctl.errors import ImpactError
-from impactctl.plan_types import SequencePlan, TimedEvent
-from impactctl.skills.payloads import ReleaseData
+from impactctl.plan_types import SequencePlan
+from impactctl.skills.payloads import ReleaseData, release_delay_s
 from impactctl.taskfile import TaskFile
 
-__all__ = ["MIN_SCALE", "Perturbation", "SampleDraw", "draw_sample", "effective_delay", "perturbed_plan",
+__all__ = ["MIN_SCALE", "Perturbation", "SampleDraw", "draw_sample", "perturbed_plan",
            "perturbed_task"]
 
 #: Smallest scale factor a relative draw may give (a truncated normal: mass, friction, restitution > 0).
@@ -116,12 +116,6 @@ def perturbed_task(task: TaskFile, draw: SampleDraw) -> TaskFile:
     return changed.with_source(task.source, task.base_dir)
 
 
-def effective_delay(event: TimedEvent) -> float:
-    """How long after its command time ``event`` lets go [s]: its :class:`ReleaseData` delay (0 without one),
-    as the simulation applies it."""
-    return event.data.release_delay_s if isinstance(event.data, ReleaseData) else 0.0
-
-
 def perturbed_plan(plan: SequencePlan, draw: SampleDraw) -> SequencePlan:
     """The plan with each release happening ``release_offsets_s`` later (earlier when negative).
 
@@ -137,7 +131,7 @@ def perturbed_plan(plan: SequencePlan, draw: SampleDraw) -> SequencePlan:
         if event.kind != "release":
             events.append(event)
             continue
-        release_at = event.time_s + effective_delay(event) + next(offsets)
+        release_at = event.time_s + release_delay_s(event.data) + next(offsets)
         command_at = min(event.time_s, release_at)
         events.append(dataclasses.replace(event, time_s=command_at, data=ReleaseData(release_at - command_at)))
     events.sort(key=lambda e: e.time_s)

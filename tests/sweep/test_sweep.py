@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from impactctl.cli.app import main
+from impactctl.skills.payloads import release_delay_s
 from impactctl.sweep import (
     Perturbation,
     SampleDraw,
@@ -22,7 +23,7 @@ from impactctl.sweep import (
     wilson_interval,
 )
 from impactctl.sweep.engine import summarise
-from impactctl.sweep.perturbation import PerturbationError, effective_delay
+from impactctl.sweep.perturbation import PerturbationError
 from impactctl.sweep.planning import plan_task
 from impactctl.sweep.sample import SweepJob
 from impactctl.sweep.statistics import CHI2_2DOF_95
@@ -120,7 +121,7 @@ def test_perturbed_world_changes_the_objects_only(planned) -> None:
 def test_release_offsets_move_the_release_instant(planned, offset: float) -> None:
     _, plan, _, _ = planned
     release = next(e for e in plan.events if e.kind == "release")
-    planned_at = release.time_s + effective_delay(release)
+    planned_at = release.time_s + release_delay_s(release.data)
     shifted = perturbed_plan(plan, SampleDraw(0, (offset,), {}, {}, {}))
     moved = next(e for e in shifted.events if e.kind == "release")
     assert moved.time_s + moved.data.release_delay_s == pytest.approx(planned_at + offset, abs=1e-12)

@@ -17,8 +17,8 @@ import os
 import time
 from pathlib import Path
 
+from impactctl.pipeline import plan_file
 from impactctl.sweep import Perturbation, run_sweep
-from impactctl.sweep.planning import plan_task
 
 
 def main() -> None:
@@ -30,8 +30,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=None)
     args = parser.parse_args()
     path = Path(args.task)
-    planned = plan_task(path, args.seed)
-    print(f"{path}: planned in {planned[3]:.2f} s, {planned[1].duration_s:.2f} s of motion, "
+    planned = plan_file(path, args.seed)
+    print(f"{path}: planned in {planned.planning_time_s:.2f} s, {planned.plan.duration_s:.2f} s of motion, "
           f"{os.cpu_count()} cores")
 
     mixed = Perturbation(release_jitter_s=0.005, mass_rel=0.05, friction_rel=0.1)

@@ -3,21 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import typer
 
 from impactctl.cli.common import console, fail, print_json, table_console
-
-
-def _writable(path: Path | None, option: str) -> None:
-    if path is None:
-        return
-    parent = path.resolve().parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        fail(2, f"{option} {path}: the directory {parent} does not exist or is not writable",
-             hint="create it or choose another path")
+from impactctl.cli.paths import check_writable
 
 
 def sweep(file: Path = typer.Argument(..., help="Task file (YAML)."),
@@ -38,9 +29,10 @@ def sweep(file: Path = typer.Argument(..., help="Task file (YAML)."),
           as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object.")) -> None:
     """Monte Carlo sweep: the plan is computed once; each sample executes it in a perturbed world."""
     from impactctl.atomic import atomic_write_text
+    from impactctl.pipeline import plan_file
+    from impactctl.plotting import matplotlib_available
     from impactctl.sweep import Perturbation, run_sweep
     from impactctl.sweep.executors import check_reachable, require_ray
-    from impactctl.sweep.planning import plan_task
 
     if executor not in ("local", "ray"):
         fail(2, f"--executor {executor!r}: unknown executor", hint="use local or ray")
@@ -50,15 +42,12 @@ def sweep(file: Path = typer.Argument(..., help="Task file (YAML)."),
         require_ray()
         if address is not None:
             check_reachable(address)
-    if plot is not None:
-        try:
-            import matplotlib  # noqa: F401
-        except ImportError:
-            fail(2, "--plot needs matplotlib, which is not installed", hint="pip install 'impactctl[plot]'")
-    _writable(out, "--out")
-    _writable(plot, "--plot")
+    if plot is not None and not matplotlib_available():
+        fail(2, "--plot needs matplotlib, which is not installed", hint="pip install 'impactctl[plot]'")
+    check_writable(out, "--out")
+    check_writable(plot, "--plot")
     perturbation = Perturbation(release_jitter_s, mass_rel, friction_rel, restitution_rel)
-    planned = plan_task(file, seed)
+    planned = plan_file(file, seed)
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -74,26 +63,18 @@ def sweep(file: Path = typer.Argument(..., help="Task file (YAML)."),
     if plot is not None:
         from impactctl.sweep.plot import plot_sweep
 
-        plot_sweep(result, planned[0], plot)
+        plot_sweep(result, planned.task, plot)
     if as_json:
         print_json(document)
         return
     _table(document)
 
 
-def _fmt(value: object) -> str:
-    if value is None:
-        return "—"
-    if isinstance(value, float):
-        return f"{value:.3f}"
-    if isinstance(value, list):
-        return "(" + ", ".join(_fmt(v) for v in value) + ")"
-    return str(value)
-
-
 def _table(document: dict) -> None:
     from rich.markup import escape
     from rich.table import Table
+
+    from impactctl.skills.lifecycle import fmt
 
     table = Table(title=escape(f"sweep: {document['task_file']} — {document['samples']} samples, "
                                f"seed {document['seed']}"))
@@ -104,8 +85,8 @@ def _table(document: dict) -> None:
         rates = ", ".join(f"{k[:-5]} {v:.2f}" for k, v in step.items() if k.endswith("_rate"))
         table.add_row(str(step["index"]), escape(step["skill"]), f"{100 * step['success_probability']:.1f} %",
                       f"[{100 * step['success_ci95'][0]:.1f}, {100 * step['success_ci95'][1]:.1f}] %",
-                      _fmt(step.get("landing_offset_mean_m")), _fmt(step.get("landing_std_m")),
-                      _fmt(step.get("landing_p95_radius_m")), escape(rates or "—"))
+                      fmt(step.get("landing_offset_mean_m")), fmt(step.get("landing_std_m")),
+                      fmt(step.get("landing_p95_radius_m")), escape(rates or "—"))
     table_console.print(table)
     errors = document["sample_errors"]
     table_console.print(f"{len(errors)} sample(s) stopped with an error" if errors else "no sample stopped early")

@@ -20,15 +20,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from impactctl.errors import ImpactError
+from impactctl.errors import ImpactError, PlanningError
+from impactctl.pipeline import PlannedTask, plan_file
 from impactctl.plan_types import SequencePlan
 from impactctl.sweep.executors import Executor, run_samples
 from impactctl.sweep.perturbation import Perturbation
 from impactctl.sweep.sample import SampleResult, SweepJob
 from impactctl.sweep.statistics import LandingStats, landing_stats, wilson_interval
-from impactctl.taskfile import TaskFile
 
-__all__ = ["StepSummary", "SweepResult", "run_sweep", "summarise"]
+__all__ = ["StepSummary", "SweepResult", "nominal_plan", "run_sweep", "summarise"]
 
 
 class SweepInputError(ImpactError):
@@ -128,7 +128,7 @@ def summarise(plan: SequencePlan, results: list[SampleResult]) -> tuple[StepSumm
 
 def run_sweep(path: str | Path, *, samples: int, seed: int | None = None, perturbation: Perturbation,
               executor: Executor = "local", workers: int = 1, address: str | None = None,
-              planned: tuple[TaskFile, SequencePlan, int, float] | None = None,
+              planned: PlannedTask | None = None,
               progress: Callable[[int, int], None] | None = None) -> SweepResult:
     """Plan ``path`` once and simulate ``samples`` perturbed executions of it.
 
@@ -140,7 +140,8 @@ def run_sweep(path: str | Path, *, samples: int, seed: int | None = None, pertur
         executor: ``local`` (process pool) or ``ray``.
         workers: Worker processes / Ray actors (≥ 1).
         address: An existing Ray cluster's address (``ray`` only).
-        planned: (task, plan, seed, planning time) when the caller already planned (skips planning).
+        planned: The :func:`impactctl.pipeline.plan_file` result when the caller already planned (skips
+            planning).
         progress: Called with (done, total) after each sample.
 
     Raises:
@@ -152,14 +153,23 @@ def run_sweep(path: str | Path, *, samples: int, seed: int | None = None, pertur
     if workers < 1:
         raise SweepInputError(f"--workers must be >= 1, got {workers}", hint="e.g. --workers 2")
     if planned is None:
-        from impactctl.sweep.planning import plan_task
-
-        planned = plan_task(Path(path), seed)
-    task, plan, plan_seed, planning_time_s = planned
-    job = SweepJob(task, plan, perturbation, plan_seed)
+        planned = plan_file(path, seed)
+    plan = nominal_plan(planned)
+    job = SweepJob(planned.task, plan, perturbation, planned.seed)
     wall0 = time.perf_counter()
     results = run_samples(job, range(samples), executor=executor, workers=workers, address=address,
                           progress=progress)
     wall = time.perf_counter() - wall0
-    return SweepResult(str(path), samples, plan_seed, perturbation, executor, workers, summarise(plan, results),
-                       tuple(results), planning_time_s, wall)
+    return SweepResult(str(path), samples, planned.seed, perturbation, executor, workers, summarise(plan, results),
+                       tuple(results), planned.planning_time_s, wall)
+
+
+def nominal_plan(planned: PlannedTask) -> SequencePlan:
+    """The plan every sample executes; a task that did not plan cannot be swept (exit 1, the failed step)."""
+    if planned.plan is not None:
+        return planned.plan
+    failure = planned.failure
+    message = ("planning failed" if failure is None
+               else f"steps[{failure.step_index}] ({failure.skill}): {failure.message}")
+    raise PlanningError(f"{message}; nothing to sweep", hint=None if failure is None else failure.hint,
+                        status=None if failure is None else failure.status)

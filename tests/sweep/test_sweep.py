@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from impactctl.cli.app import main
+from impactctl.pipeline import plan_file
 from impactctl.skills.payloads import release_delay_s
 from impactctl.sweep import (
     Perturbation,
@@ -24,7 +25,6 @@ from impactctl.sweep import (
 )
 from impactctl.sweep.engine import summarise
 from impactctl.sweep.perturbation import PerturbationError
-from impactctl.sweep.planning import plan_task
 from impactctl.sweep.sample import SweepJob
 from impactctl.sweep.statistics import CHI2_2DOF_95
 
@@ -54,7 +54,7 @@ def mini_task(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def planned(mini_task: Path):
-    return plan_task(mini_task, None)
+    return plan_file(mini_task)
 
 
 def test_wilson_interval_matches_the_closed_form_values() -> None:
@@ -105,7 +105,7 @@ def test_sample_generators_are_independent_of_order() -> None:
 
 
 def test_perturbed_world_changes_the_objects_only(planned) -> None:
-    task, plan, _, _ = planned
+    task = planned.task
     draw = SampleDraw(0, (0.0,), {"cube": 1.5}, {"cube": 0.5}, {"cube": 20.0})
     changed = perturbed_task(task, draw)
     assert changed.objects["cube"].mass == pytest.approx(1.5 * task.objects["cube"].mass)
@@ -119,7 +119,7 @@ def test_perturbed_world_changes_the_objects_only(planned) -> None:
 
 @pytest.mark.parametrize("offset", [0.012, -0.012])
 def test_release_offsets_move_the_release_instant(planned, offset: float) -> None:
-    _, plan, _, _ = planned
+    plan = planned.plan
     release = next(e for e in plan.events if e.kind == "release")
     planned_at = release.time_s + release_delay_s(release.data)
     shifted = perturbed_plan(plan, SampleDraw(0, (offset,), {}, {}, {}))
@@ -131,7 +131,7 @@ def test_release_offsets_move_the_release_instant(planned, offset: float) -> Non
 
 def test_pool_ray_and_in_process_sweeps_agree(planned) -> None:
     pytest.importorskip("ray")
-    task, plan, seed, _ = planned
+    task, plan, seed = planned.task, planned.plan, planned.seed
     job = SweepJob(task, plan, Perturbation(release_jitter_s=0.01, mass_rel=0.1, friction_rel=0.1), seed)
     one = run_samples(job, range(3), executor="local", workers=1)
     pool = run_samples(job, range(3), executor="local", workers=2)
@@ -201,3 +201,20 @@ def test_cli_sweep_without_ray_installed_exits_2(mini_task: Path, capsys: pytest
     monkeypatch.setattr(builtins, "__import__", no_ray)
     assert main(["sweep", str(mini_task), "--samples", "1", "--executor", "ray"]) == 2
     assert "impactctl[ray]" in capsys.readouterr().err
+
+
+def test_a_task_that_does_not_plan_cannot_be_swept(mini_task: Path, capsys: pytest.CaptureFixture,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    # every planner query times out: the sweep stops before any sample (exit 1) and names the step
+    import impactctl.sequencer as sequencer
+    from impactctl.planning import BiRRT, PlanResult, PlanStatus
+
+    class TimingOut(BiRRT):
+        def plan(self, start, goals, rng) -> PlanResult:  # noqa: ANN001 — BiRRT.plan's signature
+            return PlanResult(PlanStatus.TIMEOUT, None, math.inf, math.inf, 0.0, 1, 1, 0, None, None)
+
+    monkeypatch.setattr(sequencer, "BiRRT", TimingOut)
+    rc = main(["sweep", str(mini_task), "--samples", "2"])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert "steps[0] (toss)" in err and "nothing to sweep" in err

@@ -67,14 +67,6 @@ def layout_path(log_path: str | Path) -> Path:
     return p.with_name(p.stem + ".layout.json")
 
 
-def _quat(R: npt.ArrayLike) -> np.ndarray:
-    """Quaternion (x, y, z, w), w >= 0, of a rotation matrix (Pinocchio's)."""
-    import pinocchio as pin
-
-    q = pin.Quaternion(np.asarray(R, dtype=float)).coeffs()
-    return -q if q[3] < 0 else q
-
-
 def _finite(name: str, value: npt.ArrayLike) -> np.ndarray:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if not np.isfinite(arr).all():
@@ -286,7 +278,8 @@ class McapRecorder:
                 continue
             child = poses[edge.arm][edge.child_link]
             rel = child if edge.parent_link is None else poses[edge.arm][edge.parent_link].actInv(child)
-            transforms.append(S.frame_transform(ns, edge.parent, edge.child, rel.translation, _quat(rel.rotation)))
+            transforms.append(S.frame_transform(ns, edge.parent, edge.child, rel.translation,
+                                                S.quat_from_matrix(rel.rotation)))
         for name, (pos, xyzw, *_vel) in object_poses.items():
             p = _finite(f"object {name}: position", pos)
             qt = _finite(f"object {name}: quaternion", xyzw)

@@ -1,8 +1,8 @@
 """What a toss's release must leave clear: a way to stop, the parcel's flight, and the arm after release.
 
-* **Braking leg** (:func:`braking_trajectory`): from the release state every joint decelerates on its own
-  at ``BRAKE_FRACTION`` of its acceleration limit until it stops (q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t²,
-  t ≤ |q̇_i| / a_i). It stops at q + q̇|q̇| / (2a); the release NLP keeps that inside the position
+* **Braking leg** (:func:`impactctl.planning.braking.braking_trajectory`): from the release state every
+  joint decelerates on its own at ``BRAKE_FRACTION`` of its acceleration limit until it stops
+  (q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t², t ≤ |q̇_i| / a_i). It stops at q + q̇|q̇| / (2a); the release NLP keeps that inside the position
   limits (and, for the approach, q − q̇|q̇| / (2a) too), so the leg always exists and is analytic.
   The sequencer runs it right after a release and plans back to safety from rest.
 * **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
@@ -24,9 +24,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from impactctl.planning.braking import BRAKE_FRACTION, braking_stop, braking_trajectory
 from impactctl.skills.ballistics import G, quat_to_matrix
-from impactctl.skills.toss_nlp import BRAKE_FRACTION
-from impactctl.steering.trajectory import Segment, Trajectory
+from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -42,33 +42,6 @@ PARCEL_MARGIN_M = 0.005  # [m] the flying parcel is checked this much larger on 
 
 __all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_trajectory",
            "flight_poses", "flight_clash", "obb_overlap"]
-
-
-def braking_trajectory(state: JointState, a_max: np.ndarray) -> Trajectory:
-    """Every joint brakes independently at ``a_max`` [rad/s^2] from ``state`` to rest (a piecewise
-    quadratic :class:`Trajectory`, breakpoints at the joints' stop times)."""
-    q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)
-    t_stop = np.abs(qd) / np.asarray(a_max, float)
-    moving = t_stop > 1e-12  # a joint at rest to rounding (|q̇| ~ 1e-16) stays at rest: no braking at all
-    t_stop = np.where(moving, t_stop, 0.0)
-    a = np.where(moving, np.asarray(a_max, float) * np.sign(qd), 0.0)
-    qd = np.where(moving, qd, 0.0)
-    breaks = np.unique(np.concatenate([[0.0], t_stop[moving]]))
-    if breaks.size == 1:
-        breaks = np.array([0.0, 1e-3])
-    coeffs = np.zeros((breaks.size - 1, q.size, 4))
-    for k, (t0, t1) in enumerate(zip(breaks[:-1], breaks[1:], strict=True)):
-        tt = np.minimum(t0, t_stop)
-        braking = t_stop >= t1 - 1e-12  # still braking over the whole of [t0, t1]
-        coeffs[k, :, 0] = q + qd * tt - 0.5 * a * tt**2
-        coeffs[k, :, 1] = np.where(braking, qd - a * tt, 0.0)
-        coeffs[k, :, 2] = np.where(braking, -0.5 * a, 0.0)
-    return Trajectory((Segment(breaks, coeffs),))
-
-
-def braking_stop(state: JointState, a_max: np.ndarray) -> np.ndarray:
-    """Where the braking leg stops: q + q̇|q̇| / (2a) [rad]."""
-    return np.asarray(state.q) + np.asarray(state.qd) * np.abs(state.qd) / (2.0 * np.asarray(a_max))
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,9 @@
 
 * **Braking leg** (:func:`impactctl.planning.braking.braking_trajectory`): from the release state every
   joint decelerates on its own at ``BRAKE_FRACTION`` of its acceleration limit until it stops
-  (q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t², t ≤ |q̇_i| / a_i). It stops at q + q̇|q̇| / (2a); the release NLP keeps that inside the position
-  limits (and, for the approach, q − q̇|q̇| / (2a) too), so the leg always exists and is analytic.
+  (q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t², t ≤ |q̇_i| / a_i). It stops at q + q̇|q̇| / (2a); the
+  release NLP keeps that inside the position limits (and, for the approach, q − q̇|q̇| / (2a) too), so
+  the leg always exists and is analytic.
   The sequencer runs it right after a release and plans back to safety from rest.
 * **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
   oriented box is tested against every fixture part (separating-axis test) and the ground from the release

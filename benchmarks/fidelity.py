@@ -1,8 +1,9 @@
 """Fidelity benchmark: task files a user would write, each run end to end through ``impactctl run``.
 
-A *family* is a function ``(rng, ctx) -> TaskCase`` registered in :data:`FAMILIES` (add box, grab or
-two-arm toss families the same way). Every case is written to a YAML file and run in a subprocess
-(``impactctl run FILE --report r.json``); the case is then classified:
+A *family* is a function ``(rng, ctx) -> TaskCase`` registered in the ``FAMILIES`` of its
+module (``fidelity_toss``, ``fidelity_box``, ``fidelity_grab``, ``fidelity_dual_toss``). Every case is
+written to a YAML file and run in a subprocess (``impactctl run FILE --report r.json``); the case is then
+classified:
 
 * ``success``: exit 0;
 * ``refused``: exit 2 before simulation (acceptable only when the case really cannot be done);
@@ -29,34 +30,18 @@ import subprocess
 import sys
 import tempfile
 import time
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import fidelity_box
+import fidelity_dual_toss
+import fidelity_grab
+import fidelity_toss
 import numpy as np
 import yaml
-
-ROOT = Path(__file__).resolve().parent.parent
-HOME_Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-GROUND_Z = 0.0  # [m] the simulation's ground plane (where the base stands)
-BASE_CLEARANCE_M = 0.25  # [m] a container's corners stay this far from the arm's base axis
-
-
-@dataclass(frozen=True)
-class TaskCase:
-    """One generated task file: its family, a short description and the YAML content."""
-
-    family: str
-    description: str
-    task: dict
-
-
-@dataclass(frozen=True)
-class Context:
-    """What families share: the single-arm tossing workspace (occupied cell centres per layer)."""
-
-    targets: np.ndarray  # (n, 3) [m] landing points of the sampled launches
-    velocities: np.ndarray  # (n, 3) [m/s] their landing velocities
+from fidelity_common import Context, TaskCase, build_context
 
 
 @dataclass
@@ -72,111 +57,13 @@ class Outcome:
     message: str = ""
 
 
-def build_context(rng: np.random.Generator, samples: int = 600) -> Context:
-    """Launch samples of the Panda's tossing workspace (Algorithm 3) landing above the ground."""
-    from impactctl.robot import load_robot
-    from impactctl.skills.ballistics import landing_times
-    from impactctl.skills.workspace import reachable_workspace
 
-    cell = load_robot("panda")
-    reach = reachable_workspace(list(cell.arms.values()), rng, samples=samples, velocities_per_sample=12)
-    p0, v0 = reach.launches
-    keep = p0[:, 2] > 0.15  # a release well above the ground
-    p0, v0 = p0[keep], v0[keep]
-    z = rng.uniform(GROUND_Z + 0.10, 0.6, size=p0.shape[0])
-    t = np.array([landing_times(p0[i:i + 1], v0[i:i + 1], z[i])[0] for i in range(p0.shape[0])])
-    ok = np.isfinite(t) & (t > 0.15)
-    t, p0, v0, z = t[ok], p0[ok], v0[ok], z[ok]
-    land = p0 + v0 * t[:, None] + 0.5 * np.array([0.0, 0.0, -9.81]) * t[:, None] ** 2
-    vel = v0 + np.array([0.0, 0.0, -9.81]) * t[:, None]
-    r = np.linalg.norm(land[:, :2], axis=1)
-    ok = (r > 0.35) & (r < 1.3)
-    return Context(land[ok], vel[ok])
-
-
-def _parcel(rng: np.random.Generator) -> dict:
-    size = rng.uniform(0.04, 0.15, size=3).round(3)
-    return {"size": size.tolist(), "mass": float(round(rng.uniform(0.05, 1.5), 3))}
-
-
-def _target(rng: np.random.Generator, ctx: Context, min_z: float,
-            min_radius: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """A landing point of the workspace samples at least ``min_z`` high and ``min_radius`` from the base."""
-    idx = np.flatnonzero((ctx.targets[:, 2] >= min_z) & (np.linalg.norm(ctx.targets[:, :2], axis=1) >= min_radius))
-    i = int(rng.choice(idx))
-    return ctx.targets[i].round(3), ctx.velocities[i].round(2)
-
-
-def _toss_step(rng: np.random.Generator, target: np.ndarray, v_land: np.ndarray) -> dict:
-    step: dict = {"skill": "toss", "robot": "panda", "object": "p", "target": {"position": target.tolist()},
-                  "tolerance_m": 0.03}
-    if rng.uniform() < 0.4:
-        step["landing_velocity"] = v_land.tolist()
-    if rng.uniform() < 0.25:
-        step["target"]["rpy"] = [0.0, 0.0, float(round(rng.uniform(-np.pi, np.pi), 2))]
-    return step
-
-
-def family_toss_free(rng: np.random.Generator, ctx: Context) -> TaskCase:
-    """A held parcel tossed anywhere in the workspace above the ground, no fixtures."""
-    obj = _parcel(rng)
-    min_z = GROUND_Z + 0.5 * float(np.linalg.norm(obj["size"])) + 0.02
-    target, v = _target(rng, ctx, min_z)
-    step = _toss_step(rng, target, v)
-    task = {"cell": "panda", "objects": {"p": {**obj, "held_by": "panda"}}, "steps": [step]}
-    return TaskCase("toss_free", f"{obj['size']} {obj['mass']} kg -> {target.tolist()}", task)
-
-
-def family_toss_container(rng: np.random.Generator, ctx: Context) -> TaskCase:
-    """A held parcel tossed into an open container whose opening is centred on the target."""
-    obj = _parcel(rng)
-    inner = float(max(obj["size"][:2])) + rng.uniform(0.12, 0.25)
-    depth = float(round(rng.uniform(0.10, 0.2), 3))
-    side = round(inner + 0.02, 3)
-    target, v = _target(rng, ctx, GROUND_Z + depth, min_radius=BASE_CLEARANCE_M + side / np.sqrt(2))
-    bin_ = {"kind": "container", "size": [side, side, depth], "wall": 0.01,
-            "pose": {"position": [float(target[0]), float(target[1]), float(round(target[2] - 0.5 * depth, 3))]}}
-    step = _toss_step(rng, target, v)
-    task = {"cell": "panda", "objects": {"p": {**obj, "held_by": "panda"}}, "fixtures": {"bin": bin_},
-            "steps": [step]}
-    return TaskCase("toss_container", f"{obj['size']} {obj['mass']} kg -> bin at {target.tolist()}", task)
-
-
-def family_pick_toss(rng: np.random.Generator, ctx: Context) -> TaskCase:
-    """Pick a parcel from a table in front of the arm, then toss it (into a container half the time)."""
-    obj = _parcel(rng)
-    obj["size"][2] = float(min(obj["size"][2], 0.10))
-    ang = rng.uniform(-0.6, 0.6)
-    r = rng.uniform(0.40, 0.60)
-    xy = [float(round(r * np.cos(ang), 3)), float(round(r * np.sin(ang), 3))]
-    table = {"kind": "box", "size": [0.40, 0.60, 0.02],
-             "pose": {"position": [0.5, 0.0, -0.01]}}
-    obj["pose"] = {"position": [*xy, round(0.5 * obj["size"][2], 4)]}
-    fixtures: dict = {"table": table}
-    min_z = GROUND_Z + 0.5 * float(np.linalg.norm(obj["size"])) + 0.02
-    with_bin = rng.uniform() < 0.5
-    side = round(float(max(obj["size"][:2])) + 0.2, 3)
-    reach = (BASE_CLEARANCE_M + side / np.sqrt(2)) if with_bin else 0.0
-    for _ in range(200):  # a target (and its bin) away from the table
-        target, v = _target(rng, ctx, min_z, min_radius=reach)
-        pad = side / 2 if with_bin else 0.0
-        if not (0.3 - pad <= target[0] <= 0.7 + pad and abs(target[1]) <= 0.3 + pad):
-            break
-    if with_bin:
-        depth = 0.12
-        fixtures["bin"] = {"kind": "container", "size": [side, side, depth], "wall": 0.01,
-                           "pose": {"position": [float(target[0]), float(target[1]),
-                                                 float(round(target[2] - 0.5 * depth, 3))]}}
-    steps = [{"skill": "pick", "robot": "panda", "object": "p"}, _toss_step(rng, target, v)]
-    task = {"cell": "panda", "objects": {"p": obj}, "fixtures": fixtures, "steps": steps}
-    return TaskCase("pick_toss", f"pick at {xy}, {obj['size']} {obj['mass']} kg -> {target.tolist()}", task)
-
-
-#: Registered families: name -> generator ``(rng, ctx) -> TaskCase``.
+#: Every registered family: name -> generator ``(rng, ctx) -> TaskCase`` (one module per kind of task).
 FAMILIES: dict[str, Callable[[np.random.Generator, Context], TaskCase]] = {
-    "toss_free": family_toss_free,
-    "toss_container": family_toss_container,
-    "pick_toss": family_pick_toss,
+    **fidelity_toss.FAMILIES,
+    **fidelity_box.FAMILIES,
+    **fidelity_grab.FAMILIES,
+    **fidelity_dual_toss.FAMILIES,
 }
 
 
@@ -270,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     outcomes: list[Outcome] = []
     try:
         for fam in args.family or list(FAMILIES):
-            fam_rng = np.random.default_rng([args.seed, sorted(FAMILIES).index(fam)])
+            fam_rng = np.random.default_rng([args.seed, zlib.crc32(fam.encode())])
             for k in range(args.cases):
                 out = run_case(FAMILIES[fam](fam_rng, ctx), workdir, k, args.seed, args.timeout, args.code)
                 outcomes.append(out)

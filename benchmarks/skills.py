@@ -17,7 +17,7 @@ def bench_toss(n_targets: int = 20) -> dict:
     from impactctl.robot import load_robot
     from impactctl.skills import toss_nlp
     from impactctl.skills.ballistics import landing, landing_time
-    from impactctl.skills.toss import ReleaseSolver, object_release_state
+    from impactctl.skills.toss_release import ReleaseSolver, object_release_state
 
     arm = load_robot("panda").arms["panda"]
     grasp = np.eye(4)

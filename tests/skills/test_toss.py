@@ -12,8 +12,9 @@ from impactctl.skills.ballistics import landing, landing_time, rigid_body_orient
 from impactctl.skills.base import ObjectState, Pose, SkillContext, WorldState
 from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.steps import TossStep
-from impactctl.skills.toss import GOOD_TOL_M, ReleaseSolver, TossSkill, object_release_state
+from impactctl.skills.toss import TossSkill
 from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION
+from impactctl.skills.toss_release import GOOD_TOL_M, ReleaseSolver, object_release_state
 from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
 

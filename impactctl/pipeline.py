@@ -40,6 +40,7 @@ from impactctl.sequencer import Sequencer
 from impactctl.taskfile import TaskFile, load_taskfile, locate
 
 if TYPE_CHECKING:
+    from impactctl.sim.outcomes import Recorder
     from impactctl.sim.runner import SimResult
 
 __all__ = ["NO_PROGRESS", "PlanFailure", "PlannedTask", "Progress", "RunOutcome", "StepWarning", "plan_file",
@@ -290,8 +291,12 @@ def run_file(path: str | Path, seed: int | None = None, log: str | Path | None =
 
 
 def run_planned(planned: PlannedTask, log: str | Path | None = None, progress: Progress | None = None, *,
-                gui: bool = False) -> RunOutcome:
-    """Simulate, judge and report a :class:`PlannedTask` (a failed plan gives its failure report)."""
+                gui: bool = False, recorder: Recorder | None = None) -> RunOutcome:
+    """Simulate, judge and report a :class:`PlannedTask` (a failed plan gives its failure report).
+
+    ``recorder`` is told every tick and event (:class:`~impactctl.sim.outcomes.Recorder`), e.g. to follow
+    the objects; it cannot be combined with ``log`` (which records through its own recorder).
+    """
     from impactctl.sim.runner import run_sequence
 
     progress = progress or NO_PROGRESS
@@ -300,7 +305,8 @@ def run_planned(planned: PlannedTask, log: str | Path | None = None, progress: P
     if plan is None:
         return RunOutcome(planned, None, _failed_run_report(planned, planned.planning_time_s))
     with contextlib.ExitStack() as stack:
-        recorder = None
+        if log is not None and recorder is not None:
+            raise ValueError("give either log (an MCAP file) or recorder, not both")
         if log is not None:
             from impactctl.recording.mcap_ import McapRecorder
 

@@ -16,7 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from impactctl.taskfile.step import Holding, PoseSpec, StepModel, Vec3
 
-__all__ = ["BoxStep", "GrabStep", "MoveStep", "PickStep", "PoseSpec", "TossStep", "TossTarget", "TossWeights"]
+__all__ = ["BoxStep", "GrabStep", "MoveStep", "PickStep", "PlaceStep", "PlaceTarget", "PoseSpec", "TossStep",
+           "TossTarget", "TossWeights"]
 
 
 class TossTarget(BaseModel):
@@ -74,6 +75,27 @@ class PickStep(StepModel):
     robot: str
     object: str
     approach_height: float = Field(0.10, gt=0, le=0.5)  # [m] pre-grasp height above the top face
+
+
+class PlaceTarget(BaseModel):
+    """Where a placed object comes to rest: its CoM position [m] and, optionally, its yaw about world z [rad]."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    position: Vec3
+    yaw: float | None = Field(None, ge=-math.pi, le=math.pi)
+
+
+class PlaceStep(StepModel):
+    """Carry a held object to ``target`` and let go of it at rest, just above its support (pick and place)."""
+
+    holding: ClassVar[Holding | None] = "release"
+    skill: Literal["place"] = "place"
+    robot: str
+    object: str
+    target: PlaceTarget
+    approach_height: float = Field(0.10, gt=0, le=0.5)  # [m] pre-place height of the tool above the release
+    drop_height: float = Field(0.01, ge=0, le=0.05)  # [m] the object is let go this far above its rest
+    tolerance_m: float = Field(0.02, gt=0)  # [m] rest position tolerance
 
 
 class TossStep(_OneOrTwoArms):

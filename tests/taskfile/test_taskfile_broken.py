@@ -21,7 +21,7 @@ CASES: dict[str, list[tuple[int, int, str, str]]] = {
     "unknown_key.yaml": [(6, 5, "objects.parcel.colour", "unknown key 'colour' (valid keys: size, mass,")],
     "wrong_type.yaml": [(5, 11, "objects.parcel.mass", "valid number, got 'heavy'")],
     "unknown_skill.yaml": [(5, 13, "steps[0].skill",
-                            "unknown skill 'tos' (available: box, grab, move, pick, toss; did you mean 'toss'?)")],
+                            "unknown skill 'tos' (available: box, grab, move, pick, place, toss; did you mean 'toss'?)")],
     "unknown_robot.yaml": [(6, 12, "steps[0].robot", "unknown arm 'lefty' in cell 'dual_panda' (arms: left, right)")],
     "unknown_object.yaml": [(5, 41, "steps[0].object", "unknown object 'box1' (objects: parcel")],
     "non_finite.yaml": [(4, 17, "objects.parcel.size[1]", ".inf is not a finite number"),

@@ -1,0 +1,213 @@
+"""Logistics throughput: pick → toss versus pick → place, the reason impact-driven logistics exists.
+
+One Panda sorts ``--parcels`` parcels (default 10) from a table in front of it into three open containers
+(each parcel's container chosen in turn). Two task files are generated from the same cell, parcels and
+containers; they differ only in the step after each pick:
+
+* **toss**: ``toss`` to the parcel's slot in the container's opening (the default throw: no landing velocity);
+* **place**: ``place`` — the same planner carries the parcel into the container and lets go at rest on its
+  floor, in the same slot.
+
+Both are planned and simulated end to end (``impactctl.pipeline``); a recorder follows every parcel, and a
+parcel *counts* when it rests inside its container at the end (CoM within the inner footprint, below the
+rim). Prints, side by side: motion time, cycle time (motion time / parcels), parcels per hour, planning
+time, run success, parcels in their container, and the ratio tossing / placing.
+
+Usage::
+
+    python benchmarks/throughput.py                  # 10 parcels, seed 0
+    python benchmarks/throughput.py --parcels 6 --seed 3 --keep /tmp/throughput   # keep the task files
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from impactctl.errors import TaskFileError
+from impactctl.pipeline import plan_file, run_planned
+from impactctl.plan_types import TimedEvent
+
+PARCEL = (0.08, 0.06, 0.05)  # [m] edge lengths
+TABLE = {"kind": "box", "size": [0.40, 0.80, 0.02], "pose": {"position": [0.50, 0.0, -0.01]}}  # top at z = 0
+BIN_SIZE = (0.44, 0.44, 0.12)  # [m] outer size; walls 0.01 m
+BIN_WALL = 0.01
+#: Container directions [deg] about the base: both sides of the arm and behind it, the table in front.
+BIN_ANGLES_DEG = {"bin_left": 85.0, "bin_right": -85.0, "bin_back": 140.0}
+#: Offsets (tangential, radial) [m] of the parcels' slots in a container, in the order they are filled.
+SLOTS = ((0.0, 0.0), (0.1, 0.0), (-0.1, 0.0), (0.0, -0.1), (0.0, 0.1))
+TOSS_TOLERANCE_M = 0.05  # [m] landing tolerance at the opening (the slot's room before the walls)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One way of sorting: its name and the result of running its task file."""
+
+    name: str
+    success: bool
+    motion_s: float
+    planning_s: float
+    wall_s: float
+    in_container: int
+    parcels: int
+    failure: str
+
+    @property
+    def cycle_s(self) -> float:
+        return self.motion_s / self.parcels
+
+    @property
+    def parcels_per_hour(self) -> float:
+        return 3600.0 * self.in_container / self.motion_s if self.motion_s > 0 else 0.0
+
+
+class FinalPoses:
+    """A recorder keeping the last pose of every object (the :class:`impactctl.sim.outcomes.Recorder` protocol)."""
+
+    def __init__(self) -> None:
+        self.positions: dict[str, np.ndarray] = {}
+
+    def on_tick(self, t: float, arm_states: Mapping[str, tuple[np.ndarray, ...]],
+                refs: Mapping[str, tuple[np.ndarray, ...]], object_poses: Mapping[str, tuple[np.ndarray, ...]]
+                ) -> None:
+        for name, pose in object_poses.items():
+            self.positions[name] = np.asarray(pose[0], dtype=float)
+
+    def on_event(self, t: float, event: TimedEvent) -> None:
+        return None
+
+
+def parcel_positions(n: int, rng: np.random.Generator) -> list[tuple[float, float]]:
+    """``n`` parcel centres (x, y) [m] on the table: a 2-column grid, order shuffled by ``rng``."""
+    rows = (n + 1) // 2
+    ys = np.linspace(-0.30, 0.30, rows) if rows > 1 else np.array([0.0])
+    cells = [(x, float(y)) for y in ys for x in (0.40, 0.58)][:n]
+    order = rng.permutation(len(cells))
+    return [cells[i] for i in order]
+
+
+def bins(distance_m: float) -> dict[str, tuple[float, float]]:
+    """Container centres (x, y) [m] at ``distance_m`` from the base axis."""
+    return {name: (distance_m * float(np.cos(np.radians(a))), distance_m * float(np.sin(np.radians(a))))
+            for name, a in BIN_ANGLES_DEG.items()}
+
+
+def slot(centre: tuple[float, float], k: int) -> tuple[float, float]:
+    """The (x, y) [m] of the ``k``-th slot of the container at ``centre``."""
+    c = np.asarray(centre)
+    radial = c / np.linalg.norm(c)
+    tangent = np.array([-radial[1], radial[0]])
+    dt, dr = SLOTS[k % len(SLOTS)]
+    x, y = c + dt * tangent + dr * radial
+    return float(x), float(y)
+
+
+def task(mode: str, n: int, rng: np.random.Generator, distance_m: float) -> dict:
+    """The sorting task file (as a dict) for ``mode`` (``toss`` or ``place``), containers ``distance_m`` away."""
+    half_z = 0.5 * PARCEL[2]
+    objects = {f"p{k}": {"size": list(PARCEL), "mass": 0.3, "pose": {"position": [x, y, half_z]}}
+               for k, (x, y) in enumerate(parcel_positions(n, rng))}
+    fixtures: dict = {"table": TABLE}
+    for name, (x, y) in bins(distance_m).items():
+        fixtures[name] = {"kind": "container", "size": list(BIN_SIZE), "wall": BIN_WALL,
+                          "pose": {"position": [x, y, 0.5 * BIN_SIZE[2]]}}
+    steps: list[dict] = []
+    centres = bins(distance_m)
+    names = list(centres)
+    filled: dict[str, int] = {}
+    for k, name in enumerate(objects):
+        b = names[k % len(names)]
+        steps.append({"skill": "pick", "robot": "panda", "object": name})
+        x, y = slot(centres[b], filled.get(b, 0))  # one slot per parcel, away from the parcels sorted before
+        filled[b] = filled.get(b, 0) + 1
+        if mode == "toss":
+            steps.append({"skill": "toss", "robot": "panda", "object": name,
+                          "target": {"position": [x, y, BIN_SIZE[2]]}, "tolerance_m": TOSS_TOLERANCE_M})
+        else:
+            steps.append({"skill": "place", "robot": "panda", "object": name,
+                          "target": {"position": [x, y, BIN_WALL + half_z]}})
+    return {"cell": "panda", "description": f"sort {n} parcels into 3 containers by {mode}",
+            "objects": objects, "fixtures": fixtures, "steps": steps,
+            "sim": {"settle_time_s": 1.0}}
+
+
+def inside(position: np.ndarray, centre: tuple[float, float]) -> bool:
+    """The CoM [m] rests inside the container centred at ``centre``: within its inner footprint, below its rim."""
+    inner = 0.5 * BIN_SIZE[0] - BIN_WALL
+    return bool(abs(position[0] - centre[0]) <= inner and abs(position[1] - centre[1]) <= inner
+                and position[2] <= BIN_SIZE[2])
+
+
+def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path) -> Mode:
+    """Generate, plan and simulate the ``mode`` task file; count the parcels resting in their container."""
+    doc = task(mode, n, np.random.default_rng(seed), distance_m)
+    path = workdir / f"sort_{mode}_{distance_m:.2f}.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    t0 = time.perf_counter()
+    try:
+        planned = plan_file(path, seed=seed)
+    except TaskFileError as err:  # a step the skill refuses (e.g. a slot out of the arm's reach)
+        return Mode(mode, False, 0.0, 0.0, time.perf_counter() - t0, 0, n, f"refused: {err}")
+    if planned.plan is None:
+        failure = planned.failure
+        why = "" if failure is None else f"steps[{failure.step_index}]: {failure.message}"
+        return Mode(mode, False, 0.0, planned.planning_time_s, time.perf_counter() - t0, 0, n, why)
+    poses = FinalPoses()
+    outcome = run_planned(planned, recorder=poses)
+    centres = list(bins(distance_m).values())
+    count = sum(inside(poses.positions[name], centres[k % len(centres)]) for k, name in enumerate(doc["objects"]))
+    bad = [s for s in outcome.report.steps if s.status != "ok"]
+    why = "" if not bad else f"steps[{bad[0].index}] {bad[0].skill}: {bad[0].message}"
+    return Mode(mode, outcome.success, planned.plan.duration_s, planned.planning_time_s, time.perf_counter() - t0,
+                count, n, why)
+
+
+def table(modes: list[Mode]) -> str:
+    """The side-by-side table, then the tossing / placing ratio."""
+    lines = [f"{'mode':<7}{'success':>8}{'in bin':>8}{'motion s':>10}{'cycle s':>9}{'parcels/h':>11}"
+             f"{'planning s':>12}{'wall s':>8}"]
+    for m in modes:
+        lines.append(f"{m.name:<7}{'yes' if m.success else 'no':>8}{f'{m.in_container}/{m.parcels}':>8}"
+                     f"{m.motion_s:>10.2f}{m.cycle_s:>9.2f}{m.parcels_per_hour:>11.0f}{m.planning_s:>12.2f}"
+                     f"{m.wall_s:>8.1f}")
+    by = {m.name: m for m in modes}
+    if by["place"].parcels_per_hour > 0:
+        lines.append(f"tossing / placing rate: {by['toss'].parcels_per_hour / by['place'].parcels_per_hour:.2f}x")
+    for m in modes:
+        if m.failure:
+            lines.append(f"{m.name}: {m.failure}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--parcels", type=int, default=10, help="parcels to sort (>= 1)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the parcel order and of the planner")
+    ap.add_argument("--bin-distance", type=float, action="append", default=None,
+                    help="containers this far from the base axis [m] (repeatable; default 0.62)")
+    ap.add_argument("--keep", type=Path, default=None, help="write the two task files into this directory")
+    args = ap.parse_args(argv)
+    if args.parcels < 1:
+        ap.error("--parcels must be >= 1")
+    workdir = args.keep or Path(tempfile.mkdtemp(prefix="throughput_"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    for distance in args.bin_distance or [0.62]:
+        if not 0.3 <= distance <= 1.2:
+            ap.error("--bin-distance must be in [0.3, 1.2] m")
+        modes = [run(mode, args.parcels, args.seed, distance, workdir) for mode in ("toss", "place")]
+        print(f"containers {distance:.2f} m from the base, {args.parcels} parcels, seed {args.seed}")
+        print(table(modes))
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -10,8 +10,9 @@ containers; they differ only in the step after each pick:
 
 Both are planned and simulated end to end (``impactctl.pipeline``); a recorder follows every parcel, and a
 parcel *counts* when it rests inside its container at the end (CoM within the inner footprint, below the
-rim). Prints, side by side: motion time, cycle time (motion time / parcels), parcels per hour, planning
-time, run success, parcels in their container, and the ratio tossing / placing.
+rim). Prints, side by side: motion time, cycle time (motion time / parcels), the mean pick and toss/place
+step durations, parcels per hour (parcels in their container per hour of motion), planning time, run
+success, and the ratio tossing / placing.
 
 Usage::
 
@@ -59,6 +60,8 @@ class Mode:
     in_container: int
     parcels: int
     failure: str
+    pick_s: float = 0.0  # mean duration of a pick step [s]
+    sort_s: float = 0.0  # mean duration of a toss / place step [s]
 
     @property
     def cycle_s(self) -> float:
@@ -166,18 +169,20 @@ def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path) -> Mode:
     count = sum(inside(poses.positions[name], centres[k % len(centres)]) for k, name in enumerate(doc["objects"]))
     bad = [s for s in outcome.report.steps if s.status != "ok"]
     why = "" if not bad else f"steps[{bad[0].index}] {bad[0].skill}: {bad[0].message}"
+    durations = {skill: float(np.mean([s.trajectory_duration_s for s in planned.report.steps if s.skill == skill]))
+                 for skill in ("pick", mode)}
     return Mode(mode, outcome.success, planned.plan.duration_s, planned.planning_time_s, time.perf_counter() - t0,
-                count, n, why)
+                count, n, why, durations["pick"], durations[mode])
 
 
 def table(modes: list[Mode]) -> str:
     """The side-by-side table, then the tossing / placing ratio."""
-    lines = [f"{'mode':<7}{'success':>8}{'in bin':>8}{'motion s':>10}{'cycle s':>9}{'parcels/h':>11}"
-             f"{'planning s':>12}{'wall s':>8}"]
+    lines = [f"{'mode':<7}{'success':>8}{'in bin':>8}{'motion s':>10}{'cycle s':>9}{'pick s':>8}{'sort s':>8}"
+             f"{'parcels/h':>11}{'planning s':>12}{'wall s':>8}"]
     for m in modes:
         lines.append(f"{m.name:<7}{'yes' if m.success else 'no':>8}{f'{m.in_container}/{m.parcels}':>8}"
-                     f"{m.motion_s:>10.2f}{m.cycle_s:>9.2f}{m.parcels_per_hour:>11.0f}{m.planning_s:>12.2f}"
-                     f"{m.wall_s:>8.1f}")
+                     f"{m.motion_s:>10.2f}{m.cycle_s:>9.2f}{m.pick_s:>8.2f}{m.sort_s:>8.2f}"
+                     f"{m.parcels_per_hour:>11.0f}{m.planning_s:>12.2f}{m.wall_s:>8.1f}")
     by = {m.name: m for m in modes}
     if by["place"].parcels_per_hour > 0:
         lines.append(f"tossing / placing rate: {by['toss'].parcels_per_hour / by['place'].parcels_per_hour:.2f}x")

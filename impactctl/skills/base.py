@@ -165,6 +165,10 @@ class SkillContext:
     rng: np.random.Generator
     checker: Callable[[], Any] | None = None
 
+    def used_later(self, arm: str) -> bool:
+        """True when a later step of the task moves ``arm`` (so a step may leave it where it ends)."""
+        return any(arm in step.robots_used() for step in self.task.steps[self.step_index + 1:])
+
 
 class Skill(ABC, Generic[StepT]):
     """A skill plugin. Subclasses set ``name``, ``summary`` and ``Step`` (their pydantic step model, also the

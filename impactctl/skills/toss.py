@@ -291,8 +291,8 @@ class TossSkill(Skill[TossStep]):
         offset = 0
         for n in names:
             arm = ctx.cell.arms[n]
-            if safe is None:
-                retreat[n] = JointState(arm.home.copy())
+            if safe is None:  # one arm brakes to rest after the release: the arm's next step goes on from there
+                retreat[n] = None if len(names) == 1 and ctx.used_later(n) else JointState(arm.home.copy())
             else:
                 if safe.size not in (arm.nq, arm.nq * len(names)):
                     raise InfeasibleSkill(f"safe_q has {safe.size} values, expected "

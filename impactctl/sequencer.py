@@ -31,6 +31,7 @@ from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
+from impactctl.skills.toss_robust import release_dispersion_fields
 from impactctl.spatial import exp3, pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -244,6 +245,7 @@ class Sequencer:
                                          next(iter(manipulated), None), i, _event_data(vp)))
             state = end
             objects = self._carried(objects, end, arms)
+            held = objects  # before the event: a released object's grasp (the release's dispersion)
             objects = self._apply_event(vp, objects, splan, end, arms)
             live = moved(live, t, end, objects)
             if vp.event == "contact":  # pads press into the faces and stop: the squeeze
@@ -257,6 +259,7 @@ class Sequencer:
             if vp.event == "release" and len(arms) == 1 and k == len(splan.via_points) - 1:
                 brake = self._release_brake(state, arms)  # to rest, then back to safety from rest
                 legs.append(Piece(t, arms, brake, i, "brake"))
+                chosen_prediction.update(release_dispersion_fields(cell.arms[arms[0]], held, step, traj, brake))
                 t += brake.duration
                 state = brake.end_state
                 live = moved(live, t, state, objects)

@@ -70,6 +70,13 @@ def sweep(file: Path = typer.Argument(..., help="Task file (YAML)."),
     _table(document)
 
 
+def _check(check: dict | None) -> str:
+    """The dispersion check's cell: measured / predicted horizontal std and pass or fail (±30 %)."""
+    if check is None:
+        return "—"
+    return f"{check['ratio']:.2f}x {'pass' if check['pass'] else 'FAIL'}"
+
+
 def _table(document: dict) -> None:
     from rich.markup import escape
     from rich.table import Table
@@ -79,13 +86,14 @@ def _table(document: dict) -> None:
     table = Table(title=escape(f"sweep: {document['task_file']} — {document['samples']} samples, "
                                f"seed {document['seed']}"))
     for column in ("#", "skill", "success", "95 % CI", "landing offset mean [m]", "landing std [m]",
-                   "p95 radius [m]", "rates"):
+                   "predicted std [m]", "std check", "p95 radius [m]", "rates"):
         table.add_column(escape(column))
     for step in document["steps"]:
         rates = ", ".join(f"{k[:-5]} {v:.2f}" for k, v in step.items() if k.endswith("_rate"))
         table.add_row(str(step["index"]), escape(step["skill"]), f"{100 * step['success_probability']:.1f} %",
                       f"[{100 * step['success_ci95'][0]:.1f}, {100 * step['success_ci95'][1]:.1f}] %",
                       fmt(step.get("landing_offset_mean_m")), fmt(step.get("landing_std_m")),
+                      fmt(step.get("predicted_landing_std_m")), _check(step.get("landing_std_check")),
                       fmt(step.get("landing_p95_radius_m")), escape(rates or "—"))
     table_console.print(table)
     errors = document["sample_errors"]

@@ -16,7 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from impactctl.taskfile.step import Holding, PoseSpec, StepModel, Vec3
 
-__all__ = ["BoxStep", "GrabStep", "MoveStep", "PickStep", "PoseSpec", "TossStep", "TossTarget", "TossWeights"]
+__all__ = ["BoxStep", "GrabStep", "MoveStep", "PickStep", "PoseSpec", "TossRobustness", "TossStep", "TossTarget",
+           "TossWeights"]
 
 
 class TossTarget(BaseModel):
@@ -34,6 +35,14 @@ class TossWeights(BaseModel):
     position: float = Field(default=1000.0, ge=0)
     orientation: float = Field(default=0.0, ge=0)
     velocity: float = Field(default=1.0, ge=0)
+
+
+class TossRobustness(BaseModel):
+    """Release chosen for robustness: minimise the landing dispersion under a release-time error of std
+    ``release_jitter_s`` [s] (``impactctl.skills.toss_robust``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    release_jitter_s: float = Field(ge=0, allow_inf_nan=False)  # [s] std of the release-time error
 
 
 class _OneOrTwoArms(StepModel):
@@ -90,6 +99,7 @@ class TossStep(_OneOrTwoArms):
     orientation_tolerance_rad: float = Field(0.26, gt=0, le=math.pi)  # [rad] landing vs target.rpy (~15 deg)
     speed_tolerance: float = Field(0.05, gt=0, le=1)  # relative landing-speed tolerance
     safe_q: list[float] | None = None  # [rad] back-to-safety target (default: home)
+    robustness: TossRobustness | None = None  # release chosen for robustness (one arm)
 
 
 class BoxStep(StepModel):

@@ -21,7 +21,7 @@ from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.planning.braking import BRAKE_FRACTION
 from impactctl.scene import placement_problems
-from impactctl.skills import toss_nlp, toss_outcome
+from impactctl.skills import toss_nlp, toss_outcome, toss_robust
 from impactctl.skills.ballistics import G, ballistic_state
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import ObjectTarget
@@ -186,6 +186,8 @@ class TossSkill(Skill[TossStep]):
         assert sol is not None
         if R_d is not None:  # target.rpy with its tolerance: a candidate that lands otherwise is no option
             sol = self._oriented(step, sol, R_d)
+        if step.robustness is not None:  # the release chosen for robustness (toss_robust)
+            sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
         return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings)
 

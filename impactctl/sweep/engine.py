@@ -8,6 +8,10 @@
 * for steps that measure a landing (``landing_position`` and a predicted ``target_position``): the mean
   landing offset from the target, the per-axis standard deviation, the 95th-percentile horizontal radius
   and the horizontal 95 % ellipse (:mod:`impactctl.sweep.statistics`);
+* for tosses whose plan predicts the release's dispersion (``landing_dispersion_m_per_s``, one-arm tosses):
+  ``predicted_landing_std_m``, that prediction under the sweep's ``--release-jitter-s``, and
+  ``landing_std_check``, the measured horizontal std against it (passes within ±30 %,
+  :func:`impactctl.sweep.statistics.dispersion_check`);
 * for every boolean measured outcome field (``tilted`` of a box, ``held`` of a grab, ...): its rate,
   as ``<field>_rate``.
 """
@@ -26,7 +30,7 @@ from impactctl.plan_types import SequencePlan
 from impactctl.sweep.executors import Executor, run_samples
 from impactctl.sweep.perturbation import Perturbation
 from impactctl.sweep.sample import SampleResult, SweepJob
-from impactctl.sweep.statistics import LandingStats, landing_stats, wilson_interval
+from impactctl.sweep.statistics import DispersionCheck, LandingStats, dispersion_check, landing_stats, wilson_interval
 
 __all__ = ["StepSummary", "SweepResult", "nominal_plan", "run_sweep", "summarise"]
 
@@ -48,6 +52,8 @@ class StepSummary:
     target_position: tuple[float, float, float] | None = None
     landing: LandingStats | None = None
     rates: dict[str, float] = field(default_factory=dict)
+    predicted_std_m: tuple[float, float, float] | None = None
+    std_check: DispersionCheck | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The step's JSON object (``landing_*`` fields only for steps that measure a landing)."""
@@ -62,6 +68,9 @@ class StepSummary:
                        landing_p95_radius_m=self.landing.p95_radius_m,
                        landing_ellipse95_axes_m=_list(self.landing.ellipse_axes_m),
                        landing_ellipse95_angle_rad=self.landing.ellipse_angle_rad)
+        if self.predicted_std_m is not None:
+            out["predicted_landing_std_m"] = list(self.predicted_std_m)
+            out["landing_std_check"] = None if self.std_check is None else self.std_check.to_dict()
         out.update({f"{name}_rate": rate for name, rate in sorted(self.rates.items())})
         return out
 
@@ -104,8 +113,10 @@ class SweepResult:
                 "samples_per_s": self.samples / self.wall_time_s if self.wall_time_s > 0 else None}
 
 
-def summarise(plan: SequencePlan, results: list[SampleResult]) -> tuple[StepSummary, ...]:
-    """Per-step summaries of the sample results."""
+def summarise(plan: SequencePlan, results: list[SampleResult],
+              release_jitter_s: float = 0.0) -> tuple[StepSummary, ...]:
+    """Per-step summaries of the sample results (``release_jitter_s``: the sweep's σ_t [s], for the
+    predicted landing std)."""
     n = len(results)
     summaries = []
     for record in plan.steps:
@@ -121,9 +132,23 @@ def summarise(plan: SequencePlan, results: list[SampleResult]) -> tuple[StepSumm
                                     target_position)
         names = sorted({k for s in rows for k in s.flags})
         rates = {k: sum(1 for s in rows if s.flags.get(k)) / n for k in names} if n else {}
+        predicted, check = _predicted_std(record.prediction, landing, release_jitter_s)
         summaries.append(StepSummary(record.index, record.skill, successes / n if n else 0.0,
-                                     wilson_interval(successes, n), target_position, landing, rates))  # type: ignore[arg-type]
+                                     wilson_interval(successes, n), target_position, landing, rates,  # type: ignore[arg-type]
+                                     predicted, check))
     return tuple(summaries)
+
+
+def _predicted_std(prediction: dict[str, Any], landing: LandingStats | None, release_jitter_s: float
+                   ) -> tuple[tuple[float, float, float] | None, DispersionCheck | None]:
+    """The plan's landing std under the sweep's release jitter and its check against the measured one."""
+    per_s = prediction.get("landing_dispersion_m_per_s")
+    if per_s is None or landing is None or release_jitter_s <= 0:
+        return None, None
+    predicted = (float(per_s[0]) * release_jitter_s, float(per_s[1]) * release_jitter_s,
+                 float(per_s[2]) * release_jitter_s)
+    check = None if landing.std_m is None or landing.count < 2 else dispersion_check(predicted, landing.std_m)
+    return predicted, check
 
 
 def run_sweep(path: str | Path, *, samples: int, seed: int | None = None, perturbation: Perturbation,
@@ -160,8 +185,9 @@ def run_sweep(path: str | Path, *, samples: int, seed: int | None = None, pertur
     results = run_samples(job, range(samples), executor=executor, workers=workers, address=address,
                           progress=progress)
     wall = time.perf_counter() - wall0
-    return SweepResult(str(path), samples, planned.seed, perturbation, executor, workers, summarise(plan, results),
-                       tuple(results), planned.planning_time_s, wall)
+    summaries = summarise(plan, results, perturbation.release_jitter_s)
+    return SweepResult(str(path), samples, planned.seed, perturbation, executor, workers, summaries, tuple(results),
+                       planned.planning_time_s, wall)
 
 
 def nominal_plan(planned: PlannedTask) -> SequencePlan:

@@ -12,13 +12,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CHI2_2DOF_95", "LandingStats", "landing_stats", "wilson_interval"]
+__all__ = ["CHI2_2DOF_95", "DISPERSION_BAND", "DispersionCheck", "LandingStats", "dispersion_check", "landing_stats",
+           "wilson_interval"]
 
 #: 95 % quantile of the χ² distribution with 2 degrees of freedom: the squared Mahalanobis radius of the
 #: 95 % ellipse of a 2-D normal distribution (−2 ln 0.05).
 CHI2_2DOF_95 = -2.0 * math.log(0.05)
 #: Standard normal quantile of a two-sided 95 % interval.
 Z_95 = 1.959963984540054
+#: The measured landing std passes the check when it is within this fraction of the predicted one.
+DISPERSION_BAND = 0.30
 
 
 def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
@@ -76,3 +79,35 @@ def landing_stats(landings: Sequence[Sequence[float]], target: Sequence[float]) 
         angle = float(math.atan2(eigenvectors[1, 0], eigenvectors[0, 0]))
     return LandingStats(n, tuple(float(v) for v in mean), tuple(float(v) for v in std), radius,  # type: ignore[arg-type]
                         axes, angle)
+
+
+@dataclass(frozen=True)
+class DispersionCheck:
+    """The measured horizontal landing std against the plan's prediction under the sweep's release jitter.
+
+    Attributes:
+        predicted_std_m: Predicted horizontal std √(σ_x² + σ_y²) [m] (``predicted_landing_std_m`` of the plan).
+        measured_std_m: Measured horizontal std of the landings [m].
+        ratio: measured / predicted (inf when the prediction is 0 and the measurement is not).
+        passed: |ratio - 1| <= ``DISPERSION_BAND``.
+    """
+
+    predicted_std_m: float
+    measured_std_m: float
+    ratio: float
+    passed: bool
+
+    def to_dict(self) -> dict[str, float | bool]:
+        return {"predicted_horizontal_std_m": self.predicted_std_m, "measured_horizontal_std_m": self.measured_std_m,
+                "ratio": self.ratio, "band": DISPERSION_BAND, "pass": self.passed}
+
+
+def dispersion_check(predicted_std_m: Sequence[float], measured_std_m: Sequence[float]) -> DispersionCheck:
+    """Compare the horizontal (x, y) parts of a predicted and a measured per-axis landing std [m]."""
+    predicted = float(np.linalg.norm(np.asarray(predicted_std_m, dtype=float)[:2]))
+    measured = float(np.linalg.norm(np.asarray(measured_std_m, dtype=float)[:2]))
+    if predicted > 0:
+        ratio = measured / predicted
+    else:
+        ratio = 1.0 if measured == 0 else math.inf
+    return DispersionCheck(predicted, measured, ratio, abs(ratio - 1.0) <= DISPERSION_BAND)

@@ -1,0 +1,312 @@
+"""The robust release of a one-arm toss: the release state that minimises the landing dispersion under a
+release-time error (``robustness: {release_jitter_s: σ}``), and the dispersion of a planned release.
+
+*The executed motion at the release.* The object's CoM acceleration while it is still held (eq. D1 of
+:mod:`impactctl.skills.toss_dispersion`) comes from the joint accelerations of the two legs that meet at
+the via-point, through v_o(q, q̇) = v_tool + ω × (R r) (the grasp lever r in the tool frame):
+
+    a_o = ∂v_o/∂q q̇ + ∂v_o/∂q̇ q̈_±.
+
+* After the release (ε > 0) the arm is on the braking leg (:mod:`impactctl.planning.braking`):
+  q̈_+ = -f a_max sgn(q̇), f = ``BRAKE_FRACTION``, exact for any release state.
+* Before it (ε < 0) the arm is on the planner's leg into the via-point. It is known only once planned
+  (:func:`executed_dispersion` reads it from the plan); the release optimisation models it as the planner's
+  direct time-synchronised double-integrator leg (:func:`impactctl.steering.dimit.steer`, at the planning
+  acceleration limits) from the arm's state at the step start.
+
+*The robust stage* (:class:`RobustRelease`): from every nominal candidate of eq. 12, a second NLP over the
+release state x = (q, q̇) built on the same symbolic kinematics (toss_nlp's ``fk_fun``/``jac_fun``):
+
+    min  tr C(x)                                                        (eq. D2, per σ²)
+    s.t. e_p(x) = 0 (the landing point of eq. 9 on the target), D >= D_min, t_l >= t_min,
+         the bounds, braking room and tool speed limits of eq. 12, and a descent at least as steep as the
+         nominal candidate's (or 30°, whichever is less), so the parcel still enters its container.
+
+sgn(q̇) is smoothed as q̇ / √(q̇² + δ²) and the run-up q̈_- is frozen per solve and re-derived at the
+solution (``N_PASSES`` passes). Every solution is re-checked numerically (landing within ``GOOD_TOL_M``,
+bounds, the skill's clearance), its dispersion re-evaluated with the exact model; the candidates within
+``KEEP_RATIO`` of the smallest dispersion are offered to the planner, smallest first.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from impactctl.errors import InfeasibleSkill
+from impactctl.planning.braking import BRAKE_FRACTION
+from impactctl.skills import toss_nlp
+from impactctl.skills.ballistics import G, landing, landing_time, rigid_body_orientation
+from impactctl.skills.toss_dispersion import LandingDispersion, horizontal_variance, landing_dispersion, sensitivity
+from impactctl.skills.toss_limits import orientation_error_rad
+from impactctl.skills.toss_release import (
+    GOOD_TOL_M,
+    ReleaseCandidate,
+    ReleaseSolution,
+    ReleaseSolver,
+    object_release_state,
+)
+from impactctl.steering.dimit import steer
+from impactctl.types import JointLimits, JointState
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+    from impactctl.skills.base import ObjectState, SkillContext
+    from impactctl.skills.steps import TossStep
+    from impactctl.steering.trajectory import Trajectory
+
+__all__ = ["KEEP_RATIO", "RobustCandidate", "RobustRelease", "executed_dispersion", "prediction_fields",
+           "release_dispersion_fields", "robust_release"]
+
+SIGN_SMOOTHING = 0.02  # [rad/s] δ of the smoothed sgn(q̇) of the braking leg
+N_PASSES = 2  # robust solves per candidate (the run-up acceleration re-derived in between)
+KEEP_RATIO = 1.1  # offer the candidates whose dispersion is within this factor of the smallest
+MIN_DESCENT_DEG = 30.0  # [deg] the robust release descends at least this steeply (or as the nominal one)
+MAX_ITER = 200
+BOUND_TOL = 1e-6  # tolerance of the numeric re-check of the bounds
+
+
+def _object_motion(fk_fun: ca.Function, jac_fun: ca.Function, q: Any, qd: Any, qdd: Any, r: Any
+                   ) -> tuple[Any, Any, Any, Any]:
+    """Symbolic CoM position, velocity, acceleration (module doc) and the tool twist, lever r in the tool frame."""
+    p, R = fk_fun(q)
+    twist = ca.mtimes(jac_fun(q), qd)
+    lever = ca.mtimes(R, r)
+    v_o = twist[:3] + ca.cross(twist[3:], lever)
+    a_o = ca.jtimes(v_o, q, qd) + ca.jtimes(v_o, qd, qdd)
+    return p + lever, v_o, a_o, twist
+
+
+_KINEMATICS: dict[tuple, toss_nlp.ArmKinematics] = {}
+
+
+def _register(arm: Arm) -> tuple:
+    """The arm's key (shared with toss_nlp's NLP cache) and its symbolic kinematics, kept for the robust NLP."""
+    key = toss_nlp.register_arms([arm])
+    if key not in _KINEMATICS:
+        lim, fns = arm.limits, arm.symbolic().functions
+        _KINEMATICS[key] = toss_nlp.ArmKinematics(fns.fk_fun, fns.jac_fun, lim.q_min.copy(), lim.q_max.copy(),
+                                                  lim.v_max.copy(), arm.ee_v_max, arm.ee_w_max, lim.a_max.copy())
+    return key
+
+
+@lru_cache(maxsize=16)
+def _motion_function(key: tuple) -> ca.Function:
+    kin = _KINEMATICS[key]
+    q, qd, qdd, r = (ca.SX.sym(s, n) for s, n in (("q", kin.nq), ("qd", kin.nq), ("qdd", kin.nq), ("r", 3)))
+    p_o, v_o, a_o, _ = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd, r)
+    return ca.Function("object_motion", [q, qd, qdd, r], [p_o, v_o, a_o])
+
+
+def braking_qdd(qd: np.ndarray, a_max: np.ndarray) -> np.ndarray:
+    """Joint accelerations at the start of the braking leg after a release [rad/s²]."""
+    return np.where(np.abs(qd) > 1e-12, -BRAKE_FRACTION * np.asarray(a_max) * np.sign(qd), 0.0)
+
+
+def run_up_qdd(start: JointState, release: JointState, limits: JointLimits) -> np.ndarray:
+    """The modelled leg into the release (module doc): the end acceleration of the direct synchronised
+    leg from ``start``; the mirror of the braking leg when no direct leg exists [rad/s²]."""
+    seg = steer(start, release, limits, check_position_limits=False)
+    if seg is None:
+        return -braking_qdd(release.qd, limits.a_max)
+    return np.asarray(seg.at_time(seg.duration)[2], dtype=float)
+
+
+def _dispersion(key: tuple, state: JointState, r_tool: np.ndarray, z_target: float,
+                qdd_before: np.ndarray, qdd_after: np.ndarray) -> LandingDispersion:
+    f = _motion_function(key)
+    p_o, v_o, a_m = (np.asarray(v, dtype=float).reshape(3) for v in f(state.q, state.qd, qdd_before, r_tool))
+    a_p = np.asarray(f(state.q, state.qd, qdd_after, r_tool)[2], dtype=float).reshape(3)
+    return landing_dispersion(p_o, v_o, z_target, a_m, a_p)
+
+
+def prediction_fields(dispersion: LandingDispersion, sigma_s: float | None) -> dict[str, Any]:
+    """The plan's prediction fields of a release's dispersion: ``landing_dispersion_m_per_s`` (the landing
+    std per second of release-time std, x, y, z) and, given σ, ``predicted_landing_std_m`` and
+    ``release_jitter_s``."""
+    out: dict[str, Any] = {"landing_dispersion_m_per_s": dispersion.std_per_s.tolist()}
+    if sigma_s is not None:
+        out["release_jitter_s"] = float(sigma_s)
+        out["predicted_landing_std_m"] = dispersion.std_m(sigma_s).tolist()
+    return out
+
+
+def executed_dispersion(arm: Arm, tool_T_object: np.ndarray, into: Trajectory, after: Trajectory,
+                        z_target: float, sigma_s: float | None) -> dict[str, Any]:
+    """:func:`prediction_fields` of a planned release: the leg ``into`` it ends at the release state, the leg
+    ``after`` it starts there; their joint accelerations there are those of the executed motion."""
+    q, qd, qdd_before = into.at_time(into.duration)
+    qdd_after = after.at_time(0.0)[2]
+    key = _register(arm)
+    state = JointState(np.asarray(q, float), np.asarray(qd, float))
+    r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
+    return prediction_fields(_dispersion(key, state, r_tool, z_target, np.asarray(qdd_before, float),
+                                         np.asarray(qdd_after, float)), sigma_s)
+
+
+def release_dispersion_fields(arm: Arm, held: Mapping[str, ObjectState], step: Any, into: Trajectory,
+                              after: Trajectory) -> dict[str, Any]:
+    """The sequencer's hook after a one-arm release: :func:`executed_dispersion` of the object the step
+    releases (``held``: the objects just before the release); {} for a step without a landing target."""
+    obj = held.get(getattr(step, "object", None) or "")
+    target = getattr(getattr(step, "target", None), "position", None)
+    if obj is None or target is None or arm.name not in obj.tool_T_object:
+        return {}
+    robustness = getattr(step, "robustness", None)
+    sigma = None if robustness is None else float(robustness.release_jitter_s)
+    return executed_dispersion(arm, np.asarray(obj.tool_T_object[arm.name], dtype=float), into, after,
+                               float(target[2]), sigma)
+
+
+@dataclass(frozen=True)
+class _RobustNLP:
+    solver: ca.Function
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def _robust_nlp(key: tuple) -> _RobustNLP:
+    """The robust release NLP of one arm (module doc); parameters: target (3), lever r (3), run-up q̈ (n),
+    braking deceleration f a_max (n), tan² of the smallest descent angle (1)."""
+    kin = _KINEMATICS[key]
+    n = kin.nq
+    x = ca.SX.sym("x", 2 * n)
+    q, qd = x[:n], x[n:]
+    P = ca.SX.sym("p", 7 + 2 * n)
+    target, r, qdd_m, a_brake, tan2 = P[0:3], P[3:6], P[6:6 + n], P[6 + n:6 + 2 * n], P[6 + 2 * n]
+    qdd_p = -a_brake * qd / ca.sqrt(qd * qd + SIGN_SMOOTHING**2)
+    p_o, v_o, a_m, twist = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_m, r)
+    a_p = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_p, r)[2]
+    D = v_o[2] ** 2 + 2.0 * G * (p_o[2] - target[2])
+    sqrt_d = ca.sqrt(ca.fmax(D, 1e-12))
+    t_l = (v_o[2] + sqrt_d) / G
+    f = horizontal_variance(sensitivity(v_o, t_l, sqrt_d, a_m), sensitivity(v_o, t_l, sqrt_d, a_p))
+    room = qd * ca.fabs(qd) / (2.0 * toss_nlp.ROOM_FRACTION * kin.a_max)
+    rows = [p_o[:2] + v_o[:2] * t_l - target[:2], D, t_l, D - tan2 * ca.sumsqr(v_o[:2]), q + room, q - room,
+            ca.sumsqr(twist[:3]), ca.sumsqr(twist[3:])]
+    q_lo, q_hi = list(kin.q_min + toss_nlp.Q_MARGIN), list(kin.q_max - toss_nlp.Q_MARGIN)
+    lbg = [0.0, 0.0, toss_nlp.D_MIN, toss_nlp.T_MIN, 0.0, *q_lo, *q_lo, -np.inf, -np.inf]
+    ubg = [0.0, 0.0, np.inf, np.inf, np.inf, *q_hi, *q_hi, kin.ee_v_max**2, kin.ee_w_max**2]
+    opts: dict[str, str | int | float | bool] = {
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": MAX_ITER,
+        "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-10, "ipopt.mu_strategy": "adaptive"}
+    solver = ca.nlpsol("toss_robust", "ipopt", {"x": x, "p": P, "f": f, "g": ca.vertcat(*rows)}, opts)
+    return _RobustNLP(solver, np.array(lbg, dtype=float), np.array(ubg, dtype=float))
+
+
+@dataclass(frozen=True)
+class RobustCandidate:
+    """A release candidate and its predicted dispersion (with the modelled run-up)."""
+
+    candidate: ReleaseCandidate
+    dispersion: LandingDispersion
+
+
+class RobustRelease:
+    """The robust stage of a one-arm toss (module doc).
+
+    Args:
+        solver: The nominal release solver of the arm (its NLP bounds and numeric re-check are reused).
+        start: The arm's state at the step start (the run-up leg's start).
+        limits: The planning joint limits of the arm (the planner's acceleration share).
+    """
+
+    def __init__(self, solver: ReleaseSolver, start: JointState, limits: JointLimits) -> None:
+        if len(solver.arms) != 1:
+            raise ValueError("the robust release is for one-arm tosses")
+        self.solver = solver
+        self.arm = solver.arms[0]
+        self.key = _register(self.arm)
+        self.start = start
+        self.limits = limits
+
+    def dispersion(self, cand: ReleaseCandidate, tool_T_object: np.ndarray, z_target: float) -> LandingDispersion:
+        """Eqs. D1-D2 of a candidate: the modelled run-up before it, the braking leg after it."""
+        r = np.asarray(tool_T_object, dtype=float)[:3, 3]
+        before = run_up_qdd(self.start, cand.state, self.limits)
+        return _dispersion(self.key, cand.state, r, z_target, before, braking_qdd(cand.state.qd, self.arm.limits.a_max))
+
+    def refine(self, nominal: ReleaseSolution, tool_T_object: np.ndarray, target: np.ndarray, inertia: np.ndarray,
+               keep: Callable[[ReleaseCandidate], bool]) -> tuple[RobustCandidate, ...]:
+        """The robust candidates (smallest dispersion first) grown from the nominal ones; ``keep``: the skill's
+        acceptance of a candidate (clearance, orientation). The nominal candidates compete too."""
+        target = np.asarray(target, dtype=float)
+        pool = [RobustCandidate(c, self.dispersion(c, tool_T_object, float(target[2]))) for c in nominal.candidates]
+        for c in nominal.candidates:
+            refined = self._solve(c, tool_T_object, target, inertia)
+            if refined is not None and keep(refined):
+                pool.append(RobustCandidate(refined, self.dispersion(refined, tool_T_object, float(target[2]))))
+        pool.sort(key=lambda rc: rc.dispersion.horizontal_std_m(1.0))
+        best = pool[0].dispersion.horizontal_std_m(1.0)
+        return tuple(rc for rc in pool if rc.dispersion.horizontal_std_m(1.0) <= KEEP_RATIO * best + 1e-12)
+
+    def _solve(self, cand: ReleaseCandidate, tool_T_object: np.ndarray, target: np.ndarray,
+               inertia: np.ndarray) -> ReleaseCandidate | None:
+        nlp = _robust_nlp(self.key)
+        base = self.solver.nlp(False)
+        v = cand.landing.velocity
+        descent = min(np.radians(MIN_DESCENT_DEG), float(np.arctan2(-v[2], np.linalg.norm(v[:2]))))
+        r = np.asarray(tool_T_object, dtype=float)[:3, 3]
+        a_brake = BRAKE_FRACTION * self.arm.limits.a_max
+        x = np.concatenate([cand.state.q, cand.state.qd])
+        for _ in range(N_PASSES):
+            before = run_up_qdd(self.start, JointState(x[:x.size // 2], x[x.size // 2:]), self.limits)
+            params = np.concatenate([target, r, before, a_brake, [np.tan(descent) ** 2]])
+            sol = nlp.solver(x0=np.clip(x, base.lbx, base.ubx), p=params, lbx=base.lbx, ubx=base.ubx,
+                             lbg=nlp.lbg, ubg=nlp.ubg)
+            if not nlp.solver.stats()["success"]:
+                return None
+            x = np.asarray(sol["x"], dtype=float).reshape(-1)
+        return self._checked(x, float(sol["f"]), base, tool_T_object, target, inertia)
+
+    def _checked(self, x: np.ndarray, objective: float, base: toss_nlp.TossNLP, tool_T_object: np.ndarray,
+                 target: np.ndarray, inertia: np.ndarray) -> ReleaseCandidate | None:
+        """Numeric re-check of a robust solution (Pinocchio kinematics, numpy ballistics): None if it leaves a
+        bound or lands farther than ``GOOD_TOL_M`` from the target."""
+        n = self.arm.nq
+        q, qd = x[:n], x[n:]
+        if not np.isfinite(x).all() or np.any(x < base.lbx - BOUND_TOL) or np.any(x > base.ubx + BOUND_TOL):
+            return None
+        T_obj, twist, positions, twists = object_release_state([self.arm], [q], [qd], tool_T_object)
+        if (np.linalg.norm(twists[0][:3]) > self.arm.ee_v_max + BOUND_TOL
+                or np.linalg.norm(twists[0][3:]) > self.arm.ee_w_max + BOUND_TOL
+                or landing_time(T_obj[:3, 3], twist[:3], float(target[2])) is None):
+            return None
+        land = landing(T_obj[:3, 3], twist[:3], float(target[2]))
+        error = float(np.linalg.norm(land.position - target))
+        if error > GOOD_TOL_M:
+            return None
+        rot = rigid_body_orientation(T_obj[:3, :3], twist[3:], inertia, land.time_s, steps=100).rotation  # eq. 10
+        return ReleaseCandidate(JointState(q.copy(), qd.copy()), objective, T_obj, twist, twists, positions, land,
+                                rot, error)
+
+
+def robust_release(solver: ReleaseSolver, step: TossStep, ctx: SkillContext, nominal: ReleaseSolution,
+                   tool_T_object: np.ndarray, inertia: np.ndarray,
+                   accept: Callable[[ReleaseCandidate], str | None] | None,
+                   R_desired: np.ndarray | None) -> ReleaseSolution:
+    """The toss skill's robust stage: ``nominal`` with its candidates replaced by the robust ones (smallest
+    predicted dispersion first). ``accept``: the skill's clearance check; with ``R_desired`` a candidate must
+    also land within ``orientation_tolerance_rad`` of it."""
+    if len(solver.arms) != 1:
+        raise InfeasibleSkill("robustness is available for one-arm tosses only", field="robustness",
+                              hint="remove `robustness` from this two-arm toss")
+    name = step.robots_used()[0]
+    limits = ctx.cell.limits([name])
+    limits = replace(limits, a_max=limits.a_max * ctx.task.planner.acceleration_fraction)  # as the planner's
+
+    def keep(c: ReleaseCandidate) -> bool:
+        if accept is not None and accept(c) is not None:
+            return False
+        return R_desired is None or (c.landing_rotation is not None and orientation_error_rad(
+            R_desired, c.landing_rotation) <= step.orientation_tolerance_rad)
+
+    stage = RobustRelease(solver, ctx.world.robots[name], limits)
+    robust = stage.refine(nominal, tool_T_object, np.asarray(step.target.position, dtype=float), inertia, keep)
+    return replace(nominal, candidates=tuple(rc.candidate for rc in robust))

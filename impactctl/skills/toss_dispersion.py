@@ -26,7 +26,12 @@ E[ε² | ε>0] P(ε>0) = σ²/2:
     Cov[δ] = σ² [ (s_- s_-ᵀ + s_+ s_+ᵀ) / 2 - (s_+ - s_-)(s_+ - s_-)ᵀ / (2π) ] = σ² C.             (D2)
 
 The predicted landing std is σ √diag(C) per axis (z is 0: landing is on the plane z = z_d) and the
-horizontal std σ √tr(C). :func:`sensitivity` is written in plain arithmetic so that the same kernel serves
+horizontal std σ √tr(C). The landing *speed* follows from energy, |v_l|² = |v|² + 2 g (z - z_d), so
+
+    k_± = d|v_l|/dε / |v_l| = v_0 · (a_± - g⃗) / |v_l|²                                          (D3)
+
+is its relative change per second of delay, and σ² [(k_-² + k_+²)/2 - (k_+ - k_-)²/(2π)] its variance (D2
+for one coordinate). :func:`sensitivity` is written in plain arithmetic so that the same kernel serves
 the numpy prediction and the CasADi robust release (:mod:`impactctl.skills.toss_robust`).
 """
 
@@ -41,7 +46,8 @@ import numpy.typing as npt
 
 from impactctl.skills.ballistics import G, landing_time
 
-__all__ = ["LandingDispersion", "horizontal_variance", "landing_dispersion", "sensitivity"]
+__all__ = ["LandingDispersion", "horizontal_variance", "landing_dispersion", "scalar_variance", "sensitivity",
+           "speed_sensitivity"]
 
 _INV_2PI = 1.0 / (2.0 * math.pi)
 
@@ -52,6 +58,19 @@ def sensitivity(v0: Any, t_l: Any, sqrt_d: Any, a: Any, g: float = G) -> Any:
     CoM acceleration ``a`` [m/s²] while the object is still held (numpy arrays or CasADi expressions)."""
     tau = 1.0 + v0[2] / sqrt_d
     return t_l * a[:2] + v0[:2] * (tau * (1.0 + a[2] / g))
+
+
+def speed_sensitivity(v0: Any, sqrt_d: Any, a: Any, g: float = G) -> Any:
+    """Eq. D3: the relative landing-speed change per second of release delay, v_0 · (a - g⃗) / |v_l|² [1/s]
+    (numpy arrays or CasADi expressions)."""
+    speed2 = v0[0] * v0[0] + v0[1] * v0[1] + sqrt_d * sqrt_d
+    return (v0[0] * a[0] + v0[1] * a[1] + v0[2] * (a[2] + g)) / speed2
+
+
+def scalar_variance(k_before: Any, k_after: Any) -> Any:
+    """Eq. D2 for one coordinate: its variance per σ² of the two one-sided slopes."""
+    d = k_after - k_before
+    return 0.5 * (k_before * k_before + k_after * k_after) - _INV_2PI * d * d
 
 
 def horizontal_variance(s_before: Any, s_after: Any) -> Any:
@@ -74,12 +93,14 @@ class LandingDispersion:
         sensitivity_after: s_+ [m/s]: of a late release.
         std_per_s: √diag(C) [m/s] (x, y, z = 0): the landing std per second of σ.
         mean_per_s: (s_+ - s_-) / √(2π) [m/s]: the mean landing offset per second of σ.
+        speed_std_rel_per_s: The relative landing-speed std per second of σ [1/s] (eq. D3).
     """
 
     sensitivity_before: np.ndarray
     sensitivity_after: np.ndarray
     std_per_s: np.ndarray
     mean_per_s: np.ndarray
+    speed_std_rel_per_s: float
 
     def std_m(self, sigma_s: float) -> np.ndarray:
         """Per-axis landing std [m] under a release-time std ``sigma_s`` [s]."""
@@ -110,4 +131,6 @@ def landing_dispersion(p0: npt.ArrayLike, v0: npt.ArrayLike, z_target: float, a_
     s_p = np.append(sensitivity(v, t_l, sqrt_d, a_p, g), 0.0)
     mean = (s_p - s_m) * math.sqrt(_INV_2PI)
     cov = 0.5 * (np.outer(s_m, s_m) + np.outer(s_p, s_p)) - np.outer(mean, mean)
-    return LandingDispersion(s_m, s_p, np.sqrt(np.clip(np.diag(cov), 0.0, None)), mean)
+    k_var = scalar_variance(speed_sensitivity(v, sqrt_d, a_m, g), speed_sensitivity(v, sqrt_d, a_p, g))
+    return LandingDispersion(s_m, s_p, np.sqrt(np.clip(np.diag(cov), 0.0, None)), mean,
+                             float(np.sqrt(max(k_var, 0.0))))

@@ -17,15 +17,19 @@ the via-point, through v_o(q, q̇) = v_tool + ω × (R r) (the grasp lever r in 
 *The robust stage* (:class:`RobustRelease`): from every nominal candidate of eq. 12, a second NLP over the
 release state x = (q, q̇) built on the same symbolic kinematics (toss_nlp's ``fk_fun``/``jac_fun``):
 
-    min  tr C(x)                                                        (eq. D2, per σ²)
+    min  tr C(x) / tol² + V_k(x) / s_tol²                     (eqs. D2, D3 per σ²: the expected squared miss
+                                                               in units of the step's tolerances)
     s.t. e_p(x) = 0 (the landing point of eq. 9 on the target), D >= D_min, t_l >= t_min,
          the bounds, braking room and tool speed limits of eq. 12, and a descent at least as steep as the
          nominal candidate's (or 30°, whichever is less), so the parcel still enters its container.
 
+tol is the step's ``tolerance_m`` and s_tol its ``speed_tolerance`` (a toss passes when it lands within tol
+of the target with a landing speed within s_tol of the predicted one): the landing point's dispersion is the
+main term; the second keeps a slow drop, whose relative speed error under jitter is large, from winning.
 sgn(q̇) is smoothed as q̇ / √(q̇² + δ²) and the run-up q̈_- is frozen per solve and re-derived at the
 solution (``N_PASSES`` passes). Every solution is re-checked numerically (landing within ``GOOD_TOL_M``,
 bounds, the skill's clearance), its dispersion re-evaluated with the exact model; the candidates within
-``KEEP_RATIO`` of the smallest dispersion are offered to the planner, smallest first.
+``KEEP_RATIO`` of the smallest score are offered to the planner, smallest first.
 """
 
 from __future__ import annotations
@@ -42,7 +46,14 @@ from impactctl.errors import InfeasibleSkill
 from impactctl.planning.braking import BRAKE_FRACTION
 from impactctl.skills import toss_nlp
 from impactctl.skills.ballistics import G, landing, landing_time, rigid_body_orientation
-from impactctl.skills.toss_dispersion import LandingDispersion, horizontal_variance, landing_dispersion, sensitivity
+from impactctl.skills.toss_dispersion import (
+    LandingDispersion,
+    horizontal_variance,
+    landing_dispersion,
+    scalar_variance,
+    sensitivity,
+    speed_sensitivity,
+)
 from impactctl.skills.toss_limits import orientation_error_rad
 from impactctl.skills.toss_release import (
     GOOD_TOL_M,
@@ -173,20 +184,22 @@ class _RobustNLP:
 @lru_cache(maxsize=16)
 def _robust_nlp(key: tuple) -> _RobustNLP:
     """The robust release NLP of one arm (module doc); parameters: target (3), lever r (3), run-up q̈ (n),
-    braking deceleration f a_max (n), tan² of the smallest descent angle (1)."""
+    braking deceleration f a_max (n), tan² of the smallest descent angle, 1 / tol², 1 / s_tol²."""
     kin = _KINEMATICS[key]
     n = kin.nq
     x = ca.SX.sym("x", 2 * n)
     q, qd = x[:n], x[n:]
-    P = ca.SX.sym("p", 7 + 2 * n)
+    P = ca.SX.sym("p", 9 + 2 * n)
     target, r, qdd_m, a_brake, tan2 = P[0:3], P[3:6], P[6:6 + n], P[6 + n:6 + 2 * n], P[6 + 2 * n]
+    w_p, w_s = P[7 + 2 * n], P[8 + 2 * n]  # 1 / tol², 1 / s_tol²
     qdd_p = -a_brake * qd / ca.sqrt(qd * qd + SIGN_SMOOTHING**2)
     p_o, v_o, a_m, twist = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_m, r)
     a_p = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_p, r)[2]
     D = v_o[2] ** 2 + 2.0 * G * (p_o[2] - target[2])
     sqrt_d = ca.sqrt(ca.fmax(D, 1e-12))
     t_l = (v_o[2] + sqrt_d) / G
-    f = horizontal_variance(sensitivity(v_o, t_l, sqrt_d, a_m), sensitivity(v_o, t_l, sqrt_d, a_p))
+    f = w_p * horizontal_variance(sensitivity(v_o, t_l, sqrt_d, a_m), sensitivity(v_o, t_l, sqrt_d, a_p)) + \
+        w_s * scalar_variance(speed_sensitivity(v_o, sqrt_d, a_m), speed_sensitivity(v_o, sqrt_d, a_p))
     room = qd * ca.fabs(qd) / (2.0 * toss_nlp.ROOM_FRACTION * kin.a_max)
     rows = [p_o[:2] + v_o[:2] * t_l - target[:2], D, t_l, D - tan2 * ca.sumsqr(v_o[:2]), q + room, q - room,
             ca.sumsqr(twist[:3]), ca.sumsqr(twist[3:])]
@@ -217,7 +230,8 @@ class RobustRelease:
         limits: The planning joint limits of the arm (the planner's acceleration share).
     """
 
-    def __init__(self, solver: ReleaseSolver, start: JointState, limits: JointLimits) -> None:
+    def __init__(self, solver: ReleaseSolver, start: JointState, limits: JointLimits, tolerance_m: float,
+                 speed_tolerance: float) -> None:
         if len(solver.arms) != 1:
             raise ValueError("the robust release is for one-arm tosses")
         self.solver = solver
@@ -225,6 +239,11 @@ class RobustRelease:
         self.key = _register(self.arm)
         self.start = start
         self.limits = limits
+        self.weights = (1.0 / tolerance_m**2, 1.0 / speed_tolerance**2)
+
+    def score(self, d: LandingDispersion) -> float:
+        """The robust objective of a dispersion (per σ²): the expected squared miss in tolerance units."""
+        return self.weights[0] * d.horizontal_std_m(1.0) ** 2 + self.weights[1] * d.speed_std_rel_per_s**2
 
     def dispersion(self, cand: ReleaseCandidate, tool_T_object: np.ndarray, z_target: float) -> LandingDispersion:
         """Eqs. D1-D2 of a candidate: the modelled run-up before it, the braking leg after it."""
@@ -234,7 +253,7 @@ class RobustRelease:
 
     def refine(self, nominal: ReleaseSolution, tool_T_object: np.ndarray, target: np.ndarray, inertia: np.ndarray,
                keep: Callable[[ReleaseCandidate], bool]) -> tuple[RobustCandidate, ...]:
-        """The robust candidates (smallest dispersion first) grown from the nominal ones; ``keep``: the skill's
+        """The robust candidates (smallest score first) grown from the nominal ones; ``keep``: the skill's
         acceptance of a candidate (clearance, orientation). The nominal candidates compete too."""
         target = np.asarray(target, dtype=float)
         pool = [RobustCandidate(c, self.dispersion(c, tool_T_object, float(target[2]))) for c in nominal.candidates]
@@ -242,9 +261,9 @@ class RobustRelease:
             refined = self._solve(c, tool_T_object, target, inertia)
             if refined is not None and keep(refined):
                 pool.append(RobustCandidate(refined, self.dispersion(refined, tool_T_object, float(target[2]))))
-        pool.sort(key=lambda rc: rc.dispersion.horizontal_std_m(1.0))
-        best = pool[0].dispersion.horizontal_std_m(1.0)
-        return tuple(rc for rc in pool if rc.dispersion.horizontal_std_m(1.0) <= KEEP_RATIO * best + 1e-12)
+        pool.sort(key=lambda rc: self.score(rc.dispersion))
+        best = self.score(pool[0].dispersion)
+        return tuple(rc for rc in pool if self.score(rc.dispersion) <= KEEP_RATIO * best + 1e-12)
 
     def _solve(self, cand: ReleaseCandidate, tool_T_object: np.ndarray, target: np.ndarray,
                inertia: np.ndarray) -> ReleaseCandidate | None:
@@ -257,7 +276,7 @@ class RobustRelease:
         x = np.concatenate([cand.state.q, cand.state.qd])
         for _ in range(N_PASSES):
             before = run_up_qdd(self.start, JointState(x[:x.size // 2], x[x.size // 2:]), self.limits)
-            params = np.concatenate([target, r, before, a_brake, [np.tan(descent) ** 2]])
+            params = np.concatenate([target, r, before, a_brake, [np.tan(descent) ** 2, *self.weights]])
             sol = nlp.solver(x0=np.clip(x, base.lbx, base.ubx), p=params, lbx=base.lbx, ubx=base.ubx,
                              lbg=nlp.lbg, ubg=nlp.ubg)
             if not nlp.solver.stats()["success"]:
@@ -307,6 +326,6 @@ def robust_release(solver: ReleaseSolver, step: TossStep, ctx: SkillContext, nom
         return R_desired is None or (c.landing_rotation is not None and orientation_error_rad(
             R_desired, c.landing_rotation) <= step.orientation_tolerance_rad)
 
-    stage = RobustRelease(solver, ctx.world.robots[name], limits)
+    stage = RobustRelease(solver, ctx.world.robots[name], limits, step.tolerance_m, step.speed_tolerance)
     robust = stage.refine(nominal, tool_T_object, np.asarray(step.target.position, dtype=float), inertia, keep)
     return replace(nominal, candidates=tuple(rc.candidate for rc in robust))

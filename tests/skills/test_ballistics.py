@@ -105,3 +105,57 @@ def test_quaternion_helpers_round_trip_and_eq_11():
         Rd, Ra = quat_to_matrix(q), quat_to_matrix(r)
         assert e @ e == pytest.approx((3 - np.trace(Rd @ Ra.T)) / 4, abs=1e-12)
         np.testing.assert_allclose(quat_to_matrix(quat_multiply(q, r)), Rd @ Ra, atol=1e-12)
+
+
+# ------------------------------------------------------------------ landing dispersion (toss_dispersion)
+def _held_then_free(p0: np.ndarray, v0: np.ndarray, a: np.ndarray, eps: float, z: float) -> np.ndarray:
+    """Landing of an object held on a motion of constant acceleration ``a`` for ``eps`` s, then free (eq. 9)."""
+    return landing(p0 + v0 * eps + 0.5 * a * eps**2, v0 + a * eps, z).position
+
+
+def test_dispersion_kernel_is_the_finite_difference_of_the_ballistics():
+    from impactctl.skills.toss_dispersion import landing_dispersion, speed_sensitivity
+
+    rng = np.random.default_rng(4)
+    h = 1e-6
+    for _ in range(30):
+        p0 = np.array([rng.uniform(0.3, 0.6), rng.uniform(-0.3, 0.3), rng.uniform(0.3, 0.6)])
+        v0 = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), rng.uniform(-0.5, 1.5)])
+        a_m, a_p = rng.normal(0.0, 8.0, 3), rng.normal(0.0, 8.0, 3)
+        z = rng.uniform(-0.2, 0.2)
+        d = landing_dispersion(p0, v0, z, a_m, a_p)
+        fd_after = (_held_then_free(p0, v0, a_p, h, z) - _held_then_free(p0, v0, a_p, 0.0, z)) / h
+        fd_before = (_held_then_free(p0, v0, a_m, 0.0, z) - _held_then_free(p0, v0, a_m, -h, z)) / h
+        np.testing.assert_allclose(d.sensitivity_after[:2], fd_after[:2], rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(d.sensitivity_before[:2], fd_before[:2], rtol=1e-4, atol=1e-5)
+        assert d.sensitivity_after[2] == 0.0 and abs(fd_after[2]) < 1e-9  # landing is on the plane z
+        speed = float(np.linalg.norm(landing(p0, v0, z).velocity))
+        fd_speed = (np.linalg.norm(landing(p0 + v0 * h + 0.5 * a_p * h**2, v0 + a_p * h, z).velocity)
+                    - np.linalg.norm(landing(p0 - v0 * h + 0.5 * a_p * h**2, v0 - a_p * h, z).velocity)) / (2 * h)
+        t_l = landing_time(p0, v0, z)
+        assert speed_sensitivity(v0, G * t_l - v0[2], a_p) == pytest.approx(fd_speed / speed, rel=1e-4, abs=1e-5)
+
+
+def test_a_release_along_free_fall_does_not_move_the_landing():
+    from impactctl.skills.toss_dispersion import landing_dispersion
+
+    gravity = np.array([0.0, 0.0, -G])
+    d = landing_dispersion([0.5, 0.0, 0.5], [1.0, 0.4, 0.8], 0.1, gravity, gravity)
+    np.testing.assert_allclose(d.std_per_s, 0.0, atol=1e-12)
+    held = landing_dispersion([0.5, 0.0, 0.5], [1.0, 0.4, 0.8], 0.1, np.zeros(3), np.zeros(3))
+    assert held.horizontal_std_m(0.01) > 0.005  # a tool moving uniformly is not free fall
+
+
+def test_dispersion_std_matches_monte_carlo_of_the_two_sided_release():
+    from impactctl.skills.toss_dispersion import landing_dispersion
+
+    p0, v0, z = np.array([0.4, 0.1, 0.45]), np.array([1.1, -0.6, 0.9]), 0.05
+    a_m, a_p = np.array([6.0, -2.0, 3.0]), np.array([-9.0, 7.0, -4.0])
+    sigma = 0.004
+    d = landing_dispersion(p0, v0, z, a_m, a_p)
+    eps = np.random.default_rng(2).normal(0.0, sigma, 20000)
+    points = np.array([_held_then_free(p0, v0, a_p if e > 0 else a_m, e, z) for e in eps])
+    np.testing.assert_allclose(points.std(axis=0)[:2], d.std_m(sigma)[:2], rtol=0.03)
+    np.testing.assert_allclose(points.mean(axis=0)[:2] - _held_then_free(p0, v0, a_p, 0.0, z)[:2],
+                               d.mean_per_s[:2] * sigma, atol=3e-4)
+    assert d.horizontal_std_m(sigma) == pytest.approx(float(np.linalg.norm(points.std(axis=0)[:2])), rel=0.03)

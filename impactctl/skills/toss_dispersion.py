@@ -31,7 +31,13 @@ horizontal std σ √tr(C). The landing *speed* follows from energy, |v_l|² = |
     k_± = d|v_l|/dε / |v_l| = v_0 · (a_± - g⃗) / |v_l|²                                          (D3)
 
 is its relative change per second of delay, and σ² [(k_-² + k_+²)/2 - (k_+ - k_-)²/(2π)] its variance (D2
-for one coordinate). :func:`sensitivity` is written in plain arithmetic so that the same kernel serves
+for one coordinate).
+
+A release chosen for robustness makes s_± small, and then the curvature of the motion matters (a joint
+of the braking leg that stops within ε, the change of the Jacobian): the plan's reported std integrates the
+landing offset along the planned motion itself, p_l(ε) sampled over the legs, against N(0, σ) by
+quadrature (:func:`curve_std`); eq. D2 is its first-order limit (tested).
+:func:`sensitivity` is written in plain arithmetic so that the same kernel serves
 the numpy prediction and the CasADi robust release (:mod:`impactctl.skills.toss_robust`).
 """
 
@@ -46,8 +52,8 @@ import numpy.typing as npt
 
 from impactctl.skills.ballistics import G, landing_time
 
-__all__ = ["LandingDispersion", "horizontal_variance", "landing_dispersion", "scalar_variance", "sensitivity",
-           "speed_sensitivity"]
+__all__ = ["LandingDispersion", "curve_std", "horizontal_variance", "landing_dispersion", "scalar_variance",
+           "sensitivity", "speed_sensitivity"]
 
 _INV_2PI = 1.0 / (2.0 * math.pi)
 
@@ -82,6 +88,23 @@ def horizontal_variance(s_before: Any, s_after: Any) -> Any:
 
 def _sumsqr(v: Any) -> Any:
     return v[0] * v[0] + v[1] * v[1]
+
+
+#: Quadrature of :func:`curve_std` over ε/σ in [-5, 5]: a dense rule (the curve has a kink at ε = 0, where
+#: the legs meet, which a Gauss-Hermite rule would integrate poorly).
+_NODES = np.linspace(-5.0, 5.0, 1001)
+_WEIGHTS = np.exp(-0.5 * _NODES**2) / np.exp(-0.5 * _NODES**2).sum()
+
+
+def curve_std(offsets_s: npt.ArrayLike, landings: npt.ArrayLike, sigma_s: float) -> np.ndarray:
+    """Per-axis landing std [m] under ε ~ N(0, σ) of a landing curve: ``landings`` (n, k) [m] at the release
+    offsets ``offsets_s`` (n, increasing) [s], linearly interpolated (held constant beyond its ends)."""
+    t = np.asarray(offsets_s, dtype=float)
+    y = np.asarray(landings, dtype=float).reshape(t.size, -1)
+    eps = float(sigma_s) * _NODES
+    values = np.stack([np.interp(eps, t, y[:, k]) for k in range(y.shape[1])], axis=1)
+    mean = _WEIGHTS @ values
+    return np.sqrt(np.clip(_WEIGHTS @ (values - mean) ** 2, 0.0, None))
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,10 @@ the via-point, through v_o(q, q̇) = v_tool + ω × (R r) (the grasp lever r in 
 * After the release (ε > 0) the arm is on the braking leg (:mod:`impactctl.planning.braking`):
   q̈_+ = -f a_max sgn(q̇), f = ``BRAKE_FRACTION``, exact for any release state.
 * Before it (ε < 0) the arm is on the planner's leg into the via-point. It is known only once planned
-  (:func:`executed_dispersion` reads it from the plan); the release optimisation models it as the planner's
-  direct time-synchronised double-integrator leg (:func:`impactctl.steering.dimit.steer`, at the planning
-  acceleration limits) from the arm's state at the step start.
+  (:func:`executed_dispersion` reads both legs from the plan, the sequencer's hook :func:`release_dispersion`);
+  the release optimisation models it as the planner's direct time-synchronised double-integrator leg
+  (:func:`impactctl.steering.dimit.steer`, at the planning acceleration limits) from the arm's state at the
+  step start.
 
 *The robust stage* (:class:`RobustRelease`): from every nominal candidate of eq. 12, a second NLP over the
 release state x = (q, q̇) built on the same symbolic kinematics (toss_nlp's ``fk_fun``/``jac_fun``):
@@ -48,6 +49,7 @@ from impactctl.skills import toss_nlp
 from impactctl.skills.ballistics import G, landing, landing_time, rigid_body_orientation
 from impactctl.skills.toss_dispersion import (
     LandingDispersion,
+    curve_std,
     horizontal_variance,
     landing_dispersion,
     scalar_variance,
@@ -71,8 +73,8 @@ if TYPE_CHECKING:
     from impactctl.skills.steps import TossStep
     from impactctl.steering.trajectory import Trajectory
 
-__all__ = ["KEEP_RATIO", "RobustCandidate", "RobustRelease", "executed_dispersion", "prediction_fields",
-           "release_dispersion_fields", "robust_release"]
+__all__ = ["CURVE_OFFSETS_S", "KEEP_RATIO", "DispersionReport", "RobustCandidate", "RobustRelease",
+           "executed_dispersion", "predicted_std_m", "release_dispersion", "robust_release"]
 
 SIGN_SMOOTHING = 0.02  # [rad/s] δ of the smoothed sgn(q̇) of the braking leg
 N_PASSES = 2  # robust solves per candidate (the run-up acceleration re-derived in between)
@@ -136,38 +138,71 @@ def _dispersion(key: tuple, state: JointState, r_tool: np.ndarray, z_target: flo
     return landing_dispersion(p_o, v_o, z_target, a_m, a_p)
 
 
-def prediction_fields(dispersion: LandingDispersion, sigma_s: float | None) -> dict[str, Any]:
-    """The plan's prediction fields of a release's dispersion: ``landing_dispersion_m_per_s`` (the landing
-    std per second of release-time std, x, y, z) and, given σ, ``predicted_landing_std_m`` and
-    ``release_jitter_s``."""
-    out: dict[str, Any] = {"landing_dispersion_m_per_s": dispersion.std_per_s.tolist()}
-    if sigma_s is not None:
-        out["release_jitter_s"] = float(sigma_s)
-        out["predicted_landing_std_m"] = dispersion.std_m(sigma_s).tolist()
-    return out
+#: Release offsets at which the plan samples the landing along the planned motion [s] (a curve for
+#: :func:`impactctl.skills.toss_dispersion.curve_std`, up to σ = 20 ms at ±4 σ).
+CURVE_OFFSETS_S = np.linspace(-0.08, 0.08, 81)
+
+
+@dataclass(frozen=True)
+class DispersionReport:
+    """What the plan records of a planned release's dispersion: prediction fields and the landing curve.
+
+    Attributes:
+        prediction: ``landing_dispersion_m_per_s`` (eq. D2's landing std per second of σ, x, y, z) and, when
+            the step asks for robustness, ``release_jitter_s`` and ``predicted_landing_std_m`` (from the curve).
+        data: ``release_landing_curve``: the release offsets [s] and the landing points (x, y, z) [m] they give
+            along the planned motion.
+    """
+
+    prediction: dict[str, Any]
+    data: dict[str, Any]
+
+
+def predicted_std_m(data: dict[str, Any], sigma_s: float) -> np.ndarray | None:
+    """Per-axis landing std [m] under ``sigma_s`` [s] of a plan step's ``release_landing_curve``, or None."""
+    curve = data.get("release_landing_curve")
+    if curve is None or len(curve["offsets_s"]) < 2:
+        return None
+    return curve_std(curve["offsets_s"], curve["landings"], sigma_s)
 
 
 def executed_dispersion(arm: Arm, tool_T_object: np.ndarray, into: Trajectory, after: Trajectory,
-                        z_target: float, sigma_s: float | None) -> dict[str, Any]:
-    """:func:`prediction_fields` of a planned release: the leg ``into`` it ends at the release state, the leg
-    ``after`` it starts there; their joint accelerations there are those of the executed motion."""
+                        z_target: float, sigma_s: float | None) -> DispersionReport:
+    """The dispersion of a planned release: the leg ``into`` it ends at the release state, the leg ``after`` it
+    starts there (their joint accelerations there: eq. D2; their motion around it: the landing curve)."""
     q, qd, qdd_before = into.at_time(into.duration)
     qdd_after = after.at_time(0.0)[2]
     key = _register(arm)
     state = JointState(np.asarray(q, float), np.asarray(qd, float))
     r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
-    return prediction_fields(_dispersion(key, state, r_tool, z_target, np.asarray(qdd_before, float),
-                                         np.asarray(qdd_after, float)), sigma_s)
+    linear = _dispersion(key, state, r_tool, z_target, np.asarray(qdd_before, float), np.asarray(qdd_after, float))
+    offsets = CURVE_OFFSETS_S[(CURVE_OFFSETS_S >= -into.duration) & (CURVE_OFFSETS_S <= after.duration)]
+    f = _motion_function(key)
+    points = []
+    for eps in offsets:
+        q_e, qd_e, _ = into.at_time(into.duration + eps) if eps < 0 else after.at_time(eps)
+        p_o, v_o, _ = (np.asarray(v, dtype=float).reshape(3) for v in f(q_e, qd_e, np.zeros_like(q_e), r_tool))
+        t_l = landing_time(p_o, v_o, z_target)
+        points.append(landing(p_o, v_o, z_target).position if t_l is not None else np.full(3, np.nan))
+    curve = np.array(points).reshape(-1, 3)
+    valid = np.isfinite(curve).all(axis=1)
+    prediction: dict[str, Any] = {"landing_dispersion_m_per_s": linear.std_per_s.tolist()}
+    data = {"release_landing_curve": {"offsets_s": offsets[valid].tolist(), "landings": curve[valid].tolist()}}
+    if sigma_s is not None:
+        prediction["release_jitter_s"] = float(sigma_s)
+        std = predicted_std_m(data, sigma_s)
+        prediction["predicted_landing_std_m"] = None if std is None else std.tolist()
+    return DispersionReport(prediction, data)
 
 
-def release_dispersion_fields(arm: Arm, held: Mapping[str, ObjectState], step: Any, into: Trajectory,
-                              after: Trajectory) -> dict[str, Any]:
+def release_dispersion(arm: Arm, held: Mapping[str, ObjectState], step: Any, into: Trajectory,
+                       after: Trajectory) -> DispersionReport:
     """The sequencer's hook after a one-arm release: :func:`executed_dispersion` of the object the step
-    releases (``held``: the objects just before the release); {} for a step without a landing target."""
+    releases (``held``: the objects just before the release); empty for a step without a landing target."""
     obj = held.get(getattr(step, "object", None) or "")
     target = getattr(getattr(step, "target", None), "position", None)
     if obj is None or target is None or arm.name not in obj.tool_T_object:
-        return {}
+        return DispersionReport({}, {})
     robustness = getattr(step, "robustness", None)
     sigma = None if robustness is None else float(robustness.release_jitter_s)
     return executed_dispersion(arm, np.asarray(obj.tool_T_object[arm.name], dtype=float), into, after,

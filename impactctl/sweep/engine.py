@@ -8,8 +8,8 @@
 * for steps that measure a landing (``landing_position`` and a predicted ``target_position``): the mean
   landing offset from the target, the per-axis standard deviation, the 95th-percentile horizontal radius
   and the horizontal 95 % ellipse (:mod:`impactctl.sweep.statistics`);
-* for tosses whose plan predicts the release's dispersion (``landing_dispersion_m_per_s``, one-arm tosses):
-  ``predicted_landing_std_m``, that prediction under the sweep's ``--release-jitter-s``, and
+* for tosses whose plan records the landing along the planned motion around the release (one-arm tosses):
+  ``predicted_landing_std_m``, the landing std it predicts under the sweep's ``--release-jitter-s``, and
   ``landing_std_check``, the measured horizontal std against it (passes within ±30 %,
   :func:`impactctl.sweep.statistics.dispersion_check`);
 * for every boolean measured outcome field (``tilted`` of a box, ``held`` of a grab, ...): its rate,
@@ -27,6 +27,7 @@ from typing import Any
 from impactctl.errors import ImpactError, PlanningError
 from impactctl.pipeline import PlannedTask, plan_file
 from impactctl.plan_types import SequencePlan
+from impactctl.skills.toss_robust import predicted_std_m
 from impactctl.sweep.executors import Executor, run_samples
 from impactctl.sweep.perturbation import Perturbation
 from impactctl.sweep.sample import SampleResult, SweepJob
@@ -132,21 +133,23 @@ def summarise(plan: SequencePlan, results: list[SampleResult],
                                     target_position)
         names = sorted({k for s in rows for k in s.flags})
         rates = {k: sum(1 for s in rows if s.flags.get(k)) / n for k in names} if n else {}
-        predicted, check = _predicted_std(record.prediction, landing, release_jitter_s)
+        predicted, check = _predicted_std(record.data, landing, release_jitter_s)
         summaries.append(StepSummary(record.index, record.skill, successes / n if n else 0.0,
                                      wilson_interval(successes, n), target_position, landing, rates,  # type: ignore[arg-type]
                                      predicted, check))
     return tuple(summaries)
 
 
-def _predicted_std(prediction: dict[str, Any], landing: LandingStats | None, release_jitter_s: float
+def _predicted_std(data: dict[str, Any], landing: LandingStats | None, release_jitter_s: float
                    ) -> tuple[tuple[float, float, float] | None, DispersionCheck | None]:
-    """The plan's landing std under the sweep's release jitter and its check against the measured one."""
-    per_s = prediction.get("landing_dispersion_m_per_s")
-    if per_s is None or landing is None or release_jitter_s <= 0:
+    """The plan's landing std under the sweep's release jitter (its landing curve along the planned motion,
+    :func:`impactctl.skills.toss_robust.predicted_std_m`) and its check against the measured one."""
+    if landing is None or release_jitter_s <= 0:
         return None, None
-    predicted = (float(per_s[0]) * release_jitter_s, float(per_s[1]) * release_jitter_s,
-                 float(per_s[2]) * release_jitter_s)
+    std = predicted_std_m(data, release_jitter_s)
+    if std is None:
+        return None, None
+    predicted = (float(std[0]), float(std[1]), float(std[2]))
     check = None if landing.std_m is None or landing.count < 2 else dispersion_check(predicted, landing.std_m)
     return predicted, check
 

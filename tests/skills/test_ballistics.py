@@ -159,3 +159,15 @@ def test_dispersion_std_matches_monte_carlo_of_the_two_sided_release():
     np.testing.assert_allclose(points.mean(axis=0)[:2] - _held_then_free(p0, v0, a_p, 0.0, z)[:2],
                                d.mean_per_s[:2] * sigma, atol=3e-4)
     assert d.horizontal_std_m(sigma) == pytest.approx(float(np.linalg.norm(points.std(axis=0)[:2])), rel=0.03)
+
+
+def test_curve_quadrature_has_the_two_sided_kernel_as_its_first_order_limit():
+    from impactctl.skills.toss_dispersion import curve_std, landing_dispersion
+
+    p0, v0, z = np.array([0.4, 0.1, 0.45]), np.array([1.1, -0.6, 0.9]), 0.05
+    a_m, a_p = np.array([6.0, -2.0, 3.0]), np.array([-9.0, 7.0, -4.0])
+    d = landing_dispersion(p0, v0, z, a_m, a_p)
+    offsets = np.linspace(-0.08, 0.08, 81)
+    curve = np.array([_held_then_free(p0, v0, a_p if e > 0 else a_m, e, z) for e in offsets])
+    for sigma in (0.001, 0.003):
+        np.testing.assert_allclose(curve_std(offsets, curve, sigma)[:2], d.std_m(sigma)[:2], rtol=0.03)

@@ -9,6 +9,7 @@ import pytest
 
 from impactctl.cli.app import main
 from impactctl.pipeline import plan_file
+from impactctl.skills.toss_robust import predicted_std_m
 from impactctl.sweep import Perturbation, run_sweep
 
 TOSS = """\
@@ -47,11 +48,13 @@ def _horizontal(prediction: dict, key: str) -> float:
 
 
 def test_robust_plan_predicts_less_dispersion_than_the_nominal(tasks: tuple[Path, Path]) -> None:
-    nominal, robust = (plan_file(p).plan.steps[0].prediction for p in tasks)
+    nominal_step, robust_step = (plan_file(p).plan.steps[0] for p in tasks)
+    nominal, robust = nominal_step.prediction, robust_step.prediction
     assert "predicted_landing_std_m" not in nominal  # no release jitter asked: the sensitivity only
     assert robust["release_jitter_s"] == SIGMA
-    np.testing.assert_allclose(robust["predicted_landing_std_m"],
-                               SIGMA * np.asarray(robust["landing_dispersion_m_per_s"]), rtol=1e-12)
+    np.testing.assert_allclose(robust["predicted_landing_std_m"], predicted_std_m(robust_step.data, SIGMA))
+    std_nominal = float(np.linalg.norm(predicted_std_m(nominal_step.data, SIGMA)[:2]))
+    assert _horizontal(robust, "predicted_landing_std_m") <= 0.2 * std_nominal  # measured: 1.3 vs 15.4 mm
     per_s_nominal = _horizontal(nominal, "landing_dispersion_m_per_s")
     per_s_robust = _horizontal(robust, "landing_dispersion_m_per_s")
     assert per_s_robust <= 0.5 * per_s_nominal  # measured: 0.10 vs 1.54 m/s
@@ -62,8 +65,8 @@ def test_sweep_measures_the_predicted_dispersion_of_the_nominal_release(tasks: t
     result = run_sweep(tasks[0], samples=12, perturbation=Perturbation(release_jitter_s=SIGMA))
     step = result.to_dict()["steps"][0]
     check = step["landing_std_check"]
-    assert step["predicted_landing_std_m"] == pytest.approx(
-        [SIGMA * v for v in plan_file(tasks[0]).plan.steps[0].prediction["landing_dispersion_m_per_s"]])
+    per_s = plan_file(tasks[0]).plan.steps[0].prediction["landing_dispersion_m_per_s"]
+    assert step["predicted_landing_std_m"] == pytest.approx([SIGMA * v for v in per_s], rel=0.1, abs=1e-4)
     assert check["pass"] is True and abs(check["ratio"] - 1.0) <= 0.3
     assert check["measured_horizontal_std_m"] == pytest.approx(float(np.linalg.norm(step["landing_std_m"][:2])))
 

@@ -31,7 +31,7 @@ from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
-from impactctl.skills.toss_robust import release_dispersion
+from impactctl.skills.release_motion import release_dispersion
 from impactctl.spatial import exp3, pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -259,7 +259,7 @@ class Sequencer:
             if vp.event == "release" and len(arms) == 1 and k == len(splan.via_points) - 1:
                 brake = self._release_brake(state, arms)  # to rest, then back to safety from rest
                 legs.append(Piece(t, arms, brake, i, "brake"))
-                dispersion = release_dispersion(cell.arms[arms[0]], held, step, traj, brake)  # toss_robust
+                dispersion = release_dispersion(cell.arms[arms[0]], held, step, traj, brake)  # release_motion
                 chosen_prediction.update(dispersion.prediction)
                 chosen_data.update(dispersion.data)
                 t += brake.duration

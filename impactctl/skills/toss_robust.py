@@ -1,19 +1,12 @@
 """The robust release of a one-arm toss: the release state that minimises the landing dispersion under a
 release-time error (``robustness: {release_jitter_s: σ}``), and the dispersion of a planned release.
 
-*The executed motion at the release.* The object's CoM acceleration while it is still held (eq. D1 of
-:mod:`impactctl.skills.toss_dispersion`) comes from the joint accelerations of the two legs that meet at
-the via-point, through v_o(q, q̇) = v_tool + ω × (R r) (the grasp lever r in the tool frame):
-
-    a_o = ∂v_o/∂q q̇ + ∂v_o/∂q̇ q̈_±.
-
-* After the release (ε > 0) the arm is on the braking leg (:mod:`impactctl.planning.braking`):
-  q̈_+ = -f a_max sgn(q̇), f = ``BRAKE_FRACTION``, exact for any release state.
-* Before it (ε < 0) the arm is on the planner's leg into the via-point. It is known only once planned
-  (:func:`executed_dispersion` reads both legs from the plan, the sequencer's hook :func:`release_dispersion`);
-  the release optimisation models it as the planner's direct time-synchronised double-integrator leg
-  (:func:`impactctl.steering.dimit.steer`, at the planning acceleration limits) from the arm's state at the
-  step start.
+*The executed motion at the release* (:mod:`impactctl.skills.release_motion`): after the release (ε > 0)
+the arm is on the braking leg, q̈_+ = -f a_max sgn(q̇), exact for any release state; before it (ε < 0) on the
+planner's leg into the via-point, known only once planned. The optimisation models that leg as the
+planner's direct time-synchronised double-integrator leg (:func:`impactctl.steering.dimit.steer`, at the
+planning acceleration limits) from the arm's state at the step start; the plan reports the dispersion of the
+legs actually planned (:func:`impactctl.skills.release_motion.executed_dispersion`).
 
 *The robust stage* (:class:`RobustRelease`): from every nominal candidate of eq. 12, a second NLP over the
 release state x = (q, q̇) built on the same symbolic kinematics (toss_nlp's ``fk_fun``/``jac_fun``):
@@ -35,10 +28,10 @@ bounds, the skill's clearance), its dispersion re-evaluated with the exact model
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -47,11 +40,17 @@ from impactctl.errors import InfeasibleSkill
 from impactctl.planning.braking import BRAKE_FRACTION
 from impactctl.skills import toss_nlp
 from impactctl.skills.ballistics import G, landing, landing_time, rigid_body_orientation
+from impactctl.skills.release_motion import (
+    KINEMATICS,
+    braking_qdd,
+    object_motion,
+    register,
+    release_point_dispersion,
+    run_up_qdd,
+)
 from impactctl.skills.toss_dispersion import (
     LandingDispersion,
-    curve_std,
     horizontal_variance,
-    landing_dispersion,
     scalar_variance,
     sensitivity,
     speed_sensitivity,
@@ -64,17 +63,13 @@ from impactctl.skills.toss_release import (
     ReleaseSolver,
     object_release_state,
 )
-from impactctl.steering.dimit import steer
 from impactctl.types import JointLimits, JointState
 
 if TYPE_CHECKING:
-    from impactctl.robot.model import Arm
-    from impactctl.skills.base import ObjectState, SkillContext
+    from impactctl.skills.base import SkillContext
     from impactctl.skills.steps import TossStep
-    from impactctl.steering.trajectory import Trajectory
 
-__all__ = ["CURVE_OFFSETS_S", "KEEP_RATIO", "DispersionReport", "RobustCandidate", "RobustRelease",
-           "executed_dispersion", "predicted_std_m", "release_dispersion", "robust_release"]
+__all__ = ["KEEP_RATIO", "RobustCandidate", "RobustRelease", "robust_release"]
 
 SIGN_SMOOTHING = 0.02  # [rad/s] δ of the smoothed sgn(q̇) of the braking leg
 N_PASSES = 2  # robust solves per candidate (the run-up acceleration re-derived in between)
@@ -82,131 +77,6 @@ KEEP_RATIO = 1.1  # offer the candidates whose dispersion is within this factor 
 MIN_DESCENT_DEG = 30.0  # [deg] the robust release descends at least this steeply (or as the nominal one)
 MAX_ITER = 200
 BOUND_TOL = 1e-6  # tolerance of the numeric re-check of the bounds
-
-
-def _object_motion(fk_fun: ca.Function, jac_fun: ca.Function, q: Any, qd: Any, qdd: Any, r: Any
-                   ) -> tuple[Any, Any, Any, Any]:
-    """Symbolic CoM position, velocity, acceleration (module doc) and the tool twist, lever r in the tool frame."""
-    p, R = fk_fun(q)
-    twist = ca.mtimes(jac_fun(q), qd)
-    lever = ca.mtimes(R, r)
-    v_o = twist[:3] + ca.cross(twist[3:], lever)
-    a_o = ca.jtimes(v_o, q, qd) + ca.jtimes(v_o, qd, qdd)
-    return p + lever, v_o, a_o, twist
-
-
-_KINEMATICS: dict[tuple, toss_nlp.ArmKinematics] = {}
-
-
-def _register(arm: Arm) -> tuple:
-    """The arm's key (shared with toss_nlp's NLP cache) and its symbolic kinematics, kept for the robust NLP."""
-    key = toss_nlp.register_arms([arm])
-    if key not in _KINEMATICS:
-        lim, fns = arm.limits, arm.symbolic().functions
-        _KINEMATICS[key] = toss_nlp.ArmKinematics(fns.fk_fun, fns.jac_fun, lim.q_min.copy(), lim.q_max.copy(),
-                                                  lim.v_max.copy(), arm.ee_v_max, arm.ee_w_max, lim.a_max.copy())
-    return key
-
-
-@lru_cache(maxsize=16)
-def _motion_function(key: tuple) -> ca.Function:
-    kin = _KINEMATICS[key]
-    q, qd, qdd, r = (ca.SX.sym(s, n) for s, n in (("q", kin.nq), ("qd", kin.nq), ("qdd", kin.nq), ("r", 3)))
-    p_o, v_o, a_o, _ = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd, r)
-    return ca.Function("object_motion", [q, qd, qdd, r], [p_o, v_o, a_o])
-
-
-def braking_qdd(qd: np.ndarray, a_max: np.ndarray) -> np.ndarray:
-    """Joint accelerations at the start of the braking leg after a release [rad/s²]."""
-    return np.where(np.abs(qd) > 1e-12, -BRAKE_FRACTION * np.asarray(a_max) * np.sign(qd), 0.0)
-
-
-def run_up_qdd(start: JointState, release: JointState, limits: JointLimits) -> np.ndarray:
-    """The modelled leg into the release (module doc): the end acceleration of the direct synchronised
-    leg from ``start``; the mirror of the braking leg when no direct leg exists [rad/s²]."""
-    seg = steer(start, release, limits, check_position_limits=False)
-    if seg is None:
-        return -braking_qdd(release.qd, limits.a_max)
-    return np.asarray(seg.at_time(seg.duration)[2], dtype=float)
-
-
-def _dispersion(key: tuple, state: JointState, r_tool: np.ndarray, z_target: float,
-                qdd_before: np.ndarray, qdd_after: np.ndarray) -> LandingDispersion:
-    f = _motion_function(key)
-    p_o, v_o, a_m = (np.asarray(v, dtype=float).reshape(3) for v in f(state.q, state.qd, qdd_before, r_tool))
-    a_p = np.asarray(f(state.q, state.qd, qdd_after, r_tool)[2], dtype=float).reshape(3)
-    return landing_dispersion(p_o, v_o, z_target, a_m, a_p)
-
-
-#: Release offsets at which the plan samples the landing along the planned motion [s] (a curve for
-#: :func:`impactctl.skills.toss_dispersion.curve_std`, up to σ = 20 ms at ±4 σ).
-CURVE_OFFSETS_S = np.linspace(-0.08, 0.08, 81)
-
-
-@dataclass(frozen=True)
-class DispersionReport:
-    """What the plan records of a planned release's dispersion: prediction fields and the landing curve.
-
-    Attributes:
-        prediction: ``landing_dispersion_m_per_s`` (eq. D2's landing std per second of σ, x, y, z) and, when
-            the step asks for robustness, ``release_jitter_s`` and ``predicted_landing_std_m`` (from the curve).
-        data: ``release_landing_curve``: the release offsets [s] and the landing points (x, y, z) [m] they give
-            along the planned motion.
-    """
-
-    prediction: dict[str, Any]
-    data: dict[str, Any]
-
-
-def predicted_std_m(data: dict[str, Any], sigma_s: float) -> np.ndarray | None:
-    """Per-axis landing std [m] under ``sigma_s`` [s] of a plan step's ``release_landing_curve``, or None."""
-    curve = data.get("release_landing_curve")
-    if curve is None or len(curve["offsets_s"]) < 2:
-        return None
-    return curve_std(curve["offsets_s"], curve["landings"], sigma_s)
-
-
-def executed_dispersion(arm: Arm, tool_T_object: np.ndarray, into: Trajectory, after: Trajectory,
-                        z_target: float, sigma_s: float | None) -> DispersionReport:
-    """The dispersion of a planned release: the leg ``into`` it ends at the release state, the leg ``after`` it
-    starts there (their joint accelerations there: eq. D2; their motion around it: the landing curve)."""
-    q, qd, qdd_before = into.at_time(into.duration)
-    qdd_after = after.at_time(0.0)[2]
-    key = _register(arm)
-    state = JointState(np.asarray(q, float), np.asarray(qd, float))
-    r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
-    linear = _dispersion(key, state, r_tool, z_target, np.asarray(qdd_before, float), np.asarray(qdd_after, float))
-    offsets = CURVE_OFFSETS_S[(CURVE_OFFSETS_S >= -into.duration) & (CURVE_OFFSETS_S <= after.duration)]
-    f = _motion_function(key)
-    points = []
-    for eps in offsets:
-        q_e, qd_e, _ = into.at_time(into.duration + eps) if eps < 0 else after.at_time(eps)
-        p_o, v_o, _ = (np.asarray(v, dtype=float).reshape(3) for v in f(q_e, qd_e, np.zeros_like(q_e), r_tool))
-        t_l = landing_time(p_o, v_o, z_target)
-        points.append(landing(p_o, v_o, z_target).position if t_l is not None else np.full(3, np.nan))
-    curve = np.array(points).reshape(-1, 3)
-    valid = np.isfinite(curve).all(axis=1)
-    prediction: dict[str, Any] = {"landing_dispersion_m_per_s": linear.std_per_s.tolist()}
-    data = {"release_landing_curve": {"offsets_s": offsets[valid].tolist(), "landings": curve[valid].tolist()}}
-    if sigma_s is not None:
-        prediction["release_jitter_s"] = float(sigma_s)
-        std = predicted_std_m(data, sigma_s)
-        prediction["predicted_landing_std_m"] = None if std is None else std.tolist()
-    return DispersionReport(prediction, data)
-
-
-def release_dispersion(arm: Arm, held: Mapping[str, ObjectState], step: Any, into: Trajectory,
-                       after: Trajectory) -> DispersionReport:
-    """The sequencer's hook after a one-arm release: :func:`executed_dispersion` of the object the step
-    releases (``held``: the objects just before the release); empty for a step without a landing target."""
-    obj = held.get(getattr(step, "object", None) or "")
-    target = getattr(getattr(step, "target", None), "position", None)
-    if obj is None or target is None or arm.name not in obj.tool_T_object:
-        return DispersionReport({}, {})
-    robustness = getattr(step, "robustness", None)
-    sigma = None if robustness is None else float(robustness.release_jitter_s)
-    return executed_dispersion(arm, np.asarray(obj.tool_T_object[arm.name], dtype=float), into, after,
-                               float(target[2]), sigma)
 
 
 @dataclass(frozen=True)
@@ -220,7 +90,7 @@ class _RobustNLP:
 def _robust_nlp(key: tuple) -> _RobustNLP:
     """The robust release NLP of one arm (module doc); parameters: target (3), lever r (3), run-up q̈ (n),
     braking deceleration f a_max (n), tan² of the smallest descent angle, 1 / tol², 1 / s_tol²."""
-    kin = _KINEMATICS[key]
+    kin = KINEMATICS[key]
     n = kin.nq
     x = ca.SX.sym("x", 2 * n)
     q, qd = x[:n], x[n:]
@@ -228,8 +98,8 @@ def _robust_nlp(key: tuple) -> _RobustNLP:
     target, r, qdd_m, a_brake, tan2 = P[0:3], P[3:6], P[6:6 + n], P[6 + n:6 + 2 * n], P[6 + 2 * n]
     w_p, w_s = P[7 + 2 * n], P[8 + 2 * n]  # 1 / tol², 1 / s_tol²
     qdd_p = -a_brake * qd / ca.sqrt(qd * qd + SIGN_SMOOTHING**2)
-    p_o, v_o, a_m, twist = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_m, r)
-    a_p = _object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_p, r)[2]
+    p_o, v_o, a_m, twist = object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_m, r)
+    a_p = object_motion(kin.fk_fun, kin.jac_fun, q, qd, qdd_p, r)[2]
     D = v_o[2] ** 2 + 2.0 * G * (p_o[2] - target[2])
     sqrt_d = ca.sqrt(ca.fmax(D, 1e-12))
     t_l = (v_o[2] + sqrt_d) / G
@@ -271,7 +141,7 @@ class RobustRelease:
             raise ValueError("the robust release is for one-arm tosses")
         self.solver = solver
         self.arm = solver.arms[0]
-        self.key = _register(self.arm)
+        self.key = register(self.arm)
         self.start = start
         self.limits = limits
         self.weights = (1.0 / tolerance_m**2, 1.0 / speed_tolerance**2)
@@ -284,7 +154,8 @@ class RobustRelease:
         """Eqs. D1-D2 of a candidate: the modelled run-up before it, the braking leg after it."""
         r = np.asarray(tool_T_object, dtype=float)[:3, 3]
         before = run_up_qdd(self.start, cand.state, self.limits)
-        return _dispersion(self.key, cand.state, r, z_target, before, braking_qdd(cand.state.qd, self.arm.limits.a_max))
+        after = braking_qdd(cand.state.qd, self.arm.limits.a_max)
+        return release_point_dispersion(self.key, cand.state, r, z_target, before, after)
 
     def refine(self, nominal: ReleaseSolution, tool_T_object: np.ndarray, target: np.ndarray, inertia: np.ndarray,
                keep: Callable[[ReleaseCandidate], bool]) -> tuple[RobustCandidate, ...]:

@@ -27,7 +27,7 @@ from typing import Any
 from impactctl.errors import ImpactError, PlanningError
 from impactctl.pipeline import PlannedTask, plan_file
 from impactctl.plan_types import SequencePlan
-from impactctl.skills.toss_robust import predicted_std_m
+from impactctl.skills.release_motion import predicted_std_m
 from impactctl.sweep.executors import Executor, run_samples
 from impactctl.sweep.perturbation import Perturbation
 from impactctl.sweep.sample import SampleResult, SweepJob

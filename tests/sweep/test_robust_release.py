@@ -9,7 +9,7 @@ import pytest
 
 from impactctl.cli.app import main
 from impactctl.pipeline import plan_file
-from impactctl.skills.toss_robust import predicted_std_m
+from impactctl.skills.release_motion import predicted_std_m
 from impactctl.sweep import Perturbation, run_sweep
 
 TOSS = """\

@@ -98,3 +98,17 @@ def test_robustness_asks_for_the_jitter(tmp_path: Path, capsys: pytest.CaptureFi
     path = _write(tmp_path, "empty.yaml", "    robustness: {}\n")
     assert main(["validate", str(path)]) == 2
     assert "release_jitter_s" in capsys.readouterr().err
+
+
+def test_robustness_is_refused_for_a_two_arm_toss() -> None:
+    from impactctl.errors import InfeasibleSkill
+    from impactctl.robot import load_robot
+    from impactctl.skills.toss_release import ReleaseSolution, ReleaseSolver
+    from impactctl.skills.toss_robust import robust_release
+
+    cell = load_robot("dual_panda")
+    solver = ReleaseSolver(cell.arms.values())
+    with pytest.raises(InfeasibleSkill, match="one-arm tosses only") as err:
+        robust_release(solver, None, None, ReleaseSolution((), None), np.eye(4), np.ones(3), None,  # type: ignore[arg-type]
+                       None)
+    assert err.value.field == "robustness"

@@ -107,7 +107,7 @@ def test_validate_missing_file(capsys):
 def test_skills_lists_every_registered_skill(capsys):
     assert main(["skills"]) == 0
     names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
-    assert names == ["box", "grab", "move", "pick", "toss"]
+    assert names == ["box", "grab", "move", "pick", "place", "toss"]
     assert main(["skills", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert all(s["summary"] for s in doc["skills"])

@@ -103,8 +103,28 @@ GRAB = GrabStep(robots=["left", "right"], object="p")
 
 
 def test_grab_simultaneous_and_held_is_ok():
-    out = GrabOutcome(0.001, {"left": 1.0, "right": 1.001}, True, 1e-4, [0.2, 0.2])
+    out = GrabOutcome(0.001, {"left": 1.0, "right": 1.001}, True, 1e-4, [0.2, 0.2], 20.0, [21.0, 19.5], 3e-3)
     assert _judge("grab", GRAB, out).status == "ok"
+
+
+def test_grab_pad_force_off_by_more_than_15_percent_or_tracking_off_fails():
+    def judge(out: GrabOutcome) -> Verdict:
+        return registry.get("grab").judge(GRAB, _record(0, "grab", robots=("left", "right")), out, TRACK)
+
+    out = GrabOutcome(0.001, {"left": 1.0, "right": 1.001}, True, 1e-4, [0.2, 0.2], 20.0, [23.2, 20.0], 3e-3)
+    v = judge(out)
+    assert v.status == "failed" and v.message == "left pad pressed 23.2 N on average, not 20.0 N within 15 %"
+    out = GrabOutcome(0.001, {"left": 1.0, "right": 1.001}, True, 1e-4, [0.2, 0.2], 20.0, [20.0, 20.0], 0.012)
+    v = judge(out)
+    assert v.status == "failed"
+    assert "joint tracking error 0.0120 rad while held > the grab's tolerance 0.01" in v.message
+
+
+def test_grab_faster_than_the_impact_speed_bound_fails():
+    out = GrabOutcome(0.001, {"left": 1.0, "right": 1.001}, True, 1e-4, [0.2, 0.31], 20.0, [20.0, 20.0], 3e-3)
+    v = registry.get("grab").judge(GRAB, _record(0, "grab", {"impact_velocity_cap_m_s": 0.3}, ("left", "right")),
+                                   out, TRACK)
+    assert v.status == "failed" and v.message == "right hit at 0.3100 m/s > the impact-speed bound 0.3000 m/s"
 
 
 def test_grab_not_simultaneous():

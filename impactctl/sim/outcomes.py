@@ -139,10 +139,15 @@ class WorldView:
         self._q = np.zeros(0)
         self._qd = np.zeros(0)
         self._arms: dict[str, ArmView] = {}
+        self._q_ref: np.ndarray | None = None
 
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         self._q, self._qd = q, qd
         self._arms = {}
+
+    def set_reference(self, q_ref: np.ndarray) -> None:
+        """The (stacked) array the runner writes each tick's tracker reference into [rad]."""
+        self._q_ref = q_ref
 
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         return self.world.object_pose(name)
@@ -153,13 +158,17 @@ class WorldView:
     def tool_contacts(self, arm: str, obj: str) -> int:
         return int(self.world.tool_contacts(arm, obj))
 
+    def tool_normal_force(self, arm: str, obj: str) -> float:
+        return float(self.world.tool_normal_force(arm, obj))
+
     def arm(self, name: str) -> ArmView:
         view = self._arms.get(name)
         if view is None:
             s = self.slices[name]
             q, qd = self._q[s].copy(), self._qd[s].copy()
             A = self.cell.arms[name]
-            view = ArmView(q, qd, A.fk(q).translation.copy(), (A.jacobian(q) @ qd)[:3])
+            view = ArmView(q, qd, A.fk(q).translation.copy(), (A.jacobian(q) @ qd)[:3],
+                           None if self._q_ref is None else self._q_ref[s].copy())
             self._arms[name] = view
         return view
 

@@ -47,6 +47,7 @@ from impactctl.sim.outcomes import (
     TrackingStats,
     WorldView,
 )
+from impactctl.sim.squeeze import SqueezeRegulator, pad_share_pose
 from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world
 from impactctl.skills import registry
@@ -126,7 +127,7 @@ class _Run:
                                      dt=self.dt, skip_unconstrained=SKIP_UNCONSTRAINED)
         self.sl = {a: self.tracker.arm_slice(a) for a in self.names}
         self.n = self.tracker.n
-        self.squeeze: dict[str, tuple[str, float, np.ndarray]] = {}  # arm -> (object, F [N], n in object frame)
+        self.squeeze = SqueezeRegulator({a: cell.arms[a] for a in self.names}, self.sl, self.dt)  # pads' force loop
         self.holders: dict[str, tuple[str, ...]] = {}  # object -> arms carrying its mass in the tracker
         self.deferred: list[tuple[float, TimedEvent]] = []  # (time, release event) the suction cup lets go at
         self.events = sorted(plan.events, key=lambda e: e.time_s)
@@ -249,7 +250,7 @@ class _Run:
         obj = ev.object
         assert obj is not None
         for arm in ev.robots:
-            if self.squeeze.pop(arm, None) is not None:
+            if self.squeeze.stop(arm):
                 # two pads let go by opening: their contact with the parcel is off until they are apart
                 # (world.restore_collisions), instead of dragging it by the residual squeeze
                 self.world.set_tool_collision(arm, obj, False)
@@ -272,14 +273,21 @@ class _Run:
             n = n / np.linalg.norm(n)
             if np.dot(n, inward) < 0:
                 n = -n  # the pad pushes into the object
-            if data.squeeze_force > 0:
-                self.squeeze[arm] = (obj, float(data.squeeze_force), T_obj[:3, :3].T @ n)
+            if data.squeeze_force > 0:  # the pads' force loop (sim.squeeze); held from here on
+                partner = next((b for b in ev.robots if b != arm and b in data.contact_points), None)
+                width = None if partner is None or arm not in data.contact_points else \
+                    float(n @ (np.asarray(data.contact_points[partner]) - np.asarray(data.contact_points[arm])))
+                self.squeeze.start(arm, obj, float(data.squeeze_force), T_obj[:3, :3].T @ n, partner, width)
+                rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
+                self._add_payload(arm, obj, pad_share_pose(rel), len(ev.robots))
 
     def _on_lift(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
         obj = ev.object
         assert obj is not None
         T_obj = self._object_T(obj)
         for arm in ev.robots:
+            if self.squeeze.holds(arm):
+                continue  # a squeezing pad carries its share from the contact on
             rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
             self._add_payload(arm, obj, rel, len(ev.robots))
 
@@ -298,11 +306,11 @@ class _Run:
         q_ref = np.zeros(n)
         qd_ref = np.zeros(n)
         qdd_ref = np.zeros(n)
+        self.view.set_reference(q_ref)
         for a in names:
             _, _, qdd0 = plan.reference(a, 0.0)
             qdd_ref[sl[a]] = qdd0
         tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
-        arms = {a: self.cell.arms[a] for a in names}
         refs = _References(plan, sl)
         stopped: Divergence | None = None
         qp_solves = 0
@@ -324,12 +332,11 @@ class _Run:
             self._fire(t, q)
             refs.fill(t, q_ref, qd_ref, qdd_ref)
             tau_ff = None
-            if self.squeeze:
-                tau_ff = np.zeros(n)
-                for a, (obj, F, n_obj) in self.squeeze.items():
-                    _, quat = world.object_pose(obj)
-                    force = F * (matrix_from_quat(quat) @ n_obj)
-                    tau_ff[sl[a]] = arms[a].jacobian(q[sl[a]])[:3].T @ force
+            if self.squeeze.active:  # force-regulated pads: feed-forward and contact-consistent reference
+                pressed = self.squeeze.objects()
+                forces = {a: world.tool_normal_force(a, o) for a, o in pressed.items()}
+                turns = {o: matrix_from_quat(world.object_pose(o)[1]) for o in set(pressed.values())}
+                tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns)
             out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)
             if out.iterations:
                 qp_solves += 1

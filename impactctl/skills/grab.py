@@ -30,6 +30,8 @@ from impactctl.skills import grab_outcome
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
+from impactctl.skills.grab_impact import joint_velocity_jump, settle_time
+from impactctl.skills.grab_outcome import TRACKING_TOLERANCE_RAD
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ContactData
 from impactctl.skills.steps import GrabStep
@@ -48,6 +50,28 @@ HOLD_SAFETY = 1.5
 ARRIVAL_TOLERANCE_S = 2e-3
 #: Largest displacement of the parcel before the second pad touches it [m].
 SLIP_TOLERANCE_M = 1e-3
+#: The impact speed is planned this fraction under the momentum bound, so that the tracked speed (within
+#: 0.05 % of the plan at the contact in tasks/*.yaml) stays under it too; the run judges it.
+IMPACT_SPEED_MARGIN = 0.01
+#: Pads stay this far [m] below the top edge of their faces when contacts are raised to clear the support.
+PAD_EDGE_MARGIN_M = 0.02
+#: Raised contact heights tried per face (evenly up to the highest one) when the centres' states collide.
+RAISED_HEIGHTS = 3
+
+
+def contact_heights(T_world_obj: ArrayLike, size: ArrayLike, k: int) -> list[float]:
+    """Vertical offsets [m] of the two contact points from the face centres that are tried, in order: 0 (the
+    centres), then up to ``RAISED_HEIGHTS`` heights evenly up to ``PAD_EDGE_MARGIN_M`` below the faces' top
+    edge (a low parcel: the links clear what it stands on). Raising both pads alike keeps them symmetric about
+    the CoM's vertical; the parcel hangs below the line between them (stable)."""
+    R = np.asarray(T_world_obj, float)[:3, :3]
+    half = 0.5 * np.asarray(size, float)
+    # vertical half-extent of a face normal to object axis k (the other two axes span it)
+    reach = sum(abs(R[2, j]) * half[j] for j in range(3) if j != k)
+    top = reach - PAD_EDGE_MARGIN_M
+    if top <= 1e-3:
+        return [0.0]
+    return [0.0, *[float(top * (i + 1) / RAISED_HEIGHTS) for i in range(RAISED_HEIGHTS)]]
 
 
 def effective_mass(arm: Arm, q: np.ndarray, n: np.ndarray) -> float:
@@ -160,59 +184,23 @@ class GrabSkill(Skill[GrabStep]):
         T_obj = obj.pose.as_matrix()
         size = np.asarray(spec.size, float)
         k = grab_axis(T_obj[:3, :3], A0.base.translation, A1.base.translation, step.axis)
-        (p0, n0), (p1, n1) = contact_faces(T_obj, size, k, A0.base.translation, A1.base.translation)
-        n_max = ctx.task.planner.ik_solutions
-        per_arm = []
-        for name, A, p, n in ((a0, A0, p0, n0), (a1, A1, p1, n1)):
-            q_now = ctx.world.robots[name].q
-            sols = []
-            for R in tool_orientations(n, [0.0, 0.0, -1.0], 4):
-                sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=4, q_seed=q_now)]
-            if not sols:
-                raise UnreachableTarget(f"arm {name} cannot reach the face of {step.object} at "
-                                        f"{np.round(p, 3).tolist()} with the tool along {np.round(n, 3).tolist()}",
-                                        closest=p.tolist(), hint="place the parcel between the arms, within reach")
-            # Prefer the grasps with the most room on every joint: the lift and a toss's run-up move the
-            # arms on from there, and a grasp next to a wrist limit cannot follow the parcel.
-            lim = A.limits
-
-            def key(sol: tuple[np.ndarray, np.ndarray], lim: Any = lim) -> float:
-                """The smallest joint-limit margin, relative to each joint's half range (negated)."""
-                half = 0.5 * (lim.q_max - lim.q_min)
-                return -float(np.min(np.minimum(sol[0] - lim.q_min, lim.q_max - sol[0]) / half))
-            sols.sort(key=key)
-            per_arm.append(sols[:n_max])
-        m_eff = [max(effective_mass(A, q, n) for q, _ in sols)
-                 for A, n, sols in ((A0, n0, per_arm[0]), (A1, n1, per_arm[1]))]
-        cap = min(velocity_cap(m, spec.mass, spec.restitution) for m in m_eff)
-        v = float(step.impact_velocity)
-        warnings = []
-        if v > cap:
-            warnings.append(f"impact_velocity {v:.3f} m/s clamped to {cap:.3f} m/s: an arm arriving "
-                            f"{ARRIVAL_TOLERANCE_S * 1e3:.0f} ms early would push the parcel more than "
-                            f"{SLIP_TOLERANCE_M * 1e3:.0f} mm (momentum conservation, m_eff = "
-                            f"{max(m_eff):.2f} kg)")
-            v = cap
-        tw0 = np.concatenate([v * n0, np.zeros(3)])
-        tw1 = np.concatenate([v * n1, np.zeros(3)])
-        vel = []
-        for A, tw, sols in ((A0, tw0, per_arm[0]), (A1, tw1, per_arm[1])):
-            ok = []
-            for q, R in sols:
-                s = A.joint_velocity_for_twist(q, tw)
-                if s.achievable:
-                    ok.append((q, s.qd, R))
-            vel.append(ok)
-        if not vel[0] or not vel[1]:
-            bad = a0 if not vel[0] else a1
-            raise UnreachableTarget(f"arm {bad} cannot reach the contact on {step.object} with {v:.3f} m/s along "
-                                    "the face normal within its joint velocity limits",
-                                    closest=(p0 if bad == a0 else p1).tolist())
-        q_ref = np.concatenate([ctx.world.robots[a0].q, ctx.world.robots[a1].q])
-        pairs = sorted(itertools.product(vel[0], vel[1]),
-                       key=lambda c: float(np.linalg.norm(np.concatenate([c[0][0], c[1][0]]) - q_ref)))[:n_max]
-        pairs = _mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)[:MAX_MIRRORED] or pairs
-        contact = tuple(JointState(np.concatenate([c0[0], c1[0]]), np.concatenate([c0[1], c1[1]])) for c0, c1 in pairs)
+        (centre0, n0), (centre1, n1) = contact_faces(T_obj, size, k, A0.base.translation, A1.base.translation)
+        checker = ctx.checker() if ctx.checker is not None else None
+        collisions: list[str] = []
+        for dz in contact_heights(T_obj, size, k):  # the face centres first, then higher up the faces
+            p0, p1 = centre0 + np.array([0.0, 0.0, dz]), centre1 + np.array([0.0, 0.0, dz])
+            found = self._contacts(step, ctx, spec, (p0, n0), (p1, n1), checker, collisions)
+            if found is not None:
+                break
+        else:
+            raise InfeasibleSkill(f"every contact state of {a0} and {a1} on {step.object} collides: "
+                                  f"{collisions[0]} (faces at {np.round(centre0, 3).tolist()} and "
+                                  f"{np.round(centre1, 3).tolist()}, contacts tried up to "
+                                  f"{max(contact_heights(T_obj, size, k)):.3f} m above the face centres)",
+                                  condition="contact clearance",
+                                  hint="a taller parcel, or the parcel on a support narrower than it between the "
+                                       "pads (the links must clear what it stands on)")
+        pairs, contact, tw0, tw1, v, cap, m_eff, warnings = found
         # Lift: the object raised by lift_height, each tool at its grasp pose, at rest. The leg is a carry
         # in the object's task space; contact candidates whose arms cannot follow it are dropped.
         T_lift = T_obj.copy()
@@ -243,18 +231,96 @@ class GrabSkill(Skill[GrabStep]):
                 ViaPoint((a0, a1), tuple(lift), "lift", "lift", tuple((zero, zero) for _ in lift),
                          tuple((p0 + T_lift[:3, 3] - T_obj[:3, 3], p1 + T_lift[:3, 3] - T_obj[:3, 3]) for _ in lift)))
         v_o = max(object_velocity(m, spec.mass, spec.restitution, v) for m in m_eff)
+        jump = max(float(np.abs(joint_velocity_jump(A, q, n, v, spec.restitution)).max())
+                   for cand in contact for A, q, n in zip((A0, A1), np.split(cand.q, 2), (n0, n1), strict=True))
+        gains = ctx.task.controller
+        settle = settle_time(jump, gains.kp, gains.kd, TRACKING_TOLERANCE_RAD)
         prediction = {"predicted_impact_velocities_m_s": [v, v], "predicted_arrival_time_difference_s": 0.0,
                       "lift_height": step.lift_height, "requested_impact_velocity_m_s": float(step.impact_velocity),
                       "impact_velocity_cap_m_s": cap, "effective_masses_kg": m_eff,
-                      "object_velocity_if_one_arm_first_m_s": v_o}
+                      "object_velocity_if_one_arm_first_m_s": v_o, "impact_joint_velocity_jump_rad_s": jump,
+                      "contact_height_above_centre_m": float(p0[2] - centre0[2])}
         data = {"object": step.object, "contact_points": [p0, p1], "normals": [n0, n1],
                 "squeeze_force": step.squeeze_force, "tool_T_object": grasps,
-                "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M}
+                "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M,
+                "impact_settle_s": settle, "tracking_tolerance_rad": TRACKING_TOLERANCE_RAD}
         # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
         # the squeeze from it); the lifted pose is the carry target.
         held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False)
         return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data,
                          warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
+
+    def _contacts(self, step: GrabStep, ctx: SkillContext, spec: Any, face0: tuple[np.ndarray, np.ndarray],
+                  face1: tuple[np.ndarray, np.ndarray], checker: Any, collisions: list[str]) -> Any:
+        """Contact-state candidates for pads at the two face points (IK, impact speed within the bounds,
+        collision-free in the planner's world), or None (the first collision found is added to
+        ``collisions``). Returns (pairs, contact states, twists, speed, cap, effective masses, warnings)."""
+        a0, a1 = step.robots
+        A0, A1 = ctx.cell.arms[a0], ctx.cell.arms[a1]
+        (p0, n0), (p1, n1) = face0, face1
+        n_max = ctx.task.planner.ik_solutions
+        per_arm = []
+        for name, A, p, n in ((a0, A0, p0, n0), (a1, A1, p1, n1)):
+            q_now = ctx.world.robots[name].q
+            sols = []
+            for R in tool_orientations(n, [0.0, 0.0, -1.0], 4):
+                sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=4, q_seed=q_now)]
+            if not sols:
+                raise UnreachableTarget(f"arm {name} cannot reach the face of {step.object} at "
+                                        f"{np.round(p, 3).tolist()} with the tool along {np.round(n, 3).tolist()}",
+                                        closest=p.tolist(), hint="place the parcel between the arms, within reach")
+            # Prefer the grasps with the most room on every joint: the lift and a toss's run-up move the
+            # arms on from there, and a grasp next to a wrist limit cannot follow the parcel.
+            lim = A.limits
+
+            def key(sol: tuple[np.ndarray, np.ndarray], lim: Any = lim) -> float:
+                """The smallest joint-limit margin, relative to each joint's half range (negated)."""
+                half = 0.5 * (lim.q_max - lim.q_min)
+                return -float(np.min(np.minimum(sol[0] - lim.q_min, lim.q_max - sol[0]) / half))
+            sols.sort(key=key)
+            per_arm.append(sols[:n_max])
+        m_eff = [max(effective_mass(A, q, n) for q, _ in sols)
+                 for A, n, sols in ((A0, n0, per_arm[0]), (A1, n1, per_arm[1]))]
+        cap = min(velocity_cap(m, spec.mass, spec.restitution) for m in m_eff)
+        v = float(step.impact_velocity)
+        warnings = []
+        if v > (1.0 - IMPACT_SPEED_MARGIN) * cap:
+            warnings.append(f"impact_velocity {v:.3f} m/s clamped to {(1.0 - IMPACT_SPEED_MARGIN) * cap:.3f} m/s "
+                            f"({100 * IMPACT_SPEED_MARGIN:.0f} % under the bound {cap:.3f} m/s): an arm arriving "
+                            f"{ARRIVAL_TOLERANCE_S * 1e3:.0f} ms early would push the parcel more than "
+                            f"{SLIP_TOLERANCE_M * 1e3:.0f} mm (momentum conservation, m_eff = "
+                            f"{max(m_eff):.2f} kg)")
+            v = (1.0 - IMPACT_SPEED_MARGIN) * cap
+        tw0 = np.concatenate([v * n0, np.zeros(3)])
+        tw1 = np.concatenate([v * n1, np.zeros(3)])
+        vel = []
+        for A, tw, sols in ((A0, tw0, per_arm[0]), (A1, tw1, per_arm[1])):
+            ok = []
+            for q, R in sols:
+                s = A.joint_velocity_for_twist(q, tw)
+                if s.achievable:
+                    ok.append((q, s.qd, R))
+            vel.append(ok)
+        if not vel[0] or not vel[1]:
+            bad = a0 if not vel[0] else a1
+            raise UnreachableTarget(f"arm {bad} cannot reach the contact on {step.object} with {v:.3f} m/s along "
+                                    "the face normal within its joint velocity limits",
+                                    closest=(p0 if bad == a0 else p1).tolist())
+        q_ref = np.concatenate([ctx.world.robots[a0].q, ctx.world.robots[a1].q])
+        ranked = sorted(itertools.product(vel[0], vel[1]),
+                        key=lambda c: float(np.linalg.norm(np.concatenate([c[0][0], c[1][0]]) - q_ref)))
+        mirrored = _mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)
+        pairs = mirrored[:MAX_MIRRORED] or ranked[:n_max]
+        if checker is not None:  # the contact states must be free in the planner's world (the table!)
+            hits = [checker.first_collision(np.concatenate([c[0][0], c[1][0]])) for c in pairs]
+            if all(h is not None for h in hits):  # none of the best: the free ones among all (or none)
+                collisions.extend(h for h in hits[:1] if h is not None)
+                pairs = [c for c in (mirrored or ranked) if checker.is_valid(np.concatenate([c[0][0], c[1][0]]))]
+                pairs = pairs[:MAX_MIRRORED] if mirrored else pairs[:n_max]
+        if not pairs:
+            return None
+        contact = tuple(JointState(np.concatenate([c0[0], c1[0]]), np.concatenate([c0[1], c1[1]])) for c0, c1 in pairs)
+        return pairs, contact, tw0, tw1, v, cap, m_eff, warnings
 
     # ------------------------------------------------------------------ lifecycle (grab_outcome)
     def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:

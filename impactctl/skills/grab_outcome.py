@@ -4,6 +4,15 @@
 and the parcel; ``impact_velocities_m_s``: each tool's speed just before its first contact; ``held`` =
 during ``HOLD_CHECK_S`` of lifting (or until a later step releases it), the parcel keeps its offset from
 the midpoint of the two tool points within ``HOLD_TOLERANCE_M`` and both arms still touch it.
+
+The **hold** is the time from ``impact_settle_s`` after the second pad's first contact (the impact's
+velocity jump has decayed; the skill states that time) to the end of the hold check. Over it:
+``pad_normal_force_n``: each pad's mean measured normal force [N] (judged within ``FORCE_TOLERANCE`` of
+``squeeze_force_n``, the requested force); ``hold_tracking_error_rad``: the largest joint error |q − q_ref|
+of the two arms [rad] (judged against ``tracking_tolerance_rad``, the step's stated tolerance).
+``impact_transient_error_rad`` is the largest joint error between the first contact and the hold (reported;
+the divergence guard bounds it). Each pad's impact speed is judged against the skill's bound
+(``impact_velocity_cap_m_s``, momentum conservation).
 """
 
 from __future__ import annotations
@@ -31,22 +40,33 @@ HOLD_CHECK_S = 1.0
 HOLD_TOLERANCE_M = 0.02
 #: Largest first-contact time difference of the two pads for a grab to count as simultaneous [s].
 GRAB_ARRIVAL_TOLERANCE_S = 2e-3
+#: Each pad's mean normal force while held must be within this fraction of the requested squeeze force.
+FORCE_TOLERANCE = 0.15
+#: Default stated joint tracking tolerance of a grab's hold [rad] (the skill puts it in the record's data).
+TRACKING_TOLERANCE_RAD = 1e-2
 
 FIELDS = OutcomeFields(
     predicted=("predicted_arrival_time_difference_s", "predicted_impact_velocities_m_s"),
-    measured=("arrival_time_difference_s", "contact_times_s", "impact_velocities_m_s", "held", "max_slip_m"))
+    measured=("arrival_time_difference_s", "contact_times_s", "impact_velocities_m_s", "held", "max_slip_m",
+              "squeeze_force_n", "pad_normal_force_n", "hold_tracking_error_rad", "impact_transient_error_rad"))
 
 
 @dataclass(frozen=True)
 class GrabOutcome:
     """Measured grab: |Δt| of the two first contacts [s], contact times per arm [s], tool speed per arm at
-    its first contact [m/s], whether the lift held the parcel, its largest drift from the tools [m]."""
+    its first contact [m/s], whether the lift held the parcel, its largest drift from the tools [m]; the
+    requested squeeze force [N], each pad's mean normal force while held [N], the largest joint tracking
+    error while held and during the impact transient [rad] (module doc)."""
 
     arrival_time_difference_s: float | None
     contact_times_s: dict[str, float] = field(default_factory=dict)
     held: bool = False
     max_slip_m: float | None = None
     impact_velocities_m_s: list[float] | None = None
+    squeeze_force_n: float | None = None
+    pad_normal_force_n: list[float] | None = None
+    hold_tracking_error_rad: float | None = None
+    impact_transient_error_rad: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {k: jsonable(getattr(self, k)) for k in FIELDS.measured}
@@ -55,10 +75,17 @@ class GrabOutcome:
 class GrabMonitor(Monitor):
     """First contact time per arm, then whether the object follows the tools while lifting."""
 
-    def __init__(self, obj: str, arms: tuple[str, ...], t_start: float) -> None:
+    def __init__(self, obj: str, arms: tuple[str, ...], t_start: float, squeeze_force_n: float | None = None,
+                 settle_s: float = 0.0) -> None:
         self.obj = obj
         self.arms = tuple(arms)
         self.t_start = t_start
+        self.squeeze_force_n = squeeze_force_n
+        self.settle_s = float(settle_s)
+        self._force_sum = np.zeros(len(self.arms))
+        self._force_n = 0
+        self._hold_err: float | None = None
+        self._transient_err: float | None = None
         self.contact_at: dict[str, float] = {}
         self.contact_speed: dict[str, float | None] = {}
         self.released_at: float | None = None
@@ -109,11 +136,40 @@ class GrabMonitor(Monitor):
             for a in self.arms:
                 if a not in self.contact_at and view.tool_contacts(a, self.obj) > 0:
                     self.on_contact(t, a, float(np.linalg.norm(view.arm(a).tool_velocity)))
+        self._sample_hold(t, view)
         if self.lift_at is not None:
             pos, _ = view.object_pose(self.obj)
             tools = [view.arm(a).tool_position for a in self.arms]
             touching = all(view.tool_contacts(a, self.obj) > 0 for a in self.arms)
             self.update(t, pos, tools, touching)
+
+    @property
+    def hold_from(self) -> float | None:
+        """Start of the hold [s]: ``settle_s`` after the second pad's first contact (None before it)."""
+        if self.needs_contacts:
+            return None
+        return max(self.contact_at.values()) + self.settle_s
+
+    def _sample_hold(self, t: float, view: SimView) -> None:
+        """Pad forces and tracking errors after the first contact (the transient, then the hold)."""
+        if not self.contact_at:
+            return
+        arms = [view.arm(a) for a in self.arms]
+        errs = [float(np.abs(v.q - v.q_ref).max()) for v in arms if v.q_ref is not None]
+        err = max(errs) if errs else None
+        start = self.hold_from
+        if start is None or t < start:
+            if err is not None:
+                self._transient_err = max(err, self._transient_err or 0.0)
+            return
+        if err is not None:
+            self._hold_err = max(err, self._hold_err or 0.0)
+        self.record_forces([view.tool_normal_force(a, self.obj) for a in self.arms])
+
+    def record_forces(self, forces: list[float]) -> None:
+        """One sample of each pad's measured normal force [N] while held."""
+        self._force_sum += np.asarray(forces, dtype=float)
+        self._force_n += 1
 
     def update(self, t: float, obj_pos: np.ndarray, tool_positions: list[np.ndarray], touching: bool) -> None:
         if self.lift_at is None or self._finished:
@@ -132,19 +188,28 @@ class GrabMonitor(Monitor):
         diff = None if any(x is None for x in times) else float(abs(times[0] - times[-1]))  # type: ignore[operator]
         held = self._finished and not self._lost and self._slip <= HOLD_TOLERANCE_M
         speeds = [self.contact_speed.get(a) for a in self.arms]
+        forces = None if self._force_n == 0 else [float(f) for f in self._force_sum / self._force_n]
         return GrabOutcome(arrival_time_difference_s=diff, contact_times_s=dict(self.contact_at), held=bool(held),
                            max_slip_m=None if self._offset0 is None else self._slip,
                            impact_velocities_m_s=None if any(v is None for v in speeds)
-                           else [float(v) for v in speeds if v is not None])
+                           else [float(v) for v in speeds if v is not None],
+                           squeeze_force_n=self.squeeze_force_n, pad_normal_force_n=forces,
+                           hold_tracking_error_rad=self._hold_err, impact_transient_error_rad=self._transient_err)
 
 
 def grab_monitor(record: Any, ctx: MonitorContext) -> GrabMonitor:
-    """The monitor of a planned grab step (parcel in ``data``, arms and start time from the record)."""
-    return GrabMonitor(record.data["object"], tuple(record.robots), record.t_start_s)
+    """The monitor of a planned grab step (parcel, squeeze force and settle time in ``data``, arms and start
+    time from the record)."""
+    data = record.data
+    force = data.get("squeeze_force")
+    return GrabMonitor(data["object"], tuple(record.robots), record.t_start_s,
+                       None if force is None else float(force), float(data.get("impact_settle_s", 0.0)))
 
 
 def judge_grab(step: Any, record: Any, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
-    """Both pads touched within ``GRAB_ARRIVAL_TOLERANCE_S`` of each other, and the lift held the parcel."""
+    """Both pads touched within ``GRAB_ARRIVAL_TOLERANCE_S`` of each other, under the impact-speed bound, the
+    lift held the parcel, each pad pressed within ``FORCE_TOLERANCE`` of the squeeze force and the arms
+    tracked the hold within the step's stated tolerance."""
     if not isinstance(outcome, GrabOutcome):
         return Verdict.of(["the grab was not measured"])
     problems = []
@@ -155,11 +220,35 @@ def judge_grab(step: Any, record: Any, outcome: Outcome | None, tracking: Tracki
     elif dt > GRAB_ARRIVAL_TOLERANCE_S:
         problems.append(f"arrival time difference {1e3 * dt:.1f} ms > {1e3 * GRAB_ARRIVAL_TOLERANCE_S:.0f} ms: "
                         "the pads did not hit simultaneously")
+    cap = (record.prediction or {}).get("impact_velocity_cap_m_s")
+    for arm, v in zip(record.robots, outcome.impact_velocities_m_s or [], strict=False):
+        if cap is not None and v > cap:
+            problems.append(f"{arm} hit at {v:.4f} m/s > the impact-speed bound {cap:.4f} m/s")
     if not outcome.held:
         slip = "" if outcome.max_slip_m is None else f" (largest slip {1e3 * outcome.max_slip_m:.1f} mm, " \
                                                     f"allowed {1e3 * HOLD_TOLERANCE_M:.0f} mm)"
         problems.append(f"the parcel was not held for {HOLD_CHECK_S:.0f} s of lifting{slip}")
+    else:
+        problems += _hold_problems(record, outcome)
     return Verdict.of(problems)
+
+
+def _hold_problems(record: Any, outcome: GrabOutcome) -> list[str]:
+    """The squeeze force and the tracking while held (module doc)."""
+    want = outcome.squeeze_force_n
+    out = []
+    if want is not None:
+        if outcome.pad_normal_force_n is None:
+            out.append("the pad forces were not measured while held")
+        for arm, f in zip(record.robots, outcome.pad_normal_force_n or [], strict=False):
+            if abs(f - want) > FORCE_TOLERANCE * want:
+                out.append(f"{arm} pad pressed {f:.1f} N on average, not {want:.1f} N within "
+                           f"{100 * FORCE_TOLERANCE:.0f} %")
+    tol = float((record.data or {}).get("tracking_tolerance_rad", TRACKING_TOLERANCE_RAD))
+    err = outcome.hold_tracking_error_rad
+    if err is not None and err > tol:
+        out.append(f"joint tracking error {err:.4f} rad while held > the grab's tolerance {tol:g} rad")
+    return out
 
 
 def summarize_grab(o: dict[str, Any], measured: bool) -> str:
@@ -167,8 +256,9 @@ def summarize_grab(o: dict[str, Any], measured: bool) -> str:
         return (f"Δt {fmt(o.get('predicted_arrival_time_difference_s'))} s, "
                 f"v {fmt(o.get('predicted_impact_velocities_m_s'))} m/s")
     return (f"Δt {fmt(o.get('arrival_time_difference_s'))} s, v {fmt(o.get('impact_velocities_m_s'))} m/s, "
-            f"held {fmt(o.get('held'))}")
+            f"held {fmt(o.get('held'))}, F {fmt(o.get('pad_normal_force_n'), 1)} / "
+            f"{fmt(o.get('squeeze_force_n'), 1)} N")
 
 
-__all__ = ["FIELDS", "GRAB_ARRIVAL_TOLERANCE_S", "HOLD_CHECK_S", "HOLD_TOLERANCE_M", "GrabMonitor", "GrabOutcome",
-           "grab_monitor", "judge_grab", "summarize_grab"]
+__all__ = ["FIELDS", "FORCE_TOLERANCE", "GRAB_ARRIVAL_TOLERANCE_S", "HOLD_CHECK_S", "HOLD_TOLERANCE_M",
+           "TRACKING_TOLERANCE_RAD", "GrabMonitor", "GrabOutcome", "grab_monitor", "judge_grab", "summarize_grab"]

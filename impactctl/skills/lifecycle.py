@@ -92,12 +92,14 @@ def via_point_problems(tracking: TrackingStats, tolerance_m: float = VIA_POINT_T
 
 @dataclass(frozen=True)
 class ArmView:
-    """One arm in the simulation: joint state [rad, rad/s], tool point position [m] and velocity [m/s]."""
+    """One arm in the simulation: joint state [rad, rad/s], tool point position [m] and velocity [m/s], and
+    the joint reference [rad] the tracker was given at that tick (None where unknown)."""
 
     q: np.ndarray
     qd: np.ndarray
     tool_position: np.ndarray
     tool_velocity: np.ndarray
+    q_ref: np.ndarray | None = None
 
 
 class SimView(Protocol):
@@ -113,6 +115,10 @@ class SimView(Protocol):
 
     def tool_contacts(self, arm: str, obj: str) -> int:
         """Number of contact points between the arm's hand/finger links and the object."""
+        ...
+
+    def tool_normal_force(self, arm: str, obj: str) -> float:
+        """Normal force [N] between the arm's hand/finger links and the object (what a pad's sensor reads)."""
         ...
 
     def arm(self, name: str) -> ArmView:

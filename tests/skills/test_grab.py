@@ -9,6 +9,7 @@ from impactctl.skills.base import SkillContext
 from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.grab import (
     ARRIVAL_TOLERANCE_S,
+    IMPACT_SPEED_MARGIN,
     SLIP_TOLERANCE_M,
     GrabSkill,
     effective_mass,
@@ -98,7 +99,8 @@ def test_impact_velocity_is_capped_by_momentum_conservation(cell):
     plan = plan_for(cell, v=0.9, seed=3)
     cap = plan.prediction["impact_velocity_cap_m_s"]
     assert cap < 0.9
-    assert plan.prediction["predicted_impact_velocities_m_s"] == [pytest.approx(cap)] * 2
+    # planned IMPACT_SPEED_MARGIN under the bound, so that the tracked speed stays under it too
+    assert plan.prediction["predicted_impact_velocities_m_s"] == [pytest.approx((1 - IMPACT_SPEED_MARGIN) * cap)] * 2
     assert len(plan.warnings) == 1 and "clamped" in plan.warnings[0]
     # at the cap, the parcel (0.5 kg, restitution 0.1) hit by the heavier arm alone moves exactly the slip
     # tolerance (1 mm) within the arrival tolerance (2 ms). The collision solved from first principles,

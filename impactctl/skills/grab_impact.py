@@ -1,0 +1,54 @@
+"""What a grab's impacts do to the arms: the joint-velocity jump and how long the tracker takes to absorb it.
+
+Both pads hit their faces at the same instant with speed v along the inward normals n; the parcel is
+squeezed between them and does not move, so each pad's normal velocity jumps from v to −e v (Newton's
+restitution e). The impulse on the arm is P = Λ_n (1 + e) v with Λ_n = 1 / (nᵀ J_v M⁻¹ J_vᵀ n) the tool's
+effective mass along n, and the joints' velocities jump by
+
+    Δq̇ = M⁻¹ J_vᵀ n P                                                  (impulse–momentum, rigid contact)
+
+The posture task of eq. 23 (q̈ = −k_p e − k_d ė around the reference) then sees a velocity-step error
+ė(0) = Δq̇, e(0) = 0, whose response e(t) rises and decays (critically damped at k_d = 2 √k_p:
+e(t) = Δq̇ t exp(−√k_p t)). :func:`settle_time` is the time after which that response stays below a
+fraction of the step's tracking tolerance: the grab judges its hold from then on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from impactctl.robot.model import Arm
+
+__all__ = ["SETTLE_FRACTION", "joint_velocity_jump", "settle_time"]
+
+#: The hold starts once the predicted impact transient stays below this fraction of the tolerance (the
+#: model leaves out the QP's limits and the closed chain through the parcel, which slow the decay).
+SETTLE_FRACTION = 0.1
+
+
+def joint_velocity_jump(arm: Arm, q: np.ndarray, n: np.ndarray, speed: float, restitution: float) -> np.ndarray:
+    """Δq̇ [rad/s] of ``arm`` at ``q`` when its tool, moving at ``speed`` [m/s] along the unit normal ``n``,
+    is stopped (and bounced with ``restitution``) by a rigid face (module doc)."""
+    Jv = arm.jacobian(q)[:3]
+    Minv = np.linalg.inv(arm.mass_matrix(q))
+    w = Minv @ Jv.T @ np.asarray(n, float)
+    lam_inv = float(np.asarray(n, float) @ Jv @ w)
+    return w * ((1.0 + restitution) * speed / lam_inv)
+
+
+def settle_time(jump: float, kp: float, kd: float, tolerance: float, fraction: float = SETTLE_FRACTION,
+                dt: float = 1e-3, horizon_s: float = 3.0) -> float:
+    """Time [s] after which the posture task's response to a velocity step ``jump`` [rad/s] stays within
+    ``fraction · tolerance`` [rad] (e'' + k_d e' + k_p e = 0, e(0) = 0, e'(0) = jump; sampled every ``dt``
+    with the exact transition matrix); ``horizon_s`` if it never does within it."""
+    from scipy.linalg import expm
+
+    step = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * dt)
+    bound = fraction * tolerance
+    x = np.array([0.0, abs(float(jump))])
+    last = 0.0
+    for k in range(1, int(horizon_s / dt) + 1):
+        x = step @ x
+        if abs(x[0]) > bound:
+            last = k * dt
+    return float(min(last + dt, horizon_s)) if last > 0 else 0.0

@@ -1,0 +1,126 @@
+"""The force-regulated grab in simulation: each pad presses the requested force while held, a heavy parcel hit
+fast is lifted within the stated tracking tolerance, a low parcel is grabbed higher up its faces (or refused
+with exit 2 naming the collision); and the pieces on their own (the impact transient model, the force loop's
+contact-consistent reference)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impactctl.cli.app import main
+from impactctl.robot import load_robot
+from impactctl.sim.squeeze import SqueezeRegulator, pad_share_pose
+from impactctl.skills.grab_impact import settle_time
+
+TASK = """
+cell: dual_panda
+objects:
+  parcel: {{size: [0.25, 0.20, {h}], mass: {m}, friction: 0.7, pose: {{position: [0.55, 0.0, {z}]}}}}
+fixtures:
+  table: {{kind: box, size: [0.50, 0.80, 0.02], pose: {{position: [0.50, 0.0, -0.01]}}}}
+steps:
+  - {{skill: grab, robots: [left, right], object: parcel, axis: y, impact_velocity: {v}, squeeze_force: {f},
+     lift_height: 0.15}}
+"""
+
+
+def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], *, h: float = 0.12, m: float = 0.5,
+         v: float = 0.15, f: float = 25.0) -> tuple[int, dict | None, str]:
+    path = tmp_path / "grab.yaml"
+    path.write_text(TASK.format(h=h, m=m, z=h / 2, v=v, f=f))
+    report = tmp_path / "r.json"
+    code = main(["run", str(path), "--report", str(report), "--seed", "0"])
+    err = capsys.readouterr().err
+    return code, json.loads(report.read_text()) if report.exists() else None, err
+
+
+@pytest.mark.parametrize("force", [15.0, 40.0])
+def test_each_pad_presses_the_requested_force_while_held(tmp_path, capsys, force):
+    # open loop these pressed 12 N for 15 and 54 N for 40; regulated: within 0.2 % (judged: 15 %)
+    code, rep, err = _run(tmp_path, capsys, f=force)
+    assert code == 0, err
+    o = rep["steps"][0]["outcome"]
+    assert o["squeeze_force_n"] == force
+    assert len(o["pad_normal_force_n"]) == 2
+    for measured in o["pad_normal_force_n"]:
+        assert abs(measured - force) <= 0.01 * force, o
+
+
+def test_heavy_parcel_hit_fast_is_lifted_within_the_stated_tolerance(tmp_path, capsys):
+    """2 kg at 0.667 m/s (above the momentum bound): the speed is clamped under the bound, the measured impact
+    speeds stay under it, the hold is tracked within 1e-2 rad (it was 0.47 rad, reported ok)."""
+    code, rep, err = _run(tmp_path, capsys, m=2.0, v=0.667, f=40.0)
+    assert code == 0, err
+    step = rep["steps"][0]
+    o = step["outcome"]
+    assert step["status"] == "ok" and o["held"] is True
+    cap = o["impact_velocity_cap_m_s"]
+    assert cap < 0.667 and max(o["impact_velocities_m_s"]) <= cap
+    assert o["hold_tracking_error_rad"] <= 1e-2
+    assert o["impact_transient_error_rad"] > o["hold_tracking_error_rad"]  # the impact's jump, then absorbed
+    for measured in o["pad_normal_force_n"]:
+        assert abs(measured - 40.0) <= 0.4, o
+
+
+def test_low_parcel_is_grabbed_higher_up_its_faces(tmp_path, capsys):
+    """9 cm tall: at the face centres the arms' links hit the table (GOAL_INVALID before); the pads go higher."""
+    code, rep, err = _run(tmp_path, capsys, h=0.09)
+    assert code == 0, err
+    o = rep["steps"][0]["outcome"]
+    assert 0.0 < o["contact_height_above_centre_m"] <= 0.045 - 0.02
+    assert o["held"] is True
+
+
+def test_flat_parcel_is_refused_naming_the_collision(tmp_path, capsys):
+    code, rep, err = _run(tmp_path, capsys, h=0.04)
+    assert code == 2
+    assert "every contact state of left and right on parcel collides" in err
+    assert "panda_link" in err and "<->" in err
+    assert rep is None or not any(s.get("tracking") for s in rep.get("steps", []))
+
+
+def test_settle_time_of_a_critically_damped_velocity_step():
+    # e(t) = J t exp(-w t) with w = 20: peak J / (w e); settles where it falls back under 0.1 * tol
+    jump, w, tol = 0.5, 20.0, 1e-2
+    t = settle_time(jump, w * w, 2 * w, tol)
+    grid = np.arange(t, 3.0, 1e-3)
+    assert np.all(jump * grid * np.exp(-w * grid) <= 0.1 * tol * 1.02)
+    assert jump * (t - 0.01) * math.exp(-w * (t - 0.01)) > 0.1 * tol
+    assert settle_time(1e-6, w * w, 2 * w, tol) == 0.0  # never leaves the bound
+
+
+def test_pad_share_sits_at_the_pad():
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.1]
+    share = pad_share_pose(T)
+    np.testing.assert_allclose(share[:3, 3], 0.0)
+    np.testing.assert_allclose(share[:3, :3], T[:3, :3])
+
+
+def test_reference_squeeze_depth_is_removed_symmetrically():
+    """Two references 4 mm deeper than the width between the faces are moved back 2 mm each along their
+    normals; with no force error the loop adds nothing else, and the feed-forward is J^T F n."""
+    cell = load_robot("dual_panda")
+    L, R = cell.arms["left"], cell.arms["right"]
+    sl = {"left": slice(0, 7), "right": slice(7, 14)}
+    reg = SqueezeRegulator({"left": L, "right": R}, sl, 1e-3)
+    qL, qR = L.home.copy(), R.home.copy()
+    pL, pR = L.fk(qL).translation, R.fk(qR).translation
+    n = (pR - pL) / np.linalg.norm(pR - pL)  # left's inward normal points to the right pad
+    width = float(np.linalg.norm(pR - pL)) + 0.004
+    reg.start("left", "parcel", 20.0, n, "right", width)
+    reg.start("right", "parcel", 20.0, -n, "left", width)
+    q = np.concatenate([qL, qR])
+    q_ref, qd_ref, qdd_ref = q.copy(), np.zeros(14), np.zeros(14)
+    tau = reg.apply(q, q_ref, qd_ref, qdd_ref, {"left": 20.0, "right": 20.0}, {"parcel": np.eye(3)})
+    moved_L = L.fk(q_ref[sl["left"]]).translation - pL
+    moved_R = R.fk(q_ref[sl["right"]]).translation - pR
+    np.testing.assert_allclose(moved_L, -0.002 * n, atol=2e-5)
+    np.testing.assert_allclose(moved_R, 0.002 * n, atol=2e-5)
+    np.testing.assert_allclose(tau[sl["left"]], L.jacobian(qL)[:3].T @ (20.0 * n), atol=1e-9)
+    assert reg.stop("left") and not reg.stop("left")

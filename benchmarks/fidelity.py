@@ -55,6 +55,7 @@ class Outcome:
     landing_errors_m: list[float] = field(default_factory=list)
     failed_step: str = ""
     message: str = ""
+    metric: list[float] = field(default_factory=list)  # the family's METRICS value, if it has one
 
 
 
@@ -65,6 +66,8 @@ FAMILIES: dict[str, Callable[[np.random.Generator, Context], TaskCase]] = {
     **fidelity_grab.FAMILIES,
     **fidelity_dual_toss.FAMILIES,
 }
+#: Family -> (name, report -> values): an extra per-family metric (median and p90 printed after the table).
+METRICS: dict[str, tuple[str, Callable[[dict], list[float]]]] = {**fidelity_grab.METRICS}
 
 
 def _failure(report: dict | None, stderr: str) -> tuple[str, str]:
@@ -110,7 +113,8 @@ def run_case(case: TaskCase, workdir: Path, index: int, seed: int, timeout_s: fl
     else:
         kind = "plan_failed"
     step, msg = ("", "") if kind == "success" else _failure(report, stderr)
-    return Outcome(case, kind, rc, wall, errors, step, msg)
+    metric = METRICS[case.family][1](report) if case.family in METRICS and report is not None else []
+    return Outcome(case, kind, rc, wall, errors, step, msg, metric)
 
 
 def summarise(outcomes: list[Outcome]) -> str:
@@ -126,6 +130,11 @@ def summarise(outcomes: list[Outcome]) -> str:
         lines.append(f"{fam:<16}{len(rows):>6}{100 * count['success'] / len(rows):>8.0f}%{count['refused']:>9}"
                      f"{count['plan_failed']:>8}{count['failed']:>8}{med:>12}{p90:>12}"
                      f"{np.median([o.wall_s for o in rows]):>11.1f}")
+    for fam, (name, _) in METRICS.items():
+        vals = np.array([v for o in outcomes if o.case.family == fam for v in o.metric])
+        if vals.size:
+            lines.append(f"{fam}: {name} median {100 * np.median(vals):.2f}, p90 {100 * np.percentile(vals, 90):.2f} "
+                         f"(max {100 * vals.max():.2f}, {vals.size} values)")
     bad = [o for o in outcomes if o.kind != "success"]
     if bad:
         lines.append("")

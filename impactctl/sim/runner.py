@@ -19,10 +19,13 @@ Events (see :mod:`impactctl.sim.world` for the tool models):
 * ``release``: ``TimedEvent.time_s`` is the *command* time (shifted earlier by the suction cup's delay); the
   cup lets go ``release_delay_s`` later (:class:`~impactctl.skills.payloads.ReleaseData`). Squeeze forces
   of the releasing arms stop at the command. Monitors see the release when the object really lets go.
-* ``contact`` (grab): every arm in the event adds a task-space squeeze force Jᵀ (F n) along the pad's
-  inward normal n (:class:`~impactctl.skills.payloads.ContactData` ``normals``, oriented towards the
-  object, kept fixed in the object frame), F = ``squeeze_force``, until the object is released.
-* ``lift``: the object's mass (shared equally) is added to the holding arms' dynamics models.
+* ``contact`` (grab): every arm in the event presses its pad with ``squeeze_force`` along the pad's inward
+  normal n (:class:`~impactctl.skills.payloads.ContactData` ``normals``, oriented towards the object, kept
+  fixed in the object frame) until the object is released, force-regulated on the measured pad force
+  (:mod:`impactctl.sim.squeeze`: feed-forward Jᵀ (F n) and a contact-consistent reference); pads on
+  opposite faces carry the object's mass (shared equally, at the pads) in the tracker from here on.
+* ``lift``: the object's mass (shared equally) is added to the holding arms' dynamics models (those that
+  do not carry it already).
 * ``impact``: recorded only (boxing needs no mode switch).
 """
 
@@ -278,15 +281,16 @@ class _Run:
                 width = None if partner is None or arm not in data.contact_points else \
                     float(n @ (np.asarray(data.contact_points[partner]) - np.asarray(data.contact_points[arm])))
                 self.squeeze.start(arm, obj, float(data.squeeze_force), T_obj[:3, :3].T @ n, partner, width)
-                rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
-                self._add_payload(arm, obj, pad_share_pose(rel), len(ev.robots))
+                if partner is not None:  # pads on opposite faces hold it: each carries its share at the pad
+                    rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
+                    self._add_payload(arm, obj, pad_share_pose(rel), len(ev.robots))
 
     def _on_lift(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
         obj = ev.object
         assert obj is not None
         T_obj = self._object_T(obj)
         for arm in ev.robots:
-            if self.squeeze.holds(arm):
+            if self.squeeze.holds(arm) and obj in self.holders:
                 continue  # a squeezing pad carries its share from the contact on
             rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
             self._add_payload(arm, obj, rel, len(ev.robots))

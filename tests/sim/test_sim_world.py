@@ -217,10 +217,18 @@ def test_contact_event_adds_the_squeeze_feed_forward(panda_cell):
     log = _TauLog()
     plan = simple_plan(panda_cell, {"panda": traj}, skill="grab", events=[ev], data={"object": "parcel"})
     res = run_sequence(task, panda_cell, plan, recorder=log)
+    commanded = []
     for t, q, qd, qdd, tau, _ in log.rows[::50]:
         ff = tau - (arm.mass_matrix(q) @ qdd + arm.nonlinear_effects(q, qd))
-        expected = arm.jacobian(q)[:3].T @ (F * np.array([0, 0, -1.0])) if t >= 0.9 else np.zeros(7)
-        assert np.allclose(ff, expected, atol=1e-3), t  # n turns with the (slightly pressed) parcel
+        if t < 0.9:
+            assert np.allclose(ff, 0.0, atol=1e-3), t
+            continue
+        # force-regulated (impactctl.sim.squeeze): J_vᵀ (c n) with c = F + K_P (F - F_measured)
+        Jn = arm.jacobian(q)[:3].T @ np.array([0, 0, -1.0])
+        c = float(ff @ Jn / (Jn @ Jn))
+        assert np.allclose(ff, c * Jn, atol=1e-3), t  # n turns with the (slightly pressed) parcel
+        commanded.append(c)
+    assert commanded[-1] == pytest.approx(F, rel=0.02)  # the measured force has reached F
     out = res.steps[0].outcome
     assert out["contact_times_s"]["panda"] < 0.85  # the pad touched the top face on the way down
     assert out["arrival_time_difference_s"] == 0.0

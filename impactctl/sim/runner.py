@@ -277,10 +277,8 @@ class _Run:
             if np.dot(n, inward) < 0:
                 n = -n  # the pad pushes into the object
             if data.squeeze_force > 0:  # the pads' force loop (sim.squeeze); held from here on
-                partner = next((b for b in ev.robots if b != arm and b in data.contact_points), None)
-                width = None if partner is None or arm not in data.contact_points else \
-                    float(n @ (np.asarray(data.contact_points[partner]) - np.asarray(data.contact_points[arm])))
-                self.squeeze.start(arm, obj, float(data.squeeze_force), T_obj[:3, :3].T @ n, partner, width)
+                partner = next((b for b in ev.robots if b != arm), None)
+                self.squeeze.start(arm, obj, float(data.squeeze_force), T_obj[:3, :3].T @ n, partner)
                 if partner is not None:  # pads on opposite faces hold it: each carries its share at the pad
                     rel = np.linalg.inv(self._tool_T(arm, q[self.sl[arm]])) @ T_obj
                     self._add_payload(arm, obj, pad_share_pose(rel), len(ev.robots))

@@ -8,14 +8,18 @@ leg), so the measured force was the requested one plus a spring force of that pe
 tick, without touching the QP: it hands the tracker a feed-forward torque and a corrected reference.
 
 For the pads a, b of one object, with inward normals n_a, n_b (object frame, turned with the measured
-object) and the object's width W between them (the planned contact points):
+object):
 
-* **Contact-consistent reference.** The references' squeeze depth is
-  d = max(0, W - n_a·(p_b,ref - p_a,ref)) (both tool points at the reference configurations); each
-  reference is moved back by d/2 along its normal, with the matching velocity and acceleration
-  (ḋ, d̈ from J q̇_ref and J q̈_ref), so that after the impact the reference rests on the face as the real
-  pad does. Only the *difference* of the two tools is used: where the pair holds the parcel (the common
-  mode) stays position-controlled by the plan.
+* **Contact-consistent reference.** Stuck on the parcel, the two pads keep the relative pose C they had at
+  the contact (the rigid parcel between them); the planned references do not: after the impact the squeeze
+  leg keeps braking into the parcel (a joint-space stop: also a little sideways and turned), and the lift
+  and any carry keep that offset. Each tick the two references X_a, X_b are replaced by the pair with the
+  contact's relative pose, the error Δ = log(C⁻¹ X_a⁻¹ X_b) (small; the pads' own relative turn is ≈ π,
+  where a geodesic midpoint is ill-defined) split half to each: X_a' = X_a exp(Ad_C ½Δ),
+  X_b' = X_b exp(−½Δ), so that X_a'⁻¹ X_b' = C exactly (Δq = J⁺ ξ per arm, ξ the twist from X to X'); the
+  references' relative twist and acceleration (from J q̇_ref, J q̈_ref, about the pads) are removed half
+  from each. Only the pair's internal mode changes: where the pair holds the parcel (the common mode) stays
+  position-controlled by the plan, and the squeeze depth is no longer a spring force.
 * **Admittance (integral) loop.** Each pad's reference moves along its normal by u, with
   u̇ = K_I (F_d - F̄_m) (F̄_m: F_m low-passed with ``filter_s``; the error clipped to [-F_d, F_d] so an
   impact spike of a few kN does not wind it up), |u| <= ``max_offset_m``. At steady state F̄_m = F_d.
@@ -33,6 +37,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from impactctl.robot.model import Arm
 
@@ -62,17 +67,18 @@ class SqueezeGains:
 @dataclass
 class PadState:
     """One squeezing pad: its object, requested force F_d [N], inward normal (object frame), partner pad,
-    the object's width between them [m], the admittance offset u [m] and the filtered force [N]."""
+    the admittance offset u [m], the filtered force [N] and (on the first pad of a pair) the pair's
+    relative pose at the contact."""
 
     arm: str
     obj: str
     force_n: float
     normal_obj: np.ndarray
     partner: str | None = None
-    width_m: float | None = None
     offset_m: float = 0.0
     filtered_n: float | None = None
     normal_world: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    relative: pin.SE3 | None = None
 
 
 def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
@@ -105,14 +111,12 @@ class SqueezeRegulator:
     def active(self) -> bool:
         return bool(self.pads)
 
-    def start(self, arm: str, obj: str, force_n: float, normal_obj: np.ndarray, partner: str | None = None,
-              width_m: float | None = None) -> None:
+    def start(self, arm: str, obj: str, force_n: float, normal_obj: np.ndarray, partner: str | None = None) -> None:
         """Pad ``arm`` presses ``obj`` with ``force_n`` [N] along ``normal_obj`` (unit, object frame); with a
-        partner pad and the width [m] between the two, their references' squeeze depth is removed."""
+        partner pad, the pair's references keep their relative pose of the next tick (the contact's)."""
         if not (np.isfinite(force_n) and force_n > 0):
             raise ValueError(f"squeeze force {force_n} N of {arm} must be finite and > 0")
-        self.pads[arm] = PadState(arm, obj, float(force_n), np.asarray(normal_obj, float).reshape(3), partner,
-                                  None if width_m is None else float(width_m))
+        self.pads[arm] = PadState(arm, obj, float(force_n), np.asarray(normal_obj, float).reshape(3), partner)
 
     def stop(self, arm: str) -> bool:
         """Pad ``arm`` lets go; True if it was squeezing."""
@@ -132,44 +136,50 @@ class SqueezeRegulator:
         correct the stacked references in place and return the stacked feed-forward torque [N m]."""
         g, dt = self.gains, self.dt
         tau_ff = np.zeros(q.size)
-        refs: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # arm -> (tool point at q_ref, J at q_ref)
-        qd_plan, qdd_plan = qd_ref.copy(), qdd_ref.copy()  # the depth uses the planned references
+        q_plan, qd_plan, qdd_plan = q_ref.copy(), qd_ref.copy(), qdd_ref.copy()
+        zero = np.zeros(6)
+        shift = {a: (zero, zero, zero) for a in self.pads}  # arm -> (ξ, ξ̇, ξ̈), world axes at the pad
         for a, pad in self.pads.items():
-            pad.normal_world = object_rotations[pad.obj] @ pad.normal_obj
+            b = pad.partner
+            if b is not None and b in self.pads and a < b:
+                shift.update(self._pair(pad, self.pads[b], q_plan, qd_plan, qdd_plan))
+        for a, pad in self.pads.items():
             s = self.slices[a]
-            refs[a] = (self.arms[a].fk(q_ref[s]).translation, self.arms[a].jacobian(q_ref[s]))
-        for a, pad in self.pads.items():
-            s, n = self.slices[a], pad.normal_world
+            pad.normal_world = n = object_rotations[pad.obj] @ pad.normal_obj
             measured = min(float(forces_n.get(a, 0.0)), SPIKE_FACTOR * pad.force_n)  # an impact is no squeeze
             alpha = dt / (g.filter_s + dt) if g.filter_s > 0 else 1.0
             last = measured if pad.filtered_n is None else pad.filtered_n
             pad.filtered_n = last + alpha * (measured - last)
             err = float(np.clip(pad.force_n - pad.filtered_n, -pad.force_n, pad.force_n))
             pad.offset_m = float(np.clip(pad.offset_m + g.k_i * err * dt, -g.max_offset_m, g.max_offset_m))
-            depth, depth_d, depth_dd = self._depth(pad, refs, qd_plan, qdd_plan)
-            p_ref, J_ref = refs[a]
-            Jp = _pinv(J_ref)
-            shift = np.concatenate([n, np.zeros(3)])
-            q_ref[s] += Jp @ (shift * (pad.offset_m - 0.5 * depth))
-            qd_ref[s] += Jp @ (shift * (-0.5 * depth_d))
-            qdd_ref[s] += Jp @ (shift * (-0.5 * depth_dd))
+            xi, xi_d, xi_dd = shift[a]
+            Jp = _pinv(self.arms[a].jacobian(q_plan[s]))
+            q_ref[s] += Jp @ (xi + np.concatenate([pad.offset_m * n, np.zeros(3)]))
+            qd_ref[s] += Jp @ xi_d
+            qdd_ref[s] += Jp @ xi_dd
             command = pad.force_n + g.k_p * err
             tau_ff[s] = self.arms[a].jacobian(q[s])[:3].T @ (command * n)
         return tau_ff
 
-    def _depth(self, pad: PadState, refs: Mapping[str, tuple[np.ndarray, np.ndarray]], qd_ref: np.ndarray,
-               qdd_ref: np.ndarray) -> tuple[float, float, float]:
-        """The references' squeeze depth d [m] of a pad pair and its first two time derivatives (0 without a
-        partner, or while the references are still apart)."""
-        b = pad.partner
-        if b is None or pad.width_m is None or b not in refs:
-            return 0.0, 0.0, 0.0
-        (p_a, J_a), (p_b, J_b) = refs[pad.arm], refs[b]
-        n = pad.normal_world
-        depth = pad.width_m - float(n @ (p_b - p_a))
-        if depth <= 0.0:
-            return 0.0, 0.0, 0.0
-        sa, sb = self.slices[pad.arm], self.slices[b]
-        v_rel = J_b[:3] @ qd_ref[sb] - J_a[:3] @ qd_ref[sa]
-        a_rel = J_b[:3] @ qdd_ref[sb] - J_a[:3] @ qdd_ref[sa]
-        return depth, -float(n @ v_rel), -float(n @ a_rel)
+    def _pair(self, pa: PadState, pb: PadState, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray
+              ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The two pads' reference corrections (ξ, ξ̇, ξ̈) that restore the relative pose of the contact
+        (module doc), in world axes at each pad; the first call stores that relative pose."""
+        A, B = self.arms[pa.arm], self.arms[pb.arm]
+        sa, sb = self.slices[pa.arm], self.slices[pb.arm]
+        Xa, Xb = A.fk(q_ref[sa]), B.fk(q_ref[sb])
+        if pa.relative is None:
+            pa.relative = Xa.inverse() * Xb
+        C = pa.relative
+        half = 0.5 * pin.log6(C.inverse() * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the pads' ~π turn)
+        out = {}
+        # Xa' = Xa exp(Ad_C ½Δ), Xb' = Xb exp(−½Δ)  =>  Xa'⁻¹ Xb' = C exactly
+        for arm, X, local in ((pa.arm, Xa, C.toActionMatrix() @ half), (pb.arm, Xb, -half)):
+            out[arm] = (np.concatenate([X.rotation @ local[:3], X.rotation @ local[3:]]),)
+        Ja, Jb = A.jacobian(q_ref[sa]), B.jacobian(q_ref[sb])
+        r = Xb.translation - Xa.translation
+        rel = []
+        for Va, Vb in ((Ja @ qd_ref[sa], Jb @ qd_ref[sb]), (Ja @ qdd_ref[sa], Jb @ qdd_ref[sb])):
+            rel.append(np.concatenate([Vb[:3] - Va[:3] - np.cross(Va[3:], r), Vb[3:] - Va[3:]]))
+        return {pa.arm: (out[pa.arm][0], 0.5 * rel[0], 0.5 * rel[1]),
+                pb.arm: (out[pb.arm][0], -0.5 * rel[0], -0.5 * rel[1])}

@@ -103,8 +103,9 @@ def test_pad_share_sits_at_the_pad():
 
 
 def test_reference_squeeze_depth_is_removed_symmetrically():
-    """Two references 4 mm deeper than the width between the faces are moved back 2 mm each along their
-    normals; with no force error the loop adds nothing else, and the feed-forward is J^T F n."""
+    """The pair's references keep the relative pose of the contact: two references driven 2 mm deeper each
+    (the planned squeeze) are put back, each by its own 2 mm; with no force error the loop adds nothing
+    else, and the feed-forward is J^T F n."""
     cell = load_robot("dual_panda")
     L, R = cell.arms["left"], cell.arms["right"]
     sl = {"left": slice(0, 7), "right": slice(7, 14)}
@@ -112,15 +113,17 @@ def test_reference_squeeze_depth_is_removed_symmetrically():
     qL, qR = L.home.copy(), R.home.copy()
     pL, pR = L.fk(qL).translation, R.fk(qR).translation
     n = (pR - pL) / np.linalg.norm(pR - pL)  # left's inward normal points to the right pad
-    width = float(np.linalg.norm(pR - pL)) + 0.004
-    reg.start("left", "parcel", 20.0, n, "right", width)
-    reg.start("right", "parcel", 20.0, -n, "left", width)
+    reg.start("left", "parcel", 20.0, n, "right")
+    reg.start("right", "parcel", 20.0, -n, "left")
+    forces, turns = {"left": 20.0, "right": 20.0}, {"parcel": np.eye(3)}
     q = np.concatenate([qL, qR])
-    q_ref, qd_ref, qdd_ref = q.copy(), np.zeros(14), np.zeros(14)
-    tau = reg.apply(q, q_ref, qd_ref, qdd_ref, {"left": 20.0, "right": 20.0}, {"parcel": np.eye(3)})
-    moved_L = L.fk(q_ref[sl["left"]]).translation - pL
-    moved_R = R.fk(q_ref[sl["right"]]).translation - pR
-    np.testing.assert_allclose(moved_L, -0.002 * n, atol=2e-5)
-    np.testing.assert_allclose(moved_R, 0.002 * n, atol=2e-5)
+    reg.apply(q, q.copy(), np.zeros(14), np.zeros(14), forces, turns)  # the contact: its relative pose
+    deeper = q.copy()
+    for arm, A, d in (("left", L, n), ("right", R, -n)):
+        deeper[sl[arm]] += np.linalg.pinv(A.jacobian(deeper[sl[arm]])) @ np.concatenate([0.002 * d, np.zeros(3)])
+    q_ref = deeper.copy()
+    tau = reg.apply(q, q_ref, np.zeros(14), np.zeros(14), forces, turns)
+    np.testing.assert_allclose(L.fk(q_ref[sl["left"]]).translation, pL, atol=3e-5)
+    np.testing.assert_allclose(R.fk(q_ref[sl["right"]]).translation, pR, atol=3e-5)
     np.testing.assert_allclose(tau[sl["left"]], L.jacobian(qL)[:3].T @ (20.0 * n), atol=1e-9)
     assert reg.stop("left") and not reg.stop("left")

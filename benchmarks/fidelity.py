@@ -16,8 +16,9 @@ Usage::
     python benchmarks/fidelity.py --seed 0 --cases 10 --family toss_free --keep /tmp/cases
     git archive COMMIT | tar -x -C /tmp/old && python benchmarks/fidelity.py --code /tmp/old   # "before"
 
-Prints, per family, the success rate, the landing error median / p90 and the run time, then every
-failure with its cause (exit code, failed step, message).
+Prints, per family, the success rate, the landing error median / p90 and the run time, the median / p90 of
+a family's own metric where its module registers one in ``METRICS`` (``fidelity_grab``: each pad's
+relative force error), then every failure with its cause (exit code, failed step, message).
 """
 
 from __future__ import annotations

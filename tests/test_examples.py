@@ -34,6 +34,8 @@ class Expected:
         tilt_error_rad: Largest |final tilt - desired tilt| of its box steps [rad].
         grab_arrival_s: Largest first-contact time difference of its grabs [s] (1 ms = one tick).
         pad_speed_error: Largest relative difference of a pad's speed at contact to ``impact_velocity``.
+        pad_force_error: Largest relative difference of a pad's mean force while held to ``squeeze_force``.
+        hold_error_rad: Largest joint tracking error of its grabs while held [rad].
         move_error_rad: Largest joint tracking error of its move steps [rad].
         via_point_error_m: Largest tool error at a move or pick via-point [m].
     """
@@ -44,6 +46,8 @@ class Expected:
     tilt_error_rad: float | None = None
     grab_arrival_s: float | None = None
     pad_speed_error: float | None = None
+    pad_force_error: float | None = None
+    hold_error_rad: float | None = None
     move_error_rad: float | None = None
     via_point_error_m: float | None = None
 
@@ -53,13 +57,17 @@ ONE_TICK_S = 1e-3 + 1e-9  # contacts are detected per 1 ms physics step
 EXPECTED: dict[str, Expected] = {
     # tilt 1.570778 rad for 1.5708 (2.2e-5 rad off)
     "box.yaml": Expected(skills=("box",), tilt_error_rad=6e-5),
-    # tilt 2.3e-5 rad off; grab 1.0 ms apart, pads at 0.20004 / 0.19997 m/s (2.0e-4); two-arm toss lands
+    # tilt 2.3e-5 rad off; grab 1.0 ms apart, pads at 0.20004 / 0.19997 m/s (2.0e-4), 20.004 / 20.007 N for
+    # 20 (3.6e-4), held within 2.3e-3 rad; two-arm toss lands
     # 1.28 mm off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
     "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=6e-5,
-                                   grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, landing_error_m=4e-3,
+                                   grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, pad_force_error=1e-3,
+                                   hold_error_rad=5e-3, landing_error_m=4e-3,
                                    landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4),
-    # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4)
-    "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3),
+    # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4), 25.003 / 25.009 N for 25 (3.4e-4), held within
+    # 1.8e-3 rad
+    "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3, pad_force_error=1e-3,
+                          hold_error_rad=4e-3),
     # |e_q| <= 7.3e-4 rad, via-points <= 3.4e-4 m
     "move.yaml": Expected(skills=("move",) * 4, move_error_rad=2e-3, via_point_error_m=1e-3),
     # landings 0.93 / 0.58 / 0.74 mm off, speeds <= 0.23 % off the predicted; picks' via-points <= 1.6e-4 m
@@ -100,6 +108,11 @@ def check_grab(step: dict, spec: dict, exp: Expected, file: str) -> None:
     assert len(o["impact_velocities_m_s"]) == 2
     for v in o["impact_velocities_m_s"]:
         assert abs(v - request) / request <= _bound(exp.pad_speed_error, "pad_speed_error", file), o
+    force = spec.get("squeeze_force", 20.0)  # the documented default [N]
+    assert o["squeeze_force_n"] == force and len(o["pad_normal_force_n"]) == 2
+    for f in o["pad_normal_force_n"]:
+        assert abs(f - force) / force <= _bound(exp.pad_force_error, "pad_force_error", file), o
+    assert o["hold_tracking_error_rad"] <= _bound(exp.hold_error_rad, "hold_error_rad", file), o
 
 
 def check_move(step: dict, spec: dict, exp: Expected, file: str) -> None:

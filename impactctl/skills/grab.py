@@ -30,7 +30,15 @@ from impactctl.skills import grab_outcome
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
-from impactctl.skills.grab_impact import joint_velocity_jump, settle_time
+from impactctl.skills.grab_impact import (
+    ARRIVAL_TOLERANCE_S,
+    SLIP_TOLERANCE_M,
+    effective_mass,
+    joint_velocity_jump,
+    object_velocity,
+    settle_time,
+    velocity_cap,
+)
 from impactctl.skills.grab_outcome import TRACKING_TOLERANCE_RAD
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ContactData
@@ -41,15 +49,10 @@ from impactctl.types import JointState
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
     from impactctl.robot import Cell
-    from impactctl.robot.model import Arm
     from impactctl.taskfile import TaskFile
 
 #: Friction must hold this many times the carried load, 2 μ F >= HOLD_SAFETY m (g + a) (validate and plan).
 HOLD_SAFETY = 1.5
-#: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
-ARRIVAL_TOLERANCE_S = 2e-3
-#: Largest displacement of the parcel before the second pad touches it [m].
-SLIP_TOLERANCE_M = 1e-3
 #: The impact speed is planned this fraction under the momentum bound, so that the tracked speed (within
 #: 0.05 % of the plan at the contact in tasks/*.yaml) stays under it too; the run judges it.
 IMPACT_SPEED_MARGIN = 0.01
@@ -72,26 +75,6 @@ def contact_heights(T_world_obj: ArrayLike, size: ArrayLike, k: int) -> list[flo
     if top <= 1e-3:
         return [0.0]
     return [0.0, *[float(top * (i + 1) / RAISED_HEIGHTS) for i in range(RAISED_HEIGHTS)]]
-
-
-def effective_mass(arm: Arm, q: np.ndarray, n: np.ndarray) -> float:
-    """Effective mass [kg] of the arm's tool point along the unit direction ``n`` (operational-space inertia)."""
-    Jv = arm.jacobian(q)[:3]
-    Minv = np.linalg.inv(arm.mass_matrix(q))
-    lam_inv = float(n @ Jv @ Minv @ Jv.T @ n)
-    return 1.0 / lam_inv if lam_inv > 0 else np.inf
-
-
-def velocity_cap(m_eff: float, mass: float, restitution: float, dt: float = ARRIVAL_TOLERANCE_S,
-                 slip: float = SLIP_TOLERANCE_M) -> float:
-    """Largest impact speed [m/s] with v_o dt <= slip, v_o = (1+e) m_eff v / (m_eff + m)."""
-    ratio = (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass))
-    return slip / (ratio * dt)
-
-
-def object_velocity(m_eff: float, mass: float, restitution: float, v: float) -> float:
-    """Parcel speed [m/s] after one arm of effective mass m_eff hits it alone at speed v (Newton's restitution)."""
-    return (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass)) * v
 
 
 def grab_axis(R_world_obj: ArrayLike, base0: ArrayLike, base1: ArrayLike, axis: str) -> int:
@@ -331,3 +314,7 @@ class GrabSkill(Skill[GrabStep]):
 
     def summarize(self, outcome: dict[str, Any], measured: bool) -> str:
         return grab_outcome.summarize_grab(outcome, measured)
+
+
+__all__ = ["ARRIVAL_TOLERANCE_S", "HOLD_SAFETY", "IMPACT_SPEED_MARGIN", "SLIP_TOLERANCE_M", "GrabSkill",
+           "contact_faces", "contact_heights", "effective_mass", "grab_axis", "object_velocity", "velocity_cap"]

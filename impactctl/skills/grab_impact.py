@@ -1,4 +1,10 @@
-"""What a grab's impacts do to the arms: the joint-velocity jump and how long the tracker takes to absorb it.
+"""What a grab's impacts do: the momentum bound on the impact speed (one arm early), the arms' joint-velocity
+jump and how long the tracker takes to absorb it.
+
+The bound: if one arm arrives first by up to Δt (the arrival tolerance) it pushes the parcel alone; with
+its effective mass along the normal m_eff = 1 / (nᵀ J_v M⁻¹ J_vᵀ n) and the restitution e the parcel leaves
+at v_o = (1+e) m_eff v / (m_eff + m), and it must move less than the slip tolerance before the other pad
+arrives: v_o Δt <= δ.
 
 Both pads hit their faces at the same instant with speed v along the inward normals n; the parcel is
 squeezed between them and does not move, so each pad's normal velocity jumps from v to −e v (Newton's
@@ -19,11 +25,37 @@ import numpy as np
 
 from impactctl.robot.model import Arm
 
-__all__ = ["SETTLE_FRACTION", "joint_velocity_jump", "settle_time"]
+__all__ = ["ARRIVAL_TOLERANCE_S", "SETTLE_FRACTION", "SLIP_TOLERANCE_M", "effective_mass", "joint_velocity_jump",
+           "object_velocity", "settle_time", "velocity_cap"]
+
+#: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
+ARRIVAL_TOLERANCE_S = 2e-3
+#: Largest displacement of the parcel before the second pad touches it [m].
+SLIP_TOLERANCE_M = 1e-3
 
 #: The hold starts once the predicted impact transient stays below this fraction of the tolerance (the
 #: model leaves out the QP's limits and the closed chain through the parcel, which slow the decay).
 SETTLE_FRACTION = 0.1
+
+
+def effective_mass(arm: Arm, q: np.ndarray, n: np.ndarray) -> float:
+    """Effective mass [kg] of the arm's tool point along the unit direction ``n`` (operational-space inertia)."""
+    Jv = arm.jacobian(q)[:3]
+    Minv = np.linalg.inv(arm.mass_matrix(q))
+    lam_inv = float(n @ Jv @ Minv @ Jv.T @ n)
+    return 1.0 / lam_inv if lam_inv > 0 else np.inf
+
+
+def velocity_cap(m_eff: float, mass: float, restitution: float, dt: float = ARRIVAL_TOLERANCE_S,
+                 slip: float = SLIP_TOLERANCE_M) -> float:
+    """Largest impact speed [m/s] with v_o dt <= slip, v_o = (1+e) m_eff v / (m_eff + m)."""
+    ratio = (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass))
+    return slip / (ratio * dt)
+
+
+def object_velocity(m_eff: float, mass: float, restitution: float, v: float) -> float:
+    """Parcel speed [m/s] after one arm of effective mass m_eff hits it alone at speed v (Newton's restitution)."""
+    return (1.0 + restitution) * (1.0 if np.isinf(m_eff) else m_eff / (m_eff + mass)) * v
 
 
 def joint_velocity_jump(arm: Arm, q: np.ndarray, n: np.ndarray, speed: float, restitution: float) -> np.ndarray:

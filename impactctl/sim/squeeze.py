@@ -1,0 +1,185 @@
+"""Force regulation of a squeezing grasp (paper sec. V: an admittance task per pad while the object is held).
+
+Two pads hold a parcel between them by pressing on opposite faces. The tracking QP (eq. 23) is a joint
+posture task; on its own it would press with whatever force its posture error makes: the planned
+reference does not stop at the face (after the impact it keeps braking *into* the parcel, the squeeze
+leg), so the measured force was the requested one plus a spring force of that penetration (28 N for
+25 requested, 54 for 40). This module closes the loop on each pad's **measured** normal force F_m, per
+tick, without touching the QP: it hands the tracker a feed-forward torque and a corrected reference.
+
+For the pads a, b of one object, with inward normals n_a, n_b (object frame, turned with the measured
+object):
+
+* **Contact-consistent reference.** Stuck on the parcel, the two pads keep the relative pose C they had at
+  the contact (the rigid parcel between them); the planned references do not: after the impact the squeeze
+  leg keeps braking into the parcel (a joint-space stop: also a little sideways and turned), and the lift
+  and any carry keep that offset. Each tick the two references X_a, X_b are replaced by the pair with the
+  contact's relative pose, the error Δ = log(C⁻¹ X_a⁻¹ X_b) (small; the pads' own relative turn is ≈ π,
+  where a geodesic midpoint is ill-defined) split half to each: X_a' = X_a exp(Ad_C ½Δ),
+  X_b' = X_b exp(−½Δ), so that X_a'⁻¹ X_b' = C exactly (Δq = J⁺ ξ per arm, ξ the twist from X to X'); the
+  references' relative twist and acceleration (from J q̇_ref, J q̈_ref, about the pads) are removed half
+  from each. Only the pair's internal mode changes: where the pair holds the parcel (the common mode) stays
+  position-controlled by the plan, and the squeeze depth is no longer a spring force.
+* **Admittance (integral) loop.** Each pad's reference moves along its normal by u, with
+  u̇ = K_I (F_d - F̄_m) (F̄_m: F_m low-passed with ``filter_s``; the error clipped to [-F_d, F_d] so an
+  impact spike of a few kN does not wind it up), |u| <= ``max_offset_m``. At steady state F̄_m = F_d.
+* **Feed-forward.** τ_ff = J(q)ᵀ [(F_d + K_P (F_d - F̄_m)) n; 0], the requested force plus a
+  proportional correction.
+
+With the posture stiffness K ≈ Λ k_p (Λ: the tool's operational-space mass along n, ≈ 4-5 kg on the
+Panda; k_p = 400 s⁻²) each pad is a ≈ 1.8 kN/m spring, two in series on the parcel: the integral loop's
+time constant is 1 / (2 K_I · 0.9 kN/m) ≈ 45 ms with the default K_I.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from impactctl.robot.model import Arm
+
+#: Measured pad forces are clipped to this many times the requested force before filtering: the impact's
+#: spike (kN for a tick or two) says nothing about the squeeze and would wind the integral loop up.
+SPIKE_FACTOR = 2.0
+
+__all__ = ["PadState", "SqueezeGains", "SqueezeRegulator", "pad_share_pose"]
+
+
+@dataclass(frozen=True)
+class SqueezeGains:
+    """Gains of the force loop: K_I [m/(N s)], K_P [-], force filter time constant [s], largest |u| [m]."""
+
+    k_i: float = 0.012
+    k_p: float = 0.3
+    filter_s: float = 0.005
+    max_offset_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("k_i", "k_p", "filter_s", "max_offset_m"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"SqueezeGains.{name} = {v} must be finite and >= 0")
+
+
+@dataclass
+class PadState:
+    """One squeezing pad: its object, requested force F_d [N], inward normal (object frame), partner pad,
+    the admittance offset u [m], the filtered force [N] and (on the first pad of a pair) the pair's
+    relative pose at the contact."""
+
+    arm: str
+    obj: str
+    force_n: float
+    normal_obj: np.ndarray
+    partner: str | None = None
+    offset_m: float = 0.0
+    filtered_n: float | None = None
+    normal_world: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    relative: pin.SE3 | None = None
+
+
+def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
+    """Where a squeezing pad's share of the object sits in the tracker's dynamics model: at the pad (the tool
+    point), in the object's orientation. Two pads on opposite faces each carry half the weight as a force
+    at their contact, with no moment (the two pads' moments about the CoM cancel); half the mass at the CoM
+    would make each arm push a moment m g W / 4 into a flat contact that does not need it (it tilted the
+    pads by 7 mrad)."""
+    T = np.array(tool_T_object, dtype=float)
+    T[:3, 3] = 0.0
+    return T
+
+
+def _pinv(J: np.ndarray) -> np.ndarray:
+    """Damped least-squares pseudo-inverse of a 6 x n Jacobian (well-conditioned grasps: tiny damping)."""
+    return J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(J.shape[0]))
+
+
+class SqueezeRegulator:
+    """The per-tick force loop of every squeezing pad (module doc). The runner calls :meth:`start` at a
+    ``contact`` event, :meth:`stop` when the pad lets go, and :meth:`apply` every tick before the QP."""
+
+    def __init__(self, arms: Mapping[str, Arm], slices: Mapping[str, slice], dt: float,
+                 gains: SqueezeGains | None = None) -> None:
+        self.arms, self.slices, self.dt = dict(arms), dict(slices), float(dt)
+        self.gains = gains or SqueezeGains()
+        self.pads: dict[str, PadState] = {}
+
+    @property
+    def active(self) -> bool:
+        return bool(self.pads)
+
+    def start(self, arm: str, obj: str, force_n: float, normal_obj: np.ndarray, partner: str | None = None) -> None:
+        """Pad ``arm`` presses ``obj`` with ``force_n`` [N] along ``normal_obj`` (unit, object frame); with a
+        partner pad, the pair's references keep their relative pose of the next tick (the contact's)."""
+        if not (np.isfinite(force_n) and force_n > 0):
+            raise ValueError(f"squeeze force {force_n} N of {arm} must be finite and > 0")
+        self.pads[arm] = PadState(arm, obj, float(force_n), np.asarray(normal_obj, float).reshape(3), partner)
+
+    def stop(self, arm: str) -> bool:
+        """Pad ``arm`` lets go; True if it was squeezing."""
+        return self.pads.pop(arm, None) is not None
+
+    def holds(self, arm: str) -> bool:
+        """``arm`` is squeezing an object (it carries its share of it in the tracker's model)."""
+        return arm in self.pads
+
+    def objects(self) -> dict[str, str]:
+        """Squeezing arm -> the object it presses."""
+        return {a: p.obj for a, p in self.pads.items()}
+
+    def apply(self, q: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray,
+              forces_n: Mapping[str, float], object_rotations: Mapping[str, np.ndarray]) -> np.ndarray:
+        """One tick: update the loops from the measured pad forces [N] and the objects' world rotations,
+        correct the stacked references in place and return the stacked feed-forward torque [N m]."""
+        g, dt = self.gains, self.dt
+        tau_ff = np.zeros(q.size)
+        q_plan, qd_plan, qdd_plan = q_ref.copy(), qd_ref.copy(), qdd_ref.copy()
+        zero = np.zeros(6)
+        shift = {a: (zero, zero, zero) for a in self.pads}  # arm -> (ξ, ξ̇, ξ̈), world axes at the pad
+        for a, pad in self.pads.items():
+            b = pad.partner
+            if b is not None and b in self.pads and a < b:
+                shift.update(self._pair(pad, self.pads[b], q_plan, qd_plan, qdd_plan))
+        for a, pad in self.pads.items():
+            s = self.slices[a]
+            pad.normal_world = n = object_rotations[pad.obj] @ pad.normal_obj
+            measured = min(float(forces_n.get(a, 0.0)), SPIKE_FACTOR * pad.force_n)  # an impact is no squeeze
+            alpha = dt / (g.filter_s + dt) if g.filter_s > 0 else 1.0
+            last = measured if pad.filtered_n is None else pad.filtered_n
+            pad.filtered_n = last + alpha * (measured - last)
+            err = float(np.clip(pad.force_n - pad.filtered_n, -pad.force_n, pad.force_n))
+            pad.offset_m = float(np.clip(pad.offset_m + g.k_i * err * dt, -g.max_offset_m, g.max_offset_m))
+            xi, xi_d, xi_dd = shift[a]
+            Jp = _pinv(self.arms[a].jacobian(q_plan[s]))
+            q_ref[s] += Jp @ (xi + np.concatenate([pad.offset_m * n, np.zeros(3)]))
+            qd_ref[s] += Jp @ xi_d
+            qdd_ref[s] += Jp @ xi_dd
+            command = pad.force_n + g.k_p * err
+            tau_ff[s] = self.arms[a].jacobian(q[s])[:3].T @ (command * n)
+        return tau_ff
+
+    def _pair(self, pa: PadState, pb: PadState, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray
+              ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The two pads' reference corrections (ξ, ξ̇, ξ̈) that restore the relative pose of the contact
+        (module doc), in world axes at each pad; the first call stores that relative pose."""
+        A, B = self.arms[pa.arm], self.arms[pb.arm]
+        sa, sb = self.slices[pa.arm], self.slices[pb.arm]
+        Xa, Xb = A.fk(q_ref[sa]), B.fk(q_ref[sb])
+        if pa.relative is None:
+            pa.relative = Xa.inverse() * Xb
+        C = pa.relative
+        half = 0.5 * pin.log6(C.inverse() * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the pads' ~π turn)
+        out = {}
+        # Xa' = Xa exp(Ad_C ½Δ), Xb' = Xb exp(−½Δ)  =>  Xa'⁻¹ Xb' = C exactly
+        for arm, X, local in ((pa.arm, Xa, C.toActionMatrix() @ half), (pb.arm, Xb, -half)):
+            out[arm] = (np.concatenate([X.rotation @ local[:3], X.rotation @ local[3:]]),)
+        Ja, Jb = A.jacobian(q_ref[sa]), B.jacobian(q_ref[sb])
+        r = Xb.translation - Xa.translation
+        rel = []
+        for Va, Vb in ((Ja @ qd_ref[sa], Jb @ qd_ref[sb]), (Ja @ qdd_ref[sa], Jb @ qdd_ref[sb])):
+            rel.append(np.concatenate([Vb[:3] - Va[:3] - np.cross(Va[3:], r), Vb[3:] - Va[3:]]))
+        return {pa.arm: (out[pa.arm][0], 0.5 * rel[0], 0.5 * rel[1]),
+                pb.arm: (out[pb.arm][0], -0.5 * rel[0], -0.5 * rel[1])}

@@ -21,7 +21,8 @@ from impactctl.jsonable import to_jsonable
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.braking import BRAKE_FRACTION, braking_trajectory
-from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
+from impactctl.planning.carry import carry
+from impactctl.planning.run_up import run_up
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot import Cell
@@ -31,7 +32,7 @@ from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
-from impactctl.spatial import exp3, pose_to_se3, se3_to_matrix
+from impactctl.spatial import pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.taskfile import StepModel, TaskFile
@@ -221,8 +222,8 @@ class Sequencer:
                 raise PlanningError(f"steps[{i}]: via-point {k} concerns arms {vp_arms}, the step moves {arms}")
             held_by_all = [o for o in objects.values() if len(o.held_by) > 1 and set(o.held_by) <= set(arms)]
             if held_by_all:
-                traj, c_index, lower = self._carry(i, k, vp, held_by_all[0], state, splan)
-                require_clear(traj, self._checker(arms, live, manipulated), f"steps[{i}]: the carry to via-point {k}")
+                traj, c_index, lower = self._carry(i, k, vp, held_by_all[0], state, splan,
+                                                   self._checker(arms, live, manipulated))
             else:
                 checker = self._checker(arms, live, manipulated)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
@@ -311,33 +312,24 @@ class Sequencer:
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
 
-    def _carry(self, i: int, k: int, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan
-               ) -> tuple[Trajectory, int, float]:
-        """Dual-arm carrying leg in the object's task space, to one of the via-point's object states.
-
-        A moving goal (a dual-arm release) is reached in two carries: to a wind-up pose at rest, then a
-        straight run-up that accelerates uniformly into the goal's velocity (each object-space axis a
-        single ramp), so the object never backs off or dips on the way to the release.
-        Returns (trajectory, chosen candidate index, lower bound [s]).
-        """
+    def _carry(self, i: int, k: int, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan,
+               checker: CollisionChecker) -> tuple[Trajectory, int, float]:
+        """Dual-arm leg to one of the via-point's candidates, collision-checked at 1 kHz: a carry in the
+        object's task space to a state at rest, a run-up (:func:`impactctl.planning.run_up.run_up`) into a
+        moving one (a two-arm release). Returns (trajectory, chosen candidate index, lower bound [s])."""
         releases = splan.carry_targets
         if not releases:
             raise PlanningError(f"steps[{i}]: via-point {k} moves an object held by two arms, but the skill "
                                 "gives no object state to carry it to")
-        lim = CarryLimits()
         last_err = None
         arms = tuple(vp.robots)
         for c, goal in enumerate(releases):
             try:
                 if np.any(goal.twist != 0.0):
-                    windup = _windup(goal, lim)
-                    first = carry(self.cell, arms, obj.tool_T_object, state, obj, windup, rng=self.rng)
-                    # no slowed-down retries: at lower accelerations the straight run-up would not fit
-                    run = carry(self.cell, arms, obj.tool_T_object, first.trajectory.end_state, windup, goal,
-                                rng=self.rng, max_retries=0)
-                    return Trajectory.concat(first.trajectory, run.trajectory), c, \
-                        first.lower_bound_s + run.lower_bound_s
-                res = carry(self.cell, arms, obj.tool_T_object, state, obj, goal, rng=self.rng)
+                    run = run_up(self.cell, arms, obj.tool_T_object, state, vp.candidates[c],
+                                 self.planning_limits(arms), rng=self.rng, checker=checker)
+                    return run.trajectory, c, run.duration
+                res = carry(self.cell, arms, obj.tool_T_object, state, obj, goal, rng=self.rng, checker=checker)
             except (PlanningError, UnreachableTarget) as err:  # try the next candidate
                 last_err = err
                 continue
@@ -413,22 +405,6 @@ def _event_data(vp: ViaPoint) -> EventData | None:
     if vp.event_data is None and vp.event == "release":
         return ReleaseData(vp.event_delay_s)
     return vp.event_data
-
-
-def _windup(goal: ObjectTarget, lim: CarryLimits) -> np.ndarray:
-    """Object pose (4x4, at rest) from which a uniform acceleration reaches ``goal`` (pose, twist).
-
-    Run-up time tau: the largest per-axis ramp time |rate| / (limit / sqrt 3) (the carry's per-axis
-    bounds); position tau v / 2 behind the goal, orientation turned back by tau w / 2.
-    """
-    v, w = goal.twist[:3], goal.twist[3:]
-    k = 1.0 / np.sqrt(3.0)
-    tau = max(float(np.max(np.abs(v))) / (lim.a_lin * k), float(np.max(np.abs(w))) / (lim.a_ang * k), 1e-3)
-    T = np.array(goal.pose, dtype=float)
-    T_w = np.eye(4)
-    T_w[:3, 3] = T[:3, 3] - 0.5 * tau * v
-    T_w[:3, :3] = exp3(-0.5 * tau * w) @ T[:3, :3]
-    return T_w
 
 
 def _hold(state: JointState, duration: float) -> Trajectory:

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from impactctl.errors import PlanningError, UnreachableTarget
+from impactctl.planning.validity import CollisionModel, leg_collision
 from impactctl.spatial import exp3, inverse, log3, matrix_to_se3, right_jacobian, se3_to_matrix, transform
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -58,7 +59,7 @@ class CarryLimits:
 
     v_max: float = 1.7
     w_max: float = 2.5
-    a_lin: float = 3.0  # = impactctl.skills.toss_nlp.DUAL_RUNUP_ACCELERATION * sqrt(3)
+    a_lin: float = 3.0
     a_ang: float = 8.0
 
     def scaled(self, k: float) -> CarryLimits:
@@ -166,9 +167,10 @@ def _steer_object(T0: np.ndarray, tw0: np.ndarray, T1: np.ndarray, tw1: np.ndarr
     return seg, R0
 
 
-def _hermite(times: np.ndarray, Q: np.ndarray, QD: np.ndarray) -> Segment:
+def hermite(times: np.ndarray, Q: np.ndarray, QD: np.ndarray) -> Segment:
     h = np.diff(times)[:, None]
     q0, q1, v0, v1 = Q[:-1], Q[1:], QD[:-1], QD[1:]
+    """The piecewise cubic Hermite interpolant of the samples (q, q̇) at ``times`` [s]."""
     dq = q1 - q0
     c2 = (3.0 * dq / h - 2.0 * v0 - v1) / h
     c3 = (-2.0 * dq / h + v0 + v1) / (h * h)
@@ -176,7 +178,7 @@ def _hermite(times: np.ndarray, Q: np.ndarray, QD: np.ndarray) -> Segment:
     return Segment(times - times[0], np.stack([q0, v0, c2, c3], axis=-1), order=2)
 
 
-def _ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
+def limit_ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
     """Exact max |q̇|/v_max and |q̈|/a_max over the cubic pieces."""
     h = np.diff(seg.breaks)[:, None]
     c1, c2, c3 = seg.coeffs[..., 1], seg.coeffs[..., 2], seg.coeffs[..., 3]
@@ -191,7 +193,7 @@ def _ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
 
 def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, start_object: Any, goal: Any, *,
           limits: CarryLimits | None = None, rng: np.random.Generator, dt: float = 0.01,
-          max_retries: int = 4) -> CarryResult:
+          max_retries: int = 4, checker: CollisionModel | None = None) -> CarryResult:
     """Plan a carry of an object held by ``arms`` from the current state to ``goal``.
 
     Args:
@@ -202,10 +204,13 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
         goal: Object goal (anything :meth:`ObjectTarget.of` accepts): pose and twist.
         limits: Cartesian limits (default :class:`CarryLimits`). rng: IK restarts.
         dt: Sample spacing [s]. max_retries: Times the Cartesian accelerations may be halved.
+        checker: The leg's collision model (:mod:`impactctl.planning.world_model`): the carry is checked at
+            the tracker's rate like every other leg (:func:`impactctl.planning.validity.leg_collision`).
 
     Raises:
         UnreachableTarget: IK fails or jumps branch along the carry (the object leaves the arms' workspace).
-        PlanningError: Joint limits cannot be met, or the start state is not a rigid grasp.
+        PlanningError: Joint limits cannot be met, the start state is not a rigid grasp, or the carry
+            collides (the message names what with what, and when).
     """
     arms = tuple(arms)
     if not isinstance(rng, np.random.Generator):
@@ -235,6 +240,10 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
     for _ in range(max_retries + 1):
         res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt)
         if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
+            hit = None if checker is None else leg_collision(res.trajectory, checker)
+            if hit is not None:
+                raise PlanningError(f"the carry of {', '.join(arms)} collides: {hit}",
+                                    hint="move the obstacle named, or carry the object elsewhere")
             return res
         last = res
         lim = lim.scaled(0.5)
@@ -244,6 +253,32 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
                         f"the Cartesian limits down to {last.limits.v_max:.3g} m/s, {last.limits.a_lin:.3g} m/s^2"
                         + (f"; {last.note}" if last.note else ""),
                         hint="carry a shorter distance or ask for a lower goal velocity")
+
+
+def follow_arm(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray,
+               dt: float, t: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    """One sample of an arm following a held object: (q, q̇, |q̇|/q̇_max ratio) for tool pose ``T_tool`` and
+    twist ``twist`` [v; w], on the IK branch of the previous sample (``dt`` [s] earlier).
+
+    The ratio exceeds 1 when no joint velocity within the limits gives the twist here (the caller slows down).
+
+    Raises:
+        UnreachableTarget: No IK solution near the previous sample, or only on another branch.
+    """
+    q = _follow_ik(arm, T_tool, q_prev, qd_prev, dt)
+    sols = [q] if q is not None else arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2,
+                                            q_seed=q_prev)
+    if not sols or np.abs(sols[0] - q_prev).max() > MAX_JOINT_STEP:
+        raise UnreachableTarget(f"arm {name} cannot follow the carried object at t = {t:.3f} s (tool at "
+                                f"{np.round(T_tool[:3, 3], 3).tolist()}): "
+                                + ("no IK solution" if not sols else "the IK branch jumps"))
+    q = sols[0]
+    sol = arm.joint_velocity_for_twist(q, twist)
+    ratio = float(np.max(np.abs(sol.qd) / arm.limits.v_max))
+    if not sol.achievable:  # too fast for the joint velocity limits here (or singular)
+        qd_free = np.linalg.lstsq(arm.jacobian(q), twist, rcond=None)[0]
+        ratio = max(float(np.max(np.abs(qd_free) / arm.limits.v_max)), 1.0 + 1e-6)
+    return q, sol.qd, ratio
 
 
 def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
@@ -299,41 +334,35 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
         for i, a in enumerate(arms):
             A = cell.arms[a]
             T_tool = T_obj @ inverse(G[a])
-            if k == 0:
-                q = q_start[i]
-            else:
-                q_f = _follow_ik(A, T_tool, q_prev[i], qd_prev[i], times[k] - times[k - 1])
-                sols = [q_f] if q_f is not None else A.ik(matrix_to_se3(T_tool), rng, n_solutions=1,
-                                                          max_restarts=2, q_seed=q_prev[i])
-                if not sols or np.abs(sols[0] - q_prev[i]).max() > MAX_JOINT_STEP:
-                    raise UnreachableTarget(
-                        f"arm {a} cannot follow the carried object at t = {t:.3f} s (object at "
-                        f"{np.round(p, 3).tolist()}): " + ("no IK solution" if not sols else "the IK branch jumps"),
-                        closest=poses[-2][:3, 3].tolist() if k > 0 else None)
-                q = sols[0]
             tw = np.concatenate([v + np.cross(w, T_tool[:3, 3] - p), w])
-            sol = A.joint_velocity_for_twist(q, tw)
-            if not sol.achievable:
-                # Too fast for the joint velocity limits here (or singular): the caller slows down.
-                qd_free = np.linalg.lstsq(A.jacobian(q), tw, rcond=None)[0]
-                over = max(over, float(np.max(np.abs(qd_free) / A.limits.v_max)), 1.0 + 1e-6)
-                why = f"arm {a} at t = {t:.3f} s: {sol.message}"
+            if k == 0:
+                q, qd, ratio = q_start[i], A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0
+            else:
+                try:
+                    q, qd, ratio = follow_arm(A, a, T_tool, tw, q_prev[i], qd_prev[i], times[k] - times[k - 1],
+                                              float(t), rng)
+                except UnreachableTarget as err:
+                    err.closest = poses[-2][:3, 3].tolist()
+                    raise
+            if ratio > 1.0:
+                over = max(over, ratio)
+                why = f"arm {a} at t = {t:.3f} s: too fast for its joint velocity limits"
             q_prev[i] = q
-            qd_prev[i] = sol.qd
+            qd_prev[i] = qd
             q_row.append(q)
-            qd_row.append(sol.qd)
+            qd_row.append(qd)
         Qs.append(np.concatenate(q_row))
         QDs.append(np.concatenate(qd_row))
     Q, QD = np.array(Qs), np.array(QDs)
     QD[0] = start.qd  # the trajectory must continue exactly from the arms' state
-    hseg = _hermite(times, Q, QD)
+    hseg = hermite(times, Q, QD)
     lo, hi = hseg.position_extrema()
     if np.any(lo < jl.q_min - 1e-9) or np.any(hi > jl.q_max + 1e-9):
         j = int(np.argmax(np.maximum(jl.q_min - lo, hi - jl.q_max)))
         raise PlanningError(f"the carry leaves the position limits of {jl.names[j] if jl.names else j}")
-    vr, ar = _ratios(hseg, jl)
+    vr, ar = limit_ratios(hseg, jl)
     return CarryResult(Trajectory((hseg,)), arms, T, T, times, Q, np.array(poses), max(vr, over), ar,
                        max(speeds), max(wspeeds), lim, why)
 
 
-__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry"]
+__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry", "follow_arm", "hermite", "limit_ratios"]

@@ -151,7 +151,7 @@ class TossSkill(Skill[TossStep]):
         accept = None if clearance is None else (
             lambda c: clearance.refusal(c.state, c.object_pose, c.object_twist, c.landing.time_s))
         throws: tuple[toss_nlp.ThrowCriterion | None, ...] = (None,)
-        if step.landing_velocity is None and len(names) == 1:
+        if step.landing_velocity is None:
             throws = DEFAULT_THROWS
         refusals: list[str] = []
         best_attempt = None

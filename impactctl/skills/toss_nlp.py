@@ -4,7 +4,7 @@ Decision variables: the stacked (q, q̇) of the throwing arm(s), x = [q_1, q̇_1
 
     min  w1 ||e_p||^2 + w2 ||e_o||^2 + w3 ||v_desired - v_impact||^2                      (eq. 12)
     s.t. q_min + m <= q <= q_max - m,  |q̇| <= 0.9 q̇_max (room to decelerate),
-         one arm: q ± q̇|q̇| / (2 a_r) within [q_min + m, q_max - m], a_r = 0.5 q̈_max (every joint can
+         every arm: q ± q̇|q̇| / (2 a_r) within [q_min + m, q_max - m], a_r = 0.5 q̈_max (every joint can
               brake to rest after the release, and accelerate into it, inside its position limits, on the
               1 kHz tracker's braking curve, so the tracker never clamps the release),
          [v_ee; w_ee] = J(q) q̇,  ||v_ee|| <= v_max,  ||w_ee|| <= w_max    (every arm),
@@ -71,7 +71,7 @@ SIGMA_V = 0.05  # [m/s] per-axis release-velocity error of S
 # inertia (3), R_d (9, column-major), then for two arms R_o2 (9), r_o2 (3) (obj_T_tool2), ...; last
 # the default throw's (flag, tan^2 theta_min, v_z,min^2, d_min^2, w_s).
 _NP_SINGLE = 33
-_NP_DUAL = _NP_SINGLE + 30  # + object_T_tool2 (12), current orientation (9), height (1), mirror (8)
+_NP_DUAL = _NP_SINGLE + 33  # + object_T_tool2 (12), current orientation (9), height (1), mirror (8), position (3)
 _NP_THROW = 5
 
 
@@ -142,11 +142,10 @@ def _free_body_rhs(s: ca.SX, inertia: ca.SX) -> ca.SX:
 
 #: Weight of the joint-speed penalty of two-arm release states [per (rad/s)^2].
 DUAL_QD_WEIGHT = 0.05
+#: Weight of the distance of a two-arm release from the parcel's current position [per m^2].
+DUAL_MOVE_WEIGHT = 10.0
 #: Largest angular speed of an object released by two arms [rad/s].
 DUAL_W_MAX = 0.5
-#: Per-axis acceleration of the two-arm run-up to the release [m/s^2] (the carry's default linear
-#: limit over sqrt(3), see impactctl.skills.cooperative.CarryLimits).
-DUAL_RUNUP_ACCELERATION = 3.0 / np.sqrt(3.0)
 #: Largest rotation of an object held by two arms between its current and its release orientation [rad].
 DUAL_TURN_MAX = 0.35
 
@@ -215,9 +214,8 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
                throw * (ca.sumsqr(p_o[:2] - target[:2]) - d2)]
     lbg += [0.0, 0.0, 0.0]
     ubg += [np.inf, np.inf, np.inf]
-    if n_arms == 1:  # braking (and run-up) room inside the position limits
-        a = arms[0]
-        q, qd = xs[0][:a.nq], xs[0][a.nq:]
+    for a, xa in zip(arms, xs, strict=True):  # braking (and run-up) room inside the position limits
+        q, qd = xa[:a.nq], xa[a.nq:]
         room = qd * ca.fabs(qd) / (2.0 * ROOM_FRACTION * a.a_max)
         g_rows += [q + room, q - room]
         lbg += list(a.q_min + Q_MARGIN) * 2
@@ -245,12 +243,15 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         g_rows += [ca.sumsqr(w_o), ca.trace(ca.mtimes(R_cur.T, R_o))]
         lbg += [-np.inf, 1.0 + 2.0 * np.cos(DUAL_TURN_MAX)]
         ubg += [DUAL_W_MAX**2, np.inf]
-        # The two-arm run-up accelerates uniformly along a straight line into the release velocity
-        # (impactctl.sequencer); it must start above the parcel's current height z_cur:
-        # z_o - v_z^2 / (2 a) >= z_cur.
+        # The two-arm run-up accelerates the arms' joints uniformly from rest into the release velocity in
+        # tau = max_j |q̇_j| / (ROOM_FRACTION q̈_max,j) (impactctl.planning.run_up; here a smooth upper bound,
+        # the 8-norm); the parcel rises by about v_z tau / 2 on the way, from no lower than now (z_cur,
+        # lifted clear of its support), and the release rises (v_z >= 0).
         z_cur = P[54]
-        g_rows += [p_o[2] - z_cur - v_o[2] ** 2 / (2.0 * DUAL_RUNUP_ACCELERATION), v_o[2]]
-        lbg += [0.0, 0.0]  # ... and rise (v_z >= 0): a falling release would need a wind-up above it
+        rates = ca.vertcat(*[xa[a.nq:] / (ROOM_FRACTION * a.a_max) for a, xa in zip(arms, xs, strict=True)])
+        tau = (ca.sum1(rates**8) + 1e-12) ** 0.125
+        g_rows += [p_o[2] - z_cur - 0.5 * v_o[2] * tau, v_o[2]]
+        lbg += [0.0, 0.0]
         ubg += [np.inf, np.inf]
         # Mirror mode (flag P[55] = 1): the second arm is the mirror image of the first,
         # q_2 = signs q_1 + offset, qd_2 = signs qd_1 (impactctl.skills.mirror); with the grasp constraints
@@ -264,6 +265,9 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         # prefer well-conditioned releases: a small penalty on joint speed (the carry into the release
         # must reach it within the joint acceleration limits)
         f = f + DUAL_QD_WEIGHT * (ca.sumsqr(qd_1) + ca.sumsqr(qd_2))
+        # ... and near the parcel's current position P[63:66]: a short run-up, whose follower stays in the
+        # well-conditioned part of its workspace (releases pulled far forward stretch both arms).
+        f = f + DUAL_MOVE_WEIGHT * ca.sumsqr(p_o - P[63:66])
         lbg += [0.0] * (2 * n0)
         ubg += [0.0] * (2 * n0)
 
@@ -308,7 +312,7 @@ def pack_parameters(target: npt.ArrayLike, v_desired: npt.ArrayLike, weights: np
                     tool_T_object: np.ndarray, inertia: npt.ArrayLike, R_desired: npt.ArrayLike,
                     object_T_tool2: np.ndarray | None = None, R_current: np.ndarray | None = None,
                     z_current: float = -np.inf, mirror_offset: np.ndarray | None = None,
-                    throw: ThrowCriterion | None = None) -> np.ndarray:
+                    throw: ThrowCriterion | None = None, p_current: npt.ArrayLike | None = None) -> np.ndarray:
     """The NLP parameter vector (layout in the module source); ``throw``: the default throw's criterion."""
     T = np.asarray(tool_T_object, dtype=float)
     parts: list[npt.ArrayLike] = [np.asarray(target, float), np.asarray(v_desired, float), np.asarray(weights, float),
@@ -320,7 +324,8 @@ def pack_parameters(target: npt.ArrayLike, v_desired: npt.ArrayLike, weights: np
         parts += [T2[:3, :3].flatten(order="F"), T2[:3, 3], R_c.flatten(order="F"),
                   [max(float(z_current), -1e3)],
                   [0.0 if mirror_offset is None else 1.0],
-                  np.zeros(7) if mirror_offset is None else np.asarray(mirror_offset, dtype=float)]
+                  np.zeros(7) if mirror_offset is None else np.asarray(mirror_offset, dtype=float),
+                  np.zeros(3) if p_current is None else np.asarray(p_current, dtype=float)]
     parts.append(np.zeros(_NP_THROW) if throw is None else np.asarray(throw.values()))
     return np.concatenate(parts)
 

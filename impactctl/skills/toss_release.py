@@ -193,15 +193,15 @@ class ReleaseSolver:
         with_o = R_desired is not None and weights[1] > 0
         nlp = self.nlp(with_o)
         w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)
-        R_current, z_current, mirror_offset = None, -np.inf, None
+        R_current, z_current, mirror_offset, p_current = None, -np.inf, None, None
         if object_T_tool2 is not None:  # two arms: the object's pose now (bounds its turn and run-up)
             M = self.arms[0].fk(current[0])
             T_now = np.asarray(M.homogeneous) @ np.asarray(tool_T_object)
-            R_current, z_current = T_now[:3, :3], float(T_now[2, 3])
+            R_current, z_current, p_current = T_now[:3, :3], float(T_now[2, 3]), T_now[:3, 3]
             mirror_offset = mirror_offset_of(self.arms, current, target)
         params = toss_nlp.pack_parameters(target, v_desired, w, tool_T_object, inertia,
                                           np.eye(3) if R_desired is None else R_desired, object_T_tool2,
-                                          R_current, z_current, mirror_offset, throw)
+                                          R_current, z_current, mirror_offset, throw, p_current)
         target = np.asarray(target, dtype=float)
         good: list[ReleaseCandidate] = []
         refusals: list[str] = []

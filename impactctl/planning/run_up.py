@@ -1,0 +1,205 @@
+"""The two-arm run-up into a release: the leg from the arms' state to a moving via-point while both hold
+one object.
+
+A joint-space plan of two arms would break the grasp, and an object-space run-up (a straight line at a
+Cartesian acceleration) needs a long run to reach a throwing speed. The run-up is therefore planned in the
+joint space of the *first* arm (the leader), and the second arm follows the held object by IK:
+
+1. Run-up: every joint of the leader accelerates on its own at ``fraction`` of its acceleration limit,
+   a_j = ``fraction`` q̈_max,j, from rest into its release velocity q̇_r,j; it starts τ_j = |q̇_r,j| / a_j
+   before the release, from the wind-up q_w,j = q_r,j - q̇_r,j |q̇_r,j| / (2 a_j) — the release NLP's
+   run-up room (:mod:`impactctl.skills.toss_nlp`, ``ROOM_FRACTION``), so the wind-up is inside the
+   position limits.
+2. Wind-up: a minimum-time DIMIT steer of the leader from its current state to the wind-up at rest.
+3. The follower: at samples every ``dt`` (and at every break of the leader's profile), the object pose
+   T_o = FK_1(q_1) · tool_T_object_1 gives the follower's tool pose T_o · (tool_T_object_2)⁻¹; IK
+   warm-started from the previous sample (same branch) and the rigid-body tool twist give (q_2, q̇_2).
+4. Both arms' joint trajectories are the cubic Hermite interpolants of the samples (exact for the leader,
+   whose profile is piecewise quadratic with knots at its breaks), checked exactly against the
+   velocity and acceleration limits; when the follower breaks one, the wind-up and then the run-up are
+   slowed down (``WINDUP_SCALES``, ``RUNUP_SCALES``). Last, the leg is collision-checked at 1 kHz like
+   every other leg (:func:`impactctl.planning.validity.leg_collision`).
+
+The object reaches the release pose and twist of the via-point exactly; the follower's configuration there
+may differ from the via-point's in the arm's self-motion (the object state is what the toss needs).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from impactctl.errors import PlanningError
+from impactctl.planning.carry import follow_arm, hermite, limit_ratios
+from impactctl.planning.validity import CollisionModel, leg_collision
+from impactctl.spatial import se3_to_matrix
+from impactctl.steering import dimit
+from impactctl.steering.trajectory import Segment, Trajectory
+from impactctl.types import JointLimits, JointState
+
+if TYPE_CHECKING:
+    from impactctl.robot.cell import Cell
+
+__all__ = ["RUNUP_FRACTION", "RunUp", "run_up"]
+
+#: Fraction of the leader's acceleration limits its run-up uses (= toss_nlp.ROOM_FRACTION, the room the
+#: release NLP keeps inside the position limits).
+RUNUP_FRACTION = 0.5
+#: Slow-downs of the run-up tried when the follower breaks a limit (a longer run-up from further back).
+RUNUP_SCALES = (1.0, 0.7, 0.5)
+#: Slow-downs of the wind-up leg (fractions of the planning acceleration limits).
+WINDUP_SCALES = (1.0, 0.5, 0.25)
+
+
+@dataclass(frozen=True)
+class RunUp:
+    """A planned two-arm run-up.
+
+    Attributes:
+        trajectory: Stacked joint trajectory of the arms (leader first), ending at the release.
+        arms: The arms, in stacking order.
+        windup_s: Duration of the wind-up leg [s]; the run-up follows it.
+        duration: [s]. max_velocity_ratio, max_acceleration_ratio: over both arms and the whole leg.
+    """
+
+    trajectory: Trajectory
+    arms: tuple[str, ...]
+    windup_s: float
+    duration: float
+    max_velocity_ratio: float
+    max_acceleration_ratio: float
+
+
+def runup_profile(q_release: np.ndarray, qd_release: np.ndarray, tau: float) -> Segment:
+    """The leader's run-up: every joint accelerates uniformly from rest into ``qd_release`` in ``tau`` [s]
+    (step 1 of the module doc), from the wind-up q_r - q̇_r τ / 2. One quadratic piece."""
+    a = qd_release / tau
+    coeffs = np.stack([q_release - 0.5 * qd_release * tau, np.zeros_like(a), 0.5 * a, np.zeros_like(a)], axis=-1)
+    return Segment(np.array([0.0, tau]), coeffs[None])
+
+
+def runup_time(release: JointState, a_max: np.ndarray, fraction: float) -> float:
+    """Shortest uniform run-up [s] into ``release`` (both arms' joints) at ``fraction`` of ``a_max``:
+    τ = max_j |q̇_r,j| / (fraction q̈_max,j)."""
+    return float(max(np.max(np.abs(release.qd) / (fraction * a_max)), 1e-3))
+
+
+def run_up(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], start: JointState, release: JointState,
+           limits: JointLimits, *, rng: np.random.Generator, checker: CollisionModel | None = None,
+           fraction: float = RUNUP_FRACTION, dt: float = 0.01) -> RunUp:
+    """Plan the run-up of two arms holding one object from ``start`` into the ``release`` state.
+
+    Args:
+        cell: The robot cell. arms: (leader, follower). grasps: per arm ``tool_T_object`` (4x4).
+        start: Stacked joint state now (a rigid grasp). release: Stacked release state (a rigid grasp).
+        limits: Stacked planning limits (positions, velocities, accelerations the leg must respect).
+        rng: IK restarts of the follower. checker: Collision model of the leg (None: not checked).
+        fraction: Of the leader's acceleration limits its run-up uses. dt: Follower sample spacing [s].
+
+    Raises:
+        PlanningError: No wind-up/run-up within the joint limits, the follower cannot follow, or the leg
+            collides (the message names what with what, and when).
+    """
+    arms = tuple(arms)
+    if len(arms) != 2:
+        raise PlanningError(f"a run-up moves two arms holding one object, got {len(arms)}")
+    n = cell.arms[arms[0]].nq
+    try:
+        return _run_up(cell, arms, grasps, start, release, limits, rng, checker, fraction, dt)
+    except PlanningError as first:  # the other arm leads
+        swap = (arms[1], arms[0])
+        try:
+            res = _run_up(cell, swap, grasps, _swapped(start, n), _swapped(release, n), _swapped_limits(limits, n),
+                          rng, checker, fraction, dt)
+        except PlanningError:
+            raise first from None
+        seg = res.trajectory.segments[0]
+        traj = Trajectory((Segment(seg.breaks, np.concatenate([seg.coeffs[:, n:], seg.coeffs[:, :n]], axis=1)),))
+        return replace(res, trajectory=traj, arms=arms)
+
+
+def _swapped(state: JointState, n: int) -> JointState:
+    return JointState(np.r_[state.q[n:], state.q[:n]], np.r_[state.qd[n:], state.qd[:n]])
+
+
+def _swapped_limits(lim: JointLimits, n: int) -> JointLimits:
+    def sw(x: np.ndarray) -> np.ndarray:
+        return np.r_[x[n:], x[:n]]
+    return JointLimits(sw(lim.q_min), sw(lim.q_max), sw(lim.v_max), sw(lim.a_max))
+
+
+def _run_up(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], start: JointState,
+            release: JointState, limits: JointLimits, rng: np.random.Generator, checker: CollisionModel | None,
+            fraction: float, dt: float) -> RunUp:
+    """:func:`run_up` with ``arms[0]`` leading."""
+    n = cell.arms[arms[0]].nq
+    q1r, qd1r = release.q[:n], release.qd[:n]
+    lim1 = JointLimits(limits.q_min[:n], limits.q_max[:n], limits.v_max[:n], limits.a_max[:n])
+    why = "no attempt"
+    tau0 = runup_time(release, limits.a_max, fraction)
+    for k_run in RUNUP_SCALES:
+        run = runup_profile(q1r, qd1r, tau0 / k_run)
+        q_w = run.start_state.q
+        if np.any(q_w < lim1.q_min) or np.any(q_w > lim1.q_max):
+            why = "the leader's wind-up leaves its position limits"
+            continue
+        for k_wind in WINDUP_SCALES:
+            wind = dimit.steer(JointState(start.q[:n], start.qd[:n]), JointState(q_w), replace(
+                lim1, a_max=k_wind * lim1.a_max), check_position_limits=True)
+            if wind is None:
+                why = "no wind-up steer within the leader's limits"
+                continue
+            leader = Trajectory((wind, run))
+            try:
+                res = _follow(cell, arms, grasps, leader, start, limits, rng, dt, wind.duration)
+            except PlanningError as err:
+                why = str(err)
+                break  # the follower's path does not change with the wind-up's speed
+            if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
+                hit = None if checker is None else leg_collision(res.trajectory, checker)
+                if hit is not None:
+                    raise PlanningError(f"the run-up of {', '.join(arms)} to the release collides: {hit}",
+                                        hint="move the obstacle named, or the target, away")
+                return res
+            why = (f"the follower exceeds its limits (velocity x{res.max_velocity_ratio:.2f}, acceleration "
+                   f"x{res.max_acceleration_ratio:.2f})")
+    raise PlanningError(f"no run-up of {', '.join(arms)} into the release: {why}",
+                        hint="move the target closer, or ask for a slower landing velocity")
+
+
+def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], leader: Trajectory,
+            start: JointState, limits: JointLimits, rng: np.random.Generator, dt: float, windup_s: float) -> RunUp:
+    """Step 3-4 of the module doc: the follower's samples and the stacked Hermite trajectory."""
+    lead, follow = (cell.arms[a] for a in arms)
+    n = lead.nq
+    T = leader.duration
+    knots = np.concatenate([s.breaks + t0 for s, t0 in zip(leader.segments, leader.segment_starts, strict=True)])
+    times = np.unique(np.concatenate([np.linspace(0.0, T, max(int(np.ceil(T / dt)), 2) + 1), knots]))
+    Q1, QD1, _ = leader.at_time(times)
+    G1 = np.asarray(grasps[arms[0]], float)
+    tool2 = np.linalg.inv(np.asarray(grasps[arms[1]], float))  # object_T_tool2
+    Q2, QD2 = [start.q[n:]], [start.qd[n:]]
+    over = 0.0
+    for k in range(1, times.size):
+        M1 = se3_to_matrix(lead.fk(Q1[k]))
+        T2 = M1 @ G1 @ tool2
+        tw1 = lead.twist(Q1[k], QD1[k])
+        tw2 = np.concatenate([tw1[:3] + np.cross(tw1[3:], T2[:3, 3] - M1[:3, 3]), tw1[3:]])
+        q2, qd2, ratio = follow_arm(follow, arms[1], T2, tw2, Q2[-1], QD2[-1], times[k] - times[k - 1],
+                                    float(times[k]), rng)
+        over = max(over, ratio, float(np.linalg.norm(tw1[:3])) / lead.ee_v_max,
+                   float(np.linalg.norm(tw1[3:])) / lead.ee_w_max)
+        Q2.append(q2)
+        QD2.append(qd2)
+    Q = np.hstack([Q1, np.array(Q2)])
+    QD = np.hstack([QD1, np.array(QD2)])
+    seg = hermite(times, Q, QD)
+    lo, hi = seg.position_extrema()
+    if np.any(lo < limits.q_min - 1e-9) or np.any(hi > limits.q_max + 1e-9):
+        j = int(np.argmax(np.maximum(limits.q_min - lo, hi - limits.q_max)))
+        raise PlanningError(f"the run-up leaves the position limits of joint {j} of {arms[j // n]}")
+    vr, ar = limit_ratios(seg, limits)
+    return RunUp(Trajectory((seg,)), arms, windup_s, T, max(vr, over), ar)

@@ -9,6 +9,7 @@ import typer
 
 from impactctl.cli.common import QUIET, console, fail, out, print_json
 from impactctl.cli.paths import check_writable
+from impactctl.errors import ImpactError
 
 
 def _parse_target(text: str) -> list[float]:
@@ -35,6 +36,8 @@ def workspace(
     plot: Path | None = typer.Option(None, "--plot", help="Write a PNG plot like the paper's Fig. 5."),
     target: str | None = typer.Option(None, "--target", help="x,y,z [m]: is this target tossable? (exit 0/2)"),
     seed: int = typer.Option(0, "--seed", help="Seed of the Monte Carlo samples."),
+    arms_opt: str | None = typer.Option(None, "--arms", help="Two arms holding one parcel, e.g. left,right: "
+                                        "their cooperative tossing workspace (needs --toss)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
     quiet: bool = QUIET,
 ) -> None:
@@ -52,8 +55,8 @@ def workspace(
         fail(2, f"--samples ({samples}) and --velocities ({velocities}) must be >= 1")
     if seed < 0:
         fail(2, f"--seed = {seed} must be >= 0")
-    if (target is not None or out_path is not None or plot is not None) and not toss:
-        fail(2, "--target, --out and --plot need --toss", hint="add --toss")
+    if (target is not None or out_path is not None or plot is not None or arms_opt is not None) and not toss:
+        fail(2, "--target, --out, --plot and --arms need --toss", hint="add --toss")
     from impactctl.plotting import matplotlib_available
 
     if plot is not None and not matplotlib_available():
@@ -72,6 +75,13 @@ def workspace(
 
     cell = load_robot(robot)
     arms = list(cell.arms.values())
+    pair = None if arms_opt is None else [a.strip() for a in arms_opt.split(",")]
+    if pair is not None:
+        unknown = [a for a in pair if a not in cell.arms]
+        if len(pair) != 2 or len(set(pair)) != 2 or unknown:
+            fail(2, f"--arms {arms_opt!r}: expected two different arms of {cell.name} "
+                    f"({', '.join(cell.arm_names)})", hint="e.g. --arms " + ",".join(cell.arm_names[:2]))
+        arms = [cell.arms[a] for a in pair]
     rng = np.random.default_rng(seed)
     if not toss:
         show = console.is_terminal and not quiet
@@ -97,8 +107,17 @@ def workspace(
         def progress(done: int, total: int) -> None:
             bar.update(task_id, completed=done, total=total)
 
-        tw = ws_mod.tossing_workspace(arms, rng, z_min, z_max, step, samples, velocities, resolution,
-                                      progress=progress)
+        if pair is None:
+            tw = ws_mod.tossing_workspace(arms, rng, z_min, z_max, step, samples, velocities, resolution,
+                                          progress=progress)
+        else:
+            from impactctl.skills.cooperative_workspace import cooperative_workspace
+
+            try:
+                tw = cooperative_workspace(arms, rng, z_min, z_max, step, samples, velocities, resolution,
+                                           progress=progress)
+            except ImpactError as exc:
+                fail(2, f"--arms {arms_opt}: {exc}")
     if out_path is not None:
         try:
             tw.save_npz(out_path)
@@ -113,7 +132,8 @@ def workspace(
             fail(2, f"--plot {plot}: cannot write: {exc}")
     layers = [{"z": c.z, "area_m2": c.area_m2, "r_min_m": c.r_min, "r_max_m": c.r_max, "cells": c.cells}
               for c in tw.coverage()]
-    result: dict = {"robot": cell.name, "launch_samples": tw.n_launches, "resolution_m": tw.resolution,
+    result: dict = {"robot": cell.name, "arms": [a.name for a in arms], "cooperative": pair is not None,
+                    "launch_samples": tw.n_launches, "resolution_m": tw.resolution,
                     "layers": layers}
     inside = None
     if goal is not None:
@@ -123,7 +143,8 @@ def workspace(
     if as_json:
         print_json(result)
     else:
-        out(f"tossing workspace of {cell.name}: {tw.n_launches} launch samples, {tw.resolution * 100:g} cm grid")
+        what = cell.name if pair is None else f"{' + '.join(pair)} holding one parcel"
+        out(f"tossing workspace of {what}: {tw.n_launches} launch samples, {tw.resolution * 100:g} cm grid")
         out(f"{'z [m]':>7}  {'area [m^2]':>10}  {'r_min [m]':>9}  {'r_max [m]':>9}")
         for c in layers:
             out(f"{c['z']:+7.2f}  {c['area_m2']:10.3f}  {c['r_min_m']:9.3f}  {c['r_max_m']:9.3f}")

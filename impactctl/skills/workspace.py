@@ -199,6 +199,14 @@ def tossing_workspace(arms: Sequence, rng: np.random.Generator, z_min: float = -
     reach = reachable_workspace(arms, rng, samples, velocities_per_sample)  # line 1
     p0, v0 = reach.launches
     center = np.mean([arm.base.translation[:2] for arm in arms], axis=0)
+    return landing_grid(zs, p0, v0, reach.positions, center, resolution, rng, progress, g)
+
+
+def landing_grid(zs: np.ndarray, p0: np.ndarray, v0: np.ndarray, positions: np.ndarray, center: np.ndarray,
+                 resolution: float, rng: np.random.Generator, progress: Callable[[int, int], None] | None = None,
+                 g: float = G) -> TossWorkspace:
+    """Algorithm 3, lines 2-6: the landing points of the launches (``p0``, ``v0``: (n, 3) [m], [m/s]) per
+    height layer ``zs`` on a grid of cell edge ``resolution`` [m]; ``positions``: the reachable points (plots)."""
     landings = []
     for k, z in enumerate(zs):  # lines 3-6
         t = landing_times(p0, v0, z, g)
@@ -206,7 +214,7 @@ def tossing_workspace(arms: Sequence, rng: np.random.Generator, z_min: float = -
         landings.append(p0[ok, :2] + v0[ok, :2] * t[ok, None])
         if progress:
             progress(k + 1, zs.size)
-    allxy = np.concatenate(landings + [reach.positions[:, :2]])
+    allxy = np.concatenate(landings + [positions[:, :2]])
     origin = np.floor(allxy.min(axis=0) / resolution) * resolution - resolution
     shape = np.ceil((allxy.max(axis=0) - origin) / resolution).astype(int) + 2
     occ = np.zeros((zs.size, int(shape[0]), int(shape[1])), dtype=bool)
@@ -219,8 +227,8 @@ def tossing_workspace(arms: Sequence, rng: np.random.Generator, z_min: float = -
         occ[k, ij[:, 0], ij[:, 1]] = True
         r = np.linalg.norm(xy - center, axis=1)
         r_min[k], r_max[k] = float(r.min()), float(r.max())
-    idx = rng.choice(reach.positions.shape[0], size=min(3000, reach.positions.shape[0]), replace=False)
-    return TossWorkspace(zs, origin, float(resolution), occ, center, r_min, r_max, reach.positions[idx],
+    idx = rng.choice(positions.shape[0], size=min(3000, positions.shape[0]), replace=False)
+    return TossWorkspace(zs, origin, float(resolution), occ, center, r_min, r_max, positions[idx],
                          int(p0.shape[0]))
 
 

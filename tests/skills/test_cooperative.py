@@ -108,3 +108,62 @@ def test_zero_length_carry_is_a_hold(setup):
     res = carry(cell, ARMS, G, start, T0, T0, rng=np.random.default_rng(0))
     assert res.duration == 0.0
     np.testing.assert_allclose(res.trajectory.end_state.q, start.q)
+
+
+OFF_PLANE_TOSS = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.13, 0.22, 0.14], mass: 0.34, friction: 0.6, restitution: 0.1,
+           pose: {position: [0.39, -0.03, 0.07], rpy: [0.0, 0.0, -0.1]}}
+fixtures:
+  table: {kind: box, size: [0.25, 0.6, 0.02], pose: {position: [0.375, 0.0, -0.01]}}
+  floor: {kind: box, size: [1.0, 1.6, 0.02], pose: {position: [1.02, 0.0, -0.31]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel, lift_height: 0.1}
+  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.62, -0.16, -0.1]}, tolerance_m: 0.03}
+"""
+
+
+def test_off_plane_two_arm_toss_plans_and_lands():
+    """A target 0.16 m off the arms' symmetry plane (the general two-arm release, no mirror): the run-up
+    respects the joint limits (planned at all), and the parcel lands where predicted."""
+    from impactctl.pipeline import plan_loaded, run_planned
+
+    cell = load_robot("dual_panda")
+    planned = plan_loaded(parse_taskfile(OFF_PLANE_TOSS), cell, 0)
+    assert planned.failure is None
+    toss = planned.plan.steps[1]
+    lim = cell.limits(list(ARMS))
+    traj = planned.plan.pieces["left"][-1].trajectory  # the run-up ends at the release (stacked arms)
+    _, _, QD, QDD = traj.sample(1e-3)
+    assert np.all(np.abs(QD) <= lim.v_max * (1 + 1e-9)) and np.all(np.abs(QDD) <= lim.a_max * (1 + 1e-9))
+    assert abs(toss.prediction["predicted_landing_position"][1] + 0.16) < 1e-3
+    run = run_planned(planned)
+    step = run.report.steps[1]
+    assert run.success, step.message
+    assert step.outcome["landing_error_m"] < 3e-3  # measured 0.50 mm (seed 0); the step's tolerance is 30 mm
+
+
+OBSTACLE_ABOVE = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.10, 0.20, 0.16], mass: 0.5, pose: {position: [0.45, 0.0, 0.08]}}
+fixtures:
+  table: {kind: box, size: [0.43, 0.80, 0.02], pose: {position: [0.44, 0.0, -0.01]}}
+  shelf: {kind: box, size: [0.08, 0.08, 0.04], pose: {position: [0.45, 0.0, 0.23]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel, lift_height: 0.10}
+"""
+
+
+def test_carry_through_an_obstacle_is_refused():
+    """The lift carries the parcel into a shelf 5 cm above it: the carry is collision-checked like every leg
+    and the plan fails naming the collision (no candidate is clear)."""
+    from impactctl.pipeline import plan_loaded
+
+    planned = plan_loaded(parse_taskfile(OBSTACLE_ABOVE), load_robot("dual_panda"), 0)
+    assert planned.failure is not None
+    assert "collides" in planned.failure.message and "shelf <-> parcel" in planned.failure.message
+    # without the shelf the same lift plans
+    clear = OBSTACLE_ABOVE.replace("  shelf:", "  # shelf:")
+    assert plan_loaded(parse_taskfile(clear), load_robot("dual_panda"), 0).failure is None

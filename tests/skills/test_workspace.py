@@ -7,6 +7,7 @@ from impactctl.cli.app import main
 from impactctl.errors import ImpactError
 from impactctl.robot import load_robot
 from impactctl.skills.ballistics import landing
+from impactctl.skills.cooperative_workspace import cooperative_launches, cooperative_workspace
 from impactctl.skills.workspace import TossWorkspace, layer_heights, reachable_workspace, tossing_workspace
 
 
@@ -84,3 +85,51 @@ def test_cli_answers_is_this_target_tossable(tmp_path, capsys):
     assert TossWorkspace.load_npz(tmp_path / "w.npz").contains([0.6, 0.0, 0.0])
     assert main(base + ["--target", "3,0,0"]) == 2
     assert "closest reachable" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def dual():
+    cell = load_robot("dual_panda")
+    return [cell.arms["left"], cell.arms["right"]]
+
+
+def test_cooperative_workspace_covers_the_front_of_the_cell_off_the_symmetry_plane(dual):
+    """Both arms holding one parcel: the landings of grasp-consistent launches at z = -0.1 m."""
+    ws = cooperative_workspace(dual, np.random.default_rng(0), -0.1, 0.0, 0.1, samples=300, velocities_per_sample=8)
+    cov = ws.coverage()[0]
+    assert cov.z == pytest.approx(-0.1)
+    # measured (seed 0, 300 x 8): 0.5825 m^2, 0.3375 m^2 of it in cells >= 0.15 m off the symmetry plane y = 0
+    assert cov.area_m2 == pytest.approx(0.5825, rel=0.05)
+    k, i, j = np.nonzero(ws.occupancy[:1])
+    y = ws.origin[1] + (j + 0.5) * ws.resolution
+    off = float(np.count_nonzero(np.abs(y) - 0.5 * ws.resolution >= 0.15)) * ws.resolution**2
+    assert off == pytest.approx(0.3375, rel=0.1)
+    assert ws.contains([0.62, -0.2, -0.1]) and ws.contains([0.64, 0.2, -0.1])  # off the plane, ahead
+    assert not ws.contains([0.95, 0.0, -0.1])  # beyond what two arms holding a parcel throw
+    # far smaller than the union of the two arms' single-arm workspaces (what --arms is not)
+    union = tossing_workspace(dual, np.random.default_rng(0), -0.1, 0.0, 0.1, samples=300, velocities_per_sample=8)
+    assert union.coverage()[0].area_m2 > 3 * cov.area_m2
+
+
+def test_cooperative_launches_keep_the_two_arm_release_bounds(dual):
+    """Every launch rises (as the two-arm release) and is no faster than the tool speed limit."""
+    p, v = cooperative_launches(dual, np.random.default_rng(2), samples=60, velocities_per_sample=4)
+    assert p.shape == v.shape and p.shape[0] > 0
+    assert np.all(v[:, 2] >= 0.0) and np.linalg.norm(v, axis=1).max() <= min(a.ee_v_max for a in dual) + 1e-12
+    with pytest.raises(ImpactError):
+        cooperative_launches(dual[:1], np.random.default_rng(0))
+
+
+def test_cli_cooperative_workspace(capsys):
+    import json
+
+    base = ["workspace", "--toss", "--robot", "dual_panda", "--z-min", "-0.1", "--z-max", "0.0",
+            "--samples", "120", "--velocities", "4"]
+    assert main(base + ["--arms", "left,right", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["cooperative"] is True and res["arms"] == ["left", "right"]
+    assert [round(layer["z"], 6) for layer in res["layers"]] == [-0.1, 0.0] and res["layers"][0]["area_m2"] > 0.3
+    for bad in ("left", "left,left", "left,middle"):
+        assert main(base + ["--arms", bad]) == 2
+        assert "--arms" in capsys.readouterr().err
+    assert main(["workspace", "--arms", "left,right"]) == 2  # needs --toss

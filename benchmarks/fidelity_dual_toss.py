@@ -9,8 +9,11 @@ import numpy as np
 from fidelity_common import Context, TaskCase
 
 #: A table (top at z = 0, the bases' height) in front of both arms, the parcel on it.
-TABLE = {"kind": "box", "size": [0.25, 0.60, 0.02], "pose": {"position": [0.375, 0.0, -0.01]}}
+TABLE = {"kind": "box", "size": [0.25, 0.36, 0.02], "pose": {"position": [0.375, 0.0, -0.01]}}
 TABLE_EDGE_X = 0.50  # [m] its far edge
+TABLE_HALF_Y = 0.18  # [m] its side edges
+#: A bin is this much wider than the parcel's longest edge (it turns in flight; the rim is 7.5 cm away).
+BIN_ROOM_M = 0.15
 #: The floor beyond the table, 0.3 m below its top, where free tosses land.
 FLOOR = {"kind": "box", "size": [1.0, 1.6, 0.02], "pose": {"position": [1.02, 0.0, -0.31]}}
 #: Height of the landing layer [m]: a bin's rim below the table top, beyond its far edge.
@@ -80,18 +83,27 @@ def _target(rng: np.random.Generator, off_plane: bool, min_x: float) -> np.ndarr
     return np.array([round(float(xy[0]), 3), round(float(xy[1]), 3), LAYER_Z], dtype=float)
 
 
+def _bin_side(target: np.ndarray) -> float:
+    """The widest square bin centred on ``target`` whose footprint stays clear of the table's [m]."""
+    return 2.0 * max(float(target[0]) - TABLE_EDGE_X, abs(float(target[1])) - TABLE_HALF_Y) - 0.02
+
+
 def _task(rng: np.random.Generator, off_plane: bool, with_bin: bool) -> tuple[dict, dict, np.ndarray]:
     parcel = _parcel(rng)
     span = float(max(parcel["size"]))
-    # a bin's near wall stays beyond the table's edge: its target at least half the parcel and 10 cm further
-    target = _target(rng, off_plane, TABLE_EDGE_X + 0.5 * span + 0.10) if with_bin else None
+    target = None
+    for _ in range(40 if with_bin else 0):  # a target with room for a bin beside the table
+        t = _target(rng, off_plane, TABLE_EDGE_X + 0.12)
+        if t is not None and _bin_side(t) >= span + BIN_ROOM_M:
+            target = t
+            break
     if target is None:  # no room for a bin there: a free toss
         with_bin = False
         target = _target(rng, off_plane, TABLE_EDGE_X + 0.12)
     assert target is not None  # the workspace reaches beyond the table (checked by tests/skills/test_workspace.py)
     fixtures: dict = {"table": TABLE, "floor": FLOOR}
     if with_bin:
-        side = round(float(min(2.0 * (target[0] - TABLE_EDGE_X - 0.01), span + 0.30)), 3)
+        side = round(float(min(_bin_side(target), span + 0.30)), 3)
         depth = 0.20
         fixtures["bin"] = {"kind": "container", "size": [side, side, depth], "wall": 0.01,
                            "pose": {"position": [float(target[0]), float(target[1]),

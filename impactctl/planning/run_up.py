@@ -5,11 +5,12 @@ A joint-space plan of two arms would break the grasp, and an object-space run-up
 Cartesian acceleration) needs a long run to reach a throwing speed. The run-up is therefore planned in the
 joint space of the *first* arm (the leader), and the second arm follows the held object by IK:
 
-1. Run-up: every joint of the leader accelerates on its own at ``fraction`` of its acceleration limit,
-   a_j = ``fraction`` q̈_max,j, from rest into its release velocity q̇_r,j; it starts τ_j = |q̇_r,j| / a_j
-   before the release, from the wind-up q_w,j = q_r,j - q̇_r,j |q̇_r,j| / (2 a_j) — the release NLP's
-   run-up room (:mod:`impactctl.skills.toss_nlp`, ``ROOM_FRACTION``), so the wind-up is inside the
-   position limits.
+1. Run-up: every joint of the leader accelerates uniformly from rest into its release velocity q̇_r over
+   the same τ = max_j |q̇_r,j| / (``fraction`` q̈_max,j), the maximum over *both* arms' release velocities
+   (the follower's run-up is about as long), from the wind-up q_w = q_r - q̇_r τ / 2. A run-up of one
+   time for all joints moves the parcel about along its release velocity; the release NLP keeps the room
+   for it inside the position limits and above the parcel's current height (:mod:`impactctl.skills.toss_nlp`,
+   ``ROOM_FRACTION`` = ``fraction``).
 2. Wind-up: a minimum-time DIMIT steer of the leader from its current state to the wind-up at rest.
 3. The follower: at samples every ``dt`` (and at every break of the leader's profile), the object pose
    T_o = FK_1(q_1) · tool_T_object_1 gives the follower's tool pose T_o · (tool_T_object_2)⁻¹; IK
@@ -17,8 +18,8 @@ joint space of the *first* arm (the leader), and the second arm follows the held
 4. Both arms' joint trajectories are the cubic Hermite interpolants of the samples (exact for the leader,
    whose profile is piecewise quadratic with knots at its breaks), checked exactly against the
    velocity and acceleration limits; when the follower breaks one, the wind-up and then the run-up are
-   slowed down (``WINDUP_SCALES``, ``RUNUP_SCALES``). Last, the leg is collision-checked at 1 kHz like
-   every other leg (:func:`impactctl.planning.validity.leg_collision`).
+   slowed down (``WINDUP_SCALES``, ``RUNUP_SCALES``), and then the other arm leads. Last, the leg is
+   collision-checked at 1 kHz like every other leg (:func:`impactctl.planning.validity.leg_collision`).
 
 The object reaches the release pose and twist of the via-point exactly; the follower's configuration there
 may differ from the via-point's in the arm's self-motion (the object state is what the toss needs).

@@ -21,7 +21,7 @@ from the body-frame rotation Q = identity, R_tl = R_o R(Q(t_l)). Instead of Im[Q
 (eq. 11), whose quaternion would need a branchy matrix-to-quaternion conversion, the objective uses its
 squared norm in closed form, ||e_o||^2 = sin^2(θ/2) = (3 - tr(R_d^T R_tl)) / 4 — the same value.
 
-*Default throw* (one arm, no desired landing velocity; parameter flag = 1): the w3 term is replaced by
+*Default throw* (no desired landing velocity; parameter flag = 1): the w3 term is replaced by
 w_s · S, S = σ_t² ||∂p_l/∂t_r||² + σ_v² ||∂p_l/∂v_0||_F², the expected squared landing miss (eq. 9
 linearised) for a release σ_t late (the CoM moves on with v_0) and a release velocity off by σ_v per
 axis: with τ = 1 + v_z / sqrt(D), ∂p_l/∂t_r = v_xy τ and ∂p_l/∂v_0 = [t_l I_2 | v_xy τ / g]; and the

@@ -10,6 +10,7 @@ from impactctl.skills.base import SkillContext
 from impactctl.skills.cooperative import CarryLimits, carry
 from impactctl.skills.geometry import inverse, rot_z, se3_to_matrix, transform
 from impactctl.skills.grab import GrabSkill
+from impactctl.steering.trajectory import Trajectory
 from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
 
@@ -167,3 +168,21 @@ def test_carry_through_an_obstacle_is_refused():
     # without the shelf the same lift plans
     clear = OBSTACLE_ABOVE.replace("  shelf:", "  # shelf:")
     assert plan_loaded(parse_taskfile(clear), load_robot("dual_panda"), 0).failure is None
+
+
+def test_runup_profile_accelerates_from_rest_into_the_release():
+    from impactctl.planning.run_up import runup_profile, runup_time
+
+    q_r = np.array([0.1, -0.5, 0.2, -1.5, 0.0, 1.6, 0.7])
+    qd_r = np.array([1.0, -0.4, 0.3, 0.8, 0.0, -1.1, 0.2])
+    a_max = np.array([15, 7.5, 10, 12.5, 15, 20, 20], dtype=float)
+    tau = runup_time(JointState(q_r, qd_r), a_max, 0.5)
+    assert tau == pytest.approx(np.max(np.abs(qd_r) / (0.5 * a_max)))
+    seg = runup_profile(q_r, qd_r, tau)
+    np.testing.assert_allclose(seg.start_state.qd, 0.0, atol=1e-15)
+    np.testing.assert_allclose(seg.end_state.q, q_r, atol=1e-12)
+    np.testing.assert_allclose(seg.end_state.qd, qd_r, atol=1e-12)
+    _, _, _, QDD = Trajectory((seg,)).sample(1e-3)
+    assert np.all(np.abs(QDD) <= 0.5 * a_max * (1 + 1e-9))
+    j = int(np.argmax(np.abs(qd_r) / a_max))  # the binding joint rides its fraction of the limit
+    assert np.abs(QDD[:, j]).max() == pytest.approx(0.5 * a_max[j])

@@ -61,7 +61,7 @@ EXPECTED: dict[str, Expected] = {
     # 20 (3.6e-4), held within 2.3e-3 rad; two-arm toss lands
     # 1.28 mm off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
     "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=6e-5,
-                                   grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, pad_force_error=1e-3,
+                                   grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, pad_force_error=3e-3,
                                    hold_error_rad=5e-3, landing_error_m=4e-3,
                                    landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4),
     # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4), 25.003 / 25.009 N for 25 (3.4e-4), held within

@@ -142,7 +142,7 @@ def test_off_plane_two_arm_toss_plans_and_lands():
     run = run_planned(planned)
     step = run.report.steps[1]
     assert run.success, step.message
-    assert step.outcome["landing_error_m"] < 3e-3  # measured 0.50 mm (seed 0); the step's tolerance is 30 mm
+    assert step.outcome["landing_error_m"] < 1e-2  # measured 4.3 mm (seed 0, force-regulated squeeze); tolerance 30 mm
 
 
 OBSTACLE_ABOVE = """

@@ -1,0 +1,194 @@
+"""Closed-form initial guesses of the toss release solve (paper eq. 9 run backwards, eq. 12's optimum).
+
+A desired landing (target p_d, velocity v_d) fixes the whole ballistic arc: released τ seconds before
+landing, the CoM is at and moves with
+
+    p_0(τ) = p_d - v_d τ - ½ g τ² e_z,    v_0(τ) = v_d + g τ e_z                                  (eq. 9)
+
+so every release on that arc zeroes both terms of eq. 12's weighted objective. A start is one point of
+the arc: the CoM placed at p_0(τ) by a position-only IK of the CoM point (the tool orientation is free,
+so a 7-joint arm has four spare degrees of freedom), and a joint velocity moving the CoM with v_0(τ)
+inside the NLP's joint velocity and braking-room bounds (a bounded least-squares problem that also keeps
+|q̇|/q̇_max and the tool's angular speed small). Starts that already satisfy the NLP's bounds
+converge in a handful of IPOPT iterations; the others are still good guesses.
+
+The default throw has no desired landing velocity: :func:`throw_velocities` picks landing velocities
+that meet its criterion (descent angle and speed, from the arm towards the target) and the arcs of
+those are used the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+
+from impactctl.skills.ballistics import G
+from impactctl.spatial import skew
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+    from impactctl.skills.toss_nlp import ThrowCriterion
+
+__all__ = ["ArcStart", "arc_starts", "throw_velocities"]
+
+TAU_GRID = np.linspace(0.12, 1.2, 28)  # [s] release times before landing considered on the arc
+TAU_SPACING = 0.05 # [s] starts on one arc are at least this far apart in τ (distinct releases)
+IK_MARGIN = 0.05  # [rad] the IK keeps this far inside the joint position limits
+IK_ITERATIONS = 40
+IK_TOL_M = 1e-6  # [m] CoM position accuracy of the start's IK
+ARC_VELOCITY_TOL = 1e-4  # [m/s] a feasible start moves the CoM with v_0(τ) to this accuracy
+VELOCITY_ROW_WEIGHT = 1e5  # weight of the CoM velocity rows of the start's joint velocity problem
+ANGULAR_ROW_WEIGHT = 3.0  # weight of the tool angular speed rows (relative to the joint speed rows)
+BRANCH_TOL = 0.05  # [rad] IK solutions of one arc point closer than this are one branch
+REACH_M = 0.9  # [m] the arc point must lie this close to the shoulder (a Panda's reach without the wrist)
+SHOULDER_M = 0.333  # [m] shoulder height above the arm's base
+
+
+@dataclass(frozen=True)
+class ArcStart:
+    """One closed-form start: the stacked x0 = [q, q̇], its time before landing and whether it is feasible:
+    on the arc (the CoM velocity is v_0(τ)) and inside the NLP's bounds (then IPOPT converges from it in a
+    few iterations). An infeasible start is the nearest within the joint bounds: off the arc's velocity."""
+
+    x0: np.ndarray
+    tau_s: float
+    feasible: bool
+    velocity_error: float = 0.0  # [m/s] |v_CoM - v_0(τ)|; inf when outside the NLP's bounds
+
+
+def _point_ik(arm: Arm, r_tool: np.ndarray, p_want: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
+    """Damped least squares placing the point ``r_tool`` (tool frame) at ``p_want`` [m]; None if it fails."""
+    lo, hi = arm.limits.q_min + IK_MARGIN, arm.limits.q_max - IK_MARGIN
+    q = np.clip(q0, lo, hi)
+    for _ in range(IK_ITERATIONS):
+        M = arm.fk(q)
+        lever = M.rotation @ r_tool
+        e = p_want - (M.translation + lever)
+        if float(e @ e) < IK_TOL_M**2:
+            return q
+        J = arm.jacobian(q)
+        A = J[:3] - skew(lever) @ J[3:]  # d(p_tool + lever)/dq: v + w x lever
+        dq = A.T @ np.linalg.solve(A @ A.T + 1e-4 * np.eye(3), e)
+        step = float(np.abs(dq).max())
+        if step > 0.4:
+            dq *= 0.4 / step
+        q = np.clip(q + dq, lo, hi)
+    return None
+
+
+def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.ndarray, qd_fraction: float,
+                      room_fraction: float, q_margin: float) -> np.ndarray:
+    """The joint velocity giving the CoM the velocity ``v_com`` (module doc): a bounded least-squares problem,
+    the CoM velocity rows weighted heavily, small weighted |q̇| and tool angular speed, and each |q̇_i| within
+    the NLP's velocity bound and its braking room (|q̇_i| <= sqrt(2 a_r d_i), d_i the distance to the nearer
+    position limit)."""
+    from scipy.optimize import lsq_linear
+
+    M = arm.fk(q)
+    J = arm.jacobian(q)
+    A = J[:3] - skew(M.rotation @ r_tool) @ J[3:]
+    lim = arm.limits
+    d = np.maximum(np.minimum(q - lim.q_min, lim.q_max - q) - q_margin, 0.0)
+    bound = (1.0 - 1e-6) * np.minimum(qd_fraction * lim.v_max, np.sqrt(2.0 * room_fraction * lim.a_max * d))
+    rows = np.vstack([VELOCITY_ROW_WEIGHT * A, np.diag(1.0 / lim.v_max), ANGULAR_ROW_WEIGHT * J[3:] / arm.ee_w_max])
+    rhs = np.concatenate([VELOCITY_ROW_WEIGHT * v_com, np.zeros(q.size + 3)])
+    qd = lsq_linear(rows, rhs, bounds=(-bound - 1e-12, bound + 1e-12), method="bvls").x
+    return np.asarray(np.clip(qd, -bound, bound), dtype=float)
+
+
+def _feasible(arm: Arm, q: np.ndarray, qd: np.ndarray, qd_fraction: float, room_fraction: float,
+              q_margin: float) -> bool:
+    """Whether (q, q̇) satisfies the one-arm NLP's bounds (toss_nlp: velocity, tool speed, braking room)."""
+    lim = arm.limits
+    if np.any(np.abs(qd) > qd_fraction * lim.v_max):
+        return False
+    room = qd * np.abs(qd) / (2.0 * room_fraction * lim.a_max)
+    lo, hi = lim.q_min + q_margin, lim.q_max - q_margin
+    if np.any(q + room < lo) or np.any(q + room > hi) or np.any(q - room < lo) or np.any(q - room > hi):
+        return False
+    tw = arm.jacobian(q) @ qd
+    return bool(np.linalg.norm(tw[:3]) <= arm.ee_v_max and np.linalg.norm(tw[3:]) <= arm.ee_w_max)
+
+
+def _arc_times(arm: Arm, target: np.ndarray, v_land: np.ndarray, lever_m: float, min_distance_m: float
+               ) -> list[float]:
+    """Release times τ whose arc point is within reach and whose CoM speed the tool can give it (at most
+    v_max + ω_max |lever|), slowest release first, at least ``TAU_SPACING`` apart."""
+    shoulder = np.asarray(arm.base.translation, dtype=float) + np.array([0.0, 0.0, SHOULDER_M])
+    ok = []
+    for tau in TAU_GRID:
+        p0 = target - v_land * tau - np.array([0.0, 0.0, 0.5 * G * tau**2])
+        v0 = v_land + np.array([0.0, 0.0, G * tau])
+        speed = float(np.linalg.norm(v0))
+        if speed > arm.ee_v_max + arm.ee_w_max * lever_m or np.linalg.norm(p0 - shoulder) > REACH_M + lever_m:
+            continue
+        if np.linalg.norm(p0[:2] - target[:2]) < min_distance_m:
+            continue
+        ok.append((speed, float(tau)))
+    chosen: list[float] = []
+    for _, tau in sorted(ok):
+        if all(abs(tau - t) >= TAU_SPACING for t in chosen):
+            chosen.append(tau)
+    return chosen
+
+
+def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
+               v_land: npt.ArrayLike, qd_fraction: float, room_fraction: float, q_margin: float,
+               min_distance_m: float = 0.0) -> Iterator[ArcStart]:
+    """Starts on the arc landing at ``target`` with ``v_land`` (module doc), slowest release first: the feasible
+    ones as they are found, the others at the end (inside the bounds and nearest the arc's velocity first).
+    A generator (the IK runs on demand).
+
+    Args:
+        seeds: Configurations the IK starts from (the arm's current one first); each gives one start per τ
+            (distinct IK branches only).
+        tool_T_object: Object (CoM) pose in the tool frame (4x4).
+        qd_fraction, room_fraction, q_margin: The NLP's bounds (:mod:`toss_nlp`) the feasibility check uses.
+        min_distance_m: The release lies at least this far (horizontally) from the target [m].
+    """
+    target = np.asarray(target, dtype=float)
+    v_land = np.asarray(v_land, dtype=float)
+    r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
+    later: list[ArcStart] = []
+    for tau in _arc_times(arm, target, v_land, float(np.linalg.norm(r_tool)), min_distance_m):
+        p0 = target - v_land * tau - np.array([0.0, 0.0, 0.5 * G * tau**2])
+        v0 = v_land + np.array([0.0, 0.0, G * tau])
+        branches: list[np.ndarray] = []
+        for q_seed in seeds:
+            q = _point_ik(arm, r_tool, p0, np.asarray(q_seed, dtype=float))
+            if q is None or any(np.abs(q - b).max() < BRANCH_TOL for b in branches):
+                continue
+            branches.append(q)
+            qd = _release_velocity(arm, q, r_tool, v0, qd_fraction, room_fraction, q_margin)
+            M, J = arm.fk(q), arm.jacobian(q)
+            v_got = (J[:3] - skew(M.rotation @ r_tool) @ J[3:]) @ qd
+            miss = float(np.linalg.norm(v_got - v0))
+            in_bounds = _feasible(arm, q, qd, qd_fraction, room_fraction, q_margin)
+            start = ArcStart(np.concatenate([q, qd]), tau, in_bounds and miss <= ARC_VELOCITY_TOL,
+                             miss if in_bounds else np.inf)
+            if start.feasible:
+                yield start
+            else:
+                later.append(start)
+    yield from sorted(later, key=lambda s: s.velocity_error)  # inside the bounds and nearest the arc first
+
+
+def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, throw: ThrowCriterion
+                     ) -> list[np.ndarray]:
+    """Landing velocities meeting the default throw's criterion, thrown away from the arm towards the target:
+    horizontal speeds 1.0 and 1.5 m/s, descending 10 deg steeper than the criterion's angle (at least its speed)."""
+    target = np.asarray(target, dtype=float)
+    d = target[:2] - np.asarray(arm.fk(current_q).translation, dtype=float)[:2]
+    if np.linalg.norm(d) < 1e-6:
+        d = target[:2] - np.asarray(arm.base.translation, dtype=float)[:2]
+    d = d / max(float(np.linalg.norm(d)), 1e-9)
+    slope = np.tan(np.radians(min(throw.descent_deg + 10.0, 80.0)))
+    out = []
+    for s in (1.0, 1.5):
+        vz = max(throw.descent_speed * 1.05, slope * s)
+        out.append(np.array([d[0] * s, d[1] * s, -vz]))
+    return out

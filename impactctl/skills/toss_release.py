@@ -1,8 +1,9 @@
 """Release states of the toss skill (paper sec. IV, eq. 12): multi-start solves of :mod:`toss_nlp`.
 
-Initial guesses, most promising first: previous solutions of this solver that land near the target (warm
-starts), closed-form starts on the desired ballistic arc (:mod:`toss_start`; those inside the NLP's bounds
-converge in about 5 IPOPT iterations), then "aimed" guesses from the arms' current state, home and random
+Initial guesses, most promising first: closed-form starts on the desired ballistic arc (:mod:`toss_start`;
+those inside the NLP's bounds converge in about 5 IPOPT iterations) — preceded by the previous solutions of
+this solver that land near the target (warm starts) when there is no such start, else followed by them —
+then the other closed-form starts, then "aimed" guesses from the arms' current state, home and random
 configurations from the caller's generator (a joint velocity throwing the CoM along the slowest arc to the
 target). Each guess is solved with the weighted problem of eq. 12, then, when it lands within
 ``POLISH_RADIUS_M``, polished with the landing position as an equality. Every result is re-checked with the
@@ -169,9 +170,9 @@ class ReleaseSolver:
                         target: npt.ArrayLike, grasp2: np.ndarray | None = None,
                         n_random: int = N_RANDOM_STARTS, v_desired: npt.ArrayLike | None = None,
                         throw: toss_nlp.ThrowCriterion | None = None) -> Iterator[np.ndarray]:
-        """Initial guesses, most promising first (module doc): previous solutions that land near ``target``,
-        closed-form starts on the desired arc inside the bounds (:mod:`toss_start`), the other previous
-        solutions, the remaining arc starts, then aimed guesses from the current state, home and random
+        """Initial guesses, most promising first (module doc): the feasible closed-form starts on the desired
+        arc (:mod:`toss_start`) and the previous solutions (those landing near ``target`` first when no
+        start is feasible), the remaining arc starts, then aimed guesses from the current state, home and random
         configurations (drawn from ``rng`` only when the earlier guesses did not suffice). Duplicates are
         dropped. A generator: the solve stops drawing once it has its candidates."""
         target = np.asarray(target, dtype=float)

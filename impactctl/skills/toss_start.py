@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.toss_nlp import ThrowCriterion
 
-__all__ = ["ArcStart", "arc_starts", "throw_velocities"]
+__all__ = ["ArcStart", "arc_starts", "motion_time_estimate", "throw_velocities"]
 
 TAU_GRID = np.linspace(0.12, 1.2, 28)  # [s] release times before landing considered on the arc
 TAU_SPACING = 0.05 # [s] starts on one arc are at least this far apart in τ (distinct releases)
@@ -83,7 +83,8 @@ def _point_ik(arm: Arm, r_tool: np.ndarray, p_want: np.ndarray, q0: np.ndarray) 
 def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.ndarray, qd_fraction: float,
                       room_fraction: float, q_margin: float) -> np.ndarray:
     """The joint velocity giving the CoM the velocity ``v_com`` (module doc): a bounded least-squares problem,
-    the CoM velocity rows weighted heavily, small weighted |q̇| and tool angular speed, and each |q̇_i| within
+    the CoM velocity rows weighted heavily, small |q̇_i| (weighted by (ā / q̈_max,i)² / q̇_max,i: a joint that
+    accelerates slowly makes the run-up and the braking long) and tool angular speed, and each |q̇_i| within
     the NLP's velocity bound and its braking room (|q̇_i| <= sqrt(2 a_r d_i), d_i the distance to the nearer
     position limit)."""
     from scipy.optimize import lsq_linear
@@ -94,7 +95,8 @@ def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.nda
     lim = arm.limits
     d = np.maximum(np.minimum(q - lim.q_min, lim.q_max - q) - q_margin, 0.0)
     bound = (1.0 - 1e-6) * np.minimum(qd_fraction * lim.v_max, np.sqrt(2.0 * room_fraction * lim.a_max * d))
-    rows = np.vstack([VELOCITY_ROW_WEIGHT * A, np.diag(1.0 / lim.v_max), ANGULAR_ROW_WEIGHT * J[3:] / arm.ee_w_max])
+    joint_rows = np.diag((np.mean(lim.a_max) / lim.a_max) ** 2 / lim.v_max)  # slow-accelerating joints cost more
+    rows = np.vstack([VELOCITY_ROW_WEIGHT * A, joint_rows, ANGULAR_ROW_WEIGHT * J[3:] / arm.ee_w_max])
     rhs = np.concatenate([VELOCITY_ROW_WEIGHT * v_com, np.zeros(q.size + 3)])
     qd = lsq_linear(rows, rhs, bounds=(-bound - 1e-12, bound + 1e-12), method="bvls").x
     return np.asarray(np.clip(qd, -bound, bound), dtype=float)
@@ -139,13 +141,13 @@ def _arc_times(arm: Arm, target: np.ndarray, v_land: np.ndarray, lever_m: float,
 def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
                v_land: npt.ArrayLike, qd_fraction: float, room_fraction: float, q_margin: float,
                min_distance_m: float = 0.0) -> Iterator[ArcStart]:
-    """Starts on the arc landing at ``target`` with ``v_land`` (module doc), slowest release first: the feasible
-    ones as they are found, the others at the end (inside the bounds and nearest the arc's velocity first).
-    A generator (the IK runs on demand).
+    """Starts on the arc landing at ``target`` with ``v_land`` (module doc): the feasible ones first, quickest
+    motion through them first (:func:`motion_time_estimate`), then the others (inside the bounds and nearest
+    the arc's velocity first).
 
     Args:
-        seeds: Configurations the IK starts from (the arm's current one first); each gives one start per τ
-            (distinct IK branches only).
+        seeds: Configurations the IK starts from (the arm's current one first), in turn until one gives a
+            feasible start for a τ (distinct IK branches only).
         tool_T_object: Object (CoM) pose in the tool frame (4x4).
         qd_fraction, room_fraction, q_margin: The NLP's bounds (:mod:`toss_nlp`) the feasibility check uses.
         min_distance_m: The release lies at least this far (horizontally) from the target [m].
@@ -154,12 +156,20 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
     v_land = np.asarray(v_land, dtype=float)
     r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
     later: list[ArcStart] = []
+    good: list[ArcStart] = []
+    q_now = np.asarray(seeds[0], dtype=float)
+    unique_seeds: list[np.ndarray] = []
+    for q_seed in (np.asarray(q, dtype=float) for q in seeds):
+        if all(np.abs(q_seed - u).max() > 1e-9 for u in unique_seeds):
+            unique_seeds.append(q_seed)
     for tau in _arc_times(arm, target, v_land, float(np.linalg.norm(r_tool)), min_distance_m):
         p0 = target - v_land * tau - np.array([0.0, 0.0, 0.5 * G * tau**2])
         v0 = v_land + np.array([0.0, 0.0, G * tau])
         branches: list[np.ndarray] = []
-        for q_seed in seeds:
-            q = _point_ik(arm, r_tool, p0, np.asarray(q_seed, dtype=float))
+        for q_seed in unique_seeds:
+            if any(s.feasible and s.tau_s == tau for s in good):
+                break  # one feasible start per τ
+            q = _point_ik(arm, r_tool, p0, q_seed)
             if q is None or any(np.abs(q - b).max() < BRANCH_TOL for b in branches):
                 continue
             branches.append(q)
@@ -170,11 +180,18 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
             in_bounds = _feasible(arm, q, qd, qd_fraction, room_fraction, q_margin)
             start = ArcStart(np.concatenate([q, qd]), tau, in_bounds and miss <= ARC_VELOCITY_TOL,
                              miss if in_bounds else np.inf)
-            if start.feasible:
-                yield start
-            else:
-                later.append(start)
+            (good if start.feasible else later).append(start)
+    yield from sorted(good, key=lambda s: motion_time_estimate(arm, q_now, s.x0))
     yield from sorted(later, key=lambda s: s.velocity_error)  # inside the bounds and nearest the arc first
+
+
+def motion_time_estimate(arm: Arm, q_now: np.ndarray, x0: np.ndarray) -> float:
+    """A rough duration [s] of the arm's motion through a release x0 = [q, q̇] from rest at ``q_now``: per
+    joint, a bang-bang move from rest to q (2 sqrt(|Δq| / a)) plus braking from q̇ (|q̇| / a), the slowest
+    joint's (the minimum-time legs are as slow as their slowest joint)."""
+    n = q_now.size
+    a = arm.limits.a_max
+    return float(np.max(2.0 * np.sqrt(np.abs(x0[:n] - q_now) / a) + np.abs(x0[n:]) / a))
 
 
 def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, throw: ThrowCriterion

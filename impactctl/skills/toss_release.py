@@ -169,7 +169,8 @@ class ReleaseSolver:
     def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
                         target: npt.ArrayLike, grasp2: np.ndarray | None = None,
                         n_random: int = N_RANDOM_STARTS, v_desired: npt.ArrayLike | None = None,
-                        throw: toss_nlp.ThrowCriterion | None = None) -> Iterator[np.ndarray]:
+                        throw: toss_nlp.ThrowCriterion | None = None, z_current: float | None = None
+                        ) -> Iterator[np.ndarray]:
         """Initial guesses, most promising first (module doc): the feasible closed-form starts on the desired
         arc (:mod:`toss_start`) and the previous solutions (those landing near ``target`` first when no
         start is feasible), the remaining arc starts, then aimed guesses from the current state, home and random
@@ -185,7 +186,7 @@ class ReleaseSolver:
                     yield x0
 
         near, far = self._previous_split(tool_T_object, target)
-        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw)
+        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw, rng, grasp2, z_current)
         first = next(arcs, None)
         if first is not None and first.feasible:  # a start as good as a warm one, and not the same candidate
             far = near + far
@@ -234,9 +235,17 @@ class ReleaseSolver:
         return near, far
 
     def _arc_guesses(self, current: list[np.ndarray], tool_T_object: np.ndarray, target: np.ndarray,
-                     v_desired: npt.ArrayLike | None, throw: toss_nlp.ThrowCriterion | None
+                     v_desired: npt.ArrayLike | None, throw: toss_nlp.ThrowCriterion | None,
+                     rng: np.random.Generator, grasp2: np.ndarray | None, z_current: float | None
                      ) -> Iterator[toss_start.ArcStart]:
-        """Closed-form starts of one arm (:mod:`toss_start`), per desired arc those inside the NLP's bounds first."""
+        """Closed-form starts (:mod:`toss_start`) of one arm or of two arms holding the object (``grasp2``:
+        the second arm's tool in the object frame, ``z_current``: the object's height now), per desired arc
+        those inside the NLP's bounds first."""
+        if len(self.arms) == 2 and v_desired is not None and grasp2 is not None and z_current is not None:
+            yield from toss_start.two_arm_arc_starts(self.arms, current, rng, tool_T_object, grasp2, target,
+                                                     v_desired, toss_nlp.DUAL_QD_FRACTION, z_current,
+                                                     toss_nlp.DUAL_RUNUP_ACCELERATION)
+            return
         if len(self.arms) != 1 or (v_desired is None and throw is None):
             return
         arm = self.arms[0]
@@ -287,7 +296,8 @@ class ReleaseSolver:
         best: ReleaseCandidate | None = None
         solves = iterations = 0
         for x0 in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random,
-                                       None if throw is not None else v_desired, throw):
+                                       None if throw is not None else v_desired, throw,
+                                       z_current if object_T_tool2 is not None else None):
             nlp = self.nlp(with_o, quick=len(good) >= FULL_CANDIDATES)
             res = toss_nlp.solve(nlp, x0, params, exact_position=False)
             solves, iterations = solves + 1, iterations + res.iterations

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.toss_nlp import ThrowCriterion
 
-__all__ = ["ArcStart", "arc_starts", "motion_time_estimate", "throw_velocities"]
+__all__ = ["ArcStart", "arc_starts", "throw_velocities", "two_arm_arc_starts"]
 
 TAU_GRID = np.linspace(0.12, 1.2, 28)  # [s] release times before landing considered on the arc
 TAU_SPACING = 0.05 # [s] starts on one arc are at least this far apart in τ (distinct releases)
@@ -141,9 +141,9 @@ def _arc_times(arm: Arm, target: np.ndarray, v_land: np.ndarray, lever_m: float,
 def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
                v_land: npt.ArrayLike, qd_fraction: float, room_fraction: float, q_margin: float,
                min_distance_m: float = 0.0) -> Iterator[ArcStart]:
-    """Starts on the arc landing at ``target`` with ``v_land`` (module doc): the feasible ones first, quickest
-    motion through them first (:func:`motion_time_estimate`), then the others (inside the bounds and nearest
-    the arc's velocity first).
+    """Starts on the arc landing at ``target`` with ``v_land`` (module doc), slowest release first: the feasible
+    ones as they are found, the others at the end (inside the bounds and nearest the arc's velocity first).
+    A generator: the IK runs on demand.
 
     Args:
         seeds: Configurations the IK starts from (the arm's current one first), in turn until one gives a
@@ -156,8 +156,6 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
     v_land = np.asarray(v_land, dtype=float)
     r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
     later: list[ArcStart] = []
-    good: list[ArcStart] = []
-    q_now = np.asarray(seeds[0], dtype=float)
     unique_seeds: list[np.ndarray] = []
     for q_seed in (np.asarray(q, dtype=float) for q in seeds):
         if all(np.abs(q_seed - u).max() > 1e-9 for u in unique_seeds):
@@ -166,8 +164,9 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
         p0 = target - v_land * tau - np.array([0.0, 0.0, 0.5 * G * tau**2])
         v0 = v_land + np.array([0.0, 0.0, G * tau])
         branches: list[np.ndarray] = []
+        feasible_tau = False
         for q_seed in unique_seeds:
-            if any(s.feasible and s.tau_s == tau for s in good):
+            if feasible_tau:
                 break  # one feasible start per τ
             q = _point_ik(arm, r_tool, p0, q_seed)
             if q is None or any(np.abs(q - b).max() < BRANCH_TOL for b in branches):
@@ -180,18 +179,12 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
             in_bounds = _feasible(arm, q, qd, qd_fraction, room_fraction, q_margin)
             start = ArcStart(np.concatenate([q, qd]), tau, in_bounds and miss <= ARC_VELOCITY_TOL,
                              miss if in_bounds else np.inf)
-            (good if start.feasible else later).append(start)
-    yield from sorted(good, key=lambda s: motion_time_estimate(arm, q_now, s.x0))
+            if start.feasible:
+                feasible_tau = True
+                yield start
+            else:
+                later.append(start)
     yield from sorted(later, key=lambda s: s.velocity_error)  # inside the bounds and nearest the arc first
-
-
-def motion_time_estimate(arm: Arm, q_now: np.ndarray, x0: np.ndarray) -> float:
-    """A rough duration [s] of the arm's motion through a release x0 = [q, q̇] from rest at ``q_now``: per
-    joint, a bang-bang move from rest to q (2 sqrt(|Δq| / a)) plus braking from q̇ (|q̇| / a), the slowest
-    joint's (the minimum-time legs are as slow as their slowest joint)."""
-    n = q_now.size
-    a = arm.limits.a_max
-    return float(np.max(2.0 * np.sqrt(np.abs(x0[:n] - q_now) / a) + np.abs(x0[n:]) / a))
 
 
 def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, throw: ThrowCriterion
@@ -209,3 +202,52 @@ def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, thr
         vz = max(throw.descent_speed * 1.05, slope * s)
         out.append(np.array([d[0] * s, d[1] * s, -vz]))
     return out
+
+
+def two_arm_arc_starts(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: np.random.Generator,
+                       tool_T_object: np.ndarray, object_T_tool2: np.ndarray, target: npt.ArrayLike,
+                       v_land: npt.ArrayLike, qd_fraction: float, z_current: float, run_up_acceleration: float,
+                       max_starts: int = 4) -> Iterator[ArcStart]:
+    """Two arms holding one object: starts on the arc, the object translated (orientation as held now, no
+    spin) to p_0(τ), both tools by their grasps (pose IK near the current configurations) moving with
+    v_0(τ) (q̇_i = J_i⁺ [v_0; 0]). Only rising releases (v_z >= 0) whose straight run-up starts above the
+    object's current height ``z_current`` (z - v_z² / (2 a) >= z_current), as the two-arm NLP requires.
+    Feasible: every |q̇| within ``qd_fraction`` of its limit and the tools within their speed limits."""
+    from impactctl.spatial import matrix_to_se3
+
+    target = np.asarray(target, dtype=float)
+    v_land = np.asarray(v_land, dtype=float)
+    T_now = np.asarray(arms[0].fk(current[0]).homogeneous) @ np.asarray(tool_T_object, dtype=float)
+    tool1 = np.linalg.inv(np.asarray(tool_T_object, dtype=float))
+    grasp2 = np.asarray(object_T_tool2, dtype=float)
+    tau_min = max(float(TAU_GRID[0]), -v_land[2] / G)
+    later: list[ArcStart] = []
+    found = 0
+    for tau in np.arange(tau_min, float(TAU_GRID[-1]), TAU_SPACING):
+        p0 = target - v_land * tau - np.array([0.0, 0.0, 0.5 * G * tau**2])
+        v0 = v_land + np.array([0.0, 0.0, G * tau])
+        if p0[2] - v0[2] ** 2 / (2.0 * run_up_acceleration) < z_current:
+            continue
+        T = T_now.copy()
+        T[:3, 3] = p0
+        parts, feasible = [], True
+        for arm, q0, T_tool in ((arms[0], current[0], T @ tool1), (arms[1], current[1], T @ grasp2)):
+            sol = arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2, q_seed=q0)
+            if not sol:
+                break
+            J = arm.jacobian(sol[0])
+            qd = np.linalg.lstsq(J, np.concatenate([v0, np.zeros(3)]), rcond=None)[0]
+            feasible = feasible and bool(np.all(np.abs(qd) <= qd_fraction * arm.limits.v_max)
+                                         and np.linalg.norm(v0) <= arm.ee_v_max)
+            parts.append(np.concatenate([sol[0], qd]))
+        if len(parts) != 2:
+            continue
+        start = ArcStart(np.concatenate(parts), float(tau), feasible, 0.0 if feasible else np.inf)
+        if feasible:
+            found += 1
+            yield start
+        else:
+            later.append(start)
+        if found >= max_starts:
+            break
+    yield from later

@@ -73,3 +73,32 @@ def test_solver_result_is_reproducible_and_lands(panda):
         np.testing.assert_array_equal(a.state.q, b.state.q)
         np.testing.assert_array_equal(a.state.qd, b.state.qd)
         assert a.position_error_m <= GOOD_TOL_M
+
+
+def test_two_arm_starts_keep_the_grasp_and_move_the_object_along_the_arc():
+    from impactctl.skills.toss_start import two_arm_arc_starts
+    from impactctl.spatial import se3_to_matrix
+
+    cell = load_robot("dual_panda")
+    left, right = cell.arms["left"], cell.arms["right"]
+    current = [left.home.copy(), right.home.copy()]
+    T_obj = se3_to_matrix(left.fk(current[0])) @ GRASP
+    grasp2 = np.linalg.inv(T_obj) @ se3_to_matrix(right.fk(current[1]))  # whatever both hold now
+    # the arc of a throw released 10 cm ahead of and 5 cm above where the object is now
+    release = landing(T_obj[:3, 3] + np.array([0.1, 0.0, 0.05]), np.array([0.3, 0.0, 0.2]), 0.0)
+    target, v_land = release.position, release.velocity
+    starts = list(two_arm_arc_starts([left, right], current, np.random.default_rng(0), GRASP, grasp2, target,
+                                     v_land, 0.5, 0.0, 1.7))  # the run-up starts above z = 0
+    assert any(s.feasible for s in starts)
+    for s in starts:
+        q1, qd1, q2, qd2 = np.split(s.x0, 4)
+        T1 = se3_to_matrix(left.fk(q1)) @ GRASP
+        np.testing.assert_allclose(T1[:3, :3], T_obj[:3, :3], atol=1e-6)  # translated, not turned
+        np.testing.assert_allclose(se3_to_matrix(right.fk(q2)), T1 @ grasp2, atol=1e-6)
+        v0 = v_land + np.array([0.0, 0.0, G * s.tau_s])
+        assert v0[2] >= 0.0 and T1[2, 3] - v0[2] ** 2 / (2 * 1.7) >= 0.0
+        on_arc = target - v_land * s.tau_s - np.array([0.0, 0.0, 0.5 * G * s.tau_s**2])
+        np.testing.assert_allclose(T1[:3, 3], on_arc, atol=1e-6)
+        if s.feasible:
+            for arm, q, qd in ((left, q1, qd1), (right, q2, qd2)):
+                np.testing.assert_allclose(arm.twist(q, qd), np.r_[v0, 0.0, 0.0, 0.0], atol=1e-6)

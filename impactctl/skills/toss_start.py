@@ -83,7 +83,7 @@ def _point_ik(arm: Arm, r_tool: np.ndarray, p_want: np.ndarray, q0: np.ndarray) 
 def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.ndarray, qd_fraction: float,
                       room_fraction: float, q_margin: float) -> np.ndarray:
     """The joint velocity giving the CoM the velocity ``v_com`` (module doc): a bounded least-squares problem,
-    the CoM velocity rows weighted heavily, small |q̇_i| (weighted by (ā / q̈_max,i)² / q̇_max,i: a joint that
+    the CoM velocity rows weighted heavily, small |q̇_i| (weighted by ā / (q̈_max,i q̇_max,i): a joint that
     accelerates slowly makes the run-up and the braking long) and tool angular speed, and each |q̇_i| within
     the NLP's velocity bound and its braking room (|q̇_i| <= sqrt(2 a_r d_i), d_i the distance to the nearer
     position limit)."""
@@ -95,7 +95,7 @@ def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.nda
     lim = arm.limits
     d = np.maximum(np.minimum(q - lim.q_min, lim.q_max - q) - q_margin, 0.0)
     bound = (1.0 - 1e-6) * np.minimum(qd_fraction * lim.v_max, np.sqrt(2.0 * room_fraction * lim.a_max * d))
-    joint_rows = np.diag((np.mean(lim.a_max) / lim.a_max) ** 2 / lim.v_max)  # slow-accelerating joints cost more
+    joint_rows = np.diag(np.mean(lim.a_max) / (lim.a_max * lim.v_max))  # slow-accelerating joints cost more
     rows = np.vstack([VELOCITY_ROW_WEIGHT * A, joint_rows, ANGULAR_ROW_WEIGHT * J[3:] / arm.ee_w_max])
     rhs = np.concatenate([VELOCITY_ROW_WEIGHT * v_com, np.zeros(q.size + 3)])
     qd = lsq_linear(rows, rhs, bounds=(-bound - 1e-12, bound + 1e-12), method="bvls").x

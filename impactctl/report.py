@@ -26,7 +26,7 @@ from impactctl.skills.base import Skill
 from impactctl.skills.lifecycle import OutcomeFields, fmt
 
 TRACKING_KEYS = ("max_position_error_rad", "max_velocity_error_rad_s", "via_point_position_error_m",
-                 "via_point_velocity_error_m_s")
+                 "via_point_velocity_error_m_s", "free_motion_position_error_rad", "free_motion_velocity_error_rad_s")
 
 Status = Literal["ok", "failed"]
 
@@ -67,6 +67,8 @@ class TrackingReport(_Model):
     max_velocity_error_rad_s: float | None
     via_point_position_error_m: float | None
     via_point_velocity_error_m_s: float | None
+    free_motion_position_error_rad: float | None = None
+    free_motion_velocity_error_rad_s: float | None = None
 
 
 class PlanStepReport(_Model):
@@ -132,7 +134,7 @@ class StepMeasurement:
 
     Attributes:
         index: Step index (as in ``SequencePlan.steps``).
-        tracking: The four :data:`TRACKING_KEYS` [rad, rad/s, m, m/s]; None if not measured.
+        tracking: The six :data:`TRACKING_KEYS` [rad, rad/s, m, m/s]; None if not measured.
         outcome: Measured outcome fields (the skill's ``outcome_fields.measured``; more are kept).
         status: ``ok`` when the outcome is within its tolerance, else ``failed``.
         message: Why it failed, or extra information.
@@ -320,7 +322,8 @@ def render_table(report: RunReport | PlanReport, console: Any) -> None:
         ("#", "right"), ("skill", "left"), ("robots", "left"), ("status", "left"), ("duration [s]", "right"),
         ("lower bound [s]", "right"), ("outcome (measured / predicted)" if is_run else "predicted outcome", "left")]
     if is_run:
-        columns += [("max |e_q| [rad] / |e_q̇| [rad/s]", "right"), ("via-point error [m] / [m/s]", "right")]
+        columns += [("max |e_q| [rad] / |e_q̇| [rad/s] (free motion)", "right"),
+                    ("via-point error [m] / [m/s]", "right")]
     for col, justify in columns:
         table.add_column(escape(col), justify=justify)
     for s in report.steps:
@@ -333,7 +336,10 @@ def render_table(report: RunReport | PlanReport, console: Any) -> None:
                _fmt(s.lower_bound_s), escape(outcome_summary(s.skill, s.outcome, measured=is_run))]
         if isinstance(s, StepReport):
             t = s.tracking
-            row += ["—" if t is None else f"{_fmt(t.max_position_error_rad)} / {_fmt(t.max_velocity_error_rad_s)}",
+            free = "" if t is None or t.free_motion_position_error_rad is None else \
+                f"\n({_fmt(t.free_motion_position_error_rad)} / {_fmt(t.free_motion_velocity_error_rad_s)})"
+            row += ["—" if t is None else
+                    f"{_fmt(t.max_position_error_rad)} / {_fmt(t.max_velocity_error_rad_s)}{free}",
                     "—" if t is None else
                     f"{_fmt(t.via_point_position_error_m)} / {_fmt(t.via_point_velocity_error_m_s)}"]
         table.add_row(*row)

@@ -20,7 +20,7 @@ from impactctl.errors import PlanningError, StepError, UnreachableTarget
 from impactctl.jsonable import to_jsonable
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
-from impactctl.planning.braking import BRAKE_FRACTION, braking_trajectory
+from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
@@ -356,9 +356,10 @@ class Sequencer:
         return Trajectory((seg,))
 
     def _release_brake(self, state: JointState, arms: tuple[str, ...]) -> Trajectory:
-        """Every joint brakes at 0.9 of its acceleration limit after a one-arm release (the toss skill
-        keeps that stop inside the position limits and checks it against the world and the parcel)."""
-        return braking_trajectory(state, BRAKE_FRACTION * self.cell.limits(list(arms)).a_max)
+        """Every joint brakes at ``planner.acceleration_fraction`` of its acceleration limit after a one-arm
+        release (the toss skill keeps that stop inside the position limits and checks it against the world
+        and the parcel)."""
+        return braking_trajectory(state, self.planning_limits(arms).a_max)
 
     def _regrasp(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
                  ) -> dict[str, ObjectState]:

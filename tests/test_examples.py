@@ -36,6 +36,7 @@ class Expected:
         pad_speed_error: Largest relative difference of a pad's speed at contact to ``impact_velocity``.
         move_error_rad: Largest joint tracking error of its move steps [rad].
         via_point_error_m: Largest tool error at a move or pick via-point [m].
+        free_motion: Largest (|e_q| [rad], |e_q̇| [rad/s]) of any step over its free-motion ticks.
     """
 
     skills: tuple[str, ...]
@@ -46,25 +47,31 @@ class Expected:
     pad_speed_error: float | None = None
     move_error_rad: float | None = None
     via_point_error_m: float | None = None
+    free_motion: tuple[float, float] | None = None
 
 
 ONE_TICK_S = 1e-3 + 1e-9  # contacts are detected per 1 ms physics step
 
 EXPECTED: dict[str, Expected] = {
     # tilt 1.570778 rad for 1.5708 (2.2e-5 rad off)
-    "box.yaml": Expected(skills=("box",), tilt_error_rad=6e-5),
+    "box.yaml": Expected(skills=("box",), tilt_error_rad=6e-5, free_motion=(1.5e-3, 1.5e-2)),  # 6.3e-4, 6.5e-3
     # tilt 2.3e-5 rad off; grab 1.0 ms apart, pads at 0.20004 / 0.19997 m/s (2.0e-4); two-arm toss lands
     # 1.28 mm off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
     "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=6e-5,
                                    grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, landing_error_m=4e-3,
-                                   landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4),
+                                   landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4,
+                                   free_motion=(1.5e-3, 1.5e-2)),  # free motion 6.3e-4 rad, 6.1e-3 rad/s
     # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4)
-    "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3),
+    "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3,
+                          free_motion=(1e-3, 1e-2)),  # free motion (the approach) 3.4e-4 rad, 3.3e-3 rad/s
     # |e_q| <= 7.3e-4 rad, via-points <= 3.4e-4 m
-    "move.yaml": Expected(skills=("move",) * 4, move_error_rad=2e-3, via_point_error_m=1e-3),
+    # free motion 7.9e-4 rad, 7.4e-3 rad/s
+    "move.yaml": Expected(skills=("move",) * 4, move_error_rad=2e-3, via_point_error_m=1e-3,
+                          free_motion=(2e-3, 2e-2)),
     # landings 0.93 / 0.58 / 0.74 mm off, speeds <= 0.23 % off the predicted; picks' via-points <= 1.6e-4 m
+    # free motion 8.8e-4 rad, 8.6e-3 rad/s
     "toss.yaml": Expected(skills=("pick", "toss") * 3, landing_error_m=2.5e-3, landing_speed_error=5e-3,
-                          via_point_error_m=5e-4),
+                          via_point_error_m=5e-4, free_motion=(2e-3, 2e-2)),
 }
 
 
@@ -113,6 +120,13 @@ def check_pick(step: dict, spec: dict, exp: Expected, file: str) -> None:
     assert t["via_point_position_error_m"] <= _bound(exp.via_point_error_m, "via_point_error_m", file), t
 
 
+def check_free_motion(step: dict, exp: Expected, file: str) -> None:
+    """Free-motion tracking of the jerk-limited execution reference (impactctl.sim.reference)."""
+    t = step["tracking"]
+    e_q, e_qd = _bound(exp.free_motion, "free_motion", file)
+    assert t["free_motion_position_error_rad"] <= e_q and t["free_motion_velocity_error_rad_s"] <= e_qd, t
+
+
 CHECKS = {"toss": check_toss, "box": check_box, "grab": check_grab, "move": check_move, "pick": check_pick}
 
 
@@ -136,3 +150,4 @@ def test_task_file_runs_with_its_documented_outcomes(name: str, tmp_path: Path, 
     for step, spec in zip(rep["steps"], doc["steps"], strict=True):
         assert step["status"] == "ok", step["message"]
         CHECKS[step["skill"]](step, spec, exp, name)
+        check_free_motion(step, exp, name)

@@ -30,7 +30,7 @@ STEP_KEYS = {"index", "skill", "robots", "status", "message", "via_points", "tra
              "lower_bound_s", "tracking", "outcome", "warnings"}
 VIA_KEYS = {"robot", "time_s", "q", "qd", "event"}
 TRACK_KEYS = {"max_position_error_rad", "max_velocity_error_rad_s", "via_point_position_error_m",
-              "via_point_velocity_error_m_s"}
+              "via_point_velocity_error_m_s", "free_motion_position_error_rad", "free_motion_velocity_error_rad_s"}
 Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 
 

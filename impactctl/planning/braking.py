@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from impactctl.budget import ACCELERATION_SHARE
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.types import JointState
 
 __all__ = ["BRAKE_FRACTION", "braking_stop", "braking_trajectory"]
 
-#: The braking leg decelerates at this fraction of the joint acceleration limits (the planner's own share).
-BRAKE_FRACTION = 0.9
+#: The braking leg's default fraction of the joint acceleration limits: the one acceleration budget
+#: (impactctl.budget; a task's ``planner.acceleration_fraction`` replaces it where the task is known).
+BRAKE_FRACTION = ACCELERATION_SHARE
 
 
 def braking_trajectory(state: JointState, a_max: np.ndarray) -> Trajectory:

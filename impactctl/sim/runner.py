@@ -37,6 +37,7 @@ import numpy as np
 
 from impactctl.errors import SimulationError
 from impactctl.plan_types import SequencePlan, TimedEvent
+from impactctl.sim.free_motion import free_motion_mask
 from impactctl.sim.outcomes import (
     AttachOffset,
     Divergence,
@@ -47,6 +48,7 @@ from impactctl.sim.outcomes import (
     TrackingStats,
     WorldView,
 )
+from impactctl.sim.reference import execution_reference
 from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world
 from impactctl.skills import registry
@@ -62,6 +64,9 @@ ATTACH_SNAP_M = 0.005
 ATTACH_SNAP_RAD = 0.05
 #: Skip OSQP on ticks where q̈_d already meets every constraint (exact; see Tracker.skip_unconstrained).
 SKIP_UNCONSTRAINED = True
+#: Track the jerk-limited execution reference (impactctl.sim.reference) instead of the plan's own
+#: bang-bang accelerations (False: the plan as it is, for comparisons; benchmarks/tracking.py).
+EXECUTION_REFERENCE = True
 
 
 def _as_T(value: Any) -> np.ndarray:
@@ -123,7 +128,8 @@ class _Run:
         self.dt = world.dt
         self.names = list(plan.arm_names)
         self.tracker = build_tracker(tracked_arms(cell, self.names), kp=task.controller.kp, kd=task.controller.kd,
-                                     dt=self.dt, skip_unconstrained=SKIP_UNCONSTRAINED)
+                                     dt=self.dt, braking_fraction=task.planner.acceleration_fraction,
+                                     skip_unconstrained=SKIP_UNCONSTRAINED)
         self.sl = {a: self.tracker.arm_slice(a) for a in self.names}
         self.n = self.tracker.n
         self.squeeze: dict[str, tuple[str, float, np.ndarray]] = {}  # arm -> (object, F [N], n in object frame)
@@ -303,7 +309,7 @@ class _Run:
             qdd_ref[sl[a]] = qdd0
         tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
         arms = {a: self.cell.arms[a] for a in names}
-        refs = _References(plan, sl)
+        refs = execution_reference(plan, names, tracker.limits, dt) if EXECUTION_REFERENCE else _References(plan, sl)
         stopped: Divergence | None = None
         qp_solves = 0
         k = 0
@@ -392,6 +398,7 @@ class _Run:
                  stopped: Divergence | None) -> SimResult:
         dt = self.dt
         steps = []
+        free = free_motion_mask(self.plan.events, self.sl, ticks, self.n, dt)
         for st in self.plan.steps:
             if stopped is not None and st.index > stopped.step_index:
                 break  # not executed
@@ -402,8 +409,11 @@ class _Run:
             eq = float(np.abs(e_q[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
             eqd = float(np.abs(e_qd[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
             vias = self.via_err.get(st.index, [])
+            fm = free[i0:i1][:, cols] if i1 > i0 else np.zeros((0, cols.size), dtype=bool)
             tracking = TrackingStats(eq, eqd, max((v[0] for v in vias), default=None),
-                                     max((v[1] for v in vias), default=None))
+                                     max((v[1] for v in vias), default=None),
+                                     float(np.abs(e_q[i0:i1][:, cols])[fm].max()) if fm.any() else None,
+                                     float(np.abs(e_qd[i0:i1][:, cols])[fm].max()) if fm.any() else None)
             mon = self.monitors.get(st.index)
             steps.append(StepResult(index=st.index, skill=st.skill, robots=tuple(st.robots), tracking=tracking,
                                     measured=None if mon is None else mon.result(),

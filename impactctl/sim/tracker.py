@@ -16,8 +16,11 @@ The per-joint box bounds (all in [rad/s²]) are, with dt the tick and q₁ = q +
   * velocity (one step ahead, with room to ramp q̈ back to 0 at the jerk limit):
     q̈ dt + q̈²/(2 j_max) ≤ v_max − q̇ (for q̈ > 0; mirrored), which implies q̇ + q̈ dt ≤ v_max;
   * position (one step ahead): q_min ≤ q + q̇ dt + ½ q̈ dt² ≤ q_max, and the braking-distance margin
-    q̇ + q̈ dt ≤ sqrt(2 a_brake (q_max − q₁)) (mirrored at q_min), a_brake = ``braking_fraction`` · a_max,
-    so the arm can always still stop inside the limits;
+    q̇ + q̈ dt ≤ −a_brake τ + sqrt((a_brake τ)² + 2 a_brake (q_max − q₁)) (mirrored at q_min): the joint can
+    stop within the distance left at a_brake after τ = (a_max + a_brake) / j_max, the time the jerk limit
+    needs to turn q̈ from +a_max to −a_brake (τ = 0 without a jerk limit); a_brake = ``braking_fraction`` · a_max,
+    so the arm can always still stop inside the limits; ``braking_fraction`` is the plans' share of the
+    acceleration limits (:mod:`impactctl.budget`): with less, the QP would brake before the plan does;
   * jerk: |q̈ − q̈_prev| ≤ j_max dt (q̈_prev: the previous tick's solution).
 Acceleration and jerk bound the *command* and are hard. The position and velocity bounds depend on the
 measured state; when the state is already beyond what the command limits can recover (a velocity jump at
@@ -39,6 +42,7 @@ import numpy.typing as npt
 import pinocchio as pin
 import scipy.sparse as sp
 
+from impactctl.budget import ACCELERATION_SHARE
 from impactctl.errors import TrackingError
 from impactctl.types import JointLimits
 
@@ -146,6 +150,11 @@ class Tracker:
         self._v2 = np.concatenate((lim.v_max, lim.v_max))
         self._a2 = np.concatenate((self.a_max, self.a_max))
         self._two_ab2 = 2.0 * braking_fraction * self._a2
+        # jerk-aware braking: turning q̈ from +a_max to −a_brake takes τ = (a_max + a_brake) / j_max, during
+        # which the joint keeps moving; the braking curve is v ≤ −a_b τ + √((a_b τ)² + 2 a_b d)
+        ab = braking_fraction * self.a_max
+        tau = np.zeros_like(ab) if lim.j_max is None else (self.a_max + ab) / np.asarray(lim.j_max, dtype=float)
+        self._ab_tau2 = np.concatenate((ab * tau, ab * tau))
         self._two_over_dt2 = 2.0 / dt**2
         self._j2 = None if lim.j_max is None else np.concatenate((lim.j_max, lim.j_max)).astype(float)
         self._inv_dt = 1.0 / dt
@@ -247,8 +256,9 @@ class Tracker:
         q1 = q + qd * dt
         d_hi = lim.q_max - q1
         d_lo = q1 - lim.q_min
-        p_hi = np.minimum(2.0 * d_hi / dt**2, (np.sqrt(2.0 * ab * np.maximum(d_hi, 0.0)) - qd) / dt)
-        p_lo = np.maximum(-2.0 * d_lo / dt**2, (-np.sqrt(2.0 * ab * np.maximum(d_lo, 0.0)) - qd) / dt)
+        c = self._ab_tau2[:self.n]
+        p_hi = np.minimum(2.0 * d_hi / dt**2, (np.sqrt(c * c + 2.0 * ab * np.maximum(d_hi, 0.0)) - c - qd) / dt)
+        p_lo = np.maximum(-2.0 * d_lo / dt**2, (c - np.sqrt(c * c + 2.0 * ab * np.maximum(d_lo, 0.0)) - qd) / dt)
         v_hi, v_lo = (lim.v_max - qd) / dt, (-lim.v_max - qd) / dt
         if lim.j_max is not None:
             j = lim.j_max
@@ -266,7 +276,9 @@ class Tracker:
         u = np.concatenate((q, -q))
         vel = np.concatenate((qd, -qd))
         d = self._lim_up2 - (u + vel * self.dt)  # distance to the limit after drifting one tick
-        pos = np.minimum(self._two_over_dt2 * d, (np.sqrt(self._two_ab2 * np.maximum(d, 0.0)) - vel) * self._inv_dt)
+        c = self._ab_tau2
+        v_stop = np.sqrt(c * c + self._two_ab2 * np.maximum(d, 0.0)) - c
+        pos = np.minimum(self._two_over_dt2 * d, (v_stop - vel) * self._inv_dt)
         head = self._v2 - vel
         vbound = head * self._inv_dt
         if self._j2 is not None:  # jerk-aware: x dt + x²/(2 j) <= headroom, room to ramp q̈ back to 0
@@ -402,7 +414,7 @@ class Tracker:
 
 def build_tracker(arms: Sequence[TrackedArm] | TrackedArm, *, kp: float | Sequence[float] | np.ndarray = 400.0,
                   kd: float | Sequence[float] | np.ndarray = 40.0, dt: float = 1e-3,
-                  braking_fraction: float = 0.5, skip_unconstrained: bool = False,
+                  braking_fraction: float = ACCELERATION_SHARE, skip_unconstrained: bool = False,
                   eps: float = 1e-6) -> Tracker:
     """Set up the tracking QP once (OSQP ``setup``, ≈ 1 ms).
 
@@ -411,7 +423,9 @@ def build_tracker(arms: Sequence[TrackedArm] | TrackedArm, *, kp: float | Sequen
         kp: Stiffness K_s [1/s²], scalar or per stacked joint.
         kd: Damping K_d [1/s], scalar or per stacked joint.
         dt: Control period [s].
-        braking_fraction: a_brake / a_max in (0, 1] for the position constraint's braking margin.
+        braking_fraction: a_brake / a_max in (0, 1] for the position constraint's braking margin: the
+            plans' own share of the acceleration limits (``planner.acceleration_fraction``, the runner
+            passes it; :mod:`impactctl.budget`), so a plan braking at it towards a limit is followed.
         skip_unconstrained: Skip OSQP when q̈_d is feasible (exact, faster). Default False.
         eps: OSQP absolute and relative tolerance.
     """

@@ -61,18 +61,24 @@ class OutcomeFields:
 @dataclass(frozen=True)
 class TrackingStats:
     """Tracking quality of one step (its arms, over its time window) [rad, rad/s, m, m/s]; the via-point
-    errors are None when the step has no via-point."""
+    errors are None when the step has no via-point, the free-motion errors (the same maxima over the ticks
+    where the arms touch nothing but a suction-held object, :mod:`impactctl.sim.free_motion`) None when
+    the step has no such tick."""
 
     max_position_error_rad: float
     max_velocity_error_rad_s: float
     via_point_position_error_m: float | None
     via_point_velocity_error_m_s: float | None
+    free_motion_position_error_rad: float | None = None
+    free_motion_velocity_error_rad_s: float | None = None
 
     def to_dict(self) -> dict[str, float | None]:
         return {"max_position_error_rad": self.max_position_error_rad,
                 "max_velocity_error_rad_s": self.max_velocity_error_rad_s,
                 "via_point_position_error_m": self.via_point_position_error_m,
-                "via_point_velocity_error_m_s": self.via_point_velocity_error_m_s}
+                "via_point_velocity_error_m_s": self.via_point_velocity_error_m_s,
+                "free_motion_position_error_rad": self.free_motion_position_error_rad,
+                "free_motion_velocity_error_rad_s": self.free_motion_velocity_error_rad_s}
 
 
 #: Largest tool position error at a via-point of a reaching skill (move, pick) for the step to count as

@@ -19,7 +19,6 @@ import numpy as np
 
 from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.planning.braking import BRAKE_FRACTION
 from impactctl.scene import placement_problems
 from impactctl.skills import toss_nlp, toss_outcome
 from impactctl.skills.ballistics import G, ballistic_state
@@ -230,7 +229,7 @@ class TossSkill(Skill[TossStep]):
             scenery = list(held.fixtures) + list(held._free)
         else:  # the same fixture boxes as the planner and the simulation (impactctl.scene)
             scenery = list(fixture_geometries(ctx.task.fixtures))
-        a_brake = BRAKE_FRACTION * arm.limits.a_max
+        a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max  # the sequencer's braking leg
         return ReleaseClearance(arm, names[0], held, free, scenery, scene.ground_height(ctx.task.fixtures),
                                 np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,
                                 float(step.target.position[2]))

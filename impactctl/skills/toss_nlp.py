@@ -60,9 +60,9 @@ DUAL_QD_FRACTION = 0.5
 N_RK4 = 10  # RK4 steps of eq. 10 inside the NLP
 MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the others are abandoned)
 
-#: Braking room of a release state: it can stop at this fraction of the acceleration limits (the 1 kHz
-#: tracker's braking curve, impactctl.sim.tracker ``braking_fraction``; stricter than
-#: impactctl.planning.braking.BRAKE_FRACTION).
+#: Braking room of a release state: it can stop at this fraction of the acceleration limits (stricter than
+#: the one acceleration budget, impactctl.budget, at which the braking leg stops and the tracker's braking
+#: margin lets it).
 ROOM_FRACTION = 0.5
 SIGMA_T = 0.005  # [s] release-time error of the default throw's sensitivity S
 SIGMA_V = 0.05  # [m/s] per-axis release-velocity error of S

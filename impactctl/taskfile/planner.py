@@ -18,6 +18,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator, model_validator
 
+from impactctl.budget import ACCELERATION_SHARE
 from impactctl.errors import PlanningError
 from impactctl.planning.options import PlannerOptions as LibraryPlannerOptions
 
@@ -94,16 +95,19 @@ class PlannerOptions(_LibrarySection):  # type: ignore[misc,valid-type]
     Attributes:
         seed: Seed of the planner's random generator (same seed ⇒ same plan).
         ik_solutions: Number of IK solutions tried per task-space via-point (1 to 64).
-        acceleration_fraction: Fraction of the joint acceleration limits the planner may use; the rest
-            is headroom for the tracking controller (which enforces the full limits).
+        acceleration_fraction: The one acceleration budget (:mod:`impactctl.budget`): the fraction of
+            the joint acceleration limits the planner and the braking leg after a release use, the
+            tracker's braking margin assumes, and of the jerk limits the execution reference uses; the
+            rest is headroom for the tracking controller (which enforces the full limits).
     """
 
     seed: int = Field(0, ge=0, description="Seed of the planner's random generator (same seed ⇒ same plan).")
     ik_solutions: int = Field(4, ge=1, le=64, description="Number of IK solutions tried per task-space via-point "
                                                            "(1 to 64).")
-    acceleration_fraction: float = Field(0.9, gt=0, le=1, description=(
-        "Fraction of the joint acceleration limits the planner may use; the rest is headroom for the tracking "
-        "controller."))
+    acceleration_fraction: float = Field(ACCELERATION_SHARE, gt=0, le=1, description=(
+        "Fraction of the joint acceleration limits that plans use (the planner, the braking leg after a release) "
+        "and that the tracker's braking margin assumes, and of the jerk limits the execution reference uses; "
+        "the rest is headroom for the tracking controller."))
 
     @model_validator(mode="after")
     def _consistent(self) -> PlannerOptions:

@@ -78,7 +78,9 @@ def test_run_exits_0_and_the_toss_lands_within_tolerance(toss_run):
     pick, toss = doc["steps"]
     assert (pick["skill"], toss["skill"]) == ("pick", "toss")
     out = toss["outcome"]
-    assert out["landing_error_m"] <= 1e-3  # measured 0.27 mm (the step's tolerance_m: 0.02 m, the default)
+    # measured 1.8 mm (the step's tolerance_m: 0.02 m, the default); 0.27 mm when the tracker followed the
+    # bang-bang plan itself, whose lag at the release happened to cancel (docs/benchmarks.md, "Tracking")
+    assert out["landing_error_m"] <= 4e-3
     speed = sum(v * v for v in out["landing_velocity"]) ** 0.5
     want = sum(v * v for v in out["desired_landing_velocity"]) ** 0.5
     assert abs(speed - want) / want <= 0.005  # measured 0.18 % (the step's speed_tolerance: 5 %)

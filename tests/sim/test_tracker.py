@@ -195,3 +195,42 @@ def test_feed_forward_of_the_wrong_length_is_a_tracking_error(arm):
     with pytest.raises(TrackingError, match="tau_ff has 3 entries, expected 7") as info:
         tr.step(4, q, np.zeros(7), q, np.zeros(7), np.zeros(7), np.zeros(3))
     assert info.value.constraint == "input" and info.value.tick == 4
+
+
+def _brake_towards_q_max(arm, braking_fraction: float) -> float:
+    """Largest |e_q| of joint 1 tracking a plan that brakes at the plans' share of a_max (0.9) from 2 rad/s
+    to rest 0.02 rad inside q_max (the shape of a toss's braking leg near a limit)."""
+    share = 0.9
+    lim = arm.limits
+    a_b = share * lim.a_max[0]
+    v0, stop = 2.0, lim.q_max[0] - 0.02
+    q0 = stop - v0**2 / (2.0 * a_b)
+    t_stop = v0 / a_b
+    tr = _tracker(arm, braking_fraction=braking_fraction)
+    q, qd = arm.home.copy(), np.zeros(7)
+    q[0], qd[0] = q0, v0
+    tr.reset(np.r_[-a_b, np.zeros(6)])
+    worst = 0.0
+    for k in range(int(0.4 / DT)):
+        t = min(k * DT, t_stop)
+        q_ref, qd_ref, qdd_ref = arm.home.copy(), np.zeros(7), np.zeros(7)
+        q_ref[0], qd_ref[0] = q0 + v0 * t - 0.5 * a_b * t**2, v0 - a_b * t
+        qdd_ref[0] = -a_b if k * DT < t_stop else 0.0
+        worst = max(worst, abs(q[0] - q_ref[0]))
+        out = tr.step(k, q, qd, q_ref, qd_ref, qdd_ref)
+        q, qd = q + qd * DT + 0.5 * out.qdd * DT**2, qd + out.qdd * DT
+        assert q[0] <= lim.q_max[0] + 1e-9
+    return worst
+
+
+def test_braking_margin_at_the_plans_share_follows_a_plan_braking_near_a_limit(arm):
+    """One acceleration budget: the default braking margin is the plans' share of a_max (impactctl.budget),
+    so a plan braking at 0.9 a_max towards a limit is followed; a margin at half of a_max brakes early."""
+    from impactctl.budget import ACCELERATION_SHARE
+
+    assert _tracker(arm).braking_fraction == ACCELERATION_SHARE
+    followed = _brake_towards_q_max(arm, ACCELERATION_SHARE)
+    early = _brake_towards_q_max(arm, 0.5)
+    print(f"braking leg near q_max: |e_q| {followed:.2e} rad (margin {ACCELERATION_SHARE}), {early:.2e} rad (0.5)")
+    assert followed <= 1e-3  # measured 3.3e-4 rad: the lag after the plan's own stop (its acceleration step)
+    assert early >= 5 * followed  # measured 4.7e-3 rad

@@ -1,0 +1,103 @@
+"""The execution reference (impactctl.sim.reference) and the free-motion ticks (impactctl.sim.free_motion),
+on hand-built bang-bang plans, without PyBullet."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from simkit import simple_plan
+
+from impactctl.budget import ACCELERATION_SHARE
+from impactctl.errors import TrackingError
+from impactctl.plan_types import TimedEvent, ViaPointRecord
+from impactctl.sim.free_motion import ATTACH_SETTLE_S, CONTACT_RECOVERY_S, free_motion_mask
+from impactctl.sim.reference import execution_reference, smoothing_window
+from impactctl.steering import dimit
+from impactctl.steering.trajectory import Trajectory
+from impactctl.types import JointState
+
+DT = 1e-3
+
+
+def _bang_bang(cell):
+    """home → via (passed at speed) → goal at rest, DIMIT at the plans' share of a_max; the via time [s]."""
+    arm = cell.arms["panda"]
+    lim = replace(arm.limits, a_max=ACCELERATION_SHARE * arm.limits.a_max)
+    q0 = arm.home
+    via = JointState(q0 + np.array([0.5, -0.3, 0.4, 0.3, -0.5, 0.4, 0.6]),
+                     np.array([0.8, -0.4, 0.5, 0.5, -0.6, 0.7, 1.0]))
+    goal = JointState(q0 + np.array([0.9, -0.4, 0.8, 0.5, -0.9, 0.9, 1.2]))
+    s1 = dimit.steer(JointState(q0), via, lim)
+    s2 = dimit.steer(via, goal, lim)
+    assert s1 is not None and s2 is not None
+    t_via = s1.duration
+    record = ViaPointRecord("panda", t_via, tuple(via.q), tuple(via.qd), "release")
+    plan = simple_plan(cell, {"panda": Trajectory((s1, s2))}, via_points=[record])
+    return plan, t_via, via
+
+
+def test_the_reference_is_jerk_limited_within_the_acceleration_limits(panda_cell):
+    plan, _, _ = _bang_bang(panda_cell)
+    lim = panda_cell.arms["panda"].limits
+    ref = execution_reference(plan, ["panda"], lim, DT)
+    assert (ref.window_ticks == smoothing_window(lim, DT)).all() and (ref.window_ticks == 5).all()
+    jerk = np.abs(np.diff(ref.qdd[:-1], axis=0)).max(axis=0) / DT
+    assert np.all(jerk <= lim.j_max + 1e-6)  # the plan steps by up to 2 x 0.9 a_max within one instant
+    assert np.all(np.abs(ref.qdd).max(axis=0) <= lim.a_max)
+    assert np.all(np.abs(ref.qd).max(axis=0) <= lim.v_max + 1e-9)  # the plan rides v_max (joint 1)
+    # consistent: constant acceleration per tick, integrated exactly
+    assert np.allclose(ref.qd[1:], ref.qd[:-1] + ref.qdd[:-1] * DT, atol=1e-12)
+    assert np.allclose(ref.q[1:], ref.q[:-1] + ref.qd[:-1] * DT + 0.5 * ref.qdd[:-1] * DT**2, atol=1e-12)
+
+
+def test_the_reference_passes_the_via_point_and_ends_at_the_plans_end(panda_cell):
+    plan, t_via, via = _bang_bang(panda_cell)
+    ref = execution_reference(plan, ["panda"], panda_cell.arms["panda"].limits, DT)
+    k = ref.tick(t_via)
+    q_plan, qd_plan, _ = plan.reference("panda", k * DT)
+    assert np.abs(ref.q[k] - q_plan).max() <= 1e-9 and np.abs(ref.qd[k] - qd_plan).max() <= 1e-9
+    q_end, _, _ = plan.reference("panda", plan.duration_s)
+    assert np.abs(ref.q[-1] - q_end).max() <= 1e-9 and np.abs(ref.qd[-1]).max() <= 1e-9
+    # between via-points it stays next to the plan (the centred ramps and their anchoring corrections)
+    t = np.arange(ref.q.shape[0] - 1) * DT
+    far = max(np.abs(ref.q[i] - plan.reference("panda", float(ti))[0]).max() for i, ti in enumerate(t))
+    assert far <= 1e-3
+    q_ref, qd_ref, qdd_ref = np.zeros(7), np.ones(7), np.ones(7)
+    ref.fill(plan.duration_s + 1.0, q_ref, qd_ref, qdd_ref)  # after the end: the end state, at rest
+    assert np.allclose(q_ref, ref.q[-1]) and np.abs(qd_ref).max() <= 1e-9 and not qdd_ref.any()
+
+
+def test_a_non_finite_plan_is_a_tracking_error_naming_the_tick(panda_cell):
+    plan, _, _ = _bang_bang(panda_cell)
+
+    class Broken:
+        duration = plan.pieces["panda"][0].trajectory.duration
+
+        def at_time(self, t: float) -> tuple[np.ndarray, ...]:
+            q, qd, qdd = plan.pieces["panda"][0].trajectory.at_time(t)
+            return q, (qd * np.nan if t > 0.1 else qd), qdd
+
+    broken = simple_plan(panda_cell, {"panda": Broken()})
+    with pytest.raises(TrackingError) as info:
+        execution_reference(broken, ["panda"], panda_cell.arms["panda"].limits, DT)
+    assert info.value.tick == 101 and info.value.constraint == "input"
+
+
+def test_free_motion_excludes_contacts_and_keeps_suction_carries():
+    sl = {"left": slice(0, 7), "right": slice(7, 14)}
+    events = [TimedEvent(0.5, "impact", ("right",), "box", 0),
+              TimedEvent(1.0, "contact", ("left", "right"), "parcel", 1),
+              TimedEvent(1.5, "release", ("left", "right"), "parcel", 2),
+              TimedEvent(2.5, "attach", ("left",), "small", 3),
+              TimedEvent(3.0, "release", ("left",), "small", 4)]
+    mask = free_motion_mask(events, sl, 4000, 14, DT)
+    left, right = mask[:, 0], mask[:, 7]
+    assert mask[:, :7].all(axis=1).tolist() == left.tolist() and mask[:, 7:].all(axis=1).tolist() == right.tolist()
+    assert left[499] and left[600] and not right[500] and not right[int((0.5 + CONTACT_RECOVERY_S) * 1e3)]
+    assert right[int((0.5 + CONTACT_RECOVERY_S) * 1e3) + 2] and right[999]
+    end = int((1.5 + CONTACT_RECOVERY_S) * 1e3)
+    assert not left[1000:end + 1].any() and not right[1000:end + 1].any() and left[end + 2] and right[end + 2]
+    attach_end = int((2.5 + ATTACH_SETTLE_S) * 1e3)
+    assert not left[2500:attach_end + 1].any() and left[attach_end + 2:].all()  # the carry and the release

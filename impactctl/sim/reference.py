@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -139,29 +140,46 @@ def _box_split(a: np.ndarray, w: int, tail: int, cuts: list[int]) -> np.ndarray:
     return np.concatenate(pieces + [_box(a[bounds[-2]:], w, tail)])
 
 
+def _piece_at(tr: Any, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, qd, qdd) of a piece's trajectory at the local times ``local`` (rows): one vectorised call when
+    the trajectory takes arrays (:class:`~impactctl.steering.trajectory.Trajectory`), else one per time."""
+    try:
+        q, qd, qdd = (np.asarray(x, dtype=float) for x in tr.at_time(local))
+        if q.shape[0] == local.size and q.ndim == 2:
+            return q, qd, qdd
+    except (TypeError, ValueError):
+        pass
+    rows = [tuple(np.asarray(x, dtype=float) for x in tr.at_time(float(t))) for t in local]
+    return tuple(np.array([r[i] for r in rows]) for i in range(3))  # type: ignore[return-value]
+
+
 def _sample(plan: SequencePlan, arm: str, rows: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``arm``'s plan position, velocity, acceleration at t_k = k dt, k < ``rows`` (the piece of t_k is the first one
-    ending at or after it, as :meth:`SequencePlan.reference`; after the end, its end state at rest)."""
+    """``arm``'s plan position, velocity, acceleration at t_k = k dt, k < ``rows`` (the piece of t_k is the
+    first one ending at or after it, as :meth:`SequencePlan.reference`; after the end, its end state)."""
     dof = plan.dof[arm]
     Q, V, A = np.empty((rows, dof)), np.zeros((rows, dof)), np.zeros((rows, dof))
-    k = 0
-    for piece in plan.pieces[arm]:
-        i = piece.robots.index(arm)
-        lo = sum(plan.dof[r] for r in piece.robots[:i])
-        tr = piece.trajectory
-        dur = float(tr.duration)
-        while k < rows and (k * dt <= piece.t1_s or piece is plan.pieces[arm][-1]):
-            if k * dt > plan.duration_s:
-                break
-            q, qd, qdd = tr.at_time(min(max(k * dt - piece.t0_s, 0.0), dur))  # one time: any Trajectory-like
-            Q[k], V[k], A[k] = np.asarray(q)[lo:lo + dof], np.asarray(qd)[lo:lo + dof], np.asarray(qdd)[lo:lo + dof]
-            if not (np.isfinite(Q[k]).all() and np.isfinite(V[k]).all() and np.isfinite(A[k]).all()):
-                raise TrackingError(f"tick {k}: the reference of {arm} at t = {k * dt:.3f} s is not finite",
-                                    tick=k, constraint="input", hint="the planned trajectory became NaN/inf")
-            k += 1
-    if k < rows:  # after the end: its end state (a plan ends at rest; a hand-made one may not)
-        q_end, v_end, _ = plan.reference(arm, plan.duration_s)
-        Q[k:], V[k:] = q_end, v_end
+    t = np.arange(rows) * dt
+    inside = t <= plan.duration_s
+    pieces = plan.pieces[arm]
+    ends = np.array([p.t1_s for p in pieces])
+    which = np.minimum(np.searchsorted(ends, t, side="left"), len(pieces) - 1)
+    for i, piece in enumerate(pieces):
+        idx = np.flatnonzero(inside & (which == i))
+        if idx.size == 0:
+            continue
+        j = piece.robots.index(arm)
+        lo = sum(plan.dof[r] for r in piece.robots[:j])
+        local = np.clip(t[idx] - piece.t0_s, 0.0, float(piece.trajectory.duration))
+        q, qd, qdd = _piece_at(piece.trajectory, local)
+        Q[idx], V[idx], A[idx] = q[:, lo:lo + dof], qd[:, lo:lo + dof], qdd[:, lo:lo + dof]
+    bad = ~(np.isfinite(Q[inside]).all(axis=1) & np.isfinite(V[inside]).all(axis=1)
+            & np.isfinite(A[inside]).all(axis=1))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise TrackingError(f"tick {k}: the reference of {arm} at t = {k * dt:.3f} s is not finite", tick=k,
+                            constraint="input", hint="the planned trajectory became NaN/inf")
+    q_end, v_end, _ = plan.reference(arm, plan.duration_s)  # after the end: its end state (a plan ends at
+    Q[~inside], V[~inside], A[~inside] = q_end, v_end, 0.0  # rest; a hand-made one may not)
     return Q, V, A
 
 

@@ -177,15 +177,18 @@ class DivergenceGuard:
 
     def check(self, t: float, e_q: np.ndarray) -> Divergence | None:
         """A :class:`Divergence` when a bound is exceeded at time ``t`` [s] (``e_q``: joint errors [rad])."""
-        j = int(np.argmax(np.abs(e_q)))
-        if abs(float(e_q[j])) > self.max_error_rad:
+        if float(np.abs(e_q).max(initial=0.0)) > self.max_error_rad:
+            j = int(np.argmax(np.abs(e_q)))
             return self._stop(t, f"tracking error |e_q| of {self.joint_names[j]} = {abs(float(e_q[j])):.3f} rad "
                                  f"> {self.max_error_rad} rad")
-        for name in self.world.objects:
-            v, _ = self.world.object_velocity(name)
-            speed = float(np.linalg.norm(v))
-            if speed > self.max_speed:
-                return self._stop(t, f"{name} moves at {speed:.1f} m/s > {self.max_speed} m/s")
+        speed, name = self.world.fastest_object()
+        if speed > self.max_speed:
+            return self._stop(t, f"{name} moves at {speed:.1f} m/s > {self.max_speed} m/s")
+        # no pair of bodies can press harder than all contact points together: the pairs are only summed
+        # (and named) when the total exceeds the bound
+        if self.world.total_contact_force() <= self.max_force:
+            self._pressed_since = None
+            return None
         force, a, b = self.world.largest_contact_force()
         if force <= self.max_force:
             self._pressed_since = None

@@ -53,6 +53,7 @@ from impactctl.skills import registry
 from impactctl.skills.lifecycle import Monitor, MonitorContext, SimEvent
 from impactctl.skills.payloads import AttachData, ContactData, release_delay_s
 from impactctl.spatial import matrix_from_quat, pose_matrix, se3_to_matrix
+from impactctl.steering.trajectory import Trajectory
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
 TAIL_MARGIN_S = 1.0
@@ -62,6 +63,8 @@ ATTACH_SNAP_M = 0.005
 ATTACH_SNAP_RAD = 0.05
 #: Skip OSQP on ticks where q̈_d already meets every constraint (exact; see Tracker.skip_unconstrained).
 SKIP_UNCONSTRAINED = True
+#: Ticks of reference evaluated at once (vectorised per piece; 3 x 256 x n floats).
+REFERENCE_BLOCK = 256
 
 
 def _as_T(value: Any) -> np.ndarray:
@@ -72,18 +75,18 @@ def _as_T(value: Any) -> np.ndarray:
 
 
 class _References:
-    """Every arm's reference at a tick, evaluating each (stacked) piece once per tick.
+    """Every arm's reference at tick k (t = k dt), evaluated ``REFERENCE_BLOCK`` ticks at a time.
 
     Same values as :meth:`SequencePlan.reference` (time clamped to [0, duration], first piece whose end is
-    at or after t, zero acceleration once the plan is over), for non-decreasing t: each arm keeps its
-    current piece index instead of searching.
+    at or after t, zero acceleration once the plan is over), bit for bit the values a per-tick evaluation
+    gives: a block evaluates each (stacked) piece once, vectorised over its ticks, instead of one
+    polynomial evaluation per arm and tick.
     """
 
-    def __init__(self, plan: SequencePlan, slices: dict[str, slice]) -> None:
-        self.plan = plan
+    def __init__(self, plan: SequencePlan, slices: dict[str, slice], dt: float, n: int) -> None:
+        self.plan, self.slices, self.dt = plan, slices, dt
         self.names = list(plan.arm_names)
-        self.slices = slices
-        self.idx = {a: 0 for a in self.names}
+        self.ends = {a: np.array([p.t1_s for p in plan.pieces[a]]) for a in self.names}
         self.local: dict[str, list[slice]] = {}
         for a in self.names:
             rows = []
@@ -92,27 +95,36 @@ class _References:
                 start = sum(plan.dof[r] for r in piece.robots[:i])
                 rows.append(slice(start, start + plan.dof[a]))
             self.local[a] = rows
+        self.k0 = self.k1 = 0
+        self.q, self.qd, self.qdd = (np.zeros((REFERENCE_BLOCK, n)) for _ in range(3))
 
-    def fill(self, t: float, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> None:
-        after_end = t >= self.plan.duration_s  # holding the end state: zero acceleration
-        t = min(max(t, 0.0), self.plan.duration_s)
-        cache: dict[int, tuple] = {}
+    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_ref, qd_ref, qdd_ref) at tick ``k`` [rad, rad/s, rad/s²]: read-only rows of the current block."""
+        if not self.k0 <= k < self.k1:
+            self._evaluate(k)
+        j = k - self.k0
+        return self.q[j], self.qd[j], self.qdd[j]
+
+    def _evaluate(self, k0: int) -> None:
+        plan = self.plan
+        t = np.arange(k0, k0 + REFERENCE_BLOCK) * self.dt
+        after_end = t >= plan.duration_s  # holding the end state: zero acceleration
+        t = np.minimum(np.maximum(t, 0.0), plan.duration_s)
         for a in self.names:
-            pieces = self.plan.pieces[a]
-            i = self.idx[a]
-            while i < len(pieces) - 1 and t > pieces[i].t1_s:
-                i += 1
-            self.idx[a] = i
-            piece = pieces[i]
-            val = cache.get(id(piece))
-            if val is None:
-                tr = piece.trajectory
-                val = tr.at_time(min(max(t - piece.t0_s, 0.0), float(tr.duration)))
-                cache[id(piece)] = val
-            loc, s = self.local[a][i], self.slices[a]
-            q_ref[s], qd_ref[s], qdd_ref[s] = val[0][loc], val[1][loc], val[2][loc]
-            if after_end:
-                qdd_ref[s] = 0.0
+            pieces, s = plan.pieces[a], self.slices[a]
+            idx = np.minimum(np.searchsorted(self.ends[a], t, side="left"), len(pieces) - 1)
+            for i in np.unique(idx):
+                rows = idx == i
+                tr = pieces[i].trajectory
+                local = np.minimum(np.maximum(t[rows] - pieces[i].t0_s, 0.0), float(tr.duration))
+                if isinstance(tr, Trajectory):
+                    q, qd, qdd = tr.at_time(local)
+                else:  # any other reference with a scalar at_time(t) -> (q, qd, qdd)
+                    q, qd, qdd = (np.array(v) for v in zip(*(tr.at_time(float(x)) for x in local), strict=True))
+                loc = self.local[a][i]
+                self.q[rows, s], self.qd[rows, s], self.qdd[rows, s] = q[:, loc], qd[:, loc], qdd[:, loc]
+            self.qdd[after_end, s] = 0.0
+        self.k0, self.k1 = k0, k0 + REFERENCE_BLOCK
 
 
 class _Run:
@@ -295,15 +307,12 @@ class _Run:
         e_qd = np.zeros((cap, n))
         q = np.zeros(n)
         qd = np.zeros(n)
-        q_ref = np.zeros(n)
-        qd_ref = np.zeros(n)
-        qdd_ref = np.zeros(n)
+        qdd0 = np.zeros(n)
         for a in names:
-            _, _, qdd0 = plan.reference(a, 0.0)
-            qdd_ref[sl[a]] = qdd0
-        tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
+            qdd0[sl[a]] = plan.reference(a, 0.0)[2]
+        tracker.reset(np.clip(qdd0, -tracker.a_max, tracker.a_max))
         arms = {a: self.cell.arms[a] for a in names}
-        refs = _References(plan, sl)
+        refs = _References(plan, sl, dt, n)
         stopped: Divergence | None = None
         qp_solves = 0
         k = 0
@@ -322,7 +331,7 @@ class _Run:
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             self.view.set_state(q, qd)
             self._fire(t, q)
-            refs.fill(t, q_ref, qd_ref, qdd_ref)
+            q_ref, qd_ref, qdd_ref = refs.at(k)
             tau_ff = None
             if self.squeeze:
                 tau_ff = np.zeros(n)

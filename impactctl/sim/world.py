@@ -12,8 +12,9 @@
 * Objects: boxes with the task's size, mass, principal inertia (``localInertiaDiagonal``), friction and
   restitution, no damping. Fixtures: static boxes, split by :func:`impactctl.scene.scene_boxes` exactly as
   the planner's collision model splits them (a container is a floor plate plus four walls inside its outer
-  bounding box; pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
-  bottom of the lowest fixture when that is lower (:func:`ground_height`); the planner knows it there too.
+  bounding box; pose = bounding-box centre, as in the task file). Ground: the planner's ground box
+  (:func:`impactctl.scene.ground_box`), its top face at z = 0 or at the bottom of the lowest fixture when
+  that is lower (:func:`ground_height`).
 * Contact combination: Bullet multiplies the two bodies' friction and restitution coefficients, so the
   ground and the fixtures get friction 1 and restitution 1: an object–support contact uses the object's
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
@@ -97,6 +98,7 @@ class SimWorld:
         self.ground_z = 0.0
         self._constraints: dict[str, list[tuple[str, int]]] = {}  # object -> [(arm, constraint id)]
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
+        self._points: tuple | None = None  # the last step's contact points, read once per step
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -157,6 +159,7 @@ class SimWorld:
                                                physicsClientId=self.client)
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
+        self._points = None
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
@@ -194,6 +197,7 @@ class SimWorld:
         for link in (h.last_link, *h.pad_links):
             self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
                                           physicsClientId=self.client)
+        self._points = None
         if enable and (arm, obj) in self._no_collide:
             self._no_collide.remove((arm, obj))
         elif not enable and (arm, obj) not in self._no_collide:
@@ -210,17 +214,39 @@ class SimWorld:
             if not pts:
                 self.set_tool_collision(arm, obj, True)
 
+    def contact_points(self) -> tuple:
+        """PyBullet's contact points of the last step (``getContactPoints()``), fetched once per step."""
+        if self._points is None:
+            self._points = tuple(self.p.getContactPoints(physicsClientId=self.client))
+        return self._points
+
     def tool_contacts(self, arm: str, obj: str) -> int:
         """Number of contact points between the arm's hand/finger links and the object (last step)."""
-        h = self.arms[arm]
-        pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
-        return sum(1 for pt in pts if pt[3] in h.pad_links)
+        h, body = self.arms[arm], self.objects[obj]
+        pads = h.pad_links
+        return sum(1 for pt in self.contact_points()
+                   if (pt[1] == h.body and pt[2] == body and pt[3] in pads)
+                   or (pt[2] == h.body and pt[1] == body and pt[4] in pads))
+
+    def fastest_object(self) -> tuple[float, str]:
+        """(speed [m/s], name) of the fastest moving object; (0, "") without objects."""
+        best, name = 0.0, ""
+        for obj, body in self.objects.items():
+            v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
+            speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            if speed > best:
+                best, name = speed, obj
+        return best, name
+
+    def total_contact_force(self) -> float:
+        """Normal force [N] summed over every contact point of the last step (an upper bound of any pair's)."""
+        return math.fsum(pt[9] for pt in self.contact_points())
 
     def largest_contact_force(self) -> tuple[float, str, str]:
         """(normal force [N] summed over the contact points of the pair of bodies that press hardest on
         each other in the last step, name of one body, name of the other); (0, "", "") without contacts."""
         totals: dict[tuple[int, int], float] = {}
-        for pt in self.p.getContactPoints(physicsClientId=self.client):
+        for pt in self.contact_points():
             key = (min(pt[1], pt[2]), max(pt[1], pt[2]))
             totals[key] = totals.get(key, 0.0) + float(pt[9])
         if not totals:
@@ -234,6 +260,7 @@ class SimWorld:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)
+        self._points = None
 
     def close(self) -> None:
         if self.client >= 0:
@@ -343,10 +370,11 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
     p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
                                 physicsClientId=c)
-    plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
     world.ground_z = ground_height(task)
-    world.ground = p.createMultiBody(0.0, plane, -1, [0.0, 0.0, world.ground_z], [0, 0, 0, 1], physicsClientId=c)
-    p.changeDynamics(world.ground, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
+    # the ground is the planner's ground box (top face at ground_z), not an infinite plane: a plane's AABB
+    # overlaps every link of every arm, so each step ran a narrow-phase test of every link mesh against it
+    gbox = scene.ground_box(world.ground_z)
+    world.ground = _static_box(p, c, gbox.half_extents, gbox.pose, 1.0, [0.9, 0.9, 0.9, 1.0])
 
     colours = {"container": [0.55, 0.45, 0.3, 1.0], "box": [0.7, 0.7, 0.7, 1.0]}
     for box in scene.scene_boxes(task.fixtures):  # the planner's decomposition (containers: floor + walls)

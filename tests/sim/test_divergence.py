@@ -73,6 +73,12 @@ class _World:
     def object_velocity(self, name):
         return self.v, np.zeros(3)
 
+    def fastest_object(self):
+        return float(np.linalg.norm(self.v)), "parcel"
+
+    def total_contact_force(self):
+        return self.force
+
     def largest_contact_force(self):
         return self.force, "parcel", "bin"
 

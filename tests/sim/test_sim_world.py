@@ -111,8 +111,8 @@ def test_resting_box_stays_put(panda_cell):
 
 
 def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_cell):
-    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition) and puts the
-    ground plane at scene.ground_height."""
+    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition) and its ground
+    box, whose top face is at scene.ground_height."""
     fixtures = ("  bin: {kind: container, size: [0.35, 0.3, 0.15], wall: 0.01,\n"
                 "        pose: {position: [0.5, -0.4, -0.1], rpy: [0.0, 0.0, 0.5]}}\n"
                 "  table: {kind: box, size: [0.4, 0.4, 0.02], pose: {position: [0.5, 0.3, -0.01]}}\n")
@@ -127,6 +127,12 @@ def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_c
             pos, quat = world.p.getBasePositionAndOrientation(body, physicsClientId=world.client)
             np.testing.assert_allclose(pose_matrix(pos, quat), box.pose, atol=1e-6)
         assert world.ground_z == pytest.approx(-0.175) == scene.ground_height(task.fixtures)
+        ground = scene.ground_box(world.ground_z)  # the planner's ground box, the same body here
+        shape = world.p.getCollisionShapeData(world.ground, -1, physicsClientId=world.client)[0]
+        assert shape[2] == world.p.GEOM_BOX
+        np.testing.assert_allclose(np.array(shape[3]) / 2, ground.half_extents, atol=1e-12)
+        pos, quat = world.p.getBasePositionAndOrientation(world.ground, physicsClientId=world.client)
+        np.testing.assert_allclose(pose_matrix(pos, quat), ground.pose, atol=1e-9)
 
 
 def test_dual_arm_cell_is_tracked_with_one_stacked_qp(dual_cell):

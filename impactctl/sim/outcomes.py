@@ -28,6 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from impactctl.plan_types import TimedEvent
+from impactctl.sim.settling import FrozenObject
 from impactctl.skills.lifecycle import ArmView, Outcome, TrackingStats
 
 #: Divergence bounds (see the module doc).
@@ -96,6 +97,8 @@ class SimResult:
         qp_solves: Ticks on which OSQP was called (the others were unconstrained).
         cpu_time_s: CPU time of this process during the tick loop [s].
         stopped: Set when the divergence guard stopped the run.
+        frozen: The objects made static once done with, judged and at rest (:mod:`impactctl.sim.settling`),
+            in the order they were frozen.
     """
 
     steps: list[StepResult]
@@ -105,6 +108,7 @@ class SimResult:
     qp_solves: int = 0
     cpu_time_s: float = 0.0
     stopped: Divergence | None = None
+    frozen: tuple[FrozenObject, ...] = ()
 
     @property
     def ticks_per_s(self) -> float:

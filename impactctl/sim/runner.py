@@ -47,6 +47,8 @@ from impactctl.sim.outcomes import (
     TrackingStats,
     WorldView,
 )
+from impactctl.sim.settling import CHECK_EVERY_TICKS as FREEZE_CHECK_TICKS
+from impactctl.sim.settling import SettledFreezer
 from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world
 from impactctl.skills import registry
@@ -159,6 +161,7 @@ class _Run:
                 self.monitors[st.index] = mon
         joint_names = [f"{a} joint {j + 1}" for a in self.names for j in range(self.sl[a].stop - self.sl[a].start)]
         self.guard = DivergenceGuard(world, joint_names, self._step_at)
+        self.freezer = SettledFreezer(self.events, self.monitors)
         self._vias()
         for name, obj in plan.initial.objects.items():
             if obj.held_by:
@@ -363,6 +366,8 @@ class _Run:
                 break
             if world._no_collide and k % 20 == 0:
                 world.restore_collisions(keep=self.pending)
+            if k % FREEZE_CHECK_TICKS == 0:
+                self.freezer.update(k * dt, world, self._busy())
             if self.progress is not None and k % 100 == 0:
                 self.progress(min(1.0, k * dt / max(end_plan, dt)))
         wall = time.perf_counter() - wall0
@@ -372,6 +377,10 @@ class _Run:
         if self.progress is not None:
             self.progress(1.0)
         return self._results(e_q[:k], e_qd[:k], k, wall, qp_solves, stopped)
+
+    def _busy(self) -> set[str]:
+        """Objects an arm holds, squeezes or is about to grasp, or whose tool collisions are still off."""
+        return self.world.tool_objects() | {obj for _, obj in self.pending} | {o for o, _, _ in self.squeeze.values()}
 
     def _monitors_done(self) -> bool:
         return all(m.done for m in self.monitors.values())
@@ -418,7 +427,7 @@ class _Run:
                                     measured=None if mon is None else mon.result(),
                                     attach=self.attach_info.get(st.index)))
         return SimResult(steps=steps, simulated_time_s=ticks * dt, wall_time_s=wall, ticks=ticks, qp_solves=qp_solves,
-                         cpu_time_s=self.cpu_time_s, stopped=stopped)
+                         cpu_time_s=self.cpu_time_s, stopped=stopped, frozen=tuple(self.freezer.frozen))
 
 
 def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,

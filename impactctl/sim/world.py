@@ -99,6 +99,7 @@ class SimWorld:
         self._constraints: dict[str, list[tuple[str, int]]] = {}  # object -> [(arm, constraint id)]
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
         self._points: tuple | None = None  # the last step's contact points, read once per step
+        self.frozen: set[str] = set()  # objects made static (freeze)
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -161,6 +162,17 @@ class SimWorld:
                                  physicsClientId=self.client)
         self._points = None
 
+    def freeze(self, name: str) -> None:
+        """Make object ``name`` static where it is (mass 0, at rest): it still collides, but nothing moves it
+        any more and its contacts with other static bodies are not solved (:mod:`impactctl.sim.settling`)."""
+        if self._constraints.get(name):
+            raise SimulationError(f"cannot freeze {name}: it is held by {', '.join(self.attached(name))}")
+        body = self.objects[name]
+        self.p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
+        self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
+        self.frozen.add(name)
+        self._points = None
+
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
 
@@ -190,6 +202,10 @@ class SimWorld:
 
     def attached(self, obj: str) -> tuple[str, ...]:
         return tuple(a for a, _ in self._constraints.get(obj, []))
+
+    def tool_objects(self) -> set[str]:
+        """Objects held by a suction constraint or whose collisions with a tool are switched off."""
+        return {obj for obj, held in self._constraints.items() if held} | {obj for _, obj in self._no_collide}
 
     def set_tool_collision(self, arm: str, obj: str, enable: bool) -> None:
         """Enable/disable collisions between the arm's last link, hand and fingers and an object."""
@@ -232,6 +248,8 @@ class SimWorld:
         """(speed [m/s], name) of the fastest moving object; (0, "") without objects."""
         best, name = 0.0, ""
         for obj, body in self.objects.items():
+            if obj in self.frozen:
+                continue
             v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
             speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
             if speed > best:

@@ -12,7 +12,9 @@ Each run is one fresh process (``--child``) that runs the real CLI in-process
 (``impactctl.cli.app.main(["run", FILE, "--report", ...])``) after a 1-pair warm-up run (imports, model
 building and solver caches are not growth). It reports, from the run report, the planning time per
 step and the simulation's wall time per simulated second, and, from a sampler thread (every 0.2 s),
-the growth of the resident set (RSS, /proc/self/statm) over the run; a second child per size measures
+the growth of the resident set (RSS, /proc/self/statm) over the run, and this process's CPU time,
+split into the simulation's (every ``run_sequence`` call, world build included) and the rest (mostly
+planning; on a shared machine the CPU columns are the ones to compare); a second child per size measures
 the same run under tracemalloc (Python allocations: growth and peak, and the five source lines whose
 allocations grew most). Time linear in the number of steps means flat per-step columns.
 
@@ -134,6 +136,7 @@ class RunStats:
     simulated_s: float
     wall_s: float
     cpu_s: float
+    sim_cpu_s: float
     rss_start_mb: float
     rss_growth_mb: float
     rss_peak_growth_mb: float
@@ -152,6 +155,16 @@ class RunStats:
     @property
     def cpu_ms_per_step(self) -> float:
         return 1e3 * self.cpu_s / self.steps
+
+    @property
+    def plan_cpu_ms_per_step(self) -> float:
+        """CPU time outside the simulation (validation, planning, judging, the report) per step [ms]."""
+        return 1e3 * (self.cpu_s - self.sim_cpu_s) / self.steps
+
+    @property
+    def sim_cpu_per_sim_s(self) -> float:
+        """CPU time of ``run_sequence`` (world build included) per simulated second."""
+        return self.sim_cpu_s / self.simulated_s
 
 
 def _cli_run(path: Path, report: Path, seed: int) -> int:
@@ -174,6 +187,25 @@ def _short(filename: str) -> str:
     return Path(filename).name
 
 
+def _time_simulation() -> list[float]:
+    """From now on, the CPU time [s] of every ``run_sequence`` call of this process is appended to the list."""
+    from impactctl.sim import runner
+
+    times: list[float] = []
+    inner = getattr(runner.run_sequence, "__wrapped__", runner.run_sequence)
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        c0 = time.process_time()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            times.append(time.process_time() - c0)
+
+    timed.__wrapped__ = inner  # type: ignore[attr-defined]
+    runner.run_sequence = timed  # type: ignore[assignment]
+    return times
+
+
 def measure(pairs: int, seed: int, workdir: Path, traced: bool) -> RunStats:
     """Warm up with one pair, then run ``pairs`` pairs through the CLI and measure time and memory."""
     warm, path = workdir / "warmup.yaml", workdir / f"long_{pairs}.yaml"
@@ -185,6 +217,7 @@ def measure(pairs: int, seed: int, workdir: Path, traced: bool) -> RunStats:
         tracemalloc.start()
     before = tracemalloc.take_snapshot() if traced else None
     report = workdir / f"long_{pairs}.json"
+    sim_cpu = _time_simulation()
     cpu0 = time.process_time()
     with Sampler() as sampler:
         code = _cli_run(path, report, seed)
@@ -205,7 +238,7 @@ def measure(pairs: int, seed: int, workdir: Path, traced: bool) -> RunStats:
     rss = [s[1] for s in sampler.samples]
     return RunStats(pairs=pairs, steps=len(rep["steps"]), steps_ok=sum(s["status"] == "ok" for s in rep["steps"]),
                     exit_code=code, planning_s=rep["planning_time_s"], simulated_s=rep["simulated_time_s"],
-                    wall_s=rep["wall_time_s"], cpu_s=cpu, rss_start_mb=rss[0] / MB,
+                    wall_s=rep["wall_time_s"], cpu_s=cpu, sim_cpu_s=sum(sim_cpu), rss_start_mb=rss[0] / MB,
                     rss_growth_mb=(rss[-1] - rss[0]) / MB, rss_peak_growth_mb=(max(rss) - rss[0]) / MB,
                     traced_growth_mb=traced_growth,
                     traced_peak_mb=traced_peak, top_growth=top)
@@ -223,12 +256,14 @@ def child(pairs: int, seed: int, workdir: Path, traced: bool) -> RunStats:
 
 def print_tables(timed: list[RunStats], traced: list[RunStats]) -> None:
     print("| pairs | steps | steps ok | planning [s] | planning / step [ms] | simulated [s] | sim wall [s] | "
-          "sim wall / simulated s | CPU / step [ms] | RSS at start [MB] | RSS growth [MB] | RSS peak growth [MB] |")
-    print("|" + "---|" * 12)
+          "sim wall / simulated s | CPU / step [ms] | planning CPU / step [ms] | sim CPU / simulated s | "
+          "RSS at start [MB] | RSS growth [MB] | RSS peak growth [MB] |")
+    print("|" + "---|" * 14)
     for r in timed:
         print(f"| {r.pairs} | {r.steps} | {r.steps_ok}/{r.steps} | {r.planning_s:.1f} | {r.plan_ms_per_step:.0f} | "
               f"{r.simulated_s:.1f} | {r.wall_s - r.planning_s:.1f} | {r.sim_wall_per_sim_s:.3f} | "
-              f"{r.cpu_ms_per_step:.0f} | {r.rss_start_mb:.0f} | {r.rss_growth_mb:.1f} | {r.rss_peak_growth_mb:.1f} |")
+              f"{r.cpu_ms_per_step:.0f} | {r.plan_cpu_ms_per_step:.0f} | {r.sim_cpu_per_sim_s:.3f} | "
+              f"{r.rss_start_mb:.0f} | {r.rss_growth_mb:.1f} | {r.rss_peak_growth_mb:.1f} |")
     if traced:
         print()
         print("| pairs | traced growth [MB] | traced peak [MB] | largest growth (file:line) |")
@@ -239,7 +274,10 @@ def print_tables(timed: list[RunStats], traced: list[RunStats]) -> None:
     print(f"\nper step, {last.pairs} vs {first.pairs} pairs (1.00 = linear): "
           f"planning x{last.plan_ms_per_step / first.plan_ms_per_step:.2f}, "
           f"simulation x{last.sim_wall_per_sim_s / first.sim_wall_per_sim_s:.2f}, "
-          f"CPU x{last.cpu_ms_per_step / first.cpu_ms_per_step:.2f}")
+          f"CPU x{last.cpu_ms_per_step / first.cpu_ms_per_step:.2f} (planning CPU "
+          f"x{last.plan_cpu_ms_per_step / first.plan_cpu_ms_per_step:.2f}, simulation CPU per simulated s "
+          f"x{last.sim_cpu_per_sim_s / first.sim_cpu_per_sim_s:.2f}); load average at the end "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,51 +1,145 @@
-"""Ticks per second of the simulation (PyBullet + 1 kHz tracking QP + runner) on the panda and dual_panda cells.
+"""Simulation speed: the runner's 1 kHz loop (PyBullet + tracking QP + events + monitors) against real time.
 
-Run: .venv/bin/python benchmarks/sim_speed.py [--profile]
+Two parts:
+
+* ``--tasks`` (default ``tasks/toss.yaml tasks/box_grab_toss.yaml``): each task file is planned once (its
+  own seed), then simulated ``--repeat`` times; per run the wall time and this process's CPU time of
+  ``run_sequence`` (world build included) and of the tick loop alone. Reported: medians, real-time
+  factors (simulated time / time), and the machine's load average, since the machine may be shared
+  (wall-clock factors there are noisy; the CPU factor is what the code costs).
+* the synthetic move (``--cells``): 3 s of a smooth move of every joint, no contacts, on the panda and
+  dual_panda cells, with the tracker's ``skip_unconstrained`` on and off.
+
+``--parts`` adds, per task, where the loop's CPU time goes (thread CPU time of each part per tick).
+
+Run: .venv/bin/python benchmarks/sim_speed.py [--tasks FILE ...] [--repeat 3] [--parts] [--cells]
 """
 
 from __future__ import annotations
 
+import argparse
+import collections
+import os
+import statistics
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "sim"))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "sim"))
 from simkit import CosineMove, simple_plan, task_text  # noqa: E402
 
 from impactctl.robot import load_robot  # noqa: E402
-from impactctl.sim import runner  # noqa: E402
-from impactctl.taskfile import parse_taskfile  # noqa: E402
+from impactctl.sequencer import plan_task  # noqa: E402
+from impactctl.sim import outcomes, runner, tracker, world  # noqa: E402
+from impactctl.taskfile import load_taskfile, parse_taskfile  # noqa: E402
+
+DEFAULT_TASKS = ("tasks/toss.yaml", "tasks/box_grab_toss.yaml")
 
 
-def bench(cell_name: str, duration: float = 3.0, skip: bool = True):
+def bench_cell(cell_name: str, duration: float = 3.0, skip: bool = True) -> None:
     cell = load_robot(cell_name)
     task = parse_taskfile(task_text(cell_name, settle=0.0))
     # every joint moves (up to 1.2 rad/s); the dual arms face each other, so they stay on their own side
     amp = np.array([0.4, -0.3, 0.4, 0.3, 0.4, 0.3, 0.4])
-    trajs = {a: CosineMove(cell.arms[a].home, amp,
-                           [3.0, 2.5, 3.0, 2.0, 3.0, 2.5, 3.0], duration) for i, a in enumerate(cell.arm_names)}
+    trajs = {a: CosineMove(cell.arms[a].home, amp, [3.0, 2.5, 3.0, 2.0, 3.0, 2.5, 3.0], duration)
+             for a in cell.arm_names}
     runner.SKIP_UNCONSTRAINED = skip
     t0 = time.perf_counter()
     res = runner.run_sequence(task, cell, simple_plan(cell, trajs))
     total = time.perf_counter() - t0
+    runner.SKIP_UNCONSTRAINED = True
     tr = res.steps[0].tracking
     print(f"{cell_name:10s} skip_unconstrained={skip!s:5s}: {res.ticks_per_s:7.0f} ticks/s "
           f"({res.real_time_factor:.2f}x real time; {res.ticks / res.cpu_time_s:.0f} ticks per CPU s; "
-          f"QP solved on {res.qp_solves}/{res.ticks} ticks; "
-          f"with world build {total:.2f} s)  |e_q| <= {tr.max_position_error_rad:.2e} rad, "
-          f"|e_qd| <= {tr.max_velocity_error_rad_s:.2e} rad/s")
-    return res
+          f"QP solved on {res.qp_solves}/{res.ticks} ticks; with world build {total:.2f} s)  "
+          f"|e_q| <= {tr.max_position_error_rad:.2e} rad, |e_qd| <= {tr.max_velocity_error_rad_s:.2e} rad/s")
+
+
+@contextmanager
+def timed_parts() -> Iterator[collections.Counter]:
+    """Accumulate the thread CPU time [s] of the loop's parts while the block runs (wrappers ≈ 0.3 µs each)."""
+    acc: collections.Counter = collections.Counter()
+    parts: list[tuple[Any, str, str]] = [
+        (world.SimWorld, "step", "physics (stepSimulation)"), (tracker.Tracker, "step", "tracker (QP, eq. 23)"),
+        (outcomes.DivergenceGuard, "check", "divergence guard"), (runner._References, "at", "references"),
+        (world.SimWorld, "read_arm_into", "read joint states"), (world.SimWorld, "apply_torques", "apply torques"),
+        (runner._Run, "_fire", "events"), (runner._Run, "_monitor", "skill monitors"),
+    ]
+    saved = [(cls, name, getattr(cls, name)) for cls, name, _ in parts]
+
+    def wrap(f: Callable, label: str) -> Callable:
+        def g(*a: Any, **k: Any) -> Any:
+            t0 = time.thread_time()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[label] += time.thread_time() - t0
+        return g
+
+    for cls, name, label in parts:
+        setattr(cls, name, wrap(getattr(cls, name), label))
+    try:
+        yield acc
+    finally:
+        for cls, name, f in saved:
+            setattr(cls, name, f)
+
+
+def bench_task(path: str, repeat: int, parts: bool) -> None:
+    task = load_taskfile(path)
+    cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
+    plan = plan_task(task, cell)
+    walls, cpus, loop_walls, loop_cpus = [], [], [], []
+    res = None
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        res = runner.run_sequence(task, cell, plan)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+        loop_walls.append(res.wall_time_s)
+        loop_cpus.append(res.cpu_time_s)
+    assert res is not None
+    sim = res.simulated_time_s
+    med = statistics.median
+    print(f"{path}: {sim:.2f} s simulated, {res.ticks} ticks, median of {repeat} runs; load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"  run_sequence: wall {med(walls):.2f} s ({sim / med(walls):.1f}x real time), "
+          f"CPU {med(cpus):.2f} s ({sim / med(cpus):.1f}x)")
+    print(f"  tick loop:    wall {med(loop_walls):.2f} s ({sim / med(loop_walls):.1f}x), "
+          f"CPU {med(loop_cpus):.2f} s ({sim / med(loop_cpus):.1f}x), {1e6 * med(loop_cpus) / res.ticks:.0f} µs/tick")
+    print(f"  frozen objects: {[f'{f.name} at {f.time_s:.2f} s' for f in res.frozen]}")
+    if parts:
+        with timed_parts() as acc:
+            res = runner.run_sequence(task, cell, plan)
+        rest = res.cpu_time_s - sum(acc.values())
+        for label, v in [*acc.most_common(), ("the rest of the loop", rest)]:
+            print(f"    {label:26s} {1e6 * v / res.ticks:6.1f} µs/tick")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tasks", nargs="*", default=list(DEFAULT_TASKS), help="task files to plan and simulate")
+    ap.add_argument("--repeat", type=int, default=3, help="simulations per task file (medians are reported)")
+    ap.add_argument("--parts", action="store_true", help="also break the loop's CPU time down by part")
+    ap.add_argument("--cells", action="store_true", help="also run the synthetic smooth move on both cells")
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        raise SystemExit("error: --repeat must be >= 1")
+    os.chdir(ROOT)
+    for path in args.tasks:
+        bench_task(path, args.repeat, args.parts)
+    if args.cells:
+        for name in ("panda", "dual_panda"):
+            for skip in (True, False):
+                bench_cell(name, skip=skip)
+    return 0
 
 
 if __name__ == "__main__":
-    if "--profile" in sys.argv:
-        import cProfile
-        import pstats
-        cProfile.run("bench('dual_panda')", "/tmp/sim_speed.prof")
-        pstats.Stats("/tmp/sim_speed.prof").sort_stats("tottime").print_stats(25)
-    else:
-        for name in ("panda", "dual_panda"):
-            for skip in (True, False):
-                bench(name, skip=skip)
+    sys.exit(main())

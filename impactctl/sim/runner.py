@@ -48,7 +48,7 @@ from impactctl.sim.outcomes import (
     WorldView,
 )
 from impactctl.sim.settling import CHECK_EVERY_TICKS as FREEZE_CHECK_TICKS
-from impactctl.sim.settling import SettledFreezer
+from impactctl.sim.settling import REST_SPEED_M_S, SettledFreezer
 from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world
 from impactctl.skills import registry
@@ -127,6 +127,47 @@ class _References:
                 self.q[rows, s], self.qd[rows, s], self.qdd[rows, s] = q[:, loc], qd[:, loc], qdd[:, loc]
             self.qdd[after_end, s] = 0.0
         self.k0, self.k1 = k0, k0 + REFERENCE_BLOCK
+
+
+class _ErrorLog:
+    """Per tick and arm, the largest |e_q| [rad] and |e_q̇| [rad/s] over the arm's joints.
+
+    Each tick's errors are written into a block of ``REFERENCE_BLOCK`` rows, reduced per arm when the
+    block is full: a long run keeps one number per arm and tick instead of one per joint (a 40-pair task
+    file simulates ~140 s: 2 MB instead of 15 MB), and a step's maximum is exactly the same.
+    """
+
+    def __init__(self, cap: int, n: int, slices: list[slice]) -> None:
+        self.slices = slices
+        self.q = np.zeros((cap, len(slices)))
+        self.qd = np.zeros((cap, len(slices)))
+        self._bq = np.zeros((REFERENCE_BLOCK, n))
+        self._bqd = np.zeros((REFERENCE_BLOCK, n))
+        self._k0 = 0  # first tick of the current block
+        self.ticks = 0
+
+    def record(self, k: int, q: np.ndarray, q_ref: np.ndarray, qd: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
+        """Store tick ``k``'s errors (ticks in order from 0); returns e_q [rad] of this tick (a view)."""
+        j = k - self._k0
+        if j == REFERENCE_BLOCK:
+            self._reduce()
+            j = 0
+        e_q = np.subtract(q, q_ref, out=self._bq[j])
+        np.subtract(qd, qd_ref, out=self._bqd[j])
+        self.ticks = k + 1
+        return e_q
+
+    def _reduce(self) -> None:
+        m = self.ticks - self._k0
+        for col, s in enumerate(self.slices):
+            self.q[self._k0:self.ticks, col] = np.abs(self._bq[:m, s]).max(axis=1)
+            self.qd[self._k0:self.ticks, col] = np.abs(self._bqd[:m, s]).max(axis=1)
+        self._k0 = self.ticks
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        """(|e_q|, |e_q̇|) per tick (rows) and arm (columns), for the ticks recorded."""
+        self._reduce()
+        return self.q[:self.ticks], self.qd[:self.ticks]
 
 
 class _Run:
@@ -213,11 +254,14 @@ class _Run:
     def _fire(self, t: float, q: np.ndarray) -> None:
         while self.pre_attach and self.pre_attach[0][0] <= t + 1e-9:
             _, arm, obj = self.pre_attach.pop(0)
+            self.world.put_in_play(obj)
             self.world.set_tool_collision(arm, obj, False)
             self.pending.add((arm, obj))
         while self.ev_i < len(self.events) and self.events[self.ev_i].time_s <= t + 1e-9:
             ev = self.events[self.ev_i]
             self.ev_i += 1
+            if ev.object is not None:
+                self.world.put_in_play(ev.object)
             if self.recorder is not None:
                 self.recorder.on_event(t, ev)
             handler = {"attach": self._on_attach, "release": self._on_release, "contact": self._on_contact,
@@ -306,8 +350,7 @@ class _Run:
         t_settle = end_plan + float(self.task.sim.settle_time_s)
         t_max = t_settle + TAIL_MARGIN_S
         cap = int(math.ceil(t_max / dt)) + 2
-        e_q = np.zeros((cap, n))
-        e_qd = np.zeros((cap, n))
+        errors = _ErrorLog(cap, n, [sl[a] for a in names])
         q = np.zeros(n)
         qd = np.zeros(n)
         qdd0 = np.zeros(n)
@@ -347,8 +390,7 @@ class _Run:
                 qp_solves += 1
             for a in names:
                 world.apply_torques(a, out.tau[sl[a]])
-            e_q[k] = q - q_ref
-            e_qd[k] = qd - qd_ref
+            e_q = errors.record(k, q, q_ref, qd, qd_ref)
             while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + 0.5 * dt:
                 self._measure_via(q, qd)
             if self.recorder is not None:
@@ -359,14 +401,14 @@ class _Run:
                 ahead = k * dt - (time.perf_counter() - wall0)
                 if ahead > 0:
                     time.sleep(ahead)
-            for m in self.monitors.values():
-                m.sample(k * dt, self.view)
-            stopped = self.guard.check(k * dt, e_q[k - 1])
+            self._monitor(k * dt)
+            stopped = self.guard.check(k * dt, e_q)
             if stopped is not None:
                 break
             if world._no_collide and k % 20 == 0:
                 world.restore_collisions(keep=self.pending)
             if k % FREEZE_CHECK_TICKS == 0:
+                world.wake_moving(REST_SPEED_M_S)  # an idle object that moves is read every step from now on
                 self.freezer.update(k * dt, world, self._busy())
             if self.progress is not None and k % 100 == 0:
                 self.progress(min(1.0, k * dt / max(end_plan, dt)))
@@ -376,7 +418,12 @@ class _Run:
             m.finish(k * dt, self.view)
         if self.progress is not None:
             self.progress(1.0)
-        return self._results(e_q[:k], e_qd[:k], k, wall, qp_solves, stopped)
+        return self._results(*errors.finish(), k, wall, qp_solves, stopped)
+
+    def _monitor(self, t: float) -> None:
+        """Every step's monitor samples the world after the physics step that ended at ``t`` [s]."""
+        for m in self.monitors.values():
+            m.sample(t, self.view)
 
     def _busy(self) -> set[str]:
         """Objects an arm holds, squeezes or is about to grasp, or whose tool collisions are still off."""
@@ -408,6 +455,7 @@ class _Run:
 
     def _results(self, e_q: np.ndarray, e_qd: np.ndarray, ticks: int, wall: float, qp_solves: int,
                  stopped: Divergence | None) -> SimResult:
+        """Per-step results; ``e_q``, ``e_qd``: |errors| per tick and arm (:class:`_ErrorLog`)."""
         dt = self.dt
         steps = []
         for st in self.plan.steps:
@@ -415,10 +463,9 @@ class _Run:
                 break  # not executed
             i0 = max(int(math.floor(st.t_start_s / dt)), 0)
             i1 = min(int(math.ceil(st.t_end_s / dt)) + 1, ticks)
-            cols = np.concatenate([np.arange(self.sl[a].start, self.sl[a].stop) for a in st.robots]) \
-                if st.robots else np.arange(self.n)
-            eq = float(np.abs(e_q[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
-            eqd = float(np.abs(e_qd[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
+            cols = [self.names.index(a) for a in st.robots] if st.robots else list(range(len(self.names)))
+            eq = float(e_q[i0:i1][:, cols].max()) if i1 > i0 else 0.0
+            eqd = float(e_qd[i0:i1][:, cols].max()) if i1 > i0 else 0.0
             vias = self.via_err.get(st.index, [])
             tracking = TrackingStats(eq, eqd, max((v[0] for v in vias), default=None),
                                      max((v[1] for v in vias), default=None))

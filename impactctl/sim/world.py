@@ -100,6 +100,8 @@ class SimWorld:
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
         self._points: tuple | None = None  # the last step's contact points, read once per step
         self.frozen: set[str] = set()  # objects made static (freeze)
+        self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
+        self._names: dict[int, str] = {}  # object body id -> name
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -171,6 +173,7 @@ class SimWorld:
         self.p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
         self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
         self.frozen.add(name)
+        self.in_play.discard(name)
         self._points = None
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
@@ -190,6 +193,7 @@ class SimWorld:
                                  [0, 0, 0, 1], physicsClientId=c)
         p.changeConstraint(cid, maxForce=ATTACH_FORCE, physicsClientId=c)
         self._constraints.setdefault(obj, []).append((arm, cid))
+        self.put_in_play(obj)
         self.set_tool_collision(arm, obj, False)
 
     def release(self, obj: str) -> list[str]:
@@ -230,10 +234,40 @@ class SimWorld:
             if not pts:
                 self.set_tool_collision(arm, obj, True)
 
+    def put_in_play(self, name: str) -> None:
+        """Read ``name``'s contacts and speed every step from now on (until it is frozen)."""
+        if name not in self.frozen:
+            self.in_play.add(name)
+
+    def wake_moving(self, speed: float) -> None:
+        """Put in play every idle object (neither in play nor frozen) moving faster than ``speed`` [m/s]."""
+        for name, body in self.objects.items():
+            if name not in self.in_play and name not in self.frozen:
+                v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
+                if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > speed * speed:
+                    self.in_play.add(name)
+
     def contact_points(self) -> tuple:
-        """PyBullet's contact points of the last step (``getContactPoints()``), fetched once per step."""
+        """The last step's contact points that involve an arm or an object in play, each pair once (PyBullet's
+        ``getContactPoints(bodyA=...)`` per such body), fetched once per step.
+
+        Resting objects nobody has touched yet (idle: a row of parcels on a table waiting for their pick) are
+        not read: their contacts with the table would cost a few µs per parcel and step. An idle object
+        found touching an arm or an object in play is put in play from the next step on.
+        """
         if self._points is None:
-            self._points = tuple(self.p.getContactPoints(physicsClientId=self.client))
+            p, c = self.p, self.client
+            done: set[int] = set()
+            pts: list = []
+            bodies = [h.body for h in self.arms.values()] + [self.objects[n] for n in sorted(self.in_play)]
+            for body in bodies:
+                pts.extend(pt for pt in p.getContactPoints(bodyA=body, physicsClientId=c) if pt[2] not in done)
+                done.add(body)
+            for pt in pts:
+                name = self._names.get(pt[2])
+                if name is not None and name not in self.in_play:
+                    self.put_in_play(name)
+            self._points = tuple(pts)
         return self._points
 
     def tool_contacts(self, arm: str, obj: str) -> int:
@@ -245,19 +279,18 @@ class SimWorld:
                    or (pt[2] == h.body and pt[1] == body and pt[4] in pads))
 
     def fastest_object(self) -> tuple[float, str]:
-        """(speed [m/s], name) of the fastest moving object; (0, "") without objects."""
+        """(speed [m/s], name) of the fastest object in play; (0, "") without one."""
         best, name = 0.0, ""
-        for obj, body in self.objects.items():
-            if obj in self.frozen:
-                continue
-            v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
+        for obj in sorted(self.in_play):
+            v = self.p.getBaseVelocity(self.objects[obj], physicsClientId=self.client)[0]
             speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
             if speed > best:
                 best, name = speed, obj
         return best, name
 
     def total_contact_force(self) -> float:
-        """Normal force [N] summed over every contact point of the last step (an upper bound of any pair's)."""
+        """Normal force [N] summed over the contact points of the last step (:meth:`contact_points`): an upper
+        bound of any pair's."""
         return math.fsum(pt[9] for pt in self.contact_points())
 
     def largest_contact_force(self) -> tuple[float, str, str]:
@@ -426,6 +459,7 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
                          # touches it: the cost of a tick stays flat in the number of resting parcels
                          activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
         world.objects[name] = body
+        world._names[body] = name
         ostate = initial.objects.get(name) if initial is not None else None
         if ostate is not None:
             T = ostate.pose.as_matrix()

@@ -54,6 +54,7 @@ def test_largest_contact_force_names_the_bodies(panda_cell):
     fixtures = "  table: {kind: box, size: [0.5, 0.5, 0.02], pose: {position: [0.6, 0.0, -0.01]}}\n"
     task = parse_taskfile(task_text("panda", objects=objects, fixtures=fixtures))
     with build_world(task, panda_cell) as world:
+        world.put_in_play("parcel")  # a parcel nothing has touched yet is idle: its contacts are not read
         for _ in range(300):
             world.step()
         force, a, b = world.largest_contact_force()

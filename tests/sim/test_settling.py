@@ -95,3 +95,30 @@ def test_an_object_a_later_event_names_is_not_frozen(panda_cell):
                        data=plan.steps[0].data, objects=dict(plan.initial.objects))
     res = run_sequence(task, panda_cell, plan)
     assert res.frozen == ()
+
+
+def test_idle_objects_are_read_once_touched_or_moving(panda_cell):
+    """A parcel nothing has touched is idle (its table contacts are not read every step); one that falls
+    onto it puts it in play, and an idle object that moves is put in play by wake_moving."""
+    objects = ("  low: {size: [0.1, 0.1, 0.05], mass: 0.5, pose: {position: [0.45, 0.0, 0.025]}}\n"
+               "  high: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.45, 0.0, 0.2]}}\n"
+               "  far: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.3, 0.2, 0.03]}}\n")
+    task = parse_taskfile(task_text("panda", objects=objects, fixtures=TABLE))
+    with build_world(task, panda_cell) as world:
+        world.step()
+        assert world.in_play == set() and world.contact_points() == ()
+        world.put_in_play("high")
+        for _ in range(400):  # "high" falls 0.125 m onto "low"
+            world.step()
+            world.contact_points()
+        assert world.in_play == {"high", "low"}
+        bodies = {world.objects[n] for n in ("high", "low")}
+        pts = world.contact_points()
+        assert {pt[1] for pt in pts} | {pt[2] for pt in pts} >= bodies
+        assert len({(pt[1], pt[2], pt[5]) for pt in pts}) == len(pts)  # each contact point once
+        assert "far" not in world.in_play
+        T = np.eye(4)
+        T[:3, 3] = [0.3, 0.2, 0.3]
+        world.set_object_pose("far", T, v=(0.0, 0.0, -0.5))  # thrown down from 0.3 m
+        world.wake_moving(REST_SPEED_M_S)
+        assert "far" in world.in_play

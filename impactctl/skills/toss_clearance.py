@@ -106,11 +106,22 @@ def flight_clash(flight: FlightSample, size: np.ndarray, parts: Sequence[tuple[s
     """The first fixture part (name, size, pose) or the ground the flying parcel (edge lengths ``size``)
     meets before the landing, or None."""
     h = 0.5 * np.asarray(size, float) + margin
-    for t, c, R in zip(flight.times, flight.positions, flight.rotations, strict=True):
+    # broad phase: per part, the samples at which the two bounding spheres meet (obb_overlap's own first
+    # test, vectorised; a hair wider so that rounding never drops a sample it would keep): the far parts of
+    # a crowded scene (parcels on a table, in other bins) cost one array operation instead of one test each
+    near = []
+    for name, psize, pose in parts:
+        reach = (float(np.linalg.norm(h)) + float(np.linalg.norm(0.5 * psize))) * (1.0 + 1e-9) + 1e-12
+        d2 = np.sum((flight.positions - np.asarray(pose.translation)) ** 2, axis=1)
+        mask = d2 <= reach * reach
+        if mask.any():
+            near.append((name, psize, pose, mask))
+    for k, (t, c, R) in enumerate(zip(flight.times, flight.positions, flight.rotations, strict=True)):
         if c[2] - np.sum(h * np.abs(R[2, :])) < ground_z:
             return Clash("the ground", float(t))
-        for name, psize, pose in parts:
-            if obb_overlap(c, R, h, np.asarray(pose.translation), np.asarray(pose.rotation), 0.5 * psize):
+        for name, psize, pose, mask in near:
+            if mask[k] and obb_overlap(c, R, h, np.asarray(pose.translation), np.asarray(pose.rotation),
+                                       0.5 * psize):
                 return Clash(str(name), float(t))
     return None
 

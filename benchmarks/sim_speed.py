@@ -113,7 +113,8 @@ def bench_task(path: str, repeat: int, parts: bool) -> None:
           f"CPU {med(cpus):.2f} s ({sim / med(cpus):.1f}x)")
     print(f"  tick loop:    wall {med(loop_walls):.2f} s ({sim / med(loop_walls):.1f}x), "
           f"CPU {med(loop_cpus):.2f} s ({sim / med(loop_cpus):.1f}x), {1e6 * med(loop_cpus) / res.ticks:.0f} µs/tick")
-    print(f"  frozen objects: {[f'{f.name} at {f.time_s:.2f} s' for f in res.frozen]}")
+    frozen = [f'{f.name} at {f.time_s:.2f} s' for f in getattr(res, 'frozen', ())]
+    print(f"  frozen objects: {frozen}")
     if parts:
         with timed_parts() as acc:
             res = runner.run_sequence(task, cell, plan)

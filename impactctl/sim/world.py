@@ -47,6 +47,9 @@ PAD_FRICTION = 1.5
 FINGER_FORCE = 200.0
 #: Maximum force of a suction (fixed) constraint [N].
 ATTACH_FORCE = 2000.0
+#: With at most this many idle objects (neither in play nor frozen), contact points are read with one query
+#: for the whole world (the idle objects' resting contacts included) instead of one per arm and object in play.
+IDLE_READ_ALL = 4
 #: Constraint-solver iterations per step (stable stacking and resting contacts at 1 ms).
 SOLVER_ITERATIONS = 100
 #: Residual at which the contact solver stops iterating (PyBullet's default 1e-7 runs all iterations while
@@ -252,21 +255,30 @@ class SimWorld:
         ``getContactPoints(bodyA=...)`` per such body), fetched once per step.
 
         Resting objects nobody has touched yet (idle: a row of parcels on a table waiting for their pick) are
-        not read: their contacts with the table would cost a few µs per parcel and step. An idle object
-        found touching an arm or an object in play is put in play from the next step on.
+        not read when there are more than ``IDLE_READ_ALL`` of them: their contacts with the table would
+        cost a few µs per parcel and step (with fewer, one query for the whole world is cheaper, and their
+        resting contacts are included). An idle object found touching an arm or an object in play is put
+        in play (read every step from the next one on).
         """
         if self._points is None:
             p, c = self.p, self.client
-            done: set[int] = set()
-            pts: list = []
-            bodies = [h.body for h in self.arms.values()] + [self.objects[n] for n in sorted(self.in_play)]
-            for body in bodies:
-                pts.extend(pt for pt in p.getContactPoints(bodyA=body, physicsClientId=c) if pt[2] not in done)
-                done.add(body)
-            for pt in pts:
-                name = self._names.get(pt[2])
-                if name is not None and name not in self.in_play:
-                    self.put_in_play(name)
+            idle = len(self.objects) - len(self.in_play) - len(self.frozen)
+            if idle <= IDLE_READ_ALL:  # one query for all is cheaper than one per body (~4 µs each)
+                pts = list(p.getContactPoints(physicsClientId=c))
+            else:
+                done: set[int] = set()
+                pts = []
+                bodies = [h.body for h in self.arms.values()] + [self.objects[n] for n in sorted(self.in_play)]
+                for body in bodies:
+                    pts.extend(pt for pt in p.getContactPoints(bodyA=body, physicsClientId=c) if pt[2] not in done)
+                    done.add(body)
+            if idle:
+                playing = {h.body for h in self.arms.values()} | {self.objects[n] for n in self.in_play}
+                for pt in pts:
+                    for mine, other in ((pt[1], pt[2]), (pt[2], pt[1])):
+                        name = self._names.get(other)
+                        if mine in playing and name is not None and name not in self.in_play:
+                            self.put_in_play(name)
             self._points = tuple(pts)
         return self._points
 

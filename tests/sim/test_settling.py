@@ -7,6 +7,7 @@ import pytest
 from simkit import CosineMove, simple_plan, task_text
 
 from impactctl.plan_types import TimedEvent
+from impactctl.sim import world as world_module
 from impactctl.sim.runner import run_sequence
 from impactctl.sim.settling import REST_ANGULAR_RAD_S, REST_S, REST_SPEED_M_S
 from impactctl.sim.world import build_world
@@ -97,16 +98,26 @@ def test_an_object_a_later_event_names_is_not_frozen(panda_cell):
     assert res.frozen == ()
 
 
-def test_idle_objects_are_read_once_touched_or_moving(panda_cell):
-    """A parcel nothing has touched is idle (its table contacts are not read every step); one that falls
-    onto it puts it in play, and an idle object that moves is put in play by wake_moving."""
+@pytest.mark.parametrize("read_all", [0, 10])
+def test_idle_objects_are_read_once_touched_or_moving(panda_cell, monkeypatch, read_all):
+    """A parcel nothing has touched is idle (its table contacts are not read every step unless there are
+    at most IDLE_READ_ALL idle objects); one that falls onto it puts it in play, and an idle object that
+    moves is put in play by wake_moving."""
+    monkeypatch.setattr(world_module, "IDLE_READ_ALL", read_all)
     objects = ("  low: {size: [0.1, 0.1, 0.05], mass: 0.5, pose: {position: [0.45, 0.0, 0.025]}}\n"
                "  high: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.45, 0.0, 0.2]}}\n"
                "  far: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.3, 0.2, 0.03]}}\n")
     task = parse_taskfile(task_text("panda", objects=objects, fixtures=TABLE))
     with build_world(task, panda_cell) as world:
         world.step()
-        assert world.in_play == set() and world.contact_points() == ()
+        assert world.in_play == set()
+        table = set(world.fixtures["table"])
+        resting = {(pt[1], pt[2]) for pt in world.contact_points()}
+        if read_all:  # one query for the world: the idle parcels' resting contacts are in it
+            assert {frozenset(pair) for pair in resting} == {frozenset((world.objects[n], *table))
+                                                             for n in ("low", "far")}
+        else:
+            assert resting == set()
         world.put_in_play("high")
         for _ in range(400):  # "high" falls 0.125 m onto "low"
             world.step()

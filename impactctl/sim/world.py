@@ -20,6 +20,8 @@
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
   field is not used here. Object–pad contacts get ``PAD_FRICTION`` × the object's friction.
 * 1 kHz fixed steps; the base links' contacts with the ground and the fixtures are filtered out.
+* Objects in play (:meth:`SimWorld.put_in_play`) are the ones whose contacts and speed are read every step;
+  settled ones are frozen (:meth:`SimWorld.freeze`, :mod:`impactctl.sim.settling`).
 """
 
 from __future__ import annotations

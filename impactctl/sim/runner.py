@@ -48,6 +48,7 @@ from impactctl.sim.outcomes import (
     TrackingStats,
     WorldView,
 )
+from impactctl.sim.references import ErrorLog, References
 from impactctl.sim.settling import CHECK_EVERY_TICKS as FREEZE_CHECK_TICKS
 from impactctl.sim.settling import REST_SPEED_M_S, SettledFreezer
 from impactctl.sim.tracker import build_tracker, tracked_arms
@@ -56,7 +57,6 @@ from impactctl.skills import registry
 from impactctl.skills.lifecycle import Monitor, MonitorContext, SimEvent
 from impactctl.skills.payloads import AttachData, ContactData, release_delay_s
 from impactctl.spatial import matrix_from_quat, pose_matrix, se3_to_matrix
-from impactctl.steering.trajectory import Trajectory
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
 TAIL_MARGIN_S = 1.0
@@ -66,8 +66,6 @@ ATTACH_SNAP_M = 0.005
 ATTACH_SNAP_RAD = 0.05
 #: Skip OSQP on ticks where q̈_d already meets every constraint (exact; see Tracker.skip_unconstrained).
 SKIP_UNCONSTRAINED = True
-#: Ticks of reference evaluated at once (vectorised per piece; 3 x 256 x n floats).
-REFERENCE_BLOCK = 256
 
 
 def _as_T(value: Any) -> np.ndarray:
@@ -75,100 +73,6 @@ def _as_T(value: Any) -> np.ndarray:
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise SimulationError(f"tool_T_object {np.asarray(value).tolist()} is not a finite 4x4 matrix")
     return T
-
-
-class _References:
-    """Every arm's reference at tick k (t = k dt), evaluated ``REFERENCE_BLOCK`` ticks at a time.
-
-    Same values as :meth:`SequencePlan.reference` (time clamped to [0, duration], first piece whose end is
-    at or after t, zero acceleration once the plan is over), bit for bit the values a per-tick evaluation
-    gives: a block evaluates each (stacked) piece once, vectorised over its ticks, instead of one
-    polynomial evaluation per arm and tick.
-    """
-
-    def __init__(self, plan: SequencePlan, slices: dict[str, slice], dt: float, n: int) -> None:
-        self.plan, self.slices, self.dt = plan, slices, dt
-        self.names = list(plan.arm_names)
-        self.ends = {a: np.array([p.t1_s for p in plan.pieces[a]]) for a in self.names}
-        self.local: dict[str, list[slice]] = {}
-        for a in self.names:
-            rows = []
-            for piece in plan.pieces[a]:
-                i = piece.robots.index(a)
-                start = sum(plan.dof[r] for r in piece.robots[:i])
-                rows.append(slice(start, start + plan.dof[a]))
-            self.local[a] = rows
-        self.k0 = self.k1 = 0
-        self.q, self.qd, self.qdd = (np.zeros((REFERENCE_BLOCK, n)) for _ in range(3))
-
-    def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_ref, qd_ref, qdd_ref) at tick ``k`` [rad, rad/s, rad/s²]: read-only rows of the current block."""
-        if not self.k0 <= k < self.k1:
-            self._evaluate(k)
-        j = k - self.k0
-        return self.q[j], self.qd[j], self.qdd[j]
-
-    def _evaluate(self, k0: int) -> None:
-        plan = self.plan
-        t = np.arange(k0, k0 + REFERENCE_BLOCK) * self.dt
-        after_end = t >= plan.duration_s  # holding the end state: zero acceleration
-        t = np.minimum(np.maximum(t, 0.0), plan.duration_s)
-        for a in self.names:
-            pieces, s = plan.pieces[a], self.slices[a]
-            idx = np.minimum(np.searchsorted(self.ends[a], t, side="left"), len(pieces) - 1)
-            for i in np.unique(idx):
-                rows = idx == i
-                tr = pieces[i].trajectory
-                local = np.minimum(np.maximum(t[rows] - pieces[i].t0_s, 0.0), float(tr.duration))
-                if isinstance(tr, Trajectory):
-                    q, qd, qdd = tr.at_time(local)
-                else:  # any other reference with a scalar at_time(t) -> (q, qd, qdd)
-                    q, qd, qdd = (np.array(v) for v in zip(*(tr.at_time(float(x)) for x in local), strict=True))
-                loc = self.local[a][i]
-                self.q[rows, s], self.qd[rows, s], self.qdd[rows, s] = q[:, loc], qd[:, loc], qdd[:, loc]
-            self.qdd[after_end, s] = 0.0
-        self.k0, self.k1 = k0, k0 + REFERENCE_BLOCK
-
-
-class _ErrorLog:
-    """Per tick and arm, the largest |e_q| [rad] and |e_q̇| [rad/s] over the arm's joints.
-
-    Each tick's errors are written into a block of ``REFERENCE_BLOCK`` rows, reduced per arm when the
-    block is full: a long run keeps one number per arm and tick instead of one per joint (a 40-pair task
-    file simulates ~140 s: 2 MB instead of 15 MB), and a step's maximum is exactly the same.
-    """
-
-    def __init__(self, cap: int, n: int, slices: list[slice]) -> None:
-        self.slices = slices
-        self.q = np.zeros((cap, len(slices)))
-        self.qd = np.zeros((cap, len(slices)))
-        self._bq = np.zeros((REFERENCE_BLOCK, n))
-        self._bqd = np.zeros((REFERENCE_BLOCK, n))
-        self._k0 = 0  # first tick of the current block
-        self.ticks = 0
-
-    def record(self, k: int, q: np.ndarray, q_ref: np.ndarray, qd: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
-        """Store tick ``k``'s errors (ticks in order from 0); returns e_q [rad] of this tick (a view)."""
-        j = k - self._k0
-        if j == REFERENCE_BLOCK:
-            self._reduce()
-            j = 0
-        e_q = np.subtract(q, q_ref, out=self._bq[j])
-        np.subtract(qd, qd_ref, out=self._bqd[j])
-        self.ticks = k + 1
-        return e_q
-
-    def _reduce(self) -> None:
-        m = self.ticks - self._k0
-        for col, s in enumerate(self.slices):
-            self.q[self._k0:self.ticks, col] = np.abs(self._bq[:m, s]).max(axis=1)
-            self.qd[self._k0:self.ticks, col] = np.abs(self._bqd[:m, s]).max(axis=1)
-        self._k0 = self.ticks
-
-    def finish(self) -> tuple[np.ndarray, np.ndarray]:
-        """(|e_q|, |e_q̇|) per tick (rows) and arm (columns), for the ticks recorded."""
-        self._reduce()
-        return self.q[:self.ticks], self.qd[:self.ticks]
 
 
 class _Run:
@@ -351,7 +255,7 @@ class _Run:
         t_settle = end_plan + float(self.task.sim.settle_time_s)
         t_max = t_settle + TAIL_MARGIN_S
         cap = int(math.ceil(t_max / dt)) + 2
-        errors = _ErrorLog(cap, n, [sl[a] for a in names])
+        errors = ErrorLog(cap, n, [sl[a] for a in names])
         q = np.zeros(n)
         qd = np.zeros(n)
         qdd0 = np.zeros(n)
@@ -359,7 +263,7 @@ class _Run:
             qdd0[sl[a]] = plan.reference(a, 0.0)[2]
         tracker.reset(np.clip(qdd0, -tracker.a_max, tracker.a_max))
         arms = {a: self.cell.arms[a] for a in names}
-        refs = _References(plan, sl, dt, n)
+        refs = References(plan, sl, dt, n)
         stopped: Divergence | None = None
         qp_solves = 0
         k = 0
@@ -456,7 +360,8 @@ class _Run:
 
     def _results(self, e_q: np.ndarray, e_qd: np.ndarray, ticks: int, wall: float, qp_solves: int,
                  stopped: Divergence | None) -> SimResult:
-        """Per-step results; ``e_q``, ``e_qd``: |errors| per tick and arm (:class:`_ErrorLog`)."""
+        """Per-step results; ``e_q``, ``e_qd``: |errors| per tick and arm
+        (:class:`~impactctl.sim.references.ErrorLog`)."""
         dt = self.dt
         steps = []
         for st in self.plan.steps:

@@ -4,7 +4,8 @@ Per tick (t = k dt): fire the events due (attach, release, contact, lift, impact
 states, evaluate the references, solve the tracking QP (eq. 23) with the squeeze feed-forward, apply the
 torques, record, step the physics, feed the steps' monitors (each skill's own,
 :meth:`impactctl.skills.base.Skill.monitor`), check the divergence bounds
-(:mod:`impactctl.sim.outcomes`). After the plan's end the arms hold their final reference for
+(:mod:`impactctl.sim.outcomes`); every 20 ticks, put idle objects that move in play and freeze the settled
+ones (:mod:`impactctl.sim.settling`). After the plan's end the arms hold their final reference for
 ``settle_time_s``, and longer while a monitor is not done (landing not seen, parcel not settled, lift not
 checked), up to ``TAIL_MARGIN_S`` more. A run that leaves the divergence bounds stops at once.
 
@@ -52,6 +53,9 @@ from impactctl.sim.outcomes import (
     WorldView,
 )
 from impactctl.sim.reference import execution_reference
+from impactctl.sim.references import ErrorLog, References
+from impactctl.sim.settling import CHECK_EVERY_TICKS as FREEZE_CHECK_TICKS
+from impactctl.sim.settling import REST_SPEED_M_S, SettledFreezer
 from impactctl.sim.squeeze import SqueezeRegulator, pad_share_pose
 from impactctl.sim.tracker import build_tracker, tracked_arms
 from impactctl.sim.world import build_world
@@ -78,50 +82,6 @@ def _as_T(value: Any) -> np.ndarray:
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise SimulationError(f"tool_T_object {np.asarray(value).tolist()} is not a finite 4x4 matrix")
     return T
-
-
-class _References:
-    """Every arm's reference at a tick, evaluating each (stacked) piece once per tick.
-
-    Same values as :meth:`SequencePlan.reference` (time clamped to [0, duration], first piece whose end is
-    at or after t, zero acceleration once the plan is over), for non-decreasing t: each arm keeps its
-    current piece index instead of searching.
-    """
-
-    def __init__(self, plan: SequencePlan, slices: dict[str, slice]) -> None:
-        self.plan = plan
-        self.names = list(plan.arm_names)
-        self.slices = slices
-        self.idx = {a: 0 for a in self.names}
-        self.local: dict[str, list[slice]] = {}
-        for a in self.names:
-            rows = []
-            for piece in plan.pieces[a]:
-                i = piece.robots.index(a)
-                start = sum(plan.dof[r] for r in piece.robots[:i])
-                rows.append(slice(start, start + plan.dof[a]))
-            self.local[a] = rows
-
-    def fill(self, t: float, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> None:
-        after_end = t >= self.plan.duration_s  # holding the end state: zero acceleration
-        t = min(max(t, 0.0), self.plan.duration_s)
-        cache: dict[int, tuple] = {}
-        for a in self.names:
-            pieces = self.plan.pieces[a]
-            i = self.idx[a]
-            while i < len(pieces) - 1 and t > pieces[i].t1_s:
-                i += 1
-            self.idx[a] = i
-            piece = pieces[i]
-            val = cache.get(id(piece))
-            if val is None:
-                tr = piece.trajectory
-                val = tr.at_time(min(max(t - piece.t0_s, 0.0), float(tr.duration)))
-                cache[id(piece)] = val
-            loc, s = self.local[a][i], self.slices[a]
-            q_ref[s], qd_ref[s], qdd_ref[s] = val[0][loc], val[1][loc], val[2][loc]
-            if after_end:
-                qdd_ref[s] = 0.0
 
 
 class _Run:
@@ -157,6 +117,7 @@ class _Run:
                 self.monitors[st.index] = mon
         joint_names = [f"{a} joint {j + 1}" for a in self.names for j in range(self.sl[a].stop - self.sl[a].start)]
         self.guard = DivergenceGuard(world, joint_names, self._step_at)
+        self.freezer = SettledFreezer(self.events, self.monitors)
         self._vias()
         for name, obj in plan.initial.objects.items():
             if obj.held_by:
@@ -208,11 +169,14 @@ class _Run:
     def _fire(self, t: float, q: np.ndarray) -> None:
         while self.pre_attach and self.pre_attach[0][0] <= t + 1e-9:
             _, arm, obj = self.pre_attach.pop(0)
+            self.world.put_in_play(obj)
             self.world.set_tool_collision(arm, obj, False)
             self.pending.add((arm, obj))
         while self.ev_i < len(self.events) and self.events[self.ev_i].time_s <= t + 1e-9:
             ev = self.events[self.ev_i]
             self.ev_i += 1
+            if ev.object is not None:
+                self.world.put_in_play(ev.object)
             if self.recorder is not None:
                 self.recorder.on_event(t, ev)
             handler = {"attach": self._on_attach, "release": self._on_release, "contact": self._on_contact,
@@ -307,8 +271,7 @@ class _Run:
         t_settle = end_plan + float(self.task.sim.settle_time_s)
         t_max = t_settle + TAIL_MARGIN_S
         cap = int(math.ceil(t_max / dt)) + 2
-        e_q = np.zeros((cap, n))
-        e_qd = np.zeros((cap, n))
+        errors = ErrorLog(cap, n, [sl[a] for a in names])
         q = np.zeros(n)
         qd = np.zeros(n)
         q_ref = np.zeros(n)
@@ -319,7 +282,8 @@ class _Run:
             _, _, qdd0 = plan.reference(a, 0.0)
             qdd_ref[sl[a]] = qdd0
         tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
-        refs = execution_reference(plan, names, tracker.limits, dt) if EXECUTION_REFERENCE else _References(plan, sl)
+        refs = (execution_reference(plan, names, tracker.limits, dt) if EXECUTION_REFERENCE
+                else References(plan, sl, dt, n))
         stopped: Divergence | None = None
         qp_solves = 0
         k = 0
@@ -350,8 +314,7 @@ class _Run:
                 qp_solves += 1
             for a in names:
                 world.apply_torques(a, out.tau[sl[a]])
-            e_q[k] = q - q_ref
-            e_qd[k] = qd - qd_ref
+            e_q = errors.record(k, q, q_ref, qd, qd_ref)
             while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + 0.5 * dt:
                 self._measure_via(q, qd)
             if self.recorder is not None:
@@ -362,13 +325,15 @@ class _Run:
                 ahead = k * dt - (time.perf_counter() - wall0)
                 if ahead > 0:
                     time.sleep(ahead)
-            for m in self.monitors.values():
-                m.sample(k * dt, self.view)
-            stopped = self.guard.check(k * dt, e_q[k - 1])
+            self._monitor(k * dt)
+            stopped = self.guard.check(k * dt, e_q)
             if stopped is not None:
                 break
             if world._no_collide and k % 20 == 0:
                 world.restore_collisions(keep=self.pending)
+            if k % FREEZE_CHECK_TICKS == 0:
+                world.wake_moving(REST_SPEED_M_S)  # an idle object that moves is read every step from now on
+                self.freezer.update(k * dt, world, self._busy())
             if self.progress is not None and k % 100 == 0:
                 self.progress(min(1.0, k * dt / max(end_plan, dt)))
         wall = time.perf_counter() - wall0
@@ -377,7 +342,16 @@ class _Run:
             m.finish(k * dt, self.view)
         if self.progress is not None:
             self.progress(1.0)
-        return self._results(e_q[:k], e_qd[:k], k, wall, qp_solves, stopped)
+        return self._results(*errors.finish(), k, wall, qp_solves, stopped)
+
+    def _monitor(self, t: float) -> None:
+        """Every step's monitor samples the world after the physics step that ended at ``t`` [s]."""
+        for m in self.monitors.values():
+            m.sample(t, self.view)
+
+    def _busy(self) -> set[str]:
+        """Objects an arm holds, squeezes or is about to grasp, or whose tool collisions are still off."""
+        return self.world.tool_objects() | {obj for _, obj in self.pending} | set(self.squeeze.objects().values())
 
     def _monitors_done(self) -> bool:
         return all(m.done for m in self.monitors.values())
@@ -405,30 +379,32 @@ class _Run:
 
     def _results(self, e_q: np.ndarray, e_qd: np.ndarray, ticks: int, wall: float, qp_solves: int,
                  stopped: Divergence | None) -> SimResult:
+        """Per-step results; ``e_q``, ``e_qd``: |errors| per tick and arm
+        (:class:`~impactctl.sim.references.ErrorLog`)."""
         dt = self.dt
         steps = []
-        free = free_motion_mask(self.plan.events, self.sl, ticks, self.n, dt)
+        joint_free = free_motion_mask(self.plan.events, self.sl, ticks, self.n, dt)
+        free = np.stack([joint_free[:, self.sl[a]].all(axis=1) for a in self.names], axis=1)  # per tick and arm
         for st in self.plan.steps:
             if stopped is not None and st.index > stopped.step_index:
                 break  # not executed
             i0 = max(int(math.floor(st.t_start_s / dt)), 0)
             i1 = min(int(math.ceil(st.t_end_s / dt)) + 1, ticks)
-            cols = np.concatenate([np.arange(self.sl[a].start, self.sl[a].stop) for a in st.robots]) \
-                if st.robots else np.arange(self.n)
-            eq = float(np.abs(e_q[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
-            eqd = float(np.abs(e_qd[i0:i1][:, cols]).max()) if i1 > i0 else 0.0
+            cols = [self.names.index(a) for a in st.robots] if st.robots else list(range(len(self.names)))
+            eq = float(e_q[i0:i1][:, cols].max()) if i1 > i0 else 0.0
+            eqd = float(e_qd[i0:i1][:, cols].max()) if i1 > i0 else 0.0
             vias = self.via_err.get(st.index, [])
-            fm = free[i0:i1][:, cols] if i1 > i0 else np.zeros((0, cols.size), dtype=bool)
+            fm = free[i0:i1][:, cols] if i1 > i0 else np.zeros((0, len(cols)), dtype=bool)
             tracking = TrackingStats(eq, eqd, max((v[0] for v in vias), default=None),
                                      max((v[1] for v in vias), default=None),
-                                     float(np.abs(e_q[i0:i1][:, cols])[fm].max()) if fm.any() else None,
-                                     float(np.abs(e_qd[i0:i1][:, cols])[fm].max()) if fm.any() else None)
+                                     float(e_q[i0:i1][:, cols][fm].max()) if fm.any() else None,
+                                     float(e_qd[i0:i1][:, cols][fm].max()) if fm.any() else None)
             mon = self.monitors.get(st.index)
             steps.append(StepResult(index=st.index, skill=st.skill, robots=tuple(st.robots), tracking=tracking,
                                     measured=None if mon is None else mon.result(),
                                     attach=self.attach_info.get(st.index)))
         return SimResult(steps=steps, simulated_time_s=ticks * dt, wall_time_s=wall, ticks=ticks, qp_solves=qp_solves,
-                         cpu_time_s=self.cpu_time_s, stopped=stopped)
+                         cpu_time_s=self.cpu_time_s, stopped=stopped, frozen=tuple(self.freezer.frozen))
 
 
 def run_sequence(task: Any, cell: Any, plan: SequencePlan, *, gui: bool = False,

@@ -12,13 +12,16 @@
 * Objects: boxes with the task's size, mass, principal inertia (``localInertiaDiagonal``), friction and
   restitution, no damping. Fixtures: static boxes, split by :func:`impactctl.scene.scene_boxes` exactly as
   the planner's collision model splits them (a container is a floor plate plus four walls inside its outer
-  bounding box; pose = bounding-box centre, as in the task file). Ground: a plane at z = 0, or at the
-  bottom of the lowest fixture when that is lower (:func:`ground_height`); the planner knows it there too.
+  bounding box; pose = bounding-box centre, as in the task file). Ground: the planner's ground box
+  (:func:`impactctl.scene.ground_box`), its top face at z = 0 or at the bottom of the lowest fixture when
+  that is lower (:func:`ground_height`).
 * Contact combination: Bullet multiplies the two bodies' friction and restitution coefficients, so the
   ground and the fixtures get friction 1 and restitution 1: an object–support contact uses the object's
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
   field is not used here. Object–pad contacts get ``PAD_FRICTION`` × the object's friction.
 * 1 kHz fixed steps; the base links' contacts with the ground and the fixtures are filtered out.
+* Objects in play (:meth:`SimWorld.put_in_play`) are the ones whose contacts and speed are read every step;
+  settled ones are frozen (:meth:`SimWorld.freeze`, :mod:`impactctl.sim.settling`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,9 @@ PAD_FRICTION = 1.5
 FINGER_FORCE = 200.0
 #: Maximum force of a suction (fixed) constraint [N].
 ATTACH_FORCE = 2000.0
+#: With at most this many idle objects (neither in play nor frozen), contact points are read with one query
+#: for the whole world (the idle objects' resting contacts included) instead of one per arm and object in play.
+IDLE_READ_ALL = 4
 #: Constraint-solver iterations per step (stable stacking and resting contacts at 1 ms).
 SOLVER_ITERATIONS = 100
 #: Residual at which the contact solver stops iterating (PyBullet's default 1e-7 runs all iterations while
@@ -97,6 +103,10 @@ class SimWorld:
         self.ground_z = 0.0
         self._constraints: dict[str, list[tuple[str, int]]] = {}  # object -> [(arm, constraint id)]
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
+        self._points: tuple | None = None  # the last step's contact points, read once per step
+        self.frozen: set[str] = set()  # objects made static (freeze)
+        self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
+        self._names: dict[int, str] = {}  # object body id -> name
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -157,6 +167,19 @@ class SimWorld:
                                                physicsClientId=self.client)
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
+        self._points = None
+
+    def freeze(self, name: str) -> None:
+        """Make object ``name`` static where it is (mass 0, at rest): it still collides, but nothing moves it
+        any more and its contacts with other static bodies are not solved (:mod:`impactctl.sim.settling`)."""
+        if self._constraints.get(name):
+            raise SimulationError(f"cannot freeze {name}: it is held by {', '.join(self.attached(name))}")
+        body = self.objects[name]
+        self.p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
+        self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
+        self.frozen.add(name)
+        self.in_play.discard(name)
+        self._points = None
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
@@ -175,6 +198,7 @@ class SimWorld:
                                  [0, 0, 0, 1], physicsClientId=c)
         p.changeConstraint(cid, maxForce=ATTACH_FORCE, physicsClientId=c)
         self._constraints.setdefault(obj, []).append((arm, cid))
+        self.put_in_play(obj)
         self.set_tool_collision(arm, obj, False)
 
     def release(self, obj: str) -> list[str]:
@@ -188,12 +212,17 @@ class SimWorld:
     def attached(self, obj: str) -> tuple[str, ...]:
         return tuple(a for a, _ in self._constraints.get(obj, []))
 
+    def tool_objects(self) -> set[str]:
+        """Objects held by a suction constraint or whose collisions with a tool are switched off."""
+        return {obj for obj, held in self._constraints.items() if held} | {obj for _, obj in self._no_collide}
+
     def set_tool_collision(self, arm: str, obj: str, enable: bool) -> None:
         """Enable/disable collisions between the arm's last link, hand and fingers and an object."""
         h = self.arms[arm]
         for link in (h.last_link, *h.pad_links):
             self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
                                           physicsClientId=self.client)
+        self._points = None
         if enable and (arm, obj) in self._no_collide:
             self._no_collide.remove((arm, obj))
         elif not enable and (arm, obj) not in self._no_collide:
@@ -210,11 +239,73 @@ class SimWorld:
             if not pts:
                 self.set_tool_collision(arm, obj, True)
 
+    def put_in_play(self, name: str) -> None:
+        """Read ``name``'s contacts and speed every step from now on (until it is frozen)."""
+        if name not in self.frozen:
+            self.in_play.add(name)
+
+    def wake_moving(self, speed: float) -> None:
+        """Put in play every idle object (neither in play nor frozen) moving faster than ``speed`` [m/s]."""
+        for name, body in self.objects.items():
+            if name not in self.in_play and name not in self.frozen:
+                v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
+                if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > speed * speed:
+                    self.in_play.add(name)
+
+    def contact_points(self) -> tuple:
+        """The last step's contact points that involve an arm or an object in play, each pair once (PyBullet's
+        ``getContactPoints(bodyA=...)`` per such body), fetched once per step.
+
+        Resting objects nobody has touched yet (idle: a row of parcels on a table waiting for their pick) are
+        not read when there are more than ``IDLE_READ_ALL`` of them: their contacts with the table would
+        cost a few µs per parcel and step (with fewer, one query for the whole world is cheaper, and their
+        resting contacts are included). An idle object found touching an arm or an object in play is put
+        in play (read every step from the next one on).
+        """
+        if self._points is None:
+            p, c = self.p, self.client
+            idle = len(self.objects) - len(self.in_play) - len(self.frozen)
+            if idle <= IDLE_READ_ALL:  # one query for all is cheaper than one per body (~4 µs each)
+                pts = list(p.getContactPoints(physicsClientId=c))
+            else:
+                done: set[int] = set()
+                pts = []
+                bodies = [h.body for h in self.arms.values()] + [self.objects[n] for n in sorted(self.in_play)]
+                for body in bodies:
+                    pts.extend(pt for pt in p.getContactPoints(bodyA=body, physicsClientId=c) if pt[2] not in done)
+                    done.add(body)
+            if idle:
+                playing = {h.body for h in self.arms.values()} | {self.objects[n] for n in self.in_play}
+                for pt in pts:
+                    for mine, other in ((pt[1], pt[2]), (pt[2], pt[1])):
+                        name = self._names.get(other)
+                        if mine in playing and name is not None and name not in self.in_play:
+                            self.put_in_play(name)
+            self._points = tuple(pts)
+        return self._points
+
     def tool_contacts(self, arm: str, obj: str) -> int:
         """Number of contact points between the arm's hand/finger links and the object (last step)."""
-        h = self.arms[arm]
-        pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
-        return sum(1 for pt in pts if pt[3] in h.pad_links)
+        h, body = self.arms[arm], self.objects[obj]
+        pads = h.pad_links
+        return sum(1 for pt in self.contact_points()
+                   if (pt[1] == h.body and pt[2] == body and pt[3] in pads)
+                   or (pt[2] == h.body and pt[1] == body and pt[4] in pads))
+
+    def fastest_object(self) -> tuple[float, str]:
+        """(speed [m/s], name) of the fastest object in play; (0, "") without one."""
+        best, name = 0.0, ""
+        for obj in sorted(self.in_play):
+            v = self.p.getBaseVelocity(self.objects[obj], physicsClientId=self.client)[0]
+            speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            if speed > best:
+                best, name = speed, obj
+        return best, name
+
+    def total_contact_force(self) -> float:
+        """Normal force [N] summed over the contact points of the last step (:meth:`contact_points`): an upper
+        bound of any pair's."""
+        return math.fsum(pt[9] for pt in self.contact_points())
 
     def tool_normal_force(self, arm: str, obj: str) -> float:
         """Normal force [N] between the arm's hand/finger links and the object, summed over the contact
@@ -227,7 +318,7 @@ class SimWorld:
         """(normal force [N] summed over the contact points of the pair of bodies that press hardest on
         each other in the last step, name of one body, name of the other); (0, "", "") without contacts."""
         totals: dict[tuple[int, int], float] = {}
-        for pt in self.p.getContactPoints(physicsClientId=self.client):
+        for pt in self.contact_points():
             key = (min(pt[1], pt[2]), max(pt[1], pt[2]))
             totals[key] = totals.get(key, 0.0) + float(pt[9])
         if not totals:
@@ -241,6 +332,7 @@ class SimWorld:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)
+        self._points = None
 
     def close(self) -> None:
         if self.client >= 0:
@@ -350,10 +442,11 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
     p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
                                 physicsClientId=c)
-    plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
     world.ground_z = ground_height(task)
-    world.ground = p.createMultiBody(0.0, plane, -1, [0.0, 0.0, world.ground_z], [0, 0, 0, 1], physicsClientId=c)
-    p.changeDynamics(world.ground, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
+    # the ground is the planner's ground box (top face at ground_z), not an infinite plane: a plane's AABB
+    # overlaps every link of every arm, so each step ran a narrow-phase test of every link mesh against it
+    gbox = scene.ground_box(world.ground_z)
+    world.ground = _static_box(p, c, gbox.half_extents, gbox.pose, 1.0, [0.9, 0.9, 0.9, 1.0])
 
     colours = {"container": [0.55, 0.45, 0.3, 1.0], "box": [0.7, 0.7, 0.7, 1.0]}
     for box in scene.scene_boxes(task.fixtures):  # the planner's decomposition (containers: floor + walls)
@@ -387,6 +480,7 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
                          # touches it: the cost of a tick stays flat in the number of resting parcels
                          activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
         world.objects[name] = body
+        world._names[body] = name
         ostate = initial.objects.get(name) if initial is not None else None
         if ostate is not None:
             T = ostate.pose.as_matrix()

@@ -254,7 +254,7 @@ class Sequencer:
                 objects = self._regrasp(objects, state, arms)
                 live = moved(live, t, state, objects)
                 require_clear(stop, self._checker(arms, live, manipulated), f"steps[{i}]: the squeeze")
-            if vp.event == "release" and len(arms) == 1 and k == len(splan.via_points) - 1:
+            if vp.event in ("release", "impact") and len(arms) == 1 and k == len(splan.via_points) - 1:
                 brake = self._release_brake(state, arms)  # to rest, then back to safety from rest
                 legs.append(Piece(t, arms, brake, i, "brake"))
                 t += brake.duration

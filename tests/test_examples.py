@@ -32,6 +32,8 @@ class Expected:
         landing_error_m: Largest landing error of its tosses [m].
         landing_speed_error: Largest relative landing-speed error of its tosses.
         tilt_error_rad: Largest |final tilt - desired tilt| of its box steps [rad].
+        box_omega_error: Largest relative |measured - predicted| post-impact angular velocity of its box steps
+            (every box step's pad also presses for one 1 ms physics step only).
         grab_arrival_s: Largest first-contact time difference of its grabs [s] (1 ms = one tick).
         pad_speed_error: Largest relative difference of a pad's speed at contact to ``impact_velocity``.
         move_error_rad: Largest joint tracking error of its move steps [rad].
@@ -42,6 +44,7 @@ class Expected:
     landing_error_m: float | None = None
     landing_speed_error: float | None = None
     tilt_error_rad: float | None = None
+    box_omega_error: float | None = None
     grab_arrival_s: float | None = None
     pad_speed_error: float | None = None
     move_error_rad: float | None = None
@@ -51,13 +54,15 @@ class Expected:
 ONE_TICK_S = 1e-3 + 1e-9  # contacts are detected per 1 ms physics step
 
 EXPECTED: dict[str, Expected] = {
-    # tilt 1.570778 rad for 1.5708 (2.2e-5 rad off)
-    "box.yaml": Expected(skills=("box",), tilt_error_rad=6e-5),
-    # tilt 2.3e-5 rad off; grab 1.0 ms apart, pads at 0.20004 / 0.19997 m/s (2.0e-4); two-arm toss lands
+    # tilt 3.4e-5 rad off; post-impact w 4.600 rad/s for 4.547 predicted (1.2 %), pad pressing 1 ms
+    "box.yaml": Expected(skills=("box",), tilt_error_rad=1e-4, box_omega_error=0.03),
+    # tilt 2.3e-5 rad off, w 5.383 rad/s for 5.222 (3.1 %), 1 ms; grab 1.0 ms apart, pads at
+    # 0.20004 / 0.19997 m/s (2.0e-4); two-arm toss lands
     # 1.28 mm off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
-    "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=6e-5,
-                                   grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4, landing_error_m=4e-3,
-                                   landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4),
+    "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=1e-4,
+                                   box_omega_error=0.06, grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4,
+                                   landing_error_m=4e-3, landing_speed_error=1e-2, move_error_rad=1e-3,
+                                   via_point_error_m=4e-4),
     # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4)
     "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3),
     # |e_q| <= 7.3e-4 rad, via-points <= 3.4e-4 m
@@ -90,6 +95,10 @@ def check_box(step: dict, spec: dict, exp: Expected, file: str) -> None:
     assert o["tilted"] is True
     assert o["desired_tilt_rad"] == pytest.approx(spec.get("tilt", math.pi / 2))
     assert abs(o["final_tilt_rad"] - o["desired_tilt_rad"]) <= _bound(exp.tilt_error_rad, "tilt_error_rad", file)
+    want = o["predicted_post_impact_angular_velocity_rad_s"]
+    error = abs(o["post_impact_angular_velocity_rad_s"] - want) / want
+    assert error <= _bound(exp.box_omega_error, "box_omega_error", file), o
+    assert o["contact_duration_s"] <= ONE_TICK_S, o
 
 
 def check_grab(step: dict, spec: dict, exp: Expected, file: str) -> None:

@@ -91,7 +91,7 @@ BOX = BoxStep(robot="panda", object="p")
 
 
 def test_box_tilted_is_ok_and_not_tilted_fails():
-    assert _judge("box", BOX, BoxOutcome(math.pi / 2, True, True, 0.4)).status == "ok"
+    assert _judge("box", BOX, BoxOutcome(math.pi / 2, True, True, 0.4, 4.0, 1e-3, 0.0, 4.0)).status == "ok"
     v = _judge("box", BOX, BoxOutcome(0.3, False, True, 0.4))
     assert v.status == "failed" and "did not tilt onto the next face (final tilt 0.300 rad, desired 1.571" in v.message
     v = _judge("box", BOX, BoxOutcome(1.2, False, False, 2.0))
@@ -140,7 +140,8 @@ class _Plan:
 
 def test_measurements_judge_every_executed_step_and_a_divergence_fails_its_step():
     ok = SimResult([StepResult(0, "move", ("panda",), TRACK),
-                    StepResult(1, "box", ("panda",), TRACK, BoxOutcome(math.pi / 2, True, True, 0.3)),
+                    StepResult(1, "box", ("panda",), TRACK,
+                               BoxOutcome(math.pi / 2, True, True, 0.3, 4.0, 1e-3, 0.0, 4.0)),
                     StepResult(2, "move", ("panda",), TRACK)], 3.0, 1.0, 3000)
     assert [m.status for m in measurements(_Task(), _Plan(), ok)] == ["ok", "ok", "ok"]
     stopped = SimResult(ok.steps[:2], 1.5, 1.0, 1500,
@@ -152,4 +153,5 @@ def test_measurements_judge_every_executed_step_and_a_divergence_fails_its_step(
     assert run.steps[1].message == ("the simulation diverged at t = 1.234 s and was stopped: "
                                     "p moves at 25.0 m/s > 20.0 m/s")
     assert run.steps[1].outcome == {"final_tilt_rad": math.pi / 2, "tilted": True, "settled": True,
-                                    "settle_time_s": 0.3}
+                                    "settle_time_s": 0.3, "post_impact_angular_velocity_rad_s": 4.0,
+                                    "contact_duration_s": 1e-3, "separation_tilt_rad": 0.0}

@@ -54,7 +54,8 @@ TOSS_MEASURED = {"released_at_s": 2.1, "release_position": [0.0, 0.5, 0.3], "rel
 
 def _plan():
     steps = [
-        _step(0, "box", ["right"], {"desired_tilt_rad": 1.5708, "impact_speed_m_s": np.float64(0.9)}),
+        _step(0, "box", ["right"], {"desired_tilt_rad": 1.5708, "impact_speed_m_s": np.float64(0.9),
+                                    "predicted_post_impact_angular_velocity_rad_s": 4.5}),
         _step(1, "grab", ["left", "right"], {"predicted_arrival_time_difference_s": 0.0,
                                              "predicted_impact_velocities_m_s": [0.2, 0.2]}),
         _step(2, "toss", ["left", "right"], TOSS_PREDICTION, warnings=("v unreachable",)),
@@ -74,7 +75,9 @@ TRACK = {"max_position_error_rad": 2e-3, "max_velocity_error_rad_s": 1e-2, "via_
 
 def _sim(toss_error=0.012):
     return Sim([
-        StepMeasurement(0, TRACK, {"final_tilt_rad": 1.55, "tilted": True, "settled": True, "settle_time_s": 0.4}),
+        StepMeasurement(0, TRACK, {"final_tilt_rad": 1.55, "tilted": True, "settled": True, "settle_time_s": 0.4,
+                                   "post_impact_angular_velocity_rad_s": 4.4, "contact_duration_s": 0.001,
+                                   "separation_tilt_rad": 0.01}),
         StepMeasurement(1, TRACK, {"arrival_time_difference_s": 0.0008, "impact_velocities_m_s": [0.2, 0.19],
                                    "held": np.bool_(True), "contact_times_s": {"left": 1.0, "right": 1.0008},
                                    "max_slip_m": 1e-4}),
@@ -113,7 +116,7 @@ def test_plan_report_has_predicted_fields_only():
     for s in d["steps"]:
         assert set(s) == STEP_KEYS - {"tracking"}
     box, grab, toss = (s["outcome"] for s in d["steps"])
-    assert set(box) == {"desired_tilt_rad", "impact_speed_m_s"}
+    assert set(box) == {"desired_tilt_rad", "impact_speed_m_s", "predicted_post_impact_angular_velocity_rad_s"}
     assert set(toss) == set(TOSS_PREDICTION)
     assert "held" not in grab and set(grab) == {"predicted_arrival_time_difference_s",
                                                      "predicted_impact_velocities_m_s"}

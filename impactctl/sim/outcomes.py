@@ -153,6 +153,9 @@ class WorldView:
     def tool_contacts(self, arm: str, obj: str) -> int:
         return int(self.world.tool_contacts(arm, obj))
 
+    def tool_contact_force(self, arm: str, obj: str) -> float:
+        return float(self.world.tool_contact_force(arm, obj))
+
     def arm(self, name: str) -> ArmView:
         view = self._arms.get(name)
         if view is None:

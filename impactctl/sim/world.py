@@ -216,6 +216,12 @@ class SimWorld:
         pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
         return sum(1 for pt in pts if pt[3] in h.pad_links)
 
+    def tool_contact_force(self, arm: str, obj: str) -> float:
+        """Normal force [N] summed over the contact points between the arm's hand/finger links and the object."""
+        h = self.arms[arm]
+        pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
+        return float(sum(pt[9] for pt in pts if pt[3] in h.pad_links))
+
     def largest_contact_force(self) -> tuple[float, str, str]:
         """(normal force [N] summed over the contact points of the pair of bodies that press hardest on
         each other in the last step, name of one body, name of the other); (0, "", "") without contacts."""

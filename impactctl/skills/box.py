@@ -1,9 +1,12 @@
 """The ``box`` skill (paper sec. VI): tilt a resting parcel onto its next face with one impulse.
 
-The physics (impact point M, post-impact angular velocity ω+, impact velocity v_M+ and the feasibility
-conditions of eqs. 14, 19-22) is :func:`impactctl.skills.boxing.boxing_impulse`. This module turns it into
-a via-point: the tool point at M, the tool z-axis along the push direction (the near face's inward
-normal), the tool twist [v_M+; 0], one candidate per IK solution whose joint velocity realises the twist.
+The physics (impact point M, post-impact angular velocity ω+, the contact point's velocity v_M+, the pad's
+impulse and the feasibility conditions of eqs. 14, 19-22) is :func:`impactctl.skills.boxing.boxing_impulse`.
+This module turns it into a via-point: the tool point at M, the tool z-axis along the push direction (the
+near face's inward normal), one candidate per IK solution, each arriving at its own v_tool = v_M+ + Λ⁻¹ J
+(Λ: the arm's operational-space inertia there), so that after the plastic, sticking impact pad and face
+share v_M+; the sequencer then brakes the arm to rest (the pad leaves the face within one physics step).
+The pads' friction is the simulated world's (:data:`impactctl.sim.world.PAD_FRICTION` × μ): one world.
 """
 
 from __future__ import annotations
@@ -12,11 +15,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.optimize import lsq_linear
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
+from impactctl.planning.braking import BRAKE_FRACTION, braking_stop
+from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
-from impactctl.skills.boxing import BoxingPrediction, boxing_impulse
+from impactctl.skills.boxing import BoxingPrediction, arm_inertia, boxing_impulse
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, tool_orientations, transform
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ImpactData
@@ -25,19 +31,26 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.robot.model import Arm
     from impactctl.taskfile import ObjectSpec, TaskFile
 
 #: Which step field a violated condition is reported on by ``check``.
-_FIELD = {"tilt": "tilt", "eq. 20": "impact_height_ratio", "eq. 19 (thickness)": "impact_height_ratio",
-          "eq. 14 (no sliding)": "impact_height_ratio", "eq. 19 (torque)": "impact_height_ratio",
+_FIELD = {"tilt": "tilt", "eq. 19 (thickness)": "impact_height_ratio",
+          "eq. 20": "impact_height_ratio", "eq. 19 (torque)": "impact_height_ratio",
           "tool speed": "energy_margin", "S2 roll-over": "energy_margin", "eq. 22": "object",
           "eq. 14 (unilateral)": "object", "resting": "object", "input": ""}
 
 
+def pad_friction(spec: ObjectSpec) -> float:
+    """μ_pad: the hand/finger pads' friction on the parcel, as the simulated world combines it (one world:
+    :data:`impactctl.sim.world.PAD_FRICTION` times the parcel's friction)."""
+    return PAD_FRICTION * spec.friction
+
+
 def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_position: ArrayLike,
-            tool_speed_limit: float | None
-            ) -> BoxingPrediction:
-    """The boxing prediction for a step, an object spec (task file) and the parcel's current pose."""
+            tool_speed_limit: float | None, inertia: np.ndarray | None = None) -> BoxingPrediction:
+    """The boxing prediction for a step, an object spec (task file) and the parcel's current pose; with the
+    arm's operational-space inertia at the impact configuration when known (eqs. 16-20, module doc)."""
     if step.push_direction is not None:
         push = np.array([*step.push_direction, 0.0])
     else:
@@ -49,7 +62,32 @@ def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_posit
     return boxing_impulse(np.asarray(spec.size, float), T_world_box, spec.mass,
                           np.asarray(spec.principal_inertia(), float), spec.friction, spec.restitution, push,
                           step.impact_height_ratio, step.energy_margin, step.tilt,
-                          tool_speed_limit=tool_speed_limit)
+                          tool_speed_limit=tool_speed_limit, pad_friction=pad_friction(spec), arm_inertia=inertia)
+
+
+def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """A joint velocity within the limits giving the tool point the velocity ``v`` [m/s] at ``q``: with the
+    tool not turning when the arm can, else with its angular velocity free up to the arm's limit (the pad's
+    contact is a point during the impulse; minimum-norm, else bounded least squares); (None, why) if there
+    is none."""
+    still = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
+    if still.achievable:  # the pad not turning, when the arm can
+        return still.qd, ""
+    Jac = arm.jacobian(q)
+    vmax = arm.limits.v_max
+    qd = np.linalg.lstsq(Jac[:3], v, rcond=None)[0]
+    if np.any(np.abs(qd) > vmax):
+        A = np.vstack([Jac[:3], 1e-3 * np.eye(arm.nq)])
+        qd = np.clip(lsq_linear(A, np.concatenate([v, np.zeros(arm.nq)]), bounds=(-vmax, vmax),
+                                method="bvls", tol=1e-12).x, -vmax, vmax)
+    residual = float(np.linalg.norm(Jac[:3] @ qd - v))
+    w = float(np.linalg.norm(Jac[3:] @ qd))
+    if residual > 1e-6 * max(1.0, float(np.linalg.norm(v))):
+        return None, (f"no joint velocity within the limits gives the tool {np.linalg.norm(v):.3f} m/s there "
+                      f"(residual {residual:.3g} m/s)")
+    if w > arm.ee_w_max:
+        return None, f"the tool would turn at {w:.2f} rad/s > {arm.ee_w_max} rad/s"
+    return qd, ""
 
 
 class BoxSkill(Skill[BoxStep]):
@@ -95,7 +133,7 @@ class BoxSkill(Skill[BoxStep]):
         T_box = obj.pose.as_matrix()
         pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max)
         pred.raise_if_infeasible()
-        M, u, v_M = pred.impact_point, pred.push_direction, pred.impact_velocity
+        M, u = pred.impact_point, pred.push_direction
         q_now = ctx.world.robots[step.robot].q
         n_max = ctx.task.planner.ik_solutions
         sols = []
@@ -105,42 +143,55 @@ class BoxSkill(Skill[BoxStep]):
             raise UnreachableTarget(f"arm {step.robot} cannot place its tool at M = {np.round(M, 3).tolist()} "
                                     f"pushing along {np.round(u, 3).tolist()}", closest=M.tolist(),
                                     hint="move the parcel into the arm's reach or change push_direction")
-        # Tool velocity: the contact point's full post-impact velocity v_M+ (sticking pad) if the arm can
-        # produce it; otherwise only its normal component (l w+ along u): with a frictionless pad the
-        # impulse is along u (the model's J_t = 0) and the normal velocity alone sets w+ = v_n / l.
-        reasons = []
-        for model, v_tool in (("sticking", v_M), ("normal", (v_M @ u) * u)):  # noqa: B007 - reported below
-            twist = np.concatenate([v_tool, np.zeros(3)])
-            cands = []
-            for q in sols:
-                sol = arm.joint_velocity_for_twist(q, twist)
-                if sol.achievable:
-                    cands.append(JointState(q, sol.qd))
-                else:
-                    reasons.append(sol.message)
-            if cands:
-                break
-        else:
+        a_brake = BRAKE_FRACTION * arm.limits.a_max
+        cands: list[tuple[JointState, BoxingPrediction]] = []
+        reasons: list[str] = []
+        for q in sols:  # every candidate with its own arm inertia, tool velocity k v_M+ and separation
+            p_q = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max,
+                          arm_inertia(arm.jacobian(q), arm.mass_matrix(q)))
+            bad = p_q.violations()
+            if bad:
+                reasons.append(bad[0].message)
+                continue
+            qd, why = tool_point_velocity(arm, q, p_q.tool_velocity)
+            if qd is None:
+                reasons.append(why)
+                continue
+            state = JointState(q, qd)
+            if not arm.within_limits(braking_stop(state, a_brake)):
+                reasons.append("braking to rest after the impact would leave the joint limits")
+                continue
+            cands.append((state, p_q))
+        if not cands:
             raise UnreachableTarget(f"arm {step.robot} cannot hit {step.object} at M = {np.round(M, 3).tolist()} "
-                                    f"with v = {np.round(v_M, 3).tolist()} m/s (nor with its normal component "
-                                    f"{v_M @ u:.3f} m/s): {reasons[-1]}", closest=M.tolist(),
-                                    hint="move the parcel farther from the arm's base or change push_direction")
-        cands.sort(key=lambda c: float(np.linalg.norm(c.q - q_now)))
+                                    f"moving with it at {np.round(pred.tool_velocity, 3).tolist()} m/s "
+                                    f"(|v| = {np.linalg.norm(pred.tool_velocity):.3f} m/s, the pad sticking to the "
+                                    f"face): {reasons[-1]}", closest=M.tolist(),
+                                    hint="move the parcel farther from the arm's base, lower energy_margin or "
+                                         "change push_direction")
+        cands.sort(key=lambda c: float(np.linalg.norm(c[0].q - q_now)))
         cands = cands[:n_max]
-        via = ViaPoint((step.robot,), tuple(cands), event="impact", label="impact",
-                       tool_twists=tuple((twist,) for _ in cands), tool_positions=tuple((M,) for _ in cands),
-                       event_data=ImpactData(impact_point=M, tool_velocity=v_tool))
+        per = tuple({"impact_velocity": p_q.tool_velocity.tolist(), "speed_factor": p_q.speed_factor,
+                     "data": {"impact_velocity": p_q.tool_velocity, "tool_impulse": p_q.tool_impulse}}
+                    for _, p_q in cands)
+        via = ViaPoint((step.robot,), tuple(c for c, _ in cands), event="impact", label="impact",
+                       tool_twists=tuple((arm.twist(c.q, c.qd),) for c, _ in cands),
+                       tool_positions=tuple((M,) for _ in cands), candidate_predictions=per,
+                       event_data=ImpactData(impact_point=M, tool_velocity=cands[0][1].tool_velocity))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")
         if not arm.within_limits(safe):
             raise InfeasibleSkill(f"safe_q = {list(safe)} is outside the joint limits", condition="safe_q")
         Ta = pred.pose_after
-        prediction = {"desired_tilt_rad": pred.tilt, "impact_point": M.tolist(), "impact_velocity": v_tool.tolist(),
-                      "contact_point_velocity": v_M.tolist(), "tool_velocity_model": model,
-                      "omega_plus": pred.omega_plus, "energy_margin": pred.energy_margin, "psi_rad": pred.psi,
-                      "predicted_pose_after": Ta.tolist()}
+        first = cands[0][1]
+        prediction = {"desired_tilt_rad": pred.tilt, "impact_point": M.tolist(),
+                      "impact_velocity": first.tool_velocity.tolist(), "speed_factor": first.speed_factor,
+                      "contact_point_velocity": pred.impact_velocity.tolist(), "omega_plus": pred.omega_plus,
+                      "predicted_post_impact_angular_velocity_rad_s": pred.omega_plus,
+                      "energy_margin": pred.energy_margin, "psi_rad": pred.psi, "predicted_pose_after": Ta.tolist()}
         data = {"object": step.object, "impact_point": M, "push_direction": u, "pivot": pred.pivot, "axis": pred.axis,
-                "omega_plus": pred.omega_plus, "impact_velocity": v_tool, "tool_impulse": pred.tool_impulse,
-                "conditions": {c.name: c.ok for c in pred.conditions}}
+                "omega_plus": pred.omega_plus, "impact_velocity": first.tool_velocity,
+                "tool_impulse": first.tool_impulse, "conditions": {c.name: c.ok for c in pred.conditions},
+                "rotation": box_outcome.FreeRotation.of(pred, spec.mass)}
         after = ObjectState(step.object, Pose(Ta[:3, 3], Ta[:3, :3]), resting=True)
         return SkillPlan((via,), {step.robot: JointState(safe)}, prediction, {step.object: after}, data)
 

@@ -14,25 +14,44 @@ axis ê = ẑ × û (a positive rotation about ê tips the top towards +û). Rel
 * ½ I_O ω+² = (1 + margin) m g d1 (1 - sin α1)   (eqs. 17-18 with the stated energy margin),
   I_O = êᵀ I_G ê + m d1² (parallel axes).
 
+The impact itself (re-derived, ``docs/skills_contact.md``): the pad is rigid and does not bounce (plastic,
+no restitution between pad and parcel) and it moves with the post-impact velocity of M (sticking). The arm
+has the translational operational-space inertia Λ at the tool point; the parcel, pinned at O, has the
+mobility r rᵀ / I_O at M (r = ê × OM, so v_M = ω r). The impulse J that makes both velocities equal gives
+
+* ω = rᵀ Λ v_tool / (I_O + rᵀ Λ r): to leave with ω+ the tool must arrive at v_tool = k v_M+,
+  k = 1 + I_O / (rᵀ Λ r) (a few per cent faster than v_M+ for a parcel lighter than the arm);
+* J = (k − 1) ω+ Λ r on the parcel, the table's reaction at O R = m v_G+ − J.
+
+Without an arm (``check``, before inverse kinematics) Λ is isotropic and heavy: J = I_O ω+ r / |r|², k = 1.
+
 Feasibility conditions (each a :class:`Condition`, named after the paper's equation):
 
-* ``eq. 14 (unilateral)``: the tool pushes (J_n > 0) and the table pushes up at O (R_z > 0).
-* ``eq. 14 (no sliding)``: the impulsive table reaction at O stays in the friction cone |R_u| <= μ R_z,
-  with J_n = I_O ω+ / l (tool impulse along û), R = m v_G+ - J_n û. The ratio is independent of ω+.
+* ``eq. 14 (unilateral)``: the tool pushes (J_n > 0), the CoM lies on the arm's side of the pivot and the
+  table pushes up at the pivot: R_z >= -m g Δt_c, the weight's impulse over the contact Δt_c (1 ms) holding
+  it down (the sticking pad drags the face up with M; for slender tall parcels that lifts the pivot).
+* ``eq. 20`` (re-derived): the impulse lies in the pad's friction cone, |J_t| <= μ_pad J_n, so the pad
+  sticks to the face as the model assumes. For a heavy isotropic arm J is along r, i.e.
+  x_M / l <= μ_pad: the paper's ψ > π/4 (from its f_lz > f_lx) is the case μ_pad = 1; a box with
+  x_M > l tilts whenever the pad's friction exceeds x_M / l.
+* not a condition: the pivot's friction. The sticking impulse leaves the table a small normal impulse, so
+  |R_h| / (R_z + m g Δt) (``friction_needed``, the weight's impulse over Δt included) often exceeds μ;
+  the pivot then slips by a fraction of a millimetre during the impact, which in simulation changes
+  neither ω+ nor the tilt (``tasks/box.yaml``: 1.16 for μ = 0.6, ω+ within 2 %); it is reported only.
 * ``eq. 19 (torque)``: the mean impact force over the impact duration, J_n / Δt, gives a larger
   moment about O than gravity: l J_n/Δt > m g d1 cos α1.
 * ``eq. 19 (thickness)``: l >= the minimum impact height (the tool pad must not hit the table).
-* ``eq. 20``: ψ > π/4 (⇔ x_M < l).
 * ``eq. 22``: d1 <= d2, d2 = distance from the next pivot O2 (far top edge) to the CoM.
 * ``S2 roll-over``: after the quarter turn the parcel lands on its far face (S2 in Fig. 7); with the
   angular momentum about O2 conserved (Housner's plastic rocking impact) or the restitution, whichever
   keeps more speed, it must not have the energy to tip over O2 as well.
-* ``tool speed``: |v_M+| <= the tool speed limit (when given).
+* ``tool speed``: |v_tool| <= the tool speed limit (when given).
 * ``tilt``: a box only comes to rest after quarter turns; this model does one (tilt = π/2).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +64,9 @@ from impactctl.spatial import GRAVITY
 #: Impact duration used for the mean force of eq. 19 [s] (rigid pad on cardboard: a few ms; longer is
 #: more conservative).
 IMPACT_DURATION_S = 0.01
+#: Duration of the pad's contact in an impulse [s]: the weight's impulse over it holds the pivot down
+#: (eq. 14 unilateral). One 1 kHz physics step: what the box monitor measures (``contact_duration_s``).
+CONTACT_S = 0.001
 #: Minimum impact height above the table [m]: half the height of the Panda's finger pads plus clearance.
 MIN_IMPACT_HEIGHT_M = 0.02
 #: Tolerance on the desired tilt [rad].
@@ -74,8 +96,11 @@ class BoxingPrediction:
         inertia_pivot: I_O [kg m^2].
         energy_min: m g d1 (1 - sin α1) [J]; energy: (1 + margin) energy_min [J].
         omega_plus: ω+ [rad/s]; impact_velocity: v_M+ [m/s] (world).
-        tool_impulse: J_n [N s]; table_impulse: (R_u, R_z) [N s] at the pivot.
-        friction_needed: |R_u| / R_z (must be <= μ).
+        tool_velocity: v_tool = k v_M+, the tool's velocity just before the impact [m/s] (world);
+            speed_factor: k = 1 + I_O / (rᵀ Λ r) (1 without an arm inertia).
+        tool_impulse: J, the pad's impulse on the parcel [N s] (world); normal_impulse: J_n = J·û [N s].
+        table_impulse: (R_u, R_z) [N s] at the pivot.
+        friction_needed: |R_u| / R_z at the pivot; pad_friction_needed: |J_t| / J_n at the pad (<= μ_pad).
         mean_force: J_n / Δt [N].
         rollover_energy: kinetic energy left after landing on the far face / energy needed to tip over O2.
         tilt: Desired tilt [rad]; pose_after: the parcel's predicted resting pose (4x4).
@@ -98,9 +123,13 @@ class BoxingPrediction:
     energy_margin: float
     omega_plus: float
     impact_velocity: np.ndarray
-    tool_impulse: float
+    tool_velocity: np.ndarray
+    speed_factor: float
+    tool_impulse: np.ndarray
+    normal_impulse: float
     table_impulse: tuple[float, float]
     friction_needed: float
+    pad_friction_needed: float
     mean_force: float
     rollover_energy: float
     tilt: float
@@ -124,9 +153,9 @@ class BoxingPrediction:
 
 
 _HINTS = {
-    "eq. 20": "hit higher (impact_height_ratio) or push along the parcel's shorter horizontal side",
-    "eq. 14 (no sliding)": "hit closer to the centre of percussion (impact_height_ratio) or use a "
-                           "rougher table (friction)",
+    "eq. 14 (unilateral)": "hit lower (impact_height_ratio) or push along the parcel's longer horizontal side",
+    "eq. 20": "hit higher (impact_height_ratio), push along the parcel's shorter horizontal side or use a "
+              "rougher parcel (friction)",
     "eq. 19 (thickness)": "the parcel is too flat to be hit on its side",
     "tool speed": "lower energy_margin or box a lighter/smaller parcel",
     "tilt": "box with tilt: 1.5708 (one quarter turn) and repeat the step for more",
@@ -142,7 +171,8 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
                    energy_margin: float = 0.15, tilt: float = np.pi / 2,
                    com_offset: ArrayLike = (0.0, 0.0, 0.0), tool_speed_limit: float | None = None,
                    impact_duration: float = IMPACT_DURATION_S,
-                   min_impact_height: float = MIN_IMPACT_HEIGHT_M, g: float = GRAVITY) -> BoxingPrediction:
+                   min_impact_height: float = MIN_IMPACT_HEIGHT_M, g: float = GRAVITY,
+                   pad_friction: float = 1.0, arm_inertia: ArrayLike | None = None) -> BoxingPrediction:
     """Impact point, post-impact velocity and feasibility of tilting a resting box (eqs. 13-22).
 
     Args:
@@ -157,6 +187,9 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
         com_offset: CoM relative to the box centre, box axes [m].
         tool_speed_limit: |v_M+| bound [m/s], or None.
         impact_duration: Δt of eq. 19's mean force [s]. min_impact_height: lower bound on l [m].
+        pad_friction: μ_pad, the pad-parcel friction coefficient (eq. 20).
+        arm_inertia: Λ, the arm's 3x3 translational operational-space inertia at the tool point [kg]
+            (:func:`arm_inertia`), or None for a heavy isotropic arm (before inverse kinematics).
 
     Returns:
         The prediction with every condition evaluated (call ``raise_if_infeasible``).
@@ -181,7 +214,8 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     if s.shape != (3,) or T.shape != (4, 4) or off.shape != (3,) or I_c.shape != (3, 3):
         raise InfeasibleSkill("size (3,), pose (4, 4), com_offset (3,), inertia (3,) or (3, 3) expected",
                               condition="input")
-    if np.any(s <= 0) or mass <= 0 or friction < 0 or not 0 <= restitution <= 1 or impact_duration <= 0:
+    if np.any(s <= 0) or mass <= 0 or friction < 0 or not 0 <= restitution <= 1 or impact_duration <= 0 \
+            or not (math.isfinite(pad_friction) and pad_friction >= 0):
         raise InfeasibleSkill(f"non-physical parcel: size {s.tolist()}, mass {mass}, friction {friction}, "
                               f"restitution {restitution}", condition="input")
     if not 0 < impact_height_ratio < 1:
@@ -222,12 +256,28 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     E_min = mass * g * d1 * (1.0 - np.sin(alpha1))  # Eq. 17.
     E = (1.0 + energy_margin) * E_min
     w = float(np.sqrt(2.0 * E / I_O))  # Eq. 18 (with the margin).
-    v_M = np.cross(w * e, rM)  # Eq. 16 (corrected): ω+ × OM.
+    r = np.cross(e, rM)  # v_M = ω r
+    v_M = w * r  # Eq. 16 (corrected): ω+ ê × OM.
     v_G = np.cross(w * e, rG)
-    J_n = I_O * w / l  # angular impulse about O: l J_n = I_O ω+
-    Rimp = mass * v_G - J_n * u
+    # The impulse (module doc): on the line r·J = I_O ω+, the one with the most friction to spare at both
+    # the pad and the pivot; the tool's approach velocity then realises it (v_tool = v_M+ + Λ⁻¹ J).
+    # The plastic sticking impact with the arm (module doc): tool velocity k v_M+, impulse on the parcel.
+    if arm_inertia is None:
+        k, J = 1.0, I_O * w * r / float(r @ r)
+    else:
+        Lam = np.asarray(arm_inertia, float)
+        if Lam.shape != (3, 3) or not np.all(np.isfinite(Lam)) or not float(r @ Lam @ r) > 0:
+            raise InfeasibleSkill("arm_inertia must be a finite positive 3x3 matrix", condition="input")
+        k = 1.0 + I_O / float(r @ Lam @ r)
+        J = (k - 1.0) * w * (Lam @ r)
+    v_tool = k * v_M
+    J_n = float(J @ u)
+    pad_need = float(np.linalg.norm(J - J_n * u)) / J_n if J_n > 0 else np.inf
+    Rimp = mass * v_G - J
     R_u, R_z = float(Rimp @ u), float(Rimp @ zw)
-    need = abs(R_u) / R_z if R_z > 0 else np.inf
+    R_h = float(np.linalg.norm(Rimp - R_z * zw))
+    hold = R_z + mass * g * impact_duration  # the table's normal impulse, the weight's over Δt included
+    need = R_h / hold if hold > 0 else np.inf
     F_mean = J_n / impact_duration
     # S2: landing on the far face, then possibly tipping over O2.
     ke_land = (E - E_min) + mass * g * (d1 - g_u)  # at S1 the KE is E - E_min; then falls to CoM height g_u
@@ -240,20 +290,20 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     R_after = axis_angle(e, tilt)
     pose_after = transform(R_after @ R, O + R_after @ (c - O))
 
-    v_norm = float(np.linalg.norm(v_M))
+    v_norm = float(np.linalg.norm(v_tool))
     conds = [
         Condition("tilt", abs(tilt - np.pi / 2) <= TILT_TOL,
                   f"tilt = {tilt:.4f} rad, but one impulse tips the parcel by one quarter turn (π/2)"),
-        Condition("eq. 14 (unilateral)", J_n > 0 and R_z > 0 and g_u > 0,
-                  f"the CoM must lie on the arm's side of the pivot (horizontal distance {g_u:.4f} m) and the "
-                  f"table reaction must push up (R_z = {R_z:.4g} N s)"),
-        Condition("eq. 20", psi > np.pi / 4,
-                  f"ψ = {psi:.2f} rad ≤ π/4: the impact height l = {l:.3f} m must exceed the depth "
-                  f"x_M = {x_M:.3f} m along the push"),
+        Condition("eq. 14 (unilateral)", J_n > 0 and g_u > 0 and R_z >= -mass * g * CONTACT_S,
+                  f"the CoM must lie on the arm's side of the pivot (horizontal distance {g_u:.4f} m), the pad must "
+                  f"push (J_n = {J_n:.4g} N s) and the table must push up at the pivot (R_z = {R_z:.4g} N s < "
+                  f"-m g Δt = {-mass * g * CONTACT_S:.4g} N s: the pad's friction lifts the parcel off its pivot)"),
+        Condition("eq. 20", pad_need <= pad_friction,
+                  f"the pad slides on the face: the impulse needs |J_t|/J_n = {pad_need:.3f} > μ_pad = "
+                  f"{pad_friction:.3f} (ψ = {psi:.2f} rad: impact height l = {l:.3f} m, depth x_M = {x_M:.3f} m; "
+                  f"x_M/l must stay below μ_pad)"),
         Condition("eq. 19 (thickness)", l >= min_impact_height,
                   f"the parcel is too thin: impact height l = {l:.4f} m < {min_impact_height} m"),
-        Condition("eq. 14 (no sliding)", need <= friction,
-                  f"the parcel slides on the table at the pivot: |R_u|/R_z = {need:.3f} > μ = {friction:.3f}"),
         Condition("eq. 19 (torque)", l * F_mean > mass * g * g_u,
                   f"impact moment l·F = {l * F_mean:.4g} N m ≤ gravity moment m g d1 cos α1 = "
                   f"{mass * g * g_u:.4g} N m"),
@@ -265,9 +315,19 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     ]
     if tool_speed_limit is not None:
         conds.append(Condition("tool speed", v_norm <= tool_speed_limit,
-                               f"|v_M+| = {v_norm:.3f} m/s exceeds the tool speed limit {tool_speed_limit} m/s"))
+                               f"|v_tool| = {v_norm:.3f} m/s exceeds the tool speed limit {tool_speed_limit} m/s"))
     return BoxingPrediction(push_direction=u, axis=e, pivot=O, impact_point=M, impact_height=l, depth=x_M, psi=psi,
                             d1=d1, alpha1=alpha1, d2=d2, inertia_pivot=I_O, energy_min=E_min, energy=E,
-                            energy_margin=float(energy_margin), omega_plus=w, impact_velocity=v_M, tool_impulse=J_n,
-                            table_impulse=(R_u, R_z), friction_needed=need, mean_force=F_mean,
+                            energy_margin=float(energy_margin), omega_plus=w, impact_velocity=v_M,
+                            tool_velocity=v_tool, speed_factor=k, tool_impulse=J, normal_impulse=J_n,
+                            table_impulse=(R_u, R_z), friction_needed=need, pad_friction_needed=pad_need,
+                            mean_force=F_mean,
                             rollover_energy=roll, tilt=float(tilt), pose_after=pose_after, conditions=tuple(conds))
+
+
+def arm_inertia(jacobian: ArrayLike, mass_matrix: ArrayLike) -> np.ndarray:
+    """Λ = (J_v M⁻¹ J_vᵀ)⁻¹, the arm's translational operational-space inertia at the tool point [kg]
+    (what a force impulse at the tool point meets: Δv_tool = Λ⁻¹ J)."""
+    Jv = np.asarray(jacobian, float)[:3]
+    mobility = Jv @ np.linalg.solve(np.asarray(mass_matrix, float), Jv.T)
+    return np.asarray(np.linalg.inv(mobility))

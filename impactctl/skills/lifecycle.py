@@ -115,6 +115,10 @@ class SimView(Protocol):
         """Number of contact points between the arm's hand/finger links and the object."""
         ...
 
+    def tool_contact_force(self, arm: str, obj: str) -> float:
+        """Normal force [N] between the arm's hand/finger links and the object in the last physics step."""
+        ...
+
     def arm(self, name: str) -> ArmView:
         """The arm's state the torques of the last tick were computed from, with its tool point."""
         ...

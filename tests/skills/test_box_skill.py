@@ -1,13 +1,15 @@
-"""The box skill on the dual_panda cell: via-point at M with v_M+, check() at validate time, refusals."""
+"""The box skill: via-point at M arriving at v_M+ + Λ⁻¹J, check() at validate time, refusals."""
 
 import numpy as np
 import pytest
 
-from impactctl.errors import InfeasibleSkill
+from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.planning.braking import BRAKE_FRACTION, braking_stop
 from impactctl.robot import load_robot
 from impactctl.sequencer import initial_world
 from impactctl.skills.base import SkillContext
 from impactctl.skills.box import BoxSkill
+from impactctl.skills.boxing import arm_inertia
 from impactctl.taskfile import parse_taskfile
 
 TASK = """
@@ -54,18 +56,27 @@ def test_via_point_hits_M_with_the_impact_velocity(cell, planned):
     assert via.event == "impact" and via.robots == ("right",)
     assert len(via.candidates) >= 2  # several IK solutions
     M = np.array(plan.prediction["impact_point"])
-    v = np.array(plan.prediction["impact_velocity"])
-    assert plan.prediction["tool_velocity_model"] == "sticking"  # the tool moves with v_M+ itself
-    np.testing.assert_allclose(v, plan.prediction["contact_point_velocity"], atol=1e-12)
+    v_M = np.array(plan.prediction["contact_point_velocity"])
     np.testing.assert_allclose(M, [0.0, 0.0, 0.15], atol=1e-12)  # near face (facing the right arm)
     arm = cell.arms["right"]
-    for c in via.candidates:
+    J = plan.data["tool_impulse"]
+    assert len(via.candidate_predictions) == len(via.candidates)
+    for c, extra in zip(via.candidates, via.candidate_predictions, strict=True):
         T = arm.fk(c.q)
         np.testing.assert_allclose(T.translation, M, atol=1e-6)
         np.testing.assert_allclose(T.rotation[:, 2], [0.0, 1.0, 0.0], atol=1e-6)  # tool z = push direction
-        np.testing.assert_allclose(arm.twist(c.q, c.qd), np.concatenate([v, np.zeros(3)]), atol=1e-6)
+        # each candidate arrives at its own v_tool = v_M+ + Λ(q)⁻¹ J: after the plastic impact arm and face
+        # share v_M+ (the arm's momentum), so the tool is faster than v_M+ by the speed factor
+        v = np.array(extra["impact_velocity"])
+        np.testing.assert_allclose(arm.twist(c.q, c.qd)[:3], v, atol=1e-6)
+        Lam = arm_inertia(arm.jacobian(c.q), arm.mass_matrix(c.q))
+        np.testing.assert_allclose(Lam @ (v - v_M), extra["data"]["tool_impulse"], atol=1e-9)
+        assert extra["speed_factor"] > 1.0
         assert np.all(np.abs(c.qd) <= arm.limits.v_max)
         assert arm.within_limits(c.q)
+        # the joints can brake to rest inside their limits right after the impact (the pad leaves the face)
+        assert arm.within_limits(braking_stop(c, BRAKE_FRACTION * arm.limits.a_max))
+    np.testing.assert_allclose(J, via.candidate_predictions[0]["data"]["tool_impulse"])
 
 
 def test_prediction_retreat_and_object_after(cell, planned):
@@ -73,6 +84,7 @@ def test_prediction_retreat_and_object_after(cell, planned):
     pr = plan.prediction
     assert pr["desired_tilt_rad"] == pytest.approx(np.pi / 2)
     assert pr["omega_plus"] == pytest.approx(3.99740, rel=1e-5)
+    assert pr["predicted_post_impact_angular_velocity_rad_s"] == pr["omega_plus"]
     assert pr["energy_margin"] == 0.15
     np.testing.assert_allclose(plan.retreat["right"].q, cell.arms["right"].home)
     np.testing.assert_allclose(plan.retreat["right"].qd, 0.0)
@@ -83,7 +95,7 @@ def test_prediction_retreat_and_object_after(cell, planned):
 
 def test_check_reports_conditions_on_fields():
     assert BoxSkill().check(make().steps[0], make()) == []
-    flat = unchecked((0.2, 0.15, 0.1), 0.6)
+    flat = unchecked((0.2, 0.15, 0.1), 0.6)  # x_M / l = 2 > μ_pad = 1.5 x 0.6
     issues = BoxSkill().check(flat.steps[0], flat)
     assert issues and issues[0].field == "impact_height_ratio" and issues[0].message.startswith("eq. 20")
     half = make(tilt=3.14159)
@@ -91,8 +103,16 @@ def test_check_reports_conditions_on_fields():
     assert [i.field for i in issues][:1] == ["tilt"]
 
 
+def test_deeper_than_high_is_no_longer_refused():
+    """x_M = 0.16 m > l = 0.15 m: the paper's eq. 20 refuses it; the pads' friction (1.5 x 0.8, as in the
+    simulated world) keeps the sticking impulse inside its cone (docs/skills_contact.md)."""
+    deep = unchecked((0.2, 0.16, 0.2), 0.8)
+    assert BoxSkill().check(deep.steps[0], deep) == []
+    assert BoxSkill().check(unchecked((0.2, 0.16, 0.2), 0.6).steps[0], unchecked((0.2, 0.16, 0.2), 0.6))
+
+
 @pytest.mark.parametrize("size,mu,condition", [((0.2, 0.15, 0.1), 0.6, "eq. 20"),
-                                               ((0.2, 0.1, 0.2), 0.05, "eq. 14 (no sliding)")])
+                                               ((0.2, 0.16, 0.2), 0.6, "eq. 20")])
 def test_plan_refuses_infeasible_parcels(cell, size, mu, condition):
     task = unchecked(size, mu)
     ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
@@ -117,24 +137,19 @@ def test_push_direction_override(cell):
     np.testing.assert_allclose(plan.prediction["impact_point"], [-0.05, 0.05, 0.15], atol=1e-12)
 
 
-def test_normal_velocity_fallback_close_to_the_base():
-    """tasks/box.yaml: M is 0.44 m from the base, where the arm cannot produce v_M+ but its normal part."""
-    from pathlib import Path
-
-    from impactctl.taskfile import load_taskfile
-
-    task = load_taskfile(Path(__file__).parents[2] / "tasks" / "box.yaml")
-    cell = load_robot(task.cell)
+def test_refused_where_the_arm_cannot_move_with_the_face():
+    """0.4 m in front of the Panda (M 0.34 m from the base, 0.15 m high) no joint velocity within the limits
+    moves the pad with the face's post-impact velocity: refused before simulation (a pad pushing only along
+    the normal rubs on the face and shoves the parcel instead of an impulse)."""
+    task = parse_taskfile("""
+cell: panda
+objects:
+  parcel: {size: [0.12, 0.20, 0.20], mass: 0.4, friction: 0.6, pose: {position: [0.40, 0.0, 0.10]}}
+steps:
+  - {skill: box, robot: panda, object: parcel, push_direction: [1.0, 0.0]}
+""")
+    cell = load_robot("panda")
     ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
-    plan = BoxSkill().plan(task.steps[0], ctx)
-    pr = plan.prediction
-    v_M, v_tool = np.array(pr["contact_point_velocity"]), np.array(pr["impact_velocity"])
-    u = plan.data["push_direction"]
-    height = pr["impact_point"][2]  # the table top is z = 0
-    assert pr["tool_velocity_model"] == "normal"  # the full v_M+ is out of the arm's reach here
-    assert np.linalg.norm(v_M - (v_M @ u) * u) > 0.25  # measured 0.55 m/s upwards: the fallback drops it
-    np.testing.assert_allclose(v_tool, (v_M @ u) * u, atol=1e-12)
-    assert v_tool @ u == pytest.approx(height * pr["omega_plus"])  # the normal speed sets w+ = v_n / l
-    arm = cell.arms["panda"]
-    for c in plan.via_points[0].candidates:
-        np.testing.assert_allclose(arm.twist(c.q, c.qd)[:3], v_tool, atol=1e-6)
+    with pytest.raises(UnreachableTarget) as err:
+        BoxSkill().plan(task.steps[0], ctx)
+    assert "moving with it" in str(err.value) and "farther from the arm's base" in (err.value.hint or "")

@@ -55,8 +55,10 @@ def test_impact_point_and_velocity_geometry():
     # eq. 16 (corrected): v_M = w x OM = w (l u + x_M z), perpendicular to OM, |v_M| = w |OM|.
     np.testing.assert_allclose(p.impact_velocity, p.omega_plus * (0.15 * u + 0.1 * z), atol=1e-12)
     assert abs(p.impact_velocity @ OM) < 1e-12
-    # the tool impulse gives the angular momentum about the pivot: l J_n = I_O w
-    assert p.tool_impulse * p.impact_height == pytest.approx(p.inertia_pivot * p.omega_plus)
+    # the pad's impulse gives the angular momentum about the pivot: (OM x J).e = l J_n + x_M J_t = I_O w
+    assert np.cross(OM, p.tool_impulse) @ p.axis == pytest.approx(p.inertia_pivot * p.omega_plus)
+    assert p.tool_impulse @ u * 0.15 + p.tool_impulse @ z * 0.1 == pytest.approx(p.inertia_pivot * p.omega_plus)
+    np.testing.assert_allclose(p.tool_velocity, p.impact_velocity, atol=1e-12)  # no arm inertia: k = 1
 
 
 def test_pose_after_quarter_turn_onto_the_far_face():
@@ -74,19 +76,20 @@ def test_push_direction_is_snapped_to_a_face_normal_and_yaw_is_handled():
     assert p.depth == pytest.approx(0.2)  # the box's x edge now lies along the push
 
 
-# A table of parcels: (label, box kwargs, first violated condition or None).
+# A table of parcels: (label, box kwargs, first violated condition or None). pad_friction is μ_pad.
 CASES = [
     ("tall narrow parcel", dict(size=(0.2, 0.1, 0.2)), None),
-    ("standing parcel, push along its short side", dict(size=(0.3, 0.12, 0.3), mass=2.0), None),
+    ("standing parcel, push along its short side", dict(size=(0.3, 0.2, 0.3), mass=2.0), None),
     ("too thin (impact height below the pad)", dict(size=(0.2, 0.01, 0.02)), "eq. 19 (thickness)"),
-    ("flat parcel: psi <= pi/4", dict(size=(0.2, 0.15, 0.1)), "eq. 20"),
-    ("deep parcel: psi <= pi/4", dict(size=(0.2, 0.3, 0.2)), "eq. 20"),
-    ("slippery table", dict(mu=0.05), "eq. 14 (no sliding)"),
-    ("hit too high: slides", dict(size=(0.2, 0.1, 0.2), impact_height_ratio=0.95, mu=0.1), "eq. 14 (no sliding)"),
-    ("CoM high up: d1 > d2", dict(com_offset=(0.0, 0.0, 0.03)), "eq. 22"),
+    ("deeper than the impact height (x_M/l = 1.07), rough pad: tilts", dict(size=(0.2, 0.16, 0.2),
+                                                                          pad_friction=1.2), None),
+    ("flat parcel: x_M/l = 2 > mu_pad", dict(size=(0.2, 0.15, 0.1), pad_friction=0.9), "eq. 20"),
+    ("slender parcel hit low: the pad lifts the pivot", dict(size=(0.2, 0.08, 0.2), impact_height_ratio=0.6),
+     "eq. 14 (unilateral)"),
+    ("CoM high up: d1 > d2", dict(com_offset=(0.0, 0.0, 0.03), impact_height_ratio=0.95), "eq. 22"),
     ("bouncy and too much energy: rolls over S2", dict(e=1.0, energy_margin=2.0), "S2 roll-over"),
     ("tilt of a half turn", dict(tilt=np.pi), "tilt"),
-    ("faster than the tool", dict(size=(0.3, 0.3, 0.9), tool_speed_limit=0.5), "tool speed"),
+    ("faster than the tool", dict(size=(0.3, 0.6, 0.9), tool_speed_limit=0.5), "tool speed"),
 ]
 
 
@@ -113,8 +116,8 @@ def test_feasibility_table(label, kw, violated):
 # What the message of each violated condition must say (the first violation's reason, in words).
 VIOLATION_WORDS = {
     "eq. 19 (thickness)": "the parcel is too thin",
-    "eq. 20": "≤ π/4",
-    "eq. 14 (no sliding)": "slides on the table at the pivot",
+    "eq. 20": "the pad slides on the face",
+    "eq. 14 (unilateral)": "the table must push up at the pivot",
     "eq. 22": "would tip over the next edge",
     "S2 roll-over": "J needed to tip over the next edge",
     "tilt": "one impulse tips the parcel by one quarter turn",
@@ -123,26 +126,40 @@ VIOLATION_WORDS = {
 
 
 def test_eq20_message_names_the_numbers():
-    p = box(size=(0.2, 0.15, 0.1))
+    p = box(size=(0.2, 0.15, 0.1), pad_friction=0.9)
     with pytest.raises(InfeasibleSkill) as err:
         p.raise_if_infeasible()
     msg = str(err.value)
-    assert "ψ = 0.46 rad ≤ π/4" in msg and "x_M = 0.150" in msg
+    assert "μ_pad = 0.900" in msg and "x_M = 0.150" in msg and "l = 0.075" in msg
 
 
-def test_sliding_condition_is_the_friction_cone_of_the_pivot_impulse():
+@pytest.mark.parametrize("depth,mu_pad,ok", [(0.14, 0.94, True), (0.14, 0.92, False), (0.16, 1.07, True),
+                                             (0.16, 1.06, False), (0.12, 0.81, True), (0.12, 0.79, False)])
+def test_eq20_is_x_over_l_below_the_pads_friction_for_a_heavy_arm(depth, mu_pad, ok):
+    """Without an arm inertia the impulse lies along r = ê × OM: |J_t|/J_n = x_M / l (l = 0.15 m here); the
+    paper's eq. 20 (x_M < l) is the case μ_pad = 1."""
+    p = box(size=(0.2, depth, 0.2), pad_friction=mu_pad)
+    assert p.pad_friction_needed == pytest.approx(depth / 0.15)
+    assert {c.name: c.ok for c in p.conditions}["eq. 20"] is ok
+
+
+def test_pivot_impulse_is_the_momentum_the_pad_does_not_give():
     p = box()
     R_u, R_z = p.table_impulse
-    assert R_z > 0
-    # uniform box: R_u / w = m h/2 - I_O / l ; R_z / w = m a/2
-    w, m, a, h, l_imp = p.omega_plus, 0.5, 0.1, 0.2, 0.15  # l_imp: the impact height l
-    assert R_u == pytest.approx(w * (m * h / 2 - p.inertia_pivot / l_imp))
-    assert R_z == pytest.approx(w * m * a / 2)
-    assert p.friction_needed == pytest.approx(abs(R_u) / R_z)
-    # at the centre of percussion l* = I_O / (m h/2) no friction is needed
-    l_star = (0.1 ** 2 + 0.2 ** 2) / 3.0 / 0.1
-    q = box(impact_height_ratio=l_star / 0.2)
-    assert q.friction_needed == pytest.approx(0.0, abs=1e-12)
+    v_G = p.omega_plus * np.cross(p.axis, np.array([0.0, 0.0, 0.1]) - p.pivot)  # CoM at (0, 0, 0.1)
+    R = 0.5 * v_G - p.tool_impulse
+    assert R_u == pytest.approx(R @ p.push_direction) and R_z == pytest.approx(R[2])
+    assert R_z >= -0.5 * G * 1e-3  # the weight's impulse over the 1 ms contact holds the pivot on the table
+
+
+def test_arm_inertia_sets_the_tool_velocity_of_the_sticking_impact():
+    """v_tool = v_M+ + Λ⁻¹ J: after the plastic impact, tool and M share v_M+ (momentum of the arm)."""
+    Lam = np.diag([3.0, 5.0, 4.0])
+    p = box(arm_inertia=Lam)
+    np.testing.assert_allclose(Lam @ (p.tool_velocity - p.impact_velocity), p.tool_impulse, atol=1e-12)
+    assert p.speed_factor > 1.0
+    with pytest.raises(InfeasibleSkill):
+        box(arm_inertia=np.full((3, 3), np.nan))
 
 
 def test_not_resting_on_a_face_is_refused():

@@ -1,0 +1,100 @@
+"""Boxing as an impulse in the simulation: the pad separates at once, ω+ as predicted, eq. 20 as re-derived.
+
+The monitor's arithmetic is checked on synthetic samples; two runs through the real CLI check the physics
+(each ~5 s): a parcel deeper than its impact height (x_M > l, which the paper's eq. 20 refuses) tilts, and
+the measured post-impact angular velocity agrees with the prediction within the judged 10 %.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from impactctl.cli.app import main
+from impactctl.skills.box_outcome import (
+    MAX_CONTACT_S,
+    OMEGA_TOLERANCE,
+    BoxMonitor,
+    BoxOutcome,
+    FreeRotation,
+    impulse_problems,
+)
+
+TASK = """
+cell: panda
+objects:
+  parcel:
+    size: [{x}, 0.20, {h}]
+    mass: {m}
+    friction: {mu}
+    restitution: 0.1
+    pose: {{position: [0.62, 0.0, {z}]}}
+fixtures:
+  table: {{kind: box, size: [0.50, 0.60, 0.02], pose: {{position: [0.60, 0.0, -0.01]}}}}
+steps:
+  - {{skill: box, robot: panda, object: parcel, push_direction: [1.0, 0.0]}}
+"""
+
+
+def run_box(tmp_path: Path, x: float, h: float = 0.2, m: float = 0.4, mu: float = 0.6) -> tuple[int, dict]:
+    path = tmp_path / "box.yaml"
+    path.write_text(TASK.format(x=x, h=h, m=m, mu=mu, z=h / 2))
+    report = tmp_path / "r.json"
+    code = main(["run", str(path), "--report", str(report), "--seed", "0"])
+    return code, json.loads(report.read_text())["steps"][0]
+
+
+def test_free_rotation_loses_gravitys_work():
+    rot = FreeRotation(omega_plus=4.0, mass=0.5, d1=0.1118, alpha1=1.1071, inertia_pivot=8.333e-3)
+    assert rot.omega_at(0.0) == pytest.approx(4.0)
+    lift = 0.5 * 9.81 * 0.1118 * (math.sin(1.1071 + 0.05) - math.sin(1.1071))
+    assert rot.omega_at(0.05) == pytest.approx(math.sqrt(16.0 - 2.0 * lift / 8.333e-3))
+    assert rot.omega_at(0.05) < 4.0
+
+
+def test_monitor_times_the_pads_press_and_takes_omega_right_after():
+    rot = FreeRotation(omega_plus=4.0, mass=0.5, d1=0.1118, alpha1=1.1071, inertia_pivot=8.333e-3)
+    mon = BoxMonitor("p", (1.0, 0.0, 0.0), math.pi / 2, 0.15, 1.0, 1e-3, arm="a", rotation=rot)
+    q = (0.0, 0.0, 0.0, 1.0)
+    for k, force in enumerate([0.0, 0.0, 80.0, 3.0, 0.01, 0.0]):  # pressed at ticks 2 and 3
+        mon.update(k * 1e-3, q, (0.0, 0.0, 0.0), (3.9 if k >= 4 else 0.0, 0.0, 0.0), force)
+    mon.finalize(0.01, q)
+    out = mon.result()
+    assert out.contact_duration_s == pytest.approx(2e-3)
+    assert out.post_impact_angular_velocity_rad_s == pytest.approx(3.9)  # the first sample after the press
+    assert out.predicted_at_separation_rad_s == pytest.approx(4.0)
+    assert impulse_problems(out) == []  # 2.5 % off, 2 ms
+
+
+@pytest.mark.parametrize("contact,omega,words", [(0.045, 4.0, "pressed on the parcel for 45 ms"),
+                                                 (0.001, 1.1, "72 % off")])
+def test_judge_names_a_shove_and_a_wrong_omega(contact, omega, words):
+    out = BoxOutcome(1.57, True, True, 0.5, omega, contact, 0.0, 4.0)
+    problems = impulse_problems(out)
+    assert len(problems) == 1 and words in problems[0]
+
+
+def test_deeper_than_high_tilts_as_one_impulse(tmp_path):
+    """x_M = 0.16 m > l = 0.15 m: eq. 20 as in the paper (ψ > π/4) would refuse it; re-derived (x_M/l = 1.07
+    <= μ_pad = 1.5 x 0.8) it is accepted, and the simulation tilts it with one impulse."""
+    code, step = run_box(tmp_path, x=0.16, mu=0.8)
+    o = step["outcome"]
+    assert code == 0 and step["status"] == "ok", step["message"]
+    assert math.atan2(0.15, 0.16) < math.pi / 4  # the paper's eq. 20 is violated
+    assert o["tilted"] is True
+    assert o["contact_duration_s"] <= MAX_CONTACT_S
+    want = o["predicted_post_impact_angular_velocity_rad_s"]
+    assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= OMEGA_TOLERANCE
+
+
+def test_refused_past_the_rederived_eq20(tmp_path, capsys):
+    """The same parcel on a smoother table (μ_pad = 1.5 x 0.6 = 0.9 < x_M/l = 1.07): exit 2 before any
+    simulation, naming eq. 20 and the numbers."""
+    path = tmp_path / "box.yaml"
+    path.write_text(TASK.format(x=0.16, h=0.2, m=0.4, mu=0.6, z=0.1))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "eq. 20" in err and "μ_pad = 0.900" in err and "x_M = 0.160" in err

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import lsq_linear
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
 from impactctl.planning.braking import BRAKE_FRACTION, braking_stop
@@ -66,28 +65,10 @@ def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_posit
 
 
 def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """A joint velocity within the limits giving the tool point the velocity ``v`` [m/s] at ``q``: with the
-    tool not turning when the arm can, else with its angular velocity free up to the arm's limit (the pad's
-    contact is a point during the impulse; minimum-norm, else bounded least squares); (None, why) if there
-    is none."""
-    still = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
-    if still.achievable:  # the pad not turning, when the arm can
-        return still.qd, ""
-    Jac = arm.jacobian(q)
-    vmax = arm.limits.v_max
-    qd = np.linalg.lstsq(Jac[:3], v, rcond=None)[0]
-    if np.any(np.abs(qd) > vmax):
-        A = np.vstack([Jac[:3], 1e-3 * np.eye(arm.nq)])
-        qd = np.clip(lsq_linear(A, np.concatenate([v, np.zeros(arm.nq)]), bounds=(-vmax, vmax),
-                                method="bvls", tol=1e-12).x, -vmax, vmax)
-    residual = float(np.linalg.norm(Jac[:3] @ qd - v))
-    w = float(np.linalg.norm(Jac[3:] @ qd))
-    if residual > 1e-6 * max(1.0, float(np.linalg.norm(v))):
-        return None, (f"no joint velocity within the limits gives the tool {np.linalg.norm(v):.3f} m/s there "
-                      f"(residual {residual:.3g} m/s)")
-    if w > arm.ee_w_max:
-        return None, f"the tool would turn at {w:.2f} rad/s > {arm.ee_w_max} rad/s"
-    return qd, ""
+    """A joint velocity within the limits giving the tool the twist [v; 0] at ``q`` (the pad not turning:
+    a pad turning while it approaches sweeps over the face before the impact); (None, why) if none."""
+    sol = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
+    return (sol.qd, "") if sol.achievable else (None, sol.message)
 
 
 class BoxSkill(Skill[BoxStep]):

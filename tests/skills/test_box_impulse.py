@@ -24,22 +24,17 @@ from impactctl.skills.box_outcome import (
 )
 
 TASK = """
-cell: panda
+cell: dual_panda
 objects:
-  parcel:
-    size: [{x}, 0.20, {h}]
-    mass: {m}
-    friction: {mu}
-    restitution: 0.1
-    pose: {{position: [0.62, 0.0, {z}]}}
+  parcel: {{size: [{x}, 0.20, {h}], mass: {m}, friction: {mu}, restitution: 0.1, pose: {{position: [0.45, 0.0, {z}]}}}}
 fixtures:
-  table: {{kind: box, size: [0.50, 0.60, 0.02], pose: {{position: [0.60, 0.0, -0.01]}}}}
+  table: {{kind: box, size: [0.43, 0.80, 0.02], pose: {{position: [0.44, 0.0, -0.01]}}}}
 steps:
-  - {{skill: box, robot: panda, object: parcel, push_direction: [1.0, 0.0]}}
+  - {{skill: box, robot: right, object: parcel, push_direction: [1.0, 0.0]}}
 """
 
 
-def run_box(tmp_path: Path, x: float, h: float = 0.2, m: float = 0.4, mu: float = 0.6) -> tuple[int, dict]:
+def run_box(tmp_path: Path, x: float, h: float = 0.16, m: float = 0.5, mu: float = 0.6) -> tuple[int, dict]:
     path = tmp_path / "box.yaml"
     path.write_text(TASK.format(x=x, h=h, m=m, mu=mu, z=h / 2))
     report = tmp_path / "r.json"
@@ -78,12 +73,13 @@ def test_judge_names_a_shove_and_a_wrong_omega(contact, omega, words):
 
 
 def test_deeper_than_high_tilts_as_one_impulse(tmp_path):
-    """x_M = 0.16 m > l = 0.15 m: eq. 20 as in the paper (ψ > π/4) would refuse it; re-derived (x_M/l = 1.07
-    <= μ_pad = 1.5 x 0.8) it is accepted, and the simulation tilts it with one impulse."""
-    code, step = run_box(tmp_path, x=0.16, mu=0.8)
+    """x_M = 0.13 m > l = 0.12 m: eq. 20 as in the paper (ψ > π/4) would refuse it; re-derived (x_M/l = 1.08
+    <= μ_pad = 1.5 x 0.8) it is accepted, and the simulation tilts it with one impulse (measured: ω 6.34
+    rad/s for 6.06 predicted, the pad pressing 1 ms)."""
+    code, step = run_box(tmp_path, x=0.13, mu=0.8)
     o = step["outcome"]
     assert code == 0 and step["status"] == "ok", step["message"]
-    assert math.atan2(0.15, 0.16) < math.pi / 4  # the paper's eq. 20 is violated
+    assert math.atan2(0.12, 0.13) < math.pi / 4  # the paper's eq. 20 is violated
     assert o["tilted"] is True
     assert o["contact_duration_s"] <= MAX_CONTACT_S
     want = o["predicted_post_impact_angular_velocity_rad_s"]
@@ -91,10 +87,10 @@ def test_deeper_than_high_tilts_as_one_impulse(tmp_path):
 
 
 def test_refused_past_the_rederived_eq20(tmp_path, capsys):
-    """The same parcel on a smoother table (μ_pad = 1.5 x 0.6 = 0.9 < x_M/l = 1.07): exit 2 before any
-    simulation, naming eq. 20 and the numbers."""
+    """The same parcel, less rough (μ_pad = 1.5 x 0.6 = 0.9 < x_M/l = 1.08): exit 2 before any simulation,
+    naming eq. 20 and the numbers."""
     path = tmp_path / "box.yaml"
-    path.write_text(TASK.format(x=0.16, h=0.2, m=0.4, mu=0.6, z=0.1))
+    path.write_text(TASK.format(x=0.13, h=0.16, m=0.5, mu=0.6, z=0.08))
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
-    assert "eq. 20" in err and "μ_pad = 0.900" in err and "x_M = 0.160" in err
+    assert "eq. 20" in err and "μ_pad = 0.900" in err and "x_M = 0.130" in err

@@ -138,13 +138,13 @@ def test_push_direction_override(cell):
 
 
 def test_refused_where_the_arm_cannot_move_with_the_face():
-    """0.4 m in front of the Panda (M 0.34 m from the base, 0.15 m high) no joint velocity within the limits
+    """0.5 m in front of the Panda (M 0.44 m from the base, 0.15 m high) no joint velocity within the limits
     moves the pad with the face's post-impact velocity: refused before simulation (a pad pushing only along
     the normal rubs on the face and shoves the parcel instead of an impulse)."""
     task = parse_taskfile("""
 cell: panda
 objects:
-  parcel: {size: [0.12, 0.20, 0.20], mass: 0.4, friction: 0.6, pose: {position: [0.40, 0.0, 0.10]}}
+  parcel: {size: [0.12, 0.20, 0.20], mass: 0.4, friction: 0.6, pose: {position: [0.50, 0.0, 0.10]}}
 steps:
   - {skill: box, robot: panda, object: parcel, push_direction: [1.0, 0.0]}
 """)

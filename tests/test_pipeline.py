@@ -115,15 +115,13 @@ def test_run_file_after_a_planning_failure_reports_without_simulating(monkeypatc
 
 
 def test_goal_in_collision_names_what_collides(tmp_path):
-    lead = tmp_path / "lead.yaml"  # the docs/taskfile.md lead example's first step: the box impact pose
+    lead = tmp_path / "lead.yaml"  # a tool pose on the table top: every IK goal puts the fingers into it
     lead.write_text(
         "cell: dual_panda\n"
-        "objects:\n"
-        "  parcel: {size: [0.20, 0.10, 0.16], mass: 0.5, pose: {position: [0.0, -0.05, 0.08]}}\n"
         "fixtures:\n"
         "  table: {kind: box, size: [0.50, 0.50, 0.02], pose: {position: [0.0, 0.0, -0.01]}}\n"
         "steps:\n"
-        "  - {skill: box, robot: right, object: parcel, tilt: 1.5708}\n"
+        "  - {skill: move, robot: right, pose: {position: [0.0, 0.0, 0.0], rpy: [3.14159, 0.0, 0.0]}}\n"
         "planner: {steering: dimit, seed: 0}\n")
     planned = plan_file(lead)
     assert planned.failure is not None and planned.failure.status == "GOAL_INVALID"

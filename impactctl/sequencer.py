@@ -22,6 +22,7 @@ from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, Vi
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.braking import BRAKE_FRACTION, braking_trajectory
 from impactctl.planning.carry import CarryLimits, ObjectTarget, carry
+from impactctl.planning.torque import HeldLoad, slower, torque_excess
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot import Cell
@@ -39,6 +40,9 @@ from impactctl.types import JointLimits, JointState
 
 #: Velocity below which an arm counts as at rest [rad/s].
 REST_TOL = 1e-9
+#: A leg whose inverse-dynamics torques exceed the limits (impactctl.planning.torque) is re-planned with
+#: slower accelerations at most this often (the last plan is kept).
+TORQUE_REPLANS = 3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -226,7 +230,7 @@ class Sequencer:
             else:
                 checker = self._checker(arms, live, manipulated)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
-                                  checker)
+                                  checker, self._loads(objects, arms))
                 assert res.trajectory is not None and res.goal_index is not None  # _birrt raises otherwise
                 traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
@@ -255,7 +259,7 @@ class Sequencer:
                 live = moved(live, t, state, objects)
                 require_clear(stop, self._checker(arms, live, manipulated), f"steps[{i}]: the squeeze")
             if vp.event == "release" and len(arms) == 1 and k == len(splan.via_points) - 1:
-                brake = self._release_brake(state, arms)  # to rest, then back to safety from rest
+                brake = self._release_brake(state, arms, vp, c_index)  # to rest, then back to safety from rest
                 legs.append(Piece(t, arms, brake, i, "brake"))
                 t += brake.duration
                 state = brake.end_state
@@ -273,7 +277,8 @@ class Sequencer:
                 raise PlanningError(f"steps[{i}]: the skill gives a retreat for some of its arms only")
             goal = JointState.concat(*(g for g in goal_parts if g is not None))
             checker = self._checker(arms, live, manipulated)
-            res = self._birrt(i, len(splan.via_points), "retreat", state, [goal], arms, checker)
+            res = self._birrt(i, len(splan.via_points), "retreat", state, [goal], arms, checker,
+                              self._loads(objects, arms))
             assert res.trajectory is not None  # _birrt raises otherwise
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
@@ -301,10 +306,23 @@ class Sequencer:
         return robots
 
     def _birrt(self, i: int, k: int, label: str, start: JointState, goals: list[JointState], arms: Sequence[str],
-               checker: CollisionChecker) -> PlanResult:
+               checker: CollisionChecker, loads: Sequence[HeldLoad] = ()) -> PlanResult:
+        def leg(limits: JointLimits) -> PlanResult:
+            return accept_leg(lambda: BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng),
+                              checker, f"steps[{i}]: the leg to {label}")
+
         limits = self.planning_limits(arms)
-        res = accept_leg(lambda: BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng),
-                         checker, f"steps[{i}]: the leg to {label}")
+        res = leg(limits)
+        for _ in range(TORQUE_REPLANS):  # a leg over the torque limits: re-planned with slower accelerations
+            excess = (None if res.trajectory is None
+                      else torque_excess([self.cell.arms[a] for a in arms], res.trajectory, loads))
+            if excess is None or excess.scale <= 0.0:  # within the limits, or not even holding still fits
+                break
+            limits = slower(limits, excess)
+            retry = leg(limits)
+            if not retry.found:
+                break
+            res = retry
         if not res.found:
             detail, hint = _failure_cause(res.status.name, start, goals, checker, self.options)
             raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
@@ -345,6 +363,17 @@ class Sequencer:
         raise PlanningError(f"steps[{i}]: the arms cannot carry {obj.name} to any of the {len(releases)} "
                             f"candidate states of via-point {k}: {last_err}")
 
+    def _loads(self, objects: dict[str, ObjectState], arms: Sequence[str]) -> list[HeldLoad]:
+        """What the arms carry (their share of each held object's mass), for the legs' torque check."""
+        out = []
+        for name, obj in objects.items():
+            spec = self.task.objects.get(name)
+            for a in obj.held_by:
+                if a in arms and spec is not None:
+                    out.append(HeldLoad(a, spec.mass / len(obj.held_by), np.asarray(spec.principal_inertia()),
+                                        np.asarray(obj.tool_T_object[a], float)))
+        return out
+
     def _stop_leg(self, state: JointState, arms: Sequence[str]) -> Trajectory:
         """Minimum-time stop from the contact state, continuing along the motion (the pads' squeeze)."""
         limits = self.planning_limits(arms)
@@ -355,9 +384,15 @@ class Sequencer:
             raise PlanningError("cannot stop after contact within the joint limits")
         return Trajectory((seg,))
 
-    def _release_brake(self, state: JointState, arms: tuple[str, ...]) -> Trajectory:
-        """Every joint brakes at 0.9 of its acceleration limit after a one-arm release (the toss skill
-        keeps that stop inside the position limits and checks it against the world and the parcel)."""
+    def _release_brake(self, state: JointState, arms: tuple[str, ...], vp: ViaPoint, c_index: int) -> Trajectory:
+        """The leg to rest after a one-arm release: the skill's post-release leg of the chosen candidate
+        (``vp.after_event``, e.g. a toss's escape out of the parcel's way), else every joint brakes at
+        ``BRAKE_FRACTION`` of its acceleration limit (the toss skill keeps that stop inside the position
+        limits and checks either leg against the world and the parcel)."""
+        leg = vp.after_event[c_index] if c_index < len(vp.after_event or ()) else None
+        if leg is not None and np.allclose(leg.start_state.q, state.q, atol=1e-9) \
+                and np.allclose(leg.start_state.qd, state.qd, atol=1e-9):
+            return leg
         return braking_trajectory(state, BRAKE_FRACTION * self.cell.limits(list(arms)).a_max)
 
     def _regrasp(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]

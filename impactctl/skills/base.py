@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # heavy imports only for type checkers
     from impactctl.plan_types import StepRecord
     from impactctl.robot import Cell
     from impactctl.skills.cooperative import ObjectTarget
+    from impactctl.steering.trajectory import Trajectory
     from impactctl.taskfile import TaskFile
 
 Event = Literal["attach", "release", "impact", "contact", "lift"]
@@ -103,6 +104,9 @@ class ViaPoint:
             merges the chosen one into the step's prediction.
         event_data: The event's payload for the simulation (attach grasp, squeeze force, ...); a release
             without one gets ``ReleaseData(event_delay_s)``.
+        after_event: Optional, per candidate, the leg the arms run right after the event, from the
+            candidate state to rest (a toss's post-release leg, checked by the skill); empty or None: the
+            planner's plain braking leg.
     """
 
     robots: tuple[str, ...]
@@ -114,6 +118,7 @@ class ViaPoint:
     event_delay_s: float = 0.0
     candidate_predictions: tuple[dict[str, Any], ...] = ()
     event_data: EventData | None = None
+    after_event: tuple[Trajectory | None, ...] = ()
 
 
 @dataclass(frozen=True)

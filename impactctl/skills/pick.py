@@ -75,11 +75,16 @@ class PickSkill(Skill[PickStep]):
         T_obj = obj.pose.as_matrix()
         q_now = ctx.world.robots[step.robot].q
         n_max = ctx.task.planner.ik_solutions
+        checker = None if ctx.checker is None else ctx.checker()
+        blocked: list[str] = []  # what the pre-grasp states of the tried orientations collide with
         for yaw in (0.0, np.pi / 2, np.pi, -np.pi / 2):  # one tool orientation for all candidates
             T_contact, n_top = top_face_grasp(T_obj, spec.size, yaw)
             T_pre = T_contact.copy()
             T_pre[:3, 3] += step.approach_height * n_top
             pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
+            if checker is not None:  # the planner's world: a pre-grasp in collision is no candidate
+                blocked += [c for q in pre if (c := checker.first_collision(q)) is not None]
+                pre = [q for q in pre if checker.is_valid(q)]
             contact = []
             for q in pre:
                 sols = arm.ik(matrix_to_se3(T_contact), ctx.rng, n_solutions=1, max_restarts=3, q_seed=q)
@@ -88,6 +93,11 @@ class PickSkill(Skill[PickStep]):
             if pre and contact:
                 break
         else:
+            if blocked:
+                raise InfeasibleSkill(f"every pre-grasp state above {step.object} collides: "
+                                      f"{'; '.join(sorted(set(blocked)))}", condition="collision-free grasp",
+                                      hint="move the object or the fixture named so that the hand clears it",
+                                      field="object")
             raise UnreachableTarget(f"arm {step.robot} cannot reach the top face of {step.object} at "
                                     f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3].tolist(),
                                     hint="place the object within the arm's reach")

@@ -12,7 +12,6 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -30,17 +29,20 @@ from impactctl.skills.steps import TossStep
 from impactctl.skills.toss_clearance import ReleaseClearance
 from impactctl.skills.toss_limits import (
     DEFAULT_ORIENTATION_WEIGHT,
+    ORIENTATION_REFUSAL,
     ORIENTATION_WARN_RAD,
+    OrientationFilter,
     binding_limit,
     orientation_error_rad,
 )
-from impactctl.skills.toss_release import N_RANDOM_STARTS, ReleaseCandidate, ReleaseSolution, ReleaseSolver
+from impactctl.skills.toss_release import N_RANDOM_STARTS, ReleaseCandidate, ReleaseSolver
 from impactctl.spatial import inverse, matrix_to_rpy, rpy_to_matrix
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
     from impactctl.robot.model import Arm
+    from impactctl.steering.trajectory import Trajectory
     from impactctl.taskfile import TaskFile
 
 N_ARC = 50  # samples of the predicted arc (logging)
@@ -148,8 +150,14 @@ class TossSkill(Skill[TossStep]):
         w = (step.weights.position, w_o, step.weights.velocity)
         current = [np.asarray(ctx.world.robots[n].q, dtype=float) for n in names]
         clearance = self._clearance(step, ctx, names, obj, spec, inertia, tool_T_obj) if len(names) == 1 else None
-        accept = None if clearance is None else (
-            lambda c: clearance.refusal(c.state, c.object_pose, c.object_twist, c.landing.time_s))
+        oriented = None if R_d is None else OrientationFilter(R_d, step.orientation_tolerance_rad, inertia)
+
+        def accept(c: ReleaseCandidate) -> str | None:  # target.rpy first (cheap), then the clearance
+            why = None if oriented is None else oriented.refusal(c)
+            if why is None and clearance is not None:
+                why = clearance.refusal(c.state, c.object_pose, c.object_twist, c.landing.time_s)
+            return why
+
         throws: tuple[toss_nlp.ThrowCriterion | None, ...] = (None,)
         if step.landing_velocity is None and len(names) == 1:
             throws = DEFAULT_THROWS
@@ -169,6 +177,8 @@ class TossSkill(Skill[TossStep]):
             if sol is not None and sol.candidates:
                 break
         if sol is None or not sol.candidates:
+            if oriented is not None and refusals and all(r.startswith(ORIENTATION_REFUSAL) for r in refusals):
+                raise oriented.error(step.object)
             if refusals:
                 common = max(set(refusals), key=refusals.count)
                 raise InfeasibleSkill(
@@ -184,10 +194,9 @@ class TossSkill(Skill[TossStep]):
                 hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
                      "shows the workspace)", closest=closest, field="target")
         assert sol is not None
-        if R_d is not None:  # target.rpy with its tolerance: a candidate that lands otherwise is no option
-            sol = self._oriented(step, sol, R_d)
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
-        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings)
+        legs = () if clearance is None else tuple(clearance.leg_after(c.state) for c in sol.candidates)
+        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs)
 
     @staticmethod
     def _settled(ctx: SkillContext, name: str, landing: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -199,22 +208,6 @@ class TossSkill(Skill[TossStep]):
         rest = np.asarray(landing, dtype=float).copy()
         rest[2] = scene.support_height(landing, ctx.task.fixtures) + drop
         return rest
-
-    @staticmethod
-    def _oriented(step: TossStep, sol: ReleaseSolution, R_d: np.ndarray) -> ReleaseSolution:
-        """The candidates whose predicted landing orientation (eq. 10) is within ``orientation_tolerance_rad``
-        of ``target.rpy``; none → InfeasibleSkill naming the best achievable orientation error."""
-        errors = [orientation_error_rad(R_d, c.landing_rotation) if c.landing_rotation is not None else np.inf
-                  for c in sol.candidates]
-        kept = tuple(c for c, e in zip(sol.candidates, errors, strict=True) if e <= step.orientation_tolerance_rad)
-        if not kept:
-            raise InfeasibleSkill(
-                f"no release lands {step.object} within orientation_tolerance_rad = "
-                f"{step.orientation_tolerance_rad:.3f} rad of target.rpy: the best of {len(errors)} candidates "
-                f"lands {min(errors):.3f} rad from it",
-                hint="give a target.rpy closer to how the parcel flies, a larger orientation_tolerance_rad, "
-                     "or omit target.rpy", condition="landing orientation", field="target.rpy")
-        return replace(sol, candidates=kept)
 
     def _clearance(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                    spec: Any, inertia: np.ndarray, tool_T_obj: np.ndarray) -> ReleaseClearance:
@@ -233,7 +226,7 @@ class TossSkill(Skill[TossStep]):
         a_brake = BRAKE_FRACTION * arm.limits.a_max
         return ReleaseClearance(arm, names[0], held, free, scenery, scene.ground_height(ctx.task.fixtures),
                                 np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,
-                                float(step.target.position[2]))
+                                float(step.target.position[2]), float(spec.mass))
 
     def _warnings(self, step: TossStep, arms: list, best: ReleaseCandidate, v_des: np.ndarray,
                   R_d: np.ndarray | None, throw: toss_nlp.ThrowCriterion | None) -> tuple[str, ...]:
@@ -261,7 +254,7 @@ class TossSkill(Skill[TossStep]):
 
     def _skill_plan(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                     cands: Sequence[ReleaseCandidate], target: np.ndarray, v_des: np.ndarray, R_d: np.ndarray | None,
-                    warnings: Sequence[str] = ()) -> SkillPlan:
+                    warnings: Sequence[str] = (), after_release: tuple[Trajectory | None, ...] = ()) -> SkillPlan:
         best = cands[0]
 
         def predicted(c: ReleaseCandidate) -> dict[str, Any]:
@@ -285,7 +278,7 @@ class TossSkill(Skill[TossStep]):
         vp = ViaPoint(robots=tuple(names), candidates=tuple(c.state for c in cands), event="release",
                       label=f"release {step.object}", tool_twists=tuple(c.tool_twists for c in cands),
                       tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s,
-                      candidate_predictions=per_candidate)
+                      candidate_predictions=per_candidate, after_event=after_release)
         retreat: dict[str, JointState | None] = {}
         safe = None if step.safe_q is None else np.asarray(step.safe_q, dtype=float)
         offset = 0

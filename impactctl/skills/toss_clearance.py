@@ -1,23 +1,26 @@
 """What a toss's release must leave clear: a way to stop, the parcel's flight, and the arm after release.
 
-* **Braking leg** (:func:`impactctl.planning.braking.braking_trajectory`): from the release state every
-  joint decelerates on its own at ``BRAKE_FRACTION`` of its acceleration limit until it stops
-  (q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t², t ≤ |q̇_i| / a_i). It stops at q + q̇|q̇| / (2a); the
-  release NLP keeps that inside the position limits (and, for the approach, q − q̇|q̇| / (2a) too), so
-  the leg always exists and is analytic.
-  The sequencer runs it right after a release and plans back to safety from rest.
+* **Post-release leg**: the arm's leg from the release state to rest, tried in order until one is clear —
+  the plain braking leg (:func:`impactctl.planning.braking.braking_trajectory`: every joint decelerates on
+  its own at ``BRAKE_FRACTION`` of its acceleration limit, q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t²,
+  stopping at q + q̇|q̇| / (2a), which the release NLP keeps inside the position limits), then the escape
+  legs (:mod:`impactctl.planning.escape`: the face slides sideways out of the parcel's way while backing
+  off from it, then brakes) for the ``ESCAPE_SEPARATIONS`` and directions of
+  :func:`~impactctl.planning.escape.escape_directions`. A leg must stay inside the position limits and be
+  collision-free every ``CHECK_PERIOD_S`` against the world without the parcel. The skill hands the
+  accepted leg to the sequencer (``ViaPoint.after_event``), which runs it right after the release and
+  plans back to safety from rest.
 * **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
   oriented box is tested against every fixture part (separating-axis test) and the ground from the release
   to the landing.
-* **Arm after release** (:func:`arm_hits_parcel`): along the braking leg, for the first
-  ``AFTER_RELEASE_S``, the arm's collision geometry is tested against the flying parcel (the tool must move
+* **Arm after release** (:func:`arm_hits_parcel`): along the post-release leg (at least
+  ``AFTER_RELEASE_S``), the arm's collision geometry is tested against the flying parcel (the tool must move
   out of its way); the parcel starts on the tool face, so only parcel poses that have left the face by
-  ``SEPARATION_M`` are tested, and a parcel that comes back towards the face is a hit.
+  ``SEPARATION_M`` are tested, and a parcel still in front of the face that comes back towards it is a hit.
 """
-
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -26,6 +29,9 @@ import numpy as np
 import pinocchio as pin
 
 from impactctl.planning.braking import BRAKE_FRACTION, braking_stop, braking_trajectory
+from impactctl.planning.escape import braking_relative, escape_directions, escape_leg
+from impactctl.planning.torque import TORQUE_FRACTION, HeldLoad, holding_torque, loaded_model, torque_excess
+from impactctl.planning.validity import leg_collision
 from impactctl.skills.ballistics import G, quat_to_matrix
 from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
@@ -36,12 +42,19 @@ if TYPE_CHECKING:
 
     Fixture = BoxGeometry | ContainerGeometry
 
-AFTER_RELEASE_S = 0.3  # [s] the arm is checked against the flying parcel this long after the release
+AFTER_RELEASE_S = 0.3  # [s] the arm is checked against the flying parcel at least this long after the release
 SEPARATION_M = 0.01  # [m] the parcel counts as off the tool face once this far from where it was held
 FLIGHT_DT = 0.01  # [s] sampling of the flight
 PARCEL_MARGIN_M = 0.005  # [m] the flying parcel is checked this much larger on every side
+CHECK_PERIOD_S = 0.005  # [s] a post-release leg is checked against the world this often
+HAND_RADIUS_M = 0.06  # [m] an escape slides the face this far beyond the parcel's circumradius, sideways
+#: Deceleration of the last post-release leg tried, a fraction of the acceleration limits (the release NLP's
+#: braking room, toss_nlp.ROOM_FRACTION: it stops inside the position limits; it needs the least torque).
+GENTLE_FRACTION = 0.5
+#: Separation accelerations (backing off, sliding) of the escape legs [m/s^2], tried in order (gentlest first).
+ESCAPE_SEPARATIONS = ((3.0, 3.0), (8.0, 3.0))
 
-__all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_trajectory",
+__all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_stop", "braking_trajectory",
            "flight_poses", "flight_clash", "obb_overlap"]
 
 
@@ -115,16 +128,17 @@ def flight_clash(flight: FlightSample, size: np.ndarray, parts: Sequence[tuple[s
     return None
 
 
-def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], brake: Trajectory, flight: FlightSample,
+def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Trajectory, flight: FlightSample,
                     size: np.ndarray, held_at: np.ndarray, outward: np.ndarray,
                     margin: float = PARCEL_MARGIN_M) -> Clash | None:
-    """The first link of ``arm_names`` (in ``checker``'s geometry, at the braking leg's configurations) that
-    meets the flying parcel within ``AFTER_RELEASE_S``, or None.
+    """The first link of ``arm_names`` (in ``checker``'s geometry, at the post-release leg's configurations)
+    that meets the flying parcel while the leg runs (at least ``AFTER_RELEASE_S``), or None.
 
     ``held_at`` (k, 3) is where the parcel's CoM would be, at the flight's times, if it were still held by
-    the braking tool, ``outward`` (k, 3) the unit direction from the tool point to it. A parcel moving
-    towards the tool (its displacement from ``held_at`` has a negative ``outward`` component) is pushed by
-    the hand; otherwise it is tested against every link once it is ``SEPARATION_M`` away.
+    the tool, ``outward`` (k, 3) the unit direction from the tool point to it. A parcel still in front of
+    the face (its sideways offset from ``held_at`` within its circumradius) whose displacement has a
+    negative ``outward`` component is pushed by the hand; otherwise it is tested against every link once it
+    is ``SEPARATION_M`` away.
     """
     box = coal.Box(*(np.asarray(size, float) + 2 * margin))
     req, res = coal.CollisionRequest(), coal.CollisionResult()
@@ -133,15 +147,17 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], brake: 
     data, gdata = model.createData(), pin.GeometryData(geom)
     prefixes = tuple(f"{a}/" for a in arm_names)
     links = [k for k, o in enumerate(geom.geometryObjects) if o.parentJoint != 0 and o.name.startswith(prefixes)]
+    footprint = 0.5 * float(np.linalg.norm(size))
     for k, t in enumerate(flight.times):
-        if t > AFTER_RELEASE_S:
+        if t > max(AFTER_RELEASE_S, leg.duration):
             break
         delta = flight.positions[k] - held_at[k]
-        if float(delta @ outward[k]) < -1e-3:
+        along = float(delta @ outward[k])
+        if along < -1e-3 and float(np.linalg.norm(delta - along * outward[k])) < footprint:
             return Clash("the tool (it runs into the parcel after the release)", float(t))
         if float(np.linalg.norm(delta)) < SEPARATION_M:
             continue
-        q = brake.state_at(min(float(t), brake.duration)).q
+        q = leg.state_at(min(float(t), leg.duration)).q
         pin.updateGeometryPlacements(model, data, geom, gdata, checker._full(q))
         tf = coal.Transform3s(flight.rotations[k], flight.positions[k])
         for i in links:
@@ -163,7 +179,7 @@ class ReleaseClearance:
         free_checker: The same world without the held parcel (the arm after the release), or None.
         fixtures: Fixture and free-object geometry (``parts()``) the parcel's flight must clear.
         ground_z: Height of the ground plane [m].
-        size: Parcel edge lengths [m]; inertia: its principal moments [kg m^2].
+        size: Parcel edge lengths [m]; inertia: its principal moments [kg m^2]; mass: its mass [kg].
         tool_T_object: The parcel's pose in the tool frame (4x4).
         a_brake: Joint decelerations of the braking leg [rad/s^2].
         target_z: Landing height [m].
@@ -172,7 +188,7 @@ class ReleaseClearance:
     def __init__(self, arm: Arm, arm_name: str, held_checker: CollisionChecker | None,
                  free_checker: CollisionChecker | None, fixtures: Sequence[Fixture], ground_z: float,
                  size: np.ndarray, inertia: np.ndarray, tool_T_object: np.ndarray, a_brake: np.ndarray,
-                 target_z: float) -> None:
+                 target_z: float, mass: float) -> None:
         self.arm, self.arm_name = arm, arm_name
         self.held_checker, self.free_checker = held_checker, free_checker
         self.parts = [p for f in fixtures for p in f.parts()]
@@ -181,42 +197,97 @@ class ReleaseClearance:
         self.tool_T_object = np.asarray(tool_T_object, float)
         self.a_brake = np.asarray(a_brake, float)
         self.target_z = float(target_z)
+        self._chosen: dict[bytes, Trajectory] = {}  # accepted release state -> its post-release leg
+        self.loaded = loaded_model(arm, [HeldLoad(arm_name, float(mass), self.inertia, self.tool_T_object)])
 
     def refusal(self, state: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
-        """None when the release state is clear, else what collides with what."""
+        """None when the release state is clear, else what collides with what; the post-release leg of an
+        accepted state is :meth:`leg_after`."""
         lim = self.arm.limits
-        stop = braking_stop(state, self.a_brake)
-        if np.any(stop < lim.q_min) or np.any(stop > lim.q_max):
-            k = int(np.flatnonzero((stop < lim.q_min) | (stop > lim.q_max))[0])
-            return f"the arm cannot brake before the position limit of {lim.names[k]}"
         if self.held_checker is not None and not self.held_checker.is_valid(state.q):
             return f"release state in collision: {self.held_checker.first_collision(state.q)}"
-        brake = braking_trajectory(state, self.a_brake)
-        if self.free_checker is not None:
-            ts = np.linspace(0.0, brake.duration, 12)
-            Q = np.array([brake.state_at(float(t)).q for t in ts])
-            if not self.free_checker.path_valid(Q):
-                bad = next((q for q in Q if not self.free_checker.is_valid(q)), Q[-1])
-                return f"braking after the release: {self.free_checker.first_collision(bad) or 'a link collides'}"
+        lim = self.arm.limits
+        if lim.tau_max is not None:  # the joints must hold the moving arm and parcel with torque to spare
+            h = np.abs(holding_torque(self.loaded, state))
+            budget = TORQUE_FRACTION * np.asarray(lim.tau_max, float)
+            if np.any(h > budget):
+                k = int(np.argmax(h / budget))
+                return (f"the release state needs {h[k]:.0f} N m at {lim.names[k]} without accelerating "
+                        f"(budget {budget[k]:.0f} N m)")
         flight = flight_poses(T_release, twist, self.inertia, max(t_land - 0.005, 0.0))
         clash = flight_clash(flight, self.size, self.parts, self.ground_z)
         if clash is not None:
             return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
-        if self.free_checker is not None:
-            clash = self._arm_clash(brake, flight)
-            if clash is not None:
-                return f"after the release, {clash.what} meets the flying parcel ({clash.time_s:.2f} s)"
+        first: str | None = None
+        for leg in self._legs(state):
+            why = self._leg_refusal(leg, flight)
+            if why is None:
+                self._chosen[_key(state)] = leg
+                return None
+            first = first or why
+        return first
+
+    def leg_after(self, state: JointState) -> Trajectory | None:
+        """The accepted post-release leg of a release ``state`` :meth:`refusal` let through (None: not
+        checked here, the planner's plain braking leg)."""
+        return self._chosen.get(_key(state))
+
+    def _legs(self, state: JointState) -> Iterator[Trajectory]:
+        """Plain braking first, then gentler braking (``GENTLE_FRACTION``: less torque, and a face under a
+        rising parcel brakes slower than gravity brakes the parcel), then the escape legs."""
+        yield braking_trajectory(state, self.a_brake)
+        if self.free_checker is None:
+            return
+        yield braking_trajectory(state, GENTLE_FRACTION * np.asarray(self.arm.limits.a_max, float))
+        yield from self._escapes(state)
+
+    def _escapes(self, state: JointState) -> Iterator[Trajectory]:
+        """Escape legs (:mod:`impactctl.planning.escape`) sliding the face out of the parcel's way, for every
+        separation (gentlest first) and direction."""
+        M = self.arm.fk(state.q)
+        normal = np.asarray(M.rotation) @ self.tool_T_object[:3, 3]
+        lateral_m = 0.5 * float(np.linalg.norm(self.size)) + HAND_RADIUS_M
+        sliding = braking_relative(self.arm, state, self.tool_T_object, self.a_brake)
+        for separation in ESCAPE_SEPARATIONS:
+            for d in escape_directions(normal, sliding):
+                leg = escape_leg(self.arm, state, self.tool_T_object, self.a_brake, d, separation, lateral_m)
+                if leg is not None:
+                    yield leg
+
+    def _leg_refusal(self, leg: Trajectory, flight: FlightSample) -> str | None:
+        """Why a post-release leg is no option: a position limit, the torque budget (the arm alone,
+        :mod:`impactctl.planning.torque`), the world, or the flying parcel."""
+        lim = self.arm.limits
+        lo, hi = leg.position_extrema()
+        if np.any(lo < lim.q_min) or np.any(hi > lim.q_max):
+            k = int(np.flatnonzero((lo < lim.q_min) | (hi > lim.q_max))[0])
+            return f"the arm cannot brake before the position limit of {lim.names[k]}"
+        if self.free_checker is None:
+            return None
+        excess = torque_excess([self.arm], leg)
+        if excess is not None:
+            return f"braking after the release: {excess}"
+        hit = leg_collision(leg, self.free_checker, CHECK_PERIOD_S)
+        if hit is not None:
+            return f"braking after the release: {hit.what}"
+        clash = self._arm_clash(leg, flight)
+        if clash is not None:
+            return f"after the release, {clash.what} meets the flying parcel ({clash.time_s:.2f} s)"
         return None
 
-    def _arm_clash(self, brake: Trajectory, flight: FlightSample) -> Clash | None:
+    def _arm_clash(self, leg: Trajectory, flight: FlightSample) -> Clash | None:
         assert self.free_checker is not None
         held, out = [], []
         for t in flight.times:
-            q = brake.state_at(min(float(t), brake.duration)).q
+            q = leg.state_at(min(float(t), leg.duration)).q
             T_tool = np.asarray(self.arm.fk(q).homogeneous)
             p = (T_tool @ self.tool_T_object)[:3, 3]
             held.append(p)
             d = p - T_tool[:3, 3]
             out.append(d / max(float(np.linalg.norm(d)), 1e-9))
-        return arm_hits_parcel(self.free_checker, [self.arm_name], brake, flight, self.size, np.array(held),
+        return arm_hits_parcel(self.free_checker, [self.arm_name], leg, flight, self.size, np.array(held),
                                np.array(out))
+
+
+def _key(state: JointState) -> bytes:
+    return np.concatenate([state.q, state.qd]).tobytes()

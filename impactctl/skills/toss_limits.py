@@ -7,15 +7,19 @@ warning says what to change ("tool speed 1.7 m/s").
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION
+from impactctl.errors import InfeasibleSkill
+from impactctl.skills.ballistics import rigid_body_orientation
+from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION, SIGMA_T
 from impactctl.types import JointLimits, JointState
 
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
+    from impactctl.skills.toss_release import ReleaseCandidate
 
 #: A constraint counts as binding when the state uses at least this fraction of it.
 BINDING_FRACTION = 0.98
@@ -24,7 +28,15 @@ DEFAULT_ORIENTATION_WEIGHT = 100.0
 #: Predicted landing orientations farther than this from ``target.rpy`` are warned about [rad].
 ORIENTATION_WARN_RAD = 0.1
 
-__all__ = ["DEFAULT_ORIENTATION_WEIGHT", "ORIENTATION_WARN_RAD", "binding_limit", "orientation_error_rad"]
+#: Release errors the landing orientation is judged robust against: the release σ_t late
+#: (toss_nlp.SIGMA_T, the parcel turns on with its angular velocity w) and its angular velocity off by
+#: ``SIGMA_W`` (the error grows with the flight time t): margin = σ_t ||w|| + σ_w t [rad].
+SIGMA_W = 0.05  # [rad/s]
+
+__all__ = ["DEFAULT_ORIENTATION_WEIGHT", "ORIENTATION_REFUSAL", "ORIENTATION_WARN_RAD", "SIGMA_W",
+           "OrientationFilter", "binding_limit", "orientation_error_rad", "orientation_margin_rad"]
+#: How a candidate refused by :class:`OrientationFilter` is reported (the start of its refusal).
+ORIENTATION_REFUSAL = "landing orientation"
 
 
 def _joint(lim: JointLimits, k: int) -> str:
@@ -59,3 +71,42 @@ def orientation_error_rad(R_desired: np.ndarray, R: np.ndarray) -> float:
     """Angle of the rotation between two orientations [rad] (the ||e_o|| of eq. 11 is sin of half of it)."""
     c = (float(np.trace(np.asarray(R_desired).T @ np.asarray(R))) - 1.0) / 2.0
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def orientation_margin_rad(angular_velocity: np.ndarray, flight_time_s: float) -> float:
+    """How far the landing orientation may drift from its prediction under the release errors of
+    ``SIGMA_T`` and ``SIGMA_W`` (σ_t ||w|| + σ_w t) [rad]: a candidate must land this much inside
+    ``orientation_tolerance_rad``."""
+    return SIGMA_T * float(np.linalg.norm(angular_velocity)) + SIGMA_W * float(flight_time_s)
+
+
+@dataclass
+class OrientationFilter:
+    """Refuses release candidates whose predicted landing orientation (eq. 10) is not within ``tolerance``
+    [rad] of ``R_desired`` by at least :func:`orientation_margin_rad`; remembers the refused ones'
+    (error, margin) for :meth:`error`."""
+
+    R_desired: np.ndarray
+    tolerance: float
+    inertia: np.ndarray
+    misses: list[tuple[float, float]] = field(default_factory=list)
+
+    def refusal(self, cand: ReleaseCandidate) -> str | None:
+        """None when the candidate lands within the tolerance with the margin, else why not."""
+        R = rigid_body_orientation(cand.object_pose[:3, :3], cand.object_twist[3:], self.inertia,
+                                   cand.landing.time_s, steps=100).rotation
+        err = orientation_error_rad(self.R_desired, R)
+        margin = orientation_margin_rad(cand.object_twist[3:], cand.landing.time_s)
+        if err + margin <= self.tolerance:
+            return None
+        self.misses.append((err, margin))
+        return f"{ORIENTATION_REFUSAL} {err:.3f} rad (+ {margin:.3f} rad) from target.rpy"
+
+    def error(self, obj: str) -> InfeasibleSkill:
+        """The refusal of a step whose every candidate missed the orientation, naming the best."""
+        err, margin = min(self.misses, key=sum)
+        return InfeasibleSkill(
+            f"no release lands {obj} within orientation_tolerance_rad = {self.tolerance:.3f} rad of target.rpy: "
+            f"the best of {len(self.misses)} candidates lands {err:.3f} rad from it, {margin:.3f} rad more under "
+            "release errors", hint="give a target.rpy closer to how the parcel flies, a larger "
+            "orientation_tolerance_rad, or omit target.rpy", condition="landing orientation", field="target.rpy")

@@ -62,3 +62,25 @@ def test_suction_grasp_matches_a_pick_of_an_aligned_object():
     np.testing.assert_allclose(G[:3, :3] @ [0.0, 0.0, 1.0], [0.0, 0.0, -1.0])  # object up = tool backwards
     with pytest.raises(InfeasibleSkill):
         suction_grasp([0.2, 0.0, 0.1])
+
+
+def test_a_pick_whose_every_pre_grasp_collides_is_refused_naming_the_collision():
+    """Fidelity pick_toss: a container's floor over the approach made every pre-grasp state collide; the
+    planner failed (GOAL_INVALID, exit 1). The skill now offers only collision-free pre-grasps (the
+    planner's world) and refuses naming what collides when none is left."""
+    from impactctl.sequencer import Sequencer
+
+    task = parse_taskfile("""
+cell: panda
+objects:
+  p: {size: [0.08, 0.08, 0.06], mass: 0.3, pose: {position: [0.45, 0.0, 0.03]}}
+fixtures:
+  table: {kind: box, size: [0.40, 0.60, 0.02], pose: {position: [0.5, 0.0, -0.01]}}
+  shelf: {kind: box, size: [0.40, 0.40, 0.02], pose: {position: [0.45, 0.0, 0.16]}}
+steps:
+  - {skill: pick, robot: panda, object: p}
+""")
+    with pytest.raises(InfeasibleSkill) as exc:
+        Sequencer(task, load_robot("panda"), 0).plan()
+    assert exc.value.exit_code == 2
+    assert "every pre-grasp state above p collides" in str(exc.value) and "shelf" in str(exc.value)

@@ -1,7 +1,33 @@
-"""Regressions of tosses written the way a user writes them (one test per reported case).
+"""Regressions of tosses written the way a user writes them (issue 10: one test per reported case).
 
-The default throw, collision-aware release, the braking leg after a release and the toss warnings
-(docs/skills.md, "Toss").
+The default throw, collision-aware release, the post-release leg and the toss warnings (docs/skills.md,
+"Toss"). The rows of the issue's table and their tests:
+
+1. a held cube tossed to [0.85, -0.55, 0.2] moved a link under the floor:
+   tests/planning/test_world_model.py::test_toss_with_a_held_cube_never_moves_a_link_below_the_ground
+2. no landing_velocity gave a degenerate pop: test_default_toss_descends_at_least_30_deg_at_1_m_s_and_lands,
+   test_toss_yaml_without_its_landing_velocities_lands (slow)
+3. [1.0, 0.25, 0.05] without obstacles, release leg TIMEOUT: test_far_low_toss_without_obstacles_plans
+4. [1.0, 0.3, 0.0] from a table cell, GOAL_INVALID with "raise time_budget_s":
+   test_toss_from_a_table_cell_is_refused_naming_the_collision
+5. behind the base into a bin, the held parcel checked under-size:
+   tests/planning/test_world_model.py::test_toss_behind_the_base_keeps_the_held_parcel_clear_of_the_bin_wall
+6. a release from a fast state, back-to-safety TIMEOUT: test_release_from_a_fast_state_gets_back_to_safety
+7. peaked 0.4 mm short, reported as landed at z = 0.030:
+   tests/sim/test_outcomes.py::test_a_touchdown_below_the_target_plane_is_not_a_landing,
+   tests/test_judge.py::test_toss_peaked_short_says_by_how_much
+8. a landing_velocity out of reach silently replaced and judged against the request:
+   test_unreachable_landing_velocity_is_warned_with_the_binding_limit,
+   tests/test_judge.py::test_toss_landing_speed_is_judged_against_the_prediction_not_the_request
+9. target.rpy ignored: test_target_rpy_is_honoured,
+   tests/test_judge.py::test_toss_orientation_is_judged_only_with_a_target_rpy
+10. a planning failure with --report wrote no report:
+    tests/cli/test_run.py::test_failed_plan_with_report_writes_the_report_and_exits_1
+
+And the fidelity benchmark's leftovers: a rising release whose braking ran the tool into the parcel
+(test_a_near_vertical_throw_escapes_out_of_the_falling_parcel_s_way), a heavy parcel's leg over the torque
+limits (test_a_leg_over_the_torque_limits_is_replanned_within_them), a landing orientation at the edge of
+its tolerance (test_orientation_candidates_keep_a_margin_for_release_errors).
 """
 
 import json
@@ -148,3 +174,91 @@ def test_target_rpy_is_honoured(cell):
     warned = any("orientation" in w for w in plan.warnings)
     assert err <= 0.1
     assert not warned
+
+
+# ---------------------------------------------------------------------------------------- fidelity leftovers
+def test_a_near_vertical_throw_escapes_out_of_the_falling_parcel_s_way(cell, monkeypatch):
+    """Fidelity toss_free (seed 0): thrown up to fall back at 4.5 m/s; the plain braking of every release
+    candidate ran the tool into the parcel (refused, exit 2). The face now slides out of its way (an escape
+    leg) and the sequencer runs exactly the leg the skill checked."""
+    from impactctl.skills import toss_clearance
+
+    verdicts: list[tuple[int, str | None]] = []  # (segments of the leg, why refused)
+    real = toss_clearance.ReleaseClearance._leg_refusal
+
+    def recorded(self, leg, flight):
+        why = real(self, leg, flight)
+        verdicts.append((len(leg.segments), why))
+        return why
+
+    monkeypatch.setattr(toss_clearance.ReleaseClearance, "_leg_refusal", recorded)
+    task = parse_taskfile(_task_text([0.159, -0.383, 0.164], ", landing_velocity: [-0.02, -0.04, -4.49]",
+                                     obj="{size: [0.134, 0.141, 0.142], mass: 1.456, held_by: panda}"))
+    plan = Sequencer(task, cell, 0).plan()
+    plain = [why for n, why in verdicts if n == 1]
+    assert plain and all(why is not None for why in plain)  # plain braking never clears this throw
+    assert any("runs into the parcel" in why for why in plain if why)
+    brake = next(p for p in plan.pieces["panda"] if p.phase == "brake")
+    assert len(brake.trajectory.segments) == 2  # slide, then brake
+    np.testing.assert_allclose(brake.trajectory.end_state.qd, 0.0, atol=1e-12)
+    lim = cell.arms["panda"].limits
+    lo, hi = brake.trajectory.position_extrema()
+    assert np.all(lo >= lim.q_min) and np.all(hi <= lim.q_max)
+
+
+HEAVY_MOVE = """
+cell: panda
+objects:
+  p: {size: [0.1, 0.1, 0.1], mass: 2.5, held_by: panda}
+steps:
+  - {skill: move, robot: panda, q: [0.0, 0.9, 0.0, -0.3, 0.0, 1.2, 0.785]}
+"""
+
+
+def test_a_leg_over_the_torque_limits_is_replanned_within_them(cell, monkeypatch):
+    """Fidelity pick_toss: a 1.4 kg parcel's minimum-time release leg asked joint 2 for 1.1 x its 87 N m; the
+    tracker capped it, lagged 3 cm and the parcel landed 38 mm off. A leg's inverse-dynamics torques (held
+    payload included) now stay within TORQUE_FRACTION of the limits (here: a 2.5 kg parcel swung out)."""
+    from impactctl import sequencer
+    from impactctl.planning.torque import HeldLoad, torque_excess
+    from impactctl.skills.pick import suction_grasp
+
+    task = parse_taskfile(HEAVY_MOVE)
+    arm = cell.arms["panda"]
+    spec = task.objects["p"]
+    loads = [HeldLoad("panda", spec.mass, np.asarray(spec.principal_inertia()), suction_grasp(np.asarray(spec.size)))]
+    monkeypatch.setattr(sequencer, "TORQUE_REPLANS", 0)
+    (old,) = Sequencer(task, cell, 0).plan().pieces["panda"]
+    excess = torque_excess([arm], old.trajectory, loads)
+    assert excess is not None and excess.ratio > 1.05  # what the acceleration-limited planner gave
+    monkeypatch.undo()
+    (new,) = Sequencer(task, cell, 0).plan().pieces["panda"]
+    assert torque_excess([arm], new.trajectory, loads) is None
+
+
+def test_orientation_candidates_keep_a_margin_for_release_errors():
+    """Fidelity pick_toss: a candidate predicted 0.259 rad from target.rpy (tolerance 0.26) landed 0.267 rad
+    off. A candidate is kept only when its predicted error plus the release-error margin fits."""
+    from impactctl.skills.ballistics import Landing
+    from impactctl.skills.toss_limits import OrientationFilter, orientation_margin_rad
+    from impactctl.skills.toss_release import ReleaseCandidate
+    from impactctl.spatial import rpy_to_matrix as rpy
+
+    inertia = np.array([1e-3, 1e-3, 1e-3])  # a sphere-like parcel: it keeps turning about z at w_z
+    w_z, t = 2.0, 0.3
+
+    def candidate(angle: float) -> ReleaseCandidate:
+        """A release that lands ``angle`` about z away from the identity."""
+        T = np.eye(4)
+        T[:3, :3] = rpy((0.0, 0.0, angle - w_z * t))
+        twist = np.array([1.0, 0.0, 0.5, 0.0, 0.0, w_z])
+        return ReleaseCandidate(JointState(np.zeros(7), np.zeros(7)), 0.0, T, twist, (), (),
+                                Landing(t, np.zeros(3), np.zeros(3)), None, 0.0)
+
+    margin = orientation_margin_rad(np.array([0.0, 0.0, w_z]), t)
+    assert 0.01 < margin < 0.05
+    oriented = OrientationFilter(np.eye(3), 0.26, inertia)
+    assert oriented.refusal(candidate(0.26 - margin - 1e-3)) is None
+    assert oriented.refusal(candidate(0.259)) == f"landing orientation 0.259 rad (+ {margin:.3f} rad) from target.rpy"
+    with pytest.raises(InfeasibleSkill, match="the best of 1 candidates lands 0.259 rad from it"):
+        raise oriented.error("p")

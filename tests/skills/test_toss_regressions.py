@@ -255,8 +255,8 @@ def test_orientation_candidates_keep_a_margin_for_release_errors():
         return ReleaseCandidate(JointState(np.zeros(7), np.zeros(7)), 0.0, T, twist, (), (),
                                 Landing(t, np.zeros(3), np.zeros(3)), None, 0.0)
 
-    margin = orientation_margin_rad(np.array([0.0, 0.0, w_z]), t)
-    assert 0.01 < margin < 0.05
+    margin = orientation_margin_rad(t)
+    assert 0.01 < margin < 0.02
     oriented = OrientationFilter(np.eye(3), 0.26, inertia)
     assert oriented.refusal(candidate(0.26 - margin - 1e-3)) is None
     assert oriented.refusal(candidate(0.259)) == f"landing orientation 0.259 rad (+ {margin:.3f} rad) from target.rpy"

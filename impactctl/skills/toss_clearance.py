@@ -3,13 +3,14 @@
 * **Post-release leg**: the arm's leg from the release state to rest, tried in order until one is clear —
   the plain braking leg (:func:`impactctl.planning.braking.braking_trajectory`: every joint decelerates on
   its own at ``BRAKE_FRACTION`` of its acceleration limit, q_i(t) = q_i + q̇_i t − ½ a_i sgn(q̇_i) t²,
-  stopping at q + q̇|q̇| / (2a), which the release NLP keeps inside the position limits), then the escape
-  legs (:mod:`impactctl.planning.escape`: the face slides sideways out of the parcel's way while backing
-  off from it, then brakes) for the ``ESCAPE_SEPARATIONS`` and directions of
-  :func:`~impactctl.planning.escape.escape_directions`. A leg must stay inside the position limits and be
-  collision-free every ``CHECK_PERIOD_S`` against the world without the parcel. The skill hands the
-  accepted leg to the sequencer (``ViaPoint.after_event``), which runs it right after the release and
-  plans back to safety from rest.
+  stopping at q + q̇|q̇| / (2a), which the release NLP keeps inside the position limits), the same at
+  ``GENTLE_FRACTION``, then the escape legs (:mod:`impactctl.planning.escape`: the face slides sideways out
+  of the parcel's way while backing off from it, then brakes) for the ``ESCAPE_SEPARATIONS`` and the
+  directions of :func:`~impactctl.planning.escape.escape_directions`. A leg must stay inside the position
+  limits, within the torque budget (:mod:`impactctl.planning.torque`) and be collision-free every
+  ``CHECK_PERIOD_S`` against the world without the parcel. The skill hands the accepted leg to the
+  sequencer (``ViaPoint.after_event``), which runs it right after the release and plans back to safety
+  from rest.
 * **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
   oriented box is tested against every fixture part (separating-axis test) and the ground from the release
   to the landing.
@@ -18,6 +19,7 @@
   out of its way); the parcel starts on the tool face, so only parcel poses that have left the face by
   ``SEPARATION_M`` are tested, and a parcel still in front of the face that comes back towards it is a hit.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence

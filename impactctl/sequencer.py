@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from impactctl.errors import PlanningError, StepError, UnreachableTarget
+from impactctl.errors import InfeasibleSkill, PlanningError, StepError, UnreachableTarget
 from impactctl.jsonable import to_jsonable
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
@@ -324,6 +324,12 @@ class Sequencer:
                 break
             res = retry
         if not res.found:
+            where = checker.first_collision(start.q) if res.status.name == "START_INVALID" and k == 0 else None
+            if where:  # the step starts in collision (the task's initial poses, or objects left there): bad input
+                raise InfeasibleSkill(f"{', '.join(arms)} {'starts' if len(arms) == 1 else 'start'} this step in "
+                                      f"collision: {where}",
+                                      hint="move the fixture or object named away from the arm's pose at the start "
+                                           "of the step (home for a first step)", condition="collision-free start")
             detail, hint = _failure_cause(res.status.name, start, goals, checker, self.options)
             raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)

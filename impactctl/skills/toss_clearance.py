@@ -55,6 +55,7 @@ HAND_RADIUS_M = 0.06  # [m] an escape slides the face this far beyond the parcel
 GENTLE_FRACTION = 0.5
 #: Separation accelerations (backing off, sliding) of the escape legs [m/s^2], tried in order (gentlest first).
 ESCAPE_SEPARATIONS = ((3.0, 3.0), (8.0, 3.0))
+PARCEL_CLASH = "after the release"  # how a leg refused for meeting the flying parcel is reported (its start)
 
 __all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_stop", "braking_trajectory",
            "flight_poses", "flight_clash", "obb_overlap"]
@@ -205,7 +206,6 @@ class ReleaseClearance:
     def refusal(self, state: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
         """None when the release state is clear, else what collides with what; the post-release leg of an
         accepted state is :meth:`leg_after`."""
-        lim = self.arm.limits
         if self.held_checker is not None and not self.held_checker.is_valid(state.q):
             return f"release state in collision: {self.held_checker.first_collision(state.q)}"
         lim = self.arm.limits
@@ -220,32 +220,35 @@ class ReleaseClearance:
         clash = flight_clash(flight, self.size, self.parts, self.ground_z)
         if clash is not None:
             return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
-        first: str | None = None
-        for leg in self._legs(state):
-            why = self._leg_refusal(leg, flight)
-            if why is None:
-                self._chosen[_key(state)] = leg
-                return None
-            first = first or why
-        return first
+        refusals: list[str] = []
+        for legs in (self._braking_legs(state), self._escapes(state)):
+            for leg in legs:
+                why = self._leg_refusal(leg, flight)
+                if why is None:
+                    self._chosen[_key(state)] = leg
+                    return None
+                refusals.append(why)
+            if not any(why.startswith(PARCEL_CLASH) for why in refusals):
+                break  # the escapes only help a tool in the parcel's way
+        return refusals[0] if refusals else None
 
     def leg_after(self, state: JointState) -> Trajectory | None:
         """The accepted post-release leg of a release ``state`` :meth:`refusal` let through (None: not
         checked here, the planner's plain braking leg)."""
         return self._chosen.get(_key(state))
 
-    def _legs(self, state: JointState) -> Iterator[Trajectory]:
+    def _braking_legs(self, state: JointState) -> Iterator[Trajectory]:
         """Plain braking first, then gentler braking (``GENTLE_FRACTION``: less torque, and a face under a
-        rising parcel brakes slower than gravity brakes the parcel), then the escape legs."""
+        rising parcel brakes slower than gravity brakes the parcel)."""
         yield braking_trajectory(state, self.a_brake)
-        if self.free_checker is None:
-            return
-        yield braking_trajectory(state, GENTLE_FRACTION * np.asarray(self.arm.limits.a_max, float))
-        yield from self._escapes(state)
+        if self.free_checker is not None:
+            yield braking_trajectory(state, GENTLE_FRACTION * np.asarray(self.arm.limits.a_max, float))
 
     def _escapes(self, state: JointState) -> Iterator[Trajectory]:
         """Escape legs (:mod:`impactctl.planning.escape`) sliding the face out of the parcel's way, for every
         separation (gentlest first) and direction."""
+        if self.free_checker is None:
+            return
         M = self.arm.fk(state.q)
         normal = np.asarray(M.rotation) @ self.tool_T_object[:3, 3]
         lateral_m = 0.5 * float(np.linalg.norm(self.size)) + HAND_RADIUS_M
@@ -258,7 +261,7 @@ class ReleaseClearance:
 
     def _leg_refusal(self, leg: Trajectory, flight: FlightSample) -> str | None:
         """Why a post-release leg is no option: a position limit, the torque budget (the arm alone,
-        :mod:`impactctl.planning.torque`), the world, or the flying parcel."""
+        :mod:`impactctl.planning.torque`), the flying parcel, or the world."""
         lim = self.arm.limits
         lo, hi = leg.position_extrema()
         if np.any(lo < lim.q_min) or np.any(hi > lim.q_max):
@@ -269,12 +272,12 @@ class ReleaseClearance:
         excess = torque_excess([self.arm], leg)
         if excess is not None:
             return f"braking after the release: {excess}"
+        clash = self._arm_clash(leg, flight)
+        if clash is not None:
+            return f"{PARCEL_CLASH}, {clash.what} meets the flying parcel ({clash.time_s:.2f} s)"
         hit = leg_collision(leg, self.free_checker, CHECK_PERIOD_S)
         if hit is not None:
             return f"braking after the release: {hit.what}"
-        clash = self._arm_clash(leg, flight)
-        if clash is not None:
-            return f"after the release, {clash.what} meets the flying parcel ({clash.time_s:.2f} s)"
         return None
 
     def _arm_clash(self, leg: Trajectory, flight: FlightSample) -> Clash | None:

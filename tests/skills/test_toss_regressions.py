@@ -262,3 +262,17 @@ def test_orientation_candidates_keep_a_margin_for_release_errors():
     assert oriented.refusal(candidate(0.259)) == f"landing orientation 0.259 rad (+ {margin:.3f} rad) from target.rpy"
     with pytest.raises(InfeasibleSkill, match="the best of 1 candidates lands 0.259 rad from it"):
         raise oriented.error("p")
+
+
+def test_a_step_that_starts_in_collision_is_refused_naming_it(cell):
+    """Fidelity toss_container (seed 1): a bin placed over the hand's home pose; the release leg failed
+    START_INVALID (exit 1). A step whose arm starts in collision is bad input: exit 2, naming the collision."""
+    task = parse_taskfile(_task_text([0.445, 0.213, 0.575], obj="{size: [0.126, 0.091, 0.045], mass: 0.082, "
+                                     "held_by: panda}") + """
+fixtures:
+  bin: {kind: container, size: [0.306, 0.306, 0.159], wall: 0.01, pose: {position: [0.445, 0.213, 0.495]}}
+""")
+    with pytest.raises(InfeasibleSkill) as exc:
+        Sequencer(task, cell, 0).plan()
+    assert exc.value.exit_code == 2 and exc.value.yaml_path == "steps[0]"
+    assert "panda starts this step in collision: panda/" in str(exc.value) and "bin/" in str(exc.value)

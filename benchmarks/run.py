@@ -1,22 +1,16 @@
 """End-to-end benchmark: plan and simulate every example task file, print the measured outcomes.
 
-Usage: .venv/bin/python benchmarks/run.py [tasks/*.yaml ...] [--seed N] [--plan-only] [--repeat N]
+Usage: .venv/bin/python benchmarks/run.py [tasks/*.yaml ...] [--seed N]
 
-Per task file: planning time (wall and CPU), the motion's duration and the planning ratio (planning wall
-time / motion duration), simulated time, wall time of the simulation and its real-time factor, tracking
-errors (max over steps; free-motion steps and contact steps separately), and the skills' outcomes (toss
-landing error and speed error, box tilt, grab arrival time difference and hold).
-
-``--plan-only`` plans without simulating; ``--repeat N`` plans N times (one warm-up plan first, not
-counted) and reports the medians. The machine's load average is printed first: on a shared machine the
-wall times grow with it, the CPU times much less.
+Per task file: planning time, simulated time, wall time of the simulation and its real-time factor,
+tracking errors (max over steps; free-motion steps and contact steps separately), and the skills'
+outcomes (toss landing error and speed error, box tilt, grab arrival time difference and hold).
 """
 
 from __future__ import annotations
 
 import argparse
 import glob
-import os
 import statistics
 import time
 from pathlib import Path
@@ -37,31 +31,12 @@ def in_contact(step) -> bool:
     return step.skill in CONTACT_SKILLS or (step.skill == "toss" and len(step.robots_used()) > 1)
 
 
-def plan_times(task, cell, seed: int | None, repeat: int) -> tuple:
-    """The plan and the median wall and CPU planning times of ``repeat`` plans (after one warm-up plan
-    when repeating: the first plan of a process also builds the NLPs and loads the meshes)."""
-    if repeat > 1:
-        plan_task(task, cell, seed=seed)
-    walls, cpus = [], []
-    for _ in range(max(1, repeat)):
-        t0, c0 = time.perf_counter(), time.process_time()
-        plan = plan_task(task, cell, seed=seed)
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    return plan, statistics.median(walls), statistics.median(cpus)
-
-
-def plan_only(path: str, seed: int | None, repeat: int) -> dict:
+def run_one(path: str, seed: int | None) -> dict:
     task = load_taskfile(path)
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    plan, t_plan, c_plan = plan_times(task, cell, seed, repeat)
-    return {"task": path, "plan_s": t_plan, "plan_cpu_s": c_plan, "motion_s": plan.duration_s}
-
-
-def run_one(path: str, seed: int | None, repeat: int = 1) -> dict:
-    task = load_taskfile(path)
-    cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    plan, t_plan, c_plan = plan_times(task, cell, seed, repeat)
+    t0 = time.perf_counter()
+    plan = plan_task(task, cell, seed=seed)
+    t_plan = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = run_sequence(task, cell, plan)
     t_sim = time.perf_counter() - t0
@@ -78,8 +53,7 @@ def run_one(path: str, seed: int | None, repeat: int = 1) -> dict:
             speed_err.append(abs(np.linalg.norm(v) - np.linalg.norm(want)) / np.linalg.norm(want))
     return {
         "task": path, "ok": sum(m.status == "ok" for m in meas), "steps": len(meas),
-        "plan_s": t_plan, "plan_cpu_s": c_plan, "motion_s": plan.duration_s,
-        "sim_s": res.simulated_time_s, "wall_s": t_sim, "rtf": res.simulated_time_s / t_sim,
+        "plan_s": t_plan, "sim_s": res.simulated_time_s, "wall_s": t_sim, "rtf": res.simulated_time_s / t_sim,
         "eq_free": max((t["max_position_error_rad"] for t in free), default=None),
         "eqd_free": max((t["max_velocity_error_rad_s"] for t in free), default=None),
         "eq_contact": max((t["max_position_error_rad"] for t in contact), default=None),
@@ -95,29 +69,12 @@ def fmt(x, spec=".2e"):
     return "—" if x is None else format(x, spec)
 
 
-def print_ratios(rows: list[dict]) -> None:
-    """Planning time against the motion's duration, per task file."""
-    print(f"{'task':28s} {'plan[s]':>8s} {'cpu[s]':>7s} {'motion[s]':>9s} {'plan/motion':>11s} {'cpu/motion':>10s}")
-    for r in rows:
-        print(f"{Path(r['task']).name:28s} {r['plan_s']:8.3f} {r['plan_cpu_s']:7.3f} {r['motion_s']:9.2f} "
-              f"{'1/' + format(r['motion_s'] / r['plan_s'], '.1f'):>11s} "
-              f"{'1/' + format(r['motion_s'] / r['plan_cpu_s'], '.1f'):>10s}")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", default=sorted(glob.glob(str(Path(__file__).parents[1] / "tasks" / "*.yaml"))))
     ap.add_argument("--seed", type=int, default=None)
-    ap.add_argument("--plan-only", action="store_true", help="plan only, do not simulate")
-    ap.add_argument("--repeat", type=int, default=1, help="plans per task file (medians are reported)")
     args = ap.parse_args()
-    print(f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
-    if args.plan_only:
-        print_ratios([plan_only(f, args.seed, args.repeat) for f in args.files])
-        return
-    rows = [run_one(f, args.seed, args.repeat) for f in args.files]
-    print_ratios(rows)
-    print()
+    rows = [run_one(f, args.seed) for f in args.files]
     print(f"{'task':28s} {'ok':>5s} {'plan[s]':>8s} {'sim[s]':>7s} {'wall[s]':>8s} {'x RT':>5s} "
           f"{'|e_q| free':>10s} {'|e_qd| free':>11s} {'|e_q| contact':>13s}")
     for r in rows:

@@ -66,8 +66,8 @@ EXPECTED: dict[str, Expected] = {
                          free_motion=(1.5e-3, 1.5e-2)),  # free motion 6.3e-4 rad, 6.5e-3 rad/s
     # tilt 2.3e-5 rad off, w 5.383 rad/s for 5.222 (3.1 %), 1 ms; grab 1.0 ms apart, pads at 0.20004 /
     # 0.19997 m/s (2.0e-4), 20.004 / 20.007 N for 20 (3.6e-4; 1.4e-3 with the leader-arm run-up), held within
-    # 2.3e-3 rad (6.3e-3 with the leader-arm run-up and the execution reference); two-arm toss lands 1.28 mm off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad,
-    # via-point 1.3e-4 m
+    # 2.3e-3 rad (6.3e-3 with the leader-arm run-up and the execution reference); two-arm toss lands 1.28 mm
+    # off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
     "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=1e-4,
                                    box_omega_error=0.06, grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4,
                                    pad_force_error=3e-3, hold_error_rad=1e-2, landing_error_m=4e-3,

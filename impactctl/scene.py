@@ -109,6 +109,10 @@ def scene_boxes(fixtures: Mapping[str, FixtureLike]) -> list[SceneBox]:
     return out
 
 
+#: A resting object's lowest point may be this far above the surface under its centre [m] (contact slop).
+SUPPORT_TOLERANCE_M = 0.003
+
+
 def ground_height(fixtures: Mapping[str, FixtureLike]) -> float:
     """Height of the ground plane [m]: 0, or the bottom of the lowest fixture when that is lower."""
     z = 0.0
@@ -185,7 +189,19 @@ def placement_problems(what: str, point: Any, fixtures: Mapping[str, FixtureLike
 
 def object_problems(name: str, size: Any, pose: Any, fixtures: Mapping[str, FixtureLike]) -> list[str]:
     """:func:`placement_problems` of a resting object (box of edge lengths ``size`` [m] at task-file ``pose``):
-    its centre in free space, its lowest corner not under the ground."""
+    its centre in free space, its lowest corner not under the ground, and the object *supported*: the surface
+    straight under its centre (:func:`support_height`: a fixture's top whose footprint contains the centre, else
+    the ground) within ``SUPPORT_TOLERANCE_M`` of its lowest point. An object whose centre overhangs a table's
+    edge tips off it in the simulation, so the planner may not take it as resting there."""
     T = pose_to_matrix(pose)
     depth = float(np.abs(T[2, :3]) @ (0.5 * np.asarray(size, dtype=float)))
-    return placement_problems(f"object {name!r}", T[:3, 3], fixtures, depth=depth)
+    problems = placement_problems(f"object {name!r}", T[:3, 3], fixtures, depth=depth)
+    if problems:
+        return problems
+    bottom = float(T[2, 3]) - depth
+    support = support_height(T[:3, 3], fixtures)
+    if bottom - support > SUPPORT_TOLERANCE_M:
+        problems.append(f"object {name!r} at {np.round(T[:3, 3], 3).tolist()} is not supported: its lowest point is at "
+                        f"z = {bottom:.3f} m, the surface under its centre at z = {support:.3f} m; put its centre over "
+                        f"a fixture's top (a table, a container's floor) or set its height to rest on what is below")
+    return problems

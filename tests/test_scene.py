@@ -86,3 +86,24 @@ steps:
     assert scene.support_height([-0.5, -0.5, 0.3], task.fixtures) == pytest.approx(-0.275, abs=1e-12)
     # under the table, not on it
     assert scene.support_height([0.5, 0.0, -0.1], task.fixtures) == pytest.approx(-0.275, abs=1e-12)
+
+
+def test_an_object_whose_centre_overhangs_the_table_edge_is_not_supported():
+    """Regression (fidelity pick_toss, seed 0): a parcel placed with its centre 9 mm past the table's edge tipped
+    off it in the simulation while the planner took it as resting, and the toss missed by 8 cm."""
+    from impactctl.taskfile import parse_taskfile
+
+    task = parse_taskfile("""
+cell: panda
+objects:
+  p: {size: [0.09, 0.09, 0.1], mass: 0.9, pose: {position: [0.5, 0.309, 0.05]}}
+fixtures:
+  table: {kind: box, size: [0.40, 0.60, 0.02], pose: {position: [0.5, 0.0, -0.01]}}
+steps:
+  - {skill: pick, robot: panda, object: p}
+""".replace("0.309", "0.29"))
+    obj, fixtures = task.objects["p"], task.fixtures
+    assert scene.object_problems("p", obj.size, obj.pose, fixtures) == []  # centre over the table: it rests
+    over = obj.pose.model_copy(update={"position": (0.5, 0.309, 0.05)})
+    (msg,) = scene.object_problems("p", obj.size, over, fixtures)
+    assert "is not supported" in msg and "z = -0.020 m" in msg

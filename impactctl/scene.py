@@ -18,7 +18,7 @@ Poses are 4x4 homogeneous transforms (:mod:`impactctl.spatial`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -129,13 +129,13 @@ def ground_box(ground_z: float) -> SceneBox:
     return SceneBox(GROUND, GROUND, size, transform(np.eye(3), [0.0, 0.0, ground_z - 0.5 * size[2]]))
 
 
-def support_height(point: Any, fixtures: Mapping[str, FixtureLike]) -> float:
+def support_height(point: Any, fixtures: Mapping[str, FixtureLike], extra: Sequence[SceneBox] = ()) -> float:
     """Height [m] of the highest static surface at or below ``point`` [m] straight underneath it: the top of a
     fixture box (a table, a container's floor) whose footprint contains the point, else the ground. Where a
     parcel that lands at ``point`` comes to rest (straight down; a rest on a wall's rim is not modelled)."""
     p = np.asarray(point, dtype=float).reshape(3)
     best = ground_height(fixtures)
-    for box in scene_boxes(fixtures):
+    for box in [*scene_boxes(fixtures), *extra]:
         R, c, h = box.pose[:3, :3], box.pose[:3, 3], box.half_extents
         reach = np.abs(R) @ h  # the box's axis-aligned half extents
         top = float(c[2] + reach[2])
@@ -187,19 +187,23 @@ def placement_problems(what: str, point: Any, fixtures: Mapping[str, FixtureLike
     return problems
 
 
-def object_problems(name: str, size: Any, pose: Any, fixtures: Mapping[str, FixtureLike]) -> list[str]:
+def object_problems(name: str, size: Any, pose: Any, fixtures: Mapping[str, FixtureLike],
+                    others: Mapping[str, tuple[Any, Any]] | None = None) -> list[str]:
     """:func:`placement_problems` of a resting object (box of edge lengths ``size`` [m] at task-file ``pose``):
     its centre in free space, its lowest corner not under the ground, and the object *supported*: the surface
     straight under its centre (:func:`support_height`: a fixture's top whose footprint contains the centre, else
     the ground) within ``SUPPORT_TOLERANCE_M`` of its lowest point. An object whose centre overhangs a table's
-    edge tips off it in the simulation, so the planner may not take it as resting there."""
+    edge tips off it in the simulation, so the planner may not take it as resting there. ``others``: the other
+    resting objects, name -> (size, pose), which support it too (a parcel stacked on a parcel)."""
     T = pose_to_matrix(pose)
     depth = float(np.abs(T[2, :3]) @ (0.5 * np.asarray(size, dtype=float)))
     problems = placement_problems(f"object {name!r}", T[:3, 3], fixtures, depth=depth)
     if problems:
         return problems
     bottom = float(T[2, 3]) - depth
-    support = support_height(T[:3, 3], fixtures)
+    stack = [SceneBox(other, other, np.asarray(o_size, dtype=float), pose_to_matrix(o_pose))
+             for other, (o_size, o_pose) in (others or {}).items() if other != name]
+    support = support_height(T[:3, 3], fixtures, stack)
     if bottom - support > SUPPORT_TOLERANCE_M:
         problems.append(f"object {name!r} at {np.round(T[:3, 3], 3).tolist()} is not supported: its lowest point is at "
                         f"z = {bottom:.3f} m, the surface under its centre at z = {support:.3f} m; put its centre over "

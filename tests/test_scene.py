@@ -107,3 +107,19 @@ steps:
     over = obj.pose.model_copy(update={"position": (0.5, 0.309, 0.05)})
     (msg,) = scene.object_problems("p", obj.size, over, fixtures)
     assert "is not supported" in msg and "z = -0.020 m" in msg
+
+
+def test_a_parcel_stacked_on_a_parcel_is_supported():
+    from impactctl.taskfile import parse_taskfile
+
+    task = parse_taskfile("""
+cell: panda
+objects:
+  low: {size: [0.1, 0.1, 0.05], mass: 0.5, pose: {position: [0.45, 0.0, 0.025]}}
+  top: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.45, 0.0, 0.08]}}
+fixtures:
+  table: {kind: box, size: [0.40, 0.60, 0.02], pose: {position: [0.5, 0.0, -0.01]}}
+steps:
+  - {skill: pick, robot: panda, object: top}
+""")
+    assert set(task.objects) == {"low", "top"}  # validated: "top" rests on "low"

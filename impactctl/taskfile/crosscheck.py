@@ -106,8 +106,9 @@ def check(doc: Document, scope: Scope, steps: list[CheckedStep], task: TaskFile 
         _check_initial_holders(doc, scope, arms)
 
     fixtures = task.fixtures if task is not None else {}
-    for name, obj in (task.objects.items() if task is not None else ()):  # resting objects in free space
-        for msg in ([] if obj.pose is None else scene.object_problems(name, obj.size, obj.pose, fixtures)):
+    resting = {n: (o.size, o.pose) for n, o in (task.objects.items() if task is not None else ()) if o.pose is not None}
+    for name, obj in (task.objects.items() if task is not None else ()):  # resting objects in free space, supported
+        for msg in ([] if obj.pose is None else scene.object_problems(name, obj.size, obj.pose, fixtures, resting)):
             doc.value_error(("objects", name, "pose", "position"), msg)
     for cs in steps:
         _check_names(doc, scope, cs, arms)

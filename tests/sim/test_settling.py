@@ -18,15 +18,23 @@ from impactctl.taskfile import parse_taskfile
 TABLE = "  table: {kind: box, size: [0.5, 0.5, 0.02], pose: {position: [0.45, 0.0, -0.01]}}\n"  # top at z = 0
 
 
+def _above(z: float) -> np.ndarray:
+    """The pose (4x4) of a box centred over the parcel "low" at height ``z`` [m]."""
+    T = np.eye(4)
+    T[:3, 3] = [0.45, 0.0, z]
+    return T
+
+
 def test_a_frozen_parcel_is_static_and_still_solid(panda_cell):
     objects = ("  low: {size: [0.1, 0.1, 0.05], mass: 0.5, pose: {position: [0.45, 0.0, 0.025]}}\n"
-               "  high: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.45, 0.0, 0.3]}}\n")
-    task = parse_taskfile(task_text("panda", objects=objects, fixtures=TABLE))
+               "  high: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.60, 0.15, 0.03]}}\n")
+    task = parse_taskfile(task_text("panda", objects=objects, fixtures=TABLE))  # resting objects are supported
     with build_world(task, panda_cell) as world:
         for _ in range(200):
             world.step()
         p0, q0 = world.object_pose("low")
         world.freeze("low")
+        world.set_object_pose("high", _above(0.3))  # then lifted 0.3 m over "low", to fall onto it
         assert world.p.getDynamicsInfo(world.objects["low"], -1, physicsClientId=world.client)[0] == 0.0
         assert world.fastest_object()[1] != "low"
         for _ in range(1000):  # "high" falls 0.22 m onto the frozen parcel and comes to rest on it
@@ -105,10 +113,11 @@ def test_idle_objects_are_read_once_touched_or_moving(panda_cell, monkeypatch, r
     moves is put in play by wake_moving."""
     monkeypatch.setattr(world_module, "IDLE_READ_ALL", read_all)
     objects = ("  low: {size: [0.1, 0.1, 0.05], mass: 0.5, pose: {position: [0.45, 0.0, 0.025]}}\n"
-               "  high: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.45, 0.0, 0.2]}}\n"
+               "  high: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.60, -0.15, 0.03]}}\n"
                "  far: {size: [0.06, 0.06, 0.06], mass: 0.3, pose: {position: [0.3, 0.2, 0.03]}}\n")
-    task = parse_taskfile(task_text("panda", objects=objects, fixtures=TABLE))
+    task = parse_taskfile(task_text("panda", objects=objects, fixtures=TABLE))  # resting objects are supported
     with build_world(task, panda_cell) as world:
+        world.set_object_pose("high", _above(0.2))  # lifted over "low", to fall onto it once put in play
         world.step()
         assert world.in_play == set()
         table = set(world.fixtures["table"])

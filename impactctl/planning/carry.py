@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from impactctl.errors import PlanningError, UnreachableTarget
-from impactctl.planning.validity import CollisionModel, leg_collision
+from impactctl.planning.validity import CollisionModel, require_clear
 from impactctl.spatial import exp3, inverse, log3, matrix_to_se3, right_jacobian, se3_to_matrix, transform
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -240,10 +240,9 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
     for _ in range(max_retries + 1):
         res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt)
         if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
-            hit = None if checker is None else leg_collision(res.trajectory, checker)
-            if hit is not None:
-                raise PlanningError(f"the carry of {', '.join(arms)} collides: {hit}",
-                                    hint="move the obstacle named, or carry the object elsewhere")
+            if checker is not None:
+                require_clear(res.trajectory, checker, f"the carry of {', '.join(arms)}",
+                              hint="move the obstacle named, or carry the object elsewhere")
             return res
         last = res
         lim = lim.scaled(0.5)

@@ -35,7 +35,7 @@ import numpy as np
 
 from impactctl.errors import PlanningError
 from impactctl.planning.carry import follow_arm, hermite, limit_ratios
-from impactctl.planning.validity import CollisionModel, leg_collision
+from impactctl.planning.validity import CollisionModel, require_clear
 from impactctl.spatial import se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -160,10 +160,8 @@ def _run_up(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], st
                 why = str(err)
                 break  # the follower's path does not change with the wind-up's speed
             if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
-                hit = None if checker is None else leg_collision(res.trajectory, checker)
-                if hit is not None:
-                    raise PlanningError(f"the run-up of {', '.join(arms)} to the release collides: {hit}",
-                                        hint="move the obstacle named, or the target, away")
+                if checker is not None:
+                    require_clear(res.trajectory, checker, f"the run-up of {', '.join(arms)} to the release")
                 return res
             why = (f"the follower exceeds its limits (velocity x{res.max_velocity_ratio:.2f}, acceleration "
                    f"x{res.max_acceleration_ratio:.2f})")

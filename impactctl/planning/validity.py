@@ -168,8 +168,10 @@ def accept_leg(plan: Callable[[], Any], checker: CollisionModel, what: str, atte
                         hint="lower planner.edge_resolution_rad, or give the obstacle named more room")
 
 
-def require_clear(trajectory: Any, checker: CollisionModel, what: str) -> None:
-    """Raise PlanningError naming what collides with what when ``trajectory`` fails :func:`leg_collision`."""
+def require_clear(trajectory: Any, checker: CollisionModel, what: str,
+                  hint: str = "move the obstacle named, or the target, away") -> None:
+    """Raise PlanningError naming what collides with what (and ``hint``, how to fix it) when ``trajectory``
+    fails :func:`leg_collision`."""
     hit = leg_collision(trajectory, checker)
     if hit is not None:
-        raise PlanningError(f"{what} collides: {hit}", hint="move the obstacle named, or the target, away")
+        raise PlanningError(f"{what} collides: {hit}", hint=hint)

@@ -7,6 +7,7 @@ The tool point is an extra frame ``tool`` = ``tool_frame`` * ``tool_offset`` add
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING
 
@@ -175,6 +176,12 @@ class Arm:
         from impactctl.robot.ik import solve_ik
         return solve_ik(self, pose, rng, n_solutions=n_solutions, max_restarts=max_restarts, tol=tol,
                         q_seed=q_seed)
+
+    def ik_near(self, pose: pin.SE3, rng: np.random.Generator, seeds: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """One IK solution of ``pose`` near each of ``seeds`` (e.g. the contact below each pre-grasp solution),
+        for the seeds it converges from (3 restarts each), in their order."""
+        near = (self.ik(pose, rng, n_solutions=1, max_restarts=3, q_seed=q) for q in seeds)
+        return [sols[0] for sols in near if sols]
 
     def joint_velocity_for_twist(self, q: npt.ArrayLike, twist: npt.ArrayLike) -> TwistSolution:
         """Joint velocity for a desired tool twist; see :func:`impactctl.robot.ik.joint_velocity_for_twist`."""

@@ -85,11 +85,7 @@ class PickSkill(Skill[PickStep]):
             if checker is not None:  # the planner's world: a pre-grasp in collision is no candidate
                 blocked += [c for q in pre if (c := checker.first_collision(q)) is not None]
                 pre = [q for q in pre if checker.is_valid(q)]
-            contact = []
-            for q in pre:
-                sols = arm.ik(matrix_to_se3(T_contact), ctx.rng, n_solutions=1, max_restarts=3, q_seed=q)
-                if sols:
-                    contact.append(sols[0])
+            contact = arm.ik_near(matrix_to_se3(T_contact), ctx.rng, pre)
             if pre and contact:
                 break
         else:

@@ -127,11 +127,7 @@ class PlaceSkill(Skill[PlaceStep]):
             T_pre = T_release.copy()
             T_pre[2, 3] += step.approach_height
             pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
-            release = []
-            for q in pre:
-                sols = arm.ik(matrix_to_se3(T_release), ctx.rng, n_solutions=1, max_restarts=3, q_seed=q)
-                if sols:
-                    release.append(sols[0])
+            release = arm.ik_near(matrix_to_se3(T_release), ctx.rng, pre)
             if pre and release:
                 break
         else:

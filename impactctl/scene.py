@@ -35,7 +35,7 @@ GROUND_SIZE = (200.0, 200.0, 10.0)
 
 __all__ = ["GROUND", "GROUND_SIZE", "SceneBox", "FixtureLike", "fixture_boxes", "scene_boxes", "ground_height",
            "ground_box", "below_ground", "point_in_fixtures", "box_contains", "placement_problems",
-           "object_problems", "support_height"]
+           "object_problems", "rest_height", "support_height", "vertical_half_extent"]
 
 
 class FixtureLike(Protocol):
@@ -187,6 +187,17 @@ def placement_problems(what: str, point: Any, fixtures: Mapping[str, FixtureLike
     return problems
 
 
+def vertical_half_extent(rotation: Any, size: Any) -> float:
+    """Half the height [m] of a box of edge lengths ``size`` [m] in orientation ``rotation`` (3x3)."""
+    return float((np.abs(np.asarray(rotation, dtype=float)) @ (0.5 * np.asarray(size, dtype=float)))[2])
+
+
+def rest_height(point: Any, half_height: float, fixtures: Mapping[str, FixtureLike]) -> float:
+    """CoM height [m] of an object of vertical half extent ``half_height`` [m] resting straight below ``point``
+    [m]: the top of the surface under it (:func:`support_height`) plus its half height."""
+    return support_height(point, fixtures) + float(half_height)
+
+
 def object_problems(name: str, size: Any, pose: Any, fixtures: Mapping[str, FixtureLike],
                     others: Mapping[str, tuple[Any, Any]] | None = None) -> list[str]:
     """:func:`placement_problems` of a resting object (box of edge lengths ``size`` [m] at task-file ``pose``):
@@ -196,7 +207,7 @@ def object_problems(name: str, size: Any, pose: Any, fixtures: Mapping[str, Fixt
     edge tips off it in the simulation, so the planner may not take it as resting there. ``others``: the other
     resting objects, name -> (size, pose), which support it too (a parcel stacked on a parcel)."""
     T = pose_to_matrix(pose)
-    depth = float(np.abs(T[2, :3]) @ (0.5 * np.asarray(size, dtype=float)))
+    depth = vertical_half_extent(T[:3, :3], size)
     problems = placement_problems(f"object {name!r}", T[:3, 3], fixtures, depth=depth)
     if problems:
         return problems

@@ -40,17 +40,6 @@ REST_HEIGHT_TOLERANCE_M = 0.01
 DOWN = np.array([0.0, 0.0, -1.0])
 
 
-def rest_height(point: Any, vertical_half_extent: float, fixtures: Any) -> float:
-    """CoM height [m] of an object resting straight below ``point`` [m]: the support's top (a table, a
-    container's floor, the ground; :func:`impactctl.scene.support_height`) plus its vertical half extent [m]."""
-    return scene.support_height(point, fixtures) + float(vertical_half_extent)
-
-
-def vertical_half_extent(rotation: Any, size: Any) -> float:
-    """Half the height [m] of a box of edge lengths ``size`` [m] in orientation ``rotation`` (3x3)."""
-    return float((np.abs(np.asarray(rotation, dtype=float)) @ (0.5 * np.asarray(size, dtype=float)))[2])
-
-
 def release_rotations(R_tool_object: np.ndarray, R_tool_now: np.ndarray, yaw: float | None) -> list[np.ndarray]:
     """Tool rotations at the release (tool axis down), best first: the object level and turned to ``yaw``
     [rad] (and ``yaw + π``, the same footprint), or the four quarter turns ordered by how far the tool turns
@@ -80,12 +69,12 @@ class PlaceSkill(Skill[PlaceStep]):
             return []  # unknown objects are reported by the task-file cross-checks
         target = np.asarray(step.target.position, dtype=float)
         R0 = rpy_to_matrix(spec.pose.rpy) if spec.pose is not None else np.eye(3)
-        half = vertical_half_extent(R0, spec.size)  # a pick from the top face keeps the object's vertical axis
+        half = scene.vertical_half_extent(R0, spec.size)  # a pick from the top face keeps the object's vertical axis
         issues = [StepIssue("target.position", msg)
                   for msg in scene.placement_problems("place target", target, task.fixtures, depth=half)]
         if issues:
             return issues
-        want = rest_height(target, half, task.fixtures)
+        want = scene.rest_height(target, half, task.fixtures)
         if abs(target[2] - want) > REST_HEIGHT_TOLERANCE_M:
             issues.append(StepIssue("target.position", (
                 f"{step.object} (vertical half extent {half:.3f} m) rests with its CoM at z = {want:.3f} m at "
@@ -115,9 +104,9 @@ class PlaceSkill(Skill[PlaceStep]):
         n_max = ctx.task.planner.ik_solutions
         for R_tool in rotations:
             R_obj = R_tool @ tool_T_obj[:3, :3]
-            half = vertical_half_extent(R_obj, size)
+            half = scene.vertical_half_extent(R_obj, size)
             rest = target.copy()
-            rest[2] = rest_height(target, half, ctx.task.fixtures)
+            rest[2] = scene.rest_height(target, half, ctx.task.fixtures)
             if abs(rest[2] - target[2]) > REST_HEIGHT_TOLERANCE_M:
                 raise InfeasibleSkill(f"{step.object} rests with its CoM at z = {rest[2]:.3f} m there, not "
                                       f"{target[2]:.3f} m", condition="rest height", field="target.position")

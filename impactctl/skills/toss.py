@@ -204,10 +204,9 @@ class TossSkill(Skill[TossStep]):
         """Where the parcel is after the step, for the steps that follow (an obstacle for them): straight below
         its landing point, its lowest corner on the surface underneath (a container's floor, a table, the
         ground) — not hanging at the landing plane, where it would block the next toss into the same bin."""
-        half = 0.5 * np.asarray(ctx.task.objects[name].size, dtype=float)
-        drop = float((np.abs(rotation) @ half)[2])
         rest = np.asarray(landing, dtype=float).copy()
-        rest[2] = scene.support_height(landing, ctx.task.fixtures) + drop
+        half_height = scene.vertical_half_extent(rotation, ctx.task.objects[name].size)
+        rest[2] = scene.rest_height(landing, half_height, ctx.task.fixtures)
         return rest
 
     def _clearance(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,

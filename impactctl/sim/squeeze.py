@@ -20,11 +20,17 @@ object):
   references' relative twist and acceleration (from J q̇_ref, J q̈_ref, about the pads) are removed half
   from each. Only the pair's internal mode changes: where the pair holds the parcel (the common mode) stays
   position-controlled by the plan, and the squeeze depth is no longer a spring force.
-* **Admittance (integral) loop.** Each pad's reference moves along its normal by u, with
-  u̇ = K_I (F_d - F̄_m) (F̄_m: F_m low-passed with ``filter_s``; the error clipped to [-F_d, F_d] so an
-  impact spike of a few kN does not wind it up), |u| <= ``max_offset_m``. At steady state F̄_m = F_d.
-* **Feed-forward.** τ_ff = J(q)ᵀ [(F_d + K_P (F_d - F̄_m)) n; 0], the requested force plus a
-  proportional correction.
+* **Admittance (integral) loop on the squeeze.** Each pad's reference moves along its normal by u, with
+  u̇ = K_I (F_d - F̄) (F̄_m: F_m low-passed with ``filter_s``; the error clipped to [-F_d, F_d] so an
+  impact spike of a few kN does not wind it up), |u| <= ``max_offset_m``. For a pair, F̄ is the pair's
+  *internal* force ½ (F̄_a + F̄_b) and both pads share one u; a lone pad regulates its own F̄_m. The
+  difference F_a - F_b is what accelerates the parcel along the normals (m a, and its weight where the
+  normals are not horizontal): it is the common mode, which the plan positions. A loop on each pad's own
+  force would cancel it by moving both pads the same way — shifting the parcel off the plan (12 mm landing
+  errors of a two-arm toss, whose run-up accelerates the parcel along the normals: ~1 mm with the shared
+  loop). At steady state F̄ = F_d.
+* **Feed-forward.** τ_ff = J(q)ᵀ [(F_d + K_P (F_d - F̄)) n; 0], the requested force plus a proportional
+  correction of the same (internal) error.
 
 With the posture stiffness K ≈ Λ k_p (Λ: the tool's operational-space mass along n, ≈ 4-5 kg on the
 Panda; k_p = 400 s⁻²) each pad is a ≈ 1.8 kN/m spring, two in series on the parcel: the integral loop's
@@ -143,14 +149,15 @@ class SqueezeRegulator:
             b = pad.partner
             if b is not None and b in self.pads and a < b:
                 shift.update(self._pair(pad, self.pads[b], q_plan, qd_plan, qdd_plan))
+        alpha = dt / (g.filter_s + dt) if g.filter_s > 0 else 1.0
+        for a, pad in self.pads.items():
+            measured = min(float(forces_n.get(a, 0.0)), SPIKE_FACTOR * pad.force_n)  # an impact is no squeeze
+            last = measured if pad.filtered_n is None else pad.filtered_n
+            pad.filtered_n = last + alpha * (measured - last)
         for a, pad in self.pads.items():
             s = self.slices[a]
             pad.normal_world = n = object_rotations[pad.obj] @ pad.normal_obj
-            measured = min(float(forces_n.get(a, 0.0)), SPIKE_FACTOR * pad.force_n)  # an impact is no squeeze
-            alpha = dt / (g.filter_s + dt) if g.filter_s > 0 else 1.0
-            last = measured if pad.filtered_n is None else pad.filtered_n
-            pad.filtered_n = last + alpha * (measured - last)
-            err = float(np.clip(pad.force_n - pad.filtered_n, -pad.force_n, pad.force_n))
+            err = float(np.clip(pad.force_n - self.squeezing_force(a), -pad.force_n, pad.force_n))
             pad.offset_m = float(np.clip(pad.offset_m + g.k_i * err * dt, -g.max_offset_m, g.max_offset_m))
             xi, xi_d, xi_dd = shift[a]
             Jp = _pinv(self.arms[a].jacobian(q_plan[s]))
@@ -160,6 +167,16 @@ class SqueezeRegulator:
             command = pad.force_n + g.k_p * err
             tau_ff[s] = self.arms[a].jacobian(q[s])[:3].T @ (command * n)
         return tau_ff
+
+    def squeezing_force(self, arm: str) -> float:
+        """The filtered force [N] the loop of pad ``arm`` regulates: the pair's internal force ½ (F̄_a + F̄_b)
+        when its partner squeezes too, else its own (module doc)."""
+        pad = self.pads[arm]
+        own = pad.force_n if pad.filtered_n is None else pad.filtered_n
+        other = self.pads.get(pad.partner) if pad.partner is not None else None
+        if other is None or other.filtered_n is None:
+            return own
+        return 0.5 * (own + other.filtered_n)
 
     def _pair(self, pa: PadState, pb: PadState, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray
               ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:

@@ -11,7 +11,11 @@
   m_eff = 1 / (nᵀ J_v M⁻¹ J_vᵀ n) and the restitution e, the parcel leaves at v_o = (1+e) m_eff v / (m_eff + m);
   it must move less than the slip tolerance before the other pad arrives: v_o Δt <= δ. The requested
   impact velocity is clamped to that bound (with a warning in the prediction).
-* Hold: the pads' friction must carry the parcel during the lift: 2 μ F_squeeze >= m (g + a_lift).
+* Hold: the pads' friction must carry the parcel during the lift: 2 μ F_squeeze >= m (g + a_lift), with the
+  safety factor ``HOLD_SAFETY``. A step that leaves ``squeeze_force`` out gets the force that holds its parcel
+  (:func:`squeeze_force_for`): F = max(``DEFAULT_SQUEEZE_N``, ``HOLD_SAFETY`` m (g + a) / (2 μ)) rounded up
+  to 0.5 N, refused only when even the pads' strongest squeeze (``MAX_SQUEEZE_N``) cannot hold it, or
+  when the squeeze's joint torques Jᵀ F n at the contact exceed the arms' torque budget.
 * Then lift by ``lift_height``: the second via-point (event ``lift``); the leg to it is a dual-arm carry in
   the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``SkillPlan.carry_targets``.
 """
@@ -53,6 +57,12 @@ if TYPE_CHECKING:
 
 #: Friction must hold this many times the carried load, 2 μ F >= HOLD_SAFETY m (g + a) (validate and plan).
 HOLD_SAFETY = 1.5
+#: Squeeze force [N] of a step without ``squeeze_force`` whose parcel that holds (light parcels).
+DEFAULT_SQUEEZE_N = 20.0
+#: The pads' strongest squeeze [N] (the upper bound of ``squeeze_force``).
+MAX_SQUEEZE_N = 80.0
+#: A chosen squeeze force is rounded up to a multiple of this [N].
+SQUEEZE_STEP_N = 0.5
 #: The impact speed is planned this fraction under the momentum bound, so that the tracked speed (within
 #: 0.05 % of the plan at the contact in tasks/*.yaml) stays under it too; the run judges it.
 IMPACT_SPEED_MARGIN = 0.01
@@ -133,6 +143,25 @@ def _mirrored_pairs(cell: Cell, a0: str, a1: str, first: list[Any], p1: np.ndarr
     return out
 
 
+def hold_force(mass: float, friction: float) -> float:
+    """Smallest squeeze force [N] per pad whose friction holds ``mass`` [kg] carried at the carry's largest
+    acceleration a with the safety margin: 2 μ F = ``HOLD_SAFETY`` m (g + a); inf without friction."""
+    need = HOLD_SAFETY * mass * (GRAVITY + CarryLimits().a_lin)
+    return need / (2.0 * friction) if friction > 0 else math.inf
+
+
+def squeeze_force_for(step: GrabStep, mass: float, friction: float) -> float:
+    """The squeeze force [N] of a grab: the step's ``squeeze_force`` when given, else the force that holds
+    the parcel, max(``DEFAULT_SQUEEZE_N``, :func:`hold_force`) rounded up to ``SQUEEZE_STEP_N`` (it may
+    exceed ``MAX_SQUEEZE_N``: then no force holds it, and :meth:`GrabSkill.check` says so)."""
+    if step.squeeze_force is not None:
+        return float(step.squeeze_force)
+    need = hold_force(mass, friction)
+    if not math.isfinite(need):
+        return need
+    return max(DEFAULT_SQUEEZE_N, SQUEEZE_STEP_N * math.ceil(need / SQUEEZE_STEP_N - 1e-9))
+
+
 class GrabSkill(Skill[GrabStep]):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
@@ -145,10 +174,21 @@ class GrabSkill(Skill[GrabStep]):
             return []
         a = CarryLimits().a_lin  # friction of both pads holds the weight and the carry's acceleration
         need = HOLD_SAFETY * spec.mass * (GRAVITY + a)
+        force = hold_force(spec.mass, spec.friction)
+        if step.squeeze_force is None:  # chosen by the skill: only a parcel no force holds is refused
+            if force <= MAX_SQUEEZE_N:
+                return []
+            return [StepIssue("squeeze_force", f"no squeeze force holds {spec.mass} kg with friction "
+                                               f"{spec.friction} carried at up to {a} m/s^2 with a safety margin "
+                                               f"of {HOLD_SAFETY}: it needs {force:.1f} N per pad (2 μ F >= "
+                                               f"{HOLD_SAFETY} m (g + a) = {need:.2f} N), the pads squeeze "
+                                               f"{MAX_SQUEEZE_N:.0f} N at most: a lighter parcel or pads with "
+                                               "more friction")]
         if 2.0 * spec.friction * step.squeeze_force < need:
-            force = need / (2.0 * spec.friction) if spec.friction > 0 else math.inf
-            fix = (f"set squeeze_force >= {force:.1f} N" if force <= 80.0 else
-                   "the pads cannot squeeze that hard (80 N at most): a lighter parcel or more friction")
+            fix = (f"set squeeze_force >= {force:.1f} N (or leave it out: the grab chooses one)"
+                   if force <= MAX_SQUEEZE_N else
+                   f"the pads cannot squeeze that hard ({MAX_SQUEEZE_N:.0f} N at most): a lighter parcel or "
+                   "more friction")
             return [StepIssue("squeeze_force", f"2 μ F = {2 * spec.friction * step.squeeze_force:.2f} N cannot "
                                                f"hold {spec.mass} kg carried at up to {a} m/s^2 with a safety "
                                                f"margin of {HOLD_SAFETY} (needs 2 μ F >= {HOLD_SAFETY} m (g + a) = "
@@ -203,11 +243,13 @@ class GrabSkill(Skill[GrabStep]):
             raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
                                     f"{len(pairs)} grasp candidates: {failures[0]}", closest=T_lift[:3, 3].tolist(),
                                     hint="lower lift_height or place the parcel where both arms have room")
+        force = squeeze_force_for(step, spec.mass, spec.friction)
+        self._check_squeeze_torque(step, ctx, force, kept, (n0, n1))
         contact = tuple(kept)
         c0, c1 = lift_pairs[0]
         grasps = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
         zero = np.zeros(6)
-        squeeze = ContactData(squeeze_force=float(step.squeeze_force), normals={a0: n0, a1: n1},
+        squeeze = ContactData(squeeze_force=force, normals={a0: n0, a1: n1},
                               contact_points={a0: p0, a1: p1})
         vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
                          tuple((p0, p1) for _ in contact), event_data=squeeze),
@@ -222,9 +264,10 @@ class GrabSkill(Skill[GrabStep]):
                       "lift_height": step.lift_height, "requested_impact_velocity_m_s": float(step.impact_velocity),
                       "impact_velocity_cap_m_s": cap, "effective_masses_kg": m_eff,
                       "object_velocity_if_one_arm_first_m_s": v_o, "impact_joint_velocity_jump_rad_s": jump,
-                      "contact_height_above_centre_m": float(p0[2] - centre0[2])}
+                      "contact_height_above_centre_m": float(p0[2] - centre0[2]), "squeeze_force_n": force,
+                      "squeeze_force_chosen": step.squeeze_force is None}
         data = {"object": step.object, "contact_points": [p0, p1], "normals": [n0, n1],
-                "squeeze_force": step.squeeze_force, "tool_T_object": grasps,
+                "squeeze_force": force, "tool_T_object": grasps,
                 "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M,
                 "impact_settle_s": settle, "tracking_tolerance_rad": TRACKING_TOLERANCE_RAD}
         # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
@@ -232,6 +275,34 @@ class GrabSkill(Skill[GrabStep]):
         held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False)
         return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data,
                          warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
+
+    @staticmethod
+    def _check_squeeze_torque(step: GrabStep, ctx: SkillContext, force: float, contact: list[JointState],
+                              normals: tuple[np.ndarray, np.ndarray]) -> None:
+        """The squeeze's joint torques Jᵀ F n plus gravity at the contact states must fit the arms' torque
+        budget (``TORQUE_FRACTION`` of the limits) at the first contact state that does; else refused."""
+        from impactctl.planning.torque import TORQUE_FRACTION
+
+        worst = None
+        for cand in contact:
+            over = None
+            for name, q, n in zip(step.robots, np.split(cand.q, 2), normals, strict=True):
+                A = ctx.cell.arms[name]
+                if A.limits.tau_max is None:
+                    continue
+                tau = np.abs(A.jacobian(q)[:3].T @ (force * n)) + np.abs(A.gravity(q))
+                ratio = tau / (TORQUE_FRACTION * np.asarray(A.limits.tau_max, float))
+                k = int(np.argmax(ratio))
+                if ratio[k] > 1.0 and (over is None or ratio[k] > over[0]):
+                    over = (float(ratio[k]), name, A.limits.names[k], float(tau[k]))
+            if over is None:
+                return
+            worst = over if worst is None or over[0] < worst[0] else worst
+        if worst is not None:
+            raise InfeasibleSkill(f"squeezing {step.object} with {force:.1f} N per pad needs {worst[3]:.0f} N m at "
+                                  f"{worst[2]} of {worst[1]}, over its budget ({TORQUE_FRACTION:.0%} of the limit) "
+                                  f"at every contact state", condition="squeeze torque", field="squeeze_force",
+                                  hint="a smaller squeeze_force (with more friction), or the parcel nearer the arms")
 
     def _contacts(self, step: GrabStep, ctx: SkillContext, spec: Any, face0: tuple[np.ndarray, np.ndarray],
                   face1: tuple[np.ndarray, np.ndarray], checker: Any, collisions: list[str]) -> Any:
@@ -316,5 +387,6 @@ class GrabSkill(Skill[GrabStep]):
         return grab_outcome.summarize_grab(outcome, measured)
 
 
-__all__ = ["ARRIVAL_TOLERANCE_S", "HOLD_SAFETY", "IMPACT_SPEED_MARGIN", "SLIP_TOLERANCE_M", "GrabSkill",
-           "contact_faces", "contact_heights", "effective_mass", "grab_axis", "object_velocity", "velocity_cap"]
+__all__ = ["ARRIVAL_TOLERANCE_S", "DEFAULT_SQUEEZE_N", "HOLD_SAFETY", "IMPACT_SPEED_MARGIN", "MAX_SQUEEZE_N",
+           "SLIP_TOLERANCE_M", "GrabSkill", "contact_faces", "contact_heights", "effective_mass", "grab_axis",
+           "hold_force", "object_velocity", "squeeze_force_for", "velocity_cap"]

@@ -145,6 +145,8 @@ class GrabStep(StepModel):
     robots: list[str] = Field(min_length=2, max_length=2)
     object: str
     impact_velocity: float = Field(0.2, gt=0, le=1.0)  # [m/s] along the face normals
-    squeeze_force: float = Field(20.0, gt=0, le=80)  # [N] normal force each pad applies while holding
+    # [N] normal force each pad applies while holding; None: the grab chooses one that holds the parcel
+    # (skills/grab.py squeeze_force_for: max(20 N, 1.5 m (g + a) / (2 μ))), refused if no force <= 80 N does
+    squeeze_force: float | None = Field(None, gt=0, le=80)
     lift_height: float = Field(0.10, ge=0, le=0.5)  # [m]
     axis: Literal["x", "y", "auto"] = "auto"  # object axis whose faces are contacted

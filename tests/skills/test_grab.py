@@ -140,6 +140,27 @@ def test_check_refuses_a_squeeze_too_weak_to_hold():
     assert issues and issues[0].field == "squeeze_force"
 
 
+def test_left_out_squeeze_force_is_chosen_from_the_parcel():
+    """No squeeze_force: a light parcel gets the 20 N default, a heavy one the force that holds it (1.5 m (g + a)
+    / (2 μ) rounded up to 0.5 N); only a parcel no force <= 80 N holds is refused, naming the field."""
+    from impactctl.skills.grab import hold_force, squeeze_force_for
+
+    task = parse_taskfile(TASK % 0.2)
+    free = task.steps[0].model_copy(update={"squeeze_force": None})
+    assert squeeze_force_for(free, 0.3, 0.6) == 20.0
+    assert hold_force(1.6, 0.6) == pytest.approx(1.5 * 1.6 * (9.81 + 3.0) / 1.2)
+    assert squeeze_force_for(free, 1.6, 0.6) == 26.0  # 25.62 N rounded up
+    assert squeeze_force_for(free.model_copy(update={"squeeze_force": 31.0}), 1.6, 0.6) == 31.0
+    heavy = task.model_copy(update={"objects": {k: v.model_copy(update={"mass": 1.6})
+                                                for k, v in task.objects.items()}})
+    assert GrabSkill().check(free, heavy) == []
+    slippery = task.model_copy(update={"objects": {k: v.model_copy(update={"mass": 2.0, "friction": 0.2})
+                                                   for k, v in task.objects.items()}})
+    issues = GrabSkill().check(free, slippery)
+    assert [i.field for i in issues] == ["squeeze_force"]
+    assert "no squeeze force holds 2.0 kg" in issues[0].message and "96.1 N per pad" in issues[0].message
+
+
 def test_mirror_image_arms_get_mirrored_contact_pairs(cell):
     """dual_panda's arms are mirror images about y = 0 and the parcel sits on that plane: every contact
     candidate is a mirrored pair (q_right = signs * q_left, up to a constant last-joint offset), and the

@@ -30,9 +30,10 @@ steps:
 
 
 def _run(tmp_path: Path, capsys: pytest.CaptureFixture[str], *, h: float = 0.12, m: float = 0.5,
-         v: float = 0.15, f: float = 25.0) -> tuple[int, dict | None, str]:
+         v: float = 0.15, f: float | None = 25.0) -> tuple[int, dict | None, str]:
     path = tmp_path / "grab.yaml"
-    path.write_text(TASK.format(h=h, m=m, z=h / 2, v=v, f=f))
+    text = TASK.format(h=h, m=m, z=h / 2, v=v, f=f)
+    path.write_text(text.replace(" squeeze_force: None,", "") if f is None else text)
     report = tmp_path / "r.json"
     code = main(["run", str(path), "--report", str(report), "--seed", "0"])
     err = capsys.readouterr().err
@@ -127,3 +128,52 @@ def test_reference_squeeze_depth_is_removed_symmetrically():
     np.testing.assert_allclose(R.fk(q_ref[sl["right"]]).translation, pR, atol=3e-5)
     np.testing.assert_allclose(tau[sl["left"]], L.jacobian(qL)[:3].T @ (20.0 * n), atol=1e-9)
     assert reg.stop("left") and not reg.stop("left")
+
+
+def test_left_out_squeeze_force_is_chosen_to_hold_a_heavy_parcel(tmp_path, capsys):
+    """1.7 kg on friction 0.7 without squeeze_force: the default 20 N cannot hold it (2 μ F = 28 N < 1.5 m
+    (g + 3) = 32.7 N); the grab chooses 23.5 N (the hold's need rounded up to 0.5 N), and the pads press it."""
+    code, rep, err = _run(tmp_path, capsys, m=1.7, f=None)
+    assert code == 0, err
+    step = rep["steps"][0]
+    o = step["outcome"]
+    assert step["status"] == "ok" and o["held"] is True
+    assert o["squeeze_force_n"] == 23.5
+    for measured in o["pad_normal_force_n"]:
+        assert abs(measured - 23.5) <= 0.02 * 23.5, o
+
+
+def _pair(force: float = 20.0) -> tuple[SqueezeRegulator, dict[str, slice], np.ndarray, np.ndarray]:
+    cell = load_robot("dual_panda")
+    L, R = cell.arms["left"], cell.arms["right"]
+    sl = {"left": slice(0, 7), "right": slice(7, 14)}
+    reg = SqueezeRegulator({"left": L, "right": R}, sl, 1e-3)
+    pL, pR = L.fk(L.home).translation, R.fk(R.home).translation
+    n = (pR - pL) / np.linalg.norm(pR - pL)
+    reg.start("left", "parcel", force, n, "right")
+    reg.start("right", "parcel", force, -n, "left")
+    return reg, sl, np.concatenate([L.home, R.home]), n
+
+
+def test_pair_loop_regulates_the_internal_force_not_each_pad():
+    """Pads pressing 26 and 14 N (the parcel accelerated along the normals: 12 N of m a between them) squeeze
+    it with 20 N: the shared loop leaves both references where they are (a per-pad loop moved both the same
+    way, 12 mm landing errors of a two-arm toss); 15 and 15 N move both pads inwards by the same offset."""
+    reg, sl, q, n = _pair()
+    turns = {"parcel": np.eye(3)}
+    for _ in range(200):
+        q_ref = q.copy()
+        tau = reg.apply(q, q_ref, np.zeros(14), np.zeros(14), {"left": 26.0, "right": 14.0}, turns)
+    np.testing.assert_allclose(q_ref, q, atol=1e-12)
+    assert reg.squeezing_force("left") == pytest.approx(20.0) and reg.squeezing_force("right") == pytest.approx(20.0)
+    L = reg.arms["left"]
+    np.testing.assert_allclose(tau[sl["left"]], L.jacobian(q[sl["left"]])[:3].T @ (20.0 * n), atol=1e-9)
+    for _ in range(20):
+        q_ref = q.copy()
+        reg.apply(q, q_ref, np.zeros(14), np.zeros(14), {"left": 15.0, "right": 15.0}, turns)
+    offsets = [reg.pads[a].offset_m for a in ("left", "right")]
+    assert offsets[0] > 1e-4 and offsets[0] == pytest.approx(offsets[1], rel=1e-12)
+    moved = [reg.arms[a].fk(q_ref[sl[a]]).translation - reg.arms[a].fk(q[sl[a]]).translation for a in sl]
+    assert float(moved[0] @ n) > 0.0 and float(moved[1] @ n) < 0.0  # both inwards: a squeeze, no common shift
+    # the same depth each, to first order (J⁺ of a pose 1 mm away): the common mode stays within 1 %
+    assert float(np.linalg.norm(moved[0] + moved[1])) <= 0.01 * float(np.linalg.norm(moved[0]))

@@ -261,12 +261,14 @@ class Sequencer:
                 objects = self._regrasp(objects, state, arms)
                 live = moved(live, t, state, objects)
                 require_clear(stop, self._checker(arms, live, manipulated), f"steps[{i}]: the squeeze")
-            if vp.event in ("release", "impact") and len(arms) == 1 and k == len(splan.via_points) - 1:
+            if vp.event in ("release", "impact") and (len(arms) == 1 or vp.after_event) \
+                    and k == len(splan.via_points) - 1:  # two arms: when the skill gives their post-release leg
                 brake = self._release_brake(state, arms, vp, c_index)  # to rest, then back to safety from rest
                 legs.append(Piece(t, arms, brake, i, "brake"))
-                dispersion = release_dispersion(cell.arms[arms[0]], held, step, traj, brake)  # release_motion
-                chosen_prediction.update(dispersion.prediction)
-                chosen_data.update(dispersion.data)
+                if len(arms) == 1:
+                    dispersion = release_dispersion(cell.arms[arms[0]], held, step, traj, brake)  # release_motion
+                    chosen_prediction.update(dispersion.prediction)
+                    chosen_data.update(dispersion.data)
                 t += brake.duration
                 state = brake.end_state
                 live = moved(live, t, state, objects)

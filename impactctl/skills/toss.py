@@ -35,6 +35,7 @@ from impactctl.skills.toss_limits import (
     orientation_error_rad,
 )
 from impactctl.skills.toss_release import N_RANDOM_STARTS, ReleaseCandidate, ReleaseSolver
+from impactctl.skills.toss_two_arm import TwoArmClearance
 from impactctl.spatial import inverse, matrix_to_rpy, rpy_to_matrix
 from impactctl.types import JointState
 
@@ -148,7 +149,7 @@ class TossSkill(Skill[TossStep]):
             w_o = DEFAULT_ORIENTATION_WEIGHT  # target.rpy given: honour it
         w = (step.weights.position, w_o, step.weights.velocity)
         current = [np.asarray(ctx.world.robots[n].q, dtype=float) for n in names]
-        clearance = self._clearance(step, ctx, names, obj, spec, inertia, tool_T_obj) if len(names) == 1 else None
+        clearance = self._clearance(step, ctx, names, obj, spec, inertia, tool_T_obj)
         oriented = None if R_d is None else OrientationFilter(R_d, step.orientation_tolerance_rad, inertia)
 
         def accept(c: ReleaseCandidate) -> str | None:  # target.rpy first (cheap), then the clearance
@@ -210,8 +211,9 @@ class TossSkill(Skill[TossStep]):
         return rest
 
     def _clearance(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
-                   spec: Any, inertia: np.ndarray, tool_T_obj: np.ndarray) -> ReleaseClearance:
-        """The release checks of a one-arm toss in the planner's world (ctx.checker) or the task's fixtures."""
+                   spec: Any, inertia: np.ndarray, tool_T_obj: np.ndarray) -> ReleaseClearance | TwoArmClearance:
+        """The release checks of a toss in the planner's world (ctx.checker) or the task's fixtures (two arms:
+        :class:`~impactctl.skills.toss_two_arm.TwoArmClearance`)."""
         from impactctl.robot.collision import fixture_geometries
 
         arm = ctx.cell.arms[names[0]]
@@ -223,6 +225,11 @@ class TossSkill(Skill[TossStep]):
             scenery = list(held.fixtures) + list(held._free)
         else:  # the same fixture boxes as the planner and the simulation (impactctl.scene)
             scenery = list(fixture_geometries(ctx.task.fixtures))
+        if len(names) == 2:  # both arms, stacked (the sequencer's braking leg of the pair)
+            a_pair = ctx.task.planner.acceleration_fraction * ctx.cell.limits(list(names)).a_max
+            return TwoArmClearance([ctx.cell.arms[n] for n in names], names, held, free, scenery,
+                                   scene.ground_height(ctx.task.fixtures), np.asarray(spec.size, float), inertia,
+                                   [np.asarray(obj.tool_T_object[n], float) for n in names], a_pair)
         a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max  # the sequencer's braking leg
         return ReleaseClearance(arm, names[0], held, free, scenery, scene.ground_height(ctx.task.fixtures),
                                 np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,

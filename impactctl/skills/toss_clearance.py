@@ -144,7 +144,7 @@ def flight_clash(flight: FlightSample, size: np.ndarray, parts: Sequence[tuple[s
 
 def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Trajectory, flight: FlightSample,
                     size: np.ndarray, held_at: np.ndarray, outward: np.ndarray,
-                    margin: float = PARCEL_MARGIN_M) -> Clash | None:
+                    margin: float = PARCEL_MARGIN_M, pads_open: bool = False) -> Clash | None:
     """The first link of ``arm_names`` (in ``checker``'s geometry, at the post-release leg's configurations)
     that meets the flying parcel while the leg runs (at least ``AFTER_RELEASE_S``), or None.
 
@@ -152,7 +152,9 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Tr
     the tool, ``outward`` (k, 3) the unit direction from the tool point to it. A parcel still in front of
     the face (its sideways offset from ``held_at`` within its circumradius) whose displacement has a
     negative ``outward`` component is pushed by the hand; otherwise it is tested against every link once it
-    is ``SEPARATION_M`` away.
+    is ``SEPARATION_M`` away. With ``pads_open`` (a squeezing pad letting go: the simulation lets the parcel
+    slide off the pad until the arm is apart from it), the tool's links (those on the arm's last joint) meet
+    it only from the first sample at which none of them touches it on.
     """
     box = coal.Box(*(np.asarray(size, float) + 2 * margin))
     req, res = coal.CollisionRequest(), coal.CollisionResult()
@@ -162,6 +164,8 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Tr
     prefixes = tuple(f"{a}/" for a in arm_names)
     links = [k for k, o in enumerate(geom.geometryObjects) if o.parentJoint != 0 and o.name.startswith(prefixes)]
     footprint = 0.5 * float(np.linalg.norm(size))
+    last = max((geom.geometryObjects[i].parentJoint for i in links), default=0)
+    sliding = {i for i in links if pads_open and geom.geometryObjects[i].parentJoint == last}
     for k, t in enumerate(flight.times):
         if t > max(AFTER_RELEASE_S, leg.duration):
             break
@@ -174,12 +178,18 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Tr
         q = leg.state_at(min(float(t), leg.duration)).q
         pin.updateGeometryPlacements(model, data, geom, gdata, checker._full(q))
         tf = coal.Transform3s(flight.rotations[k], flight.positions[k])
+        touching = False
         for i in links:
             res.clear()
             oMg = gdata.oMg[i]
             if coal.collide(geom.geometryObjects[i].geometry, coal.Transform3s(oMg.rotation, oMg.translation),
                             box, tf, req, res):
+                if i in sliding:
+                    touching = True
+                    continue
                 return Clash(geom.geometryObjects[i].name, float(t))
+        if not touching:
+            sliding = set()  # apart: from now on the tool meets the parcel too
     return None
 
 

@@ -1,17 +1,57 @@
-"""Two-arm release helpers of the toss skill: the mirror-symmetric case and carried initial guesses."""
+"""Two-arm parts of the toss skill: the mirror-symmetric release, carried initial guesses, and what a two-arm
+release must leave clear (:class:`TwoArmClearance`).
+
+The clearance of a two-arm release asks the one-arm questions of :mod:`impactctl.skills.toss_clearance`
+with its functions, for the pair:
+
+* the release state is free in the planner's world with the parcel held (the sequencer's checker);
+* the parcel's flight (:func:`~impactctl.skills.toss_clearance.flight_poses`, eqs. 9-10) meets no fixture
+  part and not the ground before the landing (:func:`~impactctl.skills.toss_clearance.flight_clash`);
+* a post-release leg of *both* arms (stacked) from the release to rest: both brake
+  (:func:`~impactctl.planning.braking.braking_trajectory`, at the sequencer's deceleration, then at
+  ``GENTLE_FRACTION``), else both pads open — each arm's escape leg
+  (:func:`~impactctl.planning.escape.escape_leg`) backs its face off the parcel along its own outward
+  normal while sliding along the same lateral direction — stays inside the position limits and the torque
+  budget, is free of the world without the parcel every ``CHECK_PERIOD_S``, and neither arm meets the
+  flying parcel (:func:`~impactctl.skills.toss_clearance.arm_hits_parcel`, per arm with its own face; the
+  pads open: as in the simulation, the parcel slides off a pad until the arm is apart from it, and from then
+  on every link of the arm must stay clear of it).
+  The accepted leg is the release via-point's ``after_event`` leg (the sequencer runs it right after the
+  release).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
+from impactctl.planning.braking import braking_trajectory
+from impactctl.planning.escape import braking_relative, escape_directions, escape_leg
+from impactctl.planning.torque import torque_excess
+from impactctl.planning.validity import leg_collision
+from impactctl.skills.toss_clearance import (
+    CHECK_PERIOD_S,
+    ESCAPE_SEPARATIONS,
+    GENTLE_FRACTION,
+    HAND_RADIUS_M,
+    PARCEL_CLASH,
+    Clash,
+    FlightSample,
+    arm_hits_parcel,
+    flight_clash,
+    flight_poses,
+)
+from impactctl.steering.trajectory import Trajectory
+from impactctl.types import JointState
+
 if TYPE_CHECKING:
+    from impactctl.robot.collision import BoxGeometry, CollisionChecker, ContainerGeometry
     from impactctl.robot.model import Arm
 
-__all__ = ["carried_seeds", "mirror_offset_of"]
+__all__ = ["TwoArmClearance", "carried_seeds", "mirror_offset_of", "stack_legs"]
 
 
 def mirror_offset_of(arms: Sequence[Arm], current: Sequence[np.ndarray], target: npt.ArrayLike) -> np.ndarray | None:
@@ -30,8 +70,9 @@ def mirror_offset_of(arms: Sequence[Arm], current: Sequence[np.ndarray], target:
         return None
     return np.r_[np.zeros(off.size - 1), off[-1]]
 
+
 def carried_seeds(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: np.random.Generator,
-              tool_T_object: np.ndarray, target: npt.ArrayLike, grasp2: np.ndarray) -> list[list[np.ndarray]]:
+                  tool_T_object: np.ndarray, target: npt.ArrayLike, grasp2: np.ndarray) -> list[list[np.ndarray]]:
     """Initial guesses of a two-arm release: the parcel carried (same orientation) towards the target and up: both arms'
     grasp-consistent IK near their current configurations (a natural two-arm swing)."""
     from impactctl.spatial import matrix_to_se3
@@ -54,3 +95,157 @@ def carried_seeds(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: np.ra
         if len(qs) == 2:
             seeds.append(qs)
     return seeds
+
+
+def stack_legs(legs: Sequence[Trajectory]) -> Trajectory:
+    """One trajectory of several arms' legs side by side (each at rest at its end once it is over). The
+    legs are piecewise polynomials of degree <= 2 (braking, escapes); the cubic Hermite interpolant at the
+    union of their breaks reproduces each exactly."""
+    from impactctl.planning.carry import hermite
+
+    T = max(float(leg.duration) for leg in legs)
+    knots = [np.array([0.0, T])]
+    for leg in legs:
+        for seg, t0 in zip(leg.segments, leg.segment_starts, strict=True):
+            knots.append(seg.breaks + t0)
+    times = np.unique(np.round(np.concatenate(knots), 12))
+    times = times[(times >= 0.0) & (times <= T)]
+    Q, QD = [], []
+    for leg in legs:
+        q, qd, _ = leg.at_time(np.minimum(times, leg.duration))
+        qd = np.where((times > leg.duration)[:, None], 0.0, qd)
+        Q.append(q)
+        QD.append(qd)
+    if times.size < 2:  # every leg is at rest already: a zero-length hold
+        times = np.array([0.0, 1e-3])
+        Q = [np.vstack([leg.end_state.q] * 2) for leg in legs]
+        QD = [np.zeros_like(q) for q in Q]
+    return Trajectory((hermite(times, np.hstack(Q), np.hstack(QD)),))
+
+
+class TwoArmClearance:
+    """Accepts or refuses the release candidates of one two-arm toss (module doc); built once per step.
+
+    Args:
+        arms, names: The two arms holding the parcel and their names (stacking order).
+        held_checker: Validity checker of both arms with the parcel held (the sequencer's), or None.
+        free_checker: The same world without the parcel (the arms after the release), or None.
+        fixtures: Fixture and free-object geometry the flight must clear. ground_z: the ground [m].
+        size: Parcel edge lengths [m]; inertia: principal moments [kg m^2].
+        tool_T_object: Per arm, the parcel's pose in its tool frame (4x4).
+        a_brake: Stacked joint decelerations of the sequencer's braking leg [rad/s^2].
+    """
+
+    def __init__(self, arms: Sequence[Arm], names: Sequence[str], held_checker: CollisionChecker | None,
+                 free_checker: CollisionChecker | None, fixtures: Sequence[BoxGeometry | ContainerGeometry],
+                 ground_z: float, size: np.ndarray, inertia: np.ndarray, tool_T_object: Sequence[np.ndarray],
+                 a_brake: np.ndarray) -> None:
+        self.arms, self.names = tuple(arms), tuple(names)
+        self.held_checker, self.free_checker = held_checker, free_checker
+        self.parts = [p for f in fixtures for p in f.parts()]
+        self.ground_z = float(ground_z)
+        self.size, self.inertia = np.asarray(size, float), np.asarray(inertia, float)
+        self.grasps = tuple(np.asarray(g, float) for g in tool_T_object)
+        self.a_brake = np.asarray(a_brake, float)
+        self.nq = tuple(a.nq for a in self.arms)
+        lim = [a.limits for a in self.arms]
+        self.q_min = np.concatenate([x.q_min for x in lim])
+        self.q_max = np.concatenate([x.q_max for x in lim])
+        self.a_max = np.concatenate([x.a_max for x in lim])
+        self._chosen: dict[bytes, Trajectory] = {}
+
+    def refusal(self, state: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
+        """None when the release state is clear (its post-release leg is then :meth:`leg_after`), else what
+        collides with what."""
+        if self.held_checker is not None and not self.held_checker.is_valid(state.q):
+            return f"release state in collision: {self.held_checker.first_collision(state.q)}"
+        flight = flight_poses(T_release, twist, self.inertia, max(t_land - 0.005, 0.0))
+        clash = flight_clash(flight, self.size, self.parts, self.ground_z)
+        if clash is not None:
+            return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
+        refusals: list[str] = []
+        for legs in (self._braking_legs(state), self._escapes(state)):
+            for leg in legs:
+                why = self._leg_refusal(leg, flight)
+                if why is None:
+                    self._chosen[_key(state)] = leg
+                    return None
+                refusals.append(why)
+            if not any(why.startswith(PARCEL_CLASH) for why in refusals):
+                break  # the escapes only help arms in the parcel's way
+        return refusals[0] if refusals else None
+
+    def leg_after(self, state: JointState) -> Trajectory | None:
+        """The accepted post-release leg of both arms from ``state`` (None: not checked here)."""
+        return self._chosen.get(_key(state))
+
+    def _split(self, state: JointState) -> list[JointState]:
+        cut = np.cumsum(self.nq)[:-1]
+        return [JointState(q, qd) for q, qd in zip(np.split(state.q, cut), np.split(state.qd, cut), strict=True)]
+
+    def _braking_legs(self, state: JointState) -> Iterator[Trajectory]:
+        yield braking_trajectory(state, self.a_brake)
+        if self.free_checker is not None:
+            yield braking_trajectory(state, GENTLE_FRACTION * self.a_max)
+
+    def _escapes(self, state: JointState) -> Iterator[Trajectory]:
+        """Both pads open (each backs off along its own outward normal) while sliding along one lateral
+        direction, for every separation (gentlest first) and direction of the first arm's face."""
+        if self.free_checker is None:
+            return
+        parts = self._split(state)
+        cut = np.cumsum(self.nq)[:-1]
+        brakes = np.split(self.a_brake, cut)
+        lateral_m = 0.5 * float(np.linalg.norm(self.size)) + HAND_RADIUS_M
+        M = self.arms[0].fk(parts[0].q)
+        normal = np.asarray(M.rotation) @ self.grasps[0][:3, 3]
+        sliding = braking_relative(self.arms[0], parts[0], self.grasps[0], brakes[0])
+        for separation in ESCAPE_SEPARATIONS:
+            for d in escape_directions(normal, sliding):
+                legs = [escape_leg(arm, s, g, a, d, separation, lateral_m)
+                        for arm, s, g, a in zip(self.arms, parts, self.grasps, brakes, strict=True)]
+                if all(leg is not None for leg in legs):
+                    yield stack_legs([leg for leg in legs if leg is not None])
+
+    def _leg_refusal(self, leg: Trajectory, flight: FlightSample) -> str | None:
+        """Why a stacked post-release leg is no option: a position limit, the torque budget (the arms alone),
+        the flying parcel, or the world."""
+        lo, hi = leg.position_extrema()
+        if np.any(lo < self.q_min) or np.any(hi > self.q_max):
+            k = int(np.flatnonzero((lo < self.q_min) | (hi > self.q_max))[0])
+            arm = int(np.searchsorted(np.cumsum(self.nq), k, side="right"))
+            j = k - int(np.sum(self.nq[:arm]))
+            return f"{self.names[arm]} cannot brake before the position limit of {self.arms[arm].limits.names[j]}"
+        if self.free_checker is None:
+            return None
+        excess = torque_excess(list(self.arms), leg)
+        if excess is not None:
+            return f"braking after the release: {excess}"
+        for i, name in enumerate(self.names):
+            clash = self._arm_clash(i, leg, flight)
+            if clash is not None:
+                return f"{PARCEL_CLASH}, {clash.what} of {name} meets the flying parcel ({clash.time_s:.2f} s)"
+        hit = leg_collision(leg, self.free_checker, CHECK_PERIOD_S)
+        if hit is not None:
+            return f"braking after the release: {hit.what}"
+        return None
+
+    def _arm_clash(self, i: int, leg: Trajectory, flight: FlightSample) -> Clash | None:
+        """Where arm ``i`` (its own face) meets the flying parcel along the stacked leg, or None."""
+        assert self.free_checker is not None
+        start = int(np.sum(self.nq[:i]))
+        arm, grasp = self.arms[i], self.grasps[i]
+        held, out = [], []
+        for t in flight.times:
+            q = leg.state_at(min(float(t), leg.duration)).q[start:start + self.nq[i]]
+            T_tool = np.asarray(arm.fk(q).homogeneous)
+            p = (T_tool @ grasp)[:3, 3]
+            held.append(p)
+            d = p - T_tool[:3, 3]
+            out.append(d / max(float(np.linalg.norm(d)), 1e-9))
+        return arm_hits_parcel(self.free_checker, [self.names[i]], leg, flight, self.size, np.array(held),
+                               np.array(out), pads_open=True)
+
+
+def _key(state: JointState) -> bytes:
+    return np.concatenate([state.q, state.qd]).tobytes()

@@ -139,10 +139,16 @@ def test_off_plane_two_arm_toss_plans_and_lands():
     _, _, QD, QDD = traj.sample(1e-3)
     assert np.all(np.abs(QD) <= lim.v_max * (1 + 1e-9)) and np.all(np.abs(QDD) <= lim.a_max * (1 + 1e-9))
     assert abs(toss.prediction["predicted_landing_position"][1] + 0.16) < 1e-3
+    # after the release both arms follow the toss's post-release leg to rest (flight and leg checked), then retreat
+    phases = [p for p in planned.plan.pieces["left"] if p.step_index == 1]
+    assert [p.phase for p in phases][-2:] == ["brake", "retreat"] and phases[-2].robots == ARMS
+    np.testing.assert_allclose(phases[-2].trajectory.end_state.qd, 0.0, atol=1e-12)
     run = run_planned(planned)
     step = run.report.steps[1]
     assert run.success, step.message
-    assert step.outcome["landing_error_m"] < 1e-2  # measured 4.3 mm (seed 0, force-regulated squeeze); tolerance 30 mm
+    # measured 2.5 mm (seed 0; 4.3 mm while the squeeze loop regulated each pad on its own, 0.9-2.1 mm over the
+    # dual_toss family): 1 mm of margin for the platform's floating point; the step's tolerance is 30 mm
+    assert step.outcome["landing_error_m"] < 3.5e-3
 
 
 OBSTACLE_ABOVE = """
@@ -186,3 +192,50 @@ def test_runup_profile_accelerates_from_rest_into_the_release():
     assert np.all(np.abs(QDD) <= 0.5 * a_max * (1 + 1e-9))
     j = int(np.argmax(np.abs(qd_r) / a_max))  # the binding joint rides its fraction of the limit
     assert np.abs(QDD[:, j]).max() == pytest.approx(0.5 * a_max[j])
+
+
+def test_two_arm_release_checks_the_flight_and_gives_both_arms_a_leg_to_rest():
+    """The two-arm release clearance (skills/toss_two_arm.py) calls the one-arm machinery for the pair: a flight
+    through a wall is refused naming it; a clear one gets a post-release leg of both arms (14 DoF) from the
+    release state to rest, both arms braking (the stacked legs reproduce each arm's own leg exactly)."""
+    from impactctl.planning.braking import braking_trajectory
+    from impactctl.robot.collision import fixture_geometries
+    from impactctl.skills.toss_two_arm import TwoArmClearance, stack_legs
+
+    cell = load_robot("dual_panda")
+    arms = [cell.arms[a] for a in ARMS]
+    wall = OFF_PLANE_TOSS.replace("  floor:", "  wall: {kind: box, size: [0.02, 1.0, 1.0], "
+                                  "pose: {position: [0.56, 0.0, 0.3]}}\n  floor:")
+    q = np.concatenate([A.home for A in arms])
+    qd = np.concatenate([np.array([0.3, -0.5, 0.1, 0.8, 0.0, -0.6, 0.2])] * 2)
+    state = JointState(q, qd)
+    T_release = np.eye(4)
+    T_release[:3, 3] = [0.42, -0.03, 0.30]
+    twist = np.array([1.2, -0.3, 1.0, 0.0, 0.0, 0.0])
+    size, inertia = np.array([0.13, 0.22, 0.14]), np.array([0.003, 0.001, 0.002])
+    grasps = [np.eye(4), np.eye(4)]
+    a_brake = 0.9 * cell.limits(list(ARMS)).a_max
+
+    def clearance(text: str) -> TwoArmClearance:
+        return TwoArmClearance(arms, ARMS, None, None, fixture_geometries(parse_taskfile(text).fixtures), -0.5,
+                               size, inertia, grasps, a_brake)
+
+    why = clearance(wall).refusal(state, T_release, twist, 0.40)
+    assert why is not None and "the parcel's flight meets wall" in why
+    clear = clearance(OFF_PLANE_TOSS)
+    assert clear.refusal(state, T_release, twist, 0.40) is None
+    leg = clear.leg_after(state)
+    assert leg is not None and leg.dof == 14
+    np.testing.assert_allclose(leg.start_state.q, q, atol=1e-12)
+    np.testing.assert_allclose(leg.start_state.qd, qd, atol=1e-12)
+    np.testing.assert_allclose(leg.end_state.qd, 0.0, atol=1e-12)
+    # stacking legs of different lengths: each arm's own leg, at rest once it is over
+    legs = [braking_trajectory(JointState(q[:7], qd[:7]), a_brake[:7]),
+            braking_trajectory(JointState(q[7:], 2 * qd[7:]), a_brake[7:])]
+    both = stack_legs(legs)
+    ts = np.linspace(0.0, both.duration, 57)
+    for part, sl in zip(legs, (slice(0, 7), slice(7, 14)), strict=True):
+        got_q, got_qd, _ = both.at_time(ts)
+        want_q, want_qd, _ = part.at_time(np.minimum(ts, part.duration))
+        np.testing.assert_allclose(got_q[:, sl], want_q, atol=1e-10)
+        np.testing.assert_allclose(got_qd[:, sl], np.where((ts > part.duration)[:, None], 0.0, want_qd), atol=1e-10)

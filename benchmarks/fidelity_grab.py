@@ -2,8 +2,8 @@
 
 A user writes: a box parcel (each edge 10-30 cm, 0.1-2 kg, pad friction 0.4-0.9) somewhere on the table
 between the two arms, turned a little about z, the grab with an impact speed of 0.1-0.4 m/s, a squeeze
-force that holds it with some margin (or the default 20 N, which ``validate`` refuses for a heavy parcel
-on slippery pads) and a lift of 5-20 cm. Metric: each pad's relative force error |F - F_d| / F_d.
+force that holds it with some margin (or none: the grab then chooses the force that holds the parcel,
+at least 20 N) and a lift of 5-20 cm. Metric: each pad's relative force error |F - F_d| / F_d.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def family_grab(rng: np.random.Generator, ctx: Context) -> TaskCase:
                   "lift_height": float(round(rng.uniform(0.05, 0.20), 3))}
     if rng.uniform() < 0.5:
         step["axis"] = "y"
-    if rng.uniform() < 0.85:  # a force that holds it, with the user's own margin
+    if rng.uniform() < 0.85:  # a force that holds it, with the user's own margin (else the skill's choice)
         need = _HOLD * mass / (2.0 * friction)
         step["squeeze_force"] = float(round(min(80.0, max(10.0, need * rng.uniform(1.05, 1.6))), 1))
     table = {"kind": "box", "size": [0.50, 0.80, 0.02], "pose": {"position": [0.50, 0.0, -0.01]}}

@@ -225,11 +225,22 @@ class TossSkill(Skill[TossStep]):
             scenery = list(held.fixtures) + list(held._free)
         else:  # the same fixture boxes as the planner and the simulation (impactctl.scene)
             scenery = list(fixture_geometries(ctx.task.fixtures))
-        if len(names) == 2:  # both arms, stacked (the sequencer's braking leg of the pair)
-            a_pair = ctx.task.planner.acceleration_fraction * ctx.cell.limits(list(names)).a_max
+        if len(names) == 2:  # both arms, stacked (the sequencer's braking leg and run-up of the pair)
+            from dataclasses import replace
+
+            from impactctl.planning.run_up import run_up
+
+            lim = ctx.cell.limits(list(names))
+            lim = replace(lim, a_max=ctx.task.planner.acceleration_fraction * lim.a_max)
+            start = JointState.concat(*(JointState(ctx.world.robots[n].q, ctx.world.robots[n].qd) for n in names))
+
+            def reached(release: JointState) -> JointState:  # the sequencer's run-up (planning/run_up.py)
+                return run_up(ctx.cell, names, obj.tool_T_object, start, release, lim,
+                              rng=ctx.rng).trajectory.end_state
+
             return TwoArmClearance([ctx.cell.arms[n] for n in names], names, held, free, scenery,
                                    scene.ground_height(ctx.task.fixtures), np.asarray(spec.size, float), inertia,
-                                   [np.asarray(obj.tool_T_object[n], float) for n in names], a_pair)
+                                   [np.asarray(obj.tool_T_object[n], float) for n in names], lim.a_max, reached)
         a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max  # the sequencer's braking leg
         return ReleaseClearance(arm, names[0], held, free, scenery, scene.ground_height(ctx.task.fixtures),
                                 np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,

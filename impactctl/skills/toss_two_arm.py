@@ -18,11 +18,16 @@ with its functions, for the pair:
   on every link of the arm must stay clear of it).
   The accepted leg is the release via-point's ``after_event`` leg (the sequencer runs it right after the
   release).
+
+The arms reach a two-arm release by the run-up (:mod:`impactctl.planning.run_up`): the leader exactly, the
+follower by IK along the way, which may end in another self-motion than the candidate's (the parcel's pose
+and twist are the candidate's). The arm checks therefore run from the state the run-up reaches
+(``reached``, the same run-up the sequencer plans); a candidate without a run-up is refused.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -108,8 +113,8 @@ def stack_legs(legs: Sequence[Trajectory]) -> Trajectory:
     for leg in legs:
         for seg, t0 in zip(leg.segments, leg.segment_starts, strict=True):
             knots.append(seg.breaks + t0)
-    times = np.unique(np.round(np.concatenate(knots), 12))
-    times = times[(times >= 0.0) & (times <= T)]
+    times = np.unique(np.clip(np.round(np.concatenate(knots), 12), 0.0, T))
+    times = times[np.r_[np.diff(times) > 1e-9, True]]  # knots closer than 1 ns are one (the last one: T)
     Q, QD = [], []
     for leg in legs:
         q, qd, _ = leg.at_time(np.minimum(times, leg.duration))
@@ -134,12 +139,14 @@ class TwoArmClearance:
         size: Parcel edge lengths [m]; inertia: principal moments [kg m^2].
         tool_T_object: Per arm, the parcel's pose in its tool frame (4x4).
         a_brake: Stacked joint decelerations of the sequencer's braking leg [rad/s^2].
+        reached: The state the arms' run-up into a release candidate reaches (raises ``PlanningError``
+            when there is none); None: the candidate itself.
     """
 
     def __init__(self, arms: Sequence[Arm], names: Sequence[str], held_checker: CollisionChecker | None,
                  free_checker: CollisionChecker | None, fixtures: Sequence[BoxGeometry | ContainerGeometry],
                  ground_z: float, size: np.ndarray, inertia: np.ndarray, tool_T_object: Sequence[np.ndarray],
-                 a_brake: np.ndarray) -> None:
+                 a_brake: np.ndarray, reached: Callable[[JointState], JointState] | None = None) -> None:
         self.arms, self.names = tuple(arms), tuple(names)
         self.held_checker, self.free_checker = held_checker, free_checker
         self.parts = [p for f in fixtures for p in f.parts()]
@@ -152,23 +159,34 @@ class TwoArmClearance:
         self.q_min = np.concatenate([x.q_min for x in lim])
         self.q_max = np.concatenate([x.q_max for x in lim])
         self.a_max = np.concatenate([x.a_max for x in lim])
+        self.reached = reached
         self._chosen: dict[bytes, Trajectory] = {}
 
-    def refusal(self, state: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
-        """None when the release state is clear (its post-release leg is then :meth:`leg_after`), else what
-        collides with what."""
-        if self.held_checker is not None and not self.held_checker.is_valid(state.q):
-            return f"release state in collision: {self.held_checker.first_collision(state.q)}"
+    def refusal(self, candidate: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
+        """None when the release candidate is clear (its post-release leg is then :meth:`leg_after`), else
+        what collides with what."""
+        from impactctl.errors import PlanningError
+
+        if self.held_checker is not None and not self.held_checker.is_valid(candidate.q):
+            return f"release state in collision: {self.held_checker.first_collision(candidate.q)}"
         flight = flight_poses(T_release, twist, self.inertia, max(t_land - 0.005, 0.0))
         clash = flight_clash(flight, self.size, self.parts, self.ground_z)
         if clash is not None:
             return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
+        state = candidate
+        if self.reached is not None:
+            try:
+                state = self.reached(candidate)
+            except PlanningError as err:
+                return str(err)
+            if self.held_checker is not None and not self.held_checker.is_valid(state.q):
+                return f"release state reached by the run-up in collision: {self.held_checker.first_collision(state.q)}"
         refusals: list[str] = []
         for legs in (self._braking_legs(state), self._escapes(state)):
             for leg in legs:
                 why = self._leg_refusal(leg, flight)
                 if why is None:
-                    self._chosen[_key(state)] = leg
+                    self._chosen[_key(candidate)] = leg
                     return None
                 refusals.append(why)
             if not any(why.startswith(PARCEL_CLASH) for why in refusals):
@@ -176,7 +194,8 @@ class TwoArmClearance:
         return refusals[0] if refusals else None
 
     def leg_after(self, state: JointState) -> Trajectory | None:
-        """The accepted post-release leg of both arms from ``state`` (None: not checked here)."""
+        """The accepted post-release leg of both arms after the release candidate ``state`` (from the state
+        its run-up reaches; None: not checked here)."""
         return self._chosen.get(_key(state))
 
     def _split(self, state: JointState) -> list[JointState]:

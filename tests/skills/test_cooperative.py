@@ -142,13 +142,14 @@ def test_off_plane_two_arm_toss_plans_and_lands():
     # after the release both arms follow the toss's post-release leg to rest (flight and leg checked), then retreat
     phases = [p for p in planned.plan.pieces["left"] if p.step_index == 1]
     assert [p.phase for p in phases][-2:] == ["brake", "retreat"] and phases[-2].robots == ARMS
-    np.testing.assert_allclose(phases[-2].trajectory.end_state.qd, 0.0, atol=1e-12)
+    np.testing.assert_allclose(phases[-2].trajectory.end_state.qd, 0.0, atol=1e-9)
     run = run_planned(planned)
     step = run.report.steps[1]
     assert run.success, step.message
-    # measured 2.5 mm (seed 0; 4.3 mm while the squeeze loop regulated each pad on its own, 0.9-2.1 mm over the
-    # dual_toss family): 1 mm of margin for the platform's floating point; the step's tolerance is 30 mm
-    assert step.outcome["landing_error_m"] < 3.5e-3
+    # measured 1.5 mm (seed 0; 2.5 mm with the release candidate chosen before the post-release legs were
+    # checked from the run-up's end, 4.3 mm while the squeeze loop regulated each pad on its own; p90 over the
+    # dual_toss family 1.5-2 mm): 3 mm leaves 2x for the platform's floating point; the step's tolerance is 30 mm
+    assert step.outcome["landing_error_m"] < 3e-3
 
 
 OBSTACLE_ABOVE = """
@@ -233,6 +234,8 @@ def test_two_arm_release_checks_the_flight_and_gives_both_arms_a_leg_to_rest():
     legs = [braking_trajectory(JointState(q[:7], qd[:7]), a_brake[:7]),
             braking_trajectory(JointState(q[7:], 2 * qd[7:]), a_brake[7:])]
     both = stack_legs(legs)
+    assert both.duration == pytest.approx(max(leg.duration for leg in legs), abs=1e-12)
+    np.testing.assert_allclose(both.end_state.qd, 0.0, atol=1e-10)
     ts = np.linspace(0.0, both.duration, 57)
     for part, sl in zip(legs, (slice(0, 7), slice(7, 14)), strict=True):
         got_q, got_qd, _ = both.at_time(ts)

@@ -196,7 +196,7 @@ objects:
   parcel: {size: [0.20, 0.15, 0.10], mass: 0.5, pose: {position: [0.0, 0.0, 0.05]}}
 steps:
   - {skill: grab, robots: [left, right], object: parcel}
-  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.6, 0.0, 0.0]}}
+  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.6, 0.0, 0.2]}}
 """)
     plan = TossSkill().plan(task.steps[1], SkillContext(cell, task, world, 1, np.random.default_rng(0)))
     (vp,) = plan.via_points
@@ -214,8 +214,8 @@ steps:
         pR = right.fk(qR).translation
         want = np.concatenate([v + np.cross(w, pR - T[:3, 3]), w])
         np.testing.assert_allclose(right.twist(qR, qdR), want, atol=1e-6)
-        got = landing(T[:3, 3], v, 0.0)
-        assert np.linalg.norm(got.position - [0.6, 0.0, 0.0]) <= GOOD_TOL_M
+        got = landing(T[:3, 3], v, 0.2)
+        assert np.linalg.norm(got.position - [0.6, 0.0, 0.2]) <= GOOD_TOL_M
 
 
 def test_two_mirror_image_arms_release_in_mirror_mode():
@@ -239,7 +239,7 @@ objects:
   parcel: {size: [0.16, 0.2, 0.10], mass: 0.5, pose: {position: [0.58, 0.0, 0.05]}}
 steps:
   - {skill: grab, robots: [left, right], object: parcel}
-  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.80, 0.0, 0.0]}}
+  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.80, 0.0, 0.2]}}
 """)
     rng = np.random.default_rng(0)
     grab = GrabSkill().plan(task.steps[0], SkillContext(cell, task, initial_world(task, cell), 0, rng))

@@ -29,6 +29,7 @@ import numpy as np
 
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.planning.validity import CollisionModel, require_clear
+from impactctl.robot.ik import min_norm_step, twist_within_limits
 from impactctl.spatial import exp3, inverse, log3, matrix_to_se3, right_jacobian, se3_to_matrix, transform
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -259,19 +260,32 @@ def follow_arm(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_pre
     """One sample of an arm following a held object: (q, q̇, |q̇|/q̇_max ratio) for tool pose ``T_tool`` and
     twist ``twist`` [v; w], on the IK branch of the previous sample (``dt`` [s] earlier).
 
+    The common case costs two or three kinematics passes: :func:`_follow_ik` converges from the predictor
+    and hands back the Jacobian at the solution, from which the joint velocity is the minimum-norm solution
+    (:func:`impactctl.robot.ik.twist_within_limits`). Only when that breaks a limit does the bounded
+    least-squares solve (:meth:`Arm.joint_velocity_for_twist`) run, and only when the Newton iteration
+    fails the global IK (:meth:`Arm.ik`, seeded at the previous sample).
+
     The ratio exceeds 1 when no joint velocity within the limits gives the twist here (the caller slows down).
 
     Raises:
         UnreachableTarget: No IK solution near the previous sample, or only on another branch.
     """
-    q = _follow_ik(arm, T_tool, q_prev, qd_prev, dt)
-    sols = [q] if q is not None else arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2,
-                                            q_seed=q_prev)
+    local = _follow_ik(arm, T_tool, q_prev, qd_prev, dt)
+    J = None
+    if local is not None:
+        q, J = local
+        sols = [q]
+    else:
+        sols = arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2, q_seed=q_prev)
     if not sols or np.abs(sols[0] - q_prev).max() > MAX_JOINT_STEP:
         raise UnreachableTarget(f"arm {name} cannot follow the carried object at t = {t:.3f} s (tool at "
                                 f"{np.round(T_tool[:3, 3], 3).tolist()}): "
                                 + ("no IK solution" if not sols else "the IK branch jumps"))
     q = sols[0]
+    qd = None if J is None else twist_within_limits(arm, J, twist)
+    if qd is not None:
+        return q, qd, float(np.max(np.abs(qd) / arm.limits.v_max))
     sol = arm.joint_velocity_for_twist(q, twist)
     ratio = float(np.max(np.abs(sol.qd) / arm.limits.v_max))
     if not sol.achievable:  # too fast for the joint velocity limits here (or singular)
@@ -281,26 +295,31 @@ def follow_arm(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_pre
 
 
 def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
-               tol: float = 1e-10, max_iter: int = 30) -> np.ndarray | None:
-    """Tool pose ``T_des`` reached from the previous sample of a carry, on the same IK branch.
+               tol: float = 1e-10, max_iter: int = 30) -> tuple[np.ndarray, np.ndarray] | None:
+    """Tool pose ``T_des`` reached from the previous sample of a carry, on the same IK branch:
+    (q, world-aligned Jacobian at q).
 
-    Predictor ``q_prev + dt qd_prev`` then unclipped Gauss-Newton (minimum-norm steps) on the
-    world-aligned pose error [p_des - p; log(R_des R^T)]; the limits are checked on the converged
-    configuration (projecting every iterate onto the limits, as the global IK does, stalls next to a
-    limit that the solution itself respects). None when it does not converge, or converges outside.
+    Predictor ``q_prev + dt qd_prev`` (first order in dt: the pose error it leaves is O(dt²)), then
+    unclipped Gauss-Newton with minimum-norm steps (:func:`impactctl.robot.ik.min_norm_step`) on the
+    world-aligned pose error [p_des - p; log(R_des R^T)], each iterate's pose and Jacobian from one
+    kinematics pass (:meth:`Arm.pose_and_jacobian`); the convergence is quadratic, so two or three passes
+    reach ``tol``. The limits are checked on the converged configuration (projecting every iterate onto the
+    limits, as the global IK does, stalls next to a limit that the solution itself respects). None when it
+    does not converge, or converges outside.
     """
+    p_des, R_des = T_des[:3, 3], T_des[:3, :3]
     q = q_prev + dt * qd_prev
     for _ in range(max_iter):
-        M = arm.fk(q)
-        e = np.concatenate([T_des[:3, 3] - M.translation, log3(T_des[:3, :3] @ M.rotation.T)])
+        p, R, J = arm.pose_and_jacobian(q)
+        e = np.concatenate([p_des - p, log3(R_des @ R.T)])
         if float(e @ e) < tol * tol:
             break
-        q = q + np.linalg.lstsq(arm.jacobian(q), e, rcond=None)[0]
+        q = q + min_norm_step(J, e)
     else:
         return None
     if np.any(q < arm.limits.q_min) or np.any(q > arm.limits.q_max):
         return None
-    return q
+    return q, J
 
 
 def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_start: list[np.ndarray],

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -23,12 +23,33 @@ Validity = Callable[[np.ndarray], bool]
 TRACKING_PERIOD_S = 1e-3
 
 
+#: Clearance [m] of the first swept certificates of a leg's samples (:func:`leg_collision`): samples whose
+#: geometries all lie within this distance of a certified configuration's need no check of their own.
+SWEEP_CLEARANCE = 0.02
+#: A certificate refused at clearance c is retried on its window at c / SWEEP_REFINE, down to
+#: MIN_SWEEP_CLEARANCE [m]; below that the window's samples are checked one by one.
+SWEEP_REFINE = 4.0
+MIN_SWEEP_CLEARANCE = 0.002
+
+
 class CollisionModel(Protocol):
     """What the leg check needs of a collision checker (:class:`impactctl.robot.collision.CollisionChecker`)."""
 
     def is_valid(self, q_stacked: Any) -> bool: ...
 
     def first_collision(self, q_stacked: Any) -> str | None: ...
+
+
+@runtime_checkable
+class SweptCollisionModel(CollisionModel, Protocol):
+    """A collision model with the swept certificate of :mod:`impactctl.robot.swept` (the sequencer's
+    :class:`~impactctl.robot.collision.CollisionChecker`); :func:`leg_collision` uses it when present."""
+
+    def rows_in_limits(self, Q: np.ndarray) -> np.ndarray: ...
+
+    def displacement_bounds(self, Q: np.ndarray) -> np.ndarray: ...
+
+    def is_clear_by(self, q_stacked: Any, clearance: float) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -136,14 +157,57 @@ def leg_collision(trajectory: Any, checker: CollisionModel,
     This is the acceptance check of a leg: the planner's edge checks are spaced by a joint-space
     resolution; this check sees every configuration the 1 kHz tracker will be commanded to, against the
     same geometry (ground, fixtures, objects, held objects at true size plus the margin).
+
+    With a :class:`SweptCollisionModel` the answer is the same, computed with fewer collision queries: the
+    samples are covered by windows around a centre sample whose geometries all stay within a clearance c
+    of the centre's (the cumulative bound of :mod:`impactctl.robot.swept`, eq. (1)); the centre checked
+    with every margin raised by c certifies the whole window (no sample that collides can pass). A
+    refused window is covered again at c / ``SWEEP_REFINE``, and below ``MIN_SWEEP_CLEARANCE`` its samples
+    are checked one by one, in order, so the first invalid sample is exactly the one a sample-by-sample
+    scan finds. The joint limits are checked at every sample (vectorised).
     """
     if not (math.isfinite(period) and period > 0):
         raise PlanningError(f"period = {period} must be > 0 [s]")
     times = tracking_samples(float(trajectory.duration), period)
     Q = np.atleast_2d(trajectory.at_time(times)[0])
-    for t, q in zip(times, Q, strict=True):
-        if not checker.is_valid(q):
-            return LegCollision(float(t), q.copy(), checker.first_collision(q) or "invalid configuration")
+    if isinstance(checker, SweptCollisionModel):
+        k = _first_invalid_swept(checker, Q)
+    else:
+        k = next((i for i, q in enumerate(Q) if not checker.is_valid(q)), None)
+    if k is None:
+        return None
+    return LegCollision(float(times[k]), Q[k].copy(), checker.first_collision(Q[k]) or "invalid configuration")
+
+
+def _first_invalid_swept(checker: SweptCollisionModel, Q: np.ndarray) -> int | None:
+    """Index of the first row of Q that ``checker.is_valid`` refuses (see :func:`leg_collision`)."""
+    inside = checker.rows_in_limits(Q)
+    limit = int(np.argmin(inside)) if not inside.all() else None
+    if limit is not None:
+        checker.is_valid(Q[limit])  # raises on NaN/inf, as the sample-by-sample scan does
+    hi = Q.shape[0] if limit is None else limit
+    L = checker.displacement_bounds(Q[:hi]) if hi > 0 else np.zeros((1, 0))
+    hit = _first_colliding(checker, Q, L, 0, hi, SWEEP_CLEARANCE)
+    return hit if hit is not None else limit
+
+
+def _first_colliding(checker: SweptCollisionModel, Q: np.ndarray, L: np.ndarray, lo: int, hi: int,
+                     clearance: float) -> int | None:
+    """First row in [lo, hi) of Q (all within the limits) that collides, covering the rows with windows
+    certified at ``clearance`` [m]; L: the cumulative displacement bounds (n_arms, >= hi) of the rows."""
+    i = lo
+    while i < hi:
+        centre = min(hi - 1, *(int(np.searchsorted(La, La[i] + clearance, side="right")) - 1 for La in L))
+        end = min(hi - 1, *(int(np.searchsorted(La, La[centre] + clearance, side="right")) - 1 for La in L))
+        if not checker.is_clear_by(Q[centre], clearance):
+            finer = clearance / SWEEP_REFINE
+            if finer >= MIN_SWEEP_CLEARANCE:
+                hit = _first_colliding(checker, Q, L, i, end + 1, finer)
+            else:
+                hit = next((k for k in range(i, end + 1) if not checker.is_valid(Q[k])), None)
+            if hit is not None:
+                return hit
+        i = end + 1
     return None
 
 

@@ -33,6 +33,7 @@ import pinocchio as pin
 from impactctl.errors import RobotModelError
 from impactctl.robot.cell import Cell
 from impactctl.robot.model import Arm
+from impactctl.robot.swept import SweptBound
 from impactctl.sampling import bisection_order
 from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
 from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
@@ -288,6 +289,7 @@ class CollisionChecker:
             req.enable_contact = False
         self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
+        self._swept: SweptBound | None = None  # built on first use, for this geometry
 
     def _moves(self, obj: pin.GeometryObject, owner: tuple[str, str], moving: set[str]) -> bool:
         return owner[0] in ("arm", "held") and owner[1] in moving and obj.parentJoint != 0
@@ -392,6 +394,29 @@ class CollisionChecker:
                 raise RobotModelError(f"q = {q.tolist()} is not finite")
             return False
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
+
+    # ------------------------------------------------------------------ swept checks (impactctl.robot.swept)
+    @property
+    def swept(self) -> SweptBound:
+        """The swept-volume bound of the current geometry (:class:`impactctl.robot.swept.SweptBound`)."""
+        if self._swept is None:
+            self._swept = SweptBound(self)
+        return self._swept
+
+    def rows_in_limits(self, Q: np.ndarray) -> np.ndarray:
+        """(N,) whether each row of Q (N, n stacked joints) is within the joint position limits (False for NaN)."""
+        return np.all((self._lo <= Q) & (Q <= self._hi), axis=1)
+
+    def displacement_bounds(self, Q: np.ndarray) -> np.ndarray:
+        """(n_arms, N) bound on how far any geometry of each planned arm has moved from row 0 of Q to row k
+        [m] (:meth:`impactctl.robot.swept.SweptBound.cumulative`, eq. (1))."""
+        return self.swept.cumulative(np.asarray(Q, dtype=float))
+
+    def is_clear_by(self, q_stacked: Any, clearance: float) -> bool:
+        """Collision-free with every margin raised by ``clearance`` [m] (2x for two moving geometries): every
+        configuration whose geometries moved at most ``clearance`` from this one is collision-free
+        (:mod:`impactctl.robot.swept`). Joint limits are not part of it (:meth:`rows_in_limits`)."""
+        return self.swept.is_clear_by(self._full(q_stacked), clearance)
 
     def first_collision(self, q_stacked: Any) -> str | None:
         """``'a <-> b'`` for the first colliding pair (or the violated joint limit), None if q is valid."""

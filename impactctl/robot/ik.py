@@ -126,6 +126,29 @@ class TwistSolution:
     message: str = ""
 
 
+def min_norm_step(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Minimum-norm solution x = Jᵀ (J Jᵀ)⁻¹ b of J x = b for a (6, n) Jacobian of full row rank (what
+    ``lstsq`` returns then, from a 6x6 solve instead of an SVD); ``lstsq`` when J J^T is singular."""
+    try:
+        return J.T @ np.linalg.solve(J @ J.T, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(J, b, rcond=None)[0]
+
+
+def twist_within_limits(arm: Arm, J: np.ndarray, twist: np.ndarray, rel_tol: float = 1e-6) -> np.ndarray | None:
+    """The first branch of :func:`joint_velocity_for_twist` from a Jacobian already at hand: the minimum-norm
+    joint velocity for ``twist`` when it is achievable (every joint within its velocity limit, the tool
+    within its speed limits, J q̇ = twist to ``rel_tol``); None otherwise (then call the full function)."""
+    qd = min_norm_step(J, twist)
+    if np.any(np.abs(qd) > arm.limits.v_max):
+        return None
+    if np.linalg.norm(twist[:3]) > arm.ee_v_max or np.linalg.norm(twist[3:]) > arm.ee_w_max:
+        return None
+    if np.linalg.norm(J @ qd - twist) > rel_tol * max(1.0, float(np.linalg.norm(twist))):
+        return None
+    return qd
+
+
 def joint_velocity_for_twist(arm: Arm, q: npt.ArrayLike, twist: npt.ArrayLike, rel_tol: float = 1e-6) -> TwistSolution:
     """Least-squares joint velocity for a tool twist [v (m/s); w (rad/s)] in world axes, |qd| <= v_max.
 

@@ -150,6 +150,15 @@ class Arm:
         return pin.computeFrameJacobian(self.model, self.data, q, self.tool_frame_id,
                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
+    def pose_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Tool position (3,), rotation (3, 3) and world-aligned Jacobian (6, nq) at ``q`` from one
+        kinematics pass (``computeJointJacobians``), for inner loops (a float array of shape (nq,) is the
+        caller's responsibility: no checks here)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        M = pin.updateFramePlacement(self.model, self.data, self.tool_frame_id)
+        J = pin.getFrameJacobian(self.model, self.data, self.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return M.translation.copy(), M.rotation.copy(), J
+
     def twist(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> np.ndarray:
         """(6,) tool point twist [v (m/s); w (rad/s)] in world axes at (q, qd)."""
         qd = self.check_q(qd, "qd")
@@ -191,6 +200,15 @@ class Arm:
     def symbolic(self) -> SymbolicArm:
         """The cached CasADi model (:class:`impactctl.robot.symbolic.SymbolicArm`)."""
         return self._symbolic
+
+    @cached_property
+    def geometry_reach(self) -> np.ndarray:
+        """Per joint id of ``model``, the largest distance from the joint's origin to a point of the collision
+        geometry attached to it directly [m] (:func:`impactctl.robot.swept.direct_reach`; measured once)."""
+        from impactctl.robot.swept import direct_reach
+        reach = direct_reach(self.geometry, self.model.njoints)
+        reach.setflags(write=False)
+        return reach
 
     @cached_property
     def _symbolic(self) -> SymbolicArm:

@@ -1,0 +1,117 @@
+"""The swept leg check (impactctl.robot.swept, impactctl.planning.validity.leg_collision): its displacement
+bound holds, and it finds exactly the first 1 ms sample a sample-by-sample scan refuses."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from impactctl.planning.validity import SweptCollisionModel, leg_collision
+from impactctl.robot import load_robot
+from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, ContainerGeometry
+from impactctl.steering.trajectory import Segment, Trajectory
+
+ARMS = ("left", "right")
+
+
+class _PlainChecker:
+    """The same checker without the swept certificate: leg_collision falls back to checking every sample."""
+
+    def __init__(self, checker: CollisionChecker) -> None:
+        self._c = checker
+
+    def is_valid(self, q: Any) -> bool:
+        return self._c.is_valid(q)
+
+    def first_collision(self, q: Any) -> str | None:
+        return self._c.first_collision(q)
+
+
+@pytest.fixture(scope="module")
+def dual():
+    return load_robot("dual_panda")
+
+
+@pytest.fixture(scope="module")
+def scene(dual) -> CollisionChecker:
+    """Two arms over a table and a bin, a box standing between them, a parcel held by the left arm."""
+    table = BoxGeometry("table", np.array([0.43, 0.80, 0.02]), pin.SE3(np.eye(3), np.array([0.44, 0.0, -0.01])))
+    bin_ = ContainerGeometry("bin", np.array([0.40, 0.40, 0.20]), 0.01, pin.SE3(np.eye(3), np.array([0.86, 0.0, -0.2])))
+    box = BoxGeometry("box", np.array([0.12, 0.12, 0.3]), pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.15])))
+    held = AttachedObject("parcel", np.array([0.1, 0.2, 0.16]), "left", pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.1])))
+    return CollisionChecker(dual, arm_names=list(ARMS), fixtures=[table, bin_], objects=[box, held], margin=0.005,
+                            ground_z=-0.02)
+
+
+def _line(q0: np.ndarray, q1: np.ndarray, duration: float) -> Trajectory:
+    zero = np.zeros_like(q0)
+    coeffs = np.stack([q0, (q1 - q0) / duration, zero, zero], axis=-1)[None]
+    return Trajectory((Segment(np.array([0.0, duration]), coeffs),))
+
+
+def test_the_displacement_bound_holds_for_every_geometry(dual, scene):
+    """Eq. (1): no point of any geometry (its local AABB's corners) moves more than the bound says."""
+    rng = np.random.default_rng(3)
+    model, geom = scene.model, scene.geometry
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    corners = []
+    for obj in geom.geometryObjects:
+        g = obj.geometry.clone()
+        g.computeLocalAABB()
+        lo, hi = np.asarray(g.aabb_local.min_), np.asarray(g.aabb_local.max_)
+        corners.append(np.array([[(hi if b >> i & 1 else lo)[i] for i in range(3)] for b in range(8)]))
+    home = dual.home(list(ARMS))
+    worst = 0.0
+    for _ in range(40):
+        qa = home + rng.normal(0.0, 0.6, 14)
+        qb = qa + rng.normal(0.0, rng.choice([0.01, 0.2]), 14)
+        bound = scene.displacement_bounds(np.stack([qa, qb]))[:, 1]  # per arm
+        moved = []
+        for q in (qa, qb):
+            pin.updateGeometryPlacements(model, data, geom, gdata, scene._full(q).copy())
+            moved.append([(gdata.oMg[k].rotation @ c.T).T + gdata.oMg[k].translation
+                          for k, c in enumerate(corners)])
+        for k, obj in enumerate(geom.geometryObjects):
+            owner = scene._owner[k][1]
+            if owner not in ARMS or obj.parentJoint == 0:
+                continue
+            d = float(np.linalg.norm(moved[1][k] - moved[0][k], axis=1).max())
+            limit = bound[ARMS.index(owner)]
+            assert d <= limit + 1e-12
+            worst = max(worst, d / limit)
+    assert worst > 0.2  # the bound is conservative, not vacuous
+
+
+def test_the_swept_check_finds_the_same_first_collision_as_every_sample(dual, scene):
+    assert isinstance(scene, SweptCollisionModel)
+    rng = np.random.default_rng(11)
+    home = dual.home(list(ARMS))
+    plain = _PlainChecker(scene)
+    outcomes = {"clear": 0, "collides": 0}
+    for _ in range(60):
+        q0 = home + rng.normal(0.0, 0.25, 14)
+        q1 = q0 + rng.normal(0.0, 0.5, 14)
+        traj = _line(q0, q1, float(rng.uniform(0.2, 1.5)))
+        swept, each = leg_collision(traj, scene), leg_collision(traj, plain)
+        assert (swept is None) == (each is None)
+        if each is not None:
+            assert swept is not None
+            assert swept.time_s == each.time_s
+            assert swept.what == each.what
+            np.testing.assert_array_equal(swept.q, each.q)
+        outcomes["clear" if each is None else "collides"] += 1
+    assert outcomes["clear"] >= 15 and outcomes["collides"] >= 15  # both cases are exercised
+
+
+def test_the_swept_check_reports_a_joint_limit_first_when_it_comes_first(dual, scene):
+    home = dual.home(list(ARMS))
+    q1 = home.copy()
+    q1[0] = scene.limits.q_max[0] + 0.5  # leaves the limit half-way, nothing collides before
+    hit = leg_collision(_line(home, q1, 1.0), scene)
+    each = leg_collision(_line(home, q1, 1.0), _PlainChecker(scene))
+    assert hit is not None and each is not None
+    assert hit.time_s == each.time_s
+    assert hit.what.startswith("joint limit")

@@ -141,6 +141,11 @@ def _object_twist(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray]
     return twists[0]
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors (``np.cross``'s formula without its per-call overhead)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _split(cell: Cell, arms: Sequence[str], x: Any) -> list[np.ndarray]:
     sizes = np.cumsum([cell.arms[a].nq for a in arms])[:-1]
     return np.split(np.asarray(x, float), sizes)
@@ -352,7 +357,7 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
         for i, a in enumerate(arms):
             A = cell.arms[a]
             T_tool = T_obj @ inverse(G[a])
-            tw = np.concatenate([v + np.cross(w, T_tool[:3, 3] - p), w])
+            tw = np.concatenate([v + _cross(w, T_tool[:3, 3] - p), w])
             if k == 0:
                 q, qd, ratio = q_start[i], A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0
             else:

@@ -79,18 +79,18 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
         model = loaded_model(arm, [ld for ld in loads if ld.arm == name])
         data = model.createData()
         zero = np.zeros(n)
-        for t, q, qd, qdd in zip(times, Q[:, cols], QD[:, cols], QDD[:, cols], strict=True):
-            tau = pin.rnea(model, data, q, qd, qdd)
-            ratio = np.abs(tau) / tau_lim
-            if ratio.max() <= 1.0:
-                continue
-            h = pin.rnea(model, data, q, qd, zero)
-            over = ratio > 1.0
+        Qa, QDa, QDDa = Q[:, cols], QD[:, cols], QDD[:, cols]
+        tau = np.array([pin.rnea(model, data, q, qd, qdd) for q, qd, qdd in zip(Qa, QDa, QDDa, strict=True)])
+        ratio = np.abs(tau) / tau_lim
+        peak = ratio.max(axis=1)
+        for i in np.flatnonzero(peak > 1.0):  # only the samples over the budget need h(q, q̇)
+            h = pin.rnea(model, data, Qa[i], QDa[i], zero)
+            over = ratio[i] > 1.0
             room = np.maximum(tau_lim[over] - np.abs(h[over]), 0.0)
-            scale = min(scale, float(np.min(room / np.maximum(np.abs(tau[over] - h[over]), 1e-9))))
-            if worst is None or ratio.max() > worst[0]:
-                k = int(np.argmax(ratio))
-                worst = (float(ratio.max()), float(t), f"{name}/{lim.names[k] if lim.names else k + 1}")
+            scale = min(scale, float(np.min(room / np.maximum(np.abs(tau[i][over] - h[over]), 1e-9))))
+            if worst is None or peak[i] > worst[0]:
+                k = int(np.argmax(ratio[i]))
+                worst = (float(peak[i]), float(times[i]), f"{name}/{lim.names[k] if lim.names else k + 1}")
     if worst is None:
         return None
     return TorqueExcess(worst[1], worst[2], worst[0], scale)

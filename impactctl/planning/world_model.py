@@ -19,6 +19,8 @@ beside it, a box under it it was pushed into) is a collision.
 
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -34,7 +36,7 @@ if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
     from impactctl.taskfile import TaskFile
 
-__all__ = ["PLANNING_MARGIN", "planning_checker", "task_checker"]
+__all__ = ["PLANNING_MARGIN", "build_planning_checker", "planning_checker", "task_checker"]
 
 #: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
 #: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
@@ -42,10 +44,63 @@ __all__ = ["PLANNING_MARGIN", "planning_checker", "task_checker"]
 PLANNING_MARGIN = 0.005
 
 
+#: Checkers built per cell, by what they contain (:func:`_world_key`): the legs and skills of one step ask for
+#: the same world several times. Bounded (least recently used first out); keyed weakly by the cell.
+CACHE_SIZE = 8
+_CACHE: weakref.WeakKeyDictionary[Cell, OrderedDict[tuple, CollisionChecker]] = weakref.WeakKeyDictionary()
+
+
 def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: Mapping[str, Any],
                      fixtures: Sequence[Fixture], ground_z: float, margin: float,
                      exclude: Iterable[str] = ()) -> CollisionChecker:
-    """Validity checker for a leg of ``arms`` starting in ``world``.
+    """Validity checker for a leg of ``arms`` starting in ``world``: a :meth:`CollisionChecker.view` of the
+    checker built for that world (:func:`build_planning_checker`), cached per cell by everything it
+    depends on (arms, the arms held still, free and held objects with their poses and grasps, fixtures,
+    ground, margin, and the planned arms' configuration when an object is held: its resting contacts).
+    A caller may change its view (``set_attached``) without affecting the cache or other callers.
+    """
+    key = _world_key(arms, world, object_sizes, fixtures, ground_z, margin, set(exclude))
+    per_cell = _CACHE.setdefault(cell, OrderedDict())
+    checker = per_cell.get(key)
+    if checker is None:
+        checker = build_planning_checker(cell, arms, world, object_sizes, fixtures, ground_z, margin, set(exclude))
+        per_cell[key] = checker
+        while len(per_cell) > CACHE_SIZE:
+            per_cell.popitem(last=False)
+    else:
+        per_cell.move_to_end(key)
+    return checker.view()
+
+
+def _bytes(x: Any) -> bytes:
+    return np.ascontiguousarray(np.asarray(x, dtype=float)).tobytes()
+
+
+def _world_key(arms: Sequence[str], world: Any, object_sizes: Mapping[str, Any], fixtures: Sequence[Fixture],
+               ground_z: float, margin: float, exclude: set[str]) -> tuple:
+    """Everything :func:`build_planning_checker` reads, as a hashable value (arrays by their bytes)."""
+    arms = tuple(arms)
+    others = tuple((n, _bytes(r.q)) for n, r in sorted(world.robots.items()) if n not in arms)
+    objects: list[tuple[Any, ...]] = []
+    held = False
+    for name, obj in sorted(world.objects.items()):
+        size = _bytes(object_sizes[name])
+        if obj.held_by:
+            held = True
+            grasps = tuple((a, _bytes(obj.tool_T_object[a])) for a in obj.held_by if a in obj.tool_T_object)
+            objects.append((name, size, "held", tuple(obj.held_by), grasps))
+        elif name not in exclude:
+            objects.append((name, size, "free", _bytes(obj.pose.rotation), _bytes(obj.pose.position)))
+    scenery = tuple((type(f).__name__, f.name, _bytes(f.size), _bytes(f.pose.homogeneous), getattr(f, "wall", None))
+                    for f in fixtures)
+    q0 = tuple(_bytes(world.robots[a].q) for a in arms) if held else ()
+    return arms, others, tuple(objects), scenery, float(ground_z), float(margin), q0
+
+
+def build_planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: Mapping[str, Any],
+                           fixtures: Sequence[Fixture], ground_z: float, margin: float,
+                           exclude: Iterable[str] = ()) -> CollisionChecker:
+    """Validity checker for a leg of ``arms`` starting in ``world``, built anew (see :func:`planning_checker`).
 
     Args:
         cell: The robot cell. arms: The planned arms, in the order of the stacked joint vector.

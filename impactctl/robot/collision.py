@@ -22,6 +22,7 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -289,7 +290,7 @@ class CollisionChecker:
             req.enable_contact = False
         self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
-        self._swept: SweptBound | None = None  # built on first use, for this geometry
+        self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
 
     def _moves(self, obj: pin.GeometryObject, owner: tuple[str, str], moving: set[str]) -> bool:
         return owner[0] in ("arm", "held") and owner[1] in moving and obj.parentJoint != 0
@@ -350,7 +351,18 @@ class CollisionChecker:
         half = np.asarray(fix_obj.geometry.halfSide)
         return bool(np.all(np.abs(local[:2]) <= half[:2]) and abs(local[2] - half[2]) <= SUPPORT_TOLERANCE)
 
-    # ------------------------------------------------------------------ updates between steps
+    # ------------------------------------------------------------------ views and updates between steps
+    def view(self) -> CollisionChecker:
+        """A checker answering exactly as this one, sharing its built geometry (no rebuild): what a cache
+        hands out. Changing a view (:meth:`set_attached`, :meth:`set_objects`, :meth:`set_fixed_arms`)
+        rebuilds that view alone; this checker and its other views keep their world."""
+        other = copy.copy(self)
+        other._fixed = dict(self._fixed)
+        other.fixtures = list(self.fixtures)
+        other._free = list(self._free)
+        other._attached = list(self._attached)
+        return other
+
     def set_objects(self, objects: Sequence[BoxGeometry | AttachedObject]) -> None:
         """Replace all objects (free boxes and held objects)."""
         self._free = [o for o in objects if isinstance(o, BoxGeometry)]
@@ -399,9 +411,9 @@ class CollisionChecker:
     @property
     def swept(self) -> SweptBound:
         """The swept-volume bound of the current geometry (:class:`impactctl.robot.swept.SweptBound`)."""
-        if self._swept is None:
-            self._swept = SweptBound(self)
-        return self._swept
+        if not self._swept:
+            self._swept.append(SweptBound(self))
+        return self._swept[0]
 
     def rows_in_limits(self, Q: np.ndarray) -> np.ndarray:
         """(N,) whether each row of Q (N, n stacked joints) is within the joint position limits (False for NaN)."""

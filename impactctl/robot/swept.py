@@ -100,13 +100,12 @@ class SweptBound:
         self.radii = np.array([reach[joint_of_q[int(i)]] for i in planned])
         sizes = [checker.cell.arms[a].nq for a in checker.arm_names]
         self.slices = [slice(int(s), int(s + n)) for s, n in zip(np.cumsum([0, *sizes[:-1]]), sizes, strict=True)]
-        moving = {name for name in checker.arm_names}
-        owner = checker._owner
+        moving = set(checker.arm_names)
         objs = checker.geometry.geometryObjects
-        self._both_moving = np.array([
-            all(owner[k][0] in ("arm", "held") and owner[k][1] in moving and objs[k].parentJoint != 0
-                for k in (cp.first, cp.second))
-            for cp in checker.geometry.collisionPairs], dtype=bool)
+        moves = np.array([kind in ("arm", "held") and arm in moving and objs[k].parentJoint != 0
+                          for k, (kind, arm) in enumerate(checker._owner)], dtype=bool)
+        pairs = np.array([(cp.first, cp.second) for cp in checker.geometry.collisionPairs], dtype=int).reshape(-1, 2)
+        self._both_moving = moves[pairs[:, 0]] & moves[pairs[:, 1]]
         self._inflated: dict[float, tuple[pin.GeometryData, object]] = {}
 
     def cumulative(self, Q: np.ndarray) -> np.ndarray:

@@ -1,16 +1,21 @@
 """End-to-end benchmark: plan and simulate every example task file, print the measured outcomes.
 
-Usage: .venv/bin/python benchmarks/run.py [tasks/*.yaml ...] [--seed N]
+Usage: .venv/bin/python benchmarks/run.py [tasks/*.yaml ...] [--seed N] [--plan-only] [--repeat K]
 
-Per task file: planning time, simulated time, wall time of the simulation and its real-time factor,
-tracking errors (max over steps; free-motion steps and contact steps separately), and the skills'
-outcomes (toss landing error and speed error, box tilt, grab arrival time difference and hold).
+Per task file: planning time (CPU time, ``time.process_time``, the median of ``--repeat`` plans after
+one warm-up plan; wall time beside it), the motion's duration and the ratio planning CPU time / motion
+(issue #14: <= 1/25 for tasks/box_grab_toss.yaml), simulated time, wall time of the simulation and its
+real-time factor, tracking errors (max over steps; free-motion steps and contact steps separately), and
+the skills' outcomes (toss landing error and speed error, box tilt, grab arrival time difference and
+hold). ``--plan-only`` skips the simulation (the planning columns only). The machine's load average is
+printed first: CPU times of a shared machine are still inflated by the load.
 """
 
 from __future__ import annotations
 
 import argparse
 import glob
+import os
 import statistics
 import time
 from pathlib import Path
@@ -31,12 +36,31 @@ def in_contact(step) -> bool:
     return step.skill in CONTACT_SKILLS or (step.skill == "toss" and len(step.robots_used()) > 1)
 
 
-def run_one(path: str, seed: int | None) -> dict:
+def plan_timed(task, cell, seed: int | None, repeat: int) -> tuple:
+    """(plan, median CPU time [s], median wall time [s]) of ``repeat`` plans after one warm-up plan
+    (imports, cached models and compiled solvers are not the planner's per-task cost)."""
+    plan = plan_task(task, cell, seed=seed)
+    cpu, wall = [], []
+    for _ in range(repeat):
+        c0, w0 = time.process_time(), time.perf_counter()
+        plan = plan_task(task, cell, seed=seed)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return plan, statistics.median(cpu), statistics.median(wall)
+
+
+def plan_row(path: str, seed: int | None, repeat: int) -> dict:
     task = load_taskfile(path)
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    t0 = time.perf_counter()
-    plan = plan_task(task, cell, seed=seed)
-    t_plan = time.perf_counter() - t0
+    plan, cpu, wall = plan_timed(task, cell, seed, repeat)
+    return {"task": path, "plan_cpu_s": cpu, "plan_s": wall, "motion_s": plan.duration_s,
+            "ratio": cpu / plan.duration_s if plan.duration_s > 0 else float("inf")}
+
+
+def run_one(path: str, seed: int | None, repeat: int = 1) -> dict:
+    task = load_taskfile(path)
+    cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
+    plan, t_plan_cpu, t_plan = plan_timed(task, cell, seed, repeat)
     t0 = time.perf_counter()
     res = run_sequence(task, cell, plan)
     t_sim = time.perf_counter() - t0
@@ -53,7 +77,9 @@ def run_one(path: str, seed: int | None) -> dict:
             speed_err.append(abs(np.linalg.norm(v) - np.linalg.norm(want)) / np.linalg.norm(want))
     return {
         "task": path, "ok": sum(m.status == "ok" for m in meas), "steps": len(meas),
-        "plan_s": t_plan, "sim_s": res.simulated_time_s, "wall_s": t_sim, "rtf": res.simulated_time_s / t_sim,
+        "plan_s": t_plan, "plan_cpu_s": t_plan_cpu, "motion_s": plan.duration_s,
+        "ratio": t_plan_cpu / plan.duration_s if plan.duration_s > 0 else float("inf"),
+        "sim_s": res.simulated_time_s, "wall_s": t_sim, "rtf": res.simulated_time_s / t_sim,
         "eq_free": max((t["max_position_error_rad"] for t in free), default=None),
         "eqd_free": max((t["max_velocity_error_rad_s"] for t in free), default=None),
         "eq_contact": max((t["max_position_error_rad"] for t in contact), default=None),
@@ -65,6 +91,11 @@ def run_one(path: str, seed: int | None) -> dict:
     }
 
 
+def ratio(x: float) -> str:
+    """A ratio planning time / motion as ``1/N``."""
+    return "—" if not x > 0 or x == float("inf") else f"1/{1.0 / x:.1f}"
+
+
 def fmt(x, spec=".2e"):
     return "—" if x is None else format(x, spec)
 
@@ -73,12 +104,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", default=sorted(glob.glob(str(Path(__file__).parents[1] / "tasks" / "*.yaml"))))
     ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--plan-only", action="store_true", help="plan only: the planning time and ratio columns")
+    ap.add_argument("--repeat", type=int, default=3, help="plans timed per task (median) after one warm-up")
     args = ap.parse_args()
-    rows = [run_one(f, args.seed) for f in args.files]
-    print(f"{'task':28s} {'ok':>5s} {'plan[s]':>8s} {'sim[s]':>7s} {'wall[s]':>8s} {'x RT':>5s} "
-          f"{'|e_q| free':>10s} {'|e_qd| free':>11s} {'|e_q| contact':>13s}")
+    print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if args.plan_only:
+        print(f"{'task':28s} {'plan cpu[s]':>11s} {'plan[s]':>8s} {'motion[s]':>9s} {'cpu/motion':>10s}")
+        for f in args.files:
+            r = plan_row(f, args.seed, args.repeat)
+            print(f"{Path(f).name:28s} {r['plan_cpu_s']:11.3f} {r['plan_s']:8.3f} {r['motion_s']:9.3f} "
+                  f"{ratio(r['ratio']):>10s}")
+        return
+    rows = [run_one(f, args.seed, args.repeat) for f in args.files]
+    print(f"{'task':28s} {'ok':>5s} {'plan cpu[s]':>11s} {'motion[s]':>9s} {'cpu/motion':>10s} {'sim[s]':>7s} "
+          f"{'wall[s]':>8s} {'x RT':>5s} {'|e_q| free':>10s} {'|e_qd| free':>11s} {'|e_q| contact':>13s}")
     for r in rows:
-        print(f"{Path(r['task']).name:28s} {r['ok']:>2d}/{r['steps']:<2d} {r['plan_s']:8.2f} {r['sim_s']:7.2f} "
+        print(f"{Path(r['task']).name:28s} {r['ok']:>2d}/{r['steps']:<2d} {r['plan_cpu_s']:11.3f} "
+              f"{r['motion_s']:9.3f} {ratio(r['ratio']):>10s} {r['sim_s']:7.2f} "
               f"{r['wall_s']:8.2f} {r['rtf']:5.2f} {fmt(r['eq_free']):>10s} {fmt(r['eqd_free']):>11s} "
               f"{fmt(r['eq_contact']):>13s}")
     landing = [x for r in rows for x in r["landing"] if x is not None]

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from impactctl.judge import measurements
+from impactctl.planning.world_model import clear_checker_cache
 from impactctl.robot import load_robot
 from impactctl.sequencer import plan_task
 from impactctl.sim.runner import run_sequence
@@ -38,10 +39,12 @@ def in_contact(step) -> bool:
 
 def plan_timed(task, cell, seed: int | None, repeat: int) -> tuple:
     """(plan, median CPU time [s], median wall time [s]) of ``repeat`` plans after one warm-up plan
-    (imports, cached models and compiled solvers are not the planner's per-task cost)."""
+    (imports, cached models and compiled solvers are not the planner's per-task cost; the collision checkers
+    cached per world are, and are built anew for every timed plan)."""
     plan = plan_task(task, cell, seed=seed)
     cpu, wall = [], []
     for _ in range(repeat):
+        clear_checker_cache()  # each timed plan builds its collision checkers, as a first plan does
         c0, w0 = time.process_time(), time.perf_counter()
         plan = plan_task(task, cell, seed=seed)
         cpu.append(time.process_time() - c0)

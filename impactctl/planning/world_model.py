@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
     from impactctl.taskfile import TaskFile
 
-__all__ = ["PLANNING_MARGIN", "build_planning_checker", "planning_checker", "task_checker"]
+__all__ = ["PLANNING_MARGIN", "build_planning_checker", "clear_checker_cache", "planning_checker", "task_checker"]
 
 #: Collision margin of the planning checks [m]: edges are checked every planner.edge_resolution_rad, and
 #: between two checks a link moves up to about a centimetre; the margin keeps most of that clear (more
@@ -70,6 +70,11 @@ def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: 
     else:
         per_cell.move_to_end(key)
     return checker.view()
+
+
+def clear_checker_cache() -> None:
+    """Forget every cached checker (benchmarks time a plan from scratch with it)."""
+    _CACHE.clear()
 
 
 def _bytes(x: Any) -> bytes:

@@ -343,6 +343,7 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
     q_prev = list(q_start)
     qd_prev = [s.qd for s in start.split([cell.arms[a].nq for a in arms])]
     over, why = 0.0, ""
+    object_T_tool = {a: inverse(G[a]) for a in arms}  # constant along the carry
     for k, t in enumerate(times):
         p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
         R = R0 @ exp3(phi)
@@ -356,7 +357,7 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
         q_row, qd_row = [], []
         for i, a in enumerate(arms):
             A = cell.arms[a]
-            T_tool = T_obj @ inverse(G[a])
+            T_tool = T_obj @ object_T_tool[a]
             tw = np.concatenate([v + _cross(w, T_tool[:3, 3] - p), w])
             if k == 0:
                 q, qd, ratio = q_start[i], A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0

@@ -152,6 +152,15 @@ def _prefixed(arm: Arm, prefix: str) -> tuple[pin.Model, pin.GeometryModel]:
     return model, geom
 
 
+@dataclass(frozen=True)
+class _Part:
+    """What the pair filter reads of one geometry object: its name, parent joint and (kind, owner)."""
+
+    name: str
+    parent_joint: int
+    owner: tuple[str, str]
+
+
 class CollisionChecker:
     """Validity of stacked configurations of ``arm_names`` in a cell with fixtures and objects.
 
@@ -274,12 +283,14 @@ class CollisionChecker:
         objs = geom.geometryObjects
         static_pairs: list[tuple[int, int]] = []
         pairs: list[tuple[int, int]] = []
-        for i in range(len(objs)):
-            for j in range(i + 1, len(objs)):
-                if not self._pair_wanted(objs[i], objs[j], owner[i], owner[j]):
+        # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper)
+        parts = [_Part(o.name, int(o.parentJoint), owner[k]) for k, o in enumerate(objs)]
+        moves = [self._moves(part, moving) for part in parts]
+        for i in range(len(parts)):
+            for j in range(i + 1, len(parts)):
+                if not self._pair_wanted(parts[i], parts[j]):
                     continue
-                moves = any(self._moves(objs[k], owner[k], moving) for k in (i, j))
-                (pairs if moves else static_pairs).append((i, j))
+                (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
         self._check_static(geom, owner, static_pairs)
         for i, j in pairs:
             geom.addCollisionPair(pin.CollisionPair(i, j))
@@ -292,11 +303,11 @@ class CollisionChecker:
         self.n_pairs = len(pairs)
         self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
 
-    def _moves(self, obj: pin.GeometryObject, owner: tuple[str, str], moving: set[str]) -> bool:
-        return owner[0] in ("arm", "held") and owner[1] in moving and obj.parentJoint != 0
+    def _moves(self, part: _Part, moving: set[str]) -> bool:
+        return part.owner[0] in ("arm", "held") and part.owner[1] in moving and part.parent_joint != 0
 
-    def _pair_wanted(self, a: pin.GeometryObject, b: pin.GeometryObject, oa: tuple[str, str],
-                     ob: tuple[str, str]) -> bool:
+    def _pair_wanted(self, a: _Part, b: _Part) -> bool:
+        oa, ob = a.owner, b.owner
         kinds = {oa[0], ob[0]}
         if oa[0] == "arm" and ob[0] == "arm":
             if oa[1] == ob[1]:
@@ -306,12 +317,12 @@ class CollisionChecker:
             return False  # static scenery never moves relative to itself
         if "ground" in kinds and "arm" in kinds:
             arm_obj = a if oa[0] == "arm" else b
-            return arm_obj.parentJoint not in self._standing
+            return arm_obj.parent_joint not in self._standing
         if "held" in kinds:
-            held, other, o_other = (a, b, ob) if oa[0] == "held" else (b, a, oa)
-            if o_other[0] == "arm" and other.parentJoint in self._held_tools.get(held.name, ()):
+            held, other = (a, b) if oa[0] == "held" else (b, a)
+            if other.owner[0] == "arm" and other.parent_joint in self._held_tools.get(held.name, ()):
                 return False  # the holders' last links carry it
-            if o_other[0] != "arm" and other.name in self._held_exempt.get(held.name, ()):
+            if other.owner[0] != "arm" and other.name in self._held_exempt.get(held.name, ()):
                 return False  # its support, while it is lifted off
         return True
 

@@ -22,6 +22,7 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +34,7 @@ import pinocchio as pin
 from impactctl.errors import RobotModelError
 from impactctl.robot.cell import Cell
 from impactctl.robot.model import Arm
+from impactctl.robot.swept import SweptBound
 from impactctl.sampling import bisection_order
 from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
 from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
@@ -148,6 +150,15 @@ def _prefixed(arm: Arm, prefix: str) -> tuple[pin.Model, pin.GeometryModel]:
     for obj in geom.geometryObjects:
         obj.name = f"{prefix}/{obj.name}"
     return model, geom
+
+
+@dataclass(frozen=True)
+class _Part:
+    """What the pair filter reads of one geometry object: its name, parent joint and (kind, owner)."""
+
+    name: str
+    parent_joint: int
+    owner: tuple[str, str]
 
 
 class CollisionChecker:
@@ -272,12 +283,14 @@ class CollisionChecker:
         objs = geom.geometryObjects
         static_pairs: list[tuple[int, int]] = []
         pairs: list[tuple[int, int]] = []
-        for i in range(len(objs)):
-            for j in range(i + 1, len(objs)):
-                if not self._pair_wanted(objs[i], objs[j], owner[i], owner[j]):
+        # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper)
+        parts = [_Part(o.name, int(o.parentJoint), owner[k]) for k, o in enumerate(objs)]
+        moves = [self._moves(part, moving) for part in parts]
+        for i in range(len(parts)):
+            for j in range(i + 1, len(parts)):
+                if not self._pair_wanted(parts[i], parts[j]):
                     continue
-                moves = any(self._moves(objs[k], owner[k], moving) for k in (i, j))
-                (pairs if moves else static_pairs).append((i, j))
+                (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
         self._check_static(geom, owner, static_pairs)
         for i, j in pairs:
             geom.addCollisionPair(pin.CollisionPair(i, j))
@@ -288,12 +301,13 @@ class CollisionChecker:
             req.enable_contact = False
         self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
+        self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
 
-    def _moves(self, obj: pin.GeometryObject, owner: tuple[str, str], moving: set[str]) -> bool:
-        return owner[0] in ("arm", "held") and owner[1] in moving and obj.parentJoint != 0
+    def _moves(self, part: _Part, moving: set[str]) -> bool:
+        return part.owner[0] in ("arm", "held") and part.owner[1] in moving and part.parent_joint != 0
 
-    def _pair_wanted(self, a: pin.GeometryObject, b: pin.GeometryObject, oa: tuple[str, str],
-                     ob: tuple[str, str]) -> bool:
+    def _pair_wanted(self, a: _Part, b: _Part) -> bool:
+        oa, ob = a.owner, b.owner
         kinds = {oa[0], ob[0]}
         if oa[0] == "arm" and ob[0] == "arm":
             if oa[1] == ob[1]:
@@ -303,12 +317,12 @@ class CollisionChecker:
             return False  # static scenery never moves relative to itself
         if "ground" in kinds and "arm" in kinds:
             arm_obj = a if oa[0] == "arm" else b
-            return arm_obj.parentJoint not in self._standing
+            return arm_obj.parent_joint not in self._standing
         if "held" in kinds:
-            held, other, o_other = (a, b, ob) if oa[0] == "held" else (b, a, oa)
-            if o_other[0] == "arm" and other.parentJoint in self._held_tools.get(held.name, ()):
+            held, other = (a, b) if oa[0] == "held" else (b, a)
+            if other.owner[0] == "arm" and other.parent_joint in self._held_tools.get(held.name, ()):
                 return False  # the holders' last links carry it
-            if o_other[0] != "arm" and other.name in self._held_exempt.get(held.name, ()):
+            if other.owner[0] != "arm" and other.name in self._held_exempt.get(held.name, ()):
                 return False  # its support, while it is lifted off
         return True
 
@@ -348,7 +362,18 @@ class CollisionChecker:
         half = np.asarray(fix_obj.geometry.halfSide)
         return bool(np.all(np.abs(local[:2]) <= half[:2]) and abs(local[2] - half[2]) <= SUPPORT_TOLERANCE)
 
-    # ------------------------------------------------------------------ updates between steps
+    # ------------------------------------------------------------------ views and updates between steps
+    def view(self) -> CollisionChecker:
+        """A checker answering exactly as this one, sharing its built geometry (no rebuild): what a cache
+        hands out. Changing a view (:meth:`set_attached`, :meth:`set_objects`, :meth:`set_fixed_arms`)
+        rebuilds that view alone; this checker and its other views keep their world."""
+        other = copy.copy(self)
+        other._fixed = dict(self._fixed)
+        other.fixtures = list(self.fixtures)
+        other._free = list(self._free)
+        other._attached = list(self._attached)
+        return other
+
     def set_objects(self, objects: Sequence[BoxGeometry | AttachedObject]) -> None:
         """Replace all objects (free boxes and held objects)."""
         self._free = [o for o in objects if isinstance(o, BoxGeometry)]
@@ -392,6 +417,29 @@ class CollisionChecker:
                 raise RobotModelError(f"q = {q.tolist()} is not finite")
             return False
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
+
+    # ------------------------------------------------------------------ swept checks (impactctl.robot.swept)
+    @property
+    def swept(self) -> SweptBound:
+        """The swept-volume bound of the current geometry (:class:`impactctl.robot.swept.SweptBound`)."""
+        if not self._swept:
+            self._swept.append(SweptBound(self))
+        return self._swept[0]
+
+    def rows_in_limits(self, Q: np.ndarray) -> np.ndarray:
+        """(N,) whether each row of Q (N, n stacked joints) is within the joint position limits (False for NaN)."""
+        return np.all((self._lo <= Q) & (Q <= self._hi), axis=1)
+
+    def displacement_bounds(self, Q: np.ndarray) -> np.ndarray:
+        """(n_arms, N) bound on how far any geometry of each planned arm has moved from row 0 of Q to row k
+        [m] (:meth:`impactctl.robot.swept.SweptBound.cumulative`, eq. (1))."""
+        return self.swept.cumulative(np.asarray(Q, dtype=float))
+
+    def is_clear_by(self, q_stacked: Any, clearance: float) -> bool:
+        """Collision-free with every margin raised by ``clearance`` [m] (2x for two moving geometries): every
+        configuration whose geometries moved at most ``clearance`` from this one is collision-free
+        (:mod:`impactctl.robot.swept`). Joint limits are not part of it (:meth:`rows_in_limits`)."""
+        return self.swept.is_clear_by(self._full(q_stacked), clearance)
 
     def first_collision(self, q_stacked: Any) -> str | None:
         """``'a <-> b'`` for the first colliding pair (or the violated joint limit), None if q is valid."""

@@ -1,9 +1,11 @@
 """The ``pick`` skill: suction-attach a resting object by its top face, so one arm can toss several parcels.
 
-Via-points (all at rest): pre-grasp (tool ``approach_height`` above the top face centre, tool z-axis
-pointing down onto the face), contact (tool point at the face centre; event ``attach``) and lift (back to
-the pre-grasp pose, object attached, so the arm clears the table before the next step). The retreat is
-None: the next step (typically ``toss``) continues from the lifted state.
+Via-points: pre-grasp (tool ``approach_height`` above the top face centre, tool z-axis pointing down onto
+the face), contact (tool point at the face centre, at rest; event ``attach``) and lift (back to the
+pre-grasp pose, object attached, so the arm clears the table before the next step). The pre-grasp is passed
+moving down towards the contact and the lift moving up, away from it (:mod:`impactctl.skills.approach`: the
+contact is the only stop); the lift is at rest when the next step does not move this arm alone. The retreat
+is None: the next step (typically ``toss``) continues from the lift state, non-stop.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.skills.approach import chord_velocity, continues_with, planning_accelerations, straight_pairs
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
 from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, fmt, via_point_problems
@@ -85,8 +88,9 @@ class PickSkill(Skill[PickStep]):
             if checker is not None:  # the planner's world: a pre-grasp in collision is no candidate
                 blocked += [c for q in pre if (c := checker.first_collision(q)) is not None]
                 pre = [q for q in pre if checker.is_valid(q)]
-            contact = arm.ik_near(matrix_to_se3(T_contact), ctx.rng, pre)
-            if pre and contact:
+            pairs = straight_pairs(arm, [(q, c[0]) for q in pre
+                                         if (c := arm.ik_near(matrix_to_se3(T_contact), ctx.rng, [q]))])
+            if pairs:
                 break
         else:
             if blocked:
@@ -98,15 +102,18 @@ class PickSkill(Skill[PickStep]):
                                     f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3].tolist(),
                                     hint="place the object within the arm's reach")
         tool_T_obj = inverse(T_contact) @ T_obj
-        zero = np.zeros(6)
+        a_plan = planning_accelerations(arm, ctx)
+        moving_on = continues_with(ctx, step.robot)
+        descend = [JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in pairs]
+        lift = [JointState(q, chord_velocity(arm, c, q, a_plan) if moving_on else np.zeros_like(q)) for q, c in pairs]
         vias = (
-            ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "pre-grasp",
-                     tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
-            ViaPoint((step.robot,), tuple(JointState(q) for q in contact), "attach", "attach",
-                     tuple((zero,) for _ in contact), tuple((T_contact[:3, 3],) for _ in contact),
+            ViaPoint((step.robot,), tuple(descend), None, "pre-grasp",
+                     tuple((arm.twist(s.q, s.qd),) for s in descend), tuple((T_pre[:3, 3],) for _ in pairs)),
+            ViaPoint((step.robot,), tuple(JointState(c) for _, c in pairs), "attach", "attach",
+                     tuple((np.zeros(6),) for _ in pairs), tuple((T_contact[:3, 3],) for _ in pairs),
                      event_data=AttachData({step.robot: tool_T_obj})),
-            ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "lift",
-                     tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
+            ViaPoint((step.robot,), tuple(lift), None, "lift",
+                     tuple((arm.twist(s.q, s.qd),) for s in lift), tuple((T_pre[:3, 3],) for _ in pairs)),
         )
         held = ObjectState(step.object, obj.pose, held_by=(step.robot,), tool_T_object={step.robot: tool_T_obj},
                            resting=False)

@@ -2,9 +2,12 @@
 
 The counterpart of ``toss`` for logistics without impacts: the same planner carries the parcel into its
 container and the suction cup releases it at rest, ``drop_height`` above its resting height, so it comes
-to rest where it was let go. Via-points (all at rest): pre-place (tool ``approach_height`` straight above
-the release pose), release (event ``release``) and lift (back to the pre-place pose, empty). The retreat is
-None: the next step (typically ``pick``) continues from the lifted state.
+to rest where it was let go. Via-points: pre-place (tool ``approach_height`` straight above the release
+pose), release (at rest; event ``release``) and lift (back to the pre-place pose, empty). As in ``pick``,
+the pre-place is passed moving down towards the release and the lift moving up, away from it
+(:mod:`impactctl.skills.approach`: the release at rest is the only stop); the lift is at rest when the next
+step does not move this arm alone. The retreat is None: the next step (typically ``pick``) continues from
+the lift state, non-stop.
 
 The release pose keeps the tool axis pointing down and the object level (one box axis vertical, as a
 suction pick from the top face holds it), turned about the vertical to ``target.yaw`` — or, without one,
@@ -23,6 +26,7 @@ from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.planning.world_model import PLANNING_MARGIN
 from impactctl.skills import place_outcome
+from impactctl.skills.approach import chord_velocity, continues_with, planning_accelerations, straight_pairs
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
 from impactctl.skills.geometry import frame_from_z, inverse, matrix_to_rpy, matrix_to_se3, rot_z, rpy_to_matrix, up_axis
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
@@ -116,22 +120,26 @@ class PlaceSkill(Skill[PlaceStep]):
             T_pre = T_release.copy()
             T_pre[2, 3] += step.approach_height
             pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
-            release = arm.ik_near(matrix_to_se3(T_release), ctx.rng, pre)
-            if pre and release:
+            pairs = straight_pairs(arm, [(q, r[0]) for q in pre
+                                         if (r := arm.ik_near(matrix_to_se3(T_release), ctx.rng, [q]))])
+            if pairs:
                 break
         else:
             raise UnreachableTarget(f"arm {step.robot} cannot set {step.object} down at {target.round(3).tolist()} "
                                     "with the tool pointing down", closest=target.tolist(),
                                     hint="place the target within the arm's reach")
-        zero = np.zeros(6)
+        a_plan = planning_accelerations(arm, ctx)
+        moving_on = continues_with(ctx, step.robot)
+        descend = [JointState(q, chord_velocity(arm, q, r, a_plan)) for q, r in pairs]
+        lift = [JointState(q, chord_velocity(arm, r, q, a_plan) if moving_on else np.zeros_like(q)) for q, r in pairs]
         vias = (
-            ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "pre-place",
-                     tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
-            ViaPoint((step.robot,), tuple(JointState(q) for q in release), "release", f"place {step.object}",
-                     tuple((zero,) for _ in release), tuple((T_release[:3, 3],) for _ in release),
+            ViaPoint((step.robot,), tuple(descend), None, "pre-place",
+                     tuple((arm.twist(s.q, s.qd),) for s in descend), tuple((T_pre[:3, 3],) for _ in pairs)),
+            ViaPoint((step.robot,), tuple(JointState(r) for _, r in pairs), "release", f"place {step.object}",
+                     tuple((np.zeros(6),) for _ in pairs), tuple((T_release[:3, 3],) for _ in pairs),
                      event_data=ReleaseData(0.0)),
-            ViaPoint((step.robot,), tuple(JointState(q) for q in pre), None, "lift",
-                     tuple((zero,) for _ in pre), tuple((T_pre[:3, 3],) for _ in pre)),
+            ViaPoint((step.robot,), tuple(lift), None, "lift",
+                     tuple((arm.twist(s.q, s.qd),) for s in lift), tuple((T_pre[:3, 3],) for _ in pairs)),
         )
         after = ObjectState(step.object, Pose(rest, R_obj.copy()), resting=True)
         prediction = {"target_position": target.tolist(), "predicted_rest_position": rest.tolist(),

@@ -60,6 +60,19 @@ def test_place_releases_the_parcel_level_just_above_its_rest(env):
     assert plan.retreat == {"panda": None}
 
 
+def test_place_passes_its_pre_place_moving_down_and_its_lift_moving_up(env):
+    """As the pick (impactctl.skills.approach): the release at rest is the only stop of the place."""
+    cell, task, world = env
+    arm = cell.arms["panda"]
+    plan = PlaceSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
+    pre, release, lift = plan.via_points
+    for p, r, up in zip(pre.candidates, release.candidates, lift.candidates, strict=True):
+        assert np.allclose(r.qd, 0.0)
+        assert arm.twist(p.q, p.qd)[2] < -0.1 and arm.twist(up.q, up.qd)[2] > 0.1
+    last = PlaceSkill().plan(task.steps[2], SkillContext(cell, task, world, 2, np.random.default_rng(0)))
+    assert all(np.all(c.qd == 0.0) for c in last.via_points[2].candidates)  # the task's last step ends at rest
+
+
 def test_place_turns_the_parcel_to_the_target_yaw():
     G = np.diag([1.0, -1.0, -1.0])  # the suction grasp of a pick (tool z into the top face)
     for R_tool in release_rotations(G, np.eye(3), 0.7):

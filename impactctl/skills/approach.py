@@ -1,0 +1,95 @@
+"""Non-stop straight legs of pick and place: the velocity a pre-grasp or lift via-point is passed with.
+
+A pick descends onto a face along the tool axis and lifts straight back up; a place descends into its
+container and lifts out empty. With every via-point at rest the arm stops four times per parcel on legs a
+few centimetres long. The paper's via-points carry a position **and** a velocity and are chained without
+stopping (sec. III): the pre-grasp (pre-place) is passed moving towards the contact (release) and the lift
+point moving away from it, so only the contact itself (the attach, the release at rest) is a stop.
+
+The velocity points along the joint-space chord ``Δq = q_to − q_from`` of the short leg — over a few
+centimetres of tool travel the chord is the straight tool line to well within the planning margin — and its
+magnitude ``λ`` (``q̇ = λ Δq``) is the largest for which
+
+    λ² Δq_i² / (2 s a_i) ≤ |Δq_i|    every joint stops (starts) within its own share of the leg,
+    λ |Δq_i| ≤ s v_i,   λ ‖J Δq‖ ≤ s v_ee    within the joint and tool speed limits,
+
+with ``s = SHARE`` of the planning acceleration ``a_i`` (the task's ``planner.acceleration_fraction`` of the
+limit). The minimum-time leg from the pre-grasp to the contact at rest then never has to overshoot the
+contact (the tool does not press through the face), and the lift never has to back down before it rises.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+    from impactctl.skills.base import SkillContext
+
+#: Share of the planning acceleration and speed limits a straight leg's via-point velocity leaves room for:
+#: the stop onto the contact at 0.8 of the acceleration the leg may use, the rest for the tracker's jerk limit.
+SHARE = 0.8
+#: A straight leg's chord keeps the tool this close to the straight line [m] (the planning margin).
+STRAIGHT_TOL_M = 0.005
+
+
+def chord_velocity(arm: Arm, q_from: np.ndarray, q_to: np.ndarray, a_max: np.ndarray,
+                   share: float = SHARE) -> np.ndarray:
+    """Joint velocity [rad/s] ``λ (q_to − q_from)`` along the straight leg from ``q_from`` to ``q_to``.
+
+    Used at ``q_from`` for a leg that ends at rest (the pre-grasp above a contact) and at ``q_to`` for one
+    that starts at rest (the lift above it); ``λ`` is the largest the module's inequalities allow with the
+    planning accelerations ``a_max`` [rad/s²]. Zero when the two states coincide.
+    """
+    dq = np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float)
+    moving = np.abs(dq) > 1e-9
+    if not np.any(moving):
+        return np.zeros_like(dq)
+    a = share * np.asarray(a_max, dtype=float)[moving]
+    bounds = [np.sqrt(2.0 * a / np.abs(dq[moving])), share * arm.limits.v_max[moving] / np.abs(dq[moving])]
+    tool_speed = float(np.linalg.norm(arm.jacobian(q_from)[:3] @ dq))
+    lam = float(min(np.min(b) for b in bounds))
+    if tool_speed > 0:
+        lam = min(lam, share * arm.ee_v_max / tool_speed)
+    return lam * dq
+
+
+def chord_deviation(arm: Arm, q_from: np.ndarray, q_to: np.ndarray, samples: int = 5) -> float:
+    """Largest distance [m] of the tool point from the straight line between its two end positions while
+    the joints move along the chord from ``q_from`` to ``q_to`` (``samples`` interior points)."""
+    p0, p1 = arm.fk(q_from).translation, arm.fk(q_to).translation
+    axis = p1 - p0
+    length = float(np.linalg.norm(axis))
+    out = 0.0
+    for s in np.linspace(0.0, 1.0, samples + 2)[1:-1]:
+        d = arm.fk((1.0 - s) * np.asarray(q_from) + s * np.asarray(q_to)).translation - p0
+        off = d if length == 0 else d - (d @ axis) / length**2 * axis
+        out = max(out, float(np.linalg.norm(off)))
+    return out
+
+
+def straight_pairs(arm: Arm, pairs: list[tuple[np.ndarray, np.ndarray]],
+                   tol: float = STRAIGHT_TOL_M) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (pre-pose, contact) pairs whose chord keeps the tool within ``tol`` [m] of the straight approach
+    line (an IK solution of the contact on another branch than its pre-pose makes a long, curved leg); all
+    of them when none does."""
+    straight = [p for p in pairs if chord_deviation(arm, p[0], p[1]) <= tol]
+    return straight or pairs
+
+
+def continues_with(ctx: SkillContext, arm: str) -> bool:
+    """True when the next step moves ``arm`` alone, so this step may hand it over moving (its first leg
+    starts from the state this step ends in); otherwise the step ends at rest."""
+    later = ctx.task.steps[ctx.step_index + 1:]
+    return bool(later) and tuple(later[0].robots_used()) == (arm,)
+
+
+def planning_accelerations(arm: Arm, ctx: SkillContext) -> np.ndarray:
+    """The accelerations [rad/s²] the planner's legs use: ``planner.acceleration_fraction`` of the limits."""
+    return ctx.task.planner.acceleration_fraction * np.asarray(arm.limits.a_max, dtype=float)
+
+
+__all__ = ["SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "continues_with",
+           "planning_accelerations", "straight_pairs"]

@@ -121,6 +121,8 @@ class TossStep(_OneOrTwoArms):
     speed_tolerance: float = Field(0.05, gt=0, le=1)  # relative landing-speed tolerance
     safe_q: list[float] | None = None  # [rad] back-to-safety target (default: home)
     robustness: TossRobustness | None = None  # release chosen for robustness (one arm)
+    #: "cycle": the default throw released where the estimated cycle is shortest (one arm; skills/toss_cycle.py)
+    objective: Literal["landing", "cycle"] = "landing"
 
 
 class BoxStep(StepModel):

@@ -12,6 +12,7 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.scene import placement_problems
-from impactctl.skills import toss_nlp, toss_outcome, toss_robust
+from impactctl.skills import toss_cycle, toss_nlp, toss_outcome, toss_robust
 from impactctl.skills.ballistics import G, ballistic_state
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import ObjectTarget
@@ -76,6 +77,9 @@ class TossSkill(Skill[TossStep]):
         target = np.asarray(step.target.position, dtype=float)
         for msg in placement_problems("the landing target", target, getattr(task, "fixtures", {})):
             issues.append(StepIssue("target.position", msg))
+        if step.objective == "cycle" and (step.landing_velocity is not None or len(step.robots_used()) != 1):
+            issues.append(StepIssue("objective", "objective: cycle chooses among default throws of one arm: "
+                                    "remove landing_velocity or use one robot"))
         if step.weights.position <= 0:
             issues.append(StepIssue("weights.position", "the landing position weight must be > 0 "
                                     "(with 0 the landing point is not controlled)"))
@@ -193,6 +197,13 @@ class TossSkill(Skill[TossStep]):
                 hint="move the target towards the closest reachable point (`impactctl workspace --toss` "
                      "shows the workspace)", closest=closest, field="target")
         assert sol is not None
+        if step.objective == "cycle" and throw is not None and len(names) == 1:  # toss_cycle
+            limits = ctx.cell.limits(list(names))
+            limits = replace(limits, a_max=ctx.task.planner.acceleration_fraction * limits.a_max)
+            sol = toss_cycle.quickest_release(
+                lambda t: self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
+                                                   grasp2, throw=t, accept=accept),
+                sol, throw, ctx.world.robots[names[0]], limits)
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)

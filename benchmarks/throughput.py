@@ -1,28 +1,44 @@
 """Logistics throughput: pick → toss versus pick → place, the reason impact-driven logistics exists.
 
 One Panda sorts ``--parcels`` parcels (default 10) from a table in front of it into three open containers
-(each parcel's container chosen in turn). Two task files are generated from the same cell, parcels and
-containers; they differ only in the step after each pick:
+(each parcel's container chosen in turn), starting and ending at home. Two task files are generated from
+the same cell, parcels and containers; they differ only in the step after each pick:
 
-* **toss**: ``toss`` to the parcel's slot in the container's opening (the default throw: no landing velocity);
-* **place**: ``place`` — the same planner carries the parcel into the container and lets go at rest on its
-  floor, in the same slot.
+* **toss**: ``toss`` to the parcel's slot in the container's opening (the default throw, ``objective:
+  cycle``: released where the estimated cycle is shortest, ``impactctl.skills.toss_cycle``);
+* **place**: ``place`` — the same planner carries the parcel into the container and lets go of it at rest
+  1 cm above the floor, in the same slot.
 
-Both are planned and simulated end to end (``impactctl.pipeline``); a recorder follows every parcel, and a
-parcel *counts* when it rests inside its container at the end (CoM within the inner footprint, below the
-rim). Prints, side by side: motion time, cycle time (motion time / parcels), the mean pick and toss/place
-step durations, parcels per hour (parcels in their container per hour of motion), planning time, run
-success, and the ratio tossing / placing.
+Both pipelines share the pick and get the same method: every straight leg (the pick's descent and lift, the
+place's descent into the container and its lift out) is passed non-stop through via-points with a position
+**and** a velocity (``impactctl.skills.approach``): the contact and the release at rest are the only stops,
+and the next step starts from the moving lift. The vertical approach is ``APPROACH_M`` = 3 cm for both, three
+times the 1 cm via-point tolerance (the tool arrives along the face normal even 1 cm off) and more than the
+5 mm planning margin; the tool is the closed fingertips' face, so nothing but the fingertips comes near the
+parcel's top during it. Between parcels neither pipeline goes home.
+
+Layout: the containers (0.44 × 0.44 × 0.12 m, on the ground) stand left, right and behind the arm at
+``--bin-distance`` from the base axis, default 0.72 m: the ring a cell leaves for its outfeed around the arm
+and outside the infeed table, as far out as the *placing* arm still reaches every slot (the farthest at
+0.82 m; 0.78 m containers still place, 0.62 m puts the near slots 0.52 m from the base, where the arm folds).
+
+Planned and simulated end to end (``impactctl.pipeline``); a recorder follows every parcel, and a parcel
+*counts* when it rests inside its container at the end (CoM within the inner footprint, below the rim).
+Prints, side by side: motion time, cycle time (motion time / parcels), the mean pick and toss/place step
+durations, parcels per hour (parcels in their container per hour of motion), planning time (CPU), run success
+and the ratio tossing / placing; then where a cycle's time goes, per leg (mean per parcel).
 
 Usage::
 
-    python benchmarks/throughput.py                  # 10 parcels, seed 0
+    python benchmarks/throughput.py                  # 10 parcels, seed 0, containers 0.72 m away
+    python benchmarks/throughput.py --bin-distance 0.62 --bin-distance 0.72
     python benchmarks/throughput.py --parcels 6 --seed 3 --keep /tmp/throughput   # keep the task files
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -35,7 +51,8 @@ import yaml
 
 from impactctl.errors import TaskFileError
 from impactctl.pipeline import plan_file, run_planned
-from impactctl.plan_types import TimedEvent
+from impactctl.plan_types import SequencePlan, TimedEvent
+from impactctl.robot import load_robot
 
 PARCEL = (0.08, 0.06, 0.05)  # [m] edge lengths
 TABLE = {"kind": "box", "size": [0.40, 0.80, 0.02], "pose": {"position": [0.50, 0.0, -0.01]}}  # top at z = 0
@@ -46,6 +63,13 @@ BIN_ANGLES_DEG = {"bin_left": 85.0, "bin_right": -85.0, "bin_back": 140.0}
 #: Offsets (tangential, radial) [m] of the parcels' slots in a container, in the order they are filled.
 SLOTS = ((0.0, 0.0), (0.1, 0.0), (-0.1, 0.0), (0.0, -0.1), (0.0, 0.1))
 TOSS_TOLERANCE_M = 0.05  # [m] landing tolerance at the opening (the slot's room before the walls)
+APPROACH_M = 0.03  # [m] vertical approach / lift of pick and place (see the module doc)
+DEFAULT_BIN_DISTANCE_M = 0.72
+#: Legs of a cycle: (skill, piece phase prefix) -> the leg it is (mean per parcel in the second table).
+LEGS = {("pick", "pre-grasp"): "approach", ("pick", "attach"): "grasp", ("pick", "lift"): "lift",
+        ("toss", "release"): "carry / run-up", ("place", "pre-place"): "carry / run-up",
+        ("place", "place"): "release (descent)", ("toss", "brake"): "brake / lift out",
+        ("place", "lift"): "brake / lift out", ("move", "move"): "home (once)"}
 
 
 @dataclass(frozen=True)
@@ -62,6 +86,7 @@ class Mode:
     failure: str
     pick_s: float = 0.0  # mean duration of a pick step [s]
     sort_s: float = 0.0  # mean duration of a toss / place step [s]
+    legs: tuple[tuple[str, float], ...] = ()  # (leg, summed duration / parcels [s]), in LEGS order
 
     @property
     def cycle_s(self) -> float:
@@ -113,8 +138,9 @@ def slot(centre: tuple[float, float], k: int) -> tuple[float, float]:
     return float(x), float(y)
 
 
-def task(mode: str, n: int, rng: np.random.Generator, distance_m: float) -> dict:
-    """The sorting task file (as a dict) for ``mode`` (``toss`` or ``place``), containers ``distance_m`` away."""
+def task(mode: str, n: int, rng: np.random.Generator, distance_m: float, objective: str = "cycle") -> dict:
+    """The sorting task file (as a dict) for ``mode`` (``toss`` or ``place``), containers ``distance_m`` away;
+    ``objective``: the tosses' release objective (``cycle`` or ``landing``)."""
     half_z = 0.5 * PARCEL[2]
     objects = {f"p{k}": {"size": list(PARCEL), "mass": 0.3, "pose": {"position": [x, y, half_z]}}
                for k, (x, y) in enumerate(parcel_positions(n, rng))}
@@ -128,18 +154,26 @@ def task(mode: str, n: int, rng: np.random.Generator, distance_m: float) -> dict
     filled: dict[str, int] = {}
     for k, name in enumerate(objects):
         b = names[k % len(names)]
-        steps.append({"skill": "pick", "robot": "panda", "object": name})
+        steps.append({"skill": "pick", "robot": "panda", "object": name, "approach_height": APPROACH_M})
         x, y = slot(centres[b], filled.get(b, 0))  # one slot per parcel, away from the parcels sorted before
         filled[b] = filled.get(b, 0) + 1
         if mode == "toss":
             steps.append({"skill": "toss", "robot": "panda", "object": name,
-                          "target": {"position": [x, y, BIN_SIZE[2]]}, "tolerance_m": TOSS_TOLERANCE_M})
+                          "target": {"position": [x, y, BIN_SIZE[2]]}, "tolerance_m": TOSS_TOLERANCE_M,
+                          "objective": objective})
         else:
             steps.append({"skill": "place", "robot": "panda", "object": name,
-                          "target": {"position": [x, y, BIN_WALL + half_z]}})
+                          "target": {"position": [x, y, BIN_WALL + half_z]},
+                          "approach_height": APPROACH_M})
+    steps.append({"skill": "move", "robot": "panda", "q": home_q()})  # both modes end at home, at rest
     return {"cell": "panda", "description": f"sort {n} parcels into 3 containers by {mode}",
             "objects": objects, "fixtures": fixtures, "steps": steps,
             "sim": {"settle_time_s": 1.0}}
+
+
+def home_q() -> list[float]:
+    """The Panda's home configuration [rad] (where both modes start and end)."""
+    return [float(v) for v in load_robot("panda").arms["panda"].home]
 
 
 def inside(position: np.ndarray, centre: tuple[float, float]) -> bool:
@@ -149,12 +183,13 @@ def inside(position: np.ndarray, centre: tuple[float, float]) -> bool:
                 and position[2] <= BIN_SIZE[2])
 
 
-def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path) -> Mode:
+def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path, objective: str = "cycle") -> Mode:
     """Generate, plan and simulate the ``mode`` task file; count the parcels resting in their container."""
-    doc = task(mode, n, np.random.default_rng(seed), distance_m)
+    doc = task(mode, n, np.random.default_rng(seed), distance_m, objective)
     path = workdir / f"sort_{mode}_{distance_m:.2f}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         planned = plan_file(path, seed=seed)
     except TaskFileError as err:  # a step the skill refuses (e.g. a slot out of the arm's reach)
@@ -162,7 +197,8 @@ def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path) -> Mode:
     if planned.plan is None:
         failure = planned.failure
         why = "" if failure is None else f"steps[{failure.step_index}]: {failure.message}"
-        return Mode(mode, False, 0.0, planned.planning_time_s, time.perf_counter() - t0, 0, n, why)
+        return Mode(mode, False, 0.0, time.process_time() - c0, time.perf_counter() - t0, 0, n, why)
+    cpu_s = time.process_time() - c0
     poses = FinalPoses()
     outcome = run_planned(planned, recorder=poses)
     centres = list(bins(distance_m).values())
@@ -171,14 +207,25 @@ def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path) -> Mode:
     why = "" if not bad else f"steps[{bad[0].index}] {bad[0].skill}: {bad[0].message}"
     durations = {skill: float(np.mean([s.trajectory_duration_s for s in planned.report.steps if s.skill == skill]))
                  for skill in ("pick", mode)}
-    return Mode(mode, outcome.success, planned.plan.duration_s, planned.planning_time_s, time.perf_counter() - t0,
-                count, n, why, durations["pick"], durations[mode])
+    return Mode(mode, outcome.success, planned.plan.duration_s, cpu_s, time.perf_counter() - t0,
+                count, n, why, durations["pick"], durations[mode], legs(planned.plan, n))
+
+
+def legs(plan: SequencePlan, n: int) -> tuple[tuple[str, float], ...]:
+    """Summed duration [s] of each leg of ``LEGS`` over the plan, per parcel."""
+    total = dict.fromkeys(dict.fromkeys(LEGS.values()), 0.0)
+    for piece in plan.pieces["panda"]:
+        skill = plan.steps[piece.step_index].skill
+        leg = next((name for (sk, phase), name in LEGS.items() if sk == skill and piece.phase.startswith(phase)),
+                   "home (once)")  # the toss's retreat home when it is the last step
+        total[leg] += float(piece.trajectory.duration)
+    return tuple((name, t / n) for name, t in total.items())
 
 
 def table(modes: list[Mode]) -> str:
     """The side-by-side table, then the tossing / placing ratio."""
     lines = [f"{'mode':<7}{'success':>8}{'in bin':>8}{'motion s':>10}{'cycle s':>9}{'pick s':>8}{'sort s':>8}"
-             f"{'parcels/h':>11}{'planning s':>12}{'wall s':>8}"]
+             f"{'parcels/h':>11}{'plan CPU s':>12}{'wall s':>8}"]
     for m in modes:
         lines.append(f"{m.name:<7}{'yes' if m.success else 'no':>8}{f'{m.in_container}/{m.parcels}':>8}"
                      f"{m.motion_s:>10.2f}{m.cycle_s:>9.2f}{m.pick_s:>8.2f}{m.sort_s:>8.2f}"
@@ -189,6 +236,9 @@ def table(modes: list[Mode]) -> str:
     for m in modes:
         if m.failure:
             lines.append(f"{m.name}: {m.failure}")
+    lines.append(f"{'leg (s per parcel)':<20}" + "".join(f"{m.name:>8}" for m in modes))
+    for k, (leg, _) in enumerate(modes[0].legs):
+        lines.append(f"{leg:<20}" + "".join(f"{m.legs[k][1]:>8.3f}" if m.legs else f"{'-':>8}" for m in modes))
     return "\n".join(lines)
 
 
@@ -197,18 +247,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parcels", type=int, default=10, help="parcels to sort (>= 1)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the parcel order and of the planner")
     ap.add_argument("--bin-distance", type=float, action="append", default=None,
-                    help="containers this far from the base axis [m] (repeatable; default 0.62)")
+                    help=f"containers this far from the base axis [m] (repeatable; default {DEFAULT_BIN_DISTANCE_M})")
+    ap.add_argument("--toss-objective", choices=("cycle", "landing"), default="cycle",
+                    help="the tosses' release objective (default cycle; landing: the least sensitive release)")
     ap.add_argument("--keep", type=Path, default=None, help="write the two task files into this directory")
     args = ap.parse_args(argv)
     if args.parcels < 1:
         ap.error("--parcels must be >= 1")
     workdir = args.keep or Path(tempfile.mkdtemp(prefix="throughput_"))
     workdir.mkdir(parents=True, exist_ok=True)
-    for distance in args.bin_distance or [0.62]:
+    for distance in args.bin_distance or [DEFAULT_BIN_DISTANCE_M]:
         if not 0.3 <= distance <= 1.2:
             ap.error("--bin-distance must be in [0.3, 1.2] m")
-        modes = [run(mode, args.parcels, args.seed, distance, workdir) for mode in ("toss", "place")]
-        print(f"containers {distance:.2f} m from the base, {args.parcels} parcels, seed {args.seed}")
+        modes = [run(mode, args.parcels, args.seed, distance, workdir, args.toss_objective)
+                 for mode in ("toss", "place")]
+        print(f"containers {distance:.2f} m from the base, {args.parcels} parcels, seed {args.seed}, "
+              f"toss objective {args.toss_objective}, load {os.getloadavg()[0]:.1f}")
         print(table(modes))
         print()
     return 0

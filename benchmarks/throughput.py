@@ -19,8 +19,9 @@ parcel's top during it. Between parcels neither pipeline goes home.
 
 Layout: the containers (0.44 × 0.44 × 0.12 m, on the ground) stand left, right and behind the arm at
 ``--bin-distance`` from the base axis, default 0.72 m: the ring a cell leaves for its outfeed around the arm
-and outside the infeed table, as far out as the *placing* arm still reaches every slot (the farthest at
-0.82 m; 0.78 m containers still place, 0.62 m puts the near slots 0.52 m from the base, where the arm folds).
+and outside the infeed table, with every slot (0.62-0.73 m from the base) within the *placing* arm's reach
+and room to spare — its reach with the tool pointing down ends near 0.79 m (0.78 m containers still place,
+0.80 m ones are refused); 0.62 m puts the near slots 0.52 m from the base, where the arm folds.
 
 Planned and simulated end to end (``impactctl.pipeline``); a recorder follows every parcel, and a parcel
 *counts* when it rests inside its container at the end (CoM within the inner footprint, below the rim).

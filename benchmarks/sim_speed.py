@@ -36,7 +36,7 @@ from simkit import CosineMove, simple_plan, task_text  # noqa: E402
 
 from impactctl.robot import load_robot  # noqa: E402
 from impactctl.sequencer import plan_task  # noqa: E402
-from impactctl.sim import outcomes, references, runner, tracker, world  # noqa: E402
+from impactctl.sim import outcomes, reference, runner, tracker, world  # noqa: E402
 from impactctl.taskfile import load_taskfile, parse_taskfile  # noqa: E402
 
 DEFAULT_TASKS = ("tasks/toss.yaml", "tasks/box_grab_toss.yaml")
@@ -67,7 +67,7 @@ def timed_parts() -> Iterator[collections.Counter]:
     acc: collections.Counter = collections.Counter()
     parts: list[tuple[Any, str, str]] = [
         (world.SimWorld, "step", "physics (stepSimulation)"), (tracker.Tracker, "step", "tracker (QP, eq. 23)"),
-        (outcomes.DivergenceGuard, "check", "divergence guard"), (references.References, "at", "references"),
+        (outcomes.DivergenceGuard, "check", "divergence guard"), (reference.ExecutionReference, "at", "references"),
         (world.SimWorld, "read_arm_into", "read joint states"), (world.SimWorld, "apply_torques", "apply torques"),
         (runner._Run, "_fire", "events"), (runner._Run, "_monitor", "skill monitors"),
     ]

@@ -41,6 +41,7 @@ import numpy as np
 
 from impactctl.errors import SimulationError
 from impactctl.plan_types import SequencePlan, TimedEvent
+from impactctl.sim.error_log import ErrorLog
 from impactctl.sim.free_motion import free_motion_mask
 from impactctl.sim.outcomes import (
     AttachOffset,
@@ -53,7 +54,6 @@ from impactctl.sim.outcomes import (
     WorldView,
 )
 from impactctl.sim.reference import execution_reference
-from impactctl.sim.references import ErrorLog, References
 from impactctl.sim.settling import CHECK_EVERY_TICKS as FREEZE_CHECK_TICKS
 from impactctl.sim.settling import REST_SPEED_M_S, SettledFreezer
 from impactctl.sim.squeeze import SqueezeRegulator, pad_share_pose
@@ -282,8 +282,7 @@ class _Run:
             _, _, qdd0 = plan.reference(a, 0.0)
             qdd_ref[sl[a]] = qdd0
         tracker.reset(np.clip(qdd_ref, -tracker.a_max, tracker.a_max))
-        refs = (execution_reference(plan, names, tracker.limits, dt) if EXECUTION_REFERENCE
-                else References(plan, sl, dt, n))
+        refs = execution_reference(plan, names, tracker.limits, dt, jerk_limited=EXECUTION_REFERENCE)
         stopped: Divergence | None = None
         qp_solves = 0
         k = 0
@@ -380,7 +379,7 @@ class _Run:
     def _results(self, e_q: np.ndarray, e_qd: np.ndarray, ticks: int, wall: float, qp_solves: int,
                  stopped: Divergence | None) -> SimResult:
         """Per-step results; ``e_q``, ``e_qd``: |errors| per tick and arm
-        (:class:`~impactctl.sim.references.ErrorLog`)."""
+        (:class:`~impactctl.sim.error_log.ErrorLog`)."""
         dt = self.dt
         steps = []
         joint_free = free_motion_mask(self.plan.events, self.sl, ticks, self.n, dt)

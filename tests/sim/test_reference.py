@@ -12,6 +12,7 @@ from simkit import simple_plan
 from impactctl.budget import ACCELERATION_SHARE
 from impactctl.errors import TrackingError
 from impactctl.plan_types import TimedEvent, ViaPointRecord
+from impactctl.sim import reference
 from impactctl.sim.free_motion import ATTACH_SETTLE_S, CONTACT_RECOVERY_S, free_motion_mask
 from impactctl.sim.reference import execution_reference, smoothing_window
 from impactctl.steering import dimit
@@ -43,30 +44,58 @@ def test_the_reference_is_jerk_limited_within_the_acceleration_limits(panda_cell
     lim = panda_cell.arms["panda"].limits
     ref = execution_reference(plan, ["panda"], lim, DT)
     assert (ref.window_ticks == smoothing_window(lim, DT)).all() and (ref.window_ticks == 5).all()
-    jerk = np.abs(np.diff(ref.qdd[:-1], axis=0)).max(axis=0) / DT
+    q, qd, qdd = ref.table()
+    jerk = np.abs(np.diff(qdd[:-1], axis=0)).max(axis=0) / DT
     assert np.all(jerk <= lim.j_max + 1e-6)  # the plan steps by up to 2 x 0.9 a_max within one instant
-    assert np.all(np.abs(ref.qdd).max(axis=0) <= lim.a_max)
-    assert np.all(np.abs(ref.qd).max(axis=0) <= lim.v_max + 1e-9)  # the plan rides v_max (joint 1)
+    assert np.all(np.abs(qdd).max(axis=0) <= lim.a_max)
+    assert np.all(np.abs(qd).max(axis=0) <= lim.v_max + 1e-9)  # the plan rides v_max (joint 1)
     # consistent: constant acceleration per tick, integrated exactly
-    assert np.allclose(ref.qd[1:], ref.qd[:-1] + ref.qdd[:-1] * DT, atol=1e-12)
-    assert np.allclose(ref.q[1:], ref.q[:-1] + ref.qd[:-1] * DT + 0.5 * ref.qdd[:-1] * DT**2, atol=1e-12)
+    assert np.allclose(qd[1:], qd[:-1] + qdd[:-1] * DT, atol=1e-12)
+    assert np.allclose(q[1:], q[:-1] + qd[:-1] * DT + 0.5 * qdd[:-1] * DT**2, atol=1e-12)
 
 
 def test_the_reference_passes_the_via_point_and_ends_at_the_plans_end(panda_cell):
     plan, t_via, via = _bang_bang(panda_cell)
     ref = execution_reference(plan, ["panda"], panda_cell.arms["panda"].limits, DT)
+    q, qd, _ = ref.table()
     k = ref.tick(t_via)
     q_plan, qd_plan, _ = plan.reference("panda", k * DT)
-    assert np.abs(ref.q[k] - q_plan).max() <= 1e-9 and np.abs(ref.qd[k] - qd_plan).max() <= 1e-9
+    assert np.abs(q[k] - q_plan).max() <= 1e-9 and np.abs(qd[k] - qd_plan).max() <= 1e-9
     q_end, _, _ = plan.reference("panda", plan.duration_s)
-    assert np.abs(ref.q[-1] - q_end).max() <= 1e-9 and np.abs(ref.qd[-1]).max() <= 1e-9
+    assert np.abs(q[-1] - q_end).max() <= 1e-9 and np.abs(qd[-1]).max() <= 1e-9
     # between via-points it stays next to the plan (the centred ramps and their anchoring corrections)
-    t = np.arange(ref.q.shape[0] - 1) * DT
-    far = max(np.abs(ref.q[i] - plan.reference("panda", float(ti))[0]).max() for i, ti in enumerate(t))
+    t = np.arange(q.shape[0] - 1) * DT
+    far = max(np.abs(q[i] - plan.reference("panda", float(ti))[0]).max() for i, ti in enumerate(t))
     assert far <= 1e-3
     q_ref, qd_ref, qdd_ref = np.zeros(7), np.ones(7), np.ones(7)
     ref.fill(plan.duration_s + 1.0, q_ref, qd_ref, qdd_ref)  # after the end: the end state, at rest
-    assert np.allclose(q_ref, ref.q[-1]) and np.abs(qd_ref).max() <= 1e-9 and not qdd_ref.any()
+    assert np.array_equal(q_ref, q[-1]) and np.abs(qd_ref).max() <= 1e-9 and not qdd_ref.any()
+
+
+@pytest.mark.parametrize("block", [1, 7, 100])
+def test_the_reference_computed_in_blocks_is_the_one_computed_at_once(panda_cell, monkeypatch, block):
+    """Block boundaries anywhere (inside the filter window, inside a via-point's correction) change no bit."""
+    plan, _, _ = _bang_bang(panda_cell)
+    lim = panda_cell.arms["panda"].limits
+    monkeypatch.setattr(reference, "REFERENCE_BLOCK", 10**6)
+    whole = execution_reference(plan, ["panda"], lim, DT).table()
+    monkeypatch.setattr(reference, "REFERENCE_BLOCK", block)
+    ref = execution_reference(plan, ["panda"], lim, DT)
+    rows = [tuple(x.copy() for x in ref.at(k)) for k in range(ref.ticks)]
+    for i in range(3):
+        assert np.array_equal(np.array([r[i] for r in rows]), whole[i])
+
+
+def test_without_the_jerk_limit_the_reference_is_the_plan_on_the_ticks(panda_cell):
+    plan, _, _ = _bang_bang(panda_cell)
+    ref = execution_reference(plan, ["panda"], panda_cell.arms["panda"].limits, DT, jerk_limited=False)
+    assert (ref.window_ticks == 1).all()
+    for k in range(0, int(plan.duration_s / DT), 37):
+        expected = plan.reference("panda", k * DT)
+        assert all(np.array_equal(x, y) for x, y in zip(ref.at(k), expected, strict=True))
+    q_end, qd_end, _ = plan.pieces["panda"][-1].trajectory.at_time(plan.pieces["panda"][-1].trajectory.duration)
+    q, qd, qdd = ref.at(ref.ticks + 50)  # after the end: the end state, zero acceleration
+    assert np.array_equal(q, q_end) and np.array_equal(qd, qd_end) and not qdd.any()
 
 
 def test_a_non_finite_plan_is_a_tracking_error_naming_the_tick(panda_cell):

@@ -1,0 +1,54 @@
+"""The tracking errors of a run, kept per tick and arm: the largest |e_q| and |e_q̇| over the arm's joints.
+
+Each tick's errors are written into a block of ``ERROR_BLOCK`` rows and reduced per arm when the block is
+full: a long run keeps one number per arm and tick instead of one per joint (a 40-pair task file simulates
+~105 s: 1.7 MB instead of 12 MB), and a step's maximum is exactly the per-joint one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Ticks buffered before the per-arm reduction: 2 x 256 x n floats.
+ERROR_BLOCK = 256
+
+__all__ = ["ERROR_BLOCK", "ErrorLog"]
+
+
+class ErrorLog:
+    """Per tick and arm, the largest |e_q| [rad] and |e_q̇| [rad/s] over the arm's joints.
+
+    (module doc).
+    """
+
+    def __init__(self, cap: int, n: int, slices: list[slice]) -> None:
+        self.slices = slices
+        self.q = np.zeros((cap, len(slices)))
+        self.qd = np.zeros((cap, len(slices)))
+        self._bq = np.zeros((ERROR_BLOCK, n))
+        self._bqd = np.zeros((ERROR_BLOCK, n))
+        self._k0 = 0  # first tick of the current block
+        self.ticks = 0
+
+    def record(self, k: int, q: np.ndarray, q_ref: np.ndarray, qd: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
+        """Store tick ``k``'s errors (ticks in order from 0); returns e_q [rad] of this tick (a view)."""
+        j = k - self._k0
+        if j == ERROR_BLOCK:
+            self._reduce()
+            j = 0
+        e_q = np.subtract(q, q_ref, out=self._bq[j])
+        np.subtract(qd, qd_ref, out=self._bqd[j])
+        self.ticks = k + 1
+        return e_q
+
+    def _reduce(self) -> None:
+        m = self.ticks - self._k0
+        for col, s in enumerate(self.slices):
+            self.q[self._k0:self.ticks, col] = np.abs(self._bq[:m, s]).max(axis=1)
+            self.qd[self._k0:self.ticks, col] = np.abs(self._bqd[:m, s]).max(axis=1)
+        self._k0 = self.ticks
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        """(|e_q|, |e_q̇|) per tick (rows) and arm (columns), for the ticks recorded."""
+        self._reduce()
+        return self.q[:self.ticks], self.qd[:self.ticks]

@@ -1,0 +1,107 @@
+"""The plan on the tick grid: every tracked arm's planned (q, q̇, q̈) at ticks t_k = k dt, a range at a time.
+
+One vectorised polynomial evaluation per piece and range instead of one per arm and tick; the values are
+bit for bit those of a per-tick evaluation (the piece of t_k is the first one ending at or after it, as
+:meth:`impactctl.plan_types.SequencePlan.reference`). Two conventions for the ends of the plan:
+
+* ``hold="end_state"`` (what the execution reference is built from): t_k ≤ duration is evaluated on its
+  piece (the last piece's final acceleration included), later ticks hold the plan's end state
+  (``SequencePlan.reference`` at the end: the end position and velocity, zero acceleration);
+* ``hold="clamp"`` (the plan itself as the tracker's reference): t_k is clamped to [0, duration] and the
+  acceleration is zero from the end on.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+
+from impactctl.errors import TrackingError
+from impactctl.plan_types import SequencePlan
+from impactctl.steering.trajectory import Trajectory
+
+__all__ = ["Hold", "PlanRows"]
+
+Hold = Literal["end_state", "clamp"]
+
+
+def _piece_at(tr: Any, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, qd, qdd) of a piece's trajectory at the local times ``local`` (rows): one vectorised call when
+    the trajectory takes arrays (:class:`~impactctl.steering.trajectory.Trajectory`), else one per time."""
+    if isinstance(tr, Trajectory):
+        q, qd, qdd = tr.at_time(local)
+        return np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float)
+    rows = [tuple(np.asarray(x, dtype=float) for x in tr.at_time(float(t))) for t in local]
+    if not rows:
+        return np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0))
+    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+
+
+class PlanRows:
+    """The stacked plan of ``arms`` (in this order) at any range of ticks (module doc)."""
+
+    def __init__(self, plan: SequencePlan, arms: list[str], dt: float, hold: Hold) -> None:
+        self.plan, self.arms, self.dt, self.hold = plan, list(arms), dt, hold
+        self.n = sum(plan.dof[a] for a in self.arms)
+        self.slices: dict[str, slice] = {}
+        i = 0
+        for a in self.arms:
+            self.slices[a] = slice(i, i + plan.dof[a])
+            i += plan.dof[a]
+        self._ends = {a: np.array([p.t1_s for p in plan.pieces[a]]) for a in self.arms}
+        self._local: dict[str, list[slice]] = {}  # where the arm sits in each piece's stacked trajectory
+        for a in self.arms:
+            cols = []
+            for piece in plan.pieces[a]:
+                j = piece.robots.index(a)
+                lo = sum(plan.dof[r] for r in piece.robots[:j])
+                cols.append(slice(lo, lo + plan.dof[a]))
+            self._local[a] = cols
+        self._end = {a: plan.reference(a, plan.duration_s)[:2] for a in self.arms} if hold == "end_state" else {}
+
+    def rows(self, k0: int, k1: int, arms: list[str] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, q̇, q̈) at ticks k0 .. k1 − 1 (k0 ≥ 0), (k1 − k0, n) each [rad, rad/s, rad/s²]; ``arms``: only
+        these arms' columns are filled (the others stay zero)."""
+        m = max(k1 - k0, 0)
+        Q, V, A = np.zeros((m, self.n)), np.zeros((m, self.n)), np.zeros((m, self.n))
+        t = np.arange(k0, k0 + m) * self.dt
+        duration = self.plan.duration_s
+        if self.hold == "clamp":
+            after = t >= duration
+            t = np.minimum(np.maximum(t, 0.0), duration)
+            inside = np.ones(m, dtype=bool)
+        else:
+            inside = t <= duration
+        for a in self.arms if arms is None else arms:
+            s, pieces = self.slices[a], self.plan.pieces[a]
+            which = np.minimum(np.searchsorted(self._ends[a], t, side="left"), len(pieces) - 1)
+            for i in np.unique(which[inside]):
+                rows = inside & (which == i)
+                tr = pieces[i].trajectory
+                local = np.minimum(np.maximum(t[rows] - pieces[i].t0_s, 0.0), float(tr.duration))
+                q, qd, qdd = _piece_at(tr, local)
+                loc = self._local[a][i]
+                Q[rows, s], V[rows, s], A[rows, s] = q[:, loc], qd[:, loc], qdd[:, loc]
+            if self.hold == "clamp":
+                A[after, s] = 0.0
+            elif not inside.all():
+                q_end, v_end = self._end[a]
+                Q[~inside, s], V[~inside, s] = q_end, v_end
+        return Q, V, A
+
+    def check_finite(self, block: int = 4096) -> None:
+        """Raise :class:`TrackingError` (``constraint="input"``, ``tick``) at the first tick of the plan, arm
+        by arm, whose sampled state is not finite (checked ``block`` ticks at a time)."""
+        rows = int(np.floor(self.plan.duration_s / self.dt + 1e-9)) + 1  # the ticks at or before the end
+        for a in self.arms:
+            s = self.slices[a]
+            for k0 in range(0, rows, block):
+                k1 = min(k0 + block, rows)
+                Q, V, A = self.rows(k0, k1, [a])
+                bad = ~(np.isfinite(Q[:, s]).all(axis=1) & np.isfinite(V[:, s]).all(axis=1)
+                        & np.isfinite(A[:, s]).all(axis=1)) & (np.arange(k0, k1) * self.dt <= self.plan.duration_s)
+                if bad.any():
+                    k = k0 + int(np.flatnonzero(bad)[0])
+                    raise TrackingError(f"tick {k}: the reference of {a} at t = {k * self.dt:.3f} s is not finite",
+                                        tick=k, constraint="input", hint="the planned trajectory became NaN/inf")

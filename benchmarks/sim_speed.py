@@ -36,7 +36,7 @@ from simkit import CosineMove, simple_plan, task_text  # noqa: E402
 
 from impactctl.robot import load_robot  # noqa: E402
 from impactctl.sequencer import plan_task  # noqa: E402
-from impactctl.sim import outcomes, reference, runner, tracker, world  # noqa: E402
+from impactctl.sim import error_log, outcomes, reference, runner, squeeze, tracker, world  # noqa: E402
 from impactctl.taskfile import load_taskfile, parse_taskfile  # noqa: E402
 
 DEFAULT_TASKS = ("tasks/toss.yaml", "tasks/box_grab_toss.yaml")
@@ -70,6 +70,9 @@ def timed_parts() -> Iterator[collections.Counter]:
         (outcomes.DivergenceGuard, "check", "divergence guard"), (reference.ExecutionReference, "at", "references"),
         (world.SimWorld, "read_arm_into", "read joint states"), (world.SimWorld, "apply_torques", "apply torques"),
         (runner._Run, "_fire", "events"), (runner._Run, "_monitor", "skill monitors"),
+        (squeeze.SqueezeRegulator, "apply", "squeeze regulator"),
+        (world.SimWorld, "tool_normal_force", "pad force sensors (squeeze)"),
+        (error_log.ErrorLog, "record", "tracking error log"),
     ]
     saved = [(cls, name, getattr(cls, name)) for cls, name, _ in parts]
 

@@ -158,6 +158,11 @@ class Tracker:
         self._two_over_dt2 = 2.0 / dt**2
         self._j2 = None if lim.j_max is None else np.concatenate((lim.j_max, lim.j_max)).astype(float)
         self._inv_dt = 1.0 / dt
+        self._c2 = self._ab_tau2 * self._ab_tau2
+        self._dt2 = dt**2
+        self._neg_a_max = -self.a_max
+        self._buf = np.zeros((4, 2 * self.n))  # _combined_bounds' work vectors
+        self._calm = self._calm_box()
         self._M = np.zeros((self.n, self.n))
         self._il = np.tril_indices(self.n, -1)
         self._h = np.zeros(self.n)
@@ -270,28 +275,73 @@ class Tracker:
             out["jerk"] = (self.qdd_prev - self.jerk_step, self.qdd_prev + self.jerk_step)
         return out
 
+    def _calm_box(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(centre [rad], half width [rad], speed [rad/s]) of the states whose position and velocity bounds
+        are all ≥ a_max, i.e. inactive: |q̇| ≤ v_c = v_max − H with H = a_max dt + a_max²/(2 j_max) (the
+        velocity bound reaches a_max at head room H), and q at least D + v_c dt inside its limits with
+        D = ((v_c + a_max dt + c)² − c²) / (2 a_brake), c = a_brake τ (the braking curve allows q̇ + a_max dt
+        at distance D). 1 % margins on H and D cover the rounding of the bounds' formulas many times over."""
+        lim, dt = self.limits, self.dt
+        a = self.a_max
+        ab = self.braking_fraction * a
+        c = self._ab_tau2[:self.n]
+        head = a * dt + (0.0 if lim.j_max is None else a * a / (2.0 * np.asarray(lim.j_max, dtype=float)))
+        v_c = np.maximum(np.asarray(lim.v_max, dtype=float) - 1.01 * head, 0.0)
+        reach = 1.01 * ((v_c + a * dt + c) ** 2 - c * c) / (2.0 * ab) + v_c * dt + 1e-9
+        centre = 0.5 * (np.asarray(lim.q_max, float) + np.asarray(lim.q_min, float))
+        half = np.maximum(0.5 * (np.asarray(lim.q_max, float) - np.asarray(lim.q_min, float)) - reach, -1.0)
+        return centre, half, v_c
+
     def _combined_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box."""
-        n = self.n
-        u = np.concatenate((q, -q))
-        vel = np.concatenate((qd, -qd))
-        d = self._lim_up2 - (u + vel * self.dt)  # distance to the limit after drifting one tick
-        c = self._ab_tau2
-        v_stop = np.sqrt(c * c + self._two_ab2 * np.maximum(d, 0.0)) - c
-        pos = np.minimum(self._two_over_dt2 * d, (v_stop - vel) * self._inv_dt)
-        head = self._v2 - vel
-        vbound = head * self._inv_dt
+        """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box.
+
+        The 1 kHz hot path. Away from the position and velocity limits (:meth:`_calm_box`, a few vector
+        operations) the state bounds are inactive and the result is the acceleration ∩ jerk box itself (the
+        very values the clamping would select). Else the same arithmetic as the formulas of the module doc,
+        on preallocated signed vectors ([:n] bound q̈ from above, [n:] bound −q̈ from above)."""
+        centre, half, v_c = self._calm
+        if (np.abs(qd) <= v_c).all() and (np.abs(q - centre) <= half).all():
+            if self.jerk_step is not None and self.qdd_prev is not None:
+                return (np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step),
+                        np.minimum(self.a_max, self.qdd_prev + self.jerk_step))
+            return self._neg_a_max.copy(), self.a_max.copy()
+        n, b = self.n, self._buf
+        u, vel, d, w = b[0], b[1], b[2], b[3]
+        np.negative(q, out=u[n:])
+        u[:n] = q
+        np.negative(qd, out=vel[n:])
+        vel[:n] = qd
+        np.multiply(vel, self.dt, out=d)
+        np.add(u, d, out=d)
+        np.subtract(self._lim_up2, d, out=d)  # distance to the limit after drifting one tick
+        np.maximum(d, 0.0, out=w)
+        np.multiply(self._two_ab2, w, out=w)
+        np.add(self._c2, w, out=w)
+        np.sqrt(w, out=w)
+        np.subtract(w, self._ab_tau2, out=w)  # v_stop
+        np.subtract(w, vel, out=w)
+        np.multiply(w, self._inv_dt, out=w)
+        np.multiply(self._two_over_dt2, d, out=d)
+        np.minimum(d, w, out=d)  # position bound
+        np.subtract(self._v2, vel, out=u)  # head room to v_max (u is free again)
+        np.multiply(u, self._inv_dt, out=w)
         if self._j2 is not None:  # jerk-aware: x dt + x²/(2 j) <= headroom, room to ramp q̈ back to 0
-            vbound = np.minimum(vbound, self._j2 * (np.sqrt(self.dt**2 + 2.0 * np.maximum(head, 0.0) / self._j2)
-                                                    - self.dt))
-        up = np.minimum(pos, vbound)  # state bounds, signed: [:n] upper, [n:] -lower
+            np.maximum(u, 0.0, out=u)
+            np.multiply(2.0, u, out=u)
+            np.divide(u, self._j2, out=u)
+            np.add(self._dt2, u, out=u)
+            np.sqrt(u, out=u)
+            np.subtract(u, self.dt, out=u)
+            np.multiply(self._j2, u, out=u)
+            np.minimum(w, u, out=w)
+        np.minimum(d, w, out=d)  # state bounds, signed
         if self.jerk_step is not None and self.qdd_prev is not None:
             h_hi = np.minimum(self.a_max, self.qdd_prev + self.jerk_step)
-            h_lo = np.maximum(-self.a_max, self.qdd_prev - self.jerk_step)
+            h_lo = np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step)
         else:
-            h_hi, h_lo = self.a_max, -self.a_max
-        hi = np.minimum(np.maximum(up[:n], h_lo), h_hi)
-        lo = np.maximum(np.minimum(-up[n:], h_hi), h_lo)
+            h_hi, h_lo = self.a_max, self._neg_a_max
+        hi = np.minimum(np.maximum(d[:n], h_lo), h_hi)
+        lo = np.maximum(np.minimum(np.negative(d[n:]), h_hi), h_lo)
         return lo, hi
 
     # ------------------------------------------------------------------ one tick
@@ -329,23 +379,23 @@ class Tracker:
         ff = stacked[5 * n:] if tau_ff is not None else 0.0
 
         qdd_d = qdd_ref - self.kp * (q - q_ref) - self.kd * (qd - qd_ref)  # Eq. 23 (posture task).
-        M, h = self._M, self._h
-        for a in self._arms:
-            s = self._slices[a.name]
-            M[s, s] = pin.crba(a.model, a.data, q[s])
-            h[s] = pin.nonLinearEffects(a.model, a.data, q[s], qd[s])
-        M[self._il] = M.T[self._il]  # CRBA fills the upper triangles only.
-
         lo, hi = self._combined_bounds(q, qd)
         if (lo > hi + 1e-9).any():
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 
         tau_max = self.tau_max
         if self.skip_unconstrained and ((qdd_d >= lo) & (qdd_d <= hi)).all():
-            tau = M @ qdd_d + h + ff
+            tau = self._inverse_dynamics(q, qd, qdd_d) + ff
             if tau_max is None or (np.abs(tau) <= tau_max).all():
                 self.qdd_prev = qdd_d
                 return TrackerOutput(qdd_d, tau, qdd_d, 0, "unconstrained")
+
+        M, h = self._M, self._h
+        for a in self._arms:
+            s = self._slices[a.name]
+            M[s, s] = pin.crba(a.model, a.data, q[s])
+            h[s] = pin.nonLinearEffects(a.model, a.data, q[s], qd[s])
+        M[self._il] = M.T[self._il]  # CRBA fills the upper triangles only.
 
         self._l[:n], self._u[:n] = lo, hi
         if tau_max is not None:
@@ -359,6 +409,14 @@ class Tracker:
         x = np.minimum(np.maximum(x, lo), hi)  # ADMM tolerance: never exceed the box by its residual.
         self.qdd_prev = x
         return TrackerOutput(x, M @ x + h + ff, qdd_d, iters, status)
+
+    def _inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """M(q) q̈ + h(q, q̇) of every arm (RNEA, one pass per arm instead of CRBA, the bias and a product)."""
+        tau = np.empty(self.n)
+        for a in self._arms:
+            s = self._slices[a.name]
+            tau[s] = pin.rnea(a.model, a.data, q[s], qd[s], qdd[s])
+        return tau
 
     def _solve(self, lin: np.ndarray) -> tuple[np.ndarray | None, str, int]:
         """Warm update + solve; returns (x, status, iterations)."""

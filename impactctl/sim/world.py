@@ -104,6 +104,7 @@ class SimWorld:
         self._constraints: dict[str, list[tuple[str, int]]] = {}  # object -> [(arm, constraint id)]
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
         self._points: tuple | None = None  # the last step's contact points, read once per step
+        self._pad_forces: dict[tuple[str, str], float] = {}  # the last step's pad forces, read once per step
         self.frozen: set[str] = set()  # objects made static (freeze)
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
         self._names: dict[int, str] = {}  # object body id -> name
@@ -167,7 +168,7 @@ class SimWorld:
                                                physicsClientId=self.client)
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
-        self._points = None
+        self._points, self._pad_forces = None, {}
 
     def freeze(self, name: str) -> None:
         """Make object ``name`` static where it is (mass 0, at rest): it still collides, but nothing moves it
@@ -179,7 +180,7 @@ class SimWorld:
         self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
         self.frozen.add(name)
         self.in_play.discard(name)
-        self._points = None
+        self._points, self._pad_forces = None, {}
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
@@ -222,7 +223,7 @@ class SimWorld:
         for link in (h.last_link, *h.pad_links):
             self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
                                           physicsClientId=self.client)
-        self._points = None
+        self._points, self._pad_forces = None, {}
         if enable and (arm, obj) in self._no_collide:
             self._no_collide.remove((arm, obj))
         elif not enable and (arm, obj) not in self._no_collide:
@@ -310,9 +311,12 @@ class SimWorld:
     def tool_normal_force(self, arm: str, obj: str) -> float:
         """Normal force [N] between the arm's hand/finger links and the object, summed over the contact
         points of the last step (what a pad's force sensor reads)."""
-        h = self.arms[arm]
-        pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
-        return float(sum(pt[9] for pt in pts if pt[3] in h.pad_links))
+        force = self._pad_forces.get((arm, obj))
+        if force is None:  # once per step: the squeeze loop and the grab monitor both read it
+            h = self.arms[arm]
+            pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
+            force = self._pad_forces[(arm, obj)] = float(sum(pt[9] for pt in pts if pt[3] in h.pad_links))
+        return force
 
     def largest_contact_force(self) -> tuple[float, str, str]:
         """(normal force [N] summed over the contact points of the pair of bodies that press hardest on
@@ -332,7 +336,7 @@ class SimWorld:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)
-        self._points = None
+        self._points, self._pad_forces = None, {}
 
     def close(self) -> None:
         if self.client >= 0:

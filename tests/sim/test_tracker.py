@@ -234,3 +234,25 @@ def test_braking_margin_at_the_plans_share_follows_a_plan_braking_near_a_limit(a
     print(f"braking leg near q_max: |e_q| {followed:.2e} rad (margin {ACCELERATION_SHARE}), {early:.2e} rad (0.5)")
     assert followed <= 1e-3  # measured 3.3e-4 rad: the lag after the plan's own stop (its acceleration step)
     assert early >= 5 * followed  # measured 4.7e-3 rad
+
+
+def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
+    """The calm-state shortcut of the bounds (state bounds inactive) returns exactly what the full position,
+    velocity, acceleration and jerk formulas give, on random states near and far from the limits."""
+    rng = np.random.default_rng(11)
+    fast, full = _tracker(arm), _tracker(arm)
+    centre, half, v_c = full._calm
+    full._calm = (centre, np.full_like(half, -1.0), v_c)  # never calm: always the full formulas
+    lim = arm.limits
+    calm = 0
+    for k in range(2000):
+        q = rng.uniform(lim.q_min, lim.q_max)
+        qd = rng.uniform(-1, 1, 7) * lim.v_max * rng.choice([0.3, 1.0])
+        prev = None if k % 7 == 0 else rng.uniform(-1, 1, 7) * lim.a_max
+        fast.reset(prev)
+        full.reset(prev)
+        lo, hi = fast._combined_bounds(q, qd)
+        lo_ref, hi_ref = full._combined_bounds(q, qd)
+        assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref)
+        calm += bool((np.abs(qd) <= v_c).all() and (np.abs(q - centre) <= half).all())
+    assert 100 < calm < 1900  # both paths are exercised

@@ -297,7 +297,7 @@ class _Run:
                 break
             for a in names:
                 world.read_arm_into(a, q, qd, sl[a])
-            if not math.isfinite(q.sum() + qd.sum()):
+            if not math.isfinite(q @ q + qd @ qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             self.view.set_state(q, qd)
             self._fire(t, q)

@@ -370,12 +370,13 @@ class Tracker:
                 raise TrackingError(f"tick {tick}: tau_ff has {ff_in.size} entries, expected {n}", tick=tick,
                                     constraint="input")
             stacked = np.concatenate((stacked, ff_in))
-        if not math.isfinite(stacked.sum()) and not np.isfinite(stacked).all():
+        if not math.isfinite(stacked @ stacked) and not np.isfinite(stacked).all():  # (a dot is the cheap test)
             i = int(np.flatnonzero(~np.isfinite(stacked))[0])
             what = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_ff")[i // n]
             raise TrackingError(f"tick {tick}: {what}[{i % n}] = {stacked[i]} is not finite", tick=tick,
                                 constraint="input", hint="the simulation state or the reference became NaN/inf")
-        q, qd, q_ref, qd_ref, qdd_ref = (stacked[k * n:(k + 1) * n] for k in range(5))
+        q, qd, q_ref, qd_ref, qdd_ref = stacked[:n], stacked[n:2 * n], stacked[2 * n:3 * n], stacked[3 * n:4 * n], \
+            stacked[4 * n:5 * n]
         ff = stacked[5 * n:] if tau_ff is not None else 0.0
 
         qdd_d = qdd_ref - self.kp * (q - q_ref) - self.kd * (qd - qd_ref)  # Eq. 23 (posture task).

@@ -105,6 +105,7 @@ class SimWorld:
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
         self._points: tuple | None = None  # the last step's contact points, read once per step
         self._pad_forces: dict[tuple[str, str], float] = {}  # the last step's pad forces, read once per step
+        self._tool_counts: dict[tuple[str, str], int] | None = None  # and its tool contacts (tool_contacts)
         self.frozen: set[str] = set()  # objects made static (freeze)
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
         self._names: dict[int, str] = {}  # object body id -> name
@@ -168,7 +169,7 @@ class SimWorld:
                                                physicsClientId=self.client)
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
-        self._points, self._pad_forces = None, {}
+        self._points, self._pad_forces, self._tool_counts = None, {}, None
 
     def freeze(self, name: str) -> None:
         """Make object ``name`` static where it is (mass 0, at rest): it still collides, but nothing moves it
@@ -180,7 +181,7 @@ class SimWorld:
         self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
         self.frozen.add(name)
         self.in_play.discard(name)
-        self._points, self._pad_forces = None, {}
+        self._points, self._pad_forces, self._tool_counts = None, {}, None
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
@@ -223,7 +224,7 @@ class SimWorld:
         for link in (h.last_link, *h.pad_links):
             self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
                                           physicsClientId=self.client)
-        self._points, self._pad_forces = None, {}
+        self._points, self._pad_forces, self._tool_counts = None, {}, None
         if enable and (arm, obj) in self._no_collide:
             self._no_collide.remove((arm, obj))
         elif not enable and (arm, obj) not in self._no_collide:
@@ -286,12 +287,20 @@ class SimWorld:
         return self._points
 
     def tool_contacts(self, arm: str, obj: str) -> int:
-        """Number of contact points between the arm's hand/finger links and the object (last step)."""
-        h, body = self.arms[arm], self.objects[obj]
-        pads = h.pad_links
-        return sum(1 for pt in self.contact_points()
-                   if (pt[1] == h.body and pt[2] == body and pt[3] in pads)
-                   or (pt[2] == h.body and pt[1] == body and pt[4] in pads))
+        """Number of contact points between the arm's hand/finger links and the object (last step); all
+        (arm, object) pairs are counted in one pass over :meth:`contact_points`, once per step."""
+        points = self.contact_points()
+        if self._tool_counts is None:
+            pads = {h.body: (name, h.pad_links) for name, h in self.arms.items()}
+            counts: dict[tuple[str, str], int] = {}
+            for pt in points:
+                for body, link, other in ((pt[1], pt[3], pt[2]), (pt[2], pt[4], pt[1])):
+                    mine = pads.get(body)
+                    name = self._names.get(other)
+                    if mine is not None and name is not None and link in mine[1]:
+                        counts[(mine[0], name)] = counts.get((mine[0], name), 0) + 1
+            self._tool_counts = counts
+        return self._tool_counts.get((arm, obj), 0)
 
     def fastest_object(self) -> tuple[float, str]:
         """(speed [m/s], name) of the fastest object in play; (0, "") without one."""
@@ -336,7 +345,7 @@ class SimWorld:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)
-        self._points, self._pad_forces = None, {}
+        self._points, self._pad_forces, self._tool_counts = None, {}, None
 
     def close(self) -> None:
         if self.client >= 0:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import pinocchio as pin
 
 from impactctl.plan_types import TimedEvent
 from impactctl.sim.settling import FrozenObject
@@ -171,7 +172,10 @@ class WorldView:
             s = self.slices[name]
             q, qd = self._q[s].copy(), self._qd[s].copy()
             A = self.cell.arms[name]
-            view = ArmView(q, qd, A.fk(q).translation.copy(), (A.jacobian(q) @ qd)[:3],
+            # one kinematics pass: the frame Jacobian's forward kinematics leaves the tool pose in oMf, the
+            # very pose Arm.fk computes (q is the simulated state, already checked finite by the runner)
+            J = pin.computeFrameJacobian(A.model, A.data, q, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            view = ArmView(q, qd, A.data.oMf[A.tool_frame_id].translation.copy(), (J @ qd)[:3],
                            None if self._q_ref is None else self._q_ref[s].copy())
             self._arms[name] = view
         return view

@@ -277,12 +277,14 @@ class SimWorld:
                     pts.extend(pt for pt in p.getContactPoints(bodyA=body, physicsClientId=c) if pt[2] not in done)
                     done.add(body)
             if idle:
+                waiting = {self.objects[n] for n in self.objects if n not in self.in_play and n not in self.frozen}
                 playing = {h.body for h in self.arms.values()} | {self.objects[n] for n in self.in_play}
                 for pt in pts:
-                    for mine, other in ((pt[1], pt[2]), (pt[2], pt[1])):
-                        name = self._names.get(other)
-                        if mine in playing and name is not None and name not in self.in_play:
-                            self.put_in_play(name)
+                    a, b = pt[1], pt[2]
+                    if a in waiting and b in playing:
+                        self.put_in_play(self._names[a])
+                    elif b in waiting and a in playing:
+                        self.put_in_play(self._names[b])
             self._points = tuple(pts)
         return self._points
 

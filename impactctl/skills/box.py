@@ -11,21 +11,27 @@ The pads' friction is the simulated world's (:data:`impactctl.sim.world.PAD_FRIC
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
-from impactctl.planning.braking import BRAKE_FRACTION, braking_stop
+from impactctl.planning.braking import braking_stop
+from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
+from impactctl.robot.collision import CollisionChecker, fixture_geometries
+from impactctl.scene import ground_height
 from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
-from impactctl.skills.boxing import BoxingPrediction, arm_inertia, boxing_impulse
+from impactctl.skills.box_impact import contact_inertia, pad_face, solve_impact
+from impactctl.skills.boxing import CONTACT_S, BoxingPrediction, boxing_impulse
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, tool_orientations, transform
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import BoxStep
+from impactctl.spatial import GRAVITY
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -47,9 +53,13 @@ def pad_friction(spec: ObjectSpec) -> float:
 
 
 def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_position: ArrayLike,
-            tool_speed_limit: float | None, inertia: np.ndarray | None = None) -> BoxingPrediction:
+            tool_speed_limit: float | None, inertia: np.ndarray | None = None,
+            ratio: float | None = None) -> BoxingPrediction:
     """The boxing prediction for a step, an object spec (task file) and the parcel's current pose; with the
-    arm's operational-space inertia at the impact configuration when known (eqs. 16-20, module doc)."""
+    arm's operational-space inertia at the impact configuration when known (eqs. 16-20, module doc); the
+    impact height ratio ``ratio`` (default: the step's, else the first of ``HEIGHT_RATIOS``)."""
+    if ratio is None:
+        ratio = HEIGHT_RATIOS[0] if step.impact_height_ratio is None else step.impact_height_ratio
     if step.push_direction is not None:
         push = np.array([*step.push_direction, 0.0])
     else:
@@ -60,7 +70,7 @@ def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_posit
                                   condition="input")
     return boxing_impulse(np.asarray(spec.size, float), T_world_box, spec.mass,
                           np.asarray(spec.principal_inertia(), float), spec.friction, spec.restitution, push,
-                          step.impact_height_ratio, step.energy_margin, step.tilt,
+                          ratio, step.energy_margin, step.tilt,
                           tool_speed_limit=tool_speed_limit, pad_friction=pad_friction(spec), arm_inertia=inertia)
 
 
@@ -69,6 +79,115 @@ def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndar
     a pad turning while it approaches sweeps over the face before the impact); (None, why) if none."""
     sol = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
     return (sol.qd, "") if sol.achievable else (None, sol.message)
+
+
+#: Impact heights tried, as fractions of the parcel's height, when the step leaves impact_height_ratio out.
+HEIGHT_RATIOS = (0.75, 0.85, 0.65, 0.9, 0.55)
+#: Directions of approach tried, as fractions of the sticking direction's elevation atan(x_M / l) (0: the
+#: pad moves along the push only, 1: along v_M+, the pad moving with the face).
+APPROACH_FRACTIONS = (1.0,)
+#: The pad's top stays this far below the parcel's top edge [m].
+TOP_CLEARANCE_M = 0.003
+#: The pre-impact configuration checked clear of the parcel: the pad this far back along its path [m].
+APPROACH_BACKOFF_M = 0.02
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One impact state: joint state, the tool point's target [m], the impulse's point of application on
+    the pad's lowest edge [m], the tool velocity [m/s] and the impulse on the parcel [N s] (world), the
+    ratio |v_tool| / |v_M+| and whether the pad sticks."""
+
+    state: JointState
+    tool_point: np.ndarray
+    contact: np.ndarray
+    tool_velocity: np.ndarray
+    impulse: np.ndarray
+    speed_factor: float
+    sticking: bool
+
+
+def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
+    """Eq. 14 (unilateral) for the impulse J: the table's impulse at O, R = m v_G+ − J, must not pull down
+    more than the weight's impulse over the contact holds (R_z >= −m g Δt_c)."""
+    u, e = pred.push_direction, pred.axis
+    rG = -pred.d1 * np.cos(pred.alpha1) * u + pred.d1 * np.sin(pred.alpha1) * np.array([0.0, 0.0, 1.0])
+    R = mass * pred.omega_plus * np.cross(e, rG) - J
+    return bool(R[2] < -mass * GRAVITY * CONTACT_S)
+
+
+def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
+                   reasons: list[str]) -> list[Candidate]:
+    """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
+    needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`); the reason of
+    each rejection is appended to ``reasons``."""
+    M, u, e = pred.impact_point, pred.push_direction, pred.axis
+    z = np.array([0.0, 0.0, 1.0])
+    r = np.cross(e, M - pred.pivot)
+    r -= (r @ e) * e
+    top = float(pred.pivot[2] + pred.height)
+    pad = pad_face(arm)
+    mu = pad_friction(spec)
+    q_now = ctx.world.robots[arm.name].q
+    fixtures = ctx.checker() if ctx.checker is not None else None
+    with_parcel = _parcel_checker(arm, ctx)
+    a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max
+    beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
+    out: list[Candidate] = []
+    for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
+        offset, pad_height = pad.edge(R)
+        if M[2] + pad_height > top - TOP_CLEARANCE_M:
+            reasons.append(f"the pad ({1e3 * pad_height:.1f} mm high) does not fit on the face above the impact "
+                           f"height {pred.impact_height:.3f} m")
+            continue
+        target = M - offset
+        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=3, q_seed=q_now):
+            if fixtures is not None and not fixtures.is_valid(q):
+                reasons.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
+                continue
+            mobility = np.linalg.inv(contact_inertia(arm, q, offset))
+            best: tuple[float, Candidate] | None = None
+            for frac in APPROACH_FRACTIONS:
+                beta = frac * beta_stick
+                d = np.cos(beta) * u + np.sin(beta) * z
+                sol = solve_impact(mobility, r, pred.inertia_pivot, d, u, mu)
+                if sol is None or not sol.sticking:
+                    reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad "
+                                   f"would slide on the face (its impulse leaves the cone of μ_pad = {mu:.2f})")
+                    continue
+                scale = pred.omega_plus / sol.omega
+                v, J = scale * d, scale * sol.impulse
+                if _pivot_lifts(pred, spec.mass, J):
+                    reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot "
+                                   "off the table (eq. 14)")
+                    continue
+                qd, why = tool_point_velocity(arm, q, v)
+                if qd is None:
+                    reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
+                    continue
+                state = JointState(q, qd)
+                if not arm.within_limits(braking_stop(state, a_brake)):
+                    reasons.append("braking to rest after the impact would leave the joint limits")
+                    continue
+                if with_parcel is not None and not with_parcel.is_valid(q - qd * APPROACH_BACKOFF_M
+                                                                        / float(np.linalg.norm(v))):
+                    reasons.append("the arm reaches into the parcel just before the impact")
+                    continue
+                use = float(np.max(np.abs(qd) / arm.limits.v_max))
+                cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
+                    pred.impact_velocity)), sol.sticking)
+                if best is None or use < best[0]:
+                    best = (use, cand)
+            if best is not None:
+                out.append(best[1])
+    return out
+
+
+def _parcel_checker(arm: Arm, ctx: SkillContext) -> CollisionChecker:
+    """The planner's validity checker with every object an obstacle (the boxed parcel included)."""
+    task = ctx.task
+    return planning_checker(ctx.cell, (arm.name,), ctx.world, {n: o.size for n, o in task.objects.items()},
+                            fixture_geometries(task.fixtures), ground_height(task.fixtures), PLANNING_MARGIN, ())
 
 
 class BoxSkill(Skill[BoxStep]):
@@ -96,15 +215,20 @@ class BoxSkill(Skill[BoxStep]):
         if step.safe_q is not None and len(step.safe_q) != 7:
             issues.append(StepIssue("safe_q", f"safe_q has {len(step.safe_q)} values, the arm has 7 joints"))
         T = transform(rpy_to_matrix(spec.pose.rpy), spec.pose.position)
+        ratios = HEIGHT_RATIOS if step.impact_height_ratio is None else (step.impact_height_ratio,)
         try:
-            pred = predict(step, spec, T, base, vmax)
+            preds = [predict(step, spec, T, base, vmax, ratio=r) for r in ratios]
         except InfeasibleSkill as err:
             return issues + [StepIssue(_FIELD.get(err.condition or "", ""), str(err))]
+        pred = next((p for p in preds if p.feasible), preds[0])
         for c in pred.violations():
             issues.append(StepIssue(_FIELD.get(c.name, ""), f"{c.name}: {c.message}"))
         return issues
 
     def plan(self, step: BoxStep, ctx: SkillContext) -> SkillPlan:
+        """Impact height (when not given), pad orientation, IK solution and direction of approach chosen so
+        that the arm gives the pad the speed the impulse needs (:mod:`impactctl.skills.box_impact`); the
+        first ratio of ``HEIGHT_RATIOS`` with a candidate wins."""
         arm = ctx.cell.arms[step.robot]
         obj = ctx.world.objects[step.object]
         if obj.held_by or not obj.resting:
@@ -112,66 +236,53 @@ class BoxSkill(Skill[BoxStep]):
                                   condition="resting", hint="box a parcel lying on the table")
         spec = ctx.task.objects[step.object]
         T_box = obj.pose.as_matrix()
-        pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max)
-        pred.raise_if_infeasible()
+        ratios = HEIGHT_RATIOS if step.impact_height_ratio is None else (step.impact_height_ratio,)
+        reasons: list[str] = []
+        pred: BoxingPrediction | None = None
+        cands: list[Candidate] = []
+        for ratio in ratios:
+            pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max, ratio=ratio)
+            if pred.violations():
+                reasons.append(pred.violations()[0].message)
+                continue
+            cands = box_candidates(arm, pred, spec, ctx, reasons)
+            if cands:
+                break
+        assert pred is not None
+        if not cands:
+            pred.raise_if_infeasible()
+            field = "impact_height_ratio" if step.impact_height_ratio is not None else "object"
+            raise UnreachableTarget(f"arm {step.robot} cannot tilt {step.object} with one impulse at any impact "
+                                    f"height ({', '.join(f'{r:g}' for r in ratios)} of its height), pad orientation "
+                                    f"and direction of approach: {reasons[-1] if reasons else 'no IK solution'}",
+                                    closest=pred.impact_point.tolist(),
+                                    hint=f"({field}) move the parcel farther from the arm's base, lower "
+                                         "energy_margin or change push_direction")
         M, u = pred.impact_point, pred.push_direction
         q_now = ctx.world.robots[step.robot].q
-        n_max = ctx.task.planner.ik_solutions
-        sols = []
-        for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
-            sols += arm.ik(matrix_to_se3(transform(R, M)), ctx.rng, n_solutions=3, q_seed=q_now)
-        if not sols:
-            raise UnreachableTarget(f"arm {step.robot} cannot place its tool at M = {np.round(M, 3).tolist()} "
-                                    f"pushing along {np.round(u, 3).tolist()}", closest=M.tolist(),
-                                    hint="move the parcel into the arm's reach or change push_direction")
-        a_brake = BRAKE_FRACTION * arm.limits.a_max
-        cands: list[tuple[JointState, BoxingPrediction]] = []
-        reasons: list[str] = []
-        for q in sols:  # every candidate with its own arm inertia, tool velocity k v_M+ and separation
-            p_q = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max,
-                          arm_inertia(arm.jacobian(q), arm.mass_matrix(q)))
-            bad = p_q.violations()
-            if bad:
-                reasons.append(bad[0].message)
-                continue
-            qd, why = tool_point_velocity(arm, q, p_q.tool_velocity)
-            if qd is None:
-                reasons.append(why)
-                continue
-            state = JointState(q, qd)
-            if not arm.within_limits(braking_stop(state, a_brake)):
-                reasons.append("braking to rest after the impact would leave the joint limits")
-                continue
-            cands.append((state, p_q))
-        if not cands:
-            raise UnreachableTarget(f"arm {step.robot} cannot hit {step.object} at M = {np.round(M, 3).tolist()} "
-                                    f"moving with it at {np.round(pred.tool_velocity, 3).tolist()} m/s "
-                                    f"(|v| = {np.linalg.norm(pred.tool_velocity):.3f} m/s, the pad sticking to the "
-                                    f"face): {reasons[-1]}", closest=M.tolist(),
-                                    hint="move the parcel farther from the arm's base, lower energy_margin or "
-                                         "change push_direction")
-        cands.sort(key=lambda c: float(np.linalg.norm(c[0].q - q_now)))
-        cands = cands[:n_max]
-        per = tuple({"impact_velocity": p_q.tool_velocity.tolist(), "speed_factor": p_q.speed_factor,
-                     "data": {"impact_velocity": p_q.tool_velocity, "tool_impulse": p_q.tool_impulse}}
-                    for _, p_q in cands)
-        via = ViaPoint((step.robot,), tuple(c for c, _ in cands), event="impact", label="impact",
-                       tool_twists=tuple((arm.twist(c.q, c.qd),) for c, _ in cands),
-                       tool_positions=tuple((M,) for _ in cands), candidate_predictions=per,
-                       event_data=ImpactData(impact_point=M, tool_velocity=cands[0][1].tool_velocity))
+        cands.sort(key=lambda c: float(np.linalg.norm(c.state.q - q_now)))
+        cands = cands[:ctx.task.planner.ik_solutions]
+        per = tuple({"impact_velocity": c.tool_velocity.tolist(), "speed_factor": c.speed_factor,
+                     "impact_pad_point": c.contact.tolist(),
+                     "data": {"impact_velocity": c.tool_velocity, "tool_impulse": c.impulse}} for c in cands)
+        first = cands[0]
+        via = ViaPoint((step.robot,), tuple(c.state for c in cands), event="impact", label="impact",
+                       tool_twists=tuple((arm.twist(c.state.q, c.state.qd),) for c in cands),
+                       tool_positions=tuple((c.tool_point,) for c in cands), candidate_predictions=per,
+                       event_data=ImpactData(impact_point=M, tool_velocity=first.tool_velocity))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")
         if not arm.within_limits(safe):
             raise InfeasibleSkill(f"safe_q = {list(safe)} is outside the joint limits", condition="safe_q")
         Ta = pred.pose_after
-        first = cands[0][1]
         prediction = {"desired_tilt_rad": pred.tilt, "impact_point": M.tolist(),
+                      "impact_height_ratio": ratio,
                       "impact_velocity": first.tool_velocity.tolist(), "speed_factor": first.speed_factor,
                       "contact_point_velocity": pred.impact_velocity.tolist(), "omega_plus": pred.omega_plus,
                       "predicted_post_impact_angular_velocity_rad_s": pred.omega_plus,
                       "energy_margin": pred.energy_margin, "psi_rad": pred.psi, "predicted_pose_after": Ta.tolist()}
         data = {"object": step.object, "impact_point": M, "push_direction": u, "pivot": pred.pivot, "axis": pred.axis,
                 "omega_plus": pred.omega_plus, "impact_velocity": first.tool_velocity,
-                "tool_impulse": first.tool_impulse, "conditions": {c.name: c.ok for c in pred.conditions},
+                "tool_impulse": first.impulse, "conditions": {c.name: c.ok for c in pred.conditions},
                 "rotation": box_outcome.FreeRotation.of(pred, spec.mass)}
         after = ObjectState(step.object, Pose(Ta[:3, 3], Ta[:3, :3]), resting=True)
         return SkillPlan((via,), {step.robot: JointState(safe)}, prediction, {step.object: after}, data)

@@ -91,7 +91,7 @@ class BoxingPrediction:
         axis: ê = ẑ × û, the pivot edge direction (positive rotation tips the parcel away from the arm).
         pivot: A point of the pivot edge O (in line with the CoM) [m].
         impact_point: M [m].
-        impact_height: l [m]; depth: x_M [m]; psi: ψ [rad] (tan ψ = l / x_M).
+        impact_height: l [m]; depth: x_M [m]; height: h [m]; psi: ψ [rad] (tan ψ = l / x_M).
         d1, alpha1: Pivot-CoM distance [m] and its elevation [rad]; d2: next pivot-CoM distance [m].
         inertia_pivot: I_O [kg m^2].
         energy_min: m g d1 (1 - sin α1) [J]; energy: (1 + margin) energy_min [J].
@@ -113,6 +113,7 @@ class BoxingPrediction:
     impact_point: np.ndarray
     impact_height: float
     depth: float
+    height: float
     psi: float
     d1: float
     alpha1: float
@@ -172,7 +173,8 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
                    com_offset: ArrayLike = (0.0, 0.0, 0.0), tool_speed_limit: float | None = None,
                    impact_duration: float = IMPACT_DURATION_S,
                    min_impact_height: float = MIN_IMPACT_HEIGHT_M, g: float = GRAVITY,
-                   pad_friction: float = 1.0, arm_inertia: ArrayLike | None = None) -> BoxingPrediction:
+                   pad_friction: float = 1.0, arm_inertia: ArrayLike | None = None,
+                   sticking_conditions: bool = False) -> BoxingPrediction:
     """Impact point, post-impact velocity and feasibility of tilting a resting box (eqs. 13-22).
 
     Args:
@@ -190,6 +192,10 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
         pad_friction: μ_pad, the pad-parcel friction coefficient (eq. 20).
         arm_inertia: Λ, the arm's 3x3 translational operational-space inertia at the tool point [kg]
             (:func:`arm_inertia`), or None for a heavy isotropic arm (before inverse kinematics).
+        sticking_conditions: Also judge the sticking approach along v_M+ (eq. 20, the pivot lifting) without
+            an arm inertia; with one they are always judged. The skill chooses its direction of approach
+            per impact configuration (:mod:`impactctl.skills.box_impact`), so these two conditions belong to
+            that choice, not to the parcel.
 
     Returns:
         The prediction with every condition evaluated (call ``raise_if_infeasible``).
@@ -291,17 +297,22 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     pose_after = transform(R_after @ R, O + R_after @ (c - O))
 
     v_norm = float(np.linalg.norm(v_tool))
+    lift_hold = mass * g * CONTACT_S
+    sticking = None if arm_inertia is None and not sticking_conditions else True
     conds = [
         Condition("tilt", abs(tilt - np.pi / 2) <= TILT_TOL,
                   f"tilt = {tilt:.4f} rad, but one impulse tips the parcel by one quarter turn (π/2)"),
-        Condition("eq. 14 (unilateral)", J_n > 0 and g_u > 0 and R_z >= -mass * g * CONTACT_S,
-                  f"the CoM must lie on the arm's side of the pivot (horizontal distance {g_u:.4f} m), the pad must "
-                  f"push (J_n = {J_n:.4g} N s) and the table must push up at the pivot (R_z = {R_z:.4g} N s < "
-                  f"-m g Δt = {-mass * g * CONTACT_S:.4g} N s: the pad's friction lifts the parcel off its pivot)"),
-        Condition("eq. 20", pad_need <= pad_friction,
-                  f"the pad slides on the face: the impulse needs |J_t|/J_n = {pad_need:.3f} > μ_pad = "
-                  f"{pad_friction:.3f} (ψ = {psi:.2f} rad: impact height l = {l:.3f} m, depth x_M = {x_M:.3f} m; "
-                  f"x_M/l must stay below μ_pad)"),
+        Condition("eq. 14 (unilateral)", g_u > 0 and (sticking is None or (J_n > 0 and R_z >= -lift_hold)),
+                  f"the CoM must lie on the arm's side of the pivot (horizontal distance {g_u:.4f} m)"
+                  + ("" if sticking is None else
+                     f", the pad must push (J_n = {J_n:.4g} N s) and the table must push up at the pivot "
+                     f"(R_z = {R_z:.4g} N s < -m g Δt = {-lift_hold:.4g} N s: the pad's friction lifts the "
+                     "parcel off its pivot)")),
+        *([] if sticking is None else [Condition(
+            "eq. 20", pad_need <= pad_friction,
+            f"the pad slides on the face: the impulse needs |J_t|/J_n = {pad_need:.3f} > μ_pad = "
+            f"{pad_friction:.3f} (ψ = {psi:.2f} rad: impact height l = {l:.3f} m, depth x_M = {x_M:.3f} m; "
+            f"x_M/l must stay below μ_pad)")]),
         Condition("eq. 19 (thickness)", l >= min_impact_height,
                   f"the parcel is too thin: impact height l = {l:.4f} m < {min_impact_height} m"),
         Condition("eq. 19 (torque)", l * F_mean > mass * g * g_u,
@@ -316,7 +327,8 @@ def boxing_impulse(size: ArrayLike, T_world_box: ArrayLike, mass: float, inertia
     if tool_speed_limit is not None:
         conds.append(Condition("tool speed", v_norm <= tool_speed_limit,
                                f"|v_tool| = {v_norm:.3f} m/s exceeds the tool speed limit {tool_speed_limit} m/s"))
-    return BoxingPrediction(push_direction=u, axis=e, pivot=O, impact_point=M, impact_height=l, depth=x_M, psi=psi,
+    return BoxingPrediction(push_direction=u, axis=e, pivot=O, impact_point=M, impact_height=l, depth=x_M, height=h,
+                            psi=psi,
                             d1=d1, alpha1=alpha1, d2=d2, inertia_pivot=I_O, energy_min=E_min, energy=E,
                             energy_margin=float(energy_margin), omega_plus=w, impact_velocity=v_M,
                             tool_velocity=v_tool, speed_factor=k, tool_impulse=J, normal_impulse=J_n,

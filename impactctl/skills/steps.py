@@ -132,7 +132,7 @@ class BoxStep(StepModel):
     object: str
     tilt: float = Field(math.pi / 2, gt=0, le=math.pi)  # [rad] desired rotation about the pivot edge
     push_direction: tuple[float, float] | None = None  # world xy push direction; default: away from the arm's base
-    impact_height_ratio: float = Field(0.75, gt=0, lt=1)  # impact height l as a fraction of the face height
+    impact_height_ratio: float | None = Field(None, gt=0, lt=1)  # l / face height; default: the skill chooses
     energy_margin: float = Field(0.15, ge=0, le=2)  # relative extra kinetic energy over eq. 17's minimum
     safe_q: list[float] | None = None
 

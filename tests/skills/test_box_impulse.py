@@ -86,11 +86,16 @@ def test_deeper_than_high_tilts_as_one_impulse(tmp_path):
     assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= OMEGA_TOLERANCE
 
 
-def test_refused_past_the_rederived_eq20(tmp_path, capsys):
-    """The same parcel, less rough (μ_pad = 1.5 x 0.6 = 0.9 < x_M/l = 1.08): exit 2 before any simulation,
-    naming eq. 20 and the numbers."""
+def test_heavy_arm_eq20_is_over_strict_with_the_arms_inertia(tmp_path):
+    """The same parcel, less rough (μ_pad = 1.5 x 0.6 = 0.9 < x_M/l = 1.08 at the stated impact height, which
+    the heavy-arm eq. 20 refused): with the arm's inertia at the pad's edge the sticking impulse lies in the
+    cone (J = Λ (v_tool − v_M+) is not along r), and in simulation it tilts as one impulse."""
     path = tmp_path / "box.yaml"
-    path.write_text(TASK.format(x=0.13, h=0.16, m=0.5, mu=0.6, z=0.08))
-    assert main(["validate", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert "eq. 20" in err and "μ_pad = 0.900" in err and "x_M = 0.130" in err
+    text = TASK.format(x=0.13, h=0.16, m=0.5, mu=0.6, z=0.08)
+    path.write_text(text.replace("push_direction: [1.0, 0.0]", "push_direction: [1.0, 0.0], impact_height_ratio: 0.75"))
+    report = tmp_path / "r.json"
+    assert main(["run", str(path), "--report", str(report), "--seed", "0"]) == 0
+    o = json.loads(report.read_text())["steps"][0]["outcome"]
+    assert o["tilted"] and o["contact_duration_s"] <= 0.002 + 1e-9
+    want = o["predicted_post_impact_angular_velocity_rad_s"]
+    assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= 0.05  # measured +3.7 %

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.errors import UnreachableTarget
 from impactctl.planning.braking import BRAKE_FRACTION, braking_stop
 from impactctl.robot import load_robot
 from impactctl.sequencer import initial_world
 from impactctl.skills.base import SkillContext
 from impactctl.skills.box import BoxSkill
-from impactctl.skills.boxing import arm_inertia
+from impactctl.skills.box_impact import contact_inertia, pad_face
 from impactctl.taskfile import parse_taskfile
 
 TASK = """
@@ -61,16 +61,20 @@ def test_via_point_hits_M_with_the_impact_velocity(cell, planned):
     arm = cell.arms["right"]
     J = plan.data["tool_impulse"]
     assert len(via.candidate_predictions) == len(via.candidates)
+    pad = pad_face(arm)
     for c, extra in zip(via.candidates, via.candidate_predictions, strict=True):
         T = arm.fk(c.q)
-        np.testing.assert_allclose(T.translation, M, atol=1e-6)
+        # the pad's lowest edge (where the impulse acts on a face turning about its bottom pivot) is at M
+        offset, _ = pad.edge(T.rotation)
+        np.testing.assert_allclose(T.translation + offset, M, atol=1e-6)
+        assert offset[2] < -5e-3  # the tool point sits above M by half the pad
         np.testing.assert_allclose(T.rotation[:, 2], [0.0, 1.0, 0.0], atol=1e-6)  # tool z = push direction
-        # each candidate arrives at its own v_tool = v_M+ + Λ(q)⁻¹ J: after the plastic impact arm and face
-        # share v_M+ (the arm's momentum), so the tool is faster than v_M+ by the speed factor
+        # each candidate arrives at its own v_tool along v_M+, fast enough that after the plastic sticking
+        # impact (the arm's inertia at the pad's edge) pad and face share v_M+
         v = np.array(extra["impact_velocity"])
         np.testing.assert_allclose(arm.twist(c.q, c.qd)[:3], v, atol=1e-6)
-        Lam = arm_inertia(arm.jacobian(c.q), arm.mass_matrix(c.q))
-        np.testing.assert_allclose(Lam @ (v - v_M), extra["data"]["tool_impulse"], atol=1e-9)
+        Lam = contact_inertia(arm, c.q, offset)
+        np.testing.assert_allclose(Lam @ (v - v_M), extra["data"]["tool_impulse"], atol=1e-6)
         assert extra["speed_factor"] > 1.0
         assert np.all(np.abs(c.qd) <= arm.limits.v_max)
         assert arm.within_limits(c.q)
@@ -95,38 +99,37 @@ def test_prediction_retreat_and_object_after(cell, planned):
 
 def test_check_reports_conditions_on_fields():
     assert BoxSkill().check(make().steps[0], make()) == []
-    flat = unchecked((0.2, 0.15, 0.1), 0.6)  # x_M / l = 2 > μ_pad = 1.5 x 0.6
-    issues = BoxSkill().check(flat.steps[0], flat)
-    assert issues and issues[0].field == "impact_height_ratio" and issues[0].message.startswith("eq. 20")
+    thin = unchecked((0.2, 0.15, 0.02), 0.6)  # l <= 1.8 cm at every height tried: the pad would hit the table
+    issues = BoxSkill().check(thin.steps[0], thin)
+    assert issues and issues[0].field == "impact_height_ratio" and "eq. 19 (thickness)" in issues[0].message
     half = make(tilt=3.14159)
     issues = BoxSkill().check(half.steps[0], half)
     assert [i.field for i in issues][:1] == ["tilt"]
 
 
-def test_deeper_than_high_is_no_longer_refused():
-    """x_M = 0.16 m > l = 0.15 m: the paper's eq. 20 refuses it; the pads' friction (1.5 x 0.8, as in the
-    simulated world) keeps the sticking impulse inside its cone (docs/skills_contact.md)."""
-    deep = unchecked((0.2, 0.16, 0.2), 0.8)
-    assert BoxSkill().check(deep.steps[0], deep) == []
-    assert BoxSkill().check(unchecked((0.2, 0.16, 0.2), 0.6).steps[0], unchecked((0.2, 0.16, 0.2), 0.6))
+def test_friction_cone_is_judged_per_impact_configuration_not_at_validate_time():
+    """Eq. 20 (the pad's friction cone) depends on the arm's inertia at the impact configuration, so
+    validate no longer refuses on it; plan does, per candidate, naming the condition."""
+    flat = unchecked((0.2, 0.15, 0.1), 0.6)  # x_M / l = 2 > μ_pad = 1.5 x 0.6
+    assert BoxSkill().check(flat.steps[0], flat) == []
 
 
-@pytest.mark.parametrize("size,mu,condition", [((0.2, 0.15, 0.1), 0.6, "eq. 20"),
-                                               ((0.2, 0.16, 0.2), 0.6, "eq. 20")])
-def test_plan_refuses_infeasible_parcels(cell, size, mu, condition):
+@pytest.mark.parametrize("size,mu", [((0.2, 0.15, 0.1), 0.6), ((0.2, 0.16, 0.2), 0.4)])
+def test_plan_refuses_infeasible_parcels(cell, size, mu):
     task = unchecked(size, mu)
     ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
-    with pytest.raises(InfeasibleSkill) as err:
+    with pytest.raises(UnreachableTarget) as err:
         BoxSkill().plan(task.steps[0], ctx)
-    assert err.value.condition == condition
+    # the sticking approach needs more than the arm's joint velocities at every impact height tried
+    assert "with one impulse at any impact height" in str(err.value) and "m/s" in str(err.value)
 
 
 def test_validation_runs_the_check():
     from impactctl.errors import TaskFileError
 
     with pytest.raises(TaskFileError) as err:
-        make(size=(0.2, 0.15, 0.1))
-    assert "steps[0].impact_height_ratio" in str(err.value) and "eq. 20" in str(err.value)
+        parse_taskfile(TASK.format(size=[0.2, 0.15, 0.02], mu=0.6, z=0.01, extra=", impact_height_ratio: 0.5"))
+    assert "steps[0].impact_height_ratio" in str(err.value) and "eq. 19 (thickness)" in str(err.value)
 
 
 def test_push_direction_override(cell):
@@ -152,4 +155,4 @@ steps:
     ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
     with pytest.raises(UnreachableTarget) as err:
         BoxSkill().plan(task.steps[0], ctx)
-    assert "moving with it" in str(err.value) and "farther from the arm's base" in (err.value.hint or "")
+    assert "with one impulse" in str(err.value) and "farther from the arm's base" in (err.value.hint or "")

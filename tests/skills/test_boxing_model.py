@@ -18,6 +18,7 @@ def uniform_inertia(m, s):
 def box(size=(0.2, 0.1, 0.2), mass=0.5, mu=0.6, e=0.1, push=(0.0, 1.0), rpy=(0.0, 0.0, 0.0), xy=(0.0, 0.0), **kw):
     s = np.array(size)
     T = transform(rpy_to_matrix(rpy), [xy[0], xy[1], 0.5 * s[2]])
+    kw.setdefault("sticking_conditions", True)  # the approach along v_M+ (eq. 20, the pivot lifting) judged
     return boxing_impulse(s, T, mass, uniform_inertia(mass, s), mu, e, push, **kw)
 
 

@@ -1,12 +1,16 @@
 """The ``box`` skill (paper sec. VI): tilt a resting parcel onto its next face with one impulse.
 
-The physics (impact point M, post-impact angular velocity ω+, the contact point's velocity v_M+, the pad's
-impulse and the feasibility conditions of eqs. 14, 19-22) is :func:`impactctl.skills.boxing.boxing_impulse`.
-This module turns it into a via-point: the tool point at M, the tool z-axis along the push direction (the
-near face's inward normal), one candidate per IK solution, each arriving at its own v_tool = v_M+ + Λ⁻¹ J
-(Λ: the arm's operational-space inertia there), so that after the plastic, sticking impact pad and face
-share v_M+; the sequencer then brakes the arm to rest (the pad leaves the face within one physics step).
-The pads' friction is the simulated world's (:data:`impactctl.sim.world.PAD_FRICTION` × μ): one world.
+The physics (impact point M, post-impact angular velocity ω+, the contact point's velocity v_M+ and the
+feasibility conditions of eqs. 14, 19-22) is :func:`impactctl.skills.boxing.boxing_impulse`; the impact
+with the real pad and arm is :mod:`impactctl.skills.box_impact`. This module turns them into a via-point:
+the pad's lowest edge at M (where the impulse acts on a face turning about its bottom pivot), the tool
+z-axis along the push direction, one candidate per (pad orientation, IK solution) clear of the fixtures and
+of the parcel just before the impact, each arriving along v_M+ fast enough (its own arm inertia Λ_C at the
+pad's edge) that after the plastic, sticking impact pad and face share v_M+; the sticking impulse must lie
+in the pad's friction cone (eq. 20) and leave the pivot on the table (eq. 14), per candidate. When the step
+leaves ``impact_height_ratio`` out, the heights of ``HEIGHT_RATIOS`` are tried in turn. The sequencer then
+brakes the arm to rest (the pad leaves the face within one or two physics steps). The pads' friction is the
+simulated world's (:data:`impactctl.sim.world.PAD_FRICTION` × μ): one world.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
-from impactctl.planning.braking import braking_stop
+from impactctl.planning.braking import braking_stop, braking_trajectory
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot.collision import CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
@@ -86,17 +90,24 @@ HEIGHT_RATIOS = (0.75, 0.85, 0.65, 0.9, 0.55)
 #: Directions of approach tried, as fractions of the sticking direction's elevation atan(x_M / l) (0: the
 #: pad moves along the push only, 1: along v_M+, the pad moving with the face).
 APPROACH_FRACTIONS = (1.0,)
+
+#: IK solutions asked for per pad orientation (the arm's inertia and speed differ between them).
+IK_PER_ORIENTATION = 3
 #: The pad's top stays this far below the parcel's top edge [m].
 TOP_CLEARANCE_M = 0.003
-#: The pre-impact configuration checked clear of the parcel: the pad this far back along its path [m].
+#: The run-up into the impact is checked clear of the parcel from this far before the impact on [m].
 APPROACH_BACKOFF_M = 0.02
+#: Configurations checked along the run-up.
+RUN_UP_SAMPLES = 8
 
 
 @dataclass(frozen=True)
 class Candidate:
     """One impact state: joint state, the tool point's target [m], the impulse's point of application on
     the pad's lowest edge [m], the tool velocity [m/s] and the impulse on the parcel [N s] (world), the
-    ratio |v_tool| / |v_M+| and whether the pad sticks."""
+    ratio |v_tool| / |v_M+|, whether the pad sticks and why the straight run-up into it is blocked ("" when
+    clear, :func:`_run_up_blocked`): the first impact height with a clear candidate is taken, with only its
+    clear candidates; else the first with any candidate, with all of them."""
 
     state: JointState
     tool_point: np.ndarray
@@ -105,6 +116,11 @@ class Candidate:
     impulse: np.ndarray
     speed_factor: float
     sticking: bool
+    run_up: str = ""
+
+    @property
+    def clear_run_up(self) -> bool:
+        return not self.run_up
 
 
 def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
@@ -141,7 +157,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                            f"height {pred.impact_height:.3f} m")
             continue
         target = M - offset
-        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=3, q_seed=q_now):
+        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=IK_PER_ORIENTATION, q_seed=q_now):
             if fixtures is not None and not fixtures.is_valid(q):
                 reasons.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
                 continue
@@ -169,18 +185,33 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 if not arm.within_limits(braking_stop(state, a_brake)):
                     reasons.append("braking to rest after the impact would leave the joint limits")
                     continue
-                if with_parcel is not None and not with_parcel.is_valid(q - qd * APPROACH_BACKOFF_M
-                                                                        / float(np.linalg.norm(v))):
-                    reasons.append("the arm reaches into the parcel just before the impact")
-                    continue
+                why_not = _run_up_blocked(arm, state, a_brake, with_parcel, float(np.linalg.norm(v)))
                 use = float(np.max(np.abs(qd) / arm.limits.v_max))
                 cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
-                    pred.impact_velocity)), sol.sticking)
+                    pred.impact_velocity)), sol.sticking, why_not)
                 if best is None or use < best[0]:
                     best = (use, cand)
             if best is not None:
                 out.append(best[1])
     return out
+
+
+def _run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: CollisionChecker,
+                    speed: float) -> str:
+    """Why the straight run-up into the impact state is blocked ("" when it is clear): every joint
+    accelerating from rest at ``a_max`` to arrive at ``state`` (the braking leg from (q, −q̇) played
+    backwards, what the planner's minimum-time steering does), checked against the world with the parcel an
+    obstacle up to ``APPROACH_BACKOFF_M`` before the impact; the run-up's start inside the joint limits."""
+    back = braking_trajectory(JointState(state.q, -state.qd), a_max)
+    if not arm.within_limits(back.end_state.q):
+        return "the run-up into the impact would start outside the joint limits"
+    t0 = APPROACH_BACKOFF_M / max(speed, 1e-6)
+    for t in np.linspace(min(t0, back.duration), back.duration, RUN_UP_SAMPLES):
+        q = back.state_at(float(t)).q
+        if not checker.is_valid(q):
+            return (f"the run-up into the impact passes through {checker.first_collision(q)} "
+                    f"({1e3 * t:.0f} ms before it)")
+    return ""
 
 
 def _parcel_checker(arm: Arm, ctx: SkillContext) -> CollisionChecker:
@@ -240,14 +271,20 @@ class BoxSkill(Skill[BoxStep]):
         reasons: list[str] = []
         pred: BoxingPrediction | None = None
         cands: list[Candidate] = []
+        fallback: tuple[float, BoxingPrediction, list[Candidate]] | None = None
         for ratio in ratios:
             pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max, ratio=ratio)
             if pred.violations():
                 reasons.append(pred.violations()[0].message)
                 continue
-            cands = box_candidates(arm, pred, spec, ctx, reasons)
-            if cands:
+            found = box_candidates(arm, pred, spec, ctx, reasons)
+            if any(c.clear_run_up for c in found):
+                cands = [c for c in found if c.clear_run_up]
                 break
+            if found and fallback is None:  # no straight run-up clear: the planner may still find a curved one
+                fallback = (ratio, pred, found)
+        if not cands and fallback is not None:
+            ratio, pred, cands = fallback
         assert pred is not None
         if not cands:
             pred.raise_if_infeasible()

@@ -145,3 +145,4 @@ def solve_impact(mobility_arm: np.ndarray, r: np.ndarray, inertia_pivot: float, 
     assert best is not None
     J = best[0] * best[1]
     return ImpactSolution(J, float(r @ J) / inertia_pivot, False, mu)
+

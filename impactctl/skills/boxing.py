@@ -25,7 +25,10 @@ mobility r rᵀ / I_O at M (r = ê × OM, so v_M = ω r). The impulse J that mak
 
 Without an arm (``check``, before inverse kinematics) Λ is isotropic and heavy: J = I_O ω+ r / |r|², k = 1.
 
-Feasibility conditions (each a :class:`Condition`, named after the paper's equation):
+Feasibility conditions (each a :class:`Condition`, named after the paper's equation). The pivot lifting
+(eq. 14) and eq. 20 depend on the arm's inertia at the impact configuration: they are judged only with
+``arm_inertia`` or ``sticking_conditions`` (the box skill judges them per candidate with the inertia at the
+pad's edge, :mod:`impactctl.skills.box_impact`; the heavy isotropic arm's J ∥ r refused parcels that tilt):
 
 * ``eq. 14 (unilateral)``: the tool pushes (J_n > 0), the CoM lies on the arm's side of the pivot and the
   table pushes up at the pivot: R_z >= -m g Δt_c, the weight's impulse over the contact Δt_c (1 ms) holding

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
-from impactctl.planning.braking import braking_stop, braking_trajectory
+from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot.collision import CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
@@ -30,12 +30,14 @@ from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.box_impact import contact_inertia, pad_face, solve_impact
+from impactctl.skills.box_separation import separation_gap, separation_leg
 from impactctl.skills.boxing import CONTACT_S, BoxingPrediction, boxing_impulse
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, tool_orientations, transform
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import BoxStep
 from impactctl.spatial import GRAVITY
+from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -56,22 +58,35 @@ def pad_friction(spec: ObjectSpec) -> float:
     return PAD_FRICTION * spec.friction
 
 
+def push_choices(step: BoxStep, T_world_box: np.ndarray, base_position: ArrayLike) -> list[np.ndarray]:
+    """The push directions to try (world, horizontal): the step's, or — left out — the parcel's horizontal
+    face normals within ``PUSH_MAX_ANGLE_RAD`` of the direction from the arm's base to the parcel, the most
+    aligned first (a push along the parcel's thinner side needs far less speed: eq. 18)."""
+    if step.push_direction is not None:
+        return [np.array([*step.push_direction, 0.0])]
+    radial = np.asarray(T_world_box[:3, 3], float) - np.asarray(base_position, float)
+    radial[2] = 0.0
+    if np.linalg.norm(radial) < 1e-6:
+        raise InfeasibleSkill("the parcel is right above the arm's base: give push_direction", condition="input")
+    radial /= np.linalg.norm(radial)
+    R = np.asarray(T_world_box[:3, :3], float)
+    normals = [sgn * R[:, k] for k in range(3) for sgn in (1.0, -1.0) if abs(R[2, k]) < 0.5]
+    ok = [n for n in normals if float(n @ radial) >= np.cos(PUSH_MAX_ANGLE_RAD)]
+    ok.sort(key=lambda n: -float(n @ radial))
+    return ok or [radial]
+
+
 def predict(step: BoxStep, spec: ObjectSpec, T_world_box: np.ndarray, base_position: ArrayLike,
             tool_speed_limit: float | None, inertia: np.ndarray | None = None,
-            ratio: float | None = None) -> BoxingPrediction:
+            ratio: float | None = None, push: np.ndarray | None = None) -> BoxingPrediction:
     """The boxing prediction for a step, an object spec (task file) and the parcel's current pose; with the
     arm's operational-space inertia at the impact configuration when known (eqs. 16-20, module doc); the
-    impact height ratio ``ratio`` (default: the step's, else the first of ``HEIGHT_RATIOS``)."""
+    impact height ratio ``ratio`` (default: the step's, else the first of ``HEIGHT_RATIOS``) and the push
+    direction ``push`` (default: the first of :func:`push_choices`)."""
     if ratio is None:
         ratio = HEIGHT_RATIOS[0] if step.impact_height_ratio is None else step.impact_height_ratio
-    if step.push_direction is not None:
-        push = np.array([*step.push_direction, 0.0])
-    else:
-        push = T_world_box[:3, 3] - np.asarray(base_position, float)
-        push[2] = 0.0
-        if np.linalg.norm(push) < 1e-6:
-            raise InfeasibleSkill("the parcel is right above the arm's base: give push_direction",
-                                  condition="input")
+    if push is None:
+        push = push_choices(step, T_world_box, base_position)[0]
     return boxing_impulse(np.asarray(spec.size, float), T_world_box, spec.mass,
                           np.asarray(spec.principal_inertia(), float), spec.friction, spec.restitution, push,
                           ratio, step.energy_margin, step.tilt,
@@ -85,6 +100,9 @@ def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndar
     return (sol.qd, "") if sol.achievable else (None, sol.message)
 
 
+#: Left out, the push direction is one of the parcel's horizontal face normals at most this far from the
+#: direction from the arm's base to the parcel [rad] (the pad then hits a face the arm can see).
+PUSH_MAX_ANGLE_RAD = 1.9
 #: Impact heights tried, as fractions of the parcel's height, when the step leaves impact_height_ratio out.
 HEIGHT_RATIOS = (0.75, 0.85, 0.65, 0.9, 0.55)
 #: Directions of approach tried, as fractions of the sticking direction's elevation atan(x_M / l) (0: the
@@ -95,6 +113,8 @@ APPROACH_FRACTIONS = (1.0,)
 IK_PER_ORIENTATION = 3
 #: The pad's top stays this far below the parcel's top edge [m].
 TOP_CLEARANCE_M = 0.003
+#: The pad may come this close to the turning face after the impact (penetration) [m].
+SEPARATION_TOL_M = 2e-4
 #: The run-up into the impact is checked clear of the parcel from this far before the impact on [m].
 APPROACH_BACKOFF_M = 0.02
 #: Configurations checked along the run-up.
@@ -117,6 +137,7 @@ class Candidate:
     speed_factor: float
     sticking: bool
     run_up: str = ""
+    leg: Trajectory | None = None
 
     @property
     def clear_run_up(self) -> bool:
@@ -149,6 +170,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
     with_parcel = _parcel_checker(arm, ctx)
     a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max
     beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
+    rotation = box_outcome.FreeRotation.of(pred, spec.mass)
     out: list[Candidate] = []
     for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
         offset, pad_height = pad.edge(R)
@@ -182,13 +204,22 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                     reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
                     continue
                 state = JointState(q, qd)
-                if not arm.within_limits(braking_stop(state, a_brake)):
+                legs = [g for g in (braking_trajectory(state, a_brake), separation_leg(arm, state, a_brake))
+                        if all(arm.within_limits(x) for x in g.position_extrema())]
+                if not legs:
                     reasons.append("braking to rest after the impact would leave the joint limits")
+                    continue
+                gaps = [separation_gap(arm, g, offset, pred.pivot, u, pred.depth, rotation, v - pred.impact_velocity)
+                        for g in legs]
+                gap = max(gaps)
+                leg = legs[gaps.index(gap)]
+                if gap < -SEPARATION_TOL_M:
+                    reasons.append(f"braking after the impact the pad would stay on the face ({1e3 * gap:.1f} mm)")
                     continue
                 why_not = _run_up_blocked(arm, state, a_brake, with_parcel, float(np.linalg.norm(v)))
                 use = float(np.max(np.abs(qd) / arm.limits.v_max))
                 cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
-                    pred.impact_velocity)), sol.sticking, why_not)
+                    pred.impact_velocity)), sol.sticking, why_not, leg)
                 if best is None or use < best[0]:
                     best = (use, cand)
             if best is not None:
@@ -248,7 +279,8 @@ class BoxSkill(Skill[BoxStep]):
         T = transform(rpy_to_matrix(spec.pose.rpy), spec.pose.position)
         ratios = HEIGHT_RATIOS if step.impact_height_ratio is None else (step.impact_height_ratio,)
         try:
-            preds = [predict(step, spec, T, base, vmax, ratio=r) for r in ratios]
+            preds = [predict(step, spec, T, base, vmax, ratio=r, push=d) for d in push_choices(step, T, base)
+                     for r in ratios]
         except InfeasibleSkill as err:
             return issues + [StepIssue(_FIELD.get(err.condition or "", ""), str(err))]
         pred = next((p for p in preds if p.feasible), preds[0])
@@ -272,11 +304,13 @@ class BoxSkill(Skill[BoxStep]):
         pred: BoxingPrediction | None = None
         cands: list[Candidate] = []
         fallback: tuple[float, BoxingPrediction, list[Candidate]] | None = None
-        for ratio in ratios:
-            pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max, ratio=ratio)
+        any_feasible = False
+        for push, ratio in ((d, r) for d in push_choices(step, T_box, arm.base.translation) for r in ratios):
+            pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max, ratio=ratio, push=push)
             if pred.violations():
                 reasons.append(pred.violations()[0].message)
                 continue
+            any_feasible = True
             found = box_candidates(arm, pred, spec, ctx, reasons)
             if any(c.clear_run_up for c in found):
                 cands = [c for c in found if c.clear_run_up]
@@ -287,17 +321,27 @@ class BoxSkill(Skill[BoxStep]):
             ratio, pred, cands = fallback
         assert pred is not None
         if not cands:
-            pred.raise_if_infeasible()
+            if not any_feasible:
+                pred.raise_if_infeasible()
             field = "impact_height_ratio" if step.impact_height_ratio is not None else "object"
+            pushes = "; ".join(str(np.round(d[:2], 3).tolist())
+                               for d in push_choices(step, T_box, arm.base.translation))
             raise UnreachableTarget(f"arm {step.robot} cannot tilt {step.object} with one impulse at any impact "
-                                    f"height ({', '.join(f'{r:g}' for r in ratios)} of its height), pad orientation "
-                                    f"and direction of approach: {reasons[-1] if reasons else 'no IK solution'}",
+                                    f"height ({', '.join(f'{r:g}' for r in ratios)} of its height), push direction "
+                                    f"({pushes}), pad orientation and IK solution: "
+                                    f"{reasons[-1] if reasons else 'no IK solution'}",
                                     closest=pred.impact_point.tolist(),
                                     hint=f"({field}) move the parcel farther from the arm's base, lower "
                                          "energy_margin or change push_direction")
         M, u = pred.impact_point, pred.push_direction
         q_now = ctx.world.robots[step.robot].q
-        cands.sort(key=lambda c: float(np.linalg.norm(c.state.q - q_now)))
+        # the arm's largest effective mass along the push first (speed factor k nearest 1: the impulse takes
+        # the least velocity from the arm, which the tracker would otherwise try to restore), then nearest q
+        # (without a clear straight run-up, the nearest first: the planner's best chance of a curved one)
+        if all(c.clear_run_up for c in cands):
+            cands.sort(key=lambda c: (round(c.speed_factor, 2), float(np.linalg.norm(c.state.q - q_now))))
+        else:
+            cands.sort(key=lambda c: float(np.linalg.norm(c.state.q - q_now)))
         cands = cands[:ctx.task.planner.ik_solutions]
         per = tuple({"impact_velocity": c.tool_velocity.tolist(), "speed_factor": c.speed_factor,
                      "impact_pad_point": c.contact.tolist(),
@@ -306,6 +350,7 @@ class BoxSkill(Skill[BoxStep]):
         via = ViaPoint((step.robot,), tuple(c.state for c in cands), event="impact", label="impact",
                        tool_twists=tuple((arm.twist(c.state.q, c.state.qd),) for c in cands),
                        tool_positions=tuple((c.tool_point,) for c in cands), candidate_predictions=per,
+                       after_event=tuple(c.leg for c in cands),
                        event_data=ImpactData(impact_point=M, tool_velocity=first.tool_velocity))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")
         if not arm.within_limits(safe):

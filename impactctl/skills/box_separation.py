@@ -1,0 +1,101 @@
+"""The leg right after a box impact: the pad leaves the face at once (the impulse stays an impulse).
+
+Every joint braking on its own (:func:`impactctl.planning.braking.braking_trajectory`) is a straight stop
+in joint space, not for the tool: J q̈ + J̇ q̇ can point along the push. Measured (fidelity box_table seed 0
+#11, a parcel pushed along its thin side, ω⁺ 2.25 rad/s): the pad *accelerated* from 0.506 to 0.566 m/s
+along û in the first 10 ms of that leg and ran 1.3 mm ahead of the face, pressing on it for 66 ms.
+
+:func:`separation_leg` brakes the tool in task space instead: q̈ = J⁺(a − J̇ q̇) − k_N (I − J⁺J) q̇ with the
+tool's linear acceleration a = −A v̂ (``SEPARATION_DECEL_M_S2``, scaled down where a joint would leave
+its acceleration budget) and its angular velocity damped, integrated tick by tick (1 ms, piecewise
+quadratic) until the tool is slow, then every joint brakes to rest. :func:`separation_gap` checks that the
+pad's edge stays behind the face as the parcel turns freely about its pivot (eq. 15).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from impactctl.planning.braking import braking_trajectory
+from impactctl.steering.trajectory import Segment, Trajectory
+from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+    from impactctl.skills.box_outcome import FreeRotation
+
+__all__ = ["SEPARATION_DECEL_M_S2", "separation_gap", "separation_leg"]
+
+#: The tool's deceleration right after the impact [m/s²].
+SEPARATION_DECEL_M_S2 = 4.0
+#: Tick of the integrated leg [s]; the tool is handed to the joint-wise braking below this speed [m/s].
+TICK_S = 0.001
+HANDOVER_SPEED_M_S = 0.05
+#: Damping of the tool's angular velocity [1/s] and of the null-space joint velocity [1/s].
+ANGULAR_DAMPING = 20.0
+NULL_DAMPING = 10.0
+#: Longest task-space braking [s].
+MAX_LEG_S = 1.0
+
+
+def _jdot_qd(arm: Arm, q: np.ndarray, qd: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """J̇ q̇ (6,) by a forward difference of the Jacobian along q̇."""
+    return np.asarray((arm.jacobian(q + eps * qd) - arm.jacobian(q)) @ qd / eps)
+
+
+def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory:
+    """From the impact state: the tool brakes along its velocity at ``SEPARATION_DECEL_M_S2`` (module doc),
+    every joint within ``a_max`` [rad/s²], then every joint brakes to rest at ``a_max``."""
+    q, qd = np.array(state.q, float), np.array(state.qd, float)
+    a_max = np.asarray(a_max, float)
+    qs, qds, qdds = [], [], []
+    for _ in range(int(MAX_LEG_S / TICK_S)):
+        J = arm.jacobian(q)
+        tw = J @ qd
+        v = tw[:3]
+        speed = float(np.linalg.norm(v))
+        if speed < HANDOVER_SPEED_M_S:
+            break
+        a6 = np.concatenate([-SEPARATION_DECEL_M_S2 * v / speed, -ANGULAR_DAMPING * tw[3:]])
+        Jp = np.linalg.pinv(J)
+        qdd = Jp @ (a6 - _jdot_qd(arm, q, qd)) - NULL_DAMPING * (np.eye(arm.nq) - Jp @ J) @ qd
+        over = float(np.max(np.abs(qdd) / a_max))
+        if over > 1.0:
+            qdd = qdd / over
+        qs.append(q.copy())
+        qds.append(qd.copy())
+        qdds.append(qdd)
+        q = q + qd * TICK_S + 0.5 * qdd * TICK_S**2
+        qd = qd + qdd * TICK_S
+    rest = braking_trajectory(JointState(q, qd), a_max)
+    if not qs:
+        return rest
+    n = len(qs)
+    coeffs = np.zeros((n, arm.nq, 4))
+    coeffs[:, :, 0], coeffs[:, :, 1], coeffs[:, :, 2] = qs, qds, 0.5 * np.array(qdds)
+    return Trajectory.concat(Segment(np.arange(n + 1) * TICK_S, coeffs), rest)
+
+
+def separation_gap(arm: Arm, leg: Trajectory, offset: np.ndarray, pivot: np.ndarray, push: np.ndarray,
+                   depth: float, rotation: FreeRotation, deficit: np.ndarray, horizon_s: float = 0.15) -> float:
+    """The smallest distance [m] from the pad's edge (``offset`` from the tool point at the impact) to the
+    turning face over ``horizon_s`` after the impact (positive: the pad is behind the face). The pad follows
+    the leg less the velocity the impulse took from it (``deficit`` = v_tool − v_M+, world [m/s]: the arm
+    leaves the impact with the face's velocity, the leg starts at the planned approach's); the face turns
+    about the pivot edge (``pivot``) by θ(t) of eq. 15 from ω⁺, its plane at ``depth`` (x_M) from the pivot
+    along its normal n(θ) = û cos θ − ẑ sin θ."""
+    z = np.array([0.0, 0.0, 1.0])
+    R0 = arm.fk(leg.start_state.q).rotation
+    local = R0.T @ np.asarray(offset, float)
+    theta, gap = 0.0, np.inf
+    t = 0.0
+    while t < horizon_s:
+        theta += rotation.omega_at(theta) * TICK_S
+        t += TICK_S
+        T = arm.fk(leg.state_at(min(t, leg.duration)).q)
+        p = T.translation + T.rotation @ local - np.asarray(deficit, float) * t
+        n = np.cos(theta) * np.asarray(push, float) - np.sin(theta) * z
+        gap = min(gap, -depth - float((p - np.asarray(pivot, float)) @ n))
+    return gap

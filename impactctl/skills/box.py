@@ -29,8 +29,8 @@ from impactctl.scene import ground_height
 from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
-from impactctl.skills.box_impact import contact_inertia, pad_face, solve_impact
-from impactctl.skills.box_separation import separation_gap, separation_leg
+from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
+from impactctl.skills.box_separation import impulse_drop, separation_gap, separation_leg
 from impactctl.skills.boxing import CONTACT_S, BoxingPrediction, boxing_impulse
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, tool_orientations, transform
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
@@ -117,6 +117,8 @@ TOP_CLEARANCE_M = 0.003
 SEPARATION_TOL_M = 2e-4
 #: The run-up into the impact is checked clear of the parcel from this far before the impact on [m].
 APPROACH_BACKOFF_M = 0.02
+#: Without a clear straight run-up the planner gets this many times planner.ik_solutions goals.
+FALLBACK_GOALS = 3
 #: Configurations checked along the run-up.
 RUN_UP_SAMPLES = 8
 
@@ -204,12 +206,15 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                     reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
                     continue
                 state = JointState(q, qd)
-                legs = [g for g in (braking_trajectory(state, a_brake), separation_leg(arm, state, a_brake))
-                        if all(arm.within_limits(x) for x in g.position_extrema())]
+                Jc = contact_jacobian(arm, q, offset)
+                drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ J))
+                legs = [Trajectory.concat(drop, g) for g in (braking_trajectory(after, a_brake),
+                                                             separation_leg(arm, after, a_brake))]
+                legs = [g for g in legs if all(arm.within_limits(x) for x in g.position_extrema())]
                 if not legs:
                     reasons.append("braking to rest after the impact would leave the joint limits")
                     continue
-                gaps = [separation_gap(arm, g, offset, pred.pivot, u, pred.depth, rotation, v - pred.impact_velocity)
+                gaps = [separation_gap(arm, g, offset, pred.pivot, u, pred.depth, rotation, np.zeros(3))
                         for g in legs]
                 gap = max(gaps)
                 leg = legs[gaps.index(gap)]
@@ -342,7 +347,7 @@ class BoxSkill(Skill[BoxStep]):
             cands.sort(key=lambda c: (round(c.speed_factor, 2), float(np.linalg.norm(c.state.q - q_now))))
         else:
             cands.sort(key=lambda c: float(np.linalg.norm(c.state.q - q_now)))
-        cands = cands[:ctx.task.planner.ik_solutions]
+        cands = cands[:ctx.task.planner.ik_solutions * (1 if all(c.clear_run_up for c in cands) else FALLBACK_GOALS)]
         per = tuple({"impact_velocity": c.tool_velocity.tolist(), "speed_factor": c.speed_factor,
                      "impact_pad_point": c.contact.tolist(),
                      "data": {"impact_velocity": c.tool_velocity, "tool_impulse": c.impulse}} for c in cands)

@@ -30,7 +30,7 @@ import pinocchio as pin
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
 
-__all__ = ["ImpactSolution", "PadFace", "contact_inertia", "pad_face", "solve_impact"]
+__all__ = ["ImpactSolution", "PadFace", "contact_inertia", "contact_jacobian", "pad_face", "solve_impact"]
 
 #: Pad corners within this distance of the tool point's plane belong to the pad face [m].
 PAD_PLANE_TOL = 1e-3
@@ -83,13 +83,18 @@ def pad_face(arm: Arm) -> PadFace:
     return PadFace(np.array(_pad_corners(arm)))
 
 
-def contact_inertia(arm: Arm, q: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    """Λ_C = (J_C M⁻¹ J_Cᵀ)⁻¹ [kg]: the arm's translational operational-space inertia at the point
-    ``offset`` [m] (world) from the tool point, J_C = J_v − [offset]ₓ J_ω."""
+def contact_jacobian(arm: Arm, q: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """J_C = J_v − [offset]ₓ J_ω (3, n): the velocity of the point ``offset`` [m] (world) from the tool point."""
     J = arm.jacobian(q)
     c = np.asarray(offset, float)
     skew = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
-    Jc = J[:3] - skew @ J[3:]
+    return np.asarray(J[:3] - skew @ J[3:])
+
+
+def contact_inertia(arm: Arm, q: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Λ_C = (J_C M⁻¹ J_Cᵀ)⁻¹ [kg]: the arm's translational operational-space inertia at the point
+    ``offset`` [m] (world) from the tool point (:func:`contact_jacobian`)."""
+    Jc = contact_jacobian(arm, q, offset)
     return np.asarray(np.linalg.inv(Jc @ np.linalg.solve(arm.mass_matrix(q), Jc.T)))
 
 

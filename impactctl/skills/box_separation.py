@@ -26,7 +26,7 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.box_outcome import FreeRotation
 
-__all__ = ["SEPARATION_DECEL_M_S2", "separation_gap", "separation_leg"]
+__all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "impulse_drop", "separation_gap", "separation_leg"]
 
 #: The tool's deceleration right after the impact [m/s²].
 SEPARATION_DECEL_M_S2 = 4.0
@@ -38,6 +38,24 @@ ANGULAR_DAMPING = 20.0
 NULL_DAMPING = 10.0
 #: Longest task-space braking [s].
 MAX_LEG_S = 1.0
+
+
+#: Ticks over which the leg takes off the joint velocity the impulse takes from the arm (the impact lasts
+#: one physics step; the execution reference's jerk filter spreads the drop over a few).
+IMPULSE_TICKS = 2
+
+
+def impulse_drop(state: JointState, dqd: np.ndarray) -> tuple[Segment, JointState]:
+    """The first piece of the post-impact leg: the joint velocity changes by ``dqd`` [rad/s] (the impulse's
+    M⁻¹ J_Cᵀ (−J)) within ``IMPULSE_TICKS`` ticks, as the arm's does in the impact, so that the tracker does
+    not push the arm back to its approach speed (measured without it, fidelity seed 0 #4, k = 1.26: the
+    tracker held the pad on the face with 1-2 N for 31 ms). Returns the piece and the state after it."""
+    tau = IMPULSE_TICKS * TICK_S
+    q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)
+    a = np.asarray(dqd, float) / tau
+    coeffs = np.zeros((1, q.size, 4))
+    coeffs[0, :, 0], coeffs[0, :, 1], coeffs[0, :, 2] = q, qd, 0.5 * a
+    return Segment(np.array([0.0, tau]), coeffs), JointState(q + qd * tau + 0.5 * a * tau**2, qd + a * tau)
 
 
 def _jdot_qd(arm: Arm, q: np.ndarray, qd: np.ndarray, eps: float = 1e-6) -> np.ndarray:

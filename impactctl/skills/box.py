@@ -328,16 +328,18 @@ class BoxSkill(Skill[BoxStep]):
         if not cands:
             if not any_feasible:
                 pred.raise_if_infeasible()
-            field = "impact_height_ratio" if step.impact_height_ratio is not None else "object"
+            stated = [f for f in ("impact_height_ratio", "push_direction", "energy_margin")
+                      if f in step.model_fields_set]
             pushes = "; ".join(str(np.round(d[:2], 3).tolist())
                                for d in push_choices(step, T_box, arm.base.translation))
             raise UnreachableTarget(f"arm {step.robot} cannot tilt {step.object} with one impulse at any impact "
                                     f"height ({', '.join(f'{r:g}' for r in ratios)} of its height), push direction "
                                     f"({pushes}), pad orientation and IK solution: "
                                     f"{reasons[-1] if reasons else 'no IK solution'}",
-                                    closest=pred.impact_point.tolist(),
-                                    hint=f"({field}) move the parcel farther from the arm's base, lower "
-                                         "energy_margin or change push_direction")
+                                    closest=pred.impact_point.tolist(), field=stated[0] if stated else "object",
+                                    hint=(f"leave {' and '.join(stated)} out so that the skill chooses, " if stated
+                                          else "") + "move the parcel farther from the arm's base or box a lighter "
+                                         "or smaller parcel (a quarter turn needs the energy of eq. 17)")
         M, u = pred.impact_point, pred.push_direction
         q_now = ctx.world.robots[step.robot].q
         # the arm's largest effective mass along the push first (speed factor k nearest 1: the impulse takes

@@ -131,7 +131,7 @@ class BoxStep(StepModel):
     robot: str
     object: str
     tilt: float = Field(math.pi / 2, gt=0, le=math.pi)  # [rad] desired rotation about the pivot edge
-    push_direction: tuple[float, float] | None = None  # world xy push direction; default: away from the arm's base
+    push_direction: tuple[float, float] | None = None  # world xy push direction; default: the skill chooses
     impact_height_ratio: float | None = Field(None, gt=0, lt=1)  # l / face height; default: the skill chooses
     energy_margin: float = Field(0.15, ge=0, le=2)  # relative extra kinetic energy over eq. 17's minimum
     safe_q: list[float] | None = None

@@ -321,16 +321,19 @@ class Sequencer:
 
         limits = self.planning_limits(arms)
         res = leg(limits)
-        for _ in range(TORQUE_REPLANS):  # a leg over the torque limits: re-planned with slower accelerations
+        over_budget = False  # whether the kept leg is over the torque budget
+        for attempt in range(TORQUE_REPLANS + 1):  # a leg over the budget: re-planned with slower accelerations
             excess = (None if res.trajectory is None
                       else torque_excess([self.cell.arms[a] for a in arms], res.trajectory, loads))
-            if excess is None or excess.scale <= 0.0:  # within the limits, or not even holding still fits
-                break
-            limits = slower(limits, excess)
-            retry = leg(limits)
+            over_budget = excess is not None
+            if excess is None or excess.scale <= 0.0 or attempt == TORQUE_REPLANS:
+                break  # within the budget, not even holding still fits, or the last re-plan is kept
+            retry = leg(limits := slower(limits, excess))
             if not retry.found:
                 break
             res = retry
+        if over_budget and res.trajectory is not None:
+            self._require_torque(i, label, arms, res.trajectory, loads)
         if not res.found:
             where = checker.first_collision(start.q) if res.status.name == "START_INVALID" and k == 0 else None
             if where:  # the step starts in collision (the task's initial poses, or objects left there): bad input
@@ -342,6 +345,20 @@ class Sequencer:
             raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
+
+    def _require_torque(self, i: int, label: str, arms: Sequence[str], trajectory: Trajectory,
+                        loads: Sequence[HeldLoad]) -> None:
+        """Refuse a leg that, after the slower re-plans, still asks a joint for more than its torque limit (not
+        only its budget): the tracker would cap the command and leave the plan (one world: the planner's
+        dynamics are the simulation's)."""
+        excess = torque_excess([self.cell.arms[a] for a in arms], trajectory, loads, fraction=1.0)
+        if excess is None:
+            return
+        held = ", ".join(f"{ld.mass:g} kg" for ld in loads) or "nothing"
+        raise PlanningError(f"steps[{i}]: the leg to {label} needs {excess.ratio:.2f} x the torque limit of "
+                            f"{excess.joint} at t = {excess.time_s:.3f} s (holding {held}), also when planned "
+                            f"slower", hint="lighten the parcel (objects.<name>.mass) or hold it closer to the "
+                                            "arm's base; the arm cannot carry it along this leg")
 
     def _carry(self, i: int, k: int, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan,
                checker: CollisionChecker) -> tuple[Trajectory, int, float]:

@@ -131,12 +131,16 @@ def test_same_seed_same_plan(tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
-def test_untrackable_plan_fails_with_exit_1_and_a_message(tmp_path, capsys):
+def test_leg_over_the_torque_limits_is_refused_by_the_planner_with_exit_1(tmp_path, capsys):
+    # one world: the planner's inverse dynamics refuse what the torque-limited tracker could not follow,
+    # before anything is simulated (the 15 kg brick's lift needs 1.7 x joint 6's limit)
     report = tmp_path / "r.json"
     assert main(["run", str(DATA / "heavy_pick.yaml"), "--report", str(report)]) == 1
     doc = json.loads(report.read_text())
     assert doc["success"] is False
-    assert "could not track the plan" in doc["steps"][0]["message"]
+    message = doc["steps"][0]["message"]
+    assert "the leg to lift needs" in message and "x the torque limit of panda/panda_joint" in message
+    assert "holding 15 kg" in message
     assert "Traceback" not in capsys.readouterr().err
 
 

@@ -1,6 +1,7 @@
-# A 15 kg brick on a Panda (payload 3 kg): planned (the planner ignores dynamics), but the torque-limited
-# tracker cannot follow the plan; the run must fail with exit code 1 and a message. `validate` refuses the
-# brick on the real cell (payload check), so this file uses a copy whose payload_kg is overrated.
+# A 15 kg brick on a Panda (payload 3 kg): the planner's torque check (inverse dynamics with the held brick)
+# refuses the lift, which needs more than the joints' torque limits even when planned slower; the run fails
+# with exit code 1 and a message before anything is simulated. `validate` refuses the brick on the real cell
+# (payload check), so this file uses a copy whose payload_kg is overrated.
 cell: overrated_panda.yaml
 objects:
   brick:

@@ -110,6 +110,8 @@ class Sequencer:
         self.options = replace(_planner_options(task), seed=self.seed)
         self.progress = progress
         self.fixtures = fixture_geometries(task.fixtures)
+        #: Labels of the current step's legs whose search a wall-clock safety cap ended (PlanResult.time_capped).
+        self._time_capped_legs: list[str] = []
 
     def planning_limits(self, arms: Sequence[str]) -> JointLimits:
         """The arms' joint limits with the acceleration bound scaled by ``planner.acceleration_fraction``:
@@ -166,6 +168,7 @@ class Sequencer:
                 return self._checker(a, w, set(s.objects_used()))
 
             ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker)
+            self._time_capped_legs = []
             splan: SkillPlan = skill.plan(step, ctx)
             legs = self._plan_step(i, step, arms, splan, world)
             t0 = world.time
@@ -188,7 +191,8 @@ class Sequencer:
                 via_points=via_rows, trajectory_duration_s=duration, lower_bound_s=legs.lower_bound_s,
                 planning_time_s=time.perf_counter() - t_plan0,
                 prediction={**splan.prediction, **legs.chosen_prediction},
-                data=to_jsonable({**splan.data, **legs.chosen_data}), warnings=tuple(splan.warnings)))
+                data=to_jsonable({**splan.data, **legs.chosen_data}),
+                warnings=tuple(splan.warnings) + _time_cap_warnings(self._time_capped_legs, self.options)))
             world = WorldState(t0 + duration, end_states, legs.objects_after)
         if self.progress:
             self.progress(n_steps, n_steps, "done")
@@ -334,6 +338,8 @@ class Sequencer:
             res = retry
         if over_budget and res.trajectory is not None:
             self._require_torque(i, label, arms, res.trajectory, loads)
+        if res.time_capped:
+            self._time_capped_legs.append(label)
         if not res.found:
             where = checker.first_collision(start.q) if res.status.name == "START_INVALID" and k == 0 else None
             if where:  # the step starts in collision (the task's initial poses, or objects left there): bad input
@@ -446,6 +452,17 @@ class Sequencer:
                     T = se3_to_matrix(self.cell.arms[arm].fk(qs[arm].q)) @ obj.tool_T_object[arm]
                     out[name] = ObjectState(name, Pose(T[:3, 3], T[:3, :3]), resting=False)
         return out
+
+def _time_cap_warnings(labels: Sequence[str], options: PlannerOptions) -> tuple[str, ...]:
+    """A step warning naming the legs whose search a wall-clock safety cap ended before its iteration
+    criteria: such a plan depends on the machine's speed and load, not only on the seed."""
+    if not labels:
+        return ()
+    return (f"the search for the leg{'s' if len(labels) > 1 else ''} to {', '.join(dict.fromkeys(labels))} was "
+            f"ended by a wall-clock cap (planner.time_budget_s {options.time_budget_s:g} s / shortcut_time_s "
+            f"{options.shortcut_time_s:g} s): this plan depends on the machine's load, not only on the seed; "
+            f"raise those caps for a reproducible plan",)
+
 
 def _failure_cause(status: str, start: JointState, goals: list[JointState], checker: CollisionChecker,
                    options: PlannerOptions) -> tuple[str, str]:

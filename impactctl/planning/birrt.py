@@ -217,6 +217,12 @@ class BiRRT:
         for i, g in enumerate(goals):
             self._check_dof(f"goals[{i}]", g)
 
+        capped = False  # a wall-clock safety cap ended the search or the shortcutting (PlanResult.time_capped)
+
+        def cap_hit() -> None:
+            nonlocal capped
+            capped = True
+
         first_time, first_cost = math.inf, math.inf  # when the first solution was found, its duration
         checks0, first_checks = self._checks, 0
 
@@ -224,7 +230,7 @@ class BiRRT:
                    lower: float = math.inf, nf: int = 0, nb: int = 0, it: int = 0, gi: int | None = None,
                    jerk: float | None = None, n_sc: int = 0) -> PlanResult:
             return PlanResult(status, traj, float(duration), float(lower), time.perf_counter() - t_start,
-                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost)
+                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost, capped)
 
         if not self._in_limits(start) or not self._valid(start.q):
             return result(PlanStatus.START_INVALID)
@@ -267,6 +273,7 @@ class BiRRT:
                     if stall is not None and it - it_best >= stall:
                         break
                 if time.perf_counter() - t_start >= opt.time_budget_s:
+                    capped = True
                     break
                 it += 1
                 q, qd = self._sample(rng)
@@ -305,7 +312,8 @@ class BiRRT:
         if opt.shortcut_iterations > 0 and best_cost > lower * (1.0 + 1e-9):
             traj, n_sc = shortcut(traj, lambda a, b, t: dimit.steer(a, b, lim, duration=t), self.edge_valid,
                                   rng, opt.shortcut_iterations, opt.shortcut_time_s, goto_time=goto,
-                                  stall=opt.shortcut_stall, tries=opt.shortcut_tries, stop=spent)
+                                  stall=opt.shortcut_stall, tries=opt.shortcut_tries, stop=spent,
+                                  on_time_cap=cap_hit)
         duration, jerk = float(traj.duration), None
         if opt.steering == "ruckig":
             # Retime the tree path (its waypoints are slow sampled states); the shortcut path's joins
@@ -323,7 +331,7 @@ class BiRRT:
             if opt.shortcut_iterations > 0:
                 jl, n_jl = shortcut(jl, lambda a, b, t: jerk_steer(a, b, lim), self.edge_valid, rng,
                                     opt.shortcut_iterations, opt.shortcut_time_s, goto_time=goto,
-                                    stall=opt.shortcut_stall)
+                                    stall=opt.shortcut_stall, on_time_cap=cap_hit)
                 n_sc += n_jl
             traj, jerk = jl, float(jl.duration)
         return result(PlanStatus.FOUND, traj, duration, lower, fwd.size, bwd.size, it, best_goal, jerk, n_sc)

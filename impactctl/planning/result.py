@@ -51,6 +51,9 @@ class PlanResult:
             (the direct steer or the first tree connection; inf when none was found).
         first_solution_duration: Duration of that first path [s], before any improvement (inf when
             none was found).
+        time_capped: A wall-clock safety cap (``time_budget_s`` or ``shortcut_time_s``) ended the tree search
+            or the shortcutting before its iteration criteria: the result then depends on the machine's speed
+            and load, not only on the seed.
     """
 
     status: PlanStatus
@@ -67,6 +70,7 @@ class PlanResult:
     shortcut_iterations: int = 0
     first_solution_time_s: float = math.inf
     first_solution_duration: float = math.inf
+    time_capped: bool = False
 
     @property
     def found(self) -> bool:
@@ -99,6 +103,7 @@ class PlanResult:
             "jerk_limited_duration": num(self.jerk_limited_duration),
             "first_solution_time_s": num(self.first_solution_time_s),
             "first_solution_duration": num(self.first_solution_duration),
+            "time_capped": self.time_capped,
         }
         if include_trajectory and self.trajectory is not None:
             d["trajectory"] = self.trajectory.to_dict()

@@ -37,7 +37,8 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
              time_s: float = float("inf"), *,
              goto_time: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
              batch: int = 16, tries: int = 3, stall: int | None = None,
-             stop: Callable[[], bool] | None = None) -> tuple[Trajectory, int]:
+             stop: Callable[[], bool] | None = None,
+             on_time_cap: Callable[[], None] | None = None) -> tuple[Trajectory, int]:
     """Shorten ``traj`` by direct steers between random pairs of its states.
 
     Pairs are drawn ``batch`` at a time; their exact synchronised go-to times come from one vectorised
@@ -58,6 +59,8 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
             saving are not steered (DIMIT's time is a lower bound of the jerk-limited one).
         batch: Pairs per vectorised evaluation.
         tries: Pairs steered and checked at most per batch.
+        on_time_cap: Called once when the wall-clock cap ``time_s`` ended the attempts before the
+            iteration criteria did (the result then depends on the machine's speed).
         stall: Stop after this many consecutive batches without a kept shortcut (None: never).
 
     Returns:
@@ -106,6 +109,9 @@ def shortcut(traj: Trajectory, steer: Callable[[JointState, JointState, float], 
             joins = np.concatenate((joins[joins < ca], [ca, ca + seg.duration], joins[joins > cb] - saved))
             kept.append((ta, tb, saved))
             changed, idle = True, 0
+    if (on_time_cap is not None and time.perf_counter() >= t_end and done < iterations
+            and (stall is None or idle < stall) and (stop is None or not stop())):
+        on_time_cap()
     if not changed:
         return traj, done
     T = path.duration

@@ -262,3 +262,17 @@ def test_step_warnings_go_to_stderr_unless_quiet(monkeypatch, capsys):
     assert capsys.readouterr().err == "warning: steps[1] (toss): landing velocity out of reach\n"
     assert main(["plan", str(DATA / "small_toss.yaml"), "--json", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_plan_cut_by_a_wall_clock_cap_says_so_in_its_step_warnings(tmp_path, capsys):
+    # tasks/move.yaml with no time for shortcutting: every leg's shortcut is ended by the cap, not by its
+    # iteration criteria, so the plan depends on the machine's load; the report must say so
+    text = (Path(__file__).parents[2] / "tasks" / "move.yaml").read_text()
+    capped = tmp_path / "capped.yaml"
+    capped.write_text(text.replace("planner: {steering: ruckig, seed: 3}",
+                                   "planner: {steering: ruckig, seed: 3, shortcut_time_s: 0.0}"))
+    capsys.readouterr()
+    assert main(["plan", str(capped), "--json"]) == 0
+    steps = json.loads(capsys.readouterr().out)["steps"]
+    assert steps and all(any("ended by a wall-clock cap" in w and "shortcut_time_s 0 s" in w
+                             for w in s["warnings"]) for s in steps)

@@ -157,3 +157,20 @@ def test_shortcut_stop_predicate_and_several_shortcuts_per_batch():
 def test_bad_anytime_options_raise(bad):
     with pytest.raises(PlanningError):
         PlannerOptions(**bad)
+
+
+def test_a_plan_ended_only_by_its_iteration_criteria_is_not_time_capped():
+    res = _plan(PlannerOptions(**REPLAY))
+    assert res.found and res.time_capped is False
+    assert res.to_dict()["time_capped"] is False
+
+
+def test_a_shortcut_ended_by_its_wall_clock_cap_marks_the_plan_time_capped():
+    res = _plan(PlannerOptions(**{**REPLAY, "shortcut_time_s": 0.0}))
+    assert res.found and res.time_capped is True and res.shortcut_iterations == 0
+    assert res.to_dict()["time_capped"] is True
+
+
+def test_a_tree_search_ended_by_its_wall_clock_cap_marks_the_plan_time_capped():
+    res = _plan(PlannerOptions(**{**REPLAY, "time_budget_s": 0.0}))
+    assert res.status is PlanStatus.TIMEOUT and res.time_capped is True

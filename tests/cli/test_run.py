@@ -131,12 +131,16 @@ def test_same_seed_same_plan(tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
-def test_untrackable_plan_fails_with_exit_1_and_a_message(tmp_path, capsys):
+def test_leg_over_the_torque_limits_is_refused_by_the_planner_with_exit_1(tmp_path, capsys):
+    # one world: the planner's inverse dynamics refuse what the torque-limited tracker could not follow,
+    # before anything is simulated (the 15 kg brick's lift needs 1.7 x joint 6's limit)
     report = tmp_path / "r.json"
     assert main(["run", str(DATA / "heavy_pick.yaml"), "--report", str(report)]) == 1
     doc = json.loads(report.read_text())
     assert doc["success"] is False
-    assert "could not track the plan" in doc["steps"][0]["message"]
+    message = doc["steps"][0]["message"]
+    assert "the leg to lift needs" in message and "x the torque limit of panda/panda_joint" in message
+    assert "holding 15 kg" in message
     assert "Traceback" not in capsys.readouterr().err
 
 
@@ -258,3 +262,17 @@ def test_step_warnings_go_to_stderr_unless_quiet(monkeypatch, capsys):
     assert capsys.readouterr().err == "warning: steps[1] (toss): landing velocity out of reach\n"
     assert main(["plan", str(DATA / "small_toss.yaml"), "--json", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_a_plan_cut_by_a_wall_clock_cap_says_so_in_its_step_warnings(tmp_path, capsys):
+    # tasks/move.yaml with no time for shortcutting: every leg's shortcut is ended by the cap, not by its
+    # iteration criteria, so the plan depends on the machine's load; the report must say so
+    text = (Path(__file__).parents[2] / "tasks" / "move.yaml").read_text()
+    capped = tmp_path / "capped.yaml"
+    capped.write_text(text.replace("planner: {steering: ruckig, seed: 3}",
+                                   "planner: {steering: ruckig, seed: 3, shortcut_time_s: 0.0}"))
+    capsys.readouterr()
+    assert main(["plan", str(capped), "--json"]) == 0
+    steps = json.loads(capsys.readouterr().out)["steps"]
+    assert steps and all(any("ended by a wall-clock cap" in w and "shortcut_time_s 0 s" in w
+                             for w in s["warnings"]) for s in steps)

@@ -7,13 +7,17 @@ Other skills may add their own sections (functions ``bench_<skill>``) below.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 
 def bench_toss(n_targets: int = 20) -> dict:
-    """Median/max wall time of a full multi-start release solve: cold (fresh solver) and warm (reused)."""
+    """Median/max wall time of a full multi-start release solve: cold (fresh solver) and warm (reused).
+
+    The CPU time of this process (``*_cpu_*``) is reported too: on a shared machine the wall time grows
+    with the load, the CPU time much less. Runs against older code too (``PYTHONPATH=/tmp/old``)."""
     from impactctl.robot import load_robot
     from impactctl.skills import toss_nlp
     from impactctl.skills.ballistics import landing, landing_time
@@ -25,6 +29,8 @@ def bench_toss(n_targets: int = 20) -> dict:
     inertia = np.array([5e-4, 8e-4, 1.1e-3])
     t0 = time.perf_counter()
     toss_nlp.cached_nlp(toss_nlp.register_arms([arm]), False)
+    if hasattr(toss_nlp, "QUICK_MAX_ITER"):  # (absent in older code: runs against it for a "before")
+        toss_nlp.cached_nlp(toss_nlp.register_arms([arm]), False, toss_nlp.QUICK_MAX_ITER)
     build = time.perf_counter() - t0
     rng = np.random.default_rng(0)
     targets = []
@@ -38,18 +44,22 @@ def bench_toss(n_targets: int = 20) -> dict:
         z = rng.uniform(-0.3, 0.3)
         if (landing_time(T[:3, 3], twist[:3], z) or 0) > 0.15:
             targets.append(landing(T[:3, 3], twist[:3], z))
-    cold, warm, found = [], [], 0
+    cold, warm, cold_cpu, warm_cpu, found, n_cands, n_iter = [], [], [], [], 0, [], []
     warm_solver = ReleaseSolver([arm])
     for L in targets:
         args = (grasp, L.position, L.velocity, (1000.0, 0.0, 1.0), inertia, None)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = ReleaseSolver([arm]).solve([arm.home.copy()], np.random.default_rng(1), *args)
         cold.append(time.perf_counter() - t0)
+        cold_cpu.append(time.process_time() - c0)
         found += bool(sol.candidates)
+        n_cands.append(len(sol.candidates))
+        n_iter.append(getattr(sol, "iterations", np.nan))
         warm_solver.solve([arm.home.copy()], np.random.default_rng(1), *args)  # seeds `previous`
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         warm_solver.solve([arm.home.copy()], np.random.default_rng(1), *args)
         warm.append(time.perf_counter() - t0)
+        warm_cpu.append(time.process_time() - c0)
     nlp = toss_nlp.cached_nlp(toss_nlp.register_arms([arm]), False)
     x = np.concatenate(warm_solver.previous[-1:])[0] if warm_solver.previous else None
     single = []
@@ -61,8 +71,12 @@ def bench_toss(n_targets: int = 20) -> dict:
             toss_nlp.solve(nlp, x, p, exact_position=True)
             single.append(time.perf_counter() - t0)
     return {"nlp_build_s": build, "targets": n_targets, "found": found,
+            "candidates_median": float(np.median(n_cands)),
+            "cold_ipopt_iterations_median": float(np.median(n_iter)),
             "cold_median_s": float(np.median(cold)), "cold_max_s": float(np.max(cold)),
+            "cold_cpu_median_s": float(np.median(cold_cpu)),
             "warm_median_s": float(np.median(warm)), "warm_max_s": float(np.max(warm)),
+            "warm_cpu_median_s": float(np.median(warm_cpu)),
             "single_warm_ipopt_solve_median_s": float(np.median(single)) if single else None}
 
 
@@ -87,6 +101,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--targets", type=int, default=20)
     args = ap.parse_args()
+    print(f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
     for name, res in (("toss", bench_toss(args.targets)), ("workspace", bench_workspace())):
         print(f"[{name}]")
         for k, v in res.items():

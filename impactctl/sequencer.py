@@ -235,6 +235,11 @@ class Sequencer:
                                   checker, self._loads(objects, arms))
                 assert res.trajectory is not None and res.goal_index is not None  # _birrt raises otherwise
                 traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
+            if vp.event == "release" and float(np.max(np.abs(state.qd), initial=0.0)) <= REST_TOL:
+                wait = _to_tick(world.time + t + traj.duration - vp.event_delay_s)  # release on a control tick
+                if wait > 0.0:
+                    legs.append(Piece(t, arms, _hold(state, wait), i, "wait"))
+                    t += wait
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
                 extra = dict(vp.candidate_predictions[c_index])
                 chosen_data.update(extra.pop("data", {}))
@@ -451,6 +456,18 @@ def _event_data(vp: ViaPoint) -> EventData | None:
     if vp.event_data is None and vp.event == "release":
         return ReleaseData(vp.event_delay_s)
     return vp.event_data
+
+
+#: The tracker's (and the simulation's) control period [s]: a release is commanded at one of its ticks.
+CONTROL_PERIOD_S = 1e-3
+
+
+def _to_tick(t: float) -> float:
+    """How long to wait [s] from ``t`` to the next control tick (0 on a tick): a release commanded between two
+    ticks happens at the later one, up to a period late — at a toss's 2-3 m/s of landing shift per second of
+    delay (``landing_dispersion_m_per_s``) up to 3 mm off the target."""
+    k = np.ceil(t / CONTROL_PERIOD_S - 1e-6)
+    return max(float(k * CONTROL_PERIOD_S - t), 0.0)
 
 
 def _hold(state: JointState, duration: float) -> Trajectory:

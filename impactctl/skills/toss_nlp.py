@@ -59,6 +59,15 @@ QD_FRACTION = 0.9  # |q̇| <= 0.9 q̇_max: the release state leaves room to dece
 DUAL_QD_FRACTION = 0.5
 N_RK4 = 10  # RK4 steps of eq. 10 inside the NLP
 MAX_ITER = 100  # IPOPT iterations per solve (converging starts need 10-60; the others are abandoned)
+#: IPOPT iterations of the *quick* variant, which solves the starts of further (alternative) candidates once
+#: the first ones are found: starts inside the bounds converge in about 5, most others land within 30.
+QUICK_MAX_ITER = 30
+
+#: IPOPT's overall tolerance (its scaled optimality error). The landing itself is a constraint held to
+#: ``ipopt.constr_viol_tol`` = 1e-9 (the polish solve) and re-checked numerically to ``GOOD_TOL_M``; with w1 =
+#: 1000, a stationarity error of 1e-6 is a landing-term gradient of a µm, so a tighter tolerance only adds
+#: the last, slow interior-point iterations (54 -> 34 median per release solve, benchmarks/skills.py).
+IPOPT_TOL = 1e-6
 
 #: Braking room of a release state: it can stop at this fraction of the acceleration limits (stricter than
 #: the one acceleration budget, impactctl.budget, at which the braking leg stops and the tracker's braking
@@ -166,8 +175,9 @@ def landing_rotation_expr(R_o: ca.SX, omega_world: ca.SX, inertia: ca.SX, t_l: c
 
 
 def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
-                   n_rk4: int = N_RK4, g: float = G) -> TossNLP:
-    """Build the eq. 12 NLP for one arm or two arms rigidly holding one object (see module doc)."""
+                   n_rk4: int = N_RK4, g: float = G, max_iter: int = MAX_ITER) -> TossNLP:
+    """Build the eq. 12 NLP for one arm or two arms rigidly holding one object (see module doc);
+    ``max_iter``: IPOPT's iteration limit per solve."""
     n_arms = len(arms)
     nq = arms[0].nq
     xs = [ca.SX.sym(f"x{i}", 2 * a.nq) for i, a in enumerate(arms)]
@@ -273,7 +283,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
 
     gexpr = ca.vertcat(*g_rows)
     opts: dict[str, str | int | float | bool] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-7,
+            "ipopt.max_iter": max_iter, "ipopt.tol": IPOPT_TOL, "ipopt.acceptable_tol": 1e-7,
             "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
     solver = ca.nlpsol("toss_release", "ipopt", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
     lbx, ubx = [], []
@@ -332,12 +342,13 @@ def pack_parameters(target: npt.ArrayLike, v_desired: npt.ArrayLike, weights: np
 
 @dataclass(frozen=True)
 class NLPResult:
-    """One IPOPT solve: the stacked x = [q, q̇, ...], the objective, and whether IPOPT succeeded."""
+    """One IPOPT solve: the stacked x = [q, q̇, ...], the objective, whether IPOPT succeeded, its iterations."""
 
     x: np.ndarray
     objective: float
     success: bool
     status: str
+    iterations: int = 0
 
 
 def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool) -> NLPResult:
@@ -350,13 +361,21 @@ def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool
     sol = nlp.solver(x0=x0, p=params, lbx=nlp.lbx, ubx=nlp.ubx, lbg=lbg, ubg=ubg)
     stats = nlp.solver.stats()
     x = np.asarray(sol["x"], dtype=float).reshape(-1)
-    return NLPResult(x, float(sol["f"]), bool(stats["success"]), str(stats["return_status"]))
+    return NLPResult(x, float(sol["f"]), bool(stats["success"]), str(stats["return_status"]),
+                     int(stats.get("iter_count", 0)))
 
 
-@lru_cache(maxsize=16)
-def cached_nlp(key: tuple, with_orientation: bool) -> TossNLP:
+def evaluated(nlp: TossNLP, x: np.ndarray, params: np.ndarray) -> NLPResult:
+    """``x`` itself as a result, with its objective (no solve): for a start that is already an optimum."""
+    x = np.asarray(x, dtype=float)
+    f = float(nlp.evaluate(x, params)[3])
+    return NLPResult(x.copy(), f, True, "closed form", 0)
+
+
+@lru_cache(maxsize=32)
+def cached_nlp(key: tuple, with_orientation: bool, max_iter: int = MAX_ITER) -> TossNLP:
     """The NLP for an arm set (built on the first call, then reused); ``key`` from :func:`register_arms`."""
-    return build_toss_nlp(_REGISTERED[key], with_orientation)
+    return build_toss_nlp(_REGISTERED[key], with_orientation, max_iter=max_iter)
 
 
 _REGISTERED: dict[tuple, tuple[ArmKinematics, ...]] = {}

@@ -1,16 +1,22 @@
 """Release states of the toss skill (paper sec. IV, eq. 12): multi-start solves of :mod:`toss_nlp`.
 
-Each initial guess (the arms' current state, home, random configurations from the caller's generator and
-the solver's previous solutions, each "aimed": a joint velocity throwing the CoM along the slowest ballistic
-arc to the target) is solved twice: the weighted problem of eq. 12, then, when it lands within
-``POLISH_RADIUS_M``, a polish with the landing position as an equality. Every result is re-checked with the
+Initial guesses, most promising first: closed-form starts on the desired ballistic arc (:mod:`toss_start`;
+those inside the NLP's bounds converge in about 5 IPOPT iterations) — preceded by the previous solutions of
+this solver that land near the target (warm starts) when there is no such start, else followed by them —
+then the other closed-form starts, then "aimed" guesses from the arms' current state, home and random
+configurations from the caller's generator (a joint velocity throwing the CoM along the slowest arc to the
+target). Each guess is solved with the weighted problem of eq. 12, then, when it lands within
+``POLISH_RADIUS_M``, polished with the landing position as an equality. Every result is re-checked with the
 arm's numeric (Pinocchio) kinematics and the numpy ballistics; the distinct ones landing within ``GOOD_TOL_M``
-are the candidates, best (lowest objective) first.
+are the candidates, best (lowest objective) first. The multi-start stops at ``MAX_CANDIDATES``; the guesses
+of the candidates after the first ``FULL_CANDIDATES`` (alternatives for the planner) are solved with
+IPOPT's quick iteration budget (``toss_nlp.QUICK_MAX_ITER``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+import itertools
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -18,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from impactctl.errors import InfeasibleSkill
-from impactctl.skills import toss_nlp
+from impactctl.skills import toss_nlp, toss_start
 from impactctl.skills.ballistics import G, Landing, landing, landing_time, rigid_body_orientation
 from impactctl.skills.toss_two_arm import carried_seeds, mirror_offset_of
 from impactctl.spatial import se3_to_matrix, skew
@@ -30,10 +36,12 @@ if TYPE_CHECKING:
 __all__ = [
     "GOOD_TOL_M",
     "N_RANDOM_STARTS",
+    "Guess",
     "ReleaseCandidate",
     "ReleaseSolution",
     "ReleaseSolver",
     "object_release_state",
+    "with_landing_rotation",
 ]
 
 GOOD_TOL_M = 1e-3  # [m] a candidate must land this close to the target (by the numpy ballistics)
@@ -42,6 +50,18 @@ DISTINCT_TOL = 1e-2  # [rad, rad/s] candidates closer than this (max norm over q
 BOUND_TOL = 1e-6  # tolerance of the numeric re-check of the NLP's bounds
 N_RANDOM_STARTS = 6
 MAX_CANDIDATES = 4  # stop the multi-start once this many distinct good candidates are found
+OBJECTIVE_ZERO = 1e-9  # eq. 12 objectives below this are equal (optima on the desired arc)
+FULL_CANDIDATES = 2  # the first ones get IPOPT's full iteration budget, the alternatives its quick one
+
+
+@dataclass(frozen=True)
+class Guess:
+    """An initial guess x0 = [q, q̇, ...] of the multi-start; ``on_arc``: a feasible closed-form start on the
+    desired arc (:class:`toss_start.ArcStart`), which is already an optimum of the one-arm problem without
+    orientation term (the solve keeps it as it is)."""
+
+    x0: np.ndarray
+    on_arc: bool = False
 
 
 @dataclass(frozen=True)
@@ -56,7 +76,8 @@ class ReleaseCandidate:
         tool_twists: Per arm, the tool twist [v; w] at release.
         tool_positions: Per arm, the tool point position [m].
         landing: Predicted landing of the CoM (eq. 9).
-        landing_rotation: Predicted object orientation at landing (eq. 10).
+        landing_rotation: Predicted object orientation at landing (eq. 10): filled in for the best
+            candidate, and for all of them when a landing orientation (``R_desired``) is asked.
         position_error_m: Distance between the predicted landing and the target [m].
     """
 
@@ -67,7 +88,7 @@ class ReleaseCandidate:
     tool_twists: tuple[np.ndarray, ...]
     tool_positions: tuple[np.ndarray, ...]
     landing: Landing
-    landing_rotation: np.ndarray | None  # filled in for the accepted candidates only
+    landing_rotation: np.ndarray | None  # the best candidate's, and every one's when an orientation is asked
     position_error_m: float
 
 
@@ -99,11 +120,13 @@ def _within_bounds(nlp: toss_nlp.TossNLP, arms: Sequence[Arm], x: np.ndarray, tw
 @dataclass(frozen=True)
 class ReleaseSolution:
     """Result of :meth:`ReleaseSolver.solve`: the good candidates (best first), the best attempt and why
-    the good-but-refused ones were refused (by ``accept``)."""
+    the good-but-refused ones were refused (by ``accept``), and the work it took (IPOPT solves, iterations)."""
 
     candidates: tuple[ReleaseCandidate, ...]
     best_attempt: ReleaseCandidate | None  # lowest landing error, good or not (for "closest")
     refusals: tuple[str, ...] = ()
+    solves: int = 0
+    iterations: int = 0
 
 
 class ReleaseSolver:
@@ -121,8 +144,10 @@ class ReleaseSolver:
         self.key = toss_nlp.register_arms(self.arms)
         self.previous: list[np.ndarray] = []  # earlier solutions (initial guesses of later solves)
 
-    def nlp(self, with_orientation: bool) -> toss_nlp.TossNLP:
-        return toss_nlp.cached_nlp(self.key, with_orientation)
+    def nlp(self, with_orientation: bool, quick: bool = False) -> toss_nlp.TossNLP:
+        """The (cached) NLP; ``quick``: its variant with ``toss_nlp.QUICK_MAX_ITER`` iterations."""
+        return toss_nlp.cached_nlp(self.key, with_orientation,
+                                   toss_nlp.QUICK_MAX_ITER if quick else toss_nlp.MAX_ITER)
 
     # ------------------------------------------------------------------ initial guesses
     def _aim(self, qs: list[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
@@ -156,19 +181,103 @@ class ReleaseSolver:
 
     def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
                         target: npt.ArrayLike, grasp2: np.ndarray | None = None,
-                        n_random: int = N_RANDOM_STARTS) -> list[np.ndarray]:
-        """Aimed guesses from the current state, home, random configurations, plus previous solutions."""
+                        n_random: int = N_RANDOM_STARTS, v_desired: npt.ArrayLike | None = None,
+                        throw: toss_nlp.ThrowCriterion | None = None, z_current: float | None = None
+                        ) -> Iterator[Guess]:
+        """Initial guesses, most promising first (module doc): the feasible closed-form starts on the desired
+        arc (:mod:`toss_start`, shortest motion through them first) and the previous solutions (those landing
+        near ``target`` first when no start is feasible), the aimed guess from the current configuration,
+        the remaining arc starts, then aimed guesses from home and random configurations (drawn from ``rng``
+        only when the earlier guesses did not suffice). Duplicates are dropped. A generator: the solve stops
+        drawing once it has its candidates."""
+        target = np.asarray(target, dtype=float)
+        seen: list[np.ndarray] = []
+
+        def fresh(xs: Iterable[np.ndarray], on_arc: bool = False) -> Iterator[Guess]:
+            for x0 in xs:
+                if all(np.max(np.abs(x0 - g)) > 1e-9 for g in seen):
+                    seen.append(x0)
+                    yield Guess(x0, on_arc)
+
+        near, far = self._previous_split(tool_T_object, target)
+        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw, rng, grasp2, z_current)
+        first = next(arcs, None)
+        if first is not None and first.feasible:  # a start as good as a warm one, and not the same candidate
+            yield from fresh([first.x0], on_arc=True)
+            far = near + far
+            near = []
+        elif first is not None:
+            arcs = itertools.chain([first], arcs)
+        yield from fresh(near)
+        if len(self.arms) == 1:  # aimed guesses from the current configuration and home (other releases)
+            yield from fresh([self._aim([self.arms[0].home.copy()], tool_T_object, target, grasp2)])
+        later: list[np.ndarray] = []
+        for start in arcs:
+            if start.feasible:
+                yield from fresh([start.x0], on_arc=True)
+            else:
+                later.append(start.x0)
+        yield from fresh(far + later)
+        yield from fresh(self._aim(qs, tool_T_object, target, grasp2)
+                         for qs in self._seed_configurations(current, rng, tool_T_object, target, grasp2, n_random))
+
+    def _seed_configurations(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
+                             target: np.ndarray, grasp2: np.ndarray | None, n_random: int) -> list[list[np.ndarray]]:
+        """Configurations of the aimed guesses: the current one, home and random ones (one arm); carried and
+        perturbed grasp-consistent ones (two arms)."""
         seeds: list[list[np.ndarray]] = [list(current)]
         if len(self.arms) == 1:
             seeds.append([self.arms[0].home.copy()])
             lim = self.arms[0].limits
-            seeds += [[rng.uniform(lim.q_min, lim.q_max)] for _ in range(n_random)]
-        else:  # random configurations would break the grasp: perturb the current (consistent) one ...
-            seeds += [[q + rng.normal(0.0, 0.15, q.size) for q in current] for _ in range(n_random // 2)]
-            assert grasp2 is not None  # two arms: solve() passes the second arm's grasp (object_T_tool2)
-            seeds = carried_seeds(self.arms, current, rng, tool_T_object, target, grasp2) + seeds
-        guesses = [self._aim(qs, tool_T_object, target, grasp2) for qs in seeds]
-        return list(reversed(self.previous[-3:])) + guesses
+            return seeds + [[rng.uniform(lim.q_min, lim.q_max)] for _ in range(n_random)]
+        # random configurations would break the grasp: perturb the current (consistent) one ...
+        seeds += [[q + rng.normal(0.0, 0.15, q.size) for q in current] for _ in range(n_random // 2)]
+        assert grasp2 is not None  # two arms: solve() passes the second arm's grasp (object_T_tool2)
+        return carried_seeds(self.arms, current, rng, tool_T_object, target, grasp2) + seeds
+
+    def _previous_split(self, tool_T_object: np.ndarray, target: np.ndarray
+                        ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The last previous solutions (newest first), split into those landing within ``POLISH_RADIUS_M`` of
+        ``target`` (warm starts of the same problem) and the others."""
+        near: list[np.ndarray] = []
+        far: list[np.ndarray] = []
+        n = self.arms[0].nq
+        for x in reversed(self.previous[-3:]):
+            T_obj, twist, _, _ = object_release_state(self.arms[:1], [x[:n]], [x[n:2 * n]], tool_T_object)
+            if landing_time(T_obj[:3, 3], twist[:3], target[2]) is None:
+                far.append(x)
+                continue
+            miss = float(np.linalg.norm(landing(T_obj[:3, 3], twist[:3], target[2]).position - target))
+            (near if miss < POLISH_RADIUS_M else far).append(x)
+        return near, far
+
+    def _arc_guesses(self, current: list[np.ndarray], tool_T_object: np.ndarray, target: np.ndarray,
+                     v_desired: npt.ArrayLike | None, throw: toss_nlp.ThrowCriterion | None,
+                     rng: np.random.Generator, grasp2: np.ndarray | None, z_current: float | None
+                     ) -> Iterator[toss_start.ArcStart]:
+        """Closed-form starts (:mod:`toss_start`) of one arm or of two arms holding the object (``grasp2``:
+        the second arm's tool in the object frame, ``z_current``: the object's height now), per desired arc
+        those inside the NLP's bounds first."""
+        if len(self.arms) == 2 and v_desired is not None and grasp2 is not None and z_current is not None:
+            yield from toss_start.two_arm_arc_starts(self.arms, current, rng, tool_T_object, grasp2, target,
+                                                     v_desired, toss_nlp.DUAL_QD_FRACTION, z_current,
+                                                     toss_nlp.ROOM_FRACTION)
+            return
+        if len(self.arms) != 1 or (v_desired is None and throw is None):
+            return
+        arm = self.arms[0]
+        if throw is not None:
+            arcs, d_min = toss_start.throw_velocities(arm, current[0], target, throw), throw.release_distance_m
+        else:
+            arcs, d_min = [np.asarray(v_desired, dtype=float)], 0.0
+        starts = [s for v_land in arcs
+                  for s in toss_start.arc_starts(arm, toss_start.facing_seeds(arm, [current[0], arm.home], target),
+                                                 tool_T_object, target, v_land, toss_nlp.QD_FRACTION,
+                                                 toss_nlp.ROOM_FRACTION, toss_nlp.Q_MARGIN, min_distance_m=d_min,
+                                                 every_branch=True)]
+        feasible = [s for s in starts if s.feasible]
+        yield from sorted(feasible, key=lambda s: toss_start.motion_time(arm, current[0], s.x0))
+        yield from (s for s in starts if not s.feasible)
 
     # ------------------------------------------------------------------ solve
     def solve(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
@@ -206,12 +315,24 @@ class ReleaseSolver:
         good: list[ReleaseCandidate] = []
         refusals: list[str] = []
         best: ReleaseCandidate | None = None
-        for x0 in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random):
-            res = toss_nlp.solve(nlp, x0, params, exact_position=False)
+        solves = iterations = 0
+        # a feasible start on the desired arc zeroes eq. 12's objective (position and velocity terms only: one
+        # arm, no orientation, a desired landing velocity) and satisfies its constraints: it is an optimum
+        closed_form = len(self.arms) == 1 and not with_o and throw is None
+        for guess in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random,
+                                          None if throw is not None else v_desired, throw,
+                                          z_current if object_T_tool2 is not None else None):
+            nlp = self.nlp(with_o, quick=len(good) >= FULL_CANDIDATES)
+            if closed_form and guess.on_arc:
+                res = toss_nlp.evaluated(nlp, guess.x0, params)
+            else:
+                res = toss_nlp.solve(nlp, guess.x0, params, exact_position=False)
+                solves, iterations = solves + 1, iterations + res.iterations
             cand = self._evaluate(nlp, res, tool_T_object, target, inertia)
             if cand is not None and 1e-4 < cand.position_error_m < POLISH_RADIUS_M:
-                polished = self._evaluate(nlp, toss_nlp.solve(nlp, res.x, params, exact_position=True),
-                                          tool_T_object, target, inertia)
+                res = toss_nlp.solve(nlp, res.x, params, exact_position=True)
+                solves, iterations = solves + 1, iterations + res.iterations
+                polished = self._evaluate(nlp, res, tool_T_object, target, inertia)
                 if polished is not None and polished.position_error_m <= cand.position_error_m:
                     cand = polished
             if cand is None:
@@ -225,16 +346,19 @@ class ReleaseSolver:
                     if why is not None:
                         refusals.append(why)
                         continue
-                    rot = rigid_body_orientation(cand.object_pose[:3, :3], cand.object_twist[3:], inertia,
-                                                 cand.landing.time_s, steps=100).rotation  # eq. 10
-                    good.append(replace(cand, landing_rotation=rot))
+                    good.append(cand)
                 if len(good) >= MAX_CANDIDATES:
                     break
-        distinct = sorted(good, key=lambda c: c.objective)
+        # best first; objectives equal to rounding (closed-form optima) keep the search order (shortest motion)
+        distinct = sorted(good, key=lambda c: max(c.objective, OBJECTIVE_ZERO))
+        # eq. 10 (a 100-step RK4 in numpy): for every candidate when a landing orientation is asked (they are
+        # filtered by it), else for the best one only (the parcel's predicted pose after the step)
+        distinct = [with_landing_rotation(c, inertia) if k == 0 or R_desired is not None else c
+                    for k, c in enumerate(distinct)]
         if distinct:
             self.previous.append(_stack(distinct[0].state, len(self.arms)))
             self.previous = self.previous[-8:]
-        return ReleaseSolution(tuple(distinct), best, tuple(refusals))
+        return ReleaseSolution(tuple(distinct), best, tuple(refusals), solves, iterations)
 
     def _evaluate(self, nlp: toss_nlp.TossNLP, res: toss_nlp.NLPResult, tool_T_object: np.ndarray,
                   target: np.ndarray, inertia: npt.ArrayLike) -> ReleaseCandidate | None:
@@ -266,6 +390,15 @@ class ReleaseSolver:
         tw_want = np.concatenate([cand.object_twist[:3] + np.cross(cand.object_twist[3:], want[:3, 3]
                                                                     - cand.object_pose[:3, 3]), cand.object_twist[3:]])
         return bool(np.abs(T2 - want).max() < 1e-6 and np.abs(self.arms[1].twist(q2, qd2) - tw_want).max() < 1e-6)
+
+
+def with_landing_rotation(cand: ReleaseCandidate, inertia: npt.ArrayLike) -> ReleaseCandidate:
+    """The candidate with its object's orientation at landing filled in (eq. 10, the numpy integration)."""
+    if cand.landing_rotation is not None:
+        return cand
+    rot = rigid_body_orientation(cand.object_pose[:3, :3], cand.object_twist[3:], inertia, cand.landing.time_s,
+                                 steps=100).rotation
+    return replace(cand, landing_rotation=rot)
 
 
 def _stack(state: JointState, n_arms: int) -> np.ndarray:

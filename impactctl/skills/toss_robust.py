@@ -221,7 +221,8 @@ class RobustRelease:
         guesses = [np.concatenate([c.state.q, c.state.qd]) for c in nominal.candidates]
         for v_land in toss_start.robust_fan(self.arm, target, descent):
             first = next(toss_start.arc_starts(self.arm, [self.start.q, self.arm.home], tool_T_object, target, v_land,
-                                               toss_nlp.QD_FRACTION, toss_nlp.ROOM_FRACTION, toss_nlp.Q_MARGIN), None)
+                                               toss_nlp.QD_FRACTION, toss_nlp.ROOM_FRACTION, toss_nlp.Q_MARGIN,
+                                               run_up_from=self.start.q), None)
             if first is not None and first.feasible:
                 guesses.append(first.x0)
         ranked: list[tuple[float, np.ndarray]] = []

@@ -99,7 +99,7 @@ def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.nda
     bound = (1.0 - 1e-6) * np.minimum(qd_fraction * lim.v_max, np.sqrt(2.0 * room_fraction * lim.a_max * d))
     joint_rows = np.diag(np.mean(lim.a_max) / (lim.a_max * lim.v_max))  # slow-accelerating joints cost more
     rows = np.vstack([VELOCITY_ROW_WEIGHT * A, joint_rows, ANGULAR_ROW_WEIGHT * J[3:] / arm.ee_w_max])
-    pref = np.zeros(q.size) if qd_prefer is None else joint_rows @ qd_prefer
+    pref = np.zeros(q.size) if qd_prefer is None else joint_rows @ qd_prefer  # small |q̇ - q̇_prefer| instead
     rhs = np.concatenate([VELOCITY_ROW_WEIGHT * v_com, pref, np.zeros(3)])
     qd = np.linalg.lstsq(rows, rhs, rcond=None)[0]  # the bounds inactive: the same solution, 20x cheaper
     if np.any(np.abs(qd) > bound):
@@ -110,8 +110,8 @@ def _release_velocity(arm: Arm, q: np.ndarray, r_tool: np.ndarray, v_com: np.nda
 def _run_up_velocity(arm: Arm, q_now: np.ndarray, q: np.ndarray, room_fraction: float) -> np.ndarray:
     """The joint velocity at q of the quickest synchronised uniform acceleration from rest at ``q_now`` (at
     ``room_fraction`` of the limits): every joint covers its Δq_i in the same T = max_i sqrt(2 |Δq_i| / a_i)
-    and arrives with 2 Δq_i / T. A release moving so is reached by a short direct run-up."""
-    dq = q - q_now
+    and arrives with 2 Δq_i / T."""
+    dq = q - np.asarray(q_now, dtype=float)
     T = float(np.max(np.sqrt(2.0 * np.abs(dq) / (room_fraction * arm.limits.a_max))))
     return 2.0 * dq / max(T, 1e-6)
 
@@ -154,7 +154,8 @@ def _arc_times(arm: Arm, target: np.ndarray, v_land: np.ndarray, lever_m: float,
 
 def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
                v_land: npt.ArrayLike, qd_fraction: float, room_fraction: float, q_margin: float,
-               min_distance_m: float = 0.0, every_branch: bool = False) -> Iterator[ArcStart]:
+               min_distance_m: float = 0.0, every_branch: bool = False,
+               run_up_from: np.ndarray | None = None) -> Iterator[ArcStart]:
     """Starts on the arc landing at ``target`` with ``v_land`` (module doc), slowest release first: the feasible
     ones as they are found, the others at the end (inside the bounds and nearest the arc's velocity first).
     A generator: the IK runs on demand.
@@ -165,14 +166,15 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
         tool_T_object: Object (CoM) pose in the tool frame (4x4).
         qd_fraction, room_fraction, q_margin: The NLP's bounds (:mod:`toss_nlp`) the feasibility check uses.
         min_distance_m: The release lies at least this far (horizontally) from the target [m].
-        every_branch: Every seed's distinct IK branch and both joint velocities per τ (else one feasible
-            start per τ).
+        every_branch: Every seed's distinct IK branch per τ (else one feasible start per τ).
+        run_up_from: If given, a configuration at rest: each IK solution first gets the joint velocity pulled
+            towards that of the quickest synchronised run-up from there (:func:`_run_up_velocity`), then the
+            plain one.
     """
     target = np.asarray(target, dtype=float)
     v_land = np.asarray(v_land, dtype=float)
     r_tool = np.asarray(tool_T_object, dtype=float)[:3, 3]
     later: list[ArcStart] = []
-    q_now = np.asarray(seeds[0], dtype=float)
     unique_seeds: list[np.ndarray] = []
     for q_seed in (np.asarray(q, dtype=float) for q in seeds):
         if all(np.abs(q_seed - u).max() > 1e-9 for u in unique_seeds):
@@ -191,7 +193,8 @@ def arc_starts(arm: Arm, seeds: Sequence[np.ndarray], tool_T_object: np.ndarray,
             branches.append(q)
             M, J = arm.fk(q), arm.jacobian(q)
             A = J[:3] - skew(M.rotation @ r_tool) @ J[3:]
-            for prefer in (_run_up_velocity(arm, q_now, q, room_fraction), None):
+            prefs = [None] if run_up_from is None else [_run_up_velocity(arm, run_up_from, q, room_fraction), None]
+            for prefer in prefs:
                 qd = _release_velocity(arm, q, r_tool, v0, qd_fraction, room_fraction, q_margin, prefer)
                 qd = qd + np.linalg.pinv(A) @ (v0 - A @ qd)  # the CoM velocity exactly (a tiny correction)
                 miss = float(np.linalg.norm(A @ qd - v0))

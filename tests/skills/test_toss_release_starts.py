@@ -103,3 +103,28 @@ def test_two_arm_starts_keep_the_grasp_and_move_the_object_along_the_arc():
         if s.feasible:
             for arm, q, qd in ((left, q1, qd1), (right, q2, qd2)):
                 np.testing.assert_allclose(arm.twist(q, qd), np.r_[v0, 0.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_closed_form_candidates_are_optima_that_land_exactly(panda):
+    """One arm, no target.rpy, a desired landing velocity: feasible arc starts are kept as they are (no IPOPT);
+    they land on the target with the desired velocity and eq. 12's objective is zero there."""
+    sol = ReleaseSolver([panda]).solve([panda.home.copy()], np.random.default_rng(0), GRASP, TARGET, V_LAND,
+                                       (1000.0, 0.0, 1.0), np.array([5e-4, 8e-4, 1.1e-3]), None)
+    assert sol.candidates and sol.solves < 2 * len(sol.candidates)  # at most one IPOPT solve per candidate
+    for c in sol.candidates:
+        assert c.position_error_m < 1e-6
+        assert np.linalg.norm(c.landing.velocity - V_LAND) < 1e-3
+    assert sol.candidates[0].landing_rotation is not None  # the parcel's pose after the step (eq. 10)
+
+
+def test_robust_fan_descends_steeply_enough_and_its_arcs_have_starts(panda):
+    from impactctl.skills.toss_start import robust_fan
+
+    fan = robust_fan(panda, TARGET, np.radians(60.0))
+    assert fan
+    for v in fan:
+        assert np.degrees(np.arctan2(-v[2], np.linalg.norm(v[:2]))) >= 60.0 - 1e-9
+    assert len(robust_fan(panda, TARGET, np.radians(30.0))) > len(fan)  # a shallower bound admits more arcs
+    starts = [next(arc_starts(panda, [panda.home], GRASP, TARGET, v, toss_nlp.QD_FRACTION, toss_nlp.ROOM_FRACTION,
+                              toss_nlp.Q_MARGIN, run_up_from=panda.home), None) for v in fan]
+    assert sum(s is not None and s.feasible for s in starts) >= len(fan) // 2

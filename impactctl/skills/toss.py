@@ -35,7 +35,7 @@ from impactctl.skills.toss_limits import (
     binding_limit,
     orientation_error_rad,
 )
-from impactctl.skills.toss_release import N_RANDOM_STARTS, ReleaseCandidate, ReleaseSolver
+from impactctl.skills.toss_release import N_RANDOM_STARTS, ReleaseCandidate, ReleaseSolver, with_landing_rotation
 from impactctl.skills.toss_two_arm import TwoArmClearance
 from impactctl.spatial import inverse, matrix_to_rpy, rpy_to_matrix
 from impactctl.types import JointState
@@ -207,6 +207,8 @@ class TossSkill(Skill[TossStep]):
                 sol, throw, ctx.world.robots[names[0]], limits)
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
+        # the first candidate (after any re-ordering above) carries the parcel's orientation at landing
+        sol = replace(sol, candidates=(with_landing_rotation(sol.candidates[0], inertia), *sol.candidates[1:]))
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
         legs = () if clearance is None else tuple(clearance.leg_after(c.state) for c in sol.candidates)
         return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs)

@@ -165,7 +165,7 @@ class TwoArmClearance:
     def refusal(self, candidate: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
         """None when the release candidate is clear (its post-release leg is then :meth:`leg_after`), else
         what collides with what."""
-        from impactctl.errors import PlanningError
+        from impactctl.errors import PlanningError, UnreachableTarget
 
         if self.held_checker is not None and not self.held_checker.is_valid(candidate.q):
             return f"release state in collision: {self.held_checker.first_collision(candidate.q)}"
@@ -177,7 +177,7 @@ class TwoArmClearance:
         if self.reached is not None:
             try:
                 state = self.reached(candidate)
-            except PlanningError as err:
+            except (PlanningError, UnreachableTarget) as err:  # as the sequencer's carry: this candidate only
                 return str(err)
             if self.held_checker is not None and not self.held_checker.is_valid(state.q):
                 return f"release state reached by the run-up in collision: {self.held_checker.first_collision(state.q)}"

@@ -242,3 +242,27 @@ def test_two_arm_release_checks_the_flight_and_gives_both_arms_a_leg_to_rest():
         want_q, want_qd, _ = part.at_time(np.minimum(ts, part.duration))
         np.testing.assert_allclose(got_q[:, sl], want_q, atol=1e-10)
         np.testing.assert_allclose(got_qd[:, sl], np.where((ts > part.duration)[:, None], 0.0, want_qd), atol=1e-10)
+
+
+def test_a_release_the_follower_cannot_reach_refuses_that_candidate_only():
+    """box_grab_toss at integration: the pair's run-up to one release candidate left the follower's IK, and the
+    UnreachableTarget escaped the clearance check and ended the whole plan (exit 2) instead of refusing that
+    candidate as the sequencer's carry does."""
+    from impactctl.errors import UnreachableTarget
+    from impactctl.robot.collision import fixture_geometries
+    from impactctl.skills.toss_two_arm import TwoArmClearance
+
+    cell = load_robot("dual_panda")
+    arms = [cell.arms[a] for a in ARMS]
+    state = JointState(np.concatenate([A.home for A in arms]), np.zeros(14))
+    T_release = np.eye(4)
+    T_release[:3, 3] = [0.42, -0.03, 0.30]
+
+    def unreachable(release: JointState) -> JointState:
+        raise UnreachableTarget("arm right cannot follow the carried object at t = 0.368 s: no IK solution")
+
+    clearance = TwoArmClearance(arms, ARMS, None, None, fixture_geometries(parse_taskfile(OFF_PLANE_TOSS).fixtures),
+                                -0.5, np.array([0.13, 0.22, 0.14]), np.array([0.003, 0.001, 0.002]),
+                                [np.eye(4), np.eye(4)], 0.9 * cell.limits(list(ARMS)).a_max, unreachable)
+    why = clearance.refusal(state, T_release, np.array([1.2, -0.3, 1.0, 0.0, 0.0, 0.0]), 0.40)
+    assert why is not None and "cannot follow the carried object" in why

@@ -228,6 +228,8 @@ def test_a_leg_over_the_torque_limits_is_replanned_within_them(cell, monkeypatch
     spec = task.objects["p"]
     loads = [HeldLoad("panda", spec.mass, np.asarray(spec.principal_inertia()), suction_grasp(np.asarray(spec.size)))]
     monkeypatch.setattr(sequencer, "TORQUE_REPLANS", 0)
+    # no re-plan and no refusal (a leg still over the limits is refused since): the leg the planner gave
+    monkeypatch.setattr(sequencer.Sequencer, "_require_torque", lambda *args: None)
     (old,) = Sequencer(task, cell, 0).plan().pieces["panda"]
     excess = torque_excess([arm], old.trajectory, loads)
     assert excess is not None and excess.ratio > 1.05  # what the acceleration-limited planner gave

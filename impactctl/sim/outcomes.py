@@ -144,11 +144,12 @@ class WorldView:
         self._q = np.zeros(0)
         self._qd = np.zeros(0)
         self._arms: dict[str, ArmView] = {}
+        self._kin: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._q_ref: np.ndarray | None = None
 
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         self._q, self._qd = q, qd
-        self._arms = {}
+        self._arms, self._kin = {}, {}
 
     def set_reference(self, q_ref: np.ndarray) -> None:
         """The (stacked) array the runner writes each tick's tracker reference into [rad]."""
@@ -171,14 +172,27 @@ class WorldView:
         if view is None:
             s = self.slices[name]
             q, qd = self._q[s].copy(), self._qd[s].copy()
-            A = self.cell.arms[name]
-            # one kinematics pass: the frame Jacobian's forward kinematics leaves the tool pose in oMf, the
-            # very pose Arm.fk computes (q is the simulated state, already checked finite by the runner)
-            J = pin.computeFrameJacobian(A.model, A.data, q, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            view = ArmView(q, qd, A.data.oMf[A.tool_frame_id].translation.copy(), (J @ qd)[:3],
-                           None if self._q_ref is None else self._q_ref[s].copy())
+            J, p = self._kinematics(name)
+            view = ArmView(q, qd, p, (J @ qd)[:3], None if self._q_ref is None else self._q_ref[s].copy())
             self._arms[name] = view
         return view
+
+    def tool_jacobian(self, name: str) -> np.ndarray:
+        """Arm ``name``'s tool Jacobian (6 x 7, world-aligned) at the tick's state: the kinematics pass the
+        arm's view is built from (the squeeze loop's feed-forward uses it too)."""
+        return self._kinematics(name)[0]
+
+    def _kinematics(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(tool Jacobian, tool position) of arm ``name`` at the tick's state, one kinematics pass per tick:
+        the frame Jacobian's forward kinematics leaves the tool pose in oMf, the very pose Arm.fk computes
+        (q is the simulated state, already checked finite by the runner)."""
+        kin = self._kin.get(name)
+        if kin is None:
+            A = self.cell.arms[name]
+            q = self._q[self.slices[name]].copy()
+            J = pin.computeFrameJacobian(A.model, A.data, q, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            kin = self._kin[name] = (J, A.data.oMf[A.tool_frame_id].translation.copy())
+        return kin
 
 
 class DivergenceGuard:

@@ -307,7 +307,8 @@ class _Run:
                 pressed = self.squeeze.objects()
                 forces = {a: world.tool_normal_force(a, o) for a, o in pressed.items()}
                 turns = {o: matrix_from_quat(world.object_pose(o)[1]) for o in set(pressed.values())}
-                tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns)
+                tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns,
+                                            {a: self.view.tool_jacobian(a) for a in pressed})
             out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)
             if out.iterations:
                 qp_solves += 1

@@ -74,7 +74,7 @@ class SqueezeGains:
 class PadState:
     """One squeezing pad: its object, requested force F_d [N], inward normal (object frame), partner pad,
     the admittance offset u [m], the filtered force [N] and (on the first pad of a pair) the pair's
-    relative pose at the contact."""
+    relative pose C at the contact, with C⁻¹ and Ad_C (fixed from then on)."""
 
     arm: str
     obj: str
@@ -85,6 +85,8 @@ class PadState:
     filtered_n: float | None = None
     normal_world: np.ndarray = field(default_factory=lambda: np.zeros(3))
     relative: pin.SE3 | None = None
+    relative_inverse: pin.SE3 | None = None
+    relative_action: np.ndarray | None = None
 
 
 def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
@@ -98,9 +100,29 @@ def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
     return T
 
 
+#: The damping λ I of the pseudo-inverse (J Jᵀ + λ I)⁻¹, built once.
+_DAMPING = 1e-6 * np.eye(6)
+_ZERO3 = np.zeros(3)
+_ZERO6 = np.zeros(6)
+_SHIFT0 = (_ZERO6, _ZERO6, _ZERO6)
+
+
 def _pinv(J: np.ndarray) -> np.ndarray:
-    """Damped least-squares pseudo-inverse of a 6 x n Jacobian (well-conditioned grasps: tiny damping)."""
-    return J.T @ np.linalg.inv(J @ J.T + 1e-6 * np.eye(J.shape[0]))
+    """Damped least-squares pseudo-inverse Jᵀ (J Jᵀ + λ I)⁻¹ of a 6 x n Jacobian (well-conditioned grasps:
+    tiny damping λ = 1e-6)."""
+    return J.T @ np.linalg.inv(J @ J.T + _DAMPING)
+
+
+def _relative_twist(Va: np.ndarray, Vb: np.ndarray, r: list[float]) -> np.ndarray:
+    """Pad b's twist relative to pad a, both [v; w] in world axes at their pads, r = p_b − p_a [m]:
+    [v_b − v_a − w_a × r; w_b − w_a] (the cross product of 3-vectors in floats: np.cross costs ~15 µs)."""
+    d = Vb - Va
+    wx, wy, wz = Va[3:].tolist()
+    rx, ry, rz = r
+    d[0] -= wy * rz - wz * ry
+    d[1] -= wz * rx - wx * rz
+    d[2] -= wx * ry - wy * rx
+    return d
 
 
 class SqueezeRegulator:
@@ -137,18 +159,23 @@ class SqueezeRegulator:
         return {a: p.obj for a, p in self.pads.items()}
 
     def apply(self, q: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray,
-              forces_n: Mapping[str, float], object_rotations: Mapping[str, np.ndarray]) -> np.ndarray:
+              forces_n: Mapping[str, float], object_rotations: Mapping[str, np.ndarray],
+              jacobians: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         """One tick: update the loops from the measured pad forces [N] and the objects' world rotations,
-        correct the stacked references in place and return the stacked feed-forward torque [N m]."""
+        correct the stacked references in place and return the stacked feed-forward torque [N m].
+
+        ``jacobians``: each squeezing arm's tool Jacobian (6 x 7, world-aligned, Arm.jacobian's) at the
+        measured state ``q``, when the caller has it already (the runner: its monitors' arm view, one
+        kinematics pass per arm and tick); computed here otherwise. Each reference's kinematics (its
+        Jacobian, and the pad's pose for a pair) is computed once, before any correction."""
         g, dt = self.gains, self.dt
         tau_ff = np.zeros(q.size)
-        q_plan, qd_plan, qdd_plan = q_ref.copy(), qd_ref.copy(), qdd_ref.copy()
-        zero = np.zeros(6)
-        shift = {a: (zero, zero, zero) for a in self.pads}  # arm -> (ξ, ξ̇, ξ̈), world axes at the pad
+        planned = {a: self._kinematics(a, q_ref[self.slices[a]]) for a in self.pads}
+        shift: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # arm -> (ξ, ξ̇, ξ̈), world axes
         for a, pad in self.pads.items():
             b = pad.partner
             if b is not None and b in self.pads and a < b:
-                shift.update(self._pair(pad, self.pads[b], q_plan, qd_plan, qdd_plan))
+                shift.update(self._pair(pad, self.pads[b], planned, qd_ref, qdd_ref))
         alpha = dt / (g.filter_s + dt) if g.filter_s > 0 else 1.0
         for a, pad in self.pads.items():
             measured = min(float(forces_n.get(a, 0.0)), SPIKE_FACTOR * pad.force_n)  # an impact is no squeeze
@@ -157,16 +184,27 @@ class SqueezeRegulator:
         for a, pad in self.pads.items():
             s = self.slices[a]
             pad.normal_world = n = object_rotations[pad.obj] @ pad.normal_obj
-            err = float(np.clip(pad.force_n - self.squeezing_force(a), -pad.force_n, pad.force_n))
-            pad.offset_m = float(np.clip(pad.offset_m + g.k_i * err * dt, -g.max_offset_m, g.max_offset_m))
-            xi, xi_d, xi_dd = shift[a]
-            Jp = _pinv(self.arms[a].jacobian(q_plan[s]))
-            q_ref[s] += Jp @ (xi + np.concatenate([pad.offset_m * n, np.zeros(3)]))
+            err = min(max(pad.force_n - self.squeezing_force(a), -pad.force_n), pad.force_n)
+            pad.offset_m = min(max(pad.offset_m + g.k_i * err * dt, -g.max_offset_m), g.max_offset_m)
+            xi, xi_d, xi_dd = shift.get(a, _SHIFT0)
+            Jp = _pinv(planned[a][0])
+            q_ref[s] += Jp @ (xi + np.concatenate((pad.offset_m * n, _ZERO3)))
             qd_ref[s] += Jp @ xi_d
             qdd_ref[s] += Jp @ xi_dd
             command = pad.force_n + g.k_p * err
-            tau_ff[s] = self.arms[a].jacobian(q[s])[:3].T @ (command * n)
+            J = jacobians.get(a) if jacobians is not None else None
+            if J is None:
+                J = self.arms[a].jacobian(q[s])
+            tau_ff[s] = J[:3].T @ (command * n)
         return tau_ff
+
+    def _kinematics(self, arm: str, q_arm: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
+        """Tool Jacobian (world-aligned) and tool pose of ``arm`` at ``q_arm`` from one kinematics pass: the
+        frame Jacobian's forward kinematics leaves the pose in ``oMf``, bit for bit Arm.fk's (``q_arm``: a
+        reference the runner has checked finite)."""
+        A = self.arms[arm]
+        J = pin.computeFrameJacobian(A.model, A.data, q_arm, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return J, A.data.oMf[A.tool_frame_id].copy()
 
     def squeezing_force(self, arm: str) -> float:
         """The filtered force [N] the loop of pad ``arm`` regulates: the pair's internal force ½ (F̄_a + F̄_b)
@@ -178,25 +216,24 @@ class SqueezeRegulator:
             return own
         return 0.5 * (own + other.filtered_n)
 
-    def _pair(self, pa: PadState, pb: PadState, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray
-              ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def _pair(self, pa: PadState, pb: PadState, planned: Mapping[str, tuple[np.ndarray, pin.SE3]],
+              qd_ref: np.ndarray, qdd_ref: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The two pads' reference corrections (ξ, ξ̇, ξ̈) that restore the relative pose of the contact
-        (module doc), in world axes at each pad; the first call stores that relative pose."""
-        A, B = self.arms[pa.arm], self.arms[pb.arm]
+        (module doc), in world axes at each pad, from the references' kinematics ``planned`` (arm ->
+        (Jacobian, tool pose)); the first call stores that relative pose."""
+        (Ja, Xa), (Jb, Xb) = planned[pa.arm], planned[pb.arm]
         sa, sb = self.slices[pa.arm], self.slices[pb.arm]
-        Xa, Xb = A.fk(q_ref[sa]), B.fk(q_ref[sb])
         if pa.relative is None:
             pa.relative = Xa.inverse() * Xb
-        C = pa.relative
-        half = 0.5 * pin.log6(C.inverse() * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the pads' ~π turn)
-        out = {}
+            pa.relative_inverse, pa.relative_action = pa.relative.inverse(), pa.relative.toActionMatrix()
+        assert pa.relative_inverse is not None and pa.relative_action is not None
+        half = 0.5 * pin.log6(pa.relative_inverse * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the ~π turn)
         # Xa' = Xa exp(Ad_C ½Δ), Xb' = Xb exp(−½Δ)  =>  Xa'⁻¹ Xb' = C exactly
-        for arm, X, local in ((pa.arm, Xa, C.toActionMatrix() @ half), (pb.arm, Xb, -half)):
-            out[arm] = (np.concatenate([X.rotation @ local[:3], X.rotation @ local[3:]]),)
-        Ja, Jb = A.jacobian(q_ref[sa]), B.jacobian(q_ref[sb])
-        r = Xb.translation - Xa.translation
-        rel = []
-        for Va, Vb in ((Ja @ qd_ref[sa], Jb @ qd_ref[sb]), (Ja @ qdd_ref[sa], Jb @ qdd_ref[sb])):
-            rel.append(np.concatenate([Vb[:3] - Va[:3] - np.cross(Va[3:], r), Vb[3:] - Va[3:]]))
-        return {pa.arm: (out[pa.arm][0], 0.5 * rel[0], 0.5 * rel[1]),
-                pb.arm: (out[pb.arm][0], -0.5 * rel[0], -0.5 * rel[1])}
+        local_a, local_b = pa.relative_action @ half, -half
+        Ra, Rb = Xa.rotation, Xb.rotation
+        xi_a = np.concatenate((Ra @ local_a[:3], Ra @ local_a[3:]))
+        xi_b = np.concatenate((Rb @ local_b[:3], Rb @ local_b[3:]))
+        r = (Xb.translation - Xa.translation).tolist()
+        rel_d = _relative_twist(Ja @ qd_ref[sa], Jb @ qd_ref[sb], r)
+        rel_dd = _relative_twist(Ja @ qdd_ref[sa], Jb @ qdd_ref[sb], r)
+        return {pa.arm: (xi_a, 0.5 * rel_d, 0.5 * rel_dd), pb.arm: (xi_b, -0.5 * rel_d, -0.5 * rel_dd)}

@@ -10,7 +10,9 @@ Two parts:
 * the synthetic move (``--cells``): 3 s of a smooth move of every joint, no contacts, on the panda and
   dual_panda cells, with the tracker's ``skip_unconstrained`` on and off.
 
-``--parts`` adds, per task, where the loop's CPU time goes (thread CPU time of each part per tick).
+``--parts`` adds, per task, where the loop's CPU time goes (thread CPU time of each part per tick), split
+into the ticks on which the pads squeeze an object (the squeeze regulator active) and the others, each
+skill monitor on its own.
 
 Run: .venv/bin/python benchmarks/sim_speed.py [--tasks FILE ...] [--repeat 3] [--parts] [--cells]
 """
@@ -25,6 +27,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,37 +64,90 @@ def bench_cell(cell_name: str, duration: float = 3.0, skip: bool = True) -> None
           f"|e_q| <= {tr.max_position_error_rad:.2e} rad, |e_qd| <= {tr.max_velocity_error_rad_s:.2e} rad/s")
 
 
+@dataclass
+class PartTimes:
+    """Thread CPU time [s] of the loop's parts, split by phase: ``squeeze`` (a tick on which the squeeze
+    regulator holds a pad on an object) and ``other``; ``ticks`` counts the physics steps of each phase."""
+
+    cpu: collections.Counter = field(default_factory=collections.Counter)  # (label, phase) -> s
+    ticks: collections.Counter = field(default_factory=collections.Counter)  # phase -> physics steps
+
+
 @contextmanager
-def timed_parts() -> Iterator[collections.Counter]:
-    """Accumulate the thread CPU time [s] of the loop's parts while the block runs (wrappers ≈ 0.3 µs each)."""
-    acc: collections.Counter = collections.Counter()
+def timed_parts() -> Iterator[PartTimes]:
+    """Accumulate the thread CPU time [s] of the loop's parts while the block runs (wrappers ≈ 0.3 µs each),
+    by phase (:class:`PartTimes`), each skill monitor on its own."""
+    acc = PartTimes()
+    regulators: list[squeeze.SqueezeRegulator] = []
+
+    def phase() -> str:
+        return "squeeze" if regulators and regulators[-1].active else "other"
+
     parts: list[tuple[Any, str, str]] = [
         (world.SimWorld, "step", "physics (stepSimulation)"), (tracker.Tracker, "step", "tracker (QP, eq. 23)"),
         (outcomes.DivergenceGuard, "check", "divergence guard"), (reference.ExecutionReference, "at", "references"),
         (world.SimWorld, "read_arm_into", "read joint states"), (world.SimWorld, "apply_torques", "apply torques"),
-        (runner._Run, "_fire", "events"), (runner._Run, "_monitor", "skill monitors"),
+        (runner._Run, "_fire", "events"),
         (squeeze.SqueezeRegulator, "apply", "squeeze regulator"),
         (world.SimWorld, "tool_normal_force", "pad force sensors (squeeze)"),
         (error_log.ErrorLog, "record", "tracking error log"),
+        (outcomes.WorldView, "tool_jacobian", "arm kinematics (squeeze)"),
     ]
+    parts = [(cls, name, label) for cls, name, label in parts if hasattr(cls, name)]  # older code: fewer parts
     saved = [(cls, name, getattr(cls, name)) for cls, name, _ in parts]
+    saved += [(runner._Run, "_monitor", runner._Run._monitor),
+              (squeeze.SqueezeRegulator, "__init__", squeeze.SqueezeRegulator.__init__)]
 
     def wrap(f: Callable, label: str) -> Callable:
         def g(*a: Any, **k: Any) -> Any:
+            ph = phase()
+            if f is physics:
+                acc.ticks[ph] += 1
             t0 = time.thread_time()
             try:
                 return f(*a, **k)
             finally:
-                acc[label] += time.thread_time() - t0
+                acc.cpu[(label, ph)] += time.thread_time() - t0
         return g
 
+    def monitor(run: Any, t: float) -> None:
+        ph = phase()
+        for m in run.monitors.values():
+            t0 = time.thread_time()
+            m.sample(t, run.view)
+            acc.cpu[(f"monitor: {type(m).__name__}", ph)] += time.thread_time() - t0
+
+    init = squeeze.SqueezeRegulator.__init__
+
+    def register(reg: squeeze.SqueezeRegulator, *a: Any, **k: Any) -> None:
+        init(reg, *a, **k)
+        regulators.append(reg)
+
+    physics = world.SimWorld.step
     for cls, name, label in parts:
         setattr(cls, name, wrap(getattr(cls, name), label))
+    runner._Run._monitor = monitor  # type: ignore[method-assign]
+    squeeze.SqueezeRegulator.__init__ = register  # type: ignore[method-assign]
     try:
         yield acc
     finally:
         for cls, name, f in saved:
             setattr(cls, name, f)
+
+
+def print_parts(acc: PartTimes, loop_cpu_s: float) -> None:
+    """µs of thread CPU per tick of each part, in the squeeze ticks, the other ticks and over all ticks."""
+    sq, other = acc.ticks["squeeze"], acc.ticks["other"]
+    total = sq + other
+    labels = sorted({label for label, _ in acc.cpu}, key=lambda la: -acc.cpu[(la, "squeeze")] - acc.cpu[(la, "other")])
+    print(f"    {'part (µs of CPU per tick)':34s} {'squeeze':>8s} {'other':>8s} {'all':>8s}   "
+          f"({sq} squeeze ticks, {other} other)")
+    for label in labels:
+        s_, o_ = acc.cpu[(label, "squeeze")], acc.cpu[(label, "other")]
+        print(f"    {label:34s} {1e6 * s_ / max(sq, 1):8.1f} {1e6 * o_ / max(other, 1):8.1f} "
+              f"{1e6 * (s_ + o_) / max(total, 1):8.1f}")
+    rest = loop_cpu_s - sum(acc.cpu.values())
+    print(f"    {'the rest of the loop':34s} {'':8s} {'':8s} {1e6 * rest / max(total, 1):8.1f}")
 
 
 def bench_task(path: str, repeat: int, parts: bool) -> None:
@@ -121,9 +177,7 @@ def bench_task(path: str, repeat: int, parts: bool) -> None:
     if parts:
         with timed_parts() as acc:
             res = runner.run_sequence(task, cell, plan)
-        rest = res.cpu_time_s - sum(acc.values())
-        for label, v in [*acc.most_common(), ("the rest of the loop", rest)]:
-            print(f"    {label:26s} {1e6 * v / res.ticks:6.1f} µs/tick")
+        print_parts(acc, res.cpu_time_s)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -104,7 +104,7 @@ class SimWorld:
         self._constraints: dict[str, list[tuple[str, int]]] = {}  # object -> [(arm, constraint id)]
         self._no_collide: list[tuple[str, str]] = []  # (arm, object) pairs with collisions disabled
         self._points: tuple | None = None  # the last step's contact points, read once per step
-        self._pad_forces: dict[tuple[str, str], float] = {}  # the last step's pad forces, read once per step
+        self._pad_forces: dict[tuple[str, str], float] = {}  # the last step's pad forces (with _tool_counts)
         self._tool_counts: dict[tuple[str, str], int] | None = None  # and its tool contacts (tool_contacts)
         self.frozen: set[str] = set()  # objects made static (freeze)
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
@@ -291,18 +291,26 @@ class SimWorld:
     def tool_contacts(self, arm: str, obj: str) -> int:
         """Number of contact points between the arm's hand/finger links and the object (last step); all
         (arm, object) pairs are counted in one pass over :meth:`contact_points`, once per step."""
-        points = self.contact_points()
         if self._tool_counts is None:
-            pads = {h.body: (name, h.pad_links) for name, h in self.arms.items()}
-            counts: dict[tuple[str, str], int] = {}
-            for pt in points:
-                for body, link, other in ((pt[1], pt[3], pt[2]), (pt[2], pt[4], pt[1])):
-                    mine = pads.get(body)
-                    name = self._names.get(other)
-                    if mine is not None and name is not None and link in mine[1]:
-                        counts[(mine[0], name)] = counts.get((mine[0], name), 0) + 1
-            self._tool_counts = counts
+            self._read_tools()
+        assert self._tool_counts is not None
         return self._tool_counts.get((arm, obj), 0)
+
+    def _read_tools(self) -> None:
+        """One pass over the step's :meth:`contact_points`: each (arm, object) pair's number of contact points
+        between the arm's hand/finger links and the object, and their normal forces summed in order."""
+        pads = {h.body: (name, h.pad_links) for name, h in self.arms.items()}
+        counts: dict[tuple[str, str], int] = {}
+        forces: dict[tuple[str, str], float] = {}
+        for pt in self.contact_points():
+            for body, link, other in ((pt[1], pt[3], pt[2]), (pt[2], pt[4], pt[1])):
+                mine = pads.get(body)
+                name = self._names.get(other)
+                if mine is not None and name is not None and link in mine[1]:
+                    key = (mine[0], name)
+                    counts[key] = counts.get(key, 0) + 1
+                    forces[key] = forces.get(key, 0) + pt[9]
+        self._tool_counts, self._pad_forces = counts, forces
 
     def fastest_object(self) -> tuple[float, str]:
         """(speed [m/s], name) of the fastest object in play; (0, "") without one."""
@@ -321,13 +329,11 @@ class SimWorld:
 
     def tool_normal_force(self, arm: str, obj: str) -> float:
         """Normal force [N] between the arm's hand/finger links and the object, summed over the contact
-        points of the last step (what a pad's force sensor reads)."""
-        force = self._pad_forces.get((arm, obj))
-        if force is None:  # once per step: the squeeze loop and the grab monitor both read it
-            h = self.arms[arm]
-            pts = self.p.getContactPoints(h.body, self.objects[obj], physicsClientId=self.client)
-            force = self._pad_forces[(arm, obj)] = float(sum(pt[9] for pt in pts if pt[3] in h.pad_links))
-        return force
+        points of the last step (what a pad's force sensor reads); read for all pads in the pass that counts
+        :meth:`tool_contacts` (the squeeze loop and the grab monitor both read it)."""
+        if self._tool_counts is None:
+            self._read_tools()
+        return float(self._pad_forces.get((arm, obj), 0.0))
 
     def largest_contact_force(self) -> tuple[float, str, str]:
         """(normal force [N] summed over the contact points of the pair of bodies that press hardest on

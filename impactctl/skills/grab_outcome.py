@@ -17,12 +17,14 @@ the divergence guard bounds it). Each pad's impact speed is judged against the s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from impactctl.skills.lifecycle import (
+    ArmView,
     Monitor,
     MonitorContext,
     Outcome,
@@ -82,7 +84,7 @@ class GrabMonitor(Monitor):
         self.t_start = t_start
         self.squeeze_force_n = squeeze_force_n
         self.settle_s = float(settle_s)
-        self._force_sum = np.zeros(len(self.arms))
+        self._force_sum = [0.0] * len(self.arms)
         self._force_n = 0
         self._hold_err: float | None = None
         self._transient_err: float | None = None
@@ -132,16 +134,19 @@ class GrabMonitor(Monitor):
     def sample(self, t: float, view: SimView) -> None:
         if self._finished or t < self.t_start:
             return
-        if self.needs_contacts:
+        if len(self.contact_at) < len(self.arms):
             for a in self.arms:
                 if a not in self.contact_at and view.tool_contacts(a, self.obj) > 0:
                     self.on_contact(t, a, float(np.linalg.norm(view.arm(a).tool_velocity)))
-        self._sample_hold(t, view)
+        if not self.contact_at and self.lift_at is None:
+            return
+        arms = [view.arm(a) for a in self.arms]
+        if self.contact_at:
+            self._sample_hold(t, view, arms)
         if self.lift_at is not None:
             pos, _ = view.object_pose(self.obj)
-            tools = [view.arm(a).tool_position for a in self.arms]
             touching = all(view.tool_contacts(a, self.obj) > 0 for a in self.arms)
-            self.update(t, pos, tools, touching)
+            self.update(t, pos, [v.tool_position for v in arms], touching)
 
     @property
     def hold_from(self) -> float | None:
@@ -150,11 +155,9 @@ class GrabMonitor(Monitor):
             return None
         return max(self.contact_at.values()) + self.settle_s
 
-    def _sample_hold(self, t: float, view: SimView) -> None:
-        """Pad forces and tracking errors after the first contact (the transient, then the hold)."""
-        if not self.contact_at:
-            return
-        arms = [view.arm(a) for a in self.arms]
+    def _sample_hold(self, t: float, view: SimView, arms: list[ArmView]) -> None:
+        """Pad forces and tracking errors after the first contact (the transient, then the hold); ``arms``:
+        the views of ``self.arms``, in order."""
         errs = [float(np.abs(v.q - v.q_ref).max()) for v in arms if v.q_ref is not None]
         err = max(errs) if errs else None
         start = self.hold_from
@@ -168,16 +171,18 @@ class GrabMonitor(Monitor):
 
     def record_forces(self, forces: list[float]) -> None:
         """One sample of each pad's measured normal force [N] while held."""
-        self._force_sum += np.asarray(forces, dtype=float)
+        for i, f in enumerate(forces):
+            self._force_sum[i] += float(f)
         self._force_n += 1
 
     def update(self, t: float, obj_pos: np.ndarray, tool_positions: list[np.ndarray], touching: bool) -> None:
         if self.lift_at is None or self._finished:
             return
-        offset = np.asarray(obj_pos, dtype=float) - np.mean(tool_positions, axis=0)
+        offset = np.asarray(obj_pos, dtype=float) - _mean(tool_positions)
         if self._offset0 is None:
             self._offset0 = offset
-        self._slip = max(self._slip, float(np.linalg.norm(offset - self._offset0)))
+        d = offset - self._offset0
+        self._slip = max(self._slip, math.sqrt(float(d @ d)))
         if not touching:
             self._lost = True
         if t >= self.lift_at + HOLD_CHECK_S:
@@ -188,13 +193,21 @@ class GrabMonitor(Monitor):
         diff = None if any(x is None for x in times) else float(abs(times[0] - times[-1]))  # type: ignore[operator]
         held = self._finished and not self._lost and self._slip <= HOLD_TOLERANCE_M
         speeds = [self.contact_speed.get(a) for a in self.arms]
-        forces = None if self._force_n == 0 else [float(f) for f in self._force_sum / self._force_n]
+        forces = None if self._force_n == 0 else [f / self._force_n for f in self._force_sum]
         return GrabOutcome(arrival_time_difference_s=diff, contact_times_s=dict(self.contact_at), held=bool(held),
                            max_slip_m=None if self._offset0 is None else self._slip,
                            impact_velocities_m_s=None if any(v is None for v in speeds)
                            else [float(v) for v in speeds if v is not None],
                            squeeze_force_n=self.squeeze_force_n, pad_normal_force_n=forces,
                            hold_tracking_error_rad=self._hold_err, impact_transient_error_rad=self._transient_err)
+
+
+def _mean(points: list[np.ndarray]) -> np.ndarray:
+    """The mean of 3-vectors, summed in order (bit for bit np.mean(points, axis=0), without its overhead)."""
+    total = np.array(points[0], dtype=float)
+    for p in points[1:]:
+        total += p
+    return total / len(points)
 
 
 def grab_monitor(record: Any, ctx: MonitorContext) -> GrabMonitor:

@@ -98,12 +98,17 @@ def timed_parts() -> Iterator[PartTimes]:
     saved += [(runner._Run, "_monitor", runner._Run._monitor),
               (squeeze.SqueezeRegulator, "__init__", squeeze.SqueezeRegulator.__init__)]
 
+    last: list[tuple[float, str]] = []  # (thread CPU time at the last physics step's start, its phase)
+
     def wrap(f: Callable, label: str) -> Callable:
         def g(*a: Any, **k: Any) -> Any:
             ph = phase()
+            t0 = time.thread_time()
             if f is physics:
                 acc.ticks[ph] += 1
-            t0 = time.thread_time()
+                if last:  # one whole tick: from one physics step's start to the next one's
+                    acc.cpu[("whole tick (step to step)", last[0][1])] += t0 - last[0][0]
+                last[:] = [(t0, ph)]
             try:
                 return f(*a, **k)
             finally:
@@ -139,14 +144,17 @@ def print_parts(acc: PartTimes, loop_cpu_s: float) -> None:
     """µs of thread CPU per tick of each part, in the squeeze ticks, the other ticks and over all ticks."""
     sq, other = acc.ticks["squeeze"], acc.ticks["other"]
     total = sq + other
-    labels = sorted({label for label, _ in acc.cpu}, key=lambda la: -acc.cpu[(la, "squeeze")] - acc.cpu[(la, "other")])
+    def order(label: str) -> tuple[bool, float]:
+        return not label.startswith("whole"), -acc.cpu[(label, "squeeze")] - acc.cpu[(label, "other")]
+
+    labels = sorted({label for label, _ in acc.cpu}, key=order)
     print(f"    {'part (µs of CPU per tick)':34s} {'squeeze':>8s} {'other':>8s} {'all':>8s}   "
           f"({sq} squeeze ticks, {other} other)")
     for label in labels:
         s_, o_ = acc.cpu[(label, "squeeze")], acc.cpu[(label, "other")]
         print(f"    {label:34s} {1e6 * s_ / max(sq, 1):8.1f} {1e6 * o_ / max(other, 1):8.1f} "
               f"{1e6 * (s_ + o_) / max(total, 1):8.1f}")
-    rest = loop_cpu_s - sum(acc.cpu.values())
+    rest = loop_cpu_s - sum(v for (label, _), v in acc.cpu.items() if not label.startswith("whole"))
     print(f"    {'the rest of the loop':34s} {'':8s} {'':8s} {1e6 * rest / max(total, 1):8.1f}")
 
 

@@ -300,16 +300,19 @@ class SimWorld:
         """One pass over the step's :meth:`contact_points`: each (arm, object) pair's number of contact points
         between the arm's hand/finger links and the object, and their normal forces summed in order."""
         pads = {h.body: (name, h.pad_links) for name, h in self.arms.items()}
+        names = self._names
         counts: dict[tuple[str, str], int] = {}
         forces: dict[tuple[str, str], float] = {}
         for pt in self.contact_points():
-            for body, link, other in ((pt[1], pt[3], pt[2]), (pt[2], pt[4], pt[1])):
-                mine = pads.get(body)
-                name = self._names.get(other)
-                if mine is not None and name is not None and link in mine[1]:
-                    key = (mine[0], name)
-                    counts[key] = counts.get(key, 0) + 1
-                    forces[key] = forces.get(key, 0) + pt[9]
+            a, b = pads.get(pt[1]), pads.get(pt[2])  # an arm's body as A or as B of the point
+            if a is not None and pt[3] in a[1] and pt[2] in names:
+                key = (a[0], names[pt[2]])
+            elif b is not None and pt[4] in b[1] and pt[1] in names:
+                key = (b[0], names[pt[1]])
+            else:
+                continue
+            counts[key] = counts.get(key, 0) + 1
+            forces[key] = forces.get(key, 0) + pt[9]
         self._tool_counts, self._pad_forces = counts, forces
 
     def fastest_object(self) -> tuple[float, str]:

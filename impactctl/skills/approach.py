@@ -13,8 +13,16 @@ magnitude ``λ`` (``q̇ = λ Δq``) is the largest for which
     λ² Δq_i² / (2 s a_i) ≤ |Δq_i|    every joint stops (starts) within its own share of the leg,
     λ |Δq_i| ≤ s v_i,   λ ‖J Δq‖ ≤ s v_ee    within the joint and tool speed limits,
 
-with ``s = SHARE`` of the planning acceleration ``a_i`` (the task's ``planner.acceleration_fraction`` of the
-limit). The minimum-time leg from the pre-grasp to the contact at rest then never has to overshoot the
+and the moving state is one a joint can be in without leaving its position limits: a via-point passed
+towards the contact was reached by accelerating from behind it, a lift continues beyond it and must stop,
+
+    λ² Δq_i² / (2 s a_i) ≤ room_i,
+
+``room_i`` the distance from the via-point to the limit behind it (pre-grasp: the side the joint comes from)
+or ahead of it (lift: the side it goes on to), less ``LIMIT_MARGIN_RAD`` (a pre-grasp at joint 2's lower
+limit passed at 1.7 rad/s away from it could only be reached from beyond the limit: the planner's leg to it
+timed out); with ``s = SHARE`` of the planning acceleration ``a_i`` (the task's ``planner.acceleration_fraction``
+of the limit). The minimum-time leg from the pre-grasp to the contact at rest then never has to overshoot the
 contact (the tool does not press through the face), and the lift never has to back down before it rises.
 """
 
@@ -33,22 +41,34 @@ if TYPE_CHECKING:
 SHARE = 0.8
 #: A straight leg's chord keeps the tool this close to the straight line [m] (the planning margin).
 STRAIGHT_TOL_M = 0.005
+#: Room kept between a moving via-point's braking (or run-in) distance and the position limit [rad].
+LIMIT_MARGIN_RAD = 0.02
 
 
 def chord_velocity(arm: Arm, q_from: np.ndarray, q_to: np.ndarray, a_max: np.ndarray,
-                   share: float = SHARE) -> np.ndarray:
+                   share: float = SHARE, *, at_start: bool = True) -> np.ndarray:
     """Joint velocity [rad/s] ``λ (q_to − q_from)`` along the straight leg from ``q_from`` to ``q_to``.
 
-    Used at ``q_from`` for a leg that ends at rest (the pre-grasp above a contact) and at ``q_to`` for one
-    that starts at rest (the lift above it); ``λ`` is the largest the module's inequalities allow with the
-    planning accelerations ``a_max`` [rad/s²]. Zero when the two states coincide.
+    Used at ``q_from`` for a leg that ends at rest (the pre-grasp above a contact, ``at_start``) and at ``q_to``
+    for one that starts at rest (the lift above it, ``at_start=False``); ``λ`` is the largest the module's
+    inequalities allow with the planning accelerations ``a_max`` [rad/s²], the limit room measured behind
+    ``q_from`` or ahead of ``q_to``. Zero when the two states coincide.
     """
-    dq = np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float)
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    dq = q_to - q_from
     moving = np.abs(dq) > 1e-9
     if not np.any(moving):
         return np.zeros_like(dq)
     a = share * np.asarray(a_max, dtype=float)[moving]
-    bounds = [np.sqrt(2.0 * a / np.abs(dq[moving])), share * arm.limits.v_max[moving] / np.abs(dq[moving])]
+    lim = arm.limits
+    forward = dq[moving] > 0
+    if at_start:  # came from behind q_from
+        room = np.where(forward, q_from[moving] - lim.q_min[moving], lim.q_max[moving] - q_from[moving])
+    else:  # goes on beyond q_to
+        room = np.where(forward, lim.q_max[moving] - q_to[moving], q_to[moving] - lim.q_min[moving])
+    room = np.maximum(room - LIMIT_MARGIN_RAD, 0.0)
+    bounds = [np.sqrt(2.0 * a / np.abs(dq[moving])), share * lim.v_max[moving] / np.abs(dq[moving]),
+              np.sqrt(2.0 * a * room) / np.abs(dq[moving])]
     tool_speed = float(np.linalg.norm(arm.jacobian(q_from)[:3] @ dq))
     lam = float(min(np.min(b) for b in bounds))
     if tool_speed > 0:
@@ -91,5 +111,5 @@ def planning_accelerations(arm: Arm, ctx: SkillContext) -> np.ndarray:
     return ctx.task.planner.acceleration_fraction * np.asarray(arm.limits.a_max, dtype=float)
 
 
-__all__ = ["SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "continues_with",
+__all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "continues_with",
            "planning_accelerations", "straight_pairs"]

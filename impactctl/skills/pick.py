@@ -105,7 +105,8 @@ class PickSkill(Skill[PickStep]):
         a_plan = planning_accelerations(arm, ctx)
         moving_on = continues_with(ctx, step.robot)
         descend = [JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in pairs]
-        lift = [JointState(q, chord_velocity(arm, c, q, a_plan) if moving_on else np.zeros_like(q)) for q, c in pairs]
+        lift = [JointState(q, chord_velocity(arm, c, q, a_plan, at_start=False) if moving_on else np.zeros_like(q))
+                for q, c in pairs]
         vias = (
             ViaPoint((step.robot,), tuple(descend), None, "pre-grasp",
                      tuple((arm.twist(s.q, s.qd),) for s in descend), tuple((T_pre[:3, 3],) for _ in pairs)),

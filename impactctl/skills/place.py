@@ -131,7 +131,8 @@ class PlaceSkill(Skill[PlaceStep]):
         a_plan = planning_accelerations(arm, ctx)
         moving_on = continues_with(ctx, step.robot)
         descend = [JointState(q, chord_velocity(arm, q, r, a_plan)) for q, r in pairs]
-        lift = [JointState(q, chord_velocity(arm, r, q, a_plan) if moving_on else np.zeros_like(q)) for q, r in pairs]
+        lift = [JointState(q, chord_velocity(arm, r, q, a_plan, at_start=False) if moving_on else np.zeros_like(q))
+                for q, r in pairs]
         vias = (
             ViaPoint((step.robot,), tuple(descend), None, "pre-place",
                      tuple((arm.twist(s.q, s.qd),) for s in descend), tuple((T_pre[:3, 3],) for _ in pairs)),

@@ -84,7 +84,11 @@ class SweptBound:
     when the geometry changes (the checker does, see ``CollisionChecker.swept``)."""
 
     def __init__(self, checker: CollisionChecker) -> None:
-        self._checker = checker
+        # what the certificate reads of the checker, not the checker itself: the checker holds this bound, and
+        # a reference back would make a cycle that keeps both (and the native geometry data of the inflated
+        # margins, several MB) alive until a full garbage collection (benchmarks/long.py's memory growth)
+        self._model, self._pin_data, self._geometry = checker.model, checker.data, checker.geometry
+        self._margin = float(checker.margin)
         model = checker.model
         direct = direct_reach(checker.geometry, model.njoints, [o[0] for o in checker._owner], skip="arm")
         for name in checker.arm_names:  # the arms' own meshes: measured once per arm (Arm.geometry_reach)
@@ -119,16 +123,15 @@ class SweptBound:
         """Whether the full configuration is collision-free with every pair's margin raised by ``clearance``
         [m] (twice that for two moving geometries): the certificate of the module doc."""
         gdata, broad = self._data(clearance)
-        return not pin.computeCollisions(self._checker.model, self._checker.data, broad, q_full, True)
+        return not pin.computeCollisions(self._model, self._pin_data, broad, q_full, True)
 
     def _data(self, clearance: float) -> tuple[pin.GeometryData, object]:
         key = float(clearance)
         if key not in self._inflated:
-            checker = self._checker
-            gdata = pin.GeometryData(checker.geometry)
+            gdata = pin.GeometryData(self._geometry)
             for req, both in zip(gdata.collisionRequests, self._both_moving, strict=True):
-                req.security_margin = checker.margin + (2.0 if both else 1.0) * key
+                req.security_margin = self._margin + (2.0 if both else 1.0) * key
                 req.enable_contact = False
-            broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(checker.model, checker.geometry, gdata)
+            broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(self._model, self._geometry, gdata)
             self._inflated[key] = (gdata, broad)
         return self._inflated[key]

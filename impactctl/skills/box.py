@@ -16,6 +16,7 @@ simulated world's (:data:`impactctl.sim.world.PAD_FRICTION` × μ): one world.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -30,14 +31,13 @@ from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
-from impactctl.skills.box_separation import impulse_drop, separation_gap, separation_leg
+from impactctl.skills.box_separation import PostImpactLeg, impulse_drop, post_impact_leg, separation_gap
 from impactctl.skills.boxing import CONTACT_S, BoxingPrediction, boxing_impulse
 from impactctl.skills.geometry import matrix_to_se3, rpy_to_matrix, tool_orientations, transform
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ImpactData
 from impactctl.skills.steps import BoxStep
 from impactctl.spatial import GRAVITY
-from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -139,7 +139,7 @@ class Candidate:
     speed_factor: float
     sticking: bool
     run_up: str = ""
-    leg: Trajectory | None = None
+    leg: PostImpactLeg | None = None
 
     @property
     def clear_run_up(self) -> bool:
@@ -208,18 +208,11 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 state = JointState(q, qd)
                 Jc = contact_jacobian(arm, q, offset)
                 drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ J))
-                legs = [Trajectory.concat(drop, g) for g in (braking_trajectory(after, a_brake),
-                                                             separation_leg(arm, after, a_brake))]
-                legs = [g for g in legs if all(arm.within_limits(x) for x in g.position_extrema())]
-                if not legs:
-                    reasons.append("braking to rest after the impact would leave the joint limits")
-                    continue
-                gaps = [separation_gap(arm, g, offset, pred.pivot, u, pred.depth, rotation, np.zeros(3))
-                        for g in legs]
-                gap = max(gaps)
-                leg = legs[gaps.index(gap)]
-                if gap < -SEPARATION_TOL_M:
-                    reasons.append(f"braking after the impact the pad would stay on the face ({1e3 * gap:.1f} mm)")
+                leg = post_impact_leg(arm, drop, after, a_brake, partial(
+                    separation_gap, arm, offset=offset, pivot=pred.pivot, push=u, depth=pred.depth,
+                    rotation=rotation, deficit=np.zeros(3)), SEPARATION_TOL_M)
+                if isinstance(leg, str):
+                    reasons.append(leg)
                     continue
                 why_not = _run_up_blocked(arm, state, a_brake, with_parcel, float(np.linalg.norm(v)))
                 use = float(np.max(np.abs(qd) / arm.limits.v_max))
@@ -357,7 +350,7 @@ class BoxSkill(Skill[BoxStep]):
         via = ViaPoint((step.robot,), tuple(c.state for c in cands), event="impact", label="impact",
                        tool_twists=tuple((arm.twist(c.state.q, c.state.qd),) for c in cands),
                        tool_positions=tuple((c.tool_point,) for c in cands), candidate_predictions=per,
-                       after_event=tuple(c.leg for c in cands),
+                       after_event=tuple(None if c.leg is None else c.leg.trajectory for c in cands),
                        event_data=ImpactData(impact_point=M, tool_velocity=first.tool_velocity))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")
         if not arm.within_limits(safe):

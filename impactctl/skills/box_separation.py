@@ -14,6 +14,8 @@ pad's edge stays behind the face as the parcel turns freely about its pivot (eq.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -26,7 +28,8 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.box_outcome import FreeRotation
 
-__all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "impulse_drop", "separation_gap", "separation_leg"]
+__all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "PostImpactLeg", "gap_ticks", "impulse_drop", "post_impact_leg",
+           "separation_gap", "separation_leg", "tool_poses"]
 
 #: The tool's deceleration right after the impact [m/s²].
 SEPARATION_DECEL_M_S2 = 4.0
@@ -58,9 +61,9 @@ def impulse_drop(state: JointState, dqd: np.ndarray) -> tuple[Segment, JointStat
     return Segment(np.array([0.0, tau]), coeffs), JointState(q + qd * tau + 0.5 * a * tau**2, qd + a * tau)
 
 
-def _jdot_qd(arm: Arm, q: np.ndarray, qd: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-    """J̇ q̇ (6,) by a forward difference of the Jacobian along q̇."""
-    return np.asarray((arm.jacobian(q + eps * qd) - arm.jacobian(q)) @ qd / eps)
+def _jdot_qd(arm: Arm, q: np.ndarray, qd: np.ndarray, J: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """J̇ q̇ (6,) by a forward difference of the Jacobian along q̇ (``J``: the Jacobian at q)."""
+    return np.asarray((arm.jacobian(q + eps * qd) - J) @ qd / eps)
 
 
 def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory:
@@ -68,6 +71,7 @@ def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory
     every joint within ``a_max`` [rad/s²], then every joint brakes to rest at ``a_max``."""
     q, qd = np.array(state.q, float), np.array(state.qd, float)
     a_max = np.asarray(a_max, float)
+    eye = np.eye(arm.nq)
     qs, qds, qdds = [], [], []
     for _ in range(int(MAX_LEG_S / TICK_S)):
         J = arm.jacobian(q)
@@ -78,7 +82,7 @@ def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory
             break
         a6 = np.concatenate([-SEPARATION_DECEL_M_S2 * v / speed, -ANGULAR_DAMPING * tw[3:]])
         Jp = np.linalg.pinv(J)
-        qdd = Jp @ (a6 - _jdot_qd(arm, q, qd)) - NULL_DAMPING * (np.eye(arm.nq) - Jp @ J) @ qd
+        qdd = Jp @ (a6 - _jdot_qd(arm, q, qd, J)) - NULL_DAMPING * (eye - Jp @ J) @ qd
         over = float(np.max(np.abs(qdd) / a_max))
         if over > 1.0:
             qdd = qdd / over
@@ -96,6 +100,32 @@ def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory
     return Trajectory.concat(Segment(np.arange(n + 1) * TICK_S, coeffs), rest)
 
 
+def gap_ticks(rotation: FreeRotation, horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ticks t_k = k ``TICK_S`` (accumulated, as a 1 kHz clock) over ``horizon_s`` [s] and the face's tilt
+    θ(t_k) [rad] integrated from ω(θ) of eq. 15 (explicit Euler, one step a tick)."""
+    theta, t = 0.0, 0.0
+    times, thetas = [], []
+    while t < horizon_s:
+        theta += rotation.omega_at(theta) * TICK_S
+        t += TICK_S
+        times.append(t)
+        thetas.append(theta)
+    return np.array(times), np.array(thetas)
+
+
+def tool_poses(arm: Arm, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool point positions (N, 3) and rotations (N, 3, 3) at the configurations ``Q`` (N, nq): one forward
+    kinematics pass each (the values of :meth:`Arm.fk`, without its per-call checks)."""
+    import pinocchio as pin
+
+    P, R = np.empty((len(Q), 3)), np.empty((len(Q), 3, 3))
+    for k, q in enumerate(Q):
+        pin.forwardKinematics(arm.model, arm.data, q)
+        M = pin.updateFramePlacement(arm.model, arm.data, arm.tool_frame_id)
+        P[k], R[k] = M.translation, M.rotation
+    return P, R
+
+
 def separation_gap(arm: Arm, leg: Trajectory, offset: np.ndarray, pivot: np.ndarray, push: np.ndarray,
                    depth: float, rotation: FreeRotation, deficit: np.ndarray, horizon_s: float = 0.15) -> float:
     """The smallest distance [m] from the pad's edge (``offset`` from the tool point at the impact) to the
@@ -103,17 +133,65 @@ def separation_gap(arm: Arm, leg: Trajectory, offset: np.ndarray, pivot: np.ndar
     the leg less the velocity the impulse took from it (``deficit`` = v_tool − v_M+, world [m/s]: the arm
     leaves the impact with the face's velocity, the leg starts at the planned approach's); the face turns
     about the pivot edge (``pivot``) by θ(t) of eq. 15 from ω⁺, its plane at ``depth`` (x_M) from the pivot
-    along its normal n(θ) = û cos θ − ẑ sin θ."""
-    z = np.array([0.0, 0.0, 1.0])
+    along its normal n(θ) = û cos θ − ẑ sin θ. Every tick at once: the leg evaluated on the array of tick
+    times, one kinematics pass per tick (:func:`tool_poses`)."""
     R0 = arm.fk(leg.start_state.q).rotation
     local = R0.T @ np.asarray(offset, float)
-    theta, gap = 0.0, np.inf
-    t = 0.0
-    while t < horizon_s:
-        theta += rotation.omega_at(theta) * TICK_S
-        t += TICK_S
-        T = arm.fk(leg.state_at(min(t, leg.duration)).q)
-        p = T.translation + T.rotation @ local - np.asarray(deficit, float) * t
-        n = np.cos(theta) * np.asarray(push, float) - np.sin(theta) * z
-        gap = min(gap, -depth - float((p - np.asarray(pivot, float)) @ n))
-    return gap
+    times, theta = gap_ticks(rotation, horizon_s)
+    if times.size == 0:
+        return float(np.inf)
+    Q = leg.at_time(np.minimum(times, leg.duration))[0]
+    P, R = tool_poses(arm, Q)
+    p = P + R @ local - np.asarray(deficit, float) * times[:, None]
+    n = np.cos(theta)[:, None] * np.asarray(push, float) - np.sin(theta)[:, None] * np.array([0.0, 0.0, 1.0])
+    return float(np.min(-depth - np.sum((p - np.asarray(pivot, float)) * n, axis=1)))
+
+
+
+class PostImpactLeg:
+    """The accepted leg after a box impact (:func:`post_impact_leg`), from the impact state to rest. When the
+    braking leg alone already keeps the pad behind the face, the separation leg that may still keep it
+    farther is integrated on the first access of :attr:`trajectory` (only the candidates a plan uses need
+    it)."""
+
+    def __init__(self, choose: Callable[[], Trajectory]) -> None:
+        self._choose = choose
+
+    @cached_property
+    def trajectory(self) -> Trajectory:
+        """The leg (the impulse's drop first)."""
+        return self._choose()
+
+
+def post_impact_leg(arm: Arm, drop: Segment, after: JointState, a_brake: np.ndarray,
+                    gap: Callable[[Trajectory], float], tol_m: float) -> PostImpactLeg | str:
+    """The leg after a box impact, or why there is none. The candidates are the impulse's drop (``drop``,
+    :func:`impulse_drop`, ending at ``after``) followed by the joint-wise braking at ``a_brake`` or by
+    :func:`separation_leg`, each inside the position limits; the one with the larger ``gap`` (the pad's
+    distance behind the turning face, :func:`separation_gap`) is taken, the braking leg on a tie. Refused
+    when both leave the limits or the larger gap is below −``tol_m`` (the pad would stay on the face).
+    The separation leg is integrated here only when the braking leg alone does not decide the refusal."""
+    def within(leg: Trajectory) -> bool:
+        return all(arm.within_limits(x) for x in leg.position_extrema())
+
+    def separation() -> Trajectory:
+        return Trajectory.concat(drop, separation_leg(arm, after, a_brake))
+
+    braking = Trajectory.concat(drop, braking_trajectory(after, a_brake))
+    braking_gap = gap(braking) if within(braking) else None
+    if braking_gap is not None and braking_gap >= -tol_m:  # accepted: the choice can wait
+        to_beat = braking_gap
+
+        def choose() -> Trajectory:
+            leg = separation()
+            return leg if within(leg) and gap(leg) > to_beat else braking
+
+        return PostImpactLeg(choose)
+    leg = separation()
+    leg_gap = gap(leg) if within(leg) else None
+    if leg_gap is None and braking_gap is None:
+        return "braking to rest after the impact would leave the joint limits"
+    best = max(g for g in (braking_gap, leg_gap) if g is not None)
+    if best < -tol_m:
+        return f"braking after the impact the pad would stay on the face ({1e3 * best:.1f} mm)"
+    return PostImpactLeg(lambda: leg)  # the separation leg: the braking leg leaves the limits or the face

@@ -22,7 +22,7 @@ from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, Vi
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import carry
-from impactctl.planning.run_up import run_up
+from impactctl.planning.run_up import reuse_run_up
 from impactctl.planning.torque import HeldLoad, slower, torque_excess
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
@@ -385,8 +385,9 @@ class Sequencer:
         for c, goal in enumerate(releases):
             try:
                 if np.any(goal.twist != 0.0):
-                    run = run_up(self.cell, arms, obj.tool_T_object, state, vp.candidates[c],
-                                 self.planning_limits(arms), rng=self.rng, checker=checker)
+                    run = reuse_run_up(vp.run_ups[c] if c < len(vp.run_ups) else None, self.cell, arms,
+                                       obj.tool_T_object, state, vp.candidates[c], self.planning_limits(arms),
+                                       rng=self.rng, checker=checker)  # the skill's run-up, when it planned one
                     return run.trajectory, c, run.duration
                 res = carry(self.cell, arms, obj.tool_T_object, state, obj, goal, rng=self.rng, checker=checker)
             except (PlanningError, UnreachableTarget) as err:  # try the next candidate

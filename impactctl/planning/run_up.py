@@ -21,6 +21,10 @@ joint space of the *first* arm (the leader), and the second arm follows the held
    slowed down (``WINDUP_SCALES``, ``RUNUP_SCALES``), and then the other arm leads. Last, the leg is
    collision-checked at 1 kHz like every other leg (:func:`impactctl.planning.validity.leg_collision`).
 
+A run-up planned without a checker (a two-arm toss's release check plans one per candidate) carries the
+exact inputs it was planned from (:func:`run_up_key`); :func:`reuse_run_up` then only collision-checks it
+for the same leg instead of planning it again.
+
 The object reaches the release pose and twist of the via-point exactly; the follower's configuration there
 may differ from the via-point's in the arm's self-motion (the object state is what the toss needs).
 """
@@ -32,19 +36,20 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from impactctl.errors import PlanningError
 from impactctl.planning.carry import follow_arm, hermite, limit_ratios
 from impactctl.planning.validity import CollisionModel, require_clear
-from impactctl.spatial import se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.types import JointLimits, JointState
 
 if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
+    from impactctl.robot.model import Arm
 
-__all__ = ["RUNUP_FRACTION", "RunUp", "run_up"]
+__all__ = ["RUNUP_FRACTION", "RunUp", "reuse_run_up", "run_up", "run_up_key"]
 
 #: Fraction of the leader's acceleration limits its run-up uses (= toss_nlp.ROOM_FRACTION, the room the
 #: release NLP keeps inside the position limits).
@@ -64,6 +69,9 @@ class RunUp:
         arms: The arms, in stacking order.
         windup_s: Duration of the wind-up leg [s]; the run-up follows it.
         duration: [s]. max_velocity_ratio, max_acceleration_ratio: over both arms and the whole leg.
+        key: The exact inputs it was planned from (:func:`run_up_key`; empty: unknown), so that a run-up
+            planned once (a two-arm toss's release check) is reused only for the same leg
+            (:func:`reuse_run_up`).
     """
 
     trajectory: Trajectory
@@ -72,6 +80,7 @@ class RunUp:
     duration: float
     max_velocity_ratio: float
     max_acceleration_ratio: float
+    key: bytes = b""
 
 
 def runup_profile(q_release: np.ndarray, qd_release: np.ndarray, tau: float) -> Segment:
@@ -107,19 +116,56 @@ def run_up(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], start
     arms = tuple(arms)
     if len(arms) != 2:
         raise PlanningError(f"a run-up moves two arms holding one object, got {len(arms)}")
+    key = run_up_key(arms, grasps, start, release, limits, fraction, dt)
     n = cell.arms[arms[0]].nq
+    label = f"the run-up of {', '.join(arms)} to the release"
     try:
-        return _run_up(cell, arms, grasps, start, release, limits, rng, checker, fraction, dt)
+        res = _run_up(cell, arms, grasps, start, release, limits, rng, fraction, dt)
+        if checker is not None:
+            require_clear(res.trajectory, checker, label)
+        return replace(res, key=key)
     except PlanningError as first:  # the other arm leads
         swap = (arms[1], arms[0])
         try:
             res = _run_up(cell, swap, grasps, _swapped(start, n), _swapped(release, n), _swapped_limits(limits, n),
-                          rng, checker, fraction, dt)
+                          rng, fraction, dt)
+            seg = res.trajectory.segments[0]
+            traj = Trajectory((Segment(seg.breaks, np.concatenate([seg.coeffs[:, n:], seg.coeffs[:, :n]], axis=1)),))
+            if checker is not None:  # in the checker's (the caller's) stacking order
+                require_clear(traj, checker, label)
         except PlanningError:
             raise first from None
-        seg = res.trajectory.segments[0]
-        traj = Trajectory((Segment(seg.breaks, np.concatenate([seg.coeffs[:, n:], seg.coeffs[:, :n]], axis=1)),))
-        return replace(res, trajectory=traj, arms=arms)
+        return replace(res, trajectory=traj, arms=arms, key=key)
+
+
+def run_up_key(arms: Sequence[str], grasps: dict[str, np.ndarray], start: JointState, release: JointState,
+               limits: JointLimits, fraction: float = RUNUP_FRACTION, dt: float = 0.01) -> bytes:
+    """The exact inputs of :func:`run_up` (bit for bit; the cell is the caller's one): equal keys plan the same
+    run-up."""
+    parts = [np.asarray(grasps[a], float).ravel() for a in arms]
+    parts += [start.q, start.qd, release.q, release.qd, limits.q_min, limits.q_max, limits.v_max, limits.a_max,
+              np.array([fraction, dt])]
+    return "\0".join(arms).encode() + b"\0" + np.concatenate([np.asarray(x, float).ravel() for x in parts]).tobytes()
+
+
+def reuse_run_up(planned: RunUp | None, cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray],
+                 start: JointState, release: JointState, limits: JointLimits, *, rng: np.random.Generator,
+                 checker: CollisionModel | None = None, fraction: float = RUNUP_FRACTION,
+                 dt: float = 0.01) -> RunUp:
+    """:func:`run_up`, reusing ``planned`` — a run-up :func:`run_up` planned without a checker, e.g. by a
+    two-arm toss's release check (:class:`~impactctl.skills.toss_two_arm.TwoArmClearance`) — when it was
+    planned from exactly these inputs (:func:`run_up_key`): then only its collision check is left. When the
+    check fails, or ``planned`` is another leg's, the full :func:`run_up` (whose other leader may be clear):
+    the result is :func:`run_up`'s either way, the follower's IK only once."""
+    if planned is not None and planned.key == run_up_key(arms, grasps, start, release, limits, fraction, dt):
+        if checker is None:
+            return planned
+        try:
+            require_clear(planned.trajectory, checker, f"the run-up of {', '.join(arms)} to the release")
+            return planned
+        except PlanningError:
+            pass
+    return run_up(cell, arms, grasps, start, release, limits, rng=rng, checker=checker, fraction=fraction, dt=dt)
 
 
 def _swapped(state: JointState, n: int) -> JointState:
@@ -133,9 +179,8 @@ def _swapped_limits(lim: JointLimits, n: int) -> JointLimits:
 
 
 def _run_up(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], start: JointState,
-            release: JointState, limits: JointLimits, rng: np.random.Generator, checker: CollisionModel | None,
-            fraction: float, dt: float) -> RunUp:
-    """:func:`run_up` with ``arms[0]`` leading."""
+            release: JointState, limits: JointLimits, rng: np.random.Generator, fraction: float, dt: float) -> RunUp:
+    """:func:`run_up` with ``arms[0]`` leading, its collision check left to the caller."""
     n = cell.arms[arms[0]].nq
     q1r, qd1r = release.q[:n], release.qd[:n]
     lim1 = JointLimits(limits.q_min[:n], limits.q_max[:n], limits.v_max[:n], limits.a_max[:n])
@@ -160,8 +205,6 @@ def _run_up(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], st
                 why = str(err)
                 break  # the follower's path does not change with the wind-up's speed
             if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
-                if checker is not None:
-                    require_clear(res.trajectory, checker, f"the run-up of {', '.join(arms)} to the release")
                 return res
             why = (f"the follower exceeds its limits (velocity x{res.max_velocity_ratio:.2f}, acceleration "
                    f"x{res.max_acceleration_ratio:.2f})")
@@ -183,9 +226,8 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
     Q2, QD2 = [start.q[n:]], [start.qd[n:]]
     over = 0.0
     for k in range(1, times.size):
-        M1 = se3_to_matrix(lead.fk(Q1[k]))
+        M1, tw1 = _tool_pose_and_twist(lead, Q1[k], QD1[k])
         T2 = M1 @ G1 @ tool2
-        tw1 = lead.twist(Q1[k], QD1[k])
         tw2 = np.concatenate([tw1[:3] + np.cross(tw1[3:], T2[:3, 3] - M1[:3, 3]), tw1[3:]])
         q2, qd2, ratio = follow_arm(follow, arms[1], T2, tw2, Q2[-1], QD2[-1], times[k] - times[k - 1],
                                     float(times[k]), rng)
@@ -202,3 +244,11 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
         raise PlanningError(f"the run-up leaves the position limits of joint {j} of {arms[j // n]}")
     vr, ar = limit_ratios(seg, limits)
     return RunUp(Trajectory((seg,)), arms, windup_s, T, max(vr, over), ar)
+
+
+def _tool_pose_and_twist(arm: Arm, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tool's world pose (4x4) and twist [v; w] at (q, q̇) from one kinematics pass (the Jacobian's):
+    the values of :meth:`Arm.fk` and :meth:`Arm.twist` bit for bit, without their per-call checks."""
+    J = pin.computeFrameJacobian(arm.model, arm.data, q, arm.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    M = pin.updateFramePlacement(arm.model, arm.data, arm.tool_frame_id)
+    return M.homogeneous, J @ qd

@@ -32,6 +32,7 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:  # heavy imports only for type checkers
     from impactctl.plan_types import StepRecord
+    from impactctl.planning.run_up import RunUp
     from impactctl.robot import Cell
     from impactctl.skills.cooperative import ObjectTarget
     from impactctl.steering.trajectory import Trajectory
@@ -107,6 +108,9 @@ class ViaPoint:
         after_event: Optional, per candidate, the leg the arms run right after the event, from the
             candidate state to rest (a toss's post-release leg, checked by the skill); empty or None: the
             planner's plain braking leg.
+        run_ups: Optional, per candidate, a two-arm run-up into it from the step's start state that the skill
+            planned already (:func:`impactctl.planning.run_up.run_up`, not collision-checked); the planner
+            checks and uses it when it was planned for the same leg (:func:`~impactctl.planning.run_up.reuse_run_up`).
     """
 
     robots: tuple[str, ...]
@@ -119,6 +123,7 @@ class ViaPoint:
     candidate_predictions: tuple[dict[str, Any], ...] = ()
     event_data: EventData | None = None
     after_event: tuple[Trajectory | None, ...] = ()
+    run_ups: tuple[RunUp | None, ...] = ()
 
 
 @dataclass(frozen=True)

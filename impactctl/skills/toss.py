@@ -42,6 +42,7 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
+    from impactctl.planning.run_up import RunUp
     from impactctl.robot.model import Arm
     from impactctl.steering.trajectory import Trajectory
     from impactctl.taskfile import TaskFile
@@ -211,7 +212,9 @@ class TossSkill(Skill[TossStep]):
         sol = replace(sol, candidates=(with_landing_rotation(sol.candidates[0], inertia), *sol.candidates[1:]))
         warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
         legs = () if clearance is None else tuple(clearance.leg_after(c.state) for c in sol.candidates)
-        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs)
+        run_ups = tuple(clearance.run_up_into(c.state) for c in sol.candidates) \
+            if isinstance(clearance, TwoArmClearance) else ()
+        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs, run_ups)
 
     @staticmethod
     def _settled(ctx: SkillContext, name: str, landing: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -247,9 +250,8 @@ class TossSkill(Skill[TossStep]):
             lim = replace(lim, a_max=ctx.task.planner.acceleration_fraction * lim.a_max)
             start = JointState.concat(*(JointState(ctx.world.robots[n].q, ctx.world.robots[n].qd) for n in names))
 
-            def reached(release: JointState) -> JointState:  # the sequencer's run-up (planning/run_up.py)
-                return run_up(ctx.cell, names, obj.tool_T_object, start, release, lim,
-                              rng=ctx.rng).trajectory.end_state
+            def reached(release: JointState) -> RunUp:  # the sequencer's run-up (planning/run_up.py)
+                return run_up(ctx.cell, names, obj.tool_T_object, start, release, lim, rng=ctx.rng)
 
             return TwoArmClearance([ctx.cell.arms[n] for n in names], names, held, free, scenery,
                                    scene.ground_height(ctx.task.fixtures), np.asarray(spec.size, float), inertia,
@@ -285,7 +287,8 @@ class TossSkill(Skill[TossStep]):
 
     def _skill_plan(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                     cands: Sequence[ReleaseCandidate], target: np.ndarray, v_des: np.ndarray, R_d: np.ndarray | None,
-                    warnings: Sequence[str] = (), after_release: tuple[Trajectory | None, ...] = ()) -> SkillPlan:
+                    warnings: Sequence[str] = (), after_release: tuple[Trajectory | None, ...] = (),
+                    run_ups: tuple[RunUp | None, ...] = ()) -> SkillPlan:
         best = cands[0]
 
         def predicted(c: ReleaseCandidate) -> dict[str, Any]:
@@ -309,7 +312,7 @@ class TossSkill(Skill[TossStep]):
         vp = ViaPoint(robots=tuple(names), candidates=tuple(c.state for c in cands), event="release",
                       label=f"release {step.object}", tool_twists=tuple(c.tool_twists for c in cands),
                       tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s,
-                      candidate_predictions=per_candidate, after_event=after_release)
+                      candidate_predictions=per_candidate, after_event=after_release, run_ups=run_ups)
         retreat: dict[str, JointState | None] = {}
         safe = None if step.safe_q is None else np.asarray(step.safe_q, dtype=float)
         offset = 0

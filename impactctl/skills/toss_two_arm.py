@@ -22,7 +22,10 @@ with its functions, for the pair:
 The arms reach a two-arm release by the run-up (:mod:`impactctl.planning.run_up`): the leader exactly, the
 follower by IK along the way, which may end in another self-motion than the candidate's (the parcel's pose
 and twist are the candidate's). The arm checks therefore run from the state the run-up reaches
-(``reached``, the same run-up the sequencer plans); a candidate without a run-up is refused.
+(``reached``, the same run-up the sequencer plans); a candidate without a run-up is refused. The run-up of
+an accepted candidate (:meth:`TwoArmClearance.run_up_into`) is the release via-point's ``run_ups`` entry:
+the sequencer collision-checks and uses it (:func:`~impactctl.planning.run_up.reuse_run_up`) instead of
+planning it again.
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
+    from impactctl.planning.run_up import RunUp
     from impactctl.robot.collision import BoxGeometry, CollisionChecker, ContainerGeometry
     from impactctl.robot.model import Arm
 
@@ -139,14 +143,15 @@ class TwoArmClearance:
         size: Parcel edge lengths [m]; inertia: principal moments [kg m^2].
         tool_T_object: Per arm, the parcel's pose in its tool frame (4x4).
         a_brake: Stacked joint decelerations of the sequencer's braking leg [rad/s^2].
-        reached: The state the arms' run-up into a release candidate reaches (raises ``PlanningError``
-            when there is none); None: the candidate itself.
+        reached: The arms' run-up into a release candidate (:func:`~impactctl.planning.run_up.run_up`
+            without a checker; raises ``PlanningError`` when there is none); its end state is the state the
+            checks start from. None: the candidate itself.
     """
 
     def __init__(self, arms: Sequence[Arm], names: Sequence[str], held_checker: CollisionChecker | None,
                  free_checker: CollisionChecker | None, fixtures: Sequence[BoxGeometry | ContainerGeometry],
                  ground_z: float, size: np.ndarray, inertia: np.ndarray, tool_T_object: Sequence[np.ndarray],
-                 a_brake: np.ndarray, reached: Callable[[JointState], JointState] | None = None) -> None:
+                 a_brake: np.ndarray, reached: Callable[[JointState], RunUp] | None = None) -> None:
         self.arms, self.names = tuple(arms), tuple(names)
         self.held_checker, self.free_checker = held_checker, free_checker
         self.parts = [p for f in fixtures for p in f.parts()]
@@ -161,6 +166,7 @@ class TwoArmClearance:
         self.a_max = np.concatenate([x.a_max for x in lim])
         self.reached = reached
         self._chosen: dict[bytes, Trajectory] = {}
+        self._run_ups: dict[bytes, RunUp] = {}
 
     def refusal(self, candidate: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
         """None when the release candidate is clear (its post-release leg is then :meth:`leg_after`), else
@@ -174,11 +180,13 @@ class TwoArmClearance:
         if clash is not None:
             return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
         state = candidate
+        run = None
         if self.reached is not None:
             try:
-                state = self.reached(candidate)
+                run = self.reached(candidate)
             except (PlanningError, UnreachableTarget) as err:  # as the sequencer's carry: this candidate only
                 return str(err)
+            state = run.trajectory.end_state
             if self.held_checker is not None and not self.held_checker.is_valid(state.q):
                 return f"release state reached by the run-up in collision: {self.held_checker.first_collision(state.q)}"
         refusals: list[str] = []
@@ -187,6 +195,8 @@ class TwoArmClearance:
                 why = self._leg_refusal(leg, flight)
                 if why is None:
                     self._chosen[_key(candidate)] = leg
+                    if run is not None:
+                        self._run_ups[_key(candidate)] = run
                     return None
                 refusals.append(why)
             if not any(why.startswith(PARCEL_CLASH) for why in refusals):
@@ -197,6 +207,11 @@ class TwoArmClearance:
         """The accepted post-release leg of both arms after the release candidate ``state`` (from the state
         its run-up reaches; None: not checked here)."""
         return self._chosen.get(_key(state))
+
+    def run_up_into(self, state: JointState) -> RunUp | None:
+        """The run-up (not collision-checked) into the accepted release candidate ``state`` (None: not
+        checked here, or planned without ``reached``)."""
+        return self._run_ups.get(_key(state))
 
     def _split(self, state: JointState) -> list[JointState]:
         cut = np.cumsum(self.nq)[:-1]

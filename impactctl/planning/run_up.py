@@ -31,6 +31,7 @@ may differ from the via-point's in the arm's self-motion (the object state is wh
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
@@ -228,11 +229,11 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
     for k in range(1, times.size):
         M1, tw1 = _tool_pose_and_twist(lead, Q1[k], QD1[k])
         T2 = M1 @ G1 @ tool2
-        tw2 = np.concatenate([tw1[:3] + np.cross(tw1[3:], T2[:3, 3] - M1[:3, 3]), tw1[3:]])
+        v1, w1 = tw1[:3], tw1[3:]
+        tw2 = np.concatenate([v1 + _cross(w1, T2[:3, 3] - M1[:3, 3]), w1])
         q2, qd2, ratio = follow_arm(follow, arms[1], T2, tw2, Q2[-1], QD2[-1], times[k] - times[k - 1],
                                     float(times[k]), rng)
-        over = max(over, ratio, float(np.linalg.norm(tw1[:3])) / lead.ee_v_max,
-                   float(np.linalg.norm(tw1[3:])) / lead.ee_w_max)
+        over = max(over, ratio, math.sqrt(float(v1 @ v1)) / lead.ee_v_max, math.sqrt(float(w1 @ w1)) / lead.ee_w_max)
         Q2.append(q2)
         QD2.append(qd2)
     Q = np.hstack([Q1, np.array(Q2)])
@@ -244,6 +245,14 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
         raise PlanningError(f"the run-up leaves the position limits of joint {j} of {arms[j // n]}")
     vr, ar = limit_ratios(seg, limits)
     return RunUp(Trajectory((seg,)), arms, windup_s, T, max(vr, over), ar)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors: the products and differences of :func:`numpy.cross` (the same value bit for bit)
+    without its array bookkeeping."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _tool_pose_and_twist(arm: Arm, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -30,11 +30,13 @@ planning it again.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.escape import braking_relative, escape_directions, escape_leg
@@ -270,13 +272,14 @@ class TwoArmClearance:
         start = int(np.sum(self.nq[:i]))
         arm, grasp = self.arms[i], self.grasps[i]
         held, out = [], []
-        for t in flight.times:
-            q = leg.state_at(min(float(t), leg.duration)).q[start:start + self.nq[i]]
-            T_tool = np.asarray(arm.fk(q).homogeneous)
+        Q = leg.at_time(np.minimum(np.asarray(flight.times, float), leg.duration))[0][:, start:start + self.nq[i]]
+        for q in Q:  # one kinematics pass per flight sample, the leg evaluated at all of them at once
+            pin.forwardKinematics(arm.model, arm.data, q)
+            T_tool = pin.updateFramePlacement(arm.model, arm.data, arm.tool_frame_id).homogeneous
             p = (T_tool @ grasp)[:3, 3]
             held.append(p)
             d = p - T_tool[:3, 3]
-            out.append(d / max(float(np.linalg.norm(d)), 1e-9))
+            out.append(d / max(math.sqrt(float(d @ d)), 1e-9))
         return arm_hits_parcel(self.free_checker, [self.names[i]], leg, flight, self.size, np.array(held),
                                np.array(out), pads_open=True)
 

@@ -3,7 +3,14 @@
 import numpy as np
 
 from impactctl.robot import load_robot
-from impactctl.skills.approach import LIMIT_MARGIN_RAD, SHARE, STRAIGHT_TOL_M, chord_deviation, chord_velocity, straight_pairs
+from impactctl.skills.approach import (
+    LIMIT_MARGIN_RAD,
+    SHARE,
+    STRAIGHT_TOL_M,
+    chord_deviation,
+    chord_velocity,
+    straight_pairs,
+)
 
 
 def test_chord_velocity_stops_every_joint_within_its_share_of_the_leg():

@@ -45,8 +45,11 @@ PLANNING_MARGIN = 0.005
 
 
 #: Checkers built per cell, by what they contain (:func:`_world_key`): the legs and skills of one step ask for
-#: the same world several times. Bounded (least recently used first out); keyed weakly by the cell.
-CACHE_SIZE = 8
+#: the same world several times. Bounded (least recently used first out); keyed weakly by the cell. A checker
+#: with its swept certificates holds native geometry data growing with the objects in the world (about 11 MB
+#: with 45 parcels on a table): 3 keep box_grab_toss's planning within 5 % of 8 (1.28 vs 1.21 s CPU) and a
+#: 40-pair task's planning at +60 MB resident instead of +132 (benchmarks/long.py).
+CACHE_SIZE = 3
 _CACHE: weakref.WeakKeyDictionary[Cell, OrderedDict[tuple, CollisionChecker]] = weakref.WeakKeyDictionary()
 
 

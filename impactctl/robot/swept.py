@@ -28,6 +28,8 @@ samples must be looked at more closely, :func:`impactctl.planning.validity.leg_c
 
 from __future__ import annotations
 
+import itertools
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -78,6 +80,14 @@ def joint_reach(model: pin.Model, direct: np.ndarray) -> np.ndarray:
     return reach
 
 
+#: Geometry data and broad phase at an inflated margin, per (bound, clearance), least recently used first out.
+#: Native and growing with the world's objects (a few MB with 45 parcels on a table), they are kept for the
+#: few checkers in use, not for every checker alive (a cached checker whose entry went rebuilds it once).
+INFLATED_CACHE_SIZE = 4
+_INFLATED: OrderedDict[tuple[int, float], tuple[pin.GeometryData, object]] = OrderedDict()
+_TOKENS = itertools.count()
+
+
 class SweptBound:
     """Eq. (1)-(2) for the planned joints of a :class:`~impactctl.robot.collision.CollisionChecker`, and its
     certificate at inflated margins (module doc). Built from the checker's current geometry: rebuild it
@@ -110,7 +120,7 @@ class SweptBound:
                           for k, (kind, arm) in enumerate(checker._owner)], dtype=bool)
         pairs = np.array([(cp.first, cp.second) for cp in checker.geometry.collisionPairs], dtype=int).reshape(-1, 2)
         self._both_moving = moves[pairs[:, 0]] & moves[pairs[:, 1]]
-        self._inflated: dict[float, tuple[pin.GeometryData, object]] = {}
+        self._token = next(_TOKENS)  # this bound's share of the inflated-margin cache (_INFLATED)
 
     def cumulative(self, Q: np.ndarray) -> np.ndarray:
         """(n_arms, N) L_a(k): bound (1) on how far any geometry of planned arm a has moved from row 0 of Q
@@ -126,12 +136,17 @@ class SweptBound:
         return not pin.computeCollisions(self._model, self._pin_data, broad, q_full, True)
 
     def _data(self, clearance: float) -> tuple[pin.GeometryData, object]:
-        key = float(clearance)
-        if key not in self._inflated:
-            gdata = pin.GeometryData(self._geometry)
-            for req, both in zip(gdata.collisionRequests, self._both_moving, strict=True):
-                req.security_margin = self._margin + (2.0 if both else 1.0) * key
-                req.enable_contact = False
-            broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(self._model, self._geometry, gdata)
-            self._inflated[key] = (gdata, broad)
-        return self._inflated[key]
+        key = (self._token, float(clearance))
+        entry = _INFLATED.get(key)
+        if entry is not None:
+            _INFLATED.move_to_end(key)
+            return entry
+        gdata = pin.GeometryData(self._geometry)
+        for req, both in zip(gdata.collisionRequests, self._both_moving, strict=True):
+            req.security_margin = self._margin + (2.0 if both else 1.0) * key[1]
+            req.enable_contact = False
+        broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(self._model, self._geometry, gdata)
+        _INFLATED[key] = entry = (gdata, broad)
+        while len(_INFLATED) > INFLATED_CACHE_SIZE:
+            _INFLATED.popitem(last=False)
+        return entry

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, PlanningError, StepError, UnreachableTarget
+from impactctl.heap import trim_heap
 from impactctl.jsonable import to_jsonable
 from impactctl.plan_types import Piece, SequencePlan, StepRecord, TimedEvent, ViaPointRecord
 from impactctl.planning import BiRRT, PlannerOptions, PlanResult
@@ -25,7 +26,7 @@ from impactctl.planning.carry import carry
 from impactctl.planning.run_up import reuse_run_up
 from impactctl.planning.torque import HeldLoad, slower, torque_excess
 from impactctl.planning.validity import accept_leg, require_clear
-from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
+from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
 from impactctl.robot.collision import CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
@@ -143,6 +144,9 @@ class Sequencer:
             raise err.at_step(len(records), records) from None
         except StepError as err:
             raise err.at_step(len(records)) from None
+        finally:
+            clear_checker_cache()  # the cached checkers serve this plan only (native memory, impactctl.planning)
+            trim_heap()  # and their pages go back to the OS before a long task's simulation (impactctl.heap)
 
     def _plan(self, records: list[StepRecord]) -> SequencePlan:
         task, cell = self.task, self.cell

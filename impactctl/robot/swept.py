@@ -40,7 +40,7 @@ import pinocchio as pin
 if TYPE_CHECKING:
     from impactctl.robot.collision import CollisionChecker
 
-__all__ = ["SweptBound", "direct_reach", "joint_reach", "local_radius"]
+__all__ = ["SweptBound", "clear_inflated", "direct_reach", "joint_reach", "local_radius"]
 
 
 def local_radius(geometry: coal.CollisionGeometry) -> float:
@@ -86,6 +86,11 @@ def joint_reach(model: pin.Model, direct: np.ndarray) -> np.ndarray:
 INFLATED_CACHE_SIZE = 4
 _INFLATED: OrderedDict[tuple[int, float], tuple[pin.GeometryData, object]] = OrderedDict()
 _TOKENS = itertools.count()
+
+
+def clear_inflated() -> None:
+    """Forget the inflated-margin geometry data of every bound (they are rebuilt on the next use)."""
+    _INFLATED.clear()
 
 
 class SweptBound:

@@ -28,13 +28,18 @@ contact (the tool does not press through the face), and the lift never has to ba
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from impactctl.skills.base import Event, ViaPoint
+from impactctl.types import JointState
+
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.base import SkillContext
+    from impactctl.skills.payloads import EventData
 
 #: Share of the planning acceleration and speed limits a straight leg's via-point velocity leaves room for:
 #: the stop onto the contact at 0.8 of the acceleration the leg may use, the rest for the tracker's jerk limit.
@@ -111,5 +116,28 @@ def planning_accelerations(arm: Arm, ctx: SkillContext) -> np.ndarray:
     return ctx.task.planner.acceleration_fraction * np.asarray(arm.limits.a_max, dtype=float)
 
 
+def straight_via_points(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, np.ndarray]], ctx: SkillContext,
+                        T_pre: np.ndarray, T_contact: np.ndarray, *, event: Event, labels: tuple[str, str],
+                        event_data: EventData) -> tuple[ViaPoint, ViaPoint, ViaPoint]:
+    """The three via-points of a pick's or place's straight legs, one candidate per (pre-pose, contact) pair:
+    the pre-pose passed moving towards the contact (``labels[0]``), the contact at rest with its ``event``
+    (``labels[1]``, ``event_data``), and the lift back at the pre-pose passed moving away from it — at rest when
+    the next step does not move this arm alone (:func:`continues_with`). ``T_pre``, ``T_contact``: the tool
+    poses (4x4) above and at the contact."""
+    a_plan = planning_accelerations(arm, ctx)
+    moving_on = continues_with(ctx, robot)
+    descend = [JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in pairs]
+    lift = [JointState(q, chord_velocity(arm, c, q, a_plan, at_start=False) if moving_on else np.zeros_like(q))
+            for q, c in pairs]
+    above = tuple((T_pre[:3, 3],) for _ in pairs)
+    return (
+        ViaPoint((robot,), tuple(descend), None, labels[0], tuple((arm.twist(s.q, s.qd),) for s in descend), above),
+        ViaPoint((robot,), tuple(JointState(c) for _, c in pairs), event, labels[1],
+                 tuple((np.zeros(6),) for _ in pairs), tuple((T_contact[:3, 3],) for _ in pairs),
+                 event_data=event_data),
+        ViaPoint((robot,), tuple(lift), None, "lift", tuple((arm.twist(s.q, s.qd),) for s in lift), above),
+    )
+
+
 __all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "continues_with",
-           "planning_accelerations", "straight_pairs"]
+           "planning_accelerations", "straight_pairs", "straight_via_points"]

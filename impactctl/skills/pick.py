@@ -16,13 +16,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.skills.approach import chord_velocity, continues_with, planning_accelerations, straight_pairs
-from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.approach import straight_pairs, straight_via_points
+from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel
 from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
 from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, fmt, via_point_problems
 from impactctl.skills.payloads import AttachData
 from impactctl.skills.steps import PickStep
-from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
@@ -102,20 +101,8 @@ class PickSkill(Skill[PickStep]):
                                     f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3].tolist(),
                                     hint="place the object within the arm's reach")
         tool_T_obj = inverse(T_contact) @ T_obj
-        a_plan = planning_accelerations(arm, ctx)
-        moving_on = continues_with(ctx, step.robot)
-        descend = [JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in pairs]
-        lift = [JointState(q, chord_velocity(arm, c, q, a_plan, at_start=False) if moving_on else np.zeros_like(q))
-                for q, c in pairs]
-        vias = (
-            ViaPoint((step.robot,), tuple(descend), None, "pre-grasp",
-                     tuple((arm.twist(s.q, s.qd),) for s in descend), tuple((T_pre[:3, 3],) for _ in pairs)),
-            ViaPoint((step.robot,), tuple(JointState(c) for _, c in pairs), "attach", "attach",
-                     tuple((np.zeros(6),) for _ in pairs), tuple((T_contact[:3, 3],) for _ in pairs),
-                     event_data=AttachData({step.robot: tool_T_obj})),
-            ViaPoint((step.robot,), tuple(lift), None, "lift",
-                     tuple((arm.twist(s.q, s.qd),) for s in lift), tuple((T_pre[:3, 3],) for _ in pairs)),
-        )
+        vias = straight_via_points(arm, step.robot, pairs, ctx, T_pre, T_contact, event="attach",
+                                   labels=("pre-grasp", "attach"), event_data=AttachData({step.robot: tool_T_obj}))
         held = ObjectState(step.object, obj.pose, held_by=(step.robot,), tool_T_object={step.robot: tool_T_obj},
                            resting=False)
         prediction = {"contact_point": T_contact[:3, 3].tolist(), "approach_height": step.approach_height,

@@ -26,13 +26,12 @@ from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.planning.world_model import PLANNING_MARGIN
 from impactctl.skills import place_outcome
-from impactctl.skills.approach import chord_velocity, continues_with, planning_accelerations, straight_pairs
-from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, ViaPoint
+from impactctl.skills.approach import straight_pairs, straight_via_points
+from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue
 from impactctl.skills.geometry import frame_from_z, inverse, matrix_to_rpy, matrix_to_se3, rot_z, rpy_to_matrix, up_axis
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ReleaseData
 from impactctl.skills.steps import PlaceStep
-from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
@@ -128,20 +127,8 @@ class PlaceSkill(Skill[PlaceStep]):
             raise UnreachableTarget(f"arm {step.robot} cannot set {step.object} down at {target.round(3).tolist()} "
                                     "with the tool pointing down", closest=target.tolist(),
                                     hint="place the target within the arm's reach")
-        a_plan = planning_accelerations(arm, ctx)
-        moving_on = continues_with(ctx, step.robot)
-        descend = [JointState(q, chord_velocity(arm, q, r, a_plan)) for q, r in pairs]
-        lift = [JointState(q, chord_velocity(arm, r, q, a_plan, at_start=False) if moving_on else np.zeros_like(q))
-                for q, r in pairs]
-        vias = (
-            ViaPoint((step.robot,), tuple(descend), None, "pre-place",
-                     tuple((arm.twist(s.q, s.qd),) for s in descend), tuple((T_pre[:3, 3],) for _ in pairs)),
-            ViaPoint((step.robot,), tuple(JointState(r) for _, r in pairs), "release", f"place {step.object}",
-                     tuple((np.zeros(6),) for _ in pairs), tuple((T_release[:3, 3],) for _ in pairs),
-                     event_data=ReleaseData(0.0)),
-            ViaPoint((step.robot,), tuple(lift), None, "lift",
-                     tuple((arm.twist(s.q, s.qd),) for s in lift), tuple((T_pre[:3, 3],) for _ in pairs)),
-        )
+        vias = straight_via_points(arm, step.robot, pairs, ctx, T_pre, T_release, event="release",
+                                   labels=("pre-place", f"place {step.object}"), event_data=ReleaseData(0.0))
         after = ObjectState(step.object, Pose(rest, R_obj.copy()), resting=True)
         prediction = {"target_position": target.tolist(), "predicted_rest_position": rest.tolist(),
                       "predicted_release_position": T_obj[:3, 3].tolist(), "drop_height_m": step.drop_height}

@@ -22,7 +22,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -58,7 +58,7 @@ ESCAPE_SEPARATIONS = ((3.0, 3.0), (8.0, 3.0))
 PARCEL_CLASH = "after the release"  # how a leg refused for meeting the flying parcel is reported (its start)
 
 __all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_stop", "braking_trajectory",
-           "flight_poses", "flight_clash", "obb_overlap"]
+           "first_clear_leg", "flight_clash", "flight_poses", "obb_overlap", "release_flight", "release_key"]
 
 
 @dataclass(frozen=True)
@@ -193,6 +193,38 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Tr
     return None
 
 
+def release_flight(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, t_land: float,
+                   size: np.ndarray, parts: Sequence[tuple[str, np.ndarray, pin.SE3]],
+                   ground_z: float) -> tuple[FlightSample, str | None]:
+    """The parcel's flight from the release to 5 ms before it lands, and why it is refused (it meets a fixture or
+    the ground on the way) or None: the flight check of a one- and a two-arm release alike."""
+    flight = flight_poses(T_release, twist, inertia, max(t_land - 0.005, 0.0))
+    clash = flight_clash(flight, size, parts, ground_z)
+    why = None if clash is None else f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
+    return flight, why
+
+
+def first_clear_leg(braking: Iterable[Trajectory], escapes: Iterable[Trajectory],
+                    refusal: Callable[[Trajectory], str | None]) -> tuple[Trajectory | None, str | None]:
+    """The first post-release leg ``refusal`` lets through — the braking legs first, the escape legs only when a
+    braking leg ran into the parcel (the escapes only help arms in its way) — or (None, the first refusal)."""
+    refusals: list[str] = []
+    for legs in (braking, escapes):
+        for leg in legs:
+            why = refusal(leg)
+            if why is None:
+                return leg, None
+            refusals.append(why)
+        if not any(why.startswith(PARCEL_CLASH) for why in refusals):
+            break
+    return None, (refusals[0] if refusals else None)
+
+
+def release_key(state: JointState) -> bytes:
+    """The exact bytes of a release state (q, q̇): the key its checked post-release leg is kept under."""
+    return np.concatenate([state.q, state.qd]).tobytes()
+
+
 class ReleaseClearance:
     """Accepts or refuses release candidates of one toss (see the module doc); built once per toss step.
 
@@ -237,26 +269,19 @@ class ReleaseClearance:
                 k = int(np.argmax(h / budget))
                 return (f"the release state needs {h[k]:.0f} N m at {lim.names[k]} without accelerating "
                         f"(budget {budget[k]:.0f} N m)")
-        flight = flight_poses(T_release, twist, self.inertia, max(t_land - 0.005, 0.0))
-        clash = flight_clash(flight, self.size, self.parts, self.ground_z)
-        if clash is not None:
-            return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
-        refusals: list[str] = []
-        for legs in (self._braking_legs(state), self._escapes(state)):
-            for leg in legs:
-                why = self._leg_refusal(leg, flight)
-                if why is None:
-                    self._chosen[_key(state)] = leg
-                    return None
-                refusals.append(why)
-            if not any(why.startswith(PARCEL_CLASH) for why in refusals):
-                break  # the escapes only help a tool in the parcel's way
-        return refusals[0] if refusals else None
+        flight, why = release_flight(T_release, twist, self.inertia, t_land, self.size, self.parts, self.ground_z)
+        if why is not None:
+            return why
+        leg, why = first_clear_leg(self._braking_legs(state), self._escapes(state),
+                                   lambda leg: self._leg_refusal(leg, flight))
+        if leg is not None:
+            self._chosen[release_key(state)] = leg
+        return why
 
     def leg_after(self, state: JointState) -> Trajectory | None:
         """The accepted post-release leg of a release ``state`` :meth:`refusal` let through (None: not
         checked here, the planner's plain braking leg)."""
-        return self._chosen.get(_key(state))
+        return self._chosen.get(release_key(state))
 
     def _braking_legs(self, state: JointState) -> Iterator[Trajectory]:
         """Plain braking first, then gentler braking (``GENTLE_FRACTION``: less torque, and a face under a
@@ -315,5 +340,3 @@ class ReleaseClearance:
                                np.array(out))
 
 
-def _key(state: JointState) -> bytes:
-    return np.concatenate([state.q, state.qd]).tobytes()

@@ -51,8 +51,9 @@ from impactctl.skills.toss_clearance import (
     Clash,
     FlightSample,
     arm_hits_parcel,
-    flight_clash,
-    flight_poses,
+    first_clear_leg,
+    release_flight,
+    release_key,
 )
 from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
@@ -177,10 +178,9 @@ class TwoArmClearance:
 
         if self.held_checker is not None and not self.held_checker.is_valid(candidate.q):
             return f"release state in collision: {self.held_checker.first_collision(candidate.q)}"
-        flight = flight_poses(T_release, twist, self.inertia, max(t_land - 0.005, 0.0))
-        clash = flight_clash(flight, self.size, self.parts, self.ground_z)
-        if clash is not None:
-            return f"the parcel's flight meets {clash.what} {clash.time_s:.2f} s after the release"
+        flight, why = release_flight(T_release, twist, self.inertia, t_land, self.size, self.parts, self.ground_z)
+        if why is not None:
+            return why
         state = candidate
         run = None
         if self.reached is not None:
@@ -191,29 +191,23 @@ class TwoArmClearance:
             state = run.trajectory.end_state
             if self.held_checker is not None and not self.held_checker.is_valid(state.q):
                 return f"release state reached by the run-up in collision: {self.held_checker.first_collision(state.q)}"
-        refusals: list[str] = []
-        for legs in (self._braking_legs(state), self._escapes(state)):
-            for leg in legs:
-                why = self._leg_refusal(leg, flight)
-                if why is None:
-                    self._chosen[_key(candidate)] = leg
-                    if run is not None:
-                        self._run_ups[_key(candidate)] = run
-                    return None
-                refusals.append(why)
-            if not any(why.startswith(PARCEL_CLASH) for why in refusals):
-                break  # the escapes only help arms in the parcel's way
-        return refusals[0] if refusals else None
+        leg, why = first_clear_leg(self._braking_legs(state), self._escapes(state),
+                                   lambda leg: self._leg_refusal(leg, flight))
+        if leg is not None:
+            self._chosen[release_key(candidate)] = leg
+            if run is not None:
+                self._run_ups[release_key(candidate)] = run
+        return why
 
     def leg_after(self, state: JointState) -> Trajectory | None:
         """The accepted post-release leg of both arms after the release candidate ``state`` (from the state
         its run-up reaches; None: not checked here)."""
-        return self._chosen.get(_key(state))
+        return self._chosen.get(release_key(state))
 
     def run_up_into(self, state: JointState) -> RunUp | None:
         """The run-up (not collision-checked) into the accepted release candidate ``state`` (None: not
         checked here, or planned without ``reached``)."""
-        return self._run_ups.get(_key(state))
+        return self._run_ups.get(release_key(state))
 
     def _split(self, state: JointState) -> list[JointState]:
         cut = np.cumsum(self.nq)[:-1]
@@ -284,5 +278,3 @@ class TwoArmClearance:
                                np.array(out), pads_open=True)
 
 
-def _key(state: JointState) -> bytes:
-    return np.concatenate([state.q, state.qd]).tobytes()

@@ -184,6 +184,14 @@ def hermite(times: np.ndarray, Q: np.ndarray, QD: np.ndarray) -> Segment:
     return Segment(times - times[0], np.stack([q0, v0, c2, c3], axis=-1), order=2)
 
 
+def position_limit_excess(seg: Segment, limits: JointLimits, tol: float = 1e-9) -> int | None:
+    """The joint whose exact position extremum over ``seg`` leaves ``limits`` the most (by more than ``tol``
+    [rad]), or None: the position check of a carry or run-up Hermite segment."""
+    lo, hi = seg.position_extrema()
+    over = np.maximum(limits.q_min - lo, hi - limits.q_max)
+    return int(np.argmax(over)) if np.any(over > tol) else None
+
+
 def limit_ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
     """Exact max |q̇|/v_max and |q̈|/a_max over the cubic pieces."""
     h = np.diff(seg.breaks)[:, None]
@@ -380,13 +388,12 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
     Q, QD = np.array(Qs), np.array(QDs)
     QD[0] = start.qd  # the trajectory must continue exactly from the arms' state
     hseg = hermite(times, Q, QD)
-    lo, hi = hseg.position_extrema()
-    if np.any(lo < jl.q_min - 1e-9) or np.any(hi > jl.q_max + 1e-9):
-        j = int(np.argmax(np.maximum(jl.q_min - lo, hi - jl.q_max)))
+    if (j := position_limit_excess(hseg, jl)) is not None:
         raise PlanningError(f"the carry leaves the position limits of {jl.names[j] if jl.names else j}")
     vr, ar = limit_ratios(hseg, jl)
     return CarryResult(Trajectory((hseg,)), arms, T, T, times, Q, np.array(poses), max(vr, over), ar,
                        max(speeds), max(wspeeds), lim, why)
 
 
-__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry", "follow_arm", "hermite", "limit_ratios"]
+__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry", "follow_arm", "hermite", "limit_ratios",
+           "position_limit_excess"]

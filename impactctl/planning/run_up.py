@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from impactctl.errors import PlanningError
-from impactctl.planning.carry import follow_arm, hermite, limit_ratios
+from impactctl.planning.carry import follow_arm, hermite, limit_ratios, position_limit_excess
 from impactctl.planning.validity import CollisionModel, require_clear
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -239,9 +239,7 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
     Q = np.hstack([Q1, np.array(Q2)])
     QD = np.hstack([QD1, np.array(QD2)])
     seg = hermite(times, Q, QD)
-    lo, hi = seg.position_extrema()
-    if np.any(lo < limits.q_min - 1e-9) or np.any(hi > limits.q_max + 1e-9):
-        j = int(np.argmax(np.maximum(limits.q_min - lo, hi - limits.q_max)))
+    if (j := position_limit_excess(seg, limits)) is not None:
         raise PlanningError(f"the run-up leaves the position limits of joint {j} of {arms[j // n]}")
     vr, ar = limit_ratios(seg, limits)
     return RunUp(Trajectory((seg,)), arms, windup_s, T, max(vr, over), ar)

@@ -17,10 +17,12 @@ from collections.abc import Callable
 import numpy as np
 
 from impactctl.errors import PlanningError
+from impactctl.planning.lazy import Rollback, check_edge_prefix
 from impactctl.planning.options import PlannerOptions
 from impactctl.planning.result import PlanResult, PlanStatus
 from impactctl.planning.retime import jerk_steer, retime_jerk_limited
 from impactctl.planning.shortcut import shortcut
+from impactctl.planning.tree import Tree
 from impactctl.planning.validity import edge_is_valid
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -37,62 +39,6 @@ def _stall_after_first(opt: PlannerOptions, it_first: int) -> int | None:
     if opt.stall_iterations is None or opt.stall_fraction is None:
         return opt.stall_iterations
     return min(opt.stall_iterations, max(1, math.ceil(opt.stall_fraction * it_first)))
-
-
-class _Tree:
-    """Append-only tree in preallocated arrays (grown by doubling).
-
-    ``edges[i]`` is the segment between node i and its parent, always in forward time: parent -> i in
-    the forward tree, i -> parent in the backward tree. ``cost[i]`` is the time to the root [s].
-    """
-
-    def __init__(self, n: int, capacity: int) -> None:
-        capacity = max(int(capacity), 4)
-        self.Q = np.empty((capacity, n))
-        self.QD = np.empty((capacity, n))
-        self.parent = np.empty(capacity, dtype=np.int64)
-        self.cost = np.empty(capacity)
-        self.root = np.empty(capacity, dtype=np.int64)
-        self.edges: list = []
-        self.size = 0
-
-    def _grow(self) -> None:
-        cap = 2 * self.cost.size
-        for name in ("Q", "QD"):
-            old = getattr(self, name)
-            new = np.empty((cap, old.shape[1]))
-            new[: self.size] = old[: self.size]
-            setattr(self, name, new)
-        for name in ("parent", "cost", "root"):
-            old = getattr(self, name)
-            new = np.empty(cap, dtype=old.dtype)
-            new[: self.size] = old[: self.size]
-            setattr(self, name, new)
-
-    def add(self, q: np.ndarray, qd: np.ndarray, parent: int, cost: float, root: int,
-            edge: Segment | None) -> int:
-        if self.size == self.cost.size:
-            self._grow()
-        i = self.size
-        self.Q[i] = q
-        self.QD[i] = qd
-        self.parent[i] = parent
-        self.cost[i] = cost
-        self.root[i] = root
-        self.edges.append(edge)
-        self.size += 1
-        return i
-
-    def state(self, i: int) -> JointState:
-        return JointState(self.Q[i], self.QD[i])
-
-    def branch(self, i: int) -> list:
-        """Edges from node i up to its root (node i's edge first)."""
-        out = []
-        while self.parent[i] >= 0:
-            out.append(self.edges[i])
-            i = int(self.parent[i])
-        return out
 
 
 class BiRRT:
@@ -119,6 +65,9 @@ class BiRRT:
         self.options = options
         self._v_bound = float(limits.v_max.max())
         self._checks = 0  # validity checks made (the planner's unit of effort)
+        self._deferred = 0  # check points of tree edges deferred and not checked yet (count as effort)
+        self._offset = 0  # effort of checks not (or once more) made: refused edges known, iterations done again
+        self._refused: dict[bytes, int] = {}  # edges refused by deferred checks -> their eager check count
 
     # ----------------------------------------------------------------------------------------- checks
     def _valid(self, q: np.ndarray) -> bool:
@@ -141,6 +90,33 @@ class BiRRT:
         """Configuration validity along ``segment`` at ``options.edge_resolution_rad``."""
         return edge_is_valid(segment, self._valid, self.options.edge_resolution_rad, self._v_bound)
 
+    @staticmethod
+    def _edge_key(tree: Tree, node: int, forward: bool, q: np.ndarray, qd: np.ndarray) -> bytes:
+        """The edge between tree node ``node`` and the sample (q, qd), exactly (the steer is deterministic)."""
+        side = b"f" if forward else b"b"
+        return side + tree.Q[node].tobytes() + tree.QD[node].tobytes() + q.tobytes() + qd.tobytes()
+
+    def _confirm(self, tree: Tree, i: int, forward: bool) -> int | None:
+        """Check the deferred points of every edge from node i to its root, root side first
+        (:mod:`impactctl.planning.lazy`). Returns None when all pass, else the iteration that made the edge
+        that failed (remembered as refused, with the checks an eager check would have made)."""
+        branch = []
+        while tree.parent[i] >= 0:
+            branch.append(i)
+            i = int(tree.parent[i])
+        for j in reversed(branch):
+            pending = tree.pending[j]
+            if pending is None:
+                continue
+            self._deferred -= pending.count
+            tree.pending[j] = None
+            failed_at = pending.first_invalid(self._valid)
+            if failed_at is not None:
+                key = self._edge_key(tree, int(tree.parent[j]), forward, tree.Q[j], tree.QD[j])
+                self._refused[key] = failed_at
+                return int(tree.born[j])
+        return None
+
     # -------------------------------------------------------------------------------------- sampling
     def _sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """q uniform in the limits; qd uniform among velocities from which each joint can still stop
@@ -154,13 +130,14 @@ class BiRRT:
         return q, self.options.sample_velocity_scale * (-b_neg + u * (b_pos + b_neg))
 
     # --------------------------------------------------------------------------------------- extend
-    def _extend(self, tree: _Tree, forward: bool, q: np.ndarray, qd: np.ndarray) -> tuple[int, float] | None:
+    def _extend(self, tree: Tree, forward: bool, q: np.ndarray, qd: np.ndarray, it: int) -> tuple[int, float] | None:
         """Connect the state (q, qd) to ``tree`` from its nearest node by go-to time.
 
         Cheap lower bound max_i T_i for every node in one call, exact synchronised time for the k best
         (for all nodes at once while the tree has at most k);
         up to ``parent_attempts`` of them are tried, nearest first, until an edge stays in the limits
-        and is valid.
+        and is valid: its prefix of check points at once, the rest deferred (:mod:`impactctl.planning.lazy`);
+        an edge known to fail its deferred points counts as checked and refused. ``it``: the iteration.
 
         Returns:
             (node index, cost-to-root [s]) or None.
@@ -187,13 +164,19 @@ class BiRRT:
             if not math.isfinite(t_go):
                 break
             node = int(cand[j])
+            known = self._refused.get(self._edge_key(tree, node, forward, q, qd)) if self._refused else None
+            if known is not None:
+                self._offset += known
+                continue
             a, b = (tree.state(node), sample) if forward else (sample, tree.state(node))
             seg = dimit.steer(a, b, lim, duration=t_go)
             if seg is None:
                 continue
-            if self.edge_valid(seg):
+            ok, pending = check_edge_prefix(seg, self._valid, self.options.edge_resolution_rad, self._v_bound)
+            if ok:
                 cost = float(tree.cost[node]) + t_go
-                return tree.add(q, qd, node, cost, int(tree.root[node]), seg), cost
+                self._deferred += 0 if pending is None else pending.count
+                return tree.add(q, qd, node, cost, int(tree.root[node]), seg, pending, it), cost
         return None
 
     # ------------------------------------------------------------------------------------------ plan
@@ -224,7 +207,11 @@ class BiRRT:
             capped = True
 
         first_time, first_cost = math.inf, math.inf  # when the first solution was found, its duration
-        checks0, first_checks = self._checks, 0
+        self._refused.clear()
+        checks0, first_checks = self._checks + self._deferred + self._offset, 0
+
+        def effort() -> int:  # the validity checks checking every edge at once would have made (lazy.py)
+            return self._checks + self._deferred + self._offset - checks0
 
         def result(status: PlanStatus, traj: Trajectory | None = None, duration: float = math.inf,
                    lower: float = math.inf, nf: int = 0, nb: int = 0, it: int = 0, gi: int | None = None,
@@ -255,11 +242,11 @@ class BiRRT:
             if seg is not None and self.edge_valid(seg):
                 best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory((seg,)), ok[j]
                 first_time, first_cost = time.perf_counter() - t_start, best_cost
-                first_checks = self._checks - checks0
+                first_checks = effort()
                 break
 
-        fwd = _Tree(lim.dof, min(opt.max_iterations, 4096) + 1)
-        bwd = _Tree(lim.dof, min(opt.max_iterations, 4096) + len(ok))
+        fwd = Tree(lim.dof, min(opt.max_iterations, 4096) + 1)
+        bwd = Tree(lim.dof, min(opt.max_iterations, 4096) + len(ok))
         fwd.add(sq, sqd, -1, 0.0, -1, None)
         for j, i in enumerate(ok):
             bwd.add(gq[j], gqd[j], -1, 0.0, i, None)
@@ -268,6 +255,7 @@ class BiRRT:
         if best_cost > lower * (1.0 + 1e-12):  # the direct steer is optimal when valid and fastest
             it_best, stall = 0, opt.stall_iterations
             forward_first = True
+            rollbacks: dict[int, Rollback] = {}  # iterations that made edges with deferred checks
             while it < opt.max_iterations:
                 if best_pair is not None or best_traj is not None:
                     if stall is not None and it - it_best >= stall:
@@ -276,20 +264,42 @@ class BiRRT:
                     capped = True
                     break
                 it += 1
+                back = Rollback(it, rng.bit_generator.state, (fwd.size, bwd.size), (
+                    forward_first, best_cost, best_pair, best_traj, it_best, stall, first_time, first_cost,
+                    first_checks), effort())
                 q, qd = self._sample(rng)
                 if self._valid(q):
                     first, second = (fwd, bwd) if forward_first else (bwd, fwd)
-                    ext = self._extend(first, first is fwd, q, qd)
+                    ext = self._extend(first, first is fwd, q, qd, it)
                     if ext is not None:
-                        ext2 = self._extend(second, second is fwd, q, qd)
+                        ext2 = self._extend(second, second is fwd, q, qd, it)
                         if ext2 is not None and ext[1] + ext2[1] < best_cost:
+                            ia, ib = (ext[0], ext2[0]) if first is fwd else (ext2[0], ext[0])
+                            failed = self._confirm(fwd, ia, True)
+                            if failed is None:
+                                failed = self._confirm(bwd, ib, False)
+                            if failed is not None:  # an edge refused late: redo the search from where it was made
+                                rollbacks[it] = back
+                                to = rollbacks[failed]
+                                rng.bit_generator.state = to.rng_state
+                                fwd.truncate(to.sizes[0])
+                                bwd.truncate(to.sizes[1])
+                                self._deferred = fwd.deferred() + bwd.deferred()
+                                self._offset += to.effort - effort()
+                                (forward_first, best_cost, best_pair, best_traj, it_best, stall, first_time,
+                                 first_cost, first_checks) = to.incumbent
+                                rollbacks = {k: v for k, v in rollbacks.items() if k < failed}
+                                it = failed - 1
+                                continue
                             best_cost, it_best = ext[1] + ext2[1], it
                             if not math.isfinite(first_time):
                                 first_time, first_cost = time.perf_counter() - t_start, best_cost
-                                first_checks = self._checks - checks0
+                                first_checks = effort()
                                 stall = _stall_after_first(opt, it)
-                            ia, ib = (ext[0], ext2[0]) if first is fwd else (ext2[0], ext[0])
                             best_pair, best_traj = (ia, ib), None
+                if fwd.pending[-1] is not None and fwd.born[fwd.size - 1] == it or \
+                        bwd.pending[-1] is not None and bwd.born[bwd.size - 1] == it:
+                    rollbacks[it] = back
                 forward_first = not forward_first  # Algorithm 1, lines 31-32.
 
         if best_pair is not None:

@@ -228,6 +228,7 @@ class CollisionChecker:
         self._planned_idx = np.concatenate([idx_of[name] for name in self.arm_names])
         self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
+        self._bounds = list(zip(self._lo.tolist(), self._hi.tolist(), strict=True))  # floats: is_valid's test
         # joints whose links stand on the ground (the universe and every arm's first joint): not checked
         # against it, as the simulation filters the base links' ground contacts
         self._tool_joint = {name: self._joint_of_tool(name) for name in cell.arm_names}
@@ -406,7 +407,8 @@ class CollisionChecker:
         return self._q_full
 
     def _in_limits(self, q: np.ndarray) -> bool:
-        return bool((self._lo <= q).all() and (q <= self._hi).all())  # False for NaN too
+        # on Python floats: a tenth of the planner's collision query, in numpy (two comparisons, two reductions)
+        return all(lo <= x <= hi for (lo, hi), x in zip(self._bounds, q.tolist(), strict=True))  # False for NaN
 
     def is_valid(self, q_stacked: Any) -> bool:
         """Within joint limits and collision-free (raises RobotModelError on NaN/inf or a wrong shape)."""

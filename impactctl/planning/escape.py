@@ -146,12 +146,19 @@ def _held_kinematics(model: pin.Model, data: pin.Data, fid: int, q: np.ndarray, 
     J6 = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     R = np.asarray(M.rotation)
     r = R @ r_local
-    J = J6[:3] - np.cross(r[None, :], J6[3:].T).T  # v_h = v + w x r = v - r x w
+    J = J6[:3] - _cross(r, J6[3:])  # v_h = v + w x r = v - r x w, per column
     acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     vel = pin.getFrameVelocity(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     w = np.asarray(vel.angular)
-    drift = np.asarray(acc.linear) + np.cross(np.asarray(acc.angular), r) + np.cross(w, np.cross(w, r))
-    return np.asarray(M.translation) + r, np.asarray(vel.linear) + np.cross(w, r), J, drift, R
+    w_r = _cross(w, r)
+    drift = np.asarray(acc.linear) + _cross(np.asarray(acc.angular), r) + _cross(w, w_r)
+    return np.asarray(M.translation) + r, np.asarray(vel.linear) + w_r, J, drift, R
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for a 3-vector a and b of 3 rows (a 3-vector, or one 3-vector per column): the products and
+    differences of :func:`numpy.cross` (the same values bit for bit) without its axis bookkeeping."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

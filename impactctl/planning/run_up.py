@@ -18,8 +18,14 @@ joint space of the *first* arm (the leader), and the second arm follows the held
 4. Both arms' joint trajectories are the cubic Hermite interpolants of the samples (exact for the leader,
    whose profile is piecewise quadratic with knots at its breaks), checked exactly against the
    velocity and acceleration limits; when the follower breaks one, the wind-up and then the run-up are
-   slowed down (``WINDUP_SCALES``, ``RUNUP_SCALES``), and then the other arm leads. Last, the leg is
-   collision-checked at 1 kHz like every other leg (:func:`impactctl.planning.validity.leg_collision`).
+   slowed down (``WINDUP_SCALES``, ``RUNUP_SCALES``), and then the other arm leads. The samples are
+   judged as they come: one outside the follower's position limits ends the wind-up's tries as the whole
+   segment's check would (the Hermite passes through it); one over a velocity limit (the follower's
+   joints, either tool's speed) refuses its try at once (:class:`OverLimit`), since no later sample can
+   make it pass. (The one difference to judging the whole try: a try over a velocity limit before a later
+   sample that would end the wind-up's tries -- one the follower cannot reach, or the segment leaving the
+   position limits between two samples -- goes on to the next slower wind-up, not the next run-up.) Last,
+   the leg is collision-checked at 1 kHz like every other leg (:func:`impactctl.planning.validity.leg_collision`).
 
 A run-up planned without a checker (a two-arm toss's release check plans one per candidate) carries the
 exact inputs it was planned from (:func:`run_up_key`); :func:`reuse_run_up` then only collision-checks it
@@ -59,6 +65,8 @@ RUNUP_FRACTION = 0.5
 RUNUP_SCALES = (1.0, 0.7, 0.5)
 #: Slow-downs of the wind-up leg (fractions of the planning acceleration limits).
 WINDUP_SCALES = (1.0, 0.5, 0.25)
+#: A limit ratio above 1 + RATIO_TOL refuses a try (rounding of the follower's kinematics aside).
+RATIO_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -205,7 +213,10 @@ def _run_up(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], st
             except PlanningError as err:
                 why = str(err)
                 break  # the follower's path does not change with the wind-up's speed
-            if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
+            if isinstance(res, OverLimit):
+                why = f"the follower exceeds its velocity limits (x{res.ratio:.2f} at t = {res.time_s:.3f} s)"
+                continue
+            if res.max_velocity_ratio <= 1.0 + RATIO_TOL and res.max_acceleration_ratio <= 1.0 + RATIO_TOL:
                 return res
             why = (f"the follower exceeds its limits (velocity x{res.max_velocity_ratio:.2f}, acceleration "
                    f"x{res.max_acceleration_ratio:.2f})")
@@ -213,9 +224,21 @@ def _run_up(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], st
                         hint="move the target closer, or ask for a slower landing velocity")
 
 
+@dataclass(frozen=True)
+class OverLimit:
+    """A try of the run-up refused at its first sample over a velocity limit: ``ratio`` (> 1) of the limit
+    (the follower's joints, or either tool's speed) at ``time_s`` [s] from the leg's start."""
+
+    ratio: float
+    time_s: float
+
+
 def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], leader: Trajectory,
-            start: JointState, limits: JointLimits, rng: np.random.Generator, dt: float, windup_s: float) -> RunUp:
-    """Step 3-4 of the module doc: the follower's samples and the stacked Hermite trajectory."""
+            start: JointState, limits: JointLimits, rng: np.random.Generator, dt: float,
+            windup_s: float, stop_early: bool = True) -> RunUp | OverLimit:
+    """Step 3-4 of the module doc: the follower's samples and the stacked Hermite trajectory, or the first
+    sample over a velocity limit (the try is refused whatever the later samples are; ``stop_early=False``:
+    every sample, the whole try judged at the end)."""
     lead, follow = (cell.arms[a] for a in arms)
     n = lead.nq
     T = leader.duration
@@ -234,6 +257,10 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
         q2, qd2, ratio = follow_arm(follow, arms[1], T2, tw2, Q2[-1], QD2[-1], times[k] - times[k - 1],
                                     float(times[k]), rng)
         over = max(over, ratio, math.sqrt(float(v1 @ v1)) / lead.ee_v_max, math.sqrt(float(w1 @ w1)) / lead.ee_w_max)
+        if (j := _outside(q2, limits.q_min[n:], limits.q_max[n:])) is not None:
+            raise PlanningError(f"the run-up leaves the position limits of joint {n + j} of {arms[1]}")
+        if stop_early and over > 1.0 + RATIO_TOL:
+            return OverLimit(over, float(times[k]))
         Q2.append(q2)
         QD2.append(qd2)
     Q = np.hstack([Q1, np.array(Q2)])
@@ -243,6 +270,13 @@ def _follow(cell: Cell, arms: tuple[str, ...], grasps: dict[str, np.ndarray], le
         raise PlanningError(f"the run-up leaves the position limits of joint {j} of {arms[j // n]}")
     vr, ar = limit_ratios(seg, limits)
     return RunUp(Trajectory((seg,)), arms, windup_s, T, max(vr, over), ar)
+
+
+def _outside(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float = 1e-9) -> int | None:
+    """The joint of a sample farthest outside [lo, hi] by more than ``tol`` [rad] (the tolerance of
+    :func:`~impactctl.planning.carry.position_limit_excess`, whose segment passes through the samples), or None."""
+    over = np.maximum(lo - q, q - hi)
+    return int(np.argmax(over)) if np.any(over > tol) else None
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

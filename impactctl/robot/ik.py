@@ -8,6 +8,7 @@ of it, and solutions closer than ``distinct_tol`` are merged.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -156,9 +157,10 @@ def twist_within_limits(arm: Arm, J: np.ndarray, twist: np.ndarray, rel_tol: flo
     qd = min_norm_step(J, twist)
     if np.any(np.abs(qd) > arm.limits.v_max):
         return None
-    if np.linalg.norm(twist[:3]) > arm.ee_v_max or np.linalg.norm(twist[3:]) > arm.ee_w_max:
+    v, w, e = twist[:3], twist[3:], J @ qd - twist  # the norms as np.linalg.norm takes them (sqrt of x.x)
+    if math.sqrt(v.dot(v)) > arm.ee_v_max or math.sqrt(w.dot(w)) > arm.ee_w_max:
         return None
-    if np.linalg.norm(J @ qd - twist) > rel_tol * max(1.0, float(np.linalg.norm(twist))):
+    if math.sqrt(e.dot(e)) > rel_tol * max(1.0, math.sqrt(twist.dot(twist))):
         return None
     return qd
 

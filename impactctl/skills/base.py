@@ -67,6 +67,7 @@ class ObjectState:
         held_by: Arms holding it (empty when free).
         tool_T_object: Per holding arm, the object pose in that arm's tool frame (4x4).
         resting: True when it rests on a support (table, floor) and can be boxed, grabbed or picked.
+        squeeze_force: Held by two pads squeezing it (a grab): their internal force [N]; None otherwise.
     """
 
     name: str
@@ -74,6 +75,7 @@ class ObjectState:
     held_by: tuple[str, ...] = ()
     tool_T_object: dict[str, np.ndarray] = field(default_factory=dict)
     resting: bool = True
+    squeeze_force: float | None = None
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,7 @@ from impactctl.skills.grab_impact import (
     velocity_cap,
 )
 from impactctl.skills.grab_outcome import TRACKING_TOLERANCE_RAD
+from impactctl.skills.grip import HOLD_SAFETY
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.payloads import ContactData
 from impactctl.skills.steps import GrabStep
@@ -55,8 +56,6 @@ if TYPE_CHECKING:
     from impactctl.robot import Cell
     from impactctl.taskfile import TaskFile
 
-#: Friction must hold this many times the carried load, 2 μ F >= HOLD_SAFETY m (g + a) (validate and plan).
-HOLD_SAFETY = 1.5
 #: Squeeze force [N] of a step without ``squeeze_force`` whose parcel that holds (light parcels).
 DEFAULT_SQUEEZE_N = 20.0
 #: The pads' strongest squeeze [N] (the upper bound of ``squeeze_force``).
@@ -272,7 +271,8 @@ class GrabSkill(Skill[GrabStep]):
                 "impact_settle_s": settle, "tracking_tolerance_rad": TRACKING_TOLERANCE_RAD}
         # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
         # the squeeze from it); the lifted pose is the carry target.
-        held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False)
+        held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False,
+                           squeeze_force=force)
         return SkillPlan(vias, {a0: None, a1: None}, prediction, {step.object: held}, data,
                          warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
 

@@ -24,6 +24,7 @@ from impactctl.skills import toss_cycle, toss_nlp, toss_outcome, toss_robust
 from impactctl.skills.ballistics import G, ballistic_state
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import ObjectTarget
+from impactctl.skills.grip import squeezed_grip
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
 from impactctl.skills.steps import TossStep
 from impactctl.skills.toss_clearance import ReleaseClearance
@@ -253,9 +254,10 @@ class TossSkill(Skill[TossStep]):
             def reached(release: JointState) -> RunUp:  # the sequencer's run-up (planning/run_up.py)
                 return run_up(ctx.cell, names, obj.tool_T_object, start, release, lim, rng=ctx.rng)
 
+            grasps = [np.asarray(obj.tool_T_object[n], float) for n in names]
             return TwoArmClearance([ctx.cell.arms[n] for n in names], names, held, free, scenery,
                                    scene.ground_height(ctx.task.fixtures), np.asarray(spec.size, float), inertia,
-                                   [np.asarray(obj.tool_T_object[n], float) for n in names], lim.a_max, reached)
+                                   grasps, lim.a_max, reached, grip=squeezed_grip(obj, spec, grasps[0]))
         a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max  # the sequencer's braking leg
         return ReleaseClearance(arm, names[0], held, free, scenery, scene.ground_height(ctx.task.fixtures),
                                 np.asarray(spec.size, float), inertia, tool_T_obj, a_brake,

@@ -17,7 +17,11 @@ with its functions, for the pair:
   pads open: as in the simulation, the parcel slides off a pad until the arm is apart from it, and from then
   on every link of the arm must stay clear of it).
   The accepted leg is the release via-point's ``after_event`` leg (the sequencer runs it right after the
-  release).
+  release);
+* the pads' friction holds the squeezed parcel along the whole run-up (wind-up included), eq. (G1) of
+  :mod:`impactctl.skills.grip` with the grab's squeeze force: the run-up accelerates the parcel several
+  times harder than a carry (up to ~10 m/s²), which the grab's own hold check (at the carry's 3 m/s²)
+  does not cover.
 
 The arms reach a two-arm release by the run-up (:mod:`impactctl.planning.run_up`): the leader exactly, the
 follower by IK along the way, which may end in another self-motion than the candidate's (the parcel's pose
@@ -42,6 +46,7 @@ from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.escape import braking_relative, escape_directions, escape_leg
 from impactctl.planning.torque import torque_excess
 from impactctl.planning.validity import leg_collision
+from impactctl.skills.grip import grip_excess
 from impactctl.skills.toss_clearance import (
     CHECK_PERIOD_S,
     ESCAPE_SEPARATIONS,
@@ -62,8 +67,13 @@ if TYPE_CHECKING:
     from impactctl.planning.run_up import RunUp
     from impactctl.robot.collision import BoxGeometry, CollisionChecker, ContainerGeometry
     from impactctl.robot.model import Arm
+    from impactctl.skills.grip import Grip
 
-__all__ = ["TwoArmClearance", "carried_seeds", "mirror_offset_of", "stack_legs"]
+#: Release candidates closer than this (max norm over q, q̇ [rad, rad/s]) are the same optimum of the release
+#: NLP (reached from different starts they agree to 1e-9): one answer serves them all.
+SAME_CANDIDATE_TOL = 1e-6
+
+__all__ = ["SAME_CANDIDATE_TOL", "TwoArmClearance", "carried_seeds", "mirror_offset_of", "stack_legs"]
 
 
 def mirror_offset_of(arms: Sequence[Arm], current: Sequence[np.ndarray], target: npt.ArrayLike) -> np.ndarray | None:
@@ -149,12 +159,15 @@ class TwoArmClearance:
         reached: The arms' run-up into a release candidate (:func:`~impactctl.planning.run_up.run_up`
             without a checker; raises ``PlanningError`` when there is none); its end state is the state the
             checks start from. None: the candidate itself.
+        grip: The squeezed parcel's grip (:func:`~impactctl.skills.grip.squeezed_grip`), checked along the
+            run-up; None: not squeezed, or no run-up.
     """
 
     def __init__(self, arms: Sequence[Arm], names: Sequence[str], held_checker: CollisionChecker | None,
                  free_checker: CollisionChecker | None, fixtures: Sequence[BoxGeometry | ContainerGeometry],
                  ground_z: float, size: np.ndarray, inertia: np.ndarray, tool_T_object: Sequence[np.ndarray],
-                 a_brake: np.ndarray, reached: Callable[[JointState], RunUp] | None = None) -> None:
+                 a_brake: np.ndarray, reached: Callable[[JointState], RunUp] | None = None,
+                 grip: Grip | None = None) -> None:
         self.arms, self.names = tuple(arms), tuple(names)
         self.held_checker, self.free_checker = held_checker, free_checker
         self.parts = [p for f in fixtures for p in f.parts()]
@@ -168,12 +181,26 @@ class TwoArmClearance:
         self.q_max = np.concatenate([x.q_max for x in lim])
         self.a_max = np.concatenate([x.a_max for x in lim])
         self.reached = reached
+        self.grip = grip
         self._chosen: dict[bytes, Trajectory] = {}
         self._run_ups: dict[bytes, RunUp] = {}
+        self._refused: list[tuple[np.ndarray, str]] = []
 
     def refusal(self, candidate: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
         """None when the release candidate is clear (its post-release leg is then :meth:`leg_after`), else
-        what collides with what."""
+        what collides with what. A candidate within ``SAME_CANDIDATE_TOL`` of one refused before (the multi-start
+        reaches the same optimum from many starts) is refused for the same reason without planning its
+        run-up again."""
+        x = np.concatenate([candidate.q, candidate.qd])
+        for seen, before in self._refused:
+            if np.max(np.abs(x - seen)) <= SAME_CANDIDATE_TOL:
+                return before
+        why = self._refusal(candidate, T_release, twist, t_land)
+        if why is not None:
+            self._refused.append((x, why))
+        return why
+
+    def _refusal(self, candidate: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
         from impactctl.errors import PlanningError, UnreachableTarget
 
         if self.held_checker is not None and not self.held_checker.is_valid(candidate.q):
@@ -191,6 +218,9 @@ class TwoArmClearance:
             state = run.trajectory.end_state
             if self.held_checker is not None and not self.held_checker.is_valid(state.q):
                 return f"release state reached by the run-up in collision: {self.held_checker.first_collision(state.q)}"
+            slip = self._slip(run)
+            if slip is not None:
+                return slip
         leg, why = first_clear_leg(self._braking_legs(state), self._escapes(state),
                                    lambda leg: self._leg_refusal(leg, flight))
         if leg is not None:
@@ -198,6 +228,18 @@ class TwoArmClearance:
             if run is not None:
                 self._run_ups[release_key(candidate)] = run
         return why
+
+    def _slip(self, run: RunUp) -> str | None:
+        """Why the pads would let the parcel slip on the run-up ((G1) along the leader's joints), or None."""
+        if self.grip is None:
+            return None
+        leader = self.names.index(run.arms[0])
+        excess = grip_excess(self.arms[leader], self.grasps[leader], run.trajectory, self.grip)
+        if excess is None:
+            return None
+        return (f"run-up: {excess.message('the parcel')}: the grab's squeeze_force "
+                f"{self.grip.squeeze_force:g} N with friction {self.grip.friction:g} (raise squeeze_force, or a "
+                "gentler throw: a nearer target)")
 
     def leg_after(self, state: JointState) -> Trajectory | None:
         """The accepted post-release leg of both arms after the release candidate ``state`` (from the state

@@ -37,7 +37,9 @@ class Expected:
         grab_arrival_s: Largest first-contact time difference of its grabs [s] (1 ms = one tick).
         pad_speed_error: Largest relative difference of a pad's speed at contact to ``impact_velocity``.
         pad_force_error: Largest relative difference of a pad's mean force while held to ``squeeze_force``.
-        hold_error_rad: Largest joint tracking error of its grabs while held [rad].
+        hold_error_rad: Largest joint tracking error of its grabs while held in the grab step [rad].
+        carried_error_rad: Largest joint tracking error after its grab steps end while the parcel is still
+            held: a later step moving it, or the settle after the plan [rad].
         move_error_rad: Largest joint tracking error of its move steps [rad].
         via_point_error_m: Largest tool error at a move or pick via-point [m].
         free_motion: Largest (|e_q| [rad], |e_q̇| [rad/s]) of any step over its free-motion ticks.
@@ -52,6 +54,7 @@ class Expected:
     pad_speed_error: float | None = None
     pad_force_error: float | None = None
     hold_error_rad: float | None = None
+    carried_error_rad: float | None = None
     move_error_rad: float | None = None
     via_point_error_m: float | None = None
     free_motion: tuple[float, float] | None = None
@@ -66,17 +69,18 @@ EXPECTED: dict[str, Expected] = {
                          free_motion=(1.5e-3, 1.5e-2)),  # free motion 6.3e-4 rad, 6.5e-3 rad/s
     # tilt 2.3e-5 rad off, w 5.383 rad/s for 5.222 (3.1 %), 1 ms; grab 1.0 ms apart, pads at 0.20004 /
     # 0.19997 m/s (2.0e-4), 20.004 / 20.007 N for 20 (3.6e-4; 1.4e-3 with the leader-arm run-up), held within
-    # 2.3e-3 rad (6.3e-3 with the leader-arm run-up and the execution reference); two-arm toss lands 1.28 mm
+    # 2.3e-3 rad (1.7e-3 in the grab step, 6.8e-3 carried by the two-arm run-up); two-arm toss lands 1.28 mm
     # off, speed 0.39 % off the predicted; home move |e_q| 3.4e-4 rad, via-point 1.3e-4 m
     "box_grab_toss.yaml": Expected(skills=("box", "grab", "toss", "move"), tilt_error_rad=1e-4,
                                    box_omega_error=0.06, grab_arrival_s=ONE_TICK_S, pad_speed_error=6e-4,
-                                   pad_force_error=3e-3, hold_error_rad=1e-2, landing_error_m=4e-3,
+                                   pad_force_error=3e-3, hold_error_rad=1e-2, carried_error_rad=1e-2,
+                                   landing_error_m=4e-3,
                                    landing_speed_error=1e-2, move_error_rad=1e-3, via_point_error_m=4e-4,
                                    free_motion=(1.5e-3, 1.5e-2)),  # free motion 6.3e-4 rad, 6.1e-3 rad/s
     # 1.0 ms apart, pads at 0.15008 / 0.15001 m/s (5.2e-4), 25.003 / 25.009 N for 25 (3.4e-4), held within
-    # 1.8e-3 rad
+    # 1.8e-3 rad (1.2e-3 in the settle after the plan)
     "grab.yaml": Expected(skills=("grab",), grab_arrival_s=ONE_TICK_S, pad_speed_error=1.5e-3, pad_force_error=1e-3,
-                          hold_error_rad=4e-3,
+                          hold_error_rad=4e-3, carried_error_rad=4e-3,
                           free_motion=(1e-3, 1e-2)),  # free motion (the approach) 3.4e-4 rad, 3.3e-3 rad/s
     # |e_q| <= 7.3e-4 rad, via-points <= 3.4e-4 m
     # free motion 7.9e-4 rad, 7.4e-3 rad/s
@@ -132,6 +136,7 @@ def check_grab(step: dict, spec: dict, exp: Expected, file: str) -> None:
     for f in o["pad_normal_force_n"]:
         assert abs(f - force) / force <= _bound(exp.pad_force_error, "pad_force_error", file), o
     assert o["hold_tracking_error_rad"] <= _bound(exp.hold_error_rad, "hold_error_rad", file), o
+    assert o["carried_tracking_error_rad"] <= _bound(exp.carried_error_rad, "carried_error_rad", file), o
 
 
 def check_move(step: dict, spec: dict, exp: Expected, file: str) -> None:

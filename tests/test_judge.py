@@ -117,7 +117,7 @@ def test_grab_pad_force_off_by_more_than_15_percent_or_tracking_off_fails():
     out = GrabOutcome(0.001, {"left": 1.0, "right": 1.001}, True, 1e-4, [0.2, 0.2], 20.0, [20.0, 20.0], 0.012)
     v = judge(out)
     assert v.status == "failed"
-    assert "joint tracking error 0.0120 rad while held > the grab's tolerance 0.01" in v.message
+    assert "joint tracking error 0.0120 rad while held in the grab > its tolerance 0.01" in v.message
 
 
 def test_grab_faster_than_the_impact_speed_bound_fails():

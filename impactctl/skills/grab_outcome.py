@@ -9,7 +9,10 @@ The **hold** is the time from ``impact_settle_s`` after the second pad's first c
 velocity jump has decayed; the skill states that time) to the end of the hold check. Over it:
 ``pad_normal_force_n``: each pad's mean measured normal force [N] (judged within ``FORCE_TOLERANCE`` of
 ``squeeze_force_n``, the requested force); ``hold_tracking_error_rad``: the largest joint error |q − q_ref|
-of the two arms [rad] (judged against ``tracking_tolerance_rad``, the step's stated tolerance).
+of the two arms [rad] until the grab step ends (its contact, squeeze and lift; judged against
+``tracking_tolerance_rad``, the step's stated tolerance); ``carried_tracking_error_rad``: the same after the
+step's end while the parcel is still held — a later step moving it (a two-arm toss's run-up, judged by its
+own outcome: the landing) or the settle after the plan (reported; None when the hold ends with the step).
 ``impact_transient_error_rad`` is the largest joint error between the first contact and the hold (reported;
 the divergence guard bounds it). Each pad's impact speed is judged against the skill's bound
 (``impact_velocity_cap_m_s``, momentum conservation).
@@ -50,7 +53,8 @@ TRACKING_TOLERANCE_RAD = 1e-2
 FIELDS = OutcomeFields(
     predicted=("predicted_arrival_time_difference_s", "predicted_impact_velocities_m_s"),
     measured=("arrival_time_difference_s", "contact_times_s", "impact_velocities_m_s", "held", "max_slip_m",
-              "squeeze_force_n", "pad_normal_force_n", "hold_tracking_error_rad", "impact_transient_error_rad"))
+              "squeeze_force_n", "pad_normal_force_n", "hold_tracking_error_rad", "impact_transient_error_rad",
+              "carried_tracking_error_rad"))
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,8 @@ class GrabOutcome:
     """Measured grab: |Δt| of the two first contacts [s], contact times per arm [s], tool speed per arm at
     its first contact [m/s], whether the lift held the parcel, its largest drift from the tools [m]; the
     requested squeeze force [N], each pad's mean normal force while held [N], the largest joint tracking
-    error while held and during the impact transient [rad] (module doc)."""
+    error while held in the step, during the impact transient and while a later step carries it [rad]
+    (module doc)."""
 
     arrival_time_difference_s: float | None
     contact_times_s: dict[str, float] = field(default_factory=dict)
@@ -69,6 +74,7 @@ class GrabOutcome:
     pad_normal_force_n: list[float] | None = None
     hold_tracking_error_rad: float | None = None
     impact_transient_error_rad: float | None = None
+    carried_tracking_error_rad: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {k: jsonable(getattr(self, k)) for k in FIELDS.measured}
@@ -78,8 +84,9 @@ class GrabMonitor(Monitor):
     """First contact time per arm, then whether the object follows the tools while lifting."""
 
     def __init__(self, obj: str, arms: tuple[str, ...], t_start: float, squeeze_force_n: float | None = None,
-                 settle_s: float = 0.0) -> None:
+                 settle_s: float = 0.0, t_end: float = math.inf) -> None:
         self.obj = obj
+        self.t_end = float(t_end)
         self.arms = tuple(arms)
         self.t_start = t_start
         self.squeeze_force_n = squeeze_force_n
@@ -88,6 +95,7 @@ class GrabMonitor(Monitor):
         self._force_n = 0
         self._hold_err: float | None = None
         self._transient_err: float | None = None
+        self._carried_err: float | None = None
         self.contact_at: dict[str, float] = {}
         self.contact_speed: dict[str, float | None] = {}
         self.released_at: float | None = None
@@ -165,8 +173,10 @@ class GrabMonitor(Monitor):
             if err is not None:
                 self._transient_err = max(err, self._transient_err or 0.0)
             return
-        if err is not None:
+        if err is not None and t <= self.t_end + 1e-9:
             self._hold_err = max(err, self._hold_err or 0.0)
+        elif err is not None:  # a later step moves the parcel (module doc)
+            self._carried_err = max(err, self._carried_err or 0.0)
         self.record_forces([view.tool_normal_force(a, self.obj) for a in self.arms])
 
     def record_forces(self, forces: list[float]) -> None:
@@ -199,7 +209,8 @@ class GrabMonitor(Monitor):
                            impact_velocities_m_s=None if any(v is None for v in speeds)
                            else [float(v) for v in speeds if v is not None],
                            squeeze_force_n=self.squeeze_force_n, pad_normal_force_n=forces,
-                           hold_tracking_error_rad=self._hold_err, impact_transient_error_rad=self._transient_err)
+                           hold_tracking_error_rad=self._hold_err, impact_transient_error_rad=self._transient_err,
+                           carried_tracking_error_rad=self._carried_err)
 
 
 def _mean(points: list[np.ndarray]) -> np.ndarray:
@@ -211,12 +222,13 @@ def _mean(points: list[np.ndarray]) -> np.ndarray:
 
 
 def grab_monitor(record: Any, ctx: MonitorContext) -> GrabMonitor:
-    """The monitor of a planned grab step (parcel, squeeze force and settle time in ``data``, arms and start
-    time from the record)."""
+    """The monitor of a planned grab step (parcel, squeeze force and settle time in ``data``, arms, start and
+    end time from the record)."""
     data = record.data
     force = data.get("squeeze_force")
     return GrabMonitor(data["object"], tuple(record.robots), record.t_start_s,
-                       None if force is None else float(force), float(data.get("impact_settle_s", 0.0)))
+                       None if force is None else float(force), float(data.get("impact_settle_s", 0.0)),
+                       float(record.t_end_s))
 
 
 def judge_grab(step: Any, record: Any, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:
@@ -260,7 +272,7 @@ def _hold_problems(record: Any, outcome: GrabOutcome) -> list[str]:
     tol = float((record.data or {}).get("tracking_tolerance_rad", TRACKING_TOLERANCE_RAD))
     err = outcome.hold_tracking_error_rad
     if err is not None and err > tol:
-        out.append(f"joint tracking error {err:.4f} rad while held > the grab's tolerance {tol:g} rad")
+        out.append(f"joint tracking error {err:.4f} rad while held in the grab > its tolerance {tol:g} rad")
     return out
 
 

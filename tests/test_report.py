@@ -81,7 +81,8 @@ def _sim(toss_error=0.012):
         StepMeasurement(1, TRACK, {"arrival_time_difference_s": 0.0008, "impact_velocities_m_s": [0.2, 0.19],
                                    "held": np.bool_(True), "contact_times_s": {"left": 1.0, "right": 1.0008},
                                    "max_slip_m": 1e-4, "squeeze_force_n": 20.0, "pad_normal_force_n": [20.1, 19.9],
-                                   "hold_tracking_error_rad": 2e-3, "impact_transient_error_rad": 8e-3}),
+                                   "hold_tracking_error_rad": 2e-3, "impact_transient_error_rad": 8e-3,
+                                   "carried_tracking_error_rad": 6e-3}),
         StepMeasurement(2, TRACK, {**TOSS_MEASURED, "landing_position": np.array([0.005, 0.86, 0.05]),
                                    "landing_error_m": toss_error}),
     ], simulated_time_s=3.0)

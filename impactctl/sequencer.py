@@ -24,7 +24,7 @@ from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import carry
 from impactctl.planning.run_up import reuse_run_up
-from impactctl.planning.torque import HeldLoad, slower, torque_excess
+from impactctl.planning.torque import HeldLoad, TorqueExcess, slower, torque_excess
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
@@ -346,6 +346,13 @@ class Sequencer:
                 break
             res = retry
         if over_budget and res.trajectory is not None:
+            others = [g for j, g in enumerate(goals) if j != res.goal_index]
+            if others and self._torque_limit_excess(arms, res.trajectory, loads) is not None:
+                # the goal it reached asks too much even slower: the leg to another of the via-point's states
+                alternative = self._birrt(i, k, label, start, others, arms, checker, loads)
+                assert alternative.goal_index is not None  # _birrt raises otherwise
+                kept = [j for j in range(len(goals)) if j != res.goal_index]
+                return replace(alternative, goal_index=kept[alternative.goal_index])
             self._require_torque(i, label, arms, res.trajectory, loads)
         if res.time_capped:
             self._time_capped_legs.append(label)
@@ -361,12 +368,17 @@ class Sequencer:
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
 
+    def _torque_limit_excess(self, arms: Sequence[str], trajectory: Trajectory, loads: Sequence[HeldLoad]
+                             ) -> TorqueExcess | None:
+        """Where ``trajectory`` asks a joint for more than its torque limit (not only its budget), or None."""
+        return torque_excess([self.cell.arms[a] for a in arms], trajectory, loads, fraction=1.0)
+
     def _require_torque(self, i: int, label: str, arms: Sequence[str], trajectory: Trajectory,
                         loads: Sequence[HeldLoad]) -> None:
         """Refuse a leg that, after the slower re-plans, still asks a joint for more than its torque limit (not
         only its budget): the tracker would cap the command and leave the plan (one world: the planner's
         dynamics are the simulation's)."""
-        excess = torque_excess([self.cell.arms[a] for a in arms], trajectory, loads, fraction=1.0)
+        excess = self._torque_limit_excess(arms, trajectory, loads)
         if excess is None:
             return
         held = ", ".join(f"{ld.mass:g} kg" for ld in loads) or "nothing"

@@ -86,7 +86,7 @@ def timed_parts() -> Iterator[PartTimes]:
     parts: list[tuple[Any, str, str]] = [
         (world.SimWorld, "step", "physics (stepSimulation)"), (tracker.Tracker, "step", "tracker (QP, eq. 23)"),
         (outcomes.DivergenceGuard, "check", "divergence guard"), (reference.ExecutionReference, "at", "references"),
-        (world.SimWorld, "read_arm_into", "read joint states"), (world.SimWorld, "apply_torques", "apply torques"),
+        (world.SimWorld, "read_arms_into", "read joint states"), (world.SimWorld, "apply_all_torques", "apply torques"),
         (runner._Run, "_fire", "events"),
         (squeeze.SqueezeRegulator, "apply", "squeeze regulator"),
         (world.SimWorld, "tool_normal_force", "pad force sensors (squeeze)"),

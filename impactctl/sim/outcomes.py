@@ -208,7 +208,7 @@ class DivergenceGuard:
 
     def check(self, t: float, e_q: np.ndarray) -> Divergence | None:
         """A :class:`Divergence` when a bound is exceeded at time ``t`` [s] (``e_q``: joint errors [rad])."""
-        if float(np.abs(e_q).max(initial=0.0)) > self.max_error_rad:
+        if max(map(abs, e_q.tolist()), default=0.0) > self.max_error_rad:
             j = int(np.argmax(np.abs(e_q)))
             return self._stop(t, f"tracking error |e_q| of {self.joint_names[j]} = {abs(float(e_q[j])):.3f} rad "
                                  f"> {self.max_error_rad} rad")

@@ -96,6 +96,10 @@ class _Run:
                                      skip_unconstrained=SKIP_UNCONSTRAINED)
         self.sl = {a: self.tracker.arm_slice(a) for a in self.names}
         self.n = self.tracker.n
+        bounds = [(self.sl[a].start, self.sl[a].stop) for a in self.names]
+        if [b for b, _ in bounds] != [0] + [e for _, e in bounds[:-1]] or bounds[-1][1] != self.n:
+            # the world reads and commands the stacked vectors arm after arm (read_arms_into, apply_all_torques)
+            raise SimulationError(f"the tracker does not stack the arms {self.names} in order: {bounds}")
         self.squeeze = SqueezeRegulator({a: cell.arms[a] for a in self.names}, self.sl, self.dt)  # pads' force loop
         self.holders: dict[str, tuple[str, ...]] = {}  # object -> arms carrying its mass in the tracker
         self.deferred: list[tuple[float, TimedEvent]] = []  # (time, release event) the suction cup lets go at
@@ -295,8 +299,7 @@ class _Run:
                 break
             if k >= cap:
                 break
-            for a in names:
-                world.read_arm_into(a, q, qd, sl[a])
+            world.read_arms_into(names, q, qd)
             if not math.isfinite(q @ q + qd @ qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             self.view.set_state(q, qd)
@@ -312,8 +315,7 @@ class _Run:
             out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)
             if out.iterations:
                 qp_solves += 1
-            for a in names:
-                world.apply_torques(a, out.tau[sl[a]])
+            world.apply_all_torques(names, out.tau)
             e_q = errors.record(k, q, q_ref, qd, qd_ref)
             while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + 0.5 * dt:
                 self._measure_via(q, qd)

@@ -300,7 +300,7 @@ class Tracker:
         very values the clamping would select). Else the same arithmetic as the formulas of the module doc,
         on preallocated signed vectors ([:n] bound q̈ from above, [n:] bound −q̈ from above)."""
         centre, half, v_c = self._calm
-        if (np.abs(qd) <= v_c).all() and (np.abs(q - centre) <= half).all():
+        if all((np.abs(qd) <= v_c).tolist()) and all((np.abs(q - centre) <= half).tolist()):
             if self.jerk_step is not None and self.qdd_prev is not None:
                 return (np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step),
                         np.minimum(self.a_max, self.qdd_prev + self.jerk_step))
@@ -381,13 +381,16 @@ class Tracker:
 
         qdd_d = qdd_ref - self.kp * (q - q_ref) - self.kd * (qd - qd_ref)  # Eq. 23 (posture task).
         lo, hi = self._combined_bounds(q, qd)
-        if (lo > hi + 1e-9).any():
+        if any((lo > hi + 1e-9).tolist()):
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 
         tau_max = self.tau_max
-        if self.skip_unconstrained and ((qdd_d >= lo) & (qdd_d <= hi)).all():
-            tau = self._inverse_dynamics(q, qd, qdd_d) + ff
-            if tau_max is None or (np.abs(tau) <= tau_max).all():
+        # (all(x.tolist()) is bool ndarray.all() at a third of its call overhead on these 14-vectors)
+        if self.skip_unconstrained and all(((qdd_d >= lo) & (qdd_d <= hi)).tolist()):
+            tau = self._inverse_dynamics(q, qd, qdd_d)
+            if tau_ff is not None:
+                tau += ff
+            if tau_max is None or all((np.abs(tau) <= tau_max).tolist()):
                 self.qdd_prev = qdd_d
                 return TrackerOutput(qdd_d, tau, qdd_d, 0, "unconstrained")
 

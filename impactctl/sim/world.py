@@ -109,6 +109,7 @@ class SimWorld:
         self.frozen: set[str] = set()  # objects made static (freeze)
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
         self._names: dict[int, str] = {}  # object body id -> name
+        self._pads: dict[int, tuple[str, frozenset[int]]] | None = None  # arm body -> (arm, pad links)
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -119,12 +120,16 @@ class SimWorld:
         qd = np.fromiter((s[1] for s in states), float, len(states))
         return q, qd
 
-    def read_arm_into(self, arm: str, q: np.ndarray, qd: np.ndarray, sl: slice) -> None:
-        """Write ``arm``'s measured joint position/velocity into ``q[sl]``, ``qd[sl]`` (the runner's hot path)."""
-        h = self.arms[arm]
-        states = self.p.getJointStates(h.body, h.joints, physicsClientId=self.client)
-        q[sl] = [s[0] for s in states]
-        qd[sl] = [s[1] for s in states]
+    def read_arms_into(self, arms: list[str], q: np.ndarray, qd: np.ndarray) -> None:
+        """Write the measured joint positions/velocities of ``arms`` (stacked in this order) into ``q``, ``qd``
+        (the runner's hot path: one PyBullet call per arm, one assignment per vector)."""
+        p, c, handles = self.p, self.client, self.arms
+        states: tuple = ()
+        for arm in arms:
+            h = handles[arm]
+            states += p.getJointStates(h.body, h.joints, physicsClientId=c)
+        q[:] = [s[0] for s in states]
+        qd[:] = [s[1] for s in states]
 
     def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
@@ -144,6 +149,18 @@ class SimWorld:
         h = self.arms[arm]
         self.p.setJointMotorControlArray(h.body, h.joints, self.p.TORQUE_CONTROL, forces=forces,
                                          physicsClientId=self.client)
+
+    def apply_all_torques(self, arms: list[str], tau: np.ndarray) -> None:
+        """Command the stacked joint torques ``tau`` [N m] of ``arms`` (7 per arm, in this order)."""
+        forces = tau.tolist()
+        if not math.isfinite(sum(forces)):
+            raise SimulationError(f"torque {forces} is not finite")
+        p, c, handles, k = self.p, self.client, self.arms, 0
+        for arm in arms:
+            h = handles[arm]
+            m = k + len(h.joints)
+            p.setJointMotorControlArray(h.body, h.joints, p.TORQUE_CONTROL, forces=forces[k:m], physicsClientId=c)
+            k = m
 
     def link_frame(self, arm: str, link: int) -> np.ndarray:
         """World pose (4x4) of a link's URDF frame."""
@@ -299,18 +316,22 @@ class SimWorld:
     def _read_tools(self) -> None:
         """One pass over the step's :meth:`contact_points`: each (arm, object) pair's number of contact points
         between the arm's hand/finger links and the object, and their normal forces summed in order."""
-        pads = {h.body: (name, h.pad_links) for name, h in self.arms.items()}
+        pads = self._pads
+        if pads is None:  # the arms are fixed once the world is built
+            pads = self._pads = {h.body: (name, frozenset(h.pad_links)) for name, h in self.arms.items()}
         names = self._names
         counts: dict[tuple[str, str], int] = {}
         forces: dict[tuple[str, str], float] = {}
         for pt in self.contact_points():
-            a, b = pads.get(pt[1]), pads.get(pt[2])  # an arm's body as A or as B of the point
+            a = pads.get(pt[1])  # an arm's body as A or as B of the point
             if a is not None and pt[3] in a[1] and pt[2] in names:
                 key = (a[0], names[pt[2]])
-            elif b is not None and pt[4] in b[1] and pt[1] in names:
-                key = (b[0], names[pt[1]])
             else:
-                continue
+                b = pads.get(pt[2])
+                if b is not None and pt[4] in b[1] and pt[1] in names:
+                    key = (b[0], names[pt[1]])
+                else:
+                    continue
             counts[key] = counts.get(key, 0) + 1
             forces[key] = forces.get(key, 0) + pt[9]
         self._tool_counts, self._pad_forces = counts, forces

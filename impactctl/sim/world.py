@@ -380,12 +380,9 @@ class SimWorld:
         self._points, self._pad_forces, self._tool_counts = None, {}, None
 
     def close(self) -> None:
-        """Empty the world and give its client back (:func:`impactctl.sim.pybullet_.release_client`)."""
         if self.client >= 0:
-            from impactctl.sim.pybullet_ import release_client
-
             try:
-                release_client(self.client)
+                self.p.disconnect(physicsClientId=self.client)
             finally:
                 self.client = -1
 
@@ -467,10 +464,10 @@ def build_world(task: TaskFile, cell: Cell, initial: WorldState | None = None, *
 
     Objects held at the start (``held_by``) are attached (suction constraint) at their initial pose.
     """
-    from impactctl.sim.pybullet_ import acquire_client, load
+    from impactctl.sim.pybullet_ import load
 
     p = load()
-    c = acquire_client(gui)  # the process's headless client when one is idle (its buffers are ~40 MB)
+    c = p.connect(p.GUI if gui else p.DIRECT)
     if c < 0:
         raise SimulationError("cannot connect to PyBullet" + (" (GUI needs a display)" if gui else ""))
     world = SimWorld(p, c, dt)

@@ -39,8 +39,9 @@ time constant is 1 / (2 K_I · 0.9 kN/m) ≈ 45 ms with the default K_I.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -107,10 +108,25 @@ _ZERO6 = np.zeros(6)
 _SHIFT0 = (_ZERO6, _ZERO6, _ZERO6)
 
 
+def _inverse_function() -> Callable[[np.ndarray], np.ndarray]:
+    """``np.linalg.inv``'s LAPACK kernel called directly (bit for bit its result at a third of the cost: no
+    error-state context per call; J Jᵀ + λ I is positive definite, never singular), or ``np.linalg.inv``
+    where a NumPy build has no such kernel."""
+    try:
+        from numpy.linalg import _umath_linalg
+    except ImportError:  # pragma: no cover - every NumPy 1.x/2.x has it
+        return np.linalg.inv
+    kernel = getattr(_umath_linalg, "inv", None)
+    return np.linalg.inv if kernel is None else partial(kernel, signature="d->d")
+
+
+_INV = _inverse_function()
+
+
 def _pinv(J: np.ndarray) -> np.ndarray:
     """Damped least-squares pseudo-inverse Jᵀ (J Jᵀ + λ I)⁻¹ of a 6 x n Jacobian (well-conditioned grasps:
     tiny damping λ = 1e-6)."""
-    return J.T @ np.linalg.inv(J @ J.T + _DAMPING)
+    return J.T @ _INV(J @ J.T + _DAMPING)
 
 
 def _relative_twist(Va: np.ndarray, Vb: np.ndarray, r: list[float]) -> np.ndarray:

@@ -20,6 +20,11 @@
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
   field is not used here. Object–pad contacts get ``PAD_FRICTION`` × the object's friction.
 * 1 kHz fixed steps; the base links' contacts with the ground and the fixtures are filtered out.
+* Memory: a headless world costs ~25 MB, nearly all of it PyBullet's command and stream buffers of the
+  client (24.6 MB at ``connect``); the arms, fixtures and parcels themselves ~0.3 MB (40 parcels 0.4 MB).
+  Two things PyBullet adds are switched off: its file cache (``enableFileCaching=0``: 10.2 MB allocated
+  at the first URDF, which a world loads once, so the cache never serves a second read) and, headless,
+  its software renderer (:func:`_drop_renderer`, 4.4 MB). Measured with glibc ``mallinfo2``, PyBullet 3.2.7.
 * Objects in play (:meth:`SimWorld.put_in_play`) are the ones whose contacts and speed are read every step;
   settled ones are frozen (:meth:`SimWorld.freeze`, :mod:`impactctl.sim.settling`).
 """
@@ -472,11 +477,26 @@ def build_world(task: TaskFile, cell: Cell, initial: WorldState | None = None, *
         raise SimulationError("cannot connect to PyBullet" + (" (GUI needs a display)" if gui else ""))
     world = SimWorld(p, c, dt)
     try:
+        if not gui:
+            _drop_renderer(p, c)
         _populate(world, task, cell, initial, visuals=gui)
     except Exception:
         world.close()
         raise
     return world
+
+
+#: The software renderer PyBullet loads into every client (``getCameraImage``): 4.4 MB of a DIRECT client's
+#: 29 MB at ``connect`` (glibc ``mallinfo2``, PyBullet 3.2.7); a headless simulation never renders.
+RENDERER_PLUGIN = "tinyRendererPlugin"
+
+
+def _drop_renderer(p: Any, c: int) -> None:
+    """Unload the software renderer from a headless client (:data:`RENDERER_PLUGIN`), whose image buffers a
+    world never uses. ``loadPlugin`` of a plugin already loaded returns its id."""
+    plugin = p.loadPlugin(RENDERER_PLUGIN, physicsClientId=c)
+    if plugin >= 0:
+        p.unloadPlugin(plugin, physicsClientId=c)
 
 
 def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState | None,
@@ -486,7 +506,7 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
     p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
     p.setPhysicsEngineParameter(fixedTimeStep=world.dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
-                                physicsClientId=c)
+                                enableFileCaching=0, physicsClientId=c)  # (module doc: memory)
     world.ground_z = ground_height(task)
     # the ground is the planner's ground box (top face at ground_z), not an infinite plane: a plane's AABB
     # overlaps every link of every arm, so each step ran a narrow-phase test of every link mesh against it

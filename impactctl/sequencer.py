@@ -28,7 +28,7 @@ from impactctl.planning.torque import HeldLoad, slower, torque_excess
 from impactctl.planning.validity import accept_leg, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
-from impactctl.robot.collision import CollisionChecker, fixture_geometries
+from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
 from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
@@ -122,11 +122,13 @@ class Sequencer:
         return replace(lim, a_max=lim.a_max * self.task.planner.acceleration_fraction)
 
     # ------------------------------------------------------------------ collision
-    def _checker(self, arms: tuple[str, ...], world: WorldState, exclude: set[str]) -> CollisionChecker:
+    def _checker(self, arms: tuple[str, ...], world: WorldState, exclude: set[str],
+                 extra: tuple[BoxGeometry, ...] = ()) -> CollisionChecker:
         """Validity checker for planning ``arms``: the simulation's world (:mod:`impactctl.planning.world_model`);
-        free objects are obstacles except those the step manipulates (``exclude``: it touches them on purpose)."""
+        free objects are obstacles except those the step manipulates (``exclude``: it touches them on purpose),
+        and so are the ``extra`` ones (a via-point's ``approach_obstacles``)."""
         return planning_checker(self.cell, arms, world, {n: o.size for n, o in self.task.objects.items()},
-                                self.fixtures, ground_height(self.task.fixtures), PLANNING_MARGIN, exclude)
+                                [*self.fixtures, *extra], ground_height(self.task.fixtures), PLANNING_MARGIN, exclude)
 
     # ------------------------------------------------------------------ main loop
     def plan(self) -> SequencePlan:
@@ -238,7 +240,7 @@ class Sequencer:
                 traj, c_index, lower = self._carry(i, k, vp, held_by_all[0], state, splan,
                                                    self._checker(arms, live, manipulated))
             else:
-                checker = self._checker(arms, live, manipulated)
+                checker = self._checker(arms, live, manipulated, vp.approach_obstacles)
                 res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
                                   checker, self._loads(objects, arms))
                 assert res.trajectory is not None and res.goal_index is not None  # _birrt raises otherwise

@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # heavy imports only for type checkers
     from impactctl.plan_types import StepRecord
     from impactctl.planning.run_up import RunUp
     from impactctl.robot import Cell
+    from impactctl.robot.collision import BoxGeometry
     from impactctl.skills.cooperative import ObjectTarget
     from impactctl.steering.trajectory import Trajectory
     from impactctl.taskfile import TaskFile
@@ -111,6 +112,9 @@ class ViaPoint:
         run_ups: Optional, per candidate, a two-arm run-up into it from the step's start state that the skill
             planned already (:func:`impactctl.planning.run_up.run_up`, not collision-checked); the planner
             checks and uses it when it was planned for the same leg (:func:`~impactctl.planning.run_up.reuse_run_up`).
+        approach_obstacles: Obstacles the leg into this via-point avoids besides the world's (the box skill's
+            parcel with its struck face recessed: the step's objects are no obstacles, yet only that face is
+            touched on purpose).
     """
 
     robots: tuple[str, ...]
@@ -124,6 +128,7 @@ class ViaPoint:
     event_data: EventData | None = None
     after_event: tuple[Trajectory | None, ...] = ()
     run_ups: tuple[RunUp | None, ...] = ()
+    approach_obstacles: tuple[BoxGeometry, ...] = ()
 
 
 @dataclass(frozen=True)

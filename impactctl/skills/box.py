@@ -20,16 +20,18 @@ from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from impactctl.errors import ImpactError, InfeasibleSkill, UnreachableTarget
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
-from impactctl.robot.collision import CollisionChecker, fixture_geometries
+from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
 from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
+from impactctl.skills.box_approach import StickingProblem, sticking_approach
 from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
 from impactctl.skills.box_separation import PostImpactLeg, impulse_drop, post_impact_leg, separation_gap
 from impactctl.skills.boxing import CONTACT_S, BoxingPrediction, boxing_impulse
@@ -115,8 +117,9 @@ IK_PER_ORIENTATION = 3
 TOP_CLEARANCE_M = 0.003
 #: The pad may come this close to the turning face after the impact (penetration) [m].
 SEPARATION_TOL_M = 2e-4
-#: The run-up into the impact is checked clear of the parcel from this far before the impact on [m].
-APPROACH_BACKOFF_M = 0.02
+#: On the approach the boxed parcel is an obstacle with its struck face recessed by this [m] (the impact
+#: state clear of it by FACE_RECESS_M − PLANNING_MARGIN).
+FACE_RECESS_M = 0.012
 #: Without a clear straight run-up the planner gets this many times planner.ik_solutions goals.
 FALLBACK_GOALS = 3
 #: Configurations checked along the run-up.
@@ -156,7 +159,7 @@ def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
 
 
 def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
-                   reasons: list[str]) -> list[Candidate]:
+                   reasons: list[str], obstacle: tuple[str, BoxGeometry]) -> list[Candidate]:
     """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
     needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`); the reason of
     each rejection is appended to ``reasons``."""
@@ -169,11 +172,13 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
     mu = pad_friction(spec)
     q_now = ctx.world.robots[arm.name].q
     fixtures = ctx.checker() if ctx.checker is not None else None
-    with_parcel = _parcel_checker(arm, ctx)
+    with_parcel = _parcel_checker(arm, ctx, *obstacle)
     a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max
     beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
     rotation = box_outcome.FreeRotation.of(pred, spec.mass)
+    problem = _sticking_problem(pred, spec.mass, r, mu)
     out: list[Candidate] = []
+    others: list[Candidate] = []
     for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
         offset, pad_height = pad.edge(R)
         if M[2] + pad_height > top - TOP_CLEARANCE_M:
@@ -214,7 +219,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 if isinstance(leg, str):
                     reasons.append(leg)
                     continue
-                why_not = _run_up_blocked(arm, state, a_brake, with_parcel, float(np.linalg.norm(v)))
+                why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
                 use = float(np.max(np.abs(qd) / arm.limits.v_max))
                 cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
                     pred.impact_velocity)), sol.sticking, why_not, leg)
@@ -222,20 +227,62 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                     best = (use, cand)
             if best is not None:
                 out.append(best[1])
-    return out
+                continue
+            general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
+                                         with_parcel, reasons)
+            if general is not None:
+                others.append(general[1])
+    # along v_M+ first (measured: ω+ −3 … +4 %, the general approach +5 … +8 %); the least joint-speed
+    # sticking approach (box_approach) where no candidate along v_M+ has a clear run-up
+    return out if any(c.clear_run_up for c in out) else out + others
 
 
-def _run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: CollisionChecker,
-                    speed: float) -> str:
+def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
+                       spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
+                       rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
+                       reasons: list[str]) -> tuple[float, Candidate] | None:
+    """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
+    approach (:func:`impactctl.skills.box_approach.sticking_approach`), with its post-impact leg and run-up;
+    None (the reason appended) when there is none."""
+    sol = sticking_approach(arm, q, offset, problem)
+    if isinstance(sol, str):
+        reasons.append(sol)
+        return None
+    state = JointState(q, sol.qd)
+    Jc = contact_jacobian(arm, q, offset)
+    drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ sol.impulse))
+    leg = post_impact_leg(arm, drop, after, a_brake, partial(
+        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
+        rotation=rotation, deficit=np.zeros(3)), SEPARATION_TOL_M)
+    if isinstance(leg, str):
+        reasons.append(leg)
+        return None
+    v = sol.pad_velocity
+    why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
+    cand = Candidate(state, target, pred.impact_point.copy(), v, sol.impulse,
+                     float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), True, why_not, leg)
+    return sol.use, cand
+
+
+def _sticking_problem(pred: BoxingPrediction, mass: float, lever: np.ndarray, mu: float) -> StickingProblem:
+    """The impact's requirements for :func:`sticking_approach`: ω⁺ about ê with the lever ``lever``, μ_pad
+    ``mu``, the pivot kept on the table (eq. 14: J_z ≤ m v_G+,z + m g Δt_c)."""
+    u, e = pred.push_direction, pred.axis
+    rG = -pred.d1 * np.cos(pred.alpha1) * u + pred.d1 * np.sin(pred.alpha1) * np.array([0.0, 0.0, 1.0])
+    vGz = float(pred.omega_plus * np.cross(e, rG)[2])
+    return StickingProblem(lever, pred.inertia_pivot, pred.omega_plus, u, e, mu,
+                           mass * vGz + mass * GRAVITY * CONTACT_S)
+
+
+def _run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: CollisionChecker) -> str:
     """Why the straight run-up into the impact state is blocked ("" when it is clear): every joint
     accelerating from rest at ``a_max`` to arrive at ``state`` (the braking leg from (q, −q̇) played
     backwards, what the planner's minimum-time steering does), checked against the world with the parcel an
-    obstacle up to ``APPROACH_BACKOFF_M`` before the impact; the run-up's start inside the joint limits."""
+    obstacle, its struck face recessed (:func:`approach_obstacle`); the run-up's start inside the joint limits."""
     back = braking_trajectory(JointState(state.q, -state.qd), a_max)
     if not arm.within_limits(back.end_state.q):
         return "the run-up into the impact would start outside the joint limits"
-    t0 = APPROACH_BACKOFF_M / max(speed, 1e-6)
-    for t in np.linspace(min(t0, back.duration), back.duration, RUN_UP_SAMPLES):
+    for t in np.linspace(0.0, back.duration, RUN_UP_SAMPLES):
         q = back.state_at(float(t)).q
         if not checker.is_valid(q):
             return (f"the run-up into the impact passes through {checker.first_collision(q)} "
@@ -243,11 +290,24 @@ def _run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: Col
     return ""
 
 
-def _parcel_checker(arm: Arm, ctx: SkillContext) -> CollisionChecker:
-    """The planner's validity checker with every object an obstacle (the boxed parcel included)."""
+def approach_obstacle(name: str, size: ArrayLike, T_world_box: np.ndarray, push: np.ndarray) -> BoxGeometry:
+    """The boxed parcel as an obstacle of the approach: its struck (near) face recessed by ``FACE_RECESS_M``
+    along the push ``push``, so that the impact state (the pad on that face) is clear of it while every other
+    way through the parcel is not (one world: the parcel is in the simulation all along)."""
+    R, c = np.asarray(T_world_box[:3, :3], float), np.asarray(T_world_box[:3, 3], float)
+    k = int(np.argmax(np.abs(R.T @ push)))
+    dims = np.array(size, float)
+    dims[k] -= FACE_RECESS_M
+    return BoxGeometry(f"{name} (its struck face recessed)", dims, pin.SE3(R, c + 0.5 * FACE_RECESS_M * push))
+
+
+def _parcel_checker(arm: Arm, ctx: SkillContext, name: str, obstacle: BoxGeometry) -> CollisionChecker:
+    """The checker of the approach leg: the planner's, the boxed parcel ``name`` as ``obstacle``
+    (:func:`approach_obstacle`) — what the sequencer checks the leg into the impact against."""
     task = ctx.task
     return planning_checker(ctx.cell, (arm.name,), ctx.world, {n: o.size for n, o in task.objects.items()},
-                            fixture_geometries(task.fixtures), ground_height(task.fixtures), PLANNING_MARGIN, ())
+                            [*fixture_geometries(task.fixtures), obstacle], ground_height(task.fixtures),
+                            PLANNING_MARGIN, {name})
 
 
 class BoxSkill(Skill[BoxStep]):
@@ -301,7 +361,8 @@ class BoxSkill(Skill[BoxStep]):
         reasons: list[str] = []
         pred: BoxingPrediction | None = None
         cands: list[Candidate] = []
-        fallback: tuple[float, BoxingPrediction, list[Candidate]] | None = None
+        fallback: tuple[float, BoxingPrediction, list[Candidate], BoxGeometry] | None = None
+        chosen: BoxGeometry | None = None
         any_feasible = False
         for push, ratio in ((d, r) for d in push_choices(step, T_box, arm.base.translation) for r in ratios):
             pred = predict(step, spec, T_box, arm.base.translation, arm.ee_v_max, ratio=ratio, push=push)
@@ -309,14 +370,16 @@ class BoxSkill(Skill[BoxStep]):
                 reasons.append(pred.violations()[0].message)
                 continue
             any_feasible = True
-            found = box_candidates(arm, pred, spec, ctx, reasons)
+            obstacle = approach_obstacle(step.object, spec.size, T_box, pred.push_direction)
+            found = box_candidates(arm, pred, spec, ctx, reasons, (step.object, obstacle))
             if any(c.clear_run_up for c in found):
                 cands = [c for c in found if c.clear_run_up]
+                chosen = obstacle
                 break
             if found and fallback is None:  # no straight run-up clear: the planner may still find a curved one
-                fallback = (ratio, pred, found)
+                fallback = (ratio, pred, found, obstacle)
         if not cands and fallback is not None:
-            ratio, pred, cands = fallback
+            ratio, pred, cands, chosen = fallback
         assert pred is not None
         if not cands:
             if not any_feasible:
@@ -333,6 +396,7 @@ class BoxSkill(Skill[BoxStep]):
                                     hint=(f"leave {' and '.join(stated)} out so that the skill chooses, " if stated
                                           else "") + "move the parcel farther from the arm's base or box a lighter "
                                          "or smaller parcel (a quarter turn needs the energy of eq. 17)")
+        assert chosen is not None  # set with cands
         M, u = pred.impact_point, pred.push_direction
         q_now = ctx.world.robots[step.robot].q
         # the arm's largest effective mass along the push first (speed factor k nearest 1: the impulse takes
@@ -351,7 +415,8 @@ class BoxSkill(Skill[BoxStep]):
                        tool_twists=tuple((arm.twist(c.state.q, c.state.qd),) for c in cands),
                        tool_positions=tuple((c.tool_point,) for c in cands), candidate_predictions=per,
                        after_event=tuple(None if c.leg is None else c.leg.trajectory for c in cands),
-                       event_data=ImpactData(impact_point=M, tool_velocity=first.tool_velocity))
+                       event_data=ImpactData(impact_point=M, tool_velocity=first.tool_velocity),
+                       approach_obstacles=(chosen,))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")
         if not arm.within_limits(safe):
             raise InfeasibleSkill(f"safe_q = {list(safe)} is outside the joint limits", condition="safe_q")

@@ -138,21 +138,3 @@ def test_push_direction_override(cell):
     plan = BoxSkill().plan(task.steps[0], ctx)
     np.testing.assert_allclose(plan.data["push_direction"], [1.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(plan.prediction["impact_point"], [-0.05, 0.05, 0.15], atol=1e-12)
-
-
-def test_refused_where_the_arm_cannot_move_with_the_face():
-    """0.5 m in front of the Panda (M 0.44 m from the base, 0.15 m high) no joint velocity within the limits
-    moves the pad with the face's post-impact velocity: refused before simulation (a pad pushing only along
-    the normal rubs on the face and shoves the parcel instead of an impulse)."""
-    task = parse_taskfile("""
-cell: panda
-objects:
-  parcel: {size: [0.12, 0.20, 0.20], mass: 0.4, friction: 0.6, pose: {position: [0.50, 0.0, 0.10]}}
-steps:
-  - {skill: box, robot: panda, object: parcel, push_direction: [1.0, 0.0]}
-""")
-    cell = load_robot("panda")
-    ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
-    with pytest.raises(UnreachableTarget) as err:
-        BoxSkill().plan(task.steps[0], ctx)
-    assert "with one impulse" in str(err.value) and "farther from the arm's base" in (err.value.hint or "")

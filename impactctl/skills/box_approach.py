@@ -1,0 +1,171 @@
+"""The sticking approaches into a box impact: every pre-impact pad velocity that leaves the face with ω⁺.
+
+With the arm's inertia at the contact point Λ_C and the parcel pinned at its pivot O (contact-point
+mobility r rᵀ/I_O, r = ê × OC, rank 1), a plastic impact in which the pad sticks gives
+
+    J = W⁻¹ c⁻,  W = Λ_C⁻¹ + r rᵀ / I_O        (eqs. 13 and 16 with the arm's momentum)
+
+for the pad's pre-impact velocity c⁻ (the face at rest), and the parcel turns at ω = rᵀJ / I_O. The pad
+leaves with the face's velocity ω r (sticking), whatever c⁻ was. So c⁻ need **not** be parallel to v_M⁺:
+any impulse J with rᵀJ = I_O ω⁺ that lies in the pad's friction cone (|J_t| ≤ μ_pad J_n, eq. 20 re-derived)
+and leaves the pivot on the table (R_z = m (ê × OG)_z ω⁺ − J_z ≥ −m g Δt_c, eq. 14) is a sticking impact,
+reached from c⁻ = W J. The feasible set is a convex two-dimensional set of impulses (a plane section of the
+friction cone), mapped linearly to pre-impact pad velocities.
+
+:func:`sticking_approach` chooses, at one impact configuration q, the joint velocity q̇⁻ with the pad's
+velocity J_C q̇⁻ = W J for such a J that needs the least fraction s of the joint velocity limits
+(|q̇⁻_i| ≤ s q̇_max,i and the post-impact |q̇⁺_i| = |q̇⁻ − M⁻¹ J_Cᵀ J|_i ≤ s q̇_max,i; s ≤ 1), the tool point within its
+speed limit. One linear program (HiGHS); the friction cone by the inscribed ``CONE_SIDES``-gon at
+``FRICTION_USE`` of μ_pad (a saturated cone slides in simulation), the tool speed by cuts along the
+violating velocity. Two more conditions keep the impulse the model's:
+
+* **no impulse along the pivot edge** (J·ê = 0): the hinge model gives the parcel no mobility along ê; a
+  sideways impulse is taken by the table's friction at a pivot carrying little load, and it slides
+  (measured: ω⁺ 8-10 % low with the sideways impulse the unconstrained optimum uses);
+* **the pad may turn, within bounds.** The pad is flush with the face at the impact instant (its pose is
+  the IK target), so every point of it reaches the face at t = 0 whatever the tool's angular velocity w;
+  after the impact a point h above the lowest edge and s along it has the normal velocity (pad − face)
+  h (w⁺·ê − ω⁺) − s (w⁺·ẑ). The pad's top leaves the face when w⁺·ê < ω⁺ (bound: ``TOP_TURN_FRACTION``
+  ω⁺), one end of the edge keeps pressing when the tool yaws (|w·ẑ| ≤ ``MAX_PAD_YAW_RAD_S`` before and
+  after); a spin about û only slides the pad in the face's plane. Each component stays within the tool's
+  angular speed limit / √3. This freedom (4 of the 7 joint velocities instead of 1 with w = 0) is what
+  makes most of the approaches the pure translation along v_M⁺ cannot reach reachable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.optimize import linprog
+
+from impactctl.skills.box_impact import contact_jacobian
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+
+__all__ = ["CONE_SIDES", "FRICTION_USE", "MAX_PAD_YAW_RAD_S", "TOP_TURN_FRACTION", "StickingApproach",
+           "StickingProblem", "sticking_approach"]
+
+#: Sides of the polygon inscribed in the pad's friction cone.
+CONE_SIDES = 12
+#: The tool's yaw rate (about ẑ) before and after the impact stays within this [rad/s]: a yawing pad
+#: keeps one end of its lowest edge pressing on the face after the impact.
+MAX_PAD_YAW_RAD_S = 0.5
+#: After the impact the tool turns about ê at most this fraction of ω+ (the pad's top then leaves the face).
+TOP_TURN_FRACTION = 0.5
+#: Fraction of the pad's friction the impulse may use (the cone's interior: a saturated cone slides).
+FRICTION_USE = 0.8
+#: Cuts added for the tool's speed limit before giving up.
+SPEED_CUTS = 6
+
+
+@dataclass(frozen=True)
+class StickingProblem:
+    """What the impact must do (world frame, SI): the contact point's lever r = ê × OC [m], I_O [kg m²],
+    ω⁺ [rad/s], the push direction û (into the face), the pivot axis ê, μ_pad, and the largest downward
+    impulse on the parcel's pad side the pivot tolerates: J_z ≤ ``max_up_impulse`` (eq. 14)."""
+
+    lever: np.ndarray
+    inertia_pivot: float
+    omega_plus: float
+    push: np.ndarray
+    axis: np.ndarray
+    pad_friction: float
+    max_up_impulse: float
+
+
+@dataclass(frozen=True)
+class StickingApproach:
+    """The chosen approach: joint velocity q̇⁻ [rad/s], the pad's pre-impact velocity c⁻ [m/s], the impulse
+    on the parcel J [N s] (world) and the fraction of the joint velocity limits used."""
+
+    qd: np.ndarray
+    pad_velocity: np.ndarray
+    impulse: np.ndarray
+    use: float
+
+
+def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: StickingProblem) -> StickingApproach | str:
+    """The least joint-speed sticking approach at the impact configuration ``q`` with the contact point at
+    ``offset`` from the tool point (module doc), or why there is none."""
+    n = arm.nq
+    Jc = contact_jacobian(arm, q, offset)
+    Jfull = arm.jacobian(q)
+    Minv_JcT = np.linalg.solve(arm.mass_matrix(q), Jc.T)
+    W = Jc @ Minv_JcT + np.outer(prob.lever, prob.lever) / prob.inertia_pivot
+    vmax = np.asarray(arm.limits.v_max, float)
+    u, e = np.asarray(prob.push, float), np.asarray(prob.axis, float)
+    z = np.cross(u, e)  # up, in the face's plane
+    # x = [q̇ (n), J (3), s]
+    nx = n + 4
+    A_eq = np.zeros((5, nx))
+    A_eq[:3, :n], A_eq[:3, n:n + 3] = Jc, -W
+    A_eq[3, n:n + 3] = prob.lever
+    A_eq[4, n:n + 3] = e  # no impulse along the pivot edge: the hinge takes none
+    b_eq = np.array([0.0, 0.0, 0.0, prob.inertia_pivot * prob.omega_plus, 0.0])
+    rows: list[np.ndarray] = []
+    rhs: list[float] = []
+
+    def add(row: np.ndarray, b: float) -> None:
+        rows.append(row)
+        rhs.append(b)
+
+    mu_in = FRICTION_USE * prob.pad_friction * np.cos(np.pi / CONE_SIDES)
+    for phi in np.arange(CONE_SIDES) * 2 * np.pi / CONE_SIDES:
+        row = np.zeros(nx)
+        row[n:n + 3] = np.cos(phi) * z + np.sin(phi) * e - mu_in * u
+        add(row, 0.0)
+    row = np.zeros(nx)
+    row[n + 2] = 1.0
+    add(row, prob.max_up_impulse)
+    for i in range(n):
+        for sgn in (1.0, -1.0):
+            row = np.zeros(nx)
+            row[i], row[-1] = sgn, -vmax[i]
+            add(row, 0.0)
+            row = np.zeros(nx)
+            row[i], row[n:n + 3], row[-1] = sgn, -sgn * Minv_JcT[i], -vmax[i]
+            add(row, 0.0)
+    Jw = Jfull[3:]
+    w_max = float(arm.ee_w_max)
+    for sgn in (1.0, -1.0):  # the tool's turn before (q̇) and after (q̇ − A J) the impact
+        for axis in (u, e, z):
+            for post in (False, True):
+                row = np.zeros(nx)
+                row[:n] = sgn * axis @ Jw
+                if post:
+                    row[n:n + 3] = -sgn * axis @ Jw @ Minv_JcT
+                add(row, w_max / np.sqrt(3.0))
+        for post in (False, True):  # yaw: one end of the pad's edge would keep pressing
+            row = np.zeros(nx)
+            row[:n] = sgn * z @ Jw
+            if post:
+                row[n:n + 3] = -sgn * z @ Jw @ Minv_JcT
+            add(row, MAX_PAD_YAW_RAD_S)
+    row = np.zeros(nx)  # the pad's top leaves the turning face: ω_tool+·ê <= TOP_TURN_FRACTION ω+
+    row[:n], row[n:n + 3] = e @ Jw, -e @ Jw @ Minv_JcT
+    add(row, TOP_TURN_FRACTION * prob.omega_plus)
+    cost = np.zeros(nx)
+    cost[-1] = 1.0
+    bounds = [(None, None)] * (n + 3) + [(0.0, None)]
+    for _ in range(SPEED_CUTS):
+        res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+                      method="highs")
+        if res.status != 0:
+            return (f"no sticking impulse inside {FRICTION_USE:g} of the pad's friction cone (μ_pad = "
+                    f"{prob.pad_friction:.2f}) keeps the pivot down with the pad turning within its bounds")
+        qd, J, s = res.x[:n], res.x[n:n + 3], float(res.x[-1])
+        if s > 1.0:
+            return (f"the least joint speed of a sticking approach is {s:.2f} of the joint velocity limits "
+                    f"(the pad at {np.linalg.norm(Jc @ qd):.3f} m/s before the impact, with the face's "
+                    f"{prob.omega_plus * np.linalg.norm(prob.lever):.3f} m/s after it)")
+        v = Jfull[:3] @ qd
+        speed = float(np.linalg.norm(v))
+        if speed <= arm.ee_v_max * (1 + 1e-6):
+            return StickingApproach(qd, Jc @ qd, J, s)
+        row = np.zeros(nx)
+        row[:n] = (v / speed) @ Jfull[:3]
+        add(row, arm.ee_v_max)
+    return f"no sticking approach within the tool speed limit {arm.ee_v_max} m/s"

@@ -45,8 +45,8 @@ from impactctl.skills.box_impact import contact_jacobian
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
 
-__all__ = ["CONE_SIDES", "FRICTION_USE", "MAX_PAD_YAW_RAD_S", "TOP_TURN_FRACTION", "StickingApproach",
-           "StickingProblem", "sticking_approach"]
+__all__ = ["CONE_SIDES", "FRICTION_USE", "MAX_PAD_YAW_RAD_S", "PIVOT_FRICTION_USE", "TOP_TURN_FRACTION",
+           "StickingApproach", "StickingProblem", "sticking_approach"]
 
 #: Sides of the polygon inscribed in the pad's friction cone.
 CONE_SIDES = 12
@@ -57,6 +57,11 @@ MAX_PAD_YAW_RAD_S = 0.5
 TOP_TURN_FRACTION = 0.5
 #: Fraction of the pad's friction the impulse may use (the cone's interior: a saturated cone slides).
 FRICTION_USE = 0.8
+#: Fraction of the table's friction the pivot's impulse may use (measured: where the model's pivot impulse
+#: needs more than μ the pivot slides in simulation and ω+ is 7-22 % low).
+PIVOT_FRICTION_USE = 0.9
+#: The run-up's start and the braking stop stay this far inside the joint position limits [rad].
+LIMIT_MARGIN_RAD = 0.02
 #: Cuts added for the tool's speed limit before giving up.
 SPEED_CUTS = 6
 
@@ -64,8 +69,10 @@ SPEED_CUTS = 6
 @dataclass(frozen=True)
 class StickingProblem:
     """What the impact must do (world frame, SI): the contact point's lever r = ê × OC [m], I_O [kg m²],
-    ω⁺ [rad/s], the push direction û (into the face), the pivot axis ê, μ_pad, and the largest downward
-    impulse on the parcel's pad side the pivot tolerates: J_z ≤ ``max_up_impulse`` (eq. 14)."""
+    ω⁺ [rad/s], the push direction û (into the face), the pivot axis ê, μ_pad, the largest upward impulse
+    on the parcel the pivot tolerates: J_z ≤ ``max_up_impulse`` = m v_G⁺_z + m g Δt_c (eq. 14), the
+    parcel's post-impact momentum m v_G⁺ [N s] and the table's friction μ at the pivot: the pivot's impulse
+    R = m v_G⁺ − J keeps |R_u| ≤ μ (R_z + m g Δt_c) (eq. 14's |f_t| ≤ μ₀ f_n)."""
 
     lever: np.ndarray
     inertia_pivot: float
@@ -74,6 +81,8 @@ class StickingProblem:
     axis: np.ndarray
     pad_friction: float
     max_up_impulse: float
+    parcel_momentum: np.ndarray
+    table_friction: float
 
 
 @dataclass(frozen=True)
@@ -87,9 +96,12 @@ class StickingApproach:
     use: float
 
 
-def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: StickingProblem) -> StickingApproach | str:
+def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: StickingProblem,
+                      a_brake: np.ndarray) -> StickingApproach | str:
     """The least joint-speed sticking approach at the impact configuration ``q`` with the contact point at
-    ``offset`` from the tool point (module doc), or why there is none."""
+    ``offset`` from the tool point (module doc), or why there is none. Every joint accelerating from rest
+    at ``a_brake`` [rad/s²] into q̇⁻ (the straight run-up) and braking at it from q̇⁺ stays within the
+    position limits: q̇ q̇| / (2a) to the limit, a box bound on each joint velocity."""
     n = arm.nq
     Jc = contact_jacobian(arm, q, offset)
     Jfull = arm.jacobian(q)
@@ -120,6 +132,13 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
     row = np.zeros(nx)
     row[n + 2] = 1.0
     add(row, prob.max_up_impulse)
+    # the pivot does not slide: ±R_u <= μ' R_z' with R_u = m v_G+·û − J·û, R_z' = max_up_impulse − J_z
+    mu_t = PIVOT_FRICTION_USE * prob.table_friction
+    pu = float(np.asarray(prob.parcel_momentum, float) @ u)
+    for sgn in (1.0, -1.0):
+        row = np.zeros(nx)
+        row[n:n + 3] = -sgn * u - mu_t * np.array([0.0, 0.0, -1.0])
+        add(row, mu_t * prob.max_up_impulse - sgn * pu)
     for i in range(n):
         for sgn in (1.0, -1.0):
             row = np.zeros(nx)
@@ -147,6 +166,17 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
     row = np.zeros(nx)  # the pad's top leaves the turning face: ω_tool+·ê <= TOP_TURN_FRACTION ω+
     row[:n], row[n:n + 3] = e @ Jw, -e @ Jw @ Minv_JcT
     add(row, TOP_TURN_FRACTION * prob.omega_plus)
+    a = np.asarray(a_brake, float)
+    room_lo = np.sqrt(2.0 * a * np.maximum(q - arm.limits.q_min - LIMIT_MARGIN_RAD, 0.0))
+    room_hi = np.sqrt(2.0 * a * np.maximum(arm.limits.q_max - q - LIMIT_MARGIN_RAD, 0.0))
+    for i in range(n):  # run-up: q − q̇⁻|q̇⁻|/(2a) in the limits; braking: q + q̇⁺|q̇⁺|/(2a) in the limits
+        for lo, hi, post in ((-room_hi[i], room_lo[i], False), (-room_lo[i], room_hi[i], True)):
+            for sgn, bound in ((1.0, hi), (-1.0, -lo)):
+                row = np.zeros(nx)
+                row[i] = sgn
+                if post:
+                    row[n:n + 3] = -sgn * Minv_JcT[i]
+                add(row, float(bound))
     cost = np.zeros(nx)
     cost[-1] = 1.0
     bounds = [(None, None)] * (n + 3) + [(0.0, None)]
@@ -155,7 +185,8 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
                       method="highs")
         if res.status != 0:
             return (f"no sticking impulse inside {FRICTION_USE:g} of the pad's friction cone (μ_pad = "
-                    f"{prob.pad_friction:.2f}) keeps the pivot down with the pad turning within its bounds")
+                    f"{prob.pad_friction:.2f}) keeps the pivot down and from sliding (table μ = "
+                    f"{prob.table_friction:.2f}) with the arm within its joint limits")
         qd, J, s = res.x[:n], res.x[n:n + 3], float(res.x[-1])
         if s > 1.0:
             return (f"the least joint speed of a sticking approach is {s:.2f} of the joint velocity limits "

@@ -11,17 +11,16 @@ import pytest
 
 from impactctl.cli.app import main
 from impactctl.robot import load_robot
-from impactctl.skills.box import pad_friction, predict
+from impactctl.skills.box import predict
 from impactctl.skills.box_approach import (
     FRICTION_USE,
     MAX_PAD_YAW_RAD_S,
     TOP_TURN_FRACTION,
-    StickingProblem,
     sticking_approach,
 )
+from impactctl.skills.box_candidates import pad_friction, pivot_slides, sticking_problem
 from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
 from impactctl.skills.geometry import matrix_to_se3, tool_orientations, transform
-from impactctl.spatial import GRAVITY
 from impactctl.taskfile import parse_taskfile
 
 # 0.5 m in front of the Panda, pushed away from it: no joint velocity moves the pad along v_M+ without
@@ -35,6 +34,9 @@ steps:
 """
 
 
+A_BRAKE = 0.9  # planner.acceleration_fraction's default
+
+
 @pytest.fixture(scope="module")
 def impact():
     task = parse_taskfile(TASK)
@@ -42,12 +44,9 @@ def impact():
     spec = task.objects["parcel"]
     T = transform(np.eye(3), spec.pose.position)
     pred = predict(task.steps[0], spec, T, arm.base.translation, arm.ee_v_max)
-    u, e = pred.push_direction, pred.axis
-    r = np.cross(e, pred.impact_point - pred.pivot)
-    rG = -pred.d1 * np.cos(pred.alpha1) * u + pred.d1 * np.sin(pred.alpha1) * np.array([0.0, 0.0, 1.0])
-    up = spec.mass * pred.omega_plus * np.cross(e, rG)[2] + spec.mass * GRAVITY * 0.001
-    prob = StickingProblem(r, pred.inertia_pivot, pred.omega_plus, u, e, pad_friction(spec), float(up))
-    R = tool_orientations(u, [0.0, 0.0, -1.0], 8)[0]
+    r = np.cross(pred.axis, pred.impact_point - pred.pivot)
+    prob = sticking_problem(pred, spec, r, pad_friction(spec))
+    R = tool_orientations(pred.push_direction, [0.0, 0.0, -1.0], 8)[0]
     offset, _ = pad_face(arm).edge(R)
     (q,) = arm.ik(matrix_to_se3(transform(R, pred.impact_point - offset)), np.random.default_rng(0), n_solutions=1)
     return arm, q, offset, prob, pred, spec
@@ -55,7 +54,7 @@ def impact():
 
 def test_the_chosen_approach_is_the_sticking_impact_of_its_pad_velocity(impact):
     arm, q, offset, prob, pred, spec = impact
-    sol = sticking_approach(arm, q, offset, prob)
+    sol = sticking_approach(arm, q, offset, prob, A_BRAKE * arm.limits.a_max)
     assert not isinstance(sol, str), sol
     np.testing.assert_allclose(contact_jacobian(arm, q, offset) @ sol.qd, sol.pad_velocity, atol=1e-9)
     # the contact solver's model (box_impact) for that pad velocity: the pad sticks, the face turns at ω+
@@ -71,11 +70,12 @@ def test_the_chosen_approach_is_the_sticking_impact_of_its_pad_velocity(impact):
     assert np.linalg.norm(sol.impulse - Jn * prob.push) <= FRICTION_USE * prob.pad_friction * Jn + 1e-9
     assert abs(sol.impulse @ prob.axis) < 1e-9  # none along the pivot edge
     assert sol.impulse[2] <= prob.max_up_impulse + 1e-9  # the pivot stays on the table (eq. 14)
+    assert not pivot_slides(pred, spec, sol.impulse)  # and does not slide on it
 
 
 def test_the_approach_is_within_the_arms_limits(impact):
     arm, q, offset, prob, _, _ = impact
-    sol = sticking_approach(arm, q, offset, prob)
+    sol = sticking_approach(arm, q, offset, prob, A_BRAKE * arm.limits.a_max)
     assert not isinstance(sol, str), sol
     after = sol.qd - np.linalg.solve(arm.mass_matrix(q), contact_jacobian(arm, q, offset).T @ sol.impulse)
     for qd in (sol.qd, after):

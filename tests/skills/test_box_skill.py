@@ -138,3 +138,27 @@ def test_push_direction_override(cell):
     plan = BoxSkill().plan(task.steps[0], ctx)
     np.testing.assert_allclose(plan.data["push_direction"], [1.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(plan.prediction["impact_point"], [-0.05, 0.05, 0.15], atol=1e-12)
+
+
+def test_a_refusal_names_the_stated_field_whose_default_makes_it_feasible():
+    """A tall parcel hit at a stated 0.87 of its height with a stated energy margin: no sticking approach at
+    that height is within the joint velocity limits; left out, the skill's own height boxes it. The refusal
+    says so, on that field (the others stated are not the cause)."""
+    task = parse_taskfile("""
+cell: panda
+objects:
+  p: {size: [0.132, 0.245, 0.168], mass: 0.287, friction: 0.83, restitution: 0.18,
+      pose: {position: [0.601, 0.518, 0.084], rpy: [0.0, 0.0, 0.51]}}
+fixtures:
+  table: {kind: box, size: [0.8, 1.4, 0.02], pose: {position: [0.65, 0.0, -0.01]}}
+steps:
+  - {skill: box, robot: panda, object: p, push_direction: [0.873, 0.488], impact_height_ratio: 0.87,
+     energy_margin: 0.33}
+""")
+    cell = load_robot("panda")
+    ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
+    with pytest.raises(UnreachableTarget) as err:
+        BoxSkill().plan(task.steps[0], ctx)
+    assert err.value.field == "impact_height_ratio"
+    assert (err.value.hint or "").startswith("leave impact_height_ratio out: the skill then boxes it")
+    assert "joint velocity limits" in str(err.value)

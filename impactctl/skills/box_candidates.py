@@ -1,0 +1,281 @@
+"""Impact candidates of the box skill: one per (pad orientation, IK solution), with its pre-impact joint
+velocity, its impulse, its post-impact leg and whether its straight run-up is clear (paper sec. VI).
+
+Each candidate puts the pad's lowest edge at M (where the impulse acts on a face turning about its bottom
+pivot) with the tool z-axis along the push, clear of the fixtures. Its approach is, first, the translation
+along v_M+ fast enough (its own arm inertia Λ_C at the pad's edge) that after the plastic, sticking impact
+pad and face share v_M+ (:mod:`impactctl.skills.box_impact`); where that is out of the arm's reach, has no
+clear run-up or would make the pivot slide, the least joint-speed sticking approach of
+:mod:`impactctl.skills.box_approach`. The sticking impulse lies in the pad's friction cone (eq. 20) and
+leaves the pivot on the table (eq. 14). The boxed parcel is an obstacle of the approach with its struck face
+recessed (:func:`approach_obstacle`): one world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from impactctl.planning.braking import braking_trajectory
+from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
+from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
+from impactctl.scene import ground_height
+from impactctl.sim.world import PAD_FRICTION
+from impactctl.skills import box_outcome
+from impactctl.skills.base import SkillContext
+from impactctl.skills.box_approach import StickingProblem, sticking_approach
+from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
+from impactctl.skills.box_separation import PostImpactLeg, impulse_drop, post_impact_leg, separation_gap
+from impactctl.skills.boxing import CONTACT_S, BoxingPrediction
+from impactctl.skills.geometry import matrix_to_se3, tool_orientations, transform
+from impactctl.spatial import GRAVITY
+from impactctl.types import JointState
+
+if TYPE_CHECKING:
+    from impactctl.robot.model import Arm
+    from impactctl.taskfile import ObjectSpec
+
+__all__ = ["FACE_RECESS_M", "FALLBACK_GOALS", "IK_PER_ORIENTATION", "IK_RETRY_PER_ORIENTATION", "Candidate",
+           "approach_obstacle", "box_candidates", "pad_friction", "pivot_slides", "sticking_problem"]
+
+
+def pad_friction(spec: ObjectSpec) -> float:
+    """μ_pad: the hand/finger pads' friction on the parcel, as the simulated world combines it (one world:
+    :data:`impactctl.sim.world.PAD_FRICTION` times the parcel's friction)."""
+    return PAD_FRICTION * spec.friction
+
+
+def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """A joint velocity within the limits giving the tool the twist [v; 0] at ``q`` (the translation along
+    v_M+, the approach tried first; :mod:`impactctl.skills.box_approach` lets the pad turn); (None, why)."""
+    sol = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
+    return (sol.qd, "") if sol.achievable else (None, sol.message)
+
+
+#: Directions of approach tried, as fractions of the sticking direction's elevation atan(x_M / l) (0: the
+#: pad moves along the push only, 1: along v_M+, the pad moving with the face).
+APPROACH_FRACTIONS = (1.0,)
+
+#: IK solutions asked for per pad orientation (the arm's inertia and speed differ between them).
+IK_PER_ORIENTATION = 3
+#: ... and when none of them gives a candidate with a clear run-up at any push direction and height (the
+#: arm's joint speed and run-up differ between IK solutions of one pose: 8 find one where 3 do not).
+IK_RETRY_PER_ORIENTATION = 8
+#: The pad's top stays this far below the parcel's top edge [m].
+TOP_CLEARANCE_M = 0.003
+#: The pad may come this close to the turning face after the impact (penetration) [m].
+SEPARATION_TOL_M = 2e-4
+#: On the approach the boxed parcel is an obstacle with its struck face recessed by this [m] (the impact
+#: state clear of it by FACE_RECESS_M − PLANNING_MARGIN).
+FACE_RECESS_M = 0.012
+#: Without a clear straight run-up the planner gets this many times planner.ik_solutions goals.
+FALLBACK_GOALS = 3
+#: Configurations checked along the run-up.
+RUN_UP_SAMPLES = 8
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One impact state: joint state, the tool point's target [m], the impulse's point of application on
+    the pad's lowest edge [m], the tool velocity [m/s] and the impulse on the parcel [N s] (world), the
+    ratio |v_tool| / |v_M+|, whether the pad sticks and why the straight run-up into it is blocked ("" when
+    clear, :func:`_run_up_blocked`): the first impact height with a clear candidate is taken, with only its
+    clear candidates; else the first with any candidate, with all of them."""
+
+    state: JointState
+    tool_point: np.ndarray
+    contact: np.ndarray
+    tool_velocity: np.ndarray
+    impulse: np.ndarray
+    speed_factor: float
+    sticking: bool
+    run_up: str = ""
+    leg: PostImpactLeg | None = None
+
+    @property
+    def clear_run_up(self) -> bool:
+        return not self.run_up
+
+
+def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
+    """Eq. 14 (unilateral) for the impulse J: the table's impulse at O, R = m v_G+ − J, must not pull down
+    more than the weight's impulse over the contact holds (R_z >= −m g Δt_c)."""
+    u, e = pred.push_direction, pred.axis
+    rG = -pred.d1 * np.cos(pred.alpha1) * u + pred.d1 * np.sin(pred.alpha1) * np.array([0.0, 0.0, 1.0])
+    R = mass * pred.omega_plus * np.cross(e, rG) - J
+    return bool(R[2] < -mass * GRAVITY * CONTACT_S)
+
+
+def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
+                   reasons: list[str], obstacle: tuple[str, BoxGeometry],
+                   ik_per_orientation: int = IK_PER_ORIENTATION) -> list[Candidate]:
+    """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
+    needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`); the reason of
+    each rejection is appended to ``reasons``."""
+    M, u, e = pred.impact_point, pred.push_direction, pred.axis
+    z = np.array([0.0, 0.0, 1.0])
+    r = np.cross(e, M - pred.pivot)
+    r -= (r @ e) * e
+    top = float(pred.pivot[2] + pred.height)
+    pad = pad_face(arm)
+    mu = pad_friction(spec)
+    q_now = ctx.world.robots[arm.name].q
+    fixtures = ctx.checker() if ctx.checker is not None else None
+    with_parcel = _parcel_checker(arm, ctx, *obstacle)
+    a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max
+    beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
+    rotation = box_outcome.FreeRotation.of(pred, spec.mass)
+    problem = sticking_problem(pred, spec, r, mu)
+    out: list[Candidate] = []
+    others: list[Candidate] = []
+    for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
+        offset, pad_height = pad.edge(R)
+        if M[2] + pad_height > top - TOP_CLEARANCE_M:
+            reasons.append(f"the pad ({1e3 * pad_height:.1f} mm high) does not fit on the face above the impact "
+                           f"height {pred.impact_height:.3f} m")
+            continue
+        target = M - offset
+        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=ik_per_orientation, q_seed=q_now):
+            if fixtures is not None and not fixtures.is_valid(q):
+                reasons.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
+                continue
+            mobility = np.linalg.inv(contact_inertia(arm, q, offset))
+            best: tuple[float, Candidate] | None = None
+            for frac in APPROACH_FRACTIONS:
+                beta = frac * beta_stick
+                d = np.cos(beta) * u + np.sin(beta) * z
+                sol = solve_impact(mobility, r, pred.inertia_pivot, d, u, mu)
+                if sol is None or not sol.sticking:
+                    reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad "
+                                   f"would slide on the face (its impulse leaves the cone of μ_pad = {mu:.2f})")
+                    continue
+                scale = pred.omega_plus / sol.omega
+                v, J = scale * d, scale * sol.impulse
+                if _pivot_lifts(pred, spec.mass, J):
+                    reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot "
+                                   "off the table (eq. 14)")
+                    continue
+                qd, why = tool_point_velocity(arm, q, v)
+                if qd is None:
+                    reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
+                    continue
+                state = JointState(q, qd)
+                Jc = contact_jacobian(arm, q, offset)
+                drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ J))
+                leg = post_impact_leg(arm, drop, after, a_brake, partial(
+                    separation_gap, arm, offset=offset, pivot=pred.pivot, push=u, depth=pred.depth,
+                    rotation=rotation, deficit=np.zeros(3)), SEPARATION_TOL_M)
+                if isinstance(leg, str):
+                    reasons.append(leg)
+                    continue
+                why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
+                use = float(np.max(np.abs(qd) / arm.limits.v_max))
+                cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
+                    pred.impact_velocity)), sol.sticking, why_not, leg)
+                if best is None or use < best[0]:
+                    best = (use, cand)
+            if best is not None:
+                out.append(best[1])
+                if best[1].clear_run_up and not pivot_slides(pred, spec, best[1].impulse):
+                    continue
+            general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
+                                         with_parcel, reasons)
+            if general is not None and (best is None or general[1].clear_run_up):
+                others.append(general[1])
+    # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
+    # which holds it by construction); then along v_M+ with the pivot sliding; then without a clear run-up
+    holding = [c for c in out if c.clear_run_up and not pivot_slides(pred, spec, c.impulse)]
+    for tier in (holding, [c for c in others if c.clear_run_up], [c for c in out if c.clear_run_up]):
+        if tier:
+            return tier
+    return out + others
+
+
+def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
+                       spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
+                       rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
+                       reasons: list[str]) -> tuple[float, Candidate] | None:
+    """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
+    approach (:func:`impactctl.skills.box_approach.sticking_approach`), with its post-impact leg and run-up;
+    None (the reason appended) when there is none."""
+    sol = sticking_approach(arm, q, offset, problem, a_brake)
+    if isinstance(sol, str):
+        reasons.append(sol)
+        return None
+    state = JointState(q, sol.qd)
+    Jc = contact_jacobian(arm, q, offset)
+    drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ sol.impulse))
+    leg = post_impact_leg(arm, drop, after, a_brake, partial(
+        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
+        rotation=rotation, deficit=np.zeros(3)), SEPARATION_TOL_M)
+    if isinstance(leg, str):
+        reasons.append(leg)
+        return None
+    v = sol.pad_velocity
+    why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
+    cand = Candidate(state, target, pred.impact_point.copy(), v, sol.impulse,
+                     float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), True, why_not, leg)
+    return sol.use, cand
+
+
+def sticking_problem(pred: BoxingPrediction, spec: ObjectSpec, lever: np.ndarray, mu: float) -> StickingProblem:
+    """The impact's requirements for :func:`sticking_approach`: ω⁺ about ê with the lever ``lever``, μ_pad
+    ``mu``, the pivot kept on the table (eq. 14: J_z ≤ m v_G+,z + m g Δt_c) and not sliding on it."""
+    momentum = spec.mass * _com_velocity(pred)
+    return StickingProblem(lever, pred.inertia_pivot, pred.omega_plus, pred.push_direction, pred.axis, mu,
+                           float(momentum[2] + spec.mass * GRAVITY * CONTACT_S), momentum, spec.friction)
+
+
+def _com_velocity(pred: BoxingPrediction) -> np.ndarray:
+    """v_G+ = ω+ ê × OG [m/s] (world)."""
+    u = pred.push_direction
+    rG = -pred.d1 * np.cos(pred.alpha1) * u + pred.d1 * np.sin(pred.alpha1) * np.array([0.0, 0.0, 1.0])
+    return np.asarray(pred.omega_plus * np.cross(pred.axis, rG))
+
+
+def pivot_slides(pred: BoxingPrediction, spec: ObjectSpec, J: np.ndarray) -> bool:
+    """Whether the table's impulse at the pivot R = m v_G+ − J needs more than the table's friction:
+    |R_h| > μ (R_z + m g Δt_c) (eq. 14's |f_t| ≤ μ₀ f_n; measured: such impacts lose 7-22 % of ω+)."""
+    R = spec.mass * _com_velocity(pred) - np.asarray(J, float)
+    return bool(np.hypot(R[0], R[1]) > spec.friction * (R[2] + spec.mass * GRAVITY * CONTACT_S))
+
+
+def _run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: CollisionChecker) -> str:
+    """Why the straight run-up into the impact state is blocked ("" when it is clear): every joint
+    accelerating from rest at ``a_max`` to arrive at ``state`` (the braking leg from (q, −q̇) played
+    backwards, what the planner's minimum-time steering does), checked against the world with the parcel an
+    obstacle, its struck face recessed (:func:`approach_obstacle`); the run-up's start inside the joint limits."""
+    back = braking_trajectory(JointState(state.q, -state.qd), a_max)
+    if not arm.within_limits(back.end_state.q):
+        return "the run-up into the impact would start outside the joint limits"
+    for t in np.linspace(0.0, back.duration, RUN_UP_SAMPLES):
+        q = back.state_at(float(t)).q
+        if not checker.is_valid(q):
+            return (f"the run-up into the impact passes through {checker.first_collision(q)} "
+                    f"({1e3 * t:.0f} ms before it)")
+    return ""
+
+
+def approach_obstacle(name: str, size: ArrayLike, T_world_box: np.ndarray, push: np.ndarray) -> BoxGeometry:
+    """The boxed parcel as an obstacle of the approach: its struck (near) face recessed by ``FACE_RECESS_M``
+    along the push ``push``, so that the impact state (the pad on that face) is clear of it while every other
+    way through the parcel is not (one world: the parcel is in the simulation all along)."""
+    R, c = np.asarray(T_world_box[:3, :3], float), np.asarray(T_world_box[:3, 3], float)
+    k = int(np.argmax(np.abs(R.T @ push)))
+    dims = np.array(size, float)
+    dims[k] -= FACE_RECESS_M
+    return BoxGeometry(f"{name} (its struck face recessed)", dims, pin.SE3(R, c + 0.5 * FACE_RECESS_M * push))
+
+
+def _parcel_checker(arm: Arm, ctx: SkillContext, name: str, obstacle: BoxGeometry) -> CollisionChecker:
+    """The checker of the approach leg: the planner's, the boxed parcel ``name`` as ``obstacle``
+    (:func:`approach_obstacle`) — what the sequencer checks the leg into the impact against."""
+    task = ctx.task
+    return planning_checker(ctx.cell, (arm.name,), ctx.world, {n: o.size for n, o in task.objects.items()},
+                            [*fixture_geometries(task.fixtures), obstacle], ground_height(task.fixtures),
+                            PLANNING_MARGIN, {name})

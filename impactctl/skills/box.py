@@ -232,7 +232,7 @@ class BoxSkill(Skill[BoxStep]):
         found = search_impacts(step, ctx)
         if found.any_feasible and not any(c.clear_run_up for c in found.candidates):
             retry = search_impacts(step, ctx, IK_RETRY_PER_ORIENTATION)  # more IK solutions: other joint speeds
-            if any(c.clear_run_up for c in retry.candidates) or not found.candidates:
+            if any(c.clear_run_up for c in retry.candidates):  # taken only with a clear straight run-up
                 found = retry
         if not found.candidates:
             raise _refusal(step, ctx, found)

@@ -107,11 +107,13 @@ class ImpactSearch:
     any_feasible: bool
 
 
-def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = IK_PER_ORIENTATION) -> ImpactSearch:
+def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = IK_PER_ORIENTATION,
+                   full_turn: bool = False) -> ImpactSearch:
     """Push direction and impact height in turn (``push_choices`` × ``HEIGHT_RATIOS``, or the step's): the
     first with a candidate that has a clear straight run-up and holds the pivot; else the first with a clear
     run-up (the pivot may slide); else the first with any candidate (the planner may find a curved run-up).
-    ``ik_per_orientation`` IK solutions per pad orientation."""
+    ``ik_per_orientation`` IK solutions per pad orientation; ``full_turn``: the sticking approaches' tool turn
+    bounded in norm (:func:`impactctl.skills.box_approach.sticking_approach`)."""
     arm = ctx.cell.arms[step.robot]
     spec = ctx.task.objects[step.object]
     T_box = ctx.world.objects[step.object].pose.as_matrix()
@@ -130,7 +132,8 @@ def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = I
             continue
         any_feasible = True
         obstacle = approach_obstacle(step.object, spec.size, T_box, pred.push_direction)
-        found = box_candidates(arm, pred, spec, ctx, reasons, (step.object, obstacle), ik_per_orientation)
+        found = box_candidates(arm, pred, spec, ctx, reasons, (step.object, obstacle), ik_per_orientation,
+                               full_turn)
         clear = tuple(c for c in found if c.clear_run_up)
         if clear and not all(pivot_slides(pred, spec, c.impulse) for c in clear):
             return ImpactSearch(pred, ratio, clear, obstacle, tuple(reasons), True)
@@ -231,7 +234,8 @@ class BoxSkill(Skill[BoxStep]):
         spec = ctx.task.objects[step.object]
         found = search_impacts(step, ctx)
         if found.any_feasible and not any(c.clear_run_up for c in found.candidates):
-            retry = search_impacts(step, ctx, IK_RETRY_PER_ORIENTATION)  # more IK solutions: other joint speeds
+            retry = search_impacts(step, ctx, IK_RETRY_PER_ORIENTATION, full_turn=True)  # more IK solutions, and
+            # the tool's turn bounded in norm: other joint speeds
             if any(c.clear_run_up for c in retry.candidates):  # taken only with a clear straight run-up
                 found = retry
         if not found.candidates:

@@ -16,8 +16,8 @@ friction cone), mapped linearly to pre-impact pad velocities.
 velocity J_C q̇⁻ = W J for such a J that needs the least fraction s of the joint velocity limits
 (|q̇⁻_i| ≤ s q̇_max,i and the post-impact |q̇⁺_i| = |q̇⁻ − M⁻¹ J_Cᵀ J|_i ≤ s q̇_max,i; s ≤ 1), the tool point within its
 speed limit. One linear program (HiGHS); the friction cone by the inscribed ``CONE_SIDES``-gon at
-``FRICTION_USE`` of μ_pad (a saturated cone slides in simulation), the tool speed by cuts along the
-violating velocity. Two more conditions keep the impulse the model's:
+``FRICTION_USE`` of μ_pad (a saturated cone slides in simulation), the tool's speed limits by cuts along the
+violating velocity (``SPEED_CUTS`` at most). Two more conditions keep the impulse the model's:
 
 * **no impulse along the pivot edge** (J·ê = 0): the hinge model gives the parcel no mobility along ê; a
   sideways impulse is taken by the table's friction at a pivot carrying little load, and it slides
@@ -27,9 +27,11 @@ violating velocity. Two more conditions keep the impulse the model's:
   after the impact a point h above the lowest edge and s along it has the normal velocity (pad − face)
   h (w⁺·ê − ω⁺) − s (w⁺·ẑ). The pad's top leaves the face when w⁺·ê < ω⁺ (bound: ``TOP_TURN_FRACTION``
   ω⁺), one end of the edge keeps pressing when the tool yaws (|w·ẑ| ≤ ``MAX_PAD_YAW_RAD_S`` before and
-  after); a spin about û only slides the pad in the face's plane. Each component stays within the tool's
-  angular speed limit / √3. This freedom (4 of the 7 joint velocities instead of 1 with w = 0) is what
-  makes most of the approaches the pure translation along v_M⁺ cannot reach reachable.
+  after); a spin about û only slides the pad in the face's plane. Each component of w stays within the
+  tool's angular speed limit / √3 before and after the impact, or (``full_turn``, the skill's retry) |w|
+  within the limit (cuts along the violating turn, like the tool speed). This freedom (4 of the 7 joint
+  velocities instead of 1 with w = 0) is what makes most of the approaches the pure translation along v_M⁺
+  cannot reach reachable.
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ FRICTION_USE = 0.8
 PIVOT_FRICTION_USE = 0.9
 #: The run-up's start and the braking stop stay this far inside the joint position limits [rad].
 LIMIT_MARGIN_RAD = 0.02
-#: Cuts added for the tool's speed limit before giving up.
+#: Cuts added for the tool's speed limits (linear and angular) before giving up.
 SPEED_CUTS = 6
 
 
@@ -97,11 +99,13 @@ class StickingApproach:
 
 
 def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: StickingProblem,
-                      a_brake: np.ndarray) -> StickingApproach | str:
+                      a_brake: np.ndarray, full_turn: bool = False) -> StickingApproach | str:
     """The least joint-speed sticking approach at the impact configuration ``q`` with the contact point at
     ``offset`` from the tool point (module doc), or why there is none. Every joint accelerating from rest
     at ``a_brake`` [rad/s²] into q̇⁻ (the straight run-up) and braking at it from q̇⁺ stays within the
-    position limits: q̇ q̇| / (2a) to the limit, a box bound on each joint velocity."""
+    position limits: q̇ q̇| / (2a) to the limit, a box bound on each joint velocity. The tool's turn: each
+    component within its angular speed limit / √3, or with ``full_turn`` its norm within the limit (cuts;
+    the skill's retry: measured ω⁺ up to +7.4 % instead of +3.2 % in the same case, see module doc)."""
     n = arm.nq
     Jc = contact_jacobian(arm, q, offset)
     Jfull = arm.jacobian(q)
@@ -156,7 +160,7 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
                 row[:n] = sgn * axis @ Jw
                 if post:
                     row[n:n + 3] = -sgn * axis @ Jw @ Minv_JcT
-                add(row, w_max / np.sqrt(3.0))
+                add(row, w_max if full_turn else w_max / np.sqrt(3.0))
         for post in (False, True):  # yaw: one end of the pad's edge would keep pressing
             row = np.zeros(nx)
             row[:n] = sgn * z @ Jw
@@ -194,9 +198,17 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
                     f"{prob.omega_plus * np.linalg.norm(prob.lever):.3f} m/s after it)")
         v = Jfull[:3] @ qd
         speed = float(np.linalg.norm(v))
-        if speed <= arm.ee_v_max * (1 + 1e-6):
+        turns = [(Jw @ qd, np.zeros(3)), (Jw @ (qd - Minv_JcT @ J), Jw @ Minv_JcT)]
+        over = [(w, dw) for w, dw in turns if np.linalg.norm(w) > w_max * (1 + 1e-6)]
+        if speed <= arm.ee_v_max * (1 + 1e-6) and not over:
             return StickingApproach(qd, Jc @ qd, J, s)
-        row = np.zeros(nx)
-        row[:n] = (v / speed) @ Jfull[:3]
-        add(row, arm.ee_v_max)
-    return f"no sticking approach within the tool speed limit {arm.ee_v_max} m/s"
+        if speed > arm.ee_v_max * (1 + 1e-6):
+            row = np.zeros(nx)
+            row[:n] = (v / speed) @ Jfull[:3]
+            add(row, arm.ee_v_max)
+        for w, dw in over:  # a cut along the turn that is too fast (before or after the impact)
+            row = np.zeros(nx)
+            w_hat = w / np.linalg.norm(w)
+            row[:n], row[n:n + 3] = w_hat @ Jw, -w_hat @ dw
+            add(row, w_max)
+    return f"no sticking approach within the tool speed limits {arm.ee_v_max} m/s and {w_max} rad/s"

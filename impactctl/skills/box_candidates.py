@@ -64,7 +64,8 @@ APPROACH_FRACTIONS = (1.0,)
 #: IK solutions asked for per pad orientation (the arm's inertia and speed differ between them).
 IK_PER_ORIENTATION = 3
 #: ... and when none of them gives a candidate with a clear run-up at any push direction and height (the
-#: arm's joint speed and run-up differ between IK solutions of one pose: 8 find one where 3 do not).
+#: arm's joint speed and run-up differ between IK solutions of one pose: 8 find one where 3 do not); the
+#: retry also bounds the tool's turn in norm, not per axis (box_approach: full_turn).
 IK_RETRY_PER_ORIENTATION = 8
 #: The pad's top stays this far below the parcel's top edge [m].
 TOP_CLEARANCE_M = 0.003
@@ -113,10 +114,12 @@ def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
 
 def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
                    reasons: list[str], obstacle: tuple[str, BoxGeometry],
-                   ik_per_orientation: int = IK_PER_ORIENTATION) -> list[Candidate]:
+                   ik_per_orientation: int = IK_PER_ORIENTATION, full_turn: bool = False) -> list[Candidate]:
     """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
-    needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`); the reason of
-    each rejection is appended to ``reasons``."""
+    needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`), else the
+    sticking approach of :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm);
+    ``ik_per_orientation`` IK solutions per pad orientation; the reason of each rejection is appended to
+    ``reasons``."""
     M, u, e = pred.impact_point, pred.push_direction, pred.axis
     z = np.array([0.0, 0.0, 1.0])
     r = np.cross(e, M - pred.pivot)
@@ -184,7 +187,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 if best[1].clear_run_up and not pivot_slides(pred, spec, best[1].impulse):
                     continue
             general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
-                                         with_parcel, reasons)
+                                         with_parcel, reasons, full_turn)
             if general is not None and (best is None or general[1].clear_run_up):
                 others.append(general[1])
     # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
@@ -199,11 +202,11 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
 def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
                        spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
                        rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
-                       reasons: list[str]) -> tuple[float, Candidate] | None:
+                       reasons: list[str], full_turn: bool = False) -> tuple[float, Candidate] | None:
     """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
-    approach (:func:`impactctl.skills.box_approach.sticking_approach`), with its post-impact leg and run-up;
-    None (the reason appended) when there is none."""
-    sol = sticking_approach(arm, q, offset, problem, a_brake)
+    approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
+    ``full_turn``, in norm), with its post-impact leg and run-up; None (the reason appended) when none."""
+    sol = sticking_approach(arm, q, offset, problem, a_brake, full_turn)
     if isinstance(sol, str):
         reasons.append(sol)
         return None

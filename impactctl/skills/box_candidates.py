@@ -83,10 +83,10 @@ RUN_UP_SAMPLES = 8
 @dataclass(frozen=True)
 class Candidate:
     """One impact state: joint state, the tool point's target [m], the impulse's point of application on
-    the pad's lowest edge [m], the tool velocity [m/s] and the impulse on the parcel [N s] (world), the
-    ratio |v_tool| / |v_M+|, whether the pad sticks and why the straight run-up into it is blocked ("" when
-    clear, :func:`_run_up_blocked`): the first impact height with a clear candidate is taken, with only its
-    clear candidates; else the first with any candidate, with all of them."""
+    the pad's lowest edge [m], the pad's velocity there before the impact [m/s] (the tool point's too when
+    the pad does not turn) and the impulse on the parcel [N s] (world), the ratio of that speed to |v_M+|,
+    whether the pad sticks, why the straight run-up into it is blocked ("" when clear,
+    :func:`_run_up_blocked`) and its post-impact leg."""
 
     state: JointState
     tool_point: np.ndarray

@@ -300,7 +300,10 @@ class CollisionChecker:
         for req in self.geom_data.collisionRequests:
             req.security_margin = self.margin
             req.enable_contact = False
-        self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
+        # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
+        # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
+        # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)
+        self._broad = pin.BroadPhaseManager_NaiveCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
         self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
 

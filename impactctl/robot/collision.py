@@ -23,6 +23,7 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 from __future__ import annotations
 
 import copy
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -228,7 +229,7 @@ class CollisionChecker:
         self._planned_idx = np.concatenate([idx_of[name] for name in self.arm_names])
         self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
-        self._bounds = list(zip(self._lo.tolist(), self._hi.tolist(), strict=True))  # floats: is_valid's test
+        self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()  # floats: is_valid's limit test
         # joints whose links stand on the ground (the universe and every arm's first joint): not checked
         # against it, as the simulation filters the base links' ground contacts
         self._tool_joint = {name: self._joint_of_tool(name) for name in cell.arm_names}
@@ -410,8 +411,10 @@ class CollisionChecker:
         return self._q_full
 
     def _in_limits(self, q: np.ndarray) -> bool:
-        # on Python floats: a tenth of the planner's collision query, in numpy (two comparisons, two reductions)
-        return all(lo <= x <= hi for (lo, hi), x in zip(self._bounds, q.tolist(), strict=True))  # False for NaN
+        # on Python floats, compared by map (no generator frame): numpy's two comparisons and two reductions
+        # cost a tenth of the planner's collision query. False for NaN (every comparison with NaN is).
+        x = q.tolist()
+        return all(map(operator.le, self._lo_list, x)) and all(map(operator.le, x, self._hi_list))
 
     def is_valid(self, q_stacked: Any) -> bool:
         """Within joint limits and collision-free (raises RobotModelError on NaN/inf or a wrong shape)."""

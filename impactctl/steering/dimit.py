@@ -224,7 +224,7 @@ def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarra
     if len(cuts) < 2:
         cuts = [0.0, T]
     m, n = len(cuts) - 1, len(t1s)
-    coeffs = np.zeros((m, n, 4))
+    rows: list[list[list[float]]] = [[[0.0] * 4 for _ in range(n)] for _ in range(m)]  # (m, n, 4) as lists
     P0, V0, P1, V1 = p0.tolist(), v0.tolist(), p1.tolist(), v1.tolist()
     for i in range(n):
         q0, u0, q1, u1, t1, t2, a1, a3 = P0[i], V0[i], P1[i], V1[i], t1s[i], t2s[i], a1s[i], a3s[i]
@@ -239,8 +239,8 @@ def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarra
                 q, v, a = q1 - u1 * r + 0.5 * a3 * r * r, u1 - a3 * r, a3
             else:
                 q, v, a = pc + vc * (t - t1), vc, 0.0
-            coeffs[k, i, 0], coeffs[k, i, 1], coeffs[k, i, 2] = q, v, 0.5 * a
-    return Segment(np.array(cuts), coeffs, order=2)
+            rows[k][i] = [q, v, 0.5 * a, 0.0]
+    return Segment(np.array(cuts), np.array(rows), order=2)
 
 
 def _segment_from_profiles(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,

@@ -23,7 +23,7 @@ from impactctl.planning.result import PlanResult, PlanStatus
 from impactctl.planning.retime import jerk_steer, retime_jerk_limited
 from impactctl.planning.shortcut import shortcut
 from impactctl.planning.tree import Tree
-from impactctl.planning.validity import edge_is_valid
+from impactctl.planning.validity import edge_scan, row_scan
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.types import JointLimits, JointState
@@ -62,6 +62,7 @@ class BiRRT:
             raise PlanningError("steering='ruckig' needs jerk limits", hint="set JointLimits.j_max")
         self.limits = limits
         self.is_valid = is_valid
+        self._scan_rows = row_scan(is_valid)
         self.options = options
         self._v_bound = float(limits.v_max.max())
         self._checks = 0  # validity checks made (the planner's unit of effort)
@@ -73,6 +74,12 @@ class BiRRT:
     def _valid(self, q: np.ndarray) -> bool:
         self._checks += 1
         return bool(self.is_valid(np.asarray(q, dtype=float)))
+
+    def _scan(self, Q: np.ndarray) -> int | None:
+        """The first row of Q that ``is_valid`` refuses (rows in order, none after it), counting the checks."""
+        k = self._scan_rows(Q)
+        self._checks += Q.shape[0] if k is None else k + 1
+        return k
 
     def _in_limits(self, s: JointState) -> bool:
         lim = self.limits
@@ -88,7 +95,7 @@ class BiRRT:
 
     def edge_valid(self, segment: Segment) -> bool:
         """Configuration validity along ``segment`` at ``options.edge_resolution_rad``."""
-        return edge_is_valid(segment, self._valid, self.options.edge_resolution_rad, self._v_bound)
+        return edge_scan(segment, self._scan, self.options.edge_resolution_rad, self._v_bound) is None
 
     @staticmethod
     def _edge_key(tree: Tree, node: int, forward: bool, q: np.ndarray, qd: np.ndarray) -> bytes:
@@ -110,7 +117,7 @@ class BiRRT:
                 continue
             self._deferred -= pending.count
             tree.pending[j] = None
-            failed_at = pending.first_invalid(self._valid)
+            failed_at = pending.first_invalid(self._scan)
             if failed_at is not None:
                 key = self._edge_key(tree, int(tree.parent[j]), forward, tree.Q[j], tree.QD[j])
                 self._refused[key] = failed_at
@@ -172,7 +179,7 @@ class BiRRT:
             seg = dimit.steer(a, b, lim, duration=t_go)
             if seg is None:
                 continue
-            ok, pending = check_edge_prefix(seg, self._valid, self.options.edge_resolution_rad, self._v_bound)
+            ok, pending = check_edge_prefix(seg, self._scan, self.options.edge_resolution_rad, self._v_bound)
             if ok:
                 cost = float(tree.cost[node]) + t_go
                 self._deferred += 0 if pending is None else pending.count

@@ -24,13 +24,13 @@ coarse-to-fine order got), so the anytime budgets relative to the first solution
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impactctl.planning.validity import check_count, speed_bound
+from impactctl.planning.validity import RowScan, check_count, speed_bound
 from impactctl.sampling import bisection_order
 
 if TYPE_CHECKING:
@@ -55,13 +55,12 @@ class DeferredChecks:
         """Number of deferred check points."""
         return int(self.Q.shape[0])
 
-    def first_invalid(self, is_valid: Callable[[np.ndarray], bool]) -> int | None:
+    def first_invalid(self, scan: RowScan) -> int | None:
         """The checks an edge check made at once would have made up to the first invalid point (prefix
-        included), or None when every deferred point is valid."""
-        for k, q in enumerate(self.Q):
-            if not is_valid(q):
-                return self.made + k + 1
-        return None
+        included), or None when every deferred point is valid. ``scan``: :func:`~impactctl.planning.validity.row_scan`
+        of the validity check."""
+        k = scan(self.Q)
+        return None if k is None else self.made + k + 1
 
 
 @dataclass(frozen=True)
@@ -78,13 +77,13 @@ class Rollback:
     effort: int
 
 
-def check_edge_prefix(segment: Segment, is_valid: Callable[[np.ndarray], bool], resolution: float,
+def check_edge_prefix(segment: Segment, scan: RowScan, resolution: float,
                       v_bound: float) -> tuple[bool, DeferredChecks | None]:
     """Check the coarse prefix of ``segment``'s interior check points (module doc).
 
     Args:
         segment: A tree edge whose end points are known valid (a tree node and a checked sample).
-        is_valid: Configuration validity check, q -> bool.
+        scan: The validity check over rows (:func:`~impactctl.planning.validity.row_scan`).
         resolution: Largest motion of any joint between two check points [rad].
         v_bound: Upper bound of every joint's speed [rad/s].
 
@@ -98,8 +97,7 @@ def check_edge_prefix(segment: Segment, is_valid: Callable[[np.ndarray], bool], 
         return True, None
     Q = segment.at_time(np.linspace(0.0, T, n + 1))[0]
     k = max(1, -(-len(order) // PREFIX_SHARE))
-    for i in order[:k]:
-        if not is_valid(Q[i]):
-            return False, None
+    if scan(Q[list(order[:k])]) is not None:
+        return False, None
     rest = order[k:]
     return True, (DeferredChecks(Q[list(rest)], k) if rest else None)

@@ -17,6 +17,8 @@ if TYPE_CHECKING:
     from impactctl.steering.trajectory import Segment
 
 Validity = Callable[[np.ndarray], bool]
+#: The first row of Q (k, n) a validity check refuses, rows checked in order and none after it (None: all pass).
+RowScan = Callable[[np.ndarray], "int | None"]
 
 #: Period of the samples a leg is re-checked at before it is accepted [s]: the simulation's and the
 #: tracker's step (1 kHz), so no configuration the robot is commanded to is left unchecked.
@@ -87,6 +89,24 @@ def speed_bound(segment: Segment, v_bound: float) -> float:
     return float(min(v.max(), v_bound))
 
 
+def row_scan(is_valid: Validity) -> RowScan:
+    """``is_valid`` over the rows of a matrix, in order, up to the first it refuses.
+
+    A :class:`~impactctl.robot.collision.CollisionChecker`'s ``is_valid`` gets the checker's own scan
+    (``first_invalid_row``: the same answers without the per-call conversions, ~2 us of a ~10 us collision
+    query); any other callable is called row by row.
+    """
+    owner = getattr(is_valid, "__self__", None)
+    batch = getattr(owner, "first_invalid_row", None)
+    if batch is not None and getattr(is_valid, "__name__", None) == "is_valid":
+        return batch
+
+    def scan(Q: np.ndarray) -> int | None:
+        return next((k for k, q in enumerate(Q) if not is_valid(q)), None)
+
+    return scan
+
+
 def edge_is_valid(segment: Segment, is_valid: Validity, resolution: float, v_bound: float,
                   check_start: bool = False, check_end: bool = False) -> bool:
     """True when ``is_valid`` holds at every check point of ``segment``.
@@ -103,17 +123,21 @@ def edge_is_valid(segment: Segment, is_valid: Validity, resolution: float, v_bou
         v_bound: Upper bound of every joint's speed (the largest velocity limit) [rad/s].
         check_start, check_end: Also check the end points (off when they are known-valid tree nodes).
     """
+    return edge_scan(segment, row_scan(is_valid), resolution, v_bound, check_start, check_end) is None
+
+
+def edge_scan(segment: Segment, scan: RowScan, resolution: float, v_bound: float, check_start: bool = False,
+              check_end: bool = False) -> int | None:
+    """:func:`edge_is_valid` with a :data:`RowScan`: None when every check point is valid, else the number of
+    points checked up to the first invalid one (in the order of :func:`edge_is_valid`: start, end, then coarse
+    to fine)."""
     T = float(segment.duration)
     n = check_count(T, speed_bound(segment, v_bound), resolution)
-    Q = segment.at_time(np.linspace(0.0, T, n + 1))[0]
-    if check_start and not is_valid(Q[0]):
-        return False
-    if check_end and not is_valid(Q[n]):
-        return False
-    for i in bisection_order(n):
-        if not is_valid(Q[i]):
-            return False
-    return True
+    order = ([0] if check_start else []) + ([n] if check_end else []) + list(bisection_order(n))
+    if not order:
+        return None
+    k = scan(segment.at_time(np.linspace(0.0, T, n + 1))[0][order])
+    return None if k is None else k + 1
 
 
 def stacked_validity(checkers: Sequence[Validity], sizes: Sequence[int],

@@ -426,6 +426,30 @@ class CollisionChecker:
             return False
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
 
+    def first_invalid_row(self, Q: Any) -> int | None:
+        """Index of the first row of ``Q`` (k, dof) that :meth:`is_valid` refuses, rows checked in order and
+        none after it; None when all pass. The same answers (and the same error on NaN/inf) as calling
+        :meth:`is_valid` row by row, without its per-call conversions: the planner's edge checks."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self._planned_idx.size:
+            raise RobotModelError(f"Q has shape {Q.shape}, expected (k, {self._planned_idx.size}) for arms "
+                                  f"{self.arm_names}")
+        inside = ((Q >= self._lo) & (Q <= self._hi)).all(axis=1)  # False for NaN
+        if self._identity:
+            rows = Q
+        else:
+            rows = np.repeat(self._q_full[None], Q.shape[0], axis=0)
+            rows[:, self._planned_idx] = Q
+        model, data, broad, collide = self.model, self.data, self._broad, pin.computeCollisions
+        for k, ok in enumerate(inside.tolist()):
+            if not ok:
+                if not np.isfinite(Q[k]).all():
+                    raise RobotModelError(f"q = {Q[k].tolist()} is not finite")
+                return k
+            if collide(model, data, broad, rows[k], True):
+                return k
+        return None
+
     # ------------------------------------------------------------------ swept checks (impactctl.robot.swept)
     @property
     def swept(self) -> SweptBound:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from impactctl.planning import BiRRT, PlannerOptions, lazy
+from impactctl.planning.validity import row_scan
 from impactctl.types import JointState
 
 from .scenes import GOAL_Q, PANDA, START_Q
@@ -65,9 +66,9 @@ def test_prefix_is_the_coarse_start_of_the_bisection_order() -> None:
         seen.append(q.copy())
         return True
 
-    ok, pending = lazy.check_edge_prefix(seg, record, 0.02, float(PANDA.v_max.max()))
+    ok, pending = lazy.check_edge_prefix(seg, row_scan(record), 0.02, float(PANDA.v_max.max()))
     assert ok and pending is not None
     total = len(seen) + pending.count
     assert len(seen) == -(-total // lazy.PREFIX_SHARE) and pending.made == len(seen)
-    assert pending.first_invalid(lambda q: True) is None
-    assert pending.first_invalid(lambda q: False) == len(seen) + 1
+    assert pending.first_invalid(row_scan(lambda q: True)) is None
+    assert pending.first_invalid(row_scan(lambda q: False)) == len(seen) + 1

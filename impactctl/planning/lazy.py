@@ -95,9 +95,8 @@ def check_edge_prefix(segment: Segment, scan: RowScan, resolution: float,
     order = bisection_order(n)
     if not order:
         return True, None
-    Q = segment.at_time(np.linspace(0.0, T, n + 1))[0]
+    t = np.linspace(0.0, T, n + 1)[list(order)]  # the check times in checking order
     k = max(1, -(-len(order) // PREFIX_SHARE))
-    if scan(Q[list(order[:k])]) is not None:
+    if scan(segment.at_time(t[:k])[0]) is not None:
         return False, None
-    rest = order[k:]
-    return True, (DeferredChecks(Q[list(rest)], k) if rest else None)
+    return True, (DeferredChecks(segment.at_time(t[k:])[0], k) if k < len(order) else None)

@@ -23,6 +23,7 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 from __future__ import annotations
 
 import copy
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -228,7 +229,7 @@ class CollisionChecker:
         self._planned_idx = np.concatenate([idx_of[name] for name in self.arm_names])
         self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
-        self._bounds = list(zip(self._lo.tolist(), self._hi.tolist(), strict=True))  # floats: is_valid's test
+        self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()  # floats: is_valid's limit test
         # joints whose links stand on the ground (the universe and every arm's first joint): not checked
         # against it, as the simulation filters the base links' ground contacts
         self._tool_joint = {name: self._joint_of_tool(name) for name in cell.arm_names}
@@ -300,7 +301,10 @@ class CollisionChecker:
         for req in self.geom_data.collisionRequests:
             req.security_margin = self.margin
             req.enable_contact = False
-        self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, self.geom_data)
+        # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
+        # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
+        # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)
+        self._broad = pin.BroadPhaseManager_NaiveCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
         self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
 
@@ -407,8 +411,10 @@ class CollisionChecker:
         return self._q_full
 
     def _in_limits(self, q: np.ndarray) -> bool:
-        # on Python floats: a tenth of the planner's collision query, in numpy (two comparisons, two reductions)
-        return all(lo <= x <= hi for (lo, hi), x in zip(self._bounds, q.tolist(), strict=True))  # False for NaN
+        # on Python floats, compared by map (no generator frame): numpy's two comparisons and two reductions
+        # cost a tenth of the planner's collision query. False for NaN (every comparison with NaN is).
+        x = q.tolist()
+        return all(map(operator.le, self._lo_list, x)) and all(map(operator.le, x, self._hi_list))
 
     def is_valid(self, q_stacked: Any) -> bool:
         """Within joint limits and collision-free (raises RobotModelError on NaN/inf or a wrong shape)."""
@@ -419,6 +425,30 @@ class CollisionChecker:
                 raise RobotModelError(f"q = {q.tolist()} is not finite")
             return False
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
+
+    def first_invalid_row(self, Q: Any) -> int | None:
+        """Index of the first row of ``Q`` (k, dof) that :meth:`is_valid` refuses, rows checked in order and
+        none after it; None when all pass. The same answers (and the same error on NaN/inf) as calling
+        :meth:`is_valid` row by row, without its per-call conversions: the planner's edge checks."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self._planned_idx.size:
+            raise RobotModelError(f"Q has shape {Q.shape}, expected (k, {self._planned_idx.size}) for arms "
+                                  f"{self.arm_names}")
+        inside = ((Q >= self._lo) & (Q <= self._hi)).all(axis=1)  # False for NaN
+        if self._identity:
+            rows = Q
+        else:
+            rows = np.repeat(self._q_full[None], Q.shape[0], axis=0)
+            rows[:, self._planned_idx] = Q
+        model, data, broad, collide = self.model, self.data, self._broad, pin.computeCollisions
+        for k, ok in enumerate(inside.tolist()):
+            if not ok:
+                if not np.isfinite(Q[k]).all():
+                    raise RobotModelError(f"q = {Q[k].tolist()} is not finite")
+                return k
+            if collide(model, data, broad, rows[k], True):
+                return k
+        return None
 
     # ------------------------------------------------------------------ swept checks (impactctl.robot.swept)
     @property

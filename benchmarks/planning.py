@@ -49,47 +49,22 @@ def free(q: np.ndarray) -> bool:
     return True
 
 
-class _Scene:
-    """A joint-space scene's validity: ``is_valid(q)``, and ``first_invalid_row(Q)`` -- the first row of Q
-    (k, 7) that ``is_valid`` refuses, or None -- vectorised: the planner scans an edge's check points with it
-    (impactctl.planning.validity.row_scan), the peer checks one configuration at a time."""
-
-    def is_valid(self, q: np.ndarray) -> bool:
-        raise NotImplementedError
-
-    def valid_rows(self, Q: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def first_invalid_row(self, Q: np.ndarray) -> int | None:
-        ok = self.valid_rows(np.asarray(Q, dtype=float))
-        return None if ok.all() else int(np.argmin(ok))
-
-
-class Spheres(_Scene):
-    """Four 7-D spheres on the line start -> goal. ``margin`` [rad] inflates them so that every configuration
-    within ``margin`` of a valid one (each joint, inf-norm) is valid in the true scene: radius + margin sqrt(7)."""
-
-    def __init__(self, radius: float = 0.6, margin: float = 0.0) -> None:
-        centres = np.array([START + f * (GOAL - START) for f in (0.2, 0.4, 0.6, 0.8)])
-        self.r2 = (radius + margin * np.sqrt(7.0)) ** 2
-        self.cc = (centres * centres).sum(axis=1)
-        self.c2 = 2.0 * centres
-
-    def is_valid(self, q: np.ndarray) -> bool:  # |q - c|^2 = q.q - 2 c.q + c.c, one small matrix-vector product
-        return bool((float(q @ q) - self.c2 @ q + self.cc).min() > self.r2)
-
-    def valid_rows(self, Q: np.ndarray) -> np.ndarray:
-        return ((Q * Q).sum(axis=1)[:, None] - Q @ self.c2.T + self.cc).min(axis=1) > self.r2
-
-
 def make_spheres(radius: float = 0.6, margin: float = 0.0):
-    return Spheres(radius, margin).is_valid
+    """``margin`` [rad] inflates the spheres so that every configuration within ``margin`` of a valid
+    one (each joint, inf-norm) is valid in the true scene: radius + margin sqrt(7)."""
+    centres = np.array([START + f * (GOAL - START) for f in (0.2, 0.4, 0.6, 0.8)])
+    r2 = (radius + margin * np.sqrt(7.0)) ** 2
+    cc = (centres * centres).sum(axis=1)
+    c2 = 2.0 * centres
+
+    def spheres(q: np.ndarray) -> bool:  # |q - c|^2 = q.q - 2 c.q + c.c, one small matrix-vector product
+        return bool((float(q @ q) - c2 @ q + cc).min() > r2)
+
+    return spheres
 
 
 def make_wall(half_gap: float, margin: float = 0.0):
-    """|q1| < 0.2 rad blocked except a gap of ``half_gap`` in q2, q3; ``margin`` [rad] inflates the wall and
-    shrinks the gap (inf-norm), as for the spheres. (Checked one configuration at a time: its checks are two
-    comparisons, and an edge into it is refused after few of them.)"""
+    """``margin`` [rad] inflates the wall and shrinks the gap (inf-norm), as for the spheres."""
     def wall(q: np.ndarray) -> bool:
         if abs(q[0]) >= 0.2 + margin:
             return True

@@ -25,7 +25,7 @@ from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import carry
 from impactctl.planning.run_up import reuse_run_up
 from impactctl.planning.torque import HeldLoad, slower, torque_excess
-from impactctl.planning.validity import accept_leg, require_clear
+from impactctl.planning.validity import accept_leg, leg_collision, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
 from impactctl.robot.collision import CollisionChecker, fixture_geometries
@@ -34,7 +34,7 @@ from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
-from impactctl.skills.release_motion import release_dispersion
+from impactctl.skills.release_motion import release_dispersion, release_on_tick
 from impactctl.spatial import pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -248,6 +248,9 @@ class Sequencer:
                 if wait > 0.0:
                     legs.append(Piece(t, arms, _hold(state, wait), i, "wait"))
                     t += wait
+            elif vp.event == "release" and not held_by_all:  # moving start: the leg itself a little longer
+                traj = self._release_on_tick(world.time + t, traj, vp.candidates[c_index], vp.event_delay_s, arms,
+                                             checker, self._loads(objects, arms))
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
                 extra = dict(vp.candidate_predictions[c_index])
                 chosen_data.update(extra.pop("data", {}))
@@ -421,6 +424,21 @@ class Sequencer:
         if seg is None:
             raise PlanningError("cannot stop after contact within the joint limits")
         return Trajectory((seg,))
+
+    def _release_on_tick(self, t_start: float, traj: Trajectory, release: JointState, delay_s: float,
+                         arms: tuple[str, ...], checker: CollisionChecker, loads: Sequence[HeldLoad]) -> Trajectory:
+        """The leg ``traj`` (starting moving at task time ``t_start``) into a release, lengthened so that the
+        release falls on a control tick (:func:`impactctl.skills.release_motion.release_on_tick`), when the
+        longer leg is collision-free at 1 kHz and within the torque budget; else ``traj`` unchanged."""
+        wait = _to_tick(t_start + traj.duration - delay_s)
+        if wait <= 0.0:
+            return traj
+        robots = [self.cell.arms[a] for a in arms]
+
+        def accept(leg: Trajectory) -> bool:
+            return leg_collision(leg, checker) is None and torque_excess(robots, leg, loads) is None
+
+        return release_on_tick(traj, release, wait, CONTROL_PERIOD_S, self.planning_limits(arms), accept) or traj
 
     def _release_brake(self, state: JointState, arms: tuple[str, ...], vp: ViaPoint, c_index: int) -> Trajectory:
         """The leg to rest after a one-arm release or impact: the skill's post-event leg of the chosen candidate

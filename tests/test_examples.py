@@ -82,11 +82,10 @@ EXPECTED: dict[str, Expected] = {
     # free motion 7.9e-4 rad, 7.4e-3 rad/s
     "move.yaml": Expected(skills=("move",) * 4, move_error_rad=2e-3, via_point_error_m=1e-3,
                           free_motion=(2e-3, 2e-2)),
-    # landings 2.57 / 1.19 / 2.37 mm off with the non-stop pick (before it 2.08 / 1.59 / 0.90-2.67 mm: the third
-    # toss's long run-up varies with the planner's wall-clock budget under load; a 2 m/s release moves 1 mm per
-    # half tick), speeds <= 0.23 % off the predicted; picks' via-points <= 3.7e-4 m (1.6e-4 m at rest)
-    # free motion 8.8e-4 rad, 8.6e-3 rad/s
-    "toss.yaml": Expected(skills=("pick", "toss") * 3, landing_error_m=3.5e-3, landing_speed_error=5e-3,
+    # landings 1.07 / 1.15 / 0.86 mm off with the non-stop pick, every release on a control tick (the leg from
+    # the moving lift lengthened to it: 2.46 / 1.87 / 1.49 mm without), speeds <= 0.23 % off the predicted;
+    # picks' via-points <= 3.7e-4 m (1.6e-4 m at rest); free motion 8.8e-4 rad, 8.6e-3 rad/s
+    "toss.yaml": Expected(skills=("pick", "toss") * 3, landing_error_m=2.5e-3, landing_speed_error=5e-3,
                           via_point_error_m=5e-4, free_motion=(2e-3, 2e-2)),
 }
 

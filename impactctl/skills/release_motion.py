@@ -15,7 +15,7 @@ offset (the step's ``release_landing_curve``), integrated against N(0, σ) for `
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -28,15 +28,16 @@ from impactctl.skills import toss_nlp
 from impactctl.skills.ballistics import landing, landing_time
 from impactctl.skills.toss_dispersion import LandingDispersion, curve_std, landing_dispersion
 from impactctl.steering.dimit import steer
+from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointLimits, JointState
 
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.base import ObjectState
-    from impactctl.steering.trajectory import Trajectory
 
-__all__ = ["CURVE_OFFSETS_S", "DispersionReport", "braking_qdd", "executed_dispersion", "object_motion",
-           "predicted_std_m", "register", "release_dispersion", "release_point_dispersion", "run_up_qdd"]
+__all__ = ["CURVE_OFFSETS_S", "TICK_TRIES", "DispersionReport", "braking_qdd", "executed_dispersion",
+           "object_motion", "predicted_std_m", "register", "release_dispersion", "release_on_tick",
+           "release_point_dispersion", "run_up_qdd"]
 
 
 def object_motion(fk_fun: ca.Function, jac_fun: ca.Function, q: Any, qd: Any, qdd: Any, r: Any
@@ -166,3 +167,31 @@ def release_dispersion(arm: Arm, held: Mapping[str, ObjectState], step: Any, int
     sigma = None if robustness is None else float(robustness.release_jitter_s)
     return executed_dispersion(arm, np.asarray(obj.tool_T_object[arm.name], dtype=float), into, after,
                                float(target[2]), sigma)
+
+
+#: Control periods by which :func:`release_on_tick` may lengthen a leg beyond the next tick (a duration inside a
+#: joint's infeasible interval has no profile: the one a period later may).
+TICK_TRIES = 4
+
+
+def release_on_tick(into: Trajectory, release: JointState, wait_s: float, period_s: float, limits: JointLimits,
+                    accept: Callable[[Trajectory], bool]) -> Trajectory | None:
+    """The leg ``into`` a release from a moving start, made ``wait_s`` [s] longer so that the release falls on a
+    control tick (a leg from rest waits at its start instead), or None when no such leg exists.
+
+    A release commanded between two ticks happens at the later one: up to a period late, at the leg's end
+    acceleration (several m/s² at the parcel) that leaves the released velocity some mm/s off and the landing
+    up to ~3 mm. The last segment is steered again between its start state and the ``release`` state (position
+    and velocity unchanged) with its duration raised by ``wait_s`` — or by ``wait_s`` plus whole periods, up to
+    ``TICK_TRIES`` — as the minimum-acceleration profile of :func:`impactctl.steering.dimit.steer` within
+    ``limits``; ``accept`` (the planner's collision and torque checks) must let the new leg through.
+    """
+    last = into.segments[-1]
+    for k in range(TICK_TRIES):
+        seg = steer(JointState(last.start_state.q, last.start_state.qd), JointState(release.q, release.qd), limits,
+                    duration=last.duration + wait_s + k * period_s)
+        if seg is None:
+            continue
+        leg = Trajectory((*into.segments[:-1], seg))
+        return leg if accept(leg) else None
+    return None

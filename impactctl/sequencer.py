@@ -69,6 +69,33 @@ class StepLegs:
     objects_after: dict[str, ObjectState]
     chosen_prediction: dict[str, Any]
     chosen_data: dict[str, Any]
+    flow: FlowOn | None = None
+
+
+@dataclass(frozen=True)
+class FlowOn:
+    """A one-arm release the step ended braking to rest after, which the next step of the same arm may flow on
+    from instead (planned from the moving release state, the braking leg dropped).
+
+    Attributes:
+        step_index: The releasing step.
+        arms: Its (one) arm.
+        t_release_s: Task time of the release via-point [s].
+        brake: The braking leg after the release (from the release state to rest).
+        check: The skill's check of the arm's motion after the release (the flying parcel), None: clear.
+        into: The leg into the release (for its landing dispersion).
+        held: The objects just before the release.
+        step: The releasing step's model.
+    """
+
+    step_index: int
+    arms: tuple[str, ...]
+    t_release_s: float
+    brake: Trajectory
+    check: Callable[[Trajectory], str | None]
+    into: Trajectory
+    held: dict[str, ObjectState]
+    step: Any
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
@@ -155,6 +182,7 @@ class Sequencer:
         pieces: dict[str, list[Piece]] = {n: [] for n in cell.arm_names}
         events: list[TimedEvent] = []
         n_steps = len(task.steps)
+        flow: FlowOn | None = None  # the previous step's release this step may flow on from
         for i, step in enumerate(task.steps):
             if self.progress:
                 self.progress(i, n_steps, step.skill)
@@ -174,7 +202,13 @@ class Sequencer:
             ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker)
             self._time_capped_legs = []
             splan: SkillPlan = skill.plan(step, ctx)
-            legs = self._plan_step(i, step, arms, splan, world)
+            flowed = None if flow is None or flow.arms != arms else self._flow_on(i, step, arms, splan, world, flow)
+            if flow is not None and flowed is not None:  # the previous step ends at (or just after) its release
+                legs, world, brake_s = flowed
+                self._cut_brake(flow, brake_s, world, legs, pieces, records)
+            else:
+                legs = self._plan_step(i, step, arms, splan, world)
+            flow = legs.flow
             t0 = world.time
             duration = sum(p.trajectory.duration for p in legs.pieces)
             # append this step's pieces for the moving arms, holds for the others
@@ -223,6 +257,7 @@ class Sequencer:
         chosen_prediction: dict = {}
         chosen_data: dict = {}
         sizes = [cell.arms[a].nq for a in arms]
+        flow: FlowOn | None = None
 
         def moved(base: WorldState, at: float, s: JointState, objs: dict[str, ObjectState]) -> WorldState:
             """``base`` with the step's arms in state ``s`` at step time ``at`` [s]."""
@@ -285,6 +320,9 @@ class Sequencer:
                     dispersion = release_dispersion(cell.arms[arms[0]], held, step, traj, brake)  # release_motion
                     chosen_prediction.update(dispersion.prediction)
                     chosen_data.update(dispersion.data)
+                    check = vp.flow_checks[c_index] if c_index < len(vp.flow_checks) else None
+                    if check is not None:  # the next step may flow on from the release instead of braking
+                        flow = FlowOn(i, arms, world.time + t, brake, check, traj, held, step)
                 t += brake.duration
                 state = brake.end_state
                 live = moved(live, t, state, objects)
@@ -307,8 +345,55 @@ class Sequencer:
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
             lower_total += res.lower_bound
+            flow = None  # the arms go back to safety: they end at rest
         return StepLegs(pieces=legs, events=events, via_points=vias, lower_bound_s=lower_total, objects_after=objects,
-                        chosen_prediction=chosen_prediction, chosen_data=chosen_data)
+                        chosen_prediction=chosen_prediction, chosen_data=chosen_data, flow=flow)
+
+    def _flow_on(self, i: int, step: Any, arms: tuple[str, ...], splan: SkillPlan, world: WorldState,
+                 flow: FlowOn) -> tuple[StepLegs, WorldState, float] | None:
+        """The step's legs planned from the previous step's moving release state (the arm flows on without
+        braking to rest first, as through a via-point), the world they start in and how long the braking leg
+        ran before [s]: right at the release, else after the first ``FLOW_BRAKE_S`` of braking, the first
+        whose motion after the release the skill's check lets through; None: plan the step from rest."""
+        for brake_s in (b for b in FLOW_BRAKE_S if b < flow.brake.duration):
+            start = flow.brake.state_at(brake_s)
+            moving = WorldState(flow.t_release_s + brake_s,
+                                {**world.robots, flow.arms[0]: JointState(start.q, start.qd)}, world.objects)
+            try:
+                legs = self._plan_step(i, step, arms, splan, moving)
+            except (PlanningError, InfeasibleSkill):  # no leg from this moving state
+                continue
+            finally:
+                self._time_capped_legs = []
+            braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
+            if flow.check(Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))) is None:
+                return legs, moving, brake_s
+        return None
+
+    def _cut_brake(self, flow: FlowOn, brake_s: float, moving: WorldState, legs: StepLegs,
+                   pieces: dict[str, list[Piece]], records: list[StepRecord]) -> None:
+        """The releasing step ends ``brake_s`` into its braking leg (``moving.time``): the leg (the arm's last
+        piece) and the other arms' holds over it are cut there, its record ends there and its landing dispersion
+        is that of the motion the arm runs after the release."""
+        arm = flow.arms[0]
+        last = pieces[arm][-1]
+        assert last.phase == "brake" and last.step_index == flow.step_index
+        braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
+        if braked:
+            pieces[arm][-1] = replace(last, trajectory=braked[0])
+        else:
+            pieces[arm].pop()
+        for n, own in pieces.items():
+            hold = own[-1] if own and n != arm else None
+            if hold is not None and hold.step_index == flow.step_index and hold.phase == "hold":
+                own[-1] = replace(hold, trajectory=_hold(moving.robots[n], moving.time - hold.t0_s))
+        after = Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))
+        dispersion = release_dispersion(self.cell.arms[arm], flow.held, flow.step, flow.into, after)
+        rec = records[-1]
+        records[-1] = replace(rec, t_end_s=moving.time,
+                              trajectory_duration_s=rec.trajectory_duration_s - (rec.t_end_s - moving.time),
+                              prediction={**rec.prediction, **dispersion.prediction},
+                              data={**rec.data, **to_jsonable(dispersion.data)})
 
     def _carried(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
                  ) -> dict[str, ObjectState]:
@@ -516,6 +601,11 @@ def _event_data(vp: ViaPoint) -> EventData | None:
         return ReleaseData(vp.event_delay_s)
     return vp.event_data
 
+
+#: How long the arm brakes after a one-arm release before the next step flows on from its moving state [s],
+#: tried in order (:meth:`Sequencer._flow_on`): a leg that turns at once may sweep the tool into the parcel
+#: while it leaves the face; braking first lets it get clear.
+FLOW_BRAKE_S = (0.0, 0.04, 0.08)
 
 #: The tracker's (and the simulation's) control period [s]: a release is commanded at one of its ticks.
 CONTROL_PERIOD_S = 1e-3

@@ -108,6 +108,9 @@ class ViaPoint:
         after_event: Optional, per candidate, the leg the arms run right after the event, from the
             candidate state to rest (a toss's post-release leg, checked by the skill); empty or None: the
             planner's plain braking leg.
+        flow_checks: Optional, per candidate, the check of a motion flowing on from the candidate state without
+            stopping (the next step's legs, instead of ``after_event``): why it is refused, or None; empty or a
+            None entry: the arms stop after the event.
         run_ups: Optional, per candidate, a two-arm run-up into it from the step's start state that the skill
             planned already (:func:`impactctl.planning.run_up.run_up`, not collision-checked); the planner
             checks and uses it when it was planned for the same leg (:func:`~impactctl.planning.run_up.reuse_run_up`).
@@ -123,6 +126,7 @@ class ViaPoint:
     candidate_predictions: tuple[dict[str, Any], ...] = ()
     event_data: EventData | None = None
     after_event: tuple[Trajectory | None, ...] = ()
+    flow_checks: tuple[Callable[[Trajectory], str | None] | None, ...] = ()
     run_ups: tuple[RunUp | None, ...] = ()
 
 

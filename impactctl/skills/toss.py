@@ -11,7 +11,7 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -214,7 +214,11 @@ class TossSkill(Skill[TossStep]):
         legs = () if clearance is None else tuple(clearance.leg_after(c.state) for c in sol.candidates)
         run_ups = tuple(clearance.run_up_into(c.state) for c in sol.candidates) \
             if isinstance(clearance, TwoArmClearance) else ()
-        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs, run_ups)
+        # one arm, no robust release (chosen for the braking leg's motion): the next step may flow on from it
+        flows = tuple(clearance.flow_check(c.state) for c in sol.candidates) \
+            if isinstance(clearance, ReleaseClearance) and step.robustness is None else ()
+        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs, run_ups,
+                                flows)
 
     @staticmethod
     def _settled(ctx: SkillContext, name: str, landing: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -288,7 +292,8 @@ class TossSkill(Skill[TossStep]):
     def _skill_plan(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                     cands: Sequence[ReleaseCandidate], target: np.ndarray, v_des: np.ndarray, R_d: np.ndarray | None,
                     warnings: Sequence[str] = (), after_release: tuple[Trajectory | None, ...] = (),
-                    run_ups: tuple[RunUp | None, ...] = ()) -> SkillPlan:
+                    run_ups: tuple[RunUp | None, ...] = (),
+                    flows: tuple[Callable[[Trajectory], str | None] | None, ...] = ()) -> SkillPlan:
         best = cands[0]
 
         def predicted(c: ReleaseCandidate) -> dict[str, Any]:
@@ -312,7 +317,8 @@ class TossSkill(Skill[TossStep]):
         vp = ViaPoint(robots=tuple(names), candidates=tuple(c.state for c in cands), event="release",
                       label=f"release {step.object}", tool_twists=tuple(c.tool_twists for c in cands),
                       tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s,
-                      candidate_predictions=per_candidate, after_event=after_release, run_ups=run_ups)
+                      candidate_predictions=per_candidate, after_event=after_release, run_ups=run_ups,
+                      flow_checks=flows)
         retreat: dict[str, JointState | None] = {}
         safe = None if step.safe_q is None else np.asarray(step.safe_q, dtype=float)
         offset = 0

@@ -254,6 +254,7 @@ class ReleaseClearance:
         self.a_brake = np.asarray(a_brake, float)
         self.target_z = float(target_z)
         self._chosen: dict[bytes, Trajectory] = {}  # accepted release state -> its post-release leg
+        self._flights: dict[bytes, FlightSample] = {}  # accepted release state -> the parcel's flight
         self.loaded = loaded_model(arm, [HeldLoad(arm_name, float(mass), self.inertia, self.tool_T_object)])
 
     def refusal(self, state: JointState, T_release: np.ndarray, twist: np.ndarray, t_land: float) -> str | None:
@@ -276,12 +277,29 @@ class ReleaseClearance:
                                    lambda leg: self._leg_refusal(leg, flight))
         if leg is not None:
             self._chosen[release_key(state)] = leg
+            self._flights[release_key(state)] = flight
         return why
 
     def leg_after(self, state: JointState) -> Trajectory | None:
         """The accepted post-release leg of a release ``state`` :meth:`refusal` let through (None: not
         checked here, the planner's plain braking leg)."""
         return self._chosen.get(release_key(state))
+
+    def flow_check(self, state: JointState) -> Callable[[Trajectory], str | None] | None:
+        """The check of a motion that flows on from an accepted release ``state`` without stopping (the next
+        step's legs, planned from the moving release state): None when it lets the flying parcel go (the
+        tool out of its way, no link meeting it, :func:`arm_hits_parcel`), else why not; None for a state
+        :meth:`refusal` did not accept or without the planner's world."""
+        flight = self._flights.get(release_key(state))
+        if flight is None or self.free_checker is None:
+            return None
+
+        def refusal(after: Trajectory) -> str | None:
+            clash = self._arm_clash(after, flight)
+            return None if clash is None else f"{PARCEL_CLASH}, {clash.what} meets the flying parcel " \
+                                               f"({clash.time_s:.2f} s)"
+
+        return refusal
 
     def _braking_legs(self, state: JointState) -> Iterator[Trajectory]:
         """Plain braking first, then gentler braking (``GENTLE_FRACTION``: less torque, and a face under a

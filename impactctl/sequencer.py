@@ -202,10 +202,11 @@ class Sequencer:
             ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker)
             self._time_capped_legs = []
             splan: SkillPlan = skill.plan(step, ctx)
-            flowed = None if flow is None or flow.arms != arms else self._flow_on(i, step, arms, splan, world, flow)
-            if flow is not None and flowed is not None:  # the previous step ends at (or just after) its release
-                legs, world, brake_s = flowed
-                self._cut_brake(flow, brake_s, world, legs, pieces, records)
+            if flow is not None and flow.arms == arms:  # the previous step released: flow on from it, or stop
+                legs, start, brake_s = self._flow_on(i, step, arms, splan, world, flow)
+                if brake_s is not None:  # the previous step ends at (or just after) its release
+                    world = start
+                    self._cut_brake(flow, brake_s, world, legs, pieces, records)
             else:
                 legs = self._plan_step(i, step, arms, splan, world)
             flow = legs.flow
@@ -350,25 +351,44 @@ class Sequencer:
                         chosen_prediction=chosen_prediction, chosen_data=chosen_data, flow=flow)
 
     def _flow_on(self, i: int, step: Any, arms: tuple[str, ...], splan: SkillPlan, world: WorldState,
-                 flow: FlowOn) -> tuple[StepLegs, WorldState, float] | None:
-        """The step's legs planned from the previous step's moving release state (the arm flows on without
-        braking to rest first, as through a via-point), the world they start in and how long the braking leg
-        ran before [s]: right at the release, else after the first ``FLOW_BRAKE_S`` of braking, the first
-        whose motion after the release the skill's check lets through; None: plan the step from rest."""
+                 flow: FlowOn) -> tuple[StepLegs, WorldState, float | None]:
+        """The step's legs after the previous step's release, the world they start in and how long the braking
+        leg ran before them [s] (None: to rest, ``world``).
+
+        The arm flows on from the moving release state (as through a via-point) or from the braking leg
+        ``FLOW_BRAKE_S`` into it, the first of those whose motion after the release the skill's check lets
+        through; it stops first when that is quicker: when the flowing first leg is longer than the braking
+        leg plus the minimum-time leg from rest (a lower bound), the step is planned from rest too and the
+        quicker of the two kept (ends compared: braking + the step's legs).
+        """
+        limits = self.planning_limits(arms)
+        ways = [dimit.steer(JointState(world.robots[arms[0]].q), c, limits) for c in splan.via_points[0].candidates]
+        rest_bound = flow.brake.duration + min((w.duration for w in ways if w is not None), default=0.0)
+        best: tuple[float, StepLegs, WorldState, float] | None = None
         for brake_s in (b for b in FLOW_BRAKE_S if b < flow.brake.duration):
-            start = flow.brake.state_at(brake_s)
+            at = flow.brake.state_at(brake_s)
             moving = WorldState(flow.t_release_s + brake_s,
-                                {**world.robots, flow.arms[0]: JointState(start.q, start.qd)}, world.objects)
+                                {**world.robots, flow.arms[0]: JointState(at.q, at.qd)}, world.objects)
             try:
                 legs = self._plan_step(i, step, arms, splan, moving)
             except (PlanningError, InfeasibleSkill):  # no leg from this moving state
                 continue
-            finally:
-                self._time_capped_legs = []
             braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
-            if flow.check(Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))) is None:
-                return legs, moving, brake_s
-        return None
+            if flow.check(Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))) is not None:
+                continue
+            total = brake_s + sum(p.trajectory.duration for p in legs.pieces)
+            if best is None or total < best[0]:
+                best = (total, legs, moving, brake_s)
+            if brake_s + legs.pieces[0].trajectory.duration <= rest_bound:
+                break  # stopping first cannot be quicker
+        rest = None
+        if best is None or best[3] + best[1].pieces[0].trajectory.duration > rest_bound:
+            rest = self._plan_step(i, step, arms, splan, world)
+        if best is None or (rest is not None and flow.brake.duration + sum(p.trajectory.duration for p in rest.pieces)
+                            <= best[0]):
+            assert rest is not None
+            return rest, world, None
+        return best[1], best[2], best[3]
 
     def _cut_brake(self, flow: FlowOn, brake_s: float, moving: WorldState, legs: StepLegs,
                    pieces: dict[str, list[Piece]], records: list[StepRecord]) -> None:
@@ -605,7 +625,7 @@ def _event_data(vp: ViaPoint) -> EventData | None:
 #: How long the arm brakes after a one-arm release before the next step flows on from its moving state [s],
 #: tried in order (:meth:`Sequencer._flow_on`): a leg that turns at once may sweep the tool into the parcel
 #: while it leaves the face; braking first lets it get clear.
-FLOW_BRAKE_S = (0.0, 0.04, 0.08)
+FLOW_BRAKE_S = (0.0, 0.03, 0.06, 0.1)
 
 #: The tracker's (and the simulation's) control period [s]: a release is commanded at one of its ticks.
 CONTROL_PERIOD_S = 1e-3

@@ -207,6 +207,11 @@ class Skill(ABC, Generic[StepT]):
             InfeasibleSkill: The skill's physical conditions are violated (message names the condition).
         """
 
+    def first_goals(self, step: StepT, ctx: SkillContext) -> tuple[np.ndarray, ...]:
+        """Configurations the step's first leg may go to (e.g. a pick's pre-grasp), for the step before it
+        to estimate the way there; default: none known."""
+        return ()
+
     def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:
         """The step's outcome monitor for the simulation, or None when it measures nothing but tracking."""
         return None

@@ -68,6 +68,10 @@ class MoveSkill(Skill[MoveStep]):
                                                     f"{vmax[j]} rad/s"))
         return issues
 
+    def first_goals(self, step: MoveStep, ctx: SkillContext) -> tuple[np.ndarray, ...]:
+        """The joint-space target ``q`` (none for a ``pose`` target: its IK branch is the plan's choice)."""
+        return () if step.q is None else (np.asarray(step.q, float),)
+
     def plan(self, step: MoveStep, ctx: SkillContext) -> SkillPlan:
         arms = step.robots_used()
         lim = ctx.cell.limits(list(arms))

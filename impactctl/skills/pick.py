@@ -67,6 +67,19 @@ class PickSkill(Skill[PickStep]):
                 return [StepIssue("object", f"{step.object} is already held by {spec.held_by} at the start")]
         return []
 
+    def first_goals(self, step: PickStep, ctx: SkillContext) -> tuple[np.ndarray, ...]:
+        """The pre-grasp configurations of the first tool orientation :meth:`plan` tries (IK from the arm's
+        state in ``ctx.world``); none when the object is not resting free."""
+        obj = ctx.world.objects.get(step.object)
+        if obj is None or obj.held_by:
+            return ()
+        T_contact, n_top = top_face_grasp(obj.pose.as_matrix(), ctx.task.objects[step.object].size)
+        T_pre = T_contact.copy()
+        T_pre[:3, 3] += step.approach_height * n_top
+        arm = ctx.cell.arms[step.robot]
+        return tuple(arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
+                            q_seed=ctx.world.robots[step.robot].q))
+
     def plan(self, step: PickStep, ctx: SkillContext) -> SkillPlan:
         arm = ctx.cell.arms[step.robot]
         obj = ctx.world.objects[step.object]

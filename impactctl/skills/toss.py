@@ -205,7 +205,7 @@ class TossSkill(Skill[TossStep]):
             sol = toss_cycle.quickest_release(
                 lambda t: self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
                                                    grasp2, throw=t, accept=accept),
-                sol, throw, ctx.world.robots[names[0]], limits)
+                sol, throw, ctx.world.robots[names[0]], limits, toss_cycle.next_goals(ctx, names[0]))
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
         # the first candidate (after any re-ordering above) carries the parcel's orientation at landing

@@ -2,69 +2,89 @@
 
 The default throw minimises the landing's sensitivity to release errors (:mod:`toss_nlp`), which puts the
 release as close to the target as the throw's criterion allows (``release_distance_m``, 0.2 m): the arm
-swings most of the way to the container, brakes there and swings back for the next parcel. With
-``objective: cycle`` the same throw (descent angle and speed unchanged, every clearance check applied) is
-also solved released farther from the target, at each of ``RELEASE_DISTANCES_M`` — a longer, faster throw
-let go nearer the arm's start — and the candidates of the distance with the shortest estimated cycle are
-kept:
+swings most of the way to the container and back for the next parcel. With ``objective: cycle`` the same
+throw (descent angle and speed unchanged, every clearance check applied) is also solved released farther
+from the target, at each of ``RELEASE_DISTANCES_M`` — a longer, faster throw let go nearer the arm's start —
+and the candidates with the shortest estimated cycle are kept:
 
-    cycle ≈ T(start → release) + T_brake(release) + T(rest → start)
+    cycle ≈ T(start → release) + min_g T(release → g)
 
 ``T`` is the minimum-time double-integrator leg between two joint states at the planning limits
-(:func:`impactctl.steering.dimit.steer`, no obstacles: the planner's leg is never shorter), ``T_brake`` the
-sequencer's braking leg after the release (:func:`impactctl.planning.braking.braking_trajectory`), and the
-return to the step's start stands for the approach to the next parcel (picked from the same place). A
-farther release shortens the run-up but brakes faster and farther out; the estimate weighs both. The price
-is a larger landing dispersion (the flight is longer): the default stays ``objective: landing``.
+(:func:`impactctl.steering.dimit.steer`, no obstacles: the planner's leg is never shorter). The arm's next
+step flows on from the moving release (the sequencer's ``FlowOn``), so the way back is one leg from the
+release state to where that step goes first: ``g`` over its :meth:`~impactctl.skills.base.Skill.first_goals`
+(:func:`next_goals`: a pick's pre-grasp, a move's target), at rest; the step's start configuration when the
+next step gives none. A farther release shortens the run-up but turns back faster and farther out; the
+estimate weighs both. Candidates within ``CYCLE_SLACK`` of the best estimate go to the planner, which keeps
+the quickest run-up among them. The price is a larger landing dispersion (the flight is longer): the default
+stays ``objective: landing``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from impactctl.planning.braking import braking_trajectory
 from impactctl.skills.toss_nlp import ThrowCriterion
-from impactctl.skills.toss_release import ReleaseCandidate, ReleaseSolution
+from impactctl.skills.toss_release import ReleaseSolution
 from impactctl.steering.dimit import steer
 from impactctl.types import JointLimits, JointState
+
+if TYPE_CHECKING:
+    from impactctl.skills.base import SkillContext
 
 #: Horizontal release distances from the target [m] tried besides the throw's own (the farthest throws a
 #: Panda makes into a container 0.6-0.8 m from its base start within about 0.5 m of the parcel's pick).
 RELEASE_DISTANCES_M = (0.3, 0.4, 0.5)
+#: Candidates whose estimated cycle is within this fraction of the best one's are handed to the planner.
+CYCLE_SLACK = 0.03
 
 
-def cycle_estimate(start: JointState, release: JointState, limits: JointLimits) -> float:
-    """Estimated cycle [s] of a release: run-up from ``start``, braking to rest, return to ``start.q`` (at rest).
+def next_goals(ctx: SkillContext, arm: str) -> tuple[np.ndarray, ...]:
+    """Where the step after ``ctx``'s goes first (its skill's ``first_goals``), when it moves ``arm`` alone."""
+    from impactctl.skills import registry
+
+    i = ctx.step_index + 1
+    if i >= len(ctx.task.steps) or tuple(ctx.task.steps[i].robots_used()) != (arm,):
+        return ()
+    step = ctx.task.steps[i]
+    return tuple(registry.get(step.skill).first_goals(step, replace(ctx, step_index=i)))
+
+
+def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
+                   goals: Sequence[np.ndarray] = ()) -> float:
+    """Estimated cycle [s] of a release (module doc): run-up from ``start``, then the way on to the nearest of
+    ``goals`` (at rest; ``start.q`` when none is given).
 
     ``limits``: the planning limits (acceleration already scaled by ``planner.acceleration_fraction``);
     inf when a leg has no bounded profile.
     """
     run_up = steer(start, release, limits, check_position_limits=False)
-    brake = braking_trajectory(release, limits.a_max)
-    back = steer(brake.end_state, JointState(start.q), limits, check_position_limits=False)
-    if run_up is None or back is None:
+    if run_up is None:
         return float("inf")
-    return float(run_up.duration + brake.duration + back.duration)
+    ways = [steer(release, JointState(np.asarray(g, float)), limits, check_position_limits=False)
+            for g in (goals or (start.q,))]
+    back = min((w.duration for w in ways if w is not None), default=float("inf"))
+    return float(run_up.duration + back)
 
 
 def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: ReleaseSolution,
-                     throw: ThrowCriterion, start: JointState, limits: JointLimits) -> ReleaseSolution:
-    """The release solution with the shortest estimated cycle among ``first`` (solved with ``throw``) and
-    ``solve`` of ``throw`` released at each farther distance of ``RELEASE_DISTANCES_M``; its candidates
-    ordered by their estimate, shortest first (the planner still keeps the quickest leg among them)."""
+                     throw: ThrowCriterion, start: JointState, limits: JointLimits,
+                     goals: Sequence[np.ndarray] = ()) -> ReleaseSolution:
+    """The release solution of the shortest estimated cycle among ``first`` (solved with ``throw``) and ``solve``
+    of ``throw`` released at each farther distance of ``RELEASE_DISTANCES_M``: its candidates within
+    ``CYCLE_SLACK`` of the best estimate, shortest first (the planner keeps the quickest leg among them)."""
     options = [first] + [solve(replace(throw, release_distance_m=d)) for d in RELEASE_DISTANCES_M
                          if d > throw.release_distance_m]
-
-    def scored(sol: ReleaseSolution) -> list[tuple[float, ReleaseCandidate]]:
-        return sorted(((cycle_estimate(start, c.state, limits), c) for c in sol.candidates), key=lambda p: p[0])
-
-    best = min((s for s in (scored(o) for o in options) if s), key=lambda s: s[0][0])
-    if not np.isfinite(best[0][0]):
+    scored = sorted(((cycle_estimate(start, c.state, limits, goals), c) for o in options for c in o.candidates),
+                    key=lambda p: p[0])
+    if not scored or not np.isfinite(scored[0][0]):
         return first
-    return replace(first, candidates=tuple(c for _, c in best))
+    best = scored[0][0]
+    return replace(first, candidates=tuple(c for t, c in scored if t <= best * (1.0 + CYCLE_SLACK)))
 
 
-__all__ = ["RELEASE_DISTANCES_M", "cycle_estimate", "quickest_release"]
+__all__ = ["CYCLE_SLACK", "RELEASE_DISTANCES_M", "cycle_estimate", "next_goals", "quickest_release"]

@@ -205,7 +205,9 @@ class TossSkill(Skill[TossStep]):
             sol = toss_cycle.quickest_release(
                 lambda t: self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
                                                    grasp2, throw=t, accept=accept),
-                sol, throw, ctx.world.robots[names[0]], limits, toss_cycle.next_goals(ctx, names[0]))
+                sol, throw, ctx.world.robots[names[0]], limits, toss_cycle.next_goals(ctx, names[0]),
+                None if not isinstance(clearance, ReleaseClearance) else
+                lambda c, leg: clearance.way_on_clear(c.state, leg))
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
         # the first candidate (after any re-ordering above) carries the parcel's orientation at landing

@@ -301,6 +301,15 @@ class ReleaseClearance:
 
         return refusal
 
+    def way_on_clear(self, state: JointState, leg: Trajectory) -> bool:
+        """Whether a leg flowing on from an accepted release ``state`` lets the flying parcel go
+        (:meth:`flow_check`) and is collision-free in the world without the parcel every ``CHECK_PERIOD_S``
+        (True without the planner's world: nothing known against it)."""
+        check = self.flow_check(state)
+        if check is None or self.free_checker is None:
+            return self.free_checker is None
+        return check(leg) is None and leg_collision(leg, self.free_checker, CHECK_PERIOD_S) is None
+
     def _braking_legs(self, state: JointState) -> Iterator[Trajectory]:
         """Plain braking first, then gentler braking (``GENTLE_FRACTION``: less torque, and a face under a
         rising parcel brakes slower than gravity brakes the parcel)."""

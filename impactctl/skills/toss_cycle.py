@@ -24,13 +24,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from impactctl.planning.braking import braking_trajectory
 from impactctl.skills.toss_nlp import ThrowCriterion
-from impactctl.skills.toss_release import ReleaseSolution
+from impactctl.skills.toss_release import ReleaseCandidate, ReleaseSolution
 from impactctl.steering.dimit import steer
+from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointLimits, JointState
 
 if TYPE_CHECKING:
@@ -54,10 +57,18 @@ def next_goals(ctx: SkillContext, arm: str) -> tuple[np.ndarray, ...]:
     return tuple(registry.get(step.skill).first_goals(step, replace(ctx, step_index=i)))
 
 
+def _way_on(release: JointState, goals: Sequence[np.ndarray], limits: JointLimits) -> Trajectory | None:
+    """The quickest direct leg from ``release`` to one of ``goals`` (at rest), or None."""
+    ways = [steer(release, JointState(np.asarray(g, float)), limits, check_position_limits=False) for g in goals]
+    best = min((w for w in ways if w is not None), key=lambda w: w.duration, default=None)
+    return None if best is None else Trajectory((best,))
+
+
 def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
-                   goals: Sequence[np.ndarray] = ()) -> float:
+                   goals: Sequence[np.ndarray] = (), clear: Callable[[Trajectory], bool] | None = None) -> float:
     """Estimated cycle [s] of a release (module doc): run-up from ``start``, then the way on to the nearest of
-    ``goals`` (at rest; ``start.q`` when none is given).
+    ``goals`` (at rest; ``start.q`` when none is given) — flowing on from the release when ``clear`` (None:
+    unchecked) lets that leg through, else braking to rest (the sequencer's braking leg) first.
 
     ``limits``: the planning limits (acceleration already scaled by ``planner.acceleration_fraction``);
     inf when a leg has no bounded profile.
@@ -65,26 +76,42 @@ def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
     run_up = steer(start, release, limits, check_position_limits=False)
     if run_up is None:
         return float("inf")
-    ways = [steer(release, JointState(np.asarray(g, float)), limits, check_position_limits=False)
-            for g in (goals or (start.q,))]
-    back = min((w.duration for w in ways if w is not None), default=float("inf"))
-    return float(run_up.duration + back)
+    targets = goals or (start.q,)
+    way = _way_on(release, targets, limits)
+    if way is not None and (clear is None or clear(way)):
+        return float(run_up.duration + way.duration)
+    brake = braking_trajectory(release, limits.a_max)
+    back = _way_on(brake.end_state, targets, limits)
+    return float("inf") if back is None else float(run_up.duration + brake.duration + back.duration)
 
 
 def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: ReleaseSolution,
                      throw: ThrowCriterion, start: JointState, limits: JointLimits,
-                     goals: Sequence[np.ndarray] = ()) -> ReleaseSolution:
-    """The release solution of the shortest estimated cycle among ``first`` (solved with ``throw``) and ``solve``
-    of ``throw`` released at each farther distance of ``RELEASE_DISTANCES_M``: its candidates within
-    ``CYCLE_SLACK`` of the best estimate, shortest first (the planner keeps the quickest leg among them)."""
+                     goals: Sequence[np.ndarray] = (),
+                     clear: Callable[[ReleaseCandidate, Trajectory], bool] | None = None) -> ReleaseSolution:
+    """The release candidates of the shortest estimated cycle among ``first`` (solved with ``throw``) and
+    ``solve`` of ``throw`` released at each farther distance of ``RELEASE_DISTANCES_M``: those within
+    ``CYCLE_SLACK`` of the best estimate, shortest first (the planner keeps the quickest leg among them).
+
+    ``clear(candidate, leg)``: whether the arm may flow on along ``leg`` after the candidate's release (the
+    flying parcel, the world). It is asked lazily, best estimate first: a candidate's flowing estimate is a
+    lower bound of its braking one, so checking stops once the best estimates are confirmed.
+    """
     options = [first] + [solve(replace(throw, release_distance_m=d)) for d in RELEASE_DISTANCES_M
                          if d > throw.release_distance_m]
-    scored = sorted(((cycle_estimate(start, c.state, limits, goals), c) for o in options for c in o.candidates),
-                    key=lambda p: p[0])
+    scored = sorted(((cycle_estimate(start, c.state, limits, goals), k, c)
+                     for k, c in enumerate(c for o in options for c in o.candidates)), key=lambda p: p[:2])
     if not scored or not np.isfinite(scored[0][0]):
         return first
+    if clear is not None:
+        checked: list[tuple[float, int, ReleaseCandidate]] = []
+        while scored and (not checked or scored[0][0] <= checked[0][0] * (1.0 + CYCLE_SLACK)):
+            _, k, c = scored.pop(0)
+            checked.append((cycle_estimate(start, c.state, limits, goals, partial(clear, c)), k, c))
+            checked.sort(key=lambda p: p[:2])
+        scored = sorted(checked + scored, key=lambda p: p[:2])
     best = scored[0][0]
-    return replace(first, candidates=tuple(c for t, c in scored if t <= best * (1.0 + CYCLE_SLACK)))
+    return replace(first, candidates=tuple(c for t, _, c in scored if t <= best * (1.0 + CYCLE_SLACK)))
 
 
 __all__ = ["CYCLE_SLACK", "RELEASE_DISTANCES_M", "cycle_estimate", "next_goals", "quickest_release"]

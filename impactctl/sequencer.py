@@ -284,7 +284,8 @@ class Sequencer:
                 if wait > 0.0:
                     legs.append(Piece(t, arms, _hold(state, wait), i, "wait"))
                     t += wait
-            elif vp.event == "release" and not held_by_all:  # moving start: the leg itself a little longer
+            elif vp.event == "release" and not held_by_all and np.any(vp.candidates[c_index].qd != 0.0):
+                # moving start, moving release (a toss): the leg itself a little longer
                 traj = self._release_on_tick(world.time + t, traj, vp.candidates[c_index], vp.event_delay_s, arms,
                                              checker, self._loads(objects, arms))
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose

@@ -12,7 +12,9 @@ the same cell, parcels and containers; they differ only in the step after each p
 Both pipelines share the pick and get the same method: every straight leg (the pick's descent and lift, the
 place's descent into the container and its lift out) is passed non-stop through via-points with a position
 **and** a velocity (``impactctl.skills.approach``): the contact and the release at rest are the only stops,
-and the next step starts from the moving lift. The vertical approach is ``APPROACH_M`` = 3 cm for both, three
+and the next step starts from the moving lift. After a toss's release the arm flows on into the next pick's
+approach (or brakes for up to 0.1 s first, ``impactctl.sequencer.FlowOn``): that approach leg starts at the
+release. The vertical approach is ``APPROACH_M`` = 3 cm for both, three
 times the 1 cm via-point tolerance (the tool arrives along the face normal even 1 cm off) and more than the
 5 mm planning margin; the tool is the closed fingertips' face, so nothing but the fingertips comes near the
 parcel's top during it. Between parcels neither pipeline goes home.

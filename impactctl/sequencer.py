@@ -2,7 +2,9 @@
 
 For each step, the step's skill computes its via-points from the world's current state (M2); the
 sequencer plans from the arms' current *end state* (which may be moving) through every via-point and on
-to the skill's retreat states (M1), so the robots never stop between skills. Arms a step does not use
+to the skill's retreat states (M1), so the robots never stop between skills; after a one-arm release the
+next step of the same arm flows on from the moving release state when the skill's check of the flying
+parcel allows it (:class:`FlowOn`), instead of starting from the braking leg's rest. Arms a step does not use
 hold still and are obstacles. While two arms hold one object, joint-space planning would break the grasp,
 so those legs are generated in the object's task space (:func:`impactctl.skills.cooperative.carry`).
 """

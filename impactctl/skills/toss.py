@@ -326,7 +326,7 @@ class TossSkill(Skill[TossStep]):
         offset = 0
         for n in names:
             arm = ctx.cell.arms[n]
-            if safe is None:  # one arm brakes to rest after the release: the arm's next step goes on from there
+            if safe is None:  # one arm: the arm's next step flows on from the release (or its braking leg)
                 retreat[n] = None if len(names) == 1 and ctx.used_later(n) else JointState(arm.home.copy())
             else:
                 if safe.size not in (arm.nq, arm.nq * len(names)):

@@ -10,7 +10,8 @@
   limits, within the torque budget (:mod:`impactctl.planning.torque`) and be collision-free every
   ``CHECK_PERIOD_S`` against the world without the parcel. The skill hands the accepted leg to the
   sequencer (``ViaPoint.after_event``), which runs it right after the release and plans back to safety
-  from rest.
+  from rest — unless the arm's next step flows on from the moving release (the sequencer's ``FlowOn``):
+  that motion is checked against the flying parcel by :meth:`ReleaseClearance.flow_check` instead.
 * **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
   oriented box is tested against every fixture part (separating-axis test) and the ground from the release
   to the landing.

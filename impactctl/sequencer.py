@@ -2,7 +2,9 @@
 
 For each step, the step's skill computes its via-points from the world's current state (M2); the
 sequencer plans from the arms' current *end state* (which may be moving) through every via-point and on
-to the skill's retreat states (M1), so the robots never stop between skills. Arms a step does not use
+to the skill's retreat states (M1), so the robots never stop between skills; after a one-arm release the
+next step of the same arm flows on from the moving release state when the skill's check of the flying
+parcel allows it (:class:`FlowOn`), instead of starting from the braking leg's rest. Arms a step does not use
 hold still and are obstacles. While two arms hold one object, joint-space planning would break the grasp,
 so those legs are generated in the object's task space (:func:`impactctl.skills.cooperative.carry`).
 """
@@ -25,7 +27,7 @@ from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import carry
 from impactctl.planning.run_up import reuse_run_up
 from impactctl.planning.torque import HeldLoad, TorqueExcess, slower, torque_excess
-from impactctl.planning.validity import accept_leg, require_clear
+from impactctl.planning.validity import accept_leg, leg_collision, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
 from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
@@ -34,7 +36,7 @@ from impactctl.skills import registry
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
-from impactctl.skills.release_motion import release_dispersion
+from impactctl.skills.release_motion import release_dispersion, release_on_tick
 from impactctl.spatial import pose_to_se3, se3_to_matrix
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -69,6 +71,33 @@ class StepLegs:
     objects_after: dict[str, ObjectState]
     chosen_prediction: dict[str, Any]
     chosen_data: dict[str, Any]
+    flow: FlowOn | None = None
+
+
+@dataclass(frozen=True)
+class FlowOn:
+    """A one-arm release the step ended braking to rest after, which the next step of the same arm may flow on
+    from instead (planned from the moving release state, the braking leg dropped).
+
+    Attributes:
+        step_index: The releasing step.
+        arms: Its (one) arm.
+        t_release_s: Task time of the release via-point [s].
+        brake: The braking leg after the release (from the release state to rest).
+        check: The skill's check of the arm's motion after the release (the flying parcel), None: clear.
+        into: The leg into the release (for its landing dispersion).
+        held: The objects just before the release.
+        step: The releasing step's model.
+    """
+
+    step_index: int
+    arms: tuple[str, ...]
+    t_release_s: float
+    brake: Trajectory
+    check: Callable[[Trajectory], str | None]
+    into: Trajectory
+    held: dict[str, ObjectState]
+    step: Any
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
@@ -157,6 +186,7 @@ class Sequencer:
         pieces: dict[str, list[Piece]] = {n: [] for n in cell.arm_names}
         events: list[TimedEvent] = []
         n_steps = len(task.steps)
+        flow: FlowOn | None = None  # the previous step's release this step may flow on from
         for i, step in enumerate(task.steps):
             if self.progress:
                 self.progress(i, n_steps, step.skill)
@@ -176,7 +206,14 @@ class Sequencer:
             ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker)
             self._time_capped_legs = []
             splan: SkillPlan = skill.plan(step, ctx)
-            legs = self._plan_step(i, step, arms, splan, world)
+            if flow is not None and flow.arms == arms:  # the previous step released: flow on from it, or stop
+                legs, start, brake_s = self._flow_on(i, step, arms, splan, world, flow)
+                if brake_s is not None:  # the previous step ends at (or just after) its release
+                    world = start
+                    self._cut_brake(flow, brake_s, world, legs, pieces, records)
+            else:
+                legs = self._plan_step(i, step, arms, splan, world)
+            flow = legs.flow
             t0 = world.time
             duration = sum(p.trajectory.duration for p in legs.pieces)
             # append this step's pieces for the moving arms, holds for the others
@@ -225,6 +262,7 @@ class Sequencer:
         chosen_prediction: dict = {}
         chosen_data: dict = {}
         sizes = [cell.arms[a].nq for a in arms]
+        flow: FlowOn | None = None
 
         def moved(base: WorldState, at: float, s: JointState, objs: dict[str, ObjectState]) -> WorldState:
             """``base`` with the step's arms in state ``s`` at step time ``at`` [s]."""
@@ -250,6 +288,10 @@ class Sequencer:
                 if wait > 0.0:
                     legs.append(Piece(t, arms, _hold(state, wait), i, "wait"))
                     t += wait
+            elif vp.event == "release" and not held_by_all and np.any(vp.candidates[c_index].qd != 0.0):
+                # moving start, moving release (a toss): the leg itself a little longer
+                traj = self._release_on_tick(world.time + t, traj, vp.candidates[c_index], vp.event_delay_s, arms,
+                                             checker, self._loads(objects, arms))
             if vp.candidate_predictions:  # what the skill predicts for the candidate the planner chose
                 extra = dict(vp.candidate_predictions[c_index])
                 chosen_data.update(extra.pop("data", {}))
@@ -284,6 +326,9 @@ class Sequencer:
                     dispersion = release_dispersion(cell.arms[arms[0]], held, step, traj, brake)  # release_motion
                     chosen_prediction.update(dispersion.prediction)
                     chosen_data.update(dispersion.data)
+                    check = vp.flow_checks[c_index] if c_index < len(vp.flow_checks) else None
+                    if check is not None:  # the next step may flow on from the release instead of braking
+                        flow = FlowOn(i, arms, world.time + t, brake, check, traj, held, step)
                 t += brake.duration
                 state = brake.end_state
                 live = moved(live, t, state, objects)
@@ -306,8 +351,74 @@ class Sequencer:
             legs.append(Piece(t, arms, res.trajectory, i, "retreat"))
             t += res.trajectory.duration
             lower_total += res.lower_bound
+            flow = None  # the arms go back to safety: they end at rest
         return StepLegs(pieces=legs, events=events, via_points=vias, lower_bound_s=lower_total, objects_after=objects,
-                        chosen_prediction=chosen_prediction, chosen_data=chosen_data)
+                        chosen_prediction=chosen_prediction, chosen_data=chosen_data, flow=flow)
+
+    def _flow_on(self, i: int, step: Any, arms: tuple[str, ...], splan: SkillPlan, world: WorldState,
+                 flow: FlowOn) -> tuple[StepLegs, WorldState, float | None]:
+        """The step's legs after the previous step's release, the world they start in and how long the braking
+        leg ran before them [s] (None: to rest, ``world``).
+
+        The arm flows on from the moving release state (as through a via-point) or from the braking leg
+        ``FLOW_BRAKE_S`` into it, the first of those whose motion after the release the skill's check lets
+        through; it stops first when that is quicker: when the flowing first leg is longer than the braking
+        leg plus the minimum-time leg from rest (a lower bound), the step is planned from rest too and the
+        quicker of the two kept (ends compared: braking + the step's legs).
+        """
+        limits = self.planning_limits(arms)
+        ways = [dimit.steer(JointState(world.robots[arms[0]].q), c, limits) for c in splan.via_points[0].candidates]
+        rest_bound = flow.brake.duration + min((w.duration for w in ways if w is not None), default=0.0)
+        best: tuple[float, StepLegs, WorldState, float] | None = None
+        for brake_s in (b for b in FLOW_BRAKE_S if b < flow.brake.duration):
+            at = flow.brake.state_at(brake_s)
+            moving = WorldState(flow.t_release_s + brake_s,
+                                {**world.robots, flow.arms[0]: JointState(at.q, at.qd)}, world.objects)
+            try:
+                legs = self._plan_step(i, step, arms, splan, moving)
+            except (PlanningError, InfeasibleSkill):  # no leg from this moving state
+                continue
+            braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
+            if flow.check(Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))) is not None:
+                continue
+            total = brake_s + sum(p.trajectory.duration for p in legs.pieces)
+            if best is None or total < best[0]:
+                best = (total, legs, moving, brake_s)
+            if brake_s + legs.pieces[0].trajectory.duration <= rest_bound:
+                break  # stopping first cannot be quicker
+        rest = None
+        if best is None or best[3] + best[1].pieces[0].trajectory.duration > rest_bound:
+            rest = self._plan_step(i, step, arms, splan, world)
+        if best is None or (rest is not None and flow.brake.duration + sum(p.trajectory.duration for p in rest.pieces)
+                            <= best[0]):
+            assert rest is not None
+            return rest, world, None
+        return best[1], best[2], best[3]
+
+    def _cut_brake(self, flow: FlowOn, brake_s: float, moving: WorldState, legs: StepLegs,
+                   pieces: dict[str, list[Piece]], records: list[StepRecord]) -> None:
+        """The releasing step ends ``brake_s`` into its braking leg (``moving.time``): the leg (the arm's last
+        piece) and the other arms' holds over it are cut there, its record ends there and its landing dispersion
+        is that of the motion the arm runs after the release."""
+        arm = flow.arms[0]
+        last = pieces[arm][-1]
+        assert last.phase == "brake" and last.step_index == flow.step_index
+        braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
+        if braked:
+            pieces[arm][-1] = replace(last, trajectory=braked[0])
+        else:
+            pieces[arm].pop()
+        for n, own in pieces.items():
+            hold = own[-1] if own and n != arm else None
+            if hold is not None and hold.step_index == flow.step_index and hold.phase == "hold":
+                own[-1] = replace(hold, trajectory=_hold(moving.robots[n], moving.time - hold.t0_s))
+        after = Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))
+        dispersion = release_dispersion(self.cell.arms[arm], flow.held, flow.step, flow.into, after)
+        rec = records[-1]
+        records[-1] = replace(rec, t_end_s=moving.time,
+                              trajectory_duration_s=rec.trajectory_duration_s - (rec.t_end_s - moving.time),
+                              prediction={**rec.prediction, **dispersion.prediction},
+                              data={**rec.data, **to_jsonable(dispersion.data)})
 
     def _carried(self, objects: dict[str, ObjectState], state: JointState, arms: Sequence[str]
                  ) -> dict[str, ObjectState]:
@@ -436,6 +547,21 @@ class Sequencer:
             raise PlanningError("cannot stop after contact within the joint limits")
         return Trajectory((seg,))
 
+    def _release_on_tick(self, t_start: float, traj: Trajectory, release: JointState, delay_s: float,
+                         arms: tuple[str, ...], checker: CollisionChecker, loads: Sequence[HeldLoad]) -> Trajectory:
+        """The leg ``traj`` (starting moving at task time ``t_start``) into a release, lengthened so that the
+        release falls on a control tick (:func:`impactctl.skills.release_motion.release_on_tick`), when the
+        longer leg is collision-free at 1 kHz and within the torque budget; else ``traj`` unchanged."""
+        wait = _to_tick(t_start + traj.duration - delay_s)
+        if wait <= 0.0:
+            return traj
+        robots = [self.cell.arms[a] for a in arms]
+
+        def accept(leg: Trajectory) -> bool:
+            return leg_collision(leg, checker) is None and torque_excess(robots, leg, loads) is None
+
+        return release_on_tick(traj, release, wait, CONTROL_PERIOD_S, self.planning_limits(arms), accept) or traj
+
     def _release_brake(self, state: JointState, arms: tuple[str, ...], vp: ViaPoint, c_index: int) -> Trajectory:
         """The leg to rest after a one-arm release or impact: the skill's post-event leg of the chosen candidate
         (``vp.after_event``, e.g. a toss's escape out of the parcel's way), else every joint brakes at
@@ -512,6 +638,11 @@ def _event_data(vp: ViaPoint) -> EventData | None:
         return ReleaseData(vp.event_delay_s)
     return vp.event_data
 
+
+#: How long the arm brakes after a one-arm release before the next step flows on from its moving state [s],
+#: tried in order (:meth:`Sequencer._flow_on`): a leg that turns at once may sweep the tool into the parcel
+#: while it leaves the face; braking first lets it get clear.
+FLOW_BRAKE_S = (0.0, 0.03, 0.06, 0.1)
 
 #: The tracker's (and the simulation's) control period [s]: a release is commanded at one of its ticks.
 CONTROL_PERIOD_S = 1e-3

@@ -11,7 +11,7 @@ the stacked 14-DoF state with the second arm's grasp as equality constraints.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -206,7 +206,9 @@ class TossSkill(Skill[TossStep]):
             sol = toss_cycle.quickest_release(
                 lambda t: self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
                                                    grasp2, throw=t, accept=accept),
-                sol, throw, ctx.world.robots[names[0]], limits)
+                sol, throw, ctx.world.robots[names[0]], limits, toss_cycle.next_goals(ctx, names[0]),
+                None if not isinstance(clearance, ReleaseClearance) else
+                lambda c, leg: clearance.way_on_clear(c.state, leg))
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
         # the first candidate (after any re-ordering above) carries the parcel's orientation at landing
@@ -215,7 +217,11 @@ class TossSkill(Skill[TossStep]):
         legs = () if clearance is None else tuple(clearance.leg_after(c.state) for c in sol.candidates)
         run_ups = tuple(clearance.run_up_into(c.state) for c in sol.candidates) \
             if isinstance(clearance, TwoArmClearance) else ()
-        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs, run_ups)
+        # one arm, no robust release (chosen for the braking leg's motion): the next step may flow on from it
+        flows = tuple(clearance.flow_check(c.state) for c in sol.candidates) \
+            if isinstance(clearance, ReleaseClearance) and step.robustness is None else ()
+        return self._skill_plan(step, ctx, names, obj, sol.candidates, target, v_des, R_d, warnings, legs, run_ups,
+                                flows)
 
     @staticmethod
     def _settled(ctx: SkillContext, name: str, landing: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -290,7 +296,8 @@ class TossSkill(Skill[TossStep]):
     def _skill_plan(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                     cands: Sequence[ReleaseCandidate], target: np.ndarray, v_des: np.ndarray, R_d: np.ndarray | None,
                     warnings: Sequence[str] = (), after_release: tuple[Trajectory | None, ...] = (),
-                    run_ups: tuple[RunUp | None, ...] = ()) -> SkillPlan:
+                    run_ups: tuple[RunUp | None, ...] = (),
+                    flows: tuple[Callable[[Trajectory], str | None] | None, ...] = ()) -> SkillPlan:
         best = cands[0]
 
         def predicted(c: ReleaseCandidate) -> dict[str, Any]:
@@ -314,13 +321,14 @@ class TossSkill(Skill[TossStep]):
         vp = ViaPoint(robots=tuple(names), candidates=tuple(c.state for c in cands), event="release",
                       label=f"release {step.object}", tool_twists=tuple(c.tool_twists for c in cands),
                       tool_positions=tuple(c.tool_positions for c in cands), event_delay_s=step.release_delay_s,
-                      candidate_predictions=per_candidate, after_event=after_release, run_ups=run_ups)
+                      candidate_predictions=per_candidate, after_event=after_release, run_ups=run_ups,
+                      flow_checks=flows)
         retreat: dict[str, JointState | None] = {}
         safe = None if step.safe_q is None else np.asarray(step.safe_q, dtype=float)
         offset = 0
         for n in names:
             arm = ctx.cell.arms[n]
-            if safe is None:  # one arm brakes to rest after the release: the arm's next step goes on from there
+            if safe is None:  # one arm: the arm's next step flows on from the release (or its braking leg)
                 retreat[n] = None if len(names) == 1 and ctx.used_later(n) else JointState(arm.home.copy())
             else:
                 if safe.size not in (arm.nq, arm.nq * len(names)):

@@ -82,8 +82,9 @@ def joint_reach(model: pin.Model, direct: np.ndarray) -> np.ndarray:
 
 #: Geometry data and broad phase at an inflated margin, per (bound, clearance), least recently used first out.
 #: Native and growing with the world's objects (a few MB with 45 parcels on a table), they are kept for the
-#: few checkers in use, not for every checker alive (a cached checker whose entry went rebuilds it once).
-INFLATED_CACHE_SIZE = 4
+#: few checkers in use, not for every checker alive (a cached checker whose entry went rebuilds it once); the
+#: broad phase is the naive one, as the checker's (the same answers; no tree to build and keep).
+INFLATED_CACHE_SIZE = 2
 _INFLATED: OrderedDict[tuple[int, float], tuple[pin.GeometryData, object]] = OrderedDict()
 _TOKENS = itertools.count()
 
@@ -150,7 +151,7 @@ class SweptBound:
         for req, both in zip(gdata.collisionRequests, self._both_moving, strict=True):
             req.security_margin = self._margin + (2.0 if both else 1.0) * key[1]
             req.enable_contact = False
-        broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(self._model, self._geometry, gdata)
+        broad = pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geometry, gdata)
         _INFLATED[key] = entry = (gdata, broad)
         while len(_INFLATED) > INFLATED_CACHE_SIZE:
             _INFLATED.popitem(last=False)

@@ -459,14 +459,14 @@ class Sequencer:
                 break
             res = retry
         if over_budget and res.trajectory is not None:
-            others = [g for j, g in enumerate(goals) if j != res.goal_index]
-            if others and self._torque_limit_excess(arms, res.trajectory, loads) is not None:
+            limit = torque_excess([self.cell.arms[a] for a in arms], res.trajectory, loads, fraction=1.0)
+            kept = [j for j in range(len(goals)) if j != res.goal_index]
+            if limit is not None and kept:
                 # the goal it reached asks too much even slower: the leg to another of the via-point's states
-                alternative = self._birrt(i, k, label, start, others, arms, checker, loads)
+                alternative = self._birrt(i, k, label, start, [goals[j] for j in kept], arms, checker, loads)
                 assert alternative.goal_index is not None  # _birrt raises otherwise
-                kept = [j for j in range(len(goals)) if j != res.goal_index]
                 return replace(alternative, goal_index=kept[alternative.goal_index])
-            self._require_torque(i, label, arms, res.trajectory, loads)
+            self._require_torque(i, label, limit, loads)
         if res.time_capped:
             self._time_capped_legs.append(label)
         if not res.found:
@@ -481,17 +481,10 @@ class Sequencer:
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
 
-    def _torque_limit_excess(self, arms: Sequence[str], trajectory: Trajectory, loads: Sequence[HeldLoad]
-                             ) -> TorqueExcess | None:
-        """Where ``trajectory`` asks a joint for more than its torque limit (not only its budget), or None."""
-        return torque_excess([self.cell.arms[a] for a in arms], trajectory, loads, fraction=1.0)
-
-    def _require_torque(self, i: int, label: str, arms: Sequence[str], trajectory: Trajectory,
-                        loads: Sequence[HeldLoad]) -> None:
+    def _require_torque(self, i: int, label: str, excess: TorqueExcess | None, loads: Sequence[HeldLoad]) -> None:
         """Refuse a leg that, after the slower re-plans, still asks a joint for more than its torque limit (not
-        only its budget): the tracker would cap the command and leave the plan (one world: the planner's
-        dynamics are the simulation's)."""
-        excess = self._torque_limit_excess(arms, trajectory, loads)
+        only its budget; ``excess``: where, or None): the tracker would cap the command and leave the plan (one
+        world: the planner's dynamics are the simulation's)."""
         if excess is None:
             return
         held = ", ".join(f"{ld.mass:g} kg" for ld in loads) or "nothing"

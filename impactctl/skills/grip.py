@@ -149,8 +149,8 @@ def worst_grip(arm: Arm, tool_T_object: np.ndarray, trajectory: Trajectory, grip
     ``period`` [s] and at the end (the first of equal ratios)."""
     model, data, frame = arm.model, arm.data, arm.tool_frame_id
     nq = arm.nq
-    offset = np.asarray(tool_T_object, float)[:3, 3]
-    R_grasp = np.asarray(tool_T_object, float)[:3, :3]
+    grasp = np.asarray(tool_T_object, float)
+    offset, R_grasp = grasp[:3, 3], grasp[:3, :3]
     n = max(1, math.ceil(trajectory.duration / period))
     ts = np.linspace(0.0, trajectory.duration, n + 1)
     qs, qds, qdds = (np.atleast_2d(x)[:, :nq] for x in trajectory.at_time(ts))
@@ -166,8 +166,7 @@ def worst_grip(arm: Arm, tool_T_object: np.ndarray, trajectory: Trajectory, grip
     r = R @ offset  # the CoM from the tool point, world axes
     a_com = a_tool + np.cross(alpha, r) + np.cross(omega, np.cross(omega, r))
     load, capacity = _grip_loads(grip, R @ R_grasp, a_com, omega, alpha)
-    with np.errstate(divide="ignore"):
-        ratio = np.where(capacity > 0, load / np.where(capacity > 0, capacity, 1.0), np.inf)
+    ratio = np.divide(load, capacity, out=np.full_like(load, np.inf), where=capacity > 0)  # GripLoad.ratio
     k = int(np.argmax(ratio))
     return GripInstant(float(ts[k]), GripLoad(float(load[k]), float(capacity[k])))
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from twoarm import OFF_PLANE_TOSS
 
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.robot import load_robot
@@ -111,18 +112,6 @@ def test_zero_length_carry_is_a_hold(setup):
     np.testing.assert_allclose(res.trajectory.end_state.q, start.q)
 
 
-OFF_PLANE_TOSS = """
-cell: dual_panda
-objects:
-  parcel: {size: [0.13, 0.22, 0.14], mass: 0.34, friction: 0.6, restitution: 0.1,
-           pose: {position: [0.39, -0.03, 0.07], rpy: [0.0, 0.0, -0.1]}}
-fixtures:
-  table: {kind: box, size: [0.25, 0.6, 0.02], pose: {position: [0.375, 0.0, -0.01]}}
-  floor: {kind: box, size: [1.0, 1.6, 0.02], pose: {position: [1.02, 0.0, -0.31]}}
-steps:
-  - {skill: grab, robots: [left, right], object: parcel, lift_height: 0.1}
-  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.62, -0.16, -0.1]}, tolerance_m: 0.03}
-"""
 
 
 def test_off_plane_two_arm_toss_plans_and_lands():

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from twoarm import squeeze_pair
 
 from impactctl.cli.app import main
-from impactctl.robot import load_robot
-from impactctl.sim.squeeze import SqueezeRegulator, pad_share_pose
+from impactctl.sim.squeeze import pad_share_pose
 from impactctl.skills.grab_impact import settle_time
 
 TASK = """
@@ -107,17 +107,11 @@ def test_reference_squeeze_depth_is_removed_symmetrically():
     """The pair's references keep the relative pose of the contact: two references driven 2 mm deeper each
     (the planned squeeze) are put back, each by its own 2 mm; with no force error the loop adds nothing
     else, and the feed-forward is J^T F n."""
-    cell = load_robot("dual_panda")
-    L, R = cell.arms["left"], cell.arms["right"]
-    sl = {"left": slice(0, 7), "right": slice(7, 14)}
-    reg = SqueezeRegulator({"left": L, "right": R}, sl, 1e-3)
-    qL, qR = L.home.copy(), R.home.copy()
+    reg, sl, q, n = squeeze_pair(20.0)  # left's inward normal n points to the right pad
+    L, R = reg.arms["left"], reg.arms["right"]
+    qL, qR = q[sl["left"]], q[sl["right"]]
     pL, pR = L.fk(qL).translation, R.fk(qR).translation
-    n = (pR - pL) / np.linalg.norm(pR - pL)  # left's inward normal points to the right pad
-    reg.start("left", "parcel", 20.0, n, "right")
-    reg.start("right", "parcel", 20.0, -n, "left")
     forces, turns = {"left": 20.0, "right": 20.0}, {"parcel": np.eye(3)}
-    q = np.concatenate([qL, qR])
     reg.apply(q, q.copy(), np.zeros(14), np.zeros(14), forces, turns)  # the contact: its relative pose
     deeper = q.copy()
     for arm, A, d in (("left", L, n), ("right", R, -n)):
@@ -143,23 +137,11 @@ def test_left_out_squeeze_force_is_chosen_to_hold_a_heavy_parcel(tmp_path, capsy
         assert abs(measured - 23.5) <= 0.02 * 23.5, o
 
 
-def _pair(force: float = 20.0) -> tuple[SqueezeRegulator, dict[str, slice], np.ndarray, np.ndarray]:
-    cell = load_robot("dual_panda")
-    L, R = cell.arms["left"], cell.arms["right"]
-    sl = {"left": slice(0, 7), "right": slice(7, 14)}
-    reg = SqueezeRegulator({"left": L, "right": R}, sl, 1e-3)
-    pL, pR = L.fk(L.home).translation, R.fk(R.home).translation
-    n = (pR - pL) / np.linalg.norm(pR - pL)
-    reg.start("left", "parcel", force, n, "right")
-    reg.start("right", "parcel", force, -n, "left")
-    return reg, sl, np.concatenate([L.home, R.home]), n
-
-
 def test_pair_loop_regulates_the_internal_force_not_each_pad():
     """Pads pressing 26 and 14 N (the parcel accelerated along the normals: 12 N of m a between them) squeeze
     it with 20 N: the shared loop leaves both references where they are (a per-pad loop moved both the same
     way, 12 mm landing errors of a two-arm toss); 15 and 15 N move both pads inwards by the same offset."""
-    reg, sl, q, n = _pair()
+    reg, sl, q, n = squeeze_pair()
     turns = {"parcel": np.eye(3)}
     for _ in range(200):
         q_ref = q.copy()

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from twoarm import squeeze_pair
 
 from impactctl.robot import load_robot
 from impactctl.sim.outcomes import WorldView
@@ -28,16 +29,8 @@ def test_relative_twist_is_the_cross_product_formula_bit_for_bit():
 
 
 def _pair_at(q_offset: float) -> tuple[SqueezeRegulator, np.ndarray, np.ndarray]:
-    cell = load_robot("dual_panda")
-    L, R = cell.arms["left"], cell.arms["right"]
-    sl = {"left": slice(0, 7), "right": slice(7, 14)}
-    reg = SqueezeRegulator({"left": L, "right": R}, sl, 1e-3)
-    pL, pR = L.fk(L.home).translation, R.fk(R.home).translation
-    n = (pR - pL) / np.linalg.norm(pR - pL)
-    reg.start("left", "parcel", 20.0, n, "right")
-    reg.start("right", "parcel", 20.0, -n, "left")
-    q = np.concatenate([L.home, R.home]) + q_offset
-    return reg, q, n
+    reg, _, q, n = squeeze_pair()
+    return reg, q + q_offset, n
 
 
 def test_measured_jacobians_handed_in_give_the_same_tick():

@@ -11,6 +11,14 @@ arm's numeric (Pinocchio) kinematics and the numpy ballistics; the distinct ones
 are the candidates, best (lowest objective) first. The multi-start stops at ``MAX_CANDIDATES``; the guesses
 of the candidates after the first ``FULL_CANDIDATES`` (alternatives for the planner) are solved with
 IPOPT's quick iteration budget (``toss_nlp.QUICK_MAX_ITER``).
+
+Two arms: the alternatives are only the sequencer's fallbacks (it carries the parcel into the first
+candidate whose run-up it can use), and the clearance check of a candidate (its run-up, post-release legs
+and flight: ~40-150 ms) costs more than its solve. The multi-start therefore pools ``DEFERRED_POOL``
+distinct good candidates unchecked, ranks them, and checks them best first, keeping the first accepted
+one (when every one is refused, the search goes on with the next pool). The candidate chosen is the one
+of checking each as found whenever at most one of the pool is refused (the pool has room for it); the
+checks include the run-up's collision check, so the sequencer needs no fallback.
 """
 
 from __future__ import annotations
@@ -52,6 +60,9 @@ N_RANDOM_STARTS = 6
 MAX_CANDIDATES = 4  # stop the multi-start once this many distinct good candidates are found
 OBJECTIVE_ZERO = 1e-9  # eq. 12 objectives below this are equal (optima on the desired arc)
 FULL_CANDIDATES = 2  # the first ones get IPOPT's full iteration budget, the alternatives its quick one
+#: Two arms: the multi-start pools this many distinct good candidates (one more than ``MAX_CANDIDATES``: room
+#: for one the checks refuse), then checks them best first and keeps the first one they accept.
+DEFERRED_POOL = MAX_CANDIDATES + 1
 
 
 @dataclass(frozen=True)
@@ -319,10 +330,16 @@ class ReleaseSolver:
         # a feasible start on the desired arc zeroes eq. 12's objective (position and velocity terms only: one
         # arm, no orientation, a desired landing velocity) and satisfies its constraints: it is an optimum
         closed_form = len(self.arms) == 1 and not with_o and throw is None
+        # two arms: the alternatives are only the sequencer's fallbacks (it runs the first whose run-up it can
+        # use), so the good candidates are ranked before any is checked and checked best first (module doc)
+        deferred = len(self.arms) == 2 and accept is not None
+        pending: list[ReleaseCandidate] = []  # deferred: good distinct candidates not checked yet
+        checked: list[ReleaseCandidate] = []  # deferred: refused ones (their duplicates are not pooled again)
         for guess in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random,
                                           None if throw is not None else v_desired, throw,
                                           z_current if object_T_tool2 is not None else None):
-            nlp = self.nlp(with_o, quick=len(good) >= FULL_CANDIDATES)
+            # deferred: the pool has room for one refused candidate, so the full budget goes to one more
+            nlp = self.nlp(with_o, quick=len(good) + max(len(pending) - 1, 0) >= FULL_CANDIDATES)
             if closed_form and guess.on_arc:
                 res = toss_nlp.evaluated(nlp, guess.x0, params)
             else:
@@ -340,8 +357,15 @@ class ReleaseSolver:
             if best is None or cand.position_error_m < best.position_error_m:
                 best = cand
             if cand.position_error_m <= GOOD_TOL_M and self._grasp_ok(cand, tool_T_object, object_T_tool2):
-                x = np.concatenate([cand.state.q, cand.state.qd])
-                if all(np.max(np.abs(x - np.concatenate([d.state.q, d.state.qd]))) > DISTINCT_TOL for d in good):
+                if deferred:
+                    if _distinct(cand, [*pending, *checked]):
+                        pending.append(cand)
+                    if len(pending) >= DEFERRED_POOL:
+                        good, pending = _first_accepted(pending, accept, refusals, checked), []
+                        if good:
+                            break
+                    continue
+                if _distinct(cand, good):
                     why = None if accept is None else accept(cand)
                     if why is not None:
                         refusals.append(why)
@@ -349,6 +373,8 @@ class ReleaseSolver:
                     good.append(cand)
                 if len(good) >= MAX_CANDIDATES:
                     break
+        if pending:  # the guesses ran out before the pool was full
+            good = _first_accepted(pending, accept, refusals, checked)
         # best first; objectives equal to rounding (closed-form optima) keep the search order (shortest motion)
         distinct = sorted(good, key=lambda c: max(c.objective, OBJECTIVE_ZERO))
         # eq. 10 (a 100-step RK4 in numpy): for every candidate when a landing orientation is asked (they are
@@ -390,6 +416,26 @@ class ReleaseSolver:
         tw_want = np.concatenate([cand.object_twist[:3] + np.cross(cand.object_twist[3:], want[:3, 3]
                                                                     - cand.object_pose[:3, 3]), cand.object_twist[3:]])
         return bool(np.abs(T2 - want).max() < 1e-6 and np.abs(self.arms[1].twist(q2, qd2) - tw_want).max() < 1e-6)
+
+
+def _distinct(cand: ReleaseCandidate, others: Sequence[ReleaseCandidate]) -> bool:
+    """Whether ``cand`` differs from every one of ``others`` by more than ``DISTINCT_TOL`` (max norm over q, q̇)."""
+    x = np.concatenate([cand.state.q, cand.state.qd])
+    return all(np.max(np.abs(x - np.concatenate([d.state.q, d.state.qd]))) > DISTINCT_TOL for d in others)
+
+
+def _first_accepted(pool: Sequence[ReleaseCandidate], accept: Callable[[ReleaseCandidate], str | None] | None,
+                    refusals: list[str], refused: list[ReleaseCandidate]) -> list[ReleaseCandidate]:
+    """The best candidate of ``pool`` (lowest objective; objectives equal to rounding in pool order) that
+    ``accept`` lets through, as a one-element list (empty: every one refused, their reasons appended to
+    ``refusals`` and the candidates to ``refused``). The checks stop at the first accepted one."""
+    for cand in sorted(pool, key=lambda c: max(c.objective, OBJECTIVE_ZERO)):
+        why = None if accept is None else accept(cand)
+        if why is None:
+            return [cand]
+        refusals.append(why)
+        refused.append(cand)
+    return []
 
 
 def with_landing_rotation(cand: ReleaseCandidate, inertia: npt.ArrayLike) -> ReleaseCandidate:

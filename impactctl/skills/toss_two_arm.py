@@ -221,6 +221,10 @@ class TwoArmClearance:
             slip = self._slip(run)
             if slip is not None:
                 return slip
+            if self.held_checker is not None:  # the sequencer's check of the run-up it reuses: no fallback needed
+                hit = leg_collision(run.trajectory, self.held_checker)
+                if hit is not None:
+                    return f"the run-up of {', '.join(run.arms)} to the release collides: {hit}"
         leg, why = first_clear_leg(self._braking_legs(state), self._escapes(state),
                                    lambda leg: self._leg_refusal(leg, flight))
         if leg is not None:

@@ -16,9 +16,10 @@ Two arms: the alternatives are only the sequencer's fallbacks (it carries the pa
 candidate whose run-up it can use), and the clearance check of a candidate (its run-up, post-release legs
 and flight: ~40-150 ms) costs more than its solve. The multi-start therefore pools ``DEFERRED_POOL``
 distinct good candidates unchecked, ranks them, and checks them best first, keeping the first accepted
-one (when every one is refused, the search goes on with the next pool). The candidate chosen is the one
-of checking each as found whenever at most one of the pool is refused (the pool has room for it); the
-checks include the run-up's collision check, so the sequencer needs no fallback.
+one (when every one is refused, the search goes on with the next pool). With exactly one of the pool
+refused this is the candidate that checking each as found (until ``MAX_CANDIDATES`` are accepted) ranks
+first; with none refused, the best of one more. The checks include the run-up's collision check, so the
+sequencer needs no fallback.
 """
 
 from __future__ import annotations

@@ -7,18 +7,26 @@ one warm-up plan; wall time beside it), the motion's duration and the ratio plan
 (issue #14: <= 1/25 for tasks/box_grab_toss.yaml), simulated time, wall time of the simulation and its
 real-time factor, tracking errors (max over steps; free-motion steps and contact steps separately), and
 the skills' outcomes (toss landing error and speed error, box tilt, grab arrival time difference and
-hold). ``--plan-only`` skips the simulation (the planning columns only). The machine's load average is
-printed first: CPU times of a shared machine are still inflated by the load.
+hold). ``--plan-only`` skips the simulation (the planning columns only). ``--parts`` (with ``--plan-only``)
+adds where each task's planning CPU time goes: the inclusive CPU time and calls per plan of the parts in
+``PARTS`` (nested calls of a part count once; parts overlap, e.g. the release checks inside the toss skill).
+The machine's load average is printed first: CPU times of a shared machine are still inflated by the load.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import contextlib
+import functools
 import glob
+import importlib
 import os
 import statistics
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -30,6 +38,23 @@ from impactctl.sim.runner import run_sequence
 from impactctl.taskfile import load_taskfile
 
 CONTACT_SKILLS = {"box", "grab", "pick"}  # steps whose tracking includes an impact or a pressing contact
+
+#: The parts ``--parts`` times: (label, module, attribute path of the function or method).
+PARTS = (
+    ("box skill", "impactctl.skills.box", "BoxSkill.plan"),
+    ("grab skill", "impactctl.skills.grab", "GrabSkill.plan"),
+    ("  grab lift carries", "impactctl.skills.grab", "carry"),
+    ("toss skill", "impactctl.skills.toss", "TossSkill.plan"),
+    ("  release NLP solves (IPOPT)", "impactctl.skills.toss_nlp", "solve"),
+    ("  two-arm release checks", "impactctl.skills.toss_two_arm", "TwoArmClearance.refusal"),
+    ("  one-arm release checks", "impactctl.skills.toss_clearance", "ReleaseClearance.refusal"),
+    ("sequencer legs", "impactctl.sequencer", "Sequencer._plan_step"),
+    ("  BiRRT legs", "impactctl.sequencer", "Sequencer._birrt"),
+    ("  two-arm carries / run-ups", "impactctl.sequencer", "Sequencer._carry"),
+    ("  flow-on re-plans", "impactctl.sequencer", "Sequencer._flow_on"),
+    ("IK (Arm.ik)", "impactctl.robot.model", "Arm.ik"),
+    ("checker builds", "impactctl.planning.world_model", "build_planning_checker"),
+)
 
 
 def in_contact(step) -> bool:
@@ -50,6 +75,59 @@ def plan_timed(task, cell, seed: int | None, repeat: int) -> tuple:
         cpu.append(time.process_time() - c0)
         wall.append(time.perf_counter() - w0)
     return plan, statistics.median(cpu), statistics.median(wall)
+
+
+@contextlib.contextmanager
+def timed_parts(cpu: dict[str, float], calls: collections.Counter) -> Iterator[None]:
+    """While active, every part of ``PARTS`` adds its inclusive CPU time [s] to ``cpu`` and its calls to
+    ``calls`` (a call inside a call of the same part counts once)."""
+    undo: list[Callable[[], None]] = []
+    for label, module, attr in PARTS:
+        owner: Any = importlib.import_module(module)
+        *path, name = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        original = getattr(owner, name)
+        depth = [0]
+
+        def wrapped(*args: Any, _f: Callable[..., Any] = original, _label: str = label, _depth: list[int] = depth,
+                    **kwargs: Any) -> Any:
+            if _depth[0]:
+                return _f(*args, **kwargs)
+            _depth[0] += 1
+            c0 = time.process_time()
+            try:
+                return _f(*args, **kwargs)
+            finally:
+                cpu[_label] += time.process_time() - c0
+                calls[_label] += 1
+                _depth[0] -= 1
+
+        setattr(owner, name, functools.wraps(original)(wrapped))
+        undo.append(lambda o=owner, n=name, f=original: setattr(o, n, f))
+    try:
+        yield
+    finally:
+        for u in undo:
+            u()
+
+
+def parts_rows(path: str, seed: int | None, repeat: int) -> list[tuple[str, float, float]]:
+    """(part, CPU time [s] per plan, calls per plan) of ``repeat`` plans of the task file (after a warm-up)."""
+    task = load_taskfile(path)
+    cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
+    plan_task(task, cell, seed=seed)
+    cpu: dict[str, float] = collections.defaultdict(float)
+    calls: collections.Counter = collections.Counter()
+    total = 0.0
+    with timed_parts(cpu, calls):
+        for _ in range(repeat):
+            clear_checker_cache()
+            c0 = time.process_time()
+            plan_task(task, cell, seed=seed)
+            total += time.process_time() - c0
+    rows = [("whole plan", total / repeat, 1.0)]
+    return rows + [(label, cpu[label] / repeat, calls[label] / repeat) for label, _, _ in PARTS if calls[label]]
 
 
 def plan_row(path: str, seed: int | None, repeat: int) -> dict:
@@ -109,6 +187,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--plan-only", action="store_true", help="plan only: the planning time and ratio columns")
     ap.add_argument("--repeat", type=int, default=3, help="plans timed per task (median) after one warm-up")
+    ap.add_argument("--parts", action="store_true", help="with --plan-only: where the planning CPU time goes")
     args = ap.parse_args()
     print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.plan_only:
@@ -117,6 +196,10 @@ def main() -> None:
             r = plan_row(f, args.seed, args.repeat)
             print(f"{Path(f).name:28s} {r['plan_cpu_s']:11.3f} {r['plan_s']:8.3f} {r['motion_s']:9.3f} "
                   f"{ratio(r['ratio']):>10s}")
+        for f in args.files if args.parts else ():
+            print(f"\n{Path(f).name}: inclusive CPU time per plan (mean of {args.repeat})")
+            for label, cpu, n in parts_rows(f, args.seed, args.repeat):
+                print(f"  {label:32s} {cpu:7.3f} s  {n:6.1f} calls")
         return
     rows = [run_one(f, args.seed, args.repeat) for f in args.files]
     print(f"{'task':28s} {'ok':>5s} {'plan cpu[s]':>11s} {'motion[s]':>9s} {'cpu/motion':>10s} {'sim[s]':>7s} "

@@ -21,7 +21,9 @@ with its functions, for the pair:
 * the pads' friction holds the squeezed parcel along the whole run-up (wind-up included), eq. (G1) of
   :mod:`impactctl.skills.grip` with the grab's squeeze force: the run-up accelerates the parcel several
   times harder than a carry (up to ~10 m/s²), which the grab's own hold check (at the carry's 3 m/s²)
-  does not cover.
+  does not cover;
+* the run-up is free in that world at 1 kHz (the check the sequencer makes of the run-up it reuses: an
+  accepted candidate needs no fallback, so the release solve keeps only the best accepted one).
 
 The arms reach a two-arm release by the run-up (:mod:`impactctl.planning.run_up`): the leader exactly, the
 follower by IK along the way, which may end in another self-motion than the candidate's (the parcel's pose

@@ -152,6 +152,15 @@ def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = I
 CHOSEN_FIELDS = ("push_direction", "impact_height_ratio", "energy_margin")
 
 
+_LEAST_SPEED = "the least joint speed of a sticking approach is "
+
+
+def _speed_use(reason: str) -> float:
+    """The fraction of the joint velocity limits a ``_LEAST_SPEED`` reason states (the refusal names the
+    least of every candidate's, not the last one tried)."""
+    return float(reason[len(_LEAST_SPEED):].split()[0])
+
+
 def _refusal(step: BoxStep, ctx: SkillContext, found: ImpactSearch) -> ImpactError:
     """The refusal of a step without a candidate. When the conditions fail everywhere, the first violated
     one (:meth:`BoxingPrediction.raise_if_infeasible`). Otherwise, when the step states fields the skill
@@ -175,8 +184,8 @@ def _refusal(step: BoxStep, ctx: SkillContext, found: ImpactSearch) -> ImpactErr
             break
     ratios = HEIGHT_RATIOS if step.impact_height_ratio is None else (step.impact_height_ratio,)
     pushes = "; ".join(str(np.round(d[:2], 3).tolist()) for d in push_choices(step, T_box, arm.base.translation))
-    speed = [r for r in found.reasons if r.startswith("the least joint speed")]
-    why = (speed or list(found.reasons) or ["no IK solution"])[-1]
+    speed = sorted((r for r in found.reasons if r.startswith(_LEAST_SPEED)), key=_speed_use)
+    why = speed[0] if speed else (list(found.reasons) or ["no IK solution"])[-1]
     hint = relief or ("move the parcel farther from the arm's base or box a lighter or smaller parcel (a quarter "
                       "turn needs the energy of eq. 17)" + (f"; leaving {' and '.join(stated)} out does not help"
                                                              if stated else ""))

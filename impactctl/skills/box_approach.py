@@ -26,8 +26,11 @@ violating velocity (``SPEED_CUTS`` at most). Two more conditions keep the impuls
   the IK target), so every point of it reaches the face at t = 0 whatever the tool's angular velocity w;
   after the impact a point h above the lowest edge and s along it has the normal velocity (pad − face)
   h (w⁺·ê − ω⁺) − s (w⁺·ẑ). The pad's top leaves the face when w⁺·ê < ω⁺ (bound: ``TOP_TURN_FRACTION``
-  ω⁺), one end of the edge keeps pressing when the tool yaws (|w·ẑ| ≤ ``MAX_PAD_YAW_RAD_S`` before and
-  after); a spin about û only slides the pad in the face's plane. Each component of w stays within the
+  ω⁺), one end of the edge keeps pressing when the tool yaws after the impact (|w⁺·ẑ| ≤
+  ``MAX_PAD_YAW_RAD_S``); before it, a yaw only spreads the approach speed along the edge (its ends at
+  c⁻·û ± a w⁻·ẑ, a the half length; bound: a |w⁻·ẑ| ≤ ``YAW_SPREAD`` c⁻·û — the former 0.5 rad/s bound
+  before the impact too was what held the heavy cases at 1.1-1.5 of the joint limits, without a reason in
+  the physics); a spin about û only slides the pad in the face's plane. Each component of w stays within the
   tool's angular speed limit / √3 before and after the impact, or (``full_turn``, the skill's retry) |w|
   within the limit (cuts along the violating turn, like the tool speed). This freedom (4 of the 7 joint
   velocities instead of 1 with w = 0) is what makes most of the approaches the pure translation along v_M⁺
@@ -48,13 +51,17 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
 
 __all__ = ["CONE_SIDES", "FRICTION_USE", "MAX_PAD_YAW_RAD_S", "PIVOT_FRICTION_USE", "TOP_TURN_FRACTION",
-           "StickingApproach", "StickingProblem", "sticking_approach"]
+           "YAW_SPREAD", "StickingApproach", "StickingProblem", "sticking_approach"]
 
 #: Sides of the polygon inscribed in the pad's friction cone.
 CONE_SIDES = 12
-#: The tool's yaw rate (about ẑ) before and after the impact stays within this [rad/s]: a yawing pad
-#: keeps one end of its lowest edge pressing on the face after the impact.
+#: The tool's yaw rate (about ẑ) after the impact stays within this [rad/s]: a yawing pad keeps one end
+#: of its lowest edge pressing on the face after the impact.
 MAX_PAD_YAW_RAD_S = 0.5
+#: Before the impact the yaw only makes the ends of the pad's lowest edge approach the face faster and
+#: slower than its middle (all of it reaches the face at t = 0, the pad flush there): |w·ẑ| a ≤
+#: ``YAW_SPREAD`` (c⁻·û), a the edge's half length.
+YAW_SPREAD = 0.05
 #: After the impact the tool turns about ê at most this fraction of ω+ (the pad's top then leaves the face).
 TOP_TURN_FRACTION = 0.5
 #: Fraction of the pad's friction the impulse may use (the cone's interior: a saturated cone slides).
@@ -99,13 +106,15 @@ class StickingApproach:
 
 
 def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: StickingProblem,
-                      a_brake: np.ndarray, full_turn: bool = False) -> StickingApproach | str:
+                      a_brake: np.ndarray, full_turn: bool = False,
+                      half_edge: float = 0.015) -> StickingApproach | str:
     """The least joint-speed sticking approach at the impact configuration ``q`` with the contact point at
     ``offset`` from the tool point (module doc), or why there is none. Every joint accelerating from rest
     at ``a_brake`` [rad/s²] into q̇⁻ (the straight run-up) and braking at it from q̇⁺ stays within the
     position limits: q̇ q̇| / (2a) to the limit, a box bound on each joint velocity. The tool's turn: each
     component within its angular speed limit / √3, or with ``full_turn`` its norm within the limit (cuts;
-    the skill's retry: measured ω⁺ up to +7.4 % instead of +3.2 % in the same case, see module doc)."""
+    the skill's retry: measured ω⁺ up to +7.4 % instead of +3.2 % in the same case, see module doc).
+    ``half_edge``: the half length of the pad's lowest edge [m] (the yaw before the impact, module doc)."""
     n = arm.nq
     Jc = contact_jacobian(arm, q, offset)
     Jfull = arm.jacobian(q)
@@ -161,12 +170,12 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
                 if post:
                     row[n:n + 3] = -sgn * axis @ Jw @ Minv_JcT
                 add(row, w_max if full_turn else w_max / np.sqrt(3.0))
-        for post in (False, True):  # yaw: one end of the pad's edge would keep pressing
-            row = np.zeros(nx)
-            row[:n] = sgn * z @ Jw
-            if post:
-                row[n:n + 3] = -sgn * z @ Jw @ Minv_JcT
-            add(row, MAX_PAD_YAW_RAD_S)
+        row = np.zeros(nx)  # yaw after: one end of the pad's edge would keep pressing
+        row[:n], row[n:n + 3] = sgn * z @ Jw, -sgn * z @ Jw @ Minv_JcT
+        add(row, MAX_PAD_YAW_RAD_S)
+        row = np.zeros(nx)  # yaw before: the edge's ends approach within YAW_SPREAD of its middle's speed
+        row[:n] = sgn * half_edge * (z @ Jw) - YAW_SPREAD * (u @ Jc)
+        add(row, 0.0)
     row = np.zeros(nx)  # the pad's top leaves the turning face: ω_tool+·ê <= TOP_TURN_FRACTION ω+
     row[:n], row[n:n + 3] = e @ Jw, -e @ Jw @ Minv_JcT
     add(row, TOP_TURN_FRACTION * prob.omega_plus)

@@ -67,7 +67,9 @@ IK_PER_ORIENTATION = 3
 #: arm's joint speed and run-up differ between IK solutions of one pose: 8 find one where 3 do not); the
 #: retry also bounds the tool's turn in norm, not per axis (box_approach: full_turn).
 IK_RETRY_PER_ORIENTATION = 8
-#: The pad's top stays this far below the parcel's top edge [m].
+#: The pad's lowest edge (where the impulse acts) stays this far below the parcel's top edge [m]; the rest
+#: of the pad may reach above it: the face turns away from the pad about the far pivot, its top edge the
+#: fastest (ω⁺ (h û + x_M ẑ) against the contact's ω⁺ (l û + x_M ẑ)), so nothing above M touches again.
 TOP_CLEARANCE_M = 0.003
 #: The pad may come this close to the turning face after the impact (penetration) [m].
 SEPARATION_TOL_M = 2e-4
@@ -137,10 +139,10 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
     out: list[Candidate] = []
     others: list[Candidate] = []
     for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
-        offset, pad_height = pad.edge(R)
-        if M[2] + pad_height > top - TOP_CLEARANCE_M:
-            reasons.append(f"the pad ({1e3 * pad_height:.1f} mm high) does not fit on the face above the impact "
-                           f"height {pred.impact_height:.3f} m")
+        offset, _ = pad.edge(R)
+        if M[2] > top - TOP_CLEARANCE_M:
+            reasons.append(f"the impact height {pred.impact_height:.3f} m is within {1e3 * TOP_CLEARANCE_M:.0f} mm "
+                           "of the parcel's top edge")
             continue
         target = M - offset
         for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=ik_per_orientation, q_seed=q_now):
@@ -187,7 +189,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 if best[1].clear_run_up and not pivot_slides(pred, spec, best[1].impulse):
                     continue
             general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
-                                         with_parcel, reasons, full_turn)
+                                         with_parcel, reasons, full_turn, pad.edge_half_length(R))
             if general is not None and (best is None or general[1].clear_run_up):
                 others.append(general[1])
     # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
@@ -202,11 +204,13 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
 def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
                        spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
                        rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
-                       reasons: list[str], full_turn: bool = False) -> tuple[float, Candidate] | None:
+                       reasons: list[str], full_turn: bool = False,
+                       half_edge: float = 0.015) -> tuple[float, Candidate] | None:
     """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
     approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
-    ``full_turn``, in norm), with its post-impact leg and run-up; None (the reason appended) when none."""
-    sol = sticking_approach(arm, q, offset, problem, a_brake, full_turn)
+    ``full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its post-impact
+    leg and run-up; None (the reason appended) when none."""
+    sol = sticking_approach(arm, q, offset, problem, a_brake, full_turn, half_edge)
     if isinstance(sol, str):
         reasons.append(sol)
         return None

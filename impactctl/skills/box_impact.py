@@ -52,6 +52,12 @@ class PadFace:
         low = pts[z <= z.min() + EDGE_TOL]
         return low.mean(axis=0), float(z.max() - z.min())
 
+    def edge_half_length(self, R_tool: np.ndarray) -> float:
+        """Half the length of the pad's lowest edge [m] for the tool orientation ``R_tool`` (world)."""
+        pts = self.corners @ np.asarray(R_tool, float)[:, :2].T
+        low = pts[pts[:, 2] <= pts[:, 2].min() + EDGE_TOL]
+        return float(np.max(np.linalg.norm(low - low.mean(axis=0), axis=1)))
+
 
 @lru_cache(maxsize=8)
 def _pad_corners(arm: Arm) -> tuple[tuple[float, float], ...]:

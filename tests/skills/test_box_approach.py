@@ -16,6 +16,7 @@ from impactctl.skills.box_approach import (
     FRICTION_USE,
     MAX_PAD_YAW_RAD_S,
     TOP_TURN_FRACTION,
+    YAW_SPREAD,
     sticking_approach,
 )
 from impactctl.skills.box_candidates import pad_friction, pivot_slides, sticking_problem
@@ -82,7 +83,11 @@ def test_the_approach_is_within_the_arms_limits(impact):
         assert np.all(np.abs(qd) <= sol.use * arm.limits.v_max + 1e-9)
         w = arm.jacobian(q)[3:] @ qd
         assert np.all(np.abs(w) <= arm.ee_w_max)
-        assert abs(w[2]) <= MAX_PAD_YAW_RAD_S + 1e-9
+    # after the impact the pad hardly yaws (one end of its edge would press on); before it, the yaw spreads
+    # the approach speed along the edge (half length 15.2 mm here) by at most YAW_SPREAD
+    assert abs(arm.jacobian(q)[3:] @ after @ [0.0, 0.0, 1.0]) <= MAX_PAD_YAW_RAD_S + 1e-9
+    yaw_before = abs(arm.jacobian(q)[3:] @ sol.qd @ [0.0, 0.0, 1.0])
+    assert 0.015 * yaw_before <= YAW_SPREAD * (sol.pad_velocity @ prob.push) + 1e-9
     assert sol.use <= 1.0
     assert np.linalg.norm(arm.jacobian(q)[:3] @ sol.qd) <= arm.ee_v_max + 1e-9
     assert arm.jacobian(q)[3:] @ after @ prob.axis <= TOP_TURN_FRACTION * prob.omega_plus + 1e-9

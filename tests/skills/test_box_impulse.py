@@ -99,3 +99,51 @@ def test_heavy_arm_eq20_is_over_strict_with_the_arms_inertia(tmp_path):
     assert o["tilted"] and o["contact_duration_s"] <= 0.002 + 1e-9
     want = o["predicted_post_impact_angular_velocity_rad_s"]
     assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= 0.05  # measured +3.7 %
+
+
+CELL_TABLE = """
+cell: panda
+objects:
+  p: {{size: {size}, mass: {m}, friction: {mu}, pose: {{position: {pos}, rpy: [0.0, 0.0, {yaw}]}}}}
+fixtures:
+  table: {{kind: box, size: [0.8, 1.4, 0.02], pose: {{position: [0.65, 0.0, -0.01]}}}}
+steps:
+  - {{skill: box, robot: panda, object: p{extra}}}
+"""
+
+
+def run_table_case(tmp_path: Path, **fields: object) -> tuple[int, dict]:
+    path = tmp_path / "box.yaml"
+    path.write_text(CELL_TABLE.format(**fields))
+    report = tmp_path / "r.json"
+    code = main(["run", str(path), "--report", str(report), "--seed", "3"])
+    return code, json.loads(report.read_text())["steps"][0] if report.exists() else {}
+
+
+def test_a_heavy_parcel_near_the_base_tilts_with_the_pad_yawing_on_its_way_in(tmp_path):
+    """Fidelity box_table seed 3 #19 (1.51 kg, 14 x 19.8 x 26.5 cm, 0.49 m from the base): refused while the
+    tool's yaw before the impact was bounded by 0.5 rad/s (the least joint speed of a sticking approach 1.00-1.6
+    of the limits); the yaw before only spreads the approach speed along the pad's edge (YAW_SPREAD), and the
+    parcel tilts as one impulse (measured ω+ +5.4 %, 1 ms)."""
+    code, step = run_table_case(tmp_path, size=[0.14, 0.198, 0.265], m=1.514, mu=0.58, pos=[0.48, 0.097, 0.1325],
+                                yaw=0.28, extra="")
+    assert code == 0 and step["status"] == "ok", step.get("message")
+    o = step["outcome"]
+    assert o["tilted"] is True and o["contact_duration_s"] <= MAX_CONTACT_S
+    want = o["predicted_post_impact_angular_velocity_rad_s"]
+    assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= OMEGA_TOLERANCE
+
+
+def test_the_pad_may_reach_above_the_parcels_top_edge(tmp_path):
+    """Fidelity box_table seed 3 #16: impact_height_ratio 0.87 on a 15.5 cm parcel puts M 20 mm below its top,
+    and the 17.5 mm pad's top 0.35 mm above the former rule's bound (the whole pad 3 mm below the top: refused);
+    the face turns away from everything above M, so the stated height is honoured (measured ω+ +7.3 %, 1 ms)."""
+    code, step = run_table_case(tmp_path, size=[0.075, 0.298, 0.155], m=0.223, mu=0.67, pos=[0.572, -0.45, 0.0775],
+                                yaw=-0.4, extra=", impact_height_ratio: 0.87, energy_margin: 0.19")
+    assert code == 0 and step["status"] == "ok", step.get("message")
+    o = step["outcome"]
+    assert o["impact_height_ratio"] == pytest.approx(0.87)
+    assert o["impact_point"][2] + 0.0175 > 0.155 - 0.003  # the former rule: no pad orientation fits
+    assert o["tilted"] is True and o["contact_duration_s"] <= MAX_CONTACT_S
+    want = o["predicted_post_impact_angular_velocity_rad_s"]
+    assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= OMEGA_TOLERANCE

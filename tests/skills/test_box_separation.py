@@ -28,6 +28,9 @@ def test_the_pad_is_the_closed_fingertips(arm):
     assert off[2] == pytest.approx(-0.00875, abs=1e-6) and height == pytest.approx(0.0175, abs=1e-6)
     off, height = pad_face(arm).edge(stacked)
     assert off[2] == pytest.approx(-0.01518, abs=1e-6) and height == pytest.approx(0.03036, abs=1e-6)
+    # the lowest edge is the pad's other side: 30.36 mm long side by side, 17.5 mm stacked
+    assert pad_face(arm).edge_half_length(side) == pytest.approx(0.01518, abs=1e-6)
+    assert pad_face(arm).edge_half_length(stacked) == pytest.approx(0.00875, abs=1e-6)
 
 
 def test_contact_inertia_at_the_tool_point_is_the_tool_points(arm):

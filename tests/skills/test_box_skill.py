@@ -162,3 +162,32 @@ steps:
     assert err.value.field == "impact_height_ratio"
     assert (err.value.hint or "").startswith("leave impact_height_ratio out: the skill then boxes it")
     assert "joint velocity limits" in str(err.value)
+
+
+def test_a_refusal_quotes_the_least_joint_speed_of_every_candidate():
+    """The reason quoted is the least joint speed any (push, height, pad roll, IK solution) needs, not the last
+    one tried (seed 2 #0 of the fidelity family quoted 1.57 where 1.36 had been found)."""
+    import re
+
+    from impactctl.skills.box import _refusal, search_impacts
+
+    task = parse_taskfile("""
+cell: panda
+objects:
+  p: {size: [0.227, 0.274, 0.292], mass: 1.205, friction: 0.86,
+      pose: {position: [0.471, -0.284, 0.146], rpy: [0.0, 0.0, 2.43]}}
+fixtures:
+  table: {kind: box, size: [0.8, 1.4, 0.02], pose: {position: [0.65, 0.0, -0.01]}}
+steps:
+  - {skill: box, robot: panda, object: p}
+""")
+    cell = load_robot("panda")
+    ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
+    found = search_impacts(task.steps[0], ctx)
+    assert not found.candidates
+    uses = [float(m.group(1)) for r in found.reasons
+            if (m := re.match(r"the least joint speed of a sticking approach is ([0-9.]+)", r))]
+    assert len(uses) >= 2 and uses[-1] > min(uses)  # the last one tried is not the least
+    refusal = str(_refusal(task.steps[0], ctx, found))
+    quoted = re.search(r"the least joint speed of a sticking approach is ([0-9.]+)", refusal)
+    assert quoted is not None and float(quoted.group(1)) == min(uses)

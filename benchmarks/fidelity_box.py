@@ -6,6 +6,9 @@ table friction 0.5-1.0, restitution 0-0.3 or the default, 0.45-0.85 m from the b
 the side, turned so that one of its faces roughly faces the arm (yaw within ±0.35 rad of that, or the push
 direction stated along the parcel's axis); the impact height and the energy margin at their defaults or
 stated. Nothing is chosen to suit a particular case; what the skill's conditions refuse is refused (exit 2).
+A refusal counts as a non-success: none is classed "infeasible by physics", since no bound independent of
+the skill's method excludes the refused parcels (docs/skills_contact.md, "What limits the heavy parcels
+near the base").
 """
 
 from __future__ import annotations

@@ -442,8 +442,11 @@ class Sequencer:
     def _birrt(self, i: int, k: int, label: str, start: JointState, goals: list[JointState], arms: Sequence[str],
                checker: CollisionChecker, loads: Sequence[HeldLoad] = ()) -> PlanResult:
         def leg(limits: JointLimits) -> PlanResult:
-            return accept_leg(lambda: BiRRT(limits, checker.is_valid, self.options).plan(start, goals, self.rng),
-                              checker, f"steps[{i}]: the leg to {label}")
+            def plan(edge_resolution_rad: float) -> PlanResult:
+                options = replace(self.options, edge_resolution_rad=edge_resolution_rad)
+                return BiRRT(limits, checker.is_valid, options).plan(start, goals, self.rng)
+
+            return accept_leg(plan, checker, f"steps[{i}]: the leg to {label}", self.options.edge_resolution_rad)
 
         limits = self.planning_limits(arms)
         res = leg(limits)

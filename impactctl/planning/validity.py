@@ -238,24 +238,31 @@ def _first_colliding(checker: SweptCollisionModel, Q: np.ndarray, L: np.ndarray,
     return None
 
 
-def accept_leg(plan: Callable[[], Any], checker: CollisionModel, what: str, attempts: int = 3) -> Any:
-    """Plan a leg with ``plan()`` (a :class:`~impactctl.planning.result.PlanResult`) until it passes
-    :func:`leg_collision`; re-plans up to ``attempts`` times (the planner is randomised).
+def accept_leg(plan: Callable[[float], Any], checker: CollisionModel, what: str, resolution: float,
+               attempts: int = 3) -> Any:
+    """Plan a leg with ``plan(edge_resolution_rad)`` (a :class:`~impactctl.planning.result.PlanResult`) until
+    it passes :func:`leg_collision`; re-plans up to ``attempts`` times.
+
+    Attempt k plans with the edge checks ``resolution / 2**k`` apart: a leg that collided between the
+    planner's checks is not found again by the next attempt. (Re-planning at the same resolution does: a
+    direct connection of the start to a goal takes no random draw, so every attempt returns the same leg
+    and the same collision.)
 
     Returns the first result that is not found (the caller reports the planner's status) or whose
     trajectory is valid at every 1 ms sample. Raises PlanningError naming the colliding geometries when
     every attempt collides between the planner's edge checks.
     """
     hit = None
-    for _ in range(max(1, attempts)):
-        res = plan()
+    for attempt in range(max(1, attempts)):
+        res = plan(resolution / 2**attempt)
         if not res.found:
             return res
         hit = leg_collision(res.trajectory, checker)
         if hit is None:
             return res
     raise PlanningError(f"{what}: every planned trajectory collides between the planner's edge checks "
-                        f"({attempts} attempts; last: {hit})",
+                        f"({attempts} attempts, the last at {resolution / 2**(attempts - 1):.4g} rad; "
+                        f"last: {hit})",
                         hint="lower planner.edge_resolution_rad, or give the obstacle named more room")
 
 

@@ -222,14 +222,22 @@ class _Result:
         self.status = PlanStatus.FOUND if found else PlanStatus.TIMEOUT
 
 
-def test_accept_leg_replans_and_then_names_what_collides():
+def test_accept_leg_replans_with_finer_edge_checks_and_then_names_what_collides():
     slab = _Slab(0.5002, 0.5017)
     legs = iter([_Result(_ramp()), _Result(_ramp(0.5))])
-    assert accept_leg(lambda: next(legs), slab, "leg").trajectory.duration == 0.5  # re-planned once
-    with pytest.raises(PlanningError, match=r"steps\[3\]: the leg to release.*arm/link <-> slab at t = 0.501 s"):
-        accept_leg(lambda: _Result(_ramp()), slab, "steps[3]: the leg to release", attempts=2)
+    asked: list[float] = []
+
+    def plan(resolution: float) -> _Result:
+        asked.append(resolution)
+        return next(legs)
+
+    assert accept_leg(plan, slab, "leg", 0.02).trajectory.duration == 0.5  # re-planned once
+    assert asked == [0.02, 0.01]  # the re-plan checks its edges twice as finely
+    last = r"steps\[3\]: the leg to release.*the last at 0\.01 rad.*arm/link <-> slab at t = 0.501 s"
+    with pytest.raises(PlanningError, match=last):
+        accept_leg(lambda r: _Result(_ramp()), slab, "steps[3]: the leg to release", 0.02, attempts=2)
     failed = _Result(None, found=False)
-    assert accept_leg(lambda: failed, slab, "leg") is failed  # the planner's own failure is the caller's
+    assert accept_leg(lambda r: failed, slab, "leg", 0.02) is failed  # the planner's own failure is the caller's
 
 
 # ------------------------------------------------------------------------------------------ validate

@@ -44,22 +44,24 @@ PREFIX_SHARE = 8
 
 @dataclass(frozen=True)
 class DeferredChecks:
-    """The check points of a tree edge not checked yet: configurations (k, n), in coarse-to-fine order, after
-    the ``made`` points of the prefix."""
+    """The check points of a tree edge not checked yet: the edge ``segment`` at the times ``t`` [s] (in
+    coarse-to-fine order, after the ``made`` points of the prefix). The configurations are evaluated only
+    when the points are checked: most deferred points never are (their edge stays off every solution)."""
 
-    Q: np.ndarray
+    segment: Segment
+    t: np.ndarray
     made: int
 
     @property
     def count(self) -> int:
         """Number of deferred check points."""
-        return int(self.Q.shape[0])
+        return int(self.t.shape[0])
 
     def first_invalid(self, scan: RowScan) -> int | None:
         """The checks an edge check made at once would have made up to the first invalid point (prefix
         included), or None when every deferred point is valid. ``scan``: :func:`~impactctl.planning.validity.row_scan`
         of the validity check."""
-        k = scan(self.Q)
+        k = scan(self.segment.positions(self.t))
         return None if k is None else self.made + k + 1
 
 
@@ -97,6 +99,6 @@ def check_edge_prefix(segment: Segment, scan: RowScan, resolution: float,
         return True, None
     t = np.linspace(0.0, T, n + 1)[list(order)]  # the check times in checking order
     k = max(1, -(-len(order) // PREFIX_SHARE))
-    if scan(segment.at_time(t[:k])[0]) is not None:
+    if scan(segment.positions(t[:k])) is not None:
         return False, None
-    return True, (DeferredChecks(segment.at_time(t[k:])[0], k) if k < len(order) else None)
+    return True, (DeferredChecks(segment, t[k:], k) if k < len(order) else None)

@@ -139,7 +139,7 @@ def edge_scan(segment: Segment, scan: RowScan, resolution: float, v_bound: float
     order = ([0] if check_start else []) + ([n] if check_end else []) + list(bisection_order(n))
     if not order:
         return None
-    k = scan(segment.at_time(np.linspace(0.0, T, n + 1)[order])[0])  # the points in checking order
+    k = scan(segment.positions(np.linspace(0.0, T, n + 1)[order]))  # the points in checking order
     return None if k is None else k + 1
 
 

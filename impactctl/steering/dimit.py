@@ -13,11 +13,14 @@ The math is in ``docs/steering.md``; the vectorised kernels are in :mod:`impactc
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
 from impactctl.errors import SteeringError
 from impactctl.steering.batch import goto_batch
+from impactctl.steering.goto_scalar import SCALAR_MAX_PAIRS, goto_scalar
 from impactctl.steering.profile1d import (
     Profile1D,
     fixed_time_core,
@@ -153,11 +156,12 @@ def goto_time(q0: npt.ArrayLike, v0: npt.ArrayLike, q1: npt.ArrayLike, v1: npt.A
     for name, a in zip(("q0", "v0", "q1", "v1"), arrs, strict=True):
         if a.ndim not in (1, 2) or a.shape[-1] != n:
             raise SteeringError(f"{name} has shape {a.shape}, expected (N, {n}) or ({n},)")
-        # A sum is finite when every term is (cheap, no temporary); locate the culprit only if not
-        # (a sum of huge finite values may overflow: then the element-wise check finds nothing).
-        with np.errstate(over="ignore", invalid="ignore"):
-            total = a.sum()
-        if not np.isfinite(total):
+    # A sum is finite when every term is (cheap, no temporary); locate the culprit only if not
+    # (a sum of huge finite values may overflow: then the element-wise check finds nothing).
+    with np.errstate(over="ignore", invalid="ignore"):
+        totals = [float(a.sum()) for a in arrs]
+    for name, a, total in zip(("q0", "v0", "q1", "v1"), arrs, totals, strict=True):
+        if not math.isfinite(total):
             _check_finite(name, a, limits)
     try:
         shape = np.broadcast_shapes(*(a.shape for a in arrs))[:-1]
@@ -166,7 +170,8 @@ def goto_time(q0: npt.ArrayLike, v0: npt.ArrayLike, q1: npt.ArrayLike, v1: npt.A
                             + ", ".join(str(a.shape) for a in arrs)) from exc
     # Chunked (n, m) kernel; one-state sides stay (1, n) rows and are broadcast (see steering.batch).
     q0r, v0r, q1r, v1r = (a.reshape(-1, n) for a in arrs)
-    t = goto_batch(q0r, v0r, q1r, v1r, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
+    kernel = goto_scalar if max(a.shape[0] for a in (q0r, v0r, q1r, v1r)) <= SCALAR_MAX_PAIRS else goto_batch
+    t = kernel(q0r, v0r, q1r, v1r, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
     return t.reshape(shape)
 
 
@@ -215,7 +220,8 @@ def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration:
 
 def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
                    T: float) -> Segment:
-    """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas, DoF by DoF)."""
+    """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas, DoF by DoF; one flat
+    list of coefficients, the piece starts and midpoints computed once for every DoF)."""
     t1s, t2s, a1s, a3s = prof.t1.tolist(), prof.t2.tolist(), prof.a1.tolist(), prof.a3.tolist()
     raw = sorted({min(max(x, 0.0), T) for x in [0.0, T, *t1s, *t2s]})
     tol = 1e-13 * max(T, 1.0)
@@ -224,23 +230,25 @@ def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarra
     if len(cuts) < 2:
         cuts = [0.0, T]
     m, n = len(cuts) - 1, len(t1s)
-    rows: list[list[list[float]]] = [[[0.0] * 4 for _ in range(n)] for _ in range(m)]  # (m, n, 4) as lists
+    starts = cuts[:-1]
+    mids = [0.5 * (cuts[k] + cuts[k + 1]) for k in range(m)]  # a piece's phase is taken at its midpoint
+    flat = [0.0] * (4 * m * n)  # coefficients (m, n, 4), row-major
     P0, V0, P1, V1 = p0.tolist(), v0.tolist(), p1.tolist(), v1.tolist()
     for i in range(n):
         q0, u0, q1, u1, t1, t2, a1, a3 = P0[i], V0[i], P1[i], V1[i], t1s[i], t2s[i], a1s[i], a3s[i]
         vc = u0 + a1 * t1
         pc = q0 + u0 * t1 + 0.5 * a1 * t1 * t1
+        h1, h3 = 0.5 * a1, 0.5 * a3
         for k in range(m):
-            t, mid = cuts[k], 0.5 * (cuts[k] + cuts[k + 1])
-            r = T - t
-            if mid < t1:
-                q, v, a = q0 + u0 * t + 0.5 * a1 * t * t, u0 + a1 * t, a1
-            elif mid >= t2:
-                q, v, a = q1 - u1 * r + 0.5 * a3 * r * r, u1 - a3 * r, a3
-            else:
-                q, v, a = pc + vc * (t - t1), vc, 0.0
-            rows[k][i] = [q, v, 0.5 * a, 0.0]
-    return Segment(np.array(cuts), np.array(rows), order=2)
+            t, j = starts[k], 4 * (k * n + i)
+            if mids[k] < t1:  # accelerate
+                flat[j], flat[j + 1], flat[j + 2] = q0 + u0 * t + 0.5 * a1 * t * t, u0 + a1 * t, h1
+            elif mids[k] >= t2:  # decelerate into (q1, u1), written backward from the end
+                r = T - t
+                flat[j], flat[j + 1], flat[j + 2] = q1 - u1 * r + 0.5 * a3 * r * r, u1 - a3 * r, h3
+            else:  # coast
+                flat[j], flat[j + 1] = pc + vc * (t - t1), vc
+    return Segment.of_pieces(np.array(cuts), np.array(flat).reshape(m, n, 4), order=2)
 
 
 def _segment_from_profiles(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,

@@ -126,6 +126,19 @@ class Segment:
         object.__setattr__(self, "coeffs", c)
 
     @staticmethod
+    def of_pieces(breaks: np.ndarray, coeffs: np.ndarray, order: int = 2) -> Segment:
+        """A segment of arrays built by a steering function (finite, breaks from 0 non-decreasing, shapes
+        (m+1,) and (m, n, 4) by construction): taken as they are, without the checks and copies of the
+        constructor (made read-only). Anything else goes through ``Segment(breaks, coeffs, order)``."""
+        seg = object.__new__(Segment)
+        breaks.setflags(write=False)
+        coeffs.setflags(write=False)
+        object.__setattr__(seg, "breaks", breaks)
+        object.__setattr__(seg, "coeffs", coeffs)
+        object.__setattr__(seg, "order", order)
+        return seg
+
+    @staticmethod
     def constant(q: npt.ArrayLike, qd: npt.ArrayLike | None = None, qdd: npt.ArrayLike | None = None,
                  order: int = 2) -> Segment:
         """A zero-duration segment at state (q, qd, qdd) (the steer between equal states)."""
@@ -147,6 +160,17 @@ class Segment:
     def at_time(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, qd, qdd) at time(s) ``t`` [s]; shape (n,) for scalar t, (len(t), n) for arrays."""
         return _eval(self.breaks, self.coeffs, self.duration, t)
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        """q at the times ``t`` (k,) [s], any order, each within [0, duration] -- the planner's edge check
+        points (``linspace(0, duration)`` in checking order): ``at_time(t)[0]`` bit for bit, without its
+        range checks and the velocities and accelerations (the edge checks' inner loop)."""
+        c = self.coeffs
+        idx = np.searchsorted(self.breaks, t, side="right") - 1
+        np.clip(idx, 0, c.shape[0] - 1, out=idx)
+        tau = (t - self.breaks[idx])[:, None]
+        c = c[idx]
+        return c[..., 0] + tau * (c[..., 1] + tau * (c[..., 2] + tau * c[..., 3]))
 
     def state_at(self, t: float) -> JointState:
         q, qd, qdd = self.at_time(float(t))

@@ -44,13 +44,15 @@ VERIFY_RATE_HZ = 1000.0
 @dataclass(frozen=True)
 class PeerRun:
     """One peer query: solved or not, wall-clock time [s], path duration [s] (nan unless solved), whether the
-    path is valid at 1 kHz against the exact obstacles, and the peer's exception (``""`` when none)."""
+    path is valid at 1 kHz against the exact obstacles, the peer's exception (``""`` when none) and the CPU
+    time of the query [s] (``time.process_time``; the path's verification not included)."""
 
     found: bool
     time_s: float
     duration_s: float
     valid_1khz: bool
     error: str = ""
+    cpu_s: float = float("nan")
 
 
 def _scalar(x: Any) -> Any:
@@ -137,19 +139,20 @@ class Peer:
         np.random.seed(seed)
         planner = self._rrt.DIMTRRT(start, goal, bounds, vmax=np.asarray(limits.v_max, float),
                                     amax=np.asarray(limits.a_max, float), collision_checker=checker)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         deadline[0] = t0 + budget_s
         try:
             path = planner.plan(max_iteration=max_iterations)
         except _BudgetSpent:
-            return PeerRun(False, time.perf_counter() - t0, float("nan"), False)
+            return PeerRun(False, time.perf_counter() - t0, float("nan"), False, cpu_s=time.process_time() - c0)
         except Exception as exc:  # the peer's own failure (e.g. a corner case it does not handle)
-            return PeerRun(False, time.perf_counter() - t0, float("nan"), False, f"{type(exc).__name__}: {exc}")
-        elapsed = time.perf_counter() - t0
+            return PeerRun(False, time.perf_counter() - t0, float("nan"), False, f"{type(exc).__name__}: {exc}",
+                           time.process_time() - c0)
+        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
         if path is None:
-            return PeerRun(False, elapsed, float("nan"), False)
+            return PeerRun(False, elapsed, float("nan"), False, cpu_s=cpu)
         duration, valid = self._verify(path, limits, true_valid)
-        return PeerRun(True, elapsed, duration, valid)
+        return PeerRun(True, elapsed, duration, valid, cpu_s=cpu)
 
     def _verify(self, path: list[Any], limits: JointLimits,
                 true_valid: Callable[[np.ndarray], bool]) -> tuple[float, bool]:

@@ -165,7 +165,6 @@ class BiRRT:
             exact = dimit.goto_time(tree.Q[cand], tree.QD[cand], q, qd, lim, True)
         else:
             exact = dimit.goto_time(q, qd, tree.Q[cand], tree.QD[cand], lim, True)
-        sample = JointState(q, qd)
         for j in np.lexsort((cand, exact))[: self.options.parent_attempts]:
             t_go = float(exact[j])
             if not math.isfinite(t_go):
@@ -175,8 +174,8 @@ class BiRRT:
             if known is not None:
                 self._offset += known
                 continue
-            a, b = (tree.state(node), sample) if forward else (sample, tree.state(node))
-            seg = dimit.steer(a, b, lim, duration=t_go)
+            q0, v0, q1, v1 = (tree.Q[node], tree.QD[node], q, qd) if forward else (q, qd, tree.Q[node], tree.QD[node])
+            seg = dimit.steer_arrays(q0, v0, q1, v1, lim, duration=t_go)
             if seg is None:
                 continue
             ok, pending = check_edge_prefix(seg, self._scan, self.options.edge_resolution_rad, self._v_bound)
@@ -198,7 +197,7 @@ class BiRRT:
         Returns:
             A :class:`PlanResult`; failures (invalid start, no goal, budget exhausted) are statuses.
         """
-        t_start = time.perf_counter()
+        t_start, c_start = time.perf_counter(), time.process_time()
         opt, lim = self.options, self.limits
         if not isinstance(rng, np.random.Generator):
             raise PlanningError("rng must be a numpy.random.Generator", hint="use np.random.default_rng(seed)")
@@ -214,6 +213,7 @@ class BiRRT:
             capped = True
 
         first_time, first_cost = math.inf, math.inf  # when the first solution was found, its duration
+        first_cpu = math.inf  # the CPU time [s] of the first solution
         self._refused.clear()
         checks0, first_checks = self._checks + self._deferred + self._offset, 0
 
@@ -224,7 +224,8 @@ class BiRRT:
                    lower: float = math.inf, nf: int = 0, nb: int = 0, it: int = 0, gi: int | None = None,
                    jerk: float | None = None, n_sc: int = 0) -> PlanResult:
             return PlanResult(status, traj, float(duration), float(lower), time.perf_counter() - t_start,
-                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost, capped)
+                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost, capped,
+                              time.process_time() - c_start, first_cpu)
 
         if not self._in_limits(start) or not self._valid(start.q):
             return result(PlanStatus.START_INVALID)
@@ -249,6 +250,7 @@ class BiRRT:
             if seg is not None and self.edge_valid(seg):
                 best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory((seg,)), ok[j]
                 first_time, first_cost = time.perf_counter() - t_start, best_cost
+                first_cpu = time.process_time() - c_start
                 first_checks = effort()
                 break
 
@@ -273,7 +275,7 @@ class BiRRT:
                 it += 1
                 back = Rollback(it, rng.bit_generator.state, (fwd.size, bwd.size), (
                     forward_first, best_cost, best_pair, best_traj, it_best, stall, first_time, first_cost,
-                    first_checks), effort())
+                    first_cpu, first_checks), effort())
                 q, qd = self._sample(rng)
                 if self._valid(q):
                     first, second = (fwd, bwd) if forward_first else (bwd, fwd)
@@ -294,13 +296,14 @@ class BiRRT:
                                 self._deferred = fwd.deferred() + bwd.deferred()
                                 self._offset += to.effort - effort()
                                 (forward_first, best_cost, best_pair, best_traj, it_best, stall, first_time,
-                                 first_cost, first_checks) = to.incumbent
+                                 first_cost, first_cpu, first_checks) = to.incumbent
                                 rollbacks = {k: v for k, v in rollbacks.items() if k < failed}
                                 it = failed - 1
                                 continue
                             best_cost, it_best = ext[1] + ext2[1], it
                             if not math.isfinite(first_time):
                                 first_time, first_cost = time.perf_counter() - t_start, best_cost
+                                first_cpu = time.process_time() - c_start
                                 first_checks = effort()
                                 stall = _stall_after_first(opt, it)
                             best_pair, best_traj = (ia, ib), None

@@ -54,6 +54,9 @@ class PlanResult:
         time_capped: A wall-clock safety cap (``time_budget_s`` or ``shortcut_time_s``) ended the tree search
             or the shortcutting before its iteration criteria: the result then depends on the machine's speed
             and load, not only on the seed.
+        planning_cpu_s: CPU time of this process spent in ``plan`` [s] (``time.process_time``: what a
+            shared machine's load changes least; benchmark ratios use it).
+        first_solution_cpu_s: CPU time from the call to the first solution [s] (inf when none was found).
     """
 
     status: PlanStatus
@@ -71,6 +74,8 @@ class PlanResult:
     first_solution_time_s: float = math.inf
     first_solution_duration: float = math.inf
     time_capped: bool = False
+    planning_cpu_s: float = math.nan
+    first_solution_cpu_s: float = math.inf
 
     @property
     def found(self) -> bool:
@@ -104,6 +109,8 @@ class PlanResult:
             "first_solution_time_s": num(self.first_solution_time_s),
             "first_solution_duration": num(self.first_solution_duration),
             "time_capped": self.time_capped,
+            "planning_cpu_s": num(self.planning_cpu_s),
+            "first_solution_cpu_s": num(self.first_solution_cpu_s),
         }
         if include_trajectory and self.trajectory is not None:
             d["trajectory"] = self.trajectory.to_dict()

@@ -23,11 +23,11 @@ from impactctl.steering.batch import goto_batch
 from impactctl.steering.goto_scalar import SCALAR_MAX_PAIRS, goto_scalar
 from impactctl.steering.profile1d import (
     Profile1D,
+    extrema_lists,
     fixed_time_core,
-    fixed_time_scalar,
+    fixed_time_lists,
     infeasible_core,
     min_time_core,
-    profile_extrema,
     profile_state,
     sync_core,
 )
@@ -191,38 +191,80 @@ def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration:
         profile leaves the position limits.
     """
     p0, v0, p1, v1 = _states(start, goal, limits)
+    return steer_arrays(p0, v0, p1, v1, limits, duration=duration, check_position_limits=check_position_limits)
+
+
+def steer_arrays(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, limits: JointLimits, *,
+                 duration: float | None = None, check_position_limits: bool = True) -> Segment | None:
+    """:func:`steer` between states given as arrays (the planner's tree nodes and samples, no
+    :class:`JointState` built for them).
+
+    Args:
+        p0, v0, p1, v1: Positions [rad] and velocities [rad/s], (n,) float arrays, finite, with
+            ``|v| <= v_max (1 + VEL_RTOL)`` (what :func:`steer` checks of its states); velocities are
+            clipped to ``[-v_max, v_max]``.
+        limits, duration, check_position_limits: As for :func:`steer`.
+    """
     vmax, amax = limits.v_max, limits.a_max
-    d = p1 - p0
     if duration is None:
-        t_min = min_time_core(d, v0, v1, vmax, amax)
-        lo, hi = infeasible_core(d, v0, v1, vmax, amax)
+        v0c, v1c = np.clip(v0, -vmax, vmax), np.clip(v1, -vmax, vmax)
+        d = p1 - p0
+        t_min = min_time_core(d, v0c, v1c, vmax, amax)
+        lo, hi = infeasible_core(d, v0c, v1c, vmax, amax)
         T = float(sync_core(t_min, lo, hi))
     else:
         T = float(duration)
-        if not np.isfinite(T) or T < 0:
+        if not math.isfinite(T) or T < 0:
             raise SteeringError(f"duration = {duration} must be a finite number >= 0 [s]")
     if T == 0.0:
-        if np.any(d != 0.0) or np.any(v0 != v1):
+        v0c, v1c = np.clip(v0, -vmax, vmax), np.clip(v1, -vmax, vmax)
+        if np.any(p1 != p0) or np.any(v0c != v1c):
             return None
-        return Segment.constant(p0, v0)
-    # A few DoF: plain floats beat numpy's per-call overhead (the same maths, see profile1d).
-    small = d.size <= SCALAR_MAX_DOF
-    prof = (fixed_time_scalar if small else fixed_time_core)(d, v0, v1, vmax, amax, T)
+        return Segment.constant(p0, v0c)
+    if p0.size <= SCALAR_MAX_DOF:  # a few DoF: plain floats beat numpy's per-call overhead (the same maths)
+        return _steer_small(p0, v0, p1, v1, limits, T, check_position_limits)
+    v0, v1 = np.clip(v0, -vmax, vmax), np.clip(v1, -vmax, vmax)
+    prof = fixed_time_core(p1 - p0, v0, v1, vmax, amax, T)
     if not prof.feasible.all():
         return None
-    if check_position_limits:  # analytic extrema of the profile itself, before building the segment
-        qlo, qhi = profile_extrema(p0, v0, p1, v1, prof) if small else \
-            _segment_from_profiles(p0, v0, p1, v1, prof, T).position_extrema()
+    seg = _segment_from_profiles(p0, v0, p1, v1, prof, T)
+    if check_position_limits:
+        qlo, qhi = seg.position_extrema()
         if np.any(qlo < limits.q_min - POS_ATOL) or np.any(qhi > limits.q_max + POS_ATOL):
             return None
-    return (_segment_small if small else _segment_from_profiles)(p0, v0, p1, v1, prof, T)
+    return seg
+
+
+def _steer_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, limits: JointLimits, T: float,
+                 check_position_limits: bool) -> Segment | None:
+    """:func:`steer_arrays` on float lists, DoF by DoF: the profiles (:func:`fixed_time_lists`), their
+    analytic extrema against the position limits (:func:`extrema_lists`), before the segment is built."""
+    VM, AM = limits.v_max.tolist(), limits.a_max.tolist()
+    P0, P1 = p0.tolist(), p1.tolist()
+    V0 = [min(max(u, -m), m) for u, m in zip(v0.tolist(), VM, strict=True)]  # np.clip, value for value
+    V1 = [min(max(u, -m), m) for u, m in zip(v1.tolist(), VM, strict=True)]
+    t1, t2, a1, a3, feas = fixed_time_lists([b - a for a, b in zip(P0, P1, strict=True)], V0, V1, VM, AM, T)
+    if not all(feas):
+        return None
+    if check_position_limits:  # analytic extrema of the profile itself, before building the segment
+        lo, hi = extrema_lists(P0, V0, P1, V1, t1, t2, a1, a3, [T] * len(P0))
+        if any(x < q - POS_ATOL for x, q in zip(lo, limits.q_min.tolist(), strict=True)) or \
+                any(x > q + POS_ATOL for x, q in zip(hi, limits.q_max.tolist(), strict=True)):
+            return None
+    return _segment_lists(P0, V0, P1, V1, t1, t2, a1, a3, T)
 
 
 def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
                    T: float) -> Segment:
-    """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas, DoF by DoF; one flat
-    list of coefficients, the piece starts and midpoints computed once for every DoF)."""
-    t1s, t2s, a1s, a3s = prof.t1.tolist(), prof.t2.tolist(), prof.a1.tolist(), prof.a3.tolist()
+    """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas)."""
+    return _segment_lists(p0.tolist(), v0.tolist(), p1.tolist(), v1.tolist(), prof.t1.tolist(), prof.t2.tolist(),
+                          prof.a1.tolist(), prof.a3.tolist(), T)
+
+
+def _segment_lists(P0: list[float], V0: list[float], P1: list[float], V1: list[float], t1s: list[float],
+                   t2s: list[float], a1s: list[float], a3s: list[float], T: float) -> Segment:
+    """:func:`_segment_from_profiles` on float lists, DoF by DoF (one flat list of coefficients, the piece
+    starts and midpoints computed once for every DoF)."""
     raw = sorted({min(max(x, 0.0), T) for x in [0.0, T, *t1s, *t2s]})
     tol = 1e-13 * max(T, 1.0)
     cuts = [raw[0]] + [b for a, b in zip(raw[:-1], raw[1:], strict=True) if b - a > tol]
@@ -233,7 +275,6 @@ def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarra
     starts = cuts[:-1]
     mids = [0.5 * (cuts[k] + cuts[k + 1]) for k in range(m)]  # a piece's phase is taken at its midpoint
     flat = [0.0] * (4 * m * n)  # coefficients (m, n, 4), row-major
-    P0, V0, P1, V1 = p0.tolist(), v0.tolist(), p1.tolist(), v1.tolist()
     for i in range(n):
         q0, u0, q1, u1, t1, t2, a1, a3 = P0[i], V0[i], P1[i], V1[i], t1s[i], t2s[i], a1s[i], a3s[i]
         vc = u0 + a1 * t1

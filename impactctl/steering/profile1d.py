@@ -245,18 +245,20 @@ def profile_state(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray
     return q, v, a
 
 
-def fixed_time_scalar(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
-                      T: float, *, rtol: float = 1e-7) -> Profile1D:
-    """:func:`fixed_time_core` for one steer (a few DoF), in plain floats: the same candidates and
-    tests, DoF by DoF, without numpy's per-call overhead on tiny arrays (the planner's inner loop)."""
+def fixed_time_lists(d: list[float], v0: list[float], v1: list[float], vmax: list[float], amax: list[float],
+                     T: float, rtol: float = 1e-7
+                     ) -> tuple[list[float], list[float], list[float], list[float], list[bool]]:
+    """:func:`fixed_time_core` for one steer (a few DoF) on float lists: the same candidates and tests, DoF
+    by DoF, without numpy's per-call overhead on tiny arrays (the planner's inner loop). Returns the lists
+    (t1, t2, a1, a3, feasible) of :class:`Profile1D`."""
     n = len(d)
-    out = [[0.0] * n for _ in range(4)]  # t1, t2, a1, a3
+    t1s, t2s, a1s, a3s = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
     feas = [False] * n
     T = float(T)
     T2 = T * T
     ttol = 1e-12 * max(T, 1e-300)
     for i in range(n):
-        di, u0, u1, vm, am = float(d[i]), float(v0[i]), float(v1[i]), float(vmax[i]), float(amax[i])
+        di, u0, u1, vm, am = d[i], v0[i], v1[i], vmax[i], amax[i]
         vtol = 1e-9 * vm
         dv, vsum = u1 - u0, u0 + u1
         best, t1, t2, a1, a3 = math.inf, 0.0, 0.0, 0.0, 0.0
@@ -294,24 +296,32 @@ def fixed_time_scalar(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.nd
                 t2 = min(max(ta + max(tc, 0.0), 0.0), T)
                 a1, a3 = s * a, -s * a
         feas[i] = math.isfinite(best) and best <= am * (1.0 + rtol)
-        out[0][i], out[1][i] = t1, t2
-        out[2][i], out[3][i] = min(max(a1, -am), am), min(max(a3, -am), am)
-    return Profile1D(np.array(out[0]), np.array(out[1]), np.array(out[2]), np.array(out[3]),
-                     np.full(n, T), np.array(feas))
+        t1s[i], t2s[i] = t1, t2
+        a1s[i], a3s[i] = min(max(a1, -am), am), min(max(a3, -am), am)
+    return t1s, t2s, a1s, a3s, feas
 
 
-def profile_extrema(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Analytic (min, max) position of each DoF's profile: end points, phase boundaries, and the
-    stationary points of the two parabolic phases (phase 1 forward from p0, phase 3 backward from p1)."""
+def fixed_time_scalar(d: np.ndarray, v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
+                      T: float, *, rtol: float = 1e-7) -> Profile1D:
+    """:func:`fixed_time_lists` on arrays, as a :class:`Profile1D`."""
+    dl, v0l, v1l, vml, aml = (np.asarray(x, dtype=float).tolist() for x in (d, v0, v1, vmax, amax))
+    t1, t2, a1, a3, feas = fixed_time_lists(dl, v0l, v1l, vml, aml, float(T), rtol)
+    return Profile1D(np.array(t1), np.array(t2), np.array(a1), np.array(a3), np.full(len(t1), float(T)),
+                     np.array(feas))
+
+
+def extrema_lists(p0: list[float], v0: list[float], p1: list[float], v1: list[float], t1s: list[float],
+                  t2s: list[float], a1s: list[float], a3s: list[float], Ts: list[float]
+                  ) -> tuple[list[float], list[float]]:
+    """Analytic (min, max) position of each DoF's profile (float lists, durations ``Ts`` [s]): end points, phase
+    boundaries, and the stationary points of the two parabolic phases (phase 1 forward from p0, phase 3
+    backward from p1)."""
     n = len(p0)
-    lo, hi = np.empty(n), np.empty(n)
+    lo, hi = [0.0] * n, [0.0] * n
     for i in range(n):
-        q0, u0, q1, u1 = float(p0[i]), float(v0[i]), float(p1[i]), float(v1[i])
-        t1, t2, a1, a3, T = (float(prof.t1[i]), float(prof.t2[i]), float(prof.a1[i]), float(prof.a3[i]),
-                             float(prof.duration[i]))
+        q0, u0, q1, u1, t1, t2, a1, a3 = p0[i], v0[i], p1[i], v1[i], t1s[i], t2s[i], a1s[i], a3s[i]
         pc = q0 + u0 * t1 + 0.5 * a1 * t1 * t1  # end of phase 1 (the coast is linear from there)
-        r3 = T - t2
+        r3 = Ts[i] - t2
         cands = [q0, q1, pc, q1 - u1 * r3 + 0.5 * a3 * r3 * r3]
         if a1 != 0.0:
             ts = -u0 / a1
@@ -323,3 +333,12 @@ def profile_extrema(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarr
                 cands.append(q1 - u1 * rs + 0.5 * a3 * rs * rs)
         lo[i], hi[i] = min(cands), max(cands)
     return lo, hi
+
+
+def profile_extrema(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`extrema_lists` of a :class:`Profile1D`, as arrays."""
+    lists = [np.asarray(x, dtype=float).tolist() for x in (p0, v0, p1, v1, prof.t1, prof.t2, prof.a1, prof.a3,
+                                                            prof.duration)]
+    lo, hi = extrema_lists(*lists)
+    return np.array(lo), np.array(hi)

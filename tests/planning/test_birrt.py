@@ -119,6 +119,9 @@ class _TickingClock:
         self.calls += 1
         return self.calls * self.tick
 
+    def process_time(self) -> float:  # CPU time is recorded, never tested against a budget
+        return 0.0
+
 
 def test_timeout_stops_the_search_at_the_budget(monkeypatch):
     """Everything but start and goal is invalid: the search stops once its clock passes the budget.

@@ -36,3 +36,39 @@ def test_steered_segments_are_read_only(panda):
         seg.coeffs[0, 0, 0] = 1.0
     with pytest.raises(ValueError):
         seg.breaks[-1] = 1.0
+
+
+def test_steer_arrays_clips_as_steer_and_matches_the_vectorised_path(panda):
+    """The planner's array entry (no JointState): boundary velocities a rounding beyond v_max are clipped as
+    steer() clips them, and its plain-float path gives the vectorised kernels' segments and refusals."""
+    from impactctl.steering.dimit import _segment_from_profiles
+    from impactctl.steering.profile1d import fixed_time_core
+
+    rng = np.random.default_rng(41)
+    refused = compared = 0
+    for k in range(300):
+        q0, q1 = rng.uniform(Q_MIN, Q_MAX), rng.uniform(Q_MIN, Q_MAX)
+        v0, v1 = rng.uniform(-1.0, 1.0, 7) * V_MAX, rng.uniform(-1.0, 1.0, 7) * V_MAX * (k % 3 != 0)
+        v0[k % 7] = V_MAX[k % 7] * (1.0 + 1e-12)  # within VEL_RTOL: clipped
+        T = float(dimit.goto_time(q0, v0, q1, v1, panda)) * (1.0 if k % 2 else 1.5)
+        got = dimit.steer_arrays(q0, v0, q1, v1, panda, duration=T)
+        want = dimit.steer(JointState(q0, v0), JointState(q1, v1), panda, duration=T)
+        assert (got is None) == (want is None)
+        w0, w1 = np.clip(v0, -V_MAX, V_MAX), np.clip(v1, -V_MAX, V_MAX)
+        prof = fixed_time_core(q1 - q0, w0, w1, panda.v_max, panda.a_max, T)
+        if not prof.feasible.all():
+            assert got is None
+            refused += 1
+            continue
+        ref = _segment_from_profiles(q0, w0, q1, w1, prof, T)
+        lo, hi = ref.position_extrema()
+        inside = bool(np.all(lo >= Q_MIN - dimit.POS_ATOL) and np.all(hi <= Q_MAX + dimit.POS_ATOL))
+        assert (got is not None) == inside
+        if got is None:
+            refused += 1
+            continue
+        assert want is not None and got.coeffs.tobytes() == want.coeffs.tobytes()
+        np.testing.assert_allclose(got.breaks, ref.breaks, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got.coeffs, ref.coeffs, rtol=1e-13, atol=1e-13)
+        compared += 1
+    assert compared > 50 and refused > 20  # position limits and infeasible durations both exercised

@@ -30,6 +30,8 @@ from impactctl.types import JointLimits, JointState
 
 #: Tolerance on limits when accepting start and goal states (rounding of upstream computations).
 STATE_TOL = 1e-9
+#: Node capacity the trees start with (then doubled as needed): most queries end with a few dozen nodes.
+INITIAL_NODES = 64
 
 
 def _stall_after_first(opt: PlannerOptions, it_first: int) -> int | None:
@@ -69,6 +71,9 @@ class BiRRT:
         self._deferred = 0  # check points of tree edges deferred and not checked yet (count as effort)
         self._offset = 0  # effort of checks not (or once more) made: refused edges known, iterations done again
         self._refused: dict[bytes, int] = {}  # edges refused by deferred checks -> their eager check count
+        # per-joint (q_min, q_max, v_max, 2 a_max) as floats, for the sampled velocities' bounds
+        self._sample_bounds = [limits.q_min.tolist(), limits.q_max.tolist(), limits.v_max.tolist(),
+                               (2.0 * limits.a_max).tolist()]
 
     # ----------------------------------------------------------------------------------------- checks
     def _valid(self, q: np.ndarray) -> bool:
@@ -85,7 +90,7 @@ class BiRRT:
         lim = self.limits
         return bool(np.all(s.q >= lim.q_min - STATE_TOL) and np.all(s.q <= lim.q_max + STATE_TOL)
                     and np.all(np.abs(s.qd) <= lim.v_max * (1.0 + STATE_TOL))
-                    and np.all(np.abs(s.acceleration) <= lim.a_max * (1.0 + STATE_TOL)))
+                    and (s.qdd is None or np.all(np.abs(s.qdd) <= lim.a_max * (1.0 + STATE_TOL))))
 
     def _check_dof(self, name: str, s: object) -> None:
         if not isinstance(s, JointState):
@@ -132,9 +137,11 @@ class BiRRT:
         lim = self.limits
         q = rng.uniform(lim.q_min, lim.q_max)
         u = rng.uniform(0.0, 1.0, lim.dof)
-        b_pos = np.minimum(lim.v_max, np.sqrt(2.0 * lim.a_max * (lim.q_max - q)))
-        b_neg = np.minimum(lim.v_max, np.sqrt(2.0 * lim.a_max * (q - lim.q_min)))
-        return q, self.options.sample_velocity_scale * (-b_neg + u * (b_pos + b_neg))
+        scale = self.options.sample_velocity_scale
+        qd = [scale * (-bn + ui * (bp + bn)) for ui, bp, bn in (  # on floats: numpy's operations, value for value
+            (ui, min(vm, math.sqrt(a2 * (hi - x))), min(vm, math.sqrt(a2 * (x - lo))))
+            for ui, x, lo, hi, vm, a2 in zip(u.tolist(), q.tolist(), *self._sample_bounds, strict=True))]
+        return q, np.array(qd)
 
     # --------------------------------------------------------------------------------------- extend
     def _extend(self, tree: Tree, forward: bool, q: np.ndarray, qd: np.ndarray, it: int) -> tuple[int, float] | None:
@@ -254,8 +261,8 @@ class BiRRT:
                 first_checks = effort()
                 break
 
-        fwd = Tree(lim.dof, min(opt.max_iterations, 4096) + 1)
-        bwd = Tree(lim.dof, min(opt.max_iterations, 4096) + len(ok))
+        fwd = Tree(lim.dof, min(opt.max_iterations, INITIAL_NODES) + 1)  # grown by doubling
+        bwd = Tree(lim.dof, min(opt.max_iterations, INITIAL_NODES) + len(ok))
         fwd.add(sq, sqd, -1, 0.0, -1, None)
         for j, i in enumerate(ok):
             bwd.add(gq[j], gqd[j], -1, 0.0, i, None)

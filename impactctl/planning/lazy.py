@@ -30,8 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impactctl.planning.validity import RowScan, check_count, speed_bound
-from impactctl.sampling import bisection_order
+from impactctl.planning.validity import RowScan, check_count, check_order, speed_bound
 
 if TYPE_CHECKING:
     from impactctl.steering.trajectory import Segment
@@ -94,11 +93,11 @@ def check_edge_prefix(segment: Segment, scan: RowScan, resolution: float,
     """
     T = float(segment.duration)
     n = check_count(T, speed_bound(segment, v_bound), resolution)
-    order = bisection_order(n)
-    if not order:
+    order = check_order(n)
+    if not order.size:
         return True, None
-    t = np.linspace(0.0, T, n + 1)[list(order)]  # the check times in checking order
-    k = max(1, -(-len(order) // PREFIX_SHARE))
+    t = np.linspace(0.0, T, n + 1)[order]  # the check times in checking order
+    k = max(1, -(-order.size // PREFIX_SHARE))
     if scan(segment.positions(t[:k])) is not None:
         return False, None
-    return True, (DeferredChecks(segment, t[k:], k) if k < len(order) else None)
+    return True, (DeferredChecks(segment, t[k:], k) if k < order.size else None)

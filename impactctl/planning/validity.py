@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -129,6 +130,20 @@ def edge_is_valid(segment: Segment, is_valid: Validity, resolution: float, v_bou
     return edge_scan(segment, row_scan(is_valid), resolution, v_bound, check_start, check_end) is None
 
 
+#: :func:`edge_scan` evaluates and scans the first 1/EVAL_SHARE of an edge's check points (its coarse
+#: points) before the rest: an invalid edge is mostly refused by them, and its other points are not computed.
+EVAL_SHARE = 8
+
+
+@lru_cache(maxsize=512)
+def check_order(n: int) -> np.ndarray:
+    """:func:`~impactctl.sampling.bisection_order` of ``n`` intervals as a read-only index array (kept: the
+    planner asks for the same few counts again and again)."""
+    idx = np.array(bisection_order(n), dtype=np.intp)
+    idx.setflags(write=False)
+    return idx
+
+
 def edge_scan(segment: Segment, scan: RowScan, resolution: float, v_bound: float, check_start: bool = False,
               check_end: bool = False) -> int | None:
     """:func:`edge_is_valid` with a :data:`RowScan`: None when every check point is valid, else the number of
@@ -136,11 +151,17 @@ def edge_scan(segment: Segment, scan: RowScan, resolution: float, v_bound: float
     to fine)."""
     T = float(segment.duration)
     n = check_count(T, speed_bound(segment, v_bound), resolution)
-    order = ([0] if check_start else []) + ([n] if check_end else []) + list(bisection_order(n))
-    if not order:
+    ends = ([0] if check_start else []) + ([n] if check_end else [])
+    order = np.concatenate((np.array(ends, dtype=np.intp), check_order(n))) if ends else check_order(n)
+    if not order.size:
         return None
-    k = scan(segment.positions(np.linspace(0.0, T, n + 1)[order]))  # the points in checking order
-    return None if k is None else k + 1
+    t = np.linspace(0.0, T, n + 1)[order]  # the check times in checking order
+    first = max(1, -(-order.size // EVAL_SHARE))
+    k = scan(segment.positions(t[:first]))
+    if k is not None or first == order.size:
+        return None if k is None else k + 1
+    k = scan(segment.positions(t[first:]))
+    return None if k is None else first + k + 1
 
 
 def stacked_validity(checkers: Sequence[Validity], sizes: Sequence[int],

@@ -60,17 +60,17 @@ def goto_scalar(q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray, 
     """
     n = vmax.shape[0]
     (N,) = np.broadcast_shapes(*((a.shape[0],) for a in (q0, v0, q1, v1)))
-    _, am, _, two_a, vm2, inv_av, inv_a, reach = _constants(vmax, amax, vlim)
+    vm, am, lim, two_a, vm2, inv_av, inv_a, reach = _constants(vmax, amax, vlim)
     # Velocities beyond vlim make a pair infinite. goto_batch clips a one-state side always and a side of
     # N states when one of its chunk's values is beyond vlim (here the whole side: one chunk); a value in
     # (vmax, vlim] of a side without such a value stays as it is there, and so here.
-    over = [np.abs(v) > vlim for v in (v0, v1)]
-    bad = np.zeros(N, dtype=bool)
-    for o in over:
-        bad |= o.any(axis=1)
-    w0, w1 = (np.clip(v, -vmax, vmax) if v.shape[0] == 1 or o.any() else v
-              for v, o in zip((v0, v1), over, strict=True))
-    rows = [a.tolist() for a in (q0, w0, q1, w1)]
+    rows = [a.tolist() for a in (q0, v0, q1, v1)]
+    bad = [False] * N
+    for side in (1, 3):
+        over = [any(abs(u) > c for u, c in zip(r, lim, strict=True)) for r in rows[side]]
+        if len(over) == 1 or any(over):
+            rows[side] = [[min(max(u, -m), m) for u, m in zip(r, vm, strict=True)] for r in rows[side]]
+        bad = [b or o for b, o in zip(bad, over * N if len(over) == 1 else over, strict=True)]
     out = [0.0] * N
     picked: list[int] = []
     for j in range(N):
@@ -91,14 +91,13 @@ def goto_scalar(q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray, 
             g = g if g >= gi else gi
         t = t if t >= 0.0 else 0.0  # np.maximum(t, 0.0) of goto_batch, signed zeros included
         out[j] = t
-        if synchronised and g >= t * t:
+        if synchronised and g >= t * t and not bad[j]:
             picked.append(j)
-    res = np.array(out)
     if picked:
-        idx = np.array(picked)
-        p0c, u0c, p1c, u1c = (np.broadcast_to(a, (N, n))[idx].T for a in (q0, w0, q1, w1))
+        p0c, u0c, p1c, u1c = (np.array([r[j] if len(r) > 1 else r[0] for j in picked]).T for r in rows)
         lo, hi = infeasible_core(p1c - p0c, u0c, u1c, vmax[:, None], amax[:, None])
-        lb = res[idx]
-        res[idx] = sync_core(np.broadcast_to(lb[:, None], (lb.size, n)), lo.T, hi.T)
-    res[bad] = np.inf
-    return res
+        lb = np.array([out[j] for j in picked])
+        for j, t in zip(picked, sync_core(np.broadcast_to(lb[:, None], (lb.size, n)), lo.T, hi.T).tolist(),
+                        strict=True):
+            out[j] = t
+    return np.array([math.inf if b else t for b, t in zip(bad, out, strict=True)])

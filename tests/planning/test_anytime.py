@@ -59,6 +59,9 @@ def test_first_solution_is_recorded_and_only_improved_upon():
     d = res.to_dict()
     assert d["first_solution_duration"] == res.first_solution_duration
     assert d["first_solution_time_s"] == res.first_solution_time_s
+    # CPU time too (what the benchmark compares): up to the first solution, then the whole call
+    assert 0.0 < res.first_solution_cpu_s < res.planning_cpu_s
+    assert d["first_solution_cpu_s"] == res.first_solution_cpu_s and d["planning_cpu_s"] == res.planning_cpu_s
 
 
 def test_no_solution_has_no_first_solution():
@@ -67,8 +70,10 @@ def test_no_solution_has_no_first_solution():
                 PlannerOptions(max_iterations=30)).plan(start, [goal], np.random.default_rng(0))
     assert res.status is PlanStatus.TIMEOUT
     assert math.isinf(res.first_solution_time_s) and math.isinf(res.first_solution_duration)
+    assert math.isinf(res.first_solution_cpu_s) and res.planning_cpu_s > 0.0
     d = res.to_dict()
     assert d["first_solution_time_s"] is None and d["first_solution_duration"] is None
+    assert d["first_solution_cpu_s"] is None
 
 
 @pytest.mark.parametrize(("stall", "fraction", "it_first", "expected"), [

@@ -11,6 +11,7 @@ keeps the cheapest path, then shortcutting (:mod:`impactctl.planning.shortcut`) 
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Callable
 
@@ -71,6 +72,9 @@ class BiRRT:
         self._deferred = 0  # check points of tree edges deferred and not checked yet (count as effort)
         self._offset = 0  # effort of checks not (or once more) made: refused edges known, iterations done again
         self._refused: dict[bytes, int] = {}  # edges refused by deferred checks -> their eager check count
+        # start and goal acceptance bounds (q_min, q_max, v_max, a_max with STATE_TOL) as floats
+        self._state_bounds = [(limits.q_min - STATE_TOL).tolist(), (limits.q_max + STATE_TOL).tolist(),
+                              (limits.v_max * (1.0 + STATE_TOL)).tolist(), (limits.a_max * (1.0 + STATE_TOL)).tolist()]
         # per-joint (q_min, q_max, v_max, 2 a_max) as floats, for the sampled velocities' bounds
         self._sample_bounds = [limits.q_min.tolist(), limits.q_max.tolist(), limits.v_max.tolist(),
                                (2.0 * limits.a_max).tolist()]
@@ -87,10 +91,10 @@ class BiRRT:
         return k
 
     def _in_limits(self, s: JointState) -> bool:
-        lim = self.limits
-        return bool(np.all(s.q >= lim.q_min - STATE_TOL) and np.all(s.q <= lim.q_max + STATE_TOL)
-                    and np.all(np.abs(s.qd) <= lim.v_max * (1.0 + STATE_TOL))
-                    and (s.qdd is None or np.all(np.abs(s.qdd) <= lim.a_max * (1.0 + STATE_TOL))))
+        lo, hi, v, a = self._state_bounds
+        return (all(map(operator.ge, s.q.tolist(), lo)) and all(map(operator.le, s.q.tolist(), hi))
+                and all(abs(x) <= b for x, b in zip(s.qd.tolist(), v, strict=True))
+                and (s.qdd is None or all(abs(x) <= b for x, b in zip(s.qdd.tolist(), a, strict=True))))
 
     def _check_dof(self, name: str, s: object) -> None:
         if not isinstance(s, JointState):

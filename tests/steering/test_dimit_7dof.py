@@ -187,7 +187,7 @@ def test_goto_time_inf_when_velocity_exceeds(panda):
 def test_scalar_steer_path_equals_the_vectorised_one(panda):
     """steer() computes small problems DoF by DoF in floats: same profiles and extrema as the vectorised
     kernels (fixed_time_core, Segment.position_extrema) on random 7-DoF cases, including rejected ones."""
-    from impactctl.steering.dimit import _segment_from_profiles
+    from impactctl.steering.pieces import segment_from_profiles as _segment_from_profiles
     from impactctl.steering.profile1d import (
         fixed_time_core,
         fixed_time_scalar,
@@ -224,7 +224,8 @@ def test_scalar_steer_path_equals_the_vectorised_one(panda):
 
 def test_small_segment_builder_equals_the_vectorised_one(panda):
     """The plain-float segment builder of small steers gives the vectorised builder's pieces."""
-    from impactctl.steering.dimit import _segment_from_profiles, _segment_small
+    from impactctl.steering.pieces import segment_from_profiles as _segment_from_profiles
+    from impactctl.steering.pieces import segment_small as _segment_small
     from impactctl.steering.profile1d import fixed_time_core, infeasible_core, min_time_core, sync_core
 
     rng = np.random.default_rng(5)

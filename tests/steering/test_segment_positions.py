@@ -41,7 +41,7 @@ def test_steered_segments_are_read_only(panda):
 def test_steer_arrays_clips_as_steer_and_matches_the_vectorised_path(panda):
     """The planner's array entry (no JointState): boundary velocities a rounding beyond v_max are clipped as
     steer() clips them, and its plain-float path gives the vectorised kernels' segments and refusals."""
-    from impactctl.steering.dimit import _segment_from_profiles
+    from impactctl.steering.pieces import segment_from_profiles as _segment_from_profiles
     from impactctl.steering.profile1d import fixed_time_core
 
     rng = np.random.default_rng(41)

@@ -257,7 +257,7 @@ class BiRRT:
         for j in np.lexsort((np.arange(len(ok)), t_direct)):
             if not math.isfinite(t_direct[j]):
                 break
-            seg = dimit.steer(JointState(sq, sqd), JointState(gq[j], gqd[j]), lim, duration=float(t_direct[j]))
+            seg = dimit.steer_arrays(sq, sqd, gq[j], gqd[j], lim, duration=float(t_direct[j]))
             if seg is not None and self.edge_valid(seg):
                 best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory((seg,)), ok[j]
                 first_time, first_cost = time.perf_counter() - t_start, best_cost

@@ -11,6 +11,7 @@ keeps the cheapest path, then shortcutting (:mod:`impactctl.planning.shortcut`) 
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Callable
 
@@ -30,6 +31,8 @@ from impactctl.types import JointLimits, JointState
 
 #: Tolerance on limits when accepting start and goal states (rounding of upstream computations).
 STATE_TOL = 1e-9
+#: Node capacity the trees start with (then doubled as needed): most queries end with a few dozen nodes.
+INITIAL_NODES = 64
 
 
 def _stall_after_first(opt: PlannerOptions, it_first: int) -> int | None:
@@ -69,6 +72,12 @@ class BiRRT:
         self._deferred = 0  # check points of tree edges deferred and not checked yet (count as effort)
         self._offset = 0  # effort of checks not (or once more) made: refused edges known, iterations done again
         self._refused: dict[bytes, int] = {}  # edges refused by deferred checks -> their eager check count
+        # start and goal acceptance bounds (q_min, q_max, v_max, a_max with STATE_TOL) as floats
+        self._state_bounds = [(limits.q_min - STATE_TOL).tolist(), (limits.q_max + STATE_TOL).tolist(),
+                              (limits.v_max * (1.0 + STATE_TOL)).tolist(), (limits.a_max * (1.0 + STATE_TOL)).tolist()]
+        # per-joint (q_min, q_max, v_max, 2 a_max) as floats, for the sampled velocities' bounds
+        self._sample_bounds = [limits.q_min.tolist(), limits.q_max.tolist(), limits.v_max.tolist(),
+                               (2.0 * limits.a_max).tolist()]
 
     # ----------------------------------------------------------------------------------------- checks
     def _valid(self, q: np.ndarray) -> bool:
@@ -82,10 +91,10 @@ class BiRRT:
         return k
 
     def _in_limits(self, s: JointState) -> bool:
-        lim = self.limits
-        return bool(np.all(s.q >= lim.q_min - STATE_TOL) and np.all(s.q <= lim.q_max + STATE_TOL)
-                    and np.all(np.abs(s.qd) <= lim.v_max * (1.0 + STATE_TOL))
-                    and np.all(np.abs(s.acceleration) <= lim.a_max * (1.0 + STATE_TOL)))
+        lo, hi, v, a = self._state_bounds
+        return (all(map(operator.ge, s.q.tolist(), lo)) and all(map(operator.le, s.q.tolist(), hi))
+                and all(abs(x) <= b for x, b in zip(s.qd.tolist(), v, strict=True))
+                and (s.qdd is None or all(abs(x) <= b for x, b in zip(s.qdd.tolist(), a, strict=True))))
 
     def _check_dof(self, name: str, s: object) -> None:
         if not isinstance(s, JointState):
@@ -132,9 +141,11 @@ class BiRRT:
         lim = self.limits
         q = rng.uniform(lim.q_min, lim.q_max)
         u = rng.uniform(0.0, 1.0, lim.dof)
-        b_pos = np.minimum(lim.v_max, np.sqrt(2.0 * lim.a_max * (lim.q_max - q)))
-        b_neg = np.minimum(lim.v_max, np.sqrt(2.0 * lim.a_max * (q - lim.q_min)))
-        return q, self.options.sample_velocity_scale * (-b_neg + u * (b_pos + b_neg))
+        scale = self.options.sample_velocity_scale
+        qd = [scale * (-bn + ui * (bp + bn)) for ui, bp, bn in (  # on floats: numpy's operations, value for value
+            (ui, min(vm, math.sqrt(a2 * (hi - x))), min(vm, math.sqrt(a2 * (x - lo))))
+            for ui, x, lo, hi, vm, a2 in zip(u.tolist(), q.tolist(), *self._sample_bounds, strict=True))]
+        return q, np.array(qd)
 
     # --------------------------------------------------------------------------------------- extend
     def _extend(self, tree: Tree, forward: bool, q: np.ndarray, qd: np.ndarray, it: int) -> tuple[int, float] | None:
@@ -165,7 +176,6 @@ class BiRRT:
             exact = dimit.goto_time(tree.Q[cand], tree.QD[cand], q, qd, lim, True)
         else:
             exact = dimit.goto_time(q, qd, tree.Q[cand], tree.QD[cand], lim, True)
-        sample = JointState(q, qd)
         for j in np.lexsort((cand, exact))[: self.options.parent_attempts]:
             t_go = float(exact[j])
             if not math.isfinite(t_go):
@@ -175,8 +185,8 @@ class BiRRT:
             if known is not None:
                 self._offset += known
                 continue
-            a, b = (tree.state(node), sample) if forward else (sample, tree.state(node))
-            seg = dimit.steer(a, b, lim, duration=t_go)
+            q0, v0, q1, v1 = (tree.Q[node], tree.QD[node], q, qd) if forward else (q, qd, tree.Q[node], tree.QD[node])
+            seg = dimit.steer_arrays(q0, v0, q1, v1, lim, duration=t_go)
             if seg is None:
                 continue
             ok, pending = check_edge_prefix(seg, self._scan, self.options.edge_resolution_rad, self._v_bound)
@@ -198,7 +208,7 @@ class BiRRT:
         Returns:
             A :class:`PlanResult`; failures (invalid start, no goal, budget exhausted) are statuses.
         """
-        t_start = time.perf_counter()
+        t_start, c_start = time.perf_counter(), time.process_time()
         opt, lim = self.options, self.limits
         if not isinstance(rng, np.random.Generator):
             raise PlanningError("rng must be a numpy.random.Generator", hint="use np.random.default_rng(seed)")
@@ -214,6 +224,7 @@ class BiRRT:
             capped = True
 
         first_time, first_cost = math.inf, math.inf  # when the first solution was found, its duration
+        first_cpu = math.inf  # the CPU time [s] of the first solution
         self._refused.clear()
         checks0, first_checks = self._checks + self._deferred + self._offset, 0
 
@@ -224,7 +235,8 @@ class BiRRT:
                    lower: float = math.inf, nf: int = 0, nb: int = 0, it: int = 0, gi: int | None = None,
                    jerk: float | None = None, n_sc: int = 0) -> PlanResult:
             return PlanResult(status, traj, float(duration), float(lower), time.perf_counter() - t_start,
-                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost, capped)
+                              nf, nb, it, opt.seed, gi, jerk, n_sc, first_time, first_cost, capped,
+                              time.process_time() - c_start, first_cpu)
 
         if not self._in_limits(start) or not self._valid(start.q):
             return result(PlanStatus.START_INVALID)
@@ -245,15 +257,16 @@ class BiRRT:
         for j in np.lexsort((np.arange(len(ok)), t_direct)):
             if not math.isfinite(t_direct[j]):
                 break
-            seg = dimit.steer(JointState(sq, sqd), JointState(gq[j], gqd[j]), lim, duration=float(t_direct[j]))
+            seg = dimit.steer_arrays(sq, sqd, gq[j], gqd[j], lim, duration=float(t_direct[j]))
             if seg is not None and self.edge_valid(seg):
                 best_cost, best_traj, best_goal = float(t_direct[j]), Trajectory((seg,)), ok[j]
                 first_time, first_cost = time.perf_counter() - t_start, best_cost
+                first_cpu = time.process_time() - c_start
                 first_checks = effort()
                 break
 
-        fwd = Tree(lim.dof, min(opt.max_iterations, 4096) + 1)
-        bwd = Tree(lim.dof, min(opt.max_iterations, 4096) + len(ok))
+        fwd = Tree(lim.dof, min(opt.max_iterations, INITIAL_NODES) + 1)  # grown by doubling
+        bwd = Tree(lim.dof, min(opt.max_iterations, INITIAL_NODES) + len(ok))
         fwd.add(sq, sqd, -1, 0.0, -1, None)
         for j, i in enumerate(ok):
             bwd.add(gq[j], gqd[j], -1, 0.0, i, None)
@@ -273,7 +286,7 @@ class BiRRT:
                 it += 1
                 back = Rollback(it, rng.bit_generator.state, (fwd.size, bwd.size), (
                     forward_first, best_cost, best_pair, best_traj, it_best, stall, first_time, first_cost,
-                    first_checks), effort())
+                    first_cpu, first_checks), effort())
                 q, qd = self._sample(rng)
                 if self._valid(q):
                     first, second = (fwd, bwd) if forward_first else (bwd, fwd)
@@ -294,13 +307,14 @@ class BiRRT:
                                 self._deferred = fwd.deferred() + bwd.deferred()
                                 self._offset += to.effort - effort()
                                 (forward_first, best_cost, best_pair, best_traj, it_best, stall, first_time,
-                                 first_cost, first_checks) = to.incumbent
+                                 first_cost, first_cpu, first_checks) = to.incumbent
                                 rollbacks = {k: v for k, v in rollbacks.items() if k < failed}
                                 it = failed - 1
                                 continue
                             best_cost, it_best = ext[1] + ext2[1], it
                             if not math.isfinite(first_time):
                                 first_time, first_cost = time.perf_counter() - t_start, best_cost
+                                first_cpu = time.process_time() - c_start
                                 first_checks = effort()
                                 stall = _stall_after_first(opt, it)
                             best_pair, best_traj = (ia, ib), None

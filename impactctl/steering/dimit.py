@@ -13,19 +13,21 @@ The math is in ``docs/steering.md``; the vectorised kernels are in :mod:`impactc
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
 from impactctl.errors import SteeringError
 from impactctl.steering.batch import goto_batch
+from impactctl.steering.goto_scalar import SCALAR_MAX_PAIRS, goto_scalar
+from impactctl.steering.pieces import segment_from_profiles, segment_lists
 from impactctl.steering.profile1d import (
-    Profile1D,
+    extrema_lists,
     fixed_time_core,
-    fixed_time_scalar,
+    fixed_time_lists,
     infeasible_core,
     min_time_core,
-    profile_extrema,
-    profile_state,
     sync_core,
 )
 from impactctl.steering.trajectory import Segment
@@ -153,11 +155,12 @@ def goto_time(q0: npt.ArrayLike, v0: npt.ArrayLike, q1: npt.ArrayLike, v1: npt.A
     for name, a in zip(("q0", "v0", "q1", "v1"), arrs, strict=True):
         if a.ndim not in (1, 2) or a.shape[-1] != n:
             raise SteeringError(f"{name} has shape {a.shape}, expected (N, {n}) or ({n},)")
-        # A sum is finite when every term is (cheap, no temporary); locate the culprit only if not
-        # (a sum of huge finite values may overflow: then the element-wise check finds nothing).
-        with np.errstate(over="ignore", invalid="ignore"):
-            total = a.sum()
-        if not np.isfinite(total):
+    # A sum is finite when every term is (cheap, no temporary); locate the culprit only if not
+    # (a sum of huge finite values may overflow: then the element-wise check finds nothing).
+    with np.errstate(over="ignore", invalid="ignore"):
+        totals = [float(a.sum()) for a in arrs]
+    for name, a, total in zip(("q0", "v0", "q1", "v1"), arrs, totals, strict=True):
+        if not math.isfinite(total):
             _check_finite(name, a, limits)
     try:
         shape = np.broadcast_shapes(*(a.shape for a in arrs))[:-1]
@@ -166,7 +169,8 @@ def goto_time(q0: npt.ArrayLike, v0: npt.ArrayLike, q1: npt.ArrayLike, v1: npt.A
                             + ", ".join(str(a.shape) for a in arrs)) from exc
     # Chunked (n, m) kernel; one-state sides stay (1, n) rows and are broadcast (see steering.batch).
     q0r, v0r, q1r, v1r = (a.reshape(-1, n) for a in arrs)
-    t = goto_batch(q0r, v0r, q1r, v1r, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
+    kernel = goto_scalar if max(a.shape[0] for a in (q0r, v0r, q1r, v1r)) <= SCALAR_MAX_PAIRS else goto_batch
+    t = kernel(q0r, v0r, q1r, v1r, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
     return t.reshape(shape)
 
 
@@ -186,77 +190,64 @@ def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration:
         profile leaves the position limits.
     """
     p0, v0, p1, v1 = _states(start, goal, limits)
+    return steer_arrays(p0, v0, p1, v1, limits, duration=duration, check_position_limits=check_position_limits)
+
+
+def steer_arrays(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, limits: JointLimits, *,
+                 duration: float | None = None, check_position_limits: bool = True) -> Segment | None:
+    """:func:`steer` between states given as arrays (the planner's tree nodes and samples, no
+    :class:`JointState` built for them).
+
+    Args:
+        p0, v0, p1, v1: Positions [rad] and velocities [rad/s], (n,) float arrays, finite, with
+            ``|v| <= v_max (1 + VEL_RTOL)`` (what :func:`steer` checks of its states); velocities are
+            clipped to ``[-v_max, v_max]``.
+        limits, duration, check_position_limits: As for :func:`steer`.
+    """
     vmax, amax = limits.v_max, limits.a_max
-    d = p1 - p0
     if duration is None:
-        t_min = min_time_core(d, v0, v1, vmax, amax)
-        lo, hi = infeasible_core(d, v0, v1, vmax, amax)
+        v0c, v1c = np.clip(v0, -vmax, vmax), np.clip(v1, -vmax, vmax)
+        d = p1 - p0
+        t_min = min_time_core(d, v0c, v1c, vmax, amax)
+        lo, hi = infeasible_core(d, v0c, v1c, vmax, amax)
         T = float(sync_core(t_min, lo, hi))
     else:
         T = float(duration)
-        if not np.isfinite(T) or T < 0:
+        if not math.isfinite(T) or T < 0:
             raise SteeringError(f"duration = {duration} must be a finite number >= 0 [s]")
     if T == 0.0:
-        if np.any(d != 0.0) or np.any(v0 != v1):
+        v0c, v1c = np.clip(v0, -vmax, vmax), np.clip(v1, -vmax, vmax)
+        if np.any(p1 != p0) or np.any(v0c != v1c):
             return None
-        return Segment.constant(p0, v0)
-    # A few DoF: plain floats beat numpy's per-call overhead (the same maths, see profile1d).
-    small = d.size <= SCALAR_MAX_DOF
-    prof = (fixed_time_scalar if small else fixed_time_core)(d, v0, v1, vmax, amax, T)
+        return Segment.constant(p0, v0c)
+    if p0.size <= SCALAR_MAX_DOF:  # a few DoF: plain floats beat numpy's per-call overhead (the same maths)
+        return _steer_small(p0, v0, p1, v1, limits, T, check_position_limits)
+    v0, v1 = np.clip(v0, -vmax, vmax), np.clip(v1, -vmax, vmax)
+    prof = fixed_time_core(p1 - p0, v0, v1, vmax, amax, T)
     if not prof.feasible.all():
         return None
-    if check_position_limits:  # analytic extrema of the profile itself, before building the segment
-        qlo, qhi = profile_extrema(p0, v0, p1, v1, prof) if small else \
-            _segment_from_profiles(p0, v0, p1, v1, prof, T).position_extrema()
+    seg = segment_from_profiles(p0, v0, p1, v1, prof, T)
+    if check_position_limits:
+        qlo, qhi = seg.position_extrema()
         if np.any(qlo < limits.q_min - POS_ATOL) or np.any(qhi > limits.q_max + POS_ATOL):
             return None
-    return (_segment_small if small else _segment_from_profiles)(p0, v0, p1, v1, prof, T)
+    return seg
 
 
-def _segment_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
-                   T: float) -> Segment:
-    """:func:`_segment_from_profiles` in plain floats (the same cuts and formulas, DoF by DoF)."""
-    t1s, t2s, a1s, a3s = prof.t1.tolist(), prof.t2.tolist(), prof.a1.tolist(), prof.a3.tolist()
-    raw = sorted({min(max(x, 0.0), T) for x in [0.0, T, *t1s, *t2s]})
-    tol = 1e-13 * max(T, 1.0)
-    cuts = [raw[0]] + [b for a, b in zip(raw[:-1], raw[1:], strict=True) if b - a > tol]
-    cuts[-1] = T
-    if len(cuts) < 2:
-        cuts = [0.0, T]
-    m, n = len(cuts) - 1, len(t1s)
-    rows: list[list[list[float]]] = [[[0.0] * 4 for _ in range(n)] for _ in range(m)]  # (m, n, 4) as lists
-    P0, V0, P1, V1 = p0.tolist(), v0.tolist(), p1.tolist(), v1.tolist()
-    for i in range(n):
-        q0, u0, q1, u1, t1, t2, a1, a3 = P0[i], V0[i], P1[i], V1[i], t1s[i], t2s[i], a1s[i], a3s[i]
-        vc = u0 + a1 * t1
-        pc = q0 + u0 * t1 + 0.5 * a1 * t1 * t1
-        for k in range(m):
-            t, mid = cuts[k], 0.5 * (cuts[k] + cuts[k + 1])
-            r = T - t
-            if mid < t1:
-                q, v, a = q0 + u0 * t + 0.5 * a1 * t * t, u0 + a1 * t, a1
-            elif mid >= t2:
-                q, v, a = q1 - u1 * r + 0.5 * a3 * r * r, u1 - a3 * r, a3
-            else:
-                q, v, a = pc + vc * (t - t1), vc, 0.0
-            rows[k][i] = [q, v, 0.5 * a, 0.0]
-    return Segment(np.array(cuts), np.array(rows), order=2)
-
-
-def _segment_from_profiles(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, prof: Profile1D,
-                           T: float) -> Segment:
-    """Quadratic pieces on the union of every DoF's switch times."""
-    cuts = np.concatenate(([0.0, T], prof.t1, prof.t2))
-    cuts = np.unique(np.clip(cuts, 0.0, T))
-    keep = np.concatenate(([True], np.diff(cuts) > 1e-13 * max(T, 1.0)))
-    cuts = cuts[keep]
-    cuts[-1] = T
-    if cuts.size < 2:
-        cuts = np.array([0.0, T])
-    starts = cuts[:-1, None]
-    mids = 0.5 * (cuts[:-1] + cuts[1:])[:, None]
-    # State at each piece start, with the phase taken at the piece's midpoint (exact polynomial per piece).
-    q, v, a = profile_state(p0, v0, p1, v1, prof, starts, mids)
-    coeffs = np.stack([q, v, 0.5 * a, np.zeros_like(q)], axis=-1)
-    return Segment(cuts, coeffs, order=2)
-
+def _steer_small(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, limits: JointLimits, T: float,
+                 check_position_limits: bool) -> Segment | None:
+    """:func:`steer_arrays` on float lists, DoF by DoF: the profiles (:func:`fixed_time_lists`), their
+    analytic extrema against the position limits (:func:`extrema_lists`), before the segment is built."""
+    VM, AM = limits.v_max.tolist(), limits.a_max.tolist()
+    P0, P1 = p0.tolist(), p1.tolist()
+    V0 = [min(max(u, -m), m) for u, m in zip(v0.tolist(), VM, strict=True)]  # np.clip, value for value
+    V1 = [min(max(u, -m), m) for u, m in zip(v1.tolist(), VM, strict=True)]
+    t1, t2, a1, a3, feas = fixed_time_lists([b - a for a, b in zip(P0, P1, strict=True)], V0, V1, VM, AM, T)
+    if not all(feas):
+        return None
+    if check_position_limits:  # analytic extrema of the profile itself, before building the segment
+        lo, hi = extrema_lists(P0, V0, P1, V1, t1, t2, a1, a3, [T] * len(P0))
+        if any(x < q - POS_ATOL for x, q in zip(lo, limits.q_min.tolist(), strict=True)) or \
+                any(x > q + POS_ATOL for x, q in zip(hi, limits.q_max.tolist(), strict=True)):
+            return None
+    return segment_lists(P0, V0, P1, V1, t1, t2, a1, a3, T)

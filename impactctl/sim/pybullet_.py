@@ -15,7 +15,7 @@ import sys
 from collections.abc import Iterator
 from types import ModuleType
 
-__all__ = ["load"]
+__all__ = ["load", "quiet"]
 
 
 @contextlib.contextmanager
@@ -36,6 +36,16 @@ def _silenced_fds() -> Iterator[None]:
         os.dup2(saved[1], 2)
         for fd in (*saved, null):
             os.close(fd)
+
+
+@contextlib.contextmanager
+def quiet() -> Iterator[None]:
+    """A PyBullet call's C-level output (``loadURDF`` with ``URDF_MERGE_FIXED_LINKS`` prints every link it
+    merges to descriptor 1) kept off the process's stdout and stderr; as is where they cannot be redirected."""
+    with contextlib.ExitStack() as stack:
+        with contextlib.suppress(OSError):  # no descriptor to redirect (an embedded interpreter)
+            stack.enter_context(_silenced_fds())
+        yield
 
 
 def load() -> ModuleType:

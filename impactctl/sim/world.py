@@ -33,13 +33,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl import scene
 from impactctl.errors import SimulationError
+from impactctl.sim.sim_urdf import rigid_urdf_text, urdf_file
 from impactctl.spatial import GRAVITY, pose_matrix, pose_to_matrix, quat_from_matrix, se3_to_matrix
 
 if TYPE_CHECKING:
@@ -50,8 +52,11 @@ if TYPE_CHECKING:
 
 #: Lateral friction of the hand and finger links (the grab pads) [-].
 PAD_FRICTION = 1.5
-#: Force of the finger position motors that keep the fingers at their locked value [N].
-FINGER_FORCE = 200.0
+#: The tool links of an arm (hand and fingers): their contacts with an object are a pad's, its force sensor's.
+PAD_LINK_NAMES = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+#: Load the arms with the links on fixed joints merged into their movable parents (the Panda's link 8, hand
+#: and the locked fingers into link 7): fewer links in every articulated-body pass (docs/simulation.md §1).
+MERGE_FIXED_LINKS = True
 #: Maximum force of a suction (fixed) constraint [N].
 ATTACH_FORCE = 2000.0
 #: With at most this many idle objects (neither in play nor frozen), contact points are read with one query
@@ -90,8 +95,6 @@ class ArmHandle:
     joints: list[int]
     last_link: int
     pad_links: tuple[int, ...]
-    fingers: list[int] = field(default_factory=list)
-    finger_values: list[float] = field(default_factory=list)
 
 
 class SimWorld:
@@ -143,8 +146,6 @@ class SimWorld:
         qd = np.zeros_like(q) if qd is None else check_finite(f"{arm} qd", qd)
         for j, qi, vi in zip(h.joints, q, qd, strict=True):
             self.p.resetJointState(h.body, j, float(qi), float(vi), physicsClientId=self.client)
-        for j, v in zip(h.fingers, h.finger_values, strict=True):
-            self.p.resetJointState(h.body, j, v, 0.0, physicsClientId=self.client)
 
     def apply_torques(self, arm: str, tau: Any) -> None:
         """Command joint torques [N m] for the next step."""
@@ -413,13 +414,24 @@ def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[
 
 
 def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
+    """Load ``arm``'s URDF with its locked joints rigid and the links on fixed joints merged into their movable
+    parents (:mod:`impactctl.sim.sim_urdf`), at the cell's base pose."""
+    from impactctl.robot.description import erd_share_dir
+    from impactctl.sim.pybullet_ import quiet
+
     base = arm.base
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
         flags |= p.URDF_IGNORE_VISUAL_SHAPES
-    body = p.loadURDF(str(arm.urdf_path), check_finite("base position", base.translation).tolist(),
-                      quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
-                      flags=flags, physicsClientId=c)
+    locked = dict(arm.description.locked_joints)
+    text, owner = rigid_urdf_text(arm.urdf_path, locked, erd_share_dir(), merge=MERGE_FIXED_LINKS,
+                                  keep=PAD_LINK_NAMES)
+    with urdf_file(text, Path(arm.urdf_path).name) as urdf, quiet():
+        body = p.loadURDF(str(urdf), check_finite("base position", base.translation).tolist(),
+                          quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
+                          flags=flags, physicsClientId=c)
+    if body < 0:
+        raise SimulationError(f"arm {arm.name}: PyBullet cannot load {arm.urdf_path}")
     by_name: dict[str, int] = {}
     link_by_name: dict[str, int] = {}
     for j in range(p.getNumJoints(body, physicsClientId=c)):
@@ -430,11 +442,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
         joints = [by_name[n] for n in arm.joint_names]
     except KeyError as exc:
         raise SimulationError(f"arm {arm.name}: PyBullet's model of {arm.urdf_path} has no joint {exc}") from exc
-    locked = dict(arm.description.locked_joints)
-    fingers = [by_name[n] for n in locked]
-    finger_values = [float(v) for v in locked.values()]
-    pads = tuple(link_by_name[n] for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger")
-                 if n in link_by_name)
+    pads = tuple(sorted({link_by_name[owner[n]] for n in PAD_LINK_NAMES if owner.get(n) in link_by_name}))
     p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
     for j in range(p.getNumJoints(body, physicsClientId=c)):
         p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
@@ -442,11 +450,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
         p.changeDynamics(body, link, lateralFriction=PAD_FRICTION, physicsClientId=c)
     # Disable the default velocity motors (they act as joint friction), then the joints are torque driven.
     p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=c)
-    if fingers:
-        p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=finger_values,
-                                    forces=[FINGER_FORCE] * len(fingers), physicsClientId=c)
-    h = ArmHandle(arm.name, body, joints, joints[-1], pads, fingers, finger_values)
-    return h
+    return ArmHandle(arm.name, body, joints, joints[-1], pads)
 
 
 def ground_height(task: TaskFile) -> float:

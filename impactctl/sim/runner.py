@@ -62,7 +62,7 @@ from impactctl.sim.world import build_world
 from impactctl.skills import registry
 from impactctl.skills.lifecycle import Monitor, MonitorContext, SimEvent
 from impactctl.skills.payloads import AttachData, ContactData, release_delay_s
-from impactctl.spatial import matrix_from_quat, pose_matrix, se3_to_matrix
+from impactctl.spatial import pose_matrix, se3_to_matrix
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
 TAIL_MARGIN_S = 1.0
@@ -309,7 +309,7 @@ class _Run:
             if self.squeeze.active:  # force-regulated pads: feed-forward and contact-consistent reference
                 pressed = self.squeeze.objects()
                 forces = {a: world.tool_normal_force(a, o) for a, o in pressed.items()}
-                turns = {o: matrix_from_quat(world.object_pose(o)[1]) for o in set(pressed.values())}
+                turns = {o: world.object_rotation(o) for o in set(pressed.values())}
                 tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns,
                                             {a: self.view.tool_jacobian(a) for a in pressed})
             out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)

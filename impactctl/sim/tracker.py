@@ -292,8 +292,9 @@ class Tracker:
         half = np.maximum(0.5 * (np.asarray(lim.q_max, float) - np.asarray(lim.q_min, float)) - reach, -1.0)
         return centre, half, v_c
 
-    def _combined_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box.
+    def _combined_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box, and
+        whether the state is calm (the result is that box itself, never empty: q̈_prev lies in ±a_max).
 
         The 1 kHz hot path. Away from the position and velocity limits (:meth:`_calm_box`, a few vector
         operations) the state bounds are inactive and the result is the acceleration ∩ jerk box itself (the
@@ -303,8 +304,8 @@ class Tracker:
         if all((np.abs(qd) <= v_c).tolist()) and all((np.abs(q - centre) <= half).tolist()):
             if self.jerk_step is not None and self.qdd_prev is not None:
                 return (np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step),
-                        np.minimum(self.a_max, self.qdd_prev + self.jerk_step))
-            return self._neg_a_max.copy(), self.a_max.copy()
+                        np.minimum(self.a_max, self.qdd_prev + self.jerk_step), True)
+            return self._neg_a_max.copy(), self.a_max.copy(), True
         n, b = self.n, self._buf
         u, vel, d, w = b[0], b[1], b[2], b[3]
         np.negative(q, out=u[n:])
@@ -342,7 +343,7 @@ class Tracker:
             h_hi, h_lo = self.a_max, self._neg_a_max
         hi = np.minimum(np.maximum(d[:n], h_lo), h_hi)
         lo = np.maximum(np.minimum(np.negative(d[n:]), h_hi), h_lo)
-        return lo, hi
+        return lo, hi, False
 
     # ------------------------------------------------------------------ one tick
     def step(self, tick: int, q: npt.ArrayLike, qd: npt.ArrayLike, q_ref: npt.ArrayLike, qd_ref: npt.ArrayLike,
@@ -380,8 +381,8 @@ class Tracker:
         ff = stacked[5 * n:] if tau_ff is not None else 0.0
 
         qdd_d = qdd_ref - self.kp * (q - q_ref) - self.kd * (qd - qd_ref)  # Eq. 23 (posture task).
-        lo, hi = self._combined_bounds(q, qd)
-        if any((lo > hi + 1e-9).tolist()):
+        lo, hi, calm = self._combined_bounds(q, qd)
+        if not calm and any((lo > hi + 1e-9).tolist()):  # (the calm box is the acceleration ∩ jerk box: lo <= hi)
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 
         tau_max = self.tau_max

@@ -136,8 +136,9 @@ class SimWorld:
         for arm in arms:
             h = handles[arm]
             states += p.getJointStates(h.body, h.joints, physicsClientId=c)
-        q[:] = [s[0] for s in states]
-        qd[:] = [s[1] for s in states]
+        columns = zip(*states, strict=True)  # (positions, velocities, reactions, torques)
+        q[:] = next(columns)
+        qd[:] = next(columns)
 
     def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
@@ -179,6 +180,11 @@ class SimWorld:
         """World position [m] and (x, y, z, w) quaternion of an object's CoM frame."""
         pos, quat = self.p.getBasePositionAndOrientation(self.objects[name], physicsClientId=self.client)
         return np.array(pos), np.array(quat)
+
+    def object_rotation(self, name: str) -> np.ndarray:
+        """World rotation matrix of an object's CoM frame (PyBullet's own conversion of its quaternion)."""
+        quat = self.p.getBasePositionAndOrientation(self.objects[name], physicsClientId=self.client)[1]
+        return np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
 
     def object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World linear [m/s] and angular [rad/s] velocity of an object."""

@@ -251,8 +251,10 @@ def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
         prev = None if k % 7 == 0 else rng.uniform(-1, 1, 7) * lim.a_max
         fast.reset(prev)
         full.reset(prev)
-        lo, hi = fast._combined_bounds(q, qd)
-        lo_ref, hi_ref = full._combined_bounds(q, qd)
+        lo, hi, shortcut = fast._combined_bounds(q, qd)
+        lo_ref, hi_ref, _ = full._combined_bounds(q, qd)
         assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref)
-        calm += bool((np.abs(qd) <= v_c).all() and (np.abs(q - centre) <= half).all())
+        is_calm = bool((np.abs(qd) <= v_c).all() and (np.abs(q - centre) <= half).all())
+        assert shortcut == is_calm
+        calm += is_calm
     assert 100 < calm < 1900  # both paths are exercised

@@ -299,8 +299,7 @@ class _Run:
                 break
             if k >= cap:
                 break
-            world.read_arms_into(names, q, qd)
-            if not math.isfinite(q @ q + qd @ qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            if not world.read_arms_into(names, q, qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             self.view.set_state(q, qd)
             self._fire(t, q)

@@ -128,17 +128,20 @@ class SimWorld:
         qd = np.fromiter((s[1] for s in states), float, len(states))
         return q, qd
 
-    def read_arms_into(self, arms: list[str], q: np.ndarray, qd: np.ndarray) -> None:
+    def read_arms_into(self, arms: list[str], q: np.ndarray, qd: np.ndarray) -> bool:
         """Write the measured joint positions/velocities of ``arms`` (stacked in this order) into ``q``, ``qd``
-        (the runner's hot path: one PyBullet call per arm, one assignment per vector)."""
+        (the runner's hot path: one PyBullet call per arm, one assignment per vector). Returns whether their
+        sum is finite: True means every value is (a False may still be an overflow of finite values)."""
         p, c, handles = self.p, self.client, self.arms
         states: tuple = ()
         for arm in arms:
             h = handles[arm]
             states += p.getJointStates(h.body, h.joints, physicsClientId=c)
         columns = zip(*states, strict=True)  # (positions, velocities, reactions, torques)
-        q[:] = next(columns)
-        qd[:] = next(columns)
+        positions, velocities = next(columns), next(columns)
+        q[:] = positions
+        qd[:] = velocities
+        return math.isfinite(sum(positions) + sum(velocities))
 
     def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""

@@ -138,6 +138,7 @@ class Tracker:
             self._slices[a.name] = slice(i, i + a.n)
             i += a.n
         self.kp, self.kd, self.dt = kp, kd, dt
+        self._gains = np.concatenate((kp, kd))  # [K_s; K_d] against [q − q_ref; q̇ − q̇_ref] (eq. 23)
         self.braking_fraction = braking_fraction
         self.skip_unconstrained = skip_unconstrained
         lim = self.limits
@@ -162,7 +163,7 @@ class Tracker:
         self._dt2 = dt**2
         self._neg_a_max = -self.a_max
         self._buf = np.zeros((4, 2 * self.n))  # _combined_bounds' work vectors
-        self._calm = self._calm_box()
+        self._calm = self._calm_box()  # (and its stacked form over [q; q̇], the _calm setter)
         self._M = np.zeros((self.n, self.n))
         self._il = np.tril_indices(self.n, -1)
         self._h = np.zeros(self.n)
@@ -275,6 +276,19 @@ class Tracker:
             out["jerk"] = (self.qdd_prev - self.jerk_step, self.qdd_prev + self.jerk_step)
         return out
 
+    @property
+    def _calm(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(centre, half width, speed) of the calm states (:meth:`_calm_box`)."""
+        return self._calm_parts
+
+    @_calm.setter
+    def _calm(self, box: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        centre, half, v_c = box
+        self._calm_parts = box
+        # one test over the stacked [q; q̇]: |q − centre| <= half and |q̇ − 0| <= v_c (the same comparisons)
+        self._calm_centre2 = np.concatenate((centre, np.zeros_like(v_c)))
+        self._calm_half2 = np.concatenate((half, v_c))
+
     def _calm_box(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(centre [rad], half width [rad], speed [rad/s]) of the states whose position and velocity bounds
         are all ≥ a_max, i.e. inactive: |q̇| ≤ v_c = v_max − H with H = a_max dt + a_max²/(2 j_max) (the
@@ -292,7 +306,8 @@ class Tracker:
         half = np.maximum(0.5 * (np.asarray(lim.q_max, float) - np.asarray(lim.q_min, float)) - reach, -1.0)
         return centre, half, v_c
 
-    def _combined_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    def _combined_bounds(self, q: np.ndarray, qd: np.ndarray,
+                         state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
         """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box, and
         whether the state is calm (the result is that box itself, never empty: q̈_prev lies in ±a_max).
 
@@ -300,8 +315,8 @@ class Tracker:
         operations) the state bounds are inactive and the result is the acceleration ∩ jerk box itself (the
         very values the clamping would select). Else the same arithmetic as the formulas of the module doc,
         on preallocated signed vectors ([:n] bound q̈ from above, [n:] bound −q̈ from above)."""
-        centre, half, v_c = self._calm
-        if all((np.abs(qd) <= v_c).tolist()) and all((np.abs(q - centre) <= half).tolist()):
+        state = np.concatenate((q, qd)) if state is None else state  # [q; q̇] (the tick's stacked input)
+        if all((np.abs(state - self._calm_centre2) <= self._calm_half2).tolist()):
             if self.jerk_step is not None and self.qdd_prev is not None:
                 return (np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step),
                         np.minimum(self.a_max, self.qdd_prev + self.jerk_step), True)
@@ -380,8 +395,10 @@ class Tracker:
             stacked[4 * n:5 * n]
         ff = stacked[5 * n:] if tau_ff is not None else 0.0
 
-        qdd_d = qdd_ref - self.kp * (q - q_ref) - self.kd * (qd - qd_ref)  # Eq. 23 (posture task).
-        lo, hi, calm = self._combined_bounds(q, qd)
+        err = stacked[:2 * n] - stacked[2 * n:4 * n]  # [q − q_ref; q̇ − q̇_ref]
+        err *= self._gains
+        qdd_d = qdd_ref - err[:n] - err[n:]  # Eq. 23 (posture task): q̈_ref − K_s (q − q_ref) − K_d (q̇ − q̇_ref)
+        lo, hi, calm = self._combined_bounds(q, qd, stacked[:2 * n])
         if not calm and any((lo > hi + 1e-9).tolist()):  # (the calm box is the acceleration ∩ jerk box: lo <= hi)
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 

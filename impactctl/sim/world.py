@@ -118,6 +118,29 @@ class SimWorld:
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
         self._names: dict[int, str] = {}  # object body id -> name
         self._pads: dict[int, tuple[str, frozenset[int]]] | None = None  # arm body -> (arm, pad links)
+        # the last step's base poses and velocities as PyBullet returned them (immutable tuples), read once
+        # per body and step: the monitors, the squeeze loop and the guard ask for the same objects
+        self._poses: dict[int, tuple] = {}
+        self._velocities: dict[int, tuple] = {}
+
+    def _forget(self) -> None:
+        """Drop what was read of the last step (after a step or a change of the world's state)."""
+        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._poses, self._velocities = {}, {}
+
+    def _pose_of(self, body: int) -> tuple:
+        """((x, y, z), (x, y, z, w)) of a body's base as PyBullet returns it, once per step."""
+        pose = self._poses.get(body)
+        if pose is None:
+            pose = self._poses[body] = self.p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        return pose
+
+    def _velocity_of(self, body: int) -> tuple:
+        """((vx, vy, vz), (wx, wy, wz)) of a body's base as PyBullet returns it, once per step."""
+        vel = self._velocities.get(body)
+        if vel is None:
+            vel = self._velocities[body] = self.p.getBaseVelocity(body, physicsClientId=self.client)
+        return vel
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -181,17 +204,17 @@ class SimWorld:
     # ------------------------------------------------------------------ objects
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position [m] and (x, y, z, w) quaternion of an object's CoM frame."""
-        pos, quat = self.p.getBasePositionAndOrientation(self.objects[name], physicsClientId=self.client)
+        pos, quat = self._pose_of(self.objects[name])
         return np.array(pos), np.array(quat)
 
     def object_rotation(self, name: str) -> np.ndarray:
         """World rotation matrix of an object's CoM frame (PyBullet's own conversion of its quaternion)."""
-        quat = self.p.getBasePositionAndOrientation(self.objects[name], physicsClientId=self.client)[1]
+        quat = self._pose_of(self.objects[name])[1]
         return np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
 
     def object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World linear [m/s] and angular [rad/s] velocity of an object."""
-        v, w = self.p.getBaseVelocity(self.objects[name], physicsClientId=self.client)
+        v, w = self._velocity_of(self.objects[name])
         return np.array(v), np.array(w)
 
     def set_object_pose(self, name: str, T: Any, v: Any = (0.0, 0.0, 0.0), w: Any = (0.0, 0.0, 0.0)) -> None:
@@ -201,7 +224,7 @@ class SimWorld:
                                                physicsClientId=self.client)
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
 
     def freeze(self, name: str) -> None:
         """Make object ``name`` static where it is (mass 0, at rest): it still collides, but nothing moves it
@@ -213,7 +236,7 @@ class SimWorld:
         self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
         self.frozen.add(name)
         self.in_play.discard(name)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
@@ -256,7 +279,7 @@ class SimWorld:
         for link in (h.last_link, *h.pad_links):
             self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
                                           physicsClientId=self.client)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
         if enable and (arm, obj) in self._no_collide:
             self._no_collide.remove((arm, obj))
         elif not enable and (arm, obj) not in self._no_collide:
@@ -282,7 +305,7 @@ class SimWorld:
         """Put in play every idle object (neither in play nor frozen) moving faster than ``speed`` [m/s]."""
         for name, body in self.objects.items():
             if name not in self.in_play and name not in self.frozen:
-                v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
+                v = self._velocity_of(body)[0]
                 if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > speed * speed:
                     self.in_play.add(name)
 
@@ -355,7 +378,7 @@ class SimWorld:
         """(speed [m/s], name) of the fastest object in play; (0, "") without one."""
         best, name = 0.0, ""
         for obj in sorted(self.in_play):
-            v = self.p.getBaseVelocity(self.objects[obj], physicsClientId=self.client)[0]
+            v = self._velocity_of(self.objects[obj])[0]
             speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
             if speed > best:
                 best, name = speed, obj
@@ -392,7 +415,7 @@ class SimWorld:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
 
     def close(self) -> None:
         if self.client >= 0:

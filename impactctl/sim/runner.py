@@ -62,7 +62,7 @@ from impactctl.sim.world import build_world
 from impactctl.skills import registry
 from impactctl.skills.lifecycle import Monitor, MonitorContext, SimEvent
 from impactctl.skills.payloads import AttachData, ContactData, release_delay_s
-from impactctl.spatial import matrix_from_quat, pose_matrix, se3_to_matrix
+from impactctl.spatial import pose_matrix, se3_to_matrix
 
 #: Extra simulated time after the plan (beyond settle_time_s) for monitors to finish [s].
 TAIL_MARGIN_S = 1.0
@@ -299,8 +299,7 @@ class _Run:
                 break
             if k >= cap:
                 break
-            world.read_arms_into(names, q, qd)
-            if not math.isfinite(q @ q + qd @ qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            if not world.read_arms_into(names, q, qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             self.view.set_state(q, qd)
             self._fire(t, q)
@@ -309,7 +308,7 @@ class _Run:
             if self.squeeze.active:  # force-regulated pads: feed-forward and contact-consistent reference
                 pressed = self.squeeze.objects()
                 forces = {a: world.tool_normal_force(a, o) for a, o in pressed.items()}
-                turns = {o: matrix_from_quat(world.object_pose(o)[1]) for o in set(pressed.values())}
+                turns = {o: world.object_rotation(o) for o in set(pressed.values())}
                 tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns,
                                             {a: self.view.tool_jacobian(a) for a in pressed})
             out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)

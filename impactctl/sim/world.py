@@ -33,13 +33,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl import scene
 from impactctl.errors import SimulationError
+from impactctl.sim.sim_urdf import rigid_urdf_text, urdf_file
 from impactctl.spatial import GRAVITY, pose_matrix, pose_to_matrix, quat_from_matrix, se3_to_matrix
 
 if TYPE_CHECKING:
@@ -50,8 +52,11 @@ if TYPE_CHECKING:
 
 #: Lateral friction of the hand and finger links (the grab pads) [-].
 PAD_FRICTION = 1.5
-#: Force of the finger position motors that keep the fingers at their locked value [N].
-FINGER_FORCE = 200.0
+#: The tool links of an arm (hand and fingers): their contacts with an object are a pad's, its force sensor's.
+PAD_LINK_NAMES = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+#: Load the arms with the links on fixed joints merged into their movable parents (the Panda's link 8, hand
+#: and the locked fingers into link 7): fewer links in every articulated-body pass (docs/simulation.md §1).
+MERGE_FIXED_LINKS = True
 #: Maximum force of a suction (fixed) constraint [N].
 ATTACH_FORCE = 2000.0
 #: With at most this many idle objects (neither in play nor frozen), contact points are read with one query
@@ -90,8 +95,6 @@ class ArmHandle:
     joints: list[int]
     last_link: int
     pad_links: tuple[int, ...]
-    fingers: list[int] = field(default_factory=list)
-    finger_values: list[float] = field(default_factory=list)
 
 
 class SimWorld:
@@ -115,6 +118,29 @@ class SimWorld:
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
         self._names: dict[int, str] = {}  # object body id -> name
         self._pads: dict[int, tuple[str, frozenset[int]]] | None = None  # arm body -> (arm, pad links)
+        # the last step's base poses and velocities as PyBullet returned them (immutable tuples), read once
+        # per body and step: the monitors, the squeeze loop and the guard ask for the same objects
+        self._poses: dict[int, tuple] = {}
+        self._velocities: dict[int, tuple] = {}
+
+    def _forget(self) -> None:
+        """Drop what was read of the last step (after a step or a change of the world's state)."""
+        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._poses, self._velocities = {}, {}
+
+    def _pose_of(self, body: int) -> tuple:
+        """((x, y, z), (x, y, z, w)) of a body's base as PyBullet returns it, once per step."""
+        pose = self._poses.get(body)
+        if pose is None:
+            pose = self._poses[body] = self.p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        return pose
+
+    def _velocity_of(self, body: int) -> tuple:
+        """((vx, vy, vz), (wx, wy, wz)) of a body's base as PyBullet returns it, once per step."""
+        vel = self._velocities.get(body)
+        if vel is None:
+            vel = self._velocities[body] = self.p.getBaseVelocity(body, physicsClientId=self.client)
+        return vel
 
     # ------------------------------------------------------------------ arms
     def read_arm(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
@@ -125,16 +151,20 @@ class SimWorld:
         qd = np.fromiter((s[1] for s in states), float, len(states))
         return q, qd
 
-    def read_arms_into(self, arms: list[str], q: np.ndarray, qd: np.ndarray) -> None:
+    def read_arms_into(self, arms: list[str], q: np.ndarray, qd: np.ndarray) -> bool:
         """Write the measured joint positions/velocities of ``arms`` (stacked in this order) into ``q``, ``qd``
-        (the runner's hot path: one PyBullet call per arm, one assignment per vector)."""
+        (the runner's hot path: one PyBullet call per arm, one assignment per vector). Returns whether their
+        sum is finite: True means every value is (a False may still be an overflow of finite values)."""
         p, c, handles = self.p, self.client, self.arms
         states: tuple = ()
         for arm in arms:
             h = handles[arm]
             states += p.getJointStates(h.body, h.joints, physicsClientId=c)
-        q[:] = [s[0] for s in states]
-        qd[:] = [s[1] for s in states]
+        columns = zip(*states, strict=True)  # (positions, velocities, reactions, torques)
+        positions, velocities = next(columns), next(columns)
+        q[:] = positions
+        qd[:] = velocities
+        return math.isfinite(sum(positions) + sum(velocities))
 
     def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
@@ -143,8 +173,6 @@ class SimWorld:
         qd = np.zeros_like(q) if qd is None else check_finite(f"{arm} qd", qd)
         for j, qi, vi in zip(h.joints, q, qd, strict=True):
             self.p.resetJointState(h.body, j, float(qi), float(vi), physicsClientId=self.client)
-        for j, v in zip(h.fingers, h.finger_values, strict=True):
-            self.p.resetJointState(h.body, j, v, 0.0, physicsClientId=self.client)
 
     def apply_torques(self, arm: str, tau: Any) -> None:
         """Command joint torques [N m] for the next step."""
@@ -176,12 +204,17 @@ class SimWorld:
     # ------------------------------------------------------------------ objects
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position [m] and (x, y, z, w) quaternion of an object's CoM frame."""
-        pos, quat = self.p.getBasePositionAndOrientation(self.objects[name], physicsClientId=self.client)
+        pos, quat = self._pose_of(self.objects[name])
         return np.array(pos), np.array(quat)
+
+    def object_rotation(self, name: str) -> np.ndarray:
+        """World rotation matrix of an object's CoM frame (PyBullet's own conversion of its quaternion)."""
+        quat = self._pose_of(self.objects[name])[1]
+        return np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
 
     def object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World linear [m/s] and angular [rad/s] velocity of an object."""
-        v, w = self.p.getBaseVelocity(self.objects[name], physicsClientId=self.client)
+        v, w = self._velocity_of(self.objects[name])
         return np.array(v), np.array(w)
 
     def set_object_pose(self, name: str, T: Any, v: Any = (0.0, 0.0, 0.0), w: Any = (0.0, 0.0, 0.0)) -> None:
@@ -191,7 +224,7 @@ class SimWorld:
                                                physicsClientId=self.client)
         self.p.resetBaseVelocity(body, check_finite("v", v).tolist(), check_finite("w", w).tolist(),
                                  physicsClientId=self.client)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
 
     def freeze(self, name: str) -> None:
         """Make object ``name`` static where it is (mass 0, at rest): it still collides, but nothing moves it
@@ -203,7 +236,7 @@ class SimWorld:
         self.p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
         self.frozen.add(name)
         self.in_play.discard(name)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
 
     def attach(self, arm: str, obj: str, world_T_object: Any) -> None:
         """Suction: a fixed constraint between ``arm``'s last link and ``obj`` at the given object pose.
@@ -246,7 +279,7 @@ class SimWorld:
         for link in (h.last_link, *h.pad_links):
             self.p.setCollisionFilterPair(h.body, self.objects[obj], link, -1, int(enable),
                                           physicsClientId=self.client)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
         if enable and (arm, obj) in self._no_collide:
             self._no_collide.remove((arm, obj))
         elif not enable and (arm, obj) not in self._no_collide:
@@ -272,7 +305,7 @@ class SimWorld:
         """Put in play every idle object (neither in play nor frozen) moving faster than ``speed`` [m/s]."""
         for name, body in self.objects.items():
             if name not in self.in_play and name not in self.frozen:
-                v = self.p.getBaseVelocity(body, physicsClientId=self.client)[0]
+                v = self._velocity_of(body)[0]
                 if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > speed * speed:
                     self.in_play.add(name)
 
@@ -345,7 +378,7 @@ class SimWorld:
         """(speed [m/s], name) of the fastest object in play; (0, "") without one."""
         best, name = 0.0, ""
         for obj in sorted(self.in_play):
-            v = self.p.getBaseVelocity(self.objects[obj], physicsClientId=self.client)[0]
+            v = self._velocity_of(self.objects[obj])[0]
             speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
             if speed > best:
                 best, name = speed, obj
@@ -382,7 +415,7 @@ class SimWorld:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         self.p.stepSimulation(physicsClientId=self.client)
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
+        self._forget()
 
     def close(self) -> None:
         if self.client >= 0:
@@ -413,13 +446,24 @@ def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[
 
 
 def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
+    """Load ``arm``'s URDF with its locked joints rigid and the links on fixed joints merged into their movable
+    parents (:mod:`impactctl.sim.sim_urdf`), at the cell's base pose."""
+    from impactctl.robot.description import erd_share_dir
+    from impactctl.sim.pybullet_ import quiet
+
     base = arm.base
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
         flags |= p.URDF_IGNORE_VISUAL_SHAPES
-    body = p.loadURDF(str(arm.urdf_path), check_finite("base position", base.translation).tolist(),
-                      quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
-                      flags=flags, physicsClientId=c)
+    locked = dict(arm.description.locked_joints)
+    text, owner = rigid_urdf_text(arm.urdf_path, locked, erd_share_dir(), merge=MERGE_FIXED_LINKS,
+                                  keep=PAD_LINK_NAMES)
+    with urdf_file(text, Path(arm.urdf_path).name) as urdf, quiet():
+        body = p.loadURDF(str(urdf), check_finite("base position", base.translation).tolist(),
+                          quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
+                          flags=flags, physicsClientId=c)
+    if body < 0:
+        raise SimulationError(f"arm {arm.name}: PyBullet cannot load {arm.urdf_path}")
     by_name: dict[str, int] = {}
     link_by_name: dict[str, int] = {}
     for j in range(p.getNumJoints(body, physicsClientId=c)):
@@ -430,11 +474,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
         joints = [by_name[n] for n in arm.joint_names]
     except KeyError as exc:
         raise SimulationError(f"arm {arm.name}: PyBullet's model of {arm.urdf_path} has no joint {exc}") from exc
-    locked = dict(arm.description.locked_joints)
-    fingers = [by_name[n] for n in locked]
-    finger_values = [float(v) for v in locked.values()]
-    pads = tuple(link_by_name[n] for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger")
-                 if n in link_by_name)
+    pads = tuple(sorted({link_by_name[owner[n]] for n in PAD_LINK_NAMES if owner.get(n) in link_by_name}))
     p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
     for j in range(p.getNumJoints(body, physicsClientId=c)):
         p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
@@ -442,11 +482,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
         p.changeDynamics(body, link, lateralFriction=PAD_FRICTION, physicsClientId=c)
     # Disable the default velocity motors (they act as joint friction), then the joints are torque driven.
     p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=c)
-    if fingers:
-        p.setJointMotorControlArray(body, fingers, p.POSITION_CONTROL, targetPositions=finger_values,
-                                    forces=[FINGER_FORCE] * len(fingers), physicsClientId=c)
-    h = ArmHandle(arm.name, body, joints, joints[-1], pads, fingers, finger_values)
-    return h
+    return ArmHandle(arm.name, body, joints, joints[-1], pads)
 
 
 def ground_height(task: TaskFile) -> float:

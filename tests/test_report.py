@@ -46,10 +46,12 @@ def _step(index, skill, robots, prediction, **kw):
 TOSS_PREDICTION = {"target_position": np.array([0.0, 0.85, 0.05]), "desired_landing_velocity": [0.0, 0.5, -2.0],
                    "predicted_release_position": [0.0, 0.5, 0.3], "predicted_release_velocity": [0.0, 1.0, 1.0],
                    "predicted_flight_time_s": 0.35, "predicted_landing_position": [0.0, 0.85, 0.05],
-                   "predicted_landing_velocity": [0.0, 0.5, -2.0], "predicted_landing_error_m": 1e-4}
+                   "predicted_landing_velocity": [0.0, 0.5, -2.0], "predicted_landing_error_m": 1e-4,
+                   "predicted_rest_position": [0.0, 0.9, 0.025]}
 TOSS_MEASURED = {"released_at_s": 2.1, "release_position": [0.0, 0.5, 0.3], "release_velocity": [0.0, 1.0, 1.0],
                  "flight_time_s": 0.36, "landing_time_s": 2.46, "landing_velocity": [0.0, 0.52, -1.98],
-                 "landing_rpy": [0.0, 0.0, 0.1], "landing_orientation_error_rad": None, "peak_height_m": 0.35}
+                 "landing_rpy": [0.0, 0.0, 0.1], "landing_orientation_error_rad": None, "peak_height_m": 0.35,
+                 "rest_time_s": 2.9, "rest_position": [0.0, 0.88, 0.025], "rest_error_m": 0.02}
 
 
 def _plan():

@@ -20,7 +20,7 @@ import numpy as np
 from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.scene import placement_problems
-from impactctl.skills import toss_cycle, toss_nlp, toss_outcome, toss_robust
+from impactctl.skills import toss_cycle, toss_nlp, toss_outcome, toss_rest, toss_robust
 from impactctl.skills.ballistics import G, ballistic_state
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import ObjectTarget
@@ -36,7 +36,13 @@ from impactctl.skills.toss_limits import (
     binding_limit,
     orientation_error_rad,
 )
-from impactctl.skills.toss_release import N_RANDOM_STARTS, ReleaseCandidate, ReleaseSolver, with_landing_rotation
+from impactctl.skills.toss_release import (
+    N_RANDOM_STARTS,
+    ReleaseCandidate,
+    ReleaseSolution,
+    ReleaseSolver,
+    with_landing_rotation,
+)
 from impactctl.skills.toss_two_arm import TwoArmClearance
 from impactctl.spatial import inverse, matrix_to_rpy, rpy_to_matrix
 from impactctl.types import JointState
@@ -157,9 +163,15 @@ class TossSkill(Skill[TossStep]):
         current = [np.asarray(ctx.world.robots[n].q, dtype=float) for n in names]
         clearance = self._clearance(step, ctx, names, obj, spec, inertia, tool_T_obj)
         oriented = None if R_d is None else OrientationFilter(R_d, step.orientation_tolerance_rad, inertia)
+        rest: toss_rest.RestCheck | None = toss_rest.rest_check(ctx.task.fixtures, ctx.task.objects,
+                                                                ctx.world.objects, step.object)
 
-        def accept(c: ReleaseCandidate) -> str | None:  # target.rpy first (cheap), then the clearance
+        def accept(c: ReleaseCandidate) -> str | None:  # target.rpy and the rest first (cheap), then the clearance
             why = None if oriented is None else oriented.refusal(c)
+            if why is None and rest is not None:
+                c = with_landing_rotation(c, inertia)
+                assert c.landing_rotation is not None
+                why = rest.refusal(c.landing.position, c.landing.velocity, c.landing_rotation)
             if why is None and clearance is not None:
                 why = clearance.refusal(c.state, c.object_pose, c.object_twist, c.landing.time_s)
             return why
@@ -169,19 +181,33 @@ class TossSkill(Skill[TossStep]):
             throws = DEFAULT_THROWS
         refusals: list[str] = []
         best_attempt = None
-        sol = None
-        for throw in throws:
-            for n_random in (N_RANDOM_STARTS, 3 * N_RANDOM_STARTS):  # more IK branches when all are refused
-                sol = self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d, grasp2,
-                                               n_random=n_random, throw=throw, accept=accept)
-                refusals += sol.refusals
-                if sol.best_attempt is not None and (best_attempt is None or sol.best_attempt.position_error_m
-                                                     < best_attempt.position_error_m):
-                    best_attempt = sol.best_attempt
-                if sol.candidates or not sol.refusals:
+
+        def search() -> tuple[ReleaseSolution | None, toss_nlp.ThrowCriterion | None]:
+            """The throws in order, more IK branches when all are refused, until one has a candidate."""
+            nonlocal best_attempt
+            sol, throw = None, None
+            for throw in throws:
+                for n_random in (N_RANDOM_STARTS, 3 * N_RANDOM_STARTS):
+                    sol = self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
+                                                   grasp2, n_random=n_random, throw=throw, accept=accept)
+                    refusals.extend(sol.refusals)
+                    if sol.best_attempt is not None and (best_attempt is None or sol.best_attempt.position_error_m
+                                                         < best_attempt.position_error_m):
+                        best_attempt = sol.best_attempt
+                    if sol.candidates or not sol.refusals:
+                        break
+                if sol is not None and sol.candidates:
                     break
-            if sol is not None and sol.candidates:
-                break
+            return sol, throw
+
+        sol, throw = search()
+        unsettled = [r for r in refusals if r.startswith(toss_rest.REFUSAL)]
+        rest_warning = None
+        if (sol is None or not sol.candidates) and unsettled:  # no release settles it safely: the best unchecked
+            rest_warning = f"no release lets {step.object} come to rest safely: {max(unsettled, key=unsettled.count)}"
+            rest = None
+            refusals.clear()
+            sol, throw = search()
         if sol is None or not sol.candidates:
             if oriented is not None and refusals and all(r.startswith(ORIENTATION_REFUSAL) for r in refusals):
                 raise oriented.error(step.object)
@@ -211,9 +237,10 @@ class TossSkill(Skill[TossStep]):
                 lambda c, leg: clearance.way_on_clear(c.state, leg))
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)
-        # the first candidate (after any re-ordering above) carries the parcel's orientation at landing
-        sol = replace(sol, candidates=(with_landing_rotation(sol.candidates[0], inertia), *sol.candidates[1:]))
-        warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw)
+        # every candidate (after any re-ordering above) carries the parcel's orientation at landing (its rest)
+        sol = replace(sol, candidates=tuple(with_landing_rotation(c, inertia) for c in sol.candidates))
+        warnings = self._warnings(step, arms, sol.candidates[0], v_des, R_d, throw) + \
+            (() if rest_warning is None else (rest_warning,))
         legs = () if clearance is None else tuple(clearance.leg_after(c.state) for c in sol.candidates)
         run_ups = tuple(clearance.run_up_into(c.state) for c in sol.candidates) \
             if isinstance(clearance, TwoArmClearance) else ()
@@ -224,14 +251,13 @@ class TossSkill(Skill[TossStep]):
                                 flows)
 
     @staticmethod
-    def _settled(ctx: SkillContext, name: str, landing: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-        """Where the parcel is after the step, for the steps that follow (an obstacle for them): straight below
-        its landing point, its lowest corner on the surface underneath (a container's floor, a table, the
-        ground) — not hanging at the landing plane, where it would block the next toss into the same bin."""
-        rest = np.asarray(landing, dtype=float).copy()
-        half_height = scene.vertical_half_extent(rotation, ctx.task.objects[name].size)
-        rest[2] = scene.rest_height(landing, half_height, ctx.task.fixtures)
-        return rest
+    def _settled(ctx: SkillContext, name: str, c: ReleaseCandidate) -> np.ndarray:
+        """Where the parcel comes to rest after the step, for the steps that follow (an obstacle for them) and
+        the report: dropped from its landing to the surface underneath (a container's floor, a table, the
+        ground) and slid on with its friction, stopped by a container's walls (:mod:`toss_rest`)."""
+        assert c.landing_rotation is not None
+        rest = toss_rest.rest_check(ctx.task.fixtures, ctx.task.objects, ctx.world.objects, name)
+        return rest.predict(c.landing.position, c.landing.velocity, c.landing_rotation).rest
 
     def _clearance(self, step: TossStep, ctx: SkillContext, names: tuple[str, ...], obj: ObjectState,
                    spec: Any, inertia: np.ndarray, tool_T_obj: np.ndarray) -> ReleaseClearance | TwoArmClearance:
@@ -311,6 +337,7 @@ class TossSkill(Skill[TossStep]):
                 "predicted_flight_time_s": land.time_s,
                 "predicted_release_position": c.object_pose[:3, 3].tolist(),
                 "predicted_release_velocity": c.object_twist[:3].tolist(),
+                "predicted_rest_position": self._settled(ctx, step.object, c).tolist(),
                 "data": {"arc_times_s": ts, "arc": arc},
             }
             if R_d is not None:
@@ -337,7 +364,6 @@ class TossSkill(Skill[TossStep]):
                 q_safe = safe if safe.size == arm.nq else safe[offset:offset + arm.nq]
                 retreat[n] = JointState(q_safe)
             offset += arm.nq
-        land = best.landing
         best_pred = {k: v for k, v in per_candidate[0].items() if k != "data"}
         prediction = {
             "target_position": target.tolist(),
@@ -348,8 +374,8 @@ class TossSkill(Skill[TossStep]):
         if R_d is not None and step.target.rpy is not None:  # R_d is given exactly when target.rpy is
             prediction["target_rpy"] = list(step.target.rpy)
         assert best.landing_rotation is not None  # filled in for every accepted candidate (ReleaseSolver.solve)
-        after = ObjectState(obj.name, Pose(self._settled(ctx, obj.name, land.position, best.landing_rotation),
-                                           best.landing_rotation.copy()), resting=False)
+        after = ObjectState(obj.name, Pose(self._settled(ctx, obj.name, best), best.landing_rotation.copy()),
+                            resting=False)
         data = {
             "object": obj.name,
             "landing_times_s": [c.landing.time_s for c in cands],

@@ -13,6 +13,11 @@ Predictions (``predicted_<name>``, from the plan, as ``plan --json`` prints them
 against the speed the plan *predicted* (the planner may not reach a requested ``landing_velocity``;
 that is a planning warning, not a run failure), the landing orientation against ``target.rpy`` with
 ``orientation_tolerance_rad`` when the step gives one.
+
+*Rest*: after the landing the monitor follows the parcel on (its drop to the floor, its slide) until its
+speed stays below ``REST_SPEED_M_S`` (and its angular speed below ``REST_ANGULAR_SPEED_RAD_S``) for
+``REST_HOLD_S``: ``rest_position`` then, next to the plan's ``predicted_rest_position``
+(:mod:`impactctl.skills.toss_rest`), and ``rest_error_m`` between the two.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from impactctl.skills.lifecycle import (
     fmt,
     jsonable,
 )
+from impactctl.skills.place_outcome import REST_ANGULAR_SPEED_RAD_S, REST_HOLD_S, REST_SPEED_M_S
 
 #: A first touchdown this close *above* the target plane also counts as the landing (targets at the
 #: resting height of the CoM) [m].
@@ -45,10 +51,10 @@ LANDING_SLACK_M = 0.005
 FIELDS = OutcomeFields(
     predicted=("target_position", "desired_landing_velocity", "predicted_release_position",
                "predicted_release_velocity", "predicted_flight_time_s", "predicted_landing_position",
-               "predicted_landing_velocity", "predicted_landing_error_m"),
+               "predicted_landing_velocity", "predicted_landing_error_m", "predicted_rest_position"),
     measured=("released_at_s", "release_position", "release_velocity", "flight_time_s", "landing_time_s",
               "landing_position", "landing_velocity", "landing_rpy", "landing_error_m",
-              "landing_orientation_error_rad", "peak_height_m"),
+              "landing_orientation_error_rad", "peak_height_m", "rest_time_s", "rest_position", "rest_error_m"),
 )
 
 
@@ -66,6 +72,8 @@ class TossOutcome:
         landing_orientation_error_rad: Rotation angle between the landed orientation and ``target.rpy``
             [rad] (None without a target orientation).
         peak_height_m: Highest CoM height after the release [m].
+        rest_time_s: When the object came to rest after the landing [s] (simulation time; module doc).
+        rest_position: Its CoM then [m]; rest_error_m: ‖rest position − predicted_rest_position‖ [m].
     """
 
     released_at_s: float | None = None
@@ -79,6 +87,9 @@ class TossOutcome:
     landing_error_m: float | None = None
     landing_orientation_error_rad: float | None = None
     peak_height_m: float | None = None
+    rest_time_s: float | None = None
+    rest_position: np.ndarray | None = None
+    rest_error_m: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {k: jsonable(getattr(self, k)) for k in FIELDS.measured}
@@ -98,10 +109,11 @@ class TossMonitor(Monitor):
         target_position: Landing target of the CoM [m].
         target_rpy: Target landing orientation [rad], or None.
         step_index: The step whose release starts the flight (None: the object's first release).
+        predicted_rest: The plan's ``predicted_rest_position`` [m], or None.
     """
 
-    def __init__(self, obj: str, target_position: Any, target_rpy: Any = None, step_index: int | None = None
-                 ) -> None:
+    def __init__(self, obj: str, target_position: Any, target_rpy: Any = None, step_index: int | None = None,
+                 predicted_rest: Any = None) -> None:
         self.obj = obj
         self.step_index = step_index
         self.target = np.asarray(target_position, dtype=float)
@@ -112,10 +124,18 @@ class TossMonitor(Monitor):
         self._peak = -np.inf
         self._landing: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._gave_up = False  # touched down below the plane: there will be no landing
+        self.predicted_rest = None if predicted_rest is None else np.asarray(predicted_rest, dtype=float)
+        self._still_since: float | None = None  # after the landing: since when the object has been still
+        self._rest: tuple[float, np.ndarray] | None = None
 
     @property
     def done(self) -> bool:
-        return self._landing is not None or self._gave_up
+        return self._rest is not None or self._gave_up
+
+    @property
+    def landed(self) -> bool:
+        """The landing was seen (the monitor then waits for the rest)."""
+        return self._landing is not None
 
     def on_event(self, event: SimEvent, view: SimView) -> None:
         mine = self.step_index is None or event.step_index == self.step_index
@@ -134,14 +154,19 @@ class TossMonitor(Monitor):
         if self.released_at is None or self.done:
             return
         pos, quat = view.object_pose(self.obj)
-        vel, _ = view.object_velocity(self.obj)
-        self.update(t, pos, vel, quat)
+        vel, omega = view.object_velocity(self.obj)
+        self.update(t, pos, vel, quat, omega)
 
-    def update(self, t: float, pos: np.ndarray, vel: np.ndarray, quat: np.ndarray | None = None) -> None:
-        """One post-release sample: time [s], CoM position [m], velocity [m/s], orientation (x, y, z, w)."""
+    def update(self, t: float, pos: np.ndarray, vel: np.ndarray, quat: np.ndarray | None = None,
+               omega: np.ndarray | None = None) -> None:
+        """One post-release sample: time [s], CoM position [m], velocity [m/s], orientation (x, y, z, w),
+        angular velocity [rad/s] (None: not measured)."""
         if self.released_at is None or self.done:
             return
         pos, vel = np.array(pos, dtype=float), np.array(vel, dtype=float)
+        if self._landing is not None:
+            self._follow_to_rest(t, pos, vel, omega)
+            return
         q = np.array([0.0, 0.0, 0.0, 1.0]) if quat is None else np.array(quat, dtype=float)
         self._peak = max(self._peak, float(pos[2]))
         z_t = float(self.target[2])
@@ -158,6 +183,17 @@ class TossMonitor(Monitor):
                     self._gave_up = True
         self._prev = (t, pos, vel, q)
 
+    def _follow_to_rest(self, t: float, pos: np.ndarray, vel: np.ndarray, omega: np.ndarray | None) -> None:
+        """After the landing: the object is at rest once still for ``REST_HOLD_S`` (module doc)."""
+        spin = 0.0 if omega is None else float(np.linalg.norm(omega))
+        if float(np.linalg.norm(vel)) >= REST_SPEED_M_S or spin >= REST_ANGULAR_SPEED_RAD_S:
+            self._still_since = None
+            return
+        if self._still_since is None:
+            self._still_since = t
+        if t - self._still_since >= REST_HOLD_S - 1e-9:
+            self._rest = (t, pos)
+
     def result(self) -> TossOutcome:
         peak = None if self.released_at is None else float(self._peak)
         rp, rv = self._release if self._release is not None else (None, None)
@@ -165,12 +201,15 @@ class TossMonitor(Monitor):
             return TossOutcome(self.released_at, rp, rv, peak_height_m=peak)
         t_land, p, v, R = self._landing
         assert self.released_at is not None
+        t_rest, p_rest = self._rest if self._rest is not None else (None, None)
+        rest_err = None if p_rest is None or self.predicted_rest is None else \
+            float(np.linalg.norm(p_rest - self.predicted_rest))
         return TossOutcome(
             released_at_s=self.released_at, release_position=rp, release_velocity=rv,
             flight_time_s=float(t_land - self.released_at), landing_time_s=float(t_land), landing_position=p,
             landing_velocity=v, landing_rpy=matrix_to_rpy(R), landing_error_m=float(np.linalg.norm(p - self.target)),
             landing_orientation_error_rad=None if self.R_target is None else rotation_angle(self.R_target, R),
-            peak_height_m=peak)
+            peak_height_m=peak, rest_time_s=t_rest, rest_position=p_rest, rest_error_m=rest_err)
 
 
 def toss_monitor(record: Any, ctx: MonitorContext) -> TossMonitor | None:
@@ -178,7 +217,8 @@ def toss_monitor(record: Any, ctx: MonitorContext) -> TossMonitor | None:
     target = record.prediction.get("target_position")
     if target is None:
         return None
-    return TossMonitor(record.data["object"], target, record.prediction.get("target_rpy"), record.index)
+    return TossMonitor(record.data["object"], target, record.prediction.get("target_rpy"), record.index,
+                       record.prediction.get("predicted_rest_position"))
 
 
 def judge_toss(step: Any, record: Any, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:

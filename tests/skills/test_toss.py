@@ -136,9 +136,13 @@ def test_skill_plan_fields():
     assert len(rel) == len(vp.candidates) and rel[0].pose.shape == (4, 4) and rel[0].twist.shape == (6,)
     after = plan.objects_after["parcel"]
     assert after.held_by == () and not after.resting
-    # where the parcel rests for the later steps: straight below the landing, its lowest corner on the
-    # surface underneath (no fixtures here: the ground at z = 0)
-    np.testing.assert_allclose(after.pose.position[:2], p["predicted_landing_position"][:2])
+    # where the parcel rests for the later steps: dropped from its landing onto the surface underneath (no
+    # fixtures here: the ground at z = 0), its lowest corner on it, then slid on along the landing direction
+    # (toss_rest; tests/skills/test_toss_rest.py checks the distances)
+    np.testing.assert_allclose(after.pose.position, p["predicted_rest_position"])
+    v_h = np.asarray(p["predicted_landing_velocity"][:2])
+    moved = after.pose.position[:2] - np.asarray(p["predicted_landing_position"][:2])
+    assert float(moved @ v_h) > 0.0 and abs(float(moved[0] * v_h[1] - moved[1] * v_h[0])) < 1e-9  # along v_h
     half = 0.5 * np.asarray(task.objects["parcel"].size)
     assert after.pose.position[2] == pytest.approx(float((np.abs(after.pose.rotation) @ half)[2]), abs=1e-12)
     np.testing.assert_allclose(plan.retreat["panda"].q, cell.arms["panda"].home)

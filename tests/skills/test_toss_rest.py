@@ -1,0 +1,164 @@
+"""Where a tossed parcel comes to rest (toss_rest): the drop and slide after the landing, the walls and the
+parcels already there that stop it, the refusal of landings that would leave the container, and the skill
+choosing only releases whose parcel is predicted to stay in."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from impactctl.robot import load_robot
+from impactctl.skills import toss_rest
+from impactctl.skills.base import ObjectState, Pose, SkillContext, WorldState
+from impactctl.skills.geometry import se3_to_matrix
+from impactctl.skills.toss import TossSkill
+from impactctl.skills.toss_outcome import TossMonitor
+from impactctl.skills.toss_rest import Obstacle, RestCheck, predict_rest
+from impactctl.taskfile import parse_taskfile
+from impactctl.types import JointState
+
+G = 9.81
+SIZE = np.array([0.08, 0.06, 0.05])
+BIN = {"kind": "container", "size": [0.44, 0.44, 0.12], "wall": 0.01, "pose": {"position": [0.0, 0.0, 0.06]}}
+
+
+def _fixtures(**extra: dict) -> dict:
+    task = parse_taskfile(f"""
+cell: panda
+objects: {{p: {{size: {SIZE.tolist()}, mass: 0.3, pose: {{position: [0.1, 1.1, 0.025]}}}}}}
+fixtures: {{bin: {BIN}, table: {{kind: box, size: [0.4, 0.4, 0.02], pose: {{position: [0.0, 1.0, -0.01]}}}}}}
+steps: [{{skill: move, robot: panda, q: [0, 0, 0, -2, 0, 2, 0.785]}}]
+""".replace("'", '"'))
+    return dict(task.fixtures, **extra)
+
+
+def test_a_landing_on_open_ground_drops_then_slides_v2_over_2_mu_g():
+    fixtures = _fixtures()
+    p, v = np.array([0.0, 1.0, 0.12]), np.array([1.5, 0.0, -2.0])
+    pred = predict_rest(p, v, np.eye(3), SIZE, 0.6, fixtures)
+    z_rest = 0.025  # on the table top (z = 0) under the landing
+    t_drop = (math.sqrt(4.0 + 2 * G * (0.12 - z_rest)) - 2.0) / G
+    expected = 0.0 + 1.5 * t_drop + 1.5**2 / (2 * 0.6 * G)
+    assert pred.container is None and pred.stop is None
+    assert pred.rest[0] == pytest.approx(expected, abs=1e-9)
+    assert pred.rest[1] == pytest.approx(1.0) and pred.rest[2] == pytest.approx(z_rest)
+    assert pred.touchdown[0] == pytest.approx(1.5 * t_drop, abs=1e-9)
+
+
+def test_the_wall_stops_the_slide_with_the_footprint_touching_its_inside():
+    pred = predict_rest(np.array([0.1, 0.0, 0.12]), np.array([1.6, 0.0, -2.5]), np.eye(3), SIZE, 0.6, _fixtures())
+    assert pred.container is not None and pred.container.name == "bin"
+    assert pred.stop is not None and pred.stop.what == "bin"
+    assert pred.rest[0] == pytest.approx(0.21 - 0.04, abs=1e-9)  # inner half 0.21, parcel half length 0.04
+    assert pred.rest[2] == pytest.approx(0.01 + 0.025)  # on the container's floor
+    x = pred.rest[0] - pred.touchdown[0]
+    assert pred.stop.speed == pytest.approx(math.sqrt(1.6**2 - 2 * 0.6 * G * x), rel=1e-9)
+
+
+def test_a_fast_landing_near_the_far_wall_is_refused_a_slow_one_is_not():
+    check = RestCheck(SIZE, 0.6, _fixtures())
+    fast = check.refusal(np.array([0.1, 0.0, 0.12]), np.array([1.7, 0.0, -1.0]), np.eye(3))
+    assert fast is not None and fast.startswith(toss_rest.REFUSAL) and "wall of bin" in fast
+    assert check.refusal(np.array([0.1, 0.0, 0.12]), np.array([0.5, 0.0, -1.0]), np.eye(3)) is None
+    # the same fast landing on open ground is no container's business
+    assert check.refusal(np.array([0.0, 1.0, 0.12]), np.array([1.7, 0.0, -1.0]), np.eye(3)) is None
+
+
+def test_a_parcel_in_the_way_stops_the_slide_and_a_fast_meeting_is_refused():
+    lying = Obstacle("q", np.array([[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0.035], [0, 0, 0, 1.0]]), SIZE)
+    check = RestCheck(SIZE, 0.6, _fixtures(), [lying])
+    p = np.array([-0.1, 0.0, 0.12])
+    pred = check.predict(p, np.array([1.6, 0.0, -2.5]), np.eye(3))
+    assert pred.stop is not None and pred.stop.what == "q"
+    assert pred.rest[0] < 0.1 - 0.08 + toss_rest.PATH_STEP_M  # stopped short of it, not through it
+    why = check.refusal(p, np.array([1.6, 0.0, -2.5]), np.eye(3))
+    assert why is not None and "would meet q" in why
+    slow = np.array([1.2, 0.0, -2.5])  # meets it at 0.7 m/s, under the ramp's bound (0.91 m/s)
+    assert check.predict(p, slow, np.eye(3)).stop is not None and check.refusal(p, slow, np.eye(3)) is None
+
+
+def test_the_monitor_follows_the_parcel_to_rest_after_the_landing():
+    mon = TossMonitor("p", [0.3, 0.0, 0.12], predicted_rest=[0.5, 0.0, 0.035])
+    mon.on_release(0.0, [0.0, 0.0, 0.4], [1.0, 0.0, 0.0])
+    dt, t, x, v = 1e-3, 0.0, 0.0, 1.0
+    z, vz = 0.4, 0.0
+    while z > 0.035:  # flight and drop
+        t += dt
+        z, vz, x = z + vz * dt - 0.5 * G * dt * dt, vz - G * dt, x + v * dt
+        mon.update(t, np.array([x, 0.0, max(z, 0.035)]), np.array([v, 0.0, vz]))
+    assert mon.landed and not mon.done  # landed at the plane, still sliding
+    while v > 0.0:  # the slide
+        t += dt
+        v = max(v - 0.6 * G * dt, 0.0)
+        x += v * dt
+        mon.update(t, np.array([x, 0.0, 0.035]), np.array([v, 0.0, 0.0]), omega=np.zeros(3))
+    assert not mon.done  # still for less than the hold time
+    for _ in range(200):
+        t += dt
+        mon.update(t, np.array([x, 0.0, 0.035]), np.zeros(3), omega=np.zeros(3))
+    out = mon.result()
+    assert mon.done and out.rest_position is not None
+    assert out.rest_position[0] == pytest.approx(x)
+    assert out.rest_error_m == pytest.approx(abs(x - 0.5), abs=1e-12)
+    assert out.landing_position[2] == pytest.approx(0.12)  # the landing is still the plane crossing
+
+
+TASK = """
+cell: panda
+objects:
+  parcel: {size: [0.08, 0.06, 0.05], mass: 0.3, held_by: panda}
+  lying: {size: [0.08, 0.06, 0.05], mass: 0.3, pose: {position: [-0.08, 0.78, 0.035]}}
+fixtures:
+  bin: {kind: container, size: [0.44, 0.44, 0.12], wall: 0.01, pose: {position: [0.063, 0.717, 0.06]}}
+steps:
+  - {skill: toss, robot: panda, object: parcel, target: {position: [0.063, 0.717, 0.12]}, tolerance_m: 0.05,
+     objective: cycle}
+  - {skill: move, robot: panda, q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}
+"""
+
+
+def _plan(monkeypatch: pytest.MonkeyPatch, rest_model: bool) -> tuple:
+    """The toss's plan and the rest check's verdict on each of its candidates (``rest_model=False``: the skill
+    plans as if the check let everything through; the verdicts are still recorded)."""
+    cell = load_robot("panda")
+    task = parse_taskfile(TASK)
+    arm = cell.arms["panda"]
+    grasp = np.eye(4)
+    grasp[2, 3] = 0.025
+    q = np.array([0.0, 0.1, 0.0, -2.2, 0.0, 2.3, 0.785])  # above a table in front of the arm
+    T = se3_to_matrix(arm.fk(q)) @ grasp
+    lying = np.asarray(task.objects["lying"].pose.position, float)
+    world = WorldState(0.0, {"panda": JointState(q)},
+                       {"parcel": ObjectState("parcel", Pose(T[:3, 3], T[:3, :3]), ("panda",), {"panda": grasp},
+                                              resting=False),
+                        "lying": ObjectState("lying", Pose(lying))})
+    verdicts: dict[tuple, str | None] = {}
+    real = RestCheck.refusal
+
+    def recording(self: RestCheck, p: np.ndarray, v: np.ndarray, R: np.ndarray) -> str | None:
+        why = real(self, p, v, R)
+        verdicts[tuple(np.round(p, 9))] = why
+        return why if rest_model else None
+
+    with monkeypatch.context() as m:
+        m.setattr(RestCheck, "refusal", recording)
+        plan = TossSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
+    chosen = [verdicts.get(tuple(np.round(c["predicted_landing_position"], 9)), "unchecked")
+              for c in plan.via_points[0].candidate_predictions]
+    return plan, chosen
+
+
+def test_the_toss_keeps_only_releases_whose_parcel_stays_in_the_container(monkeypatch):
+    plan, chosen = _plan(monkeypatch, rest_model=True)
+    assert chosen and all(why is None for why in chosen)
+    assert not any("come to rest" in w for w in plan.warnings)
+    rest = np.asarray(plan.prediction["predicted_rest_position"])
+    assert np.all(np.abs(rest[:2] - [0.063, 0.717]) <= 0.21 - 0.03)  # inside the container's walls
+    assert plan.objects_after["parcel"].pose.position == pytest.approx(rest)  # where the next steps see it
+
+
+def test_without_the_rest_model_the_quickest_release_would_slide_out_fast(monkeypatch):
+    _, chosen = _plan(monkeypatch, rest_model=False)
+    assert any(why is not None and why.startswith(toss_rest.REFUSAL) for why in chosen)

@@ -29,13 +29,18 @@ Planned and simulated end to end (``impactctl.pipeline``); a recorder follows ev
 *counts* when it rests inside its container at the end (CoM within the inner footprint, below the rim).
 Prints, side by side: motion time, cycle time (motion time / parcels), the mean pick and toss/place step
 durations, parcels per hour (parcels in their container per hour of motion), planning time (CPU), run success
-and the ratio tossing / placing; then where a cycle's time goes, per leg (mean per parcel).
+and the ratio tossing / placing; for the tosses, how far the measured rests lie from the predicted farthest
+rests (``impactctl.skills.toss_rest``: the parcel drops from the opening and slides on; a release whose parcel
+would meet a wall or a parcel there with the energy to leave is refused); then where a cycle's time goes,
+per leg (mean per parcel). ``--toss-slots lanes`` aims the tosses at ``LANES`` (lanes across the direction
+the parcels arrive in, on the arriving half) instead of the placing slots.
 
 Usage::
 
     python benchmarks/throughput.py                  # 10 parcels, seed 0, containers 0.72 m away
     python benchmarks/throughput.py --bin-distance 0.62 --bin-distance 0.72
     python benchmarks/throughput.py --parcels 6 --seed 3 --keep /tmp/throughput   # keep the task files
+    python benchmarks/throughput.py --toss-slots lanes   # the tosses aim at lanes across their arrival
 """
 
 from __future__ import annotations
@@ -65,6 +70,15 @@ BIN_WALL = 0.01
 BIN_ANGLES_DEG = {"bin_left": 85.0, "bin_right": -85.0, "bin_back": 140.0}
 #: Offsets (tangential, radial) [m] of the parcels' slots in a container, in the order they are filled.
 SLOTS = ((0.0, 0.0), (0.1, 0.0), (-0.1, 0.0), (0.0, -0.1), (0.0, 0.1))
+#: ``--toss-slots lanes``: offsets (across, along) [m] in the frame of the direction a tossed parcel arrives in
+#: (``ARRIVAL_TURN_DEG``): four lanes side by side on the arriving half, so that a parcel sliding on after its
+#: landing (``impactctl.skills.toss_rest``) runs along its own lane, past the parcels sorted before it. The
+#: placing hand does not fit the outer lanes near the walls: placing keeps ``SLOTS``.
+LANES = ((0.045, -0.06), (-0.045, -0.06), (0.135, -0.06), (-0.135, -0.06))
+#: The arm swings from the table towards a container about its base and throws on the way, so a parcel
+#: arrives turned from the radial direction towards the swing's, by about this angle [deg] (the plans'
+#: landing velocities lie within 10 deg of it).
+ARRIVAL_TURN_DEG = 55.0
 TOSS_TOLERANCE_M = 0.05  # [m] landing tolerance at the opening (the slot's room before the walls)
 APPROACH_M = 0.03  # [m] vertical approach / lift of pick and place (see the module doc)
 DEFAULT_BIN_DISTANCE_M = 0.72
@@ -90,6 +104,8 @@ class Mode:
     pick_s: float = 0.0  # mean duration of a pick step [s]
     sort_s: float = 0.0  # mean duration of a toss / place step [s]
     legs: tuple[tuple[str, float], ...] = ()  # (leg, summed duration / parcels [s]), in LEGS order
+    #: tosses: (‖measured − predicted rest‖ [m], measured rest beyond the predicted one along the landing [m])
+    rests: tuple[tuple[float, float], ...] = ()
 
     @property
     def cycle_s(self) -> float:
@@ -131,9 +147,16 @@ def bins(distance_m: float) -> dict[str, tuple[float, float]]:
             for name, a in BIN_ANGLES_DEG.items()}
 
 
-def slot(centre: tuple[float, float], k: int) -> tuple[float, float]:
-    """The (x, y) [m] of the ``k``-th slot of the container at ``centre``."""
+def slot(centre: tuple[float, float], k: int, lanes: bool = False) -> tuple[float, float]:
+    """The (x, y) [m] of the ``k``-th slot of the container at ``centre`` (``lanes``: of ``LANES``)."""
     c = np.asarray(centre)
+    if lanes:
+        heading = float(np.arctan2(c[1], c[0]))
+        heading += float(np.sign(heading)) * np.radians(ARRIVAL_TURN_DEG)  # swinging away from the table
+        along = np.array([np.cos(heading), np.sin(heading)])
+        da, dl = LANES[k % len(LANES)]
+        x, y = c + da * np.array([-along[1], along[0]]) + dl * along
+        return float(x), float(y)
     radial = c / np.linalg.norm(c)
     tangent = np.array([-radial[1], radial[0]])
     dt, dr = SLOTS[k % len(SLOTS)]
@@ -141,9 +164,11 @@ def slot(centre: tuple[float, float], k: int) -> tuple[float, float]:
     return float(x), float(y)
 
 
-def task(mode: str, n: int, rng: np.random.Generator, distance_m: float, objective: str = "cycle") -> dict:
+def task(mode: str, n: int, rng: np.random.Generator, distance_m: float, objective: str = "cycle",
+         lanes: bool = False) -> dict:
     """The sorting task file (as a dict) for ``mode`` (``toss`` or ``place``), containers ``distance_m`` away;
-    ``objective``: the tosses' release objective (``cycle`` or ``landing``)."""
+    ``objective``: the tosses' release objective (``cycle`` or ``landing``); ``lanes``: the tosses aim at
+    ``LANES``."""
     half_z = 0.5 * PARCEL[2]
     objects = {f"p{k}": {"size": list(PARCEL), "mass": 0.3, "pose": {"position": [x, y, half_z]}}
                for k, (x, y) in enumerate(parcel_positions(n, rng))}
@@ -158,7 +183,8 @@ def task(mode: str, n: int, rng: np.random.Generator, distance_m: float, objecti
     for k, name in enumerate(objects):
         b = names[k % len(names)]
         steps.append({"skill": "pick", "robot": "panda", "object": name, "approach_height": APPROACH_M})
-        x, y = slot(centres[b], filled.get(b, 0))  # one slot per parcel, away from the parcels sorted before
+        # one slot per parcel, away from the parcels sorted before
+        x, y = slot(centres[b], filled.get(b, 0), lanes and mode == "toss")
         filled[b] = filled.get(b, 0) + 1
         if mode == "toss":
             steps.append({"skill": "toss", "robot": "panda", "object": name,
@@ -186,9 +212,10 @@ def inside(position: np.ndarray, centre: tuple[float, float]) -> bool:
                 and position[2] <= BIN_SIZE[2])
 
 
-def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path, objective: str = "cycle") -> Mode:
+def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path, objective: str = "cycle",
+        lanes: bool = False) -> Mode:
     """Generate, plan and simulate the ``mode`` task file; count the parcels resting in their container."""
-    doc = task(mode, n, np.random.default_rng(seed), distance_m, objective)
+    doc = task(mode, n, np.random.default_rng(seed), distance_m, objective, lanes)
     path = workdir / f"sort_{mode}_{distance_m:.2f}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     t0 = time.perf_counter()
@@ -211,7 +238,20 @@ def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path, objectiv
     durations = {skill: float(np.mean([s.trajectory_duration_s for s in planned.report.steps if s.skill == skill]))
                  for skill in ("pick", mode)}
     return Mode(mode, outcome.success, planned.plan.duration_s, cpu_s, time.perf_counter() - t0,
-                count, n, why, durations["pick"], durations[mode], legs(planned.plan, n))
+                count, n, why, durations["pick"], durations[mode], legs(planned.plan, n),
+                tuple(rest for s in outcome.report.steps if (rest := rest_error(s.outcome)) is not None))
+
+
+def rest_error(outcome: Mapping) -> tuple[float, float] | None:
+    """(‖rest_position − predicted_rest_position‖, how far the measured rest lies beyond the predicted one
+    along the predicted landing's horizontal direction) [m] of a toss step's outcome, or None."""
+    rest, pred, v = (outcome.get(k) for k in ("rest_position", "predicted_rest_position",
+                                              "predicted_landing_velocity"))
+    if rest is None or pred is None or v is None:
+        return None
+    d = np.subtract(rest, pred)
+    u = np.asarray(v[:2], float) / max(float(np.hypot(v[0], v[1])), 1e-12)
+    return float(np.linalg.norm(d)), float(d[:2] @ u)
 
 
 def legs(plan: SequencePlan, n: int) -> tuple[tuple[str, float], ...]:
@@ -239,6 +279,11 @@ def table(modes: list[Mode]) -> str:
     for m in modes:
         if m.failure:
             lines.append(f"{m.name}: {m.failure}")
+        if m.rests:
+            err, beyond = np.array(m.rests).T
+            lines.append(f"{m.name} rest vs predicted farthest rest ({len(err)} parcels): |error| median "
+                         f"{np.median(err):.3f} / max {err.max():.3f} m; beyond it along the landing direction: "
+                         f"max {beyond.max():+.3f} m, median {np.median(beyond):+.3f} m")
     lines.append(f"{'leg (s per parcel)':<20}" + "".join(f"{m.name:>8}" for m in modes))
     for k, (leg, _) in enumerate(modes[0].legs):
         lines.append(f"{leg:<20}" + "".join(f"{m.legs[k][1]:>8.3f}" if m.legs else f"{'-':>8}" for m in modes))
@@ -253,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"containers this far from the base axis [m] (repeatable; default {DEFAULT_BIN_DISTANCE_M})")
     ap.add_argument("--toss-objective", choices=("cycle", "landing"), default="cycle",
                     help="the tosses' release objective (default cycle; landing: the least sensitive release)")
+    ap.add_argument("--toss-slots", choices=("radial", "lanes"), default="radial",
+                    help="where the tosses aim in a container: the placing slots (default) or LANES")
     ap.add_argument("--keep", type=Path, default=None, help="write the two task files into this directory")
     args = ap.parse_args(argv)
     if args.parcels < 1:
@@ -262,10 +309,10 @@ def main(argv: list[str] | None = None) -> int:
     for distance in args.bin_distance or [DEFAULT_BIN_DISTANCE_M]:
         if not 0.3 <= distance <= 1.2:
             ap.error("--bin-distance must be in [0.3, 1.2] m")
-        modes = [run(mode, args.parcels, args.seed, distance, workdir, args.toss_objective)
-                 for mode in ("toss", "place")]
+        modes = [run(mode, args.parcels, args.seed, distance, workdir, args.toss_objective,
+                     args.toss_slots == "lanes") for mode in ("toss", "place")]
         print(f"containers {distance:.2f} m from the base, {args.parcels} parcels, seed {args.seed}, "
-              f"toss objective {args.toss_objective}, load {os.getloadavg()[0]:.1f}")
+              f"toss objective {args.toss_objective}, toss slots {args.toss_slots}, load {os.getloadavg()[0]:.1f}")
         print(table(modes))
         print()
     return 0

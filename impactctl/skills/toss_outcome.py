@@ -252,7 +252,7 @@ def judge_toss(step: Any, record: Any, outcome: Outcome | None, tracking: Tracki
 
 
 def summarize_toss(o: dict[str, Any], measured: bool) -> str:
-    """Table cell of a toss: landing (measured / predicted / target), error, landing velocity."""
+    """Table cell of a toss: landing (measured / predicted / target), error, landing velocity, rest."""
     if not measured:
         return "\n".join([f"land {fmt(o.get('predicted_landing_position'))} / target {fmt(o.get('target_position'))}",
                           f"v {fmt(o.get('predicted_landing_velocity'))}, flight "
@@ -261,7 +261,8 @@ def summarize_toss(o: dict[str, Any], measured: bool) -> str:
         f"land {fmt(o.get('landing_position'))} / pred {fmt(o.get('predicted_landing_position'))} "
         f"/ target {fmt(o.get('target_position'))}",
         f"err {fmt(o.get('landing_error_m'))} m, peak z {fmt(o.get('peak_height_m'))} m",
-        f"v {fmt(o.get('landing_velocity'))} / pred {fmt(o.get('predicted_landing_velocity'))}"])
+        f"v {fmt(o.get('landing_velocity'))} / pred {fmt(o.get('predicted_landing_velocity'))}",
+        f"rest {fmt(o.get('rest_position'))} / pred {fmt(o.get('predicted_rest_position'))}"])
 
 
 __all__ = ["FIELDS", "LANDING_SLACK_M", "TossMonitor", "TossOutcome", "judge_toss", "rotation_angle",

@@ -32,15 +32,16 @@ durations, parcels per hour (parcels in their container per hour of motion), pla
 and the ratio tossing / placing; for the tosses, how far the measured rests lie from the predicted farthest
 rests (``impactctl.skills.toss_rest``: the parcel drops from the opening and slides on; a release whose parcel
 would meet a wall or a parcel there with the energy to leave is refused); then where a cycle's time goes,
-per leg (mean per parcel). ``--toss-slots lanes`` aims the tosses at ``LANES`` (lanes across the direction
-the parcels arrive in, on the arriving half) instead of the placing slots.
+per leg (mean per parcel). The tosses aim at ``LANES`` (lanes across the direction the parcels arrive in, on
+the arriving half), each pipeline into its own slots of the same containers; ``--toss-slots radial`` aims them
+at the placing slots.
 
 Usage::
 
     python benchmarks/throughput.py                  # 10 parcels, seed 0, containers 0.72 m away
     python benchmarks/throughput.py --bin-distance 0.62 --bin-distance 0.72
     python benchmarks/throughput.py --parcels 6 --seed 3 --keep /tmp/throughput   # keep the task files
-    python benchmarks/throughput.py --toss-slots lanes   # the tosses aim at lanes across their arrival
+    python benchmarks/throughput.py --toss-slots radial   # the tosses aim at the placing slots
 """
 
 from __future__ import annotations
@@ -298,8 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"containers this far from the base axis [m] (repeatable; default {DEFAULT_BIN_DISTANCE_M})")
     ap.add_argument("--toss-objective", choices=("cycle", "landing"), default="cycle",
                     help="the tosses' release objective (default cycle; landing: the least sensitive release)")
-    ap.add_argument("--toss-slots", choices=("radial", "lanes"), default="radial",
-                    help="where the tosses aim in a container: the placing slots (default) or LANES")
+    ap.add_argument("--toss-slots", choices=("lanes", "radial"), default="lanes",
+                    help="where the tosses aim in a container: LANES (default) or the placing slots (radial)")
     ap.add_argument("--keep", type=Path, default=None, help="write the two task files into this directory")
     args = ap.parse_args(argv)
     if args.parcels < 1:

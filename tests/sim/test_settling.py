@@ -43,7 +43,7 @@ def test_a_frozen_parcel_is_static_and_still_solid(panda_cell):
         top, _ = world.object_pose("high")
         v, _ = world.object_velocity("high")
     np.testing.assert_array_equal(p1, p0)  # not pushed by the impact: exactly where it was frozen
-    np.testing.assert_array_equal(q1, q0)
+    np.testing.assert_allclose(q1, q0, rtol=0, atol=1e-15)  # Bullet re-normalises a static base's quaternion
     assert top[2] == pytest.approx(0.05 + 0.03, abs=1e-3)  # resting on the frozen parcel's top face
     assert np.linalg.norm(v) < 1e-3
 
@@ -88,7 +88,8 @@ def test_a_released_parcel_is_frozen_once_judged_and_at_rest_and_stays_there(pan
         assert np.linalg.norm(v) < REST_SPEED_M_S and np.linalg.norm(w) < REST_ANGULAR_RAD_S
     for _, pos, quat, v, _ in after:  # and exactly there, motionless, until the end
         np.testing.assert_array_equal(pos, frozen.position)
-        np.testing.assert_array_equal(quat, frozen.quaternion)
+        # to the last bit: Bullet re-normalises a static base's quaternion every step, which can flip that bit
+        np.testing.assert_allclose(quat, frozen.quaternion, rtol=0, atol=1e-15)
         assert not np.any(v)
     assert frozen.position[2] == pytest.approx(0.03, abs=1e-3)  # on the table top
 

@@ -173,7 +173,7 @@ class WorldView:
             s = self.slices[name]
             q, qd = self._q[s].copy(), self._qd[s].copy()
             J, p = self._kinematics(name)
-            view = ArmView(q, qd, p, (J @ qd)[:3], None if self._q_ref is None else self._q_ref[s].copy())
+            view = ArmView(q, qd, p, J.dot(qd)[:3], None if self._q_ref is None else self._q_ref[s].copy())
             self._arms[name] = view
         return view
 

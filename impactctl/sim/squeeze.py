@@ -101,7 +101,9 @@ def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
     return T
 
 
-#: The damping λ I of the pseudo-inverse (J Jᵀ + λ I)⁻¹, built once.
+#: The damping λ I of the pseudo-inverse (J Jᵀ + λ I)⁻¹, built once. (The per-tick products below use
+#: ``ndarray.dot``: the same BLAS call as ``@`` on these 2-D x 1-D / 2-D x 2-D operands, bit for bit, at
+#: about two thirds of the matmul ufunc's call overhead.)
 _DAMPING = 1e-6 * np.eye(6)
 _ZERO3 = np.zeros(3)
 _ZERO6 = np.zeros(6)
@@ -126,7 +128,7 @@ _INV = _inverse_function()
 def _pinv(J: np.ndarray) -> np.ndarray:
     """Damped least-squares pseudo-inverse Jᵀ (J Jᵀ + λ I)⁻¹ of a 6 x n Jacobian (well-conditioned grasps:
     tiny damping λ = 1e-6)."""
-    return J.T @ _INV(J @ J.T + _DAMPING)
+    return J.T.dot(_INV(J.dot(J.T) + _DAMPING))
 
 
 def _relative_twist(Va: np.ndarray, Vb: np.ndarray, r: list[float]) -> np.ndarray:
@@ -199,19 +201,21 @@ class SqueezeRegulator:
             pad.filtered_n = last + alpha * (measured - last)
         for a, pad in self.pads.items():
             s = self.slices[a]
-            pad.normal_world = n = object_rotations[pad.obj] @ pad.normal_obj
+            pad.normal_world = n = object_rotations[pad.obj].dot(pad.normal_obj)
             err = min(max(pad.force_n - self.squeezing_force(a), -pad.force_n), pad.force_n)
             pad.offset_m = min(max(pad.offset_m + g.k_i * err * dt, -g.max_offset_m), g.max_offset_m)
             xi, xi_d, xi_dd = shift.get(a, _SHIFT0)
             Jp = _pinv(planned[a][0])
-            q_ref[s] += Jp @ (xi + np.concatenate((pad.offset_m * n, _ZERO3)))
-            qd_ref[s] += Jp @ xi_d
-            qdd_ref[s] += Jp @ xi_dd
+            push = np.zeros(6)  # [u n; 0]: the admittance offset along the normal
+            np.multiply(pad.offset_m, n, out=push[:3])
+            q_ref[s] += Jp.dot(xi + push)
+            qd_ref[s] += Jp.dot(xi_d)
+            qdd_ref[s] += Jp.dot(xi_dd)
             command = pad.force_n + g.k_p * err
             J = jacobians.get(a) if jacobians is not None else None
             if J is None:
                 J = self.arms[a].jacobian(q[s])
-            tau_ff[s] = J[:3].T @ (command * n)
+            tau_ff[s] = J[:3].T.dot(command * n)
         return tau_ff
 
     def _kinematics(self, arm: str, q_arm: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
@@ -245,11 +249,11 @@ class SqueezeRegulator:
         assert pa.relative_inverse is not None and pa.relative_action is not None
         half = 0.5 * pin.log6(pa.relative_inverse * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the ~π turn)
         # Xa' = Xa exp(Ad_C ½Δ), Xb' = Xb exp(−½Δ)  =>  Xa'⁻¹ Xb' = C exactly
-        local_a, local_b = pa.relative_action @ half, -half
+        local_a, local_b = pa.relative_action.dot(half), -half
         Ra, Rb = Xa.rotation, Xb.rotation
-        xi_a = np.concatenate((Ra @ local_a[:3], Ra @ local_a[3:]))
-        xi_b = np.concatenate((Rb @ local_b[:3], Rb @ local_b[3:]))
+        xi_a = np.concatenate((Ra.dot(local_a[:3]), Ra.dot(local_a[3:])))
+        xi_b = np.concatenate((Rb.dot(local_b[:3]), Rb.dot(local_b[3:])))
         r = (Xb.translation - Xa.translation).tolist()
-        rel_d = _relative_twist(Ja @ qd_ref[sa], Jb @ qd_ref[sb], r)
-        rel_dd = _relative_twist(Ja @ qdd_ref[sa], Jb @ qdd_ref[sb], r)
+        rel_d = _relative_twist(Ja.dot(qd_ref[sa]), Jb.dot(qd_ref[sb]), r)
+        rel_dd = _relative_twist(Ja.dot(qdd_ref[sa]), Jb.dot(qdd_ref[sb]), r)
         return {pa.arm: (xi_a, 0.5 * rel_d, 0.5 * rel_dd), pb.arm: (xi_b, -0.5 * rel_d, -0.5 * rel_dd)}

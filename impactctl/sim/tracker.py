@@ -386,7 +386,7 @@ class Tracker:
                 raise TrackingError(f"tick {tick}: tau_ff has {ff_in.size} entries, expected {n}", tick=tick,
                                     constraint="input")
             stacked = np.concatenate((stacked, ff_in))
-        if not math.isfinite(stacked @ stacked) and not np.isfinite(stacked).all():  # (a dot is the cheap test)
+        if not math.isfinite(stacked.dot(stacked)) and not np.isfinite(stacked).all():  # (a dot is the cheap test)
             i = int(np.flatnonzero(~np.isfinite(stacked))[0])
             what = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_ff")[i // n]
             raise TrackingError(f"tick {tick}: {what}[{i % n}] = {stacked[i]} is not finite", tick=tick,

@@ -166,7 +166,9 @@ class GrabMonitor(Monitor):
     def _sample_hold(self, t: float, view: SimView, arms: list[ArmView]) -> None:
         """Pad forces and tracking errors after the first contact (the transient, then the hold); ``arms``:
         the views of ``self.arms``, in order."""
-        errs = [float(np.abs(v.q - v.q_ref).max()) for v in arms if v.q_ref is not None]
+        # max |q − q_ref| over each arm's joints in floats (bit for bit np.abs(...).max() on the finite
+        # states the runner checked, at half its cost)
+        errs = [max(map(abs, (v.q - v.q_ref).tolist())) for v in arms if v.q_ref is not None]
         err = max(errs) if errs else None
         start = self.hold_from
         if start is None or t < start:
@@ -192,7 +194,7 @@ class GrabMonitor(Monitor):
         if self._offset0 is None:
             self._offset0 = offset
         d = offset - self._offset0
-        self._slip = max(self._slip, math.sqrt(float(d @ d)))
+        self._slip = max(self._slip, math.sqrt(float(d.dot(d))))
         if not touching:
             self._lost = True
         if t >= self.lift_at + HOLD_CHECK_S:

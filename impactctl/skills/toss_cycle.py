@@ -40,8 +40,10 @@ if TYPE_CHECKING:
     from impactctl.skills.base import SkillContext
 
 #: Horizontal release distances from the target [m] tried besides the throw's own (the farthest throws a
-#: Panda makes into a container 0.6-0.8 m from its base start within about 0.5 m of the parcel's pick).
-RELEASE_DISTANCES_M = (0.3, 0.4, 0.5)
+#: Panda makes into a container 0.6-0.8 m from its base start within about 0.5 m of the parcel's pick), every
+#: 5 cm: the estimated cycle is no smooth function of the distance (the rest check refuses some releases, the
+#: IK branch of a solve changes with it), and 10 cm steps missed the quickest (docs/benchmarks.md, session 6).
+RELEASE_DISTANCES_M = (0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
 #: Candidates whose estimated cycle is within this fraction of the best one's are handed to the planner.
 CYCLE_SLACK = 0.03
 

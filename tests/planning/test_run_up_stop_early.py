@@ -7,25 +7,19 @@ import copy
 
 import numpy as np
 import pytest
+import yaml
+from twoarm import OFF_PLANE_TOSS
 
 from impactctl.pipeline import plan_loaded
 from impactctl.planning import run_up as run_up_module
 from impactctl.robot import load_robot
 from impactctl.taskfile import parse_taskfile
 
-TOSS = """
-cell: dual_panda
-objects:
-  parcel: {size: [0.13, 0.22, 0.14], mass: 0.34, friction: 0.6, restitution: 0.1,
-           pose: {position: [0.39, -0.03, 0.07], rpy: [0.0, 0.0, -0.1]}}
-fixtures:
-  table: {kind: box, size: [0.25, 0.6, 0.02], pose: {position: [0.375, 0.0, -0.01]}}
-  floor: {kind: box, size: [1.0, 1.6, 0.02], pose: {position: [1.02, 0.0, -0.31]}}
-steps:
-  - {skill: grab, robots: [left, right], object: parcel, lift_height: 0.1}
-  - {skill: toss, robots: [left, right], object: parcel, target: {position: [0.62, -0.16, -0.1]},
-     landing_velocity: [0.6, -0.2, -1.6], tolerance_m: 0.03}
-"""
+#: The off-plane grab -> two-arm toss with a stated landing velocity: a steep throw whose run-up search meets
+#: both kinds of try.
+_TASK = yaml.safe_load(OFF_PLANE_TOSS)
+_TASK["steps"][1]["landing_velocity"] = [0.6, -0.2, -1.6]
+TOSS = yaml.safe_dump(_TASK, sort_keys=False)
 
 
 def test_a_try_stopped_early_is_one_the_whole_check_refuses(monkeypatch: pytest.MonkeyPatch) -> None:

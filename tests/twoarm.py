@@ -1,5 +1,5 @@
-"""What the two-arm tests of tests/skills share: a grab → two-arm toss off the symmetry plane and a squeeze
-regulator with both dual_panda pads pressing one parcel at home."""
+"""What the two-arm tests of tests/skills and tests/planning share: a grab → two-arm toss off the symmetry
+plane and a squeeze regulator with both dual_panda pads pressing one parcel at home."""
 
 from __future__ import annotations
 

@@ -99,6 +99,15 @@ class FlowOn:
     held: dict[str, ObjectState]
     step: Any
 
+    def after(self, brake_s: float, legs: StepLegs) -> Trajectory:
+        """The arm's motion after the release when the next step's ``legs`` start ``brake_s`` [s] into the
+        braking leg."""
+        return Trajectory.concat(*self.braked(brake_s), *(p.trajectory for p in legs.pieces))
+
+    def braked(self, brake_s: float) -> tuple[Trajectory, ...]:
+        """The braking leg's first ``brake_s`` [s] (none at 0: the next step starts at the release)."""
+        return (self.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
+
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
     return task.planner.library_options()  # every library option, as the task file's planner section sets it
@@ -378,8 +387,7 @@ class Sequencer:
                 legs = self._plan_step(i, step, arms, splan, moving)
             except (PlanningError, InfeasibleSkill):  # no leg from this moving state
                 continue
-            braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
-            if flow.check(Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))) is not None:
+            if flow.check(flow.after(brake_s, legs)) is not None:
                 continue
             total = brake_s + sum(p.trajectory.duration for p in legs.pieces)
             if best is None or total < best[0]:
@@ -403,7 +411,7 @@ class Sequencer:
         arm = flow.arms[0]
         last = pieces[arm][-1]
         assert last.phase == "brake" and last.step_index == flow.step_index
-        braked = (flow.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
+        braked = flow.braked(brake_s)
         if braked:
             pieces[arm][-1] = replace(last, trajectory=braked[0])
         else:
@@ -412,8 +420,8 @@ class Sequencer:
             hold = own[-1] if own and n != arm else None
             if hold is not None and hold.step_index == flow.step_index and hold.phase == "hold":
                 own[-1] = replace(hold, trajectory=_hold(moving.robots[n], moving.time - hold.t0_s))
-        after = Trajectory.concat(*braked, *(p.trajectory for p in legs.pieces))
-        dispersion = release_dispersion(self.cell.arms[arm], flow.held, flow.step, flow.into, after)
+        dispersion = release_dispersion(self.cell.arms[arm], flow.held, flow.step, flow.into,
+                                        flow.after(brake_s, legs))
         rec = records[-1]
         records[-1] = replace(rec, t_end_s=moving.time,
                               trajectory_duration_s=rec.trajectory_duration_s - (rec.t_end_s - moving.time),

@@ -96,8 +96,8 @@ class OrientationFilter:
 
     def refusal(self, cand: ReleaseCandidate) -> str | None:
         """None when the candidate lands within the tolerance with the margin, else why not."""
-        R = rigid_body_orientation(cand.object_pose[:3, :3], cand.object_twist[3:], self.inertia,
-                                   cand.landing.time_s, steps=100).rotation
+        R = cand.landing_rotation if cand.landing_rotation is not None else rigid_body_orientation(
+            cand.object_pose[:3, :3], cand.object_twist[3:], self.inertia, cand.landing.time_s, steps=100).rotation
         err = orientation_error_rad(self.R_desired, R)
         margin = orientation_margin_rad(cand.landing.time_s)
         if err + margin <= self.tolerance:

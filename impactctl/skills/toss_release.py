@@ -89,7 +89,8 @@ class ReleaseCandidate:
         tool_positions: Per arm, the tool point position [m].
         landing: Predicted landing of the CoM (eq. 9).
         landing_rotation: Predicted object orientation at landing (eq. 10): filled in for the best
-            candidate, and for all of them when a landing orientation (``R_desired``) is asked.
+            candidate, for every one the skill's ``accept`` checked, and for all of them when a landing
+            orientation (``R_desired``) is asked.
         position_error_m: Distance between the predicted landing and the target [m].
     """
 
@@ -100,7 +101,7 @@ class ReleaseCandidate:
     tool_twists: tuple[np.ndarray, ...]
     tool_positions: tuple[np.ndarray, ...]
     landing: Landing
-    landing_rotation: np.ndarray | None  # the best candidate's, and every one's when an orientation is asked
+    landing_rotation: np.ndarray | None  # the best's, every checked one's, every one's for an orientation
     position_error_m: float
 
 
@@ -362,11 +363,13 @@ class ReleaseSolver:
                     if _distinct(cand, [*pending, *checked]):
                         pending.append(cand)
                     if len(pending) >= DEFERRED_POOL:
-                        good, pending = _first_accepted(pending, accept, refusals, checked), []
+                        good, pending = _first_accepted(pending, accept, inertia, refusals, checked), []
                         if good:
                             break
                     continue
                 if _distinct(cand, good):
+                    if accept is not None:  # the checks see (and the candidate keeps) its landing orientation
+                        cand = with_landing_rotation(cand, inertia)
                     why = None if accept is None else accept(cand)
                     if why is not None:
                         refusals.append(why)
@@ -375,7 +378,7 @@ class ReleaseSolver:
                 if len(good) >= MAX_CANDIDATES:
                     break
         if pending:  # the guesses ran out before the pool was full
-            good = _first_accepted(pending, accept, refusals, checked)
+            good = _first_accepted(pending, accept, inertia, refusals, checked)
         # best first; objectives equal to rounding (closed-form optima) keep the search order (shortest motion)
         distinct = sorted(good, key=lambda c: max(c.objective, OBJECTIVE_ZERO))
         # eq. 10 (a 100-step RK4 in numpy): for every candidate when a landing orientation is asked (they are
@@ -426,11 +429,15 @@ def _distinct(cand: ReleaseCandidate, others: Sequence[ReleaseCandidate]) -> boo
 
 
 def _first_accepted(pool: Sequence[ReleaseCandidate], accept: Callable[[ReleaseCandidate], str | None] | None,
-                    refusals: list[str], refused: list[ReleaseCandidate]) -> list[ReleaseCandidate]:
+                    inertia: npt.ArrayLike, refusals: list[str],
+                    refused: list[ReleaseCandidate]) -> list[ReleaseCandidate]:
     """The best candidate of ``pool`` (lowest objective; objectives equal to rounding in pool order) that
     ``accept`` lets through, as a one-element list (empty: every one refused, their reasons appended to
-    ``refusals`` and the candidates to ``refused``). The checks stop at the first accepted one."""
+    ``refusals`` and the candidates to ``refused``). The checks stop at the first accepted one; each checked
+    candidate carries its landing orientation (``inertia``: the object's, for eq. 10)."""
     for cand in sorted(pool, key=lambda c: max(c.objective, OBJECTIVE_ZERO)):
+        if accept is not None:
+            cand = with_landing_rotation(cand, inertia)
         why = None if accept is None else accept(cand)
         if why is None:
             return [cand]

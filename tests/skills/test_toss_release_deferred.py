@@ -32,11 +32,15 @@ def test_the_pool_is_checked_best_first_and_the_checks_stop_at_the_first_accepte
 
     refusals: list[str] = []
     refused: list[ReleaseCandidate] = []
-    kept = _first_accepted(pool, accept, refusals, refused)
+    inertia = np.array([0.01, 0.02, 0.03])  # principal moments [kg m²]
+    kept = _first_accepted(pool, accept, inertia, refusals, refused)
     assert [c.objective for c in kept] == [0.5]
     assert asked == [0.4, 0.5]  # 0.55 and 0.6 never checked
     assert refusals == ["refused"] and [c.objective for c in refused] == [0.4]
-    assert _first_accepted(pool, lambda c: "no", [], []) == []
+    # the checks saw, and the kept candidate keeps, the landing orientation (eq. 10: no spin, no turn)
+    assert kept[0].landing_rotation is not None and refused[0].landing_rotation is not None
+    np.testing.assert_allclose(kept[0].landing_rotation, np.eye(3), atol=1e-12)
+    assert _first_accepted(pool, lambda c: "no", inertia, [], []) == []
 
 
 def test_a_two_arm_toss_checks_one_candidate_per_refusal_plus_the_one_it_keeps(monkeypatch) -> None:

@@ -2,15 +2,16 @@
 
 Usage: .venv/bin/python benchmarks/run.py [tasks/*.yaml ...] [--seed N] [--plan-only] [--repeat K]
 
-Per task file: planning time (CPU time, ``time.process_time``, the median of ``--repeat`` plans after
-one warm-up plan; wall time beside it), the motion's duration and the ratio planning CPU time / motion
-(issue #14: <= 1/25 for tasks/box_grab_toss.yaml), simulated time, wall time of the simulation and its
-real-time factor, tracking errors (max over steps; free-motion steps and contact steps separately), and
-the skills' outcomes (toss landing error and speed error, box tilt, grab arrival time difference and
-hold). ``--plan-only`` skips the simulation (the planning columns only). ``--parts`` (with ``--plan-only``)
-adds where each task's planning CPU time goes: the inclusive CPU time and calls per plan of the parts in
-``PARTS`` (nested calls of a part count once; parts overlap, e.g. the release checks inside the toss skill).
-The machine's load average is printed first: CPU times of a shared machine are still inflated by the load.
+Per task file: planning time (CPU time, ``time.process_time``, the median of ``--repeat`` plans after one warm-up
+plan; wall time beside it), the motion's duration and the ratio planning CPU time / motion (issue #14: <= 1/25 for
+tasks/box_grab_toss.yaml), simulated time, wall time of the simulation and its real-time factor, tracking errors
+(max over steps; free-motion steps and contact steps separately), and the skills' outcomes (toss landing error and
+speed error, box tilt, grab arrival time difference and hold). ``--compiled-nlp``: the release NLPs' functions as
+compiled C (the same IPOPT iterates, see :mod:`impactctl.planning.nlp_library`). ``--plan-only`` skips the
+simulation (the planning columns only). ``--parts`` (with ``--plan-only``) adds where each task's planning CPU time
+goes: the inclusive CPU time and calls per plan of the parts in ``PARTS`` (nested calls of a part count once; parts
+overlap, e.g. the release checks inside the toss skill). The machine's load average is printed first: CPU times of
+a shared machine are still inflated by the load.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from impactctl.judge import measurements
+from impactctl.planning.nlp_library import COMPILE_ENV, compiled_enabled
 from impactctl.planning.world_model import clear_checker_cache
 from impactctl.robot import load_robot
 from impactctl.sequencer import plan_task
@@ -188,7 +190,13 @@ def main() -> None:
     ap.add_argument("--plan-only", action="store_true", help="plan only: the planning time and ratio columns")
     ap.add_argument("--repeat", type=int, default=3, help="plans timed per task (median) after one warm-up")
     ap.add_argument("--parts", action="store_true", help="with --plan-only: where the planning CPU time goes")
+    ap.add_argument("--compiled-nlp", action="store_true",
+                    help=f"IPOPT over compiled NLP functions ({COMPILE_ENV}=1, impactctl.planning.nlp_library; "
+                         "the first use on a machine compiles each NLP, ~10-20 s, in the untimed warm-up)")
     args = ap.parse_args()
+    if args.compiled_nlp:
+        os.environ[COMPILE_ENV] = "1"
+    print(f"NLP functions: {'compiled' if compiled_enabled() else 'interpreted (CasADi)'}")
     print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.plan_only:
         print(f"{'task':28s} {'plan cpu[s]':>11s} {'plan[s]':>8s} {'motion[s]':>9s} {'cpu/motion':>10s}")

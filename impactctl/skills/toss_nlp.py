@@ -44,6 +44,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
+from impactctl.planning.nlp_library import ipopt_solver
 from impactctl.skills.ballistics import G
 from impactctl.skills.mirror import PANDA_MIRROR
 
@@ -285,7 +286,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
     opts: dict[str, str | int | float | bool] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.max_iter": max_iter, "ipopt.tol": IPOPT_TOL, "ipopt.acceptable_tol": 1e-7,
             "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
-    solver = ca.nlpsol("toss_release", "ipopt", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
+    solver = ipopt_solver("toss_release", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
     lbx, ubx = [], []
     for a in arms:
         frac = QD_FRACTION if n_arms == 1 else DUAL_QD_FRACTION

@@ -54,12 +54,30 @@ def pose_error(arm: Arm, q: npt.ArrayLike, pose: pin.SE3) -> np.ndarray:
     return pin.log6(arm.fk(q).actInv(pose)).vector
 
 
+#: A start still this far off (squared SE(3) log error) after ``GIVE_UP_ITER`` iterations is abandoned.
+GIVE_UP_E2 = 1e-4
+GIVE_UP_ITER = 25
+#: Stall: after ``STALL_STEPS`` full (uncapped) Gauss-Newton steps in a row the squared error has not fallen
+#: below ``STALL_RATIO`` times its value before them, while still above ``GIVE_UP_E2``. Near a solution the
+#: full steps converge quadratically (or, with a joint pinned at its limit, linearly by ~3x a step), so a
+#: start that stalls so sits at a local minimum of the error or in a corner of the joint limits: it is
+#: abandoned then instead of at ``GIVE_UP_ITER``. In the plans of tasks/*.yaml (seeds 0-5) no converging
+#: start stalls so and 19 % of the failing starts' iterations are saved; of random (pose, start) pairs ~2 % of
+#: the converging starts do stall and would have converged later (the multi-start then takes the next one).
+STALL_STEPS = 4
+STALL_RATIO = 0.3
+MAX_STEP_RAD = 0.5  # [rad] largest joint change of one step (a longer one is scaled down: a capped step)
+
+
 def _solve_from(arm: Arm, target: pin.SE3, q0: np.ndarray, tol: float, max_iter: int) -> np.ndarray | None:
-    """One Levenberg-Marquardt run from q0; the converged configuration or None."""
+    """One Levenberg-Marquardt run from q0; the converged configuration or None (given up: still
+    ``GIVE_UP_E2`` off after ``GIVE_UP_ITER`` iterations, or stalled, see ``STALL_STEPS``)."""
     model, data, fid = arm.model, arm.data, arm.tool_frame_id
     lo, hi = arm.limits.q_min, arm.limits.q_max
     q = q0.copy()
     eye = np.eye(6)
+    e2_before = [math.inf] * STALL_STEPS  # the squared error STALL_STEPS iterations ago, ... (a ring)
+    full_steps = 0  # uncapped steps in a row
     for it in range(max_iter):
         pin.computeJointJacobians(model, data, q)
         iMd = pin.updateFramePlacement(model, data, fid).actInv(target)
@@ -67,15 +85,20 @@ def _solve_from(arm: Arm, target: pin.SE3, q0: np.ndarray, tol: float, max_iter:
         e2 = float(err @ err)
         if e2 < tol * tol:
             return q
-        if it > 25 and e2 > 1e-4:  # not converging towards this pose from here: restart elsewhere
-            return None
+        if e2 > GIVE_UP_E2 and (it > GIVE_UP_ITER or (full_steps >= STALL_STEPS
+                                                       and e2 > STALL_RATIO * e2_before[it % STALL_STEPS])):
+            return None  # not converging towards this pose from here: restart elsewhere
+        e2_before[it % STALL_STEPS] = e2
         # de/dq = -Jlog6(iMd^-1) J_local (derivative of the log map).
         J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, _LOCAL)
         lam = 1e-3 * e2 + 1e-12  # LM damping, vanishing at the solution (quadratic convergence)
         dq = -J.T @ solve_small(J @ J.T + lam * eye, err)
         step = np.abs(dq).max()
-        if step > 0.5:
-            dq *= 0.5 / step
+        if step > MAX_STEP_RAD:
+            dq *= MAX_STEP_RAD / step
+            full_steps = 0
+        else:
+            full_steps += 1
         q = np.minimum(np.maximum(q + dq, lo), hi)  # np.clip, without its overhead
     pin.computeJointJacobians(model, data, q)
     err = pin.log6(pin.updateFramePlacement(model, data, fid).actInv(target)).vector

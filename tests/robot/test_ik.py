@@ -141,3 +141,51 @@ def test_twist_not_achievable(arm):
     assert not sol.achievable and sol.residual > 0.01
     with pytest.raises(RobotModelError, match="6 finite"):
         arm.joint_velocity_for_twist(q, [0, 0, np.inf, 0, 0, 0])
+
+
+def test_stall_abandonment_rarely_changes_the_solutions(arm, monkeypatch):
+    """Giving up stalled starts early (ik.STALL_STEPS) gives up a few starts that would have converged later
+    (about 2 % of random converging starts): multi-start IK of random poses finds the same solutions, from
+    the same random restarts, for nearly every pose, and as many solutions."""
+    from impactctl.robot import ik
+
+    rng = np.random.default_rng(7)
+    poses = [arm.fk(rng.uniform(arm.limits.q_min, arm.limits.q_max)) for _ in range(40)]
+
+    def solutions():
+        return [arm.ik(pose, np.random.default_rng(k), n_solutions=3, max_restarts=12)
+                for k, pose in enumerate(poses)]
+
+    with_stall = solutions()
+    monkeypatch.setattr(ik, "STALL_RATIO", np.inf)  # never stalled
+    without = solutions()
+    same = sum(len(a) == len(b) and all(np.array_equal(qa, qb) for qa, qb in zip(a, b, strict=True))
+               for a, b in zip(with_stall, without, strict=True))
+    print(f"\nsame solutions for {same}/40 poses; {sum(map(len, with_stall))} vs {sum(map(len, without))} solutions")
+    assert same >= 34
+    assert sum(map(len, with_stall)) >= sum(map(len, without)) - 2
+
+
+def test_stalled_starts_are_abandoned_before_the_iteration_limit(arm, monkeypatch):
+    """Random (reachable pose, start) pairs: some starts stall (the full steps stop reducing the error) and
+    are given up before ik.GIVE_UP_ITER; with the stall rule off the same starts fail too, at the limit."""
+    from impactctl.robot import ik
+
+    steps = []
+    real = ik.solve_small
+    monkeypatch.setattr(ik, "solve_small", lambda A, b: steps.append(1) or real(A, b))
+    rng = np.random.default_rng(0)
+    pairs = [(arm.fk(rng.uniform(arm.limits.q_min, arm.limits.q_max)), rng.uniform(arm.limits.q_min, arm.limits.q_max))
+             for _ in range(30)]
+
+    def iterations(pose, q0):
+        steps.clear()
+        return ik._solve_from(arm, pose, q0, 1e-9, 100), len(steps)
+
+    runs = [iterations(pose, q0) for pose, q0 in pairs]
+    stalled = [k for k, (q, n) in enumerate(runs) if q is None and n <= ik.GIVE_UP_ITER]
+    assert len(stalled) >= 3
+    monkeypatch.setattr(ik, "STALL_RATIO", np.inf)
+    for k in stalled:
+        q, n = iterations(*pairs[k])
+        assert q is None and n == ik.GIVE_UP_ITER + 1

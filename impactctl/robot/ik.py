@@ -3,7 +3,8 @@
 Position IK is Levenberg-Marquardt on the SE(3) log error with random restarts; every iterate is
 projected onto the joint position limits. The Panda is redundant (7 joints, 6-D pose), so a generic pose
 has a one-dimensional family of solutions; restarts from random configurations land at different points
-of it, and solutions closer than ``distinct_tol`` are merged.
+of it, and solutions closer than ``distinct_tol`` are merged. A start that does not converge is given up
+(``GIVE_UP_ITER``), sooner when its full Gauss-Newton steps stall (``STALL_STEPS``).
 """
 
 from __future__ import annotations

@@ -23,29 +23,41 @@ class ErrorLog:
 
     def __init__(self, cap: int, n: int, slices: list[slice]) -> None:
         self.slices = slices
+        self.n = n
         self.q = np.zeros((cap, len(slices)))
         self.qd = np.zeros((cap, len(slices)))
-        self._bq = np.zeros((ERROR_BLOCK, n))
-        self._bqd = np.zeros((ERROR_BLOCK, n))
+        self._b = np.zeros((ERROR_BLOCK, 2 * n))  # rows [q − q_ref; q̇ − q̇_ref]
         self._k0 = 0  # first tick of the current block
         self.ticks = 0
 
-    def record(self, k: int, q: np.ndarray, q_ref: np.ndarray, qd: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
-        """Store tick ``k``'s errors (ticks in order from 0); returns e_q [rad] of this tick (a view)."""
+    def _row(self, k: int) -> np.ndarray:
+        """The block row of tick ``k`` (ticks in order from 0; a full block is reduced first)."""
         j = k - self._k0
         if j == ERROR_BLOCK:
             self._reduce()
             j = 0
-        e_q = np.subtract(q, q_ref, out=self._bq[j])
-        np.subtract(qd, qd_ref, out=self._bqd[j])
         self.ticks = k + 1
-        return e_q
+        return self._b[j]
+
+    def record(self, k: int, q: np.ndarray, q_ref: np.ndarray, qd: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
+        """Store tick ``k``'s errors (ticks in order from 0); returns e_q [rad] of this tick (a view)."""
+        row = self._row(k)
+        n = self.n
+        np.subtract(qd, qd_ref, out=row[n:])
+        return np.subtract(q, q_ref, out=row[:n])
+
+    def record_stacked(self, k: int, stacked: np.ndarray) -> np.ndarray:
+        """:meth:`record` from the runner's stacked tick buffer [q; q̇; q_ref; q̇_ref; ...] (one subtraction);
+        returns this tick's [e_q; e_q̇] (a view, valid until the next tick)."""
+        n2 = 2 * self.n
+        return np.subtract(stacked[:n2], stacked[n2:2 * n2], out=self._row(k))
 
     def _reduce(self) -> None:
         m = self.ticks - self._k0
+        n = self.n
         for col, s in enumerate(self.slices):
-            self.q[self._k0:self.ticks, col] = np.abs(self._bq[:m, s]).max(axis=1)
-            self.qd[self._k0:self.ticks, col] = np.abs(self._bqd[:m, s]).max(axis=1)
+            self.q[self._k0:self.ticks, col] = np.abs(self._b[:m, s]).max(axis=1)
+            self.qd[self._k0:self.ticks, col] = np.abs(self._b[:m, n + s.start:n + s.stop]).max(axis=1)
         self._k0 = self.ticks
 
     def finish(self) -> tuple[np.ndarray, np.ndarray]:

@@ -98,6 +98,7 @@ class ExecutionReference:
                         if self.jerk_limited else None)
         self.k0 = self.k1 = 0
         self.q, self.qd, self.qdd = (np.zeros((0, self.n)) for _ in range(3))
+        self._block = np.zeros((0, 3 * self.n))
         self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -116,6 +117,7 @@ class ExecutionReference:
         else:
             self.q, self.qd, self.qdd = self._rows.rows(b0, b1)
         self.k0, self.k1 = b0, b1
+        self._block = np.hstack((self.q, self.qd, self.qdd))  # rows [q; q̇; q̈] (fill_stacked: one copy a tick)
         if b1 == self.ticks:
             self._last = (self.q[-1].copy(), self.qd[-1].copy())
 
@@ -137,6 +139,16 @@ class ExecutionReference:
     def fill(self, t: float, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> None:
         """Write the reference at time ``t`` [s] (its nearest tick) into the stacked vectors (in place)."""
         q_ref[:], qd_ref[:], qdd_ref[:] = self.at(self.tick(t))
+
+    def fill_stacked(self, t: float, out: np.ndarray) -> None:
+        """:meth:`fill` into one vector ``out`` = [q_ref; q̇_ref; q̈_ref] (3 n entries; the runner's tick buffer):
+        within the current block one row copy, the same values."""
+        k = max(self.tick(t), 0)
+        if self.k0 <= k < self.k1:
+            out[:] = self._block[k - self.k0]
+            return
+        n = self.n
+        out[:n], out[n:2 * n], out[2 * n:] = self.at(k)
 
     def table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q̇, q̈) at every row, (ticks, n) each: the whole reference at once (tests, plots; its memory

@@ -111,6 +111,7 @@ class _Run:
         self.pre_attach = sorted((starts.get(e.step_index, 0.0), a, e.object) for e in self.events
                                  if e.kind == "attach" and e.object is not None for a in e.robots)
         self.pending: set[tuple[str, str]] = set()
+        self.next_due = self._next_due()
         self.attach_info: dict[int, AttachOffset] = {}
         self.view = WorldView(world, cell, self.sl)
         ctx = MonitorContext(dt=self.dt, settle_time_s=float(task.sim.settle_time_s))
@@ -192,6 +193,15 @@ class _Run:
         for item in [d for d in self.deferred if d[0] <= t + 1e-9]:
             self.deferred.remove(item)
             self._detach(t, item[1])
+        self.next_due = self._next_due()
+
+    def _next_due(self) -> float:
+        """The earliest time [s] at which :meth:`_fire` has something to do: the next attaching step's start,
+        the next event, the next release the suction cup completes."""
+        due = [self.pre_attach[0][0]] if self.pre_attach else []
+        if self.ev_i < len(self.events):
+            due.append(self.events[self.ev_i].time_s)
+        return min(due + [d[0] for d in self.deferred], default=math.inf)
 
     def _on_attach(self, t: float, ev: TimedEvent, q: np.ndarray) -> None:
         obj = ev.object
@@ -276,11 +286,10 @@ class _Run:
         t_max = t_settle + TAIL_MARGIN_S
         cap = int(math.ceil(t_max / dt)) + 2
         errors = ErrorLog(cap, n, [sl[a] for a in names])
-        q = np.zeros(n)
-        qd = np.zeros(n)
-        q_ref = np.zeros(n)
-        qd_ref = np.zeros(n)
-        qdd_ref = np.zeros(n)
+        # the tick's vectors, stacked as the tracker reads them: [q; q̇; q_ref; q̇_ref; q̈_ref] (views, written in place)
+        tick_in = np.zeros(5 * n)
+        q, qd, q_ref, qd_ref, qdd_ref = (tick_in[i * n:(i + 1) * n] for i in range(5))
+        ref_in = tick_in[2 * n:]  # [q_ref; q̇_ref; q̈_ref]
         self.view.set_reference(q_ref)
         for a in names:
             _, _, qdd0 = plan.reference(a, 0.0)
@@ -302,8 +311,9 @@ class _Run:
             if not world.read_arms_into(names, q, qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             self.view.set_state(q, qd)
-            self._fire(t, q)
-            refs.fill(t, q_ref, qd_ref, qdd_ref)
+            if self.next_due <= t + 1e-9:  # (the earliest time _fire acts at)
+                self._fire(t, q)
+            refs.fill_stacked(t, ref_in)
             tau_ff = None
             if self.squeeze.active:  # force-regulated pads: feed-forward and contact-consistent reference
                 pressed = self.squeeze.objects()
@@ -311,11 +321,12 @@ class _Run:
                 turns = {o: world.object_rotation(o) for o in set(pressed.values())}
                 tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns,
                                             {a: self.view.tool_jacobian(a) for a in pressed})
-            out = tracker.step(k, q, qd, q_ref, qd_ref, qdd_ref, tau_ff)
+            e = errors.record_stacked(k, tick_in)  # [q − q_ref; q̇ − q̇_ref], the tracker's eq. 23 errors too
+            out = tracker.step_stacked(k, tick_in, tau_ff, e)
             if out.iterations:
                 qp_solves += 1
             world.apply_all_torques(names, out.tau)
-            e_q = errors.record(k, q, q_ref, qd, qd_ref)
+            e_q = e[:n]
             while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + 0.5 * dt:
                 self._measure_via(q, qd)
             if self.recorder is not None:

@@ -380,23 +380,40 @@ class Tracker:
         if stacked.shape != (5 * n,):
             raise TrackingError(f"tick {tick}: expected 5 vectors of {n} entries, got {stacked.size} values",
                                 tick=tick, constraint="input")
+        return self.step_stacked(tick, stacked, tau_ff)
+
+    def step_stacked(self, tick: int, stacked: np.ndarray, tau_ff: npt.ArrayLike | None = None,
+                     error: np.ndarray | None = None) -> TrackerOutput:
+        """:meth:`step` on the stacked input [q; q̇; q_ref; q̇_ref; q̈_ref] (one float vector of 5 n entries,
+        read only; the runner's tick buffer, whose parts it reads and writes in place).
+
+        ``error``: [q − q_ref; q̇ − q̇_ref] (2 n entries, read only) when the caller has already computed it
+        from ``stacked`` (the runner's tracking-error log row): the same subtraction, not done twice.
+        """
+        n = self.n
+        ff_in = None
         if tau_ff is not None:
             ff_in = np.asarray(tau_ff, dtype=float).reshape(-1)
             if ff_in.shape != (n,):
                 raise TrackingError(f"tick {tick}: tau_ff has {ff_in.size} entries, expected {n}", tick=tick,
                                     constraint="input")
-            stacked = np.concatenate((stacked, ff_in))
-        if not math.isfinite(stacked.dot(stacked)) and not np.isfinite(stacked).all():  # (a dot is the cheap test)
-            i = int(np.flatnonzero(~np.isfinite(stacked))[0])
-            what = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_ff")[i // n]
-            raise TrackingError(f"tick {tick}: {what}[{i % n}] = {stacked[i]} is not finite", tick=tick,
-                                constraint="input", hint="the simulation state or the reference became NaN/inf")
-        q, qd, q_ref, qd_ref, qdd_ref = stacked[:n], stacked[n:2 * n], stacked[2 * n:3 * n], stacked[3 * n:4 * n], \
-            stacked[4 * n:5 * n]
-        ff = stacked[5 * n:] if tau_ff is not None else 0.0
+        # (a dot is the cheap finiteness test; a NaN/inf, or an overflow of finite values, is looked at in full)
+        if not math.isfinite(stacked.dot(stacked) + (0.0 if ff_in is None else ff_in.dot(ff_in))):
+            whole = stacked if ff_in is None else np.concatenate((stacked, ff_in))
+            bad = np.flatnonzero(~np.isfinite(whole))
+            if bad.size:
+                i = int(bad[0])
+                what = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_ff")[i // n]
+                raise TrackingError(f"tick {tick}: {what}[{i % n}] = {whole[i]} is not finite", tick=tick,
+                                    constraint="input", hint="the simulation state or the reference became NaN/inf")
+        q, qd, qdd_ref = stacked[:n], stacked[n:2 * n], stacked[4 * n:5 * n]
+        ff = ff_in if ff_in is not None else 0.0
 
-        err = stacked[:2 * n] - stacked[2 * n:4 * n]  # [q − q_ref; q̇ − q̇_ref]
-        err *= self._gains
+        if error is None:
+            err = stacked[:2 * n] - stacked[2 * n:4 * n]  # [q − q_ref; q̇ − q̇_ref]
+            err *= self._gains
+        else:
+            err = error * self._gains
         qdd_d = qdd_ref - err[:n] - err[n:]  # Eq. 23 (posture task): q̈_ref − K_s (q − q_ref) − K_d (q̇ − q̇_ref)
         lo, hi, calm = self._combined_bounds(q, qd, stacked[:2 * n])
         if not calm and any((lo > hi + 1e-9).tolist()):  # (the calm box is the acceleration ∩ jerk box: lo <= hi)

@@ -179,10 +179,27 @@ class BoxMonitor(Monitor):
     def sample(self, t: float, view: SimView) -> None:
         if self.done or t < self.t_start:
             return
+        force = 0.0 if self.arm is None else view.tool_normal_force(self.arm, self.obj)
+        if self.q0 is not None and not self._needs_state(t, force):
+            self._press(t, force)  # all that update would do with this sample: the parcel's state is not read
+            return
         _, quat = view.object_pose(self.obj)
         v, w = view.object_velocity(self.obj)
-        force = 0.0 if self.arm is None else view.tool_normal_force(self.arm, self.obj)
         self.update(t, quat, v, w, force)
+
+    def _needs_state(self, t: float, pad_force: float) -> bool:
+        """Whether :meth:`update` at time ``t`` [s] with this pad force [N] reads the parcel's orientation and
+        velocities (the first step after the pads let go, and the settling after the impact's grace time)."""
+        if pad_force <= PRESS_FORCE_N and self.last_press is not None and self.omega_after is None:
+            return True
+        return self.impact_at is not None and t >= self.impact_at + IMPACT_GRACE_S
+
+    def _press(self, t: float, pad_force: float) -> None:
+        """The contact's clock: a sample in which the pads press on the parcel (> ``PRESS_FORCE_N``)."""
+        if pad_force > PRESS_FORCE_N:
+            if self.first_press is None:
+                self.first_press = t
+            self.last_press, self.omega_after, self.tilt_after = t, None, None
 
     def update(self, t: float, quat: Any, vel: Any, omega: Any, pad_force: float = 0.0) -> None:
         """One sample: parcel orientation (x, y, z, w), velocity [m/s], angular velocity [rad/s] (world) and
@@ -192,9 +209,7 @@ class BoxMonitor(Monitor):
         if self.q0 is None:
             self.q0 = np.asarray(quat, dtype=float).copy()
         if pad_force > PRESS_FORCE_N:
-            if self.first_press is None:
-                self.first_press = t
-            self.last_press, self.omega_after, self.tilt_after = t, None, None
+            self._press(t, pad_force)
         elif self.last_press is not None and self.omega_after is None:
             w = np.asarray(omega, dtype=float)
             self.omega_after = float(w @ self.axis) if self.axis is not None else float(np.linalg.norm(w))

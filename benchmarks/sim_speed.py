@@ -85,12 +85,15 @@ def timed_parts() -> Iterator[PartTimes]:
 
     parts: list[tuple[Any, str, str]] = [
         (world.SimWorld, "step", "physics (stepSimulation)"), (tracker.Tracker, "step", "tracker (QP, eq. 23)"),
-        (outcomes.DivergenceGuard, "check", "divergence guard"), (reference.ExecutionReference, "at", "references"),
+        (tracker.Tracker, "step_stacked", "tracker (QP, eq. 23)"),
+        (outcomes.DivergenceGuard, "check", "divergence guard"), (reference.ExecutionReference, "fill", "references"),
+        (reference.ExecutionReference, "fill_stacked", "references"),
         (world.SimWorld, "read_arms_into", "read joint states"), (world.SimWorld, "apply_all_torques", "apply torques"),
         (runner._Run, "_fire", "events"),
         (squeeze.SqueezeRegulator, "apply", "squeeze regulator"),
         (world.SimWorld, "tool_normal_force", "pad force sensors (squeeze)"),
         (error_log.ErrorLog, "record", "tracking error log"),
+        (error_log.ErrorLog, "record_stacked", "tracking error log"),
         (outcomes.WorldView, "tool_jacobian", "arm kinematics (squeeze)"),
     ]
     parts = [(cls, name, label) for cls, name, label in parts if hasattr(cls, name)]  # older code: fewer parts

@@ -17,6 +17,14 @@ executed):
   with at most 80 N; an impact (a pad hitting a parcel, a parcel landing in a bin) is a spike of one tick
   (up to 1.4 kN in ``tasks/*.yaml``), while a body driven into another one (penetration) presses for as
   long as it is driven.
+
+The tracking error is checked every tick (it is the arms' own state, already read). The objects' speeds and
+the contact forces are checked every ``PHYSICS_CHECK_TICKS`` = 5 ticks (5 ms), the hold of the force bound
+included (a force above the bound at two checks on end, 5 ms apart, stops the run): a press that lasts
+10 ms or more is always caught and a one-tick impact spike never is, as with a check every tick; a diverged
+state is caught at most 4 ms later. These two bounds need the step's contact points and the speed of every
+object in play — on most ticks nothing else reads them (no monitor, no squeeze), and the queries cost more
+than the rest of the guard.
 """
 
 from __future__ import annotations
@@ -37,6 +45,8 @@ MAX_TRACKING_ERROR_RAD = 0.2
 MAX_OBJECT_SPEED_M_S = 20.0
 MAX_CONTACT_FORCE_N = 2000.0
 CONTACT_FORCE_HOLD_S = 0.005
+#: Ticks between two checks of the object-speed and contact-force bounds (module doc).
+PHYSICS_CHECK_TICKS = 5
 
 
 @dataclass(frozen=True)
@@ -206,12 +216,16 @@ class DivergenceGuard:
         self.force_hold_s = force_hold_s
         self._pressed_since: float | None = None  # start of the current stretch above max_force [s]
 
-    def check(self, t: float, e_q: np.ndarray) -> Divergence | None:
-        """A :class:`Divergence` when a bound is exceeded at time ``t`` [s] (``e_q``: joint errors [rad])."""
+    def check(self, t: float, e_q: np.ndarray, bodies: bool = True) -> Divergence | None:
+        """A :class:`Divergence` when a bound is exceeded at time ``t`` [s] (``e_q``: joint errors [rad]);
+        ``bodies``: check the objects' speeds and the contact forces too (the runner: every
+        ``PHYSICS_CHECK_TICKS`` ticks; the force's hold counts from the first check above the bound)."""
         if max(map(abs, e_q.tolist()), default=0.0) > self.max_error_rad:
             j = int(np.argmax(np.abs(e_q)))
             return self._stop(t, f"tracking error |e_q| of {self.joint_names[j]} = {abs(float(e_q[j])):.3f} rad "
                                  f"> {self.max_error_rad} rad")
+        if not bodies:
+            return None
         speed, name = self.world.fastest_object()
         if speed > self.max_speed:
             return self._stop(t, f"{name} moves at {speed:.1f} m/s > {self.max_speed} m/s")
@@ -236,5 +250,6 @@ class DivergenceGuard:
 
 
 __all__ = ["CONTACT_FORCE_HOLD_S", "MAX_CONTACT_FORCE_N", "MAX_OBJECT_SPEED_M_S", "MAX_TRACKING_ERROR_RAD",
+           "PHYSICS_CHECK_TICKS",
            "AttachOffset", "Divergence", "DivergenceGuard", "Recorder", "SimResult", "StepResult", "TrackingStats",
            "WorldView"]

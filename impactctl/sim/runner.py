@@ -44,6 +44,7 @@ from impactctl.plan_types import SequencePlan, TimedEvent
 from impactctl.sim.error_log import ErrorLog
 from impactctl.sim.free_motion import free_motion_mask
 from impactctl.sim.outcomes import (
+    PHYSICS_CHECK_TICKS,
     AttachOffset,
     Divergence,
     DivergenceGuard,
@@ -338,7 +339,7 @@ class _Run:
                 if ahead > 0:
                     time.sleep(ahead)
             self._monitor(k * dt)
-            stopped = self.guard.check(k * dt, e_q)
+            stopped = self.guard.check(k * dt, e_q, k % PHYSICS_CHECK_TICKS == 0)
             if stopped is not None:
                 break
             if world._no_collide and k % 20 == 0:

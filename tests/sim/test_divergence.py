@@ -16,6 +16,7 @@ from impactctl.sim.outcomes import (
     MAX_CONTACT_FORCE_N,
     MAX_OBJECT_SPEED_M_S,
     MAX_TRACKING_ERROR_RAD,
+    PHYSICS_CHECK_TICKS,
     DivergenceGuard,
 )
 from impactctl.sim.runner import run_sequence
@@ -101,6 +102,28 @@ def test_an_impact_spike_is_not_a_divergence_but_a_sustained_force_is():
     assert all(s is None for s in stops[:n]) and stops[n] is not None
     assert stops[n].step_index == 3 and stops[n].time_s == pytest.approx(1.1 + n * dt)
     assert stops[n].reason == f"contact force between parcel and bin = 2400 N > 2000 N for {n} ms"
+
+
+def test_at_the_runners_cadence_a_press_held_over_two_checks_stops_the_run_and_a_spike_does_not():
+    world, dt = _World(), 1e-3
+    guard = _guard(world)
+    every = PHYSICS_CHECK_TICKS * dt
+    assert every == pytest.approx(CONTACT_FORCE_HOLD_S)  # two checks on end span the hold
+    world.force = 5.0 * MAX_CONTACT_FORCE_N
+    world.v = np.array([0.0, 0.0, -2.0 * MAX_OBJECT_SPEED_M_S])
+    assert guard.check(0.5, np.zeros(7), bodies=False) is None  # between checks: only the arms' errors
+    e_q = np.zeros(7)
+    e_q[2] = 1.1 * MAX_TRACKING_ERROR_RAD
+    assert "tracking error" in guard.check(0.5, e_q, bodies=False).reason
+    world.v = np.zeros(3)
+    assert guard.check(0.5, np.zeros(7)) is None  # an impact seen at one check
+    world.force = 10.0
+    assert guard.check(0.5 + every, np.zeros(7)) is None
+    world.force = 1.2 * MAX_CONTACT_FORCE_N
+    assert guard.check(1.1, np.zeros(7)) is None
+    stop = guard.check(1.1 + every, np.zeros(7))
+    assert stop is not None and stop.time_s == pytest.approx(1.1 + every)
+    assert stop.reason == "contact force between parcel and bin = 2400 N > 2000 N for 5 ms"
 
 
 def test_object_speed_and_tracking_error_bounds():

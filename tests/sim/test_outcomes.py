@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from impactctl.skills.box_outcome import BoxMonitor, twist_angle
+from impactctl.skills.box_outcome import IMPACT_GRACE_S, BoxMonitor, twist_angle
 from impactctl.skills.geometry import rot_z
 from impactctl.skills.grab_outcome import GrabMonitor
 from impactctl.skills.toss_outcome import LANDING_SLACK_M, TossMonitor
@@ -144,3 +144,51 @@ def test_toss_landing_orientation_is_measured_against_target_rpy():
     assert np.allclose(rot_z(out.landing_rpy[2]), rot_z(yaw), atol=1e-6)
     assert out.landing_orientation_error_rad == pytest.approx(abs(yaw - 0.5), abs=1e-6)
     assert TossMonitor("box", [0.5, 0.0, 0.05]).result().landing_orientation_error_rad is None
+
+
+class _BoxView:
+    """A view of a parcel pushed by a pad, turning about x and coming to rest; counts the state reads."""
+
+    def __init__(self):
+        self.t, self.reads = 0.0, 0
+
+    def _angle(self):
+        return min(max(4.0 * (self.t - 0.102), 0.0), math.pi / 2)
+
+    def object_pose(self, name):
+        self.reads += 1
+        ang = self._angle()
+        return np.zeros(3), np.array([math.sin(ang / 2), 0.0, 0.0, math.cos(ang / 2)])
+
+    def object_velocity(self, name):
+        w = 4.0 if 0.102 <= self.t and self._angle() < math.pi / 2 else 0.0
+        return np.zeros(3), np.array([w, 0.0, 0.0])
+
+    def tool_normal_force(self, arm, obj):
+        return 30.0 if 0.100 <= self.t < 0.1025 else 0.0  # pressed on the samples at 100, 101 and 102 ms
+
+
+def test_box_monitor_reads_the_parcel_only_when_a_sample_uses_it_with_the_same_outcome():
+    def monitor():
+        return BoxMonitor("parcel", np.array([1.0, 0.0, 0.0]), desired_tilt=math.pi / 2, tolerance=0.1,
+                          settle_time_s=2.0, dt=1e-3, arm="right")
+    sampled, updated = monitor(), monitor()
+    view, every = _BoxView(), _BoxView()
+    for k in range(1200):
+        view.t = every.t = k * 1e-3
+        if k == 100:
+            sampled.on_impact(view.t)
+            updated.on_impact(view.t)
+        sampled.sample(view.t, view)
+        if not updated.done:  # every sample through update, the state read each time
+            _, quat = every.object_pose("parcel")
+            v, w = every.object_velocity("parcel")
+            updated.update(every.t, quat, v, w, every.tool_normal_force("right", "parcel"))
+    a, b = sampled.result(), updated.result()
+    assert a == b and a.settled and a.tilted and a.contact_duration_s == pytest.approx(3e-3)
+    assert a.post_impact_angular_velocity_rad_s == 4.0
+    settled_at = round((a.settle_time_s + 0.1) / 1e-3)
+    assert every.reads == settled_at + 1
+    # read at the first sample, the first one after the pads let go, and from the impact's grace time on
+    settling = sum(1 for k in range(settled_at + 1) if k * 1e-3 >= 0.1 + IMPACT_GRACE_S)
+    assert settling > 500 and view.reads == 1 + 1 + settling

@@ -385,7 +385,7 @@ class Tracker:
     def step_stacked(self, tick: int, stacked: np.ndarray, tau_ff: npt.ArrayLike | None = None,
                      error: np.ndarray | None = None) -> TrackerOutput:
         """:meth:`step` on the stacked input [q; q̇; q_ref; q̇_ref; q̈_ref] (one float vector of 5 n entries,
-        read only; the runner's tick buffer, whose parts it reads and writes in place).
+        only read here: the runner's tick buffer, whose parts the runner writes in place each tick).
 
         ``error``: [q − q_ref; q̇ − q̇_ref] (2 n entries, read only) when the caller has already computed it
         from ``stacked`` (the runner's tracking-error log row): the same subtraction, not done twice.

@@ -17,7 +17,9 @@ approach (or brakes for up to 0.1 s first, ``impactctl.sequencer.FlowOn``): that
 release. The vertical approach is ``APPROACH_M`` = 3 cm for both, three
 times the 1 cm via-point tolerance (the tool arrives along the face normal even 1 cm off) and more than the
 5 mm planning margin; the tool is the closed fingertips' face, so nothing but the fingertips comes near the
-parcel's top during it. Between parcels neither pipeline goes home.
+parcel's top during it. Between parcels neither pipeline goes home. A pick or place ranks its IK branches
+by the way on to the next step's first states (``impactctl.skills.lookahead``: a place's pre-place, a
+pick's pre-grasp; a toss tells none, so the pick before a toss takes its branches as before).
 
 Layout: the containers (0.44 × 0.44 × 0.12 m, on the ground) stand left, right and behind the arm at
 ``--bin-distance`` from the base axis, default 0.72 m: the ring a cell leaves for its outfeed around the arm

@@ -5,23 +5,28 @@ the face), contact (tool point at the face centre, at rest; event ``attach``) an
 pre-grasp pose, object attached, so the arm clears the table before the next step). The pre-grasp is passed
 moving down towards the contact and the lift moving up, away from it (:mod:`impactctl.skills.approach`: the
 contact is the only stop); the lift is at rest when the next step does not move this arm alone. The retreat
-is None: the next step (typically ``toss``) continues from the lift state, non-stop.
+is None: the next step (typically ``toss``) continues from the lift state, non-stop. The IK branches of the
+pre-grasp go to the planner ranked by the way through the pick on to the next step's first states
+(:mod:`impactctl.skills.lookahead`: a toss's release, a place's pre-place).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.skills.approach import straight_pairs, straight_via_points
-from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel
+from impactctl.skills.approach import chord_velocity, planning_accelerations, straight_pairs, straight_via_points
+from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, WorldState
 from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
 from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, fmt, via_point_problems
+from impactctl.skills.lookahead import next_states, rank_pairs, with_nearest
 from impactctl.skills.payloads import AttachData
 from impactctl.skills.steps import PickStep
+from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
@@ -80,6 +85,22 @@ class PickSkill(Skill[PickStep]):
         return tuple(arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
                             q_seed=ctx.world.robots[step.robot].q))
 
+    def first_states(self, step: PickStep, ctx: SkillContext) -> tuple[JointState, ...]:
+        """The pre-grasp states (moving down towards the contact) of the first tool orientation, for the step
+        before to rank its candidates by the way here (:mod:`impactctl.skills.lookahead`; no collision check)."""
+        obj = ctx.world.objects.get(step.object)
+        if obj is None or obj.held_by:
+            return ()
+        arm = ctx.cell.arms[step.robot]
+        T_contact, n_top = top_face_grasp(obj.pose.as_matrix(), ctx.task.objects[step.object].size)
+        T_pre = T_contact.copy()
+        T_pre[:3, 3] += step.approach_height * n_top
+        pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
+                     q_seed=ctx.world.robots[step.robot].q)
+        pairs = [(q, c[0]) for q in pre if (c := arm.ik_near(matrix_to_se3(T_contact), ctx.rng, [q]))]
+        a_plan = planning_accelerations(arm, ctx)
+        return tuple(JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in straight_pairs(arm, pairs))
+
     def plan(self, step: PickStep, ctx: SkillContext) -> SkillPlan:
         arm = ctx.cell.arms[step.robot]
         obj = ctx.world.objects[step.object]
@@ -114,14 +135,27 @@ class PickSkill(Skill[PickStep]):
                                     f"{np.round(T_obj[:3, 3], 3).tolist()} from above", closest=T_obj[:3, 3].tolist(),
                                     hint="place the object within the arm's reach")
         tool_T_obj = inverse(T_contact) @ T_obj
-        vias = straight_via_points(arm, step.robot, pairs, ctx, T_pre, T_contact, event="attach",
-                                   labels=("pre-grasp", "attach"), event_data=AttachData({step.robot: tool_T_obj}))
         held = ObjectState(step.object, obj.pose, held_by=(step.robot,), tool_T_object={step.robot: tool_T_obj},
                            resting=False)
+        ahead = self._ahead(step, ctx, pairs[0][0], T_pre @ tool_T_obj, held)
+        pairs = with_nearest(arm, pairs, T_pre, T_contact, ahead, ctx.rng, checker)
+        pairs = rank_pairs(arm, step.robot, pairs, ctx, ahead)
+        vias = straight_via_points(arm, step.robot, pairs, ctx, T_pre, T_contact, event="attach",
+                                   labels=("pre-grasp", "attach"), event_data=AttachData({step.robot: tool_T_obj}))
         prediction = {"contact_point": T_contact[:3, 3].tolist(), "approach_height": step.approach_height,
                       "tool_T_object": tool_T_obj.tolist()}
         data = {"object": step.object, "tool_T_object": {step.robot: tool_T_obj}, "contact_point": T_contact[:3, 3]}
         return SkillPlan(vias, {step.robot: None}, prediction, {step.object: held}, data)
+
+    @staticmethod
+    def _ahead(step: PickStep, ctx: SkillContext, q_lift: np.ndarray, T_held: np.ndarray,
+               held: ObjectState) -> tuple[JointState, ...]:
+        """The next step's first states in the world this pick leaves: the arm at the lift ``q_lift`` (at rest),
+        the object held there (its pose ``T_held``)."""
+        lifted = replace(held, pose=Pose(T_held[:3, 3], T_held[:3, :3]))
+        world = WorldState(ctx.world.time, {**ctx.world.robots, step.robot: JointState(q_lift)},
+                           {**ctx.world.objects, step.object: lifted})
+        return next_states(ctx, step.robot, world)
 
     # ------------------------------------------------------------------ lifecycle
     def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:

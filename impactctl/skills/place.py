@@ -7,7 +7,9 @@ pose), release (at rest; event ``release``) and lift (back to the pre-place pose
 the pre-place is passed moving down towards the release and the lift moving up, away from it
 (:mod:`impactctl.skills.approach`: the release at rest is the only stop); the lift is at rest when the next
 step does not move this arm alone. The retreat is None: the next step (typically ``pick``) continues from
-the lift state, non-stop.
+the lift state, non-stop. The IK branches go to the planner ranked by the way through the place on to the
+next step's first states (:mod:`impactctl.skills.lookahead`), and a quarter turn whose hand collides is
+skipped for the next one.
 
 The release pose keeps the tool axis pointing down and the object level (one box axis vertical, as a
 suction pick from the top face holds it), turned about the vertical to ``target.yaw`` — or, without one,
@@ -18,6 +20,7 @@ CoM at rest: its height must be the support's height under it plus the object's 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -26,12 +29,14 @@ from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.planning.world_model import PLANNING_MARGIN
 from impactctl.skills import place_outcome
-from impactctl.skills.approach import straight_pairs, straight_via_points
-from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue
+from impactctl.skills.approach import chord_velocity, planning_accelerations, straight_pairs, straight_via_points
+from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, WorldState
 from impactctl.skills.geometry import frame_from_z, inverse, matrix_to_rpy, matrix_to_se3, rot_z, rpy_to_matrix, up_axis
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
+from impactctl.skills.lookahead import next_states, rank_pairs
 from impactctl.skills.payloads import ReleaseData
 from impactctl.skills.steps import PlaceStep
+from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
@@ -60,6 +65,19 @@ def release_rotations(R_tool_object: np.ndarray, R_tool_now: np.ndarray, yaw: fl
     return [rot_z(a) @ base for a in sorted(turns, key=lambda a: abs(np.angle(np.exp(1j * (a - now)))))]
 
 
+@dataclass(frozen=True)
+class ReleasePose:
+    """Where a place lets go: the (pre-place, release) IK pairs, the tool poses above and at the release (4x4),
+    the object's pose at the release (4x4), its CoM at rest [m] and its rotation then."""
+
+    pairs: list[tuple[np.ndarray, np.ndarray]]
+    T_pre: np.ndarray
+    T_release: np.ndarray
+    T_release_obj: np.ndarray
+    rest: np.ndarray
+    R_obj: np.ndarray
+
+
 class PlaceSkill(Skill[PlaceStep]):
     name = "place"
     summary = "carry a held object to a target and let go of it at rest (pre-place, release, lift)"
@@ -85,12 +103,47 @@ class PlaceSkill(Skill[PlaceStep]):
                 f"{want:.3f}")))
         return issues
 
+    def first_states(self, step: PlaceStep, ctx: SkillContext) -> tuple[JointState, ...]:
+        """The pre-place states (moving down towards the release) of the release pose :meth:`plan` chooses, for
+        the step before to rank its candidates by the carry here (:mod:`impactctl.skills.lookahead`; no
+        collision check); none when the object is not held by the step's arm alone or no pose is reachable."""
+        obj = ctx.world.objects.get(step.object)
+        if obj is None or obj.held_by != (step.robot,):
+            return ()
+        try:
+            pose = self._release_pose(step, ctx, None)
+        except (InfeasibleSkill, UnreachableTarget):
+            return ()
+        arm = ctx.cell.arms[step.robot]
+        a_plan = planning_accelerations(arm, ctx)
+        return tuple(JointState(q, chord_velocity(arm, q, r, a_plan)) for q, r in pose.pairs)
+
     def plan(self, step: PlaceStep, ctx: SkillContext) -> SkillPlan:
         arm = ctx.cell.arms[step.robot]
         obj = ctx.world.objects[step.object]
         if obj.held_by != (step.robot,):
             raise InfeasibleSkill(f"place needs {step.object} held by {step.robot} alone (held by "
                                   f"{list(obj.held_by) or 'nobody'})", condition="held", field="object")
+        pose = self._release_pose(step, ctx, None if ctx.checker is None else ctx.checker())
+        after = ObjectState(step.object, Pose(pose.rest, pose.R_obj.copy()), resting=True)
+        left = WorldState(ctx.world.time, {**ctx.world.robots, step.robot: JointState(pose.pairs[0][0])},
+                          {**ctx.world.objects, step.object: after})
+        pairs = rank_pairs(arm, step.robot, pose.pairs, ctx, next_states(ctx, step.robot, left))
+        vias = straight_via_points(arm, step.robot, pairs, ctx, pose.T_pre, pose.T_release, event="release",
+                                   labels=("pre-place", f"place {step.object}"), event_data=ReleaseData(0.0))
+        prediction = {"target_position": np.asarray(step.target.position, dtype=float).tolist(),
+                      "predicted_rest_position": pose.rest.tolist(),
+                      "predicted_release_position": pose.T_release_obj[:3, 3].tolist(),
+                      "drop_height_m": step.drop_height}
+        return SkillPlan(vias, {step.robot: None}, prediction, {step.object: after}, {"object": step.object})
+
+    @staticmethod
+    def _release_pose(step: PlaceStep, ctx: SkillContext, checker: Any) -> ReleasePose:
+        """The release pose of the first of :func:`release_rotations` with (pre-place, release) IK pairs whose
+        states are collision-free in ``checker``'s world (None: unchecked): a hand that hits a wall in one
+        quarter turn may fit in the next."""
+        arm = ctx.cell.arms[step.robot]
+        obj = ctx.world.objects[step.object]
         size = ctx.task.objects[step.object].size
         tool_T_obj = np.asarray(obj.tool_T_object[step.robot], dtype=float)
         q_now = ctx.world.robots[step.robot].q
@@ -105,6 +158,7 @@ class PlaceSkill(Skill[PlaceStep]):
                                   field="drop_height", hint=f"set drop_height above {PLANNING_MARGIN} m (default 0.01)")
         target = np.asarray(step.target.position, dtype=float)
         n_max = ctx.task.planner.ik_solutions
+        blocked: list[str] = []  # what the pre-place and release states of the tried turns collide with
         for R_tool in rotations:
             R_obj = R_tool @ tool_T_obj[:3, :3]
             half = scene.vertical_half_extent(R_obj, size)
@@ -119,20 +173,22 @@ class PlaceSkill(Skill[PlaceStep]):
             T_pre = T_release.copy()
             T_pre[2, 3] += step.approach_height
             pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
-            pairs = straight_pairs(arm, [(q, r[0]) for q in pre
-                                         if (r := arm.ik_near(matrix_to_se3(T_release), ctx.rng, [q]))])
+            candidates = [(q, r[0]) for q in pre if (r := arm.ik_near(matrix_to_se3(T_release), ctx.rng, [q]))]
+            if checker is not None:  # the planner's world: a pre-place or release state in collision is no candidate
+                blocked += [c for q, r in candidates for c in (checker.first_collision(q), checker.first_collision(r))
+                            if c is not None]
+                candidates = [(q, r) for q, r in candidates if checker.is_valid(q) and checker.is_valid(r)]
+            pairs = straight_pairs(arm, candidates)
             if pairs:
-                break
-        else:
-            raise UnreachableTarget(f"arm {step.robot} cannot set {step.object} down at {target.round(3).tolist()} "
-                                    "with the tool pointing down", closest=target.tolist(),
-                                    hint="place the target within the arm's reach")
-        vias = straight_via_points(arm, step.robot, pairs, ctx, T_pre, T_release, event="release",
-                                   labels=("pre-place", f"place {step.object}"), event_data=ReleaseData(0.0))
-        after = ObjectState(step.object, Pose(rest, R_obj.copy()), resting=True)
-        prediction = {"target_position": target.tolist(), "predicted_rest_position": rest.tolist(),
-                      "predicted_release_position": T_obj[:3, 3].tolist(), "drop_height_m": step.drop_height}
-        return SkillPlan(vias, {step.robot: None}, prediction, {step.object: after}, {"object": step.object})
+                return ReleasePose(pairs, T_pre, T_release, T_obj, rest, R_obj)
+        if blocked:
+            raise InfeasibleSkill(f"every pre-place or release state of {step.object} at "
+                                  f"{target.round(3).tolist()} collides: {'; '.join(sorted(set(blocked)))}",
+                                  condition="collision-free release", field="target.position",
+                                  hint="move the target away from the fixture named so that the hand clears it")
+        raise UnreachableTarget(f"arm {step.robot} cannot set {step.object} down at {target.round(3).tolist()} "
+                                "with the tool pointing down", closest=target.tolist(),
+                                hint="place the target within the arm's reach")
 
     # ------------------------------------------------------------------ lifecycle (place_outcome)
     def monitor(self, record: StepRecord, ctx: MonitorContext) -> Monitor | None:

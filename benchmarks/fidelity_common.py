@@ -4,9 +4,15 @@ cell's constants (see :mod:`fidelity`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import yaml
+
+if TYPE_CHECKING:
+    from impactctl.robot import Cell
 
 ROOT = Path(__file__).resolve().parent.parent
 HOME_Q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
@@ -51,3 +57,34 @@ def build_context(rng: np.random.Generator, samples: int = 600) -> Context:
     r = np.linalg.norm(land[:, :2], axis=1)
     ok = (r > 0.35) & (r < 1.3)
     return Context(land[ok], vel[ok])
+
+
+@lru_cache(maxsize=1)
+def _panda() -> Cell:
+    from impactctl.robot import load_robot
+
+    return load_robot("panda")
+
+
+def home_collision(task: dict) -> str | None:
+    """What the arm at home collides with in the world of a generated single-arm ``task`` (the planner's own
+    checker, :func:`impactctl.planning.world_model.planning_checker`, with its margin), or None. A user places
+    a container where the arm can start: a case whose bin encloses the hand at home is not one they would
+    write (the run refuses it: "panda starts this step in collision"). None, too, when the task does not
+    parse (the run reports that)."""
+    from impactctl.errors import ImpactError
+    from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
+    from impactctl.robot.collision import fixture_geometries
+    from impactctl.scene import ground_height
+    from impactctl.sequencer import initial_world
+    from impactctl.taskfile.check import parse_taskfile
+
+    try:
+        tf = parse_taskfile(yaml.safe_dump(task, sort_keys=False))
+    except ImpactError:
+        return None
+    cell = _panda()
+    checker = planning_checker(cell, ("panda",), initial_world(tf, cell), {n: o.size for n, o in tf.objects.items()},
+                               fixture_geometries(tf.fixtures), ground_height(tf.fixtures), PLANNING_MARGIN)
+    where = checker.first_collision(np.asarray(cell.arms["panda"].home, dtype=float))
+    return None if where is None else str(where)

@@ -12,6 +12,8 @@
   sequencer (``ViaPoint.after_event``), which runs it right after the release and plans back to safety
   from rest — unless the arm's next step flows on from the moving release (the sequencer's ``FlowOn``):
   that motion is checked against the flying parcel by :meth:`ReleaseClearance.flow_check` instead.
+* **Arrival**: every leg into the moving release state passes through q − q̇ t just before it (to first
+  order): the arm holding the parcel must be clear there for ``ARRIVAL_S``.
 * **Flight** (:func:`flight_poses`): the parcel's CoM follows eq. 9 and its orientation eq. 10; the
   oriented box is tested against every fixture part (separating-axis test) and the ground from the release
   to the landing.
@@ -50,6 +52,7 @@ SEPARATION_M = 0.01  # [m] the parcel counts as off the tool face once this far 
 FLIGHT_DT = 0.01  # [s] sampling of the flight
 PARCEL_MARGIN_M = 0.005  # [m] the flying parcel is checked this much larger on every side
 CHECK_PERIOD_S = 0.005  # [s] a post-release leg is checked against the world this often
+ARRIVAL_S = 0.03  # [s] the arm's motion into a release state is checked this long before it (first order)
 HAND_RADIUS_M = 0.06  # [m] an escape slides the face this far beyond the parcel's circumradius, sideways
 #: Deceleration of the last post-release leg tried, a fraction of the acceleration limits (the release NLP's
 #: braking room, toss_nlp.ROOM_FRACTION: it stops inside the position limits; it needs the least torque).
@@ -263,6 +266,9 @@ class ReleaseClearance:
         accepted state is :meth:`leg_after`."""
         if self.held_checker is not None and not self.held_checker.is_valid(state.q):
             return f"release state in collision: {self.held_checker.first_collision(state.q)}"
+        why = self._arrival_refusal(state)
+        if why is not None:
+            return why
         lim = self.arm.limits
         if lim.tau_max is not None:  # the joints must hold the moving arm and parcel with torque to spare
             h = np.abs(holding_torque(self.loaded, state))
@@ -280,6 +286,21 @@ class ReleaseClearance:
             self._chosen[release_key(state)] = leg
             self._flights[release_key(state)] = flight
         return why
+
+    def _arrival_refusal(self, state: JointState) -> str | None:
+        """Why no leg can arrive at the moving release ``state`` (None: it may): every motion into it passes
+        through q − q̇ t + O(t²) just before (the O(t²) at most ½ q̈_max t², 7 mm rad at 30 ms), so the arm
+        and the held parcel must be clear there for ``ARRIVAL_S`` (checked every ``CHECK_PERIOD_S``). A release
+        whose parcel is still passing through a container's wall cannot be reached (the planner's leg into it
+        only times out)."""
+        if self.held_checker is None:
+            return None
+        q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)
+        for t in CHECK_PERIOD_S * np.arange(1, int(round(ARRIVAL_S / CHECK_PERIOD_S)) + 1):
+            if not self.held_checker.is_valid(q - qd * t):
+                return (f"the arm cannot arrive at the release state: {1e3 * t:.0f} ms before it "
+                        f"{self.held_checker.first_collision(q - qd * t)}")
+        return None
 
     def leg_after(self, state: JointState) -> Trajectory | None:
         """The accepted post-release leg of a release ``state`` :meth:`refusal` let through (None: not

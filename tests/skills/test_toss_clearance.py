@@ -92,3 +92,35 @@ def test_braking_leaves_joints_at_rest_alone_and_stops_the_others():
     np.testing.assert_allclose(v[-1], 0.0, atol=1e-12)
     assert traj.duration == pytest.approx(float(np.max(np.abs(qd) / a_max)), rel=1e-9)  # joint 4 stops last
     assert (np.abs(acc) <= a_max + 1e-9).all()
+
+
+class _WallAt:
+    """A held-parcel checker stub: joint 1 beyond ``q1`` is in collision with "bin/wall"."""
+
+    def __init__(self, q1: float) -> None:
+        self.q1 = q1
+
+    def is_valid(self, q: np.ndarray) -> bool:
+        return bool(q[0] < self.q1)
+
+    def first_collision(self, q: np.ndarray) -> str | None:
+        return None if self.is_valid(q) else "p <-> bin/wall"
+
+
+def test_a_release_the_arm_can_only_arrive_at_through_a_wall_is_refused():
+    from impactctl.robot import load_robot
+    from impactctl.skills.pick import suction_grasp
+    from impactctl.skills.toss_clearance import ReleaseClearance
+
+    arm = load_robot("panda").arms["panda"]
+    size = np.array([0.08, 0.08, 0.08])
+    clearance = ReleaseClearance(arm, "panda", _WallAt(0.5), None, [], 0.0, size, np.full(3, 1e-3),
+                                 suction_grasp(size), 0.9 * arm.limits.a_max, 0.0, 0.5)
+    q = np.asarray(arm.home, dtype=float).copy()
+    q[0] = 0.45
+    qd = np.zeros(7)
+    qd[0] = -2.0  # it came from q1 = 0.45 + 2 t: inside the wall 25 ms before the release
+    why = clearance.refusal(JointState(q, qd), np.eye(4), np.zeros(6), 0.3)
+    assert why == "the arm cannot arrive at the release state: 25 ms before it p <-> bin/wall"
+    qd[0] = 2.0  # it came from the free side
+    assert clearance._arrival_refusal(JointState(q, qd)) is None

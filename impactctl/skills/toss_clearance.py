@@ -289,10 +289,10 @@ class ReleaseClearance:
 
     def _arrival_refusal(self, state: JointState) -> str | None:
         """Why no leg can arrive at the moving release ``state`` (None: it may): every motion into it passes
-        through q − q̇ t + O(t²) just before (the O(t²) at most ½ q̈_max t², 7 mm rad at 30 ms), so the arm
-        and the held parcel must be clear there for ``ARRIVAL_S`` (checked every ``CHECK_PERIOD_S``). A release
-        whose parcel is still passing through a container's wall cannot be reached (the planner's leg into it
-        only times out)."""
+        through q − q̇ t + O(t²) just before (the O(t²) is ½ q̈_max t², at most 9 mrad at 30 ms for the
+        Panda), so the arm and the held parcel must be clear there for ``ARRIVAL_S`` (checked every
+        ``CHECK_PERIOD_S``). A release whose parcel is still passing through a container's wall cannot be
+        reached (the planner's leg into it only times out)."""
         if self.held_checker is None:
             return None
         q, qd = np.asarray(state.q, float), np.asarray(state.qd, float)

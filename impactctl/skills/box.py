@@ -28,6 +28,8 @@ from impactctl.skills.box_candidates import (
     FALLBACK_GOALS,
     IK_PER_ORIENTATION,
     IK_RETRY_PER_ORIENTATION,
+    LATE_SEPARATION_TOL_M,
+    SEPARATION_TOL_M,
     Candidate,
     approach_obstacle,
     box_candidates,
@@ -108,12 +110,13 @@ class ImpactSearch:
 
 
 def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = IK_PER_ORIENTATION,
-                   full_turn: bool = False) -> ImpactSearch:
+                   full_turn: bool = False, separation_tol: float = SEPARATION_TOL_M) -> ImpactSearch:
     """Push direction and impact height in turn (``push_choices`` × ``HEIGHT_RATIOS``, or the step's): the
     first with a candidate that has a clear straight run-up and holds the pivot; else the first with a clear
     run-up (the pivot may slide); else the first with any candidate (the planner may find a curved run-up).
     ``ik_per_orientation`` IK solutions per pad orientation; ``full_turn``: the sticking approaches' tool turn
-    bounded in norm (:func:`impactctl.skills.box_approach.sticking_approach`)."""
+    bounded in norm (:func:`impactctl.skills.box_approach.sticking_approach`); ``separation_tol``: how close
+    the pad may come to the turning face after the impact [m]."""
     arm = ctx.cell.arms[step.robot]
     spec = ctx.task.objects[step.object]
     T_box = ctx.world.objects[step.object].pose.as_matrix()
@@ -133,7 +136,7 @@ def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = I
         any_feasible = True
         obstacle = approach_obstacle(step.object, spec.size, T_box, pred.push_direction)
         found = box_candidates(arm, pred, spec, ctx, reasons, (step.object, obstacle), ik_per_orientation,
-                               full_turn)
+                               full_turn, separation_tol)
         clear = tuple(c for c in found if c.clear_run_up)
         if clear and not all(pivot_slides(pred, spec, c.impulse) for c in clear):
             return ImpactSearch(pred, ratio, clear, obstacle, tuple(reasons), True)
@@ -146,6 +149,12 @@ def search_impacts(step: BoxStep, ctx: SkillContext, ik_per_orientation: int = I
         return replace(best, reasons=tuple(reasons))
     assert first is not None  # push_choices is never empty
     return replace(first, reasons=tuple(reasons), any_feasible=any_feasible)
+
+
+def _holds(found: ImpactSearch, spec: ObjectSpec) -> bool:
+    """Whether the search found a candidate with a clear straight run-up whose impulse holds the pivot
+    (:func:`impactctl.skills.box_candidates.pivot_slides`)."""
+    return any(c.clear_run_up and not pivot_slides(found.pred, spec, c.impulse) for c in found.candidates)
 
 
 #: The step fields a user may state that the skill would otherwise choose, in the order they are relaxed.
@@ -242,10 +251,15 @@ class BoxSkill(Skill[BoxStep]):
                                   condition="resting", hint="box a parcel lying on the table")
         spec = ctx.task.objects[step.object]
         found = search_impacts(step, ctx)
-        if found.any_feasible and not any(c.clear_run_up for c in found.candidates):
-            retry = search_impacts(step, ctx, IK_RETRY_PER_ORIENTATION, full_turn=True)  # more IK solutions, and
-            # the tool's turn bounded in norm: other joint speeds
-            if any(c.clear_run_up for c in retry.candidates):  # taken only with a clear straight run-up
+        for tol in (SEPARATION_TOL_M, LATE_SEPARATION_TOL_M):
+            if not found.any_feasible or _holds(found, spec):
+                break
+            # more IK solutions, the tool's turn bounded in norm (other joint speeds), then the pad allowed
+            # closer to the face at the end of the impulse's drop; taken only with a clear straight run-up,
+            # and where the search had one, only when it also holds the pivot (the pivot slid before)
+            retry = search_impacts(step, ctx, IK_RETRY_PER_ORIENTATION, full_turn=True, separation_tol=tol)
+            clear = any(c.clear_run_up for c in found.candidates)
+            if _holds(retry, spec) or (not clear and any(c.clear_run_up for c in retry.candidates)):
                 found = retry
         if not found.candidates:
             raise _refusal(step, ctx, found)

@@ -50,8 +50,8 @@ from impactctl.skills.box_impact import contact_jacobian
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
 
-__all__ = ["CONE_SIDES", "FRICTION_USE", "MAX_PAD_YAW_RAD_S", "PIVOT_FRICTION_USE", "TOP_TURN_FRACTION",
-           "YAW_SPREAD", "StickingApproach", "StickingProblem", "sticking_approach"]
+__all__ = ["CONE_SIDES", "FRICTION_USE", "FULL_TURN_CUTS", "MAX_PAD_YAW_RAD_S", "PIVOT_FRICTION_USE",
+           "TOP_TURN_FRACTION", "YAW_SPREAD", "StickingApproach", "StickingProblem", "sticking_approach"]
 
 #: Sides of the polygon inscribed in the pad's friction cone.
 CONE_SIDES = 12
@@ -73,6 +73,11 @@ PIVOT_FRICTION_USE = 0.9
 LIMIT_MARGIN_RAD = 0.02
 #: Cuts added for the tool's speed limits (linear and angular) before giving up.
 SPEED_CUTS = 6
+#: ... with the tool's turn bounded in norm (``full_turn``, the skill's retry): the norm ball is cut along
+#: each violating turn in turn, and 6 cuts were measured to stop short of a feasible approach the LP
+#: reaches after 10-25 (fidelity box_table seed 0 #1: refused after 6 cuts, 0.94 of the joint limits
+#: after 30).
+FULL_TURN_CUTS = 40
 
 
 @dataclass(frozen=True)
@@ -193,7 +198,7 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
     cost = np.zeros(nx)
     cost[-1] = 1.0
     bounds = [(None, None)] * (n + 3) + [(0.0, None)]
-    for _ in range(SPEED_CUTS):
+    for _ in range(FULL_TURN_CUTS if full_turn else SPEED_CUTS):
         res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
                       method="highs")
         if res.status != 0:

@@ -40,7 +40,8 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.taskfile import ObjectSpec
 
-__all__ = ["FACE_RECESS_M", "FALLBACK_GOALS", "IK_PER_ORIENTATION", "IK_RETRY_PER_ORIENTATION", "Candidate",
+__all__ = ["FACE_RECESS_M", "FALLBACK_GOALS", "IK_PER_ORIENTATION", "IK_RETRY_PER_ORIENTATION", "LATE_SEPARATION_TOL_M",
+           "SEPARATION_TOL_M", "Candidate",
            "approach_obstacle", "box_candidates", "pad_friction", "pivot_slides", "sticking_problem"]
 
 
@@ -73,6 +74,12 @@ IK_RETRY_PER_ORIENTATION = 8
 TOP_CLEARANCE_M = 0.003
 #: The pad may come this close to the turning face after the impact (penetration) [m].
 SEPARATION_TOL_M = 2e-4
+#: ... in the skill's last search, when no candidate keeps within ``SEPARATION_TOL_M`` [m]. The deepest
+#: point of the gap is the end of the impulse's drop (``box_separation.impulse_drop``, 2 ticks), where the
+#: reference runs ahead of the stopped pad by about (c⁻ − c⁺)·û × 1 ms: 0.2-0.3 mm for heavy parcels
+#: (k = 1.2-1.4), which the tighter bound refused although the gap opens from the next tick on. Measured
+#: with it (docs/benchmarks.md, "Session 7: box fidelity"): the pad presses 1-2 ms, ω⁺ within the judge.
+LATE_SEPARATION_TOL_M = 4e-4
 #: On the approach the boxed parcel is an obstacle with its struck face recessed by this [m] (the impact
 #: state clear of it by FACE_RECESS_M − PLANNING_MARGIN).
 FACE_RECESS_M = 0.012
@@ -116,12 +123,13 @@ def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
 
 def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
                    reasons: list[str], obstacle: tuple[str, BoxGeometry],
-                   ik_per_orientation: int = IK_PER_ORIENTATION, full_turn: bool = False) -> list[Candidate]:
+                   ik_per_orientation: int = IK_PER_ORIENTATION, full_turn: bool = False,
+                   separation_tol: float = SEPARATION_TOL_M) -> list[Candidate]:
     """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
     needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`), else the
     sticking approach of :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm);
-    ``ik_per_orientation`` IK solutions per pad orientation; the reason of each rejection is appended to
-    ``reasons``."""
+    ``ik_per_orientation`` IK solutions per pad orientation; ``separation_tol`` how close the pad may come to
+    the turning face after the impact [m]; the reason of each rejection is appended to ``reasons``."""
     M, u, e = pred.impact_point, pred.push_direction, pred.axis
     z = np.array([0.0, 0.0, 1.0])
     r = np.cross(e, M - pred.pivot)
@@ -174,7 +182,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ J))
                 leg = post_impact_leg(arm, drop, after, a_brake, partial(
                     separation_gap, arm, offset=offset, pivot=pred.pivot, push=u, depth=pred.depth,
-                    rotation=rotation, deficit=np.zeros(3)), SEPARATION_TOL_M)
+                    rotation=rotation, deficit=np.zeros(3)), separation_tol)
                 if isinstance(leg, str):
                     reasons.append(leg)
                     continue
@@ -189,7 +197,7 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
                 if best[1].clear_run_up and not pivot_slides(pred, spec, best[1].impulse):
                     continue
             general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
-                                         with_parcel, reasons, full_turn, pad.edge_half_length(R))
+                                         with_parcel, reasons, full_turn, pad.edge_half_length(R), separation_tol)
             if general is not None and (best is None or general[1].clear_run_up):
                 others.append(general[1])
     # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
@@ -204,8 +212,8 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
 def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
                        spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
                        rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
-                       reasons: list[str], full_turn: bool = False,
-                       half_edge: float = 0.015) -> tuple[float, Candidate] | None:
+                       reasons: list[str], full_turn: bool = False, half_edge: float = 0.015,
+                       separation_tol: float = SEPARATION_TOL_M) -> tuple[float, Candidate] | None:
     """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
     approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
     ``full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its post-impact
@@ -219,7 +227,7 @@ def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.n
     drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ sol.impulse))
     leg = post_impact_leg(arm, drop, after, a_brake, partial(
         separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
-        rotation=rotation, deficit=np.zeros(3)), SEPARATION_TOL_M)
+        rotation=rotation, deficit=np.zeros(3)), separation_tol)
     if isinstance(leg, str):
         reasons.append(leg)
         return None

@@ -9,7 +9,7 @@ from impactctl.robot import load_robot
 from impactctl.sequencer import initial_world
 from impactctl.skills.base import SkillContext
 from impactctl.skills.box import BoxSkill
-from impactctl.skills.box_impact import contact_inertia, pad_face
+from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face
 from impactctl.taskfile import parse_taskfile
 
 TASK = """
@@ -141,10 +141,31 @@ def test_push_direction_override(cell):
 
 
 def test_a_refusal_names_the_stated_field_whose_default_makes_it_feasible():
-    """A tall parcel hit at a stated 0.87 of its height with a stated energy margin: no sticking approach at
-    that height is within the joint velocity limits; left out, the skill's own height boxes it. The refusal
-    says so, on that field (the others stated are not the cause)."""
+    """A tall 1.86 kg parcel hit at a stated 0.82 of its height: no sticking approach at that height is
+    within the joint velocity limits (the face leaves M faster there, ω⁺|OM|); left out, the skill's own
+    height boxes it. The refusal says so, on that field."""
     task = parse_taskfile("""
+cell: panda
+objects:
+  p: {size: [0.146, 0.251, 0.295], mass: 1.855, friction: 0.66,
+      pose: {position: [0.767, 0.197, 0.1475], rpy: [0.0, 0.0, 0.45]}}
+fixtures:
+  table: {kind: box, size: [0.8, 1.4, 0.02], pose: {position: [0.65, 0.0, -0.01]}}
+steps:
+  - {skill: box, robot: panda, object: p, impact_height_ratio: 0.82}
+""")
+    cell = load_robot("panda")
+    ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
+    with pytest.raises(UnreachableTarget) as err:
+        BoxSkill().plan(task.steps[0], ctx)
+    assert err.value.field == "impact_height_ratio"
+    assert (err.value.hint or "").startswith("leave impact_height_ratio out: the skill then boxes it")
+    assert "joint velocity limits" in str(err.value)
+
+
+#: 0.29 kg, hit at a stated 0.87 of its 16.8 cm height with a stated margin 0.33 (fidelity box_table seed 0
+#: #1): refused until session 7, when the retry's norm bound on the tool's turn gave up after 6 cuts.
+HIGH_HIT = """
 cell: panda
 objects:
   p: {size: [0.132, 0.245, 0.168], mass: 0.287, friction: 0.83, restitution: 0.18,
@@ -154,14 +175,27 @@ fixtures:
 steps:
   - {skill: box, robot: panda, object: p, push_direction: [0.873, 0.488], impact_height_ratio: 0.87,
      energy_margin: 0.33}
-""")
+"""
+
+
+def test_a_stated_high_impact_is_honoured_with_the_tools_turn_within_its_norm_bound():
+    """The stated 0.87 is boxed (no field changed): the retry bounds the tool's turn |w| by the angular
+    speed limit, cut along each violating turn until the LP's optimum meets it, before and after the
+    impact; the joint velocities within their limits on both sides."""
+    task = parse_taskfile(HIGH_HIT)
     cell = load_robot("panda")
+    arm = cell.arms["panda"]
     ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0))
-    with pytest.raises(UnreachableTarget) as err:
-        BoxSkill().plan(task.steps[0], ctx)
-    assert err.value.field == "impact_height_ratio"
-    assert (err.value.hint or "").startswith("leave impact_height_ratio out: the skill then boxes it")
-    assert "joint velocity limits" in str(err.value)
+    plan = BoxSkill().plan(task.steps[0], ctx)
+    assert plan.prediction["impact_height_ratio"] == 0.87
+    for state, per in zip(plan.via_points[0].candidates, plan.via_points[0].candidate_predictions, strict=True):
+        J = np.asarray(per["data"]["tool_impulse"])
+        offset = np.asarray(per["impact_pad_point"]) - arm.fk(state.q).translation
+        Jc = contact_jacobian(arm, state.q, offset)
+        qd_after = state.qd - np.linalg.solve(arm.mass_matrix(state.q), Jc.T @ J)
+        for qd in (state.qd, qd_after):
+            assert np.all(np.abs(qd) <= arm.limits.v_max * (1 + 1e-6))
+            assert np.linalg.norm(arm.jacobian(state.q)[3:] @ qd) <= arm.ee_w_max * (1 + 1e-6)
 
 
 def test_a_refusal_quotes_the_least_joint_speed_of_every_candidate():

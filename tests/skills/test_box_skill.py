@@ -225,3 +225,33 @@ steps:
     refusal = str(_refusal(task.steps[0], ctx, found))
     quoted = re.search(r"the least joint speed of a sticking approach is ([0-9.]+)", refusal)
     assert quoted is not None and float(quoted.group(1)) == min(uses)
+
+
+def test_the_last_search_lets_the_pad_end_the_impulses_drop_closer_to_the_face():
+    """A 1.75 kg parcel near the base (fidelity box_table seed 5 #4): every sticking approach within the
+    limits leaves the pad 0.2-0.3 mm into the turning face at the end of the impulse's 2-tick drop, so no
+    search at the 0.2 mm bound has a candidate with a clear run-up; the last search (0.4 mm) boxes it
+    (simulated: 2 ms of contact, ω⁺ −1.2 %)."""
+    from impactctl.skills.box import search_impacts
+    from impactctl.skills.box_candidates import IK_RETRY_PER_ORIENTATION, SEPARATION_TOL_M
+
+    task = parse_taskfile("""
+cell: panda
+objects:
+  p: {size: [0.168, 0.234, 0.241], mass: 1.754, friction: 0.8,
+      pose: {position: [0.517, 0.445, 0.1205], rpy: [0.0, 0.0, 3.65]}}
+fixtures:
+  table: {kind: box, size: [0.8, 1.4, 0.02], pose: {position: [0.65, 0.0, -0.01]}}
+steps:
+  - {skill: box, robot: panda, object: p, push_direction: [0.874, 0.487], impact_height_ratio: 0.76}
+""")
+    cell = load_robot("panda")
+    ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(5))
+    strict = search_impacts(task.steps[0], ctx, IK_RETRY_PER_ORIENTATION, full_turn=True,
+                            separation_tol=SEPARATION_TOL_M)
+    assert not any(c.clear_run_up for c in strict.candidates)
+    assert any("the pad would stay on the face" in r for r in strict.reasons)
+    ctx = SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(5))
+    plan = BoxSkill().plan(task.steps[0], ctx)
+    assert plan.prediction["impact_height_ratio"] == 0.76
+    assert all(after is not None for after in plan.via_points[0].after_event)

@@ -195,9 +195,11 @@ def _refusal(step: BoxStep, ctx: SkillContext, found: ImpactSearch) -> ImpactErr
     pushes = "; ".join(str(np.round(d[:2], 3).tolist()) for d in push_choices(step, T_box, arm.base.translation))
     speed = sorted((r for r in found.reasons if r.startswith(_LEAST_SPEED)), key=_speed_use)
     why = speed[0] if speed else (list(found.reasons) or ["no IK solution"])[-1]
-    hint = relief or ("move the parcel farther from the arm's base or box a lighter or smaller parcel (a quarter "
-                      "turn needs the energy of eq. 17)" + (f"; leaving {' and '.join(stated)} out does not help"
-                                                             if stated else ""))
+    reach = float(np.linalg.norm((T_box[:3, 3] - arm.base.translation)[:2]))
+    hint = relief or (f"box a lighter or smaller parcel, or stand it where the arm moves the pad faster along the "
+                      f"push (it stands {reach:.2f} m from the arm's base; a quarter turn needs ω+ "
+                      f"{found.pred.omega_plus:.2f} rad/s, eq. 17)"
+                      + (f"; leaving {' and '.join(stated)} out does not help" if stated else ""))
     return UnreachableTarget(f"arm {step.robot} cannot tilt {step.object} with one impulse at any impact height "
                              f"({', '.join(f'{r:g}' for r in ratios)} of its height), push direction ({pushes}), "
                              f"pad orientation and IK solution: {why}", closest=found.pred.impact_point.tolist(),

@@ -222,9 +222,14 @@ steps:
     uses = [float(m.group(1)) for r in found.reasons
             if (m := re.match(r"the least joint speed of a sticking approach is ([0-9.]+)", r))]
     assert len(uses) >= 2 and uses[-1] > min(uses)  # the last one tried is not the least
-    refusal = str(_refusal(task.steps[0], ctx, found))
+    error = _refusal(task.steps[0], ctx, found)
+    refusal = str(error)
     quoted = re.search(r"the least joint speed of a sticking approach is ([0-9.]+)", refusal)
     assert quoted is not None and float(quoted.group(1)) == min(uses)
+    # nothing stated to leave out: the hint is on the object and states where it stands, not a way to move it
+    assert error.field == "object"
+    assert "it stands 0.55 m from the arm's base" in str(error.hint)
+    assert f"ω+ {found.pred.omega_plus:.2f} rad/s" in str(error.hint) and "farther" not in str(error.hint)
 
 
 def test_the_last_search_lets_the_pad_end_the_impulses_drop_closer_to_the_face():

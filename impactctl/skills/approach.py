@@ -29,11 +29,12 @@ contact (the tool does not press through the face), and the lift never has to ba
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl.skills.base import Event, ViaPoint
+from impactctl.skills.geometry import matrix_to_se3
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -95,6 +96,28 @@ def chord_deviation(arm: Arm, q_from: np.ndarray, q_to: np.ndarray, samples: int
     return out
 
 
+def contact_pairs(arm: Arm, pre: Sequence[np.ndarray], T_contact: np.ndarray,
+                  rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each pre-pose configuration of ``pre`` with the IK solution of the contact pose ``T_contact`` (4x4)
+    nearest to it; a pre-pose from which the contact is out of reach is left out."""
+    target = matrix_to_se3(T_contact)
+    return [(q, c[0]) for q in pre if (c := arm.ik_near(target, rng, [q]))]
+
+
+def valid_states(checker: Any, states: Sequence[np.ndarray]) -> tuple[list[bool], list[str]]:
+    """(whether the planner's checker accepts each of ``states``, what the refused ones collide with): the
+    full pair search of ``first_collision`` runs only for the states ``is_valid`` refuses."""
+    ok = [bool(checker.is_valid(q)) for q in states]
+    return ok, [c for q, v in zip(states, ok, strict=True) if not v and (c := checker.first_collision(q)) is not None]
+
+
+def descending_states(arm: Arm, pairs: Sequence[tuple[np.ndarray, np.ndarray]],
+                      ctx: SkillContext) -> list[JointState]:
+    """Each pair's pre-pose passed moving towards its contact (:func:`chord_velocity`, the module doc)."""
+    a_plan = planning_accelerations(arm, ctx)
+    return [JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in pairs]
+
+
 def straight_pairs(arm: Arm, pairs: list[tuple[np.ndarray, np.ndarray]],
                    tol: float = STRAIGHT_TOL_M) -> list[tuple[np.ndarray, np.ndarray]]:
     """The (pre-pose, contact) pairs whose chord keeps the tool within ``tol`` [m] of the straight approach
@@ -126,7 +149,7 @@ def straight_via_points(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, 
     poses (4x4) above and at the contact."""
     a_plan = planning_accelerations(arm, ctx)
     moving_on = continues_with(ctx, robot)
-    descend = [JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in pairs]
+    descend = descending_states(arm, pairs, ctx)
     lift = [JointState(q, chord_velocity(arm, c, q, a_plan, at_start=False) if moving_on else np.zeros_like(q))
             for q, c in pairs]
     above = tuple((T_pre[:3, 3],) for _ in pairs)
@@ -139,5 +162,6 @@ def straight_via_points(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, 
     )
 
 
-__all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "continues_with",
-           "planning_accelerations", "straight_pairs", "straight_via_points"]
+__all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "contact_pairs",
+           "continues_with", "descending_states", "planning_accelerations", "straight_pairs", "straight_via_points",
+           "valid_states"]

@@ -36,7 +36,13 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from impactctl.skills.approach import chord_velocity, continues_with, planning_accelerations, straight_pairs
+from impactctl.skills.approach import (
+    chord_velocity,
+    contact_pairs,
+    continues_with,
+    planning_accelerations,
+    straight_pairs,
+)
 from impactctl.skills.geometry import matrix_to_se3
 from impactctl.steering.dimit import steer
 from impactctl.types import JointState
@@ -91,8 +97,7 @@ def with_nearest(arm: Arm, pairs: list[tuple[np.ndarray, np.ndarray]], T_pre: np
         return pairs
     near = [q for q in arm.ik_near(matrix_to_se3(T_pre), rng, [s.q for s in ahead])
             if (checker is None or checker.is_valid(q)) and all(np.abs(q - p).max() > 1e-2 for p, _ in pairs)]
-    return straight_pairs(arm, pairs + [(q, c[0]) for q in near
-                                        if (c := arm.ik_near(matrix_to_se3(T_contact), rng, [q]))])
+    return straight_pairs(arm, pairs + contact_pairs(arm, near, T_contact, rng))
 
 
 def _time(a: JointState, b: JointState, ctx: SkillContext, robot: str) -> float:

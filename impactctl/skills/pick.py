@@ -19,7 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.skills.approach import chord_velocity, planning_accelerations, straight_pairs, straight_via_points
+from impactctl.skills.approach import (
+    contact_pairs,
+    descending_states,
+    straight_pairs,
+    straight_via_points,
+    valid_states,
+)
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, WorldState
 from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
 from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, fmt, via_point_problems
@@ -56,6 +62,16 @@ def top_face_grasp(T_world_obj: ArrayLike, size: ArrayLike, yaw: float = 0.0) ->
     return transform(R, top.centre), top.normal
 
 
+def grasp_poses(step: PickStep, T_world_obj: np.ndarray, size: ArrayLike,
+                yaw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(tool pose at the contact, tool pose at the pre-grasp ``step.approach_height`` above it along the top
+    face's normal), 4x4 (:func:`top_face_grasp`)."""
+    T_contact, n_top = top_face_grasp(T_world_obj, size, yaw)
+    T_pre = T_contact.copy()
+    T_pre[:3, 3] += step.approach_height * n_top
+    return T_contact, T_pre
+
+
 class PickSkill(Skill[PickStep]):
     name = "pick"
     summary = "suction-attach a resting object by its top face (pre-grasp, contact, lift)"
@@ -75,31 +91,30 @@ class PickSkill(Skill[PickStep]):
     def first_goals(self, step: PickStep, ctx: SkillContext) -> tuple[np.ndarray, ...]:
         """The pre-grasp configurations of the first tool orientation :meth:`plan` tries (IK from the arm's
         state in ``ctx.world``); none when the object is not resting free."""
-        obj = ctx.world.objects.get(step.object)
-        if obj is None or obj.held_by:
-            return ()
-        T_contact, n_top = top_face_grasp(obj.pose.as_matrix(), ctx.task.objects[step.object].size)
-        T_pre = T_contact.copy()
-        T_pre[:3, 3] += step.approach_height * n_top
-        arm = ctx.cell.arms[step.robot]
-        return tuple(arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
-                            q_seed=ctx.world.robots[step.robot].q))
+        first = self._first_pre_grasps(step, ctx)
+        return () if first is None else first[1]
 
     def first_states(self, step: PickStep, ctx: SkillContext) -> tuple[JointState, ...]:
         """The pre-grasp states (moving down towards the contact) of the first tool orientation, for the step
         before to rank its candidates by the way here (:mod:`impactctl.skills.lookahead`; no collision check)."""
+        first = self._first_pre_grasps(step, ctx)
+        if first is None:
+            return ()
+        T_contact, pre = first
+        arm = ctx.cell.arms[step.robot]
+        return tuple(descending_states(arm, straight_pairs(arm, contact_pairs(arm, pre, T_contact, ctx.rng)), ctx))
+
+    @staticmethod
+    def _first_pre_grasps(step: PickStep, ctx: SkillContext) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
+        """(the contact pose, the pre-grasp IK solutions from the arm's state in ``ctx.world``) of the first
+        tool orientation; None when the object is not resting free."""
         obj = ctx.world.objects.get(step.object)
         if obj is None or obj.held_by:
-            return ()
+            return None
+        T_contact, T_pre = grasp_poses(step, obj.pose.as_matrix(), ctx.task.objects[step.object].size)
         arm = ctx.cell.arms[step.robot]
-        T_contact, n_top = top_face_grasp(obj.pose.as_matrix(), ctx.task.objects[step.object].size)
-        T_pre = T_contact.copy()
-        T_pre[:3, 3] += step.approach_height * n_top
-        pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
-                     q_seed=ctx.world.robots[step.robot].q)
-        pairs = [(q, c[0]) for q in pre if (c := arm.ik_near(matrix_to_se3(T_contact), ctx.rng, [q]))]
-        a_plan = planning_accelerations(arm, ctx)
-        return tuple(JointState(q, chord_velocity(arm, q, c, a_plan)) for q, c in straight_pairs(arm, pairs))
+        return T_contact, tuple(arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
+                                       q_seed=ctx.world.robots[step.robot].q))
 
     def plan(self, step: PickStep, ctx: SkillContext) -> SkillPlan:
         arm = ctx.cell.arms[step.robot]
@@ -114,15 +129,13 @@ class PickSkill(Skill[PickStep]):
         checker = None if ctx.checker is None else ctx.checker()
         blocked: list[str] = []  # what the pre-grasp states of the tried orientations collide with
         for yaw in (0.0, np.pi / 2, np.pi, -np.pi / 2):  # one tool orientation for all candidates
-            T_contact, n_top = top_face_grasp(T_obj, spec.size, yaw)
-            T_pre = T_contact.copy()
-            T_pre[:3, 3] += step.approach_height * n_top
+            T_contact, T_pre = grasp_poses(step, T_obj, spec.size, yaw)
             pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
             if checker is not None:  # the planner's world: a pre-grasp in collision is no candidate
-                blocked += [c for q in pre if (c := checker.first_collision(q)) is not None]
-                pre = [q for q in pre if checker.is_valid(q)]
-            pairs = straight_pairs(arm, [(q, c[0]) for q in pre
-                                         if (c := arm.ik_near(matrix_to_se3(T_contact), ctx.rng, [q]))])
+                ok, hits = valid_states(checker, pre)
+                blocked += hits
+                pre = [q for q, v in zip(pre, ok, strict=True) if v]
+            pairs = straight_pairs(arm, contact_pairs(arm, pre, T_contact, ctx.rng))
             if pairs:
                 break
         else:

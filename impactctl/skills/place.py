@@ -29,7 +29,13 @@ from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.planning.world_model import PLANNING_MARGIN
 from impactctl.skills import place_outcome
-from impactctl.skills.approach import chord_velocity, planning_accelerations, straight_pairs, straight_via_points
+from impactctl.skills.approach import (
+    contact_pairs,
+    descending_states,
+    straight_pairs,
+    straight_via_points,
+    valid_states,
+)
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, WorldState
 from impactctl.skills.geometry import frame_from_z, inverse, matrix_to_rpy, matrix_to_se3, rot_z, rpy_to_matrix, up_axis
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
@@ -114,9 +120,7 @@ class PlaceSkill(Skill[PlaceStep]):
             pose = self._release_pose(step, ctx, None)
         except (InfeasibleSkill, UnreachableTarget):
             return ()
-        arm = ctx.cell.arms[step.robot]
-        a_plan = planning_accelerations(arm, ctx)
-        return tuple(JointState(q, chord_velocity(arm, q, r, a_plan)) for q, r in pose.pairs)
+        return tuple(descending_states(ctx.cell.arms[step.robot], pose.pairs, ctx))
 
     def plan(self, step: PlaceStep, ctx: SkillContext) -> SkillPlan:
         arm = ctx.cell.arms[step.robot]
@@ -173,11 +177,11 @@ class PlaceSkill(Skill[PlaceStep]):
             T_pre = T_release.copy()
             T_pre[2, 3] += step.approach_height
             pre = arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n_max, q_seed=q_now)
-            candidates = [(q, r[0]) for q in pre if (r := arm.ik_near(matrix_to_se3(T_release), ctx.rng, [q]))]
+            candidates = contact_pairs(arm, pre, T_release, ctx.rng)
             if checker is not None:  # the planner's world: a pre-place or release state in collision is no candidate
-                blocked += [c for q, r in candidates for c in (checker.first_collision(q), checker.first_collision(r))
-                            if c is not None]
-                candidates = [(q, r) for q, r in candidates if checker.is_valid(q) and checker.is_valid(r)]
+                ok, hits = valid_states(checker, [q for pair in candidates for q in pair])
+                blocked += hits
+                candidates = [pair for k, pair in enumerate(candidates) if ok[2 * k] and ok[2 * k + 1]]
             pairs = straight_pairs(arm, candidates)
             if pairs:
                 return ReleasePose(pairs, T_pre, T_release, T_obj, rest, R_obj)

@@ -212,8 +212,8 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
 def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
                        spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
                        rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
-                       reasons: list[str], full_turn: bool = False, half_edge: float = 0.015,
-                       separation_tol: float = SEPARATION_TOL_M) -> tuple[float, Candidate] | None:
+                       reasons: list[str], full_turn: bool, half_edge: float,
+                       separation_tol: float) -> tuple[float, Candidate] | None:
     """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
     approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
     ``full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its post-impact

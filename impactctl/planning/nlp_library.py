@@ -44,8 +44,14 @@ CFLAGS = ("-fPIC", "-shared", "-O1")
 
 
 def compiled_enabled() -> bool:
-    """Whether :func:`ipopt_solver` uses compiled libraries (``IMPACTCTL_COMPILED_NLP=1``)."""
-    return os.environ.get(COMPILE_ENV, "0") == "1"
+    """Whether :func:`ipopt_solver` uses compiled libraries (``IMPACTCTL_COMPILED_NLP=1``; ``0`` or unset:
+    interpreted). Any other value is refused: a ``true`` or ``yes`` would otherwise switch nothing on."""
+    value = os.environ.get(COMPILE_ENV, "0").strip()
+    if value not in ("", "0", "1"):
+        raise RobotModelError(f"environment variable {COMPILE_ENV} = {value!r} is neither 0 nor 1",
+                              hint=f"set {COMPILE_ENV}=1 for compiled NLP functions, 0 (or unset it) for the "
+                                   "interpreted ones")
+    return value == "1"
 
 
 def library_cache_dir() -> Path:
@@ -56,7 +62,11 @@ def library_cache_dir() -> Path:
     else:
         xdg = os.environ.get("XDG_CACHE_HOME")
         path = (Path(xdg) if xdg else Path.home() / ".cache") / "impactctl"
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RobotModelError(f"cannot create the NLP library cache {path}: {err.strerror or err}",
+                              hint=f"set {CACHE_ENV} to a writable directory, or unset {COMPILE_ENV}") from err
     return path
 
 

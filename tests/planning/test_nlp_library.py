@@ -74,3 +74,23 @@ def test_without_a_compiler_an_error_names_the_fix(cache: Path, monkeypatch: pyt
         ipopt_solver("t", problem(), OPTS)
     assert list(cache.glob("*.so")) == []
     assert [p for p in cache.iterdir() if p.is_dir()] == []  # the sources went with their temporary directory
+
+
+@pytest.mark.parametrize("value", ["true", "yes", "2", "on"])
+def test_a_switch_value_other_than_0_or_1_is_refused_naming_the_variable(value: str,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(COMPILE_ENV, value)
+    with pytest.raises(RobotModelError, match=f"{COMPILE_ENV} = '{value}' is neither 0 nor 1") as err:
+        ipopt_solver("t", problem(), OPTS)
+    assert err.value.exit_code == 2
+
+
+def test_a_cache_that_cannot_be_created_is_an_error_naming_the_variable(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv(COMPILE_ENV, "1")
+    monkeypatch.setenv(CACHE_ENV, str(blocker / "cache"))
+    with pytest.raises(RobotModelError, match="cannot create the NLP library cache") as err:
+        ipopt_solver("t", problem(), OPTS)
+    assert CACHE_ENV in str(err.value.hint)

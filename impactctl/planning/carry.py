@@ -22,7 +22,7 @@ them (O(dt^4) for a smooth motion).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -124,6 +124,22 @@ class CarryResult:
     note: str = ""
 
 
+#: One arm's samples along a carry: (q, q̇, |q̇|/q̇_max ratio) per sample time.
+FollowPath = list[tuple[np.ndarray, np.ndarray, float]]
+
+
+@dataclass(frozen=True)
+class FollowMemo:
+    """The arms' followed samples of the carries planned so far, by everything they depend on (the arm, its
+    start state and grasp, the object's start and goal states, the Cartesian limits and the sample spacing):
+    a skill that checks several candidate carries of one object (the grab's lift from each contact pair)
+    follows an arm's path once per distinct start and grasp instead of once per carry. Only paths followed
+    without the global IK fallback are kept (it draws from the generator): a path replayed from the memo is the
+    path :func:`carry` would follow again, and the generator is where it would be, bit for bit."""
+
+    paths: dict[tuple, FollowPath] = field(default_factory=dict)
+
+
 def _object_twist(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], state: JointState,
                   T_obj: np.ndarray) -> np.ndarray:
     """Object twist from the arms' joint state (must agree between arms for a rigid grasp)."""
@@ -207,7 +223,7 @@ def limit_ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
 
 def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, start_object: Any, goal: Any, *,
           limits: CarryLimits | None = None, rng: np.random.Generator, dt: float = 0.01,
-          max_retries: int = 4, checker: CollisionModel | None = None) -> CarryResult:
+          max_retries: int = 4, checker: CollisionModel | None = None, memo: FollowMemo | None = None) -> CarryResult:
     """Plan a carry of an object held by ``arms`` from the current state to ``goal``.
 
     Args:
@@ -220,6 +236,7 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
         dt: Sample spacing [s]. max_retries: Times the Cartesian accelerations may be halved.
         checker: The leg's collision model (:mod:`impactctl.planning.world_model`): the carry is checked at
             the tracker's rate like every other leg (:func:`impactctl.planning.validity.leg_collision`).
+        memo: Arms' paths of earlier carries to replay (:class:`FollowMemo`; the same result either way).
 
     Raises:
         UnreachableTarget: IK fails or jumps branch along the carry (the object leaves the arms' workspace).
@@ -252,7 +269,7 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
     jl = cell.limits(list(arms))
     last = None
     for _ in range(max_retries + 1):
-        res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt)
+        res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt, memo)
         if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
             if checker is not None:
                 require_clear(res.trajectory, checker, f"the carry of {', '.join(arms)}",
@@ -284,6 +301,14 @@ def follow_arm(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_pre
     Raises:
         UnreachableTarget: No IK solution near the previous sample, or only on another branch.
     """
+    q, qd, ratio, _ = _follow(arm, name, T_tool, twist, q_prev, qd_prev, dt, t, rng)
+    return q, qd, ratio
+
+
+def _follow(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray,
+            dt: float, t: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """:func:`follow_arm`, and whether the sample was found without the global IK (without drawing from
+    ``rng``)."""
     local = _follow_ik(arm, T_tool, q_prev, qd_prev, dt)
     J = None
     if local is not None:
@@ -298,13 +323,13 @@ def follow_arm(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_pre
     q = sols[0]
     qd = None if J is None else twist_within_limits(arm, J, twist)
     if qd is not None:
-        return q, qd, float(np.max(np.abs(qd) / arm.limits.v_max))
+        return q, qd, float(np.max(np.abs(qd) / arm.limits.v_max)), True
     sol = arm.joint_velocity_for_twist(q, twist)
     ratio = float(np.max(np.abs(sol.qd) / arm.limits.v_max))
     if not sol.achievable:  # too fast for the joint velocity limits here (or singular)
         qd_free = np.linalg.lstsq(arm.jacobian(q), twist, rcond=None)[0]
         ratio = max(float(np.max(np.abs(qd_free) / arm.limits.v_max)), 1.0 + 1e-6)
-    return q, sol.qd, ratio
+    return q, sol.qd, ratio, local is not None
 
 
 def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray, dt: float,
@@ -337,7 +362,7 @@ def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndar
 
 def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_start: list[np.ndarray],
                 start: JointState, T0: np.ndarray, tw0: np.ndarray, target: ObjectTarget, lim: CarryLimits,
-                jl: JointLimits, rng: np.random.Generator, dt: float) -> CarryResult:
+                jl: JointLimits, rng: np.random.Generator, dt: float, memo: FollowMemo | None = None) -> CarryResult:
     seg, R0 = _steer_object(T0, tw0, target.pose, target.twist, lim)
     T = seg.duration
     if T <= 1e-9:  # already there (e.g. lift_height = 0): hold the start state
@@ -352,6 +377,11 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
     qd_prev = [s.qd for s in start.split([cell.arms[a].nq for a in arms])]
     over, why = 0.0, ""
     object_T_tool = {a: inverse(G[a]) for a in arms}  # constant along the carry
+    # each arm's path depends on its start state and grasp and on the object's motion only
+    motion = (T0.tobytes(), tw0.tobytes(), target.pose.tobytes(), target.twist.tobytes(), lim, float(dt))
+    keys = [(a, q_prev[i].tobytes(), qd_prev[i].tobytes(), G[a].tobytes(), *motion) for i, a in enumerate(arms)]
+    replay = [None if memo is None else memo.paths.get(key) for key in keys]
+    record: list[FollowPath | None] = [[] if path is None and memo is not None else None for path in replay]
     for k, t in enumerate(times):
         p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
         R = R0 @ exp3(phi)
@@ -367,15 +397,23 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
             A = cell.arms[a]
             T_tool = T_obj @ object_T_tool[a]
             tw = np.concatenate([v + _cross(w, T_tool[:3, 3] - p), w])
-            if k == 0:
-                q, qd, ratio = q_start[i], A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0
+            path = replay[i]
+            if path is not None:
+                q, qd, ratio = path[k]
+            elif k == 0:
+                q, qd, ratio = q_start[i].copy(), A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0
             else:
                 try:
-                    q, qd, ratio = follow_arm(A, a, T_tool, tw, q_prev[i], qd_prev[i], times[k] - times[k - 1],
-                                              float(t), rng)
+                    q, qd, ratio, local = _follow(A, a, T_tool, tw, q_prev[i], qd_prev[i], times[k] - times[k - 1],
+                                                  float(t), rng)
                 except UnreachableTarget as err:
                     err.closest = poses[-2][:3, 3].tolist()
                     raise
+                if not local:
+                    record[i] = None  # drew from the generator: not replayable
+            rec = record[i]
+            if rec is not None:
+                rec.append((q, qd, ratio))
             if ratio > 1.0:
                 over = max(over, ratio)
                 why = f"arm {a} at t = {t:.3f} s: too fast for its joint velocity limits"
@@ -385,6 +423,8 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
             qd_row.append(qd)
         Qs.append(np.concatenate(q_row))
         QDs.append(np.concatenate(qd_row))
+    if memo is not None:
+        memo.paths.update((key, rec) for key, rec in zip(keys, record, strict=True) if rec is not None)
     Q, QD = np.array(Qs), np.array(QDs)
     QD[0] = start.qd  # the trajectory must continue exactly from the arms' state
     hseg = hermite(times, Q, QD)
@@ -395,5 +435,5 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
                        max(speeds), max(wspeeds), lim, why)
 
 
-__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry", "follow_arm", "hermite", "limit_ratios",
+__all__ = ["CarryLimits", "CarryResult", "FollowMemo", "ObjectTarget", "carry", "follow_arm", "hermite", "limit_ratios",
            "position_limit_excess"]

@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from impactctl.planning.carry import CarryLimits, CarryResult, ObjectTarget, carry
+from impactctl.planning.carry import CarryLimits, CarryResult, FollowMemo, ObjectTarget, carry
 
-__all__ = ["CarryLimits", "CarryResult", "ObjectTarget", "carry"]
+__all__ = ["CarryLimits", "CarryResult", "FollowMemo", "ObjectTarget", "carry"]

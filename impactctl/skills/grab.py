@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
 from impactctl.skills import grab_outcome
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
-from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
+from impactctl.skills.cooperative import CarryLimits, FollowMemo, ObjectTarget, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
 from impactctl.skills.grab_impact import (
     ARRIVAL_TOLERANCE_S,
@@ -228,10 +228,11 @@ class GrabSkill(Skill[GrabStep]):
         T_lift = T_obj.copy()
         T_lift[2, 3] += step.lift_height
         lift, lift_pairs, kept, failures = [], [], [], []
+        memo = FollowMemo()  # pairs sharing one arm's contact state share that arm's path (mirrored pairs do)
         for (c0, c1), cand in zip(pairs, contact, strict=True):
             G = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
             try:
-                res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng)
+                res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng, memo=memo)
             except (PlanningError, UnreachableTarget) as err:
                 failures.append(str(err))
                 continue

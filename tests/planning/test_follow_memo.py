@@ -1,0 +1,78 @@
+"""The carry's follow memo (impactctl.planning.carry.FollowMemo): a carry that replays arms' paths from the memo
+is the carry planned without it, bit for bit, and leaves the generator where that one does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impactctl.planning.carry import CarryResult, FollowMemo, carry
+from impactctl.robot import load_robot
+from impactctl.sequencer import initial_world
+from impactctl.skills.base import SkillContext
+from impactctl.skills.geometry import inverse, se3_to_matrix
+from impactctl.skills.grab import GrabSkill
+from impactctl.taskfile import parse_taskfile
+from impactctl.types import JointState
+
+TASK = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel}
+"""
+ARMS = ("left", "right")
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cell = load_robot("dual_panda")
+    task = parse_taskfile(TASK)
+    world = initial_world(task, cell)
+    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
+    T0 = world.objects["parcel"].pose.as_matrix()
+    goal = T0.copy()
+    goal[2, 3] += 0.1
+    starts = []
+    for cand in plan.via_points[0].candidates[:2]:
+        G = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(cand.q, 2), strict=True)}
+        starts.append((JointState(cand.q), G))
+    return cell, T0, goal, starts
+
+
+def _same(a: CarryResult, b: CarryResult) -> None:
+    assert a.duration == b.duration and a.max_velocity_ratio == b.max_velocity_ratio
+    assert a.max_acceleration_ratio == b.max_acceleration_ratio
+    np.testing.assert_array_equal(a.q_samples, b.q_samples)
+    np.testing.assert_array_equal(a.trajectory.segments[0].coeffs, b.trajectory.segments[0].coeffs)
+
+
+def test_a_replayed_carry_is_the_carry_planned_anew(setup):
+    cell, T0, goal, starts = setup
+    start, G = starts[0]
+    rng_plain, rng_memo = np.random.default_rng(5), np.random.default_rng(5)
+    plain = carry(cell, ARMS, G, start, T0, goal, rng=rng_plain)
+    memo = FollowMemo()
+    first = carry(cell, ARMS, G, start, T0, goal, rng=rng_memo, memo=memo)
+    kept = len(memo.paths)
+    assert kept > 0 and kept % 2 == 0  # one path per arm and attempt (the limits halved after an attempt)
+    replayed = carry(cell, ARMS, G, start, T0, goal, rng=rng_memo, memo=memo)
+    assert len(memo.paths) == kept  # every path replayed
+    _same(plain, first)
+    _same(plain, replayed)
+    plain_again = carry(cell, ARMS, G, start, T0, goal, rng=rng_plain)
+    _same(plain_again, replayed)
+    assert rng_plain.bit_generator.state == rng_memo.bit_generator.state
+
+
+def test_carries_from_other_starts_do_not_take_each_others_paths(setup):
+    cell, T0, goal, starts = setup
+    memo = FollowMemo()
+    sizes = []
+    for start, G in starts:
+        with_memo = carry(cell, ARMS, G, start, T0, goal, rng=np.random.default_rng(0), memo=memo)
+        _same(carry(cell, ARMS, G, start, T0, goal, rng=np.random.default_rng(0)), with_memo)
+        sizes.append(len(memo.paths))
+    assert len({start.q.tobytes() for start, _ in starts}) == 2
+    assert sizes[1] > sizes[0]  # the second start's paths are its own

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import operator
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -162,6 +163,68 @@ class _Part:
     owner: tuple[str, str]
 
 
+@dataclass(frozen=True)
+class _MergedArms:
+    """A cell's arms merged into one model (names prefixed ``arm/``) and one geometry model, what every checker of
+    the cell starts from (built once per cell, never changed): the joint carrying each arm's tool, the joints
+    standing on the ground (the universe and each arm's first joint), each arm's first index in the merged
+    configuration, the SRDF-filtered self pairs by name, and the arms' own pair lists per set of planned arms."""
+
+    model: pin.Model
+    geometry: pin.GeometryModel
+    tool_joint: dict[str, int]
+    standing: frozenset[int]
+    first_q: dict[str, int]
+    self_pairs: frozenset[frozenset[str]]
+    arm_pairs: list[list[tuple[int, int]]] = field(default_factory=list)
+
+
+_MERGED: weakref.WeakKeyDictionary[Cell, _MergedArms] = weakref.WeakKeyDictionary()
+
+
+def _merged_arms(cell: Cell) -> _MergedArms:
+    """The cell's :class:`_MergedArms` (built on first use)."""
+    merged = _MERGED.get(cell)
+    if merged is not None:
+        return merged
+    model = geom = None
+    for name in cell.arm_names:  # all arms: the unplanned ones are obstacles
+        m, g = _prefixed(cell.arms[name], name)
+        if model is None:
+            model, geom = m, g
+        else:
+            model, geom = pin.appendModel(model, m, geom, g, 0, pin.SE3.Identity())
+    assert model is not None and geom is not None  # a cell has at least one arm
+    tool_joint, first_q, self_pairs = {}, {}, set()
+    for name in cell.arm_names:
+        arm = cell.arms[name]
+        joint = arm.model.frames[arm.tool_frame_id].parentJoint
+        tool_joint[name] = int(model.getJointId(f"{name}/{arm.model.names[joint]}"))
+        first_q[name] = int(model.joints[model.getJointId(f"{name}/{arm.model.names[1]}")].idx_q)
+        g = arm.geometry
+        for cp in g.collisionPairs:
+            a, b = g.geometryObjects[cp.first].name, g.geometryObjects[cp.second].name
+            self_pairs.add(frozenset((f"{name}/{a}", f"{name}/{b}")))
+    # joints whose links stand on the ground (the universe and every arm's first joint): not checked against
+    # it, as the simulation filters the base links' ground contacts
+    standing = frozenset({0} | {int(model.getJointId(f"{name}/{cell.arms[name].model.names[1]}"))
+                                for name in cell.arm_names})
+    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs))
+    _MERGED[cell] = merged
+    return merged
+
+
+def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> list[tuple[int, int]]:
+    """The pairs (i, j), i < j, among the arms' own geometries (``parts``, the first of every checker's geometry)
+    that the checker's pair filter wants: within an arm the SRDF's, between arms every one when the cell checks
+    arm against arm. They depend on the cell alone (cached with its merged arms)."""
+    merged = _merged_arms(checker.cell)
+    if not merged.arm_pairs:
+        merged.arm_pairs.append([(i, j) for i in range(len(parts)) for j in range(i + 1, len(parts))
+                                 if checker._pair_wanted(parts[i], parts[j])])
+    return merged.arm_pairs[0]
+
+
 class CollisionChecker:
     """Validity of stacked configurations of ``arm_names`` in a cell with fixtures and objects.
 
@@ -204,23 +267,15 @@ class CollisionChecker:
     # ------------------------------------------------------------------ construction
     def _build_arms(self) -> None:
         cell = self.cell
-        model = geom = None
-        self._geom_arm: list[str] = []
-        for name in cell.arm_names:  # all arms: the unplanned ones are obstacles
-            m, g = _prefixed(cell.arms[name], name)
-            if model is None:
-                model, geom = m, g
-            else:
-                model, geom = pin.appendModel(model, m, geom, g, 0, pin.SE3.Identity())
-        assert model is not None and geom is not None  # a cell has at least one arm
-        self.model, self._arm_geom = model, geom
+        merged = _merged_arms(cell)
+        model = merged.model
+        self.model, self._arm_geom = model, merged.geometry
         self.data = model.createData()
         self._q_full = np.zeros(model.nq)
         idx_of = {}
         for name in cell.arm_names:
             arm = cell.arms[name]
-            first = model.joints[model.getJointId(f"{name}/{arm.model.names[1]}")].idx_q
-            idx = np.arange(first, first + arm.nq)
+            idx = np.arange(merged.first_q[name], merged.first_q[name] + arm.nq)
             if name in self.arm_names:
                 idx_of[name] = idx
             else:
@@ -230,24 +285,9 @@ class CollisionChecker:
         self._identity = bool(self._planned_idx.size == model.nq and np.all(self._planned_idx == np.arange(model.nq)))
         self._lo, self._hi = self.limits.q_min, self.limits.q_max
         self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()  # floats: is_valid's limit test
-        # joints whose links stand on the ground (the universe and every arm's first joint): not checked
-        # against it, as the simulation filters the base links' ground contacts
-        self._tool_joint = {name: self._joint_of_tool(name) for name in cell.arm_names}
-        self._standing = {0} | {model.getJointId(f"{name}/{cell.arms[name].model.names[1]}")
-                                for name in cell.arm_names}
-        # owner arm of every arm geometry, and the SRDF-filtered self pairs by name
-        self._self_pairs = set()
-        for name in cell.arm_names:
-            g = cell.arms[name].geometry
-            for cp in g.collisionPairs:
-                a, b = g.geometryObjects[cp.first].name, g.geometryObjects[cp.second].name
-                self._self_pairs.add(frozenset((f"{name}/{a}", f"{name}/{b}")))
-
-    def _joint_of_tool(self, arm_name: str) -> int:
-        """Id in the merged model of the joint carrying ``arm_name``'s tool frame (its last joint)."""
-        arm = self.cell.arms[arm_name]
-        joint = arm.model.frames[arm.tool_frame_id].parentJoint
-        return int(self.model.getJointId(f"{arm_name}/{arm.model.names[joint]}"))
+        self._tool_joint = merged.tool_joint
+        self._standing = merged.standing
+        self._self_pairs = merged.self_pairs
 
     def _rebuild(self) -> None:
         geom = self._arm_geom.copy()
@@ -288,12 +328,16 @@ class CollisionChecker:
         # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper)
         parts = [_Part(o.name, int(o.parentJoint), owner[k]) for k, o in enumerate(objs)]
         moves = [self._moves(part, moving) for part in parts]
-        for i in range(len(parts)):
-            for j in range(i + 1, len(parts)):
-                if not self._pair_wanted(parts[i], parts[j]):
-                    continue
-                (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
-        self._check_static(geom, owner, static_pairs)
+        n_arm = len(self._arm_geom.geometryObjects)  # the arms' own pairs: the same in every checker of the cell
+        for i, j in _arm_pairs(self, parts[:n_arm]):
+            (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
+        for j in range(n_arm, len(parts)):  # pairs with the scenery and the objects, in the same (i, j) order
+            for i in range(j):
+                if self._pair_wanted(parts[i], parts[j]):
+                    (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
+        pairs.sort()
+        static_pairs.sort()
+        self._check_static(geom, parts, static_pairs)
         for i, j in pairs:
             geom.addCollisionPair(pin.CollisionPair(i, j))
         self.geometry = geom
@@ -331,27 +375,27 @@ class CollisionChecker:
                 return False  # its support, while it is lifted off
         return True
 
-    def _check_static(self, geom: pin.GeometryModel, owner: list[tuple[str, str]],
+    def _check_static(self, geom: pin.GeometryModel, parts: Sequence[_Part],
                       static_pairs: list[tuple[int, int]]) -> None:
-        """Pairs that never move relative to each other: checked once; only a base on its support may touch."""
-        if not static_pairs:
-            return
-        data = self.model.createData()
-        gdata = pin.GeometryData(geom)
-        pin.updateGeometryPlacements(self.model, data, geom, gdata, self._full(self.cell.home(self.arm_names)))
-        req, res = coal.CollisionRequest(), coal.CollisionResult()
+        """Pairs that never move relative to each other: checked once; only a base on its support may touch. The
+        pairs checked are those of a base link and a fixture or free object (both on the universe joint, placed
+        where their placement says): any other static pair, an arm held still touching things, is not this
+        checker's business."""
+        scenery = ({"arm", "fixture"}, {"arm", "free"})
+        static_pairs = [(i, j) for i, j in static_pairs if parts[i].parent_joint == 0 and parts[j].parent_joint == 0
+                        and {parts[i].owner[0], parts[j].owner[0]} in scenery]
         objs = geom.geometryObjects
+        req, res = coal.CollisionRequest(), coal.CollisionResult()
         for i, j in static_pairs:
             res.clear()
-            Xi = coal.Transform3s(gdata.oMg[i].rotation, gdata.oMg[i].translation)
-            Xj = coal.Transform3s(gdata.oMg[j].rotation, gdata.oMg[j].translation)
-            if not coal.collide(objs[i].geometry, Xi, objs[j].geometry, Xj, req, res):
+            a, b = objs[i], objs[j]
+            Xi = coal.Transform3s(a.placement.rotation, a.placement.translation)
+            Xj = coal.Transform3s(b.placement.rotation, b.placement.translation)
+            if not coal.collide(a.geometry, Xi, b.geometry, Xj, req, res):
                 continue
-            base_vs_scenery = {owner[i][0], owner[j][0]} in ({"arm", "fixture"}, {"arm", "free"}) and (
-                objs[i].parentJoint == 0 and objs[j].parentJoint == 0)
-            if not base_vs_scenery or self._is_support(objs[i], objs[j], owner[i], owner[j]):
-                continue  # an arm held still touching things is not this checker's business
-            raise RobotModelError(f"{objs[i].name} intersects {objs[j].name} whatever the arms do",
+            if self._is_support(a, b, parts[i].owner, parts[j].owner):
+                continue
+            raise RobotModelError(f"{a.name} intersects {b.name} whatever the arms do",
                                   hint="move the fixture/object, or the arm's base (a base may only stand on "
                                        "the top face of a fixture)")
 

@@ -243,10 +243,11 @@ def _first_colliding(checker: SweptCollisionModel, Q: np.ndarray, L: np.ndarray,
                      clearance: float) -> int | None:
     """First row in [lo, hi) of Q (all within the limits) that collides, covering the rows with windows
     certified at ``clearance`` [m]; L: the cumulative displacement bounds (n_arms, >= hi) of the rows."""
+    reach = _reach(L, lo, hi, clearance)
     i = lo
     while i < hi:
-        centre = min(hi - 1, *(int(np.searchsorted(La, La[i] + clearance, side="right")) - 1 for La in L))
-        end = min(hi - 1, *(int(np.searchsorted(La, La[centre] + clearance, side="right")) - 1 for La in L))
+        centre = min(hi - 1, reach[i - lo])
+        end = min(hi - 1, reach[centre - lo])
         if not checker.is_clear_by(Q[centre], clearance):
             finer = clearance / SWEEP_REFINE
             if finer >= MIN_SWEEP_CLEARANCE:
@@ -257,6 +258,13 @@ def _first_colliding(checker: SweptCollisionModel, Q: np.ndarray, L: np.ndarray,
                 return hit
         i = end + 1
     return None
+
+
+def _reach(L: np.ndarray, lo: int, hi: int, clearance: float) -> list[int]:
+    """Per row r in [lo, hi), the last row k whose cumulative bound is within ``clearance`` [m] of row r's for
+    every arm, L_a[k] <= L_a[r] + clearance (the rows a certificate at r covers onwards), for all rows at once."""
+    last = np.minimum.reduce([np.searchsorted(La, La[lo:hi] + clearance, side="right") for La in L]) - 1
+    return list(last.tolist())
 
 
 def accept_leg(plan: Callable[[float], Any], checker: CollisionModel, what: str, resolution: float,

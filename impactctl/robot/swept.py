@@ -31,6 +31,7 @@ from __future__ import annotations
 import itertools
 from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import coal
@@ -80,12 +81,27 @@ def joint_reach(model: pin.Model, direct: np.ndarray) -> np.ndarray:
     return reach
 
 
-#: Geometry data and broad phase at an inflated margin, per (bound, clearance), least recently used first out.
-#: Native and growing with the world's objects (a few MB with 45 parcels on a table), they are kept for the
-#: few checkers in use, not for every checker alive (a cached checker whose entry went rebuilds it once); the
-#: broad phase is the naive one, as the checker's (the same answers; no tree to build and keep).
+#: Geometry data at an inflated margin per bound, least recently used first out, with the clearance its margins
+#: are set for and its broad phase. Native and growing with the world's objects (a few MB with 45 parcels on a
+#: table), they are kept for the few checkers in use, not for every checker alive (a cached checker whose entry
+#: went rebuilds it once); a bound's certificates at another clearance set the margins anew
+#: (``GeometryData.setSecurityMargins``, microseconds) instead of building another geometry data (a millisecond).
+#: The broad phase is the naive one, as the checker's (the same answers; no tree to build and keep), built anew
+#: whenever the margins change.
 INFLATED_CACHE_SIZE = 2
-_INFLATED: OrderedDict[tuple[int, float], tuple[pin.GeometryData, object]] = OrderedDict()
+
+
+@dataclass
+class _Inflated:
+    """A bound's inflated geometry data, the clearance [m] its margins are set for (None: not yet) and the broad
+    phase over it at those margins."""
+
+    data: pin.GeometryData
+    clearance: float | None = None
+    broad: object = None
+
+
+_INFLATED: OrderedDict[int, _Inflated] = OrderedDict()
 _TOKENS = itertools.count()
 
 
@@ -126,6 +142,8 @@ class SweptBound:
                           for k, (kind, arm) in enumerate(checker._owner)], dtype=bool)
         pairs = np.array([(cp.first, cp.second) for cp in checker.geometry.collisionPairs], dtype=int).reshape(-1, 2)
         self._both_moving = moves[pairs[:, 0]] & moves[pairs[:, 1]]
+        self._pairs = pairs
+        self._n_geometries = len(objs)
         self._token = next(_TOKENS)  # this bound's share of the inflated-margin cache (_INFLATED)
 
     def cumulative(self, Q: np.ndarray) -> np.ndarray:
@@ -142,17 +160,25 @@ class SweptBound:
         return not pin.computeCollisions(self._model, self._pin_data, broad, q_full, True)
 
     def _data(self, clearance: float) -> tuple[pin.GeometryData, object]:
-        key = (self._token, float(clearance))
-        entry = _INFLATED.get(key)
-        if entry is not None:
-            _INFLATED.move_to_end(key)
-            return entry
-        gdata = pin.GeometryData(self._geometry)
-        for req, both in zip(gdata.collisionRequests, self._both_moving, strict=True):
-            req.security_margin = self._margin + (2.0 if both else 1.0) * key[1]
-            req.enable_contact = False
-        broad = pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geometry, gdata)
-        _INFLATED[key] = entry = (gdata, broad)
-        while len(_INFLATED) > INFLATED_CACHE_SIZE:
-            _INFLATED.popitem(last=False)
-        return entry
+        """The bound's inflated geometry data with every pair's margin at the checker's + ``clearance`` [m]
+        (twice that for two moving geometries), and its broad phase."""
+        clearance = float(clearance)
+        entry = _INFLATED.get(self._token)
+        if entry is None:
+            entry = _INFLATED[self._token] = _Inflated(pin.GeometryData(self._geometry))
+            for req in entry.data.collisionRequests:
+                req.enable_contact = False
+            while len(_INFLATED) > INFLATED_CACHE_SIZE:
+                _INFLATED.popitem(last=False)
+        else:
+            _INFLATED.move_to_end(self._token)
+        if entry.clearance != clearance:
+            margins = np.zeros((self._n_geometries, self._n_geometries))
+            first, second = self._pairs[:, 0], self._pairs[:, 1]
+            margins[first, second] = margins[second, first] = (
+                self._margin + np.where(self._both_moving, 2.0, 1.0) * clearance)
+            # per pair k, the margin at (first, second): no Python loop over the requests
+            entry.data.setSecurityMargins(self._geometry, margins, True, False)
+            entry.broad = pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geometry, entry.data)
+            entry.clearance = clearance
+        return entry.data, entry.broad

@@ -115,3 +115,28 @@ def test_the_swept_check_reports_a_joint_limit_first_when_it_comes_first(dual, s
     assert hit is not None and each is not None
     assert hit.time_s == each.time_s
     assert hit.what.startswith("joint limit")
+
+
+def test_certificates_at_alternating_clearances_answer_as_fresh_ones(dual, scene):
+    """One inflated geometry data per bound, its margins set anew when the clearance changes: every answer is
+    the answer of a bound whose data was built for that clearance alone, and every pair's margin is the
+    checker's + c (2 c for two moving geometries)."""
+    from impactctl.robot.swept import _INFLATED, clear_inflated
+
+    rng = np.random.default_rng(3)
+    lim = dual.limits(list(ARMS))
+    Q = rng.uniform(lim.q_min, lim.q_max, (40, lim.q_min.size))
+    clearances = [0.02, 0.005, 0.02, 0.00125, 0.005]
+    answers = {}
+    for c in clearances:
+        clear_inflated()
+        answers[c] = [scene.is_clear_by(q, c) for q in Q]
+    assert any(answers[0.02]) and not all(answers[0.02])  # the poses tell clear from not clear
+    assert answers[0.02] != answers[0.00125]
+    clear_inflated()
+    for c in clearances:
+        assert [scene.is_clear_by(q, c) for q in Q] == answers[c]
+        entry = _INFLATED[scene.swept._token]
+        both = scene.swept._both_moving
+        margins = [r.security_margin for r in entry.data.collisionRequests]
+        assert margins == [scene.margin + (2.0 if b else 1.0) * c for b in both]

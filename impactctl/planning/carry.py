@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.planning.validity import CollisionModel, require_clear
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
     from impactctl.robot.model import Arm
 
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Largest joint step between two samples before the IK branch is considered to have jumped [rad].
 MAX_JOINT_STEP = 0.25
 #: Tolerance on the start grasp consistency FK(q0) · tool_T_object = T_obj0 [m].
@@ -347,15 +349,21 @@ def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndar
     """
     p_des, R_des = T_des[:3, 3], T_des[:3, :3]
     q = q_prev + dt * qd_prev
+    model, data, fid = arm.model, arm.data, arm.tool_frame_id
+    e = np.empty(6)
     for _ in range(max_iter):
-        p, R, J = arm.pose_and_jacobian(q)
-        e = np.concatenate([p_des - p, log3(R_des @ R.T)])
+        # Arm.pose_and_jacobian's kinematics pass, inline (its copies and checks cost a third of a sample)
+        pin.computeJointJacobians(model, data, q)
+        M = pin.updateFramePlacement(model, data, fid)
+        J = pin.getFrameJacobian(model, data, fid, _WORLD_ALIGNED)
+        e[:3] = p_des - M.translation
+        e[3:] = pin.log3(R_des @ M.rotation.T)
         if float(e @ e) < tol * tol:
             break
         q = q + min_norm_step(J, e)
     else:
         return None
-    if np.any(q < arm.limits.q_min) or np.any(q > arm.limits.q_max):
+    if (q < arm.limits.q_min).any() or (q > arm.limits.q_max).any():
         return None
     return q, J
 

@@ -179,7 +179,7 @@ def twist_within_limits(arm: Arm, J: np.ndarray, twist: np.ndarray, rel_tol: flo
     joint velocity for ``twist`` when it is achievable (every joint within its velocity limit, the tool
     within its speed limits, J q̇ = twist to ``rel_tol``); None otherwise (then call the full function)."""
     qd = min_norm_step(J, twist)
-    if np.any(np.abs(qd) > arm.limits.v_max):
+    if (np.abs(qd) > arm.limits.v_max).any():
         return None
     v, w, e = twist[:3], twist[3:], J @ qd - twist  # the norms as np.linalg.norm takes them (sqrt of x.x)
     if math.sqrt(v.dot(v)) > arm.ee_v_max or math.sqrt(w.dot(w)) > arm.ee_w_max:

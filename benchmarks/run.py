@@ -10,7 +10,8 @@ speed error, box tilt, grab arrival time difference and hold). ``--compiled-nlp`
 compiled C (the same IPOPT iterates, see :mod:`impactctl.planning.nlp_library`). ``--plan-only`` skips the
 simulation (the planning columns only). ``--parts`` (with ``--plan-only``) adds where each task's planning CPU time
 goes: the inclusive CPU time and calls per plan of the parts in ``PARTS`` (nested calls of a part count once; parts
-overlap, e.g. the release checks inside the toss skill). The machine's load average is printed first: CPU times of
+overlap, e.g. the release checks inside the toss skill; the 1 ms leg checks are those of every leg the sequencer
+accepts and of every carry, skills' included). The machine's load average is printed first: CPU times of
 a shared machine are still inflated by the load.
 """
 
@@ -45,6 +46,7 @@ CONTACT_SKILLS = {"box", "grab", "pick"}  # steps whose tracking includes an imp
 PARTS = (
     ("box skill", "impactctl.skills.box", "BoxSkill.plan"),
     ("grab skill", "impactctl.skills.grab", "GrabSkill.plan"),
+    ("  grab contact states (IK)", "impactctl.skills.grab", "GrabSkill._contacts"),
     ("  grab lift carries", "impactctl.skills.grab", "carry"),
     ("toss skill", "impactctl.skills.toss", "TossSkill.plan"),
     ("  release NLP solves (IPOPT)", "impactctl.skills.toss_nlp", "solve"),
@@ -52,10 +54,14 @@ PARTS = (
     ("  one-arm release checks", "impactctl.skills.toss_clearance", "ReleaseClearance.refusal"),
     ("sequencer legs", "impactctl.sequencer", "Sequencer._plan_step"),
     ("  BiRRT legs", "impactctl.sequencer", "Sequencer._birrt"),
+    ("    BiRRT searches", "impactctl.planning.birrt", "BiRRT.plan"),
+    ("    torque checks", "impactctl.sequencer", "torque_excess"),
     ("  two-arm carries / run-ups", "impactctl.sequencer", "Sequencer._carry"),
     ("  flow-on re-plans", "impactctl.sequencer", "Sequencer._flow_on"),
+    ("  the step's checkers", "impactctl.sequencer", "Sequencer._checker"),
     ("IK (Arm.ik)", "impactctl.robot.model", "Arm.ik"),
     ("checker builds", "impactctl.planning.world_model", "build_planning_checker"),
+    ("1 ms leg checks", "impactctl.planning.validity", "leg_collision"),
 )
 
 

@@ -367,9 +367,11 @@ class GrabSkill(Skill[GrabStep]):
         mirrored = _mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)
         pairs = mirrored[:MAX_MIRRORED] or ranked[:n_max]
         if checker is not None:  # the contact states must be free in the planner's world (the table!)
-            hits = [checker.first_collision(np.concatenate([c[0][0], c[1][0]])) for c in pairs]
-            if all(h is not None for h in hits):  # none of the best: the free ones among all (or none)
-                collisions.extend(h for h in hits[:1] if h is not None)
+            # is_valid (broad phase) answers as first_collision (every pair) does; the full search only names
+            # the first collision for the message
+            if not any(checker.is_valid(np.concatenate([c[0][0], c[1][0]])) for c in pairs):
+                hit = checker.first_collision(np.concatenate([pairs[0][0][0], pairs[0][1][0]])) if pairs else None
+                collisions.extend(h for h in (hit,) if h is not None)  # none of the best: the free ones among all
                 pairs = [c for c in (mirrored or ranked) if checker.is_valid(np.concatenate([c[0][0], c[1][0]]))]
                 pairs = pairs[:MAX_MIRRORED] if mirrored else pairs[:n_max]
         if not pairs:

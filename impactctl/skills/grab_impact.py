@@ -21,6 +21,8 @@ fraction of the step's tracking tolerance: the grab judges its hold from then on
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from impactctl.robot.model import Arm
@@ -68,19 +70,27 @@ def joint_velocity_jump(arm: Arm, q: np.ndarray, n: np.ndarray, speed: float, re
     return w * ((1.0 + restitution) * speed / lam_inv)
 
 
+@functools.lru_cache(maxsize=16)
+def _transition(kp: float, kd: float, dt: float) -> tuple[float, float, float, float]:
+    """The exact transition matrix over ``dt`` [s] of e'' + k_d e' + k_p e = 0 (state [e, e']), row by row: one
+    per controller's gains (a matrix exponential costs about a millisecond)."""
+    from scipy.linalg import expm
+
+    (a, b), (c, d) = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * dt).tolist()
+    return a, b, c, d
+
+
 def settle_time(jump: float, kp: float, kd: float, tolerance: float, fraction: float = SETTLE_FRACTION,
                 dt: float = 1e-3, horizon_s: float = 3.0) -> float:
     """Time [s] after which the posture task's response to a velocity step ``jump`` [rad/s] stays within
     ``fraction · tolerance`` [rad] (e'' + k_d e' + k_p e = 0, e(0) = 0, e'(0) = jump; sampled every ``dt``
     with the exact transition matrix); ``horizon_s`` if it never does within it."""
-    from scipy.linalg import expm
-
-    step = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * dt)
+    a, b, c, d = _transition(float(kp), float(kd), float(dt))
     bound = fraction * tolerance
-    x = np.array([0.0, abs(float(jump))])
+    e, ed = 0.0, abs(float(jump))
     last = 0.0
-    for k in range(1, int(horizon_s / dt) + 1):
-        x = step @ x
-        if abs(x[0]) > bound:
+    for k in range(1, int(horizon_s / dt) + 1):  # the 2x2 transition on Python floats (a numpy product per step
+        e, ed = a * e + b * ed, c * e + d * ed     # costs ten times as much)
+        if abs(e) > bound:
             last = k * dt
     return float(min(last + dt, horizon_s)) if last > 0 else 0.0

@@ -160,8 +160,10 @@ def _object_twist(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors (``np.cross``'s formula without its per-call overhead)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    """a × b of two 3-vectors (``np.cross``'s formula without its per-call overhead, on Python floats: the same
+    IEEE products and differences as on numpy scalars, a third of the cost)."""
+    (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _split(cell: Cell, arms: Sequence[str], x: Any) -> list[np.ndarray]:
@@ -402,23 +404,24 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
         wspeeds.append(float(np.linalg.norm(w)))
         q_row, qd_row = [], []
         for i, a in enumerate(arms):
-            A = cell.arms[a]
-            T_tool = T_obj @ object_T_tool[a]
-            tw = np.concatenate([v + _cross(w, T_tool[:3, 3] - p), w])
             path = replay[i]
-            if path is not None:
+            if path is not None:  # followed before: the same samples
                 q, qd, ratio = path[k]
-            elif k == 0:
-                q, qd, ratio = q_start[i].copy(), A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0
             else:
-                try:
-                    q, qd, ratio, local = _follow(A, a, T_tool, tw, q_prev[i], qd_prev[i], times[k] - times[k - 1],
-                                                  float(t), rng)
-                except UnreachableTarget as err:
-                    err.closest = poses[-2][:3, 3].tolist()
-                    raise
-                if not local:
-                    record[i] = None  # drew from the generator: not replayable
+                A = cell.arms[a]
+                T_tool = T_obj @ object_T_tool[a]
+                tw = np.concatenate([v + _cross(w, T_tool[:3, 3] - p), w])
+                if k == 0:
+                    q, qd, ratio = q_start[i].copy(), A.joint_velocity_for_twist(q_start[i], tw).qd, 0.0
+                else:
+                    try:
+                        q, qd, ratio, local = _follow(A, a, T_tool, tw, q_prev[i], qd_prev[i],
+                                                      times[k] - times[k - 1], float(t), rng)
+                    except UnreachableTarget as err:
+                        err.closest = poses[-2][:3, 3].tolist()
+                        raise
+                    if not local:
+                        record[i] = None  # drew from the generator: not replayable
             rec = record[i]
             if rec is not None:
                 rec.append((q, qd, ratio))

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
 from impactctl.skills import grab_outcome
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
-from impactctl.skills.cooperative import CarryLimits, ObjectTarget, carry
+from impactctl.skills.cooperative import CarryLimits, FollowMemo, ObjectTarget, carry
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
 from impactctl.skills.grab_impact import (
     ARRIVAL_TOLERANCE_S,
@@ -228,10 +228,11 @@ class GrabSkill(Skill[GrabStep]):
         T_lift = T_obj.copy()
         T_lift[2, 3] += step.lift_height
         lift, lift_pairs, kept, failures = [], [], [], []
+        memo = FollowMemo()  # pairs sharing one arm's contact state share that arm's path (mirrored pairs do)
         for (c0, c1), cand in zip(pairs, contact, strict=True):
             G = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
             try:
-                res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng)
+                res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng, memo=memo)
             except (PlanningError, UnreachableTarget) as err:
                 failures.append(str(err))
                 continue
@@ -366,9 +367,11 @@ class GrabSkill(Skill[GrabStep]):
         mirrored = _mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)
         pairs = mirrored[:MAX_MIRRORED] or ranked[:n_max]
         if checker is not None:  # the contact states must be free in the planner's world (the table!)
-            hits = [checker.first_collision(np.concatenate([c[0][0], c[1][0]])) for c in pairs]
-            if all(h is not None for h in hits):  # none of the best: the free ones among all (or none)
-                collisions.extend(h for h in hits[:1] if h is not None)
+            # is_valid (broad phase) answers as first_collision (every pair) does; the full search only names
+            # the first collision for the message
+            if not any(checker.is_valid(np.concatenate([c[0][0], c[1][0]])) for c in pairs):
+                hit = checker.first_collision(np.concatenate([pairs[0][0][0], pairs[0][1][0]])) if pairs else None
+                collisions.extend(h for h in (hit,) if h is not None)  # none of the best: the free ones among all
                 pairs = [c for c in (mirrored or ranked) if checker.is_valid(np.concatenate([c[0][0], c[1][0]]))]
                 pairs = pairs[:MAX_MIRRORED] if mirrored else pairs[:n_max]
         if not pairs:

@@ -121,6 +121,39 @@ def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
     return bool(R[2] < -mass * GRAVITY * CONTACT_S)
 
 
+@dataclass(frozen=True)
+class _Setting:
+    """What every candidate of one (push direction, impact height) shares: the prediction and the parcel,
+    the lever r = ê × OM [m], μ_pad, the braking accelerations [rad/s²], the face's free rotation (eq. 15),
+    the sticking approach's requirements, the approach's checker (the parcel an obstacle), the separation
+    tolerance [m] and whether the tool's turn is bounded in norm."""
+
+    pred: BoxingPrediction
+    spec: ObjectSpec
+    lever: np.ndarray
+    mu: float
+    a_brake: np.ndarray
+    rotation: box_outcome.FreeRotation
+    problem: StickingProblem
+    with_parcel: CollisionChecker
+    separation_tol: float
+    full_turn: bool
+
+
+@dataclass(frozen=True)
+class _Slot:
+    """One collision-free (pad orientation, IK solution): the configuration, the pad edge's offset from the
+    tool point [m], the tool point's target [m], the edge's half length [m], the approach along v_M+ (None:
+    none) and the reasons of this slot's rejections, in the order they arose."""
+
+    q: np.ndarray
+    offset: np.ndarray
+    target: np.ndarray
+    half_edge: float
+    along: Candidate | None
+    reasons: list[str]
+
+
 def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
                    reasons: list[str], obstacle: tuple[str, BoxGeometry],
                    ik_per_orientation: int = IK_PER_ORIENTATION, full_turn: bool = False,
@@ -129,110 +162,145 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
     needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`), else the
     sticking approach of :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm);
     ``ik_per_orientation`` IK solutions per pad orientation; ``separation_tol`` how close the pad may come to
-    the turning face after the impact [m]; the reason of each rejection is appended to ``reasons``."""
-    M, u, e = pred.impact_point, pred.push_direction, pred.axis
-    z = np.array([0.0, 0.0, 1.0])
-    r = np.cross(e, M - pred.pivot)
-    r -= (r @ e) * e
-    top = float(pred.pivot[2] + pred.height)
-    pad = pad_face(arm)
+    the turning face after the impact [m]; the reason of each rejection is appended to ``reasons``.
+
+    The approaches along v_M+ come first, for every slot: where one of them has a clear run-up and holds
+    the pivot, those are the answer and the sticking approaches (one linear program and post-impact leg
+    each) are never needed, so they are solved only when none does (the same candidates and reasons, in
+    the same order, as solving both per slot)."""
+    r = np.cross(pred.axis, pred.impact_point - pred.pivot)
+    r -= (r @ pred.axis) * pred.axis
     mu = pad_friction(spec)
-    q_now = ctx.world.robots[arm.name].q
-    fixtures = ctx.checker() if ctx.checker is not None else None
-    with_parcel = _parcel_checker(arm, ctx, *obstacle)
     a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max
-    beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
-    rotation = box_outcome.FreeRotation.of(pred, spec.mass)
-    problem = sticking_problem(pred, spec, r, mu)
-    out: list[Candidate] = []
-    others: list[Candidate] = []
-    for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
-        offset, _ = pad.edge(R)
-        if M[2] > top - TOP_CLEARANCE_M:
-            reasons.append(f"the impact height {pred.impact_height:.3f} m is within {1e3 * TOP_CLEARANCE_M:.0f} mm "
-                           "of the parcel's top edge")
-            continue
-        target = M - offset
-        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=ik_per_orientation, q_seed=q_now):
-            if fixtures is not None and not fixtures.is_valid(q):
-                reasons.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
-                continue
-            mobility = np.linalg.inv(contact_inertia(arm, q, offset))
-            best: tuple[float, Candidate] | None = None
-            for frac in APPROACH_FRACTIONS:
-                beta = frac * beta_stick
-                d = np.cos(beta) * u + np.sin(beta) * z
-                sol = solve_impact(mobility, r, pred.inertia_pivot, d, u, mu)
-                if sol is None or not sol.sticking:
-                    reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad "
-                                   f"would slide on the face (its impulse leaves the cone of μ_pad = {mu:.2f})")
-                    continue
-                scale = pred.omega_plus / sol.omega
-                v, J = scale * d, scale * sol.impulse
-                if _pivot_lifts(pred, spec.mass, J):
-                    reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot "
-                                   "off the table (eq. 14)")
-                    continue
-                qd, why = tool_point_velocity(arm, q, v)
-                if qd is None:
-                    reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
-                    continue
-                state = JointState(q, qd)
-                Jc = contact_jacobian(arm, q, offset)
-                drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ J))
-                leg = post_impact_leg(arm, drop, after, a_brake, partial(
-                    separation_gap, arm, offset=offset, pivot=pred.pivot, push=u, depth=pred.depth,
-                    rotation=rotation, deficit=np.zeros(3)), separation_tol)
-                if isinstance(leg, str):
-                    reasons.append(leg)
-                    continue
-                why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
-                use = float(np.max(np.abs(qd) / arm.limits.v_max))
-                cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
-                    pred.impact_velocity)), sol.sticking, why_not, leg)
-                if best is None or use < best[0]:
-                    best = (use, cand)
-            if best is not None:
-                out.append(best[1])
-                if best[1].clear_run_up and not pivot_slides(pred, spec, best[1].impulse):
-                    continue
-            general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
-                                         with_parcel, reasons, full_turn, pad.edge_half_length(R), separation_tol)
-            if general is not None and (best is None or general[1].clear_run_up):
-                others.append(general[1])
+    setting = _Setting(pred, spec, r, mu, a_brake, box_outcome.FreeRotation.of(pred, spec.mass),
+                       sticking_problem(pred, spec, r, mu), _parcel_checker(arm, ctx, *obstacle), separation_tol,
+                       full_turn)
+    slots, log = _slots(arm, setting, ctx, ik_per_orientation)
+    out = [s.along for s in slots if s.along is not None]
     # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
     # which holds it by construction); then along v_M+ with the pivot sliding; then without a clear run-up
     holding = [c for c in out if c.clear_run_up and not pivot_slides(pred, spec, c.impulse)]
-    for tier in (holding, [c for c in others if c.clear_run_up], [c for c in out if c.clear_run_up]):
+    if holding:
+        reasons.extend(_flat(log))
+        return holding
+    others: list[Candidate] = []
+    for s in slots:
+        general = _general_candidate(arm, s.q, s.offset, s.target, setting, s.reasons, s.half_edge)
+        if general is not None and (s.along is None or general[1].clear_run_up):
+            others.append(general[1])
+    reasons.extend(_flat(log))
+    for tier in ([c for c in others if c.clear_run_up], [c for c in out if c.clear_run_up]):
         if tier:
             return tier
     return out + others
 
 
-def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
-                       spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
-                       rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
-                       reasons: list[str], full_turn: bool, half_edge: float,
-                       separation_tol: float) -> tuple[float, Candidate] | None:
+def _slots(arm: Arm, setting: _Setting, ctx: SkillContext, ik_per_orientation: int
+           ) -> tuple[list[_Slot], list[str | list[str]]]:
+    """The collision-free (pad orientation, IK solution) pairs with their approach along v_M+
+    (:func:`_along_candidate`), and the log of rejections in the order they arose: a reason before IK or of
+    a colliding configuration, or a pair's own list (which its sticking approach may extend later)."""
+    pred, M = setting.pred, setting.pred.impact_point
+    top = float(pred.pivot[2] + pred.height)
+    pad = pad_face(arm)
+    q_now = ctx.world.robots[arm.name].q
+    fixtures = ctx.checker() if ctx.checker is not None else None
+    slots: list[_Slot] = []
+    log: list[str | list[str]] = []
+    for R in tool_orientations(pred.push_direction, [0.0, 0.0, -1.0], 8):
+        offset, _ = pad.edge(R)
+        if M[2] > top - TOP_CLEARANCE_M:
+            log.append(f"the impact height {pred.impact_height:.3f} m is within {1e3 * TOP_CLEARANCE_M:.0f} mm "
+                       "of the parcel's top edge")
+            continue
+        target = M - offset
+        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=ik_per_orientation, q_seed=q_now):
+            if fixtures is not None and not fixtures.is_valid(q):
+                log.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
+                continue
+            mine: list[str] = []
+            along = _along_candidate(arm, q, offset, target, setting, mine)
+            slots.append(_Slot(q, offset, target, pad.edge_half_length(R), along, mine))
+            log.append(mine)
+    return slots, log
+
+
+def _flat(log: list[str | list[str]]) -> list[str]:
+    """The reasons of a rejection log (:func:`_slots`) in their order."""
+    return [r for entry in log for r in ([entry] if isinstance(entry, str) else entry)]
+
+
+def _along_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, setting: _Setting,
+                     reasons: list[str]) -> Candidate | None:
+    """The candidate at ``q`` whose pad approaches along a direction of ``APPROACH_FRACTIONS`` (the tool
+    translating, :mod:`impactctl.skills.box_impact`) with the least of the joint velocity limits, with its
+    post-impact leg and run-up; None (the reasons appended) when none sticks, holds the pivot down, is
+    within the joint velocity limits and leaves the face."""
+    pred, M, u = setting.pred, setting.pred.impact_point, setting.pred.push_direction
+    mobility = np.linalg.inv(contact_inertia(arm, q, offset))
+    beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
+    best: tuple[float, Candidate] | None = None
+    for frac in APPROACH_FRACTIONS:
+        beta = frac * beta_stick
+        d = np.cos(beta) * u + np.sin(beta) * np.array([0.0, 0.0, 1.0])
+        sol = solve_impact(mobility, setting.lever, pred.inertia_pivot, d, u, setting.mu)
+        if sol is None or not sol.sticking:
+            reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad "
+                           f"would slide on the face (its impulse leaves the cone of μ_pad = {setting.mu:.2f})")
+            continue
+        scale = pred.omega_plus / sol.omega
+        v, J = scale * d, scale * sol.impulse
+        if _pivot_lifts(pred, setting.spec.mass, J):
+            reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot "
+                           "off the table (eq. 14)")
+            continue
+        qd, why = tool_point_velocity(arm, q, v)
+        if qd is None:
+            reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
+            continue
+        state = JointState(q, qd)
+        leg = _leg(arm, state, offset, J, setting)
+        if isinstance(leg, str):
+            reasons.append(leg)
+            continue
+        why_not = _run_up_blocked(arm, state, setting.a_brake, setting.with_parcel)
+        use = float(np.max(np.abs(qd) / arm.limits.v_max))
+        cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
+            pred.impact_velocity)), sol.sticking, why_not, leg)
+        if best is None or use < best[0]:
+            best = (use, cand)
+    return None if best is None else best[1]
+
+
+def _leg(arm: Arm, state: JointState, offset: np.ndarray, impulse: np.ndarray, setting: _Setting
+         ) -> PostImpactLeg | str:
+    """The post-impact leg from the impact state ``state`` with the impulse ``impulse`` on the parcel
+    (:func:`impactctl.skills.box_separation.post_impact_leg`), or why there is none."""
+    Jc = contact_jacobian(arm, state.q, offset)
+    drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(state.q), Jc.T @ impulse))
+    pred = setting.pred
+    return post_impact_leg(arm, drop, after, setting.a_brake, partial(
+        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
+        rotation=setting.rotation, deficit=np.zeros(3)), setting.separation_tol)
+
+
+def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, setting: _Setting,
+                       reasons: list[str], half_edge: float) -> tuple[float, Candidate] | None:
     """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
     approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
-    ``full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its post-impact
-    leg and run-up; None (the reason appended) when none."""
-    sol = sticking_approach(arm, q, offset, problem, a_brake, full_turn, half_edge)
+    ``setting.full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its
+    post-impact leg and run-up; None (the reason appended) when none."""
+    sol = sticking_approach(arm, q, offset, setting.problem, setting.a_brake, setting.full_turn, half_edge)
     if isinstance(sol, str):
         reasons.append(sol)
         return None
     state = JointState(q, sol.qd)
-    Jc = contact_jacobian(arm, q, offset)
-    drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ sol.impulse))
-    leg = post_impact_leg(arm, drop, after, a_brake, partial(
-        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
-        rotation=rotation, deficit=np.zeros(3)), separation_tol)
+    leg = _leg(arm, state, offset, sol.impulse, setting)
     if isinstance(leg, str):
         reasons.append(leg)
         return None
-    v = sol.pad_velocity
-    why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
+    pred, v = setting.pred, sol.pad_velocity
+    why_not = _run_up_blocked(arm, state, setting.a_brake, setting.with_parcel)
     cand = Candidate(state, target, pred.impact_point.copy(), v, sol.impulse,
                      float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), True, why_not, leg)
     return sol.use, cand

@@ -572,6 +572,7 @@ class Sequencer:
         ``planner.acceleration_fraction`` of its acceleration limit (the toss skill keeps that stop inside the
         position limits and checks either leg against the world and the parcel)."""
         leg = vp.after_event[c_index] if c_index < len(vp.after_event or ()) else None
+        leg = leg() if callable(leg) else leg  # built for the chosen candidate only (ViaPoint.after_event)
         if leg is not None and np.allclose(leg.start_state.q, state.q, atol=1e-9) \
                 and np.allclose(leg.start_state.qd, state.qd, atol=1e-9):
             return leg

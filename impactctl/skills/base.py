@@ -109,8 +109,9 @@ class ViaPoint:
         event_data: The event's payload for the simulation (attach grasp, squeeze force, ...); a release
             without one gets ``ReleaseData(event_delay_s)``.
         after_event: Optional, per candidate, the leg the arms run right after the event, from the
-            candidate state to rest (a toss's post-release leg, checked by the skill); empty or None: the
-            planner's plain braking leg.
+            candidate state to rest (a toss's post-release leg, checked by the skill), or a function that
+            builds it (built only for the candidate the planner picks); empty or None: the planner's plain
+            braking leg.
         flow_checks: Optional, per candidate, the check of a motion flowing on from the candidate state without
             stopping (the next step's legs, instead of ``after_event``): why it is refused, or None; empty or a
             None entry: the arms stop after the event.
@@ -131,7 +132,7 @@ class ViaPoint:
     event_delay_s: float = 0.0
     candidate_predictions: tuple[dict[str, Any], ...] = ()
     event_data: EventData | None = None
-    after_event: tuple[Trajectory | None, ...] = ()
+    after_event: tuple[Trajectory | Callable[[], Trajectory] | None, ...] = ()
     flow_checks: tuple[Callable[[Trajectory], str | None] | None, ...] = ()
     run_ups: tuple[RunUp | None, ...] = ()
     approach_obstacles: tuple[BoxGeometry, ...] = ()

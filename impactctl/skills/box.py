@@ -284,7 +284,7 @@ class BoxSkill(Skill[BoxStep]):
         via = ViaPoint((step.robot,), tuple(c.state for c in cands), event="impact", label="impact",
                        tool_twists=tuple((arm.twist(c.state.q, c.state.qd),) for c in cands),
                        tool_positions=tuple((c.tool_point,) for c in cands), candidate_predictions=per,
-                       after_event=tuple(None if c.leg is None else c.leg.trajectory for c in cands),
+                       after_event=tuple(c.leg for c in cands),
                        event_data=ImpactData(impact_point=M, tool_velocity=first.tool_velocity),
                        approach_obstacles=(chosen,))
         safe = arm.home if step.safe_q is None else arm.check_q(step.safe_q, "safe_q")

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
+import pinocchio as pin
 
 from impactctl.planning.braking import braking_trajectory
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -41,6 +42,8 @@ ANGULAR_DAMPING = 20.0
 NULL_DAMPING = 10.0
 #: Longest task-space braking [s].
 MAX_LEG_S = 1.0
+#: Why a candidate has no post-impact leg when both legs leave the position limits.
+LIMITS_REFUSAL = "braking to rest after the impact would leave the joint limits"
 
 
 #: Ticks over which the leg takes off the joint velocity the impulse takes from the arm (the impact lasts
@@ -61,27 +64,54 @@ def impulse_drop(state: JointState, dqd: np.ndarray) -> tuple[Segment, JointStat
     return Segment(np.array([0.0, tau]), coeffs), JointState(q + qd * tau + 0.5 * a * tau**2, qd + a * tau)
 
 
+def _jacobian(arm: Arm, q: np.ndarray) -> np.ndarray:
+    """:meth:`Arm.jacobian` without its input checks (``q`` a finite float array of shape (nq,): the
+    integration's own state)."""
+    return np.asarray(pin.computeFrameJacobian(arm.model, arm.data, q, arm.tool_frame_id,
+                                               pin.ReferenceFrame.LOCAL_WORLD_ALIGNED))
+
+
+def _pinv(J: np.ndarray) -> np.ndarray:
+    """``np.linalg.pinv(J)`` of a real 2-D matrix (its default cut-off, 1e-15 of the largest singular value),
+    the same operations without its argument handling: the value to the bit."""
+    u, s, vt = np.linalg.svd(J, full_matrices=False)
+    large = s > 1e-15 * s.max()
+    s = np.divide(1.0, s, where=large, out=s)
+    s[~large] = 0.0
+    return np.asarray(vt.T @ (s[:, None] * u.T))
+
+
 def _jdot_qd(arm: Arm, q: np.ndarray, qd: np.ndarray, J: np.ndarray, eps: float = 1e-6) -> np.ndarray:
     """J̇ q̇ (6,) by a forward difference of the Jacobian along q̇ (``J``: the Jacobian at q)."""
-    return np.asarray((arm.jacobian(q + eps * qd) - J) @ qd / eps)
+    return np.asarray((_jacobian(arm, q + eps * qd) - J) @ qd / eps)
 
 
-def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory:
+@overload
+def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray) -> Trajectory: ...
+@overload
+def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray,
+                   inside: Callable[[np.ndarray], bool]) -> Trajectory | None: ...
+def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray,
+                   inside: Callable[[np.ndarray], bool] | None = None) -> Trajectory | None:
     """From the impact state: the tool brakes along its velocity at ``SEPARATION_DECEL_M_S2`` (module doc),
-    every joint within ``a_max`` [rad/s²], then every joint brakes to rest at ``a_max``."""
+    every joint within ``a_max`` [rad/s²], then every joint brakes to rest at ``a_max``. With ``inside``
+    (e.g. :meth:`Arm.within_limits`), None as soon as a tick's configuration fails it: the leg, which
+    passes through every tick, would fail it too, and the rest need not be integrated."""
     q, qd = np.array(state.q, float), np.array(state.qd, float)
     a_max = np.asarray(a_max, float)
     eye = np.eye(arm.nq)
     qs, qds, qdds = [], [], []
     for _ in range(int(MAX_LEG_S / TICK_S)):
-        J = arm.jacobian(q)
+        if inside is not None and not inside(q):
+            return None
+        J = _jacobian(arm, q)
         tw = J @ qd
         v = tw[:3]
         speed = float(np.linalg.norm(v))
         if speed < HANDOVER_SPEED_M_S:
             break
         a6 = np.concatenate([-SEPARATION_DECEL_M_S2 * v / speed, -ANGULAR_DAMPING * tw[3:]])
-        Jp = np.linalg.pinv(J)
+        Jp = _pinv(J)
         qdd = Jp @ (a6 - _jdot_qd(arm, q, qd, J)) - NULL_DAMPING * (eye - Jp @ J) @ qd
         over = float(np.max(np.abs(qdd) / a_max))
         if over > 1.0:
@@ -116,8 +146,6 @@ def gap_ticks(rotation: FreeRotation, horizon_s: float) -> tuple[np.ndarray, np.
 def tool_poses(arm: Arm, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tool point positions (N, 3) and rotations (N, 3, 3) at the configurations ``Q`` (N, nq): one forward
     kinematics pass each (the values of :meth:`Arm.fk`, without its per-call checks)."""
-    import pinocchio as pin
-
     P, R = np.empty((len(Q), 3)), np.empty((len(Q), 3, 3))
     for k, q in enumerate(Q):
         pin.forwardKinematics(arm.model, arm.data, q)
@@ -152,7 +180,8 @@ class PostImpactLeg:
     """The accepted leg after a box impact (:func:`post_impact_leg`), from the impact state to rest. When the
     braking leg alone already keeps the pad behind the face, the separation leg that may still keep it
     farther is integrated on the first access of :attr:`trajectory` (only the candidates a plan uses need
-    it)."""
+    it). Calling it gives the trajectory: the via-point hands the planner the leg itself, built for the
+    candidate the planner picks only (``ViaPoint.after_event``)."""
 
     def __init__(self, choose: Callable[[], Trajectory]) -> None:
         self._choose = choose
@@ -162,6 +191,10 @@ class PostImpactLeg:
         """The leg (the impulse's drop first)."""
         return self._choose()
 
+    def __call__(self) -> Trajectory:
+        """:attr:`trajectory`."""
+        return self.trajectory
+
 
 def post_impact_leg(arm: Arm, drop: Segment, after: JointState, a_brake: np.ndarray,
                     gap: Callable[[Trajectory], float], tol_m: float) -> PostImpactLeg | str:
@@ -170,13 +203,18 @@ def post_impact_leg(arm: Arm, drop: Segment, after: JointState, a_brake: np.ndar
     :func:`separation_leg`, each inside the position limits; the one with the larger ``gap`` (the pad's
     distance behind the turning face, :func:`separation_gap`) is taken, the braking leg on a tie. Refused
     when both leave the limits or the larger gap is below −``tol_m`` (the pad would stay on the face).
-    The separation leg is integrated here only when the braking leg alone does not decide the refusal."""
-    def within(leg: Trajectory) -> bool:
+    The separation leg is integrated here only when the braking leg alone does not decide the refusal, and
+    only up to the first tick outside the limits (the leg is then out of the choice); a drop that leaves the
+    limits refuses both legs at once."""
+    def within(leg: Segment | Trajectory) -> bool:
         return all(arm.within_limits(x) for x in leg.position_extrema())
 
-    def separation() -> Trajectory:
-        return Trajectory.concat(drop, separation_leg(arm, after, a_brake))
+    def separation() -> Trajectory | None:
+        rest = separation_leg(arm, after, a_brake, arm.within_limits)
+        return None if rest is None else Trajectory.concat(drop, rest)
 
+    if not within(drop):  # both legs start with it
+        return LIMITS_REFUSAL
     braking = Trajectory.concat(drop, braking_trajectory(after, a_brake))
     braking_gap = gap(braking) if within(braking) else None
     if braking_gap is not None and braking_gap >= -tol_m:  # accepted: the choice can wait
@@ -184,14 +222,15 @@ def post_impact_leg(arm: Arm, drop: Segment, after: JointState, a_brake: np.ndar
 
         def choose() -> Trajectory:
             leg = separation()
-            return leg if within(leg) and gap(leg) > to_beat else braking
+            return leg if leg is not None and within(leg) and gap(leg) > to_beat else braking
 
         return PostImpactLeg(choose)
     leg = separation()
-    leg_gap = gap(leg) if within(leg) else None
+    leg_gap = gap(leg) if leg is not None and within(leg) else None
     if leg_gap is None and braking_gap is None:
-        return "braking to rest after the impact would leave the joint limits"
+        return LIMITS_REFUSAL
     best = max(g for g in (braking_gap, leg_gap) if g is not None)
     if best < -tol_m:
         return f"braking after the impact the pad would stay on the face ({1e3 * best:.1f} mm)"
+    assert leg is not None  # best is its gap: the braking leg's is below -tol_m or absent
     return PostImpactLeg(lambda: leg)  # the separation leg: the braking leg leaves the limits or the face

@@ -35,6 +35,7 @@ from impactctl.skills.box_candidates import (
     box_candidates,
     pad_friction,
     pivot_slides,
+    rank,
 )
 from impactctl.skills.boxing import BoxingPrediction, boxing_impulse
 from impactctl.skills.geometry import rpy_to_matrix, transform
@@ -269,11 +270,10 @@ class BoxSkill(Skill[BoxStep]):
         assert chosen is not None  # set with the candidates
         M, u = pred.impact_point, pred.push_direction
         q_now = ctx.world.robots[step.robot].q
-        # the arm's largest effective mass along the push first (speed factor k nearest 1: the impulse takes
-        # the least velocity from the arm, which the tracker would otherwise try to restore), then nearest q
-        # (without a clear straight run-up, the nearest first: the planner's best chance of a curved one)
+        # box_candidates.rank (the search judged candidates in that order, as far as this needs); without a
+        # clear straight run-up, the nearest first: the planner's best chance of a curved one
         if all(c.clear_run_up for c in cands):
-            cands.sort(key=lambda c: (round(c.speed_factor, 2), float(np.linalg.norm(c.state.q - q_now))))
+            cands.sort(key=lambda c: rank(c, q_now))
         else:
             cands.sort(key=lambda c: float(np.linalg.norm(c.state.q - q_now)))
         cands = cands[:ctx.task.planner.ik_solutions * (1 if all(c.clear_run_up for c in cands) else FALLBACK_GOALS)]

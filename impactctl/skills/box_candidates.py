@@ -13,7 +13,8 @@ recessed (:func:`approach_obstacle`): one world.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import TYPE_CHECKING
 
@@ -42,7 +43,7 @@ if TYPE_CHECKING:
 
 __all__ = ["FACE_RECESS_M", "FALLBACK_GOALS", "IK_PER_ORIENTATION", "IK_RETRY_PER_ORIENTATION", "LATE_SEPARATION_TOL_M",
            "SEPARATION_TOL_M", "Candidate",
-           "approach_obstacle", "box_candidates", "pad_friction", "pivot_slides", "sticking_problem"]
+           "approach_obstacle", "box_candidates", "pad_friction", "pivot_slides", "rank", "sticking_problem"]
 
 
 def pad_friction(spec: ObjectSpec) -> float:
@@ -57,10 +58,6 @@ def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndar
     sol = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
     return (sol.qd, "") if sol.achievable else (None, sol.message)
 
-
-#: Directions of approach tried, as fractions of the sticking direction's elevation atan(x_M / l) (0: the
-#: pad moves along the push only, 1: along v_M+, the pad moving with the face).
-APPROACH_FRACTIONS = (1.0,)
 
 #: IK solutions asked for per pad orientation (the arm's inertia and speed differ between them).
 IK_PER_ORIENTATION = 3
@@ -140,34 +137,55 @@ class _Setting:
     full_turn: bool
 
 
-@dataclass(frozen=True)
+@dataclass
+class _Approach:
+    """One approach into a slot's impact state: the candidate (None: none, or refused when judged) and whether
+    its post-impact leg and run-up have been judged (:func:`_judged`)."""
+
+    candidate: Candidate | None
+    judged: bool = False
+
+
+@dataclass
 class _Slot:
-    """One collision-free (pad orientation, IK solution): the configuration, the pad edge's offset from the
-    tool point [m], the tool point's target [m], the edge's half length [m], the approach along v_M+ (None:
-    none) and the reasons of this slot's rejections, in the order they arose."""
+    """One collision-free (pad orientation, IK solution) and what is known of it so far: the configuration,
+    the pad edge's offset from the tool point [m], the tool point's target [m], the edge's half length [m],
+    this slot's reasons of rejection in the order they arose, the approach along v_M+ and the sticking
+    approach (solved only when no slot's approach along v_M+ holds the pivot)."""
 
     q: np.ndarray
     offset: np.ndarray
     target: np.ndarray
     half_edge: float
-    along: Candidate | None
     reasons: list[str]
+    along: _Approach
+    general: _Approach = field(default_factory=lambda: _Approach(None, True))
+
+
+def rank(candidate: Candidate, q_now: np.ndarray) -> tuple[float, float]:
+    """The order of candidates with a clear run-up (the plan keeps the first ``planner.ik_solutions``): the
+    arm's largest effective mass along the push first (speed factor k nearest 1: the impulse takes the least
+    velocity from the arm, which the tracker would otherwise try to restore), then nearest ``q_now``."""
+    return round(candidate.speed_factor, 2), float(np.linalg.norm(candidate.state.q - q_now))
 
 
 def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
                    reasons: list[str], obstacle: tuple[str, BoxGeometry],
                    ik_per_orientation: int = IK_PER_ORIENTATION, full_turn: bool = False,
                    separation_tol: float = SEPARATION_TOL_M) -> list[Candidate]:
-    """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
-    needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`), else the
-    sticking approach of :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm);
-    ``ik_per_orientation`` IK solutions per pad orientation; ``separation_tol`` how close the pad may come to
-    the turning face after the impact [m]; the reason of each rejection is appended to ``reasons``.
+    """Every (pad orientation, IK solution) with the approach along v_M+ (module
+    :mod:`impactctl.skills.box_impact`), else the least joint-speed sticking approach of
+    :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm), in tiers: along
+    v_M+ where it has a clear run-up and holds the pivot; else the sticking approaches with a clear run-up;
+    else along v_M+ with a clear run-up (the pivot sliding); else all. ``ik_per_orientation`` IK solutions
+    per pad orientation; ``separation_tol`` how close the pad may come to the turning face after the impact
+    [m]; the reason of each rejection is appended to ``reasons``.
 
-    The approaches along v_M+ come first, for every slot: where one of them has a clear run-up and holds
-    the pivot, those are the answer and the sticking approaches (one linear program and post-impact leg
-    each) are never needed, so they are solved only when none does (the same candidates and reasons, in
-    the same order, as solving both per slot)."""
+    The work is ordered so that no answer changes (the plan keeps the first ``planner.ik_solutions`` of a
+    tier with clear run-ups in :func:`rank` order): the approaches along v_M+ are judged (post-impact leg,
+    run-up) in rank order until that many hold the pivot, and those are the answer; the sticking approaches
+    (one linear program each) are solved only when none does, and judged in rank order in turn. Where a
+    tier is empty every candidate is judged, so the lower tiers and the reasons are those of judging all."""
     r = np.cross(pred.axis, pred.impact_point - pred.pivot)
     r -= (r @ pred.axis) * pred.axis
     mu = pad_friction(spec)
@@ -175,19 +193,33 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
     setting = _Setting(pred, spec, r, mu, a_brake, box_outcome.FreeRotation.of(pred, spec.mass),
                        sticking_problem(pred, spec, r, mu), _parcel_checker(arm, ctx, *obstacle), separation_tol,
                        full_turn)
+    q_now = ctx.world.robots[arm.name].q
+    keep = ctx.task.planner.ik_solutions
     slots, log = _slots(arm, setting, ctx, ik_per_orientation)
-    out = [s.along for s in slots if s.along is not None]
-    # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
-    # which holds it by construction); then along v_M+ with the pivot sliding; then without a clear run-up
-    holding = [c for c in out if c.clear_run_up and not pivot_slides(pred, spec, c.impulse)]
+
+    def holds(c: Candidate) -> bool:
+        return c.clear_run_up and not pivot_slides(pred, spec, c.impulse)
+
+    def clear(c: Candidate) -> bool:
+        return c.clear_run_up
+
+    # along v_M+ first where it holds the pivot (a sliding impulse cannot: judged only when none holds)
+    _complete(arm, setting, [(s, s.along) for s in slots if s.along.candidate is not None
+                             and not pivot_slides(pred, spec, s.along.candidate.impulse)], q_now, keep, holds)
+    holding = [a.candidate for a in (s.along for s in slots) if a.judged and a.candidate and holds(a.candidate)]
     if holding:
         reasons.extend(_flat(log))
         return holding
-    others: list[Candidate] = []
+    _complete(arm, setting, [(s, s.along) for s in slots], q_now, None, holds)
+    out = [s.along.candidate for s in slots if s.along.candidate is not None]
+    # then the least joint-speed sticking approach (box_approach, which holds it by construction); then along
+    # v_M+ with the pivot sliding; then without a clear run-up
     for s in slots:
-        general = _general_candidate(arm, s.q, s.offset, s.target, setting, s.reasons, s.half_edge)
-        if general is not None and (s.along is None or general[1].clear_run_up):
-            others.append(general[1])
+        s.general = _Approach(_general_approach(arm, s, setting))
+    if not _complete(arm, setting, [(s, s.general) for s in slots], q_now, keep, clear):
+        _complete(arm, setting, [(s, s.general) for s in slots], q_now, None, clear)
+    others = [s.general.candidate for s in slots if s.general.judged and s.general.candidate is not None
+              and (s.along.candidate is None or s.general.candidate.clear_run_up)]
     reasons.extend(_flat(log))
     for tier in ([c for c in others if c.clear_run_up], [c for c in out if c.clear_run_up]):
         if tier:
@@ -195,11 +227,42 @@ def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: Skil
     return out + others
 
 
+def _complete(arm: Arm, setting: _Setting, approaches: list[tuple[_Slot, _Approach]], q_now: np.ndarray,
+              keep: int | None, accept: Callable[[Candidate], bool]) -> int:
+    """Judge the ``approaches`` (of their slots) still to be judged (post-impact leg and run-up,
+    :func:`_judged`) in :func:`rank` order until ``keep`` of all of them pass ``accept`` (None: judge all);
+    returns how many judged ones pass."""
+    passed = sum(1 for _, a in approaches if a.judged and a.candidate is not None and accept(a.candidate))
+    todo = [(s, a, a.candidate) for s, a in approaches if a.candidate is not None and not a.judged]
+    for slot, approach, candidate in sorted(todo, key=lambda t: rank(t[2], q_now)):
+        if keep is not None and passed >= keep:
+            break
+        approach.candidate, approach.judged = _judged(arm, candidate, slot.offset, setting, slot.reasons), True
+        passed += approach.candidate is not None and accept(approach.candidate)
+    return passed
+
+
+def _judged(arm: Arm, cand: Candidate, offset: np.ndarray, setting: _Setting, reasons: list[str]
+            ) -> Candidate | None:
+    """``cand`` with its post-impact leg and run-up (:func:`_run_up_blocked`), or None (the reason appended)
+    when it has no post-impact leg (:func:`impactctl.skills.box_separation.post_impact_leg`)."""
+    Jc = contact_jacobian(arm, cand.state.q, offset)
+    drop, after = impulse_drop(cand.state, -np.linalg.solve(arm.mass_matrix(cand.state.q), Jc.T @ cand.impulse))
+    pred = setting.pred
+    leg = post_impact_leg(arm, drop, after, setting.a_brake, partial(
+        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
+        rotation=setting.rotation, deficit=np.zeros(3)), setting.separation_tol)
+    if isinstance(leg, str):
+        reasons.append(leg)
+        return None
+    return replace(cand, run_up=_run_up_blocked(arm, cand.state, setting.a_brake, setting.with_parcel), leg=leg)
+
+
 def _slots(arm: Arm, setting: _Setting, ctx: SkillContext, ik_per_orientation: int
            ) -> tuple[list[_Slot], list[str | list[str]]]:
-    """The collision-free (pad orientation, IK solution) pairs with their approach along v_M+
-    (:func:`_along_candidate`), and the log of rejections in the order they arose: a reason before IK or of
-    a colliding configuration, or a pair's own list (which its sticking approach may extend later)."""
+    """The collision-free (pad orientation, IK solution) pairs with their approach along v_M+ (not judged
+    yet: :func:`_along_approach`), and the log of rejections in the order they arose: a reason before IK or
+    of a colliding configuration, or a pair's own list (which its judging and sticking approach extend)."""
     pred, M = setting.pred, setting.pred.impact_point
     top = float(pred.pivot[2] + pred.height)
     pad = pad_face(arm)
@@ -219,8 +282,8 @@ def _slots(arm: Arm, setting: _Setting, ctx: SkillContext, ik_per_orientation: i
                 log.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
                 continue
             mine: list[str] = []
-            along = _along_candidate(arm, q, offset, target, setting, mine)
-            slots.append(_Slot(q, offset, target, pad.edge_half_length(R), along, mine))
+            along = _Approach(_along_approach(arm, q, target, offset, setting, mine))
+            slots.append(_Slot(q, offset, target, pad.edge_half_length(R), mine, along))
             log.append(mine)
     return slots, log
 
@@ -230,80 +293,48 @@ def _flat(log: list[str | list[str]]) -> list[str]:
     return [r for entry in log for r in ([entry] if isinstance(entry, str) else entry)]
 
 
-def _along_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, setting: _Setting,
-                     reasons: list[str]) -> Candidate | None:
-    """The candidate at ``q`` whose pad approaches along a direction of ``APPROACH_FRACTIONS`` (the tool
-    translating, :mod:`impactctl.skills.box_impact`) with the least of the joint velocity limits, with its
-    post-impact leg and run-up; None (the reasons appended) when none sticks, holds the pivot down, is
-    within the joint velocity limits and leaves the face."""
+def _along_approach(arm: Arm, q: np.ndarray, target: np.ndarray, offset: np.ndarray, setting: _Setting,
+                    reasons: list[str]) -> Candidate | None:
+    """The candidate at ``q`` whose pad translates along v_M+ (module :mod:`impactctl.skills.box_impact`)
+    fast enough that pad and face leave the sticking impact with v_M+, its post-impact leg and run-up not
+    judged yet (:func:`_judged`); None (the reason appended) when the pad would slide on the face, the
+    impulse lifts the pivot or the joint velocity is out of reach."""
     pred, M, u = setting.pred, setting.pred.impact_point, setting.pred.push_direction
     mobility = np.linalg.inv(contact_inertia(arm, q, offset))
-    beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
-    best: tuple[float, Candidate] | None = None
-    for frac in APPROACH_FRACTIONS:
-        beta = frac * beta_stick
-        d = np.cos(beta) * u + np.sin(beta) * np.array([0.0, 0.0, 1.0])
-        sol = solve_impact(mobility, setting.lever, pred.inertia_pivot, d, u, setting.mu)
-        if sol is None or not sol.sticking:
-            reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad "
-                           f"would slide on the face (its impulse leaves the cone of μ_pad = {setting.mu:.2f})")
-            continue
-        scale = pred.omega_plus / sol.omega
-        v, J = scale * d, scale * sol.impulse
-        if _pivot_lifts(pred, setting.spec.mass, J):
-            reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot "
-                           "off the table (eq. 14)")
-            continue
-        qd, why = tool_point_velocity(arm, q, v)
-        if qd is None:
-            reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
-            continue
-        state = JointState(q, qd)
-        leg = _leg(arm, state, offset, J, setting)
-        if isinstance(leg, str):
-            reasons.append(leg)
-            continue
-        why_not = _run_up_blocked(arm, state, setting.a_brake, setting.with_parcel)
-        use = float(np.max(np.abs(qd) / arm.limits.v_max))
-        cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
-            pred.impact_velocity)), sol.sticking, why_not, leg)
-        if best is None or use < best[0]:
-            best = (use, cand)
-    return None if best is None else best[1]
-
-
-def _leg(arm: Arm, state: JointState, offset: np.ndarray, impulse: np.ndarray, setting: _Setting
-         ) -> PostImpactLeg | str:
-    """The post-impact leg from the impact state ``state`` with the impulse ``impulse`` on the parcel
-    (:func:`impactctl.skills.box_separation.post_impact_leg`), or why there is none."""
-    Jc = contact_jacobian(arm, state.q, offset)
-    drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(state.q), Jc.T @ impulse))
-    pred = setting.pred
-    return post_impact_leg(arm, drop, after, setting.a_brake, partial(
-        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
-        rotation=setting.rotation, deficit=np.zeros(3)), setting.separation_tol)
-
-
-def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, setting: _Setting,
-                       reasons: list[str], half_edge: float) -> tuple[float, Candidate] | None:
-    """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
-    approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
-    ``setting.full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its
-    post-impact leg and run-up; None (the reason appended) when none."""
-    sol = sticking_approach(arm, q, offset, setting.problem, setting.a_brake, setting.full_turn, half_edge)
-    if isinstance(sol, str):
-        reasons.append(sol)
+    beta = float(np.arctan2(pred.depth, pred.impact_height))  # the elevation of v_M+ above the push
+    d = np.cos(beta) * u + np.sin(beta) * np.array([0.0, 0.0, 1.0])
+    sol = solve_impact(mobility, setting.lever, pred.inertia_pivot, d, u, setting.mu)
+    if sol is None or not sol.sticking:
+        reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad would slide on "
+                       f"the face (its impulse leaves the cone of μ_pad = {setting.mu:.2f})")
         return None
-    state = JointState(q, sol.qd)
-    leg = _leg(arm, state, offset, sol.impulse, setting)
-    if isinstance(leg, str):
-        reasons.append(leg)
+    scale = pred.omega_plus / sol.omega
+    v, J = scale * d, scale * sol.impulse
+    if _pivot_lifts(pred, setting.spec.mass, J):
+        reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot off the table "
+                       "(eq. 14)")
+        return None
+    qd, why = tool_point_velocity(arm, q, v)
+    if qd is None:
+        reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
+        return None
+    return Candidate(JointState(q, qd), target, M.copy(), v, J,
+                     float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), sol.sticking)
+
+
+def _general_approach(arm: Arm, slot: _Slot, setting: _Setting) -> Candidate | None:
+    """The candidate at the slot's configuration whose pre-impact pad velocity is the least joint-speed one
+    of every sticking approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn
+    bounded per axis or, ``setting.full_turn``, in norm), its post-impact leg and run-up not judged yet
+    (:func:`_judged`); None (the reason appended to the slot's) when none."""
+    sol = sticking_approach(arm, slot.q, slot.offset, setting.problem, setting.a_brake, setting.full_turn,
+                            slot.half_edge)
+    if isinstance(sol, str):
+        slot.reasons.append(sol)
         return None
     pred, v = setting.pred, sol.pad_velocity
-    why_not = _run_up_blocked(arm, state, setting.a_brake, setting.with_parcel)
-    cand = Candidate(state, target, pred.impact_point.copy(), v, sol.impulse,
-                     float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), True, why_not, leg)
-    return sol.use, cand
+    return Candidate(JointState(slot.q, sol.qd), slot.target, pred.impact_point.copy(), v, sol.impulse,
+                     float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), True)
 
 
 def sticking_problem(pred: BoxingPrediction, spec: ObjectSpec, lever: np.ndarray, mu: float) -> StickingProblem:

@@ -15,7 +15,7 @@ pad's edge stays behind the face as the parcel turns freely about its pivot (eq.
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING, overload
 
 import numpy as np
@@ -130,9 +130,11 @@ def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray,
     return Trajectory.concat(Segment(np.arange(n + 1) * TICK_S, coeffs), rest)
 
 
+@lru_cache(maxsize=16)
 def gap_ticks(rotation: FreeRotation, horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
     """The ticks t_k = k ``TICK_S`` (accumulated, as a 1 kHz clock) over ``horizon_s`` [s] and the face's tilt
-    θ(t_k) [rad] integrated from ω(θ) of eq. 15 (explicit Euler, one step a tick)."""
+    θ(t_k) [rad] integrated from ω(θ) of eq. 15 (explicit Euler, one step a tick). Read-only arrays, kept for
+    the last few rotations (every candidate of one push direction and impact height shares its rotation)."""
     theta, t = 0.0, 0.0
     times, thetas = [], []
     while t < horizon_s:
@@ -140,7 +142,10 @@ def gap_ticks(rotation: FreeRotation, horizon_s: float) -> tuple[np.ndarray, np.
         t += TICK_S
         times.append(t)
         thetas.append(theta)
-    return np.array(times), np.array(thetas)
+    out = np.array(times), np.array(thetas)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def tool_poses(arm: Arm, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -260,3 +260,19 @@ steps:
     plan = BoxSkill().plan(task.steps[0], ctx)
     assert plan.prediction["impact_height_ratio"] == 0.76
     assert all(after is not None for after in plan.via_points[0].after_event)
+
+
+def test_the_post_impact_legs_are_handed_over_unbuilt(planned):
+    """Each candidate's post-impact leg is a function that builds it (the planner calls the chosen one's):
+    a trajectory from that candidate's impact state, built once."""
+    from impactctl.skills.box_separation import PostImpactLeg
+    from impactctl.steering.trajectory import Trajectory
+
+    (via,) = planned[1].via_points
+    assert len(via.after_event) == len(via.candidates)
+    for leg, state in zip(via.after_event, via.candidates, strict=True):
+        assert isinstance(leg, PostImpactLeg)
+        built = leg()
+        assert isinstance(built, Trajectory) and leg() is built
+        np.testing.assert_array_equal(built.start_state.q, state.q)
+        np.testing.assert_array_equal(built.start_state.qd, state.qd)

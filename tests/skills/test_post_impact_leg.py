@@ -134,3 +134,57 @@ def test_legs_past_the_position_limits_refuse_the_candidate(arm, impact):
     drop_here, after_here = impulse_drop(at_limit, np.zeros(7))
     why = post_impact_leg(arm, drop_here, after_here, a_max, lambda leg: 1.0, TOL_M)
     assert why == "braking to rest after the impact would leave the joint limits"
+
+
+def test_a_drop_past_the_position_limits_refuses_both_legs_without_integrating(arm, impact, count_separations):
+    drop, after, a_max = impact
+    j = int(np.argmax(np.abs(after.qd)))
+    q = after.q.copy()
+    q[j] = arm.limits.q_max[j] - 1e-5 if after.qd[j] > 0 else arm.limits.q_min[j] + 1e-5
+    drop_here, after_here = impulse_drop(JointState(q, after.qd), np.zeros(7))
+    assert not arm.within_limits(after_here.q)
+    why = post_impact_leg(arm, drop_here, after_here, a_max, lambda leg: 1.0, TOL_M)
+    assert why == box_separation.LIMITS_REFUSAL and count_separations == []
+
+
+def test_the_separation_leg_stops_at_the_first_tick_outside(arm, impact):
+    """With ``inside`` the leg is the same to the bit while every tick passes it; None at the first that does
+    not, the ticks after it not integrated."""
+    _, after, a_max = impact
+    full = separation_leg(arm, after, a_max)
+    asked = []
+
+    def always(q):
+        asked.append(q.copy())
+        return True
+
+    same = separation_leg(arm, after, a_max, always)
+    assert same is not None and len(same.segments) == len(full.segments) == 2
+    for a, b in zip(same.segments, full.segments, strict=True):
+        np.testing.assert_array_equal(a.coeffs, b.coeffs)
+        np.testing.assert_array_equal(a.breaks, b.breaks)
+    ticks = full.segments[0].coeffs.shape[0]
+    np.testing.assert_array_equal(np.array(asked[:ticks]), full.segments[0].coeffs[:, :, 0])
+    asked.clear()
+
+    def until_20(q):
+        asked.append(q)
+        return len(asked) <= 20
+
+    assert separation_leg(arm, after, a_max, until_20) is None
+    assert len(asked) == 21 < ticks
+
+
+def test_the_integrations_pinv_is_numpys_to_the_bit():
+    rng = np.random.default_rng(3)
+    for J in (rng.normal(size=(6, 7)), np.vstack([rng.normal(size=(5, 7)), np.zeros((1, 7))])):
+        np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
+
+
+def test_the_gap_ticks_are_shared_read_only():
+    rotation = FreeRotation(omega_plus=2.2, mass=1.0, d1=0.12, alpha1=0.9, inertia_pivot=0.02)
+    times, theta = box_separation.gap_ticks(rotation, 0.15)
+    assert box_separation.gap_ticks(rotation, 0.15)[1] is theta
+    assert times.size == 150 and not theta.flags.writeable
+    with pytest.raises(ValueError):
+        theta[0] = 1.0

@@ -50,8 +50,9 @@ from impactctl.skills.box_impact import contact_jacobian
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
 
-__all__ = ["CONE_SIDES", "FRICTION_USE", "FULL_TURN_CUTS", "MAX_PAD_YAW_RAD_S", "PIVOT_FRICTION_USE",
-           "TOP_TURN_FRACTION", "YAW_SPREAD", "StickingApproach", "StickingProblem", "sticking_approach"]
+__all__ = ["CONE_SIDES", "FRICTION_USE", "FULL_TURN_CUTS", "IMPULSE_MARGIN_NS", "MAX_PAD_YAW_RAD_S",
+           "PIVOT_FRICTION_USE", "TOP_TURN_FRACTION", "YAW_SPREAD", "StickingApproach", "StickingProblem",
+           "impulse_rows", "no_impulse", "no_impulse_reason", "sticking_approach"]
 
 #: Sides of the polygon inscribed in the pad's friction cone.
 CONE_SIDES = 12
@@ -135,76 +136,30 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
     A_eq[3, n:n + 3] = prob.lever
     A_eq[4, n:n + 3] = e  # no impulse along the pivot edge: the hinge takes none
     b_eq = np.array([0.0, 0.0, 0.0, prob.inertia_pivot * prob.omega_plus, 0.0])
-    rows: list[np.ndarray] = []
-    rhs: list[float] = []
+    G, h = impulse_rows(prob)
+    blocks = [_embed(G, n, nx), _speed_rows(n, nx, vmax, Minv_JcT),
+              _turn_rows(n, nx, u, e, z, Jc, Jfull[3:], Minv_JcT, half_edge, prob.omega_plus)]
+    w_max = float(arm.ee_w_max)
+    turn_bound = w_max if full_turn else w_max / np.sqrt(3.0)
+    rhs_turn = [*[turn_bound] * 6, MAX_PAD_YAW_RAD_S, 0.0, *[turn_bound] * 6, MAX_PAD_YAW_RAD_S, 0.0,
+                TOP_TURN_FRACTION * prob.omega_plus]
+    room_rows, room_rhs = _room_rows(n, nx, q, arm, a_brake, Minv_JcT)
+    rows: list[np.ndarray] = [np.vstack([*blocks, room_rows])]
+    rhs: list[float] = [*h.tolist(), *[0.0] * (4 * n), *rhs_turn, *room_rhs.tolist()]
+    Jw = Jfull[3:]
 
     def add(row: np.ndarray, b: float) -> None:
-        rows.append(row)
+        rows.append(row[None, :])
         rhs.append(b)
 
-    mu_in = FRICTION_USE * prob.pad_friction * np.cos(np.pi / CONE_SIDES)
-    for phi in np.arange(CONE_SIDES) * 2 * np.pi / CONE_SIDES:
-        row = np.zeros(nx)
-        row[n:n + 3] = np.cos(phi) * z + np.sin(phi) * e - mu_in * u
-        add(row, 0.0)
-    row = np.zeros(nx)
-    row[n + 2] = 1.0
-    add(row, prob.max_up_impulse)
-    # the pivot does not slide: ±R_u <= μ' R_z' with R_u = m v_G+·û − J·û, R_z' = max_up_impulse − J_z
-    mu_t = PIVOT_FRICTION_USE * prob.table_friction
-    pu = float(np.asarray(prob.parcel_momentum, float) @ u)
-    for sgn in (1.0, -1.0):
-        row = np.zeros(nx)
-        row[n:n + 3] = -sgn * u - mu_t * np.array([0.0, 0.0, -1.0])
-        add(row, mu_t * prob.max_up_impulse - sgn * pu)
-    for i in range(n):
-        for sgn in (1.0, -1.0):
-            row = np.zeros(nx)
-            row[i], row[-1] = sgn, -vmax[i]
-            add(row, 0.0)
-            row = np.zeros(nx)
-            row[i], row[n:n + 3], row[-1] = sgn, -sgn * Minv_JcT[i], -vmax[i]
-            add(row, 0.0)
-    Jw = Jfull[3:]
-    w_max = float(arm.ee_w_max)
-    for sgn in (1.0, -1.0):  # the tool's turn before (q̇) and after (q̇ − A J) the impact
-        for axis in (u, e, z):
-            for post in (False, True):
-                row = np.zeros(nx)
-                row[:n] = sgn * axis @ Jw
-                if post:
-                    row[n:n + 3] = -sgn * axis @ Jw @ Minv_JcT
-                add(row, w_max if full_turn else w_max / np.sqrt(3.0))
-        row = np.zeros(nx)  # yaw after: one end of the pad's edge would keep pressing
-        row[:n], row[n:n + 3] = sgn * z @ Jw, -sgn * z @ Jw @ Minv_JcT
-        add(row, MAX_PAD_YAW_RAD_S)
-        row = np.zeros(nx)  # yaw before: the edge's ends approach within YAW_SPREAD of its middle's speed
-        row[:n] = sgn * half_edge * (z @ Jw) - YAW_SPREAD * (u @ Jc)
-        add(row, 0.0)
-    row = np.zeros(nx)  # the pad's top leaves the turning face: ω_tool+·ê <= TOP_TURN_FRACTION ω+
-    row[:n], row[n:n + 3] = e @ Jw, -e @ Jw @ Minv_JcT
-    add(row, TOP_TURN_FRACTION * prob.omega_plus)
-    a = np.asarray(a_brake, float)
-    room_lo = np.sqrt(2.0 * a * np.maximum(q - arm.limits.q_min - LIMIT_MARGIN_RAD, 0.0))
-    room_hi = np.sqrt(2.0 * a * np.maximum(arm.limits.q_max - q - LIMIT_MARGIN_RAD, 0.0))
-    for i in range(n):  # run-up: q − q̇⁻|q̇⁻|/(2a) in the limits; braking: q + q̇⁺|q̇⁺|/(2a) in the limits
-        for lo, hi, post in ((-room_hi[i], room_lo[i], False), (-room_lo[i], room_hi[i], True)):
-            for sgn, bound in ((1.0, hi), (-1.0, -lo)):
-                row = np.zeros(nx)
-                row[i] = sgn
-                if post:
-                    row[n:n + 3] = -sgn * Minv_JcT[i]
-                add(row, float(bound))
     cost = np.zeros(nx)
     cost[-1] = 1.0
     bounds = [(None, None)] * (n + 3) + [(0.0, None)]
     for _ in range(FULL_TURN_CUTS if full_turn else SPEED_CUTS):
-        res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+        res = linprog(cost, A_ub=np.vstack(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
                       method="highs")
         if res.status != 0:
-            return (f"no sticking impulse inside {FRICTION_USE:g} of the pad's friction cone (μ_pad = "
-                    f"{prob.pad_friction:.2f}) keeps the pivot down and from sliding (table μ = "
-                    f"{prob.table_friction:.2f}) with the arm within its joint limits")
+            return no_impulse_reason(prob)
         qd, J, s = res.x[:n], res.x[n:n + 3], float(res.x[-1])
         if s > 1.0:
             return (f"the least joint speed of a sticking approach is {s:.2f} of the joint velocity limits "
@@ -226,3 +181,112 @@ def sticking_approach(arm: Arm, q: np.ndarray, offset: np.ndarray, prob: Stickin
             row[:n], row[n:n + 3] = w_hat @ Jw, -w_hat @ dw
             add(row, w_max)
     return f"no sticking approach within the tool speed limits {arm.ee_v_max} m/s and {w_max} rad/s"
+
+
+def no_impulse_reason(prob: StickingProblem) -> str:
+    """Why :func:`sticking_approach` finds no approach when its linear program is infeasible."""
+    return (f"no sticking impulse inside {FRICTION_USE:g} of the pad's friction cone (μ_pad = "
+            f"{prob.pad_friction:.2f}) keeps the pivot down and from sliding (table μ = "
+            f"{prob.table_friction:.2f}) with the arm within its joint limits")
+
+
+def impulse_rows(prob: StickingProblem) -> tuple[np.ndarray, np.ndarray]:
+    """The conditions on the impulse J alone, G J <= h (G (k, 3), h (k,)): the pad's friction polygon
+    (``CONE_SIDES`` rows, at ``FRICTION_USE`` of μ_pad), the pivot held down (J_z <= ``max_up_impulse``,
+    eq. 14) and not sliding (±R_u <= μ' R_z' with R_u = m v_G+·û − J·û, R_z' = max_up_impulse − J_z)."""
+    u, e = np.asarray(prob.push, float), np.asarray(prob.axis, float)
+    z = np.cross(u, e)
+    mu_in = FRICTION_USE * prob.pad_friction * np.cos(np.pi / CONE_SIDES)
+    cone = [np.cos(phi) * z + np.sin(phi) * e - mu_in * u for phi in np.arange(CONE_SIDES) * 2 * np.pi / CONE_SIDES]
+    mu_t = PIVOT_FRICTION_USE * prob.table_friction
+    pu = float(np.asarray(prob.parcel_momentum, float) @ u)
+    slide = [-sgn * u - mu_t * np.array([0.0, 0.0, -1.0]) for sgn in (1.0, -1.0)]
+    G = np.array([*cone, [0.0, 0.0, 1.0], *slide])
+    h = np.array([*[0.0] * CONE_SIDES, prob.max_up_impulse, *(mu_t * prob.max_up_impulse - sgn * pu
+                                                              for sgn in (1.0, -1.0))])
+    return G, h
+
+
+def _embed(G: np.ndarray, n: int, nx: int) -> np.ndarray:
+    """Rows on J (columns n..n+2 of x = [q̇, J, s])."""
+    rows = np.zeros((len(G), nx))
+    rows[:, n:n + 3] = G
+    return rows
+
+
+def _speed_rows(n: int, nx: int, vmax: np.ndarray, Minv_JcT: np.ndarray) -> np.ndarray:
+    """|q̇⁻_i| <= s q̇_max,i and |q̇⁺_i| = |q̇⁻ − M⁻¹ J_Cᵀ J|_i <= s q̇_max,i: per joint, per sign, before then
+    after (rhs 0)."""
+    rows = np.zeros((n, 2, 2, nx))
+    for k, sgn in enumerate((1.0, -1.0)):
+        rows[np.arange(n), k, :, np.arange(n)] = sgn
+        rows[:, k, 1, n:n + 3] = -sgn * Minv_JcT
+    rows[:, :, :, -1] = -vmax[:, None, None]
+    return rows.reshape(-1, nx)
+
+
+def _turn_rows(n: int, nx: int, u: np.ndarray, e: np.ndarray, z: np.ndarray, Jc: np.ndarray, Jw: np.ndarray,
+               Minv_JcT: np.ndarray, half_edge: float, omega_plus: float) -> np.ndarray:
+    """The tool's turn before (q̇) and after (q̇ − A J) the impact about û, ê, ẑ, the yaw after and before,
+    per sign; then the pad's top leaving the face (module doc)."""
+    rows = []
+    for sgn in (1.0, -1.0):
+        for axis in (u, e, z):
+            for post in (False, True):
+                row = np.zeros(nx)
+                row[:n] = sgn * axis @ Jw
+                if post:
+                    row[n:n + 3] = -sgn * axis @ Jw @ Minv_JcT
+                rows.append(row)
+        row = np.zeros(nx)  # yaw after: one end of the pad's edge would keep pressing
+        row[:n], row[n:n + 3] = sgn * z @ Jw, -sgn * z @ Jw @ Minv_JcT
+        rows.append(row)
+        row = np.zeros(nx)  # yaw before: the edge's ends approach within YAW_SPREAD of its middle's speed
+        row[:n] = sgn * half_edge * (z @ Jw) - YAW_SPREAD * (u @ Jc)
+        rows.append(row)
+    row = np.zeros(nx)  # the pad's top leaves the turning face: ω_tool+·ê <= TOP_TURN_FRACTION ω+
+    row[:n], row[n:n + 3] = e @ Jw, -e @ Jw @ Minv_JcT
+    rows.append(row)
+    return np.array(rows)
+
+
+def _room_rows(n: int, nx: int, q: np.ndarray, arm: Arm, a_brake: np.ndarray, Minv_JcT: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Run-up: q − q̇⁻|q̇⁻|/(2a) in the limits; braking: q + q̇⁺|q̇⁺|/(2a) in the limits (a box bound on each
+    joint velocity before and after, ``LIMIT_MARGIN_RAD`` inside): per joint, before (±) then after (±)."""
+    a = np.asarray(a_brake, float)
+    room_lo = np.sqrt(2.0 * a * np.maximum(q - arm.limits.q_min - LIMIT_MARGIN_RAD, 0.0))
+    room_hi = np.sqrt(2.0 * a * np.maximum(arm.limits.q_max - q - LIMIT_MARGIN_RAD, 0.0))
+    rows = np.zeros((n, 4, nx))
+    rows[np.arange(n), :, np.arange(n)] = [1.0, -1.0, 1.0, -1.0]
+    rows[:, 2, n:n + 3] = -1.0 * Minv_JcT
+    rows[:, 3, n:n + 3] = 1.0 * Minv_JcT
+    return rows.reshape(-1, nx), np.stack([room_lo, room_hi, room_hi, room_lo], axis=1).reshape(-1)
+
+
+#: An impulse condition relaxed by this [N s] (times its row's norm) in :func:`no_impulse`: far above the linear
+#: program's feasibility tolerance (1e-7), far below the impulses of a box impact (0.05-2 N s).
+IMPULSE_MARGIN_NS = 1e-4
+
+
+def no_impulse(prob: StickingProblem) -> bool:
+    """Whether no impulse meets the conditions on J alone (:func:`impulse_rows`, rᵀJ = I_O ω⁺, J·ê = 0)
+    even with each inequality relaxed by ``IMPULSE_MARGIN_NS``: then the linear program of
+    :func:`sticking_approach` is infeasible at every configuration (those are its rows) and need not be
+    solved. J on the line J(t) = J₀ + t d of the plane J·ê = 0 where rᵀJ = I_O ω⁺; each row bounds t."""
+    e = np.asarray(prob.axis, float)
+    r = np.asarray(prob.lever, float) - (np.asarray(prob.lever, float) @ e) * e
+    if not float(r @ r) > 0:
+        return False
+    J0 = prob.inertia_pivot * prob.omega_plus * r / float(r @ r)
+    d = np.cross(e, r) / np.linalg.norm(r)
+    G, h = impulse_rows(prob)
+    slope = G @ d
+    room = h - G @ J0 + IMPULSE_MARGIN_NS * np.linalg.norm(G, axis=1)  # slope t <= room
+    flat = np.abs(slope) <= 1e-12
+    if np.any(room[flat] < 0.0):
+        return True
+    up, down = slope > 1e-12, slope < -1e-12
+    hi = float(np.min(room[up] / slope[up])) if np.any(up) else np.inf
+    lo = float(np.max(room[down] / slope[down])) if np.any(down) else -np.inf
+    return lo > hi

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import partial
+from functools import cached_property, partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,7 +29,7 @@ from impactctl.scene import ground_height
 from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import SkillContext
-from impactctl.skills.box_approach import StickingProblem, sticking_approach
+from impactctl.skills.box_approach import StickingProblem, no_impulse, no_impulse_reason, sticking_approach
 from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
 from impactctl.skills.box_separation import PostImpactLeg, impulse_drop, post_impact_leg, separation_gap
 from impactctl.skills.boxing import CONTACT_S, BoxingPrediction
@@ -135,6 +135,11 @@ class _Setting:
     with_parcel: CollisionChecker
     separation_tol: float
     full_turn: bool
+
+    @cached_property
+    def no_impulse(self) -> bool:
+        """No impulse meets the sticking approach's conditions on J alone (box_approach.no_impulse)."""
+        return no_impulse(self.problem)
 
 
 @dataclass
@@ -327,6 +332,9 @@ def _general_approach(arm: Arm, slot: _Slot, setting: _Setting) -> Candidate | N
     of every sticking approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn
     bounded per axis or, ``setting.full_turn``, in norm), its post-impact leg and run-up not judged yet
     (:func:`_judged`); None (the reason appended to the slot's) when none."""
+    if setting.no_impulse:  # the linear program would be infeasible: its conditions on J alone are
+        slot.reasons.append(no_impulse_reason(setting.problem))
+        return None
     sol = sticking_approach(arm, slot.q, slot.offset, setting.problem, setting.a_brake, setting.full_turn,
                             slot.half_edge)
     if isinstance(sol, str):

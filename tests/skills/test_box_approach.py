@@ -110,3 +110,25 @@ def test_tilts_as_one_impulse_in_simulation(tmp_path: Path):
     assert o["tilted"] and o["contact_duration_s"] <= 0.002 + 1e-9
     want = o["predicted_post_impact_angular_velocity_rad_s"]
     assert abs(o["post_impact_angular_velocity_rad_s"] - want) / want <= 0.06
+
+
+def test_no_impulse_refuses_only_what_the_linear_program_would(impact):
+    """``no_impulse`` (the conditions on J alone, relaxed) never refuses a problem the linear program solves;
+    the problems it refuses the linear program finds infeasible too (the same reason)."""
+    from dataclasses import replace
+
+    from impactctl.skills.box_approach import no_impulse, no_impulse_reason
+
+    arm, q, offset, prob, _, _ = impact
+    assert not no_impulse(prob) and not isinstance(sticking_approach(arm, q, offset, prob, A_BRAKE * arm.limits.a_max),
+                                                    str)
+    refused = 0
+    for mu in (0.05, 0.2, 0.6, 1.2):
+        for up in (-0.5, -0.05, 0.0, 0.05, 0.5):
+            for table in (0.1, 0.6):
+                variant = replace(prob, pad_friction=mu, max_up_impulse=up, table_friction=table)
+                sol = sticking_approach(arm, q, offset, variant, A_BRAKE * arm.limits.a_max)
+                if no_impulse(variant):
+                    refused += 1
+                    assert sol == no_impulse_reason(variant)
+    assert 0 < refused < 40

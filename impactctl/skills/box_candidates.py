@@ -144,11 +144,13 @@ class _Setting:
 
 @dataclass
 class _Approach:
-    """One approach into a slot's impact state: the candidate (None: none, or refused when judged) and whether
-    its post-impact leg and run-up have been judged (:func:`_judged`)."""
+    """One approach into a slot's impact state: the candidate (None: none, or refused when judged), whether
+    its post-impact leg has been judged (:func:`_judged`) and why its run-up is blocked ("" clear, None not
+    checked yet: :func:`_run_up_blocked`)."""
 
     candidate: Candidate | None
     judged: bool = False
+    run_up: str | None = None
 
 
 @dataclass
@@ -236,21 +238,28 @@ def _complete(arm: Arm, setting: _Setting, approaches: list[tuple[_Slot, _Approa
               keep: int | None, accept: Callable[[Candidate], bool]) -> int:
     """Judge the ``approaches`` (of their slots) still to be judged (post-impact leg and run-up,
     :func:`_judged`) in :func:`rank` order until ``keep`` of all of them pass ``accept`` (None: judge all);
-    returns how many judged ones pass."""
+    returns how many judged ones pass. ``accept`` needs a clear run-up: until ``keep`` pass, a candidate's
+    run-up is checked first and a blocked one's leg is left for a later call that judges all."""
     passed = sum(1 for _, a in approaches if a.judged and a.candidate is not None and accept(a.candidate))
     todo = [(s, a, a.candidate) for s, a in approaches if a.candidate is not None and not a.judged]
     for slot, approach, candidate in sorted(todo, key=lambda t: rank(t[2], q_now)):
         if keep is not None and passed >= keep:
             break
-        approach.candidate, approach.judged = _judged(arm, candidate, slot.offset, setting, slot.reasons), True
+        if approach.run_up is None:
+            approach.run_up = _run_up_blocked(arm, candidate.state, setting.a_brake, setting.with_parcel)
+        if keep is not None and approach.run_up:
+            continue  # it cannot pass: its leg only matters if none does
+        approach.candidate = _judged(arm, candidate, slot.offset, setting, slot.reasons, approach.run_up)
+        approach.judged = True
         passed += approach.candidate is not None and accept(approach.candidate)
     return passed
 
 
-def _judged(arm: Arm, cand: Candidate, offset: np.ndarray, setting: _Setting, reasons: list[str]
+def _judged(arm: Arm, cand: Candidate, offset: np.ndarray, setting: _Setting, reasons: list[str], run_up: str
             ) -> Candidate | None:
-    """``cand`` with its post-impact leg and run-up (:func:`_run_up_blocked`), or None (the reason appended)
-    when it has no post-impact leg (:func:`impactctl.skills.box_separation.post_impact_leg`)."""
+    """``cand`` with its post-impact leg and the verdict on its run-up ``run_up`` (:func:`_run_up_blocked`),
+    or None (the reason appended) when it has no post-impact leg
+    (:func:`impactctl.skills.box_separation.post_impact_leg`)."""
     Jc = contact_jacobian(arm, cand.state.q, offset)
     drop, after = impulse_drop(cand.state, -np.linalg.solve(arm.mass_matrix(cand.state.q), Jc.T @ cand.impulse))
     pred = setting.pred
@@ -260,7 +269,7 @@ def _judged(arm: Arm, cand: Candidate, offset: np.ndarray, setting: _Setting, re
     if isinstance(leg, str):
         reasons.append(leg)
         return None
-    return replace(cand, run_up=_run_up_blocked(arm, cand.state, setting.a_brake, setting.with_parcel), leg=leg)
+    return replace(cand, run_up=run_up, leg=leg)
 
 
 def _slots(arm: Arm, setting: _Setting, ctx: SkillContext, ik_per_orientation: int

@@ -7,7 +7,7 @@ import pytest
 
 from impactctl.robot import load_robot
 from impactctl.sequencer import initial_world
-from impactctl.skills import box_candidates
+from impactctl.skills import box_candidates, box_slots
 from impactctl.skills.base import SkillContext
 from impactctl.skills.box import search_impacts
 from impactctl.skills.box_candidates import rank
@@ -48,7 +48,7 @@ def cell():
 def counted(monkeypatch):
     """Calls of the sticking approach's linear program and of the judging of a candidate."""
     calls = {"lp": 0, "judged": 0}
-    lp, judged = box_candidates.sticking_approach, box_candidates._judged
+    lp, judged = box_slots.sticking_approach, box_candidates.judged
 
     def count_lp(*args, **kwargs):
         calls["lp"] += 1
@@ -58,8 +58,8 @@ def counted(monkeypatch):
         calls["judged"] += 1
         return judged(*args, **kwargs)
 
-    monkeypatch.setattr(box_candidates, "sticking_approach", count_lp)
-    monkeypatch.setattr(box_candidates, "_judged", count_judged)
+    monkeypatch.setattr(box_slots, "sticking_approach", count_lp)
+    monkeypatch.setattr(box_candidates, "judged", count_judged)
     return calls
 
 

@@ -1,5 +1,7 @@
 """Impact candidates of the box skill: one per (pad orientation, IK solution), with its pre-impact joint
-velocity, its impulse, its post-impact leg and whether its straight run-up is clear (paper sec. VI).
+velocity, its impulse, its post-impact leg and whether its straight run-up is clear (paper sec. VI); which
+of them are worked out, in which order (:func:`box_candidates`), the approaches themselves being
+:mod:`impactctl.skills.box_slots`'.
 
 Each candidate puts the pad's lowest edge at M (where the impulse acts on a face turning about its bottom
 pivot) with the tool z-axis along the push, clear of the fixtures. Its approach is, first, the translation
@@ -13,28 +15,33 @@ recessed (:func:`approach_obstacle`): one world.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import partial
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.world_model import PLANNING_MARGIN, planning_checker
 from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
 from impactctl.sim.world import PAD_FRICTION
 from impactctl.skills import box_outcome
 from impactctl.skills.base import SkillContext
-from impactctl.skills.box_approach import StickingProblem, sticking_approach
-from impactctl.skills.box_impact import contact_inertia, contact_jacobian, pad_face, solve_impact
-from impactctl.skills.box_separation import PostImpactLeg, impulse_drop, post_impact_leg, separation_gap
+from impactctl.skills.box_approach import StickingProblem
+from impactctl.skills.box_slots import (
+    Approach,
+    Candidate,
+    Setting,
+    Slot,
+    flat_reasons,
+    general_approach,
+    impact_slots,
+    judged,
+    run_up_blocked,
+)
 from impactctl.skills.boxing import CONTACT_S, BoxingPrediction
-from impactctl.skills.geometry import matrix_to_se3, tool_orientations, transform
 from impactctl.spatial import GRAVITY
-from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
@@ -42,7 +49,7 @@ if TYPE_CHECKING:
 
 __all__ = ["FACE_RECESS_M", "FALLBACK_GOALS", "IK_PER_ORIENTATION", "IK_RETRY_PER_ORIENTATION", "LATE_SEPARATION_TOL_M",
            "SEPARATION_TOL_M", "Candidate",
-           "approach_obstacle", "box_candidates", "pad_friction", "pivot_slides", "sticking_problem"]
+           "approach_obstacle", "box_candidates", "pad_friction", "pivot_slides", "rank", "sticking_problem"]
 
 
 def pad_friction(spec: ObjectSpec) -> float:
@@ -51,27 +58,12 @@ def pad_friction(spec: ObjectSpec) -> float:
     return PAD_FRICTION * spec.friction
 
 
-def tool_point_velocity(arm: Arm, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """A joint velocity within the limits giving the tool the twist [v; 0] at ``q`` (the translation along
-    v_M+, the approach tried first; :mod:`impactctl.skills.box_approach` lets the pad turn); (None, why)."""
-    sol = arm.joint_velocity_for_twist(q, np.concatenate([v, np.zeros(3)]))
-    return (sol.qd, "") if sol.achievable else (None, sol.message)
-
-
-#: Directions of approach tried, as fractions of the sticking direction's elevation atan(x_M / l) (0: the
-#: pad moves along the push only, 1: along v_M+, the pad moving with the face).
-APPROACH_FRACTIONS = (1.0,)
-
 #: IK solutions asked for per pad orientation (the arm's inertia and speed differ between them).
 IK_PER_ORIENTATION = 3
 #: ... and when none of them gives a candidate with a clear run-up at any push direction and height (the
 #: arm's joint speed and run-up differ between IK solutions of one pose: 8 find one where 3 do not); the
 #: retry also bounds the tool's turn in norm, not per axis (box_approach: full_turn).
 IK_RETRY_PER_ORIENTATION = 8
-#: The pad's lowest edge (where the impulse acts) stays this far below the parcel's top edge [m]; the rest
-#: of the pad may reach above it: the face turns away from the pad about the far pivot, its top edge the
-#: fastest (ω⁺ (h û + x_M ẑ) against the contact's ω⁺ (l û + x_M ẑ)), so nothing above M touches again.
-TOP_CLEARANCE_M = 0.003
 #: The pad may come this close to the turning face after the impact (penetration) [m].
 SEPARATION_TOL_M = 2e-4
 #: ... in the skill's last search, when no candidate keeps within ``SEPARATION_TOL_M`` [m]. The deepest
@@ -85,157 +77,91 @@ LATE_SEPARATION_TOL_M = 4e-4
 FACE_RECESS_M = 0.012
 #: Without a clear straight run-up the planner gets this many times planner.ik_solutions goals.
 FALLBACK_GOALS = 3
-#: Configurations checked along the run-up.
-RUN_UP_SAMPLES = 8
-
-
-@dataclass(frozen=True)
-class Candidate:
-    """One impact state: joint state, the tool point's target [m], the impulse's point of application on
-    the pad's lowest edge [m], the pad's velocity there before the impact [m/s] (the tool point's too when
-    the pad does not turn) and the impulse on the parcel [N s] (world), the ratio of that speed to |v_M+|,
-    whether the pad sticks, why the straight run-up into it is blocked ("" when clear,
-    :func:`_run_up_blocked`) and its post-impact leg."""
-
-    state: JointState
-    tool_point: np.ndarray
-    contact: np.ndarray
-    tool_velocity: np.ndarray
-    impulse: np.ndarray
-    speed_factor: float
-    sticking: bool
-    run_up: str = ""
-    leg: PostImpactLeg | None = None
-
-    @property
-    def clear_run_up(self) -> bool:
-        return not self.run_up
-
-
-def _pivot_lifts(pred: BoxingPrediction, mass: float, J: np.ndarray) -> bool:
-    """Eq. 14 (unilateral) for the impulse J: the table's impulse at O, R = m v_G+ − J, must not pull down
-    more than the weight's impulse over the contact holds (R_z >= −m g Δt_c)."""
-    u, e = pred.push_direction, pred.axis
-    rG = -pred.d1 * np.cos(pred.alpha1) * u + pred.d1 * np.sin(pred.alpha1) * np.array([0.0, 0.0, 1.0])
-    R = mass * pred.omega_plus * np.cross(e, rG) - J
-    return bool(R[2] < -mass * GRAVITY * CONTACT_S)
+def rank(candidate: Candidate, q_now: np.ndarray) -> tuple[float, float]:
+    """The order of candidates with a clear run-up (the plan keeps the first ``planner.ik_solutions``): the
+    arm's largest effective mass along the push first (speed factor k nearest 1: the impulse takes the least
+    velocity from the arm, which the tracker would otherwise try to restore), then nearest ``q_now``."""
+    return round(candidate.speed_factor, 2), float(np.linalg.norm(candidate.state.q - q_now))
 
 
 def box_candidates(arm: Arm, pred: BoxingPrediction, spec: ObjectSpec, ctx: SkillContext,
                    reasons: list[str], obstacle: tuple[str, BoxGeometry],
                    ik_per_orientation: int = IK_PER_ORIENTATION, full_turn: bool = False,
                    separation_tol: float = SEPARATION_TOL_M) -> list[Candidate]:
-    """Every (pad orientation, IK solution) with the direction of approach of ``APPROACH_FRACTIONS`` that
-    needs the least of the joint velocity limits (module :mod:`impactctl.skills.box_impact`), else the
-    sticking approach of :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm);
-    ``ik_per_orientation`` IK solutions per pad orientation; ``separation_tol`` how close the pad may come to
-    the turning face after the impact [m]; the reason of each rejection is appended to ``reasons``."""
-    M, u, e = pred.impact_point, pred.push_direction, pred.axis
-    z = np.array([0.0, 0.0, 1.0])
-    r = np.cross(e, M - pred.pivot)
-    r -= (r @ e) * e
-    top = float(pred.pivot[2] + pred.height)
-    pad = pad_face(arm)
+    """Every (pad orientation, IK solution) with the approach along v_M+ (module
+    :mod:`impactctl.skills.box_impact`), else the least joint-speed sticking approach of
+    :mod:`impactctl.skills.box_approach` (``full_turn``: the tool's turn bounded in norm), in tiers: along
+    v_M+ where it has a clear run-up and holds the pivot; else the sticking approaches with a clear run-up;
+    else along v_M+ with a clear run-up (the pivot sliding); else all. ``ik_per_orientation`` IK solutions
+    per pad orientation; ``separation_tol`` how close the pad may come to the turning face after the impact
+    [m]; the reason of each rejection is appended to ``reasons``.
+
+    The work is ordered so that no answer changes (the plan keeps the first ``planner.ik_solutions`` of a
+    tier with clear run-ups in :func:`rank` order): the approaches along v_M+ are judged (post-impact leg,
+    run-up) in rank order until that many hold the pivot, and those are the answer; the sticking approaches
+    (one linear program each) are solved only when none does, and judged in rank order in turn. Where a
+    tier is empty every candidate is judged, so the lower tiers and the reasons are those of judging all."""
+    r = np.cross(pred.axis, pred.impact_point - pred.pivot)
+    r -= (r @ pred.axis) * pred.axis
     mu = pad_friction(spec)
-    q_now = ctx.world.robots[arm.name].q
-    fixtures = ctx.checker() if ctx.checker is not None else None
-    with_parcel = _parcel_checker(arm, ctx, *obstacle)
     a_brake = ctx.task.planner.acceleration_fraction * arm.limits.a_max
-    beta_stick = float(np.arctan2(pred.depth, pred.impact_height))
-    rotation = box_outcome.FreeRotation.of(pred, spec.mass)
-    problem = sticking_problem(pred, spec, r, mu)
-    out: list[Candidate] = []
-    others: list[Candidate] = []
-    for R in tool_orientations(u, [0.0, 0.0, -1.0], 8):
-        offset, _ = pad.edge(R)
-        if M[2] > top - TOP_CLEARANCE_M:
-            reasons.append(f"the impact height {pred.impact_height:.3f} m is within {1e3 * TOP_CLEARANCE_M:.0f} mm "
-                           "of the parcel's top edge")
-            continue
-        target = M - offset
-        for q in arm.ik(matrix_to_se3(transform(R, target)), ctx.rng, n_solutions=ik_per_orientation, q_seed=q_now):
-            if fixtures is not None and not fixtures.is_valid(q):
-                reasons.append(f"the impact configuration collides ({fixtures.first_collision(q)})")
-                continue
-            mobility = np.linalg.inv(contact_inertia(arm, q, offset))
-            best: tuple[float, Candidate] | None = None
-            for frac in APPROACH_FRACTIONS:
-                beta = frac * beta_stick
-                d = np.cos(beta) * u + np.sin(beta) * z
-                sol = solve_impact(mobility, r, pred.inertia_pivot, d, u, mu)
-                if sol is None or not sol.sticking:
-                    reasons.append(f"eq. 20: approaching at {np.degrees(beta):.0f}° above the push the pad "
-                                   f"would slide on the face (its impulse leaves the cone of μ_pad = {mu:.2f})")
-                    continue
-                scale = pred.omega_plus / sol.omega
-                v, J = scale * d, scale * sol.impulse
-                if _pivot_lifts(pred, spec.mass, J):
-                    reasons.append(f"approaching at {np.degrees(beta):.0f}° the pad's impulse lifts the pivot "
-                                   "off the table (eq. 14)")
-                    continue
-                qd, why = tool_point_velocity(arm, q, v)
-                if qd is None:
-                    reasons.append(f"|v_tool| = {np.linalg.norm(v):.3f} m/s at {np.degrees(beta):.0f}°: {why}")
-                    continue
-                state = JointState(q, qd)
-                Jc = contact_jacobian(arm, q, offset)
-                drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ J))
-                leg = post_impact_leg(arm, drop, after, a_brake, partial(
-                    separation_gap, arm, offset=offset, pivot=pred.pivot, push=u, depth=pred.depth,
-                    rotation=rotation, deficit=np.zeros(3)), separation_tol)
-                if isinstance(leg, str):
-                    reasons.append(leg)
-                    continue
-                why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
-                use = float(np.max(np.abs(qd) / arm.limits.v_max))
-                cand = Candidate(state, target, M.copy(), v, J, float(np.linalg.norm(v) / np.linalg.norm(
-                    pred.impact_velocity)), sol.sticking, why_not, leg)
-                if best is None or use < best[0]:
-                    best = (use, cand)
-            if best is not None:
-                out.append(best[1])
-                if best[1].clear_run_up and not pivot_slides(pred, spec, best[1].impulse):
-                    continue
-            general = _general_candidate(arm, q, offset, target, pred, spec, problem, a_brake, rotation,
-                                         with_parcel, reasons, full_turn, pad.edge_half_length(R), separation_tol)
-            if general is not None and (best is None or general[1].clear_run_up):
-                others.append(general[1])
-    # along v_M+ first where it holds the pivot; then the least joint-speed sticking approach (box_approach,
-    # which holds it by construction); then along v_M+ with the pivot sliding; then without a clear run-up
-    holding = [c for c in out if c.clear_run_up and not pivot_slides(pred, spec, c.impulse)]
-    for tier in (holding, [c for c in others if c.clear_run_up], [c for c in out if c.clear_run_up]):
+    setting = Setting(pred, spec, r, mu, a_brake, box_outcome.FreeRotation.of(pred, spec.mass),
+                       sticking_problem(pred, spec, r, mu), _parcel_checker(arm, ctx, *obstacle), separation_tol,
+                       full_turn)
+    q_now = ctx.world.robots[arm.name].q
+    keep = ctx.task.planner.ik_solutions
+    slots, log = impact_slots(arm, setting, ctx, ik_per_orientation)
+
+    def holds(c: Candidate) -> bool:
+        return c.clear_run_up and not pivot_slides(pred, spec, c.impulse)
+
+    def clear(c: Candidate) -> bool:
+        return c.clear_run_up
+
+    # along v_M+ first where it holds the pivot (a sliding impulse cannot: judged only when none holds)
+    _complete(arm, setting, [(s, s.along) for s in slots if s.along.candidate is not None
+                             and not pivot_slides(pred, spec, s.along.candidate.impulse)], q_now, keep, holds)
+    holding = [a.candidate for a in (s.along for s in slots) if a.judged and a.candidate and holds(a.candidate)]
+    if holding:
+        reasons.extend(flat_reasons(log))
+        return holding
+    _complete(arm, setting, [(s, s.along) for s in slots], q_now, None, holds)
+    out = [s.along.candidate for s in slots if s.along.candidate is not None]
+    # then the least joint-speed sticking approach (box_approach, which holds it by construction); then along
+    # v_M+ with the pivot sliding; then without a clear run-up
+    for s in slots:
+        s.general = Approach(general_approach(arm, s, setting))
+    if not _complete(arm, setting, [(s, s.general) for s in slots], q_now, keep, clear):
+        _complete(arm, setting, [(s, s.general) for s in slots], q_now, None, clear)
+    others = [s.general.candidate for s in slots if s.general.judged and s.general.candidate is not None
+              and (s.along.candidate is None or s.general.candidate.clear_run_up)]
+    reasons.extend(flat_reasons(log))
+    for tier in ([c for c in others if c.clear_run_up], [c for c in out if c.clear_run_up]):
         if tier:
             return tier
     return out + others
 
 
-def _general_candidate(arm: Arm, q: np.ndarray, offset: np.ndarray, target: np.ndarray, pred: BoxingPrediction,
-                       spec: ObjectSpec, problem: StickingProblem, a_brake: np.ndarray,
-                       rotation: box_outcome.FreeRotation, with_parcel: CollisionChecker,
-                       reasons: list[str], full_turn: bool, half_edge: float,
-                       separation_tol: float) -> tuple[float, Candidate] | None:
-    """The candidate at ``q`` whose pre-impact pad velocity is the least joint-speed one of every sticking
-    approach (:func:`impactctl.skills.box_approach.sticking_approach`, the tool's turn bounded per axis or,
-    ``full_turn``, in norm; ``half_edge`` the half length of the pad's lowest edge [m]), with its post-impact
-    leg and run-up; None (the reason appended) when none."""
-    sol = sticking_approach(arm, q, offset, problem, a_brake, full_turn, half_edge)
-    if isinstance(sol, str):
-        reasons.append(sol)
-        return None
-    state = JointState(q, sol.qd)
-    Jc = contact_jacobian(arm, q, offset)
-    drop, after = impulse_drop(state, -np.linalg.solve(arm.mass_matrix(q), Jc.T @ sol.impulse))
-    leg = post_impact_leg(arm, drop, after, a_brake, partial(
-        separation_gap, arm, offset=offset, pivot=pred.pivot, push=pred.push_direction, depth=pred.depth,
-        rotation=rotation, deficit=np.zeros(3)), separation_tol)
-    if isinstance(leg, str):
-        reasons.append(leg)
-        return None
-    v = sol.pad_velocity
-    why_not = _run_up_blocked(arm, state, a_brake, with_parcel)
-    cand = Candidate(state, target, pred.impact_point.copy(), v, sol.impulse,
-                     float(np.linalg.norm(v) / np.linalg.norm(pred.impact_velocity)), True, why_not, leg)
-    return sol.use, cand
+def _complete(arm: Arm, setting: Setting, approaches: list[tuple[Slot, Approach]], q_now: np.ndarray,
+              keep: int | None, accept: Callable[[Candidate], bool]) -> int:
+    """Judge the ``approaches`` (of their slots) still to be judged (post-impact leg and run-up,
+    :func:`impactctl.skills.box_slots.judged`) in :func:`rank` order until ``keep`` of all of them pass
+    ``accept`` (None: judge all); returns how many judged ones pass. ``accept`` needs a clear run-up: until
+    ``keep`` pass, a candidate's run-up is checked first and a blocked one's leg is left for a later call
+    that judges all."""
+    passed = sum(1 for _, a in approaches if a.judged and a.candidate is not None and accept(a.candidate))
+    todo = [(s, a, a.candidate) for s, a in approaches if a.candidate is not None and not a.judged]
+    for slot, approach, candidate in sorted(todo, key=lambda t: rank(t[2], q_now)):
+        if keep is not None and passed >= keep:
+            break
+        if approach.run_up is None:
+            approach.run_up = run_up_blocked(arm, candidate.state, setting.a_brake, setting.with_parcel)
+        if keep is not None and approach.run_up:
+            continue  # it cannot pass: its leg only matters if none does
+        approach.candidate = judged(arm, candidate, slot.offset, setting, slot.reasons, approach.run_up)
+        approach.judged = True
+        passed += approach.candidate is not None and accept(approach.candidate)
+    return passed
 
 
 def sticking_problem(pred: BoxingPrediction, spec: ObjectSpec, lever: np.ndarray, mu: float) -> StickingProblem:
@@ -258,22 +184,6 @@ def pivot_slides(pred: BoxingPrediction, spec: ObjectSpec, J: np.ndarray) -> boo
     |R_h| > μ (R_z + m g Δt_c) (eq. 14's |f_t| ≤ μ₀ f_n; measured: such impacts lose 7-22 % of ω+)."""
     R = spec.mass * _com_velocity(pred) - np.asarray(J, float)
     return bool(np.hypot(R[0], R[1]) > spec.friction * (R[2] + spec.mass * GRAVITY * CONTACT_S))
-
-
-def _run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: CollisionChecker) -> str:
-    """Why the straight run-up into the impact state is blocked ("" when it is clear): every joint
-    accelerating from rest at ``a_max`` to arrive at ``state`` (the braking leg from (q, −q̇) played
-    backwards, what the planner's minimum-time steering does), checked against the world with the parcel an
-    obstacle, its struck face recessed (:func:`approach_obstacle`); the run-up's start inside the joint limits."""
-    back = braking_trajectory(JointState(state.q, -state.qd), a_max)
-    if not arm.within_limits(back.end_state.q):
-        return "the run-up into the impact would start outside the joint limits"
-    for t in np.linspace(0.0, back.duration, RUN_UP_SAMPLES):
-        q = back.state_at(float(t)).q
-        if not checker.is_valid(q):
-            return (f"the run-up into the impact passes through {checker.first_collision(q)} "
-                    f"({1e3 * t:.0f} ms before it)")
-    return ""
 
 
 def approach_obstacle(name: str, size: ArrayLike, T_world_box: np.ndarray, push: np.ndarray) -> BoxGeometry:

@@ -90,6 +90,40 @@ class Payload:
     tool_T_object: np.ndarray
 
 
+@dataclass(frozen=True, slots=True)
+class _SignedConstants:
+    """The signed-coordinate constants of the state bounds as floats, for the joints near a limit
+    (:meth:`Tracker._signed_state_bound`): per signed entry the limit, 2 a_brake, (a_brake τ)², a_brake τ,
+    v_max and j_max (None: no jerk limit), then dt, 1/dt, 2/dt², dt² [s, 1/s, 1/s², s²]."""
+
+    lim_up: list[float]
+    two_ab: list[float]
+    c2: list[float]
+    ab_tau: list[float]
+    v: list[float]
+    j: list[float] | None
+    dt: float
+    inv_dt: float
+    two_over_dt2: float
+    dt2: float
+
+
+@dataclass(frozen=True, slots=True)
+class _TickViews:
+    """Views of one stacked tick input [q; q̇; q_ref; q̇_ref; q̈_ref] (``source``): q, q̇, [q; q̇], q̈_ref; the
+    gain-weighted error work vector ``err`` with its halves; per arm (model, data, q view, q̇ view, slice)."""
+
+    source: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    state: np.ndarray
+    qdd_ref: np.ndarray
+    err: np.ndarray
+    err_q: np.ndarray
+    err_qd: np.ndarray
+    arms: tuple[tuple[pin.Model, pin.Data, np.ndarray, np.ndarray, slice], ...]
+
+
 class _ArmDynamics:
     """A private model copy of one arm (payload inertia is added to its last body)."""
 
@@ -162,7 +196,12 @@ class Tracker:
         self._c2 = self._ab_tau2 * self._ab_tau2
         self._dt2 = dt**2
         self._neg_a_max = -self.a_max
-        self._buf = np.zeros((4, 2 * self.n))  # _combined_bounds' work vectors
+        self._buf = np.zeros((4, 2 * self.n))  # _vector_bounds' work vectors
+        self._tick_views: _TickViews | None = None  # (of the last stacked input, _views)
+        self._consts = _SignedConstants(
+            self._lim_up2.tolist(), self._two_ab2.tolist(), self._c2.tolist(), self._ab_tau2.tolist(),
+            self._v2.tolist(), None if self._j2 is None else self._j2.tolist(), float(dt), float(self._inv_dt),
+            float(self._two_over_dt2), float(self._dt2))
         self._calm = self._calm_box()  # (and its stacked form over [q; q̇], the _calm setter)
         self._M = np.zeros((self.n, self.n))
         self._il = np.tril_indices(self.n, -1)
@@ -311,16 +350,54 @@ class Tracker:
         """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box, and
         whether the state is calm (the result is that box itself, never empty: q̈_prev lies in ±a_max).
 
-        The 1 kHz hot path. Away from the position and velocity limits (:meth:`_calm_box`, a few vector
-        operations) the state bounds are inactive and the result is the acceleration ∩ jerk box itself (the
-        very values the clamping would select). Else the same arithmetic as the formulas of the module doc,
-        on preallocated signed vectors ([:n] bound q̈ from above, [n:] bound −q̈ from above)."""
+        The 1 kHz hot path. A joint away from its position and velocity limits (:meth:`_calm_box`, one test
+        over all joints) has inactive state bounds: its entries are the acceleration ∩ jerk box itself (the
+        very values the clamping would select, joint by joint). Only the other joints — one or two on the
+        ticks that have any — get the formulas of the module doc, in floats (:meth:`_signed_state_bound`,
+        bit for bit :meth:`_vector_bounds`' vector arithmetic, at a fraction of its 30 NumPy calls)."""
         state = np.concatenate((q, qd)) if state is None else state  # [q; q̇] (the tick's stacked input)
-        if all((np.abs(state - self._calm_centre2) <= self._calm_half2).tolist()):
-            if self.jerk_step is not None and self.qdd_prev is not None:
-                return (np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step),
-                        np.minimum(self.a_max, self.qdd_prev + self.jerk_step), True)
-            return self._neg_a_max.copy(), self.a_max.copy(), True
+        inside = (np.abs(state - self._calm_centre2) <= self._calm_half2).tolist()
+        if self.jerk_step is not None and self.qdd_prev is not None:
+            lo = np.maximum(self._neg_a_max, self.qdd_prev - self.jerk_step)
+            hi = np.minimum(self.a_max, self.qdd_prev + self.jerk_step)
+        else:
+            lo, hi = self._neg_a_max.copy(), self.a_max.copy()
+        if all(inside):
+            return lo, hi, True
+        n = self.n
+        for j in range(n):
+            if inside[j] and inside[n + j]:
+                continue
+            x, v = q.item(j), qd.item(j)
+            up = self._signed_state_bound(j, x, v)  # bounds q̈ from above
+            down = self._signed_state_bound(n + j, -x, -v)  # bounds −q̈ from above
+            h_lo, h_hi = lo.item(j), hi.item(j)
+            hi[j] = min(max(up, h_lo), h_hi)
+            lo[j] = max(min(-down, h_hi), h_lo)
+        return lo, hi, False
+
+    def _signed_state_bound(self, i: int, u: float, vel: float) -> float:
+        """The state bound (position with its braking margin, velocity with its jerk room) of signed entry
+        ``i`` ([:n]: q̈ from above at u = q, vel = q̇; [n:]: −q̈ from above at u = −q, vel = −q̇) [rad/s²]:
+        :meth:`_vector_bounds`' operations on one entry, in the same order (IEEE floats: the same bits)."""
+        c = self._consts
+        d = c.lim_up[i] - (u + vel * c.dt)  # distance to the limit after drifting one tick
+        w = d if d > 0.0 else 0.0
+        w = ((math.sqrt(c.c2[i] + c.two_ab[i] * w) - c.ab_tau[i]) - vel) * c.inv_dt  # v_stop
+        d = c.two_over_dt2 * d
+        d = d if d < w else w  # position bound
+        h = c.v[i] - vel  # head room to v_max
+        w = h * c.inv_dt
+        if c.j is not None:  # jerk-aware: x dt + x²/(2 j) <= headroom, room to ramp q̈ back to 0
+            h = h if h > 0.0 else 0.0
+            h = c.j[i] * (math.sqrt(c.dt2 + (2.0 * h) / c.j[i]) - c.dt)
+            w = w if w < h else h
+        return d if d < w else w
+
+    def _vector_bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the full formulas of the module doc on every joint at once, on preallocated signed
+        vectors ([:n] bound q̈ from above, [n:] bound −q̈ from above), clamped into the acceleration ∩ jerk
+        box — the reference :meth:`_combined_bounds` is tested against, bit for bit."""
         n, b = self.n, self._buf
         u, vel, d, w = b[0], b[1], b[2], b[3]
         np.negative(q, out=u[n:])
@@ -358,7 +435,7 @@ class Tracker:
             h_hi, h_lo = self.a_max, self._neg_a_max
         hi = np.minimum(np.maximum(d[:n], h_lo), h_hi)
         lo = np.maximum(np.minimum(np.negative(d[n:]), h_hi), h_lo)
-        return lo, hi, False
+        return lo, hi
 
     # ------------------------------------------------------------------ one tick
     def step(self, tick: int, q: npt.ArrayLike, qd: npt.ArrayLike, q_ref: npt.ArrayLike, qd_ref: npt.ArrayLike,
@@ -406,23 +483,22 @@ class Tracker:
                 what = ("q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau_ff")[i // n]
                 raise TrackingError(f"tick {tick}: {what}[{i % n}] = {whole[i]} is not finite", tick=tick,
                                     constraint="input", hint="the simulation state or the reference became NaN/inf")
-        q, qd, qdd_ref = stacked[:n], stacked[n:2 * n], stacked[4 * n:5 * n]
+        views = self._views(stacked)
+        q, qd = views.q, views.qd
         ff = ff_in if ff_in is not None else 0.0
 
-        if error is None:
-            err = stacked[:2 * n] - stacked[2 * n:4 * n]  # [q − q_ref; q̇ − q̇_ref]
-            err *= self._gains
-        else:
-            err = error * self._gains
-        qdd_d = qdd_ref - err[:n] - err[n:]  # Eq. 23 (posture task): q̈_ref − K_s (q − q_ref) − K_d (q̇ − q̇_ref)
-        lo, hi, calm = self._combined_bounds(q, qd, stacked[:2 * n])
+        # [K_s (q − q_ref); K_d (q̇ − q̇_ref)] into the work vector whose halves views.err_q / err_qd are
+        np.multiply(stacked[:2 * n] - stacked[2 * n:4 * n] if error is None else error, self._gains, out=views.err)
+        # Eq. 23 (posture task): q̈_d = q̈_ref − K_s (q − q_ref) − K_d (q̇ − q̇_ref)
+        qdd_d = views.qdd_ref - views.err_q - views.err_qd
+        lo, hi, calm = self._combined_bounds(q, qd, views.state)
         if not calm and any((lo > hi + 1e-9).tolist()):  # (the calm box is the acceleration ∩ jerk box: lo <= hi)
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 
         tau_max = self.tau_max
         # (all(x.tolist()) is bool ndarray.all() at a third of its call overhead on these 14-vectors)
         if self.skip_unconstrained and all(((qdd_d >= lo) & (qdd_d <= hi)).tolist()):
-            tau = self._inverse_dynamics(q, qd, qdd_d)
+            tau = self._inverse_dynamics(views, qdd_d)
             if tau_ff is not None:
                 tau += ff
             if tau_max is None or all((np.abs(tau) <= tau_max).tolist()):
@@ -449,13 +525,23 @@ class Tracker:
         self.qdd_prev = x
         return TrackerOutput(x, M @ x + h + ff, qdd_d, iters, status)
 
-    def _inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """M(q) q̈ + h(q, q̇) of every arm (RNEA, one pass per arm instead of CRBA, the bias and a product)."""
-        tau = np.empty(self.n)
-        for a in self._arms:
-            s = self._slices[a.name]
-            tau[s] = pin.rnea(a.model, a.data, q[s], qd[s], qdd[s])
-        return tau
+    def _inverse_dynamics(self, views: _TickViews, qdd: np.ndarray) -> np.ndarray:
+        """M(q) q̈ + h(q, q̇) of every arm at the tick's state (RNEA, one pass per arm instead of CRBA, the bias
+        and a product)."""
+        return np.concatenate([pin.rnea(m, d, qa, qda, qdd[s]) for m, d, qa, qda, s in views.arms])
+
+    def _views(self, stacked: np.ndarray) -> _TickViews:
+        """The views of ``stacked`` a tick reads (:class:`_TickViews`), made once per buffer: the runner hands
+        the same tick buffer every tick (writing it in place), so they are made once per run."""
+        views = self._tick_views
+        if views is None or views.source is not stacked:
+            n = self.n
+            err = np.empty(2 * n)
+            arms = tuple((a.model, a.data, stacked[s], stacked[n + s.start:n + s.stop], s)
+                         for a in self._arms for s in (self._slices[a.name],))
+            views = self._tick_views = _TickViews(stacked, stacked[:n], stacked[n:2 * n], stacked[:2 * n],
+                                                  stacked[4 * n:5 * n], err, err[:n], err[n:], arms)
+        return views
 
     def _solve(self, lin: np.ndarray) -> tuple[np.ndarray | None, str, int]:
         """Warm update + solve; returns (x, status, iterations)."""

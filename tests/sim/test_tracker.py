@@ -237,14 +237,14 @@ def test_braking_margin_at_the_plans_share_follows_a_plan_braking_near_a_limit(a
 
 
 def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
-    """The calm-state shortcut of the bounds (state bounds inactive) returns exactly what the full position,
-    velocity, acceleration and jerk formulas give, on random states near and far from the limits."""
+    """The calm-state shortcut of the bounds (state bounds inactive) and the per-joint formulas of the joints
+    near a limit return exactly what the full position, velocity, acceleration and jerk formulas give on
+    every joint at once (the vector arithmetic), on random states near and far from the limits."""
     rng = np.random.default_rng(11)
     fast, full = _tracker(arm), _tracker(arm)
     centre, half, v_c = full._calm
-    full._calm = (centre, np.full_like(half, -1.0), v_c)  # never calm: always the full formulas
     lim = arm.limits
-    calm = 0
+    calm = mixed = 0
     for k in range(2000):
         q = rng.uniform(lim.q_min, lim.q_max)
         qd = rng.uniform(-1, 1, 7) * lim.v_max * rng.choice([0.3, 1.0])
@@ -252,9 +252,32 @@ def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
         fast.reset(prev)
         full.reset(prev)
         lo, hi, shortcut = fast._combined_bounds(q, qd)
-        lo_ref, hi_ref, _ = full._combined_bounds(q, qd)
+        lo_ref, hi_ref = full._vector_bounds(q, qd)
         assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref)
-        is_calm = bool((np.abs(qd) <= v_c).all() and (np.abs(q - centre) <= half).all())
-        assert shortcut == is_calm
-        calm += is_calm
-    assert 100 < calm < 1900  # both paths are exercised
+        joint_calm = (np.abs(qd) <= v_c) & (np.abs(q - centre) <= half)
+        assert shortcut == bool(joint_calm.all())
+        calm += shortcut
+        mixed += 0 < joint_calm.sum() < 7
+    assert 100 < calm < 1900 and mixed > 500  # every path is exercised
+
+
+def test_per_joint_bounds_are_the_vector_formulas_bit_for_bit_beyond_the_limits(panda_cell):
+    """The stacked dual-arm tracker, states up to and beyond the limits (an impact's velocity jump, a joint
+    past its range): the per-joint bounds of the joints that are not calm are the vector formulas' bits."""
+    arms = tracked_arms(panda_cell) * 2
+    arms = [TrackedArm(f"arm{i}", a.model, a.limits, a.tool_frame_id) for i, a in enumerate(arms)]
+    fast, full = (build_tracker(arms, dt=DT) for _ in range(2))
+    lim = fast.limits
+    rng = np.random.default_rng(12)
+    span = lim.q_max - lim.q_min
+    for k in range(3000):
+        near = rng.random(14) < 0.3  # about a third of the joints near or past a limit
+        q = np.where(near, np.where(rng.random(14) < 0.5, lim.q_min, lim.q_max) + rng.normal(0, 0.05, 14) * span,
+                     rng.uniform(lim.q_min, lim.q_max))
+        qd = rng.uniform(-1.3, 1.3, 14) * lim.v_max * np.where(near, 1.0, 0.2)
+        prev = None if k % 5 == 0 else rng.uniform(-1, 1, 14) * lim.a_max
+        fast.reset(prev)
+        full.reset(prev)
+        lo, hi, _ = fast._combined_bounds(q, qd)
+        lo_ref, hi_ref = full._vector_bounds(q, qd)
+        assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref), k

@@ -29,6 +29,7 @@ class ErrorLog:
         self._b = np.zeros((ERROR_BLOCK, 2 * n))  # rows [q − q_ref; q̇ − q̇_ref]
         self._k0 = 0  # first tick of the current block
         self.ticks = 0
+        self._views: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (buffer, [q; q̇], [q_ref; q̇_ref])
 
     def _row(self, k: int) -> np.ndarray:
         """The block row of tick ``k`` (ticks in order from 0; a full block is reduced first)."""
@@ -48,9 +49,18 @@ class ErrorLog:
 
     def record_stacked(self, k: int, stacked: np.ndarray) -> np.ndarray:
         """:meth:`record` from the runner's stacked tick buffer [q; q̇; q_ref; q̇_ref; ...] (one subtraction);
-        returns this tick's [e_q; e_q̇] (a view, valid until the next tick)."""
-        n2 = 2 * self.n
-        return np.subtract(stacked[:n2], stacked[n2:2 * n2], out=self._row(k))
+        returns this tick's [e_q; e_q̇] (a view, valid until the next tick). The buffer's two halves are
+        viewed once per buffer (the runner hands the same one every tick)."""
+        views = self._views
+        if views is None or views[0] is not stacked:
+            n2 = 2 * self.n
+            views = self._views = (stacked, stacked[:n2], stacked[n2:2 * n2])
+        j = k - self._k0
+        if j == ERROR_BLOCK:
+            self._reduce()
+            j = 0
+        self.ticks = k + 1
+        return np.subtract(views[1], views[2], out=self._b[j])
 
     def _reduce(self) -> None:
         m = self.ticks - self._k0

@@ -159,7 +159,10 @@ class WorldView:
 
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         self._q, self._qd = q, qd
-        self._arms, self._kin = {}, {}
+        if self._arms:  # (most ticks nobody asked: nothing to drop)
+            self._arms = {}
+        if self._kin:
+            self._kin = {}
 
     def set_reference(self, q_ref: np.ndarray) -> None:
         """The (stacked) array the runner writes each tick's tracker reference into [rad]."""
@@ -214,13 +217,15 @@ class DivergenceGuard:
         self.world, self.joint_names, self.step_at = world, joint_names, step_at
         self.max_error_rad, self.max_speed, self.max_force = max_error_rad, max_speed, max_force
         self.force_hold_s = force_hold_s
+        self._calm_error2 = (0.99 * max_error_rad) ** 2
         self._pressed_since: float | None = None  # start of the current stretch above max_force [s]
 
     def check(self, t: float, e_q: np.ndarray, bodies: bool = True) -> Divergence | None:
         """A :class:`Divergence` when a bound is exceeded at time ``t`` [s] (``e_q``: joint errors [rad]);
         ``bodies``: check the objects' speeds and the contact forces too (the runner: every
         ``PHYSICS_CHECK_TICKS`` ticks; the force's hold counts from the first check above the bound)."""
-        if max(map(abs, e_q.tolist()), default=0.0) > self.max_error_rad:
+        # (e_q·e_q <= (0.99 bound)² is one call and implies every |e_q| < bound; else the exact test)
+        if not e_q.dot(e_q) <= self._calm_error2 and max(map(abs, e_q.tolist()), default=0.0) > self.max_error_rad:
             j = int(np.argmax(np.abs(e_q)))
             return self._stop(t, f"tracking error |e_q| of {self.joint_names[j]} = {abs(float(e_q[j])):.3f} rad "
                                  f"> {self.max_error_rad} rad")

@@ -303,43 +303,51 @@ class _Run:
         pace = bool(self.task.sim.real_time)
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
+        # the loop's calls, bound once (the same methods: a tick is ~100 calls, each name lookup counts)
+        read, view, fill, record = world.read_arms_into, self.view, refs.fill_stacked, errors.record_stacked
+        track, command, physics = tracker.step_stacked, world.apply_all_torques, world.step
+        monitor, check, squeeze = self._monitor, self.guard.check, self.squeeze
+        half_dt = 0.5 * dt
+        next_via = self.via_rows[0][0] if self.via_rows else math.inf  # (time of self.via_rows[self.via_i])
         while True:
             t = k * dt
             if t > t_settle - 1e-9 and (self._monitors_done() or t >= t_max - 1e-9):
                 break
             if k >= cap:
                 break
-            if not world.read_arms_into(names, q, qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            if not read(names, q, qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
-            self.view.set_state(q, qd)
+            view.set_state(q, qd)
             if self.next_due <= t + 1e-9:  # (the earliest time _fire acts at)
                 self._fire(t, q)
-            refs.fill_stacked(t, ref_in)
+            fill(t, ref_in)
             tau_ff = None
-            if self.squeeze.active:  # force-regulated pads: feed-forward and contact-consistent reference
-                pressed = self.squeeze.objects()
+            if squeeze.active:  # force-regulated pads: feed-forward and contact-consistent reference
+                pressed = squeeze.objects()
                 forces = {a: world.tool_normal_force(a, o) for a, o in pressed.items()}
                 turns = {o: world.object_rotation(o) for o in set(pressed.values())}
-                tau_ff = self.squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns,
-                                            {a: self.view.tool_jacobian(a) for a in pressed})
-            e = errors.record_stacked(k, tick_in)  # [q − q_ref; q̇ − q̇_ref], the tracker's eq. 23 errors too
-            out = tracker.step_stacked(k, tick_in, tau_ff, e)
+                tau_ff = squeeze.apply(q, q_ref, qd_ref, qdd_ref, forces, turns,
+                                       {a: view.tool_jacobian(a) for a in pressed})
+            e = record(k, tick_in)  # [q − q_ref; q̇ − q̇_ref], the tracker's eq. 23 errors too
+            out = track(k, tick_in, tau_ff, e)
             if out.iterations:
                 qp_solves += 1
-            world.apply_all_torques(names, out.tau)
+            command(names, out.tau)
             e_q = e[:n]
-            while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + 0.5 * dt:
-                self._measure_via(q, qd)
+            if next_via <= t + half_dt:
+                while self.via_i < len(self.via_rows) and self.via_rows[self.via_i][0] <= t + half_dt:
+                    self._measure_via(q, qd)
+                next_via = self.via_rows[self.via_i][0] if self.via_i < len(self.via_rows) else math.inf
             if self.recorder is not None:
                 self._record(t, q, qd, q_ref, qd_ref, qdd_ref, out)
-            world.step()
+            physics()
             k += 1
             if pace:  # sim.real_time: never ahead of the wall clock
                 ahead = k * dt - (time.perf_counter() - wall0)
                 if ahead > 0:
                     time.sleep(ahead)
-            self._monitor(k * dt)
-            stopped = self.guard.check(k * dt, e_q, k % PHYSICS_CHECK_TICKS == 0)
+            monitor(k * dt)
+            stopped = check(k * dt, e_q, k % PHYSICS_CHECK_TICKS == 0)
             if stopped is not None:
                 break
             if world._no_collide and k % 20 == 0:

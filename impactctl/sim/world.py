@@ -25,6 +25,9 @@
   Two things PyBullet adds are switched off: its file cache (``enableFileCaching=0``: 10.2 MB allocated
   at the first URDF, which a world loads once, so the cache never serves a second read) and, headless,
   its software renderer (:func:`_drop_renderer`, 4.4 MB). Measured with glibc ``mallinfo2``, PyBullet 3.2.7.
+* The calls of every tick (joint states, torques, stepping, base poses and velocities, contact points) pass
+  their arguments positionally: given one keyword argument, PyBullet's argument parser looks every optional
+  keyword of the function up by name (a C string made a Python string each time), ~0.3-1 µs a call.
 * Objects in play (:meth:`SimWorld.put_in_play`) are the ones whose contacts and speed are read every step;
   settled ones are frozen (:meth:`SimWorld.freeze`, :mod:`impactctl.sim.settling`).
 """
@@ -103,6 +106,7 @@ class SimWorld:
     def __init__(self, p: Any, client: int, dt: float) -> None:
         self.p = p
         self.client = client
+        self._torque = p.TORQUE_CONTROL
         self.dt = dt
         self.arms: dict[str, ArmHandle] = {}
         self.objects: dict[str, int] = {}
@@ -125,21 +129,26 @@ class SimWorld:
 
     def _forget(self) -> None:
         """Drop what was read of the last step (after a step or a change of the world's state)."""
-        self._points, self._pad_forces, self._tool_counts = None, {}, None
-        self._poses, self._velocities = {}, {}
+        self._points, self._tool_counts = None, None
+        if self._pad_forces:
+            self._pad_forces = {}
+        if self._poses:
+            self._poses = {}
+        if self._velocities:
+            self._velocities = {}
 
     def _pose_of(self, body: int) -> tuple:
         """((x, y, z), (x, y, z, w)) of a body's base as PyBullet returns it, once per step."""
         pose = self._poses.get(body)
         if pose is None:
-            pose = self._poses[body] = self.p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            pose = self._poses[body] = self.p.getBasePositionAndOrientation(body, self.client)  # (positional)
         return pose
 
     def _velocity_of(self, body: int) -> tuple:
         """((vx, vy, vz), (wx, wy, wz)) of a body's base as PyBullet returns it, once per step."""
         vel = self._velocities.get(body)
         if vel is None:
-            vel = self._velocities[body] = self.p.getBaseVelocity(body, physicsClientId=self.client)
+            vel = self._velocities[body] = self.p.getBaseVelocity(body, self.client)
         return vel
 
     # ------------------------------------------------------------------ arms
@@ -155,11 +164,15 @@ class SimWorld:
         """Write the measured joint positions/velocities of ``arms`` (stacked in this order) into ``q``, ``qd``
         (the runner's hot path: one PyBullet call per arm, one assignment per vector). Returns whether their
         sum is finite: True means every value is (a False may still be an overflow of finite values)."""
-        p, c, handles = self.p, self.client, self.arms
-        states: tuple = ()
-        for arm in arms:
-            h = handles[arm]
-            states += p.getJointStates(h.body, h.joints, physicsClientId=c)
+        get, c, handles = self.p.getJointStates, self.client, self.arms
+        if len(arms) == 2:  # (the dual cell: one tuple concatenation)
+            a, b = handles[arms[0]], handles[arms[1]]
+            states = get(a.body, a.joints, c) + get(b.body, b.joints, c)
+        else:
+            states = ()
+            for arm in arms:
+                h = handles[arm]
+                states += get(h.body, h.joints, c)
         columns = zip(*states, strict=True)  # (positions, velocities, reactions, torques)
         positions, velocities = next(columns), next(columns)
         q[:] = positions
@@ -188,11 +201,14 @@ class SimWorld:
         forces = tau.tolist()
         if not math.isfinite(sum(forces)):
             raise SimulationError(f"torque {forces} is not finite")
-        p, c, handles, k = self.p, self.client, self.arms, 0
+        command, torque, c, handles, k = self.p.setJointMotorControlArray, self._torque, self.client, self.arms, 0
         for arm in arms:
             h = handles[arm]
             m = k + len(h.joints)
-            p.setJointMotorControlArray(h.body, h.joints, p.TORQUE_CONTROL, forces=forces[k:m], physicsClientId=c)
+            f = forces[k:m]
+            # (all positional, module doc: torque control reads only the forces; the target and gain lists it is
+            # also handed are checked for their length and ignored)
+            command(h.body, h.joints, torque, f, f, f, f, f, c)
             k = m
 
     def link_frame(self, arm: str, link: int) -> np.ndarray:
@@ -323,13 +339,13 @@ class SimWorld:
             p, c = self.p, self.client
             idle = len(self.objects) - len(self.in_play) - len(self.frozen)
             if idle <= IDLE_READ_ALL:  # one query for all is cheaper than one per body (~4 µs each)
-                pts = list(p.getContactPoints(physicsClientId=c))
+                pts = list(p.getContactPoints(-1, -1, -2, -2, c))  # (bodyA, bodyB, links: any; positional)
             else:
                 done: set[int] = set()
                 pts = []
                 bodies = [h.body for h in self.arms.values()] + [self.objects[n] for n in sorted(self.in_play)]
                 for body in bodies:
-                    pts.extend(pt for pt in p.getContactPoints(bodyA=body, physicsClientId=c) if pt[2] not in done)
+                    pts.extend(pt for pt in p.getContactPoints(body, -1, -2, -2, c) if pt[2] not in done)
                     done.add(body)
             if idle:
                 waiting = {self.objects[n] for n in self.objects if n not in self.in_play and n not in self.frozen}
@@ -414,7 +430,7 @@ class SimWorld:
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
-        self.p.stepSimulation(physicsClientId=self.client)
+        self.p.stepSimulation(self.client)
         self._forget()
 
     def close(self) -> None:

@@ -185,7 +185,7 @@ class WorldView:
         if view is None:
             s = self.slices[name]
             q, qd = self._q[s].copy(), self._qd[s].copy()
-            J, p = self._kinematics(name)
+            J, p = self._kinematics(name, q)
             view = ArmView(q, qd, p, J.dot(qd)[:3], None if self._q_ref is None else self._q_ref[s].copy())
             self._arms[name] = view
         return view
@@ -195,14 +195,16 @@ class WorldView:
         arm's view is built from (the squeeze loop's feed-forward uses it too)."""
         return self._kinematics(name)[0]
 
-    def _kinematics(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(tool Jacobian, tool position) of arm ``name`` at the tick's state, one kinematics pass per tick:
-        the frame Jacobian's forward kinematics leaves the tool pose in oMf, the very pose Arm.fk computes
-        (q is the simulated state, already checked finite by the runner)."""
+    def _kinematics(self, name: str, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(tool Jacobian, tool position) of arm ``name`` at the tick's state (``q``: a copy of its joints'
+        part, when the caller has one), one kinematics pass per tick: the frame Jacobian's forward kinematics
+        leaves the tool pose in oMf, the very pose Arm.fk computes (q is the simulated state, already checked
+        finite by the runner)."""
         kin = self._kin.get(name)
         if kin is None:
             A = self.cell.arms[name]
-            q = self._q[self.slices[name]].copy()
+            if q is None:
+                q = self._q[self.slices[name]].copy()
             J = pin.computeFrameJacobian(A.model, A.data, q, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             kin = self._kin[name] = (J, A.data.oMf[A.tool_frame_id].translation.copy())
         return kin

@@ -143,10 +143,11 @@ class ExecutionReference:
     def fill_stacked(self, t: float, out: np.ndarray) -> None:
         """:meth:`fill` into one vector ``out`` = [q_ref; q̇_ref; q̈_ref] (3 n entries; the runner's tick buffer):
         within the current block one row copy, the same values."""
-        k = max(self.tick(t), 0)
+        k = int(round(t / self.dt))  # (self.tick(t), inline: the 1 kHz path)
         if self.k0 <= k < self.k1:
             out[:] = self._block[k - self.k0]
             return
+        k = max(k, 0)
         n = self.n
         out[:n], out[n:2 * n], out[2 * n:] = self.at(k)
 

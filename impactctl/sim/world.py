@@ -173,8 +173,8 @@ class SimWorld:
             for arm in arms:
                 h = handles[arm]
                 states += get(h.body, h.joints, c)
-        columns = zip(*states, strict=True)  # (positions, velocities, reactions, torques)
-        positions, velocities = next(columns), next(columns)
+        positions = [s[0] for s in states]  # (each state: position, velocity, reactions, torque)
+        velocities = [s[1] for s in states]
         q[:] = positions
         qd[:] = velocities
         return math.isfinite(sum(positions) + sum(velocities))

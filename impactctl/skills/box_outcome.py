@@ -216,7 +216,9 @@ class BoxMonitor(Monitor):
             self.tilt_after = self.tilt(quat)
         if self.impact_at is None or t < self.impact_at + IMPACT_GRACE_S:
             return
-        slow = np.linalg.norm(vel) < SETTLE_SPEED and np.linalg.norm(omega) < SETTLE_RATE
+        v, w = np.asarray(vel, dtype=float), np.asarray(omega, dtype=float)
+        # ‖v‖, ‖ω‖ as √(x·x): bit for bit np.linalg.norm (which computes just that), at a third of its cost
+        slow = math.sqrt(v.dot(v)) < SETTLE_SPEED and math.sqrt(w.dot(w)) < SETTLE_RATE
         self._still = self._still + self.dt if slow else 0.0
         timeout = t >= self.impact_at + self.settle_time_s
         if self._still >= SETTLE_HOLD_S or timeout:

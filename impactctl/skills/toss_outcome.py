@@ -22,6 +22,7 @@ speed stays below ``REST_SPEED_M_S`` (and its angular speed below ``REST_ANGULAR
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -185,8 +186,8 @@ class TossMonitor(Monitor):
 
     def _follow_to_rest(self, t: float, pos: np.ndarray, vel: np.ndarray, omega: np.ndarray | None) -> None:
         """After the landing: the object is at rest once still for ``REST_HOLD_S`` (module doc)."""
-        spin = 0.0 if omega is None else float(np.linalg.norm(omega))
-        if float(np.linalg.norm(vel)) >= REST_SPEED_M_S or spin >= REST_ANGULAR_SPEED_RAD_S:
+        spin = 0.0 if omega is None else _norm(omega)
+        if _norm(vel) >= REST_SPEED_M_S or spin >= REST_ANGULAR_SPEED_RAD_S:
             self._still_since = None
             return
         if self._still_since is None:
@@ -210,6 +211,13 @@ class TossMonitor(Monitor):
             landing_velocity=v, landing_rpy=matrix_to_rpy(R), landing_error_m=float(np.linalg.norm(p - self.target)),
             landing_orientation_error_rad=None if self.R_target is None else rotation_angle(self.R_target, R),
             peak_height_m=peak, rest_time_s=t_rest, rest_position=p_rest, rest_error_m=rest_err)
+
+
+def _norm(v: Any) -> float:
+    """‖v‖ of a 3-vector: √(v·v), bit for bit ``np.linalg.norm`` (which computes just that) at a third of its
+    cost (the monitor's 1 kHz rest test)."""
+    x = np.asarray(v, dtype=float)
+    return math.sqrt(x.dot(x))
 
 
 def toss_monitor(record: Any, ctx: MonitorContext) -> TossMonitor | None:

@@ -35,7 +35,7 @@ All target/task values are CasADi parameters, so each NLP is built once per arm 
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -83,6 +83,16 @@ SIGMA_V = 0.05  # [m/s] per-axis release-velocity error of S
 _NP_SINGLE = 33
 _NP_DUAL = _NP_SINGLE + 33  # + object_T_tool2 (12), current orientation (9), height (1), mirror (8), position (3)
 _NP_THROW = 5
+THROW_SIZE = _NP_THROW  # the default throw's parameters, last in the vector
+
+
+def pack_size(n_arms: int) -> int:
+    """Length of the parameter vector of the NLP of ``n_arms`` arms (:func:`pack_parameters`)."""
+    return (_NP_DUAL if n_arms == 2 else _NP_SINGLE) + _NP_THROW
+
+
+#: Where the mirror mode's last-joint offset sits in the two-arm parameters (see ``pack_parameters``).
+OFFSET = slice(56, 63)
 
 
 @dataclass(frozen=True)
@@ -104,6 +114,31 @@ class ArmKinematics:
 
 
 @dataclass(frozen=True)
+class ReducedVariables:
+    """The variables of a mirrored two-arm NLP: the first arm's (q_1, q̇_1) only; the second arm is its mirror
+    image, q_2 = signs q_1 + offset, q̇_2 = signs q̇_1, the offset being parameters ``OFFSET`` (mirror mode).
+
+    Attributes:
+        signs: The joint-space reflection (:data:`~impactctl.skills.mirror.PANDA_MIRROR`).
+        lbx, ubx: Bounds of the reduced variables.
+    """
+
+    signs: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+
+    def reduce(self, x: np.ndarray) -> np.ndarray:
+        """The first arm's part of a stacked x = [q_1, q̇_1, q_2, q̇_2]."""
+        return np.asarray(x, dtype=float)[:2 * self.signs.size]
+
+    def expand(self, xr: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """The stacked x of both arms from the first arm's part (the second mirrored)."""
+        n = self.signs.size
+        q, qd = xr[:n], xr[n:2 * n]
+        return np.concatenate([q, qd, self.signs * q + params[OFFSET], self.signs * qd])
+
+
+@dataclass(frozen=True)
 class TossNLP:
     """A built release-state NLP: the IPOPT solver, variable bounds and constraint layout.
 
@@ -115,6 +150,12 @@ class TossNLP:
         nq: Joints per arm.
         with_orientation: Whether the objective includes the eq. 10/11 orientation term.
         evaluate: ``casadi.Function`` (x, p) -> (t_l, p_land (3), v_land (3), f) for diagnostics.
+        reduced: The solver's own variables when they are fewer than x (the mirrored two-arm NLP of
+            :mod:`~impactctl.skills.toss_mirror_nlp`), else None.
+        polisher: The same problem's IPOPT warm-started from a weighted solve's primal and dual point (the
+            polish solve), or None (the polish starts from the primal point alone).
+        landing_rows: The first rows of the constraints are the landing miss e_p (2 rows; the mirrored NLP:
+            its component in the plane, 1 row), which the polish holds at 0.
     """
 
     solver: ca.Function
@@ -126,6 +167,9 @@ class TossNLP:
     nq: int
     with_orientation: bool
     evaluate: ca.Function
+    reduced: ReducedVariables | None = None
+    polisher: ca.Function | None = None
+    landing_rows: int = 2
 
     @property
     def nx(self) -> int:
@@ -175,28 +219,34 @@ def landing_rotation_expr(R_o: ca.SX, omega_world: ca.SX, inertia: ca.SX, t_l: c
     return ca.mtimes(R_o, _rotation_of_quat(s[:4]))
 
 
-def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
-                   n_rk4: int = N_RK4, g: float = G, max_iter: int = MAX_ITER) -> TossNLP:
-    """Build the eq. 12 NLP for one arm or two arms rigidly holding one object (see module doc);
-    ``max_iter``: IPOPT's iteration limit per solve."""
-    n_arms = len(arms)
-    nq = arms[0].nq
-    xs = [ca.SX.sym(f"x{i}", 2 * a.nq) for i, a in enumerate(arms)]
-    x = ca.vertcat(*xs)
-    n_base = _NP_DUAL if n_arms == 2 else _NP_SINGLE
-    P = ca.SX.sym("p", n_base + _NP_THROW)
+@dataclass(frozen=True)
+class ReleaseTerms:
+    """The expressions every release NLP shares (module doc): the held object's release state, eq. 9's landing
+    and eq. 12's objective with the rows of the landing and the default throw."""
+
+    p_o: ca.SX
+    R_o: ca.SX
+    v_o: ca.SX
+    w_o: ca.SX
+    t_l: ca.SX
+    e_p: ca.SX
+    v_imp: ca.SX
+    f: ca.SX
+    rows: list[ca.SX]
+    lbg: list[float]
+    ubg: list[float]
+
+
+def release_terms(P: ca.SX, n_base: int, tool: tuple[ca.SX, ca.SX, ca.SX, ca.SX], with_orientation: bool,
+                  n_rk4: int, g: float) -> ReleaseTerms:
+    """The object held at ``tool_T_object`` of the first arm's ``tool`` (p, R, v, w), its landing (eq. 9, the
+    larger root) and eq. 12's objective; ``P``: the parameters (layout in the module source), ``n_base``:
+    where the default throw's start."""
     throw, tan2, vz2, d2, w_s = (P[n_base + k] for k in range(_NP_THROW))
     target, v_des, w = P[0:3], P[3:6], P[6:9]
     R_1o, r_1o = ca.reshape(P[9:18], 3, 3), P[18:21]
     inertia, R_d = P[21:24], ca.reshape(P[24:33], 3, 3)
-
-    tools = []
-    for a, xi in zip(arms, xs, strict=True):
-        q, qd = xi[:a.nq], xi[a.nq:]
-        p, R = a.fk_fun(q)
-        twist = ca.mtimes(a.jac_fun(q), qd)
-        tools.append((p, R, twist[:3], twist[3:]))
-    p1, R1, v1, w1 = tools[0]
+    p1, R1, v1, w1 = tool
     lever = ca.mtimes(R1, r_1o)
     p_o = p1 + lever
     R_o = ca.mtimes(R1, R_1o)
@@ -217,25 +267,91 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         R_tl = landing_rotation_expr(R_o, w_o, inertia, t_l, n_rk4)
         f = f + w[1] * (3.0 - ca.sum1(ca.sum2(R_d * R_tl))) / 4.0
 
-    g_rows = [e_p, D, t_l]
+    rows = [e_p, D, t_l]
     lbg = [-np.inf, -np.inf, D_MIN, T_MIN]
     ubg = [np.inf, np.inf, np.inf, np.inf]
     # the default throw (flag = 1): descent angle, descent speed, release distance from the target
-    g_rows += [throw * (D - tan2 * ca.sumsqr(v_o[:2])), throw * (D - vz2),
-               throw * (ca.sumsqr(p_o[:2] - target[:2]) - d2)]
+    rows += [throw * (D - tan2 * ca.sumsqr(v_o[:2])), throw * (D - vz2),
+             throw * (ca.sumsqr(p_o[:2] - target[:2]) - d2)]
     lbg += [0.0, 0.0, 0.0]
     ubg += [np.inf, np.inf, np.inf]
-    for a, xa in zip(arms, xs, strict=True):  # braking (and run-up) room inside the position limits
-        q, qd = xa[:a.nq], xa[a.nq:]
-        room = qd * ca.fabs(qd) / (2.0 * ROOM_FRACTION * a.a_max)
-        g_rows += [q + room, q - room]
-        lbg += list(a.q_min + Q_MARGIN) * 2
-        ubg += list(a.q_max - Q_MARGIN) * 2
+    return ReleaseTerms(p_o, R_o, v_o, w_o, t_l, e_p, v_imp, f, rows, lbg, ubg)
+
+
+def braking_rows(a: ArmKinematics, q: ca.SX, qd: ca.SX) -> tuple[list[ca.SX], list[float], list[float]]:
+    """Braking (and run-up) room of one arm inside its position limits: q ± q̇|q̇| / (2 a_r) (module doc)."""
+    room = qd * ca.fabs(qd) / (2.0 * ROOM_FRACTION * a.a_max)
+    return [q + room, q - room], list(a.q_min + Q_MARGIN) * 2, list(a.q_max - Q_MARGIN) * 2
+
+
+def two_arm_rows(P: ca.SX, t: ReleaseTerms, arms: Sequence[ArmKinematics], qds: Sequence[ca.SX]
+                 ) -> tuple[list[ca.SX], list[ca.SX], list[float], list[float]]:
+    """What a release by two arms adds (module doc): the parcel's spin, its turn from the current orientation
+    and its run-up height (rows), the joint-speed and run-up-length penalties (the objective terms, in the
+    order they are added)."""
+    # Two pads squeezing a parcel release it cleanly only if it barely spins, and the two-arm
+    # run-up (a carry in the object's task space) stays short: bound the release spin.
+    # ... and turn the parcel little from its current orientation R_cur: trace(R_cur^T R_o) =
+    # 1 + 2 cos(angle) >= 1 + 2 cos(DUAL_TURN_MAX).
+    R_cur = ca.reshape(P[45:54], 3, 3)
+    rows = [ca.sumsqr(t.w_o), ca.trace(ca.mtimes(R_cur.T, t.R_o))]
+    lbg = [-np.inf, 1.0 + 2.0 * np.cos(DUAL_TURN_MAX)]
+    ubg = [DUAL_W_MAX**2, np.inf]
+    # The two-arm run-up accelerates the arms' joints uniformly from rest into the release velocity in
+    # tau = max_j |q̇_j| / (ROOM_FRACTION q̈_max,j) (impactctl.planning.run_up; here a smooth upper bound,
+    # the 8-norm); the parcel rises by about v_z tau / 2 on the way, from no lower than now (z_cur,
+    # lifted clear of its support), and the release rises (v_z >= 0).
+    z_cur = P[54]
+    rates = ca.vertcat(*[qd / (ROOM_FRACTION * a.a_max) for a, qd in zip(arms, qds, strict=True)])
+    tau = (ca.sum1(rates**8) + 1e-12) ** 0.125
+    rows += [t.p_o[2] - z_cur - 0.5 * t.v_o[2] * tau, t.v_o[2]]
+    lbg += [0.0, 0.0]
+    ubg += [np.inf, np.inf]
+    # prefer well-conditioned releases: a small penalty on joint speed (the carry into the release
+    # must reach it within the joint acceleration limits)
+    terms = [DUAL_QD_WEIGHT * (ca.sumsqr(qds[0]) + ca.sumsqr(qds[1]))]
+    # ... and near the parcel's current position P[63:66]: a short run-up, whose follower stays in the
+    # well-conditioned part of its workspace (releases pulled far forward stretch both arms).
+    terms.append(DUAL_MOVE_WEIGHT * ca.sumsqr(t.p_o - P[63:66]))
+    return terms, rows, lbg, ubg
+
+
+def ipopt_options(max_iter: int) -> dict[str, str | int | float | bool]:
+    """IPOPT's options of the release solves (module doc, ``IPOPT_TOL``)."""
+    return {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.max_iter": max_iter, "ipopt.tol": IPOPT_TOL, "ipopt.acceptable_tol": 1e-7,
+            "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
+
+
+def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
+                   n_rk4: int = N_RK4, g: float = G, max_iter: int = MAX_ITER) -> TossNLP:
+    """Build the eq. 12 NLP for one arm or two arms rigidly holding one object (see module doc);
+    ``max_iter``: IPOPT's iteration limit per solve."""
+    n_arms = len(arms)
+    nq = arms[0].nq
+    xs = [ca.SX.sym(f"x{i}", 2 * a.nq) for i, a in enumerate(arms)]
+    x = ca.vertcat(*xs)
+    n_base = _NP_DUAL if n_arms == 2 else _NP_SINGLE
+    P = ca.SX.sym("p", n_base + _NP_THROW)
+    tools = []
+    for a, xi in zip(arms, xs, strict=True):
+        q, qd = xi[:a.nq], xi[a.nq:]
+        p, R = a.fk_fun(q)
+        twist = ca.mtimes(a.jac_fun(q), qd)
+        tools.append((p, R, twist[:3], twist[3:]))
+    t = release_terms(P, n_base, tools[0], with_orientation, n_rk4, g)
+    f, g_rows, lbg, ubg = t.f, list(t.rows), list(t.lbg), list(t.ubg)
+    for a, xa in zip(arms, xs, strict=True):
+        rows, lo, hi = braking_rows(a, xa[:a.nq], xa[a.nq:])
+        g_rows += rows
+        lbg += lo
+        ubg += hi
     for a, (_, _, v, wv) in zip(arms, tools, strict=True):
         g_rows += [ca.sumsqr(v), ca.sumsqr(wv)]
         lbg += [-np.inf, -np.inf]
         ubg += [a.ee_v_max**2, a.ee_w_max**2]
     if n_arms == 2:  # the second arm's tool is rigidly attached to the object
+        p_o, R_o, v_o, w_o = t.p_o, t.R_o, t.v_o, t.w_o
         R_o2, r_o2 = ca.reshape(P[33:42], 3, 3), P[42:45]
         p2, R2, v2, w2 = tools[1]
         p2_want = p_o + ca.mtimes(R_o, r_o2)
@@ -246,54 +362,35 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         g_rows += [p2 - p2_want, skew, v2 - v2_want, w2 - w_o, ca.trace(E)]
         lbg += [0.0] * 12 + [2.0]
         ubg += [0.0] * 12 + [np.inf]
-        # Two pads squeezing a parcel release it cleanly only if it barely spins, and the two-arm
-        # run-up (a carry in the object's task space) stays short: bound the release spin.
-        # ... and turn the parcel little from its current orientation R_cur: trace(R_cur^T R_o) =
-        # 1 + 2 cos(angle) >= 1 + 2 cos(DUAL_TURN_MAX).
-        R_cur = ca.reshape(P[45:54], 3, 3)
-        g_rows += [ca.sumsqr(w_o), ca.trace(ca.mtimes(R_cur.T, R_o))]
-        lbg += [-np.inf, 1.0 + 2.0 * np.cos(DUAL_TURN_MAX)]
-        ubg += [DUAL_W_MAX**2, np.inf]
-        # The two-arm run-up accelerates the arms' joints uniformly from rest into the release velocity in
-        # tau = max_j |q̇_j| / (ROOM_FRACTION q̈_max,j) (impactctl.planning.run_up; here a smooth upper bound,
-        # the 8-norm); the parcel rises by about v_z tau / 2 on the way, from no lower than now (z_cur,
-        # lifted clear of its support), and the release rises (v_z >= 0).
-        z_cur = P[54]
-        rates = ca.vertcat(*[xa[a.nq:] / (ROOM_FRACTION * a.a_max) for a, xa in zip(arms, xs, strict=True)])
-        tau = (ca.sum1(rates**8) + 1e-12) ** 0.125
-        g_rows += [p_o[2] - z_cur - 0.5 * v_o[2] * tau, v_o[2]]
-        lbg += [0.0, 0.0]
-        ubg += [np.inf, np.inf]
+        penalties, rows, lo, hi = two_arm_rows(P, t, arms, [xa[a.nq:] for a, xa in zip(arms, xs, strict=True)])
+        g_rows += rows
+        lbg += lo
+        ubg += hi
         # Mirror mode (flag P[55] = 1): the second arm is the mirror image of the first,
         # q_2 = signs q_1 + offset, qd_2 = signs qd_1 (impactctl.skills.mirror); with the grasp constraints
         # this keeps the parcel in the symmetry plane, and the two-arm run-up is a mirrored joint motion.
+        # (The mirrored NLP of toss_mirror_nlp eliminates the second arm instead: these rows and the grasp
+        # rows are redundant together, which leaves IPOPT's multipliers undetermined.)
         flag, offset = P[55], P[56:63]
         n0 = arms[0].nq
         signs = ca.DM(PANDA_MIRROR)
         q_1, qd_1 = xs[0][:n0], xs[0][n0:]
         q_2, qd_2 = xs[1][:n0], xs[1][n0:]
         g_rows += [flag * (q_2 - signs * q_1 - offset), flag * (qd_2 - signs * qd_1)]
-        # prefer well-conditioned releases: a small penalty on joint speed (the carry into the release
-        # must reach it within the joint acceleration limits)
-        f = f + DUAL_QD_WEIGHT * (ca.sumsqr(qd_1) + ca.sumsqr(qd_2))
-        # ... and near the parcel's current position P[63:66]: a short run-up, whose follower stays in the
-        # well-conditioned part of its workspace (releases pulled far forward stretch both arms).
-        f = f + DUAL_MOVE_WEIGHT * ca.sumsqr(p_o - P[63:66])
+        for term in penalties:
+            f = f + term
         lbg += [0.0] * (2 * n0)
         ubg += [0.0] * (2 * n0)
 
     gexpr = ca.vertcat(*g_rows)
-    opts: dict[str, str | int | float | bool] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.max_iter": max_iter, "ipopt.tol": IPOPT_TOL, "ipopt.acceptable_tol": 1e-7,
-            "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
-    solver = ipopt_solver("toss_release", {"x": x, "p": P, "f": f, "g": gexpr}, opts)
+    solver = ipopt_solver("toss_release", {"x": x, "p": P, "f": f, "g": gexpr}, ipopt_options(max_iter))
     lbx, ubx = [], []
     for a in arms:
         frac = QD_FRACTION if n_arms == 1 else DUAL_QD_FRACTION
         lbx += [a.q_min + Q_MARGIN, -frac * a.v_max]
         ubx += [a.q_max - Q_MARGIN, frac * a.v_max]
-    evaluate = ca.Function("toss_eval", [x, P], [t_l, ca.vertcat(p_o[:2] + v_o[:2] * t_l, target[2]),
-                                                 v_imp, f])
+    evaluate = ca.Function("toss_eval", [x, P], [t.t_l, ca.vertcat(t.p_o[:2] + t.v_o[:2] * t.t_l, P[2]),
+                                                 t.v_imp, f])
     return TossNLP(solver, np.concatenate(lbx), np.concatenate(ubx), np.array(lbg, float),
                    np.array(ubg, float), n_arms, nq, with_orientation, evaluate)
 
@@ -350,20 +447,34 @@ class NLPResult:
     success: bool
     status: str
     iterations: int = 0
+    lam_x: np.ndarray | None = None  # IPOPT's multipliers there (of its own variables and constraints)
+    lam_g: np.ndarray | None = None
 
 
-def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool) -> NLPResult:
-    """One solve from ``x0``; ``exact_position`` turns e_p into an equality (the polish solve)."""
+def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool,
+          warm: NLPResult | None = None) -> NLPResult:
+    """One solve from ``x0``; ``exact_position`` turns e_p into an equality (the polish solve). ``warm``: the
+    weighted solve the polish continues (x0 is its x): with a ``polisher``, IPOPT starts from its primal and
+    dual point, and reaches the polished optimum next to it in a few iterations."""
     lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
     if exact_position:
-        lbg[:2] = 0.0
-        ubg[:2] = 0.0
-    x0 = np.clip(x0, nlp.lbx, nlp.ubx)
-    sol = nlp.solver(x0=x0, p=params, lbx=nlp.lbx, ubx=nlp.ubx, lbg=lbg, ubg=ubg)
-    stats = nlp.solver.stats()
+        lbg[:nlp.landing_rows] = 0.0
+        ubg[:nlp.landing_rows] = 0.0
+    red = nlp.reduced
+    lbx, ubx = (nlp.lbx, nlp.ubx) if red is None else (red.lbx, red.ubx)
+    start = np.clip(x0 if red is None else red.reduce(x0), lbx, ubx)
+    solver = nlp.solver
+    if warm is not None and nlp.polisher is not None and warm.lam_x is not None and warm.lam_g is not None:
+        solver = nlp.polisher
+        sol = solver(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
+    else:
+        sol = solver(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
     x = np.asarray(sol["x"], dtype=float).reshape(-1)
-    return NLPResult(x, float(sol["f"]), bool(stats["success"]), str(stats["return_status"]),
-                     int(stats.get("iter_count", 0)))
+    return NLPResult(x if red is None else red.expand(x, params), float(sol["f"]), bool(stats["success"]),
+                     str(stats["return_status"]), int(stats.get("iter_count", 0)),
+                     np.asarray(sol["lam_x"], dtype=float).reshape(-1),
+                     np.asarray(sol["lam_g"], dtype=float).reshape(-1))
 
 
 def evaluated(nlp: TossNLP, x: np.ndarray, params: np.ndarray) -> NLPResult:
@@ -380,6 +491,11 @@ def cached_nlp(key: tuple, with_orientation: bool, max_iter: int = MAX_ITER) -> 
 
 
 _REGISTERED: dict[tuple, tuple[ArmKinematics, ...]] = {}
+
+
+def registered_kinematics(key: tuple) -> tuple[ArmKinematics, ...]:
+    """The kinematics of the arms registered as ``key`` (:func:`register_arms`)."""
+    return _REGISTERED[key]
 
 
 def register_arms(arms: Iterable[Arm]) -> tuple:

@@ -19,7 +19,11 @@ distinct good candidates unchecked, ranks them, and checks them best first, keep
 one (when every one is refused, the search goes on with the next pool). With exactly one of the pool
 refused this is the candidate that checking each as found (until ``MAX_CANDIDATES`` are accepted) ranks
 first; with none refused, the best of one more. The checks include the run-up's collision check, so the
-sequencer needs no fallback.
+sequencer needs no fallback. In mirror mode (:mod:`toss_mirror_nlp`, the target on the arms' symmetry plane)
+the weighted NLP reaches one optimum from (nearly) every start, so the multi-start ends as soon as a start
+reaches the best weighted optimum found so far again (within ``DISTINCT_TOL``), and the pool is checked then:
+on ``tasks/box_grab_toss.yaml`` two starts instead of the five distinct candidates. A start reaching another
+known optimum is not polished again.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from impactctl.errors import InfeasibleSkill
-from impactctl.skills import toss_nlp, toss_start
+from impactctl.skills import toss_mirror_nlp, toss_nlp, toss_start
 from impactctl.skills.ballistics import G, Landing, landing, landing_time, rigid_body_orientation
 from impactctl.skills.toss_two_arm import carried_seeds, mirror_offset_of
 from impactctl.spatial import se3_to_matrix, skew
@@ -157,10 +161,13 @@ class ReleaseSolver:
         self.key = toss_nlp.register_arms(self.arms)
         self.previous: list[np.ndarray] = []  # earlier solutions (initial guesses of later solves)
 
-    def nlp(self, with_orientation: bool, quick: bool = False) -> toss_nlp.TossNLP:
-        """The (cached) NLP; ``quick``: its variant with ``toss_nlp.QUICK_MAX_ITER`` iterations."""
-        return toss_nlp.cached_nlp(self.key, with_orientation,
-                                   toss_nlp.QUICK_MAX_ITER if quick else toss_nlp.MAX_ITER)
+    def nlp(self, with_orientation: bool, quick: bool = False, mirrored: bool = False) -> toss_nlp.TossNLP:
+        """The (cached) NLP; ``quick``: its variant with ``toss_nlp.QUICK_MAX_ITER`` iterations; ``mirrored``:
+        the two arms' mirror-mode NLP (:mod:`toss_mirror_nlp`)."""
+        max_iter = toss_nlp.QUICK_MAX_ITER if quick else toss_nlp.MAX_ITER
+        if mirrored:
+            return toss_mirror_nlp.cached_mirrored_nlp(self.key, with_orientation, max_iter)
+        return toss_nlp.cached_nlp(self.key, with_orientation, max_iter)
 
     # ------------------------------------------------------------------ initial guesses
     def _aim(self, qs: list[np.ndarray], tool_T_object: np.ndarray, target: npt.ArrayLike,
@@ -298,7 +305,8 @@ class ReleaseSolver:
               R_desired: np.ndarray | None,
               object_T_tool2: np.ndarray | None = None, n_random: int = N_RANDOM_STARTS,
               throw: toss_nlp.ThrowCriterion | None = None,
-              accept: Callable[[ReleaseCandidate], str | None] | None = None) -> ReleaseSolution:
+              accept: Callable[[ReleaseCandidate], str | None] | None = None,
+              mirror: bool = True) -> ReleaseSolution:
         """Candidates of release states landing the CoM at ``target`` [m] (see the module doc).
 
         Args:
@@ -311,9 +319,11 @@ class ReleaseSolver:
             object_T_tool2: Second arm's tool pose in the object frame (two arms only).
             throw: The default throw's criterion (no desired landing velocity), or None.
             accept: Called on every good candidate: None to keep it, else why it is refused.
+            mirror: Whether mirror mode may use the mirrored NLP (:mod:`toss_mirror_nlp`); when it finds no
+                accepted candidate, the 28-variable NLP is solved as well (its polishes reach candidates near
+                the edge of what the arms can throw that the mirrored polish does not).
         """
         with_o = R_desired is not None and weights[1] > 0
-        nlp = self.nlp(with_o)
         w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)
         R_current, z_current, mirror_offset, p_current = None, -np.inf, None, None
         if object_T_tool2 is not None:  # two arms: the object's pose now (bounds its turn and run-up)
@@ -321,9 +331,15 @@ class ReleaseSolver:
             T_now = np.asarray(M.homogeneous) @ np.asarray(tool_T_object)
             R_current, z_current, p_current = T_now[:3, :3], float(T_now[2, 3]), T_now[:3, 3]
             mirror_offset = mirror_offset_of(self.arms, current, target)
+        # mirror mode: the NLP over the first arm's variables (its optimum is reached from every start)
+        mirrored = mirror and mirror_offset is not None and \
+            toss_mirror_nlp.mirror_plane_for(self.key, self.arms) is not None
+        nlp = self.nlp(with_o, mirrored=mirrored)
         params = toss_nlp.pack_parameters(target, v_desired, w, tool_T_object, inertia,
                                           np.eye(3) if R_desired is None else R_desired, object_T_tool2,
                                           R_current, z_current, mirror_offset, throw, p_current)
+        if mirrored:  # ... and the first arm's configuration now (the mirrored NLP's last parameters)
+            params = np.concatenate([params, current[0]])
         target = np.asarray(target, dtype=float)
         good: list[ReleaseCandidate] = []
         refusals: list[str] = []
@@ -337,19 +353,27 @@ class ReleaseSolver:
         deferred = len(self.arms) == 2 and accept is not None
         pending: list[ReleaseCandidate] = []  # deferred: good distinct candidates not checked yet
         checked: list[ReleaseCandidate] = []  # deferred: refused ones (their duplicates are not pooled again)
+        optima: list[tuple[np.ndarray, float]] = []  # mirror mode: the weighted optima reached (x, objective)
         for guess in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random,
                                           None if throw is not None else v_desired, throw,
                                           z_current if object_T_tool2 is not None else None):
             # deferred: the pool has room for one refused candidate, so the full budget goes to one more
-            nlp = self.nlp(with_o, quick=len(good) + max(len(pending) - 1, 0) >= FULL_CANDIDATES)
+            nlp = self.nlp(with_o, quick=len(good) + max(len(pending) - 1, 0) >= FULL_CANDIDATES, mirrored=mirrored)
             if closed_form and guess.on_arc:
                 res = toss_nlp.evaluated(nlp, guess.x0, params)
             else:
                 res = toss_nlp.solve(nlp, guess.x0, params, exact_position=False)
                 solves, iterations = solves + 1, iterations + res.iterations
+                if mirrored and res.success:  # mirror mode: a weighted optimum reached again (module doc)
+                    again = [k for k, (x, _) in enumerate(optima) if np.max(np.abs(x - res.x)) <= DISTINCT_TOL]
+                    if again and optima[again[0]][1] <= min(f for _, f in optima):
+                        break  # the best one: what the multi-start can find is found
+                    if again:
+                        continue  # another one: its candidate (or its failed polish) is known
+                    optima.append((res.x, res.objective))
             cand = self._evaluate(nlp, res, tool_T_object, target, inertia)
             if cand is not None and 1e-4 < cand.position_error_m < POLISH_RADIUS_M:
-                res = toss_nlp.solve(nlp, res.x, params, exact_position=True)
+                res = toss_nlp.solve(nlp, res.x, params, exact_position=True, warm=res)
                 solves, iterations = solves + 1, iterations + res.iterations
                 polished = self._evaluate(nlp, res, tool_T_object, target, inertia)
                 if polished is not None and polished.position_error_m <= cand.position_error_m:
@@ -388,7 +412,15 @@ class ReleaseSolver:
         if distinct:
             self.previous.append(_stack(distinct[0].state, len(self.arms)))
             self.previous = self.previous[-8:]
-        return ReleaseSolution(tuple(distinct), best, tuple(refusals), solves, iterations)
+        solution = ReleaseSolution(tuple(distinct), best, tuple(refusals), solves, iterations)
+        if mirrored and not distinct:  # the mirrored NLP found nothing accepted: the 28-variable one too
+            full = self.solve(current, rng, tool_T_object, target, v_desired, weights, inertia, R_desired,
+                              object_T_tool2, n_random, throw, accept, mirror=False)
+            closest = min((c for c in (best, full.best_attempt) if c is not None),
+                          key=lambda c: c.position_error_m, default=None)
+            solution = ReleaseSolution(full.candidates, closest, solution.refusals + full.refusals,
+                                       solves + full.solves, iterations + full.iterations)
+        return solution
 
     def _evaluate(self, nlp: toss_nlp.TossNLP, res: toss_nlp.NLPResult, tool_T_object: np.ndarray,
                   target: np.ndarray, inertia: npt.ArrayLike) -> ReleaseCandidate | None:

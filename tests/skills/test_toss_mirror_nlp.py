@@ -69,7 +69,7 @@ def test_the_mirrored_candidate_lands_with_the_grasp_held_and_two_starts_suffice
     np.testing.assert_allclose(q2[:6], PANDA_MIRROR[:6] * q1[:6], atol=1e-12)
     np.testing.assert_allclose(qd2, PANDA_MIRROR * qd1, atol=1e-12)
     right = solver.arms[1]
-    _, _, world, grasps = held
+    grasps = held[3]
     want = cand.object_pose @ np.linalg.inv(grasps["right"])
     np.testing.assert_allclose(se3_to_matrix(right.fk(q2)), want, atol=1e-6)  # the rigid grasp holds
     tw = cand.object_twist
@@ -79,7 +79,7 @@ def test_the_mirrored_candidate_lands_with_the_grasp_held_and_two_starts_suffice
     assert sol.solves == 3
 
 
-def test_the_mirrored_nlp_is_well_posed_at_its_optimum(held: tuple) -> None:
+def test_the_mirrored_nlp_is_well_posed_at_its_optimum(held: tuple, monkeypatch: pytest.MonkeyPatch) -> None:
     """The active constraints' Jacobian has full row rank (the 28-variable NLP's has 5 zero singular values
     there), and the polish from the weighted optimum's primal-dual point converges in a few iterations."""
     solver, sol = _solve(held)
@@ -97,12 +97,9 @@ def test_the_mirrored_nlp_is_well_posed_at_its_optimum(held: tuple) -> None:
         captured.update(problem)
         return ca.nlpsol(name, "ipopt", problem, opts)
 
-    mp = pytest.MonkeyPatch()
-    mp.setattr(toss_mirror_nlp, "ipopt_solver", grab)
-    try:
+    with monkeypatch.context() as mp:  # the problem's expressions, for its constraint Jacobian
+        mp.setattr(toss_mirror_nlp, "ipopt_solver", grab)
         built = toss_mirror_nlp.build_mirrored_nlp(kin, plane, False)
-    finally:
-        mp.undo()
     _, _, world, grasps = held
     params = _params(solver, world, grasps)
     jac = ca.Function("J", [captured["x"], captured["p"]], [ca.jacobian(captured["g"], captured["x"])])

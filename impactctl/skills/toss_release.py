@@ -39,6 +39,7 @@ import numpy.typing as npt
 from impactctl.errors import InfeasibleSkill
 from impactctl.skills import toss_mirror_nlp, toss_nlp, toss_start
 from impactctl.skills.ballistics import G, Landing, landing, landing_time, rigid_body_orientation
+from impactctl.skills.mirror import PANDA_MIRROR
 from impactctl.skills.toss_two_arm import carried_seeds, mirror_offset_of
 from impactctl.spatial import se3_to_matrix, skew
 from impactctl.types import JointState
@@ -202,8 +203,8 @@ class ReleaseSolver:
     def initial_guesses(self, current: list[np.ndarray], rng: np.random.Generator, tool_T_object: np.ndarray,
                         target: npt.ArrayLike, grasp2: np.ndarray | None = None,
                         n_random: int = N_RANDOM_STARTS, v_desired: npt.ArrayLike | None = None,
-                        throw: toss_nlp.ThrowCriterion | None = None, z_current: float | None = None
-                        ) -> Iterator[Guess]:
+                        throw: toss_nlp.ThrowCriterion | None = None, z_current: float | None = None,
+                        mirror: tuple[np.ndarray, np.ndarray] | None = None) -> Iterator[Guess]:
         """Initial guesses, most promising first (module doc): the feasible closed-form starts on the desired
         arc (:mod:`toss_start`, shortest motion through them first) and the previous solutions (those landing
         near ``target`` first when no start is feasible), the aimed guess from the current configuration,
@@ -220,7 +221,7 @@ class ReleaseSolver:
                     yield Guess(x0, on_arc)
 
         near, far = self._previous_split(tool_T_object, target)
-        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw, rng, grasp2, z_current)
+        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw, rng, grasp2, z_current, mirror)
         first = next(arcs, None)
         if first is not None and first.feasible:  # a start as good as a warm one, and not the same candidate
             yield from fresh([first.x0], on_arc=True)
@@ -273,15 +274,15 @@ class ReleaseSolver:
 
     def _arc_guesses(self, current: list[np.ndarray], tool_T_object: np.ndarray, target: np.ndarray,
                      v_desired: npt.ArrayLike | None, throw: toss_nlp.ThrowCriterion | None,
-                     rng: np.random.Generator, grasp2: np.ndarray | None, z_current: float | None
-                     ) -> Iterator[toss_start.ArcStart]:
+                     rng: np.random.Generator, grasp2: np.ndarray | None, z_current: float | None,
+                     mirror: tuple[np.ndarray, np.ndarray] | None = None) -> Iterator[toss_start.ArcStart]:
         """Closed-form starts (:mod:`toss_start`) of one arm or of two arms holding the object (``grasp2``:
         the second arm's tool in the object frame, ``z_current``: the object's height now), per desired arc
         those inside the NLP's bounds first."""
         if len(self.arms) == 2 and v_desired is not None and grasp2 is not None and z_current is not None:
             yield from toss_start.two_arm_arc_starts(self.arms, current, rng, tool_T_object, grasp2, target,
                                                      v_desired, toss_nlp.DUAL_QD_FRACTION, z_current,
-                                                     toss_nlp.ROOM_FRACTION)
+                                                     toss_nlp.ROOM_FRACTION, mirror=mirror)
             return
         if len(self.arms) != 1 or (v_desired is None and throw is None):
             return
@@ -356,7 +357,9 @@ class ReleaseSolver:
         optima: list[tuple[np.ndarray, float]] = []  # mirror mode: the weighted optima reached (x, objective)
         for guess in self.initial_guesses(current, rng, tool_T_object, target, object_T_tool2, n_random,
                                           None if throw is not None else v_desired, throw,
-                                          z_current if object_T_tool2 is not None else None):
+                                          z_current if object_T_tool2 is not None else None,
+                                          (PANDA_MIRROR, mirror_offset) if mirrored and mirror_offset is not None
+                                          else None):
             # deferred: the pool has room for one refused candidate, so the full budget goes to one more
             nlp = self.nlp(with_o, quick=len(good) + max(len(pending) - 1, 0) >= FULL_CANDIDATES, mirrored=mirrored)
             if closed_form and guess.on_arc:

@@ -281,13 +281,17 @@ def robust_fan(arm: Arm, target: npt.ArrayLike, min_descent_rad: float) -> list[
 def two_arm_arc_starts(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: np.random.Generator,
                        tool_T_object: np.ndarray, object_T_tool2: np.ndarray, target: npt.ArrayLike,
                        v_land: npt.ArrayLike, qd_fraction: float, z_current: float, room_fraction: float,
-                       max_starts: int = 4) -> Iterator[ArcStart]:
+                       max_starts: int = 4, mirror: tuple[np.ndarray, np.ndarray] | None = None
+                       ) -> Iterator[ArcStart]:
     """Two arms holding one object: starts on the arc, the object translated (orientation as held now, no
     spin) to p_0(τ), both tools by their grasps (pose IK near the current configurations) moving with
     v_0(τ) (q̇_i = J_i⁺ [v_0; 0]). Only releases whose run-up starts above the object's current height
     ``z_current``, as the two-arm NLP requires: z − v_z τ_r / 2 >= z_current with the run-up time τ_r =
     max_j |q̇_j| / (``room_fraction`` q̈_max,j) over both arms (:mod:`impactctl.planning.run_up`).
-    Feasible: every |q̇| within ``qd_fraction`` of its limit and the tools within their speed limits."""
+    Feasible: every |q̇| within ``qd_fraction`` of its limit and the tools within their speed limits.
+    ``mirror`` (signs, offset; mirror mode, :mod:`toss_mirror_nlp`): the second arm is the first's mirror
+    image, q_2 = signs q_1 + offset, q̇_2 = signs q̇_1, without its IK (the mirrored NLP starts from the first
+    arm's part alone)."""
     from impactctl.spatial import matrix_to_se3
 
     target = np.asarray(target, dtype=float)
@@ -303,8 +307,16 @@ def two_arm_arc_starts(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: 
         v0 = v_land + np.array([0.0, 0.0, G * tau])
         T = T_now.copy()
         T[:3, 3] = p0
-        parts, feasible = [], True
+        parts: list[np.ndarray] = []
+        feasible = True
         for arm, q0, T_tool in ((arms[0], current[0], T @ tool1), (arms[1], current[1], T @ grasp2)):
+            if mirror is not None and parts:
+                signs, offset = mirror
+                n = arms[0].nq
+                x2 = np.concatenate([signs * parts[0][:n] + offset, signs * parts[0][n:]])
+                feasible = feasible and bool(np.all(np.abs(x2[n:]) <= qd_fraction * arm.limits.v_max))
+                parts.append(x2)
+                break
             sol = arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2, q_seed=q0)
             if not sol:
                 break

@@ -1,4 +1,5 @@
-"""Skill benchmarks: toss release-state solve time (cold/warm) and tossing-workspace time per layer.
+"""Skill benchmarks: toss release-state solve time (cold/warm; two arms in mirror mode: the mirrored NLP against
+the 28-variable one) and tossing-workspace time per layer.
 
 Run: .venv/bin/python benchmarks/skills.py [--targets 20]
 Other skills may add their own sections (functions ``bench_<skill>``) below.
@@ -80,6 +81,67 @@ def bench_toss(n_targets: int = 20) -> dict:
             "single_warm_ipopt_solve_median_s": float(np.median(single)) if single else None}
 
 
+TWO_ARM_TASK = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.16, 0.2, 0.10], mass: 0.5, pose: {position: [0.58, 0.0, 0.05]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel}
+"""
+
+
+def bench_two_arm_toss(n_targets: int = 10) -> dict:
+    """CPU time of the two-arm release solve in mirror mode (dual_panda's mirror-image arms holding a parcel on
+    their symmetry plane after a grab, targets on the plane with a desired landing velocity; every good
+    candidate accepted): the mirrored NLP (``mirror=True``) and the 28-variable one (``mirror=False``)
+    alternating per target, in one process."""
+    from impactctl.robot import load_robot
+    from impactctl.sequencer import initial_world
+    from impactctl.skills.base import SkillContext
+    from impactctl.skills.grab import GrabSkill
+    from impactctl.skills.toss_release import ReleaseSolver
+    from impactctl.spatial import se3_to_matrix
+    from impactctl.taskfile import parse_taskfile
+
+    cell = load_robot("dual_panda")
+    task = parse_taskfile(TWO_ARM_TASK)
+    grab = GrabSkill().plan(task.steps[0], SkillContext(cell, task, initial_world(task, cell), 0,
+                                                        np.random.default_rng(0)))
+    q_l, q_r = grab.via_points[1].candidates[0].split([7, 7])
+    T_obj = se3_to_matrix(cell.arms["left"].fk(q_l.q)) @ grab.objects_after["parcel"].tool_T_object["left"]
+    grasps = [np.linalg.inv(se3_to_matrix(cell.arms[a].fk(s.q))) @ T_obj for a, s in (("left", q_l), ("right", q_r))]
+    arms = [cell.arms["left"], cell.arms["right"]]
+    rng = np.random.default_rng(0)
+    targets = [(np.array([rng.uniform(0.70, 0.90), 0.0, rng.uniform(0.0, 0.2)]),
+                np.array([rng.uniform(0.1, 0.4), 0.0, rng.uniform(-2.5, -1.5)])) for _ in range(n_targets)]
+    inertia = np.array([0.002, 0.0015, 0.0025])
+    out: dict[str, list[float]] = {f"{k}_{m}": [] for k in ("cpu", "solves", "found") for m in ("mirrored", "full")}
+    for mirror in (True, False):  # build both NLPs before timing
+        ReleaseSolver(arms).solve([q_l.q, q_r.q], np.random.default_rng(1), grasps[0], *targets[0], (1000.0, 0.0, 1.0),
+                                  inertia, None, np.linalg.inv(grasps[1]), accept=lambda c: None, mirror=mirror)
+    for target, v_land in targets:
+        for mirror, label in ((True, "mirrored"), (False, "full")):
+            c0 = time.process_time()
+            sol = ReleaseSolver(arms).solve([q_l.q, q_r.q], np.random.default_rng(1), grasps[0], target, v_land,
+                                            (1000.0, 0.0, 1.0), inertia, None, np.linalg.inv(grasps[1]),
+                                            accept=lambda c: None, mirror=mirror)
+            out[f"cpu_{label}"].append(time.process_time() - c0)
+            out[f"solves_{label}"].append(sol.solves)
+            out[f"found_{label}"].append(float(bool(sol.candidates)))
+    res: dict = {"targets": n_targets}
+    both = [k for k in range(n_targets) if out["found_mirrored"][k] and out["found_full"][k]]
+    for label in ("mirrored", "full"):  # where both find a release (the others: the mirrored falls back to full)
+        res[f"{label}_cpu_median_found_s"] = float(np.median([out[f"cpu_{label}"][k] for k in both])) if both else None
+        res[f"{label}_solves_median_found"] = float(np.median([out[f"solves_{label}"][k] for k in both])) if both \
+            else None
+    for label in ("mirrored", "full"):
+        res[f"{label}_found"] = int(sum(out[f"found_{label}"]))
+        res[f"{label}_solves_median"] = float(np.median(out[f"solves_{label}"]))
+        res[f"{label}_cpu_median_s"] = float(np.median(out[f"cpu_{label}"]))
+        res[f"{label}_cpu_max_s"] = float(np.max(out[f"cpu_{label}"]))
+    return res
+
+
 def bench_workspace(samples: int = 2000, velocities: int = 16) -> dict:
     """Algorithm 3 on the single Panda: reachable sampling time and time per height layer."""
     from impactctl.robot import load_robot
@@ -102,7 +164,8 @@ def main() -> None:
     ap.add_argument("--targets", type=int, default=20)
     args = ap.parse_args()
     print(f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
-    for name, res in (("toss", bench_toss(args.targets)), ("workspace", bench_workspace())):
+    for name, res in (("toss", bench_toss(args.targets)), ("two-arm toss (mirror mode)", bench_two_arm_toss()),
+                      ("workspace", bench_workspace())):
         print(f"[{name}]")
         for k, v in res.items():
             print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")

@@ -24,7 +24,7 @@ reflection, F a constant flip) and the grasp M T_o F' = T_o holds for every symm
 the current one. The second arm's joint limits and braking room are rows on S q_1 + o; its tool speeds are
 the first's. Objective and every other row are those of the two-arm NLP (:func:`toss_nlp.release_terms`,
 :func:`toss_nlp.two_arm_rows`). The polish is warm-started from the weighted solve's primal and dual point
-(``polisher``): its multipliers are unique now, and it takes 5-20 iterations.
+(``polisher``): its multipliers are unique now, and it takes 3 iterations on ``tasks/box_grab_toss.yaml``.
 
 Eliminating the mirror rows also shows what they hid: each arm's self-motion (the joint-space direction
 that leaves its tool where it is) is almost free in eq. 12 — only the joint-speed penalty sees it — and

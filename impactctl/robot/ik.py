@@ -72,29 +72,34 @@ MAX_STEP_RAD = 0.5  # [rad] largest joint change of one step (a longer one is sc
 
 def _solve_from(arm: Arm, target: pin.SE3, q0: np.ndarray, tol: float, max_iter: int) -> np.ndarray | None:
     """One Levenberg-Marquardt run from q0; the converged configuration or None (given up: still
-    ``GIVE_UP_E2`` off after ``GIVE_UP_ITER`` iterations, or stalled, see ``STALL_STEPS``)."""
+    ``GIVE_UP_E2`` off after ``GIVE_UP_ITER`` iterations, or stalled, see ``STALL_STEPS``).
+
+    The small products are ``ndarray.dot`` (the same BLAS kernels as ``@``, without its dispatch overhead),
+    and the step is computed with the Jacobian's sign flipped (G = -J, so J Jᵀ = G Gᵀ and -Jᵀx = Gᵀx exactly):
+    the iterates are bit-identical to the textbook form."""
     model, data, fid = arm.model, arm.data, arm.tool_frame_id
     lo, hi = arm.limits.q_min, arm.limits.q_max
     q = q0.copy()
     eye = np.eye(6)
+    tol2 = tol * tol
     e2_before = [math.inf] * STALL_STEPS  # the squared error STALL_STEPS iterations ago, ... (a ring)
     full_steps = 0  # uncapped steps in a row
     for it in range(max_iter):
         pin.computeJointJacobians(model, data, q)
         iMd = pin.updateFramePlacement(model, data, fid).actInv(target)
         err = pin.log6(iMd).vector  # e(q) = log(oMt(q)^-1 oMd)
-        e2 = float(err @ err)
-        if e2 < tol * tol:
+        e2 = float(err.dot(err))
+        if e2 < tol2:
             return q
         if e2 > GIVE_UP_E2 and (it > GIVE_UP_ITER or (full_steps >= STALL_STEPS
                                                        and e2 > STALL_RATIO * e2_before[it % STALL_STEPS])):
             return None  # not converging towards this pose from here: restart elsewhere
         e2_before[it % STALL_STEPS] = e2
-        # de/dq = -Jlog6(iMd^-1) J_local (derivative of the log map).
-        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, _LOCAL)
+        # de/dq = J = -Jlog6(iMd^-1) J_local (derivative of the log map); G = -J.
+        G = pin.Jlog6(iMd.inverse()).dot(pin.getFrameJacobian(model, data, fid, _LOCAL))
         lam = 1e-3 * e2 + 1e-12  # LM damping, vanishing at the solution (quadratic convergence)
-        dq = -J.T @ solve_small(J @ J.T + lam * eye, err)
-        step = np.abs(dq).max()
+        dq = G.T.dot(solve_small(G.dot(G.T) + lam * eye, err))  # -Jᵀ (J Jᵀ + λI)⁻¹ e
+        step = max(map(abs, dq.tolist()))
         if step > MAX_STEP_RAD:
             dq *= MAX_STEP_RAD / step
             full_steps = 0
@@ -103,7 +108,7 @@ def _solve_from(arm: Arm, target: pin.SE3, q0: np.ndarray, tol: float, max_iter:
         q = np.minimum(np.maximum(q + dq, lo), hi)  # np.clip, without its overhead
     pin.computeJointJacobians(model, data, q)
     err = pin.log6(pin.updateFramePlacement(model, data, fid).actInv(target)).vector
-    return q if float(err @ err) < tol * tol else None
+    return q if float(err.dot(err)) < tol2 else None
 
 
 def solve_ik(arm: Arm, pose: pin.SE3, rng: np.random.Generator, n_solutions: int = 4, max_restarts: int = 50,

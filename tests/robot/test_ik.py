@@ -189,3 +189,54 @@ def test_stalled_starts_are_abandoned_before_the_iteration_limit(arm, monkeypatc
     for k in stalled:
         q, n = iterations(*pairs[k])
         assert q is None and n == ik.GIVE_UP_ITER + 1
+
+
+def _textbook_solve_from(arm, target, q0, tol, max_iter):
+    """The Levenberg-Marquardt run of ``ik._solve_from`` written as in its docstring (J = -Jlog6 J_local,
+    dq = -Jᵀ (J Jᵀ + λI)⁻¹ e with ``@`` and the same LAPACK solve): the reference it must match."""
+    from impactctl.robot import ik
+
+    model, data, fid = arm.model, arm.data, arm.tool_frame_id
+    q, e2_before, full_steps = q0.copy(), [np.inf] * ik.STALL_STEPS, 0
+    for it in range(max_iter):
+        pin.computeJointJacobians(model, data, q)
+        iMd = pin.updateFramePlacement(model, data, fid).actInv(target)
+        err = pin.log6(iMd).vector
+        e2 = float(err @ err)
+        if e2 < tol * tol:
+            return q
+        if e2 > ik.GIVE_UP_E2 and (it > ik.GIVE_UP_ITER or (full_steps >= ik.STALL_STEPS
+                                                            and e2 > ik.STALL_RATIO * e2_before[it % ik.STALL_STEPS])):
+            return None
+        e2_before[it % ik.STALL_STEPS] = e2
+        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+        dq = -J.T @ ik.solve_small(J @ J.T + (1e-3 * e2 + 1e-12) * np.eye(6), err)
+        step = np.abs(dq).max()
+        full_steps = 0 if step > ik.MAX_STEP_RAD else full_steps + 1
+        dq = dq * (ik.MAX_STEP_RAD / step) if step > ik.MAX_STEP_RAD else dq
+        q = np.clip(q + dq, arm.limits.q_min, arm.limits.q_max)
+    pin.computeJointJacobians(model, data, q)
+    err = pin.log6(pin.updateFramePlacement(model, data, fid).actInv(target)).vector
+    return q if float(err @ err) < tol * tol else None
+
+
+def test_lm_run_is_bit_identical_to_the_textbook_form(arm):
+    """The optimised iteration (``ndarray.dot``, the sign of J folded in) changes no bit of any iterate: the
+    same converged configurations, and the same starts given up, on reachable and unreachable poses."""
+    from impactctl.robot.ik import _solve_from
+
+    rng = np.random.default_rng(11)
+    lo, hi = arm.limits.q_min, arm.limits.q_max
+    outcomes = {True: 0, False: 0}
+    for k in range(60):
+        target = arm.fk(rng.uniform(lo, hi))
+        if k % 3 == 0:  # out of reach: every start is given up
+            target = pin.SE3(target.rotation, 1.8 * target.translation)
+        q0 = rng.uniform(lo, hi)
+        fast = _solve_from(arm, target, q0, 1e-9, 100)
+        ref = _textbook_solve_from(arm, target, q0, 1e-9, 100)
+        assert (fast is None) == (ref is None)
+        if fast is not None:
+            assert np.array_equal(fast, ref)
+        outcomes[fast is not None] += 1
+    assert outcomes[True] >= 10 and outcomes[False] >= 20  # both branches exercised

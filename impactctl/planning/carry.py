@@ -140,6 +140,55 @@ class FollowMemo:
     path :func:`carry` would follow again, and the generator is where it would be, bit for bit."""
 
     paths: dict[tuple, FollowPath] = field(default_factory=dict)
+    #: The object's sampled motions by (start pose, start twist, goal pose, goal twist, limits, spacing): every
+    #: candidate carry of one lift samples the same object motion (:class:`ObjectMotion`).
+    motions: dict[tuple, ObjectMotion] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ObjectMotion:
+    """The object's motion along a carry, sampled: what :func:`carry` follows with every arm, the same for
+    every grasp.
+
+    Attributes:
+        duration: The object-space minimum time [s] (of the double-integrator steer in (p, φ)).
+        times: Sample times [s], from 0 to ``duration``.
+        poses: Per sample, the object pose (4x4); the last one is the goal pose exactly.
+        linear, angular: Per sample, the object's linear [m/s] and angular [rad/s] velocity (world frame).
+        speeds, angular_speeds: Their norms per sample.
+    """
+
+    duration: float
+    times: np.ndarray
+    poses: tuple[np.ndarray, ...]
+    linear: tuple[np.ndarray, ...]
+    angular: tuple[np.ndarray, ...]
+    speeds: tuple[float, ...]
+    angular_speeds: tuple[float, ...]
+
+
+def object_motion(T0: np.ndarray, tw0: np.ndarray, target: ObjectTarget, lim: CarryLimits,
+                  dt: float) -> ObjectMotion:
+    """The object's motion from pose ``T0`` with twist ``tw0`` to ``target`` under ``lim``, sampled every
+    ``dt`` [s] at most: the minimum-time steer in (p, φ) with R = R0 exp(φ), ω = R J_r(φ) φ̇."""
+    seg, R0 = _steer_object(T0, tw0, target.pose, target.twist, lim)
+    T = seg.duration
+    n = max(int(np.ceil(T / dt)), 2)
+    times = np.linspace(0.0, T, n + 1)
+    X, XD, _ = seg.at_time(times)
+    poses, linear, angular = [], [], []
+    for k in range(len(times)):
+        p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
+        R = R0 @ exp3(phi)
+        w = R @ (right_jacobian(phi) @ phid)
+        if k == len(times) - 1:  # land exactly on the goal
+            R, p, v, w = target.pose[:3, :3], target.pose[:3, 3], target.twist[:3], target.twist[3:]
+        poses.append(transform(R, p))
+        linear.append(v)
+        angular.append(w)
+    return ObjectMotion(T, times, tuple(poses), tuple(linear), tuple(angular),
+                        tuple(float(np.linalg.norm(v)) for v in linear),
+                        tuple(float(np.linalg.norm(w)) for w in angular))
 
 
 def _object_twist(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], state: JointState,
@@ -373,35 +422,31 @@ def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndar
 def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_start: list[np.ndarray],
                 start: JointState, T0: np.ndarray, tw0: np.ndarray, target: ObjectTarget, lim: CarryLimits,
                 jl: JointLimits, rng: np.random.Generator, dt: float, memo: FollowMemo | None = None) -> CarryResult:
-    seg, R0 = _steer_object(T0, tw0, target.pose, target.twist, lim)
-    T = seg.duration
+    motion_key = (T0.tobytes(), tw0.tobytes(), target.pose.tobytes(), target.twist.tobytes(), lim, float(dt))
+    om = None if memo is None else memo.motions.get(motion_key)
+    if om is None:
+        om = object_motion(T0, tw0, target, lim, dt)
+        if memo is not None:
+            memo.motions[motion_key] = om
+    T = om.duration
     if T <= 1e-9:  # already there (e.g. lift_height = 0): hold the start state
         q0 = np.concatenate(q_start)
         return CarryResult(Trajectory((Segment.constant(q0, start.qd),)), arms, 0.0, 0.0, np.zeros(1), q0[None],
                            T0[None], float(np.max(np.abs(start.qd) / jl.v_max)), 0.0, 0.0, 0.0, lim)
-    n = max(int(np.ceil(T / dt)), 2)
-    times = np.linspace(0.0, T, n + 1)
-    X, XD, _ = seg.at_time(times)
-    Qs, QDs, poses, speeds, wspeeds = [], [], [], [], []
+    times = om.times
+    Qs, QDs = [], []
     q_prev = list(q_start)
     qd_prev = [s.qd for s in start.split([cell.arms[a].nq for a in arms])]
     over, why = 0.0, ""
     object_T_tool = {a: inverse(G[a]) for a in arms}  # constant along the carry
     # each arm's path depends on its start state and grasp and on the object's motion only
-    motion = (T0.tobytes(), tw0.tobytes(), target.pose.tobytes(), target.twist.tobytes(), lim, float(dt))
-    keys = [(a, q_prev[i].tobytes(), qd_prev[i].tobytes(), G[a].tobytes(), *motion) for i, a in enumerate(arms)]
+    keys = [(a, q_prev[i].tobytes(), qd_prev[i].tobytes(), G[a].tobytes(), *motion_key) for i, a in enumerate(arms)]
     replay = [None if memo is None else memo.paths.get(key) for key in keys]
     record: list[FollowPath | None] = [[] if path is None and memo is not None else None for path in replay]
+    poses = om.poses
     for k, t in enumerate(times):
-        p, phi, v, phid = X[k, :3], X[k, 3:], XD[k, :3], XD[k, 3:]
-        R = R0 @ exp3(phi)
-        w = R @ (right_jacobian(phi) @ phid)
-        if k == len(times) - 1:  # land exactly on the goal
-            R, p, v, w = target.pose[:3, :3], target.pose[:3, 3], target.twist[:3], target.twist[3:]
-        T_obj = transform(R, p)
-        poses.append(T_obj)
-        speeds.append(float(np.linalg.norm(v)))
-        wspeeds.append(float(np.linalg.norm(w)))
+        T_obj, v, w = poses[k], om.linear[k], om.angular[k]
+        p = T_obj[:3, 3]
         q_row, qd_row = [], []
         for i, a in enumerate(arms):
             path = replay[i]
@@ -418,7 +463,7 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
                         q, qd, ratio, local = _follow(A, a, T_tool, tw, q_prev[i], qd_prev[i],
                                                       times[k] - times[k - 1], float(t), rng)
                     except UnreachableTarget as err:
-                        err.closest = poses[-2][:3, 3].tolist()
+                        err.closest = poses[k - 1][:3, 3].tolist()
                         raise
                     if not local:
                         record[i] = None  # drew from the generator: not replayable
@@ -443,8 +488,8 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
         raise PlanningError(f"the carry leaves the position limits of {jl.names[j] if jl.names else j}")
     vr, ar = limit_ratios(hseg, jl)
     return CarryResult(Trajectory((hseg,)), arms, T, T, times, Q, np.array(poses), max(vr, over), ar,
-                       max(speeds), max(wspeeds), lim, why)
+                       max(om.speeds), max(om.angular_speeds), lim, why)
 
 
-__all__ = ["CarryLimits", "CarryResult", "FollowMemo", "ObjectTarget", "carry", "follow_arm", "hermite", "limit_ratios",
-           "position_limit_excess"]
+__all__ = ["CarryLimits", "CarryResult", "FollowMemo", "ObjectMotion", "ObjectTarget", "carry", "follow_arm", "hermite",
+           "limit_ratios", "object_motion", "position_limit_excess"]

@@ -76,3 +76,24 @@ def test_carries_from_other_starts_do_not_take_each_others_paths(setup):
         sizes.append(len(memo.paths))
     assert len({start.q.tobytes() for start, _ in starts}) == 2
     assert sizes[1] > sizes[0]  # the second start's paths are its own
+
+
+def test_the_object_motion_is_sampled_once_per_motion(setup):
+    cell, T0, goal, starts = setup
+    memo = FollowMemo()
+    (start0, G0), (start1, G1) = starts
+    first = carry(cell, ARMS, G0, start0, T0, goal, rng=np.random.default_rng(0), memo=memo)
+    sampled = len(memo.motions)
+    assert sampled >= 1  # one motion per attempt (the Cartesian limits halved after an attempt too fast)
+    second = carry(cell, ARMS, G1, start1, T0, goal, rng=np.random.default_rng(0), memo=memo)
+    assert second.limits == first.limits
+    assert len(memo.motions) == sampled  # the other start carries the object along the same motions
+    for res in (first, second):
+        (motion,) = [m for key, m in memo.motions.items() if key[4] == res.limits]
+        np.testing.assert_array_equal(res.times, motion.times)
+        np.testing.assert_array_equal(res.object_poses, np.array(motion.poses))
+        np.testing.assert_array_equal(motion.poses[-1], goal)  # the last sample lands on the goal exactly
+    higher = goal.copy()
+    higher[2, 3] += 0.05
+    carry(cell, ARMS, G0, start0, T0, higher, rng=np.random.default_rng(0), memo=memo)
+    assert len(memo.motions) > sampled  # another goal: its own motions

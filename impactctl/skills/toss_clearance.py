@@ -136,14 +136,19 @@ def flight_clash(flight: FlightSample, size: np.ndarray, parts: Sequence[tuple[s
         mask = d2 <= reach * reach
         if mask.any():
             near.append((name, psize, pose, mask))
-    for k, (t, c, R) in enumerate(zip(flight.times, flight.positions, flight.rotations, strict=True)):
-        if c[2] - np.sum(h * np.abs(R[2, :])) < ground_z:
-            return Clash("the ground", float(t))
+    # the ground: the box's lowest point, every sample at once; the parts are tested up to the first sample below
+    lowest = flight.positions[:, 2] - np.sum(h * np.abs(flight.rotations[:, 2, :]), axis=1)
+    below = np.flatnonzero(lowest < ground_z)
+    k_ground = int(below[0]) if below.size else len(flight.times)
+    for *_, mask in near:
+        mask[k_ground:] = False
+    for k in sorted({int(k) for *_, mask in near for k in np.flatnonzero(mask)}):
+        c, R = flight.positions[k], flight.rotations[k]
         for name, psize, pose, mask in near:
             if mask[k] and obb_overlap(c, R, h, np.asarray(pose.translation), np.asarray(pose.rotation),
                                        0.5 * psize):
-                return Clash(str(name), float(t))
-    return None
+                return Clash(str(name), float(flight.times[k]))
+    return Clash("the ground", float(flight.times[k_ground])) if below.size else None
 
 
 def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Trajectory, flight: FlightSample,

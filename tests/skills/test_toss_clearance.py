@@ -80,6 +80,40 @@ def test_flight_below_the_ground_is_named():
     assert clash is not None and clash.what == "the ground"
 
 
+def _first_clash_per_sample(flight, size, parts, ground_z, margin):
+    """The reference: every sample in time order, the ground first, then every part."""
+    h = 0.5 * np.asarray(size, float) + margin
+    for t, c, R in zip(flight.times, flight.positions, flight.rotations, strict=True):
+        if c[2] - np.sum(h * np.abs(R[2, :])) < ground_z:
+            return ("the ground", float(t))
+        for name, psize, pose in parts:
+            if obb_overlap(c, R, h, np.asarray(pose.translation), np.asarray(pose.rotation), 0.5 * psize):
+                return (str(name), float(t))
+    return None
+
+
+def test_flight_clash_names_the_first_contact_in_time_as_a_per_sample_search_does():
+    from impactctl.skills.toss_clearance import PARCEL_MARGIN_M
+
+    rng = np.random.default_rng(3)
+    parts = _bin().parts()
+    seen = set()
+    for _ in range(150):
+        T = np.eye(4)
+        T[:3, :3] = rpy_to_matrix(rng.uniform(-3, 3, 3))
+        T[:3, 3] = [rng.uniform(0.3, 0.7), rng.uniform(-0.15, 0.15), rng.uniform(0.15, 0.45)]
+        twist = np.concatenate([[rng.uniform(0.0, 2.5), rng.uniform(-0.5, 0.5), rng.uniform(-1.0, 2.0)],
+                                rng.uniform(-6, 6, 3)])
+        size = rng.uniform(0.04, 0.12, 3)
+        fl = flight_poses(T, twist, np.array([1e-3, 2e-3, 3e-3]), rng.uniform(0.1, 0.5))
+        ground_z = rng.uniform(-0.05, 0.1)
+        got = flight_clash(fl, size, parts, ground_z=ground_z)
+        want = _first_clash_per_sample(fl, size, parts, ground_z, PARCEL_MARGIN_M)
+        assert (None if got is None else (got.what, got.time_s)) == want
+        seen.add("none" if want is None else ("ground" if want[0] == "the ground" else "part"))
+    assert seen == {"none", "ground", "part"}  # every outcome exercised
+
+
 def test_braking_leaves_joints_at_rest_alone_and_stops_the_others():
     # a release state whose resting joints carry rounding noise (|q̇| ~ 1e-16): they must not be "braked"
     # at the full deceleration for the whole leg (that reversed them at 13.5 rad/s^2 in a simulated toss)

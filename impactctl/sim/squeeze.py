@@ -123,12 +123,17 @@ def _inverse_function() -> Callable[[np.ndarray], np.ndarray]:
 
 
 _INV = _inverse_function()
+#: ``np.dot`` with its output array (positional): the same BLAS call as ``R.dot(v)``, into a part of a twist.
+_DOT = np.dot
+#: Pinocchio's functions of the per-tick kinematics, bound once.
+_FRAME_JACOBIAN, _LOG6, _LWA = pin.computeFrameJacobian, pin.log6, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def _pinv(J: np.ndarray) -> np.ndarray:
     """Damped least-squares pseudo-inverse Jᵀ (J Jᵀ + λ I)⁻¹ of a 6 x n Jacobian (well-conditioned grasps:
     tiny damping λ = 1e-6)."""
-    return J.T.dot(_INV(J.dot(J.T) + _DAMPING))
+    JT = J.T
+    return JT.dot(_INV(J.dot(JT) + _DAMPING))
 
 
 def _relative_twist(Va: np.ndarray, Vb: np.ndarray, r: list[float]) -> np.ndarray:
@@ -152,6 +157,16 @@ class SqueezeRegulator:
         self.arms, self.slices, self.dt = dict(arms), dict(slices), float(dt)
         self.gains = gains or SqueezeGains()
         self.pads: dict[str, PadState] = {}
+        g = self.gains
+        self._alpha = self.dt / (g.filter_s + self.dt) if g.filter_s > 0 else 1.0  # the force filter's step
+        self._kin_args = {a: (A.model, A.data, A.tool_frame_id) for a, A in self.arms.items()}
+        self._shared_data = len({id(A.data) for A in self.arms.values()}) < len(self.arms)  # (_kinematics)
+        # per pad: [u n; 0] and the view of its first three entries (entries 3-5 stay 0)
+        self._push: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._view_cache: tuple[np.ndarray, np.ndarray, np.ndarray,
+                                dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]] | None = None
+        self._pair_cache: list[tuple[PadState, PadState]] | None = None
+        self._objects: dict[str, str] = {}
 
     @property
     def active(self) -> bool:
@@ -163,18 +178,30 @@ class SqueezeRegulator:
         if not (np.isfinite(force_n) and force_n > 0):
             raise ValueError(f"squeeze force {force_n} N of {arm} must be finite and > 0")
         self.pads[arm] = PadState(arm, obj, float(force_n), np.asarray(normal_obj, float).reshape(3), partner)
+        push = np.zeros(6)
+        self._push[arm] = (push, push[:3])
+        self._changed()
 
     def stop(self, arm: str) -> bool:
         """Pad ``arm`` lets go; True if it was squeezing."""
-        return self.pads.pop(arm, None) is not None
+        squeezing = self.pads.pop(arm, None) is not None
+        if squeezing:
+            self._changed()
+        return squeezing
+
+    def _changed(self) -> None:
+        """The set of pads changed: the pairs and the arm -> object map are rebuilt."""
+        self._pair_cache = None
+        self._objects = {a: p.obj for a, p in self.pads.items()}
 
     def holds(self, arm: str) -> bool:
         """``arm`` is squeezing an object (it carries its share of it in the tracker's model)."""
         return arm in self.pads
 
     def objects(self) -> dict[str, str]:
-        """Squeezing arm -> the object it presses."""
-        return {a: p.obj for a, p in self.pads.items()}
+        """Squeezing arm -> the object it presses (the regulator's own map, rebuilt when a pad starts or
+        stops: read it, do not change it)."""
+        return self._objects
 
     def apply(self, q: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray,
               forces_n: Mapping[str, float], object_rotations: Mapping[str, np.ndarray],
@@ -185,46 +212,79 @@ class SqueezeRegulator:
         ``jacobians``: each squeezing arm's tool Jacobian (6 x 7, world-aligned, Arm.jacobian's) at the
         measured state ``q``, when the caller has it already (the runner: its monitors' arm view, one
         kinematics pass per arm and tick); computed here otherwise. Each reference's kinematics (its
-        Jacobian, and the pad's pose for a pair) is computed once, before any correction."""
-        g, dt = self.gains, self.dt
+        Jacobian, and the pad's pose for a pair) is computed once, before any correction.
+
+        (The per-tick cost is NumPy's and Pinocchio's call overhead on 3- to 7-vectors: the arms' parts of
+        the stacked references are views made once per run (:meth:`_views`), the in-place additions write
+        through them; every product and sum is the one of the formulas above, in the same order.)"""
+        g, dt, pads = self.gains, self.dt, self.pads
+        views = self._views(q_ref, qd_ref, qdd_ref)
         tau_ff = np.zeros(q.size)
-        planned = {a: self._kinematics(a, q_ref[self.slices[a]]) for a in self.pads}
+        planned = {a: self._kinematics(a, views[a][0]) for a in pads}
         shift: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # arm -> (ξ, ξ̇, ξ̈), world axes
-        for a, pad in self.pads.items():
-            b = pad.partner
-            if b is not None and b in self.pads and a < b:
-                shift.update(self._pair(pad, self.pads[b], planned, qd_ref, qdd_ref))
-        alpha = dt / (g.filter_s + dt) if g.filter_s > 0 else 1.0
-        for a, pad in self.pads.items():
-            measured = min(float(forces_n.get(a, 0.0)), SPIKE_FACTOR * pad.force_n)  # an impact is no squeeze
-            last = measured if pad.filtered_n is None else pad.filtered_n
-            pad.filtered_n = last + alpha * (measured - last)
-        for a, pad in self.pads.items():
+        for pa, pb in self._pairs():
+            self._pair(pa, pb, planned, views, shift)
+        alpha = self._alpha
+        spike = SPIKE_FACTOR
+        get_force = forces_n.get
+        filtered: dict[str, float] = {}  # arm -> F̄ of this tick
+        for a, pad in pads.items():
+            measured = min(float(get_force(a, 0.0)), spike * pad.force_n)  # an impact is no squeeze
+            last = pad.filtered_n
+            if last is None:
+                last = measured
+            pad.filtered_n = filtered[a] = last + alpha * (measured - last)
+        k_i, k_p, cap = g.k_i, g.k_p, g.max_offset_m
+        for a, pad in pads.items():
             s = self.slices[a]
             pad.normal_world = n = object_rotations[pad.obj].dot(pad.normal_obj)
-            err = min(max(pad.force_n - self.squeezing_force(a), -pad.force_n), pad.force_n)
-            pad.offset_m = min(max(pad.offset_m + g.k_i * err * dt, -g.max_offset_m), g.max_offset_m)
+            f_d, own, b = pad.force_n, filtered[a], pad.partner
+            squeezing = own if b is None or b not in filtered else 0.5 * (own + filtered[b])  # squeezing_force(a)
+            err = min(max(f_d - squeezing, -f_d), f_d)
+            pad.offset_m = min(max(pad.offset_m + k_i * err * dt, -cap), cap)
             xi, xi_d, xi_dd = shift.get(a, _SHIFT0)
             Jp = _pinv(planned[a][0])
-            push = np.zeros(6)  # [u n; 0]: the admittance offset along the normal
-            np.multiply(pad.offset_m, n, out=push[:3])
-            q_ref[s] += Jp.dot(xi + push)
-            qd_ref[s] += Jp.dot(xi_d)
-            qdd_ref[s] += Jp.dot(xi_dd)
-            command = pad.force_n + g.k_p * err
+            push, push_v = self._push[a]  # [u n; 0]: the admittance offset along the normal
+            np.multiply(pad.offset_m, n, out=push_v)
+            qv, qdv, qddv = views[a]
+            qv += Jp.dot(xi + push)
+            qdv += Jp.dot(xi_d)
+            qddv += Jp.dot(xi_dd)
+            command = f_d + k_p * err
             J = jacobians.get(a) if jacobians is not None else None
             if J is None:
                 J = self.arms[a].jacobian(q[s])
             tau_ff[s] = J[:3].T.dot(command * n)
         return tau_ff
 
+    def _views(self, q_ref: np.ndarray, qd_ref: np.ndarray,
+               qdd_ref: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Arm -> its parts of the stacked (q_ref, q̇_ref, q̈_ref), views made once for the runner's buffers (the
+        same arrays every tick) and again only when other arrays are passed."""
+        cached = self._view_cache
+        if cached is None or cached[0] is not q_ref or cached[1] is not qd_ref or cached[2] is not qdd_ref:
+            cached = self._view_cache = (q_ref, qd_ref, qdd_ref, {a: (q_ref[s], qd_ref[s], qdd_ref[s])
+                                                                  for a, s in self.slices.items()})
+        return cached[3]
+
+    def _pairs(self) -> list[tuple[PadState, PadState]]:
+        """The squeezing pairs (a, b), a < b, both pads squeezing, in the pads' order; rebuilt on a change."""
+        pairs = self._pair_cache
+        if pairs is None:
+            pads = self.pads
+            pairs = self._pair_cache = [(pad, pads[b]) for a, pad in pads.items()
+                                        if (b := pad.partner) is not None and b in pads and a < b]
+        return pairs
+
     def _kinematics(self, arm: str, q_arm: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
         """Tool Jacobian (world-aligned) and tool pose of ``arm`` at ``q_arm`` from one kinematics pass: the
         frame Jacobian's forward kinematics leaves the pose in ``oMf``, bit for bit Arm.fk's (``q_arm``: a
-        reference the runner has checked finite)."""
-        A = self.arms[arm]
-        J = pin.computeFrameJacobian(A.model, A.data, q_arm, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        return J, A.data.oMf[A.tool_frame_id].copy()
+        reference the runner has checked finite). The pose is the arm's ``oMf`` entry itself where every arm
+        has its own Pinocchio data (read within the tick, before any other pass on that arm), else a copy."""
+        model, data, frame = self._kin_args[arm]
+        J = _FRAME_JACOBIAN(model, data, q_arm, frame, _LWA)
+        pose = data.oMf[frame]
+        return J, pose.copy() if self._shared_data else pose
 
     def squeezing_force(self, arm: str) -> float:
         """The filtered force [N] the loop of pad ``arm`` regulates: the pair's internal force ½ (F̄_a + F̄_b)
@@ -237,23 +297,30 @@ class SqueezeRegulator:
         return 0.5 * (own + other.filtered_n)
 
     def _pair(self, pa: PadState, pb: PadState, planned: Mapping[str, tuple[np.ndarray, pin.SE3]],
-              qd_ref: np.ndarray, qdd_ref: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+              views: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+              shift: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
         """The two pads' reference corrections (ξ, ξ̇, ξ̈) that restore the relative pose of the contact
         (module doc), in world axes at each pad, from the references' kinematics ``planned`` (arm ->
-        (Jacobian, tool pose)); the first call stores that relative pose."""
+        (Jacobian, tool pose)) and the arms' reference views (:meth:`_views`), into ``shift``; the first call
+        stores that relative pose."""
         (Ja, Xa), (Jb, Xb) = planned[pa.arm], planned[pb.arm]
-        sa, sb = self.slices[pa.arm], self.slices[pb.arm]
+        _, qd_a, qdd_a = views[pa.arm]
+        _, qd_b, qdd_b = views[pb.arm]
         if pa.relative is None:
             pa.relative = Xa.inverse() * Xb
             pa.relative_inverse, pa.relative_action = pa.relative.inverse(), pa.relative.toActionMatrix()
         assert pa.relative_inverse is not None and pa.relative_action is not None
-        half = 0.5 * pin.log6(pa.relative_inverse * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the ~π turn)
+        half = 0.5 * _LOG6(pa.relative_inverse * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the ~π turn)
         # Xa' = Xa exp(Ad_C ½Δ), Xb' = Xb exp(−½Δ)  =>  Xa'⁻¹ Xb' = C exactly
         local_a, local_b = pa.relative_action.dot(half), -half
         Ra, Rb = Xa.rotation, Xb.rotation
-        xi_a = np.concatenate((Ra.dot(local_a[:3]), Ra.dot(local_a[3:])))
-        xi_b = np.concatenate((Rb.dot(local_b[:3]), Rb.dot(local_b[3:])))
+        xi_a, xi_b = np.empty(6), np.empty(6)  # [R v; R w] of each pad's local twist, written in place
+        _DOT(Ra, local_a[:3], xi_a[:3])
+        _DOT(Ra, local_a[3:], xi_a[3:])
+        _DOT(Rb, local_b[:3], xi_b[:3])
+        _DOT(Rb, local_b[3:], xi_b[3:])
         r = (Xb.translation - Xa.translation).tolist()
-        rel_d = _relative_twist(Ja.dot(qd_ref[sa]), Jb.dot(qd_ref[sb]), r)
-        rel_dd = _relative_twist(Ja.dot(qdd_ref[sa]), Jb.dot(qdd_ref[sb]), r)
-        return {pa.arm: (xi_a, 0.5 * rel_d, 0.5 * rel_dd), pb.arm: (xi_b, -0.5 * rel_d, -0.5 * rel_dd)}
+        rel_d = _relative_twist(Ja.dot(qd_a), Jb.dot(qd_b), r)
+        rel_dd = _relative_twist(Ja.dot(qdd_a), Jb.dot(qdd_b), r)
+        shift[pa.arm] = (xi_a, 0.5 * rel_d, 0.5 * rel_dd)
+        shift[pb.arm] = (xi_b, -0.5 * rel_d, -0.5 * rel_dd)

@@ -98,6 +98,7 @@ class GrabMonitor(Monitor):
         self._carried_err: float | None = None
         self.contact_at: dict[str, float] = {}
         self.contact_speed: dict[str, float | None] = {}
+        self._hold_from: float | None = None  # (hold_from)
         self.released_at: float | None = None
         self.lift_at: float | None = None
         self._offset0: np.ndarray | None = None
@@ -127,6 +128,8 @@ class GrabMonitor(Monitor):
         if arm not in self.contact_at:
             self.contact_at[arm] = t
             self.contact_speed[arm] = speed
+            if not self.needs_contacts:
+                self._hold_from = max(self.contact_at.values()) + self.settle_s
 
     def on_lift(self, t: float) -> None:
         if self.lift_at is None:
@@ -142,35 +145,39 @@ class GrabMonitor(Monitor):
     def sample(self, t: float, view: SimView) -> None:
         if self._finished or t < self.t_start:
             return
-        if len(self.contact_at) < len(self.arms):
+        if self._hold_from is None:  # some pad has not touched yet
             for a in self.arms:
                 if a not in self.contact_at and view.tool_contacts(a, self.obj) > 0:
                     self.on_contact(t, a, float(np.linalg.norm(view.arm(a).tool_velocity)))
-        if not self.contact_at and self.lift_at is None:
-            return
-        arms = [view.arm(a) for a in self.arms]
+            if not self.contact_at and self.lift_at is None:
+                return
+        arm = view.arm
+        arms = [arm(a) for a in self.arms]
         if self.contact_at:
             self._sample_hold(t, view, arms)
         if self.lift_at is not None:
             pos, _ = view.object_pose(self.obj)
-            touching = all(view.tool_contacts(a, self.obj) > 0 for a in self.arms)
+            contacts, obj = view.tool_contacts, self.obj
+            touching = all(contacts(a, obj) > 0 for a in self.arms)
             self.update(t, pos, [v.tool_position for v in arms], touching)
 
     @property
     def hold_from(self) -> float | None:
-        """Start of the hold [s]: ``settle_s`` after the second pad's first contact (None before it)."""
-        if self.needs_contacts:
-            return None
-        return max(self.contact_at.values()) + self.settle_s
+        """Start of the hold [s]: ``settle_s`` after the second pad's first contact (None before it; set
+        by :meth:`on_contact` when the last pad touches)."""
+        return self._hold_from
 
     def _sample_hold(self, t: float, view: SimView, arms: list[ArmView]) -> None:
         """Pad forces and tracking errors after the first contact (the transient, then the hold); ``arms``:
         the views of ``self.arms``, in order."""
         # max |q − q_ref| over each arm's joints in floats (bit for bit np.abs(...).max() on the finite
         # states the runner checked, at half its cost)
-        errs = [max(map(abs, (v.q - v.q_ref).tolist())) for v in arms if v.q_ref is not None]
-        err = max(errs) if errs else None
-        start = self.hold_from
+        errs: list[float] = []
+        for v in arms:
+            if v.q_ref is not None:
+                errs += (v.q - v.q_ref).tolist()
+        err = max(map(abs, errs)) if errs else None
+        start = self._hold_from
         if start is None or t < start:
             if err is not None:
                 self._transient_err = max(err, self._transient_err or 0.0)
@@ -179,7 +186,10 @@ class GrabMonitor(Monitor):
             self._hold_err = max(err, self._hold_err or 0.0)
         elif err is not None:  # a later step moves the parcel (module doc)
             self._carried_err = max(err, self._carried_err or 0.0)
-        self.record_forces([view.tool_normal_force(a, self.obj) for a in self.arms])
+        force, obj, sums = view.tool_normal_force, self.obj, self._force_sum
+        for i, a in enumerate(self.arms):  # record_forces, inline
+            sums[i] += float(force(a, obj))
+        self._force_n += 1
 
     def record_forces(self, forces: list[float]) -> None:
         """One sample of each pad's measured normal force [N] while held."""
@@ -217,8 +227,10 @@ class GrabMonitor(Monitor):
 
 def _mean(points: list[np.ndarray]) -> np.ndarray:
     """The mean of 3-vectors, summed in order (bit for bit np.mean(points, axis=0), without its overhead)."""
-    total = np.array(points[0], dtype=float)
-    for p in points[1:]:
+    if len(points) == 1:
+        return np.array(points[0], dtype=float)
+    total = np.add(points[0], points[1], dtype=float)  # (a new array: as the copy and += would)
+    for p in points[2:]:
         total += p
     return total / len(points)
 

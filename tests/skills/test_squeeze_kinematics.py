@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 from twoarm import squeeze_pair
 
 from impactctl.robot import load_robot
@@ -125,3 +126,100 @@ def test_pad_force_of_the_contact_pass_is_the_pair_query():
         assert pressed == 2
     finally:
         world.close()
+
+
+class _PlainLoop:
+    """The squeeze loop's tick written plainly (module doc of impactctl.sim.squeeze: one dict per tick, the
+    references' slices indexed each time, the pseudo-inverse and the twists formed anew), state kept here."""
+
+    def __init__(self, reg: SqueezeRegulator) -> None:
+        self.reg = reg
+        self.offset: dict[str, float] = {}
+        self.filtered: dict[str, float] = {}
+        self.relative: dict[str, pin.SE3] = {}
+
+    def tick(self, q: np.ndarray, refs: list[np.ndarray], forces: dict[str, float],
+             turns: dict[str, np.ndarray]) -> np.ndarray:
+        reg, (q_ref, qd_ref, qdd_ref) = self.reg, refs
+        g, dt, sl = reg.gains, reg.dt, reg.slices
+        pads = reg.pads
+        planned = {}
+        for a in pads:
+            A = reg.arms[a]
+            J = pin.computeFrameJacobian(A.model, A.data, q_ref[sl[a]], A.tool_frame_id,
+                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            planned[a] = (J, A.data.oMf[A.tool_frame_id].copy())
+        shift = {}
+        for a, pad in pads.items():
+            b = pad.partner
+            if b is None or b not in pads or not a < b:
+                continue
+            (Ja, Xa), (Jb, Xb) = planned[a], planned[b]
+            if a not in self.relative:
+                self.relative[a] = Xa.inverse() * Xb
+            C = self.relative[a]
+            half = 0.5 * pin.log6(C.inverse() * (Xa.inverse() * Xb)).vector
+            la, lb = C.toActionMatrix().dot(half), -half
+            xi_a = np.concatenate((Xa.rotation.dot(la[:3]), Xa.rotation.dot(la[3:])))
+            xi_b = np.concatenate((Xb.rotation.dot(lb[:3]), Xb.rotation.dot(lb[3:])))
+            r = (Xb.translation - Xa.translation).tolist()
+            rel_d = _relative_twist(Ja.dot(qd_ref[sl[a]]), Jb.dot(qd_ref[sl[b]]), r)
+            rel_dd = _relative_twist(Ja.dot(qdd_ref[sl[a]]), Jb.dot(qdd_ref[sl[b]]), r)
+            shift[a] = (xi_a, 0.5 * rel_d, 0.5 * rel_dd)
+            shift[b] = (xi_b, -0.5 * rel_d, -0.5 * rel_dd)
+        alpha = dt / (g.filter_s + dt)
+        for a, pad in pads.items():
+            measured = min(float(forces.get(a, 0.0)), 2.0 * pad.force_n)
+            last = self.filtered.get(a, measured)
+            self.filtered[a] = last + alpha * (measured - last)
+        tau = np.zeros(q.size)
+        for a, pad in pads.items():
+            s, b = sl[a], pad.partner
+            own = self.filtered[a]
+            squeezing = 0.5 * (own + self.filtered[b]) if b in pads else own
+            n = turns[pad.obj].dot(pad.normal_obj)
+            err = min(max(pad.force_n - squeezing, -pad.force_n), pad.force_n)
+            u = self.offset[a] = min(max(self.offset.get(a, 0.0) + g.k_i * err * dt, -g.max_offset_m),
+                                     g.max_offset_m)
+            zero = np.zeros(6)
+            xi, xi_d, xi_dd = shift.get(a, (zero, zero, zero))
+            J = planned[a][0]
+            Jp = J.T.dot(np.linalg.inv(J.dot(J.T) + 1e-6 * np.eye(6)))
+            push = np.concatenate((u * n, np.zeros(3)))
+            q_ref[s] = q_ref[s] + Jp.dot(xi + push)
+            qd_ref[s] = qd_ref[s] + Jp.dot(xi_d)
+            qdd_ref[s] = qdd_ref[s] + Jp.dot(xi_dd)
+            tau[s] = reg.arms[a].jacobian(q[s])[:3].T.dot((pad.force_n + g.k_p * err) * n)
+        return tau
+
+
+def test_loop_tick_is_the_plain_formulas_bit_for_bit_as_pads_start_and_stop():
+    """The regulator's tick (views of the runner's buffers made once, pairs and objects cached between a
+    pad's start and stop) against the plain formulas over 90 ticks: a pair, then a lone pad after its partner
+    lets go, then the pair again; the same buffers every tick, as the runner passes them."""
+    rng = np.random.default_rng(3)
+    reg, _, q, n = squeeze_pair()
+    plain = _PlainLoop(squeeze_pair()[0])
+    turns = {"parcel": np.eye(3)}
+    bufs = [np.zeros(14) for _ in range(3)]
+    for k in range(90):
+        if k == 30:
+            for r in (reg, plain.reg):
+                r.stop("right")
+            plain.offset.pop("right"), plain.filtered.pop("right")
+        if k == 60:
+            for r in (reg, plain.reg):
+                r.start("right", "parcel", 20.0, -n, "left")
+        assert reg.objects() == {a: "parcel" for a in reg.pads}
+        q_k = q + 0.002 * rng.normal(size=14)
+        refs = [q + 0.001 * k + 0.003 * rng.normal(size=14), rng.normal(size=14), rng.normal(size=14)]
+        forces = {"left": 20.0 + 3 * rng.normal(), "right": 20.0 + 3 * rng.normal()}
+        for buf, ref in zip(bufs, refs, strict=True):
+            buf[:] = ref
+        theirs = [x.copy() for x in refs]
+        tau = reg.apply(q_k, *bufs, forces, turns)
+        assert np.array_equal(tau, plain.tick(q_k, theirs, forces, turns))
+        for mine, other in zip(bufs, theirs, strict=True):
+            assert np.array_equal(mine, other)
+        assert not np.array_equal(bufs[0], refs[0])  # the offset along the normal moved the reference
+        assert np.array_equal(bufs[1], refs[1]) == (len(reg.pads) == 1)  # a lone pad keeps q̇_ref

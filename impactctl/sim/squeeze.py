@@ -108,6 +108,8 @@ _DAMPING = 1e-6 * np.eye(6)
 _ZERO3 = np.zeros(3)
 _ZERO6 = np.zeros(6)
 _SHIFT0 = (_ZERO6, _ZERO6, _ZERO6)
+#: ±½ as 0-d arrays: the same float64 products as the Python floats', without converting a scalar per call.
+_HALF, _NEG_HALF = np.array(0.5), np.array(-0.5)
 
 
 def _inverse_function() -> Callable[[np.ndarray], np.ndarray]:
@@ -310,7 +312,7 @@ class SqueezeRegulator:
             pa.relative = Xa.inverse() * Xb
             pa.relative_inverse, pa.relative_action = pa.relative.inverse(), pa.relative.toActionMatrix()
         assert pa.relative_inverse is not None and pa.relative_action is not None
-        half = 0.5 * _LOG6(pa.relative_inverse * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the ~π turn)
+        half = _HALF * _LOG6(pa.relative_inverse * (Xa.inverse() * Xb)).vector  # ½Δ: small (not the ~π turn)
         # Xa' = Xa exp(Ad_C ½Δ), Xb' = Xb exp(−½Δ)  =>  Xa'⁻¹ Xb' = C exactly
         local_a, local_b = pa.relative_action.dot(half), -half
         Ra, Rb = Xa.rotation, Xb.rotation
@@ -322,5 +324,5 @@ class SqueezeRegulator:
         r = (Xb.translation - Xa.translation).tolist()
         rel_d = _relative_twist(Ja.dot(qd_a), Jb.dot(qd_b), r)
         rel_dd = _relative_twist(Ja.dot(qdd_a), Jb.dot(qdd_b), r)
-        shift[pa.arm] = (xi_a, 0.5 * rel_d, 0.5 * rel_dd)
-        shift[pb.arm] = (xi_b, -0.5 * rel_d, -0.5 * rel_dd)
+        shift[pa.arm] = (xi_a, _HALF * rel_d, _HALF * rel_dd)
+        shift[pb.arm] = (xi_b, _NEG_HALF * rel_d, _NEG_HALF * rel_dd)

@@ -72,6 +72,10 @@ def grasp_poses(step: PickStep, T_world_obj: np.ndarray, size: ArrayLike,
     return T_contact, T_pre
 
 
+#: The starts of the pick's pre-grasp IK that use no random generator: the arm's state, then home.
+DETERMINISTIC_STARTS = 2
+
+
 class PickSkill(Skill[PickStep]):
     name = "pick"
     summary = "suction-attach a resting object by its top face (pre-grasp, contact, lift)"
@@ -104,17 +108,35 @@ class PickSkill(Skill[PickStep]):
         arm = ctx.cell.arms[step.robot]
         return tuple(descending_states(arm, straight_pairs(arm, contact_pairs(arm, pre, T_contact, ctx.rng)), ctx))
 
+    def offered_first_states(self, step: PickStep, ctx: SkillContext) -> tuple[JointState, ...]:
+        """The pre-grasp states (moving down towards the contact) :meth:`plan` offers whatever its random
+        restarts find, from the arm's state in ``ctx.world``: its IK's first two starts are that state and home
+        (:func:`impactctl.robot.ik.solve_ik`), so a step before can estimate the way here with the states it
+        will be offered (:mod:`impactctl.skills.toss_cycle`; no collision check). Offered as they are when the
+        step after the pick tells no first states (a toss); before a place they are ranked with the others
+        (:mod:`impactctl.skills.lookahead`) and may be cut."""
+        first = self._first_pre_grasps(step, ctx, DETERMINISTIC_STARTS)
+        if first is None:
+            return ()
+        T_contact, pre = first
+        arm = ctx.cell.arms[step.robot]
+        return tuple(descending_states(arm, straight_pairs(arm, contact_pairs(arm, pre, T_contact, ctx.rng)), ctx))
+
     @staticmethod
-    def _first_pre_grasps(step: PickStep, ctx: SkillContext) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
+    def _first_pre_grasps(step: PickStep, ctx: SkillContext, starts: int | None = None
+                          ) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
         """(the contact pose, the pre-grasp IK solutions from the arm's state in ``ctx.world``) of the first
-        tool orientation; None when the object is not resting free."""
+        tool orientation (``starts``: from the IK's first that many starts only); None when the object is not
+        resting free."""
         obj = ctx.world.objects.get(step.object)
         if obj is None or obj.held_by:
             return None
         T_contact, T_pre = grasp_poses(step, obj.pose.as_matrix(), ctx.task.objects[step.object].size)
         arm = ctx.cell.arms[step.robot]
-        return T_contact, tuple(arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=ctx.task.planner.ik_solutions,
-                                       q_seed=ctx.world.robots[step.robot].q))
+        n = ctx.task.planner.ik_solutions if starts is None else min(starts, ctx.task.planner.ik_solutions)
+        restarts = {} if starts is None else {"max_restarts": starts}
+        return T_contact, tuple(arm.ik(matrix_to_se3(T_pre), ctx.rng, n_solutions=n,
+                                       q_seed=ctx.world.robots[step.robot].q, **restarts))
 
     def plan(self, step: PickStep, ctx: SkillContext) -> SkillPlan:
         arm = ctx.cell.arms[step.robot]

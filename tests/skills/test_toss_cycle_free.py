@@ -1,0 +1,69 @@
+"""A release's free joint velocities and posture chosen for the cycle (impactctl.skills.release_flow)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from impactctl.robot import load_robot
+from impactctl.skills.release_flow import FreeVelocities, com_jacobian, flowing_release, free_directions, violation
+from impactctl.skills.toss import DEFAULT_THROWS
+from impactctl.skills.toss_cycle import flowing_estimate
+from impactctl.skills.toss_release import ReleaseSolver
+from impactctl.types import JointState
+
+GRASP = np.eye(4)
+GRASP[2, 3] = 0.025  # the CoM 2.5 cm below the tool point (a 5 cm parcel held by its top face)
+INERTIA = np.array([0.3 / 12 * (0.06**2 + 0.05**2), 0.3 / 12 * (0.08**2 + 0.05**2), 0.3 / 12 * (0.08**2 + 0.06**2)])
+LIFT = np.array([0.0, 0.45, 0.0, -2.1, 0.0, 2.55, 0.785])  # above a table in front of the arm
+TARGET = np.array([0.06, 0.72, 0.12])  # a container's opening on the arm's left
+PICK = np.array([-0.2, 0.5, -0.1, -2.0, 0.1, 2.5, 0.4])  # the next pick's pre-grasp, at rest
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_robot("panda").arms["panda"]
+
+
+@pytest.fixture(scope="module")
+def limits():
+    lim = load_robot("panda").limits(["panda"])
+    return replace(lim, a_max=0.9 * lim.a_max)
+
+
+@pytest.fixture(scope="module")
+def candidate(arm):
+    sol = ReleaseSolver([arm]).solve([LIFT], np.random.default_rng(0), GRASP, TARGET, np.zeros(3), (1000.0, 0.0, 1.0),
+                                     INERTIA, None, throw=DEFAULT_THROWS[0])
+    assert sol.candidates
+    return sol.candidates[0]
+
+
+def test_the_free_directions_leave_the_com_velocity_unchanged(arm, candidate):
+    N = free_directions(arm, candidate.state.q, GRASP)
+    _, J_o = com_jacobian(arm, candidate.state.q, GRASP)
+    assert N.shape == (7, 4)
+    np.testing.assert_allclose(N.T @ N, np.eye(4), atol=1e-12)
+    assert np.abs(J_o @ N).max() < 1e-12
+
+
+def test_the_chosen_release_lands_where_the_candidate_does_within_its_bounds_and_sooner(arm, limits, candidate):
+    cost = flowing_estimate(JointState(LIFT), limits, (PICK,))
+    new = flowing_release(candidate, FreeVelocities(arm, GRASP, INERTIA, lambda c: None), cost)
+    assert cost(new.state) < cost(candidate.state) - 1e-3
+    assert np.linalg.norm(new.landing.position - candidate.landing.position) < 1e-6
+    np.testing.assert_allclose(new.landing.velocity, candidate.landing.velocity, atol=1e-6)
+    np.testing.assert_allclose(new.object_pose[:3, 3], candidate.object_pose[:3, 3], atol=1e-8)
+    assert violation(arm, new.state.q, new.state.qd) == 0.0
+    assert new.landing_rotation is not None
+
+
+def test_a_refused_choice_keeps_the_candidate(arm, limits, candidate):
+    cost = flowing_estimate(JointState(LIFT), limits, (PICK,))
+    assert flowing_release(candidate, FreeVelocities(arm, GRASP, INERTIA, lambda c: "refused"), cost) is candidate
+
+
+def test_the_bounds_are_the_release_nlps(arm, candidate):
+    q = candidate.state.q
+    assert violation(arm, q, candidate.state.qd) == 0.0
+    assert violation(arm, q, np.full(7, arm.limits.v_max.max())) > 0.0  # beyond 0.9 of the speed limits

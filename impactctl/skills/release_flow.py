@@ -63,8 +63,8 @@ MIN_GAIN_S = 1e-3
 
 
 @dataclass(frozen=True)
-class FreeVelocities:
-    """What choosing a one-arm release's free joint velocities needs (module doc).
+class FreeRelease:
+    """What choosing a one-arm release's free posture and joint velocities needs (module doc).
 
     Attributes:
         arm: The throwing arm.
@@ -137,7 +137,7 @@ class _SelfMotion:
         return JointState(q, qd)
 
 
-def flowing_release(cand: ReleaseCandidate, free: FreeVelocities,
+def flowing_release(cand: ReleaseCandidate, free: FreeRelease,
                     cost: Callable[[JointState], float]) -> ReleaseCandidate:
     """``cand`` with the posture and velocity among those that keep its CoM's release state (module doc)
     that minimise ``cost``, checked by ``free.accept``; ``cand`` itself when nothing shorter is found, or the
@@ -177,4 +177,4 @@ def flowing_release(cand: ReleaseCandidate, free: FreeVelocities,
     return cand if free.accept(new) is not None else new
 
 
-__all__ = ["FreeVelocities", "MAX_EVALUATIONS", "com_jacobian", "flowing_release", "free_directions", "violation"]
+__all__ = ["FreeRelease", "MAX_EVALUATIONS", "com_jacobian", "flowing_release", "free_directions", "violation"]

@@ -26,7 +26,7 @@ from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillP
 from impactctl.skills.cooperative import ObjectTarget
 from impactctl.skills.grip import squeezed_grip
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
-from impactctl.skills.release_flow import FreeVelocities
+from impactctl.skills.release_flow import FreeRelease
 from impactctl.skills.steps import TossStep
 from impactctl.skills.toss_clearance import ReleaseClearance
 from impactctl.skills.toss_limits import (
@@ -236,7 +236,7 @@ class TossSkill(Skill[TossStep]):
                 sol, throw, ctx.world.robots[names[0]], limits, toss_cycle.next_goals(ctx, names[0]),
                 None if not isinstance(clearance, ReleaseClearance) else
                 lambda c, leg: clearance.way_on_clear(c.state, leg),
-                None if R_d is not None else FreeVelocities(arms[0], tool_T_obj, inertia, accept),
+                None if R_d is not None else FreeRelease(arms[0], tool_T_obj, inertia, accept),
                 toss_cycle.offered_after(ctx, names[0], limits))
         if step.robustness is not None:  # the release chosen for robustness (toss_robust)
             sol = toss_robust.robust_release(self._solver(arms), step, ctx, sol, tool_T_obj, inertia, accept, R_d)

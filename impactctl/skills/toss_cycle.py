@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from impactctl.planning.braking import braking_trajectory
-from impactctl.skills.release_flow import FreeVelocities, flowing_release
+from impactctl.skills.release_flow import FreeRelease, flowing_release
 from impactctl.skills.toss_nlp import ThrowCriterion
 from impactctl.skills.toss_release import ReleaseCandidate, ReleaseSolution
 from impactctl.steering.dimit import goto_time, steer
@@ -54,8 +54,8 @@ if TYPE_CHECKING:
 RELEASE_DISTANCES_M = (0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
 #: Candidates whose estimated cycle is within this fraction of the best one's are handed to the planner.
 CYCLE_SLACK = 0.03
-#: The free joint velocities (:mod:`release_flow`) are chosen for the candidates whose estimate, as solved, is
-#: within this fraction of the best one's (choosing them shortened the estimates by up to 11 %).
+#: The free posture and joint velocities (:mod:`release_flow`) are chosen for the candidates whose estimate,
+#: as solved, is within this fraction of the best one's (choosing them shortened the estimates by up to 11 %).
 FLOW_WINDOW = 0.15
 #: ... and among those, at most this many, best first (each costs up to ``release_flow.MAX_EVALUATIONS``).
 FLOW_CANDIDATES = 4
@@ -157,7 +157,7 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
                      throw: ThrowCriterion, start: JointState, limits: JointLimits,
                      goals: Sequence[np.ndarray] = (),
                      clear: Callable[[ReleaseCandidate, Trajectory], bool] | None = None,
-                     free: FreeVelocities | None = None,
+                     free: FreeRelease | None = None,
                      offered: Callable[[JointState], tuple[JointState, ...]] | None = None) -> ReleaseSolution:
     """The release candidates of the shortest estimated cycle among ``first`` (solved with ``throw``) and
     ``solve`` of ``throw`` released at each farther distance of ``RELEASE_DISTANCES_M``: those within
@@ -166,8 +166,8 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
     ``clear(candidate, leg)``: whether the arm may flow on along ``leg`` after the candidate's release (the
     flying parcel, the world). It is asked lazily, best estimate first: a candidate's flowing estimate is a
     lower bound of its braking one, so checking stops once the best estimates are confirmed. ``free``: the
-    candidates within ``FLOW_WINDOW`` of the best estimate get their free joint velocities chosen for it
-    (:mod:`release_flow`); None: as solved. ``offered``: the states the next step will offer after each
+    candidates within ``FLOW_WINDOW`` of the best estimate get their free posture and joint velocities chosen
+    for it (:mod:`release_flow`); None: as solved. ``offered``: the states the next step will offer after each
     release (:func:`offered_after`), its way on's goals instead of ``goals`` when it offers any.
     """
     options = [first] + [solve(replace(throw, release_distance_m=d)) for d in RELEASE_DISTANCES_M

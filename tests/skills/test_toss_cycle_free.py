@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from impactctl.robot import load_robot
-from impactctl.skills.release_flow import FreeVelocities, com_jacobian, flowing_release, free_directions, violation
+from impactctl.skills.release_flow import FreeRelease, com_jacobian, flowing_release, free_directions, violation
 from impactctl.skills.toss import DEFAULT_THROWS
 from impactctl.skills.toss_cycle import flowing_estimate
 from impactctl.skills.toss_release import ReleaseSolver
@@ -49,7 +49,7 @@ def test_the_free_directions_leave_the_com_velocity_unchanged(arm, candidate):
 
 def test_the_chosen_release_lands_where_the_candidate_does_within_its_bounds_and_sooner(arm, limits, candidate):
     cost = flowing_estimate(JointState(LIFT), limits, (PICK,))
-    new = flowing_release(candidate, FreeVelocities(arm, GRASP, INERTIA, lambda c: None), cost)
+    new = flowing_release(candidate, FreeRelease(arm, GRASP, INERTIA, lambda c: None), cost)
     assert cost(new.state) < cost(candidate.state) - 1e-3
     assert np.linalg.norm(new.landing.position - candidate.landing.position) < 1e-6
     np.testing.assert_allclose(new.landing.velocity, candidate.landing.velocity, atol=1e-6)
@@ -60,7 +60,7 @@ def test_the_chosen_release_lands_where_the_candidate_does_within_its_bounds_and
 
 def test_a_refused_choice_keeps_the_candidate(arm, limits, candidate):
     cost = flowing_estimate(JointState(LIFT), limits, (PICK,))
-    assert flowing_release(candidate, FreeVelocities(arm, GRASP, INERTIA, lambda c: "refused"), cost) is candidate
+    assert flowing_release(candidate, FreeRelease(arm, GRASP, INERTIA, lambda c: "refused"), cost) is candidate
 
 
 def test_the_bounds_are_the_release_nlps(arm, candidate):

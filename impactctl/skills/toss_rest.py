@@ -26,6 +26,19 @@ release (a steeper or slower throw, a release nearer the target); when every rel
 rest, the toss takes the best one without the check and warns. The prediction is reported as
 ``predicted_rest_position`` next to the measured ``rest_position`` (:mod:`impactctl.skills.toss_outcome`);
 the plan puts the parcel there for the steps that follow.
+
+**Touchdown rebound.** A parcel landing tilted meets the floor with an edge: the impact turns it flat, and the
+second edge's impact turns the rotation back into an upward rebound of the CoM far larger than the material's
+restitution gives (measured: 0.3–1.3 m/s up from 2.1–3.2 m/s down at tilts of 23–45°, restitution 0.1), keeping
+85–100 % of the horizontal speed; a rebound flight that reaches a wall goes over it when its energy suffices.
+:func:`touchdown_rebound` computes that flight with the simulation's own contact model (the parcel alone on a
+floor plate at the support's height, PyBullet's 1 ms steps, the parcel's friction and restitution, the plate's
+1 and 1 as in :mod:`impactctl.sim.world`), and :meth:`RestCheck.refusal` refuses a landing whose rebound flight
+meets a container's wall (the footprint at the inner face) with its CoM's flight from there rising to the rim,
+z + max(v_z, 0)² / (2 g) ≥ z_rim (over the floor): a vertical wall turns none of the horizontal motion into
+height, but a parcel whose CoM comes over the rim's edge tips over it, outward. The prediction of the rest is
+unchanged (the slide); the angular velocity at landing is not passed (taken as zero: at the one landing
+measured both ways the rebound was 1.30 m/s with the spin, 1.35 m/s without).
 """
 
 from __future__ import annotations
@@ -35,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from impactctl import scene
 from impactctl.skills.ballistics import G
@@ -62,6 +76,14 @@ class ObjectSpecLike(Protocol):
 
     @property
     def friction(self) -> float: ...
+
+    @property
+    def restitution(self) -> float: ...
+
+    @property
+    def mass(self) -> float: ...
+
+    def principal_inertia(self) -> tuple[float, float, float]: ...
 
 
 class ObjectStateLike(Protocol):
@@ -206,6 +228,110 @@ def _room(box: Container, start: np.ndarray, direction: np.ndarray, half: np.nda
     return max(room, 0.0)
 
 
+#: How long a touchdown's rebound is followed at most [s], and the physics step of the simulation [s].
+REBOUND_HORIZON_S = 0.5
+PROBE_DT_S = 1e-3
+
+
+@dataclass(frozen=True)
+class Body:
+    """The parcel a touchdown is computed for: edge lengths [m], mass [kg], principal inertia [kg m²], friction
+    and restitution (against a support of 1 and 1, which Bullet multiplies in)."""
+
+    size: tuple[float, float, float]
+    mass: float
+    inertia: tuple[float, float, float]
+    friction: float
+    restitution: float
+
+
+@dataclass(frozen=True)
+class Rebound:
+    """The flight after a touchdown: CoM positions (k, 3) [m], velocities (k, 3) [m/s] and orientations
+    (k, 3, 3), from the first rise of the CoM until it is back at its height then (empty: no rise)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    rotations: np.ndarray
+
+
+class _Probe:
+    """A PyBullet client as :mod:`impactctl.sim.world` sets one up (gravity, step, solver) holding a floor plate
+    (top at z = 0, friction and restitution 1); each touchdown gets a parcel body of its own, removed after it,
+    so that no contact of an earlier one is carried into the next (the result depends on the call alone)."""
+
+    def __init__(self) -> None:
+        import pybullet as p  # the simulation's engine, loaded only when a touchdown is computed
+
+        from impactctl.sim.world import SOLVER_ITERATIONS, SOLVER_RESIDUAL
+
+        self.p = p
+        self.client = c = p.connect(p.DIRECT)
+        p.setGravity(0.0, 0.0, -G, physicsClientId=c)
+        p.setPhysicsEngineParameter(fixedTimeStep=PROBE_DT_S, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
+                                    solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
+                                    physicsClientId=c)
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[5.0, 5.0, 0.05], physicsClientId=c)
+        floor = p.createMultiBody(0.0, shape, -1, [0.0, 0.0, -0.05], physicsClientId=c)
+        p.changeDynamics(floor, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
+
+    def body(self, spec: Body, position: np.ndarray, rotation: np.ndarray, velocity: np.ndarray) -> int:
+        """A new parcel body of ``spec`` at ``position`` [m] (floor frame), turned ``rotation``, moving."""
+        p, c = self.p, self.client
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=(0.5 * np.asarray(spec.size)).tolist(),
+                                       physicsClientId=c)
+        quat = Rotation.from_matrix(np.asarray(rotation, float)).as_quat().tolist()
+        b = p.createMultiBody(spec.mass, shape, -1, np.asarray(position, float).tolist(), quat, physicsClientId=c)
+        p.changeDynamics(b, -1, localInertiaDiagonal=list(spec.inertia), lateralFriction=spec.friction,
+                         restitution=spec.restitution, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        p.resetBaseVelocity(b, np.asarray(velocity, float).tolist(), [0.0, 0.0, 0.0], physicsClientId=c)
+        return int(b)
+
+
+_PROBE: list[_Probe] = []
+
+
+def touchdown_rebound(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.ndarray,
+                      floor_z: float) -> Rebound:
+    """The rebound flight (:class:`Rebound`, world frame) of a parcel at ``position`` [m] with ``velocity``
+    [m/s] and orientation ``rotation`` (no spin) falling onto a floor at ``floor_z`` [m] (module doc)."""
+    if not _PROBE:
+        _PROBE.append(_Probe())
+    probe = _PROBE[0]
+    p, c = probe.p, probe.client
+    lift = np.array([0.0, 0.0, floor_z])
+    b = probe.body(spec, np.asarray(position, float) - lift, rotation, velocity)
+    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    z_rise = None
+    for _ in range(int(round(REBOUND_HORIZON_S / PROBE_DT_S))):
+        p.stepSimulation(physicsClientId=c)
+        pos, q = p.getBasePositionAndOrientation(b, physicsClientId=c)
+        vel, _w = p.getBaseVelocity(b, physicsClientId=c)
+        if z_rise is None and vel[2] > 0.0:
+            z_rise = pos[2]  # the first rise: the touchdown turned the fall
+        if z_rise is not None:
+            if pos[2] < z_rise:
+                break  # back at the height it rose from
+            R = np.array(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
+            rows.append((np.array(pos) + lift, np.array(vel), R))
+    p.removeBody(b, physicsClientId=c)
+    if not rows:
+        return Rebound(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    return Rebound(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+
+
+def rebound_at_wall(box: Container, rebound: Rebound, size: np.ndarray) -> tuple[float, float] | None:
+    """Where ``rebound`` first meets a wall of ``box`` (its footprint at the inner face): the height over the
+    floor [m] its CoM's flight from there rises to, z + max(v_z, 0)² / (2 g), and its horizontal distance from
+    the rebound's start [m]; None when it meets none."""
+    for pos, vel, R in zip(rebound.positions, rebound.velocities, rebound.rotations, strict=True):
+        local = box.local(pos)
+        if np.any(np.abs(local[:2]) + footprint_half(R, size, box.frame) > box.inner_half):
+            apex = float(local[2]) + max(float(vel[2]), 0.0) ** 2 / (2.0 * G)
+            return apex, float(np.linalg.norm(pos[:2] - rebound.positions[0, :2]))
+    return None
+
+
 class RestCheck:
     """Refuses release candidates whose parcel would not come to rest inside its container (module doc).
 
@@ -214,12 +340,15 @@ class RestCheck:
         fixtures: The task's fixtures (containers, tables).
         obstacles: Objects already in the world (their predicted or known poses) that stop a sliding parcel.
         wall_fraction, object_fraction: ``WALL_ENERGY_FRACTION`` and ``OBJECT_ENERGY_FRACTION`` by default.
+        body: The parcel's mass, inertia, friction and restitution for its touchdown's rebound
+            (:func:`touchdown_rebound`); None: no rebound check.
     """
 
     def __init__(self, size: np.ndarray, friction: float, fixtures: Mapping[str, scene.FixtureLike],
                  obstacles: Sequence[Obstacle] = (), wall_fraction: float = WALL_ENERGY_FRACTION,
-                 object_fraction: float = OBJECT_ENERGY_FRACTION) -> None:
+                 object_fraction: float = OBJECT_ENERGY_FRACTION, body: Body | None = None) -> None:
         self.size = np.asarray(size, float)
+        self.body = body
         self.friction = float(friction)
         self.fixtures, self.obstacles = fixtures, tuple(obstacles)
         self.wall_fraction, self.object_fraction = float(wall_fraction), float(object_fraction)
@@ -237,6 +366,10 @@ class RestCheck:
         else why not (landings not over a container: None)."""
         pred = self.predict(landing_position, landing_velocity, rotation)
         box, stop = pred.container, pred.stop
+        if box is not None and self.body is not None:
+            why = self._rebound_refusal(box, pred, landing_position, landing_velocity, rotation)
+            if why is not None:
+                return why
         if box is None or stop is None:
             return None
         wall = stop.what == box.name
@@ -252,6 +385,22 @@ class RestCheck:
                 "after its landing")
 
 
+    def _rebound_refusal(self, box: Container, pred: RestPrediction, landing_position: np.ndarray,
+                         landing_velocity: np.ndarray, rotation: np.ndarray) -> str | None:
+        """Why the touchdown's rebound flight leaves ``box`` over a wall (module doc), or None."""
+        assert self.body is not None
+        floor_z = float(box.frame[2, 3])  # the container's inner floor (its frame is level: a container stands)
+        rebound = touchdown_rebound(self.body, landing_position, landing_velocity, rotation, floor_z)
+        met = rebound_at_wall(box, rebound, self.size)
+        if met is None or met[0] < box.depth:
+            return None
+        apex, after = met
+        v_up = float(np.max(rebound.velocities[:, 2]))
+        return (f"{REFUSAL} {pred.speed:.2f} m/s horizontally would rebound at {v_up:.2f} m/s from its "
+                f"touchdown and meet a wall of {box.name} {after:.2f} m on in the air, its CoM rising to "
+                f"{apex:.3f} m over the floor, over the rim ({box.depth:.3f} m)")
+
+
 def rest_check(fixtures: Mapping[str, scene.FixtureLike], objects: Mapping[str, ObjectSpecLike],
                world: Mapping[str, ObjectStateLike], name: str) -> RestCheck:
     """The :class:`RestCheck` of tossing ``name`` (its task-file spec in ``objects``) into the world of
@@ -259,8 +408,14 @@ def rest_check(fixtures: Mapping[str, scene.FixtureLike], objects: Mapping[str, 
     spec = objects[name]
     obstacles = [Obstacle(other, st.pose.as_matrix(), np.asarray(objects[other].size, float))
                  for other, st in world.items() if other != name and not st.held_by and other in objects]
-    return RestCheck(np.asarray(spec.size, float), float(spec.friction), fixtures, obstacles)
+    size = np.asarray(spec.size, float)
+    body = Body((float(size[0]), float(size[1]), float(size[2])), float(spec.mass),
+                tuple(float(i) for i in spec.principal_inertia()), float(spec.friction),  # type: ignore[arg-type]
+                float(spec.restitution))
+    return RestCheck(size, float(spec.friction), fixtures, obstacles, body=body)
 
 
-__all__ = ["OBJECT_ENERGY_FRACTION", "PATH_STEP_M", "REFUSAL", "WALL_ENERGY_FRACTION", "Container", "Obstacle",
-           "RestCheck", "RestPrediction", "Stop", "container_under", "footprint_half", "predict_rest", "rest_check"]
+__all__ = ["OBJECT_ENERGY_FRACTION", "PATH_STEP_M", "PROBE_DT_S", "REBOUND_HORIZON_S", "REFUSAL",
+           "WALL_ENERGY_FRACTION", "Body", "Container", "Obstacle", "Rebound", "RestCheck", "RestPrediction", "Stop",
+           "container_under", "footprint_half", "predict_rest", "rebound_at_wall", "rest_check",
+           "touchdown_rebound"]

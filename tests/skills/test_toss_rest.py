@@ -16,6 +16,7 @@ from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.toss import TossSkill
 from impactctl.skills.toss_outcome import TossMonitor
 from impactctl.skills.toss_rest import Obstacle, RestCheck, predict_rest
+from impactctl.spatial import rpy_to_matrix
 from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
 
@@ -162,3 +163,51 @@ def test_the_toss_keeps_only_releases_whose_parcel_stays_in_the_container(monkey
 def test_without_the_rest_model_the_quickest_release_would_slide_out_fast(monkeypatch):
     _, chosen = _plan(monkeypatch, rest_model=False)
     assert any(why is not None and why.startswith(toss_rest.REFUSAL) for why in chosen)
+
+
+# the touchdown's rebound: the parcel of benchmarks/throughput.py --seed 4's first toss into a container, at
+# its landing (position relative to the container's centre, velocity, orientation; restitution 0.1)
+MASS = 0.3
+BODY = toss_rest.Body(tuple(SIZE.tolist()), MASS, tuple((MASS / 12 * np.array(
+    [SIZE[1] ** 2 + SIZE[2] ** 2, SIZE[0] ** 2 + SIZE[2] ** 2, SIZE[0] ** 2 + SIZE[1] ** 2])).tolist()), 0.6, 0.1)
+EDGE_LANDING = (np.array([0.017, -0.073, 0.12]), np.array([-1.10, 1.33, -3.20]))
+EDGE_RPY = [0.296, -0.630, 1.161]  # tilted 39° from lying on a face
+
+
+def test_an_edge_touchdown_rebounds_far_above_the_restitution_a_flat_one_does_not():
+    p, v = EDGE_LANDING
+    flat = toss_rest.touchdown_rebound(BODY, p, v, np.eye(3), 0.01)
+    edge = toss_rest.touchdown_rebound(BODY, p, v, rpy_to_matrix(EDGE_RPY), 0.01)
+    impact = math.sqrt(3.2**2 + 2 * G * (0.12 - 0.01 - 0.025))  # [m/s] down at the floor, 3.45
+    assert np.max(flat.velocities[:, 2]) < 0.6  # 0.48 measured (restitution 0.1: 0.35)
+    assert np.max(edge.velocities[:, 2]) > 0.35 * impact  # 1.38 measured: the rotation turned back up
+    assert np.max(edge.positions[:, 2]) > 0.12  # the CoM rises over the rim's height in the open
+
+
+def test_a_landing_whose_rebound_rises_over_the_rim_at_a_wall_is_refused():
+    p, v = EDGE_LANDING
+    R = rpy_to_matrix(EDGE_RPY)
+    assert RestCheck(SIZE, 0.6, _fixtures()).refusal(p, v, R) is None  # the slide alone stops short of the wall
+    why = RestCheck(SIZE, 0.6, _fixtures(), body=BODY).refusal(p, v, R)
+    assert why is not None and why.startswith(toss_rest.REFUSAL) and "rebound" in why and "wall of bin" in why
+    assert RestCheck(SIZE, 0.6, _fixtures(), body=BODY).refusal(p, v, np.eye(3)) is None  # landing flat: no
+
+
+def test_rest_check_computes_the_rebound_with_the_task_files_parcel():
+    task = parse_taskfile("""
+cell: panda
+objects: {p: {size: [0.08, 0.06, 0.05], mass: 0.3, restitution: 0.2, friction: 0.5,
+              pose: {position: [0.1, 1.1, 0.025]}}}
+steps: [{skill: move, robot: panda, q: [0, 0, 0, -2, 0, 2, 0.785]}]
+""")
+    check = toss_rest.rest_check(task.fixtures, task.objects, {}, "p")
+    assert check.body == toss_rest.Body((0.08, 0.06, 0.05), 0.3, task.objects["p"].principal_inertia(), 0.5, 0.2)
+
+
+def test_a_touchdown_does_not_depend_on_the_touchdowns_computed_before_it():
+    p, v = EDGE_LANDING
+    R = rpy_to_matrix(EDGE_RPY)
+    first = toss_rest.touchdown_rebound(BODY, p, v, R, 0.01)
+    toss_rest.touchdown_rebound(BODY, np.array([0.0, 0.0, 0.12]), np.array([1.0, 0.0, -2.0]), np.eye(3), 0.01)
+    again = toss_rest.touchdown_rebound(BODY, p, v, R, 0.01)
+    assert np.array_equal(first.positions, again.positions) and np.array_equal(first.velocities, again.velocities)

@@ -257,15 +257,15 @@ class Rebound:
 
 class _Probe:
     """A PyBullet client as :mod:`impactctl.sim.world` sets one up (gravity, step, solver) holding a floor plate
-    (top at z = 0, friction and restitution 1); each touchdown gets a parcel body of its own, removed after it,
-    so that no contact of an earlier one is carried into the next (the result depends on the call alone)."""
+    (top at z = 0, friction and restitution 1), one for each touchdown and disconnected after it: no contact of
+    an earlier touchdown is carried into the next (the result depends on the call alone), and no client is
+    left behind to be PyBullet's default one."""
 
     def __init__(self) -> None:
-        import pybullet as p  # the simulation's engine, loaded only when a touchdown is computed
-
+        from impactctl.sim import pybullet_  # the simulation's engine, loaded when a touchdown is computed
         from impactctl.sim.world import SOLVER_ITERATIONS, SOLVER_RESIDUAL
 
-        self.p = p
+        self.p = p = pybullet_.load()  # without its banner on stderr
         self.client = c = p.connect(p.DIRECT)
         p.setGravity(0.0, 0.0, -G, physicsClientId=c)
         p.setPhysicsEngineParameter(fixedTimeStep=PROBE_DT_S, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
@@ -288,33 +288,30 @@ class _Probe:
         return int(b)
 
 
-_PROBE: list[_Probe] = []
-
-
 def touchdown_rebound(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.ndarray,
                       floor_z: float) -> Rebound:
     """The rebound flight (:class:`Rebound`, world frame) of a parcel at ``position`` [m] with ``velocity``
     [m/s] and orientation ``rotation`` (no spin) falling onto a floor at ``floor_z`` [m] (module doc)."""
-    if not _PROBE:
-        _PROBE.append(_Probe())
-    probe = _PROBE[0]
+    probe = _Probe()
     p, c = probe.p, probe.client
     lift = np.array([0.0, 0.0, floor_z])
-    b = probe.body(spec, np.asarray(position, float) - lift, rotation, velocity)
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    z_rise = None
-    for _ in range(int(round(REBOUND_HORIZON_S / PROBE_DT_S))):
-        p.stepSimulation(physicsClientId=c)
-        pos, q = p.getBasePositionAndOrientation(b, physicsClientId=c)
-        vel, _w = p.getBaseVelocity(b, physicsClientId=c)
-        if z_rise is None and vel[2] > 0.0:
-            z_rise = pos[2]  # the first rise: the touchdown turned the fall
-        if z_rise is not None:
-            if pos[2] < z_rise:
-                break  # back at the height it rose from
-            R = np.array(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
-            rows.append((np.array(pos) + lift, np.array(vel), R))
-    p.removeBody(b, physicsClientId=c)
+    try:
+        b = probe.body(spec, np.asarray(position, float) - lift, rotation, velocity)
+        z_rise = None
+        for _ in range(int(round(REBOUND_HORIZON_S / PROBE_DT_S))):
+            p.stepSimulation(physicsClientId=c)
+            pos, q = p.getBasePositionAndOrientation(b, physicsClientId=c)
+            vel, _w = p.getBaseVelocity(b, physicsClientId=c)
+            if z_rise is None and vel[2] > 0.0:
+                z_rise = pos[2]  # the first rise: the touchdown turned the fall
+            if z_rise is not None:
+                if pos[2] < z_rise:
+                    break  # back at the height it rose from
+                R = np.array(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
+                rows.append((np.array(pos) + lift, np.array(vel), R))
+    finally:
+        p.disconnect(physicsClientId=c)
     if not rows:
         return Rebound(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)))
     return Rebound(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))

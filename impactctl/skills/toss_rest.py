@@ -255,18 +255,38 @@ class Rebound:
     rotations: np.ndarray
 
 
+def _connect_off_default(p: Any) -> int:
+    """A new DIRECT client whose id is not 0 (PyBullet's default client, for calls that name none)."""
+    from impactctl.sim.world import _drop_renderer  # a probe never renders: 4.4 MB of the client's 29 MB
+
+    c = int(p.connect(p.DIRECT))
+    if c == 0:
+        other = int(p.connect(p.DIRECT))
+        p.disconnect(physicsClientId=0)
+        c = other
+    _drop_renderer(p, c)
+    return c
+
+
 class _Probe:
     """A PyBullet client as :mod:`impactctl.sim.world` sets one up (gravity, step, solver) holding a floor plate
-    (top at z = 0, friction and restitution 1), one for each touchdown and disconnected after it: no contact of
-    an earlier touchdown is carried into the next (the result depends on the call alone), and no client is
-    left behind to be PyBullet's default one."""
+    (top at z = 0, friction and restitution 1). One client serves every touchdown of the process, its world
+    reset for each (``resetSimulation``: no body or contact of an earlier touchdown is carried into the next,
+    the result depends on the call alone; connecting a client anew costs 12 ms, more than the touchdown; the
+    client keeps ~25 MB for the process's life). It never holds client id 0, PyBullet's default one, which the
+    simulation's own client gets."""
+
+    _client: int | None = None
 
     def __init__(self) -> None:
         from impactctl.sim import pybullet_  # the simulation's engine, loaded when a touchdown is computed
         from impactctl.sim.world import SOLVER_ITERATIONS, SOLVER_RESIDUAL
 
         self.p = p = pybullet_.load()  # without its banner on stderr
-        self.client = c = p.connect(p.DIRECT)
+        if _Probe._client is None or not p.isConnected(physicsClientId=_Probe._client):
+            _Probe._client = _connect_off_default(p)
+        self.client = c = _Probe._client
+        p.resetSimulation(physicsClientId=c)
         p.setGravity(0.0, 0.0, -G, physicsClientId=c)
         p.setPhysicsEngineParameter(fixedTimeStep=PROBE_DT_S, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                     solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
@@ -296,22 +316,19 @@ def touchdown_rebound(spec: Body, position: np.ndarray, velocity: np.ndarray, ro
     p, c = probe.p, probe.client
     lift = np.array([0.0, 0.0, floor_z])
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    try:
-        b = probe.body(spec, np.asarray(position, float) - lift, rotation, velocity)
-        z_rise = None
-        for _ in range(int(round(REBOUND_HORIZON_S / PROBE_DT_S))):
-            p.stepSimulation(physicsClientId=c)
-            pos, q = p.getBasePositionAndOrientation(b, physicsClientId=c)
-            vel, _w = p.getBaseVelocity(b, physicsClientId=c)
-            if z_rise is None and vel[2] > 0.0:
-                z_rise = pos[2]  # the first rise: the touchdown turned the fall
-            if z_rise is not None:
-                if pos[2] < z_rise:
-                    break  # back at the height it rose from
-                R = np.array(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
-                rows.append((np.array(pos) + lift, np.array(vel), R))
-    finally:
-        p.disconnect(physicsClientId=c)
+    b = probe.body(spec, np.asarray(position, float) - lift, rotation, velocity)
+    z_rise = None
+    for _ in range(int(round(REBOUND_HORIZON_S / PROBE_DT_S))):
+        p.stepSimulation(physicsClientId=c)
+        pos, q = p.getBasePositionAndOrientation(b, physicsClientId=c)
+        vel, _w = p.getBaseVelocity(b, physicsClientId=c)
+        if z_rise is None and vel[2] > 0.0:
+            z_rise = pos[2]  # the first rise: the touchdown turned the fall
+        if z_rise is not None:
+            if pos[2] < z_rise:
+                break  # back at the height it rose from
+            R = np.array(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
+            rows.append((np.array(pos) + lift, np.array(vel), R))
     if not rows:
         return Rebound(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)))
     return Rebound(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))

@@ -211,3 +211,19 @@ def test_a_touchdown_does_not_depend_on_the_touchdowns_computed_before_it():
     toss_rest.touchdown_rebound(BODY, np.array([0.0, 0.0, 0.12]), np.array([1.0, 0.0, -2.0]), np.eye(3), 0.01)
     again = toss_rest.touchdown_rebound(BODY, p, v, R, 0.01)
     assert np.array_equal(first.positions, again.positions) and np.array_equal(first.velocities, again.velocities)
+
+
+def test_the_touchdowns_client_is_never_pybullets_default_one():
+    """Calls that name no client go to client 0, the simulation's: the rest check's own client stays off it."""
+    from impactctl.sim import pybullet_
+
+    p = pybullet_.load()
+    toss_rest.touchdown_rebound(BODY, *EDGE_LANDING, np.eye(3), 0.01)
+    probe = toss_rest._Probe._client
+    assert probe is not None and probe != 0 and p.isConnected(physicsClientId=probe)
+    sim = p.connect(p.DIRECT)  # the next client a simulation opens takes a free id; 0 whenever 0 is free
+    try:
+        assert sim != probe
+        assert p.isConnected(physicsClientId=0)
+    finally:
+        p.disconnect(physicsClientId=sim)

@@ -1,12 +1,57 @@
 """What the two-arm tests of tests/skills and tests/planning share: a grab → two-arm toss off the symmetry
-plane and a squeeze regulator with both dual_panda pads pressing one parcel at home."""
+plane, both arms grabbing a parcel at the origin (:func:`grabbed`) and a squeeze regulator with both dual_panda
+pads pressing one parcel at home."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from impactctl.robot import load_robot
+from impactctl.sequencer import initial_world
 from impactctl.sim.squeeze import SqueezeRegulator
+from impactctl.skills.base import SkillContext
+from impactctl.skills.geometry import inverse, se3_to_matrix
+from impactctl.skills.grab import GrabSkill
+from impactctl.taskfile import parse_taskfile
+
+#: The dual_panda's arms, in the order of their stacked configuration.
+ARMS = ("left", "right")
+
+#: Both arms grab a parcel standing on the ground at the origin, between them.
+GRAB_AT_ORIGIN = """
+cell: dual_panda
+objects:
+  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
+steps:
+  - {skill: grab, robots: [left, right], object: parcel}
+"""
+
+
+@dataclass(frozen=True)
+class Grabbed:
+    """The grab of :data:`GRAB_AT_ORIGIN` planned with seed 0: the cell, the parcel's pose (4 x 4) and the grab's
+    contact states (stacked, at rest after the squeeze), best first."""
+
+    cell: Any
+    T0: np.ndarray
+    contacts: tuple[np.ndarray, ...]
+
+    def grasps(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Each arm's tool-to-parcel transform when the arms stand at ``q`` (stacked) holding the parcel at T0."""
+        return {a: inverse(se3_to_matrix(self.cell.arms[a].fk(qa))) @ self.T0
+                for a, qa in zip(ARMS, np.split(q, 2), strict=True)}
+
+
+def grabbed() -> Grabbed:
+    """Plan :data:`GRAB_AT_ORIGIN`'s grab (seed 0)."""
+    cell = load_robot("dual_panda")
+    task = parse_taskfile(GRAB_AT_ORIGIN)
+    world = initial_world(task, cell)
+    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
+    return Grabbed(cell, world.objects["parcel"].pose.as_matrix(), tuple(c.q for c in plan.via_points[0].candidates))
 
 #: Grab a parcel from the table and toss it with both arms at a target 0.16 m off their symmetry plane.
 OFF_PLANE_TOSS = """

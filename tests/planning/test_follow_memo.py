@@ -5,40 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from twoarm import ARMS, grabbed
 
 from impactctl.planning.carry import CarryResult, FollowMemo, carry
-from impactctl.robot import load_robot
-from impactctl.sequencer import initial_world
-from impactctl.skills.base import SkillContext
-from impactctl.skills.geometry import inverse, se3_to_matrix
-from impactctl.skills.grab import GrabSkill
-from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
-
-TASK = """
-cell: dual_panda
-objects:
-  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
-steps:
-  - {skill: grab, robots: [left, right], object: parcel}
-"""
-ARMS = ("left", "right")
 
 
 @pytest.fixture(scope="module")
 def setup():
-    cell = load_robot("dual_panda")
-    task = parse_taskfile(TASK)
-    world = initial_world(task, cell)
-    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
-    T0 = world.objects["parcel"].pose.as_matrix()
-    goal = T0.copy()
+    grab = grabbed()
+    goal = grab.T0.copy()
     goal[2, 3] += 0.1
-    starts = []
-    for cand in plan.via_points[0].candidates[:2]:
-        G = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(cand.q, 2), strict=True)}
-        starts.append((JointState(cand.q), G))
-    return cell, T0, goal, starts
+    starts = [(JointState(q), grab.grasps(q)) for q in grab.contacts[:2]]
+    return grab.cell, grab.T0, goal, starts
 
 
 def _same(a: CarryResult, b: CarryResult) -> None:

@@ -4,38 +4,20 @@ caller's stacking order also when the other arm leads."""
 
 import numpy as np
 import pytest
+from twoarm import ARMS, grabbed
 
 from impactctl.errors import PlanningError
 from impactctl.planning import run_up as run_up_module
 from impactctl.planning.run_up import reuse_run_up, run_up, run_up_key
-from impactctl.robot import load_robot
-from impactctl.sequencer import initial_world
-from impactctl.skills.base import SkillContext
-from impactctl.skills.geometry import inverse, se3_to_matrix
-from impactctl.skills.grab import GrabSkill
-from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
-
-TASK = """
-cell: dual_panda
-objects:
-  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
-steps:
-  - {skill: grab, robots: [left, right], object: parcel}
-"""
-ARMS = ("left", "right")
 
 
 @pytest.fixture(scope="module")
 def leg():
     """Both arms holding the parcel at rest after the grab, a release of the leader 0.8 rad/s fast."""
-    cell = load_robot("dual_panda")
-    task = parse_taskfile(TASK)
-    world = initial_world(task, cell)
-    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
-    q0 = plan.via_points[0].candidates[0].q
-    T0 = world.objects["parcel"].pose.as_matrix()
-    grasps = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(q0, 2), strict=True)}
+    grab = grabbed()
+    cell, q0 = grab.cell, grab.contacts[0]
+    grasps = grab.grasps(q0)
     d = np.array([0.0, -0.2, 0.0, 0.2, 0.0, 0.1, 0.0])
     release = JointState(q0 + np.r_[d, np.zeros(7)], np.r_[4.0 * d, np.zeros(7)])
     return cell, grasps, JointState(q0), release, cell.limits(list(ARMS))

@@ -2,39 +2,22 @@
 
 import numpy as np
 import pytest
-from twoarm import OFF_PLANE_TOSS
+from twoarm import ARMS, OFF_PLANE_TOSS, grabbed
 
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.robot import load_robot
-from impactctl.sequencer import initial_world
-from impactctl.skills.base import SkillContext
 from impactctl.skills.cooperative import CarryLimits, carry
 from impactctl.skills.geometry import inverse, rot_z, se3_to_matrix, transform
-from impactctl.skills.grab import GrabSkill
 from impactctl.steering.trajectory import Trajectory
 from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
 
-TASK = """
-cell: dual_panda
-objects:
-  parcel: {size: [0.2, 0.1, 0.15], mass: 0.5, pose: {position: [0.0, 0.0, 0.075]}}
-steps:
-  - {skill: grab, robots: [left, right], object: parcel}
-"""
-ARMS = ("left", "right")
-
 
 @pytest.fixture(scope="module")
 def setup():
-    cell = load_robot("dual_panda")
-    task = parse_taskfile(TASK)
-    world = initial_world(task, cell)
-    plan = GrabSkill().plan(task.steps[0], SkillContext(cell, task, world, 0, np.random.default_rng(0)))
-    q0 = plan.via_points[0].candidates[0].q  # the grasp, at rest after the squeeze
-    T0 = world.objects["parcel"].pose.as_matrix()
-    G = {a: inverse(se3_to_matrix(cell.arms[a].fk(q))) @ T0 for a, q in zip(ARMS, np.split(q0, 2), strict=True)}
-    return cell, JointState(q0), T0, G
+    grab = grabbed()
+    q0 = grab.contacts[0]  # the grasp, at rest after the squeeze
+    return grab.cell, JointState(q0), grab.T0, grab.grasps(q0)
 
 
 def tool_poses(cell, q):

@@ -101,12 +101,7 @@ class PickSkill(Skill[PickStep]):
     def first_states(self, step: PickStep, ctx: SkillContext) -> tuple[JointState, ...]:
         """The pre-grasp states (moving down towards the contact) of the first tool orientation, for the step
         before to rank its candidates by the way here (:mod:`impactctl.skills.lookahead`; no collision check)."""
-        first = self._first_pre_grasps(step, ctx)
-        if first is None:
-            return ()
-        T_contact, pre = first
-        arm = ctx.cell.arms[step.robot]
-        return tuple(descending_states(arm, straight_pairs(arm, contact_pairs(arm, pre, T_contact, ctx.rng)), ctx))
+        return self._descending_pre_grasps(step, ctx)
 
     def offered_first_states(self, step: PickStep, ctx: SkillContext) -> tuple[JointState, ...]:
         """The pre-grasp states (moving down towards the contact) :meth:`plan` offers whatever its random
@@ -115,7 +110,12 @@ class PickSkill(Skill[PickStep]):
         will be offered (:mod:`impactctl.skills.toss_cycle`; no collision check). Offered as they are when the
         step after the pick tells no first states (a toss); before a place they are ranked with the others
         (:mod:`impactctl.skills.lookahead`) and may be cut."""
-        first = self._first_pre_grasps(step, ctx, DETERMINISTIC_STARTS)
+        return self._descending_pre_grasps(step, ctx, DETERMINISTIC_STARTS)
+
+    def _descending_pre_grasps(self, step: PickStep, ctx: SkillContext, starts: int | None = None
+                               ) -> tuple[JointState, ...]:
+        """The pre-grasp states (moving down towards the contact) of :meth:`_first_pre_grasps`' solutions."""
+        first = self._first_pre_grasps(step, ctx, starts)
         if first is None:
             return ()
         T_contact, pre = first

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from impactctl.planning.braking import braking_trajectory
+from impactctl.skills.approach import continues_with
 from impactctl.skills.release_flow import FreeRelease, flowing_release
 from impactctl.skills.toss_nlp import ThrowCriterion
 from impactctl.skills.toss_release import ReleaseCandidate, ReleaseSolution
@@ -65,9 +66,9 @@ def next_goals(ctx: SkillContext, arm: str) -> tuple[np.ndarray, ...]:
     """Where the step after ``ctx``'s goes first (its skill's ``first_goals``), when it moves ``arm`` alone."""
     from impactctl.skills import registry
 
-    i = ctx.step_index + 1
-    if i >= len(ctx.task.steps) or tuple(ctx.task.steps[i].robots_used()) != (arm,):
+    if not continues_with(ctx, arm):
         return ()
+    i = ctx.step_index + 1
     step = ctx.task.steps[i]
     return tuple(registry.get(step.skill).first_goals(step, replace(ctx, step_index=i)))
 
@@ -88,9 +89,9 @@ def offered_after(ctx: SkillContext, arm: str, limits: JointLimits
     tells none (:class:`OfferedFirstStates`)."""
     from impactctl.skills import registry
 
-    i = ctx.step_index + 1
-    if i >= len(ctx.task.steps) or tuple(ctx.task.steps[i].robots_used()) != (arm,):
+    if not continues_with(ctx, arm):
         return None
+    i = ctx.step_index + 1
     step = ctx.task.steps[i]
     skill = registry.get(step.skill)
     if not isinstance(skill, OfferedFirstStates):

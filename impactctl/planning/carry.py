@@ -393,7 +393,7 @@ def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndar
     Predictor ``q_prev + dt qd_prev`` (first order in dt: the pose error it leaves is O(dt²)), then
     unclipped Gauss-Newton with minimum-norm steps (:func:`impactctl.robot.ik.min_norm_step`) on the
     world-aligned pose error [p_des - p; log(R_des R^T)], each iterate's pose and Jacobian from one
-    kinematics pass (:meth:`Arm.pose_and_jacobian`); the convergence is quadratic, so two or three passes
+    kinematics pass (``computeJointJacobians``, no copies); the convergence is quadratic, so two or three passes
     reach ``tol``. The limits are checked on the converged configuration (projecting every iterate onto the
     limits, as the global IK does, stalls next to a limit that the solution itself respects). None when it
     does not converge, or converges outside.
@@ -403,7 +403,7 @@ def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndar
     model, data, fid = arm.model, arm.data, arm.tool_frame_id
     e = np.empty(6)
     for _ in range(max_iter):
-        # Arm.pose_and_jacobian's kinematics pass, inline (its copies and checks cost a third of a sample)
+        # one kinematics pass, the pose read in place (copies of it cost a third of a sample)
         pin.computeJointJacobians(model, data, q)
         M = pin.updateFramePlacement(model, data, fid)
         J = pin.getFrameJacobian(model, data, fid, _WORLD_ALIGNED)

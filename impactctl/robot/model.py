@@ -150,15 +150,6 @@ class Arm:
         return pin.computeFrameJacobian(self.model, self.data, q, self.tool_frame_id,
                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
-    def pose_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Tool position (3,), rotation (3, 3) and world-aligned Jacobian (6, nq) at ``q`` from one
-        kinematics pass (``computeJointJacobians``), for inner loops (a float array of shape (nq,) is the
-        caller's responsibility: no checks here)."""
-        pin.computeJointJacobians(self.model, self.data, q)
-        M = pin.updateFramePlacement(self.model, self.data, self.tool_frame_id)
-        J = pin.getFrameJacobian(self.model, self.data, self.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        return M.translation.copy(), M.rotation.copy(), J
-
     def twist(self, q: npt.ArrayLike, qd: npt.ArrayLike) -> np.ndarray:
         """(6,) tool point twist [v (m/s); w (rad/s)] in world axes at (q, qd)."""
         qd = self.check_q(qd, "qd")

@@ -55,12 +55,7 @@ class ErrorLog:
         if views is None or views[0] is not stacked:
             n2 = 2 * self.n
             views = self._views = (stacked, stacked[:n2], stacked[n2:2 * n2])
-        j = k - self._k0
-        if j == ERROR_BLOCK:
-            self._reduce()
-            j = 0
-        self.ticks = k + 1
-        return np.subtract(views[1], views[2], out=self._b[j])
+        return np.subtract(views[1], views[2], out=self._row(k))
 
     def _reduce(self) -> None:
         m = self.ticks - self._k0

@@ -371,7 +371,9 @@ class GrabSkill(Skill[GrabStep]):
             # the first collision for the message
             if not any(checker.is_valid(np.concatenate([c[0][0], c[1][0]])) for c in pairs):
                 hit = checker.first_collision(np.concatenate([pairs[0][0][0], pairs[0][1][0]])) if pairs else None
-                collisions.extend(h for h in (hit,) if h is not None)  # none of the best: the free ones among all
+                if hit is not None:
+                    collisions.append(hit)
+                # none of the best is free: the free ones among all
                 pairs = [c for c in (mirrored or ranked) if checker.is_valid(np.concatenate([c[0][0], c[1][0]]))]
                 pairs = pairs[:MAX_MIRRORED] if mirrored else pairs[:n_max]
         if not pairs:

@@ -166,9 +166,10 @@ class _Part:
 @dataclass(frozen=True)
 class _MergedArms:
     """A cell's arms merged into one model (names prefixed ``arm/``) and one geometry model, what every checker of
-    the cell starts from (built once per cell, never changed): the joint carrying each arm's tool, the joints
-    standing on the ground (the universe and each arm's first joint), each arm's first index in the merged
-    configuration, the SRDF-filtered self pairs by name, and the arms' own pair lists per set of planned arms."""
+    the cell starts from (built once per cell): the joint carrying each arm's tool, the joints standing on the
+    ground (the universe and each arm's first joint), each arm's first index in the merged configuration, the
+    SRDF-filtered self pairs by name, and the arms' own pair list, filled on first use (it depends on the cell
+    alone: the SRDF's pairs within an arm, every pair between arms when the cell checks arm against arm)."""
 
     model: pin.Model
     geometry: pin.GeometryModel

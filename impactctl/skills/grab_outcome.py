@@ -187,14 +187,8 @@ class GrabMonitor(Monitor):
         elif err is not None:  # a later step moves the parcel (module doc)
             self._carried_err = max(err, self._carried_err or 0.0)
         force, obj, sums = view.tool_normal_force, self.obj, self._force_sum
-        for i, a in enumerate(self.arms):  # record_forces, inline
+        for i, a in enumerate(self.arms):  # one sample of each pad's measured normal force [N] while held
             sums[i] += float(force(a, obj))
-        self._force_n += 1
-
-    def record_forces(self, forces: list[float]) -> None:
-        """One sample of each pad's measured normal force [N] while held."""
-        for i, f in enumerate(forces):
-            self._force_sum[i] += float(f)
         self._force_n += 1
 
     def update(self, t: float, obj_pos: np.ndarray, tool_positions: list[np.ndarray], touching: bool) -> None:

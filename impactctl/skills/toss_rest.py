@@ -280,17 +280,13 @@ class _Probe:
 
     def __init__(self) -> None:
         from impactctl.sim import pybullet_  # the simulation's engine, loaded when a touchdown is computed
-        from impactctl.sim.world import SOLVER_ITERATIONS, SOLVER_RESIDUAL
+        from impactctl.sim.world import reset_physics
 
         self.p = p = pybullet_.load()  # without its banner on stderr
         if _Probe._client is None or not p.isConnected(physicsClientId=_Probe._client):
             _Probe._client = _connect_off_default(p)
         self.client = c = _Probe._client
-        p.resetSimulation(physicsClientId=c)
-        p.setGravity(0.0, 0.0, -G, physicsClientId=c)
-        p.setPhysicsEngineParameter(fixedTimeStep=PROBE_DT_S, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
-                                    solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
-                                    physicsClientId=c)
+        reset_physics(p, c, PROBE_DT_S)  # the simulation's own set-up
         shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[5.0, 5.0, 0.05], physicsClientId=c)
         floor = p.createMultiBody(0.0, shape, -1, [0.0, 0.0, -0.05], physicsClientId=c)
         p.changeDynamics(floor, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)

@@ -29,7 +29,6 @@ import numpy as np
 import pinocchio as pin
 
 from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, Fixture, fixture_geometries
-from impactctl.robot.swept import clear_inflated
 from impactctl.scene import ground_height
 from impactctl.spatial import matrix_to_se3
 
@@ -77,11 +76,10 @@ def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: 
 
 
 def clear_checker_cache() -> None:
-    """Forget every cached checker and its swept certificates' geometry data: the sequencer does at the end of
-    each plan (the cache serves the legs and skills of one plan; a long task's simulation then runs without
-    them), benchmarks to time a plan from scratch."""
+    """Forget every cached checker (and its native geometry data): the sequencer does at the end of each plan
+    (the cache serves the legs and skills of one plan; a long task's simulation then runs without them),
+    benchmarks to time a plan from scratch."""
     _CACHE.clear()
-    clear_inflated()
 
 
 def _bytes(x: Any) -> bytes:

@@ -36,7 +36,7 @@ import pinocchio as pin
 from impactctl.errors import RobotModelError
 from impactctl.robot.cell import Cell
 from impactctl.robot.model import Arm
-from impactctl.robot.swept import SweptBound
+from impactctl.robot.swept import Margins, SweptBound
 from impactctl.sampling import bisection_order
 from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
 from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
@@ -342,10 +342,9 @@ class CollisionChecker:
         for i, j in pairs:
             geom.addCollisionPair(pin.CollisionPair(i, j))
         self.geometry = geom
-        self.geom_data = pin.GeometryData(geom)
-        for req in self.geom_data.collisionRequests:
-            req.security_margin = self.margin
-            req.enable_contact = False
+        self.geom_data = pin.GeometryData(geom)  # its requests compute no contact points (coal's default)
+        # every pair's margin: the checker's, or a swept certificate's (inflated), switched on the one geometry data
+        self._margins = Margins(geom, self.geom_data, self.margin, pairs, [moves[i] and moves[j] for i, j in pairs])
         # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
         # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
         # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)
@@ -469,6 +468,8 @@ class CollisionChecker:
             if not np.isfinite(q).all():
                 raise RobotModelError(f"q = {q.tolist()} is not finite")
             return False
+        if self._margins.clearance:
+            self._margins.use(0.0)  # after a swept certificate: the checker's own margins
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
 
     def first_invalid_row(self, Q: Any) -> int | None:
@@ -485,6 +486,7 @@ class CollisionChecker:
         else:
             rows = np.repeat(self._q_full[None], Q.shape[0], axis=0)
             rows[:, self._planned_idx] = Q
+        self._margins.use(0.0)
         model, data, broad, collide = self.model, self.data, self._broad, pin.computeCollisions
         for k, ok in enumerate(inside.tolist()):
             if not ok:
@@ -526,6 +528,7 @@ class CollisionChecker:
             k = int(np.flatnonzero((q < self.limits.q_min) | (q > self.limits.q_max))[0])
             return (f"joint limit: {self.limits.names[k]} = {q[k]:.4f} outside "
                     f"[{self.limits.q_min[k]}, {self.limits.q_max[k]}]")
+        self._margins.use(0.0)
         if not pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, True):
             return None
         for k, res in enumerate(self.geom_data.collisionResults):
@@ -542,6 +545,7 @@ class CollisionChecker:
         A held object touching anything else (a wall beside it, a box it is pushed into) is not resting.
         """
         q_full = self._full(np.asarray(q_stacked, dtype=float))
+        self._margins.use(0.0)
         pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, False)
         objs = self.geometry.geometryObjects
         found: dict[str, set[str]] = {}

@@ -28,10 +28,7 @@ samples must be looked at more closely, :func:`impactctl.planning.validity.leg_c
 
 from __future__ import annotations
 
-import itertools
-from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import coal
@@ -41,7 +38,7 @@ import pinocchio as pin
 if TYPE_CHECKING:
     from impactctl.robot.collision import CollisionChecker
 
-__all__ = ["SweptBound", "clear_inflated", "direct_reach", "joint_reach", "local_radius"]
+__all__ = ["Margins", "SweptBound", "direct_reach", "joint_reach", "local_radius"]
 
 
 def local_radius(geometry: coal.CollisionGeometry) -> float:
@@ -81,33 +78,45 @@ def joint_reach(model: pin.Model, direct: np.ndarray) -> np.ndarray:
     return reach
 
 
-#: Geometry data at an inflated margin per bound, least recently used first out, with the clearance its margins
-#: are set for and its broad phase. Native and growing with the world's objects (a few MB with 45 parcels on a
-#: table), they are kept for the few checkers in use, not for every checker alive (a cached checker whose entry
-#: went rebuilds it once); a bound's certificates at another clearance set the margins anew
-#: (``GeometryData.setSecurityMargins``, microseconds) instead of building another geometry data (a millisecond).
-#: The broad phase is the naive one, as the checker's (the same answers; no tree to build and keep), built anew
-#: whenever the margins change.
-INFLATED_CACHE_SIZE = 2
+class Margins:
+    """The security margins of a checker's one geometry data: the checker's own (clearance 0, what its validity
+    queries read) or a certificate's, every pair's raised by a clearance c (2 c for two moving geometries).
 
+    The certificates and the plain queries share the geometry data and its broad phase (the naive manager
+    recomputes its objects' inflation from the current margins at every query): switching costs one
+    ``GeometryData.setSecurityMargins`` (microseconds, the per-clearance maps kept) where a second geometry data
+    per bound cost a millisecond to build. Every query sets the margins it needs first (:meth:`use`); the values
+    set are exactly those a geometry data built for that clearance alone holds (the margins only: nothing else of
+    a collision request changes, ``sync_distance_upper_bound`` off).
+    """
 
-@dataclass
-class _Inflated:
-    """A bound's inflated geometry data, the clearance [m] its margins are set for (None: not yet) and the broad
-    phase over it at those margins."""
+    def __init__(self, geometry: pin.GeometryModel, data: pin.GeometryData, margin: float,
+                 pairs: Sequence[tuple[int, int]], both_moving: Sequence[bool]) -> None:
+        """``pairs``: the geometry's collision pairs (first, second) in its order; ``both_moving``: per pair,
+        whether both its geometries move with the planned arms."""
+        self._geometry, self._data, self._margin = geometry, data, float(margin)
+        index = np.array(pairs, dtype=int).reshape(-1, 2)
+        self._first, self._second = index[:, 0], index[:, 1]
+        self._factor = np.where(np.asarray(both_moving, dtype=bool), 2.0, 1.0)
+        self._n = len(geometry.geometryObjects)
+        self._maps: dict[float, np.ndarray] = {}
+        #: The clearance [m] the margins are set for (None: not set yet).
+        self.clearance: float | None = None
+        self.use(0.0)
 
-    data: pin.GeometryData
-    clearance: float | None = None
-    broad: object = None
-
-
-_INFLATED: OrderedDict[int, _Inflated] = OrderedDict()
-_TOKENS = itertools.count()
-
-
-def clear_inflated() -> None:
-    """Forget the inflated-margin geometry data of every bound (they are rebuilt on the next use)."""
-    _INFLATED.clear()
+    def use(self, clearance: float) -> None:
+        """Set every pair's margin to the checker's + ``clearance`` [m] (twice that for two moving geometries)."""
+        if clearance == self.clearance:
+            return
+        margins = self._maps.get(clearance)
+        if margins is None:
+            margins = np.zeros((self._n, self._n))
+            # per pair k, the margin at (first, second): no Python loop over the requests
+            margins[self._first, self._second] = margins[self._second, self._first] = (
+                self._margin + self._factor * clearance)
+            self._maps[clearance] = margins
+        self._data.setSecurityMargins(self._geometry, margins, True, False)
+        self.clearance = clearance
 
 
 class SweptBound:
@@ -117,10 +126,10 @@ class SweptBound:
 
     def __init__(self, checker: CollisionChecker) -> None:
         # what the certificate reads of the checker, not the checker itself: the checker holds this bound, and
-        # a reference back would make a cycle that keeps both (and the native geometry data of the inflated
-        # margins, several MB) alive until a full garbage collection (benchmarks/long.py's memory growth)
-        self._model, self._pin_data, self._geometry = checker.model, checker.data, checker.geometry
-        self._margin = float(checker.margin)
+        # a reference back would make a cycle that keeps both (and their native geometry data) alive until a
+        # full garbage collection (benchmarks/long.py's memory growth)
+        self._model, self._pin_data = checker.model, checker.data
+        self._broad, self._margins = checker._broad, checker._margins
         model = checker.model
         direct = direct_reach(checker.geometry, model.njoints, [o[0] for o in checker._owner], skip="arm")
         for name in checker.arm_names:  # the arms' own meshes: measured once per arm (Arm.geometry_reach)
@@ -136,15 +145,6 @@ class SweptBound:
         self.radii = np.array([reach[joint_of_q[int(i)]] for i in planned])
         sizes = [checker.cell.arms[a].nq for a in checker.arm_names]
         self.slices = [slice(int(s), int(s + n)) for s, n in zip(np.cumsum([0, *sizes[:-1]]), sizes, strict=True)]
-        moving = set(checker.arm_names)
-        objs = checker.geometry.geometryObjects
-        moves = np.array([kind in ("arm", "held") and arm in moving and objs[k].parentJoint != 0
-                          for k, (kind, arm) in enumerate(checker._owner)], dtype=bool)
-        pairs = np.array([(cp.first, cp.second) for cp in checker.geometry.collisionPairs], dtype=int).reshape(-1, 2)
-        self._both_moving = moves[pairs[:, 0]] & moves[pairs[:, 1]]
-        self._pairs = pairs
-        self._n_geometries = len(objs)
-        self._token = next(_TOKENS)  # this bound's share of the inflated-margin cache (_INFLATED)
 
     def cumulative(self, Q: np.ndarray) -> np.ndarray:
         """(n_arms, N) L_a(k): bound (1) on how far any geometry of planned arm a has moved from row 0 of Q
@@ -156,29 +156,5 @@ class SweptBound:
     def is_clear_by(self, q_full: np.ndarray, clearance: float) -> bool:
         """Whether the full configuration is collision-free with every pair's margin raised by ``clearance``
         [m] (twice that for two moving geometries): the certificate of the module doc."""
-        gdata, broad = self._data(clearance)
-        return not pin.computeCollisions(self._model, self._pin_data, broad, q_full, True)
-
-    def _data(self, clearance: float) -> tuple[pin.GeometryData, object]:
-        """The bound's inflated geometry data with every pair's margin at the checker's + ``clearance`` [m]
-        (twice that for two moving geometries), and its broad phase."""
-        clearance = float(clearance)
-        entry = _INFLATED.get(self._token)
-        if entry is None:
-            entry = _INFLATED[self._token] = _Inflated(pin.GeometryData(self._geometry))
-            for req in entry.data.collisionRequests:
-                req.enable_contact = False
-            while len(_INFLATED) > INFLATED_CACHE_SIZE:
-                _INFLATED.popitem(last=False)
-        else:
-            _INFLATED.move_to_end(self._token)
-        if entry.clearance != clearance:
-            margins = np.zeros((self._n_geometries, self._n_geometries))
-            first, second = self._pairs[:, 0], self._pairs[:, 1]
-            margins[first, second] = margins[second, first] = (
-                self._margin + np.where(self._both_moving, 2.0, 1.0) * clearance)
-            # per pair k, the margin at (first, second): no Python loop over the requests
-            entry.data.setSecurityMargins(self._geometry, margins, True, False)
-            entry.broad = pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geometry, entry.data)
-            entry.clearance = clearance
-        return entry.data, entry.broad
+        self._margins.use(float(clearance))
+        return not pin.computeCollisions(self._model, self._pin_data, self._broad, q_full, True)

@@ -117,26 +117,41 @@ def test_the_swept_check_reports_a_joint_limit_first_when_it_comes_first(dual, s
     assert hit.what.startswith("joint limit")
 
 
-def test_certificates_at_alternating_clearances_answer_as_fresh_ones(dual, scene):
-    """One inflated geometry data per bound, its margins set anew when the clearance changes: every answer is
-    the answer of a bound whose data was built for that clearance alone, and every pair's margin is the
-    checker's + c (2 c for two moving geometries)."""
-    from impactctl.robot.swept import _INFLATED, clear_inflated
+def _fresh(scene: CollisionChecker) -> CollisionChecker:
+    """A checker of the same world built anew (its own geometry data, never switched)."""
+    return CollisionChecker(scene.cell, arm_names=list(scene.arm_names), fixtures=scene.fixtures,
+                                  objects=[*scene._free, *scene._attached], margin=scene.margin,
+                                  ground_z=scene.ground_z)
 
+
+def test_certificates_at_alternating_clearances_answer_as_fresh_ones(dual, scene):
+    """The certificates and the validity queries share one geometry data, its margins switched per query: every
+    certificate answers as a fresh checker's first certificate at that clearance, every validity query (plain,
+    by rows, naming the pair) as a fresh checker that never certified anything, and every pair's margin is the
+    checker's + c (2 c for two moving geometries) during a certificate, the checker's own after a query."""
     rng = np.random.default_rng(3)
     lim = dual.limits(list(ARMS))
     Q = rng.uniform(lim.q_min, lim.q_max, (40, lim.q_min.size))
     clearances = [0.02, 0.005, 0.02, 0.00125, 0.005]
-    answers = {}
-    for c in clearances:
-        clear_inflated()
-        answers[c] = [scene.is_clear_by(q, c) for q in Q]
+    answers = {c: [_fresh(scene).is_clear_by(q, c) for q in Q] for c in set(clearances)}
+    plain = _fresh(scene)
+    valid = [plain.is_valid(q) for q in Q]
+    named = [plain.first_collision(q) for q in Q]
     assert any(answers[0.02]) and not all(answers[0.02])  # the poses tell clear from not clear
     assert answers[0.02] != answers[0.00125]
-    clear_inflated()
+    assert answers[0.02] != valid  # the certificate is stricter than the plain check
+    checker = _fresh(scene)
+    pairs = checker.geometry.collisionPairs
+    objs = checker.geometry.geometryObjects  # both arms are planned: every arm link off the base moves, and the parcel
+    moves = [checker._owner[k][0] in ("arm", "held") and objs[k].parentJoint != 0 for k in range(len(objs))]
+    moving = [moves[cp.first] and moves[cp.second] for cp in pairs]
     for c in clearances:
-        assert [scene.is_clear_by(q, c) for q in Q] == answers[c]
-        entry = _INFLATED[scene.swept._token]
-        both = scene.swept._both_moving
-        margins = [r.security_margin for r in entry.data.collisionRequests]
-        assert margins == [scene.margin + (2.0 if b else 1.0) * c for b in both]
+        assert [checker.is_clear_by(q, c) for q in Q] == answers[c]
+        margins = [r.security_margin for r in checker.geom_data.collisionRequests]
+        assert margins == [checker.margin + (2.0 if b else 1.0) * c for b in moving]
+        assert [checker.is_valid(q) for q in Q] == valid
+        assert [r.security_margin for r in checker.geom_data.collisionRequests] == [checker.margin] * len(pairs)
+        checker.is_clear_by(Q[0], c)
+        assert checker.first_invalid_row(Q) == next((k for k, ok in enumerate(valid) if not ok), None)
+        checker.is_clear_by(Q[0], c)
+        assert [checker.first_collision(q) for q in Q] == named

@@ -177,6 +177,8 @@ class _MergedArms:
     standing: frozenset[int]
     first_q: dict[str, int]
     self_pairs: frozenset[frozenset[str]]
+    #: The merged geometry's own collision pairs (the arms' SRDF pairs, kept by every checker's geometry copy).
+    own_pairs: tuple[tuple[int, int], ...] = ()
     arm_pairs: list[list[tuple[int, int]]] = field(default_factory=list)
 
 
@@ -210,7 +212,8 @@ def _merged_arms(cell: Cell) -> _MergedArms:
     # it, as the simulation filters the base links' ground contacts
     standing = frozenset({0} | {int(model.getJointId(f"{name}/{cell.arms[name].model.names[1]}"))
                                 for name in cell.arm_names})
-    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs))
+    own = tuple((int(cp.first), int(cp.second)) for cp in geom.collisionPairs)
+    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs), own)
     _MERGED[cell] = merged
     return merged
 
@@ -341,10 +344,16 @@ class CollisionChecker:
         self._check_static(geom, parts, static_pairs)
         for i, j in pairs:
             geom.addCollisionPair(pin.CollisionPair(i, j))
+        # the geometry's pairs in its order: the arms' own ones it was copied with, then those added (addCollisionPair
+        # skips a pair it has)
+        own = _merged_arms(self.cell).own_pairs
+        known = set(own)
+        geometry_pairs = [*own, *(p for p in pairs if p not in known)]
         self.geometry = geom
         self.geom_data = pin.GeometryData(geom)  # its requests compute no contact points (coal's default)
         # every pair's margin: the checker's, or a swept certificate's (inflated), switched on the one geometry data
-        self._margins = Margins(geom, self.geom_data, self.margin, pairs, [moves[i] and moves[j] for i, j in pairs])
+        self._margins = Margins(geom, self.geom_data, self.margin, geometry_pairs,
+                                [moves[i] and moves[j] for i, j in geometry_pairs])
         # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
         # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
         # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)

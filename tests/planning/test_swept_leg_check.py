@@ -155,3 +155,22 @@ def test_certificates_at_alternating_clearances_answer_as_fresh_ones(dual, scene
         assert checker.first_invalid_row(Q) == next((k for k, ok in enumerate(valid) if not ok), None)
         checker.is_clear_by(Q[0], c)
         assert [checker.first_collision(q) for q in Q] == named
+
+
+def test_every_pair_of_a_one_arm_checker_gets_its_margin(dual, scene):
+    """A checker planning one arm keeps the other arm's own pairs (static: both geometries held still): they too
+    are checked at the checker's margin, and at margin + c during a certificate."""
+    checker = CollisionChecker(dual, arm_names=["left"], fixtures=scene.fixtures, objects=[*scene._free,
+                               *scene._attached], fixed_arms={"right": dual.arms["right"].home}, margin=0.005,
+                               ground_z=-0.02)
+    objs, pairs = checker.geometry.geometryObjects, checker.geometry.collisionPairs
+    moves = [checker._owner[k][0] in ("arm", "held") and checker._owner[k][1] == "left" and objs[k].parentJoint != 0
+             for k in range(len(objs))]
+    assert len(pairs) > checker.n_pairs  # the held-still arm's own pairs are there
+    q = dual.arms["left"].home
+    for c in (0.02, 0.005):
+        checker.is_clear_by(q, c)
+        assert [r.security_margin for r in checker.geom_data.collisionRequests] == [
+            0.005 + (2.0 if moves[cp.first] and moves[cp.second] else 1.0) * c for cp in pairs]
+        assert checker.is_valid(q)
+        assert [r.security_margin for r in checker.geom_data.collisionRequests] == [0.005] * len(pairs)

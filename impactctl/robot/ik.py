@@ -139,8 +139,13 @@ def solve_ik(arm: Arm, pose: pin.SE3, rng: np.random.Generator, n_solutions: int
     starts = [np.clip(ref, lo, hi)]
     if q_seed is not None:
         starts.append(np.array(arm.home))
+    # a start equal to an earlier one (to the bit: q_seed at home) would run the same iterations to the same end, a
+    # failure or a solution already found: it is skipped, still counted among the restarts (the draws unchanged)
+    again = [any(s.tobytes() == t.tobytes() for t in starts[:i]) for i, s in enumerate(starts)]
     solutions: list[np.ndarray] = []
     for k in range(max_restarts):
+        if k < len(starts) and again[k]:
+            continue
         q0 = starts[k] if k < len(starts) else rng.uniform(lo, hi)
         q = _solve_from(arm, target, q0, tol, max_iter)
         if q is None:

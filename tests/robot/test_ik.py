@@ -240,3 +240,42 @@ def test_lm_run_is_bit_identical_to_the_textbook_form(arm):
             assert np.array_equal(fast, ref)
         outcomes[fast is not None] += 1
     assert outcomes[True] >= 10 and outcomes[False] >= 20  # both branches exercised
+
+
+def test_a_seed_at_home_is_solved_from_once(arm, monkeypatch):
+    """q_seed at home makes the first two starts the same configuration: it is solved from once, and the
+    solutions and the generator's state afterwards are those of solving from it twice (random poses, reachable
+    and out of reach, few restarts so that the seed's starts decide)."""
+    from impactctl.robot import ik
+
+    rng = np.random.default_rng(11)
+    poses = [arm.fk(rng.uniform(arm.limits.q_min, arm.limits.q_max)) for _ in range(12)]
+    poses += [pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5])), arm.fk(arm.home)]
+    starts: list[bytes] = []
+    real = ik._solve_from
+
+    def counted(arm_: object, target: pin.SE3, q0: np.ndarray, tol: float, max_iter: int) -> np.ndarray | None:
+        starts.append(q0.tobytes())
+        return real(arm_, target, q0, tol, max_iter)
+
+    def textbook(pose: pin.SE3, g: np.random.Generator) -> list[np.ndarray]:
+        """solve_ik's loop as it was, every start solved from."""
+        found: list[np.ndarray] = []
+        for k in range(3):
+            q0 = np.array(arm.home) if k < 2 else g.uniform(arm.limits.q_min, arm.limits.q_max)
+            q = real(arm, pose, q0, 1e-9, 100)
+            if q is not None and all(np.abs(q - s).max() >= 1e-2 for s in found):
+                found.append(q)
+                if len(found) >= 2:
+                    break
+        return sorted(found, key=lambda s: float(np.linalg.norm(s - arm.home)))
+
+    monkeypatch.setattr(ik, "_solve_from", counted)
+    for k, pose in enumerate(poses):
+        g_new, g_old = np.random.default_rng(k), np.random.default_rng(k)
+        starts.clear()
+        got = arm.ik(pose, g_new, n_solutions=2, max_restarts=3, q_seed=arm.home)
+        want = textbook(pose, g_old)
+        assert len(got) == len(want) and all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
+        assert g_new.bit_generator.state == g_old.bit_generator.state
+        assert starts.count(np.asarray(arm.home, dtype=float).tobytes()) == 1

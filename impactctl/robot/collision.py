@@ -177,8 +177,10 @@ class _MergedArms:
     standing: frozenset[int]
     first_q: dict[str, int]
     self_pairs: frozenset[frozenset[str]]
-    #: The merged geometry's own collision pairs (the arms' SRDF pairs, kept by every checker's geometry copy).
+    #: The merged geometry's own collision pairs (the arms' SRDF pairs, which every checker's geometry keeps).
     own_pairs: tuple[tuple[int, int], ...] = ()
+    #: What the pair filter reads of each of the merged geometry's objects (the first of every checker's geometry).
+    parts: tuple[_Part, ...] = ()
     arm_pairs: list[list[tuple[int, int]]] = field(default_factory=list)
 
 
@@ -213,7 +215,8 @@ def _merged_arms(cell: Cell) -> _MergedArms:
     standing = frozenset({0} | {int(model.getJointId(f"{name}/{cell.arms[name].model.names[1]}"))
                                 for name in cell.arm_names})
     own = tuple((int(cp.first), int(cp.second)) for cp in geom.collisionPairs)
-    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs), own)
+    parts = tuple(_Part(o.name, int(o.parentJoint), ("arm", o.name.split("/", 1)[0])) for o in geom.geometryObjects)
+    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs), own, parts)
     _MERGED[cell] = merged
     return merged
 
@@ -296,10 +299,9 @@ class CollisionChecker:
     def _rebuild(self) -> None:
         geom = self._arm_geom.copy()
         model = self.model
+        merged = _merged_arms(self.cell)
         # (kind, owner) per geometry object: kind in arm/fixture/ground/free/held
-        owner: list[tuple[str, str]] = []
-        for obj in geom.geometryObjects:
-            owner.append(("arm", obj.name.split("/", 1)[0]))
+        owner: list[tuple[str, str]] = [part.owner for part in merged.parts]
         if self.ground_z is not None:
             g = ground_box(self.ground_z)
             geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, matrix_to_se3(g.pose), coal.Box(*g.size)))
@@ -308,9 +310,9 @@ class CollisionChecker:
             for part, size, pose in fixture.parts():
                 geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
                 owner.append(("fixture", fixture.name))
-        for obj in self._free:
-            geom.addGeometryObject(pin.GeometryObject(obj.name, 0, 0, obj.pose, coal.Box(*obj.size)))
-            owner.append(("free", obj.name))
+        for free in self._free:
+            geom.addGeometryObject(pin.GeometryObject(free.name, 0, 0, free.pose, coal.Box(*free.size)))
+            owner.append(("free", free.name))
         for obj in self._attached:
             if obj.arm not in self.cell.arms:
                 raise RobotModelError(f"object {obj.name} is held by unknown arm {obj.arm!r}",
@@ -329,31 +331,33 @@ class CollisionChecker:
         objs = geom.geometryObjects
         static_pairs: list[tuple[int, int]] = []
         pairs: list[tuple[int, int]] = []
-        # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper)
-        parts = [_Part(o.name, int(o.parentJoint), owner[k]) for k, o in enumerate(objs)]
+        # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper), the arms'
+        # with the cell's merged arms
+        n_arm = len(merged.parts)  # the arms' own pairs: the same in every checker of the cell
+        parts = [*merged.parts, *(_Part(objs[k].name, int(objs[k].parentJoint), owner[k])
+                                  for k in range(n_arm, len(owner)))]
         moves = [self._moves(part, moving) for part in parts]
-        n_arm = len(self._arm_geom.geometryObjects)  # the arms' own pairs: the same in every checker of the cell
         for i, j in _arm_pairs(self, parts[:n_arm]):
             (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
         for j in range(n_arm, len(parts)):  # pairs with the scenery and the objects, in the same (i, j) order
             for i in range(j):
                 if self._pair_wanted(parts[i], parts[j]):
                     (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
-        pairs.sort()
         static_pairs.sort()
         self._check_static(geom, parts, static_pairs)
-        for i, j in pairs:
-            geom.addCollisionPair(pin.CollisionPair(i, j))
-        # the geometry's pairs in its order: the arms' own ones it was copied with, then those added (addCollisionPair
-        # skips a pair it has)
-        own = _merged_arms(self.cell).own_pairs
-        known = set(own)
-        geometry_pairs = [*own, *(p for p in pairs if p not in known)]
+        # the geometry's pairs, in (first, second) order: the moving ones and the arms' own ones it was copied with
+        # (those of an arm held still too), set at once (a pair added one by one is looked for among those there)
+        wanted = np.zeros((len(parts), len(parts)), dtype=bool)
+        for chosen in (merged.own_pairs, pairs):
+            ij = np.array(chosen, dtype=np.intp).reshape(-1, 2)
+            wanted[ij[:, 0], ij[:, 1]] = True
+        geom.setCollisionPairs(wanted, True)
+        index = np.transpose(np.nonzero(wanted))  # row by row: the order setCollisionPairs adds them in
         self.geometry = geom
         self.geom_data = pin.GeometryData(geom)  # its requests compute no contact points (coal's default)
         # every pair's margin: the checker's, or a swept certificate's (inflated), switched on the one geometry data
-        self._margins = Margins(geom, self.geom_data, self.margin, geometry_pairs,
-                                [moves[i] and moves[j] for i, j in geometry_pairs])
+        moves_at = np.array(moves, dtype=bool)
+        self._margins = Margins(geom, self.geom_data, self.margin, index, moves_at[index[:, 0]] & moves_at[index[:, 1]])
         # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
         # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
         # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)

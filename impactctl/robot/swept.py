@@ -90,12 +90,12 @@ class Margins:
     a collision request changes, ``sync_distance_upper_bound`` off).
     """
 
-    def __init__(self, geometry: pin.GeometryModel, data: pin.GeometryData, margin: float,
-                 pairs: Sequence[tuple[int, int]], both_moving: Sequence[bool]) -> None:
-        """``pairs``: the geometry's collision pairs (first, second) in its order; ``both_moving``: per pair,
+    def __init__(self, geometry: pin.GeometryModel, data: pin.GeometryData, margin: float, pairs: np.ndarray,
+                 both_moving: np.ndarray) -> None:
+        """``pairs``: (k, 2) every collision pair (first, second) of the geometry; ``both_moving``: (k,) per pair,
         whether both its geometries move with the planned arms."""
         self._geometry, self._data, self._margin = geometry, data, float(margin)
-        index = np.array(pairs, dtype=int).reshape(-1, 2)
+        index = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
         self._first, self._second = index[:, 0], index[:, 1]
         self._factor = np.where(np.asarray(both_moving, dtype=bool), 2.0, 1.0)
         self._n = len(geometry.geometryObjects)

@@ -213,18 +213,28 @@ def leg_collision(trajectory: Any, checker: CollisionModel,
     refused window is covered again at c / ``SWEEP_REFINE``, and below ``MIN_SWEEP_CLEARANCE`` its samples
     are checked one by one, in order, so the first invalid sample is exactly the one a sample-by-sample
     scan finds. The joint limits are checked at every sample (vectorised).
+
+    A checker with a ``checked_legs`` memo (the :class:`~impactctl.robot.collision.CollisionChecker`, one per built
+    geometry, shared with its views) answers samples it checked before from it: a leg a skill checked (a two-arm
+    toss's run-up) is not checked again when the sequencer accepts it.
     """
     if not (math.isfinite(period) and period > 0):
         raise PlanningError(f"period = {period} must be > 0 [s]")
     times = tracking_samples(float(trajectory.duration), period)
     Q = np.atleast_2d(trajectory.at_time(times)[0])
+    checked: dict[bytes, LegCollision | None] | None = getattr(checker, "checked_legs", None)
+    key = Q.tobytes() + times.tobytes()
+    if checked is not None and key in checked:  # these very samples against this very world: checked before
+        return checked[key]
     if isinstance(checker, SweptCollisionModel):
         k = _first_invalid_swept(checker, Q)
     else:
         k = next((i for i, q in enumerate(Q) if not checker.is_valid(q)), None)
-    if k is None:
-        return None
-    return LegCollision(float(times[k]), Q[k].copy(), checker.first_collision(Q[k]) or "invalid configuration")
+    hit = None if k is None else LegCollision(float(times[k]), Q[k].copy(),
+                                              checker.first_collision(Q[k]) or "invalid configuration")
+    if checked is not None:
+        checked[key] = hit
+    return hit
 
 
 def _first_invalid_swept(checker: SweptCollisionModel, Q: np.ndarray) -> int | None:

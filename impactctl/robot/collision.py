@@ -364,6 +364,9 @@ class CollisionChecker:
         self._broad = pin.BroadPhaseManager_NaiveCollisionManager(model, geom, self.geom_data)
         self.n_pairs = len(pairs)
         self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
+        #: The 1 ms leg checks answered against this geometry (impactctl.planning.validity.leg_collision), by the
+        #: legs' samples, shared with its views: a leg a skill checked is not checked again by the sequencer.
+        self.checked_legs: dict[bytes, Any] = {}
 
     def _moves(self, part: _Part, moving: set[str]) -> bool:
         return part.owner[0] in ("arm", "held") and part.owner[1] in moving and part.parent_joint != 0

@@ -174,3 +174,37 @@ def test_every_pair_of_a_one_arm_checker_gets_its_margin(dual, scene):
             0.005 + (2.0 if moves[cp.first] and moves[cp.second] else 1.0) * c for cp in pairs]
         assert checker.is_valid(q)
         assert [r.security_margin for r in checker.geom_data.collisionRequests] == [0.005] * len(pairs)
+
+
+def test_a_leg_checked_before_against_the_same_world_is_not_checked_again(dual, scene, monkeypatch):
+    """The checker's memo of leg checks: the same samples against the same geometry (the checker or a view of it)
+    answer as before without a collision query; another world (a view whose held objects changed) checks anew."""
+    from impactctl.robot import swept
+
+    queries = []
+    real = swept.SweptBound.is_clear_by
+
+    def counted(self: swept.SweptBound, q: np.ndarray, clearance: float) -> bool:
+        queries.append(clearance)
+        return real(self, q, clearance)
+
+    monkeypatch.setattr(swept.SweptBound, "is_clear_by", counted)
+    checker = _fresh(scene)
+    home = dual.home(list(ARMS))
+    rng = np.random.default_rng(5)
+    legs = [_line(home, home + rng.uniform(-0.6, 0.6, home.size), 0.8) for _ in range(6)]
+    first = [leg_collision(leg, checker) for leg in legs]
+    n_first = len(queries)
+    assert n_first > 0 and any(h is None for h in first) and any(h is not None for h in first)
+    def seen(hit: Any) -> tuple | None:
+        return None if hit is None else (hit.time_s, hit.what, hit.q.tobytes())
+
+    view = checker.view()
+    again = [seen(leg_collision(leg, c)) for leg in legs for c in (checker, view)]
+    assert len(queries) == n_first  # answered from the memo
+    assert again == [seen(h) for h in first for _ in range(2)]
+    view.set_attached([])  # the parcel let go: another world
+    anew = [seen(leg_collision(leg, view)) for leg in legs]
+    assert len(queries) > n_first
+    assert anew == [seen(leg_collision(leg, _PlainChecker(view))) for leg in legs]
+    assert anew != [seen(h) for h in first]  # the parcel made a difference

@@ -28,7 +28,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, Fixture, fixture_geometries
+from impactctl.robot.collision import (
+    AttachedObject,
+    BoxGeometry,
+    CollisionChecker,
+    Fixture,
+    fixture_geometries,
+    resting_contacts_at,
+)
 from impactctl.scene import ground_height
 from impactctl.spatial import matrix_to_se3
 
@@ -137,14 +144,12 @@ def build_planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_s
         elif name not in skip:
             free.append(BoxGeometry(name, size, pin.SE3(np.asarray(obj.pose.rotation, dtype=float),
                                                        np.asarray(obj.pose.position, dtype=float))))
-    checker = CollisionChecker(cell, arm_names=arms, fixtures=[*fixtures, *free], objects=held,
-                               fixed_arms=fixed, margin=margin, ground_z=ground_z)
-    if held:
+    if held:  # the supports its held objects rest on at the leg's start, exempted (probed without the arms' pairs)
         q0 = np.concatenate([np.asarray(world.robots[a].q, dtype=float) for a in arms])
-        supports = checker.resting_contacts(q0)
-        if supports:
-            checker.set_attached([replace(o, exempt=supports.get(o.name, ())) for o in held])
-    return checker
+        supports = resting_contacts_at(cell, arms, q0, [*fixtures, *free], held, fixed, margin, ground_z)
+        held = [replace(o, exempt=supports.get(o.name, ())) for o in held] if supports else held
+    return CollisionChecker(cell, arm_names=arms, fixtures=[*fixtures, *free], objects=held,
+                            fixed_arms=fixed, margin=margin, ground_z=ground_z)
 
 
 def task_checker(task: TaskFile, cell: Cell, world: Any, arms: Sequence[str], exclude: Iterable[str] = (),

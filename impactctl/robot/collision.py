@@ -232,6 +232,93 @@ def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> list[tuple[
     return merged.arm_pairs[0]
 
 
+def _add_scenery(geom: pin.GeometryModel, owner: list[tuple[str, str]], cell: Cell, ground_z: float | None,
+                 fixtures: Sequence[Fixture], free: Sequence[BoxGeometry], attached: Sequence[AttachedObject]) -> None:
+    """Add the ground, the fixtures' parts, the free objects and the held objects to ``geom`` (and their (kind,
+    owner) to ``owner``), in that order: what every checker's geometry holds after the arms'."""
+    model = _merged_arms(cell).model
+    if ground_z is not None:
+        g = ground_box(ground_z)
+        geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, matrix_to_se3(g.pose), coal.Box(*g.size)))
+        owner.append(("ground", GROUND))
+    for fixture in fixtures:
+        for part, size, pose in fixture.parts():
+            geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
+            owner.append(("fixture", fixture.name))
+    for box in free:
+        geom.addGeometryObject(pin.GeometryObject(box.name, 0, 0, box.pose, coal.Box(*box.size)))
+        owner.append(("free", box.name))
+    for obj in attached:
+        if obj.arm not in cell.arms:
+            raise RobotModelError(f"object {obj.name} is held by unknown arm {obj.arm!r}",
+                                  hint=f"arms: {cell.arm_names}")
+        arm = cell.arms[obj.arm]
+        tool = arm.model.frames[arm.tool_frame_id]
+        joint = model.getJointId(f"{obj.arm}/{arm.model.names[tool.parentJoint]}")
+        geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
+                                                  coal.Box(*obj.size)))
+        owner.append(("held", obj.arm))
+
+
+def _resting(model: pin.Model, data: pin.Data, geometry: pin.GeometryModel, geom_data: pin.GeometryData,
+             owner: Sequence[tuple[str, str]], q_full: np.ndarray) -> dict[str, tuple[str, ...]]:
+    """:meth:`CollisionChecker.resting_contacts` over ``geometry``'s pairs at the full configuration ``q_full``."""
+    pin.computeCollisions(model, data, geometry, geom_data, q_full, False)
+    objs = geometry.geometryObjects
+    found: dict[str, set[str]] = {}
+    for k, res in enumerate(geom_data.collisionResults):
+        if not res.isCollision():
+            continue
+        cp = geometry.collisionPairs[k]
+        for held, other in ((cp.first, cp.second), (cp.second, cp.first)):
+            if owner[held][0] != "held" or owner[other][0] not in ("fixture", "free", "ground"):
+                continue
+            bottom = _extreme_z(geom_data.oMg[held], objs[held].geometry, -1.0)
+            top = _extreme_z(geom_data.oMg[other], objs[other].geometry, 1.0)
+            if bottom >= top - REST_TOLERANCE:
+                found.setdefault(objs[held].name, set()).add(objs[other].name)
+    return {name: tuple(sorted(v)) for name, v in found.items()}
+
+
+def resting_contacts_at(cell: Cell, arm_names: Sequence[str], q_stacked: Any, fixtures: Sequence[Fixture],
+                        objects: Sequence[BoxGeometry | AttachedObject], fixed_arms: Mapping[str, Any],
+                        margin: float, ground_z: float | None) -> dict[str, tuple[str, ...]]:
+    """What :meth:`CollisionChecker.resting_contacts` of the checker ``CollisionChecker(cell, arm_names, fixtures,
+    objects, fixed_arms, margin, ground_z)`` answers at ``q_stacked``, without building that checker: the pairs of
+    its moving held objects with the scenery only (the same geometries, placements, margins and pair orientation,
+    hence the same narrow-phase answers), a few dozen pairs instead of the arms' hundreds."""
+    merged = _merged_arms(cell)
+    model = merged.model
+    geom = pin.GeometryModel()
+    owner: list[tuple[str, str]] = []
+    free = [o for o in objects if isinstance(o, BoxGeometry)]
+    attached = [o for o in objects if isinstance(o, AttachedObject)]
+    _add_scenery(geom, owner, cell, ground_z, fixtures, free, attached)
+    moving = set(arm_names)
+    names = [o.name for o in geom.geometryObjects]
+    exempt = {o.name: set(o.exempt) for o in attached}
+    for j, (kind, holder) in enumerate(owner):
+        if kind != "held" or holder not in moving:
+            continue  # held by an arm held still: never moves against the scenery, no pair
+        for i in range(j):
+            if owner[i][0] in ("fixture", "free", "ground") and names[i] not in exempt[names[j]]:
+                geom.addCollisionPair(pin.CollisionPair(i, j))
+    geom_data = pin.GeometryData(geom)
+    for req in geom_data.collisionRequests:
+        req.security_margin = float(margin)
+    q_full = np.zeros(model.nq)
+    for name in cell.arm_names:
+        arm = cell.arms[name]
+        q_full[merged.first_q[name]:merged.first_q[name] + arm.nq] = fixed_arms.get(name, arm.home)
+    q = np.asarray(q_stacked, dtype=float)
+    offset = 0
+    for name in arm_names:
+        n = cell.arms[name].nq
+        q_full[merged.first_q[name]:merged.first_q[name] + n] = q[offset:offset + n]
+        offset += n
+    return _resting(model, model.createData(), geom, geom_data, owner, q_full)
+
+
 class CollisionChecker:
     """Validity of stacked configurations of ``arm_names`` in a cell with fixtures and objects.
 
@@ -302,27 +389,7 @@ class CollisionChecker:
         merged = _merged_arms(self.cell)
         # (kind, owner) per geometry object: kind in arm/fixture/ground/free/held
         owner: list[tuple[str, str]] = [part.owner for part in merged.parts]
-        if self.ground_z is not None:
-            g = ground_box(self.ground_z)
-            geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, matrix_to_se3(g.pose), coal.Box(*g.size)))
-            owner.append(("ground", GROUND))
-        for fixture in self.fixtures:
-            for part, size, pose in fixture.parts():
-                geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
-                owner.append(("fixture", fixture.name))
-        for free in self._free:
-            geom.addGeometryObject(pin.GeometryObject(free.name, 0, 0, free.pose, coal.Box(*free.size)))
-            owner.append(("free", free.name))
-        for obj in self._attached:
-            if obj.arm not in self.cell.arms:
-                raise RobotModelError(f"object {obj.name} is held by unknown arm {obj.arm!r}",
-                                      hint=f"arms: {self.cell.arm_names}")
-            arm = self.cell.arms[obj.arm]
-            tool = arm.model.frames[arm.tool_frame_id]
-            joint = model.getJointId(f"{obj.arm}/{arm.model.names[tool.parentJoint]}")
-            geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
-                                                      coal.Box(*obj.size)))
-            owner.append(("held", obj.arm))
+        _add_scenery(geom, owner, self.cell, self.ground_z, self.fixtures, self._free, self._attached)
         self._held_exempt = {o.name: set(o.exempt) for o in self._attached}
         self._held_tools = {o.name: {self._tool_joint[a] for a in (o.arm, *o.co_holders) if a in self._tool_joint}
                             for o in self._attached}
@@ -562,21 +629,7 @@ class CollisionChecker:
         """
         q_full = self._full(np.asarray(q_stacked, dtype=float))
         self._margins.use(0.0)
-        pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, False)
-        objs = self.geometry.geometryObjects
-        found: dict[str, set[str]] = {}
-        for k, res in enumerate(self.geom_data.collisionResults):
-            if not res.isCollision():
-                continue
-            cp = self.geometry.collisionPairs[k]
-            for held, other in ((cp.first, cp.second), (cp.second, cp.first)):
-                if self._owner[held][0] != "held" or self._owner[other][0] not in ("fixture", "free", "ground"):
-                    continue
-                bottom = _extreme_z(self.geom_data.oMg[held], objs[held].geometry, -1.0)
-                top = _extreme_z(self.geom_data.oMg[other], objs[other].geometry, 1.0)
-                if bottom >= top - REST_TOLERANCE:
-                    found.setdefault(objs[held].name, set()).add(objs[other].name)
-        return {name: tuple(sorted(v)) for name, v in found.items()}
+        return _resting(self.model, self.data, self.geometry, self.geom_data, self._owner, q_full)
 
     def edge_valid(self, q_a: Any, q_b: Any, resolution: float = 0.02) -> bool:
         """Whether the straight joint-space segment q_a -> q_b is valid, sampled every ``resolution`` [rad].

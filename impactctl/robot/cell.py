@@ -27,6 +27,7 @@ class Cell:
         self.description = description
         self.name = description.name
         self.arms: dict[str, Arm] = {name: Arm(name, arm) for name, arm in description.arms.items()}
+        self._limits: dict[tuple[str, ...], JointLimits] = {}
 
     def __repr__(self) -> str:
         return f"Cell({self.name!r}, arms={self.arm_names})"
@@ -48,13 +49,20 @@ class Cell:
         return list(arm_names)
 
     def limits(self, arm_names: Sequence[str] | str | None = None) -> JointLimits:
-        """Joint limits of the stacked joint space of ``arm_names`` (default: all arms); names ``arm/joint``."""
-        out = []
-        for name in self._select(arm_names):
-            lim = self.arms[name].limits
-            out.append(JointLimits(lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, lim.tau_max,
-                                   tuple(f"{name}/{j}" for j in lim.names)))
-        return JointLimits.stack(*out)
+        """Joint limits of the stacked joint space of ``arm_names`` (default: all arms); names ``arm/joint``.
+
+        Stacked once per arm list (~0.1 ms, some 25 times per plan): a :class:`JointLimits` is immutable (frozen,
+        read-only arrays), so every caller can share it."""
+        names = tuple(self._select(arm_names))
+        stacked = self._limits.get(names)
+        if stacked is None:
+            out = []
+            for name in names:
+                lim = self.arms[name].limits
+                out.append(JointLimits(lim.q_min, lim.q_max, lim.v_max, lim.a_max, lim.j_max, lim.tau_max,
+                                       tuple(f"{name}/{j}" for j in lim.names)))
+            stacked = self._limits[names] = JointLimits.stack(*out)
+        return stacked
 
     def home(self, arm_names: Sequence[str] | str | None = None) -> np.ndarray:
         """Stacked home configuration [rad]."""

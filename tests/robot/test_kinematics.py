@@ -181,3 +181,17 @@ def test_bad_inputs_raise(dual):
         arm.jacobian(np.zeros(6))
     with pytest.raises(RobotModelError, match="no frame"):
         arm.frame_pose(arm.home, "panda_tail")
+
+
+def test_stacked_limits_are_shared_and_cannot_be_changed():
+    """Cell.limits stacks an arm list once and hands every caller the same limits: they cannot be written to, so
+    no caller changes another's (a slower copy is made with dataclasses.replace), and they are the arms' own."""
+    cell = load_robot("dual_panda")
+    both = cell.limits(["right", "left"])
+    assert cell.limits(("right", "left")) is both and cell.limits(["left", "right"]) is not both
+    for values in (both.q_min, both.q_max, both.v_max, both.a_max, both.tau_max):
+        with pytest.raises(ValueError):
+            values[0] = 0.0
+    right, left = cell.arms["right"].limits, cell.arms["left"].limits
+    np.testing.assert_array_equal(both.a_max, np.concatenate([right.a_max, left.a_max]))
+    assert both.names[:2] == ("right/" + right.names[0], "right/" + right.names[1])

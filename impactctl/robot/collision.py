@@ -23,6 +23,7 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 from __future__ import annotations
 
 import copy
+import functools
 import operator
 import weakref
 from collections.abc import Mapping, Sequence
@@ -104,8 +105,22 @@ class ContainerGeometry:
             raise RobotModelError(f"{self.name}: wall = {self.wall} m must be > 0 and thinner than half the size")
 
     def parts(self) -> list[tuple[str, np.ndarray, pin.SE3]]:
-        return [(b.name, b.size, matrix_to_se3(b.pose))
-                for b in fixture_boxes(self.name, "container", self.size, se3_to_matrix(self.pose), self.wall)]
+        """The floor plate and four walls (name, size, pose), computed once per container (its five
+        re-orthonormalised poses, ~0.3 ms, were asked by every checker build) and handed out as fresh copies."""
+        key = (self.name, self.size.tobytes(), self.pose.homogeneous.tobytes(), float(self.wall))
+        known = _CONTAINER_PARTS.get(key)
+        if known is None:
+            boxes = fixture_boxes(self.name, "container", self.size, se3_to_matrix(self.pose), self.wall)
+            known = tuple((b.name, np.array(b.size, dtype=float), matrix_to_se3(b.pose)) for b in boxes)
+            if len(_CONTAINER_PARTS) >= CONTAINER_PARTS_SIZE:
+                _CONTAINER_PARTS.clear()
+            _CONTAINER_PARTS[key] = known
+        return [(name, size.copy(), pin.SE3(pose)) for name, size, pose in known]
+
+
+#: Containers' parts by everything they depend on (name, size, pose, wall), at most this many kept.
+CONTAINER_PARTS_SIZE = 64
+_CONTAINER_PARTS: dict[tuple[str, bytes, bytes, float], tuple[tuple[str, np.ndarray, pin.SE3], ...]] = {}
 
 
 @dataclass(frozen=True)
@@ -238,8 +253,8 @@ def _add_scenery(geom: pin.GeometryModel, owner: list[tuple[str, str]], cell: Ce
     owner) to ``owner``), in that order: what every checker's geometry holds after the arms'."""
     model = _merged_arms(cell).model
     if ground_z is not None:
-        g = ground_box(ground_z)
-        geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, matrix_to_se3(g.pose), coal.Box(*g.size)))
+        ground_size, placement = _ground(ground_z)
+        geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, pin.SE3(placement), coal.Box(*ground_size)))
         owner.append(("ground", GROUND))
     for fixture in fixtures:
         for part, size, pose in fixture.parts():
@@ -258,6 +273,14 @@ def _add_scenery(geom: pin.GeometryModel, owner: list[tuple[str, str]], cell: Ce
         geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
                                                   coal.Box(*obj.size)))
         owner.append(("held", obj.arm))
+
+
+@functools.lru_cache(maxsize=16)
+def _ground(ground_z: float) -> tuple[tuple[float, ...], pin.SE3]:
+    """The ground box's size and placement at ``ground_z`` (:func:`impactctl.scene.ground_box`), computed once
+    per height; the caller copies the placement."""
+    g = ground_box(ground_z)
+    return tuple(float(x) for x in g.size), matrix_to_se3(g.pose)
 
 
 def _resting(model: pin.Model, data: pin.Data, geometry: pin.GeometryModel, geom_data: pin.GeometryData,

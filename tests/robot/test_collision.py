@@ -189,3 +189,25 @@ def test_fixture_geometries_are_the_scene_boxes_the_simulation_builds():
     for (_, size, se3), box in zip(parts, boxes, strict=True):
         np.testing.assert_allclose(size, box.size, atol=1e-15)
         np.testing.assert_allclose(se3.homogeneous, box.pose, atol=1e-12)
+
+
+def test_a_containers_parts_are_computed_once_and_handed_out_as_copies():
+    """ContainerGeometry.parts keeps its five boxes per container: the same values as computing them anew
+    (impactctl.scene.fixture_boxes, re-orthonormalised), and a caller changing its copy changes no other's."""
+    from impactctl.scene import fixture_boxes
+    from impactctl.spatial import matrix_to_se3, se3_to_matrix
+
+    pose = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.7), np.array([0.5, -0.3, 0.1]))
+    bin_ = ContainerGeometry("bin", np.array([0.3, 0.4, 0.2]), 0.01, pose)
+    fresh = [(b.name, b.size, matrix_to_se3(b.pose))
+             for b in fixture_boxes("bin", "container", bin_.size, se3_to_matrix(pose), 0.01)]
+    first = bin_.parts()
+    first[0][2].translation[:] = 9.0  # a caller's own copy
+    first[0][1][:] = 9.0
+    for parts in (bin_.parts(), ContainerGeometry("bin", np.array([0.3, 0.4, 0.2]), 0.01, pose).parts()):
+        assert [name for name, _, _ in parts] == [name for name, _, _ in fresh] and len(parts) == 5
+        for (_, size, placement), (_, size0, placement0) in zip(parts, fresh, strict=True):
+            np.testing.assert_array_equal(size, size0)
+            np.testing.assert_array_equal(placement.homogeneous, placement0.homogeneous)
+    moved = ContainerGeometry("bin", np.array([0.3, 0.4, 0.2]), 0.01, pin.SE3(pose.rotation, np.zeros(3))).parts()
+    assert not np.array_equal(moved[0][2].translation, fresh[0][2].translation)  # another pose, other parts

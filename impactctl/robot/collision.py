@@ -118,6 +118,8 @@ class ContainerGeometry:
         return [(name, size.copy(), pin.SE3(pose)) for name, size, pose in known]
 
 
+#: Static pairs found clear kept per cell at most (:attr:`_MergedArms.static_clear`).
+STATIC_CLEAR_SIZE = 4096
 #: Containers' parts by everything they depend on (name, size, pose, wall), at most this many kept.
 CONTAINER_PARTS_SIZE = 64
 _CONTAINER_PARTS: dict[tuple[str, bytes, bytes, float], tuple[tuple[str, np.ndarray, pin.SE3], ...]] = {}
@@ -192,11 +194,14 @@ class _MergedArms:
     standing: frozenset[int]
     first_q: dict[str, int]
     self_pairs: frozenset[frozenset[str]]
-    #: The merged geometry's own collision pairs (the arms' SRDF pairs, which every checker's geometry keeps).
-    own_pairs: tuple[tuple[int, int], ...] = ()
+    #: The merged geometry's own collision pairs (k, 2) (the arms' SRDF pairs, which every checker's geometry keeps).
+    own_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.intp))
     #: What the pair filter reads of each of the merged geometry's objects (the first of every checker's geometry).
     parts: tuple[_Part, ...] = ()
-    arm_pairs: list[list[tuple[int, int]]] = field(default_factory=list)
+    arm_pairs: list[np.ndarray] = field(default_factory=list)
+    #: Static pairs (a base link and a fixture part or free object) found clear or a support, by both geometries
+    #: and placements (:meth:`CollisionChecker._check_static`): the same scenery is checked once per cell.
+    static_clear: set[tuple] = field(default_factory=set)
 
 
 _MERGED: weakref.WeakKeyDictionary[Cell, _MergedArms] = weakref.WeakKeyDictionary()
@@ -229,21 +234,21 @@ def _merged_arms(cell: Cell) -> _MergedArms:
     # it, as the simulation filters the base links' ground contacts
     standing = frozenset({0} | {int(model.getJointId(f"{name}/{cell.arms[name].model.names[1]}"))
                                 for name in cell.arm_names})
-    own = tuple((int(cp.first), int(cp.second)) for cp in geom.collisionPairs)
+    own = np.array([(cp.first, cp.second) for cp in geom.collisionPairs], dtype=np.intp).reshape(-1, 2)
     parts = tuple(_Part(o.name, int(o.parentJoint), ("arm", o.name.split("/", 1)[0])) for o in geom.geometryObjects)
     merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs), own, parts)
     _MERGED[cell] = merged
     return merged
 
 
-def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> list[tuple[int, int]]:
-    """The pairs (i, j), i < j, among the arms' own geometries (``parts``, the first of every checker's geometry)
-    that the checker's pair filter wants: within an arm the SRDF's, between arms every one when the cell checks
-    arm against arm. They depend on the cell alone (cached with its merged arms)."""
+def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> np.ndarray:
+    """The pairs (k, 2) (i, j), i < j, among the arms' own geometries (``parts``, the first of every checker's
+    geometry) that the checker's pair filter wants: within an arm the SRDF's, between arms every one when the cell
+    checks arm against arm. They depend on the cell alone (cached with its merged arms)."""
     merged = _merged_arms(checker.cell)
     if not merged.arm_pairs:
-        merged.arm_pairs.append([(i, j) for i in range(len(parts)) for j in range(i + 1, len(parts))
-                                 if checker._pair_wanted(parts[i], parts[j])])
+        merged.arm_pairs.append(np.array([(i, j) for i in range(len(parts)) for j in range(i + 1, len(parts))
+                                          if checker._pair_wanted(parts[i], parts[j])], dtype=np.intp).reshape(-1, 2))
     return merged.arm_pairs[0]
 
 
@@ -427,8 +432,10 @@ class CollisionChecker:
         parts = [*merged.parts, *(_Part(objs[k].name, int(objs[k].parentJoint), owner[k])
                                   for k in range(n_arm, len(owner)))]
         moves = [self._moves(part, moving) for part in parts]
-        for i, j in _arm_pairs(self, parts[:n_arm]):
-            (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
+        moves_at = np.array(moves, dtype=bool)
+        # the arms' own pairs with a moving geometry (those of an arm held still never are _check_static's)
+        arm_ij = _arm_pairs(self, parts[:n_arm])
+        arm_ij = arm_ij[moves_at[arm_ij[:, 0]] | moves_at[arm_ij[:, 1]]]
         for j in range(n_arm, len(parts)):  # pairs with the scenery and the objects, in the same (i, j) order
             for i in range(j):
                 if self._pair_wanted(parts[i], parts[j]):
@@ -438,21 +445,19 @@ class CollisionChecker:
         # the geometry's pairs, in (first, second) order: the moving ones and the arms' own ones it was copied with
         # (those of an arm held still too), set at once (a pair added one by one is looked for among those there)
         wanted = np.zeros((len(parts), len(parts)), dtype=bool)
-        for chosen in (merged.own_pairs, pairs):
-            ij = np.array(chosen, dtype=np.intp).reshape(-1, 2)
+        for ij in (merged.own_pairs, arm_ij, np.array(pairs, dtype=np.intp).reshape(-1, 2)):
             wanted[ij[:, 0], ij[:, 1]] = True
         geom.setCollisionPairs(wanted, True)
         index = np.transpose(np.nonzero(wanted))  # row by row: the order setCollisionPairs adds them in
         self.geometry = geom
         self.geom_data = pin.GeometryData(geom)  # its requests compute no contact points (coal's default)
         # every pair's margin: the checker's, or a swept certificate's (inflated), switched on the one geometry data
-        moves_at = np.array(moves, dtype=bool)
         self._margins = Margins(geom, self.geom_data, self.margin, index, moves_at[index[:, 0]] & moves_at[index[:, 1]])
         # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
         # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
         # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)
         self._broad = pin.BroadPhaseManager_NaiveCollisionManager(model, geom, self.geom_data)
-        self.n_pairs = len(pairs)
+        self.n_pairs = len(arm_ij) + len(pairs)
         self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
         #: The 1 ms leg checks answered against this geometry (impactctl.planning.validity.leg_collision), by the
         #: legs' samples, shared with its views: a leg a skill checked is not checked again by the sequencer.
@@ -492,14 +497,23 @@ class CollisionChecker:
                         and {parts[i].owner[0], parts[j].owner[0]} in scenery]
         objs = geom.geometryObjects
         req, res = coal.CollisionRequest(), coal.CollisionResult()
+        known = _merged_arms(self.cell).static_clear
         for i, j in static_pairs:
-            res.clear()
             a, b = objs[i], objs[j]
+            # a base link's geometry is its name's (the cell's), the scenery's a box: both placed once and for all
+            key = (a.name, b.name, a.placement.homogeneous.tobytes(), b.placement.homogeneous.tobytes(),
+                   np.asarray(b.geometry.halfSide).tobytes() if isinstance(b.geometry, coal.Box) else None)
+            if key[-1] is not None and key in known:
+                continue  # checked in another world of the cell: clear, or a base on its support
+            res.clear()
             Xi = coal.Transform3s(a.placement.rotation, a.placement.translation)
             Xj = coal.Transform3s(b.placement.rotation, b.placement.translation)
-            if not coal.collide(a.geometry, Xi, b.geometry, Xj, req, res):
-                continue
-            if self._is_support(a, b, parts[i].owner, parts[j].owner):
+            if not coal.collide(a.geometry, Xi, b.geometry, Xj, req, res) \
+                    or self._is_support(a, b, parts[i].owner, parts[j].owner):
+                if key[-1] is not None:
+                    if len(known) >= STATIC_CLEAR_SIZE:
+                        known.clear()
+                    known.add(key)
                 continue
             raise RobotModelError(f"{a.name} intersects {b.name} whatever the arms do",
                                   hint="move the fixture/object, or the arm's base (a base may only stand on "

@@ -78,8 +78,12 @@ def test_arm_vs_table_base_on_support(panda, table):
 
 def test_base_inside_a_fixture_is_an_error(panda):
     block = BoxGeometry("block", [0.2, 0.2, 0.2], at(0, 0, 0.1))
-    with pytest.raises(RobotModelError, match="intersects block"):
-        CollisionChecker(panda, fixtures=[block])
+    for _ in range(2):  # every build (the static pairs found clear are kept per cell, a failing one is not)
+        with pytest.raises(RobotModelError, match="intersects block"):
+            CollisionChecker(panda, fixtures=[block])
+    CollisionChecker(panda, fixtures=[BoxGeometry("block", [0.2, 0.2, 0.2], at(0.6, 0, 0.1))])  # moved away: clear
+    with pytest.raises(RobotModelError, match="intersects block"):  # a box of the same pose, larger
+        CollisionChecker(panda, fixtures=[BoxGeometry("block", [1.4, 0.2, 0.2], at(0.6, 0, 0.1))])
 
 
 def test_container_is_open_at_the_top(panda, table):

@@ -33,6 +33,7 @@ from impactctl.robot.collision import (
     BoxGeometry,
     CollisionChecker,
     Fixture,
+    clear_scenery_caches,
     fixture_geometries,
     resting_contacts_at,
 )
@@ -85,8 +86,10 @@ def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: 
 def clear_checker_cache() -> None:
     """Forget every cached checker (and its native geometry data): the sequencer does at the end of each plan
     (the cache serves the legs and skills of one plan; a long task's simulation then runs without them),
-    benchmarks to time a plan from scratch."""
+    benchmarks to time a plan from scratch; and what the checkers' builds keep of the scenery
+    (:func:`impactctl.robot.collision.clear_scenery_caches`)."""
     _CACHE.clear()
+    clear_scenery_caches()
 
 
 def _bytes(x: Any) -> bytes:

@@ -252,6 +252,16 @@ def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> np.ndarray:
     return merged.arm_pairs[0]
 
 
+def clear_scenery_caches() -> None:
+    """Forget what was kept of a task's scenery (containers' parts, grounds, static pairs found clear), as
+    :func:`impactctl.planning.world_model.clear_checker_cache` does at the end of a plan: each plan computes them
+    once, as the first did."""
+    _CONTAINER_PARTS.clear()
+    _ground.cache_clear()
+    for merged in list(_MERGED.values()):
+        merged.static_clear.clear()
+
+
 def _add_scenery(geom: pin.GeometryModel, owner: list[tuple[str, str]], cell: Cell, ground_z: float | None,
                  fixtures: Sequence[Fixture], free: Sequence[BoxGeometry], attached: Sequence[AttachedObject]) -> None:
     """Add the ground, the fixtures' parts, the free objects and the held objects to ``geom`` (and their (kind,

@@ -28,8 +28,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from impactctl.robot.collision import AttachedObject, BoxGeometry, CollisionChecker, Fixture, fixture_geometries
-from impactctl.robot.swept import clear_inflated
+from impactctl.robot.collision import (
+    AttachedObject,
+    BoxGeometry,
+    CollisionChecker,
+    Fixture,
+    clear_scenery_caches,
+    fixture_geometries,
+    resting_contacts_at,
+)
 from impactctl.scene import ground_height
 from impactctl.spatial import matrix_to_se3
 
@@ -77,11 +84,12 @@ def planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_sizes: 
 
 
 def clear_checker_cache() -> None:
-    """Forget every cached checker and its swept certificates' geometry data: the sequencer does at the end of
-    each plan (the cache serves the legs and skills of one plan; a long task's simulation then runs without
-    them), benchmarks to time a plan from scratch."""
+    """Forget every cached checker (and its native geometry data): the sequencer does at the end of each plan
+    (the cache serves the legs and skills of one plan; a long task's simulation then runs without them),
+    benchmarks to time a plan from scratch; and what the checkers' builds keep of the scenery
+    (:func:`impactctl.robot.collision.clear_scenery_caches`)."""
     _CACHE.clear()
-    clear_inflated()
+    clear_scenery_caches()
 
 
 def _bytes(x: Any) -> bytes:
@@ -139,14 +147,12 @@ def build_planning_checker(cell: Cell, arms: Sequence[str], world: Any, object_s
         elif name not in skip:
             free.append(BoxGeometry(name, size, pin.SE3(np.asarray(obj.pose.rotation, dtype=float),
                                                        np.asarray(obj.pose.position, dtype=float))))
-    checker = CollisionChecker(cell, arm_names=arms, fixtures=[*fixtures, *free], objects=held,
-                               fixed_arms=fixed, margin=margin, ground_z=ground_z)
-    if held:
+    if held:  # the supports its held objects rest on at the leg's start, exempted (probed without the arms' pairs)
         q0 = np.concatenate([np.asarray(world.robots[a].q, dtype=float) for a in arms])
-        supports = checker.resting_contacts(q0)
-        if supports:
-            checker.set_attached([replace(o, exempt=supports.get(o.name, ())) for o in held])
-    return checker
+        supports = resting_contacts_at(cell, arms, q0, [*fixtures, *free], held, fixed, margin, ground_z)
+        held = [replace(o, exempt=supports.get(o.name, ())) for o in held] if supports else held
+    return CollisionChecker(cell, arm_names=arms, fixtures=[*fixtures, *free], objects=held,
+                            fixed_arms=fixed, margin=margin, ground_z=ground_z)
 
 
 def task_checker(task: TaskFile, cell: Cell, world: Any, arms: Sequence[str], exclude: Iterable[str] = (),

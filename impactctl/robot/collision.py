@@ -23,6 +23,7 @@ order of ``arm_names``; the other arms are obstacles at ``fixed_arms[name]`` or 
 from __future__ import annotations
 
 import copy
+import functools
 import operator
 import weakref
 from collections.abc import Mapping, Sequence
@@ -36,7 +37,7 @@ import pinocchio as pin
 from impactctl.errors import RobotModelError
 from impactctl.robot.cell import Cell
 from impactctl.robot.model import Arm
-from impactctl.robot.swept import SweptBound
+from impactctl.robot.swept import Margins, SweptBound
 from impactctl.sampling import bisection_order
 from impactctl.scene import GROUND, FixtureLike, fixture_boxes, ground_box
 from impactctl.spatial import matrix_to_se3, pose_to_se3, se3_to_matrix
@@ -104,8 +105,24 @@ class ContainerGeometry:
             raise RobotModelError(f"{self.name}: wall = {self.wall} m must be > 0 and thinner than half the size")
 
     def parts(self) -> list[tuple[str, np.ndarray, pin.SE3]]:
-        return [(b.name, b.size, matrix_to_se3(b.pose))
-                for b in fixture_boxes(self.name, "container", self.size, se3_to_matrix(self.pose), self.wall)]
+        """The floor plate and four walls (name, size, pose), computed once per container (its five
+        re-orthonormalised poses, ~0.3 ms, were asked by every checker build) and handed out as fresh copies."""
+        key = (self.name, self.size.tobytes(), self.pose.homogeneous.tobytes(), float(self.wall))
+        known = _CONTAINER_PARTS.get(key)
+        if known is None:
+            boxes = fixture_boxes(self.name, "container", self.size, se3_to_matrix(self.pose), self.wall)
+            known = tuple((b.name, np.array(b.size, dtype=float), matrix_to_se3(b.pose)) for b in boxes)
+            if len(_CONTAINER_PARTS) >= CONTAINER_PARTS_SIZE:
+                _CONTAINER_PARTS.clear()
+            _CONTAINER_PARTS[key] = known
+        return [(name, size.copy(), pin.SE3(pose)) for name, size, pose in known]
+
+
+#: Static pairs found clear kept per cell at most (:attr:`_MergedArms.static_clear`).
+STATIC_CLEAR_SIZE = 4096
+#: Containers' parts by everything they depend on (name, size, pose, wall), at most this many kept.
+CONTAINER_PARTS_SIZE = 64
+_CONTAINER_PARTS: dict[tuple[str, bytes, bytes, float], tuple[tuple[str, np.ndarray, pin.SE3], ...]] = {}
 
 
 @dataclass(frozen=True)
@@ -177,7 +194,14 @@ class _MergedArms:
     standing: frozenset[int]
     first_q: dict[str, int]
     self_pairs: frozenset[frozenset[str]]
-    arm_pairs: list[list[tuple[int, int]]] = field(default_factory=list)
+    #: The merged geometry's own collision pairs (k, 2) (the arms' SRDF pairs, which every checker's geometry keeps).
+    own_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.intp))
+    #: What the pair filter reads of each of the merged geometry's objects (the first of every checker's geometry).
+    parts: tuple[_Part, ...] = ()
+    arm_pairs: list[np.ndarray] = field(default_factory=list)
+    #: Static pairs (a base link and a fixture part or free object) found clear or a support, by both geometries
+    #: and placements (:meth:`CollisionChecker._check_static`): the same scenery is checked once per cell.
+    static_clear: set[tuple] = field(default_factory=set)
 
 
 _MERGED: weakref.WeakKeyDictionary[Cell, _MergedArms] = weakref.WeakKeyDictionary()
@@ -210,20 +234,127 @@ def _merged_arms(cell: Cell) -> _MergedArms:
     # it, as the simulation filters the base links' ground contacts
     standing = frozenset({0} | {int(model.getJointId(f"{name}/{cell.arms[name].model.names[1]}"))
                                 for name in cell.arm_names})
-    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs))
+    own = np.array([(cp.first, cp.second) for cp in geom.collisionPairs], dtype=np.intp).reshape(-1, 2)
+    parts = tuple(_Part(o.name, int(o.parentJoint), ("arm", o.name.split("/", 1)[0])) for o in geom.geometryObjects)
+    merged = _MergedArms(model, geom, tool_joint, standing, first_q, frozenset(self_pairs), own, parts)
     _MERGED[cell] = merged
     return merged
 
 
-def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> list[tuple[int, int]]:
-    """The pairs (i, j), i < j, among the arms' own geometries (``parts``, the first of every checker's geometry)
-    that the checker's pair filter wants: within an arm the SRDF's, between arms every one when the cell checks
-    arm against arm. They depend on the cell alone (cached with its merged arms)."""
+def _arm_pairs(checker: CollisionChecker, parts: Sequence[_Part]) -> np.ndarray:
+    """The pairs (k, 2) (i, j), i < j, among the arms' own geometries (``parts``, the first of every checker's
+    geometry) that the checker's pair filter wants: within an arm the SRDF's, between arms every one when the cell
+    checks arm against arm. They depend on the cell alone (cached with its merged arms)."""
     merged = _merged_arms(checker.cell)
     if not merged.arm_pairs:
-        merged.arm_pairs.append([(i, j) for i in range(len(parts)) for j in range(i + 1, len(parts))
-                                 if checker._pair_wanted(parts[i], parts[j])])
+        merged.arm_pairs.append(np.array([(i, j) for i in range(len(parts)) for j in range(i + 1, len(parts))
+                                          if checker._pair_wanted(parts[i], parts[j])], dtype=np.intp).reshape(-1, 2))
     return merged.arm_pairs[0]
+
+
+def clear_scenery_caches() -> None:
+    """Forget what was kept of a task's scenery (containers' parts, grounds, static pairs found clear), as
+    :func:`impactctl.planning.world_model.clear_checker_cache` does at the end of a plan: each plan computes them
+    once, as the first did."""
+    _CONTAINER_PARTS.clear()
+    _ground.cache_clear()
+    for merged in list(_MERGED.values()):
+        merged.static_clear.clear()
+
+
+def _add_scenery(geom: pin.GeometryModel, owner: list[tuple[str, str]], cell: Cell, ground_z: float | None,
+                 fixtures: Sequence[Fixture], free: Sequence[BoxGeometry], attached: Sequence[AttachedObject]) -> None:
+    """Add the ground, the fixtures' parts, the free objects and the held objects to ``geom`` (and their (kind,
+    owner) to ``owner``), in that order: what every checker's geometry holds after the arms'."""
+    model = _merged_arms(cell).model
+    if ground_z is not None:
+        ground_size, placement = _ground(ground_z)
+        geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, pin.SE3(placement), coal.Box(*ground_size)))
+        owner.append(("ground", GROUND))
+    for fixture in fixtures:
+        for part, size, pose in fixture.parts():
+            geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
+            owner.append(("fixture", fixture.name))
+    for box in free:
+        geom.addGeometryObject(pin.GeometryObject(box.name, 0, 0, box.pose, coal.Box(*box.size)))
+        owner.append(("free", box.name))
+    for obj in attached:
+        if obj.arm not in cell.arms:
+            raise RobotModelError(f"object {obj.name} is held by unknown arm {obj.arm!r}",
+                                  hint=f"arms: {cell.arm_names}")
+        arm = cell.arms[obj.arm]
+        tool = arm.model.frames[arm.tool_frame_id]
+        joint = model.getJointId(f"{obj.arm}/{arm.model.names[tool.parentJoint]}")
+        geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
+                                                  coal.Box(*obj.size)))
+        owner.append(("held", obj.arm))
+
+
+@functools.lru_cache(maxsize=16)
+def _ground(ground_z: float) -> tuple[tuple[float, ...], pin.SE3]:
+    """The ground box's size and placement at ``ground_z`` (:func:`impactctl.scene.ground_box`), computed once
+    per height; the caller copies the placement."""
+    g = ground_box(ground_z)
+    return tuple(float(x) for x in g.size), matrix_to_se3(g.pose)
+
+
+def _resting(model: pin.Model, data: pin.Data, geometry: pin.GeometryModel, geom_data: pin.GeometryData,
+             owner: Sequence[tuple[str, str]], q_full: np.ndarray) -> dict[str, tuple[str, ...]]:
+    """:meth:`CollisionChecker.resting_contacts` over ``geometry``'s pairs at the full configuration ``q_full``."""
+    pin.computeCollisions(model, data, geometry, geom_data, q_full, False)
+    objs = geometry.geometryObjects
+    found: dict[str, set[str]] = {}
+    for k, res in enumerate(geom_data.collisionResults):
+        if not res.isCollision():
+            continue
+        cp = geometry.collisionPairs[k]
+        for held, other in ((cp.first, cp.second), (cp.second, cp.first)):
+            if owner[held][0] != "held" or owner[other][0] not in ("fixture", "free", "ground"):
+                continue
+            bottom = _extreme_z(geom_data.oMg[held], objs[held].geometry, -1.0)
+            top = _extreme_z(geom_data.oMg[other], objs[other].geometry, 1.0)
+            if bottom >= top - REST_TOLERANCE:
+                found.setdefault(objs[held].name, set()).add(objs[other].name)
+    return {name: tuple(sorted(v)) for name, v in found.items()}
+
+
+def resting_contacts_at(cell: Cell, arm_names: Sequence[str], q_stacked: Any, fixtures: Sequence[Fixture],
+                        objects: Sequence[BoxGeometry | AttachedObject], fixed_arms: Mapping[str, Any],
+                        margin: float, ground_z: float | None) -> dict[str, tuple[str, ...]]:
+    """What :meth:`CollisionChecker.resting_contacts` of the checker ``CollisionChecker(cell, arm_names, fixtures,
+    objects, fixed_arms, margin, ground_z)`` answers at ``q_stacked``, without building that checker: the pairs of
+    its moving held objects with the scenery only (the same geometries, placements, margins and pair orientation,
+    hence the same narrow-phase answers), a few dozen pairs instead of the arms' hundreds."""
+    merged = _merged_arms(cell)
+    model = merged.model
+    geom = pin.GeometryModel()
+    owner: list[tuple[str, str]] = []
+    free = [o for o in objects if isinstance(o, BoxGeometry)]
+    attached = [o for o in objects if isinstance(o, AttachedObject)]
+    _add_scenery(geom, owner, cell, ground_z, fixtures, free, attached)
+    moving = set(arm_names)
+    names = [o.name for o in geom.geometryObjects]
+    exempt = {o.name: set(o.exempt) for o in attached}
+    for j, (kind, holder) in enumerate(owner):
+        if kind != "held" or holder not in moving:
+            continue  # held by an arm held still: never moves against the scenery, no pair
+        for i in range(j):
+            if owner[i][0] in ("fixture", "free", "ground") and names[i] not in exempt[names[j]]:
+                geom.addCollisionPair(pin.CollisionPair(i, j))
+    geom_data = pin.GeometryData(geom)
+    for req in geom_data.collisionRequests:
+        req.security_margin = float(margin)
+    q_full = np.zeros(model.nq)
+    for name in cell.arm_names:
+        arm = cell.arms[name]
+        q_full[merged.first_q[name]:merged.first_q[name] + arm.nq] = fixed_arms.get(name, arm.home)
+    q = np.asarray(q_stacked, dtype=float)
+    offset = 0
+    for name in arm_names:
+        n = cell.arms[name].nq
+        q_full[merged.first_q[name]:merged.first_q[name] + n] = q[offset:offset + n]
+        offset += n
+    return _resting(model, model.createData(), geom, geom_data, owner, q_full)
 
 
 class CollisionChecker:
@@ -293,31 +424,10 @@ class CollisionChecker:
     def _rebuild(self) -> None:
         geom = self._arm_geom.copy()
         model = self.model
+        merged = _merged_arms(self.cell)
         # (kind, owner) per geometry object: kind in arm/fixture/ground/free/held
-        owner: list[tuple[str, str]] = []
-        for obj in geom.geometryObjects:
-            owner.append(("arm", obj.name.split("/", 1)[0]))
-        if self.ground_z is not None:
-            g = ground_box(self.ground_z)
-            geom.addGeometryObject(pin.GeometryObject(GROUND, 0, 0, matrix_to_se3(g.pose), coal.Box(*g.size)))
-            owner.append(("ground", GROUND))
-        for fixture in self.fixtures:
-            for part, size, pose in fixture.parts():
-                geom.addGeometryObject(pin.GeometryObject(part, 0, 0, pose, coal.Box(*size)))
-                owner.append(("fixture", fixture.name))
-        for obj in self._free:
-            geom.addGeometryObject(pin.GeometryObject(obj.name, 0, 0, obj.pose, coal.Box(*obj.size)))
-            owner.append(("free", obj.name))
-        for obj in self._attached:
-            if obj.arm not in self.cell.arms:
-                raise RobotModelError(f"object {obj.name} is held by unknown arm {obj.arm!r}",
-                                      hint=f"arms: {self.cell.arm_names}")
-            arm = self.cell.arms[obj.arm]
-            tool = arm.model.frames[arm.tool_frame_id]
-            joint = model.getJointId(f"{obj.arm}/{arm.model.names[tool.parentJoint]}")
-            geom.addGeometryObject(pin.GeometryObject(obj.name, joint, 0, tool.placement * obj.tool_T_object,
-                                                      coal.Box(*obj.size)))
-            owner.append(("held", obj.arm))
+        owner: list[tuple[str, str]] = [part.owner for part in merged.parts]
+        _add_scenery(geom, owner, self.cell, self.ground_z, self.fixtures, self._free, self._attached)
         self._held_exempt = {o.name: set(o.exempt) for o in self._attached}
         self._held_tools = {o.name: {self._tool_joint[a] for a in (o.arm, *o.co_holders) if a in self._tool_joint}
                             for o in self._attached}
@@ -326,32 +436,42 @@ class CollisionChecker:
         objs = geom.geometryObjects
         static_pairs: list[tuple[int, int]] = []
         pairs: list[tuple[int, int]] = []
-        # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper)
-        parts = [_Part(o.name, int(o.parentJoint), owner[k]) for k, o in enumerate(objs)]
+        # names and parent joints read once (each access to geometryObjects[k] builds a Python wrapper), the arms'
+        # with the cell's merged arms
+        n_arm = len(merged.parts)  # the arms' own pairs: the same in every checker of the cell
+        parts = [*merged.parts, *(_Part(objs[k].name, int(objs[k].parentJoint), owner[k])
+                                  for k in range(n_arm, len(owner)))]
         moves = [self._moves(part, moving) for part in parts]
-        n_arm = len(self._arm_geom.geometryObjects)  # the arms' own pairs: the same in every checker of the cell
-        for i, j in _arm_pairs(self, parts[:n_arm]):
-            (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
+        moves_at = np.array(moves, dtype=bool)
+        # the arms' own pairs with a moving geometry (those of an arm held still never are _check_static's)
+        arm_ij = _arm_pairs(self, parts[:n_arm])
+        arm_ij = arm_ij[moves_at[arm_ij[:, 0]] | moves_at[arm_ij[:, 1]]]
         for j in range(n_arm, len(parts)):  # pairs with the scenery and the objects, in the same (i, j) order
             for i in range(j):
                 if self._pair_wanted(parts[i], parts[j]):
                     (pairs if moves[i] or moves[j] else static_pairs).append((i, j))
-        pairs.sort()
         static_pairs.sort()
         self._check_static(geom, parts, static_pairs)
-        for i, j in pairs:
-            geom.addCollisionPair(pin.CollisionPair(i, j))
+        # the geometry's pairs, in (first, second) order: the moving ones and the arms' own ones it was copied with
+        # (those of an arm held still too), set at once (a pair added one by one is looked for among those there)
+        wanted = np.zeros((len(parts), len(parts)), dtype=bool)
+        for ij in (merged.own_pairs, arm_ij, np.array(pairs, dtype=np.intp).reshape(-1, 2)):
+            wanted[ij[:, 0], ij[:, 1]] = True
+        geom.setCollisionPairs(wanted, True)
+        index = np.transpose(np.nonzero(wanted))  # row by row: the order setCollisionPairs adds them in
         self.geometry = geom
-        self.geom_data = pin.GeometryData(geom)
-        for req in self.geom_data.collisionRequests:
-            req.security_margin = self.margin
-            req.enable_contact = False
+        self.geom_data = pin.GeometryData(geom)  # its requests compute no contact points (coal's default)
+        # every pair's margin: the checker's, or a swept certificate's (inflated), switched on the one geometry data
+        self._margins = Margins(geom, self.geom_data, self.margin, index, moves_at[index[:, 0]] & moves_at[index[:, 1]])
         # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic
         # AABB tree and is faster at these sizes (the cell scene, 20 geometries: 11 against 17 us a query;
         # 65 geometries, 45 parcels on a table: 24 against 38 us; docs/benchmarks.md, cellfast)
         self._broad = pin.BroadPhaseManager_NaiveCollisionManager(model, geom, self.geom_data)
-        self.n_pairs = len(pairs)
+        self.n_pairs = len(arm_ij) + len(pairs)
         self._swept: list[SweptBound] = []  # built on first use for this geometry, shared with its views
+        #: The 1 ms leg checks answered against this geometry (impactctl.planning.validity.leg_collision), by the
+        #: legs' samples, shared with its views: a leg a skill checked is not checked again by the sequencer.
+        self.checked_legs: dict[bytes, Any] = {}
 
     def _moves(self, part: _Part, moving: set[str]) -> bool:
         return part.owner[0] in ("arm", "held") and part.owner[1] in moving and part.parent_joint != 0
@@ -387,14 +507,23 @@ class CollisionChecker:
                         and {parts[i].owner[0], parts[j].owner[0]} in scenery]
         objs = geom.geometryObjects
         req, res = coal.CollisionRequest(), coal.CollisionResult()
+        known = _merged_arms(self.cell).static_clear
         for i, j in static_pairs:
-            res.clear()
             a, b = objs[i], objs[j]
+            # a base link's geometry is its name's (the cell's), the scenery's a box: both placed once and for all
+            key = (a.name, b.name, a.placement.homogeneous.tobytes(), b.placement.homogeneous.tobytes(),
+                   np.asarray(b.geometry.halfSide).tobytes() if isinstance(b.geometry, coal.Box) else None)
+            if key[-1] is not None and key in known:
+                continue  # checked in another world of the cell: clear, or a base on its support
+            res.clear()
             Xi = coal.Transform3s(a.placement.rotation, a.placement.translation)
             Xj = coal.Transform3s(b.placement.rotation, b.placement.translation)
-            if not coal.collide(a.geometry, Xi, b.geometry, Xj, req, res):
-                continue
-            if self._is_support(a, b, parts[i].owner, parts[j].owner):
+            if not coal.collide(a.geometry, Xi, b.geometry, Xj, req, res) \
+                    or self._is_support(a, b, parts[i].owner, parts[j].owner):
+                if key[-1] is not None:
+                    if len(known) >= STATIC_CLEAR_SIZE:
+                        known.clear()
+                    known.add(key)
                 continue
             raise RobotModelError(f"{a.name} intersects {b.name} whatever the arms do",
                                   hint="move the fixture/object, or the arm's base (a base may only stand on "
@@ -469,6 +598,8 @@ class CollisionChecker:
             if not np.isfinite(q).all():
                 raise RobotModelError(f"q = {q.tolist()} is not finite")
             return False
+        if self._margins.clearance:
+            self._margins.use(0.0)  # after a swept certificate: the checker's own margins
         return not pin.computeCollisions(self.model, self.data, self._broad, q_full, True)
 
     def first_invalid_row(self, Q: Any) -> int | None:
@@ -485,6 +616,7 @@ class CollisionChecker:
         else:
             rows = np.repeat(self._q_full[None], Q.shape[0], axis=0)
             rows[:, self._planned_idx] = Q
+        self._margins.use(0.0)
         model, data, broad, collide = self.model, self.data, self._broad, pin.computeCollisions
         for k, ok in enumerate(inside.tolist()):
             if not ok:
@@ -526,6 +658,7 @@ class CollisionChecker:
             k = int(np.flatnonzero((q < self.limits.q_min) | (q > self.limits.q_max))[0])
             return (f"joint limit: {self.limits.names[k]} = {q[k]:.4f} outside "
                     f"[{self.limits.q_min[k]}, {self.limits.q_max[k]}]")
+        self._margins.use(0.0)
         if not pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, True):
             return None
         for k, res in enumerate(self.geom_data.collisionResults):
@@ -542,21 +675,8 @@ class CollisionChecker:
         A held object touching anything else (a wall beside it, a box it is pushed into) is not resting.
         """
         q_full = self._full(np.asarray(q_stacked, dtype=float))
-        pin.computeCollisions(self.model, self.data, self.geometry, self.geom_data, q_full, False)
-        objs = self.geometry.geometryObjects
-        found: dict[str, set[str]] = {}
-        for k, res in enumerate(self.geom_data.collisionResults):
-            if not res.isCollision():
-                continue
-            cp = self.geometry.collisionPairs[k]
-            for held, other in ((cp.first, cp.second), (cp.second, cp.first)):
-                if self._owner[held][0] != "held" or self._owner[other][0] not in ("fixture", "free", "ground"):
-                    continue
-                bottom = _extreme_z(self.geom_data.oMg[held], objs[held].geometry, -1.0)
-                top = _extreme_z(self.geom_data.oMg[other], objs[other].geometry, 1.0)
-                if bottom >= top - REST_TOLERANCE:
-                    found.setdefault(objs[held].name, set()).add(objs[other].name)
-        return {name: tuple(sorted(v)) for name, v in found.items()}
+        self._margins.use(0.0)
+        return _resting(self.model, self.data, self.geometry, self.geom_data, self._owner, q_full)
 
     def edge_valid(self, q_a: Any, q_b: Any, resolution: float = 0.02) -> bool:
         """Whether the straight joint-space segment q_a -> q_b is valid, sampled every ``resolution`` [rad].

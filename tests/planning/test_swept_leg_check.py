@@ -117,26 +117,94 @@ def test_the_swept_check_reports_a_joint_limit_first_when_it_comes_first(dual, s
     assert hit.what.startswith("joint limit")
 
 
-def test_certificates_at_alternating_clearances_answer_as_fresh_ones(dual, scene):
-    """One inflated geometry data per bound, its margins set anew when the clearance changes: every answer is
-    the answer of a bound whose data was built for that clearance alone, and every pair's margin is the
-    checker's + c (2 c for two moving geometries)."""
-    from impactctl.robot.swept import _INFLATED, clear_inflated
+def _fresh(scene: CollisionChecker) -> CollisionChecker:
+    """A checker of the same world built anew (its own geometry data, never switched)."""
+    return CollisionChecker(scene.cell, arm_names=list(scene.arm_names), fixtures=scene.fixtures,
+                                  objects=[*scene._free, *scene._attached], margin=scene.margin,
+                                  ground_z=scene.ground_z)
 
+
+def test_certificates_at_alternating_clearances_answer_as_fresh_ones(dual, scene):
+    """The certificates and the validity queries share one geometry data, its margins switched per query: every
+    certificate answers as a fresh checker's first certificate at that clearance, every validity query (plain,
+    by rows, naming the pair) as a fresh checker that never certified anything, and every pair's margin is the
+    checker's + c (2 c for two moving geometries) during a certificate, the checker's own after a query."""
     rng = np.random.default_rng(3)
     lim = dual.limits(list(ARMS))
     Q = rng.uniform(lim.q_min, lim.q_max, (40, lim.q_min.size))
     clearances = [0.02, 0.005, 0.02, 0.00125, 0.005]
-    answers = {}
-    for c in clearances:
-        clear_inflated()
-        answers[c] = [scene.is_clear_by(q, c) for q in Q]
+    answers = {c: [_fresh(scene).is_clear_by(q, c) for q in Q] for c in set(clearances)}
+    plain = _fresh(scene)
+    valid = [plain.is_valid(q) for q in Q]
+    named = [plain.first_collision(q) for q in Q]
     assert any(answers[0.02]) and not all(answers[0.02])  # the poses tell clear from not clear
     assert answers[0.02] != answers[0.00125]
-    clear_inflated()
+    assert answers[0.02] != valid  # the certificate is stricter than the plain check
+    checker = _fresh(scene)
+    pairs = checker.geometry.collisionPairs
+    objs = checker.geometry.geometryObjects  # both arms are planned: every arm link off the base moves, and the parcel
+    moves = [checker._owner[k][0] in ("arm", "held") and objs[k].parentJoint != 0 for k in range(len(objs))]
+    moving = [moves[cp.first] and moves[cp.second] for cp in pairs]
     for c in clearances:
-        assert [scene.is_clear_by(q, c) for q in Q] == answers[c]
-        entry = _INFLATED[scene.swept._token]
-        both = scene.swept._both_moving
-        margins = [r.security_margin for r in entry.data.collisionRequests]
-        assert margins == [scene.margin + (2.0 if b else 1.0) * c for b in both]
+        assert [checker.is_clear_by(q, c) for q in Q] == answers[c]
+        margins = [r.security_margin for r in checker.geom_data.collisionRequests]
+        assert margins == [checker.margin + (2.0 if b else 1.0) * c for b in moving]
+        assert [checker.is_valid(q) for q in Q] == valid
+        assert [r.security_margin for r in checker.geom_data.collisionRequests] == [checker.margin] * len(pairs)
+        checker.is_clear_by(Q[0], c)
+        assert checker.first_invalid_row(Q) == next((k for k, ok in enumerate(valid) if not ok), None)
+        checker.is_clear_by(Q[0], c)
+        assert [checker.first_collision(q) for q in Q] == named
+
+
+def test_every_pair_of_a_one_arm_checker_gets_its_margin(dual, scene):
+    """A checker planning one arm keeps the other arm's own pairs (static: both geometries held still): they too
+    are checked at the checker's margin, and at margin + c during a certificate."""
+    checker = CollisionChecker(dual, arm_names=["left"], fixtures=scene.fixtures, objects=[*scene._free,
+                               *scene._attached], fixed_arms={"right": dual.arms["right"].home}, margin=0.005,
+                               ground_z=-0.02)
+    objs, pairs = checker.geometry.geometryObjects, checker.geometry.collisionPairs
+    moves = [checker._owner[k][0] in ("arm", "held") and checker._owner[k][1] == "left" and objs[k].parentJoint != 0
+             for k in range(len(objs))]
+    assert len(pairs) > checker.n_pairs  # the held-still arm's own pairs are there
+    q = dual.arms["left"].home
+    for c in (0.02, 0.005):
+        checker.is_clear_by(q, c)
+        assert [r.security_margin for r in checker.geom_data.collisionRequests] == [
+            0.005 + (2.0 if moves[cp.first] and moves[cp.second] else 1.0) * c for cp in pairs]
+        assert checker.is_valid(q)
+        assert [r.security_margin for r in checker.geom_data.collisionRequests] == [0.005] * len(pairs)
+
+
+def test_a_leg_checked_before_against_the_same_world_is_not_checked_again(dual, scene, monkeypatch):
+    """The checker's memo of leg checks: the same samples against the same geometry (the checker or a view of it)
+    answer as before without a collision query; another world (a view whose held objects changed) checks anew."""
+    from impactctl.robot import swept
+
+    queries = []
+    real = swept.SweptBound.is_clear_by
+
+    def counted(self: swept.SweptBound, q: np.ndarray, clearance: float) -> bool:
+        queries.append(clearance)
+        return real(self, q, clearance)
+
+    monkeypatch.setattr(swept.SweptBound, "is_clear_by", counted)
+    checker = _fresh(scene)
+    home = dual.home(list(ARMS))
+    rng = np.random.default_rng(5)
+    legs = [_line(home, home + rng.uniform(-0.6, 0.6, home.size), 0.8) for _ in range(6)]
+    first = [leg_collision(leg, checker) for leg in legs]
+    n_first = len(queries)
+    assert n_first > 0 and any(h is None for h in first) and any(h is not None for h in first)
+    def seen(hit: Any) -> tuple | None:
+        return None if hit is None else (hit.time_s, hit.what, hit.q.tobytes())
+
+    view = checker.view()
+    again = [seen(leg_collision(leg, c)) for leg in legs for c in (checker, view)]
+    assert len(queries) == n_first  # answered from the memo
+    assert again == [seen(h) for h in first for _ in range(2)]
+    view.set_attached([])  # the parcel let go: another world
+    anew = [seen(leg_collision(leg, view)) for leg in legs]
+    assert len(queries) > n_first
+    assert anew == [seen(leg_collision(leg, _PlainChecker(view))) for leg in legs]
+    assert anew != [seen(h) for h in first]  # the parcel made a difference

@@ -47,7 +47,7 @@ PARTS = (
     ("box skill", "impactctl.skills.box", "BoxSkill.plan"),
     ("grab skill", "impactctl.skills.grab", "GrabSkill.plan"),
     ("  grab contact states (IK)", "impactctl.skills.grab", "GrabSkill._contacts"),
-    ("  grab lift carries", "impactctl.skills.grab", "carry"),
+    ("  grab lift carries", "impactctl.skills.grab_lift", "carry"),
     ("toss skill", "impactctl.skills.toss", "TossSkill.plan"),
     ("  release NLP solves (IPOPT)", "impactctl.skills.toss_nlp", "solve"),
     ("  two-arm release checks", "impactctl.skills.toss_two_arm", "TwoArmClearance.refusal"),

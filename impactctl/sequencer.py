@@ -288,10 +288,9 @@ class Sequencer:
                                                    self._checker(arms, live, manipulated))
             else:
                 checker = self._checker(arms, live, manipulated, vp.approach_obstacles)
-                res = self._birrt(i, k, vp.label or vp.event or "via-point", state, list(vp.candidates), arms,
-                                  checker, self._loads(objects, arms))
-                assert res.trajectory is not None and res.goal_index is not None  # _birrt raises otherwise
-                traj, c_index, lower = res.trajectory, res.goal_index, res.lower_bound
+                res, c_index = self._checked_birrt(i, k, vp, state, arms, checker, self._loads(objects, arms))
+                assert res.trajectory is not None  # _birrt raises otherwise
+                traj, lower = res.trajectory, res.lower_bound
             if vp.event == "release" and float(np.max(np.abs(state.qd), initial=0.0)) <= REST_TOL:
                 wait = _to_tick(world.time + t + traj.duration - vp.event_delay_s)  # release on a control tick
                 if wait > 0.0:
@@ -491,6 +490,26 @@ class Sequencer:
             raise PlanningError(f"steps[{i}]: no trajectory to {label} for {', '.join(arms)}: "
                                 f"{res.status.name}{detail}", hint=hint, status=res.status.name)
         return res
+
+    def _checked_birrt(self, i: int, k: int, vp: ViaPoint, start: JointState, arms: tuple[str, ...],
+                       checker: CollisionChecker, loads: Sequence[HeldLoad]) -> tuple[PlanResult, int]:
+        """The leg to one of ``vp``'s candidates that passes the skill's check of the candidate reached
+        (``ViaPoint.goal_checks``, e.g. a grab's lift from it): a refused candidate is dropped and the leg planned
+        again to the others. Returns (the leg, the index of the candidate it reaches)."""
+        label = vp.label or vp.event or "via-point"
+        kept = list(range(len(vp.candidates)))
+        while True:
+            res = self._birrt(i, k, label, start, [vp.candidates[j] for j in kept], arms, checker, loads)
+            assert res.goal_index is not None  # _birrt raises otherwise
+            c = kept[res.goal_index]
+            check = vp.goal_checks[c] if c < len(vp.goal_checks) else None
+            refusal = check() if check is not None else None
+            if refusal is None:
+                return res, c
+            kept.remove(c)
+            if not kept:
+                raise PlanningError(f"steps[{i}]: every state of {label} the leg reaches is refused: {refusal}",
+                                    hint="check the skill's via-points (its candidates and their checks)")
 
     def _require_torque(self, i: int, label: str, excess: TorqueExcess | None, loads: Sequence[HeldLoad]) -> None:
         """Refuse a leg that, after the slower re-plans, still asks a joint for more than its torque limit (not

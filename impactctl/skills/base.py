@@ -121,6 +121,9 @@ class ViaPoint:
         approach_obstacles: Obstacles the leg into this via-point avoids besides the world's (the box skill's
             parcel with its struck face recessed: the step's objects are no obstacles, yet only that face is
             touched on purpose).
+        goal_checks: Optional, per candidate, a check the planner runs on the candidate its leg reaches (a
+            grab's lift from that contact state, carried only when asked): why the candidate is refused, or
+            None; a refused candidate is dropped and the leg planned again to the others.
     """
 
     robots: tuple[str, ...]
@@ -136,6 +139,7 @@ class ViaPoint:
     flow_checks: tuple[Callable[[Trajectory], str | None] | None, ...] = ()
     run_ups: tuple[RunUp | None, ...] = ()
     approach_obstacles: tuple[BoxGeometry, ...] = ()
+    goal_checks: tuple[Callable[[], str | None] | None, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from impactctl.errors import InfeasibleSkill, PlanningError, UnreachableTarget
+from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.skills import grab_outcome
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
-from impactctl.skills.cooperative import CarryLimits, FollowMemo, ObjectTarget, carry
+from impactctl.skills.cooperative import CarryLimits, ObjectTarget
 from impactctl.skills.geometry import box_faces, inverse, matrix_to_se3, tool_orientations, transform, unit
 from impactctl.skills.grab_impact import (
     ARRIVAL_TOLERANCE_S,
@@ -43,6 +43,7 @@ from impactctl.skills.grab_impact import (
     settle_time,
     velocity_cap,
 )
+from impactctl.skills.grab_lift import LiftChecks
 from impactctl.skills.grab_outcome import TRACKING_TOLERANCE_RAD
 from impactctl.skills.grip import HOLD_SAFETY
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
@@ -53,7 +54,7 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
-    from impactctl.robot import Cell
+    from impactctl.robot import Arm, Cell
     from impactctl.taskfile import TaskFile
 
 #: Squeeze force [N] of a step without ``squeeze_force`` whose parcel that holds (light parcels).
@@ -161,6 +162,36 @@ def squeeze_force_for(step: GrabStep, mass: float, friction: float) -> float:
     return max(DEFAULT_SQUEEZE_N, SQUEEZE_STEP_N * math.ceil(need / SQUEEZE_STEP_N - 1e-9))
 
 
+def _squeeze_torque_excess(step: GrabStep, ctx: SkillContext, force: float, cand: JointState,
+                           normals: tuple[np.ndarray, np.ndarray]) -> tuple[float, str, str, float] | None:
+    """At the contact state ``cand``, the squeeze's largest joint torque |Jᵀ F n| + |g(q)| over its budget
+    (``TORQUE_FRACTION`` of the limit): (ratio to the budget, arm, joint, torque [N m]); None when within it."""
+    from impactctl.planning.torque import TORQUE_FRACTION
+
+    over = None
+    for name, q, n in zip(step.robots, np.split(cand.q, 2), normals, strict=True):
+        A = ctx.cell.arms[name]
+        if A.limits.tau_max is None:
+            continue
+        tau = np.abs(A.jacobian(q)[:3].T @ (force * n)) + np.abs(A.gravity(q))
+        ratio = tau / (TORQUE_FRACTION * np.asarray(A.limits.tau_max, float))
+        k = int(np.argmax(ratio))
+        if ratio[k] > 1.0 and (over is None or ratio[k] > over[0]):
+            over = (float(ratio[k]), name, A.limits.names[k], float(tau[k]))
+    return over
+
+
+def _impact_prediction(arms: tuple[Arm, Arm], cand: JointState, normals: tuple[np.ndarray, np.ndarray],
+                       speed: float, restitution: float, kp: float, kd: float) -> dict[str, Any]:
+    """The impact transient predicted for the contact state ``cand`` (``ViaPoint.candidate_predictions``): the
+    largest joint-velocity jump Δq̇ = M⁻¹ J_vᵀ n P of the two arms [rad/s] and, in the step's data, the time
+    the posture task takes to absorb it (:func:`settle_time`, from which the hold is judged)."""
+    jump = max(float(np.abs(joint_velocity_jump(A, q, n, speed, restitution)).max())
+               for A, q, n in zip(arms, np.split(cand.q, 2), normals, strict=True))
+    return {"impact_joint_velocity_jump_rad_s": jump,
+            "data": {"impact_settle_s": settle_time(jump, kp, kd, TRACKING_TOLERANCE_RAD)}}
+
+
 class GrabSkill(Skill[GrabStep]):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
@@ -223,53 +254,42 @@ class GrabSkill(Skill[GrabStep]):
                                   hint="a taller parcel, or the parcel on a support narrower than it between the "
                                        "pads (the links must clear what it stands on)")
         pairs, contact, tw0, tw1, v, cap, m_eff, warnings = found
-        # Lift: the object raised by lift_height, each tool at its grasp pose, at rest. The leg is a carry
-        # in the object's task space; contact candidates whose arms cannot follow it are dropped.
+        # Lift: the object raised by lift_height, each tool at its grasp pose, at rest. The leg is a carry in the
+        # object's task space, carried from a contact candidate when someone asks (skills/grab_lift.py): here in
+        # ranking order up to the first that lifts, by the planner for the candidate its contact leg reaches.
         T_lift = T_obj.copy()
         T_lift[2, 3] += step.lift_height
-        lift, lift_pairs, kept, failures = [], [], [], []
-        memo = FollowMemo()  # pairs sharing one arm's contact state share that arm's path (mirrored pairs do)
-        for (c0, c1), cand in zip(pairs, contact, strict=True):
-            G = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
-            try:
-                res = carry(ctx.cell, (a0, a1), G, JointState(cand.q), T_obj, T_lift, rng=ctx.rng, memo=memo)
-            except (PlanningError, UnreachableTarget) as err:
-                failures.append(str(err))
-                continue
-            lift.append(JointState(res.trajectory.end_state.q))
-            lift_pairs.append((c0, c1))
-            kept.append(cand)
-        if not lift:
-            raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
-                                    f"{len(pairs)} grasp candidates: {failures[0]}", closest=T_lift[:3, 3].tolist(),
-                                    hint="lower lift_height or place the parcel where both arms have room")
+        grasps_of = [{a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
+                     for c0, c1 in pairs]
+        lifts = LiftChecks(ctx.cell, (a0, a1), grasps_of, contact, T_obj, T_lift, ctx.rng)
         force = squeeze_force_for(step, spec.mass, spec.friction)
-        self._check_squeeze_torque(step, ctx, force, kept, (n0, n1))
-        contact = tuple(kept)
-        c0, c1 = lift_pairs[0]
-        grasps = {a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
+        first = self._first_lift(step, ctx, lifts, contact, force, (n0, n1), T_lift)
+        lifted = lifts.lift(first).state
+        assert lifted is not None  # _first_lift returns a candidate that lifts
+        grasps = grasps_of[first]
         zero = np.zeros(6)
+        up = T_lift[:3, 3] - T_obj[:3, 3]
         squeeze = ContactData(squeeze_force=force, normals={a0: n0, a1: n1},
                               contact_points={a0: p0, a1: p1})
-        vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
-                         tuple((p0, p1) for _ in contact), event_data=squeeze),
-                ViaPoint((a0, a1), tuple(lift), "lift", "lift", tuple((zero, zero) for _ in lift),
-                         tuple((p0 + T_lift[:3, 3] - T_obj[:3, 3], p1 + T_lift[:3, 3] - T_obj[:3, 3]) for _ in lift)))
-        v_o = max(object_velocity(m, spec.mass, spec.restitution, v) for m in m_eff)
-        jump = max(float(np.abs(joint_velocity_jump(A, q, n, v, spec.restitution)).max())
-                   for cand in contact for A, q, n in zip((A0, A1), np.split(cand.q, 2), (n0, n1), strict=True))
         gains = ctx.task.controller
-        settle = settle_time(jump, gains.kp, gains.kd, TRACKING_TOLERANCE_RAD)
+        # the impact transient of the contact state the planner picks: its joints' velocity jump and settle time
+        impacts = tuple(_impact_prediction((A0, A1), cand, (n0, n1), v, spec.restitution, gains.kp, gains.kd)
+                        for cand in contact)
+        vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
+                         tuple((p0, p1) for _ in contact), event_data=squeeze, candidate_predictions=impacts,
+                         goal_checks=lifts.checks()),
+                ViaPoint((a0, a1), (lifted,), "lift", "lift", ((zero, zero),), ((p0 + up, p1 + up),)))
+        v_o = max(object_velocity(m, spec.mass, spec.restitution, v) for m in m_eff)
         prediction = {"predicted_impact_velocities_m_s": [v, v], "predicted_arrival_time_difference_s": 0.0,
                       "lift_height": step.lift_height, "requested_impact_velocity_m_s": float(step.impact_velocity),
                       "impact_velocity_cap_m_s": cap, "effective_masses_kg": m_eff,
-                      "object_velocity_if_one_arm_first_m_s": v_o, "impact_joint_velocity_jump_rad_s": jump,
+                      "object_velocity_if_one_arm_first_m_s": v_o,
                       "contact_height_above_centre_m": float(p0[2] - centre0[2]), "squeeze_force_n": force,
                       "squeeze_force_chosen": step.squeeze_force is None}
         data = {"object": step.object, "contact_points": [p0, p1], "normals": [n0, n1],
                 "squeeze_force": force, "tool_T_object": grasps,
                 "arrival_tolerance_s": ARRIVAL_TOLERANCE_S, "slip_tolerance_m": SLIP_TOLERANCE_M,
-                "impact_settle_s": settle, "tracking_tolerance_rad": TRACKING_TOLERANCE_RAD}
+                "tracking_tolerance_rad": TRACKING_TOLERANCE_RAD}
         # Held from the contact on; the pose is the one at contact (the sequencer re-derives the grasp after
         # the squeeze from it); the lifted pose is the carry target.
         held = ObjectState(step.object, obj.pose, held_by=(a0, a1), tool_T_object=grasps, resting=False,
@@ -278,32 +298,33 @@ class GrabSkill(Skill[GrabStep]):
                          warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
 
     @staticmethod
-    def _check_squeeze_torque(step: GrabStep, ctx: SkillContext, force: float, contact: list[JointState],
-                              normals: tuple[np.ndarray, np.ndarray]) -> None:
-        """The squeeze's joint torques Jᵀ F n plus gravity at the contact states must fit the arms' torque
-        budget (``TORQUE_FRACTION`` of the limits) at the first contact state that does; else refused."""
+    def _first_lift(step: GrabStep, ctx: SkillContext, lifts: LiftChecks, contact: tuple[JointState, ...],
+                    force: float, normals: tuple[np.ndarray, np.ndarray], T_lift: np.ndarray) -> int:
+        """The best-ranked contact candidate the arms can lift the parcel from, its lift carried in ranking order
+        until a candidate lifts and the squeeze's joint torques Jᵀ F n plus gravity fit the arms' torque budget
+        (``TORQUE_FRACTION`` of the limits) at a candidate that lifts. Refused when no candidate lifts, or when
+        the squeeze is over the budget at every one that does."""
         from impactctl.planning.torque import TORQUE_FRACTION
 
-        worst = None
-        for cand in contact:
-            over = None
-            for name, q, n in zip(step.robots, np.split(cand.q, 2), normals, strict=True):
-                A = ctx.cell.arms[name]
-                if A.limits.tau_max is None:
-                    continue
-                tau = np.abs(A.jacobian(q)[:3].T @ (force * n)) + np.abs(A.gravity(q))
-                ratio = tau / (TORQUE_FRACTION * np.asarray(A.limits.tau_max, float))
-                k = int(np.argmax(ratio))
-                if ratio[k] > 1.0 and (over is None or ratio[k] > over[0]):
-                    over = (float(ratio[k]), name, A.limits.names[k], float(tau[k]))
-            if over is None:
-                return
-            worst = over if worst is None or over[0] < worst[0] else worst
-        if worst is not None:
-            raise InfeasibleSkill(f"squeezing {step.object} with {force:.1f} N per pad needs {worst[3]:.0f} N m at "
-                                  f"{worst[2]} of {worst[1]}, over its budget ({TORQUE_FRACTION:.0%} of the limit) "
-                                  f"at every contact state", condition="squeeze torque", field="squeeze_force",
-                                  hint="a smaller squeeze_force (with more friction), or the parcel nearer the arms")
+        first = None
+        for j, cand in enumerate(contact):
+            if lifts.lift(j).state is None:
+                continue
+            first = j if first is None else first
+            if _squeeze_torque_excess(step, ctx, force, cand, normals) is None:
+                return first
+        if first is None:  # every candidate was carried: none lifts
+            failure = next(f for f in (lifts.lift(j).failure for j in range(len(contact))) if f is not None)
+            raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
+                                    f"{len(contact)} grasp candidates: {failure}", closest=T_lift[:3, 3].tolist(),
+                                    hint="lower lift_height or place the parcel where both arms have room")
+        excess = [_squeeze_torque_excess(step, ctx, force, cand, normals)
+                  for j, cand in enumerate(contact) if lifts.lift(j).state is not None]
+        ratio, arm, joint, tau = min((e for e in excess if e is not None), key=lambda e: e[0])
+        raise InfeasibleSkill(f"squeezing {step.object} with {force:.1f} N per pad needs {tau:.0f} N m at "
+                              f"{joint} of {arm}, over its budget ({TORQUE_FRACTION:.0%} of the limit) "
+                              f"at every contact state", condition="squeeze torque", field="squeeze_force",
+                              hint="a smaller squeeze_force (with more friction), or the parcel nearer the arms")
 
     def _contacts(self, step: GrabStep, ctx: SkillContext, spec: Any, face0: tuple[np.ndarray, np.ndarray],
                   face1: tuple[np.ndarray, np.ndarray], checker: Any, collisions: list[str]) -> Any:

@@ -71,26 +71,31 @@ def joint_velocity_jump(arm: Arm, q: np.ndarray, n: np.ndarray, speed: float, re
 
 
 @functools.lru_cache(maxsize=16)
-def _transition(kp: float, kd: float, dt: float) -> tuple[float, float, float, float]:
-    """The exact transition matrix over ``dt`` [s] of e'' + k_d e' + k_p e = 0 (state [e, e']), row by row: one
-    per controller's gains (a matrix exponential costs about a millisecond)."""
+def _unit_response(kp: float, kd: float, dt: float, steps: int) -> np.ndarray:
+    """|e_k| for k = 1 .. ``steps`` of e'' + k_d e' + k_p e = 0 from e(0) = 0, e'(0) = 1, sampled every ``dt``
+    with the exact transition matrix over ``dt`` (a matrix exponential, once per controller's gains). The
+    response is linear in e'(0): a step ``jump`` has |e_k| = jump · |u_k|."""
     from scipy.linalg import expm
 
     (a, b), (c, d) = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * dt).tolist()
-    return a, b, c, d
+    out = np.empty(steps)
+    e, ed = 0.0, 1.0
+    for k in range(steps):  # the 2x2 transition on Python floats (a numpy product per step costs ten times more)
+        e, ed = a * e + b * ed, c * e + d * ed
+        out[k] = e
+    out = np.abs(out)
+    out.flags.writeable = False
+    return out
 
 
 def settle_time(jump: float, kp: float, kd: float, tolerance: float, fraction: float = SETTLE_FRACTION,
                 dt: float = 1e-3, horizon_s: float = 3.0) -> float:
     """Time [s] after which the posture task's response to a velocity step ``jump`` [rad/s] stays within
     ``fraction · tolerance`` [rad] (e'' + k_d e' + k_p e = 0, e(0) = 0, e'(0) = jump; sampled every ``dt``
-    with the exact transition matrix); ``horizon_s`` if it never does within it."""
-    a, b, c, d = _transition(float(kp), float(kd), float(dt))
-    bound = fraction * tolerance
-    e, ed = 0.0, abs(float(jump))
-    last = 0.0
-    for k in range(1, int(horizon_s / dt) + 1):  # the 2x2 transition on Python floats (a numpy product per step
-        e, ed = a * e + b * ed, c * e + d * ed     # costs ten times as much)
-        if abs(e) > bound:
-            last = k * dt
-    return float(min(last + dt, horizon_s)) if last > 0 else 0.0
+    with the exact transition matrix); ``horizon_s`` if it never does within it. The unit step's response is
+    computed once per controller's gains and scaled by ``jump`` (a candidate's settle time costs microseconds)."""
+    u = _unit_response(float(kp), float(kd), float(dt), int(horizon_s / dt))
+    above = np.flatnonzero(u * abs(float(jump)) > fraction * tolerance)
+    if above.size == 0:
+        return 0.0
+    return float(min((int(above[-1]) + 1) * dt + dt, horizon_s))

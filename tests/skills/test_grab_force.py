@@ -95,6 +95,24 @@ def test_settle_time_of_a_critically_damped_velocity_step():
     assert settle_time(1e-6, w * w, 2 * w, tol) == 0.0  # never leaves the bound
 
 
+def test_settle_time_is_the_last_step_of_the_sampled_response_above_the_bound():
+    """The scaled unit response gives the settle time of stepping e'' + k_d e' + k_p e = 0 from e'(0) = jump
+    with the exact 1 ms transition matrix, critically damped and oscillating alike."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(3)
+    for kp, kd in ((400.0, 40.0), (400.0, 10.0), (900.0, 90.0)):
+        (a, b), (c, d) = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * 1e-3).tolist()
+        for jump, tol in zip(10 ** rng.uniform(-3, 0.5, 20), 10 ** rng.uniform(-3, -1, 20), strict=True):
+            e, ed, last = 0.0, float(jump), 0.0
+            for k in range(1, 3001):
+                e, ed = a * e + b * ed, c * e + d * ed
+                if abs(e) > 0.1 * tol:
+                    last = k * 1e-3
+            expected = min(last + 1e-3, 3.0) if last > 0 else 0.0
+            assert settle_time(jump, kp, kd, tol) == pytest.approx(expected, abs=1e-12)
+
+
 def test_pad_share_sits_at_the_pad():
     T = np.eye(4)
     T[:3, 3] = [0.0, 0.0, 0.1]

@@ -143,6 +143,29 @@ def _mirrored_pairs(cell: Cell, a0: str, a1: str, first: list[Any], p1: np.ndarr
     return out
 
 
+def _mirror_images(cell: Cell, a0: str, a1: str, first: list[tuple[np.ndarray, np.ndarray]], p1: np.ndarray,
+                   n1: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The second arm's contact states as the mirror images q₁ = S q₀ of the first arm's (with their tool
+    rotations), when the arms are mirror images of each other and every image puts the pad at the second
+    contact with the tool along its normal (the contacts are mirror images); else [] (the second arm's own IK).
+    Mirrored joint states solve the mirrored pose exactly, without the IK's restarts."""
+    from impactctl.skills.mirror import mirror_plane
+
+    plane = mirror_plane(cell, a0, a1)
+    if plane is None or not first:
+        return []
+    A1 = cell.arms[a1]
+    out = []
+    for q0, _ in first:
+        q1 = plane.signs * q0
+        M = A1.fk(q1)
+        if not A1.within_limits(q1) or np.abs(M.translation - p1).max() > 1e-7 \
+                or np.abs(M.rotation[:, 2] - n1).max() > 1e-7:
+            return []
+        out.append((q1, np.asarray(M.rotation)))
+    return out
+
+
 def hold_force(mass: float, friction: float) -> float:
     """Smallest squeeze force [N] per pad whose friction holds ``mass`` [kg] carried at the carry's largest
     acceleration a with the safety margin: 2 μ F = ``HOLD_SAFETY`` m (g + a); inf without friction."""
@@ -335,11 +358,11 @@ class GrabSkill(Skill[GrabStep]):
         A0, A1 = ctx.cell.arms[a0], ctx.cell.arms[a1]
         (p0, n0), (p1, n1) = face0, face1
         n_max = ctx.task.planner.ik_solutions
-        per_arm = []
+        per_arm: list[list[tuple[np.ndarray, np.ndarray]]] = []
         for name, A, p, n in ((a0, A0, p0, n0), (a1, A1, p1, n1)):
             q_now = ctx.world.robots[name].q
-            sols = []
-            for R in tool_orientations(n, [0.0, 0.0, -1.0], 4):
+            sols = _mirror_images(ctx.cell, a0, a1, per_arm[0], p1, n1) if per_arm else []
+            for R in (tool_orientations(n, [0.0, 0.0, -1.0], 4) if not sols else ()):
                 sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=4, q_seed=q_now)]
             if not sols:
                 raise UnreachableTarget(f"arm {name} cannot reach the face of {step.object} at "

@@ -38,12 +38,12 @@ from impactctl.skills.grab_impact import (
     ARRIVAL_TOLERANCE_S,
     SLIP_TOLERANCE_M,
     effective_mass,
-    joint_velocity_jump,
+    impact_prediction,
     object_velocity,
-    settle_time,
     velocity_cap,
 )
 from impactctl.skills.grab_lift import LiftChecks
+from impactctl.skills.grab_mirror import MAX_MIRRORED, mirror_images, mirrored_pairs
 from impactctl.skills.grab_outcome import TRACKING_TOLERANCE_RAD
 from impactctl.skills.grip import HOLD_SAFETY
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
@@ -54,7 +54,6 @@ from impactctl.types import JointState
 
 if TYPE_CHECKING:
     from impactctl.plan_types import StepRecord
-    from impactctl.robot import Arm, Cell
     from impactctl.taskfile import TaskFile
 
 #: Squeeze force [N] of a step without ``squeeze_force`` whose parcel that holds (light parcels).
@@ -109,63 +108,6 @@ def contact_faces(T_world_obj: ArrayLike, size: ArrayLike, k: int, base0: ArrayL
     return (f0.centre, -f0.normal), (f1.centre, -f1.normal)
 
 
-#: Constant offsets [rad] of the mirrored arm's last joint that are tried (its flange is not symmetric,
-#: so some offsets collide where others do not).
-MIRROR_WRIST_OFFSETS = (0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi)
-#: At most this many mirrored contact pairs are handed to the planner (it drops the colliding ones).
-MAX_MIRRORED = 8
-
-
-def _mirrored_pairs(cell: Cell, a0: str, a1: str, first: list[Any], p1: np.ndarray, n1: np.ndarray,
-                    tw1: np.ndarray) -> list[Any]:
-    """Contact pairs whose second arm is the mirror image of the first (when the arms and the contacts are
-    mirror-symmetric): a parcel held that way can be carried and tossed in the symmetry plane by mirrored
-    joint motions (see :mod:`impactctl.skills.mirror`). When there are any, they are the candidates."""
-    from impactctl.skills.mirror import mirror_plane
-
-    plane = mirror_plane(cell, a0, a1)
-    if plane is None:
-        return []
-    A1 = cell.arms[a1]
-    out = []
-    for (q0, qd0, R0), c in itertools.product(first, MIRROR_WRIST_OFFSETS):
-        # the last joint turns the tool about its own axis: any constant offset keeps the mirror property
-        q1, qd1 = plane.signs * q0, plane.signs * qd0
-        q1 = q1 + np.r_[np.zeros(q1.size - 1), c]
-        M = A1.fk(q1)
-        if not (A1.within_limits(q1) and np.all(np.abs(qd1) <= A1.limits.v_max)):
-            continue
-        if np.abs(M.translation - p1).max() > 1e-7 or np.abs(M.rotation[:, 2] - n1).max() > 1e-7:
-            continue  # the contacts are not mirror images of each other
-        if np.abs(A1.twist(q1, qd1) - tw1).max() > 1e-7:
-            continue
-        out.append(((q0, qd0, R0), (q1, qd1, np.asarray(M.rotation))))
-    return out
-
-
-def _mirror_images(cell: Cell, a0: str, a1: str, first: list[tuple[np.ndarray, np.ndarray]], p1: np.ndarray,
-                   n1: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The second arm's contact states as the mirror images q₁ = S q₀ of the first arm's (with their tool
-    rotations), when the arms are mirror images of each other and every image puts the pad at the second
-    contact with the tool along its normal (the contacts are mirror images); else [] (the second arm's own IK).
-    Mirrored joint states solve the mirrored pose exactly, without the IK's restarts."""
-    from impactctl.skills.mirror import mirror_plane
-
-    plane = mirror_plane(cell, a0, a1)
-    if plane is None or not first:
-        return []
-    A1 = cell.arms[a1]
-    out = []
-    for q0, _ in first:
-        q1 = plane.signs * q0
-        M = A1.fk(q1)
-        if not A1.within_limits(q1) or np.abs(M.translation - p1).max() > 1e-7 \
-                or np.abs(M.rotation[:, 2] - n1).max() > 1e-7:
-            return []
-        out.append((q1, np.asarray(M.rotation)))
-    return out
-
-
 def hold_force(mass: float, friction: float) -> float:
     """Smallest squeeze force [N] per pad whose friction holds ``mass`` [kg] carried at the carry's largest
     acceleration a with the safety margin: 2 μ F = ``HOLD_SAFETY`` m (g + a); inf without friction."""
@@ -202,17 +144,6 @@ def _squeeze_torque_excess(step: GrabStep, ctx: SkillContext, force: float, cand
         if ratio[k] > 1.0 and (over is None or ratio[k] > over[0]):
             over = (float(ratio[k]), name, A.limits.names[k], float(tau[k]))
     return over
-
-
-def _impact_prediction(arms: tuple[Arm, Arm], cand: JointState, normals: tuple[np.ndarray, np.ndarray],
-                       speed: float, restitution: float, kp: float, kd: float) -> dict[str, Any]:
-    """The impact transient predicted for the contact state ``cand`` (``ViaPoint.candidate_predictions``): the
-    largest joint-velocity jump Δq̇ = M⁻¹ J_vᵀ n P of the two arms [rad/s] and, in the step's data, the time
-    the posture task takes to absorb it (:func:`settle_time`, from which the hold is judged)."""
-    jump = max(float(np.abs(joint_velocity_jump(A, q, n, speed, restitution)).max())
-               for A, q, n in zip(arms, np.split(cand.q, 2), normals, strict=True))
-    return {"impact_joint_velocity_jump_rad_s": jump,
-            "data": {"impact_settle_s": settle_time(jump, kp, kd, TRACKING_TOLERANCE_RAD)}}
 
 
 class GrabSkill(Skill[GrabStep]):
@@ -296,8 +227,8 @@ class GrabSkill(Skill[GrabStep]):
                               contact_points={a0: p0, a1: p1})
         gains = ctx.task.controller
         # the impact transient of the contact state the planner picks: its joints' velocity jump and settle time
-        impacts = tuple(_impact_prediction((A0, A1), cand, (n0, n1), v, spec.restitution, gains.kp, gains.kd)
-                        for cand in contact)
+        impacts = tuple(impact_prediction((A0, A1), cand, (n0, n1), v, spec.restitution, gains.kp, gains.kd,
+                                          TRACKING_TOLERANCE_RAD) for cand in contact)
         vias = (ViaPoint((a0, a1), contact, "contact", "contact", tuple((tw0, tw1) for _ in contact),
                          tuple((p0, p1) for _ in contact), event_data=squeeze, candidate_predictions=impacts,
                          goal_checks=lifts.checks()),
@@ -361,7 +292,7 @@ class GrabSkill(Skill[GrabStep]):
         per_arm: list[list[tuple[np.ndarray, np.ndarray]]] = []
         for name, A, p, n in ((a0, A0, p0, n0), (a1, A1, p1, n1)):
             q_now = ctx.world.robots[name].q
-            sols = _mirror_images(ctx.cell, a0, a1, per_arm[0], p1, n1) if per_arm else []
+            sols = mirror_images(ctx.cell, a0, a1, per_arm[0], p1, n1) if per_arm else []
             for R in (tool_orientations(n, [0.0, 0.0, -1.0], 4) if not sols else ()):
                 sols += [(q, R) for q in A.ik(matrix_to_se3(transform(R, p)), ctx.rng, n_solutions=4, q_seed=q_now)]
             if not sols:
@@ -408,7 +339,7 @@ class GrabSkill(Skill[GrabStep]):
         q_ref = np.concatenate([ctx.world.robots[a0].q, ctx.world.robots[a1].q])
         ranked = sorted(itertools.product(vel[0], vel[1]),
                         key=lambda c: float(np.linalg.norm(np.concatenate([c[0][0], c[1][0]]) - q_ref)))
-        mirrored = _mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)
+        mirrored = mirrored_pairs(ctx.cell, a0, a1, vel[0], p1, n1, tw1)
         pairs = mirrored[:MAX_MIRRORED] or ranked[:n_max]
         if checker is not None:  # the contact states must be free in the planner's world (the table!)
             # is_valid (broad phase) answers as first_collision (every pair) does; the full search only names

@@ -22,13 +22,15 @@ fraction of the step's tracking tolerance: the grab judges its hold from then on
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 import numpy as np
 
 from impactctl.robot.model import Arm
+from impactctl.types import JointState
 
-__all__ = ["ARRIVAL_TOLERANCE_S", "SETTLE_FRACTION", "SLIP_TOLERANCE_M", "effective_mass", "joint_velocity_jump",
-           "object_velocity", "settle_time", "velocity_cap"]
+__all__ = ["ARRIVAL_TOLERANCE_S", "SETTLE_FRACTION", "SLIP_TOLERANCE_M", "effective_mass", "impact_prediction",
+           "joint_velocity_jump", "object_velocity", "settle_time", "velocity_cap"]
 
 #: Worst arrival-time mismatch the bound is designed for [s]: two ticks of the 1 kHz controller.
 ARRIVAL_TOLERANCE_S = 2e-3
@@ -99,3 +101,15 @@ def settle_time(jump: float, kp: float, kd: float, tolerance: float, fraction: f
     if above.size == 0:
         return 0.0
     return float(min((int(above[-1]) + 1) * dt + dt, horizon_s))
+
+
+def impact_prediction(arms: tuple[Arm, Arm], contact: JointState, normals: tuple[np.ndarray, np.ndarray],
+                      speed: float, restitution: float, kp: float, kd: float, tolerance: float) -> dict[str, Any]:
+    """The impact transient predicted for the two arms' stacked contact state ``contact`` (a via-point
+    candidate's prediction): the largest joint-velocity jump Δq̇ = M⁻¹ J_vᵀ n P of the two arms [rad/s] and, in
+    the step's data, the time the posture task takes to absorb it (:func:`settle_time` for ``tolerance`` [rad],
+    from which the hold is judged)."""
+    jump = max(float(np.abs(joint_velocity_jump(A, q, n, speed, restitution)).max())
+               for A, q, n in zip(arms, np.split(contact.q, 2), normals, strict=True))
+    return {"impact_joint_velocity_jump_rad_s": jump,
+            "data": {"impact_settle_s": settle_time(jump, kp, kd, tolerance)}}

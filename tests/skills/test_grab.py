@@ -187,7 +187,7 @@ def test_the_right_arm_takes_the_mirror_images_of_the_left_arms_contact_states(c
     are S q_left, which solve its contact pose exactly, so it runs no IK of its own (no restarts drawn); off
     the plane the contacts are no mirror images and it solves its own IK."""
     from impactctl.robot.model import Arm
-    from impactctl.skills.grab import _mirror_images
+    from impactctl.skills.grab_mirror import mirror_images
     from impactctl.skills.mirror import PANDA_MIRROR
 
     calls = {"left": 0, "right": 0}
@@ -204,7 +204,7 @@ def test_the_right_arm_takes_the_mirror_images_of_the_left_arms_contact_states(c
     assert calls == {"left": 4, "right": 0}
     p1, n1 = plan.data["contact_points"][1], plan.data["normals"][1]
     left = [np.split(c.q, 2)[0] for c in plan.via_points[0].candidates]
-    images = _mirror_images(cell, "left", "right", [(q, np.eye(3)) for q in left], p1, n1)
+    images = mirror_images(cell, "left", "right", [(q, np.eye(3)) for q in left], p1, n1)
     assert len(images) == len(left)
     for q_l, (q_r, R) in zip(left, images, strict=True):
         np.testing.assert_array_equal(q_r, PANDA_MIRROR * q_l)
@@ -212,7 +212,7 @@ def test_the_right_arm_takes_the_mirror_images_of_the_left_arms_contact_states(c
         np.testing.assert_allclose(T.translation, p1, atol=1e-7)
         np.testing.assert_allclose(R, T.rotation, atol=0.0)
         np.testing.assert_allclose(R[:, 2], n1, atol=1e-7)
-    assert _mirror_images(cell, "left", "right", [(q, np.eye(3)) for q in left], p1 + [0.0, 0.01, 0.0], n1) == []
+    assert mirror_images(cell, "left", "right", [(q, np.eye(3)) for q in left], p1 + [0.0, 0.01, 0.0], n1) == []
     calls.update(left=0, right=0)
     task = parse_taskfile((TASK % 0.2).replace("position: [0.0, 0.0, 0.075]", "position: [0.55, 0.05, 0.075]"))
     GrabSkill().plan(task.steps[0], SkillContext(cell, task, initial_world(task, cell), 0, np.random.default_rng(0)))

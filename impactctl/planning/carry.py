@@ -30,7 +30,7 @@ import pinocchio as pin
 
 from impactctl.errors import PlanningError, UnreachableTarget
 from impactctl.planning.validity import CollisionModel, require_clear
-from impactctl.robot.ik import min_norm_step, twist_within_limits
+from impactctl.robot.ik import min_norm_step, solve_small, twist_within_limits
 from impactctl.spatial import exp3, inverse, log3, matrix_to_se3, right_jacobian, se3_to_matrix, transform
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -402,16 +402,20 @@ def _follow_ik(arm: Arm, T_des: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndar
     q = q_prev + dt * qd_prev
     model, data, fid = arm.model, arm.data, arm.tool_frame_id
     e = np.empty(6)
+    tol2 = tol * tol
     for _ in range(max_iter):
         # one kinematics pass, the pose read in place (copies of it cost a third of a sample)
         pin.computeJointJacobians(model, data, q)
         M = pin.updateFramePlacement(model, data, fid)
         J = pin.getFrameJacobian(model, data, fid, _WORLD_ALIGNED)
         e[:3] = p_des - M.translation
-        e[3:] = pin.log3(R_des @ M.rotation.T)
-        if float(e @ e) < tol * tol:
+        e[3:] = pin.log3(R_des.dot(M.rotation.T))
+        if e.dot(e) < tol2:
             break
-        q = q + min_norm_step(J, e)
+        try:  # the minimum-norm step Jᵀ (J Jᵀ)⁻¹ e (min_norm_step, its products without @'s dispatch)
+            q = q + J.T.dot(solve_small(J.dot(J.T), e))
+        except np.linalg.LinAlgError:  # J Jᵀ singular: the least-squares step
+            q = q + min_norm_step(J, e)
     else:
         return None
     if (q < arm.limits.q_min).any() or (q > arm.limits.q_max).any():

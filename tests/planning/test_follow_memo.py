@@ -76,3 +76,44 @@ def test_the_object_motion_is_sampled_once_per_motion(setup):
     higher[2, 3] += 0.05
     carry(cell, ARMS, G0, start0, T0, higher, rng=np.random.default_rng(0), memo=memo)
     assert len(memo.motions) > sampled  # another goal: its own motions
+
+
+def test_the_followers_iterates_are_those_of_the_textbook_minimum_norm_step(setup):
+    """The follower's Gauss-Newton (carry._follow_ik, its products written with ndarray.dot) lands on the
+    configuration and Jacobian of the textbook iteration q <- q + Jᵀ (J Jᵀ)⁻¹ e, bit for bit."""
+    import pinocchio as pin
+
+    from impactctl.planning.carry import _follow_ik
+    from impactctl.robot.ik import min_norm_step
+    from impactctl.spatial import se3_to_matrix
+
+    arm = setup[0].arms[ARMS[0]]
+    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def textbook(T: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        q = q_prev + 0.01 * qd_prev
+        for _ in range(30):
+            pin.computeJointJacobians(arm.model, arm.data, q)
+            M = pin.updateFramePlacement(arm.model, arm.data, arm.tool_frame_id)
+            J = pin.getFrameJacobian(arm.model, arm.data, arm.tool_frame_id, world).copy()
+            e = np.concatenate([T[:3, 3] - M.translation, pin.log3(T[:3, :3] @ M.rotation.T)])
+            if float(e @ e) < 1e-20:
+                break
+            q = q + min_norm_step(J, e)
+        else:
+            return None
+        return None if (q < arm.limits.q_min).any() or (q > arm.limits.q_max).any() else (q, J)
+
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(200):
+        q = rng.uniform(0.9 * arm.limits.q_min, 0.9 * arm.limits.q_max)
+        qd = rng.normal(0.0, 0.5, arm.nq)
+        T = se3_to_matrix(arm.fk(q + 0.01 * qd + rng.normal(0.0, 1e-3, arm.nq)))
+        expected, got = textbook(T, q, qd), _follow_ik(arm, T, q, qd, 0.01)
+        assert (expected is None) == (got is None)
+        if got is not None:
+            found += 1
+            np.testing.assert_array_equal(got[0], expected[0])
+            np.testing.assert_array_equal(got[1], expected[1])
+    assert found > 190

@@ -21,7 +21,17 @@ A landing into a container is refused (:meth:`RestCheck.refusal`, applied to eve
 before the clearance checks) when the parcel meets a wall with more than ``WALL_ENERGY_FRACTION`` of the
 kinetic energy that lifts its CoM from its lowest rest over the rim, ½ v² > f g (z_rim − z_rest), or an
 object with more than ``OBJECT_ENERGY_FRACTION`` of it (a parcel lying there, against a wall, is a ramp).
-Whatever it runs into, a parcel cannot rise over the rim without that energy. The toss then chooses another
+Whatever it runs into, a parcel cannot rise over the rim without that energy: a necessary condition, far
+from a sufficient one (a vertical wall turns none of the motion into height; the slide's speed ignores the
+touchdown's braking). So a landing this bound refuses is **settled in the contact simulation**
+(:func:`impactctl.skills.toss_probe.settle`: the container's floor and walls, the parcels already lying in it
+as the bodies they are, each laid on its face nearest down where the plan put it), as landed and with its
+horizontal velocity 5 % faster and turned ±5° (``SETTLE_VARIANTS``); the refusal stands unless in every one
+all parcels come to rest inside and the tossed one's CoM, wherever its footprint meets a wall (falling from
+the landing or after its touchdown), stays half its smallest edge below the rim (:func:`settling_problem`).
+Throughput benchmark, seeds 7 and 9: every quick release the bound refused stayed in when re-simulated in
+the whole cell, its CoM rising at the walls to 0.04–0.07 m (the rim 0.11 m over the floor). A landing the
+bound lets through is not simulated (plans unchanged where the bound accepts). The toss then chooses another
 release (a steeper or slower throw, a release nearer the target); when every release is refused for its
 rest, the toss takes the best one without the check and warns. The prediction is reported as
 ``predicted_rest_position`` next to the measured ``rest_position`` (:mod:`impactctl.skills.toss_outcome`);
@@ -48,11 +58,20 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from impactctl import scene
 from impactctl.skills.ballistics import G
 from impactctl.skills.toss_clearance import obb_overlap
+from impactctl.skills.toss_probe import (
+    PROBE_DT_S,
+    REBOUND_HORIZON_S,
+    Body,
+    Lying,
+    Rebound,
+    Settling,
+    settle,
+    touchdown_rebound,
+)
 from impactctl.spatial import pose_to_matrix
 
 #: A parcel may meet a container's wall (inside) with at most this fraction of the kinetic energy that would
@@ -66,6 +85,13 @@ OBJECT_ENERGY_FRACTION = 0.5
 REFUSAL = "the parcel landing at"
 #: Spacing of the samples of the parcel's path from the landing plane to its rest [m].
 PATH_STEP_M = 0.01
+#: A landing the energy bound refuses is settled in the contact simulation as landed and with its horizontal
+#: velocity (factor, turn [deg]) varied so: the refusal stands unless every one stays in (module doc).
+SETTLE_VARIANTS = ((1.0, 0.0), (1.05, 5.0), (1.05, -5.0))
+#: ... its CoM rising at a wall to within this fraction of the parcel's smallest edge of the rim counts as
+#: leaving, and a footprint within ``WALL_CONTACT_M`` [m] of a wall's inner face as meeting it.
+RIM_MARGIN_FRACTION = 0.5
+WALL_CONTACT_M = 0.005
 
 
 class ObjectSpecLike(Protocol):
@@ -138,11 +164,13 @@ class RestPrediction:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """An object already in the world that a sliding parcel may run into: name, pose (4x4), size [m]."""
+    """An object already in the world that a sliding parcel may run into: name, pose (4x4), size [m] and, for
+    the settling probe (:func:`impactctl.skills.toss_probe.settle`), its body (None: a static box there)."""
 
     name: str
     pose: np.ndarray
     size: np.ndarray
+    body: Body | None = None
 
 
 def container_under(point: np.ndarray, fixtures: Mapping[str, scene.FixtureLike]) -> Container | None:
@@ -228,108 +256,6 @@ def _room(box: Container, start: np.ndarray, direction: np.ndarray, half: np.nda
     return max(room, 0.0)
 
 
-#: How long a touchdown's rebound is followed at most [s], and the physics step of the simulation [s].
-REBOUND_HORIZON_S = 0.5
-PROBE_DT_S = 1e-3
-
-
-@dataclass(frozen=True)
-class Body:
-    """The parcel a touchdown is computed for: edge lengths [m], mass [kg], principal inertia [kg m²], friction
-    and restitution (against a support of 1 and 1, which Bullet multiplies in)."""
-
-    size: tuple[float, float, float]
-    mass: float
-    inertia: tuple[float, float, float]
-    friction: float
-    restitution: float
-
-
-@dataclass(frozen=True)
-class Rebound:
-    """The flight after a touchdown: CoM positions (k, 3) [m], velocities (k, 3) [m/s] and orientations
-    (k, 3, 3), from the first rise of the CoM until it is back at its height then (empty: no rise)."""
-
-    positions: np.ndarray
-    velocities: np.ndarray
-    rotations: np.ndarray
-
-
-def _connect_off_default(p: Any) -> int:
-    """A new DIRECT client whose id is not 0 (PyBullet's default client, for calls that name none)."""
-    from impactctl.sim.world import _drop_renderer  # a probe never renders: 4.4 MB of the client's 29 MB
-
-    c = int(p.connect(p.DIRECT))
-    if c == 0:
-        other = int(p.connect(p.DIRECT))
-        p.disconnect(physicsClientId=0)
-        c = other
-    _drop_renderer(p, c)
-    return c
-
-
-class _Probe:
-    """A PyBullet client as :mod:`impactctl.sim.world` sets one up (gravity, step, solver) holding a floor plate
-    (top at z = 0, friction and restitution 1). One client serves every touchdown of the process, its world
-    reset for each (``resetSimulation``: no body or contact of an earlier touchdown is carried into the next,
-    the result depends on the call alone; connecting a client anew costs 12 ms, more than the touchdown; the
-    client keeps ~25 MB for the process's life). It never holds client id 0, PyBullet's default one, which the
-    simulation's own client gets."""
-
-    _client: int | None = None
-
-    def __init__(self) -> None:
-        from impactctl.sim import pybullet_  # the simulation's engine, loaded when a touchdown is computed
-        from impactctl.sim.world import reset_physics
-
-        self.p = p = pybullet_.load()  # without its banner on stderr
-        if _Probe._client is None or not p.isConnected(physicsClientId=_Probe._client):
-            _Probe._client = _connect_off_default(p)
-        self.client = c = _Probe._client
-        reset_physics(p, c, PROBE_DT_S)  # the simulation's own set-up
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[5.0, 5.0, 0.05], physicsClientId=c)
-        floor = p.createMultiBody(0.0, shape, -1, [0.0, 0.0, -0.05], physicsClientId=c)
-        p.changeDynamics(floor, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
-
-    def body(self, spec: Body, position: np.ndarray, rotation: np.ndarray, velocity: np.ndarray) -> int:
-        """A new parcel body of ``spec`` at ``position`` [m] (floor frame), turned ``rotation``, moving."""
-        p, c = self.p, self.client
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=(0.5 * np.asarray(spec.size)).tolist(),
-                                       physicsClientId=c)
-        quat = Rotation.from_matrix(np.asarray(rotation, float)).as_quat().tolist()
-        b = p.createMultiBody(spec.mass, shape, -1, np.asarray(position, float).tolist(), quat, physicsClientId=c)
-        p.changeDynamics(b, -1, localInertiaDiagonal=list(spec.inertia), lateralFriction=spec.friction,
-                         restitution=spec.restitution, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
-        p.resetBaseVelocity(b, np.asarray(velocity, float).tolist(), [0.0, 0.0, 0.0], physicsClientId=c)
-        return int(b)
-
-
-def touchdown_rebound(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.ndarray,
-                      floor_z: float) -> Rebound:
-    """The rebound flight (:class:`Rebound`, world frame) of a parcel at ``position`` [m] with ``velocity``
-    [m/s] and orientation ``rotation`` (no spin) falling onto a floor at ``floor_z`` [m] (module doc)."""
-    probe = _Probe()
-    p, c = probe.p, probe.client
-    lift = np.array([0.0, 0.0, floor_z])
-    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    b = probe.body(spec, np.asarray(position, float) - lift, rotation, velocity)
-    z_rise = None
-    for _ in range(int(round(REBOUND_HORIZON_S / PROBE_DT_S))):
-        p.stepSimulation(physicsClientId=c)
-        pos, q = p.getBasePositionAndOrientation(b, physicsClientId=c)
-        vel, _w = p.getBaseVelocity(b, physicsClientId=c)
-        if z_rise is None and vel[2] > 0.0:
-            z_rise = pos[2]  # the first rise: the touchdown turned the fall
-        if z_rise is not None:
-            if pos[2] < z_rise:
-                break  # back at the height it rose from
-            R = np.array(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
-            rows.append((np.array(pos) + lift, np.array(vel), R))
-    if not rows:
-        return Rebound(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)))
-    return Rebound(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
-
-
 def rebound_at_wall(box: Container, rebound: Rebound, size: np.ndarray) -> tuple[float, float] | None:
     """Where ``rebound`` first meets a wall of ``box`` (its footprint at the inner face): the height over the
     floor [m] its CoM's flight from there rises to, z + max(v_z, 0)² / (2 g), and its horizontal distance from
@@ -351,14 +277,18 @@ class RestCheck:
         obstacles: Objects already in the world (their predicted or known poses) that stop a sliding parcel.
         wall_fraction, object_fraction: ``WALL_ENERGY_FRACTION`` and ``OBJECT_ENERGY_FRACTION`` by default.
         body: The parcel's mass, inertia, friction and restitution for its touchdown's rebound
-            (:func:`touchdown_rebound`); None: no rebound check.
+            (:func:`touchdown_rebound`) and its settling (:func:`impactctl.skills.toss_probe.settle`); None:
+            neither is simulated.
+        settling: Whether the energy bound's refusals are settled in the contact simulation (with ``body``);
+            False: the bound's refusals stand.
     """
 
     def __init__(self, size: np.ndarray, friction: float, fixtures: Mapping[str, scene.FixtureLike],
                  obstacles: Sequence[Obstacle] = (), wall_fraction: float = WALL_ENERGY_FRACTION,
-                 object_fraction: float = OBJECT_ENERGY_FRACTION, body: Body | None = None) -> None:
+                 object_fraction: float = OBJECT_ENERGY_FRACTION, body: Body | None = None,
+                 settling: bool = True) -> None:
         self.size = np.asarray(size, float)
-        self.body = body
+        self.body, self.settling = body, bool(settling)
         self.friction = float(friction)
         self.fixtures, self.obstacles = fixtures, tuple(obstacles)
         self.wall_fraction, self.object_fraction = float(wall_fraction), float(object_fraction)
@@ -388,11 +318,42 @@ class RestCheck:
         v_max = float(np.sqrt(2.0 * fraction * G * max(lift, 0.0)))
         if stop.speed <= v_max:
             return None
+        settled = self.body is not None and self.settling
+        if settled:  # the bound refuses: the contact simulation decides (module doc)
+            unsettled = self._settling_refusal(box, landing_position, landing_velocity, rotation)
+            if unsettled is None:
+                return None
         what = f"a wall of {box.name}" if wall else stop.what
         return (f"{REFUSAL} {pred.speed:.2f} m/s horizontally would meet {what} at {stop.speed:.2f} m/s "
                 f"(> {v_max:.2f} m/s, {fraction:.0%} of the energy that lifts it over the rim of "
                 f"{box.name}) {float(np.linalg.norm(pred.rest[:2] - np.asarray(landing_position, float)[:2])):.2f} m "
-                "after its landing")
+                "after its landing" + (f", and in the contact simulation {unsettled}" if settled else ""))
+
+    def _settling_refusal(self, box: Container, landing_position: np.ndarray, landing_velocity: np.ndarray,
+                          rotation: np.ndarray) -> str | None:
+        """What goes wrong when the landing and each of its ``SETTLE_VARIANTS`` settle in ``box`` among the
+        parcels lying in it (:func:`settling_problem`), or None when every one stays in (module doc)."""
+        assert self.body is not None
+        parts = [b for b in scene.scene_boxes(self.fixtures) if b.fixture == box.name]
+        lying: list[Lying] = []
+        for ob in self.obstacles:
+            inside = container_under(ob.pose[:3, 3], self.fixtures)
+            if inside is None or inside.name != box.name:
+                continue
+            if ob.body is None:  # no body known: a static box where it is
+                parts.append(scene.SceneBox(ob.name, ob.name, np.asarray(ob.size, float), ob.pose))
+            else:
+                lying.append(Lying(ob.name, ob.body, ob.pose))
+        v = np.asarray(landing_velocity, float)
+        for gain, turn_deg in SETTLE_VARIANTS:
+            c, s = np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))
+            v_k = np.array([gain * (c * v[0] - s * v[1]), gain * (s * v[0] + c * v[1]), v[2]])
+            run = settle(self.body, np.asarray(landing_position, float), v_k, rotation, parts, lying)
+            why = settling_problem(box, run, self.size, RIM_MARGIN_FRACTION * float(np.min(self.size)))
+            if why is not None:
+                return why if gain == 1.0 and turn_deg == 0.0 else \
+                    f"{why} (landing {gain - 1.0:+.0%} faster, turned {turn_deg:+g} deg)"
+        return None
 
 
     def _rebound_refusal(self, box: Container, pred: RestPrediction, landing_position: np.ndarray,
@@ -411,21 +372,47 @@ class RestCheck:
                 f"{apex:.3f} m over the floor, over the rim ({box.depth:.3f} m)")
 
 
+def settling_problem(box: Container, run: Settling, size: np.ndarray, margin: float) -> str | None:
+    """What keeps the settled landing ``run`` (:func:`impactctl.skills.toss_probe.settle`) from counting as
+    staying in ``box``: not still at the horizon, a parcel's CoM at rest outside the inner footprint or above
+    the rim, or the tossed parcel's CoM rising, where its footprint meets a wall, to within
+    ``margin`` [m] of the rim, z + max(v_z, 0)² / (2 g) ≥ depth − margin; None when nothing does."""
+    if not run.still:
+        return "does not come to rest within the probe's horizon"
+    for name, end in [("it", run.positions[-1])] + [(k, e) for k, e in run.lying_ends.items()]:
+        local = box.local(end)
+        if np.any(np.abs(local[:2]) > box.inner_half) or local[2] > box.depth:
+            return f"{name} comes to rest outside {box.name}"
+    for pos, vel, R in zip(run.positions, run.velocities, run.rotations, strict=True):
+        local = box.local(pos)
+        if np.any(np.abs(local[:2]) + footprint_half(R, size, box.frame) >= box.inner_half - WALL_CONTACT_M):
+            apex = float(local[2]) + max(float(vel[2]), 0.0) ** 2 / (2.0 * G)
+            if apex >= box.depth - margin:
+                return (f"its CoM rises to {apex:.3f} m over the floor at a wall of {box.name} (rim "
+                        f"{box.depth:.3f} m, margin {margin:.3f} m)")
+    return None
+
+
+def body_of(spec: ObjectSpecLike) -> Body:
+    """The :class:`Body` of a task file's object (size, mass, principal inertia, friction, restitution)."""
+    size = np.asarray(spec.size, float)
+    inertia = tuple(float(i) for i in spec.principal_inertia())
+    return Body((float(size[0]), float(size[1]), float(size[2])), float(spec.mass),
+                (inertia[0], inertia[1], inertia[2]), float(spec.friction), float(spec.restitution))
+
+
 def rest_check(fixtures: Mapping[str, scene.FixtureLike], objects: Mapping[str, ObjectSpecLike],
                world: Mapping[str, ObjectStateLike], name: str) -> RestCheck:
     """The :class:`RestCheck` of tossing ``name`` (its task-file spec in ``objects``) into the world of
     ``world`` (the sequencer's object states): every other object not held is an obstacle, at its pose."""
     spec = objects[name]
-    obstacles = [Obstacle(other, st.pose.as_matrix(), np.asarray(objects[other].size, float))
+    obstacles = [Obstacle(other, st.pose.as_matrix(), np.asarray(objects[other].size, float), body_of(objects[other]))
                  for other, st in world.items() if other != name and not st.held_by and other in objects]
-    size = np.asarray(spec.size, float)
-    body = Body((float(size[0]), float(size[1]), float(size[2])), float(spec.mass),
-                tuple(float(i) for i in spec.principal_inertia()), float(spec.friction),  # type: ignore[arg-type]
-                float(spec.restitution))
-    return RestCheck(size, float(spec.friction), fixtures, obstacles, body=body)
+    return RestCheck(np.asarray(spec.size, float), float(spec.friction), fixtures, obstacles, body=body_of(spec))
 
 
 __all__ = ["OBJECT_ENERGY_FRACTION", "PATH_STEP_M", "PROBE_DT_S", "REBOUND_HORIZON_S", "REFUSAL",
-           "WALL_ENERGY_FRACTION", "Body", "Container", "Obstacle", "Rebound", "RestCheck", "RestPrediction", "Stop",
-           "container_under", "footprint_half", "predict_rest", "rebound_at_wall", "rest_check",
+           "RIM_MARGIN_FRACTION", "SETTLE_VARIANTS", "WALL_CONTACT_M", "WALL_ENERGY_FRACTION", "Body", "Container",
+           "Obstacle", "Rebound", "RestCheck", "RestPrediction", "Stop", "body_of", "container_under",
+           "footprint_half", "predict_rest", "rebound_at_wall", "rest_check", "settling_problem",
            "touchdown_rebound"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from impactctl.robot import load_robot
-from impactctl.skills import toss_rest
+from impactctl.skills import toss_probe, toss_rest
 from impactctl.skills.base import ObjectState, Pose, SkillContext, WorldState
 from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.toss import TossSkill
@@ -120,9 +120,10 @@ steps:
 """
 
 
-def _plan(monkeypatch: pytest.MonkeyPatch, rest_model: bool) -> tuple:
+def _plan(monkeypatch: pytest.MonkeyPatch, rest_model: bool, bound: bool = False) -> tuple:
     """The toss's plan and the rest check's verdict on each of its candidates (``rest_model=False``: the skill
-    plans as if the check let everything through; the verdicts are still recorded)."""
+    plans as if the check let everything through; the verdicts are still recorded; ``bound``: the verdicts of
+    the energy bound alone, its refusals not settled in the contact simulation)."""
     cell = load_robot("panda")
     task = parse_taskfile(TASK)
     arm = cell.arms["panda"]
@@ -139,6 +140,9 @@ def _plan(monkeypatch: pytest.MonkeyPatch, rest_model: bool) -> tuple:
     real = RestCheck.refusal
 
     def recording(self: RestCheck, p: np.ndarray, v: np.ndarray, R: np.ndarray) -> str | None:
+        if bound:
+            self = RestCheck(self.size, self.friction, self.fixtures, self.obstacles, self.wall_fraction,
+                             self.object_fraction, self.body, settling=False)
         why = real(self, p, v, R)
         verdicts[tuple(np.round(p, 9))] = why
         return why if rest_model else None
@@ -160,8 +164,8 @@ def test_the_toss_keeps_only_releases_whose_parcel_stays_in_the_container(monkey
     assert plan.objects_after["parcel"].pose.position == pytest.approx(rest)  # where the next steps see it
 
 
-def test_without_the_rest_model_the_quickest_release_would_slide_out_fast(monkeypatch):
-    _, chosen = _plan(monkeypatch, rest_model=False)
+def test_without_the_rest_model_the_quickest_release_would_meet_a_wall_or_parcel_faster_than_the_bound(monkeypatch):
+    _, chosen = _plan(monkeypatch, rest_model=False, bound=True)
     assert any(why is not None and why.startswith(toss_rest.REFUSAL) for why in chosen)
 
 
@@ -219,7 +223,7 @@ def test_the_touchdowns_client_is_never_pybullets_default_one():
 
     p = pybullet_.load()
     toss_rest.touchdown_rebound(BODY, *EDGE_LANDING, np.eye(3), 0.01)
-    probe = toss_rest._Probe._client
+    probe = toss_probe._Probe._client
     assert probe is not None and probe != 0 and p.isConnected(physicsClientId=probe)
     sim = p.connect(p.DIRECT)  # the next client a simulation opens takes a free id; 0 whenever 0 is free
     try:
@@ -227,3 +231,88 @@ def test_the_touchdowns_client_is_never_pybullets_default_one():
         assert p.isConnected(physicsClientId=0)
     finally:
         p.disconnect(physicsClientId=sim)
+
+
+# the settling probe: a landing the energy bound refuses is settled in the contact simulation
+def _bin_parts() -> list:
+    from impactctl import scene
+
+    return [b for b in scene.scene_boxes(_fixtures()) if b.fixture == "bin"]
+
+
+def _lying_at(x: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = [x, 0.0, 0.035]  # on the container's floor (top at 0.01)
+    return T
+
+
+def test_a_wall_meeting_the_bound_refuses_is_let_through_when_the_parcel_settles_inside():
+    p, v = np.array([0.1, 0.0, 0.12]), np.array([1.7, 0.0, -1.0])  # meets the far wall low, at 1.7 m/s
+    assert RestCheck(SIZE, 0.6, _fixtures()).refusal(p, v, np.eye(3)) is not None  # the bound: 1.29 m/s at most
+    assert RestCheck(SIZE, 0.6, _fixtures(), body=BODY).refusal(p, v, np.eye(3)) is None
+    run = toss_probe.settle(BODY, p, v, np.eye(3), _bin_parts())
+    assert run.still and abs(run.positions[-1][0]) < 0.21 - 0.025  # at rest inside the walls
+    assert np.max(run.positions[:, 2]) < 0.12  # the CoM never rose above the landing plane
+
+
+def test_a_parcel_meeting_the_wall_with_its_cog_near_the_rim_is_still_refused():
+    p, v = np.array([0.1, 0.0, 0.12]), np.array([3.5, 0.0, -0.5])  # meets the wall before the floor
+    why = RestCheck(SIZE, 0.6, _fixtures(), body=BODY).refusal(p, v, np.eye(3))
+    assert why is not None and why.startswith(toss_rest.REFUSAL) and "in the contact simulation" in why
+    assert "rises to" in why and "at a wall of bin" in why
+
+
+def test_settling_problem_names_what_keeps_a_landing_from_staying_in():
+    box = toss_rest.container_under(np.array([0.0, 0.0, 0.05]), _fixtures())
+    assert box is not None
+    k = 5
+    inside = np.tile([0.0, 0.0, 0.035], (k, 1))
+
+    def run(positions: np.ndarray, still: bool = True, ends: dict | None = None) -> toss_probe.Settling:
+        return toss_probe.Settling(positions, np.zeros((k, 3)), np.tile(np.eye(3), (k, 1, 1)), 0, ends or {}, still)
+
+    assert toss_rest.settling_problem(box, run(inside), SIZE, 0.025) is None
+    assert "come to rest" in str(toss_rest.settling_problem(box, run(inside, still=False), SIZE, 0.025))
+    assert "q comes to rest outside" in str(toss_rest.settling_problem(
+        box, run(inside, ends={"q": np.array([0.3, 0.0, 0.035])}), SIZE, 0.025))
+    at_wall = inside.copy()
+    at_wall[2] = [0.21 - 0.04, 0.0, 0.01 + 0.09]  # footprint at the wall, CoM 0.09 over the floor
+    assert "rises to 0.090 m" in str(toss_rest.settling_problem(box, run(at_wall), SIZE, 0.025))
+    assert toss_rest.settling_problem(box, run(at_wall), SIZE, 0.015) is None  # under rim − margin
+    mid = inside.copy()
+    mid[2] = [0.0, 0.0, 0.01 + 0.1]  # as high, away from the walls: no harm
+    assert toss_rest.settling_problem(box, run(mid), SIZE, 0.025) is None
+
+
+def test_a_lying_parcel_is_a_body_the_landing_pushes_not_a_wall():
+    p = np.array([-0.1, 0.0, 0.12])
+    slow = toss_probe.settle(BODY, p, np.array([1.6, 0.0, -2.5]), np.eye(3), _bin_parts(),
+                             [toss_probe.Lying("q", BODY, _lying_at(0.1))])
+    assert slow.still and slow.lying_ends["q"][0] == pytest.approx(0.1, abs=1e-3)  # stopped short of it
+    fast = toss_probe.settle(BODY, p, np.array([2.5, 0.0, -1.0]), np.eye(3), _bin_parts(),
+                             [toss_probe.Lying("q", BODY, _lying_at(0.1))])
+    assert fast.still and fast.lying_ends["q"][0] > 0.1 + 0.02  # pushed on towards the wall
+    assert fast.positions[-1][0] < fast.lying_ends["q"][0] - 0.07  # behind it, not through it
+    again = toss_probe.settle(BODY, p, np.array([2.5, 0.0, -1.0]), np.eye(3), _bin_parts(),
+                              [toss_probe.Lying("q", BODY, _lying_at(0.1))])
+    assert np.array_equal(fast.positions, again.positions)  # the probe's world is reset for every call
+
+
+def test_a_parcel_put_at_its_landing_orientation_lies_on_its_face_nearest_down():
+    T = np.eye(4)
+    T[:3, :3] = rpy_to_matrix([0.3, -0.2, 0.5])
+    T[:3, 3] = [0.0, 0.0, 0.05]
+    flat = toss_probe.lying_flat(T, SIZE)
+    assert np.allclose(np.abs(flat[2, :3]), [0.0, 0.0, 1.0])  # the 0.05 m edge vertical
+    assert np.allclose(flat[:3, :3].T @ flat[:3, :3], np.eye(3))
+    low = 0.05 - float(np.abs(T[2, :3]) @ (SIZE / 2))
+    assert flat[2, 3] - 0.025 == pytest.approx(low, abs=1e-12)  # its lowest point where it was
+    assert flat[:2, 3] == pytest.approx(T[:2, 3])
+
+
+def test_rest_check_gives_the_parcels_lying_there_their_bodies():
+    task = parse_taskfile(TASK)
+    world = {"lying": ObjectState("lying", Pose(np.asarray(task.objects["lying"].pose.position, float)))}
+    check = toss_rest.rest_check(task.fixtures, task.objects, world, "parcel")
+    assert [ob.name for ob in check.obstacles] == ["lying"]
+    assert check.obstacles[0].body == toss_rest.body_of(task.objects["lying"])

@@ -35,7 +35,9 @@ Prints, side by side: motion time, cycle time (motion time / parcels), the mean 
 durations, parcels per hour (parcels in their container per hour of motion), planning time (CPU), run success
 and the ratio tossing / placing; for the tosses, how far the measured rests lie from the predicted farthest
 rests (``impactctl.skills.toss_rest``: the parcel drops from the opening and slides on; a release whose parcel
-would meet a wall or a parcel there with the energy to leave is refused); then where a cycle's time goes,
+would meet a wall or a parcel there with the energy to leave is refused unless, settled in the contact
+simulation among the parcels lying there, it stays in; one whose touchdown rebounds over a wall is refused);
+then where a cycle's time goes,
 per leg (mean per parcel). The tosses aim at ``LANES`` (lanes across the direction the parcels arrive in, on
 the arriving half), each pipeline into its own slots of the same containers; ``--toss-slots radial`` aims them
 at the placing slots.

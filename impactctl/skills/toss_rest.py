@@ -301,9 +301,11 @@ class RestCheck:
 
     def refusal(self, landing_position: np.ndarray, landing_velocity: np.ndarray,
                 rotation: np.ndarray) -> str | None:
-        """None when a landing into a container comes to rest inside it, meeting a wall or an object on the way
-        with less than ``wall_fraction`` / ``object_fraction`` of the energy that lifts its CoM over the rim;
-        else why not (landings not over a container: None)."""
+        """None when a landing into a container comes to rest inside it: its touchdown's rebound does not rise
+        over a wall, and it meets a wall or an object on the way with less than ``wall_fraction`` /
+        ``object_fraction`` of the energy that lifts its CoM over the rim or, when it meets one with more, it
+        stays in when settled in the contact simulation (``settling``, module doc); else why not (landings not
+        over a container: None)."""
         pred = self.predict(landing_position, landing_velocity, rotation)
         box, stop = pred.container, pred.stop
         if box is not None and self.body is not None:

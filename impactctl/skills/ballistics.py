@@ -10,6 +10,8 @@ neglected, as in the paper.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,6 +142,19 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     ])
 
 
+def quats_to_matrices(Q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (k, 3, 3) of unit quaternions (k, 4) [w, x, y, z]: :func:`quat_to_matrix` of each
+    row, to the bit (each row's norm as ``np.linalg.norm`` takes it), the products on all rows at once."""
+    Q = np.asarray(Q, dtype=float).reshape(-1, 4)
+    norms = np.array([math.sqrt(float(q.dot(q))) for q in Q])
+    w, x, y, z = (Q / norms[:, None]).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=1)
+
+
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] (w ≥ 0) of a rotation matrix (Shepperd's method)."""
     R = np.asarray(R, dtype=float)
@@ -186,7 +201,7 @@ class RigidBodyState:
 def _free_body_rhs(state: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """d/dt [Q; ω_b]: Q̇ = 1/2 Q ⊙ [0; ω_b] and Euler's equations I ω̇ = -ω × I ω (τ = 0, eq. 10).
 
-    Written out per component: this is the inner loop of the integration (np.cross is ~10x slower).
+    Written out per component (np.cross is ~10x slower); :func:`free_body_steps` inlines the same expressions.
     """
     qw, qx, qy, qz, wx, wy, wz = state
     ix, iy, iz = inertia
@@ -201,17 +216,57 @@ def _free_body_rhs(state: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     ])
 
 
+def free_body_path(state: npt.ArrayLike, steps_s: Sequence[float], inertia: npt.ArrayLike) -> np.ndarray:
+    """The states (k, 7) after each of the classical Runge–Kutta steps of lengths ``steps_s`` [s] of the
+    torque-free rigid body (eq. 10) from ``state`` = [Q (w, x, y, z); ω_b], the quaternion renormalised after
+    each step.
+
+    The inner loop of eq. 10's integration, on Python floats: every operation is the one the array form
+    (:func:`_free_body_rhs`, k = state + ½ h k_i, state + h/6 (k1 + 2 k2 + 2 k3 + k4)) applies per
+    component, in the same order, so the result is the same to the bit; the quaternion's norm is numpy's
+    (its dot product, as ``np.linalg.norm`` takes it). ~4x faster than the array form."""
+    qw, qx, qy, qz, wx, wy, wz = (float(v) for v in np.asarray(state, dtype=float))
+    ix, iy, iz = (float(v) for v in np.asarray(inertia, dtype=float))
+    cx, cy, cz = iy - iz, iz - ix, ix - iy
+
+    def rhs(qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float
+            ) -> tuple[float, float, float, float, float, float, float]:
+        return (0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
+                0.5 * (qw * wy + qz * wx - qx * wz), 0.5 * (qw * wz + qx * wy - qy * wx),
+                cx * wy * wz / ix, cy * wz * wx / iy, cz * wx * wy / iz)
+
+    out = np.empty((len(steps_s), 7))
+    for k, h in enumerate(steps_s):
+        h = float(h)
+        half, sixth = 0.5 * h, h / 6.0
+        a0, a1, a2, a3, a4, a5, a6 = rhs(qw, qx, qy, qz, wx, wy, wz)
+        b0, b1, b2, b3, b4, b5, b6 = rhs(qw + half * a0, qx + half * a1, qy + half * a2, qz + half * a3,
+                                         wx + half * a4, wy + half * a5, wz + half * a6)
+        c0, c1, c2, c3, c4, c5, c6 = rhs(qw + half * b0, qx + half * b1, qy + half * b2, qz + half * b3,
+                                         wx + half * b4, wy + half * b5, wz + half * b6)
+        d0, d1, d2, d3, d4, d5, d6 = rhs(qw + h * c0, qx + h * c1, qy + h * c2, qz + h * c3,
+                                         wx + h * c4, wy + h * c5, wz + h * c6)
+        row = out[k]
+        row[:] = (qw + sixth * (a0 + 2 * b0 + 2 * c0 + d0), qx + sixth * (a1 + 2 * b1 + 2 * c1 + d1),
+                  qy + sixth * (a2 + 2 * b2 + 2 * c2 + d2), qz + sixth * (a3 + 2 * b3 + 2 * c3 + d3),
+                  wx + sixth * (a4 + 2 * b4 + 2 * c4 + d4), wy + sixth * (a5 + 2 * b5 + 2 * c5 + d5),
+                  wz + sixth * (a6 + 2 * b6 + 2 * c6 + d6))
+        quat = row[:4]
+        quat /= math.sqrt(float(quat.dot(quat)))
+        qw, qx, qy, qz, wx, wy, wz = row.tolist()
+    return out
+
+
+def free_body_steps(state: npt.ArrayLike, h: float, inertia: npt.ArrayLike, steps: int = 1) -> np.ndarray:
+    """The state after ``steps`` Runge–Kutta steps of length ``h`` [s] (:func:`free_body_path`)."""
+    return free_body_path(state, [h] * steps, inertia)[-1].copy()
+
 
 def free_body_step(state: np.ndarray, h: float, inertia: np.ndarray) -> np.ndarray:
     """One classical Runge–Kutta step of length ``h`` [s] of the torque-free rigid body (eq. 10) from
-    ``state`` = [Q (w, x, y, z); ω_b], the quaternion renormalised after the step."""
-    k1 = _free_body_rhs(state, inertia)
-    k2 = _free_body_rhs(state + 0.5 * h * k1, inertia)
-    k3 = _free_body_rhs(state + 0.5 * h * k2, inertia)
-    k4 = _free_body_rhs(state + h * k3, inertia)
-    x = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    x[:4] /= np.linalg.norm(x[:4])
-    return x
+    ``state`` = [Q (w, x, y, z); ω_b], the quaternion renormalised after the step (:func:`free_body_steps`)."""
+    return free_body_steps(state, h, inertia, 1)
+
 
 def rigid_body_orientation(orientation0: npt.ArrayLike, omega0_world: npt.ArrayLike,
                            inertia_body_principal: npt.ArrayLike, t: float,
@@ -246,9 +301,7 @@ def rigid_body_orientation(orientation0: npt.ArrayLike, omega0_world: npt.ArrayL
         raise ImpactError(f"steps = {steps} must be >= 1")
     w_body = quat_to_matrix(q).T @ _vec3("omega0_world", omega0_world)
     x = np.concatenate([q, w_body])
-    h = t / steps
-    for _ in range(steps):
-        x = free_body_step(x, h, inertia)
+    x = free_body_steps(x, t / steps, inertia, steps)
     q = x[:4] if x[0] >= 0 else -x[:4]
     R = quat_to_matrix(q)
     return RigidBodyState(q, R, x[4:].copy(), R @ x[4:])

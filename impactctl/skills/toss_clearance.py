@@ -25,6 +25,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -37,7 +38,7 @@ from impactctl.planning.braking import BRAKE_FRACTION, braking_stop, braking_tra
 from impactctl.planning.escape import braking_relative, escape_directions, escape_leg
 from impactctl.planning.torque import TORQUE_FRACTION, HeldLoad, holding_torque, loaded_model, torque_excess
 from impactctl.planning.validity import leg_collision
-from impactctl.skills.ballistics import G, quat_to_matrix
+from impactctl.skills.ballistics import G
 from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
 
@@ -62,7 +63,8 @@ ESCAPE_SEPARATIONS = ((3.0, 3.0), (8.0, 3.0))
 PARCEL_CLASH = "after the release"  # how a leg refused for meeting the flying parcel is reported (its start)
 
 __all__ = ["BRAKE_FRACTION", "Clash", "FlightSample", "arm_hits_parcel", "braking_stop", "braking_trajectory",
-           "first_clear_leg", "flight_clash", "flight_poses", "obb_overlap", "release_flight", "release_key"]
+           "first_clear_leg", "flight_clash", "flight_poses", "held_points", "obb_overlap", "obb_overlaps",
+           "release_flight", "release_key"]
 
 
 @dataclass(frozen=True)
@@ -76,8 +78,9 @@ class FlightSample:
 
 def flight_poses(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, t_end: float,
                  dt: float = FLIGHT_DT) -> FlightSample:
-    """CoM (eq. 9) and orientation (eq. 10, RK4 of the torque-free body) every ``dt`` up to ``t_end``."""
-    from impactctl.skills.ballistics import free_body_step, matrix_to_quat
+    """CoM (eq. 9) and orientation (eq. 10, RK4 of the torque-free body, two steps per sample) every ``dt``
+    up to ``t_end``."""
+    from impactctl.skills.ballistics import free_body_path, matrix_to_quat, quats_to_matrices
 
     n = max(2, int(np.ceil(t_end / dt)) + 1)
     ts = np.linspace(0.0, t_end, n)
@@ -85,14 +88,11 @@ def flight_poses(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, 
     pos = p0 + v0 * ts[:, None] + 0.5 * np.array([0.0, 0.0, -G]) * ts[:, None] ** 2
     R0 = T_release[:3, :3]
     x = np.concatenate([matrix_to_quat(R0), R0.T @ twist[3:]])
-    inertia = np.asarray(inertia, float)
+    halves = (ts[1:] - ts[:-1]) / 2
+    path = free_body_path(x, np.repeat(halves, 2).tolist(), np.asarray(inertia, float))
     rots = np.empty((n, 3, 3))
     rots[0] = R0
-    for k in range(1, n):
-        h = (ts[k] - ts[k - 1]) / 2
-        for _ in range(2):
-            x = free_body_step(x, h, inertia)
-        rots[k] = quat_to_matrix(x[:4])
+    rots[1:] = quats_to_matrices(path[1::2, :4])
     return FlightSample(ts, pos, rots)
 
 
@@ -111,6 +111,30 @@ def obb_overlap(c1: np.ndarray, R1: np.ndarray, h1: np.ndarray, c2: np.ndarray, 
     if np.any(np.abs(axes @ d) > r1 + r2):
         return False
     return True
+
+
+def obb_overlaps(c1: np.ndarray, R1: np.ndarray, h1: np.ndarray, c2: np.ndarray, R2: np.ndarray,
+                 h2: np.ndarray) -> np.ndarray:
+    """:func:`obb_overlap` of k boxes (centres (k, 3), rotations (k, 3, 3), half extents ``h1``) with one
+    box (``c2``, ``R2``, ``h2``), all at once: (k,) bool. The separating-axis test on the 15 axes of each
+    pair with the same products as one pair's (the 9 edge cross products that vanish, of parallel edges,
+    are no axis: a zero row separates nothing); without the bounding-sphere test first (the caller's broad
+    phase), which only ever saves work: boxes whose spheres are apart are separated along one of the axes.
+    ~8x faster than a call per box from a few boxes on."""
+    c1, R1 = np.asarray(c1, float), np.asarray(R1, float)
+    R2 = np.asarray(R2, float)
+    k = c1.shape[0]
+    d = np.asarray(c2, float) - c1
+    A, B = R1.transpose(0, 2, 1), R2.T  # rows: the boxes' axes
+    crosses = np.cross(A[:, :, None, :], B[None, None, :, :]).reshape(k, 9, 3)
+    axes = np.concatenate([A, np.broadcast_to(B, (k, 3, 3)), crosses], axis=1)
+    norms = np.linalg.norm(axes, axis=-1)
+    axis = norms > 1e-9
+    axes = np.where(axis[..., None], axes / np.where(axis, norms, 1.0)[..., None], 0.0)
+    r1 = np.abs(axes @ R1) @ np.asarray(h1, float)
+    r2 = np.abs(axes @ R2) @ np.asarray(h2, float)
+    apart = np.abs((axes @ d[:, :, None])[..., 0]) > r1 + r2
+    return ~np.any(apart, axis=1)
 
 
 @dataclass(frozen=True)
@@ -140,15 +164,56 @@ def flight_clash(flight: FlightSample, size: np.ndarray, parts: Sequence[tuple[s
     lowest = flight.positions[:, 2] - np.sum(h * np.abs(flight.rotations[:, 2, :]), axis=1)
     below = np.flatnonzero(lowest < ground_z)
     k_ground = int(below[0]) if below.size else len(flight.times)
-    for *_, mask in near:
-        mask[k_ground:] = False
-    for k in sorted({int(k) for *_, mask in near for k in np.flatnonzero(mask)}):
-        c, R = flight.positions[k], flight.rotations[k]
-        for name, psize, pose, mask in near:
-            if mask[k] and obb_overlap(c, R, h, np.asarray(pose.translation), np.asarray(pose.rotation),
-                                       0.5 * psize):
-                return Clash(str(name), float(flight.times[k]))
+    # the first (sample, part) that overlaps, in time order, then in the parts' order: per part, its near
+    # samples before the first found so far, all at once
+    first: tuple[int, str] | None = None
+    for name, psize, pose, mask in near:
+        mask[k_ground if first is None else first[0]:] = False
+        idx = np.flatnonzero(mask)
+        if idx.size:
+            hit = obb_overlaps(flight.positions[idx], flight.rotations[idx], h, np.asarray(pose.translation),
+                               np.asarray(pose.rotation), 0.5 * psize)
+            if hit.any():
+                first = (int(idx[int(np.argmax(hit))]), str(name))
+    if first is not None:
+        return Clash(first[1], float(flight.times[first[0]]))
     return Clash("the ground", float(flight.times[k_ground])) if below.size else None
+
+
+class _ParcelProbe:
+    """The links of some arms (in a checker's geometry) and a box for the flying parcel in one geometry model:
+    one :func:`pinocchio.computeCollisions` call places the links at a configuration and tests the box
+    against each of them (coal's collide of the pair (link, box), with coal's default request, as a call of
+    ``coal.collide`` per link would, without a Python call per link)."""
+
+    def __init__(self, checker: CollisionChecker, arm_names: Sequence[str], box: coal.Box) -> None:
+        src, model = checker.geometry, checker.model
+        assert model is not None
+        prefixes = tuple(f"{a}/" for a in arm_names)
+        objs = src.geometryObjects
+        links = [k for k, o in enumerate(objs) if o.parentJoint != 0 and o.name.startswith(prefixes)]
+        self.names = [str(objs[k].name) for k in links]
+        self.joints = [int(objs[k].parentJoint) for k in links]
+        self.geom = pin.GeometryModel()
+        for k in links:
+            self.geom.addGeometryObject(objs[k])
+        parcel = self.geom.addGeometryObject(pin.GeometryObject("parcel", 0, 0, pin.SE3.Identity(), box))
+        for p in range(len(links)):
+            self.geom.addCollisionPair(pin.CollisionPair(p, parcel))
+        self.gdata = pin.GeometryData(self.geom)
+        for p in range(len(links)):
+            self.gdata.collisionRequests[p] = coal.CollisionRequest()
+        self.parcel = self.geom.geometryObjects[parcel]
+        self.model, self.data, self.checker = model, model.createData(), checker
+
+    def hits(self, q: np.ndarray, rotation: np.ndarray, position: np.ndarray) -> list[int]:
+        """The links (indices into ``names``) the box at (``rotation``, ``position``) meets with the arms at
+        the checker's configuration ``q``, in order."""
+        self.parcel.placement = pin.SE3(rotation, position)
+        if not pin.computeCollisions(self.model, self.data, self.geom, self.gdata, self.checker._full(q), False):
+            return []
+        results = self.gdata.collisionResults
+        return [p for p in range(len(self.names)) if results[p].isCollision()]
 
 
 def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Trajectory, flight: FlightSample,
@@ -165,41 +230,47 @@ def arm_hits_parcel(checker: CollisionChecker, arm_names: Sequence[str], leg: Tr
     slide off the pad until the arm is apart from it), the tool's links (those on the arm's last joint) meet
     it only from the first sample at which none of them touches it on.
     """
-    box = coal.Box(*(np.asarray(size, float) + 2 * margin))
-    req, res = coal.CollisionRequest(), coal.CollisionResult()
-    geom, model = checker.geometry, checker.model
-    assert model is not None
-    data, gdata = model.createData(), pin.GeometryData(geom)
-    prefixes = tuple(f"{a}/" for a in arm_names)
-    links = [k for k, o in enumerate(geom.geometryObjects) if o.parentJoint != 0 and o.name.startswith(prefixes)]
+    probe = _ParcelProbe(checker, arm_names, coal.Box(*(np.asarray(size, float) + 2 * margin)))
     footprint = 0.5 * float(np.linalg.norm(size))
-    last = max((geom.geometryObjects[i].parentJoint for i in links), default=0)
-    sliding = {i for i in links if pads_open and geom.geometryObjects[i].parentJoint == last}
-    for k, t in enumerate(flight.times):
-        if t > max(AFTER_RELEASE_S, leg.duration):
-            break
+    last = max(probe.joints, default=0)
+    sliding = {p for p, j in enumerate(probe.joints) if pads_open and j == last}
+    n = int(np.searchsorted(flight.times, max(AFTER_RELEASE_S, leg.duration), side="right"))
+    if n == 0:
+        return None
+    Q = leg.at_time(np.minimum(flight.times[:n], leg.duration))[0]  # the leg at every sample, at once
+    for k in range(n):
+        t = float(flight.times[k])
         delta = flight.positions[k] - held_at[k]
         along = float(delta @ outward[k])
         if along < -1e-3 and float(np.linalg.norm(delta - along * outward[k])) < footprint:
-            return Clash("the tool (it runs into the parcel after the release)", float(t))
+            return Clash("the tool (it runs into the parcel after the release)", t)
         if float(np.linalg.norm(delta)) < SEPARATION_M:
             continue
-        q = leg.state_at(min(float(t), leg.duration)).q
-        pin.updateGeometryPlacements(model, data, geom, gdata, checker._full(q))
-        tf = coal.Transform3s(flight.rotations[k], flight.positions[k])
         touching = False
-        for i in links:
-            res.clear()
-            oMg = gdata.oMg[i]
-            if coal.collide(geom.geometryObjects[i].geometry, coal.Transform3s(oMg.rotation, oMg.translation),
-                            box, tf, req, res):
-                if i in sliding:
-                    touching = True
-                    continue
-                return Clash(geom.geometryObjects[i].name, float(t))
+        for p in probe.hits(Q[k], flight.rotations[k], flight.positions[k]):
+            if p in sliding:
+                touching = True
+                continue
+            return Clash(probe.names[p], t)
         if not touching:
             sliding = set()  # apart: from now on the tool meets the parcel too
     return None
+
+
+def held_points(arm: Arm, tool_T_object: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """At the arm's configurations ``Q`` (k, nq): where the parcel's CoM would be if the tool still held it at
+    ``tool_T_object`` (k, 3), and the unit direction from the tool point to it (k, 3) — the ``held_at`` and
+    ``outward`` of :func:`arm_hits_parcel` (one kinematics pass per configuration)."""
+    model, data, frame = arm.model, arm.data, arm.tool_frame_id
+    held, out = [], []
+    for q in Q:
+        pin.forwardKinematics(model, data, q)
+        T_tool = pin.updateFramePlacement(model, data, frame).homogeneous
+        p = (T_tool @ tool_T_object)[:3, 3]
+        held.append(p)
+        d = p - T_tool[:3, 3]
+        out.append(d / max(math.sqrt(float(d @ d)), 1e-9))
+    return np.array(held), np.array(out)
 
 
 def release_flight(T_release: np.ndarray, twist: np.ndarray, inertia: np.ndarray, t_land: float,
@@ -382,15 +453,6 @@ class ReleaseClearance:
 
     def _arm_clash(self, leg: Trajectory, flight: FlightSample) -> Clash | None:
         assert self.free_checker is not None
-        held, out = [], []
-        for t in flight.times:
-            q = leg.state_at(min(float(t), leg.duration)).q
-            T_tool = np.asarray(self.arm.fk(q).homogeneous)
-            p = (T_tool @ self.tool_T_object)[:3, 3]
-            held.append(p)
-            d = p - T_tool[:3, 3]
-            out.append(d / max(float(np.linalg.norm(d)), 1e-9))
-        return arm_hits_parcel(self.free_checker, [self.arm_name], leg, flight, self.size, np.array(held),
-                               np.array(out))
-
-
+        Q = leg.at_time(np.minimum(np.asarray(flight.times, float), leg.duration))[0]
+        held, out = held_points(self.arm, self.tool_T_object, Q)
+        return arm_hits_parcel(self.free_checker, [self.arm_name], leg, flight, self.size, held, out)

@@ -36,13 +36,11 @@ planning it again.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.escape import braking_relative, escape_directions, escape_leg
@@ -59,6 +57,7 @@ from impactctl.skills.toss_clearance import (
     FlightSample,
     arm_hits_parcel,
     first_clear_leg,
+    held_points,
     release_flight,
     release_key,
 )
@@ -312,17 +311,7 @@ class TwoArmClearance:
         """Where arm ``i`` (its own face) meets the flying parcel along the stacked leg, or None."""
         assert self.free_checker is not None
         start = int(np.sum(self.nq[:i]))
-        arm, grasp = self.arms[i], self.grasps[i]
-        held, out = [], []
         Q = leg.at_time(np.minimum(np.asarray(flight.times, float), leg.duration))[0][:, start:start + self.nq[i]]
-        for q in Q:  # one kinematics pass per flight sample, the leg evaluated at all of them at once
-            pin.forwardKinematics(arm.model, arm.data, q)
-            T_tool = pin.updateFramePlacement(arm.model, arm.data, arm.tool_frame_id).homogeneous
-            p = (T_tool @ grasp)[:3, 3]
-            held.append(p)
-            d = p - T_tool[:3, 3]
-            out.append(d / max(math.sqrt(float(d @ d)), 1e-9))
-        return arm_hits_parcel(self.free_checker, [self.names[i]], leg, flight, self.size, np.array(held),
-                               np.array(out), pads_open=True)
-
-
+        held, out = held_points(self.arms[i], self.grasps[i], Q)
+        return arm_hits_parcel(self.free_checker, [self.names[i]], leg, flight, self.size, held, out,
+                               pads_open=True)

@@ -171,3 +171,44 @@ def test_curve_quadrature_has_the_two_sided_kernel_as_its_first_order_limit():
     curve = np.array([_held_then_free(p0, v0, a_p if e > 0 else a_m, e, z) for e in offsets])
     for sigma in (0.001, 0.003):
         np.testing.assert_allclose(curve_std(offsets, curve, sigma)[:2], d.std_m(sigma)[:2], rtol=0.03)
+
+
+def _free_body_step_arrays(state: np.ndarray, h: float, inertia: np.ndarray) -> np.ndarray:
+    """The reference: one RK4 step of eq. 10 in array form (k = state + h/2 k_i, ...), renormalised."""
+    from impactctl.skills.ballistics import _free_body_rhs
+
+    k1 = _free_body_rhs(state, inertia)
+    k2 = _free_body_rhs(state + 0.5 * h * k1, inertia)
+    k3 = _free_body_rhs(state + 0.5 * h * k2, inertia)
+    k4 = _free_body_rhs(state + h * k3, inertia)
+    x = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x[:4] /= np.linalg.norm(x[:4])
+    return x
+
+
+def test_free_body_path_is_the_array_form_step_by_step_to_the_bit():
+    from impactctl.skills.ballistics import free_body_path, free_body_steps
+
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        q = rng.normal(size=4)
+        state = np.concatenate([q / np.linalg.norm(q), rng.normal(size=3) * 6])
+        inertia = rng.uniform(1e-4, 3e-3, 3)
+        hs = rng.uniform(1e-3, 1e-2, 12)
+        path = free_body_path(state, hs.tolist(), inertia)
+        x = state.copy()
+        for k, h in enumerate(hs):
+            x = _free_body_step_arrays(x, float(h), inertia)
+            assert np.array_equal(path[k], x)
+        assert np.array_equal(free_body_steps(state, float(hs[0]), inertia, 5),
+                              free_body_path(state, [float(hs[0])] * 5, inertia)[-1])
+
+
+def test_quats_to_matrices_is_quat_to_matrix_per_row_to_the_bit():
+    from impactctl.skills.ballistics import quats_to_matrices
+
+    Q = np.random.default_rng(5).normal(size=(50, 4))
+    R = quats_to_matrices(Q)
+    assert R.shape == (50, 3, 3)
+    for q, r in zip(Q, R, strict=True):
+        assert np.array_equal(r, quat_to_matrix(q))

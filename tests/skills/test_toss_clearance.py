@@ -158,3 +158,64 @@ def test_a_release_the_arm_can_only_arrive_at_through_a_wall_is_refused():
     assert why == "the arm cannot arrive at the release state: 25 ms before it p <-> bin/wall"
     qd[0] = 2.0  # it came from the free side
     assert clearance._arrival_refusal(JointState(q, qd)) is None
+
+
+def test_obb_overlaps_answers_as_obb_overlap_per_box():
+    from impactctl.skills.toss_clearance import obb_overlaps
+
+    rng = np.random.default_rng(6)
+    c1 = rng.uniform(-0.15, 0.15, (300, 3))
+    R1 = np.stack([rpy_to_matrix(rng.uniform(-3, 3, 3)) for _ in range(300)])
+    R1[:20] = np.eye(3)  # axis-aligned with the other box: parallel edges, vanishing cross products
+    h1, h2 = np.array([0.05, 0.04, 0.03]), np.array([0.1, 0.02, 0.08])
+    for R2 in (np.eye(3), rpy_to_matrix([0.3, -1.1, 2.0])):
+        got = obb_overlaps(c1, R1, h1, np.zeros(3), R2, h2)
+        want = [obb_overlap(c, R, h1, np.zeros(3), R2, h2) for c, R in zip(c1, R1, strict=True)]
+        assert got.tolist() == want
+        assert 30 < sum(want) < 270  # both answers exercised
+
+
+def test_arm_hits_parcel_names_the_first_link_a_per_link_search_names():
+    """The probe (every link against the parcel in one pinocchio query) against coal.collide per link and sample."""
+    import coal
+
+    from impactctl.robot import load_robot
+    from impactctl.robot.collision import CollisionChecker
+    from impactctl.skills.toss_clearance import AFTER_RELEASE_S, PARCEL_MARGIN_M, FlightSample, arm_hits_parcel
+    from impactctl.steering.trajectory import Trajectory
+
+    cell = load_robot("panda")
+    arm = cell.arms["panda"]
+    checker = CollisionChecker(cell)
+    geom, model = checker.geometry, checker.model
+    links = [k for k, o in enumerate(geom.geometryObjects) if o.parentJoint != 0]
+    size = np.array([0.1, 0.08, 0.06])
+    box = coal.Box(*(size + 2 * PARCEL_MARGIN_M))
+    leg = braking_trajectory(JointState(arm.home, np.array([0.8, -0.5, 0.3, 0.6, -0.4, 0.9, 0.2])), arm.limits.a_max)
+    assert isinstance(leg, Trajectory)
+    times = np.linspace(0.0, max(AFTER_RELEASE_S, leg.duration), 30)
+    Q = leg.at_time(np.minimum(times, leg.duration))[0]
+    tool = np.array([arm.fk(q).translation for q in Q])
+    rng = np.random.default_rng(7)
+    outcomes = set()
+    for _ in range(40):
+        positions = tool + rng.normal(0.0, 0.12, 3) + np.outer(times, rng.normal(0.0, 0.5, 3))
+        rotations = np.stack([rpy_to_matrix(rng.uniform(-3, 3, 3))] * times.size)
+        flight = FlightSample(times, positions, rotations)
+        held = positions + 1.0  # far from every sample: only the link tests decide
+        got = arm_hits_parcel(checker, ["panda"], leg, flight, size, held, np.tile([0.0, 0.0, 1.0], (times.size, 1)))
+        want = None
+        data, gdata = model.createData(), pin.GeometryData(geom)
+        for t, q, c, R in zip(times, Q, positions, rotations, strict=True):
+            pin.updateGeometryPlacements(model, data, geom, gdata, q)
+            for i in links:
+                M = gdata.oMg[i]
+                if coal.collide(geom.geometryObjects[i].geometry, coal.Transform3s(M.rotation, M.translation), box,
+                                coal.Transform3s(R, c), coal.CollisionRequest(), coal.CollisionResult()):
+                    want = (geom.geometryObjects[i].name, float(t))
+                    break
+            if want is not None:
+                break
+        assert (None if got is None else (got.what, got.time_s)) == want
+        outcomes.add(want is None)
+    assert outcomes == {True, False}

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 
 from impactctl.skills.ballistics import G
 from impactctl.spatial import skew
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.toss_nlp import ThrowCriterion
 
-__all__ = ["ArcStart", "arc_starts", "facing_seeds", "motion_time", "robust_fan", "throw_velocities",
+__all__ = ["ArcStart", "arc_starts", "facing_seeds", "motion_time", "robust_fan", "throw_velocities", "tool_reach",
            "two_arm_arc_starts"]
 
 TAU_GRID = np.linspace(0.12, 1.2, 28)  # [s] release times before landing considered on the arc
@@ -60,6 +61,28 @@ class ArcStart:
     tau_s: float
     feasible: bool
     velocity_error: float = 0.0  # [m/s] |v_CoM - v_0(τ)|; inf when outside the NLP's bounds
+
+
+def tool_reach(arm: Arm) -> tuple[np.ndarray, float] | None:
+    """A sphere (centre [m], radius [m]) the tool point never leaves, whatever the configuration: centred
+    on the origin of the chain's first joint (fixed in the world for a revolute joint), its radius the sum
+    of the lengths of the chain's later joint placements and of the tool frame's offset (the triangle
+    inequality along the chain). A pose outside it has no IK solution. None when a joint of the tool's chain
+    is not revolute (its origin would move)."""
+    model = arm.model
+    frame = model.frames[arm.tool_frame_id]
+    chain = []
+    j = int(frame.parentJoint)
+    while j > 0:
+        chain.append(j)
+        j = int(model.parents[j])
+    if not chain or any(not model.joints[j].shortname().startswith("JointModelR") for j in chain):  # revolute
+        return None
+    first = chain[-1]
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    radius = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in chain[:-1])
+    return np.array(data.oMi[first].translation), radius + float(np.linalg.norm(frame.placement.translation))
 
 
 def _point_ik(arm: Arm, r_tool: np.ndarray, p_want: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
@@ -278,6 +301,11 @@ def robust_fan(arm: Arm, target: npt.ArrayLike, min_descent_rad: float) -> list[
     return out
 
 
+def _out_of_reach(reach: tuple[np.ndarray, float] | None, p: np.ndarray) -> bool:
+    """Whether the tool point cannot be at ``p`` [m] (outside the sphere of :func:`tool_reach`, by 1 µm)."""
+    return reach is not None and float(np.linalg.norm(p - reach[0])) > reach[1] + 1e-6
+
+
 def two_arm_arc_starts(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: np.random.Generator,
                        tool_T_object: np.ndarray, object_T_tool2: np.ndarray, target: npt.ArrayLike,
                        v_land: npt.ArrayLike, qd_fraction: float, z_current: float, room_fraction: float,
@@ -300,6 +328,7 @@ def two_arm_arc_starts(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: 
     tool1 = np.linalg.inv(np.asarray(tool_T_object, dtype=float))
     grasp2 = np.asarray(object_T_tool2, dtype=float)
     tau_min = max(float(TAU_GRID[0]), -v_land[2] / G)
+    reach = [tool_reach(arm) for arm in arms]
     later: list[ArcStart] = []
     found = 0
     for tau in np.arange(tau_min, float(TAU_GRID[-1]), TAU_SPACING):
@@ -317,6 +346,8 @@ def two_arm_arc_starts(arms: Sequence[Arm], current: Sequence[np.ndarray], rng: 
                 feasible = feasible and bool(np.all(np.abs(x2[n:]) <= qd_fraction * arm.limits.v_max))
                 parts.append(x2)
                 break
+            if _out_of_reach(reach[len(parts)], T_tool[:3, 3]):
+                break  # no IK solution (the IK, seeded twice, would draw nothing from rng)
             sol = arm.ik(matrix_to_se3(T_tool), rng, n_solutions=1, max_restarts=2, q_seed=q0)
             if not sol:
                 break

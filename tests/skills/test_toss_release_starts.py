@@ -128,3 +128,21 @@ def test_robust_fan_descends_steeply_enough_and_its_arcs_have_starts(panda):
     starts = [next(arc_starts(panda, [panda.home], GRASP, TARGET, v, toss_nlp.QD_FRACTION, toss_nlp.ROOM_FRACTION,
                               toss_nlp.Q_MARGIN, run_up_from=panda.home), None) for v in fan]
     assert sum(s is not None and s.feasible for s in starts) >= len(fan) // 2
+
+
+def test_the_tool_never_leaves_its_reach_sphere_and_an_ik_outside_it_fails(panda):
+    from impactctl.skills.toss_start import tool_reach
+    from impactctl.spatial import matrix_to_se3
+
+    reach = tool_reach(panda)
+    assert reach is not None
+    centre, radius = reach
+    rng = np.random.default_rng(8)
+    lim = panda.limits
+    dist = [float(np.linalg.norm(panda.fk(rng.uniform(lim.q_min, lim.q_max)).translation - centre))
+            for _ in range(2000)]
+    assert max(dist) <= radius
+    assert max(dist) > 0.75 * radius  # the bound is not vacuous
+    T = np.eye(4)
+    T[:3, 3] = centre + np.array([radius + 0.01, 0.0, 0.0])
+    assert panda.ik(matrix_to_se3(T), rng, n_solutions=1, max_restarts=5) == []

@@ -109,7 +109,7 @@ def build_mirrored_nlp(arms: tuple[toss_nlp.ArmKinematics, ...], plane: MirrorPl
     ubg += [a.ee_v_max**2, a.ee_w_max**2, *(b.q_max - toss_nlp.Q_MARGIN), *(toss_nlp.DUAL_QD_FRACTION * b.v_max)]
     t1, t2 = _in_plane_axes(normal)
     nn = ca.DM(normal)
-    m = ca.mtimes(ca.reshape(P[45:54], 3, 3).T, nn)  # the plane's normal in the parcel's frame now
+    m = ca.mtimes(ca.reshape(P[toss_nlp.CURRENT_R], 3, 3).T, nn)  # the plane's normal in the parcel's frame now
     R_m = ca.mtimes(t.R_o, m)
     rows += [ca.dot(nn, t.p_o - ca.DM(np.asarray(plane.point, dtype=float))), ca.dot(ca.DM(t1), R_m),
              ca.dot(ca.DM(t2), R_m), ca.dot(nn, t.v_o), ca.dot(ca.DM(t1), t.w_o), ca.dot(ca.DM(t2), t.w_o)]

@@ -91,8 +91,13 @@ def pack_size(n_arms: int) -> int:
     return (_NP_DUAL if n_arms == 2 else _NP_SINGLE) + _NP_THROW
 
 
-#: Where the mirror mode's last-joint offset sits in the two-arm parameters (see ``pack_parameters``).
-OFFSET = slice(56, 63)
+#: Where the two-arm parameters sit (after the one-arm ones; ``pack_parameters`` writes them in this order):
+#: the second tool in the object frame (rotation column-major, position), the object's orientation now
+#: (column-major), its height now, the mirror mode's flag and last-joint offset, the object's position now.
+GRASP2_R, GRASP2_P = slice(33, 42), slice(42, 45)
+CURRENT_R, CURRENT_Z = slice(45, 54), 54
+MIRROR_FLAG, OFFSET = 55, slice(56, 63)
+CURRENT_P = slice(63, 66)
 
 
 @dataclass(frozen=True)
@@ -293,7 +298,7 @@ def two_arm_rows(P: ca.SX, t: ReleaseTerms, arms: Sequence[ArmKinematics], qds: 
     # run-up (a carry in the object's task space) stays short: bound the release spin.
     # ... and turn the parcel little from its current orientation R_cur: trace(R_cur^T R_o) =
     # 1 + 2 cos(angle) >= 1 + 2 cos(DUAL_TURN_MAX).
-    R_cur = ca.reshape(P[45:54], 3, 3)
+    R_cur = ca.reshape(P[CURRENT_R], 3, 3)
     rows = [ca.sumsqr(t.w_o), ca.trace(ca.mtimes(R_cur.T, t.R_o))]
     lbg = [-np.inf, 1.0 + 2.0 * np.cos(DUAL_TURN_MAX)]
     ubg = [DUAL_W_MAX**2, np.inf]
@@ -301,7 +306,7 @@ def two_arm_rows(P: ca.SX, t: ReleaseTerms, arms: Sequence[ArmKinematics], qds: 
     # tau = max_j |q̇_j| / (ROOM_FRACTION q̈_max,j) (impactctl.planning.run_up; here a smooth upper bound,
     # the 8-norm); the parcel rises by about v_z tau / 2 on the way, from no lower than now (z_cur,
     # lifted clear of its support), and the release rises (v_z >= 0).
-    z_cur = P[54]
+    z_cur = P[CURRENT_Z]
     rates = ca.vertcat(*[qd / (ROOM_FRACTION * a.a_max) for a, qd in zip(arms, qds, strict=True)])
     tau = (ca.sum1(rates**8) + 1e-12) ** 0.125
     rows += [t.p_o[2] - z_cur - 0.5 * t.v_o[2] * tau, t.v_o[2]]
@@ -310,9 +315,9 @@ def two_arm_rows(P: ca.SX, t: ReleaseTerms, arms: Sequence[ArmKinematics], qds: 
     # prefer well-conditioned releases: a small penalty on joint speed (the carry into the release
     # must reach it within the joint acceleration limits)
     terms = [DUAL_QD_WEIGHT * (ca.sumsqr(qds[0]) + ca.sumsqr(qds[1]))]
-    # ... and near the parcel's current position P[63:66]: a short run-up, whose follower stays in the
+    # ... and near the parcel's current position P[CURRENT_P]: a short run-up, whose follower stays in the
     # well-conditioned part of its workspace (releases pulled far forward stretch both arms).
-    terms.append(DUAL_MOVE_WEIGHT * ca.sumsqr(t.p_o - P[63:66]))
+    terms.append(DUAL_MOVE_WEIGHT * ca.sumsqr(t.p_o - P[CURRENT_P]))
     return terms, rows, lbg, ubg
 
 
@@ -352,7 +357,7 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         ubg += [a.ee_v_max**2, a.ee_w_max**2]
     if n_arms == 2:  # the second arm's tool is rigidly attached to the object
         p_o, R_o, v_o, w_o = t.p_o, t.R_o, t.v_o, t.w_o
-        R_o2, r_o2 = ca.reshape(P[33:42], 3, 3), P[42:45]
+        R_o2, r_o2 = ca.reshape(P[GRASP2_R], 3, 3), P[GRASP2_P]
         p2, R2, v2, w2 = tools[1]
         p2_want = p_o + ca.mtimes(R_o, r_o2)
         R2_want = ca.mtimes(R_o, R_o2)
@@ -366,12 +371,12 @@ def build_toss_nlp(arms: tuple[ArmKinematics, ...], with_orientation: bool,
         g_rows += rows
         lbg += lo
         ubg += hi
-        # Mirror mode (flag P[55] = 1): the second arm is the mirror image of the first,
+        # Mirror mode (flag P[MIRROR_FLAG] = 1): the second arm is the mirror image of the first,
         # q_2 = signs q_1 + offset, qd_2 = signs qd_1 (impactctl.skills.mirror); with the grasp constraints
         # this keeps the parcel in the symmetry plane, and the two-arm run-up is a mirrored joint motion.
         # (The mirrored NLP of toss_mirror_nlp eliminates the second arm instead: these rows and the grasp
         # rows are redundant together, which leaves IPOPT's multipliers undetermined.)
-        flag, offset = P[55], P[56:63]
+        flag, offset = P[MIRROR_FLAG], P[OFFSET]
         n0 = arms[0].nq
         signs = ca.DM(PANDA_MIRROR)
         q_1, qd_1 = xs[0][:n0], xs[0][n0:]

@@ -148,3 +148,22 @@ def test_reduced_variables_expand_to_mirrored_pairs() -> None:
     np.testing.assert_array_equal(red.reduce(x), xr)
     np.testing.assert_array_equal(x[14:21], PANDA_MIRROR * xr[:7] + params[toss_nlp.OFFSET])
     np.testing.assert_array_equal(x[21:], PANDA_MIRROR * xr[7:])
+
+
+def test_the_two_arm_parameters_sit_where_their_names_say():
+    """pack_parameters' layout against the slices the NLP expressions read (toss_nlp.GRASP2_R, ..., OFFSET)."""
+    rng = np.random.default_rng(9)
+    grasp2 = np.eye(4)
+    grasp2[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    grasp2[:3, 3] = rng.normal(size=3)
+    R_cur = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    offset, p_cur = rng.normal(size=7), rng.normal(size=3)
+    P = toss_nlp.pack_parameters(np.zeros(3), np.zeros(3), np.ones(3), np.eye(4), np.ones(3), np.eye(3), grasp2, R_cur,
+                                 0.25, offset, None, p_cur)
+    assert P.size == toss_nlp.pack_size(2)
+    assert np.array_equal(P[toss_nlp.GRASP2_R], grasp2[:3, :3].flatten(order="F"))
+    assert np.array_equal(P[toss_nlp.GRASP2_P], grasp2[:3, 3])
+    assert np.array_equal(P[toss_nlp.CURRENT_R], R_cur.flatten(order="F"))
+    assert P[toss_nlp.CURRENT_Z] == 0.25 and P[toss_nlp.MIRROR_FLAG] == 1.0
+    assert np.array_equal(P[toss_nlp.OFFSET], offset)
+    assert np.array_equal(P[toss_nlp.CURRENT_P], p_cur)

@@ -52,13 +52,23 @@ from impactctl.skills.mirror import PANDA_MIRROR, MirrorPlane, mirror_plane_of
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
 
-__all__ = ["POLISH_OPTIONS", "STAY_WEIGHT", "build_mirrored_nlp", "cached_mirrored_nlp", "mirror_plane_for"]
+__all__ = ["POLISH_OPTIONS", "RESTORE_OPTIONS", "STAY_WEIGHT", "build_mirrored_nlp", "cached_mirrored_nlp",
+           "mirror_plane_for"]
 
 #: IPOPT's warm start of the polish from the weighted solve's primal and dual point (bounds pushed in by
 #: no more than 1e-9, a barrier parameter that treats the point as nearly optimal).
 POLISH_OPTIONS: dict[str, str | int | float | bool] = {
     "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.warm_start_bound_push": 1e-9,
     "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9}
+
+
+#: The polish's retry when it ended off the landing (``toss_nlp.TossNLP.restorer``): IPOPT expects an infeasible
+#: problem. A default throw in mirror mode whose weighted optimum holds the release at its smallest distance
+#: from the target and lands 3-5 cm short has no landing-exact point that holds that distance (15 of 15
+#: on-plane dual_toss cases): the plain polish then stops at its iteration limit off the landing (12 of 15),
+#: the retry ends landing exactly with the release 0.14-0.16 m from the target in 15-45 ms — where the
+#: 28-variable search's polish ends, and what its candidates are (docs/benchmarks.md, session 9).
+RESTORE_OPTIONS: dict[str, str | int | float | bool] = {"ipopt.expect_infeasible_problem": "yes"}
 
 
 #: Weight of the first arm's distance from its configuration now [per rad^2] (module doc; the second arm's is
@@ -126,6 +136,7 @@ def build_mirrored_nlp(arms: tuple[toss_nlp.ArmKinematics, ...], plane: MirrorPl
     opts = toss_nlp.ipopt_options(max_iter)
     solver = ipopt_solver("toss_release_mirrored", problem, opts)
     polisher = ipopt_solver("toss_release_mirrored", problem, {**opts, **POLISH_OPTIONS})
+    restorer = ipopt_solver("toss_release_mirrored", problem, {**opts, **POLISH_OPTIONS, **RESTORE_OPTIONS})
     frac = toss_nlp.DUAL_QD_FRACTION
     reduced = toss_nlp.ReducedVariables(signs, np.concatenate([a.q_min + toss_nlp.Q_MARGIN, -frac * a.v_max]),
                                         np.concatenate([a.q_max - toss_nlp.Q_MARGIN, frac * a.v_max]))
@@ -138,7 +149,7 @@ def build_mirrored_nlp(arms: tuple[toss_nlp.ArmKinematics, ...], plane: MirrorPl
     x_full = ca.SX.sym("x_full", 4 * n)
     evaluate = ca.Function("toss_eval", [x_full, P], list(local.call([x_full[:2 * n], P])))
     return toss_nlp.TossNLP(solver, lbx, ubx, np.array(lbg, float), np.array(ubg, float), 2, n, with_orientation,
-                            evaluate, reduced, polisher, landing_rows=1)
+                            evaluate, reduced, polisher, landing_rows=1, restorer=restorer)
 
 
 _PLANES: dict[tuple, MirrorPlane | None] = {}

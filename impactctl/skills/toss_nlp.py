@@ -161,6 +161,11 @@ class TossNLP:
             polish solve), or None (the polish starts from the primal point alone).
         landing_rows: The first rows of the constraints are the landing miss e_p (2 rows; the mirrored NLP:
             its component in the plane, 1 row), which the polish holds at 0.
+        restorer: The polisher with IPOPT expecting an infeasible problem (its restoration phase from the
+            first iteration on), or None: the retry of a polish that ended off the landing (``solve``'s
+            ``restore``). When no point holds every row with the landing exact (a default throw whose
+            weighted optimum holds the release at its smallest distance from the target and lands short),
+            it ends at a landing-exact point violating the other rows as little as its restoration finds.
     """
 
     solver: ca.Function
@@ -175,6 +180,7 @@ class TossNLP:
     reduced: ReducedVariables | None = None
     polisher: ca.Function | None = None
     landing_rows: int = 2
+    restorer: ca.Function | None = None
 
     @property
     def nx(self) -> int:
@@ -457,10 +463,11 @@ class NLPResult:
 
 
 def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool,
-          warm: NLPResult | None = None) -> NLPResult:
+          warm: NLPResult | None = None, restore: bool = False) -> NLPResult:
     """One solve from ``x0``; ``exact_position`` turns e_p into an equality (the polish solve). ``warm``: the
     weighted solve the polish continues (x0 is its x): with a ``polisher``, IPOPT starts from its primal and
-    dual point, and reaches the polished optimum next to it in a few iterations."""
+    dual point, and reaches the polished optimum next to it in a few iterations; with ``restore`` (and a
+    ``restorer``), the same start expecting an infeasible problem (``TossNLP.restorer``)."""
     lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
     if exact_position:
         lbg[:nlp.landing_rows] = 0.0
@@ -470,7 +477,7 @@ def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool
     start = np.clip(x0 if red is None else red.reduce(x0), lbx, ubx)
     solver = nlp.solver
     if warm is not None and nlp.polisher is not None and warm.lam_x is not None and warm.lam_g is not None:
-        solver = nlp.polisher
+        solver = nlp.restorer if restore and nlp.restorer is not None else nlp.polisher
         sol = solver(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
     else:
         sol = solver(x0=start, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)

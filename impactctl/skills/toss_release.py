@@ -23,7 +23,9 @@ sequencer needs no fallback. In mirror mode (:mod:`toss_mirror_nlp`, the target 
 the weighted NLP reaches one optimum from (nearly) every start, so the multi-start ends as soon as a start
 reaches the best weighted optimum found so far again (within ``DISTINCT_TOL``), and the pool is checked then:
 on ``tasks/box_grab_toss.yaml`` two starts instead of the five distinct candidates. A start reaching another
-known optimum is not polished again.
+known optimum is not polished again. A mirrored polish that ends off the landing is retried with the NLP's
+``restorer`` (IPOPT expecting an infeasible problem: a default throw whose 0.20 m release distance no exact
+landing meets ends at a landing-exact release nearer the target, as the 28-variable polish does).
 """
 
 from __future__ import annotations
@@ -376,11 +378,18 @@ class ReleaseSolver:
                     optima.append((res.x, res.objective))
             cand = self._evaluate(nlp, res, tool_T_object, target, inertia)
             if cand is not None and 1e-4 < cand.position_error_m < POLISH_RADIUS_M:
-                res = toss_nlp.solve(nlp, res.x, params, exact_position=True, warm=res)
+                weighted = res
+                res = toss_nlp.solve(nlp, weighted.x, params, exact_position=True, warm=weighted)
                 solves, iterations = solves + 1, iterations + res.iterations
                 polished = self._evaluate(nlp, res, tool_T_object, target, inertia)
                 if polished is not None and polished.position_error_m <= cand.position_error_m:
                     cand = polished
+                if nlp.restorer is not None and cand.position_error_m > GOOD_TOL_M:  # ended off the landing
+                    res = toss_nlp.solve(nlp, weighted.x, params, exact_position=True, warm=weighted, restore=True)
+                    solves, iterations = solves + 1, iterations + res.iterations
+                    restored = self._evaluate(nlp, res, tool_T_object, target, inertia)
+                    if restored is not None and restored.position_error_m <= cand.position_error_m:
+                        cand = restored
             if cand is None:
                 continue
             if best is None or cand.position_error_m < best.position_error_m:

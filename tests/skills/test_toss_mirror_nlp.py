@@ -167,3 +167,39 @@ def test_the_two_arm_parameters_sit_where_their_names_say():
     assert P[toss_nlp.CURRENT_Z] == 0.25 and P[toss_nlp.MIRROR_FLAG] == 1.0
     assert np.array_equal(P[toss_nlp.OFFSET], offset)
     assert np.array_equal(P[toss_nlp.CURRENT_P], p_cur)
+
+
+def test_a_default_throw_whose_polish_cannot_land_is_restored_in_mirror_mode(held: tuple,
+                                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """A default throw to a target the arms reach only from closer than its 0.20 m release distance: the
+    weighted optimum holds the release at 0.20 m and lands short, the polish stops off the landing, and its
+    retry expecting an infeasible problem (toss_mirror_nlp.RESTORE_OPTIONS) lands exactly — a mirrored
+    candidate, without the 28-variable search."""
+    from impactctl.skills.toss import DEFAULT_THROWS
+
+    cell, _, world, grasps = held
+    solves: list[tuple[bool, bool, bool, str]] = []
+    plain = toss_nlp.solve
+
+    def recorded(nlp: toss_nlp.TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool,
+                 warm: toss_nlp.NLPResult | None = None, restore: bool = False) -> toss_nlp.NLPResult:
+        res = plain(nlp, x0, params, exact_position, warm, restore)
+        solves.append((nlp.reduced is not None, exact_position, restore, res.status))
+        return res
+
+    monkeypatch.setattr(toss_nlp, "solve", recorded)
+    target = np.array([0.75, 0.0, -0.1])
+    solver = ReleaseSolver([cell.arms["left"], cell.arms["right"]])
+    sol = solver.solve([world.robots["left"].q, world.robots["right"].q], np.random.default_rng(0), grasps["left"],
+                       target, np.zeros(3), (1000.0, 0.0, 1.0), np.array([0.002, 0.0015, 0.0025]), None,
+                       np.linalg.inv(grasps["right"]), throw=DEFAULT_THROWS[0], accept=lambda c: None)
+    assert all(mirrored for mirrored, *_ in solves)  # no 28-variable solve
+    first_polish = next(s for s in solves if s[1] and not s[2])
+    assert first_polish[3] == "Maximum_Iterations_Exceeded"
+    assert any(restore for _, _, restore, _ in solves)
+    (cand,) = sol.candidates
+    assert cand.position_error_m <= GOOD_TOL_M
+    q1, q2 = np.split(cand.state.q, 2)
+    np.testing.assert_allclose(q2[:6], PANDA_MIRROR[:6] * q1[:6], atol=1e-12)
+    distance = float(np.linalg.norm(cand.object_pose[:2, 3] - target[:2]))
+    assert 0.10 < distance < DEFAULT_THROWS[0].release_distance_m - 0.02  # closer than the throw's 0.20 m

@@ -201,7 +201,7 @@ class RigidBodyState:
 def _free_body_rhs(state: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """d/dt [Q; ω_b]: Q̇ = 1/2 Q ⊙ [0; ω_b] and Euler's equations I ω̇ = -ω × I ω (τ = 0, eq. 10).
 
-    Written out per component (np.cross is ~10x slower); :func:`free_body_steps` inlines the same expressions.
+    Written out per component (np.cross is ~10x slower); :func:`free_body_path` inlines the same expressions.
     """
     qw, qx, qy, qz, wx, wy, wz = state
     ix, iy, iz = inertia

@@ -149,7 +149,8 @@ def build_mirrored_nlp(arms: tuple[toss_nlp.ArmKinematics, ...], plane: MirrorPl
     x_full = ca.SX.sym("x_full", 4 * n)
     evaluate = ca.Function("toss_eval", [x_full, P], list(local.call([x_full[:2 * n], P])))
     return toss_nlp.TossNLP(solver, lbx, ubx, np.array(lbg, float), np.array(ubg, float), 2, n, with_orientation,
-                            evaluate, reduced, polisher, landing_rows=1, restorer=restorer)
+                            evaluate, reduced, polisher, landing_rows=1, restorer=restorer,
+                            throw_rows=frozenset({3, 4, 5}))  # after the landing row, D and t_l: t.rows[3:]
 
 
 _PLANES: dict[tuple, MirrorPlane | None] = {}

@@ -166,6 +166,8 @@ class TossNLP:
             ``restore``). When no point holds every row with the landing exact (a default throw whose
             weighted optimum holds the release at its smallest distance from the target and lands short),
             it ends at a landing-exact point violating the other rows as little as its restoration finds.
+        throw_rows: The rows of the default throw's criterion (descent angle, descent speed, release distance):
+            the only rows a restored point may violate (:func:`violated_rows`).
     """
 
     solver: ca.Function
@@ -181,6 +183,7 @@ class TossNLP:
     polisher: ca.Function | None = None
     landing_rows: int = 2
     restorer: ca.Function | None = None
+    throw_rows: frozenset[int] = frozenset()
 
     @property
     def nx(self) -> int:
@@ -487,6 +490,17 @@ def solve(nlp: TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool
                      str(stats["return_status"]), int(stats.get("iter_count", 0)),
                      np.asarray(sol["lam_x"], dtype=float).reshape(-1),
                      np.asarray(sol["lam_g"], dtype=float).reshape(-1))
+
+
+def violated_rows(nlp: TossNLP, x: np.ndarray, params: np.ndarray, tol: float = 1e-6) -> frozenset[int]:
+    """The constraint rows of the polish (the landing exact) that ``x`` (stacked, as a result's) violates by more
+    than ``tol``."""
+    red = nlp.reduced
+    g = np.asarray(nlp.solver.get_function("nlp_g")(x if red is None else red.reduce(x), params), float).ravel()
+    lbg, ubg = nlp.lbg.copy(), nlp.ubg.copy()
+    lbg[:nlp.landing_rows] = 0.0
+    ubg[:nlp.landing_rows] = 0.0
+    return frozenset(int(k) for k in np.flatnonzero((g < lbg - tol) | (g > ubg + tol)))
 
 
 def evaluated(nlp: TossNLP, x: np.ndarray, params: np.ndarray) -> NLPResult:

@@ -388,7 +388,8 @@ class ReleaseSolver:
                     res = toss_nlp.solve(nlp, weighted.x, params, exact_position=True, warm=weighted, restore=True)
                     solves, iterations = solves + 1, iterations + res.iterations
                     restored = self._evaluate(nlp, res, tool_T_object, target, inertia)
-                    if restored is not None and restored.position_error_m <= cand.position_error_m:
+                    if restored is not None and restored.position_error_m <= cand.position_error_m and \
+                            toss_nlp.violated_rows(nlp, res.x, params) <= nlp.throw_rows:  # only the throw's
                         cand = restored
             if cand is None:
                 continue

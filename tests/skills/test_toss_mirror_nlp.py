@@ -203,3 +203,14 @@ def test_a_default_throw_whose_polish_cannot_land_is_restored_in_mirror_mode(hel
     np.testing.assert_allclose(q2[:6], PANDA_MIRROR[:6] * q1[:6], atol=1e-12)
     distance = float(np.linalg.norm(cand.object_pose[:2, 3] - target[:2]))
     assert 0.10 < distance < DEFAULT_THROWS[0].release_distance_m - 0.02  # closer than the throw's 0.20 m
+    from impactctl.skills.toss_two_arm import mirror_offset_of
+
+    current = [world.robots["left"].q, world.robots["right"].q]
+    T_now = se3_to_matrix(solver.arms[0].fk(current[0])) @ grasps["left"]
+    params = np.concatenate([toss_nlp.pack_parameters(
+        target, np.zeros(3), [1000.0, 0.0, 1.0], grasps["left"], [0.002, 0.0015, 0.0025], np.eye(3),
+        np.linalg.inv(grasps["right"]), T_now[:3, :3], float(T_now[2, 3]),
+        mirror_offset_of(solver.arms, current, target), DEFAULT_THROWS[0], T_now[:3, 3]), current[0]])
+    qd1, qd2 = np.split(cand.state.qd, 2)
+    x = np.concatenate([q1, qd1, q2, qd2])
+    assert toss_nlp.violated_rows(solver.nlp(False, mirrored=True), x, params) == {5}  # the release distance only

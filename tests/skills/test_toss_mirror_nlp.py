@@ -148,3 +148,69 @@ def test_reduced_variables_expand_to_mirrored_pairs() -> None:
     np.testing.assert_array_equal(red.reduce(x), xr)
     np.testing.assert_array_equal(x[14:21], PANDA_MIRROR * xr[:7] + params[toss_nlp.OFFSET])
     np.testing.assert_array_equal(x[21:], PANDA_MIRROR * xr[7:])
+
+
+def test_the_two_arm_parameters_sit_where_their_names_say():
+    """pack_parameters' layout against the slices the NLP expressions read (toss_nlp.GRASP2_R, ..., OFFSET)."""
+    rng = np.random.default_rng(9)
+    grasp2 = np.eye(4)
+    grasp2[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    grasp2[:3, 3] = rng.normal(size=3)
+    R_cur = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    offset, p_cur = rng.normal(size=7), rng.normal(size=3)
+    P = toss_nlp.pack_parameters(np.zeros(3), np.zeros(3), np.ones(3), np.eye(4), np.ones(3), np.eye(3), grasp2, R_cur,
+                                 0.25, offset, None, p_cur)
+    assert P.size == toss_nlp.pack_size(2)
+    assert np.array_equal(P[toss_nlp.GRASP2_R], grasp2[:3, :3].flatten(order="F"))
+    assert np.array_equal(P[toss_nlp.GRASP2_P], grasp2[:3, 3])
+    assert np.array_equal(P[toss_nlp.CURRENT_R], R_cur.flatten(order="F"))
+    assert P[toss_nlp.CURRENT_Z] == 0.25 and P[toss_nlp.MIRROR_FLAG] == 1.0
+    assert np.array_equal(P[toss_nlp.OFFSET], offset)
+    assert np.array_equal(P[toss_nlp.CURRENT_P], p_cur)
+
+
+def test_a_default_throw_whose_polish_cannot_land_is_restored_in_mirror_mode(held: tuple,
+                                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """A default throw to a target the arms reach only from closer than its 0.20 m release distance: the
+    weighted optimum holds the release at 0.20 m and lands short, the polish stops off the landing, and its
+    retry expecting an infeasible problem (toss_mirror_nlp.RESTORE_OPTIONS) lands exactly — a mirrored
+    candidate, without the 28-variable search."""
+    from impactctl.skills.toss import DEFAULT_THROWS
+
+    cell, _, world, grasps = held
+    solves: list[tuple[bool, bool, bool, str]] = []
+    plain = toss_nlp.solve
+
+    def recorded(nlp: toss_nlp.TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool,
+                 warm: toss_nlp.NLPResult | None = None, restore: bool = False) -> toss_nlp.NLPResult:
+        res = plain(nlp, x0, params, exact_position, warm, restore)
+        solves.append((nlp.reduced is not None, exact_position, restore, res.status))
+        return res
+
+    monkeypatch.setattr(toss_nlp, "solve", recorded)
+    target = np.array([0.75, 0.0, -0.1])
+    solver = ReleaseSolver([cell.arms["left"], cell.arms["right"]])
+    sol = solver.solve([world.robots["left"].q, world.robots["right"].q], np.random.default_rng(0), grasps["left"],
+                       target, np.zeros(3), (1000.0, 0.0, 1.0), np.array([0.002, 0.0015, 0.0025]), None,
+                       np.linalg.inv(grasps["right"]), throw=DEFAULT_THROWS[0], accept=lambda c: None)
+    assert all(mirrored for mirrored, *_ in solves)  # no 28-variable solve
+    first_polish = next(s for s in solves if s[1] and not s[2])
+    assert first_polish[3] == "Maximum_Iterations_Exceeded"
+    assert any(restore for _, _, restore, _ in solves)
+    (cand,) = sol.candidates
+    assert cand.position_error_m <= GOOD_TOL_M
+    q1, q2 = np.split(cand.state.q, 2)
+    np.testing.assert_allclose(q2[:6], PANDA_MIRROR[:6] * q1[:6], atol=1e-12)
+    distance = float(np.linalg.norm(cand.object_pose[:2, 3] - target[:2]))
+    assert 0.10 < distance < DEFAULT_THROWS[0].release_distance_m - 0.02  # closer than the throw's 0.20 m
+    from impactctl.skills.toss_two_arm import mirror_offset_of
+
+    current = [world.robots["left"].q, world.robots["right"].q]
+    T_now = se3_to_matrix(solver.arms[0].fk(current[0])) @ grasps["left"]
+    params = np.concatenate([toss_nlp.pack_parameters(
+        target, np.zeros(3), [1000.0, 0.0, 1.0], grasps["left"], [0.002, 0.0015, 0.0025], np.eye(3),
+        np.linalg.inv(grasps["right"]), T_now[:3, :3], float(T_now[2, 3]),
+        mirror_offset_of(solver.arms, current, target), DEFAULT_THROWS[0], T_now[:3, 3]), current[0]])
+    qd1, qd2 = np.split(cand.state.qd, 2)
+    x = np.concatenate([q1, qd1, q2, qd2])
+    assert toss_nlp.violated_rows(solver.nlp(False, mirrored=True), x, params) == {5}  # the release distance only

@@ -186,7 +186,7 @@ class WorldView:
             s = self.slices[name]
             q, qd = self._q[s].copy(), self._qd[s].copy()
             J, p = self._kinematics(name, q)
-            view = ArmView(q, qd, p, J.dot(qd)[:3], None if self._q_ref is None else self._q_ref[s].copy())
+            view = _TickArmView(q, qd, p, J, None if self._q_ref is None else self._q_ref[s].copy())
             self._arms[name] = view
         return view
 
@@ -208,6 +208,30 @@ class WorldView:
             J = pin.computeFrameJacobian(A.model, A.data, q, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             kin = self._kin[name] = (J, A.data.oMf[A.tool_frame_id].translation.copy())
         return kin
+
+
+class _TickArmView(ArmView):
+    """The :class:`~impactctl.skills.lifecycle.ArmView` of one tick, its tool velocity J q̇ [m/s] computed when
+    first read (the grab monitor reads it once, at a pad's first contact; the positions every tick): from
+    the tick's own copies of q̇ and of the Jacobian (6 x 7, world-aligned), so it is that tick's whenever it
+    is read — the same product as an eager view's."""
+
+    _jacobian: np.ndarray
+    _velocity: np.ndarray | None
+
+    def __init__(self, q: np.ndarray, qd: np.ndarray, tool_position: np.ndarray, jacobian: np.ndarray,
+                 q_ref: np.ndarray | None) -> None:
+        for name, value in (("q", q), ("qd", qd), ("tool_position", tool_position), ("q_ref", q_ref),
+                            ("_jacobian", jacobian), ("_velocity", None)):
+            object.__setattr__(self, name, value)  # (a frozen dataclass: the fields are set once, here)
+
+    @property
+    def tool_velocity(self) -> np.ndarray:
+        v = self._velocity
+        if v is None:
+            v = self._jacobian.dot(self.qd)[:3]
+            object.__setattr__(self, "_velocity", v)
+        return v
 
 
 class DivergenceGuard:

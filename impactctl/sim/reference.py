@@ -112,12 +112,12 @@ class ExecutionReference:
 
     def _next(self) -> None:
         b0, b1 = self.k1, min(self.k1 + REFERENCE_BLOCK, self.ticks)
-        if self._smooth is not None:
-            self.q, self.qd, self.qdd = self._smooth.block(b0, b1)
-        else:
-            self.q, self.qd, self.qdd = self._rows.rows(b0, b1)
+        parts = self._smooth.block(b0, b1) if self._smooth is not None else self._rows.rows(b0, b1)
         self.k0, self.k1 = b0, b1
-        self._block = np.hstack((self.q, self.qd, self.qdd))  # rows [q; q̇; q̈] (fill_stacked: one copy a tick)
+        # rows [q; q̇; q̈] (fill_stacked: one copy a tick); q, q̇, q̈ are views of it (the block is held once)
+        n = self.n
+        self._block = np.hstack(parts)
+        self.q, self.qd, self.qdd = self._block[:, :n], self._block[:, n:2 * n], self._block[:, 2 * n:]
         if b1 == self.ticks:
             self._last = (self.q[-1].copy(), self.qd[-1].copy())
 

@@ -99,7 +99,7 @@ class _Run:
         self.n = self.tracker.n
         bounds = [(self.sl[a].start, self.sl[a].stop) for a in self.names]
         if [b for b, _ in bounds] != [0] + [e for _, e in bounds[:-1]] or bounds[-1][1] != self.n:
-            # the world reads and commands the stacked vectors arm after arm (read_arms_into, apply_all_torques)
+            # the world reads and commands the stacked vectors arm after arm (read_state_into, apply_all_torques)
             raise SimulationError(f"the tracker does not stack the arms {self.names} in order: {bounds}")
         self.squeeze = SqueezeRegulator({a: cell.arms[a] for a in self.names}, self.sl, self.dt)  # pads' force loop
         self.holders: dict[str, tuple[str, ...]] = {}  # object -> arms carrying its mass in the tracker
@@ -304,7 +304,8 @@ class _Run:
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
         # the loop's calls, bound once (the same methods: a tick is ~100 calls, each name lookup counts)
-        read, view, fill, record = world.read_arms_into, self.view, refs.fill_stacked, errors.record_stacked
+        measured = tick_in[:2 * n]  # [q; q̇], read from PyBullet in one conversion
+        read, view, fill, record = world.read_state_into, self.view, refs.fill_stacked, errors.record_stacked
         track, command, physics = tracker.step_stacked, world.apply_all_torques, world.step
         monitor, check, squeeze = self._monitor, self.guard.check, self.squeeze
         half_dt = 0.5 * dt
@@ -315,7 +316,7 @@ class _Run:
                 break
             if k >= cap:
                 break
-            if not read(names, q, qd) and not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            if not read(names, measured) and not np.isfinite(measured).all():
                 raise SimulationError(f"tick {k} (t = {t:.3f} s): the simulated joint state is not finite")
             view.set_state(q, qd)
             if self.next_due <= t + 1e-9:  # (the earliest time _fire acts at)

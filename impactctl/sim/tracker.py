@@ -50,6 +50,8 @@ if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
 
 _OK = ("solved", "solved inaccurate")
+#: Pinocchio's RNEA, bound once (the calm tick's inverse dynamics, one call per arm).
+_RNEA = pin.rnea
 
 
 @dataclass(frozen=True)
@@ -528,7 +530,10 @@ class Tracker:
     def _inverse_dynamics(self, views: _TickViews, qdd: np.ndarray) -> np.ndarray:
         """M(q) q̈ + h(q, q̇) of every arm at the tick's state (RNEA, one pass per arm instead of CRBA, the bias
         and a product)."""
-        return np.concatenate([pin.rnea(m, d, qa, qda, qdd[s]) for m, d, qa, qda, s in views.arms])
+        tau = np.empty(self.n)
+        for m, d, qa, qda, s in views.arms:
+            tau[s] = _RNEA(m, d, qa, qda, qdd[s])
+        return tau
 
     def _views(self, stacked: np.ndarray) -> _TickViews:
         """The views of ``stacked`` a tick reads (:class:`_TickViews`), made once per buffer: the runner hands

@@ -72,6 +72,10 @@ SOLVER_ITERATIONS = 100
 SOLVER_RESIDUAL = 1e-5
 
 
+#: A (bodies, links) of contact points :meth:`SimWorld._read_tools` has not classified yet.
+_UNSEEN: Any = object()
+
+
 def check_finite(what: str, value: Any) -> np.ndarray:
     """``value`` as a float array, all finite; raises SimulationError otherwise (PyBullet passes NaN on)."""
     arr = np.asarray(value, dtype=float)
@@ -122,6 +126,8 @@ class SimWorld:
         self.in_play: set[str] = set()  # objects whose contacts and speed are read every step (put_in_play)
         self._names: dict[int, str] = {}  # object body id -> name
         self._pads: dict[int, tuple[str, frozenset[int]]] | None = None  # arm body -> (arm, pad links)
+        # (body A, body B, link A, link B) of contact points -> their (arm, object) pad pair or None (_read_tools)
+        self._tool_keys: dict[tuple, tuple[str, str] | None] = {}
         # the last step's base poses and velocities as PyBullet returned them (immutable tuples), read once
         # per body and step: the monitors, the squeeze loop and the guard ask for the same objects
         self._poses: dict[int, tuple] = {}
@@ -160,24 +166,20 @@ class SimWorld:
         qd = np.fromiter((s[1] for s in states), float, len(states))
         return q, qd
 
-    def read_arms_into(self, arms: list[str], q: np.ndarray, qd: np.ndarray) -> bool:
-        """Write the measured joint positions/velocities of ``arms`` (stacked in this order) into ``q``, ``qd``
-        (the runner's hot path: one PyBullet call per arm, one assignment per vector). Returns whether their
-        sum is finite: True means every value is (a False may still be an overflow of finite values)."""
+    def read_state_into(self, arms: list[str], state: np.ndarray) -> bool:
+        """Write the measured [q; q̇] of ``arms`` (each stacked in this order) into ``state`` (2 n entries; the
+        runner's tick buffer): the runner's hot path, one PyBullet call per arm and one conversion of the
+        2 n floats. Returns whether their sum is finite: True means every value is (a False may still be an
+        overflow of finite values)."""
         get, c, handles = self.p.getJointStates, self.client, self.arms
-        if len(arms) == 2:  # (the dual cell: one tuple concatenation)
-            a, b = handles[arms[0]], handles[arms[1]]
-            states = get(a.body, a.joints, c) + get(b.body, b.joints, c)
-        else:
-            states = ()
-            for arm in arms:
-                h = handles[arm]
-                states += get(h.body, h.joints, c)
-        positions = [s[0] for s in states]  # (each state: position, velocity, reactions, torque)
-        velocities = [s[1] for s in states]
-        q[:] = positions
-        qd[:] = velocities
-        return math.isfinite(sum(positions) + sum(velocities))
+        states: tuple = ()
+        for arm in arms:
+            h = handles[arm]
+            states += get(h.body, h.joints, c)  # (positional, module doc)
+        # (each state: position, velocity, reactions, torque)
+        values = [s[0] for s in states] + [s[1] for s in states]
+        state[:] = values
+        return math.isfinite(sum(values))
 
     def set_arm_state(self, arm: str, q: Any, qd: Any = None) -> None:
         """Reset ``arm`` to (q, qd) (no dynamics; start of a run)."""
@@ -338,8 +340,9 @@ class SimWorld:
         if self._points is None:
             p, c = self.p, self.client
             idle = len(self.objects) - len(self.in_play) - len(self.frozen)
+            pts: tuple | list
             if idle <= IDLE_READ_ALL:  # one query for all is cheaper than one per body (~4 µs each)
-                pts = list(p.getContactPoints(-1, -1, -2, -2, c))  # (bodyA, bodyB, links: any; positional)
+                pts = p.getContactPoints(-1, -1, -2, -2, c)  # (bodyA, bodyB, links: any; positional; a tuple)
             else:
                 done: set[int] = set()
                 pts = []
@@ -356,7 +359,7 @@ class SimWorld:
                         self.put_in_play(self._names[a])
                     elif b in waiting and a in playing:
                         self.put_in_play(self._names[b])
-            self._points = tuple(pts)
+            self._points = pts if type(pts) is tuple else tuple(pts)
         return self._points
 
     def tool_contacts(self, arm: str, obj: str) -> int:
@@ -369,26 +372,52 @@ class SimWorld:
 
     def _read_tools(self) -> None:
         """One pass over the step's :meth:`contact_points`: each (arm, object) pair's number of contact points
-        between the arm's hand/finger links and the object, and their normal forces summed in order."""
+        between the arm's hand/finger links and the object, and their normal forces summed in order.
+
+        PyBullet lists a manifold's points one after the other (same bodies, same links): the pair a point
+        belongs to is looked up once per run of points with the same (body A, body B, link A, link B)
+        (:meth:`_tool_key`, cached for the world's life), and the run's forces are added one by one onto the
+        pair's sum — the additions of a point-by-point pass, in the same order."""
+        keys = self._tool_keys
+        counts: dict[tuple[str, str], int] = {}
+        forces: dict[tuple[str, str], float] = {}
+        ident: tuple | None = None
+        key: tuple[str, str] | None = None
+        n, total = 0, 0.0
+        for pt in self.contact_points():
+            here = pt[1:5]  # (body A, body B, link A, link B)
+            if here != ident:
+                if key is not None:
+                    counts[key], forces[key] = n, total
+                ident = here
+                key = keys.get(here, _UNSEEN)
+                if key is _UNSEEN:
+                    key = keys[here] = self._tool_key(here)
+                if key is not None:
+                    n, total = counts.get(key, 0), forces.get(key, 0)
+            if key is not None:
+                n += 1
+                total = total + pt[9]
+        if key is not None:
+            counts[key], forces[key] = n, total
+        self._tool_counts, self._pad_forces = counts, forces
+
+    def _tool_key(self, ident: tuple) -> tuple[str, str] | None:
+        """The (arm, object) pair of contact points between bodies and links ``ident`` = (body A, body B,
+        link A, link B) when one side is a pad link of an arm and the other an object (arm as A first), else
+        None."""
         pads = self._pads
         if pads is None:  # the arms are fixed once the world is built
             pads = self._pads = {h.body: (name, frozenset(h.pad_links)) for name, h in self.arms.items()}
         names = self._names
-        counts: dict[tuple[str, str], int] = {}
-        forces: dict[tuple[str, str], float] = {}
-        for pt in self.contact_points():
-            a = pads.get(pt[1])  # an arm's body as A or as B of the point
-            if a is not None and pt[3] in a[1] and pt[2] in names:
-                key = (a[0], names[pt[2]])
-            else:
-                b = pads.get(pt[2])
-                if b is not None and pt[4] in b[1] and pt[1] in names:
-                    key = (b[0], names[pt[1]])
-                else:
-                    continue
-            counts[key] = counts.get(key, 0) + 1
-            forces[key] = forces.get(key, 0) + pt[9]
-        self._tool_counts, self._pad_forces = counts, forces
+        body_a, body_b, link_a, link_b = ident
+        a = pads.get(body_a)  # an arm's body as A or as B of the point
+        if a is not None and link_a in a[1] and body_b in names:
+            return a[0], names[body_b]
+        b = pads.get(body_b)
+        if b is not None and link_b in b[1] and body_a in names:
+            return b[0], names[body_a]
+        return None
 
     def fastest_object(self) -> tuple[float, str]:
         """(speed [m/s], name) of the fastest object in play; (0, "") without one."""

@@ -192,3 +192,33 @@ def test_box_monitor_reads_the_parcel_only_when_a_sample_uses_it_with_the_same_o
     # read at the first sample, the first one after the pads let go, and from the impact's grace time on
     settling = sum(1 for k in range(settled_at + 1) if k * 1e-3 >= 0.1 + IMPACT_GRACE_S)
     assert settling > 500 and view.reads == 1 + 1 + settling
+
+
+def test_world_view_arm_is_the_ticks_state_with_its_tool_velocity_read_when_asked(dual_cell):
+    """WorldView.arm: copies of the tick's q, q̇, q_ref; the tool point of FK(q); the tool velocity J(q) q̇ (read
+    lazily) bit for bit Arm.jacobian's product, and still that tick's after the buffers are overwritten."""
+    from impactctl.sim.outcomes import WorldView
+
+    names = list(dual_cell.arm_names)
+    slices = {a: slice(7 * i, 7 * (i + 1)) for i, a in enumerate(names)}
+    view = WorldView(None, dual_cell, slices)
+    rng = np.random.default_rng(5)
+    q, qd, q_ref = np.zeros(14), np.zeros(14), np.zeros(14)
+    view.set_reference(q_ref)
+    for _ in range(20):
+        for a in names:
+            s = slices[a]
+            q[s] = dual_cell.arms[a].home + rng.uniform(-0.3, 0.3, 7)
+        qd[:], q_ref[:] = rng.uniform(-1.0, 1.0, 14), q + rng.uniform(-0.01, 0.01, 14)
+        view.set_state(q, qd)
+        arms = {a: view.arm(a) for a in names}
+        expected = {a: (q[slices[a]].copy(), qd[slices[a]].copy(), q_ref[slices[a]].copy()) for a in names}
+        q[:], qd[:], q_ref[:] = 0.0, 0.0, 0.0  # the runner's buffers, written in place at the next tick
+        for a, v in arms.items():
+            qa, qda, ra = expected[a]
+            arm = dual_cell.arms[a]
+            assert v.q.tobytes() == qa.tobytes() and v.qd.tobytes() == qda.tobytes()
+            assert v.q_ref is not None and v.q_ref.tobytes() == ra.tobytes()
+            assert v.tool_velocity.tobytes() == (arm.jacobian(qa) @ qda)[:3].tobytes()
+            assert v.tool_position.tobytes() == arm.fk(qa).translation.tobytes()
+            assert view.arm(a) is v  # one view per arm and tick

@@ -38,6 +38,30 @@ def _piece_at(tr: Any, local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
 
 
+#: Bounds under which a cubic's value, slope and curvature are finite whatever the time in its piece: every
+#: coefficient |c| <= COEFF_BOUND and every breakpoint and piece start |t| <= DURATION_BOUND [s] (a local time
+#: τ <= 2 DURATION_BOUND) give |q| <= 4 COEFF_BOUND (2 DURATION_BOUND)³ ≈ 3e119 < 1.8e308, the largest float,
+#: every partial sum of Horner's rule included.
+COEFF_BOUND = 1e100
+DURATION_BOUND = 1e6
+
+
+def _bounded_polynomials(plan: SequencePlan, arms: list[str]) -> bool:
+    """Whether every piece of ``arms`` is a :class:`~impactctl.steering.trajectory.Trajectory` whose segments'
+    breakpoints and coefficients are finite and within :data:`COEFF_BOUND` / :data:`DURATION_BOUND`, starting
+    at a finite time: then every sample of the plan is finite."""
+    for a in arms:
+        for piece in plan.pieces[a]:
+            tr = piece.trajectory
+            if not isinstance(tr, Trajectory) or not abs(float(piece.t0_s)) <= DURATION_BOUND:
+                return False
+            for seg in tr.segments:
+                b, c = np.asarray(seg.breaks, float), np.asarray(seg.coeffs, float)
+                if not (np.abs(b) <= DURATION_BOUND).all() or not (np.abs(c) <= COEFF_BOUND).all():
+                    return False  # (a NaN fails both comparisons)
+    return True
+
+
 class PlanRows:
     """The stacked plan of ``arms`` (in this order) at any range of ticks (module doc)."""
 
@@ -92,7 +116,13 @@ class PlanRows:
 
     def check_finite(self, block: int = 4096) -> None:
         """Raise :class:`TrackingError` (``constraint="input"``, ``tick``) at the first tick of the plan, arm
-        by arm, whose sampled state is not finite (checked ``block`` ticks at a time)."""
+        by arm, whose sampled state is not finite (checked ``block`` ticks at a time).
+
+        A plan whose pieces are all polynomial trajectories with bounded coefficients and durations
+        (:func:`_bounded_polynomials`) has a finite state at every time, so it passes without being sampled;
+        any other plan is sampled tick by tick."""
+        if _bounded_polynomials(self.plan, self.arms):
+            return
         rows = int(np.floor(self.plan.duration_s / self.dt + 1e-9)) + 1  # the ticks at or before the end
         for a in self.arms:
             s = self.slices[a]

@@ -130,3 +130,29 @@ def test_free_motion_excludes_contacts_and_keeps_suction_carries():
     assert not left[1000:end + 1].any() and not right[1000:end + 1].any() and left[end + 2] and right[end + 2]
     attach_end = int((2.5 + ATTACH_SETTLE_S) * 1e3)
     assert not left[2500:attach_end + 1].any() and left[attach_end + 2:].all()  # the carry and the release
+
+
+@pytest.mark.parametrize("c3", [0.5, 1e200, float("nan")])
+def test_the_plans_finiteness_is_checked_by_its_coefficients_or_tick_by_tick(panda_cell, monkeypatch, c3):
+    """Bounded polynomial pieces pass without being sampled; others are sampled: a NaN coefficient of the
+    second piece is found at its first tick (500: t = 0.5 s evaluates it at τ = 0), a huge finite one passes."""
+    from impactctl.sim import plan_rows
+    from impactctl.steering.trajectory import Segment
+
+    q0 = np.asarray(panda_cell.arms[panda_cell.arm_names[0]].home, dtype=float)
+    coeffs = np.zeros((2, 7, 4))
+    coeffs[:, :, 0] = q0
+    coeffs[1, :, 3] = c3
+    tr = Trajectory([Segment.of_pieces(np.array([0.0, 0.5, 1.0]), coeffs)])
+    plan = simple_plan(panda_cell, {panda_cell.arm_names[0]: tr})
+    rows = plan_rows.PlanRows(plan, list(plan.arm_names), 1e-3, "end_state")
+    sampled = []
+    real = plan_rows.PlanRows.rows
+    monkeypatch.setattr(plan_rows.PlanRows, "rows", lambda self, *a, **k: sampled.append(a) or real(self, *a, **k))
+    if np.isnan(c3):
+        with pytest.raises(TrackingError) as err:
+            rows.check_finite()
+        assert err.value.tick == 500 and err.value.constraint == "input"
+    else:
+        rows.check_finite()
+    assert bool(sampled) == (not abs(c3) <= plan_rows.COEFF_BOUND)

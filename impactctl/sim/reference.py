@@ -100,6 +100,7 @@ class ExecutionReference:
         self.q, self.qd, self.qdd = (np.zeros((0, self.n)) for _ in range(3))
         self._block = np.zeros((0, 3 * self.n))
         self._last: tuple[np.ndarray, np.ndarray] | None = None
+        self._held: np.ndarray | None = None  # [q; q̇; 0] of the held end state (fill_stacked after the end)
 
     @property
     def duration_s(self) -> float:
@@ -120,6 +121,7 @@ class ExecutionReference:
         self.q, self.qd, self.qdd = self._block[:, :n], self._block[:, n:2 * n], self._block[:, 2 * n:]
         if b1 == self.ticks:
             self._last = (self.q[-1].copy(), self.qd[-1].copy())
+            self._held = np.concatenate((self._last[0], self._last[1], np.zeros(n)))
 
     def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q̇, q̈) at tick ``k`` [rad, rad/s, rad/s²]: read-only rows of the current block (ticks are
@@ -146,6 +148,9 @@ class ExecutionReference:
         k = int(round(t / self.dt))  # (self.tick(t), inline: the 1 kHz path)
         if self.k0 <= k < self.k1:
             out[:] = self._block[k - self.k0]
+            return
+        if k >= self.ticks and self._held is not None:  # the held end state (at's), one row copy
+            out[:] = self._held
             return
         k = max(k, 0)
         n = self.n

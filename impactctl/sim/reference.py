@@ -100,6 +100,7 @@ class ExecutionReference:
         self.q, self.qd, self.qdd = (np.zeros((0, self.n)) for _ in range(3))
         self._block = np.zeros((0, 3 * self.n))
         self._last: tuple[np.ndarray, np.ndarray] | None = None
+        self._held: np.ndarray | None = None  # [q; q̇; 0] of the held end state (fill_stacked after the end)
 
     @property
     def duration_s(self) -> float:
@@ -112,14 +113,15 @@ class ExecutionReference:
 
     def _next(self) -> None:
         b0, b1 = self.k1, min(self.k1 + REFERENCE_BLOCK, self.ticks)
-        if self._smooth is not None:
-            self.q, self.qd, self.qdd = self._smooth.block(b0, b1)
-        else:
-            self.q, self.qd, self.qdd = self._rows.rows(b0, b1)
+        parts = self._smooth.block(b0, b1) if self._smooth is not None else self._rows.rows(b0, b1)
         self.k0, self.k1 = b0, b1
-        self._block = np.hstack((self.q, self.qd, self.qdd))  # rows [q; q̇; q̈] (fill_stacked: one copy a tick)
+        # rows [q; q̇; q̈] (fill_stacked: one copy a tick); q, q̇, q̈ are views of it (the block is held once)
+        n = self.n
+        self._block = np.hstack(parts)
+        self.q, self.qd, self.qdd = self._block[:, :n], self._block[:, n:2 * n], self._block[:, 2 * n:]
         if b1 == self.ticks:
             self._last = (self.q[-1].copy(), self.qd[-1].copy())
+            self._held = np.concatenate((self._last[0], self._last[1], np.zeros(n)))
 
     def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q̇, q̈) at tick ``k`` [rad, rad/s, rad/s²]: read-only rows of the current block (ticks are
@@ -146,6 +148,9 @@ class ExecutionReference:
         k = int(round(t / self.dt))  # (self.tick(t), inline: the 1 kHz path)
         if self.k0 <= k < self.k1:
             out[:] = self._block[k - self.k0]
+            return
+        if k >= self.ticks and self._held is not None:  # the held end state (at's), one row copy
+            out[:] = self._held
             return
         k = max(k, 0)
         n = self.n

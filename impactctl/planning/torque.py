@@ -28,7 +28,8 @@ if TYPE_CHECKING:
     from impactctl.steering.trajectory import Trajectory
     from impactctl.types import JointLimits, JointState
 
-__all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "holding_torque", "loaded_model", "slower", "torque_excess"]
+__all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "batch_rnea", "holding_torque", "loaded_model", "slower",
+           "torque_excess"]
 
 #: A leg may use this fraction of the torque limits (the rest is the tracker's feedback headroom).
 TORQUE_FRACTION = 0.9
@@ -80,7 +81,7 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
         data = model.createData()
         zero = np.zeros(n)
         Qa, QDa, QDDa = Q[:, cols], QD[:, cols], QDD[:, cols]
-        tau = np.array([pin.rnea(model, data, q, qd, qdd) for q, qd, qdd in zip(Qa, QDa, QDDa, strict=True)])
+        tau = batch_rnea(model, Qa, QDa, QDDa)
         ratio = np.abs(tau) / tau_lim
         peak = ratio.max(axis=1)
         for i in np.flatnonzero(peak > 1.0):  # only the samples over the budget need h(q, q̇)
@@ -94,6 +95,17 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
     if worst is None:
         return None
     return TorqueExcess(worst[1], worst[2], worst[0], scale)
+
+
+def batch_rnea(model: pin.Model, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
+    """τ = RNEA(q, q̇, q̈) of ``model`` at every row of ``Q``, ``QD``, ``QDD`` (samples × nv) [N m], one row per
+    sample: Pinocchio's batched RNEA on one thread (``rneaInParallel``: the same algorithm per column, the same
+    values to the bit as a ``pin.rnea`` per sample, without its per-call overhead of ~1 µs)."""
+    if len(Q) == 0:
+        return np.zeros((0, model.nv))
+    pool = pin.ModelPool(model, 1)
+    return np.asarray(pin.rneaInParallel(1, pool, np.asfortranarray(Q.T), np.asfortranarray(QD.T),
+                                         np.asfortranarray(QDD.T))).reshape(model.nv, len(Q)).T
 
 
 def slower(limits: JointLimits, excess: TorqueExcess) -> JointLimits:

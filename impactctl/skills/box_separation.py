@@ -14,12 +14,14 @@ pad's edge stays behind the face as the parcel turns freely about its pivot (eq.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING, overload
 
 import numpy as np
 import pinocchio as pin
+from numpy.linalg import _umath_linalg  # numpy's LAPACK gufuncs (see _pinv)
 
 from impactctl.planning.braking import braking_trajectory
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -29,8 +31,8 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.box_outcome import FreeRotation
 
-__all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "PostImpactLeg", "gap_ticks", "impulse_drop", "post_impact_leg",
-           "separation_gap", "separation_leg", "tool_poses"]
+__all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "PostImpactLeg", "gap_ticks", "impulse_drop", "position_check",
+           "post_impact_leg", "separation_gap", "separation_leg", "tool_poses"]
 
 #: The tool's deceleration right after the impact [m/s²].
 SEPARATION_DECEL_M_S2 = 4.0
@@ -72,13 +74,34 @@ def _jacobian(arm: Arm, q: np.ndarray) -> np.ndarray:
 
 
 def _pinv(J: np.ndarray) -> np.ndarray:
-    """``np.linalg.pinv(J)`` of a real 2-D matrix (its default cut-off, 1e-15 of the largest singular value),
-    the same operations without its argument handling: the value to the bit."""
-    u, s, vt = np.linalg.svd(J, full_matrices=False)
-    large = s > 1e-15 * s.max()
-    s = np.divide(1.0, s, where=large, out=s)
-    s[~large] = 0.0
+    """``np.linalg.pinv(J)`` of a real 2-D float matrix (its default cut-off, 1e-15 of the largest singular
+    value), the same operations without its argument handling: the value to the bit. The thin SVD is numpy's
+    own LAPACK kernel (``np.linalg.svd(J, full_matrices=False)`` calls it after its checks); a decomposition
+    that does not converge (not finite) goes through ``np.linalg.svd`` itself, which raises as ``pinv`` does.
+    The singular values come sorted, the largest first; all above the cut-off (a Jacobian off a singularity):
+    1/s for each, as ``pinv``'s masked division gives."""
+    with np.errstate(invalid="ignore"):
+        u, s, vt = _umath_linalg.svd_s(J, signature="d->ddd")
+    if not np.isfinite(s).all():
+        u, s, vt = np.linalg.svd(J, full_matrices=False)
+    large = s > 1e-15 * s[0]
+    if large.all():
+        s = 1.0 / s
+    else:
+        s = np.divide(1.0, s, where=large, out=s)
+        s[~large] = 0.0
     return np.asarray(vt.T @ (s[:, None] * u.T))
+
+
+def position_check(arm: Arm) -> Callable[[np.ndarray], bool]:
+    """:meth:`Arm.within_limits` (no widening) for a finite float array of shape (nq,), the integration's own
+    state: the same comparisons without its conversion and the limits' per-call arithmetic."""
+    lo, hi = np.asarray(arm.limits.q_min, float), np.asarray(arm.limits.q_max, float)
+
+    def inside(q: np.ndarray) -> bool:
+        return bool((q >= lo).all() and (q <= hi).all())
+
+    return inside
 
 
 def _jdot_qd(arm: Arm, q: np.ndarray, qd: np.ndarray, J: np.ndarray, eps: float = 1e-6) -> np.ndarray:
@@ -107,13 +130,13 @@ def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray,
         J = _jacobian(arm, q)
         tw = J @ qd
         v = tw[:3]
-        speed = float(np.linalg.norm(v))
+        speed = math.sqrt(v.dot(v))  # np.linalg.norm's own operations (a 1-D real vector): the same bits
         if speed < HANDOVER_SPEED_M_S:
             break
         a6 = np.concatenate([-SEPARATION_DECEL_M_S2 * v / speed, -ANGULAR_DAMPING * tw[3:]])
         Jp = _pinv(J)
         qdd = Jp @ (a6 - _jdot_qd(arm, q, qd, J)) - NULL_DAMPING * (eye - Jp @ J) @ qd
-        over = float(np.max(np.abs(qdd) / a_max))
+        over = float((np.abs(qdd) / a_max).max())
         if over > 1.0:
             qdd = qdd / over
         qs.append(q.copy())
@@ -215,7 +238,7 @@ def post_impact_leg(arm: Arm, drop: Segment, after: JointState, a_brake: np.ndar
         return all(arm.within_limits(x) for x in leg.position_extrema())
 
     def separation() -> Trajectory | None:
-        rest = separation_leg(arm, after, a_brake, arm.within_limits)
+        rest = separation_leg(arm, after, a_brake, position_check(arm))
         return None if rest is None else Trajectory.concat(drop, rest)
 
     if not within(drop):  # both legs start with it

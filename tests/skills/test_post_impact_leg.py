@@ -181,6 +181,29 @@ def test_the_integrations_pinv_is_numpys_to_the_bit():
         np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
 
 
+def test_the_integrations_pinv_is_numpys_to_the_bit_on_the_arms_jacobians(arm):
+    """At 300 random configurations (and their Jacobians with a row of zeros: a singular value below the
+    cut-off), the thin SVD's kernel and the division as ``np.linalg.pinv`` gives them."""
+    rng = np.random.default_rng(5)
+    lo, hi = arm.limits.q_min, arm.limits.q_max
+    for _ in range(300):
+        J = arm.jacobian(rng.uniform(lo, hi))
+        np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
+        J[2] = 0.0
+        np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
+
+
+def test_the_position_check_is_within_limits(arm):
+    """``position_check`` answers as ``Arm.within_limits`` inside, outside and on the limits."""
+    rng = np.random.default_rng(6)
+    lo, hi = arm.limits.q_min, arm.limits.q_max
+    inside = box_separation.position_check(arm)
+    qs = [rng.uniform(lo - 0.3, hi + 0.3) for _ in range(500)] + [lo.copy(), hi.copy(), np.nextafter(hi, np.inf)]
+    answers = [inside(q) for q in qs]
+    assert answers == [arm.within_limits(q) for q in qs]
+    assert answers[-3:] == [True, True, False] and 0 < sum(answers[:500]) < 500
+
+
 def test_the_gap_ticks_are_shared_read_only():
     rotation = FreeRotation(omega_plus=2.2, mass=1.0, d1=0.12, alpha1=0.9, inertia_pivot=0.02)
     times, theta = box_separation.gap_ticks(rotation, 0.15)

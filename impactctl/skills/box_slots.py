@@ -241,8 +241,8 @@ def run_up_blocked(arm: Arm, state: JointState, a_max: np.ndarray, checker: Coll
     back = braking_trajectory(JointState(state.q, -state.qd), a_max)
     if not arm.within_limits(back.end_state.q):
         return "the run-up into the impact would start outside the joint limits"
-    for t in np.linspace(0.0, back.duration, RUN_UP_SAMPLES):
-        q = back.state_at(float(t)).q
+    times = np.linspace(0.0, back.duration, RUN_UP_SAMPLES)
+    for t, q in zip(times, back.at_time(times)[0], strict=True):  # every sample at once: the same values
         if not checker.is_valid(q):
             return (f"the run-up into the impact passes through {checker.first_collision(q)} "
                     f"({1e3 * t:.0f} ms before it)")

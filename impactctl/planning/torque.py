@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from impactctl.planning.validity import tracking_samples
+from impactctl.planning.validity import tracking_states
 
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
@@ -65,8 +65,8 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
                   fraction: float = TORQUE_FRACTION) -> TorqueExcess | None:
     """The worst 1 ms sample of ``trajectory`` (stacked over ``arms``) whose inverse-dynamics torque
     exceeds ``fraction`` of the torque limits, or None (also when the arms give no torque limits)."""
-    times = tracking_samples(float(trajectory.duration))
-    Q, QD, QDD = (np.atleast_2d(x) for x in trajectory.at_time(times))
+    states = tracking_states(trajectory)  # the leg check's samples (evaluated once)
+    times, Q, QD, QDD = states.times, states.q, states.qd, states.qdd
     worst: tuple[float, float, str] | None = None  # (ratio, time, joint)
     scale = 1.0
     offset = 0

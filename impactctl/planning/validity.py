@@ -13,6 +13,7 @@ import numpy as np
 
 from impactctl.errors import PlanningError
 from impactctl.sampling import bisection_order
+from impactctl.steering.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from impactctl.steering.trajectory import Segment
@@ -198,6 +199,39 @@ def tracking_samples(duration: float, period: float = TRACKING_PERIOD_S) -> np.n
     return t if duration - t[-1] <= 1e-12 else np.append(t, duration)
 
 
+@dataclass(frozen=True)
+class TrackingStates:
+    """A leg's states at its tracking samples (:func:`tracking_samples`): times (k,) [s] and q, q̇, q̈ (k, n),
+    read-only."""
+
+    times: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+
+#: The last (trajectory, period, states) of :func:`tracking_states`: the leg check and the torque check of a
+#: planned leg read the same samples of the same (immutable) trajectory.
+_LAST_STATES: list[tuple[Trajectory, float, TrackingStates]] = []
+
+
+def tracking_states(trajectory: Any, period: float = TRACKING_PERIOD_S) -> TrackingStates:
+    """The states of ``trajectory`` at its tracking samples every ``period`` [s] (``trajectory.at_time`` on
+    the array of sample times). A :class:`~impactctl.steering.trajectory.Trajectory` (immutable) keeps its
+    last answer, found again by identity: the same arrays, evaluated once."""
+    last = _LAST_STATES[0] if _LAST_STATES else None
+    if last is not None and last[0] is trajectory and last[1] == period:
+        return last[2]
+    times = tracking_samples(float(trajectory.duration), period)
+    q, qd, qdd = (np.atleast_2d(x) for x in trajectory.at_time(times))
+    for a in (times, q, qd, qdd):
+        a.setflags(write=False)
+    states = TrackingStates(times, q, qd, qdd)
+    if isinstance(trajectory, Trajectory):
+        _LAST_STATES[:] = [(trajectory, period, states)]
+    return states
+
+
 def leg_collision(trajectory: Any, checker: CollisionModel,
                   period: float = TRACKING_PERIOD_S) -> LegCollision | None:
     """The first sample of ``trajectory`` (every ``period`` [s], default 1 ms) that ``checker`` refuses, or None.
@@ -220,8 +254,8 @@ def leg_collision(trajectory: Any, checker: CollisionModel,
     """
     if not (math.isfinite(period) and period > 0):
         raise PlanningError(f"period = {period} must be > 0 [s]")
-    times = tracking_samples(float(trajectory.duration), period)
-    Q = np.atleast_2d(trajectory.at_time(times)[0])
+    states = tracking_states(trajectory, period)
+    times, Q = states.times, states.q
     checked: dict[bytes, LegCollision | None] | None = getattr(checker, "checked_legs", None)
     key = Q.tobytes() + times.tobytes()
     if checked is not None and key in checked:  # these very samples against this very world: checked before

@@ -45,3 +45,24 @@ def test_batched_rnea_takes_column_slices_of_a_stacked_leg(arm) -> None:  # noqa
     for cols in (slice(0, 7), slice(7, 14)):
         Q, QD, QDD = (x[:, cols] for x in stacked)
         assert np.array_equal(batch_rnea(arm.model, Q, QD, QDD), _per_sample(arm.model, Q, QD, QDD))
+
+
+def test_the_leg_check_and_the_torque_check_read_one_evaluation_of_the_samples(arm) -> None:  # noqa: ANN001
+    """``tracking_states`` evaluates a trajectory's 1 ms samples once for the checks of one leg: the same arrays
+    (read-only) for the same trajectory, the values of ``at_time`` on the sample times; another trajectory (or
+    period) is evaluated anew."""
+    from impactctl.planning.braking import braking_trajectory
+    from impactctl.planning.validity import tracking_samples, tracking_states
+    from impactctl.types import JointState
+
+    q = 0.5 * (arm.limits.q_min + arm.limits.q_max)
+    leg = braking_trajectory(JointState(q, np.full(7, 0.6)), 0.5 * arm.limits.a_max)
+    first = tracking_states(leg)
+    assert tracking_states(leg) is first and not first.q.flags.writeable
+    times = tracking_samples(leg.duration)
+    for got, want in zip((first.q, first.qd, first.qdd), leg.at_time(times), strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(first.times, times)
+    assert tracking_states(leg, 2e-3) is not first and tracking_states(leg, 2e-3).times.size < times.size
+    other = braking_trajectory(JointState(q, np.full(7, 0.6)), 0.5 * arm.limits.a_max)
+    assert tracking_states(other) is not first

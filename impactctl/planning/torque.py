@@ -100,7 +100,9 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
 def batch_rnea(model: pin.Model, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
     """τ = RNEA(q, q̇, q̈) of ``model`` at every row of ``Q``, ``QD``, ``QDD`` (samples × nv) [N m], one row per
     sample: Pinocchio's batched RNEA on one thread (``rneaInParallel``: the same algorithm per column, the same
-    values to the bit as a ``pin.rnea`` per sample, without its per-call overhead of ~1 µs)."""
+    values to the bit as a ``pin.rnea`` per sample, without its per-call overhead of ~1 µs). Pinocchio sets the
+    OpenMP default of the libgomp it links to that one thread (``omp_set_num_threads``); nothing else in the
+    package runs OpenMP regions of that library (CasADi bundles its own)."""
     if len(Q) == 0:
         return np.zeros((0, model.nv))
     pool = pin.ModelPool(model, 1)

@@ -21,14 +21,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from impactctl.planning.validity import tracking_samples
+from impactctl.planning.validity import tracking_states
 
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.steering.trajectory import Trajectory
     from impactctl.types import JointLimits, JointState
 
-__all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "holding_torque", "loaded_model", "slower", "torque_excess"]
+__all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "batch_rnea", "holding_torque", "loaded_model", "slower",
+           "torque_excess"]
 
 #: A leg may use this fraction of the torque limits (the rest is the tracker's feedback headroom).
 TORQUE_FRACTION = 0.9
@@ -64,8 +65,8 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
                   fraction: float = TORQUE_FRACTION) -> TorqueExcess | None:
     """The worst 1 ms sample of ``trajectory`` (stacked over ``arms``) whose inverse-dynamics torque
     exceeds ``fraction`` of the torque limits, or None (also when the arms give no torque limits)."""
-    times = tracking_samples(float(trajectory.duration))
-    Q, QD, QDD = (np.atleast_2d(x) for x in trajectory.at_time(times))
+    states = tracking_states(trajectory)  # the leg check's samples (evaluated once)
+    times, Q, QD, QDD = states.times, states.q, states.qd, states.qdd
     worst: tuple[float, float, str] | None = None  # (ratio, time, joint)
     scale = 1.0
     offset = 0
@@ -80,7 +81,7 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
         data = model.createData()
         zero = np.zeros(n)
         Qa, QDa, QDDa = Q[:, cols], QD[:, cols], QDD[:, cols]
-        tau = np.array([pin.rnea(model, data, q, qd, qdd) for q, qd, qdd in zip(Qa, QDa, QDDa, strict=True)])
+        tau = batch_rnea(model, Qa, QDa, QDDa)
         ratio = np.abs(tau) / tau_lim
         peak = ratio.max(axis=1)
         for i in np.flatnonzero(peak > 1.0):  # only the samples over the budget need h(q, q̇)
@@ -94,6 +95,19 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
     if worst is None:
         return None
     return TorqueExcess(worst[1], worst[2], worst[0], scale)
+
+
+def batch_rnea(model: pin.Model, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
+    """τ = RNEA(q, q̇, q̈) of ``model`` at every row of ``Q``, ``QD``, ``QDD`` (samples × nv) [N m], one row per
+    sample: Pinocchio's batched RNEA on one thread (``rneaInParallel``: the same algorithm per column, the same
+    values to the bit as a ``pin.rnea`` per sample, without its per-call overhead of ~1 µs). Pinocchio sets the
+    OpenMP default of the libgomp it links to that one thread (``omp_set_num_threads``); nothing else in the
+    package runs OpenMP regions of that library (CasADi bundles its own)."""
+    if len(Q) == 0:
+        return np.zeros((0, model.nv))
+    pool = pin.ModelPool(model, 1)
+    return np.asarray(pin.rneaInParallel(1, pool, np.asfortranarray(Q.T), np.asfortranarray(QD.T),
+                                         np.asfortranarray(QDD.T))).reshape(model.nv, len(Q)).T
 
 
 def slower(limits: JointLimits, excess: TorqueExcess) -> JointLimits:

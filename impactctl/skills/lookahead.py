@@ -22,15 +22,24 @@ branches carried a parcel into one placed before on a leg the planner could not 
 planner, best first, which keeps the quickest approach among them. Without next states (the next step
 moves another arm, or tells nothing) the pairs are left as they are.
 
-A toss tells no first states: its release states cost a release solve (eq. 12), and ranking a pick's
-branches by the run-up to them (the default throw released 0.35 m from the target, or the full
-``objective: cycle`` choice) measured no quicker sorting cycle (docs/benchmarks.md, *Session 7: throughput*),
-so a pick before a toss offers its IK pairs as before.
+A toss's first states are its release states, and they depend on where the pick leaves the arm: the release
+is solved from the toss's start (eq. 12's multi-start, and ``objective: cycle`` chooses the release and its
+free posture for the run-up from there, :mod:`impactctl.skills.toss_cycle`). A proxy set of releases solved
+from one branch's lift favours that branch (docs/benchmarks.md, *Session 7: throughput*). So a step whose
+first states depend on the start (:class:`WaysOn`) is asked once per branch, in the world that branch's lift
+leaves, for its first states and the estimated way on from each (:class:`WayOn`: a toss's way back to the
+pick after it), and the branches are scored by the whole way through the pick and that next step,
+
+    score_k = T(x₀ → pre_k) + T(pre_k → contact_k) + T(contact_k → lift_k) + min_w [T(lift_k → w) + then_w],
+
+for the ``BRANCHES`` pairs of quickest approach (``T(x₀ → … → lift_k)``) within ``BRANCH_WINDOW`` of the
+quickest (:func:`rank_branches`); the others are dropped. A toss without ``objective: cycle`` tells none, and
+the pick offers its IK pairs as they are.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -53,6 +62,11 @@ if TYPE_CHECKING:
 
 #: Pairs whose score is within this fraction of the best one's go to the planner.
 WAY_ON_SLACK = 0.03
+#: :func:`rank_branches` asks the next step about the pairs whose approach bound is within this fraction of the
+#: quickest one's ...
+BRANCH_WINDOW = 0.15
+#: ... and at most this many of them, quickest first (each costs the next step's plan: a toss's release solves).
+BRANCHES = 3
 
 
 @runtime_checkable
@@ -60,6 +74,47 @@ class FirstStates(Protocol):
     """A skill that tells the states (position and velocity) its step's first leg goes to."""
 
     def first_states(self, step: Any, ctx: SkillContext) -> tuple[JointState, ...]: ...
+
+
+@dataclass(frozen=True)
+class WayOn:
+    """A state the next step's first leg goes to, and the estimated time from it on [s] (module doc)."""
+
+    state: JointState
+    then_s: float
+
+
+@runtime_checkable
+class WaysOn(Protocol):
+    """A skill whose first states depend on where the step before leaves the arm: it tells them, with the
+    estimated way on from each, for the world in ``ctx`` (none: it tells nothing for this step)."""
+
+    def ways_on(self, step: Any, ctx: SkillContext) -> tuple[WayOn, ...]: ...
+
+
+@dataclass(frozen=True)
+class NextStep:
+    """The step after a pick or place that moves the same arm alone: its model, its skill, and its context
+    (its index, a generator of its own) for :meth:`at` to place in a world."""
+
+    step: Any
+    skill: Any
+    ctx: SkillContext
+
+    def at(self, world: WorldState, rng: np.random.Generator | None = None) -> SkillContext:
+        """The step's context in ``world`` (``rng``: else its own generator), with the planner's checker for
+        that world (:func:`impactctl.planning.world_model.task_checker`, as the sequencer builds it) when
+        the step before had one."""
+        from impactctl.planning.world_model import task_checker
+
+        c = self.ctx
+        arms, exclude = tuple(self.step.robots_used()), set(self.step.objects_used())
+
+        def checker() -> Any:
+            return task_checker(c.task, c.cell, world, arms, exclude)
+
+        return replace(c, world=world, rng=c.rng if rng is None else rng,
+                       checker=None if c.checker is None else checker)
 
 
 @dataclass(frozen=True)
@@ -71,20 +126,29 @@ class ScoredPair:
     score: float
 
 
-def next_states(ctx: SkillContext, arm: str, world: WorldState) -> tuple[JointState, ...]:
-    """The states the step after ``ctx``'s first goes to when it moves ``arm`` alone, planned in ``world``
-    (a skill's :meth:`FirstStates.first_states`, else its ``first_goals`` at rest); none otherwise."""
+def next_step(ctx: SkillContext, arm: str) -> NextStep | None:
+    """The step after ``ctx``'s when it moves ``arm`` alone (a generator spawned for it), else None."""
     from impactctl.skills import registry
 
-    i = ctx.step_index + 1
     if not continues_with(ctx, arm):
-        return ()
+        return None
+    i = ctx.step_index + 1
     step = ctx.task.steps[i]
-    skill = registry.get(step.skill)
-    sub = replace(ctx, world=world, step_index=i, rng=ctx.rng.spawn(1)[0])
-    if isinstance(skill, FirstStates):
-        return skill.first_states(step, sub)
-    return tuple(JointState(np.asarray(q, float)) for q in skill.first_goals(step, sub))
+    return NextStep(step, registry.get(step.skill), replace(ctx, step_index=i, rng=ctx.rng.spawn(1)[0]))
+
+
+def next_states(ctx: SkillContext, arm: str, world: WorldState, after: NextStep | None = None
+                ) -> tuple[JointState, ...]:
+    """The states the step after ``ctx``'s first goes to when it moves ``arm`` alone, planned in ``world``
+    (a skill's :meth:`FirstStates.first_states`, else its ``first_goals`` at rest); none otherwise.
+    ``after``: that step, when :func:`next_step` found it already."""
+    after = after or next_step(ctx, arm)
+    if after is None:
+        return ()
+    sub = replace(after.ctx, world=world)
+    if isinstance(after.skill, FirstStates):
+        return after.skill.first_states(after.step, sub)
+    return tuple(JointState(np.asarray(q, float)) for q in after.skill.first_goals(after.step, sub))
 
 
 def with_nearest(arm: Arm, pairs: list[tuple[np.ndarray, np.ndarray]], T_pre: np.ndarray, T_contact: np.ndarray,
@@ -107,6 +171,27 @@ def _time(a: JointState, b: JointState, ctx: SkillContext, robot: str) -> float:
     return float("inf") if leg is None else float(leg.duration)
 
 
+def _through(arm: Arm, robot: str, pre: np.ndarray, contact: np.ndarray, ctx: SkillContext,
+             a_plan: np.ndarray) -> tuple[float, JointState]:
+    """(the lower bound of the way from the step's start through the pair's pre-pose, contact and lift [s], the
+    lift's moving state)."""
+    down = JointState(pre, chord_velocity(arm, pre, contact, a_plan))
+    up = JointState(pre, chord_velocity(arm, contact, pre, a_plan, at_start=False))
+    at = JointState(contact)
+    start = ctx.world.robots[robot]
+    return _time(start, down, ctx, robot) + _time(down, at, ctx, robot) + _time(at, up, ctx, robot), up
+
+
+def _kept(scored: list[ScoredPair], pairs: Sequence[tuple[np.ndarray, np.ndarray]]
+          ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The scored pairs within ``WAY_ON_SLACK`` of the best, best first; ``pairs`` when no score is finite."""
+    best = min((p.score for p in scored), default=float("inf"))
+    if not np.isfinite(best):
+        return list(pairs)
+    kept = sorted((p for p in scored if p.score <= best * (1.0 + WAY_ON_SLACK)), key=lambda p: p.score)
+    return [(p.pre, p.contact) for p in kept]
+
+
 def rank_pairs(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, np.ndarray]], ctx: SkillContext,
                ahead: Sequence[JointState]) -> list[tuple[np.ndarray, np.ndarray]]:
     """The pairs within ``WAY_ON_SLACK`` of the best score (module doc), best first; all of them, in their
@@ -114,20 +199,36 @@ def rank_pairs(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, np.ndarra
     if not ahead or len(pairs) < 2:
         return list(pairs)
     a_plan = planning_accelerations(arm, ctx)
-    start = ctx.world.robots[robot]
     scored = []
     for pre, contact in pairs:
-        down = JointState(pre, chord_velocity(arm, pre, contact, a_plan))
-        up = JointState(pre, chord_velocity(arm, contact, pre, a_plan, at_start=False))
-        at = JointState(contact)
-        way = min(_time(up, s, ctx, robot) for s in ahead)
-        total = _time(start, down, ctx, robot) + _time(down, at, ctx, robot) + _time(at, up, ctx, robot) + way
-        scored.append(ScoredPair(pre, contact, total))
-    best = min(p.score for p in scored)
-    if not np.isfinite(best):
-        return list(pairs)
-    kept = sorted((p for p in scored if p.score <= best * (1.0 + WAY_ON_SLACK)), key=lambda p: p.score)
-    return [(p.pre, p.contact) for p in kept]
+        through, up = _through(arm, robot, pre, contact, ctx, a_plan)
+        scored.append(ScoredPair(pre, contact, through + min(_time(up, s, ctx, robot) for s in ahead)))
+    return _kept(scored, pairs)
 
 
-__all__ = ["WAY_ON_SLACK", "FirstStates", "ScoredPair", "next_states", "rank_pairs", "with_nearest"]
+def rank_branches(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, np.ndarray]], ctx: SkillContext,
+                  ways: Callable[[JointState], tuple[WayOn, ...]]
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The pairs scored by the way through them and on through the next step asked from each one's lift (module
+    doc: ``ways(lift state)`` gives that step's :class:`WayOn` states in the world the lift leaves),
+    those within ``WAY_ON_SLACK`` of the best, best first. All of them, in their order, when the next step tells
+    nothing from the quickest pair's lift (asked first) or no score is finite."""
+    if not pairs:
+        return []
+    a_plan = planning_accelerations(arm, ctx)
+    through = [(*_through(arm, robot, pre, contact, ctx, a_plan), k) for k, (pre, contact) in enumerate(pairs)]
+    through.sort(key=lambda t: (t[0], t[2]))
+    quickest = through[0][0]
+    asked = [t for t in through if t[0] <= quickest * (1.0 + BRANCH_WINDOW)][:BRANCHES]
+    scored: list[ScoredPair] = []
+    for bound, up, k in asked:
+        on = ways(up)
+        if not on and not scored:
+            return list(pairs)  # the next step tells nothing (its first states do not depend on this branch)
+        score = bound + min((_time(up, w.state, ctx, robot) + w.then_s for w in on), default=float("inf"))
+        scored.append(ScoredPair(pairs[k][0], pairs[k][1], score))
+    return _kept(scored, pairs)
+
+
+__all__ = ["BRANCHES", "BRANCH_WINDOW", "WAY_ON_SLACK", "FirstStates", "NextStep", "ScoredPair", "WayOn", "WaysOn",
+           "next_states", "next_step", "rank_branches", "rank_pairs", "with_nearest"]

@@ -7,11 +7,13 @@ moving down towards the contact and the lift moving up, away from it (:mod:`impa
 contact is the only stop); the lift is at rest when the next step does not move this arm alone. The retreat
 is None: the next step (typically ``toss``) continues from the lift state, non-stop. The IK branches of the
 pre-grasp go to the planner ranked by the way through the pick on to the next step's first states
-(:mod:`impactctl.skills.lookahead`: a toss's release, a place's pre-place).
+(:mod:`impactctl.skills.lookahead`: a place's pre-place; a toss with ``objective: cycle`` is planned from each
+branch's lift, :mod:`impactctl.skills.toss_ahead`, and the branches ranked by the way through it).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -29,9 +31,19 @@ from impactctl.skills.approach import (
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, WorldState
 from impactctl.skills.geometry import face_along, frame_from_z, inverse, matrix_to_se3, rot_z, transform
 from impactctl.skills.lifecycle import Outcome, OutcomeFields, TrackingStats, Verdict, fmt, via_point_problems
-from impactctl.skills.lookahead import next_states, rank_pairs, with_nearest
+from impactctl.skills.lookahead import (
+    NextStep,
+    WayOn,
+    WaysOn,
+    next_states,
+    next_step,
+    rank_branches,
+    rank_pairs,
+    with_nearest,
+)
 from impactctl.skills.payloads import AttachData
 from impactctl.skills.steps import PickStep
+from impactctl.spatial import se3_to_matrix
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -108,8 +120,8 @@ class PickSkill(Skill[PickStep]):
         restarts find, from the arm's state in ``ctx.world``: its IK's first two starts are that state and home
         (:func:`impactctl.robot.ik.solve_ik`), so a step before can estimate the way here with the states it
         will be offered (:mod:`impactctl.skills.toss_cycle`; no collision check). Offered as they are when the
-        step after the pick tells no first states (a toss); before a place they are ranked with the others
-        (:mod:`impactctl.skills.lookahead`) and may be cut."""
+        step after the pick tells nothing (a landing toss); before a place, or a toss with ``objective: cycle``,
+        they are ranked with the others (:mod:`impactctl.skills.lookahead`) and may be cut."""
         return self._descending_pre_grasps(step, ctx, DETERMINISTIC_STARTS)
 
     def _descending_pre_grasps(self, step: PickStep, ctx: SkillContext, starts: int | None = None
@@ -172,9 +184,13 @@ class PickSkill(Skill[PickStep]):
         tool_T_obj = inverse(T_contact) @ T_obj
         held = ObjectState(step.object, obj.pose, held_by=(step.robot,), tool_T_object={step.robot: tool_T_obj},
                            resting=False)
-        ahead = self._ahead(step, ctx, pairs[0][0], T_pre @ tool_T_obj, held)
-        pairs = with_nearest(arm, pairs, T_pre, T_contact, ahead, ctx.rng, checker)
-        pairs = rank_pairs(arm, step.robot, pairs, ctx, ahead)
+        after = next_step(ctx, step.robot)
+        if after is not None and isinstance(after.skill, WaysOn):  # a toss: its releases depend on the lift
+            pairs = rank_branches(arm, step.robot, pairs, ctx, self._ways(step, ctx, after, held))
+        else:
+            ahead = self._ahead(step, ctx, pairs[0][0], T_pre @ tool_T_obj, held, after)
+            pairs = with_nearest(arm, pairs, T_pre, T_contact, ahead, ctx.rng, checker)
+            pairs = rank_pairs(arm, step.robot, pairs, ctx, ahead)
         vias = straight_via_points(arm, step.robot, pairs, ctx, T_pre, T_contact, event="attach",
                                    labels=("pre-grasp", "attach"), event_data=AttachData({step.robot: tool_T_obj}))
         prediction = {"contact_point": T_contact[:3, 3].tolist(), "approach_height": step.approach_height,
@@ -184,13 +200,31 @@ class PickSkill(Skill[PickStep]):
 
     @staticmethod
     def _ahead(step: PickStep, ctx: SkillContext, q_lift: np.ndarray, T_held: np.ndarray,
-               held: ObjectState) -> tuple[JointState, ...]:
-        """The next step's first states in the world this pick leaves: the arm at the lift ``q_lift`` (at rest),
-        the object held there (its pose ``T_held``)."""
+               held: ObjectState, after: NextStep | None) -> tuple[JointState, ...]:
+        """The next step's (``after``'s) first states in the world this pick leaves: the arm at the lift
+        ``q_lift`` (at rest), the object held there (its pose ``T_held``)."""
         lifted = replace(held, pose=Pose(T_held[:3, 3], T_held[:3, :3]))
         world = WorldState(ctx.world.time, {**ctx.world.robots, step.robot: JointState(q_lift)},
                            {**ctx.world.objects, step.object: lifted})
-        return next_states(ctx, step.robot, world)
+        return next_states(ctx, step.robot, world, after)
+
+    @staticmethod
+    def _ways(step: PickStep, ctx: SkillContext, after: NextStep, held: ObjectState
+              ) -> Callable[[JointState], tuple[WayOn, ...]]:
+        """The next step's (``after``'s) first states and ways on as a function of the pick's moving lift state:
+        asked in the world that lift leaves, the object held where the sequencer carries it (FK at the lift ·
+        the grasp), each with a generator of its own."""
+        arm = ctx.cell.arms[step.robot]
+        tool_T_obj = held.tool_T_object[step.robot]
+
+        def ways(lift: JointState) -> tuple[WayOn, ...]:
+            T = se3_to_matrix(arm.fk(lift.q)) @ tool_T_obj
+            lifted = replace(held, pose=Pose(T[:3, 3], T[:3, :3]))
+            world = WorldState(ctx.world.time, {**ctx.world.robots, step.robot: lift},
+                               {**ctx.world.objects, step.object: lifted})
+            return after.skill.ways_on(after.step, after.at(world, after.ctx.rng.spawn(1)[0]))
+
+        return ways
 
     # ------------------------------------------------------------------ lifecycle
     def judge(self, step: StepModel, record: StepRecord, outcome: Outcome | None, tracking: TrackingStats) -> Verdict:

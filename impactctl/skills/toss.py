@@ -20,12 +20,13 @@ import numpy as np
 from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.scene import placement_problems
-from impactctl.skills import toss_cycle, toss_nlp, toss_outcome, toss_rest, toss_robust
+from impactctl.skills import toss_ahead, toss_cycle, toss_nlp, toss_outcome, toss_rest, toss_robust
 from impactctl.skills.ballistics import G, ballistic_state
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import ObjectTarget
 from impactctl.skills.grip import squeezed_grip
 from impactctl.skills.lifecycle import Monitor, MonitorContext, Outcome, TrackingStats, Verdict
+from impactctl.skills.lookahead import WayOn
 from impactctl.skills.release_flow import FreeRelease
 from impactctl.skills.steps import TossStep
 from impactctl.skills.toss_clearance import ReleaseClearance
@@ -137,7 +138,15 @@ class TossSkill(Skill[TossStep]):
             self._solvers[key] = ReleaseSolver(arms)
         return self._solvers[key]
 
+    def ways_on(self, step: TossStep, ctx: SkillContext) -> tuple[WayOn, ...]:
+        """The release states and the estimated way on from each, for the pick before to choose its IK branch
+        (:mod:`impactctl.skills.toss_ahead`; ``objective: cycle`` only)."""
+        return toss_ahead.ways_on(self, step, ctx)
+
     def plan(self, step: TossStep, ctx: SkillContext) -> SkillPlan:
+        known = toss_ahead.planned_ahead(step, ctx)  # planned in this world already, by the pick before (ways_on)
+        if known is not None:
+            return known
         names = step.robots_used()
         obj = ctx.world.objects.get(step.object)
         if obj is None:

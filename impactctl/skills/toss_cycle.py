@@ -15,7 +15,9 @@ step flows on from the moving release (the sequencer's ``FlowOn``), so the way b
 release state to where that step goes first: ``g`` over the states that step will be offered after the
 release (:func:`offered_after`, :class:`OfferedFirstStates`: the sequencer plans it from where the arm stops
 braking from the release, and a pick's pre-grasp IK starts there and at home before any random restart, so
-those two moving pre-grasp states are in its plan whatever else it finds), else over its
+those two moving pre-grasp states are in its plan whatever else it finds — unless that pick is followed by
+another cycle toss, when it keeps the branches of the quickest way through that toss,
+:mod:`impactctl.skills.toss_ahead`), else over its
 :meth:`~impactctl.skills.base.Skill.first_goals` at rest (:func:`next_goals`: a move's target); the step's
 start configuration when the next step gives none. Estimating with goals the next step may not offer (its
 first goals are other random IK solutions of the same pre-grasp pose) left the planned way back up to 0.3 s
@@ -106,13 +108,14 @@ def offered_after(ctx: SkillContext, arm: str, limits: JointLimits
     return offered
 
 
-def _state(goal: np.ndarray | JointState) -> JointState:
+def as_state(goal: np.ndarray | JointState) -> JointState:
+    """``goal`` as a joint state: a configuration at rest, or the state itself."""
     return goal if isinstance(goal, JointState) else JointState(np.asarray(goal, float))
 
 
 def _way_on(release: JointState, goals: Sequence[np.ndarray | JointState], limits: JointLimits) -> Trajectory | None:
     """The quickest direct leg from ``release`` to one of ``goals`` (configurations at rest, or states), or None."""
-    ways = [steer(release, _state(g), limits, check_position_limits=False) for g in goals]
+    ways = [steer(release, as_state(g), limits, check_position_limits=False) for g in goals]
     best = min((w for w in ways if w is not None), key=lambda w: w.duration, default=None)
     return None if best is None else Trajectory((best,))
 
@@ -143,7 +146,7 @@ def flowing_estimate(start: JointState, limits: JointLimits, goals: Sequence[np.
                      ) -> Callable[[JointState], float]:
     """The estimate of :func:`cycle_estimate` flowing on, as a function of the release state (no trajectory
     built: :func:`impactctl.steering.dimit.goto_time`), for choosing its free velocities."""
-    states = [_state(g) for g in goals] or [JointState(start.q)]
+    states = [as_state(g) for g in goals] or [JointState(start.q)]
     q_goal, qd_goal = np.array([s.q for s in states]), np.array([s.qd for s in states])
 
     def estimate(release: JointState) -> float:
@@ -207,4 +210,4 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
 
 
 __all__ = ["CYCLE_SLACK", "FLOW_CANDIDATES", "FLOW_WINDOW", "RELEASE_DISTANCES_M", "OfferedFirstStates",
-           "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release"]
+           "as_state", "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release"]

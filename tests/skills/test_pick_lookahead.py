@@ -92,16 +92,13 @@ def test_a_pick_before_a_place_looks_at_the_pre_place(env):
         assert arm.twist(s.q, s.qd)[2] < -0.1  # passed moving down into the container
 
 
-def test_a_pick_before_a_toss_offers_its_ik_pairs_as_before(env):
-    """A toss tells no first states (its release would cost a solve, and ranking by it measured no quicker cycle):
-    the pick's candidates are those of its IK alone."""
+def test_a_toss_tells_no_first_states_of_its_own(env):
+    """A toss's first states depend on where the pick leaves the arm: it tells them per branch (lookahead.WaysOn,
+    tests/skills/test_pick_toss_ahead.py), not as FirstStates of one world."""
     cell, task, world = env
-    pick = PickSkill().plan(task.steps[2], ctx(env, 2))
+    pick = PickSkill().plan(task.steps[0], ctx(env, 0))
     held = replace(world, objects=pick.objects_after)
     assert lookahead.next_states(ctx(env, 2), "panda", held) == ()
-    alone = PickSkill().plan(task.steps[2], ctx(env, 3))  # as the task's last step: nothing ahead
-    for a, b in zip(pick.via_points, alone.via_points, strict=True):
-        assert [c.q.tolist() for c in a.candidates] == [c.q.tolist() for c in b.candidates]
 
 
 class WallAlongX:

@@ -1,5 +1,7 @@
 """A pick tells the pre-grasp states its plan offers whatever its random restarts find, and a toss with
-``objective: cycle`` estimates the way back with them (PickSkill.offered_first_states, toss_cycle.offered_after)."""
+``objective: cycle`` estimates the way back with them (PickSkill.offered_first_states, toss_cycle.offered_after).
+The pick here is followed by a landing toss: before a cycle toss the pick ranks its branches by the way through
+that toss and may cut them (tests/skills/test_pick_toss_ahead.py)."""
 
 from dataclasses import replace
 
@@ -25,7 +27,7 @@ fixtures:
 steps:
   - {skill: toss, robot: panda, object: parcel, target: {position: [0.06, 0.72, 0.12]}, objective: cycle}
   - {skill: pick, robot: panda, object: next, approach_height: 0.03}
-  - {skill: toss, robot: panda, object: next, target: {position: [0.06, -0.72, 0.12]}, objective: cycle}
+  - {skill: toss, robot: panda, object: next, target: {position: [0.06, -0.72, 0.12]}}
   - {skill: move, robot: panda, q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}
 """
 

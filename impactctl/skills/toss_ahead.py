@@ -9,8 +9,10 @@ for its release states and the estimated way on from each,
     then(r) = min_g T(r → g),
 
 ``g`` over the pre-grasp states the pick after the toss will offer after that release
-(:func:`toss_cycle.offered_after`), else the next step's ``first_goals``, else the toss's start (the
-estimate :func:`toss_cycle.cycle_estimate` adds to the run-up, flowing on). Only a one-arm toss with
+(:func:`toss_cycle.offered_after`), else the next step's ``first_goals``, else the toss's start — flowing on
+from the release when the plan's own check of the motion after it (the flying parcel: the via-point's
+``flow_checks``, which the sequencer asks too) lets that leg through, else braking to rest first
+(:func:`toss_cycle.way_on_time`, what :func:`toss_cycle.cycle_estimate` adds to the run-up). Only a one-arm toss with
 ``objective: cycle`` tells them: asking costs a whole toss plan, and a landing-objective toss does not
 trade its release for time.
 
@@ -32,7 +34,6 @@ import numpy as np
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.skills import toss_cycle
 from impactctl.skills.lookahead import WayOn
-from impactctl.steering.dimit import steer
 
 if TYPE_CHECKING:
     from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, WorldState
@@ -80,12 +81,15 @@ def ways_on(skill: Skill[Any], step: TossStep, ctx: SkillContext) -> tuple[WayOn
     goals = toss_cycle.next_goals(ctx, name)
     start = ctx.world.robots[name]
 
-    def then(release: JointState) -> float:
-        targets = (offered(release) if offered is not None else ()) or goals or (start.q,)
-        legs = [steer(release, toss_cycle.as_state(g), limits, check_position_limits=False) for g in targets]
-        return min((float(leg.duration) for leg in legs if leg is not None), default=float("inf"))
+    release = plan.via_points[0]
 
-    return tuple(WayOn(c, then(c)) for c in plan.via_points[0].candidates)
+    def then(k: int, state: JointState) -> float:
+        targets = (offered(state) if offered is not None else ()) or goals or (start.q,)
+        check = release.flow_checks[k] if k < len(release.flow_checks) else None
+        return toss_cycle.way_on_time(state, limits, targets,
+                                      None if check is None else lambda leg: check(leg) is None)
+
+    return tuple(WayOn(c, then(k, c)) for k, c in enumerate(release.candidates))
 
 
 def planned_ahead(step: TossStep, ctx: SkillContext) -> SkillPlan | None:

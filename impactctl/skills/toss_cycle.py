@@ -124,8 +124,7 @@ def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
                    goals: Sequence[np.ndarray | JointState] = (),
                    clear: Callable[[Trajectory], bool] | None = None) -> float:
     """Estimated cycle [s] of a release (module doc): run-up from ``start``, then the way on to the nearest of
-    ``goals`` (configurations at rest, or states; ``start.q`` when none is given) — flowing on from the release
-    when ``clear`` (None: unchecked) lets that leg through, else braking to rest (the sequencer's braking leg) first.
+    ``goals`` (configurations at rest, or states; ``start.q`` when none is given), :func:`way_on_time`.
 
     ``limits``: the planning limits (acceleration already scaled by ``planner.acceleration_fraction``);
     inf when a leg has no bounded profile.
@@ -133,13 +132,20 @@ def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
     run_up = steer(start, release, limits, check_position_limits=False)
     if run_up is None:
         return float("inf")
-    targets = goals or (start.q,)
-    way = _way_on(release, targets, limits)
+    return float(run_up.duration + way_on_time(release, limits, goals or (start.q,), clear))
+
+
+def way_on_time(release: JointState, limits: JointLimits, goals: Sequence[np.ndarray | JointState],
+                clear: Callable[[Trajectory], bool] | None = None) -> float:
+    """The way on [s] from ``release`` to the nearest of ``goals`` (configurations at rest, or states): flowing
+    on from the release when ``clear`` (None: unchecked) lets that leg through, else braking to rest (the
+    sequencer's braking leg) first; inf when a leg has no bounded profile."""
+    way = _way_on(release, goals, limits)
     if way is not None and (clear is None or clear(way)):
-        return float(run_up.duration + way.duration)
+        return float(way.duration)
     brake = braking_trajectory(release, limits.a_max)
-    back = _way_on(brake.end_state, targets, limits)
-    return float("inf") if back is None else float(run_up.duration + brake.duration + back.duration)
+    back = _way_on(brake.end_state, goals, limits)
+    return float("inf") if back is None else float(brake.duration + back.duration)
 
 
 def flowing_estimate(start: JointState, limits: JointLimits, goals: Sequence[np.ndarray | JointState] = ()
@@ -210,4 +216,5 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
 
 
 __all__ = ["CYCLE_SLACK", "FLOW_CANDIDATES", "FLOW_WINDOW", "RELEASE_DISTANCES_M", "OfferedFirstStates",
-           "as_state", "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release"]
+           "as_state", "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release",
+           "way_on_time"]

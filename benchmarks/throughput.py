@@ -19,7 +19,8 @@ times the 1 cm via-point tolerance (the tool arrives along the face normal even 
 5 mm planning margin; the tool is the closed fingertips' face, so nothing but the fingertips comes near the
 parcel's top during it. Between parcels neither pipeline goes home. A pick or place ranks its IK branches
 by the way on to the next step's first states (``impactctl.skills.lookahead``: a place's pre-place, a
-pick's pre-grasp; a toss tells none, so the pick before a toss takes its branches as before); a toss, in
+pick's pre-grasp; before a toss, the way through the toss planned from each branch's lift,
+``impactctl.skills.toss_ahead``); a toss, in
 turn, estimates its way back with the pre-grasp states the next pick will offer and chooses the posture and
 joint velocities its throw leaves free for that cycle (``impactctl.skills.release_flow``).
 

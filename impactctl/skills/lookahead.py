@@ -101,6 +101,14 @@ class NextStep:
     skill: Any
     ctx: SkillContext
 
+    def fresh_skill(self) -> Any:
+        """A new instance of the step's skill, as the sequencer plans each step with one: a skill may keep
+        state between its plans (a toss warm-starts its release solves from its previous releases), and one
+        branch's plan must not steer another's."""
+        from impactctl.skills import registry
+
+        return registry.get(self.step.skill)
+
     def at(self, world: WorldState, rng: np.random.Generator | None = None) -> SkillContext:
         """The step's context in ``world`` (``rng``: else its own generator), with the planner's checker for
         that world (:func:`impactctl.planning.world_model.task_checker`, as the sequencer builds it) when

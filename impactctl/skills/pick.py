@@ -213,7 +213,7 @@ class PickSkill(Skill[PickStep]):
               ) -> Callable[[JointState], tuple[WayOn, ...]]:
         """The next step's (``after``'s) first states and ways on as a function of the pick's moving lift state:
         asked in the world that lift leaves, the object held where the sequencer carries it (FK at the lift ·
-        the grasp), each with a generator of its own."""
+        the grasp), each with a generator and a skill instance of its own."""
         arm = ctx.cell.arms[step.robot]
         tool_T_obj = held.tool_T_object[step.robot]
 
@@ -222,7 +222,7 @@ class PickSkill(Skill[PickStep]):
             lifted = replace(held, pose=Pose(T[:3, 3], T[:3, :3]))
             world = WorldState(ctx.world.time, {**ctx.world.robots, step.robot: lift},
                                {**ctx.world.objects, step.object: lifted})
-            return after.skill.ways_on(after.step, after.at(world, after.ctx.rng.spawn(1)[0]))
+            return after.fresh_skill().ways_on(after.step, after.at(world, after.ctx.rng.spawn(1)[0]))
 
         return ways
 

@@ -103,11 +103,20 @@ def test_a_pick_before_a_landing_toss_offers_its_ik_pairs_as_before(cell):
     assert len(toss_ahead._kept) == before
 
 
-def test_a_pick_before_a_cycle_toss_chooses_its_branch_with_the_toss_planned_from_it(cell):
+def test_a_pick_before_a_cycle_toss_chooses_its_branch_with_the_toss_planned_from_it(cell, monkeypatch):
     task, world = env(cell, ", objective: cycle")
     pairs = ik_pairs(cell, task, world)
     ctx = SkillContext(cell, task, world, 0, np.random.default_rng(0))
+    asked: list[TossSkill] = []  # held, so that no two live instances share an id
+    ways_on = TossSkill.ways_on
+
+    def counted(self, step, c):
+        asked.append(self)
+        return ways_on(self, step, c)
+
+    monkeypatch.setattr(TossSkill, "ways_on", counted)
     pick = PickSkill().plan(task.steps[0], ctx)
+    assert len({id(t) for t in asked}) == len(asked) >= 2  # every branch asks a toss instance of its own
     chosen = pick.via_points[0].candidates
     assert 1 <= len(chosen) < len(pairs)
     for s in chosen:  # a subset of the IK pairs
@@ -138,3 +147,4 @@ def test_same_world_compares_every_arm_and_object_state():
     T[2, 3] = 0.03
     assert not toss_ahead.same_world(a, replace(a, objects={"p": replace(obj, tool_T_object={"panda": T})}))
     assert not toss_ahead.same_world(a, replace(a, objects={}))
+

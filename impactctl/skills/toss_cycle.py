@@ -15,7 +15,9 @@ step flows on from the moving release (the sequencer's ``FlowOn``), so the way b
 release state to where that step goes first: ``g`` over the states that step will be offered after the
 release (:func:`offered_after`, :class:`OfferedFirstStates`: the sequencer plans it from where the arm stops
 braking from the release, and a pick's pre-grasp IK starts there and at home before any random restart, so
-those two moving pre-grasp states are in its plan whatever else it finds), else over its
+those two moving pre-grasp states are in its plan whatever else it finds — unless that pick is followed by
+another cycle toss, when it keeps the branches of the quickest way through that toss,
+:mod:`impactctl.skills.toss_ahead`), else over its
 :meth:`~impactctl.skills.base.Skill.first_goals` at rest (:func:`next_goals`: a move's target); the step's
 start configuration when the next step gives none. Estimating with goals the next step may not offer (its
 first goals are other random IK solutions of the same pre-grasp pose) left the planned way back up to 0.3 s
@@ -106,13 +108,14 @@ def offered_after(ctx: SkillContext, arm: str, limits: JointLimits
     return offered
 
 
-def _state(goal: np.ndarray | JointState) -> JointState:
+def as_state(goal: np.ndarray | JointState) -> JointState:
+    """``goal`` as a joint state: a configuration at rest, or the state itself."""
     return goal if isinstance(goal, JointState) else JointState(np.asarray(goal, float))
 
 
 def _way_on(release: JointState, goals: Sequence[np.ndarray | JointState], limits: JointLimits) -> Trajectory | None:
     """The quickest direct leg from ``release`` to one of ``goals`` (configurations at rest, or states), or None."""
-    ways = [steer(release, _state(g), limits, check_position_limits=False) for g in goals]
+    ways = [steer(release, as_state(g), limits, check_position_limits=False) for g in goals]
     best = min((w for w in ways if w is not None), key=lambda w: w.duration, default=None)
     return None if best is None else Trajectory((best,))
 
@@ -121,8 +124,7 @@ def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
                    goals: Sequence[np.ndarray | JointState] = (),
                    clear: Callable[[Trajectory], bool] | None = None) -> float:
     """Estimated cycle [s] of a release (module doc): run-up from ``start``, then the way on to the nearest of
-    ``goals`` (configurations at rest, or states; ``start.q`` when none is given) — flowing on from the release
-    when ``clear`` (None: unchecked) lets that leg through, else braking to rest (the sequencer's braking leg) first.
+    ``goals`` (configurations at rest, or states; ``start.q`` when none is given), :func:`way_on_time`.
 
     ``limits``: the planning limits (acceleration already scaled by ``planner.acceleration_fraction``);
     inf when a leg has no bounded profile.
@@ -130,20 +132,27 @@ def cycle_estimate(start: JointState, release: JointState, limits: JointLimits,
     run_up = steer(start, release, limits, check_position_limits=False)
     if run_up is None:
         return float("inf")
-    targets = goals or (start.q,)
-    way = _way_on(release, targets, limits)
+    return float(run_up.duration + way_on_time(release, limits, goals or (start.q,), clear))
+
+
+def way_on_time(release: JointState, limits: JointLimits, goals: Sequence[np.ndarray | JointState],
+                clear: Callable[[Trajectory], bool] | None = None) -> float:
+    """The way on [s] from ``release`` to the nearest of ``goals`` (configurations at rest, or states): flowing
+    on from the release when ``clear`` (None: unchecked) lets that leg through, else braking to rest (the
+    sequencer's braking leg) first; inf when a leg has no bounded profile."""
+    way = _way_on(release, goals, limits)
     if way is not None and (clear is None or clear(way)):
-        return float(run_up.duration + way.duration)
+        return float(way.duration)
     brake = braking_trajectory(release, limits.a_max)
-    back = _way_on(brake.end_state, targets, limits)
-    return float("inf") if back is None else float(run_up.duration + brake.duration + back.duration)
+    back = _way_on(brake.end_state, goals, limits)
+    return float("inf") if back is None else float(brake.duration + back.duration)
 
 
 def flowing_estimate(start: JointState, limits: JointLimits, goals: Sequence[np.ndarray | JointState] = ()
                      ) -> Callable[[JointState], float]:
     """The estimate of :func:`cycle_estimate` flowing on, as a function of the release state (no trajectory
     built: :func:`impactctl.steering.dimit.goto_time`), for choosing its free velocities."""
-    states = [_state(g) for g in goals] or [JointState(start.q)]
+    states = [as_state(g) for g in goals] or [JointState(start.q)]
     q_goal, qd_goal = np.array([s.q for s in states]), np.array([s.qd for s in states])
 
     def estimate(release: JointState) -> float:
@@ -207,4 +216,5 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
 
 
 __all__ = ["CYCLE_SLACK", "FLOW_CANDIDATES", "FLOW_WINDOW", "RELEASE_DISTANCES_M", "OfferedFirstStates",
-           "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release"]
+           "as_state", "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release",
+           "way_on_time"]

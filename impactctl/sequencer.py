@@ -32,7 +32,7 @@ from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache,
 from impactctl.robot import Cell
 from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
-from impactctl.skills import registry
+from impactctl.skills import registry, toss_ahead
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
@@ -186,6 +186,7 @@ class Sequencer:
             raise err.at_step(len(records)) from None
         finally:
             clear_checker_cache()  # the cached checkers serve this plan only (native memory, impactctl.planning)
+            toss_ahead.forget()  # and so do the tosses planned ahead for a pick (impactctl.skills.toss_ahead)
             trim_heap()  # and their pages go back to the OS before a long task's simulation (impactctl.heap)
 
     def _plan(self, records: list[StepRecord]) -> SequencePlan:

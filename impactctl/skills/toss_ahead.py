@@ -103,6 +103,12 @@ def planned_ahead(step: TossStep, ctx: SkillContext) -> SkillPlan | None:
     return None
 
 
+def forget() -> None:
+    """Drop every kept plan (the sequencer does at the end of each plan: a kept plan serves that plan only, so
+    what a plan returns never depends on the plans run before it in the process)."""
+    _kept.clear()
+
+
 def same_world(a: WorldState, b: WorldState, tol: float = MATCH_TOL) -> bool:
     """Every arm's state and every object's state of ``a`` and ``b`` equal to ``tol`` (the time aside)."""
     if a.robots.keys() != b.robots.keys() or a.objects.keys() != b.objects.keys():
@@ -126,4 +132,4 @@ def _close(x: Any, y: Any, tol: float) -> bool:
     return x.shape == y.shape and bool(np.all(np.abs(x - y) <= tol))
 
 
-__all__ = ["KEPT", "MATCH_TOL", "asks", "planned_ahead", "same_world", "ways_on"]
+__all__ = ["KEPT", "MATCH_TOL", "asks", "forget", "planned_ahead", "same_world", "ways_on"]

@@ -148,3 +148,13 @@ def test_same_world_compares_every_arm_and_object_state():
     assert not toss_ahead.same_world(a, replace(a, objects={"p": replace(obj, tool_T_object={"panda": T})}))
     assert not toss_ahead.same_world(a, replace(a, objects={}))
 
+
+
+def test_a_plan_leaves_no_toss_planned_ahead_behind(cell):
+    """The kept plans serve the plan that made them: a later plan in the process never sees them."""
+    from impactctl.sequencer import Sequencer
+
+    task = parse_taskfile(TASK.format(extra=", objective: cycle"))
+    plan = Sequencer(task, cell, 0).plan()
+    assert [r.skill for r in plan.steps] == ["pick", "toss"]
+    assert len(toss_ahead._kept) == 0

@@ -44,13 +44,14 @@ import scipy.sparse as sp
 
 from impactctl.budget import ACCELERATION_SHARE
 from impactctl.errors import TrackingError
+from impactctl.sim.stacked_model import stack_models
 from impactctl.types import JointLimits
 
 if TYPE_CHECKING:
     from impactctl.robot.cell import Cell
 
 _OK = ("solved", "solved inaccurate")
-#: Pinocchio's RNEA, bound once (the calm tick's inverse dynamics, one call per arm).
+#: Pinocchio's RNEA, bound once (the calm tick's inverse dynamics, one call on the joint model of the arms).
 _RNEA = pin.rnea
 
 
@@ -113,7 +114,7 @@ class _SignedConstants:
 @dataclass(frozen=True, slots=True)
 class _TickViews:
     """Views of one stacked tick input [q; q̇; q_ref; q̇_ref; q̈_ref] (``source``): q, q̇, [q; q̇], q̈_ref; the
-    gain-weighted error work vector ``err`` with its halves; per arm (model, data, q view, q̇ view, slice)."""
+    gain-weighted error work vector ``err`` with its halves."""
 
     source: np.ndarray
     q: np.ndarray
@@ -123,24 +124,23 @@ class _TickViews:
     err: np.ndarray
     err_q: np.ndarray
     err_qd: np.ndarray
-    arms: tuple[tuple[pin.Model, pin.Data, np.ndarray, np.ndarray, slice], ...]
 
 
 class _ArmDynamics:
-    """A private model copy of one arm (payload inertia is added to its last body)."""
+    """One arm's part of the tracker's joint model (its payload inertia is added to the arm's last body there)."""
 
-    def __init__(self, arm: TrackedArm) -> None:
+    def __init__(self, arm: TrackedArm, model: pin.Model, joint_offset: int) -> None:
         self.name = arm.name
-        self.model = arm.model.copy()
-        self.data = self.model.createData()
-        self.n = int(self.model.nv)
-        self.last_joint = self.model.njoints - 1
+        self.model = model  # the joint model of every tracked arm (shared)
+        self.n = int(arm.model.nv)
+        last_joint = arm.model.njoints - 1
         self.tool_placement = pin.SE3.Identity()
         if arm.tool_frame_id is not None:
-            frame = self.model.frames[arm.tool_frame_id]
-            self.last_joint = int(frame.parentJoint)
+            frame = arm.model.frames[arm.tool_frame_id]
+            last_joint = int(frame.parentJoint)
             self.tool_placement = frame.placement.copy()
-        self.nominal = self.model.inertias[self.last_joint].copy()
+        self.last_joint = joint_offset + last_joint  # (in the joint model)
+        self.nominal = model.inertias[self.last_joint].copy()
         self.payload: Payload | None = None
 
 
@@ -160,7 +160,10 @@ class Tracker:
 
     def __init__(self, arms: Sequence[TrackedArm], kp: np.ndarray, kd: np.ndarray, dt: float,
                  braking_fraction: float, skip_unconstrained: bool, settings: dict) -> None:
-        self._arms = [_ArmDynamics(a) for a in arms]
+        stacked = stack_models([a.name for a in arms], [a.model for a in arms])
+        self._model = stacked.model  # the arms' joint model: one dynamics call per tick (stacked_model)
+        self._data = self._model.createData()
+        self._arms = [_ArmDynamics(a, self._model, off) for a, off in zip(arms, stacked.joint_offsets, strict=True)]
         self.arm_names = tuple(a.name for a in arms)
         self.limits = JointLimits.stack(*[
             JointLimits(a.limits.q_min, a.limits.q_max, a.limits.v_max, a.limits.a_max, a.limits.j_max,
@@ -508,11 +511,9 @@ class Tracker:
                 return TrackerOutput(qdd_d, tau, qdd_d, 0, "unconstrained")
 
         M, h = self._M, self._h
-        for a in self._arms:
-            s = self._slices[a.name]
-            M[s, s] = pin.crba(a.model, a.data, q[s])
-            h[s] = pin.nonLinearEffects(a.model, a.data, q[s], qd[s])
-        M[self._il] = M.T[self._il]  # CRBA fills the upper triangles only.
+        M[:] = pin.crba(self._model, self._data, q)  # block diagonal: the arms' chains are independent
+        h[:] = pin.nonLinearEffects(self._model, self._data, q, qd)
+        M[self._il] = M.T[self._il]  # CRBA fills the upper triangle only.
 
         self._l[:n], self._u[:n] = lo, hi
         if tau_max is not None:
@@ -528,12 +529,9 @@ class Tracker:
         return TrackerOutput(x, M @ x + h + ff, qdd_d, iters, status)
 
     def _inverse_dynamics(self, views: _TickViews, qdd: np.ndarray) -> np.ndarray:
-        """M(q) q̈ + h(q, q̇) of every arm at the tick's state (RNEA, one pass per arm instead of CRBA, the bias
-        and a product)."""
-        tau = np.empty(self.n)
-        for m, d, qa, qda, s in views.arms:
-            tau[s] = _RNEA(m, d, qa, qda, qdd[s])
-        return tau
+        """M(q) q̈ + h(q, q̇) of every arm at the tick's state (RNEA on the arms' joint model: one pass instead
+        of CRBA, the bias and a product; a fresh vector)."""
+        return _RNEA(self._model, self._data, views.q, views.qd, qdd)
 
     def _views(self, stacked: np.ndarray) -> _TickViews:
         """The views of ``stacked`` a tick reads (:class:`_TickViews`), made once per buffer: the runner hands
@@ -542,10 +540,8 @@ class Tracker:
         if views is None or views.source is not stacked:
             n = self.n
             err = np.empty(2 * n)
-            arms = tuple((a.model, a.data, stacked[s], stacked[n + s.start:n + s.stop], s)
-                         for a in self._arms for s in (self._slices[a.name],))
             views = self._tick_views = _TickViews(stacked, stacked[:n], stacked[n:2 * n], stacked[:2 * n],
-                                                  stacked[4 * n:5 * n], err, err[:n], err[n:], arms)
+                                                  stacked[4 * n:5 * n], err, err[:n], err[n:])
         return views
 
     def _solve(self, lin: np.ndarray) -> tuple[np.ndarray | None, str, int]:

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, NamedTuple, NoReturn
 
 import numpy as np
 import numpy.typing as npt
@@ -65,9 +65,9 @@ class TrackedArm:
     tool_frame_id: int | None = None
 
 
-@dataclass(frozen=True)
-class TrackerOutput:
-    """Result of one tracking tick (stacked over the tracker's arms).
+class TrackerOutput(NamedTuple):
+    """Result of one tracking tick (stacked over the tracker's arms). Immutable; a named tuple rather than a
+    frozen dataclass because one is made every tick (0.85 µs against a frozen dataclass's 2 µs).
 
     Attributes:
         qdd: Commanded joint acceleration q̈* [rad/s²] (the QP solution).

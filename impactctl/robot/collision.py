@@ -460,7 +460,7 @@ class CollisionChecker:
         geom.setCollisionPairs(wanted, True)
         index = np.transpose(np.nonzero(wanted))  # row by row: the order setCollisionPairs adds them in
         self.geometry = geom
-        self.geom_data = pin.GeometryData(geom)  # its requests compute no contact points (coal's default)
+        self.geom_data = pin.GeometryData(geom)  # no contact points (GeometryData's requests, unlike coal's default)
         # every pair's margin: the checker's, or a swept certificate's (inflated), switched on the one geometry data
         self._margins = Margins(geom, self.geom_data, self.margin, index, moves_at[index[:, 0]] & moves_at[index[:, 1]])
         # Broad phase: the naive manager (every pair's AABBs, no tree to update) answers exactly as the dynamic

@@ -33,8 +33,10 @@ pick after it), and the branches are scored by the whole way through the pick an
     score_k = T(x₀ → pre_k) + T(pre_k → contact_k) + T(contact_k → lift_k) + min_w [T(lift_k → w) + then_w],
 
 for the ``BRANCHES`` pairs of quickest approach (``T(x₀ → … → lift_k)``) within ``BRANCH_WINDOW`` of the
-quickest (:func:`rank_branches`); the others are dropped. A toss without ``objective: cycle`` tells none, and
-the pick offers its IK pairs as they are.
+quickest (:func:`rank_branches`); the others are dropped, and a branch from whose lift the step finds no way on
+(a toss with no release from there) scores infinite. A toss without ``objective: cycle`` tells none
+(:meth:`WaysOn.tells_ways`, asked before any branch is), and the pick ranks its IK pairs as before a step
+without first states.
 """
 
 from __future__ import annotations
@@ -87,7 +89,13 @@ class WayOn:
 @runtime_checkable
 class WaysOn(Protocol):
     """A skill whose first states depend on where the step before leaves the arm: it tells them, with the
-    estimated way on from each, for the world in ``ctx`` (none: it tells nothing for this step)."""
+    estimated way on from each, for the world in ``ctx`` (none: no way on from there), for the steps it
+    :meth:`tells_ways` for."""
+
+    def tells_ways(self, step: Any) -> bool:
+        """Whether it tells its ways on for ``step`` at all (before any is asked: an empty answer from a
+        skill that tells them means no way on from that state)."""
+        ...
 
     def ways_on(self, step: Any, ctx: SkillContext) -> tuple[WayOn, ...]: ...
 
@@ -219,8 +227,8 @@ def rank_branches(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, np.nda
                   ) -> list[tuple[np.ndarray, np.ndarray]]:
     """The pairs scored by the way through them and on through the next step asked from each one's lift (module
     doc: ``ways(lift state)`` gives that step's :class:`WayOn` states in the world the lift leaves),
-    those within ``WAY_ON_SLACK`` of the best, best first. All of them, in their order, when the next step tells
-    nothing from the quickest pair's lift (asked first) or no score is finite."""
+    those within ``WAY_ON_SLACK`` of the best, best first; a pair from whose lift the next step finds no way on
+    scores infinite. All of them, in their order, when no score is finite."""
     if not pairs:
         return []
     a_plan = planning_accelerations(arm, ctx)
@@ -230,9 +238,7 @@ def rank_branches(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, np.nda
     asked = [t for t in through if t[0] <= quickest * (1.0 + BRANCH_WINDOW)][:BRANCHES]
     scored: list[ScoredPair] = []
     for bound, up, k in asked:
-        on = ways(up)
-        if not on and not scored:
-            return list(pairs)  # the next step tells nothing (its first states do not depend on this branch)
+        on = ways(up)  # none: the next step finds no way on from this lift
         score = bound + min((_time(up, w.state, ctx, robot) + w.then_s for w in on), default=float("inf"))
         scored.append(ScoredPair(pairs[k][0], pairs[k][1], score))
     return _kept(scored, pairs)

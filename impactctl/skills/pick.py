@@ -185,7 +185,8 @@ class PickSkill(Skill[PickStep]):
         held = ObjectState(step.object, obj.pose, held_by=(step.robot,), tool_T_object={step.robot: tool_T_obj},
                            resting=False)
         after = next_step(ctx, step.robot)
-        if after is not None and isinstance(after.skill, WaysOn):  # a toss: its releases depend on the lift
+        if after is not None and isinstance(after.skill, WaysOn) and after.skill.tells_ways(after.step):
+            # a cycle toss: its releases depend on the lift
             pairs = rank_branches(arm, step.robot, pairs, ctx, self._ways(step, ctx, after, held))
         else:
             ahead = self._ahead(step, ctx, pairs[0][0], T_pre @ tool_T_obj, held, after)

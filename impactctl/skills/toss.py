@@ -138,6 +138,10 @@ class TossSkill(Skill[TossStep]):
             self._solvers[key] = ReleaseSolver(arms)
         return self._solvers[key]
 
+    def tells_ways(self, step: TossStep) -> bool:
+        """Whether the pick before asks this step for its ways on (:func:`impactctl.skills.toss_ahead.asks`)."""
+        return toss_ahead.asks(step)
+
     def ways_on(self, step: TossStep, ctx: SkillContext) -> tuple[WayOn, ...]:
         """The release states and the estimated way on from each, for the pick before to choose its IK branch
         (:mod:`impactctl.skills.toss_ahead`; ``objective: cycle`` only)."""

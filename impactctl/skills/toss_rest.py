@@ -306,6 +306,10 @@ class RestCheck:
         ``object_fraction`` of the energy that lifts its CoM over the rim or, when it meets one with more, it
         stays in when settled in the contact simulation (``settling``, module doc); else why not (landings not
         over a container: None)."""
+        if not (np.all(np.isfinite(landing_position)) and np.all(np.isfinite(landing_velocity))
+                and np.all(np.isfinite(rotation))):
+            return (f"{REFUSAL} a non-finite state (position {np.asarray(landing_position).tolist()}, velocity "
+                    f"{np.asarray(landing_velocity).tolist()}) cannot be checked")
         pred = self.predict(landing_position, landing_velocity, rotation)
         box, stop = pred.container, pred.stop
         if box is not None and self.body is not None:
@@ -321,6 +325,7 @@ class RestCheck:
         if stop.speed <= v_max:
             return None
         settled = self.body is not None and self.settling
+        unsettled: str | None = None
         if settled:  # the bound refuses: the contact simulation decides (module doc)
             unsettled = self._settling_refusal(box, landing_position, landing_velocity, rotation)
             if unsettled is None:

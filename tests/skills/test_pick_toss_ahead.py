@@ -82,13 +82,33 @@ def test_rank_branches_scores_the_way_through_the_next_step_for_the_quickest_bra
     assert order[0] not in want  # the quickest approach is no candidate: its next step's way is long
 
 
-def test_rank_branches_keeps_the_pairs_when_the_next_step_tells_nothing(cell):
+def test_rank_branches_keeps_the_pairs_when_no_branch_has_a_way_on(cell):
     task, world = env(cell, "")
     pairs = ik_pairs(cell, task, world)
     c = SkillContext(cell, task, world, 0, np.random.default_rng(0))
     calls: list[JointState] = []
     assert lookahead.rank_branches(cell.arms["panda"], "panda", pairs, c, lambda up: calls.append(up) or ()) == pairs
-    assert len(calls) == 1  # asked once, about the quickest branch
+    assert 1 <= len(calls) <= lookahead.BRANCHES  # every branch in the window asked
+
+
+def test_rank_branches_passes_over_a_quickest_branch_without_a_way_on(cell):
+    """The toss from the quickest branch's lift finds no release: the look-ahead still ranks the others (it does
+    not fall back to taking every pair in IK order, the failing branch first)."""
+    task, world = env(cell, "")
+    pairs = ik_pairs(cell, task, world)
+    c = SkillContext(cell, task, world, 0, np.random.default_rng(0))
+    calls: list[JointState] = []
+
+    def ways(up: JointState) -> tuple[lookahead.WayOn, ...]:
+        calls.append(up)
+        return () if len(calls) == 1 else (lookahead.WayOn(up, 0.0),)
+
+    kept = lookahead.rank_branches(cell.arms["panda"], "panda", pairs, c, ways)
+    assert len(calls) >= 2  # this parcel's pick has more than one branch in the window
+    # the quickest branch: the pair whose contact state its lift leaves from (the lift is 3 cm long)
+    quickest = min(range(len(pairs)), key=lambda k: float(np.linalg.norm(pairs[k][1] - calls[0].q)))
+    assert kept
+    assert all(not np.array_equal(pre, pairs[quickest][0]) for pre, _ in kept)
 
 
 def test_a_pick_before_a_landing_toss_offers_its_ik_pairs_as_before(cell):
@@ -150,11 +170,22 @@ def test_same_world_compares_every_arm_and_object_state():
 
 
 
-def test_a_plan_leaves_no_toss_planned_ahead_behind(cell):
-    """The kept plans serve the plan that made them: a later plan in the process never sees them."""
+def test_a_plan_leaves_no_toss_planned_ahead_behind(cell, monkeypatch):
+    """The sequencer's own toss step is the plan the pick scored its branch with (one hit), and the kept plans
+    serve the plan that made them: a later plan in the process never sees them."""
     from impactctl.sequencer import Sequencer
 
+    hits: list[bool] = []
+    planned_ahead = toss_ahead.planned_ahead
+
+    def counted(step, c):
+        kept = planned_ahead(step, c)
+        hits.append(kept is not None)
+        return kept
+
+    monkeypatch.setattr(toss_ahead, "planned_ahead", counted)
     task = parse_taskfile(TASK.format(extra=", objective: cycle"))
     plan = Sequencer(task, cell, 0).plan()
     assert [r.skill for r in plan.steps] == ["pick", "toss"]
+    assert hits[-1] is True  # the sequencer's plan of the toss: the kept one
     assert len(toss_ahead._kept) == 0

@@ -316,3 +316,11 @@ def test_rest_check_gives_the_parcels_lying_there_their_bodies():
     check = toss_rest.rest_check(task.fixtures, task.objects, world, "parcel")
     assert [ob.name for ob in check.obstacles] == ["lying"]
     assert check.obstacles[0].body == toss_rest.body_of(task.objects["lying"])
+
+
+def test_a_non_finite_landing_is_refused_before_any_simulation():
+    """NaN/inf from upstream must not reach PyBullet (which passes them silently): refused where it enters."""
+    check = RestCheck(np.array([0.1, 0.1, 0.1]), 0.5, {})
+    for bad in (np.array([np.nan, 0.0, 0.0]), np.array([0.0, np.inf, 0.0])):
+        why = check.refusal(np.array([0.5, 0.0, 0.1]), bad, np.eye(3))
+        assert why is not None and why.startswith(toss_rest.REFUSAL) and "non-finite" in why

@@ -3,6 +3,7 @@ acceptance check of a planned leg at the tracker's rate (1 kHz)."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -232,6 +233,21 @@ def tracking_states(trajectory: Any, period: float = TRACKING_PERIOD_S) -> Track
     return states
 
 
+def forget_last_states() -> None:
+    """Drop :func:`tracking_states`' last answer (at the end of a plan: it would keep that trajectory alive)."""
+    _LAST_STATES.clear()
+
+
+def _samples_key(times: np.ndarray, Q: np.ndarray) -> bytes:
+    """A 32-byte digest of a leg's samples (shape, configurations, times) for the ``checked_legs`` memo: equal
+    samples give equal keys, and a leg's key costs 32 bytes instead of its samples' (~360 kB for a 3 s two-arm
+    leg)."""
+    digest = hashlib.blake2b(str(Q.shape).encode(), digest_size=32)
+    digest.update(np.ascontiguousarray(Q).tobytes())
+    digest.update(np.ascontiguousarray(times).tobytes())
+    return digest.digest()
+
+
 def leg_collision(trajectory: Any, checker: CollisionModel,
                   period: float = TRACKING_PERIOD_S) -> LegCollision | None:
     """The first sample of ``trajectory`` (every ``period`` [s], default 1 ms) that ``checker`` refuses, or None.
@@ -257,7 +273,7 @@ def leg_collision(trajectory: Any, checker: CollisionModel,
     states = tracking_states(trajectory, period)
     times, Q = states.times, states.q
     checked: dict[bytes, LegCollision | None] | None = getattr(checker, "checked_legs", None)
-    key = Q.tobytes() + times.tobytes()
+    key = b"" if checked is None else _samples_key(times, Q)
     if checked is not None and key in checked:  # these very samples against this very world: checked before
         return checked[key]
     if isinstance(checker, SweptCollisionModel):

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from impactctl.planning.validity import forget_last_states
 from impactctl.robot.collision import (
     AttachedObject,
     BoxGeometry,
@@ -90,6 +91,7 @@ def clear_checker_cache() -> None:
     (:func:`impactctl.robot.collision.clear_scenery_caches`)."""
     _CACHE.clear()
     clear_scenery_caches()
+    forget_last_states()
 
 
 def _bytes(x: Any) -> bytes:

@@ -208,3 +208,22 @@ def test_a_leg_checked_before_against_the_same_world_is_not_checked_again(dual, 
     assert len(queries) > n_first
     assert anew == [seen(leg_collision(leg, _PlainChecker(view))) for leg in legs]
     assert anew != [seen(h) for h in first]  # the parcel made a difference
+
+
+def test_the_leg_memo_keys_are_digests_of_the_samples_and_the_last_states_are_dropped_with_the_cache():
+    """The checked-legs memo holds 32 bytes per leg (not its samples), equal samples give one key and another
+    shape another; clear_checker_cache drops tracking_states' last trajectory."""
+    import numpy as np
+
+    from impactctl.planning import validity
+    from impactctl.planning.world_model import clear_checker_cache
+
+    times = np.arange(5) * 1e-3
+    Q = np.arange(35, dtype=float).reshape(5, 7)
+    key = validity._samples_key(times, Q)
+    assert len(key) == 32 and key == validity._samples_key(times.copy(), Q.copy())
+    assert key != validity._samples_key(times, Q.reshape(7, 5))
+    assert key != validity._samples_key(times + 1e-3, Q)
+    validity._LAST_STATES[:] = [(object(), 1e-3, None)]
+    clear_checker_cache()
+    assert validity._LAST_STATES == []

@@ -31,6 +31,9 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.box_outcome import FreeRotation
 
+#: numpy's thin-SVD gufunc (numpy 2; None where a numpy release names it otherwise: then ``np.linalg.svd``).
+_SVD_S = getattr(_umath_linalg, "svd_s", None)
+
 __all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "PostImpactLeg", "gap_ticks", "impulse_drop", "position_check",
            "post_impact_leg", "separation_gap", "separation_leg", "tool_poses"]
 
@@ -80,8 +83,11 @@ def _pinv(J: np.ndarray) -> np.ndarray:
     that does not converge (not finite) goes through ``np.linalg.svd`` itself, which raises as ``pinv`` does.
     The singular values come sorted, the largest first; all above the cut-off (a Jacobian off a singularity):
     1/s for each, as ``pinv``'s masked division gives."""
-    with np.errstate(invalid="ignore"):
-        u, s, vt = _umath_linalg.svd_s(J, signature="d->ddd")
+    if _SVD_S is None:
+        u, s, vt = np.linalg.svd(J, full_matrices=False)
+    else:
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):  # as np.linalg.svd
+            u, s, vt = _SVD_S(J, signature="d->ddd")
     if not np.isfinite(s).all():
         u, s, vt = np.linalg.svd(J, full_matrices=False)
     large = s > 1e-15 * s[0]

@@ -175,7 +175,12 @@ def test_the_separation_leg_stops_at_the_first_tick_outside(arm, impact):
     assert len(asked) == 21 < ticks
 
 
-def test_the_integrations_pinv_is_numpys_to_the_bit():
+@pytest.mark.parametrize("kernel", ["numpy's gufunc", "np.linalg.svd (a numpy without svd_s)"])
+def test_the_integrations_pinv_is_numpys_to_the_bit(kernel, monkeypatch):
+    if kernel.startswith("np.linalg"):
+        monkeypatch.setattr(box_separation, "_SVD_S", None)
+    else:
+        assert box_separation._SVD_S is not None  # this numpy has the kernel
     rng = np.random.default_rng(3)
     for J in (rng.normal(size=(6, 7)), np.vstack([rng.normal(size=(5, 7)), np.zeros((1, 7))])):
         np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))

@@ -29,6 +29,7 @@ contact (the tool does not press through the face), and the lift never has to ba
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,6 +42,7 @@ if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.base import SkillContext
     from impactctl.skills.payloads import EventData
+    from impactctl.types import JointLimits
 
 #: Share of the planning acceleration and speed limits a straight leg's via-point velocity leaves room for:
 #: the stop onto the contact at 0.8 of the acceleration the leg may use, the rest for the tracker's jerk limit.
@@ -134,6 +136,13 @@ def continues_with(ctx: SkillContext, arm: str) -> bool:
     return bool(later) and tuple(later[0].robots_used()) == (arm,)
 
 
+def planning_limits(ctx: SkillContext, names: Sequence[str]) -> JointLimits:
+    """The arms' (``names``, stacked) joint limits the planner's legs use: the acceleration bound scaled by
+    ``planner.acceleration_fraction`` (:meth:`impactctl.sequencer.Sequencer.planning_limits`)."""
+    limits = ctx.cell.limits(list(names))
+    return replace(limits, a_max=ctx.task.planner.acceleration_fraction * limits.a_max)
+
+
 def planning_accelerations(arm: Arm, ctx: SkillContext) -> np.ndarray:
     """The accelerations [rad/s²] the planner's legs use: ``planner.acceleration_fraction`` of the limits."""
     return ctx.task.planner.acceleration_fraction * np.asarray(arm.limits.a_max, dtype=float)
@@ -163,5 +172,5 @@ def straight_via_points(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, 
 
 
 __all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "contact_pairs",
-           "continues_with", "descending_states", "planning_accelerations", "straight_pairs", "straight_via_points",
-           "valid_states"]
+           "continues_with", "descending_states", "planning_accelerations", "planning_limits", "straight_pairs",
+           "straight_via_points", "valid_states"]

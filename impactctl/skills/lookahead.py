@@ -52,6 +52,7 @@ from impactctl.skills.approach import (
     contact_pairs,
     continues_with,
     planning_accelerations,
+    planning_limits,
     straight_pairs,
 )
 from impactctl.skills.geometry import matrix_to_se3
@@ -181,9 +182,7 @@ def with_nearest(arm: Arm, pairs: list[tuple[np.ndarray, np.ndarray]], T_pre: np
 
 
 def _time(a: JointState, b: JointState, ctx: SkillContext, robot: str) -> float:
-    limits = ctx.cell.limits([robot])
-    limits = replace(limits, a_max=ctx.task.planner.acceleration_fraction * limits.a_max)
-    leg = steer(a, b, limits, check_position_limits=False)
+    leg = steer(a, b, planning_limits(ctx, [robot]), check_position_limits=False)
     return float("inf") if leg is None else float(leg.duration)
 
 

@@ -21,6 +21,7 @@ from impactctl import scene
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.scene import placement_problems
 from impactctl.skills import toss_ahead, toss_cycle, toss_nlp, toss_outcome, toss_rest, toss_robust
+from impactctl.skills.approach import planning_limits
 from impactctl.skills.ballistics import G, ballistic_state
 from impactctl.skills.base import ObjectState, Pose, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import ObjectTarget
@@ -241,8 +242,7 @@ class TossSkill(Skill[TossStep]):
                      "shows the workspace)", closest=closest, field="target")
         assert sol is not None
         if step.objective == "cycle" and throw is not None and len(names) == 1:  # toss_cycle
-            limits = ctx.cell.limits(list(names))
-            limits = replace(limits, a_max=ctx.task.planner.acceleration_fraction * limits.a_max)
+            limits = planning_limits(ctx, names)
             sol = toss_cycle.quickest_release(
                 lambda t: self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
                                                    grasp2, throw=t, accept=accept),
@@ -291,12 +291,9 @@ class TossSkill(Skill[TossStep]):
         else:  # the same fixture boxes as the planner and the simulation (impactctl.scene)
             scenery = list(fixture_geometries(ctx.task.fixtures))
         if len(names) == 2:  # both arms, stacked (the sequencer's braking leg and run-up of the pair)
-            from dataclasses import replace
-
             from impactctl.planning.run_up import run_up
 
-            lim = ctx.cell.limits(list(names))
-            lim = replace(lim, a_max=ctx.task.planner.acceleration_fraction * lim.a_max)
+            lim = planning_limits(ctx, names)
             start = JointState.concat(*(JointState(ctx.world.robots[n].q, ctx.world.robots[n].qd) for n in names))
 
             def reached(release: JointState) -> RunUp:  # the sequencer's run-up (planning/run_up.py)

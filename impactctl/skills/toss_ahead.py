@@ -26,13 +26,14 @@ arm's state and every object's state equal to ``MATCH_TOL``; the world's time as
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
 from impactctl.skills import toss_cycle
+from impactctl.skills.approach import planning_limits
 from impactctl.skills.lookahead import WayOn
 
 if TYPE_CHECKING:
@@ -75,8 +76,7 @@ def ways_on(skill: Skill[Any], step: TossStep, ctx: SkillContext) -> tuple[WayOn
         return ()
     _kept.append(_Kept(ctx.task, ctx.step_index, ctx.world, plan))
     name = step.robots_used()[0]
-    limits = ctx.cell.limits([name])
-    limits = replace(limits, a_max=ctx.task.planner.acceleration_fraction * limits.a_max)
+    limits = planning_limits(ctx, [name])
     offered = toss_cycle.offered_after(ctx, name, limits)
     goals = toss_cycle.next_goals(ctx, name)
     start = ctx.world.robots[name]

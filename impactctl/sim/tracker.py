@@ -351,15 +351,18 @@ class Tracker:
         return centre, half, v_c
 
     def _combined_bounds(self, q: np.ndarray, qd: np.ndarray,
-                         state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box, and
-        whether the state is calm (the result is that box itself, never empty: q̈_prev lies in ±a_max).
+                         state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+        """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box
+        (lo, hi), whether the state is calm (the result is that box itself, never empty: q̈_prev lies in
+        ±a_max), and whether the box is empty somewhere (lo > hi + 1e-9 on some joint: an infeasible QP).
 
         The 1 kHz hot path. A joint away from its position and velocity limits (:meth:`_calm_box`, one test
         over all joints) has inactive state bounds: its entries are the acceleration ∩ jerk box itself (the
-        very values the clamping would select, joint by joint). Only the other joints — one or two on the
-        ticks that have any — get the formulas of the module doc, in floats (:meth:`_signed_state_bound`,
-        bit for bit :meth:`_vector_bounds`' vector arithmetic, at a fraction of its 30 NumPy calls)."""
+        very values the clamping would select, joint by joint), never empty. Only the other joints — one or
+        two on the ticks that have any — get the formulas of the module doc, in floats
+        (:meth:`_signed_state_bound`, bit for bit :meth:`_vector_bounds`' vector arithmetic, at a fraction of
+        its 30 NumPy calls), and only they are tested for an empty box (in floats: the vectors' test, joint by
+        joint)."""
         state = np.concatenate((q, qd)) if state is None else state  # [q; q̇] (the tick's stacked input)
         inside = (np.abs(state - self._calm_centre2) <= self._calm_half2).tolist()
         if self.jerk_step is not None and self.qdd_prev is not None:
@@ -368,18 +371,19 @@ class Tracker:
         else:
             lo, hi = self._neg_a_max.copy(), self.a_max.copy()
         if all(inside):
-            return lo, hi, True
-        n = self.n
+            return lo, hi, True, False
+        n, bound, empty = self.n, self._signed_state_bound, False
         for j in range(n):
             if inside[j] and inside[n + j]:
                 continue
             x, v = q.item(j), qd.item(j)
-            up = self._signed_state_bound(j, x, v)  # bounds q̈ from above
-            down = self._signed_state_bound(n + j, -x, -v)  # bounds −q̈ from above
+            up = bound(j, x, v)  # bounds q̈ from above
+            down = bound(n + j, -x, -v)  # bounds −q̈ from above
             h_lo, h_hi = lo.item(j), hi.item(j)
-            hi[j] = min(max(up, h_lo), h_hi)
-            lo[j] = max(min(-down, h_hi), h_lo)
-        return lo, hi, False
+            hi[j] = hi_j = min(max(up, h_lo), h_hi)
+            lo[j] = lo_j = max(min(-down, h_hi), h_lo)
+            empty = empty or lo_j > hi_j + 1e-9
+        return lo, hi, False, empty
 
     def _signed_state_bound(self, i: int, u: float, vel: float) -> float:
         """The state bound (position with its braking margin, velocity with its jerk room) of signed entry
@@ -496,8 +500,8 @@ class Tracker:
         np.multiply(stacked[:2 * n] - stacked[2 * n:4 * n] if error is None else error, self._gains, out=views.err)
         # Eq. 23 (posture task): q̈_d = q̈_ref − K_s (q − q_ref) − K_d (q̇ − q̇_ref)
         qdd_d = views.qdd_ref - views.err_q - views.err_qd
-        lo, hi, calm = self._combined_bounds(q, qd, views.state)
-        if not calm and any((lo > hi + 1e-9).tolist()):  # (the calm box is the acceleration ∩ jerk box: lo <= hi)
+        lo, hi, _, empty = self._combined_bounds(q, qd, views.state)
+        if empty:
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 
         tau_max = self.tau_max

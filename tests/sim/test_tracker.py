@@ -251,9 +251,10 @@ def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
         prev = None if k % 7 == 0 else rng.uniform(-1, 1, 7) * lim.a_max
         fast.reset(prev)
         full.reset(prev)
-        lo, hi, shortcut = fast._combined_bounds(q, qd)
+        lo, hi, shortcut, empty = fast._combined_bounds(q, qd)
         lo_ref, hi_ref = full._vector_bounds(q, qd)
         assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref)
+        assert empty == bool((lo_ref > hi_ref + 1e-9).any())
         joint_calm = (np.abs(qd) <= v_c) & (np.abs(q - centre) <= half)
         assert shortcut == bool(joint_calm.all())
         calm += shortcut
@@ -263,13 +264,15 @@ def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
 
 def test_per_joint_bounds_are_the_vector_formulas_bit_for_bit_beyond_the_limits(panda_cell):
     """The stacked dual-arm tracker, states up to and beyond the limits (an impact's velocity jump, a joint
-    past its range): the per-joint bounds of the joints that are not calm are the vector formulas' bits."""
+    past its range): the per-joint bounds of the joints that are not calm are the vector formulas' bits, and
+    the empty-box test (lo > hi + 1e-9 on the joints computed) answers as the vectors' test over every joint."""
     arms = tracked_arms(panda_cell) * 2
     arms = [TrackedArm(f"arm{i}", a.model, a.limits, a.tool_frame_id) for i, a in enumerate(arms)]
     fast, full = (build_tracker(arms, dt=DT) for _ in range(2))
     lim = fast.limits
     rng = np.random.default_rng(12)
     span = lim.q_max - lim.q_min
+    emptied = 0
     for k in range(3000):
         near = rng.random(14) < 0.3  # about a third of the joints near or past a limit
         q = np.where(near, np.where(rng.random(14) < 0.5, lim.q_min, lim.q_max) + rng.normal(0, 0.05, 14) * span,
@@ -278,6 +281,10 @@ def test_per_joint_bounds_are_the_vector_formulas_bit_for_bit_beyond_the_limits(
         prev = None if k % 5 == 0 else rng.uniform(-1, 1, 14) * lim.a_max
         fast.reset(prev)
         full.reset(prev)
-        lo, hi, _ = fast._combined_bounds(q, qd)
+        lo, hi, _, empty = fast._combined_bounds(q, qd)
         lo_ref, hi_ref = full._vector_bounds(q, qd)
         assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref), k
+        assert empty == bool((lo_ref > hi_ref + 1e-9).any()), k
+        emptied += empty
+    print(f"{emptied} of 3000 states with an empty box")
+    assert 100 < emptied < 2900  # measured 680: both answers of the empty-box test are exercised

@@ -97,16 +97,22 @@ class PlanRows:
             inside = np.ones(m, dtype=bool)
         else:
             inside = t <= duration
+        # the ticks rise and so do the piece ends: the ticks inside the plan are a first stretch of rows, and
+        # each piece's ticks a stretch of those (its first and last row by bisection, not a mask of all rows)
+        inner = int(np.count_nonzero(inside))
         for a in self.arms if arms is None else arms:
             s, pieces = self.slices[a], self.plan.pieces[a]
-            which = np.minimum(np.searchsorted(self._ends[a], t, side="left"), len(pieces) - 1)
-            for i in np.unique(which[inside]):
-                rows = inside & (which == i)
+            which = np.minimum(np.searchsorted(self._ends[a], t[:inner], side="left"), len(pieces) - 1)
+            firsts = np.searchsorted(which, np.arange(len(pieces) + 1), side="left").tolist()
+            for i in range(len(pieces)):
+                r0, r1 = firsts[i], firsts[i + 1]
+                if r1 == r0:
+                    continue
                 tr = pieces[i].trajectory
-                local = np.minimum(np.maximum(t[rows] - pieces[i].t0_s, 0.0), float(tr.duration))
+                local = np.minimum(np.maximum(t[r0:r1] - pieces[i].t0_s, 0.0), float(tr.duration))
                 q, qd, qdd = _piece_at(tr, local)
                 loc = self._local[a][i]
-                Q[rows, s], V[rows, s], A[rows, s] = q[:, loc], qd[:, loc], qdd[:, loc]
+                Q[r0:r1, s], V[r0:r1, s], A[r0:r1, s] = q[:, loc], qd[:, loc], qdd[:, loc]
             if self.hold == "clamp":
                 A[after, s] = 0.0
             elif not inside.all():

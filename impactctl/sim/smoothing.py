@@ -234,12 +234,17 @@ class SmoothedReference:
         if g1 <= g0:
             return
         r0, r1 = max(g0 - self.halo, 0), min(g1 + self.halo, self.na)
-        a = self._accelerations(r0, r1, slice(None)) if r1 > r0 else np.zeros((0, self.rows_of.n))
+        # one evaluation of the plan for both: its velocities at r0 .. r1 (step 1) and its states at g0 .. g1 − 1
+        # (r0 <= g0; the states may reach past r1 after the plan's end); each tick's values are the same
+        # whatever the range evaluated (PlanRows)
+        top = max(r1 + 1, g1)
+        Qr, Vr, _ = self.rows_of.rows(r0, top)
+        a = (np.diff(Vr[:r1 + 1 - r0], axis=0) / self.dt) if r1 > r0 else np.zeros((0, self.rows_of.n))
         new = np.empty((g1 - g0, self.rows_of.n))
         for f in self.filters:
             new[:, f.cols] = f.rows(g0, g1, a[:, f.cols], r0)
         V, Q, self.y = _run(self.y, new, self.start, self.dt)
-        Qp, Vp, _ = self.rows_of.rows(g0, g1)
+        Qp, Vp = Qr[g0 - r0:g1 - r0], Vr[g0 - r0:g1 - r0]
         self.a_s = np.vstack((self.a_s, new))
         self.vy, self.qy = np.vstack((self.vy, V[:-1])), np.vstack((self.qy, Q[:-1]))
         self.vp, self.qp = np.vstack((self.vp, Vp)), np.vstack((self.qp, Qp))

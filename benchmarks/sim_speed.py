@@ -121,7 +121,7 @@ def timed_parts() -> Iterator[PartTimes]:
 
     def monitor(run: Any, t: float) -> None:
         ph = phase()
-        for m in run.monitors.values():
+        for m in getattr(run, "sampling", run.monitors.values()):  # (the monitors still sampled; older code: all)
             t0 = time.thread_time()
             m.sample(t, run.view)
             acc.cpu[(f"monitor: {type(m).__name__}", ph)] += time.thread_time() - t0

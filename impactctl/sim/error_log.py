@@ -27,6 +27,7 @@ class ErrorLog:
         self.q = np.zeros((cap, len(slices)))
         self.qd = np.zeros((cap, len(slices)))
         self._b = np.zeros((ERROR_BLOCK, 2 * n))  # rows [q − q_ref; q̇ − q̇_ref]
+        self._rows = list(self._b)  # (its rows as views, made once: indexing the block each tick makes one)
         self._k0 = 0  # first tick of the current block
         self.ticks = 0
         self._views: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (buffer, [q; q̇], [q_ref; q̇_ref])
@@ -38,7 +39,7 @@ class ErrorLog:
             self._reduce()
             j = 0
         self.ticks = k + 1
-        return self._b[j]
+        return self._rows[j]
 
     def record(self, k: int, q: np.ndarray, q_ref: np.ndarray, qd: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
         """Store tick ``k``'s errors (ticks in order from 0); returns e_q [rad] of this tick (a view)."""

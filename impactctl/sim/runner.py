@@ -121,6 +121,8 @@ class _Run:
             mon = registry.get(st.skill).monitor(st, ctx)
             if mon is not None:
                 self.monitors[st.index] = mon
+        self.sampling: list[Monitor] = []  # the monitors sampled after each step (_update_sampling)
+        self._update_sampling()
         joint_names = [f"{a} joint {j + 1}" for a in self.names for j in range(self.sl[a].stop - self.sl[a].start)]
         self.guard = DivergenceGuard(world, joint_names, self._step_at)
         self.freezer = SettledFreezer(self.events, self.monitors)
@@ -195,6 +197,7 @@ class _Run:
             self.deferred.remove(item)
             self._detach(t, item[1])
         self.next_due = self._next_due()
+        self._update_sampling()  # (an event may have woken a monitor)
 
     def _next_due(self) -> float:
         """The earliest time [s] at which :meth:`_fire` has something to do: the next attaching step's start,
@@ -309,10 +312,12 @@ class _Run:
         track, command, physics = tracker.step_stacked, world.apply_all_torques, world.step
         monitor, check, squeeze = self._monitor, self.guard.check, self.squeeze
         half_dt = 0.5 * dt
+        t_tail = t_settle - 1e-9  # (the tail may end from here on)
+        check_every, freeze_every = PHYSICS_CHECK_TICKS, FREEZE_CHECK_TICKS
         next_via = self.via_rows[0][0] if self.via_rows else math.inf  # (time of self.via_rows[self.via_i])
         while True:
             t = k * dt
-            if t > t_settle - 1e-9 and (self._monitors_done() or t >= t_max - 1e-9):
+            if t > t_tail and (self._monitors_done() or t >= t_max - 1e-9):
                 break
             if k >= cap:
                 break
@@ -347,15 +352,17 @@ class _Run:
                 ahead = k * dt - (time.perf_counter() - wall0)
                 if ahead > 0:
                     time.sleep(ahead)
-            monitor(k * dt)
-            stopped = check(k * dt, e_q, k % PHYSICS_CHECK_TICKS == 0)
+            t_now = k * dt  # (the time the physics step just ended at)
+            monitor(t_now)
+            stopped = check(t_now, e_q, k % check_every == 0)
             if stopped is not None:
                 break
             if world._no_collide and k % 20 == 0:
                 world.restore_collisions(keep=self.pending)
-            if k % FREEZE_CHECK_TICKS == 0:
+            if k % freeze_every == 0:
                 world.wake_moving(REST_SPEED_M_S)  # an idle object that moves is read every step from now on
-                self.freezer.update(k * dt, world, self._busy())
+                self.freezer.update(t_now, world, self._busy())
+                self._update_sampling()
             if self.progress is not None and k % 100 == 0:
                 self.progress(min(1.0, k * dt / max(end_plan, dt)))
         wall = time.perf_counter() - wall0
@@ -367,9 +374,18 @@ class _Run:
         return self._results(*errors.finish(), k, wall, qp_solves, stopped)
 
     def _monitor(self, t: float) -> None:
-        """Every step's monitor samples the world after the physics step that ended at ``t`` [s]."""
-        for m in self.monitors.values():
-            m.sample(t, self.view)
+        """Every step's monitor samples the world after the physics step that ended at ``t`` [s] (but those
+        that would ignore the sample, :meth:`_update_sampling`)."""
+        view = self.view
+        for m in self.sampling:
+            m.sample(t, view)
+
+    def _update_sampling(self) -> None:
+        """The monitors to sample: all but those that ignore the samples (``Monitor.ignores_samples``: until
+        an event they see, or for good). Asked after every batch of events (only an event turns a monitor
+        back on) and every ``FREEZE_CHECK_TICKS`` ticks (a monitor that has just finished ignores its
+        samples anyway); skipped monitors still see every event and the end."""
+        self.sampling = [m for m in self.monitors.values() if not m.ignores_samples]
 
     def _busy(self) -> set[str]:
         """Objects an arm holds, squeezes or is about to grasp, or whose tool collisions are still off."""

@@ -159,6 +159,11 @@ class BoxMonitor(Monitor):
     def done(self) -> bool:
         return self._result is not None
 
+    @property
+    def ignores_samples(self) -> bool:
+        """Judged (settled or timed out): :meth:`sample` ignores every later sample."""
+        return self._result is not None
+
     def on_event(self, event: SimEvent, view: SimView) -> None:
         if event.kind == "impact" and event.step_index == self.step_index:
             self.on_impact(event.time_s)

@@ -177,6 +177,14 @@ class Monitor(ABC):
     def done(self) -> bool:
         """True when the monitor waits for nothing more (the run may end as far as it is concerned)."""
 
+    @property
+    def ignores_samples(self) -> bool:
+        """True while :meth:`sample` would ignore every sample until the next event this monitor sees
+        (:meth:`on_event`; e.g. a flight not yet released), or for good (its measurement complete): the
+        runner then skips sampling it, and asks again after every event it fires and every few ticks. It may
+        turn False only in :meth:`on_event`. Default False (sampled after every physics step)."""
+        return False
+
     def on_event(self, event: SimEvent, view: SimView) -> None:  # noqa: B027 - optional hook
         """An event fired (default: ignored)."""
 

@@ -92,6 +92,12 @@ class PlaceMonitor(Monitor):
     def done(self) -> bool:
         return self._rested_at is not None
 
+    @property
+    def ignores_samples(self) -> bool:
+        """Not released yet (the release event starts the measurement) or at rest after it: :meth:`sample`
+        ignores the samples."""
+        return self.released_at is None or self.done
+
     def on_event(self, event: SimEvent, view: SimView) -> None:
         if (event.kind == "release" and event.object == self.obj and event.step_index == self.step_index
                 and self.released_at is None):

@@ -134,6 +134,12 @@ class TossMonitor(Monitor):
         return self._rest is not None or self._gave_up
 
     @property
+    def ignores_samples(self) -> bool:
+        """Not released yet (the release event starts the flight), at rest after the landing, or no landing to
+        come: :meth:`sample` ignores the samples."""
+        return self.released_at is None or self.done
+
+    @property
     def landed(self) -> bool:
         """The landing was seen (the monitor then waits for the rest)."""
         return self._landing is not None

@@ -100,6 +100,8 @@ class PlanRows:
         # the ticks rise and so do the piece ends: the ticks inside the plan are a first stretch of rows, and
         # each piece's ticks a stretch of those (its first and last row by bisection, not a mask of all rows)
         inner = int(np.count_nonzero(inside))
+        # a leg of several arms is one trajectory of their stacked joints: evaluated once for all of them
+        evaluated: dict[tuple[int, float, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for a in self.arms if arms is None else arms:
             s, pieces = self.slices[a], self.plan.pieces[a]
             which = np.minimum(np.searchsorted(self._ends[a], t[:inner], side="left"), len(pieces) - 1)
@@ -108,9 +110,11 @@ class PlanRows:
                 r0, r1 = firsts[i], firsts[i + 1]
                 if r1 == r0:
                     continue
-                tr = pieces[i].trajectory
-                local = np.minimum(np.maximum(t[r0:r1] - pieces[i].t0_s, 0.0), float(tr.duration))
-                q, qd, qdd = _piece_at(tr, local)
+                tr, t0 = pieces[i].trajectory, pieces[i].t0_s
+                key = (id(tr), t0, r0, r1)
+                if key not in evaluated:
+                    evaluated[key] = _piece_at(tr, np.minimum(np.maximum(t[r0:r1] - t0, 0.0), float(tr.duration)))
+                q, qd, qdd = evaluated[key]
                 loc = self._local[a][i]
                 Q[r0:r1, s], V[r0:r1, s], A[r0:r1, s] = q[:, loc], qd[:, loc], qdd[:, loc]
             if self.hold == "clamp":

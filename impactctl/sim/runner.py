@@ -3,9 +3,9 @@
 Per tick (t = k dt): fire the events due (attach, release, contact, lift, impact), read the arms' joint
 states, evaluate the references, solve the tracking QP (eq. 23) with the squeeze feed-forward, apply the
 torques, record, step the physics, feed the steps' monitors (each skill's own,
-:meth:`impactctl.skills.base.Skill.monitor`), check the divergence bounds
-(:mod:`impactctl.sim.outcomes`); every 20 ticks, put idle objects that move in play and freeze the settled
-ones (:mod:`impactctl.sim.settling`). After the plan's end the arms hold their final reference for
+:meth:`impactctl.skills.base.Skill.monitor`; those that use the samples, ``Monitor.ignores_samples``), check the
+divergence bounds (:mod:`impactctl.sim.outcomes`); every 20 ticks, put idle objects that move in play and
+freeze the settled ones (:mod:`impactctl.sim.settling`). After the plan's end the arms hold their final reference for
 ``settle_time_s``, and longer while a monitor is not done (landing not seen, parcel not settled, lift not
 checked), up to ``TAIL_MARGIN_S`` more. A run that leaves the divergence bounds stops at once.
 

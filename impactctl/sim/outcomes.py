@@ -147,7 +147,11 @@ class Recorder(Protocol):
 
 class WorldView:
     """The :class:`~impactctl.skills.lifecycle.SimView` of a running simulation: objects after the last
-    physics step, arms in the state the last torques were computed from (FK evaluated on demand)."""
+    physics step, arms in the state the last torques were computed from (FK evaluated on demand).
+
+    Per tick, the first arm view copies the stacked state (q, q̇ and the reference) once; every arm's view
+    is a slice of those copies (the tick's own, never written again), and each arm's kinematics is one
+    pass shared by its view and :meth:`tool_jacobian`."""
 
     def __init__(self, world: Any, cell: Any, slices: dict[str, slice]) -> None:
         self.world, self.cell, self.slices = world, cell, slices
@@ -156,17 +160,23 @@ class WorldView:
         self._arms: dict[str, ArmView] = {}
         self._kin: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._q_ref: np.ndarray | None = None
+        self._copies: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None  # (arm)
+        # per arm: Pinocchio's (model, data, tool frame, the data's frame placements), bound once (_kinematics)
+        self._kin_args = {name: (A.model, A.data, A.tool_frame_id, A.data.oMf) for name, A in cell.arms.items()
+                          if name in slices}
 
     def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         self._q, self._qd = q, qd
         if self._arms:  # (most ticks nobody asked: nothing to drop)
             self._arms = {}
+            self._copies = None
         if self._kin:
             self._kin = {}
 
     def set_reference(self, q_ref: np.ndarray) -> None:
         """The (stacked) array the runner writes each tick's tracker reference into [rad]."""
         self._q_ref = q_ref
+        self._copies = None
 
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         return self.world.object_pose(name)
@@ -183,11 +193,14 @@ class WorldView:
     def arm(self, name: str) -> ArmView:
         view = self._arms.get(name)
         if view is None:
+            copies = self._copies
+            if copies is None:  # the tick's own copies of the stacked state, made once for all arms
+                q_ref = self._q_ref
+                copies = self._copies = (self._q.copy(), self._qd.copy(), None if q_ref is None else q_ref.copy())
+            q, qd, q_ref = copies
             s = self.slices[name]
-            q, qd = self._q[s].copy(), self._qd[s].copy()
-            J, p = self._kinematics(name, q)
-            view = _TickArmView(q, qd, p, J, None if self._q_ref is None else self._q_ref[s].copy())
-            self._arms[name] = view
+            J, p = self._kinematics(name)
+            view = self._arms[name] = _TickArmView(q[s], qd[s], p, J, None if q_ref is None else q_ref[s])
         return view
 
     def tool_jacobian(self, name: str) -> np.ndarray:
@@ -195,18 +208,17 @@ class WorldView:
         arm's view is built from (the squeeze loop's feed-forward uses it too)."""
         return self._kinematics(name)[0]
 
-    def _kinematics(self, name: str, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(tool Jacobian, tool position) of arm ``name`` at the tick's state (``q``: a copy of its joints'
-        part, when the caller has one), one kinematics pass per tick: the frame Jacobian's forward kinematics
-        leaves the tool pose in oMf, the very pose Arm.fk computes (q is the simulated state, already checked
-        finite by the runner)."""
+    def _kinematics(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(tool Jacobian, tool position) of arm ``name`` at the tick's state, one kinematics pass per tick:
+        the frame Jacobian's forward kinematics leaves the tool pose in oMf, the very pose Arm.fk computes
+        (q: the arm's part of the stacked state, a view Pinocchio only reads, already checked finite by the
+        runner; the position is copied out of the arm's Pinocchio data)."""
         kin = self._kin.get(name)
         if kin is None:
-            A = self.cell.arms[name]
-            if q is None:
-                q = self._q[self.slices[name]].copy()
-            J = pin.computeFrameJacobian(A.model, A.data, q, A.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            kin = self._kin[name] = (J, A.data.oMf[A.tool_frame_id].translation.copy())
+            model, data, frame, placements = self._kin_args[name]
+            J = pin.computeFrameJacobian(model, data, self._q[self.slices[name]], frame,
+                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            kin = self._kin[name] = (J, placements[frame].translation.copy())
         return kin
 
 
@@ -221,9 +233,9 @@ class _TickArmView(ArmView):
 
     def __init__(self, q: np.ndarray, qd: np.ndarray, tool_position: np.ndarray, jacobian: np.ndarray,
                  q_ref: np.ndarray | None) -> None:
-        for name, value in (("q", q), ("qd", qd), ("tool_position", tool_position), ("q_ref", q_ref),
-                            ("_jacobian", jacobian), ("_velocity", None)):
-            object.__setattr__(self, name, value)  # (a frozen dataclass: the fields are set once, here)
+        # (a frozen dataclass: the fields are set once, here, in one update of the instance's dict)
+        self.__dict__.update(q=q, qd=qd, tool_position=tool_position, q_ref=q_ref, _jacobian=jacobian,
+                             _velocity=None)
 
     @property
     def tool_velocity(self) -> np.ndarray:

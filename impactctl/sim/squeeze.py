@@ -41,7 +41,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -114,14 +113,15 @@ _HALF, _NEG_HALF = np.array(0.5), np.array(-0.5)
 
 def _inverse_function() -> Callable[[np.ndarray], np.ndarray]:
     """``np.linalg.inv``'s LAPACK kernel called directly (bit for bit its result at a third of the cost: no
-    error-state context per call; J Jᵀ + λ I is positive definite, never singular), or ``np.linalg.inv``
-    where a NumPy build has no such kernel."""
+    error-state context per call; J Jᵀ + λ I is positive definite, never singular; its float64 loop is the
+    one a float64 operand selects, without naming the signature per call), or ``np.linalg.inv`` where a
+    NumPy build has no such kernel."""
     try:
         from numpy.linalg import _umath_linalg
     except ImportError:  # pragma: no cover - every NumPy 1.x/2.x has it
         return np.linalg.inv
     kernel = getattr(_umath_linalg, "inv", None)
-    return np.linalg.inv if kernel is None else partial(kernel, signature="d->d")
+    return np.linalg.inv if kernel is None else kernel
 
 
 _INV = _inverse_function()
@@ -142,7 +142,7 @@ def _relative_twist(Va: np.ndarray, Vb: np.ndarray, r: list[float]) -> np.ndarra
     """Pad b's twist relative to pad a, both [v; w] in world axes at their pads, r = p_b − p_a [m]:
     [v_b − v_a − w_a × r; w_b − w_a] (the cross product of 3-vectors in floats: np.cross costs ~15 µs)."""
     d = Vb - Va
-    wx, wy, wz = Va[3:].tolist()
+    _, _, _, wx, wy, wz = Va.tolist()
     rx, ry, rz = r
     d[0] -= wy * rz - wz * ry
     d[1] -= wz * rx - wx * rz
@@ -256,7 +256,7 @@ class SqueezeRegulator:
             J = jacobians.get(a) if jacobians is not None else None
             if J is None:
                 J = self.arms[a].jacobian(q[s])
-            tau_ff[s] = J[:3].T.dot(command * n)
+            tau_ff[s] = (command * n).dot(J[:3])  # J_vᵀ (F n): the same gemv as J[:3].T.dot
         return tau_ff
 
     def _views(self, q_ref: np.ndarray, qd_ref: np.ndarray,

@@ -160,7 +160,8 @@ class WorldView:
         self._arms: dict[str, ArmView] = {}
         self._kin: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._q_ref: np.ndarray | None = None
-        self._copies: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None  # (arm)
+        # the tick's copies of (q, q̇, q_ref), made by its first arm view (arm)
+        self._copies: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
         # per arm: Pinocchio's (model, data, tool frame, the data's frame placements), bound once (_kinematics)
         self._kin_args = {name: (A.model, A.data, A.tool_frame_id, A.data.oMf) for name, A in cell.arms.items()
                           if name in slices}

@@ -95,6 +95,7 @@ class ArmHandle:
         joints: PyBullet joint indices of the 7 arm joints, in Pinocchio order.
         last_link: PyBullet link index of the last arm link (parent of suction constraints).
         pad_links: Link indices of the hand and fingers (the tool surfaces).
+        links: Link indices of every link of the arm's body, the base (-1) first.
     """
 
     name: str
@@ -102,6 +103,7 @@ class ArmHandle:
     joints: list[int]
     last_link: int
     pad_links: tuple[int, ...]
+    links: tuple[int, ...] = (-1,)
 
 
 class SimWorld:
@@ -500,9 +502,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
         flags |= p.URDF_IGNORE_VISUAL_SHAPES
-    locked = dict(arm.description.locked_joints)
-    text, owner = rigid_urdf_text(arm.urdf_path, locked, erd_share_dir(), merge=MERGE_FIXED_LINKS,
-                                  keep=PAD_LINK_NAMES)
+    text, owner = _arm_urdf(arm, erd_share_dir())
     with urdf_file(text, Path(arm.urdf_path).name) as urdf, quiet():
         body = p.loadURDF(str(urdf), check_finite("base position", base.translation).tolist(),
                           quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
@@ -525,9 +525,37 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
         p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
     for link in pads:
         p.changeDynamics(body, link, lateralFriction=PAD_FRICTION, physicsClientId=c)
+    links = (-1, *range(p.getNumJoints(body, physicsClientId=c)))
+    # An arm's links never collide with each other (PyBullet's default for a body's own links: the dispatcher
+    # refuses each such pair every step). Refused in the broad phase as well, the pairs of overlapping neighbours
+    # never enter the pair cache that is sorted, walked and cleaned every step (docs/simulation.md §1).
+    for i, a in enumerate(links):
+        for b in links[i + 1:]:
+            p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=c)
     # Disable the default velocity motors (they act as joint friction), then the joints are torque driven.
     p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=c)
-    return ArmHandle(arm.name, body, joints, joints[-1], pads)
+    return ArmHandle(arm.name, body, joints, joints[-1], pads, links)
+
+
+#: The arm URDF texts :func:`_arm_urdf` made in this process, by what they are made of (a few arms at most).
+_URDF_TEXTS: dict[tuple, tuple[str, dict[str, str]]] = {}
+
+
+def _arm_urdf(arm: Arm, package_dir: Path) -> tuple[str, dict[str, str]]:
+    """The URDF text PyBullet loads for ``arm`` (:func:`~impactctl.sim.sim_urdf.rigid_urdf_text`) and which
+    link each URDF link went into; made once per process for the same URDF file (path, size, modification
+    time) and locked joints: the same text, without the XML rewriting at every world build."""
+    stat = Path(arm.urdf_path).stat()
+    key = (str(arm.urdf_path), stat.st_mtime_ns, stat.st_size, str(package_dir), MERGE_FIXED_LINKS, PAD_LINK_NAMES,
+           tuple(sorted(arm.description.locked_joints.items())))
+    made = _URDF_TEXTS.get(key)
+    if made is None:
+        made = rigid_urdf_text(arm.urdf_path, dict(arm.description.locked_joints), package_dir,
+                               merge=MERGE_FIXED_LINKS, keep=PAD_LINK_NAMES)
+        if len(_URDF_TEXTS) >= 8:
+            _URDF_TEXTS.clear()
+        _URDF_TEXTS[key] = made
+    return made[0], dict(made[1])
 
 
 def ground_height(task: TaskFile) -> float:

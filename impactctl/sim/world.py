@@ -65,6 +65,10 @@ ATTACH_FORCE = 2000.0
 #: With at most this many idle objects (neither in play nor frozen), contact points are read with one query
 #: for the whole world (the idle objects' resting contacts included) instead of one per arm and object in play.
 IDLE_READ_ALL = 4
+#: The static boxes (fixtures, ground) as Bullet rigid bodies (``useMaximalCoordinates``) instead of linkless
+#: fixed-base multibodies, which Bullet carries through every step's articulated-body passes, transform updates and
+#: islands; the same boxes, friction and restitution, the contacts solved to the bit (docs/simulation.md §1).
+STATIC_RIGID = True
 #: Constraint-solver iterations per step (stable stacking and resting contacts at 1 ms).
 SOLVER_ITERATIONS = 100
 #: Residual at which the contact solver stops iterating (PyBullet's default 1e-7 runs all iterations while
@@ -480,12 +484,13 @@ class SimWorld:
 
 # ---------------------------------------------------------------------------------------------- build
 def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[float]) -> int:
+    """A static box (mass 0) of half extents ``half`` [m] at pose ``T`` (:data:`STATIC_RIGID`)."""
     half = check_finite("fixture half extents", half)
     T = check_finite("fixture pose", T)
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
     vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=color, physicsClientId=c)
     body = p.createMultiBody(0.0, col, vis, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
-                             physicsClientId=c)
+                             useMaximalCoordinates=STATIC_RIGID, physicsClientId=c)
     # Bullet multiplies the two bodies' coefficients: 1.0 here makes object-fixture contacts use the
     # object's friction and restitution (the "parcel-table" values the skills plan with).
     p.changeDynamics(body, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)

@@ -110,9 +110,19 @@ def test_resting_box_stays_put(panda_cell):
     assert np.linalg.norm(v) < 1e-3 and np.linalg.norm(w) < 1e-2
 
 
+def _box_of(world, body):
+    """(half extents along the world axes of the body's bounding box, its centre, pose 4x4, mass) of a static
+    box (a rigid body: PyBullet's collision-shape query covers multibodies only; a static body's box is exact)."""
+    p, c = world.p, world.client
+    lo, hi = (np.array(v) for v in p.getAABB(body, -1, physicsClientId=c))
+    pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=c)
+    return (hi - lo) / 2, (hi + lo) / 2, pose_matrix(pos, quat), p.getDynamicsInfo(body, -1, physicsClientId=c)[0]
+
+
 def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_cell):
-    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition) and its ground
-    box, whose top face is at scene.ground_height."""
+    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition, one of them turned
+    0.5 rad about z: its bounding box pins its half extents) and its ground box, whose top face is at
+    scene.ground_height; all static (mass 0)."""
     fixtures = ("  bin: {kind: container, size: [0.35, 0.3, 0.15], wall: 0.01,\n"
                 "        pose: {position: [0.5, -0.4, -0.1], rpy: [0.0, 0.0, 0.5]}}\n"
                 "  table: {kind: box, size: [0.4, 0.4, 0.02], pose: {position: [0.5, 0.3, -0.01]}}\n")
@@ -122,17 +132,18 @@ def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_c
         bodies = [b for name in task.fixtures for b in world.fixtures[name]]
         assert len(bodies) == len(boxes) == 6
         for body, box in zip(bodies, boxes, strict=True):
-            shape = world.p.getCollisionShapeData(body, -1, physicsClientId=world.client)[0]
-            np.testing.assert_allclose(np.array(shape[3]) / 2, box.half_extents, atol=1e-12)
-            pos, quat = world.p.getBasePositionAndOrientation(body, physicsClientId=world.client)
-            np.testing.assert_allclose(pose_matrix(pos, quat), box.pose, atol=1e-6)
+            half, centre, pose, mass = _box_of(world, body)
+            np.testing.assert_allclose(half, np.abs(box.pose[:3, :3]) @ np.asarray(box.half_extents), atol=1e-12)
+            np.testing.assert_allclose(centre, box.pose[:3, 3], atol=1e-12)
+            np.testing.assert_allclose(pose, box.pose, atol=1e-6)
+            assert mass == 0.0
         assert world.ground_z == pytest.approx(-0.175) == scene.ground_height(task.fixtures)
         ground = scene.ground_box(world.ground_z)  # the planner's ground box, the same body here
-        shape = world.p.getCollisionShapeData(world.ground, -1, physicsClientId=world.client)[0]
-        assert shape[2] == world.p.GEOM_BOX
-        np.testing.assert_allclose(np.array(shape[3]) / 2, ground.half_extents, atol=1e-12)
-        pos, quat = world.p.getBasePositionAndOrientation(world.ground, physicsClientId=world.client)
-        np.testing.assert_allclose(pose_matrix(pos, quat), ground.pose, atol=1e-9)
+        half, centre, pose, mass = _box_of(world, world.ground)
+        np.testing.assert_allclose(half, ground.half_extents, atol=1e-12)
+        np.testing.assert_allclose(centre, ground.pose[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(pose, ground.pose, atol=1e-9)
+        assert mass == 0.0
 
 
 def test_dual_arm_cell_is_tracked_with_one_stacked_qp(dual_cell):

@@ -613,11 +613,14 @@ def _drop_renderer(p: Any, c: int) -> None:
         p.unloadPlugin(plugin, physicsClientId=c)
 
 
-def reset_physics(p: Any, c: int, dt: float) -> None:
+def reset_physics(p: Any, c: int, dt: float, *, empty: bool = False) -> None:
     """Empty client ``c`` and set it up as every simulated world is: gravity, the fixed step ``dt`` [s] and the
     solver (:data:`SOLVER_ITERATIONS`, :data:`SOLVER_RESIDUAL`, deterministic pair order), no file cache (module
-    doc: memory). The rest check's touchdown probe (:mod:`impactctl.skills.toss_rest`) uses it too."""
-    p.resetSimulation(physicsClientId=c)
+    doc: memory). The rest check's touchdown probe (:mod:`impactctl.skills.toss_rest`) uses it too. ``empty``:
+    the client was just connected and holds nothing (its ``resetSimulation`` would rebuild the same empty world:
+    0.3 % of a box_grab_toss.yaml run)."""
+    if not empty:
+        p.resetSimulation(physicsClientId=c)
     p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
     p.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
@@ -627,7 +630,7 @@ def reset_physics(p: Any, c: int, dt: float) -> None:
 def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState | None,
               visuals: bool = False) -> None:
     p, c = world.p, world.client
-    reset_physics(p, c, world.dt)
+    reset_physics(p, c, world.dt, empty=True)  # (a client of its own, just connected: build_world)
     world.ground_z = ground_height(task)
     # the ground is the planner's ground box (top face at ground_z), not an infinite plane: a plane's AABB
     # overlaps every link of every arm, so each step ran a narrow-phase test of every link mesh against it

@@ -354,7 +354,9 @@ def test_the_arms_collide_with_each_other_and_never_with_themselves(dual_cell):
     task = parse_taskfile(task_text("dual_panda"))
     with build_world(task, dual_cell) as world:
         left, right = world.arms["left"], world.arms["right"]
-        assert left.links == tuple(range(-1, world.p.getNumJoints(left.body)))
+        assert left.body != right.body
+        for h in (left, right):
+            assert h.links == tuple(range(-1, world.p.getNumJoints(h.body)))
         assert set(left.joints) | set(left.pad_links) <= set(left.links)
         assert _touching(world) == set()
         world.set_arm_state("left", [-1.2, 0.6, 0.0, -1.5, 0.0, 1.5, 0.785])

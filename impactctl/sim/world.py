@@ -20,6 +20,8 @@
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
   field is not used here. Object–pad contacts get ``PAD_FRICTION`` × the object's friction.
 * 1 kHz fixed steps; the base links' contacts with the ground and the fixtures are filtered out.
+* Static boxes (fixtures, ground) are Bullet rigid bodies, the rest multibodies; an arm's own link pairs are
+  filtered out of the broad phase (they never collide, as a body's own links in PyBullet: docs/simulation.md §1).
 * Memory: a headless world costs ~25 MB, nearly all of it PyBullet's command and stream buffers of the
   client (24.6 MB at ``connect``); the arms, fixtures and parcels themselves ~0.3 MB (40 parcels 0.4 MB).
   Two things PyBullet adds are switched off: its file cache (``enableFileCaching=0``: 10.2 MB allocated

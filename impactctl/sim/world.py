@@ -20,6 +20,8 @@
   friction and restitution (the parcel–table values the skills plan with); the fixture's ``friction``
   field is not used here. Object–pad contacts get ``PAD_FRICTION`` × the object's friction.
 * 1 kHz fixed steps; the base links' contacts with the ground and the fixtures are filtered out.
+* Static boxes (fixtures, ground) are Bullet rigid bodies, the rest multibodies; an arm's own link pairs are
+  filtered out of the broad phase (they never collide, as a body's own links in PyBullet: docs/simulation.md §1).
 * Memory: a headless world costs ~25 MB, nearly all of it PyBullet's command and stream buffers of the
   client (24.6 MB at ``connect``); the arms, fixtures and parcels themselves ~0.3 MB (40 parcels 0.4 MB).
   Two things PyBullet adds are switched off: its file cache (``enableFileCaching=0``: 10.2 MB allocated
@@ -65,6 +67,10 @@ ATTACH_FORCE = 2000.0
 #: With at most this many idle objects (neither in play nor frozen), contact points are read with one query
 #: for the whole world (the idle objects' resting contacts included) instead of one per arm and object in play.
 IDLE_READ_ALL = 4
+#: The static boxes (fixtures, ground) as Bullet rigid bodies (``useMaximalCoordinates``) instead of linkless
+#: fixed-base multibodies, which Bullet carries through every step's articulated-body passes, transform updates and
+#: islands; the same boxes, friction and restitution, the contacts solved to the bit (docs/simulation.md §1).
+STATIC_RIGID = True
 #: Constraint-solver iterations per step (stable stacking and resting contacts at 1 ms).
 SOLVER_ITERATIONS = 100
 #: Residual at which the contact solver stops iterating (PyBullet's default 1e-7 runs all iterations while
@@ -95,6 +101,7 @@ class ArmHandle:
         joints: PyBullet joint indices of the 7 arm joints, in Pinocchio order.
         last_link: PyBullet link index of the last arm link (parent of suction constraints).
         pad_links: Link indices of the hand and fingers (the tool surfaces).
+        links: Link indices of every link of the arm's body, the base (-1) first.
     """
 
     name: str
@@ -102,6 +109,7 @@ class ArmHandle:
     joints: list[int]
     last_link: int
     pad_links: tuple[int, ...]
+    links: tuple[int, ...] = (-1,)
 
 
 class SimWorld:
@@ -478,12 +486,13 @@ class SimWorld:
 
 # ---------------------------------------------------------------------------------------------- build
 def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[float]) -> int:
+    """A static box (mass 0) of half extents ``half`` [m] at pose ``T`` (:data:`STATIC_RIGID`)."""
     half = check_finite("fixture half extents", half)
     T = check_finite("fixture pose", T)
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
     vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=color, physicsClientId=c)
     body = p.createMultiBody(0.0, col, vis, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
-                             physicsClientId=c)
+                             useMaximalCoordinates=STATIC_RIGID, physicsClientId=c)
     # Bullet multiplies the two bodies' coefficients: 1.0 here makes object-fixture contacts use the
     # object's friction and restitution (the "parcel-table" values the skills plan with).
     p.changeDynamics(body, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
@@ -500,9 +509,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not visuals:  # headless: the visual meshes are never drawn, and parsing them takes ~0.5 s per arm
         flags |= p.URDF_IGNORE_VISUAL_SHAPES
-    locked = dict(arm.description.locked_joints)
-    text, owner = rigid_urdf_text(arm.urdf_path, locked, erd_share_dir(), merge=MERGE_FIXED_LINKS,
-                                  keep=PAD_LINK_NAMES)
+    text, owner = _arm_urdf(arm, erd_share_dir())
     with urdf_file(text, Path(arm.urdf_path).name) as urdf, quiet():
         body = p.loadURDF(str(urdf), check_finite("base position", base.translation).tolist(),
                           quat_from_matrix(base.rotation).tolist(), useFixedBase=True,
@@ -525,9 +532,37 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
         p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
     for link in pads:
         p.changeDynamics(body, link, lateralFriction=PAD_FRICTION, physicsClientId=c)
+    links = (-1, *range(p.getNumJoints(body, physicsClientId=c)))
+    # An arm's links never collide with each other (PyBullet's default for a body's own links: the dispatcher
+    # refuses each such pair every step). Refused in the broad phase as well, the pairs of overlapping neighbours
+    # never enter the pair cache that is sorted, walked and cleaned every step (docs/simulation.md §1).
+    for i, a in enumerate(links):
+        for b in links[i + 1:]:
+            p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=c)
     # Disable the default velocity motors (they act as joint friction), then the joints are torque driven.
     p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=c)
-    return ArmHandle(arm.name, body, joints, joints[-1], pads)
+    return ArmHandle(arm.name, body, joints, joints[-1], pads, links)
+
+
+#: The arm URDF texts :func:`_arm_urdf` made in this process, by what they are made of (a few arms at most).
+_URDF_TEXTS: dict[tuple, tuple[str, dict[str, str]]] = {}
+
+
+def _arm_urdf(arm: Arm, package_dir: Path) -> tuple[str, dict[str, str]]:
+    """The URDF text PyBullet loads for ``arm`` (:func:`~impactctl.sim.sim_urdf.rigid_urdf_text`) and which
+    link each URDF link went into; made once per process for the same URDF file (path, size, modification
+    time) and locked joints: the same text, without the XML rewriting at every world build."""
+    stat = Path(arm.urdf_path).stat()
+    key = (str(arm.urdf_path), stat.st_mtime_ns, stat.st_size, str(package_dir), MERGE_FIXED_LINKS, PAD_LINK_NAMES,
+           tuple(sorted(arm.description.locked_joints.items())))
+    made = _URDF_TEXTS.get(key)
+    if made is None:
+        made = rigid_urdf_text(arm.urdf_path, dict(arm.description.locked_joints), package_dir,
+                               merge=MERGE_FIXED_LINKS, keep=PAD_LINK_NAMES)
+        if len(_URDF_TEXTS) >= 8:
+            _URDF_TEXTS.clear()
+        _URDF_TEXTS[key] = made
+    return made[0], dict(made[1])
 
 
 def ground_height(task: TaskFile) -> float:
@@ -580,11 +615,14 @@ def _drop_renderer(p: Any, c: int) -> None:
         p.unloadPlugin(plugin, physicsClientId=c)
 
 
-def reset_physics(p: Any, c: int, dt: float) -> None:
+def reset_physics(p: Any, c: int, dt: float, *, empty: bool = False) -> None:
     """Empty client ``c`` and set it up as every simulated world is: gravity, the fixed step ``dt`` [s] and the
     solver (:data:`SOLVER_ITERATIONS`, :data:`SOLVER_RESIDUAL`, deterministic pair order), no file cache (module
-    doc: memory). The rest check's touchdown probe (:mod:`impactctl.skills.toss_rest`) uses it too."""
-    p.resetSimulation(physicsClientId=c)
+    doc: memory). The rest check's touchdown probe (:mod:`impactctl.skills.toss_rest`) uses it too. ``empty``:
+    the client was just connected and holds nothing (its ``resetSimulation`` would rebuild the same empty world:
+    0.3 % of a box_grab_toss.yaml run)."""
+    if not empty:
+        p.resetSimulation(physicsClientId=c)
     p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=c)
     p.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, numSolverIterations=SOLVER_ITERATIONS,
                                 solverResidualThreshold=SOLVER_RESIDUAL, deterministicOverlappingPairs=1,
@@ -594,7 +632,7 @@ def reset_physics(p: Any, c: int, dt: float) -> None:
 def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState | None,
               visuals: bool = False) -> None:
     p, c = world.p, world.client
-    reset_physics(p, c, world.dt)
+    reset_physics(p, c, world.dt, empty=True)  # (a client of its own, just connected: build_world)
     world.ground_z = ground_height(task)
     # the ground is the planner's ground box (top face at ground_z), not an infinite plane: a plane's AABB
     # overlaps every link of every arm, so each step ran a narrow-phase test of every link mesh against it

@@ -110,9 +110,19 @@ def test_resting_box_stays_put(panda_cell):
     assert np.linalg.norm(v) < 1e-3 and np.linalg.norm(w) < 1e-2
 
 
+def _box_of(world, body):
+    """(half extents along the world axes of the body's bounding box, its centre, pose 4x4, mass) of a static
+    box (a rigid body: PyBullet's collision-shape query covers multibodies only; a static body's box is exact)."""
+    p, c = world.p, world.client
+    lo, hi = (np.array(v) for v in p.getAABB(body, -1, physicsClientId=c))
+    pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=c)
+    return (hi - lo) / 2, (hi + lo) / 2, pose_matrix(pos, quat), p.getDynamicsInfo(body, -1, physicsClientId=c)[0]
+
+
 def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_cell):
-    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition) and its ground
-    box, whose top face is at scene.ground_height."""
+    """The simulation builds exactly impactctl.scene's boxes (the planner's decomposition, one of them turned
+    0.5 rad about z: its bounding box pins its half extents) and its ground box, whose top face is at
+    scene.ground_height; all static (mass 0)."""
     fixtures = ("  bin: {kind: container, size: [0.35, 0.3, 0.15], wall: 0.01,\n"
                 "        pose: {position: [0.5, -0.4, -0.1], rpy: [0.0, 0.0, 0.5]}}\n"
                 "  table: {kind: box, size: [0.4, 0.4, 0.02], pose: {position: [0.5, 0.3, -0.01]}}\n")
@@ -122,17 +132,18 @@ def test_fixtures_are_the_scene_boxes_and_the_ground_is_below_the_lowest(panda_c
         bodies = [b for name in task.fixtures for b in world.fixtures[name]]
         assert len(bodies) == len(boxes) == 6
         for body, box in zip(bodies, boxes, strict=True):
-            shape = world.p.getCollisionShapeData(body, -1, physicsClientId=world.client)[0]
-            np.testing.assert_allclose(np.array(shape[3]) / 2, box.half_extents, atol=1e-12)
-            pos, quat = world.p.getBasePositionAndOrientation(body, physicsClientId=world.client)
-            np.testing.assert_allclose(pose_matrix(pos, quat), box.pose, atol=1e-6)
+            half, centre, pose, mass = _box_of(world, body)
+            np.testing.assert_allclose(half, np.abs(box.pose[:3, :3]) @ np.asarray(box.half_extents), atol=1e-12)
+            np.testing.assert_allclose(centre, box.pose[:3, 3], atol=1e-12)
+            np.testing.assert_allclose(pose, box.pose, atol=1e-6)
+            assert mass == 0.0
         assert world.ground_z == pytest.approx(-0.175) == scene.ground_height(task.fixtures)
         ground = scene.ground_box(world.ground_z)  # the planner's ground box, the same body here
-        shape = world.p.getCollisionShapeData(world.ground, -1, physicsClientId=world.client)[0]
-        assert shape[2] == world.p.GEOM_BOX
-        np.testing.assert_allclose(np.array(shape[3]) / 2, ground.half_extents, atol=1e-12)
-        pos, quat = world.p.getBasePositionAndOrientation(world.ground, physicsClientId=world.client)
-        np.testing.assert_allclose(pose_matrix(pos, quat), ground.pose, atol=1e-9)
+        half, centre, pose, mass = _box_of(world, world.ground)
+        np.testing.assert_allclose(half, ground.half_extents, atol=1e-12)
+        np.testing.assert_allclose(centre, ground.pose[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(pose, ground.pose, atol=1e-9)
+        assert mass == 0.0
 
 
 def test_dual_arm_cell_is_tracked_with_one_stacked_qp(dual_cell):
@@ -325,3 +336,35 @@ def test_real_time_paces_the_ticks_on_the_wall_clock(panda_cell, monkeypatch, re
         return
     assert len(waits) == res.ticks
     np.testing.assert_allclose(waits, 1e-3 * np.arange(1, res.ticks + 1), atol=1e-12)
+
+
+def _touching(world):
+    """The (arm, arm) pairs of links in contact after a collision pass (arm of link A, arm of link B)."""
+    p = world.p
+    p.performCollisionDetection(physicsClientId=world.client)
+    owner = {(h.body, link): name for name, h in world.arms.items() for link in h.links}
+    return {(owner.get((pt[1], pt[3])), owner.get((pt[2], pt[4])))
+            for pt in p.getContactPoints(physicsClientId=world.client)} - {(None, None)}
+
+
+def test_the_arms_collide_with_each_other_and_never_with_themselves(dual_cell):
+    """Each arm's links are listed (base first); its own link pairs are filtered out of the broad phase, which
+    leaves the collisions as PyBullet has them for a body's own links: none. Turning both arms' first joints
+    towards each other brings them into contact; folding one arm deep into itself makes none."""
+    task = parse_taskfile(task_text("dual_panda"))
+    with build_world(task, dual_cell) as world:
+        left, right = world.arms["left"], world.arms["right"]
+        assert left.body != right.body
+        for h in (left, right):
+            assert h.links == tuple(range(-1, world.p.getNumJoints(h.body)))
+        assert set(left.joints) | set(left.pad_links) <= set(left.links)
+        assert _touching(world) == set()
+        world.set_arm_state("left", [-1.2, 0.6, 0.0, -1.5, 0.0, 1.5, 0.785])
+        world.set_arm_state("right", [1.2, 0.6, 0.0, -1.5, 0.0, 1.5, 0.785])
+        assert _touching(world) == {("left", "right")}
+        world.set_arm_state("right", dual_cell.arms["right"].home)
+        world.set_arm_state("left", [0.0, 1.5, 0.0, -3.0, 0.0, 0.2, 0.785])  # folded: links 5-7 into links 0-1
+        overlaps = [(a, b) for i, a in enumerate(left.links) for b in left.links[i + 2:]
+                    if world.p.getClosestPoints(left.body, left.body, -0.01, a, b, physicsClientId=world.client)]
+        assert len(overlaps) >= 5  # measured: 6 pairs of the arm's links more than 1 cm deep in each other ...
+        assert _touching(world) == set()  # ... and no contact

@@ -26,7 +26,7 @@ from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import carry
 from impactctl.planning.run_up import reuse_run_up
-from impactctl.planning.torque import HeldLoad, TorqueExcess, slower, torque_excess
+from impactctl.planning.torque import HeldLoad, TorqueExcess, held_loads, slower, torque_excess
 from impactctl.planning.validity import accept_leg, leg_collision, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
@@ -519,6 +519,16 @@ class Sequencer:
         if excess is None:
             return
         held = ", ".join(f"{ld.mass:g} kg" for ld in loads) or "nothing"
+        pressed = [ld for ld in loads if ld.tool_force is not None]
+        if pressed:  # pads squeezing a parcel between them: the squeeze is part of the load
+            squeeze = ", ".join(f"{ld.arm} {float(np.linalg.norm(f)):g} N" for ld in pressed
+                                if (f := ld.tool_force) is not None)
+            raise PlanningError(
+                f"steps[{i}]: {label} needs {excess.ratio:.2f} x the torque limit of {excess.joint} at t = "
+                f"{excess.time_s:.3f} s into the leg ({excess.torque_nm:.1f} N m, limit {excess.limit_nm:.1f} N m; "
+                f"holding {held} squeezed by {squeeze}), also planned slower and to every candidate state",
+                hint="a lighter parcel (objects.<name>.mass), a smaller squeeze_force of the grab (its friction must "
+                     "still hold the parcel), or a slower, shorter carry (a nearer target, a lower lift_height)")
         raise PlanningError(f"steps[{i}]: the leg to {label} needs {excess.ratio:.2f} x the torque limit of "
                             f"{excess.joint} at t = {excess.time_s:.3f} s (holding {held}), also when planned "
                             f"slower", hint="lighten the parcel (objects.<name>.mass) or hold it closer to the "
@@ -535,30 +545,55 @@ class Sequencer:
                                 "gives no object state to carry it to")
         last_err = None
         arms = tuple(vp.robots)
+        loads = self._loads({obj.name: obj}, arms)  # their shares and the pads' squeeze (planning.torque)
+        over: list[tuple[Trajectory, int, float, TorqueExcess]] = []  # the candidates over the torque budget
         for c, goal in enumerate(releases):
             try:
                 if np.any(goal.twist != 0.0):
                     run = reuse_run_up(vp.run_ups[c] if c < len(vp.run_ups) else None, self.cell, arms,
                                        obj.tool_T_object, state, vp.candidates[c], self.planning_limits(arms),
-                                       rng=self.rng, checker=checker)  # the skill's run-up, when it planned one
-                    return run.trajectory, c, run.duration
-                res = carry(self.cell, arms, obj.tool_T_object, state, obj, goal, rng=self.rng, checker=checker)
+                                       rng=self.rng, checker=checker, loads=loads)  # the skill's, when it has one
+                    leg, lower, excess = run.trajectory, run.duration, run.torque
+                else:
+                    res = carry(self.cell, arms, obj.tool_T_object, state, obj, goal, rng=self.rng, checker=checker,
+                                loads=loads)
+                    leg, lower, excess = res.trajectory, res.lower_bound_s, res.torque
             except (PlanningError, UnreachableTarget) as err:  # try the next candidate
                 last_err = err
                 continue
-            return res.trajectory, c, res.lower_bound_s
+            if excess is None:
+                return leg, c, lower
+            over.append((leg, c, lower, excess))  # over the budget: the next candidate may fit
+        if over:  # none within the budget: the first within the limit is kept (as _birrt keeps its last re-plan)
+            return self._within_limit(i, f"the two-arm leg to {vp.label or vp.event or 'via-point'}", over, arms,
+                                      loads)
         raise PlanningError(f"steps[{i}]: the arms cannot carry {obj.name} to any of the {len(releases)} "
                             f"candidate states of via-point {k}: {last_err}")
+
+    def _within_limit(self, i: int, label: str, over: Sequence[tuple[Trajectory, int, float, TorqueExcess]],
+                      arms: tuple[str, ...], loads: Sequence[HeldLoad]) -> tuple[Trajectory, int, float]:
+        """The first of the two-arm legs ``over`` (trajectory, candidate, lower bound, excess), all over the
+        torque budget, that stays within the torque limits; refused (naming the arm, joint, time and excess of the
+        least excess) when each asks a joint for more than its limit, which the tracker would cap."""
+        robots = [self.cell.arms[a] for a in arms]
+        worst = []
+        for leg, c, lower, _ in over:
+            limit = torque_excess(robots, leg, loads, fraction=1.0)
+            if limit is None:
+                return leg, c, lower
+            worst.append(limit)
+        self._require_torque(i, label, min(worst, key=lambda e: e.ratio), loads)
+        raise AssertionError("unreachable: _require_torque raises on an excess")
 
     def _loads(self, objects: dict[str, ObjectState], arms: Sequence[str]) -> list[HeldLoad]:
         """What the arms carry (their share of each held object's mass), for the legs' torque check."""
         out = []
         for name, obj in objects.items():
             spec = self.task.objects.get(name)
-            for a in obj.held_by:
-                if a in arms and spec is not None:
-                    out.append(HeldLoad(a, spec.mass / len(obj.held_by), np.asarray(spec.principal_inertia()),
-                                        np.asarray(obj.tool_T_object[a], float)))
+            if spec is not None and set(obj.held_by) & set(arms):  # each holder's share, as the simulation's
+                shares = held_loads({a: obj.tool_T_object[a] for a in obj.held_by}, spec.mass,
+                                    spec.principal_inertia(), spec.size, obj.squeeze_force)
+                out += [ld for ld in shares if ld.arm in arms]
         return out
 
     def _stop_leg(self, state: JointState, arms: Sequence[str]) -> Trajectory:

@@ -17,18 +17,26 @@ joints:
 
 The relative tool poses are exact at the samples (IK to 1e-9) and within the interpolation error between
 them (O(dt^4) for a smooth motion).
+
+4. With the arms' ``loads`` (their shares of the object and the pads' squeeze,
+   :func:`impactctl.planning.torque.held_loads`), a carry within the joint limits is checked against the torque
+   budget at every 1 ms sample (:func:`~impactctl.planning.torque.torque_excess`); one over it is planned again
+   with every Cartesian limit scaled by the excess's acceleration scale (up to ``TORQUE_REPLANS`` times: the
+   inertial torques shrink, gravity and the squeeze do not), and the carry kept reports the excess left
+   (``CarryResult.torque``) for the caller to judge.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from impactctl.errors import PlanningError, UnreachableTarget
+from impactctl.planning.torque import MIN_SCALE, HeldLoad, TorqueExcess, torque_excess
 from impactctl.planning.validity import CollisionModel, require_clear
 from impactctl.robot.ik import min_norm_step, solve_small, twist_within_limits
 from impactctl.spatial import exp3, inverse, log3, matrix_to_se3, right_jacobian, se3_to_matrix, transform
@@ -45,6 +53,8 @@ _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 MAX_JOINT_STEP = 0.25
 #: Tolerance on the start grasp consistency FK(q0) · tool_T_object = T_obj0 [m].
 GRASP_TOL = 1e-4
+#: A carry over the torque budget is planned again slower at most this often (step 4 of the module doc).
+TORQUE_REPLANS = 3
 
 
 @dataclass(frozen=True)
@@ -109,6 +119,8 @@ class CarryResult:
         max_speed, max_angular_speed: of the object [m/s], [rad/s] at the samples.
         limits: The Cartesian limits finally used.
         note: Why the last attempt broke a joint limit (empty when it did not).
+        torque: The worst sample over the torque budget with the ``loads`` :func:`carry` was given (None: within
+            it, or not checked).
     """
 
     trajectory: Trajectory
@@ -124,6 +136,7 @@ class CarryResult:
     max_angular_speed: float
     limits: CarryLimits
     note: str = ""
+    torque: TorqueExcess | None = None
 
 
 #: One arm's samples along a carry: (q, q̇, |q̇|/q̇_max ratio) per sample time.
@@ -276,7 +289,8 @@ def limit_ratios(seg: Segment, limits: JointLimits) -> tuple[float, float]:
 
 def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, start_object: Any, goal: Any, *,
           limits: CarryLimits | None = None, rng: np.random.Generator, dt: float = 0.01,
-          max_retries: int = 4, checker: CollisionModel | None = None, memo: FollowMemo | None = None) -> CarryResult:
+          max_retries: int = 4, checker: CollisionModel | None = None, memo: FollowMemo | None = None,
+          loads: Sequence[HeldLoad] | None = None) -> CarryResult:
     """Plan a carry of an object held by ``arms`` from the current state to ``goal``.
 
     Args:
@@ -290,6 +304,8 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
         checker: The leg's collision model (:mod:`impactctl.planning.world_model`): the carry is checked at
             the tracker's rate like every other leg (:func:`impactctl.planning.validity.leg_collision`).
         memo: Arms' paths of earlier carries to replay (:class:`FollowMemo`; the same result either way).
+        loads: What the arms hold (:func:`impactctl.planning.torque.held_loads`): the carry is checked against
+            the torque budget and planned slower when over it (module doc, step 4); None: not checked.
 
     Raises:
         UnreachableTarget: IK fails or jumps branch along the carry (the object leaves the arms' workspace).
@@ -324,6 +340,8 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
     for _ in range(max_retries + 1):
         res = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, lim, jl, rng, dt, memo)
         if res.max_velocity_ratio <= 1.0 + 1e-9 and res.max_acceleration_ratio <= 1.0 + 1e-9:
+            if loads is not None:
+                res = _within_torque(res, cell, arms, G, q_start, start, T0, tw0, target, jl, rng, dt, memo, loads)
             if checker is not None:
                 require_clear(res.trajectory, checker, f"the carry of {', '.join(arms)}",
                               hint="move the obstacle named, or carry the object elsewhere")
@@ -336,6 +354,27 @@ def carry(cell: Cell, arms: Sequence[str], grasps: dict, start: JointState, star
                         f"the Cartesian limits down to {last.limits.v_max:.3g} m/s, {last.limits.a_lin:.3g} m/s^2"
                         + (f"; {last.note}" if last.note else ""),
                         hint="carry a shorter distance or ask for a lower goal velocity")
+
+
+def _within_torque(res: CarryResult, cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray],
+                   q_start: list[np.ndarray], start: JointState, T0: np.ndarray, tw0: np.ndarray,
+                   target: ObjectTarget, jl: JointLimits, rng: np.random.Generator, dt: float,
+                   memo: FollowMemo | None, loads: Sequence[HeldLoad]) -> CarryResult:
+    """Step 4 of the module doc: ``res`` when within the torque budget, else the carry planned again with the
+    Cartesian limits scaled by the excess's acceleration scale (5 % more room, at least ``MIN_SCALE``, at most
+    0.95 a time) until it is within it or ``TORQUE_REPLANS`` re-plans are spent; the carry kept carries its
+    excess (``torque``)."""
+    robots = [cell.arms[a] for a in arms]
+    excess = torque_excess(robots, res.trajectory, loads)
+    for _ in range(TORQUE_REPLANS):
+        if excess is None or excess.scale <= 0.0:
+            break  # within the budget, or not even holding still fits
+        k = min(max(0.95 * excess.scale, MIN_SCALE), 0.95)
+        slower = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, res.limits.scaled(k), jl, rng, dt, memo)
+        if slower.max_velocity_ratio > 1.0 + 1e-9 or slower.max_acceleration_ratio > 1.0 + 1e-9:
+            break
+        res, excess = slower, torque_excess(robots, slower.trajectory, loads)
+    return res if excess is None else replace(res, torque=excess)
 
 
 def follow_arm(arm: Arm, name: str, T_tool: np.ndarray, twist: np.ndarray, q_prev: np.ndarray, qd_prev: np.ndarray,
@@ -495,5 +534,5 @@ def _carry_once(cell: Cell, arms: tuple[str, ...], G: dict[str, np.ndarray], q_s
                        max(om.speeds), max(om.angular_speeds), lim, why)
 
 
-__all__ = ["CarryLimits", "CarryResult", "FollowMemo", "ObjectMotion", "ObjectTarget", "carry", "follow_arm", "hermite",
-           "limit_ratios", "object_motion", "position_limit_excess"]
+__all__ = ["TORQUE_REPLANS", "CarryLimits", "CarryResult", "FollowMemo", "ObjectMotion", "ObjectTarget", "carry",
+           "follow_arm", "hermite", "limit_ratios", "object_motion", "position_limit_excess"]

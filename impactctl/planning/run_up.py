@@ -27,6 +27,12 @@ joint space of the *first* arm (the leader), and the second arm follows the held
    position limits between two samples -- goes on to the next slower wind-up, not the next run-up.) Last,
    the leg is collision-checked at 1 kHz like every other leg (:func:`impactctl.planning.validity.leg_collision`).
 
+With the arms' ``loads`` (their shares of the object and the pads' squeeze,
+:func:`impactctl.planning.torque.held_loads`) the run-up is checked against the torque budget at every 1 ms
+sample (:func:`~impactctl.planning.torque.torque_excess`, once, not slowed: the release NLP keeps the room of
+this run-up's speed only) and reports the excess (``RunUp.torque``) for the caller to judge (the sequencer
+tries the via-point's next candidate).
+
 A run-up planned without a checker (a two-arm toss's release check plans one per candidate) carries the
 exact inputs it was planned from (:func:`run_up_key`); :func:`reuse_run_up` then only collision-checks it
 for the same leg instead of planning it again.
@@ -47,6 +53,7 @@ import pinocchio as pin
 
 from impactctl.errors import PlanningError
 from impactctl.planning.carry import follow_arm, hermite, limit_ratios, position_limit_excess
+from impactctl.planning.torque import HeldLoad, TorqueExcess, torque_excess
 from impactctl.planning.validity import CollisionModel, require_clear
 from impactctl.steering import dimit
 from impactctl.steering.trajectory import Segment, Trajectory
@@ -81,6 +88,8 @@ class RunUp:
         key: The exact inputs it was planned from (:func:`run_up_key`; empty: unknown), so that a run-up
             planned once (a two-arm toss's release check) is reused only for the same leg
             (:func:`reuse_run_up`).
+        torque: The worst sample over the torque budget with the ``loads`` it was checked with (None: within
+            it, or not checked).
     """
 
     trajectory: Trajectory
@@ -90,6 +99,7 @@ class RunUp:
     max_velocity_ratio: float
     max_acceleration_ratio: float
     key: bytes = b""
+    torque: TorqueExcess | None = None
 
 
 def runup_profile(q_release: np.ndarray, qd_release: np.ndarray, tau: float) -> Segment:
@@ -108,7 +118,7 @@ def runup_time(release: JointState, a_max: np.ndarray, fraction: float) -> float
 
 def run_up(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], start: JointState, release: JointState,
            limits: JointLimits, *, rng: np.random.Generator, checker: CollisionModel | None = None,
-           fraction: float = RUNUP_FRACTION, dt: float = 0.01) -> RunUp:
+           fraction: float = RUNUP_FRACTION, dt: float = 0.01, loads: Sequence[HeldLoad] | None = None) -> RunUp:
     """Plan the run-up of two arms holding one object from ``start`` into the ``release`` state.
 
     Args:
@@ -117,6 +127,7 @@ def run_up(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], start
         limits: Stacked planning limits (positions, velocities, accelerations the leg must respect).
         rng: IK restarts of the follower. checker: Collision model of the leg (None: not checked).
         fraction: Of the leader's acceleration limits its run-up uses. dt: Follower sample spacing [s].
+        loads: What the arms hold: the run-up's torque excess is checked (``RunUp.torque``); None: not checked.
 
     Raises:
         PlanningError: No wind-up/run-up within the joint limits, the follower cannot follow, or the leg
@@ -132,7 +143,7 @@ def run_up(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], start
         res = _run_up(cell, arms, grasps, start, release, limits, rng, fraction, dt)
         if checker is not None:
             require_clear(res.trajectory, checker, label)
-        return replace(res, key=key)
+        return _torque_checked(replace(res, key=key), cell, loads)
     except PlanningError as first:  # the other arm leads
         swap = (arms[1], arms[0])
         try:
@@ -144,7 +155,14 @@ def run_up(cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray], start
                 require_clear(traj, checker, label)
         except PlanningError:
             raise first from None
-        return replace(res, trajectory=traj, arms=arms, key=key)
+        return _torque_checked(replace(res, trajectory=traj, arms=arms, key=key), cell, loads)
+
+
+def _torque_checked(run: RunUp, cell: Cell, loads: Sequence[HeldLoad] | None) -> RunUp:
+    """``run`` with its torque excess under ``loads`` (module doc; None: unchecked, as given)."""
+    if loads is None:
+        return run
+    return replace(run, torque=torque_excess([cell.arms[a] for a in run.arms], run.trajectory, loads))
 
 
 def run_up_key(arms: Sequence[str], grasps: dict[str, np.ndarray], start: JointState, release: JointState,
@@ -160,21 +178,22 @@ def run_up_key(arms: Sequence[str], grasps: dict[str, np.ndarray], start: JointS
 def reuse_run_up(planned: RunUp | None, cell: Cell, arms: Sequence[str], grasps: dict[str, np.ndarray],
                  start: JointState, release: JointState, limits: JointLimits, *, rng: np.random.Generator,
                  checker: CollisionModel | None = None, fraction: float = RUNUP_FRACTION,
-                 dt: float = 0.01) -> RunUp:
+                 dt: float = 0.01, loads: Sequence[HeldLoad] | None = None) -> RunUp:
     """:func:`run_up`, reusing ``planned`` — a run-up :func:`run_up` planned without a checker, e.g. by a
     two-arm toss's release check (:class:`~impactctl.skills.toss_two_arm.TwoArmClearance`) — when it was
     planned from exactly these inputs (:func:`run_up_key`): then only its collision check is left. When the
     check fails, or ``planned`` is another leg's, the full :func:`run_up` (whose other leader may be clear):
-    the result is :func:`run_up`'s either way, the follower's IK only once."""
+    the result is :func:`run_up`'s either way, the follower's IK only once; with ``loads``, torque-checked."""
     if planned is not None and planned.key == run_up_key(arms, grasps, start, release, limits, fraction, dt):
         if checker is None:
-            return planned
+            return _torque_checked(planned, cell, loads)
         try:
             require_clear(planned.trajectory, checker, f"the run-up of {', '.join(arms)} to the release")
-            return planned
+            return _torque_checked(planned, cell, loads)
         except PlanningError:
             pass
-    return run_up(cell, arms, grasps, start, release, limits, rng=rng, checker=checker, fraction=fraction, dt=dt)
+    return run_up(cell, arms, grasps, start, release, limits, rng=rng, checker=checker, fraction=fraction, dt=dt,
+                  loads=loads)
 
 
 def _swapped(state: JointState, n: int) -> JointState:

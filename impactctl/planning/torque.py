@@ -10,15 +10,28 @@ parcel is released off its planned state. :func:`torque_excess` evaluates, at ev
 and reports the worst ratio |τ_i| / (``TORQUE_FRACTION`` τ_max,i) above 1, with the acceleration scale that
 would bring that sample within the limit, s = min_i (τ_lim,i − |h_i|) / |(M q̈)_i| over the violated
 joints. The sequencer re-plans such a leg with the acceleration limits scaled by s (:func:`slower`).
+
+A load may also press on what it holds (:attr:`HeldLoad.tool_force`: a grab's pad squeezing the parcel with its
+force F along the face's inward normal n, constant in the tool frame); the joints then apply
+
+    τ = M(q) q̈ + h(q, q̇) + J_t(q)ᵀ f     (J_t: the tool point's linear Jacobian in the tool frame, f = F n)
+
+as the simulation's tracker commands them (its squeeze feed-forward Jᵀ [F n; 0], :mod:`impactctl.sim.squeeze`).
+Jᵀ f needs the kinematics of every sample; it is evaluated only at the samples the rigorous bound
+|(J_tᵀ f)_j| ≤ |f| ρ_j does not clear (ρ_j: the chain's length from joint j to the tool point, a revolute joint's
+lever arm can be no longer), so the verdict, the worst sample and the scale are those of the full evaluation.
+:func:`held_loads` gives each holder's share of a held object as the tracker carries it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 from impactctl.planning.validity import tracking_states
@@ -28,8 +41,8 @@ if TYPE_CHECKING:
     from impactctl.steering.trajectory import Trajectory
     from impactctl.types import JointLimits, JointState
 
-__all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "batch_rnea", "holding_torque", "loaded_model", "slower",
-           "torque_excess"]
+__all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "batch_rnea", "face_normal", "held_loads", "holding_torque",
+           "loaded_model", "slower", "tool_force_torque", "torque_excess"]
 
 #: A leg may use this fraction of the torque limits (the rest is the tracker's feedback headroom).
 TORQUE_FRACTION = 0.9
@@ -39,26 +52,36 @@ MIN_SCALE = 0.2  # the acceleration limits are never scaled below this fraction 
 @dataclass(frozen=True)
 class HeldLoad:
     """A rigid object carried by one arm: mass [kg] (its share), principal inertia [kg m²] about its CoM
-    and the CoM frame in the tool frame (4x4)."""
+    and the CoM frame in the tool frame (4x4); ``tool_force``: the force [N] the tool presses on it with at the
+    tool point, in the tool frame (a squeezing pad's F n; None: it only carries it)."""
 
     arm: str
     mass: float
     inertia: np.ndarray
     tool_T_object: np.ndarray
+    tool_force: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class TorqueExcess:
     """The worst sample of a leg over the torque limit (time [s], arm/joint name, |τ| / τ_lim) and the
-    acceleration scale that would bring every sample over the limit within it."""
+    acceleration scale that would bring every sample over the limit within it; ``torque_nm`` the joint's
+    |τ| there and ``limit_nm`` the τ_lim it was held to [N m] (``fraction`` of the joint's limit)."""
 
     time_s: float
     joint: str
     ratio: float
     scale: float
+    torque_nm: float = math.nan
+    limit_nm: float = math.nan
 
     def __str__(self) -> str:
         return f"{self.joint} needs {self.ratio:.2f} x its torque budget at t = {self.time_s:.3f} s"
+
+    def describe(self) -> str:
+        """Where and by how much: joint, |τ| against τ_lim [N m], the ratio and the time from the leg's start."""
+        return (f"{self.joint} needs {self.torque_nm:.1f} N m at t = {self.time_s:.3f} s, {self.ratio:.2f} x the "
+                f"{self.limit_nm:.1f} N m it may use")
 
 
 def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[HeldLoad] = (),
@@ -67,7 +90,7 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
     exceeds ``fraction`` of the torque limits, or None (also when the arms give no torque limits)."""
     states = tracking_states(trajectory)  # the leg check's samples (evaluated once)
     times, Q, QD, QDD = states.times, states.q, states.qd, states.qdd
-    worst: tuple[float, float, str] | None = None  # (ratio, time, joint)
+    worst: tuple[float, float, str, float, float] | None = None  # (ratio, time, joint, |τ|, τ_lim)
     scale = 1.0
     offset = 0
     for arm in arms:
@@ -77,24 +100,101 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
         if lim.tau_max is None:
             continue
         tau_lim = fraction * np.asarray(lim.tau_max, float)
-        model = loaded_model(arm, [ld for ld in loads if ld.arm == name])
+        own = [ld for ld in loads if ld.arm == name]
+        model = loaded_model(arm, own)
         data = model.createData()
         zero = np.zeros(n)
         Qa, QDa, QDDa = Q[:, cols], QD[:, cols], QDD[:, cols]
         tau = batch_rnea(model, Qa, QDa, QDDa)
+        push = _pressed(own)
+        pressed = np.zeros_like(tau)  # J_tᵀ f at the samples it may matter at (module doc), else 0
+        if push is not None:
+            bound = (np.abs(tau) + float(np.linalg.norm(push)) * _lever_arms(arm)) / tau_lim
+            for i in np.flatnonzero(bound.max(axis=1) > 1.0):
+                pressed[i] = tool_force_torque(arm, data, Qa[i], push)
+            tau += pressed
         ratio = np.abs(tau) / tau_lim
         peak = ratio.max(axis=1)
         for i in np.flatnonzero(peak > 1.0):  # only the samples over the budget need h(q, q̇)
-            h = pin.rnea(model, data, Qa[i], QDa[i], zero)
+            h = pin.rnea(model, data, Qa[i], QDa[i], zero) + pressed[i]
             over = ratio[i] > 1.0
             room = np.maximum(tau_lim[over] - np.abs(h[over]), 0.0)
             scale = min(scale, float(np.min(room / np.maximum(np.abs(tau[i][over] - h[over]), 1e-9))))
             if worst is None or peak[i] > worst[0]:
                 k = int(np.argmax(ratio[i]))
-                worst = (float(peak[i]), float(times[i]), f"{name}/{lim.names[k] if lim.names else k + 1}")
+                worst = (float(peak[i]), float(times[i]), f"{name}/{lim.names[k] if lim.names else k + 1}",
+                         float(abs(tau[i][k])), float(tau_lim[k]))
     if worst is None:
         return None
-    return TorqueExcess(worst[1], worst[2], worst[0], scale)
+    return TorqueExcess(worst[1], worst[2], worst[0], scale, worst[3], worst[4])
+
+
+def tool_force_torque(arm: Arm, data: pin.Data, q: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """J_t(q)ᵀ f [N m]: the joint torques with which the tool point presses with ``force`` [N] (tool frame) on
+    what it holds (J_t: the linear rows of the tool frame's local Jacobian; ``data`` of the arm's model or a
+    loaded copy, whose kinematics are the same)."""
+    J = pin.computeFrameJacobian(arm.model, data, q, arm.tool_frame_id, pin.ReferenceFrame.LOCAL)
+    return np.asarray(J[:3].T.dot(force))
+
+
+def _pressed(loads: Sequence[HeldLoad]) -> np.ndarray | None:
+    """The total force [N] (tool frame) an arm's tool presses on what it holds, None when it presses on nothing."""
+    forces = [np.asarray(ld.tool_force, float).reshape(3) for ld in loads if ld.tool_force is not None]
+    total = np.sum(forces, axis=0) if forces else None
+    return total if total is not None and np.any(total != 0.0) else None
+
+
+def held_loads(grasps: Mapping[str, np.ndarray], mass: float, inertia: npt.ArrayLike, size: npt.ArrayLike,
+               squeeze_force: float | None = None) -> list[HeldLoad]:
+    """Each holder's share of one held object as the simulation's tracker carries it (:mod:`impactctl.sim.runner`):
+    mass / holders with the object's principal ``inertia`` [kg m²] at its CoM (``grasps``: per arm, the object in
+    the tool frame, 4x4). Pads that squeeze it (``squeeze_force`` F > 0 [N], a grab) press with F along their
+    face's inward normal (:func:`face_normal`), the force the grab commands (``ContactData``), and two or more of
+    them carry their shares at the pads (:func:`impactctl.sim.squeeze.pad_share_pose`: the weight as a force at
+    each contact, no moment)."""
+    from impactctl.sim.squeeze import pad_share_pose  # the tracker's own placement of a pad's share
+
+    share = float(mass) / len(grasps)
+    squeezed = squeeze_force is not None and squeeze_force > 0.0
+    out = []
+    for arm, grasp in grasps.items():
+        T = np.asarray(grasp, float)
+        force = float(squeeze_force) * face_normal(size, T) if squeezed and squeeze_force is not None else None
+        at = pad_share_pose(T) if squeezed and len(grasps) > 1 else T
+        out.append(HeldLoad(arm, share, np.asarray(inertia, float), at, force))
+    return out
+
+
+def face_normal(size: npt.ArrayLike, tool_T_object: np.ndarray) -> np.ndarray:
+    """The inward normal (unit, tool frame) of the face of a box of edge lengths ``size`` [m] (CoM frame at its
+    centre) that the tool point touches: the face whose plane lies nearest the tool point relative to the box's
+    half extents (a grab's pad presses a face centre, or a point raised on it)."""
+    T = np.asarray(tool_T_object, float)
+    R = T[:3, :3]
+    p = -R.T @ T[:3, 3]  # the tool point in the object frame
+    k = int(np.argmax(np.abs(p) / (0.5 * np.asarray(size, float))))
+    inward = np.zeros(3)
+    inward[k] = -1.0 if p[k] > 0 else 1.0
+    return R @ inward
+
+
+def _lever_arms(arm: Arm) -> np.ndarray:
+    """ρ_j per joint [m]: the length of the kinematic chain from joint j's origin to the tool point (the sum of
+    the joint placements' and the tool frame's translations after it), an upper bound of the distance from the
+    joint's axis to the tool point in every configuration, so |(J_tᵀ f)_j| ≤ |f| ρ_j for a revolute joint; inf
+    for a joint of another kind (always evaluated); 0 for a joint the tool does not ride on."""
+    model = arm.model
+    frame = model.frames[arm.tool_frame_id]
+    rho = np.zeros(model.nv)
+    reach = float(np.linalg.norm(frame.placement.translation))
+    j = int(frame.parentJoint)
+    while j > 0:
+        joint = model.joints[j]
+        revolute = joint.shortname().startswith(("JointModelR", "JointModelRevolute"))
+        rho[joint.idx_v:joint.idx_v + joint.nv] = reach if revolute else math.inf
+        reach += float(np.linalg.norm(model.jointPlacements[j].translation))
+        j = int(model.parents[j])
+    return rho
 
 
 def batch_rnea(model: pin.Model, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:

@@ -521,12 +521,14 @@ class Sequencer:
         held = ", ".join(f"{ld.mass:g} kg" for ld in loads) or "nothing"
         pressed = [ld for ld in loads if ld.tool_force is not None]
         if pressed:  # pads squeezing a parcel between them: the squeeze is part of the load
+            shares = ", ".join(f"{ld.arm} {ld.mass:g} kg" for ld in loads)
             squeeze = ", ".join(f"{ld.arm} {float(np.linalg.norm(f)):g} N" for ld in pressed
                                 if (f := ld.tool_force) is not None)
             raise PlanningError(
                 f"steps[{i}]: {label} needs {excess.ratio:.2f} x the torque limit of {excess.joint} at t = "
                 f"{excess.time_s:.3f} s into the leg ({excess.torque_nm:.1f} N m, limit {excess.limit_nm:.1f} N m; "
-                f"holding {held} squeezed by {squeeze}), also planned slower and to every candidate state",
+                f"shares held {shares}, pads squeezing {squeeze}) at every candidate state (a carry slowed down "
+                "where its accelerations are the cause)",
                 hint="a lighter parcel (objects.<name>.mass), a smaller squeeze_force of the grab (its friction must "
                      "still hold the parcel), or a slower, shorter carry (a nearer target, a lower lift_height)")
         raise PlanningError(f"steps[{i}]: the leg to {label} needs {excess.ratio:.2f} x the torque limit of "

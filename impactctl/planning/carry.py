@@ -21,8 +21,9 @@ them (O(dt^4) for a smooth motion).
 4. With the arms' ``loads`` (their shares of the object and the pads' squeeze,
    :func:`impactctl.planning.torque.held_loads`), a carry within the joint limits is checked against the torque
    budget at every 1 ms sample (:func:`~impactctl.planning.torque.torque_excess`); one over it is planned again
-   with every Cartesian limit scaled by the excess's acceleration scale (up to ``TORQUE_REPLANS`` times: the
-   inertial torques shrink, gravity and the squeeze do not), and the carry kept reports the excess left
+   with every Cartesian limit scaled by the excess's acceleration scale (up to ``TORQUE_REPLANS`` times, to
+   ``MIN_SCALE`` of the limits at most: the inertial torques shrink, gravity and the squeeze do not), and the
+   carry kept reports the excess left
    (``CarryResult.torque``) for the caller to judge.
 """
 
@@ -361,16 +362,17 @@ def _within_torque(res: CarryResult, cell: Cell, arms: tuple[str, ...], G: dict[
                    target: ObjectTarget, jl: JointLimits, rng: np.random.Generator, dt: float,
                    memo: FollowMemo | None, loads: Sequence[HeldLoad]) -> CarryResult:
     """Step 4 of the module doc: ``res`` when within the torque budget, else the carry planned again with the
-    Cartesian limits scaled by the excess's acceleration scale (5 % more room, at least ``MIN_SCALE``, at most
-    0.95 a time) until it is within it or ``TORQUE_REPLANS`` re-plans are spent; the carry kept carries its
-    excess (``torque``)."""
+    Cartesian limits scaled by the excess's acceleration scale (5 % more room, at most 0.95 a time, never below
+    ``MIN_SCALE`` of ``res``'s limits in all) until it is within it or ``TORQUE_REPLANS`` re-plans are spent; the
+    carry kept carries its excess (``torque``)."""
     robots = [cell.arms[a] for a in arms]
     excess = torque_excess(robots, res.trajectory, loads)
+    base, total = res.limits, 1.0
     for _ in range(TORQUE_REPLANS):
-        if excess is None or excess.scale <= 0.0:
-            break  # within the budget, or not even holding still fits
-        k = min(max(0.95 * excess.scale, MIN_SCALE), 0.95)
-        slower = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, res.limits.scaled(k), jl, rng, dt, memo)
+        if excess is None or excess.scale <= 0.0 or total <= MIN_SCALE:
+            break  # within the budget, not even holding still fits, or as slow as it gets
+        total = max(total * min(0.95 * excess.scale, 0.95), MIN_SCALE)
+        slower = _carry_once(cell, arms, G, q_start, start, T0, tw0, target, base.scaled(total), jl, rng, dt, memo)
         if slower.max_velocity_ratio > 1.0 + 1e-9 or slower.max_acceleration_ratio > 1.0 + 1e-9:
             break
         res, excess = slower, torque_excess(robots, slower.trajectory, loads)

@@ -106,15 +106,30 @@ def test_face_normal_points_into_the_face_the_tool_point_is_on() -> None:
     assert np.allclose(face_normal(size, grasp), [0.0, 0.0, 1.0])
 
 
-def _heavy_grab(tmp_path: Path) -> Path:
-    """tasks/grab.yaml with a 6 kg parcel (the two arms' payload) on grippy pads squeezed with 50 N: every check of
-    today's main passes (hold, payload, the squeeze's static torque), its lift asks joint 6 for 13.4 N m."""
+def _heavy_grab(tmp_path: Path, squeeze_force: float = 50.0) -> Path:
+    """tasks/grab.yaml with a 6 kg parcel (the two arms' payload) on grippy pads squeezed with ``squeeze_force``:
+    every check of today's main passes (hold, payload, the squeeze's static torque); at 50 N its lift asks joint 6
+    for 13.4 N m of its 12."""
     doc = yaml.safe_load((ROOT / "tasks" / "grab.yaml").read_text())
     doc["objects"]["parcel"].update(mass=6.0, friction=5.0)
-    doc["steps"][0]["squeeze_force"] = 50.0
-    path = tmp_path / "heavy_grab.yaml"
+    doc["steps"][0]["squeeze_force"] = squeeze_force
+    path = tmp_path / f"heavy_grab_{squeeze_force:g}.yaml"
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+def test_a_lift_over_the_torque_budget_is_carried_slower(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """At 26 N the 6 kg lift at the carry's full speed asks joint 6 for 1.05 x its budget (0.589 s, as main plans
+    it; simulated, 0.966 of the limit): it is carried slower (0.759 s), and the simulation commands less
+    (measured 0.921 of the limit)."""
+    from impactctl.pipeline import plan_file
+
+    path = _heavy_grab(tmp_path, 26.0)
+    planned = plan_file(str(path), seed=0)
+    assert planned.plan is not None
+    (lift,) = [p for p in planned.plan.pieces["left"] if p.phase == "lift"]
+    assert lift.trajectory.duration > 0.7
+    assert _peak_torque_ratio(path, monkeypatch, bypass=False) < 0.95
 
 
 def test_a_lift_past_the_torque_limits_is_refused_naming_arm_joint_time_and_fix(tmp_path: Path) -> None:
@@ -126,7 +141,7 @@ def test_a_lift_past_the_torque_limits_is_refused_naming_arm_joint_time_and_fix(
     text = f"{planned.failure.message} {planned.failure.hint}"
     assert "steps[0]: the two-arm leg to lift needs" in text
     assert "left/panda_joint6" in text and "at t = 0.290 s" in text and "limit 12.0 N m" in text
-    assert "squeezed by left 50 N, right 50 N" in text
+    assert "13.4 N m" in text and "shares held left 3 kg, right 3 kg, pads squeezing left 50 N, right 50 N" in text
     assert "smaller squeeze_force" in text and "lighter parcel" in text
 
 

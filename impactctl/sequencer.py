@@ -519,22 +519,26 @@ class Sequencer:
         if excess is None:
             return
         held = ", ".join(f"{ld.mass:g} kg" for ld in loads) or "nothing"
-        pressed = [ld for ld in loads if ld.tool_force is not None]
-        if pressed:  # pads squeezing a parcel between them: the squeeze is part of the load
-            shares = ", ".join(f"{ld.arm} {ld.mass:g} kg" for ld in loads)
-            squeeze = ", ".join(f"{ld.arm} {float(np.linalg.norm(f)):g} N" for ld in pressed
-                                if (f := ld.tool_force) is not None)
-            raise PlanningError(
-                f"steps[{i}]: {label} needs {excess.ratio:.2f} x the torque limit of {excess.joint} at t = "
-                f"{excess.time_s:.3f} s into the leg ({excess.torque_nm:.1f} N m, limit {excess.limit_nm:.1f} N m; "
-                f"shares held {shares}, pads squeezing {squeeze}) at every candidate state (a carry slowed down "
-                "where its accelerations are the cause)",
-                hint="a lighter parcel (objects.<name>.mass), a smaller squeeze_force of the grab (its friction must "
-                     "still hold the parcel), or a slower, shorter carry (a nearer target, a lower lift_height)")
         raise PlanningError(f"steps[{i}]: the leg to {label} needs {excess.ratio:.2f} x the torque limit of "
                             f"{excess.joint} at t = {excess.time_s:.3f} s (holding {held}), also when planned "
                             f"slower", hint="lighten the parcel (objects.<name>.mass) or hold it closer to the "
                                             "arm's base; the arm cannot carry it along this leg")
+
+    @staticmethod
+    def _two_arm_torque_error(i: int, label: str, excess: TorqueExcess, loads: Sequence[HeldLoad]) -> PlanningError:
+        """The refusal of a two-arm leg (``label``) that asks a joint for more than its torque limit at every
+        candidate state: where (arm/joint, time into the leg), by how much [N m], what the arms hold and squeeze,
+        and what to change."""
+        shares = ", ".join(f"{ld.arm} {ld.mass:g} kg" for ld in loads) or "nothing"
+        squeeze = ", ".join(f"{ld.arm} {float(np.linalg.norm(f)):g} N" for ld in loads
+                            if (f := ld.tool_force) is not None) or "none"
+        return PlanningError(
+            f"steps[{i}]: {label} needs {excess.ratio:.2f} x the torque limit of {excess.joint} at t = "
+            f"{excess.time_s:.3f} s into the leg ({excess.torque_nm:.1f} N m, limit {excess.limit_nm:.1f} N m; "
+            f"shares held {shares}, pads squeezing {squeeze}) at every candidate state (a carry slowed down where "
+            "its accelerations are the cause)",
+            hint="a lighter parcel (objects.<name>.mass), a smaller squeeze_force of the grab (its friction must "
+                 "still hold the parcel), or a slower, shorter carry (a nearer target, a lower lift_height)")
 
     def _carry(self, i: int, k: int, vp: ViaPoint, obj: ObjectState, state: JointState, splan: SkillPlan,
                checker: CollisionChecker) -> tuple[Trajectory, int, float]:
@@ -584,8 +588,7 @@ class Sequencer:
             if limit is None:
                 return leg, c, lower
             worst.append(limit)
-        self._require_torque(i, label, min(worst, key=lambda e: e.ratio), loads)
-        raise AssertionError("unreachable: _require_torque raises on an excess")
+        raise self._two_arm_torque_error(i, label, min(worst, key=lambda e: e.ratio), loads)
 
     def _loads(self, objects: dict[str, ObjectState], arms: Sequence[str]) -> list[HeldLoad]:
         """What the arms carry (their share of each held object's mass), for the legs' torque check."""

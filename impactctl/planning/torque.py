@@ -78,11 +78,6 @@ class TorqueExcess:
     def __str__(self) -> str:
         return f"{self.joint} needs {self.ratio:.2f} x its torque budget at t = {self.time_s:.3f} s"
 
-    def describe(self) -> str:
-        """Where and by how much: joint, |τ| against τ_lim [N m], the ratio and the time from the leg's start."""
-        return (f"{self.joint} needs {self.torque_nm:.1f} N m at t = {self.time_s:.3f} s, {self.ratio:.2f} x the "
-                f"{self.limit_nm:.1f} N m it may use")
-
 
 def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[HeldLoad] = (),
                   fraction: float = TORQUE_FRACTION) -> TorqueExcess | None:
@@ -155,12 +150,12 @@ def held_loads(grasps: Mapping[str, np.ndarray], mass: float, inertia: npt.Array
     from impactctl.sim.squeeze import pad_share_pose  # the tracker's own placement of a pad's share
 
     share = float(mass) / len(grasps)
-    squeezed = squeeze_force is not None and squeeze_force > 0.0
+    press = float(squeeze_force or 0.0)  # [N] per pad (runner: a contact event with squeeze_force > 0)
     out = []
     for arm, grasp in grasps.items():
         T = np.asarray(grasp, float)
-        force = float(squeeze_force) * face_normal(size, T) if squeezed and squeeze_force is not None else None
-        at = pad_share_pose(T) if squeezed and len(grasps) > 1 else T
+        force = press * face_normal(size, T) if press > 0.0 else None
+        at = pad_share_pose(T) if press > 0.0 and len(grasps) > 1 else T
         out.append(HeldLoad(arm, share, np.asarray(inertia, float), at, force))
     return out
 

@@ -128,17 +128,23 @@ def squeeze_force_for(step: GrabStep, mass: float, friction: float) -> float:
 
 
 def _squeeze_torque_excess(step: GrabStep, ctx: SkillContext, force: float, cand: JointState,
-                           normals: tuple[np.ndarray, np.ndarray]) -> tuple[float, str, str, float] | None:
-    """At the contact state ``cand``, the squeeze's largest joint torque |Jᵀ F n| + |g(q)| over its budget
-    (``TORQUE_FRACTION`` of the limit): (ratio to the budget, arm, joint, torque [N m]); None when within it."""
-    from impactctl.planning.torque import TORQUE_FRACTION
+                           normals: tuple[np.ndarray, np.ndarray], grasps: dict[str, np.ndarray]
+                           ) -> tuple[float, str, str, float] | None:
+    """At the contact state ``cand`` (with the parcel in the tools' frames ``grasps``), the squeeze's largest joint
+    torque |Jᵀ F n| + |g(q)| over its budget (``TORQUE_FRACTION`` of the limit), g with the arm's share of the parcel
+    at its pad as the tracker carries it from the contact on (:func:`impactctl.planning.torque.held_loads`):
+    (ratio to the budget, arm, joint, torque [N m]); None when within it."""
+    from impactctl.planning.torque import TORQUE_FRACTION, held_loads, holding_torque, loaded_model
 
+    spec = ctx.task.objects[step.object]
+    shares = {ld.arm: ld for ld in held_loads(grasps, spec.mass, spec.principal_inertia(), spec.size, force)}
     over = None
     for name, q, n in zip(step.robots, np.split(cand.q, 2), normals, strict=True):
         A = ctx.cell.arms[name]
         if A.limits.tau_max is None:
             continue
-        tau = np.abs(A.jacobian(q)[:3].T @ (force * n)) + np.abs(A.gravity(q))
+        gravity = holding_torque(loaded_model(A, [shares[name]]), JointState(q))
+        tau = np.abs(A.jacobian(q)[:3].T @ (force * n)) + np.abs(gravity)
         ratio = tau / (TORQUE_FRACTION * np.asarray(A.limits.tau_max, float))
         k = int(np.argmax(ratio))
         if ratio[k] > 1.0 and (over is None or ratio[k] > over[0]):
@@ -217,7 +223,7 @@ class GrabSkill(Skill[GrabStep]):
                      for c0, c1 in pairs]
         lifts = LiftChecks(ctx.cell, (a0, a1), grasps_of, contact, T_obj, T_lift, ctx.rng)
         force = squeeze_force_for(step, spec.mass, spec.friction)
-        first = self._first_lift(step, ctx, lifts, contact, force, (n0, n1), T_lift)
+        first = self._first_lift(step, ctx, lifts, contact, force, (n0, n1), T_lift, grasps_of)
         lifted = lifts.lift(first).state
         assert lifted is not None  # _first_lift returns a candidate that lifts
         grasps = grasps_of[first]
@@ -253,9 +259,11 @@ class GrabSkill(Skill[GrabStep]):
 
     @staticmethod
     def _first_lift(step: GrabStep, ctx: SkillContext, lifts: LiftChecks, contact: tuple[JointState, ...],
-                    force: float, normals: tuple[np.ndarray, np.ndarray], T_lift: np.ndarray) -> int:
+                    force: float, normals: tuple[np.ndarray, np.ndarray], T_lift: np.ndarray,
+                    grasps_of: list[dict[str, np.ndarray]]) -> int:
         """The best-ranked contact candidate the arms can lift the parcel from, its lift carried in ranking order
-        until a candidate lifts and the squeeze's joint torques Jᵀ F n plus gravity fit the arms' torque budget
+        until a candidate lifts and the squeeze's joint torques Jᵀ F n plus gravity (with each arm's share of the
+        parcel, ``grasps_of``: per candidate, the parcel in the tools' frames) fit the arms' torque budget
         (``TORQUE_FRACTION`` of the limits) at a candidate that lifts. Refused when no candidate lifts, or when
         the squeeze is over the budget at every one that does."""
         from impactctl.planning.torque import TORQUE_FRACTION
@@ -265,14 +273,14 @@ class GrabSkill(Skill[GrabStep]):
             if lifts.lift(j).state is None:
                 continue
             first = j if first is None else first
-            if _squeeze_torque_excess(step, ctx, force, cand, normals) is None:
+            if _squeeze_torque_excess(step, ctx, force, cand, normals, grasps_of[j]) is None:
                 return first
         if first is None:  # every candidate was carried: none lifts
             failure = next(f for f in (lifts.lift(j).failure for j in range(len(contact))) if f is not None)
             raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
                                     f"{len(contact)} grasp candidates: {failure}", closest=T_lift[:3, 3].tolist(),
                                     hint="lower lift_height or place the parcel where both arms have room")
-        excess = [_squeeze_torque_excess(step, ctx, force, cand, normals)
+        excess = [_squeeze_torque_excess(step, ctx, force, cand, normals, grasps_of[j])
                   for j, cand in enumerate(contact) if lifts.lift(j).state is not None]
         ratio, arm, joint, tau = min((e for e in excess if e is not None), key=lambda e: e[0])
         raise InfeasibleSkill(f"squeezing {step.object} with {force:.1f} N per pad needs {tau:.0f} N m at "

@@ -108,7 +108,7 @@ def test_face_normal_points_into_the_face_the_tool_point_is_on() -> None:
 
 def _heavy_grab(tmp_path: Path, squeeze_force: float = 50.0) -> Path:
     """tasks/grab.yaml with a 6 kg parcel (the two arms' payload) on grippy pads squeezed with ``squeeze_force``:
-    every check of today's main passes (hold, payload, the squeeze's static torque); at 50 N its lift asks joint 6
+    every check of the previous main passes (hold, payload, the squeeze's static torque); at 50 N its lift asks joint 6
     for 13.4 N m of its 12."""
     doc = yaml.safe_load((ROOT / "tasks" / "grab.yaml").read_text())
     doc["objects"]["parcel"].update(mass=6.0, friction=5.0)
@@ -132,9 +132,31 @@ def test_a_lift_over_the_torque_budget_is_carried_slower(tmp_path: Path, monkeyp
     assert _peak_torque_ratio(path, monkeypatch, bypass=False) < 0.95
 
 
-def test_a_lift_past_the_torque_limits_is_refused_naming_arm_joint_time_and_fix(tmp_path: Path) -> None:
+def test_a_squeeze_whose_hold_needs_the_parcels_share_past_the_budget_is_refused(tmp_path: Path) -> None:
+    """The grab's static squeeze check carries each arm's share at its pad too (as the tracker does from the
+    contact on): 6 kg at 50 N needs 12 N m of joint 6's 12 at the contact states (the arms alone: within)."""
+    from impactctl.errors import TaskFileError
     from impactctl.pipeline import plan_file
 
+    with pytest.raises(TaskFileError) as err:
+        plan_file(str(_heavy_grab(tmp_path)), seed=0)
+    text = str(err.value)
+    assert "heavy_grab_50.yaml:" in text and "steps[0].squeeze_force: squeezing parcel with 50.0 N per pad" in text
+    assert "needs 12 N m at panda_joint6 of left, over its budget" in text and "smaller squeeze_force" in text
+
+
+def _without_the_grabs_static_check(monkeypatch: pytest.MonkeyPatch) -> None:
+    import impactctl.skills.grab as grab
+
+    monkeypatch.setattr(grab, "_squeeze_torque_excess", lambda *args: None)
+
+
+def test_a_lift_past_the_torque_limits_is_refused_naming_arm_joint_time_and_fix(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The sequencer's check of the lift itself, should a skill let such a grab through."""
+    from impactctl.pipeline import plan_file
+
+    _without_the_grabs_static_check(monkeypatch)
     planned = plan_file(str(_heavy_grab(tmp_path)), seed=0)
     assert planned.plan is None and planned.failure is not None
     assert planned.failure.step_index == 0 and planned.failure.skill == "grab"
@@ -147,13 +169,14 @@ def test_a_lift_past_the_torque_limits_is_refused_naming_arm_joint_time_and_fix(
 
 def _peak_torque_ratio(task_path: Path, monkeypatch: pytest.MonkeyPatch, *, bypass: bool) -> float:
     """The largest |τ| / τ_max the simulation's tracker commands over the run of ``task_path``'s plan (``bypass``:
-    planned without refusing a two-arm leg over the limits, as today's main plans it)."""
+    planned without refusing a squeeze or two-arm leg over the limits, as the previous main planned it)."""
     import impactctl.sim.runner as runner
     from impactctl.pipeline import plan_file
     from impactctl.robot import load_robot
     from impactctl.sequencer import Sequencer
 
     if bypass:
+        _without_the_grabs_static_check(monkeypatch)
         monkeypatch.setattr(Sequencer, "_within_limit", lambda self, i, label, over, arms, loads: over[0][:3])
     planned = plan_file(str(task_path), seed=0)
     assert planned.plan is not None

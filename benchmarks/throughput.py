@@ -49,6 +49,7 @@ Usage::
     python benchmarks/throughput.py --bin-distance 0.62 --bin-distance 0.72
     python benchmarks/throughput.py --parcels 6 --seed 3 --keep /tmp/throughput   # keep the task files
     python benchmarks/throughput.py --toss-slots radial   # the tosses aim at the placing slots
+    python benchmarks/throughput.py --seed 4 --per-parcel # and every parcel's legs, per mode
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ import yaml
 
 from impactctl.errors import TaskFileError
 from impactctl.pipeline import plan_file, run_planned
-from impactctl.plan_types import SequencePlan, TimedEvent
+from impactctl.plan_types import Piece, SequencePlan, TimedEvent
 from impactctl.robot import load_robot
 
 PARCEL = (0.08, 0.06, 0.05)  # [m] edge lengths
@@ -114,6 +115,7 @@ class Mode:
     legs: tuple[tuple[str, float], ...] = ()  # (leg, summed duration / parcels [s]), in LEGS order
     #: tosses: (‖measured − predicted rest‖ [m], measured rest beyond the predicted one along the landing [m])
     rests: tuple[tuple[float, float], ...] = ()
+    per_parcel: tuple[tuple[float, ...], ...] = ()  # per parcel, its legs' durations [s] in LEGS order (no home)
 
     @property
     def cycle_s(self) -> float:
@@ -247,7 +249,8 @@ def run(mode: str, n: int, seed: int, distance_m: float, workdir: Path, objectiv
                  for skill in ("pick", mode)}
     return Mode(mode, outcome.success, planned.plan.duration_s, cpu_s, time.perf_counter() - t0,
                 count, n, why, durations["pick"], durations[mode], legs(planned.plan, n),
-                tuple(rest for s in outcome.report.steps if (rest := rest_error(s.outcome)) is not None))
+                tuple(rest for s in outcome.report.steps if (rest := rest_error(s.outcome)) is not None),
+                parcel_legs(planned.plan))
 
 
 def rest_error(outcome: Mapping) -> tuple[float, float] | None:
@@ -262,15 +265,44 @@ def rest_error(outcome: Mapping) -> tuple[float, float] | None:
     return float(np.linalg.norm(d)), float(d[:2] @ u)
 
 
+def leg_of(plan: SequencePlan, piece: Piece) -> str:
+    """The leg of ``LEGS`` a piece of the plan is."""
+    skill = plan.steps[piece.step_index].skill
+    return next((name for (sk, phase), name in LEGS.items() if sk == skill and piece.phase.startswith(phase)),
+                "home (once)")  # the toss's retreat home when it is the last step
+
+
 def legs(plan: SequencePlan, n: int) -> tuple[tuple[str, float], ...]:
     """Summed duration [s] of each leg of ``LEGS`` over the plan, per parcel."""
     total = dict.fromkeys(dict.fromkeys(LEGS.values()), 0.0)
     for piece in plan.pieces["panda"]:
-        skill = plan.steps[piece.step_index].skill
-        leg = next((name for (sk, phase), name in LEGS.items() if sk == skill and piece.phase.startswith(phase)),
-                   "home (once)")  # the toss's retreat home when it is the last step
-        total[leg] += float(piece.trajectory.duration)
+        total[leg_of(plan, piece)] += float(piece.trajectory.duration)
     return tuple((name, t / n) for name, t in total.items())
+
+
+def parcel_legs(plan: SequencePlan) -> tuple[tuple[float, ...], ...]:
+    """Per parcel (its pick and its toss or place: steps ``2k`` and ``2k + 1`` of :func:`task`), the duration [s]
+    of each leg of ``LEGS`` but the way home: where one cycle's time goes (its approach starts at the release or
+    the lift out before it; a flowing toss's braking leg is cut where the next approach starts)."""
+    names = [name for name in dict.fromkeys(LEGS.values()) if name != "home (once)"]
+    rows: dict[int, dict[str, float]] = {}
+    for piece in plan.pieces["panda"]:
+        leg = leg_of(plan, piece)
+        if leg != "home (once)":
+            row = rows.setdefault(piece.step_index // 2, dict.fromkeys(names, 0.0))
+            row[leg] += float(piece.trajectory.duration)
+    return tuple(tuple(row[name] for name in names) for _, row in sorted(rows.items()))
+
+
+def parcel_table(modes: list[Mode]) -> str:
+    """Per mode, one row per parcel: its legs' durations [s] (:func:`parcel_legs`) and their sum."""
+    names = [name for name in dict.fromkeys(LEGS.values()) if name != "home (once)"]
+    lines = []
+    for m in modes:
+        lines.append(f"{m.name + ' parcel':<14}" + "".join(f"{name:>19}" for name in names) + f"{'cycle':>8}")
+        for k, row in enumerate(m.per_parcel):
+            lines.append(f"{k:<14}" + "".join(f"{d:>19.3f}" for d in row) + f"{sum(row):>8.3f}")
+    return "\n".join(lines)
 
 
 def table(modes: list[Mode]) -> str:
@@ -309,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--toss-slots", choices=("lanes", "radial"), default="lanes",
                     help="where the tosses aim in a container: LANES (default) or the placing slots (radial)")
     ap.add_argument("--keep", type=Path, default=None, help="write the two task files into this directory")
+    ap.add_argument("--per-parcel", action="store_true", help="also print every parcel's legs (where a cycle goes)")
     args = ap.parse_args(argv)
     if args.parcels < 1:
         ap.error("--parcels must be >= 1")
@@ -322,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"containers {distance:.2f} m from the base, {args.parcels} parcels, seed {args.seed}, "
               f"toss objective {args.toss_objective}, toss slots {args.toss_slots}, load {os.getloadavg()[0]:.1f}")
         print(table(modes))
+        if args.per_parcel:
+            print(parcel_table(modes))
         print()
     return 0
 

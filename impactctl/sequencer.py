@@ -33,7 +33,6 @@ from impactctl.robot import Cell
 from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
 from impactctl.skills import registry, toss_ahead
-from impactctl.skills.approach import FlowStart
 from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
@@ -108,12 +107,6 @@ class FlowOn:
     def braked(self, brake_s: float) -> tuple[Trajectory, ...]:
         """The braking leg's first ``brake_s`` [s] (none at 0: the next step starts at the release)."""
         return (self.brake.sub(0.0, brake_s),) if brake_s > 0.0 else ()
-
-    def start(self, step_index: int) -> FlowStart:
-        """What step ``step_index``'s skill is told of this flow (``SkillContext.flow_start``): the braking leg,
-        the offsets :meth:`Sequencer._flow_on` flows on from, the check."""
-        return FlowStart(step_index, self.arms[0], self.brake,
-                         tuple(b for b in FLOW_BRAKE_S if b < self.brake.duration), self.check)
 
 
 def _planner_options(task: TaskFile) -> PlannerOptions:
@@ -220,8 +213,7 @@ class Sequencer:
                              s: StepModel = step) -> CollisionChecker:
                 return self._checker(a, w, set(s.objects_used()))
 
-            ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker,
-                               flow_start=None if flow is None or flow.arms != arms else flow.start(i))
+            ctx = SkillContext(cell, task, world, i, self.rng, checker=step_checker)
             self._time_capped_legs = []
             splan: SkillPlan = skill.plan(step, ctx)
             if flow is not None and flow.arms == arms:  # the previous step released: flow on from it, or stop
@@ -387,7 +379,7 @@ class Sequencer:
         ways = [dimit.steer(JointState(world.robots[arms[0]].q), c, limits) for c in splan.via_points[0].candidates]
         rest_bound = flow.brake.duration + min((w.duration for w in ways if w is not None), default=0.0)
         best: tuple[float, StepLegs, WorldState, float] | None = None
-        for brake_s in flow.start(i).brake_s:
+        for brake_s in (b for b in FLOW_BRAKE_S if b < flow.brake.duration):
             at = flow.brake.state_at(brake_s)
             moving = WorldState(flow.t_release_s + brake_s,
                                 {**world.robots, flow.arms[0]: JointState(at.q, at.qd)}, world.objects)

@@ -24,31 +24,18 @@ limit passed at 1.7 rad/s away from it could only be reached from beyond the lim
 timed out); with ``s = SHARE`` of the planning acceleration ``a_i`` (the task's ``planner.acceleration_fraction``
 of the limit). The minimum-time leg from the pre-grasp to the contact at rest then never has to overshoot the
 contact (the tool does not press through the face), and the lift never has to back down before it rises.
-
-A step whose arm released something at the end of the step before (a toss) is planned in the world at the end
-of that step's braking leg, at rest, yet the sequencer flows its first leg on from the moving release (or from
-a little into the braking leg; ``impactctl.sequencer.FlowOn``): :class:`FlowStart` tells the skill so
-(``SkillContext.flow_start``), and :func:`first_leg_time` estimates that leg as the sequencer will plan it,
-
-    T₀(g) = min( min_b [b + T(brake(b) → g)] over the braking offsets b whose motion the release's check lets
-                 through,  T_brake + T(rest → g) ) − T_brake,
-
-measured from ``ctx.world``'s time (the braking leg's end, ``T_brake`` after the release), so without a flow it
-is the plain ``T(rest → g)``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from impactctl.skills.base import Event, ViaPoint
 from impactctl.skills.geometry import matrix_to_se3
-from impactctl.steering.dimit import steer
-from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -64,55 +51,6 @@ SHARE = 0.8
 STRAIGHT_TOL_M = 0.005
 #: Room kept between a moving via-point's braking (or run-in) distance and the position limit [rad].
 LIMIT_MARGIN_RAD = 0.02
-
-
-@dataclass(frozen=True)
-class FlowStart:
-    """Where the sequencer starts step ``step_index``'s first leg after the one-arm release that ended the step
-    before (module doc): from the moving state ``brake_s`` [s] into the braking leg ``brake`` (0: the release
-    state itself), the first offset whose motion after the release ``check`` lets through, or from ``brake``'s
-    end at rest (``ctx.world``) when that is quicker.
-
-    Attributes:
-        step_index: The step it starts (contexts derived for other steps ignore it).
-        arm: The releasing arm.
-        brake: The braking leg from the release state to rest.
-        brake_s: The offsets into ``brake`` the sequencer flows on from, in the order it tries them.
-        check: The releasing skill's check of the arm's motion after the release (the flying parcel): why a
-            motion is refused, or None.
-    """
-
-    step_index: int
-    arm: str
-    brake: Trajectory
-    brake_s: tuple[float, ...]
-    check: Callable[[Trajectory], str | None]
-
-
-def first_leg_time(ctx: SkillContext, robot: str, goal: JointState, limits: JointLimits) -> float:
-    """The minimum-time bound [s] of the step's first leg from ``ctx.world``'s state of ``robot`` to ``goal`` at
-    the planning ``limits``, flowing on from the release before when ``ctx.flow_start`` says the sequencer does
-    (module doc: measured from ``ctx.world``'s time, so it may be negative); inf when no leg has a bounded
-    profile."""
-    rest = _leg(ctx.world.robots[robot], goal, limits)
-    flow = ctx.flow_start
-    if flow is None or flow.step_index != ctx.step_index or flow.arm != robot:
-        return float("inf") if rest is None else float(rest.duration)
-    at_rest = float("inf") if rest is None else float(rest.duration)
-    stop = float(flow.brake.duration)
-    best = stop + at_rest  # from the release's time on
-    for b in flow.brake_s:  # the sequencer keeps the quickest of these it may flow on from, and rest
-        leg = _leg(flow.brake.state_at(b), goal, limits)
-        if leg is None or b + leg.duration >= best:
-            continue  # checked only when it would be quicker
-        if flow.check(Trajectory.concat(*((flow.brake.sub(0.0, b),) if b > 0.0 else ()), leg)) is None:
-            best = b + float(leg.duration)
-    return at_rest if best >= stop + at_rest else best - stop
-
-
-def _leg(a: JointState, b: JointState, limits: JointLimits) -> Trajectory | None:
-    seg = steer(a, b, limits, check_position_limits=False)
-    return None if seg is None else Trajectory((seg,))
 
 
 def chord_velocity(arm: Arm, q_from: np.ndarray, q_to: np.ndarray, a_max: np.ndarray,
@@ -233,6 +171,6 @@ def straight_via_points(arm: Arm, robot: str, pairs: Sequence[tuple[np.ndarray, 
     )
 
 
-__all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "FlowStart", "chord_deviation", "chord_velocity",
-           "contact_pairs", "continues_with", "descending_states", "first_leg_time", "planning_accelerations",
-           "planning_limits", "straight_pairs", "straight_via_points", "valid_states"]
+__all__ = ["LIMIT_MARGIN_RAD", "SHARE", "STRAIGHT_TOL_M", "chord_deviation", "chord_velocity", "contact_pairs",
+           "continues_with", "descending_states", "planning_accelerations", "planning_limits", "straight_pairs",
+           "straight_via_points", "valid_states"]

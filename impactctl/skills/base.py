@@ -35,7 +35,6 @@ if TYPE_CHECKING:  # heavy imports only for type checkers
     from impactctl.planning.run_up import RunUp
     from impactctl.robot import Cell
     from impactctl.robot.collision import BoxGeometry
-    from impactctl.skills.approach import FlowStart
     from impactctl.skills.cooperative import ObjectTarget
     from impactctl.steering.trajectory import Trajectory
     from impactctl.taskfile import TaskFile
@@ -183,8 +182,6 @@ class SkillContext:
         rng: Random generator for IK restarts and initial guesses.
         checker: Builds the validity checker the planner uses for the step's arms in ``world`` (the
             same geometry), or None.
-        flow_start: The step's first leg flows on from the moving release that ended the step before, not
-            from ``world``'s rest (:class:`impactctl.skills.approach.FlowStart`), or None.
     """
 
     cell: Cell
@@ -193,7 +190,6 @@ class SkillContext:
     step_index: int
     rng: np.random.Generator
     checker: Callable[[], Any] | None = None
-    flow_start: FlowStart | None = None
 
     def used_later(self, arm: str) -> bool:
         """True when a later step of the task moves ``arm`` (so a step may leave it where it ends)."""

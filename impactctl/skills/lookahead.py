@@ -34,14 +34,9 @@ pick after it), and the branches are scored by the whole way through the pick an
 
 for the ``BRANCHES`` pairs of quickest approach (``T(x₀ → … → lift_k)``) within ``BRANCH_WINDOW`` of the
 quickest (:func:`rank_branches`); the others are dropped, and a branch from whose lift the step finds no way on
-(a toss with no release from there) scores infinite.
-
-``T(x₀ → pre_k)`` is the first leg as the sequencer plans it: after a release that the step before ended with
-(a toss), the sequencer flows it on from the moving release state, not from ``ctx.world``'s rest at the end of
-the braking leg (``ctx.flow_start``, :func:`impactctl.skills.approach.first_leg_time`).
-
-A toss without ``objective: cycle`` tells none (:meth:`WaysOn.tells_ways`, asked before any branch is), and the
-pick ranks its IK pairs as before a step without first states.
+(a toss with no release from there) scores infinite. A toss without ``objective: cycle`` tells none
+(:meth:`WaysOn.tells_ways`, asked before any branch is), and the pick ranks its IK pairs as before a step
+without first states.
 """
 
 from __future__ import annotations
@@ -56,7 +51,6 @@ from impactctl.skills.approach import (
     chord_velocity,
     contact_pairs,
     continues_with,
-    first_leg_time,
     planning_accelerations,
     planning_limits,
     straight_pairs,
@@ -195,13 +189,12 @@ def _time(a: JointState, b: JointState, ctx: SkillContext, robot: str) -> float:
 def _through(arm: Arm, robot: str, pre: np.ndarray, contact: np.ndarray, ctx: SkillContext,
              a_plan: np.ndarray) -> tuple[float, JointState]:
     """(the lower bound of the way from the step's start through the pair's pre-pose, contact and lift [s], the
-    lift's moving state); the first leg as the sequencer plans it, flowing on from a release before
-    (:func:`impactctl.skills.approach.first_leg_time`)."""
+    lift's moving state)."""
     down = JointState(pre, chord_velocity(arm, pre, contact, a_plan))
     up = JointState(pre, chord_velocity(arm, contact, pre, a_plan, at_start=False))
     at = JointState(contact)
-    first = first_leg_time(ctx, robot, down, planning_limits(ctx, [robot]))
-    return first + _time(down, at, ctx, robot) + _time(at, up, ctx, robot), up
+    start = ctx.world.robots[robot]
+    return _time(start, down, ctx, robot) + _time(down, at, ctx, robot) + _time(at, up, ctx, robot), up
 
 
 def _kept(scored: list[ScoredPair], pairs: Sequence[tuple[np.ndarray, np.ndarray]]

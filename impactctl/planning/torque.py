@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from impactctl.types import JointLimits, JointState
 
 __all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "batch_rnea", "face_normal", "held_loads", "holding_torque",
-           "loaded_model", "slower", "tool_force_torque", "torque_excess"]
+           "loaded_model", "pad_share_pose", "slower", "tool_force_torque", "torque_excess"]
 
 #: A leg may use this fraction of the torque limits (the rest is the tracker's feedback headroom).
 TORQUE_FRACTION = 0.9
@@ -60,6 +60,17 @@ class HeldLoad:
     inertia: np.ndarray
     tool_T_object: np.ndarray
     tool_force: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # checked where a load enters: a NaN mass, pose or force would pass every comparison below as within
+        # the budget (NaN > 1 is False)
+        values = [np.asarray(self.mass, float), np.asarray(self.inertia, float), np.asarray(self.tool_T_object, float)]
+        if self.tool_force is not None:
+            values.append(np.asarray(self.tool_force, float))
+        if not all(np.isfinite(v).all() for v in values):
+            raise ValueError(f"the load held by {self.arm!r} is not finite (mass {self.mass}, inertia "
+                             f"{self.inertia}, pose or tool force): give the held object a finite mass, size "
+                             "and grasp")
 
 
 @dataclass(frozen=True)
@@ -110,7 +121,7 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
             tau += pressed
         ratio = np.abs(tau) / tau_lim
         peak = ratio.max(axis=1)
-        for i in np.flatnonzero(peak > 1.0):  # only the samples over the budget need h(q, q̇)
+        for i in np.flatnonzero(~(peak <= 1.0)):  # only the samples over the budget need h(q, q̇) (NaN: over)
             h = pin.rnea(model, data, Qa[i], QDa[i], zero) + pressed[i]
             over = ratio[i] > 1.0
             room = np.maximum(tau_lim[over] - np.abs(h[over]), 0.0)
@@ -145,10 +156,8 @@ def held_loads(grasps: Mapping[str, np.ndarray], mass: float, inertia: npt.Array
     mass / holders with the object's principal ``inertia`` [kg m²] at its CoM (``grasps``: per arm, the object in
     the tool frame, 4x4). Pads that squeeze it (``squeeze_force`` F > 0 [N], a grab) press with F along their
     face's inward normal (:func:`face_normal`), the force the grab commands (``ContactData``), and two or more of
-    them carry their shares at the pads (:func:`impactctl.sim.squeeze.pad_share_pose`: the weight as a force at
-    each contact, no moment)."""
-    from impactctl.sim.squeeze import pad_share_pose  # the tracker's own placement of a pad's share
-
+    them carry their shares at the pads (:func:`pad_share_pose`, the tracker's own placement: the weight as a
+    force at each contact, no moment)."""
     share = float(mass) / len(grasps)
     press = float(squeeze_force or 0.0)  # [N] per pad (runner: a contact event with squeeze_force > 0)
     out = []
@@ -158,6 +167,17 @@ def held_loads(grasps: Mapping[str, np.ndarray], mass: float, inertia: npt.Array
         at = pad_share_pose(T) if press > 0.0 and len(grasps) > 1 else T
         out.append(HeldLoad(arm, share, np.asarray(inertia, float), at, force))
     return out
+
+
+def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
+    """Where a squeezing pad's share of the object sits in the tracker's dynamics model (and in this module's
+    torque check: one model): at the pad (the tool point), in the object's orientation. Two pads on opposite
+    faces each carry half the weight as a force at their contact, with no moment (the two pads' moments about
+    the CoM cancel); half the mass at the CoM would make each arm push a moment m g W / 4 into a flat contact
+    that does not need it (it tilted the pads by 7 mrad)."""
+    T = np.array(tool_T_object, dtype=float)
+    T[:3, 3] = 0.0
+    return T
 
 
 def face_normal(size: npt.ArrayLike, tool_T_object: np.ndarray) -> np.ndarray:

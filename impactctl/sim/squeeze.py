@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from impactctl.planning.torque import pad_share_pose  # re-exported: the planner and the tracker place it alike
 from impactctl.robot.model import Arm
 
 #: Measured pad forces are clipped to this many times the requested force before filtering: the impact's
@@ -87,17 +88,6 @@ class PadState:
     relative: pin.SE3 | None = None
     relative_inverse: pin.SE3 | None = None
     relative_action: np.ndarray | None = None
-
-
-def pad_share_pose(tool_T_object: np.ndarray) -> np.ndarray:
-    """Where a squeezing pad's share of the object sits in the tracker's dynamics model: at the pad (the tool
-    point), in the object's orientation. Two pads on opposite faces each carry half the weight as a force
-    at their contact, with no moment (the two pads' moments about the CoM cancel); half the mass at the CoM
-    would make each arm push a moment m g W / 4 into a flat contact that does not need it (it tilted the
-    pads by 7 mrad)."""
-    T = np.array(tool_T_object, dtype=float)
-    T[:3, 3] = 0.0
-    return T
 
 
 #: The damping λ I of the pseudo-inverse (J Jᵀ + λ I)⁻¹, built once. (The per-tick products below use

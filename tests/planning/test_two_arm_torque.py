@@ -13,9 +13,15 @@ import yaml
 
 import impactctl.planning.torque as torque
 from impactctl.planning.braking import braking_trajectory
-from impactctl.planning.torque import HeldLoad, face_normal, held_loads, tool_force_torque, torque_excess
+from impactctl.planning.torque import (
+    HeldLoad,
+    face_normal,
+    held_loads,
+    pad_share_pose,
+    tool_force_torque,
+    torque_excess,
+)
 from impactctl.robot import load_robot
-from impactctl.sim.squeeze import pad_share_pose
 from impactctl.types import JointState
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -207,3 +213,16 @@ def test_the_simulation_saturates_the_refused_lift_and_not_the_accepted_grab(tmp
     (measured 0.68 of the limit)."""
     assert _peak_torque_ratio(ROOT / "tasks" / "grab.yaml", monkeypatch, bypass=False) < torque.TORQUE_FRACTION
     assert _peak_torque_ratio(_heavy_grab(tmp_path), monkeypatch, bypass=True) >= 1.0 - 1e-6
+
+
+@pytest.mark.parametrize("field", ["mass", "inertia", "tool_T_object", "tool_force"])
+def test_a_load_that_is_not_finite_is_refused_where_it_enters(field: str) -> None:
+    """A NaN in a held load would pass the budget comparisons as within the limits (NaN > 1 is False): the
+    load refuses it when it is made, naming the arm."""
+    values = {"mass": 1.0, "inertia": np.full(3, 0.01), "tool_T_object": GRASP.copy(),
+              "tool_force": np.array([0.0, 0.0, 20.0])}
+    bad = np.asarray(values[field], float).copy()
+    bad.flat[0] = np.nan
+    values[field] = float(bad) if field == "mass" else bad
+    with pytest.raises(ValueError, match="'left' is not finite"):
+        HeldLoad("left", **values)

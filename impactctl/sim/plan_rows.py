@@ -74,6 +74,11 @@ class PlanRows:
             self.slices[a] = slice(i, i + plan.dof[a])
             i += plan.dof[a]
         self._ends = {a: np.array([p.t1_s for p in plan.pieces[a]]) for a in self.arms}
+        for a, ends in self._ends.items():  # rows() finds each piece's ticks by bisection: the ends must rise
+            if not (np.diff(ends) >= 0.0).all():
+                raise TrackingError(f"the plan's pieces of {a} are not in time order (ends {ends.tolist()} s)",
+                                    tick=0, constraint="input",
+                                    hint="a SequencePlan lists each arm's pieces in the order they run")
         self._local: dict[str, list[slice]] = {}  # where the arm sits in each piece's stacked trajectory
         for a in self.arms:
             cols = []

@@ -545,20 +545,27 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
 
 
 #: The arm URDF texts :func:`_arm_urdf` made in this process, by what they are made of (a few arms at most).
-_URDF_TEXTS: dict[tuple, tuple[str, dict[str, str]]] = {}
+_URDF_TEXTS: dict[tuple[object, ...], tuple[str, dict[str, str]]] = {}
 
 
 def _arm_urdf(arm: Arm, package_dir: Path) -> tuple[str, dict[str, str]]:
     """The URDF text PyBullet loads for ``arm`` (:func:`~impactctl.sim.sim_urdf.rigid_urdf_text`) and which
     link each URDF link went into; made once per process for the same URDF file (path, size, modification
     time) and locked joints: the same text, without the XML rewriting at every world build."""
-    stat = Path(arm.urdf_path).stat()
-    key = (str(arm.urdf_path), stat.st_mtime_ns, stat.st_size, str(package_dir), MERGE_FIXED_LINKS, PAD_LINK_NAMES,
+    def make() -> tuple[str, dict[str, str]]:
+        return rigid_urdf_text(arm.urdf_path, dict(arm.description.locked_joints), package_dir,
+                               merge=MERGE_FIXED_LINKS, keep=PAD_LINK_NAMES)
+
+    try:
+        path = Path(arm.urdf_path).resolve()
+        stat = path.stat()
+    except OSError:  # rigid_urdf_text says what is wrong with the file (SimulationError)
+        return make()
+    key = (str(path), stat.st_mtime_ns, stat.st_size, str(package_dir), MERGE_FIXED_LINKS, PAD_LINK_NAMES,
            tuple(sorted(arm.description.locked_joints.items())))
     made = _URDF_TEXTS.get(key)
     if made is None:
-        made = rigid_urdf_text(arm.urdf_path, dict(arm.description.locked_joints), package_dir,
-                               merge=MERGE_FIXED_LINKS, keep=PAD_LINK_NAMES)
+        made = make()
         if len(_URDF_TEXTS) >= 8:
             _URDF_TEXTS.clear()
         _URDF_TEXTS[key] = made

@@ -186,7 +186,9 @@ class Monitor(ABC):
         return False
 
     def on_event(self, event: SimEvent, view: SimView) -> None:  # noqa: B027 - optional hook
-        """An event fired (default: ignored)."""
+        """An event fired (default: ignored). Events fire before the tick's reference is filled in: an arm view
+        read here (``view.arm``) carries the previous tick's q_ref for every arm, so read references in
+        :meth:`sample`."""
 
     @abstractmethod
     def sample(self, t: float, view: SimView) -> None:

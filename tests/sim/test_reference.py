@@ -156,3 +156,22 @@ def test_the_plans_finiteness_is_checked_by_its_coefficients_or_tick_by_tick(pan
     else:
         rows.check_finite()
     assert bool(sampled) == (not abs(c3) <= plan_rows.COEFF_BOUND)
+
+
+def test_a_plan_whose_pieces_are_out_of_time_order_is_refused(panda_cell):
+    """The rows of a piece are found by bisection over the pieces' end times: pieces listed out of time order
+    would silently give ticks to the wrong piece, so the plan is refused when its rows are built."""
+    from impactctl.plan_types import Piece
+    from impactctl.sim import plan_rows
+
+    arm = panda_cell.arm_names[0]
+    q0 = np.asarray(panda_cell.arms[arm].home, dtype=float)
+    limits = panda_cell.arms[arm].limits
+    first = Trajectory((dimit.steer(JointState(q0), JointState(q0 + 0.1), limits),))
+    second = Trajectory((dimit.steer(JointState(q0 + 0.1), JointState(q0), limits),))
+    plan = simple_plan(panda_cell, {arm: first})
+    t1 = first.duration
+    ordered = [Piece(0.0, (arm,), first, 0, "move"), Piece(t1, (arm,), second, 0, "move")]
+    plan_rows.PlanRows(replace(plan, pieces={arm: ordered}), [arm], 1e-3, "end_state")  # in order: accepted
+    with pytest.raises(TrackingError, match="not in time order"):
+        plan_rows.PlanRows(replace(plan, pieces={arm: ordered[::-1]}), [arm], 1e-3, "end_state")

@@ -12,7 +12,10 @@ simulation (the planning columns only). ``--parts`` (with ``--plan-only``) adds 
 goes: the inclusive CPU time and calls per plan of the parts in ``PARTS`` (nested calls of a part count once; parts
 overlap, e.g. the release checks inside the toss skill; the 1 ms leg checks are those of every leg the sequencer
 accepts and of every carry, skills' included). The machine's load average is printed first: CPU times of
-a shared machine are still inflated by the load.
+a shared machine are still inflated by the load. Beside the median, ``--plan-only`` prints the least CPU time of
+the ``--repeat`` plans and its ratio: the plans are the same computation (the same seed), so their spread is the
+host's — on a virtual machine the same fixed work took 1.0-1.4x its least CPU time within seconds (docs/benchmarks.md,
+session 10) — and the least is the one least disturbed by it (the reasoning of Python's ``timeit``).
 """
 
 from __future__ import annotations
@@ -70,10 +73,11 @@ def in_contact(step) -> bool:
     return step.skill in CONTACT_SKILLS or (step.skill == "toss" and len(step.robots_used()) > 1)
 
 
-def plan_timed(task, cell, seed: int | None, repeat: int) -> tuple:
+def plan_timed(task, cell, seed: int | None, repeat: int, best: list[float] | None = None) -> tuple:
     """(plan, median CPU time [s], median wall time [s]) of ``repeat`` plans after one warm-up plan
     (imports, cached models and compiled solvers are not the planner's per-task cost; the collision checkers
-    cached per world are, and are built anew for every timed plan)."""
+    cached per world are, and are built anew for every timed plan); ``best`` receives the least CPU time
+    (the module doc: the host's own speed moves the others)."""
     plan = plan_task(task, cell, seed=seed)
     cpu, wall = [], []
     for _ in range(repeat):
@@ -82,6 +86,8 @@ def plan_timed(task, cell, seed: int | None, repeat: int) -> tuple:
         plan = plan_task(task, cell, seed=seed)
         cpu.append(time.process_time() - c0)
         wall.append(time.perf_counter() - w0)
+    if best is not None:
+        best.append(min(cpu))
     return plan, statistics.median(cpu), statistics.median(wall)
 
 
@@ -141,9 +147,12 @@ def parts_rows(path: str, seed: int | None, repeat: int) -> list[tuple[str, floa
 def plan_row(path: str, seed: int | None, repeat: int) -> dict:
     task = load_taskfile(path)
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    plan, cpu, wall = plan_timed(task, cell, seed, repeat)
-    return {"task": path, "plan_cpu_s": cpu, "plan_s": wall, "motion_s": plan.duration_s,
-            "ratio": cpu / plan.duration_s if plan.duration_s > 0 else float("inf")}
+    best: list[float] = []
+    plan, cpu, wall = plan_timed(task, cell, seed, repeat, best)
+    motion = plan.duration_s
+    return {"task": path, "plan_cpu_s": cpu, "plan_s": wall, "motion_s": motion,
+            "ratio": cpu / motion if motion > 0 else float("inf"), "plan_cpu_best_s": best[0],
+            "ratio_best": best[0] / motion if motion > 0 else float("inf")}
 
 
 def run_one(path: str, seed: int | None, repeat: int = 1) -> dict:
@@ -205,11 +214,12 @@ def main() -> None:
     print(f"NLP functions: {'compiled' if compiled_enabled() else 'interpreted (CasADi)'}")
     print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.plan_only:
-        print(f"{'task':28s} {'plan cpu[s]':>11s} {'plan[s]':>8s} {'motion[s]':>9s} {'cpu/motion':>10s}")
+        print(f"{'task':28s} {'plan cpu[s]':>11s} {'plan[s]':>8s} {'motion[s]':>9s} {'cpu/motion':>10s} "
+              f"{'best cpu[s]':>11s} {'best ratio':>10s}")
         for f in args.files:
             r = plan_row(f, args.seed, args.repeat)
             print(f"{Path(f).name:28s} {r['plan_cpu_s']:11.3f} {r['plan_s']:8.3f} {r['motion_s']:9.3f} "
-                  f"{ratio(r['ratio']):>10s}")
+                  f"{ratio(r['ratio']):>10s} {r['plan_cpu_best_s']:11.3f} {ratio(r['ratio_best']):>10s}")
         for f in args.files if args.parts else ():
             print(f"\n{Path(f).name}: inclusive CPU time per plan (mean of {args.repeat})")
             for label, cpu, n in parts_rows(f, args.seed, args.repeat):

@@ -6,7 +6,10 @@ Two parts:
   own seed), then simulated ``--repeat`` times; per run the wall time and this process's CPU time of
   ``run_sequence`` (world build included) and of the tick loop alone. Reported: medians, real-time
   factors (simulated time / time), and the machine's load average, since the machine may be shared
-  (wall-clock factors there are noisy; the CPU factor is what the code costs).
+  (wall-clock factors there are noisy; the CPU factor is what the code costs). Also the best run's CPU
+  factor and every run's: the runs simulate the same plan bit for bit, so their spread is the host's (on a
+  virtual machine the same fixed work took 1.0-1.4x its least CPU time within seconds, docs/benchmarks.md,
+  session 10), and the best run is the one least disturbed by it (the reasoning of Python's ``timeit``).
 * the synthetic move (``--cells``): 3 s of a smooth move of every joint, no contacts, on the panda and
   dual_panda cells, with the tracker's ``skip_unconstrained`` on and off.
 
@@ -182,6 +185,8 @@ def bench_task(path: str, repeat: int, parts: bool) -> None:
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     print(f"  run_sequence: wall {med(walls):.2f} s ({sim / med(walls):.1f}x real time), "
           f"CPU {med(cpus):.2f} s ({sim / med(cpus):.1f}x)")
+    print(f"  best run:     CPU {min(cpus):.2f} s ({sim / min(cpus):.1f}x); every run's CPU factor: "
+          f"{' '.join(f'{sim / c:.1f}x' for c in cpus)}")
     print(f"  tick loop:    wall {med(loop_walls):.2f} s ({sim / med(loop_walls):.1f}x), "
           f"CPU {med(loop_cpus):.2f} s ({sim / med(loop_cpus):.1f}x), {1e6 * med(loop_cpus) / res.ticks:.0f} µs/tick")
     frozen = [f'{f.name} at {f.time_s:.2f} s' for f in getattr(res, 'frozen', ())]

@@ -120,11 +120,15 @@ class _Probe:
         reset_physics(p, c, PROBE_DT_S)  # the simulation's own set-up
 
     def static_box(self, half: np.ndarray, T: np.ndarray) -> int:
-        """A static box of half extents ``half`` [m] at pose ``T`` (4x4), friction and restitution 1."""
+        """A static box of half extents ``half`` [m] at pose ``T`` (4x4), friction and restitution 1, built as the
+        simulation builds its fixtures (a rigid body when :data:`impactctl.sim.world.STATIC_RIGID`)."""
+        from impactctl.sim.world import STATIC_RIGID
+
         p, c = self.p, self.client
         shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=np.asarray(half, float).tolist(), physicsClientId=c)
         quat = Rotation.from_matrix(np.asarray(T, float)[:3, :3]).as_quat().tolist()
-        b = p.createMultiBody(0.0, shape, -1, np.asarray(T, float)[:3, 3].tolist(), quat, physicsClientId=c)
+        b = p.createMultiBody(0.0, shape, -1, np.asarray(T, float)[:3, 3].tolist(), quat,
+                              useMaximalCoordinates=STATIC_RIGID, physicsClientId=c)
         p.changeDynamics(b, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
         return int(b)
 

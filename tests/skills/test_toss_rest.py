@@ -324,3 +324,26 @@ def test_a_non_finite_landing_is_refused_before_any_simulation():
     for bad in (np.array([np.nan, 0.0, 0.0]), np.array([0.0, np.inf, 0.0])):
         why = check.refusal(np.array([0.5, 0.0, 0.1]), bad, np.eye(3))
         assert why is not None and why.startswith(toss_rest.REFUSAL) and "non-finite" in why
+
+
+def test_the_probes_static_boxes_are_built_as_the_simulations_and_settle_alike(monkeypatch):
+    """The settling probe builds the container as the simulation builds fixtures (rigid bodies,
+    impactctl.sim.world.STATIC_RIGID); a multibody box is the same physics to the bit: landings among walls and
+    lying parcels settle identically either way (so the probe's verdicts do not hang on the choice)."""
+    import impactctl.sim.world as world
+
+    rng = np.random.default_rng(3)
+    lying = [toss_probe.Lying("other", BODY, _lying_at(-0.1))]
+    for _ in range(4):
+        p = np.array([rng.uniform(-0.05, 0.12), rng.uniform(-0.05, 0.05), 0.12])
+        v = np.array([rng.uniform(0.5, 2.5), rng.uniform(-0.5, 0.5), rng.uniform(-2.5, -0.5)])
+        runs = []
+        for rigid in (True, False):
+            monkeypatch.setattr(world, "STATIC_RIGID", rigid)
+            runs.append(toss_probe.settle(BODY, p, v, np.eye(3), _bin_parts(), lying))
+        a, b = runs
+        assert a.still == b.still and a.touchdown == b.touchdown
+        assert np.array_equal(a.positions, b.positions) and np.array_equal(a.velocities, b.velocities)
+        assert np.array_equal(a.rotations, b.rotations)
+        assert a.lying_ends.keys() == b.lying_ends.keys()
+        assert all(np.array_equal(a.lying_ends[k], b.lying_ends[k]) for k in a.lying_ends)

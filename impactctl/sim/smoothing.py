@@ -218,7 +218,11 @@ class SmoothedReference:
     def _accelerations(self, r0: int, r1: int, cols: np.ndarray | slice) -> np.ndarray:
         """Step 1 at ticks r0 .. r1 − 1 (within the plan): (q̇(t_{k+1}) − q̇(t_k)) / dt."""
         _, V, _ = self.rows_of.rows(r0, r1 + 1)
-        return (np.diff(V, axis=0) / self.dt)[:, cols]
+        return self._differences(V)[:, cols]
+
+    def _differences(self, V: np.ndarray) -> np.ndarray:
+        """Step 1 on the plan's velocities at consecutive ticks (rows): (q̇(t_{k+1}) − q̇(t_k)) / dt."""
+        return np.diff(V, axis=0) / self.dt
 
     def _edges(self, lo: int, hi: int, cols: np.ndarray, h: int) -> np.ndarray:
         """(2, len(cols)): the constants padded before the piece [lo, hi) and after it (:func:`_edge`)."""
@@ -239,7 +243,7 @@ class SmoothedReference:
         # whatever the range evaluated (PlanRows)
         top = max(r1 + 1, g1)
         Qr, Vr, _ = self.rows_of.rows(r0, top)
-        a = (np.diff(Vr[:r1 + 1 - r0], axis=0) / self.dt) if r1 > r0 else np.zeros((0, self.rows_of.n))
+        a = self._differences(Vr[:r1 + 1 - r0]) if r1 > r0 else np.zeros((0, self.rows_of.n))
         new = np.empty((g1 - g0, self.rows_of.n))
         for f in self.filters:
             new[:, f.cols] = f.rows(g0, g1, a[:, f.cols], r0)

@@ -245,7 +245,9 @@ class TossSkill(Skill[TossStep]):
             limits = planning_limits(ctx, names)
             sol = toss_cycle.quickest_release(
                 lambda t: self._solver(arms).solve(current, ctx.rng, tool_T_obj, target, v_des, w, inertia, R_d,
-                                                   grasp2, throw=t, accept=accept),
+                                                   grasp2, throw=t, accept=accept,
+                                                   turns_deg=toss_cycle.THROW_TURNS_DEG,
+                                                   max_candidates=toss_cycle.CANDIDATES_PER_DISTANCE),
                 sol, throw, ctx.world.robots[names[0]], limits, toss_cycle.next_goals(ctx, names[0]),
                 None if not isinstance(clearance, ReleaseClearance) else
                 lambda c, leg: clearance.way_on_clear(c.state, leg),

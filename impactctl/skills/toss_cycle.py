@@ -5,7 +5,11 @@ release as close to the target as the throw's criterion allows (``release_distan
 swings most of the way to the container and back for the next parcel. With ``objective: cycle`` the same
 throw (descent angle and speed unchanged, every clearance check applied) is also solved released farther
 from the target, at each of ``RELEASE_DISTANCES_M`` — a longer, faster throw let go nearer the arm's start —
-and the candidates with the shortest estimated cycle are kept:
+and the candidates with the shortest estimated cycle are kept. The throw's criterion (descent, release distance,
+sensitivity) does not depend on the throw's horizontal direction, so each solve keeps the direction of its
+start; the closed-form starts (:mod:`toss_start`) aim from where the tool is at the step's start, which would
+let the pick's lift fix the throw's direction. The farther releases are therefore started from arcs turned by
+each of ``THROW_TURNS_DEG`` as well, and their multi-starts keep up to ``CANDIDATES_PER_DISTANCE`` candidates:
 
     cycle ≈ T(start → release) + min_g T(release → g)
 
@@ -55,6 +59,16 @@ if TYPE_CHECKING:
 #: 5 cm: the estimated cycle is no smooth function of the distance (the rest check refuses some releases, the
 #: IK branch of a solve changes with it), and 10 cm steps missed the quickest (docs/benchmarks.md, session 6).
 RELEASE_DISTANCES_M = (0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
+#: The farther releases' arc directions (:func:`impactctl.skills.toss_start.throw_velocities`), turned from
+#: the one from the tool's start to the target [deg]: the throw's criterion does not depend on the direction,
+#: so a solve keeps its start's, and arcs aimed from the start alone tie the release to where the lift left
+#: the tool.
+THROW_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0)
+#: The multi-start of each farther release distance stops at this many distinct accepted candidates.
+CANDIDATES_PER_DISTANCE = 8
+#: Then the throw is solved again this much nearer to and farther from the target than the distance of the
+#: best-scored candidate [m] (0: not).
+REFINE_STEP_M = 0.025
 #: Candidates whose estimated cycle is within this fraction of the best one's are handed to the planner.
 CYCLE_SLACK = 0.03
 #: The free posture and joint velocities (:mod:`release_flow`) are chosen for the candidates whose estimate,
@@ -180,8 +194,8 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
     for it (:mod:`release_flow`); None: as solved. ``offered``: the states the next step will offer after each
     release (:func:`offered_after`), its way on's goals instead of ``goals`` when it offers any.
     """
-    options = [first] + [solve(replace(throw, release_distance_m=d)) for d in RELEASE_DISTANCES_M
-                         if d > throw.release_distance_m]
+    distances = [throw.release_distance_m] + [d for d in RELEASE_DISTANCES_M if d > throw.release_distance_m]
+    options = [first] + [solve(replace(throw, release_distance_m=d)) for d in distances[1:]]
     known: dict[bytes, tuple[JointState, ...]] = {}
 
     def ahead(c: ReleaseCandidate) -> Sequence[np.ndarray | JointState]:
@@ -193,9 +207,21 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
             known[key] = offered(c.state)
         return known[key] or goals
 
+    def as_solved() -> list[tuple[float, int, ReleaseCandidate]]:
+        """Every option's candidates with their estimated cycle as solved, shortest first."""
+        return sorted(((cycle_estimate(start, c.state, limits, ahead(c)), k, c)
+                       for k, c in enumerate(c for o in options for c in o.candidates)), key=lambda p: p[:2])
 
-    scored = sorted(((cycle_estimate(start, c.state, limits, ahead(c)), k, c)
-                     for k, c in enumerate(c for o in options for c in o.candidates)), key=lambda p: p[:2])
+    scored = as_solved()
+    if REFINE_STEP_M > 0.0 and scored and np.isfinite(scored[0][0]):  # around the best-scored distance
+        solved_at = [d for d, o in zip(distances, options, strict=True) for _ in o.candidates]
+        d_best = solved_at[scored[0][1]]
+        nearer = [d for d in (d_best - REFINE_STEP_M, d_best + REFINE_STEP_M)
+                  if d > throw.release_distance_m + 1e-9 and min(abs(d - e) for e in distances) > 1e-9]
+        if nearer:
+            options += [solve(replace(throw, release_distance_m=d)) for d in nearer]
+            distances += nearer
+            scored = as_solved()
     if free is not None and scored and np.isfinite(scored[0][0]):
         window = scored[0][0] * (1.0 + FLOW_WINDOW)
         flowing = [flowing_release(c, free, flowing_estimate(start, limits, ahead(c)))
@@ -215,6 +241,7 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
     return replace(first, candidates=tuple(c for t, _, c in scored if t <= best * (1.0 + CYCLE_SLACK)))
 
 
-__all__ = ["CYCLE_SLACK", "FLOW_CANDIDATES", "FLOW_WINDOW", "RELEASE_DISTANCES_M", "OfferedFirstStates",
+__all__ = ["CANDIDATES_PER_DISTANCE", "CYCLE_SLACK", "FLOW_CANDIDATES", "FLOW_WINDOW", "RELEASE_DISTANCES_M",
+           "REFINE_STEP_M", "THROW_TURNS_DEG", "OfferedFirstStates",
            "as_state", "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release",
            "way_on_time"]

@@ -206,13 +206,15 @@ class ReleaseSolver:
                         target: npt.ArrayLike, grasp2: np.ndarray | None = None,
                         n_random: int = N_RANDOM_STARTS, v_desired: npt.ArrayLike | None = None,
                         throw: toss_nlp.ThrowCriterion | None = None, z_current: float | None = None,
-                        mirror: tuple[np.ndarray, np.ndarray] | None = None) -> Iterator[Guess]:
+                        mirror: tuple[np.ndarray, np.ndarray] | None = None,
+                        turns_deg: Sequence[float] = (0.0,)) -> Iterator[Guess]:
         """Initial guesses, most promising first (module doc): the feasible closed-form starts on the desired
         arc (:mod:`toss_start`, shortest motion through them first) and the previous solutions (those landing
         near ``target`` first when no start is feasible), the aimed guess from the current configuration,
         the remaining arc starts, then aimed guesses from home and random configurations (drawn from ``rng``
         only when the earlier guesses did not suffice). Duplicates are dropped. A generator: the solve stops
-        drawing once it has its candidates."""
+        drawing once it has its candidates. ``turns_deg``: the default throw's arc directions
+        (:func:`toss_start.throw_velocities`)."""
         target = np.asarray(target, dtype=float)
         seen: list[np.ndarray] = []
 
@@ -223,7 +225,8 @@ class ReleaseSolver:
                     yield Guess(x0, on_arc)
 
         near, far = self._previous_split(tool_T_object, target)
-        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw, rng, grasp2, z_current, mirror)
+        arcs = self._arc_guesses(current, tool_T_object, target, v_desired, throw, rng, grasp2, z_current, mirror,
+                                 turns_deg)
         first = next(arcs, None)
         if first is not None and first.feasible:  # a start as good as a warm one, and not the same candidate
             yield from fresh([first.x0], on_arc=True)
@@ -277,7 +280,8 @@ class ReleaseSolver:
     def _arc_guesses(self, current: list[np.ndarray], tool_T_object: np.ndarray, target: np.ndarray,
                      v_desired: npt.ArrayLike | None, throw: toss_nlp.ThrowCriterion | None,
                      rng: np.random.Generator, grasp2: np.ndarray | None, z_current: float | None,
-                     mirror: tuple[np.ndarray, np.ndarray] | None = None) -> Iterator[toss_start.ArcStart]:
+                     mirror: tuple[np.ndarray, np.ndarray] | None = None, turns_deg: Sequence[float] = (0.0,)
+                     ) -> Iterator[toss_start.ArcStart]:
         """Closed-form starts (:mod:`toss_start`) of one arm or of two arms holding the object (``grasp2``:
         the second arm's tool in the object frame, ``z_current``: the object's height now), per desired arc
         those inside the NLP's bounds first."""
@@ -290,7 +294,8 @@ class ReleaseSolver:
             return
         arm = self.arms[0]
         if throw is not None:
-            arcs, d_min = toss_start.throw_velocities(arm, current[0], target, throw), throw.release_distance_m
+            arcs = toss_start.throw_velocities(arm, current[0], target, throw, turns_deg)
+            d_min = throw.release_distance_m
         else:
             arcs, d_min = [np.asarray(v_desired, dtype=float)], 0.0
         starts = [s for v_land in arcs
@@ -309,7 +314,8 @@ class ReleaseSolver:
               object_T_tool2: np.ndarray | None = None, n_random: int = N_RANDOM_STARTS,
               throw: toss_nlp.ThrowCriterion | None = None,
               accept: Callable[[ReleaseCandidate], str | None] | None = None,
-              mirror: bool = True) -> ReleaseSolution:
+              mirror: bool = True, turns_deg: Sequence[float] = (0.0,),
+              max_candidates: int = MAX_CANDIDATES) -> ReleaseSolution:
         """Candidates of release states landing the CoM at ``target`` [m] (see the module doc).
 
         Args:
@@ -325,6 +331,9 @@ class ReleaseSolver:
             mirror: Whether mirror mode may use the mirrored NLP (:mod:`toss_mirror_nlp`); when it finds no
                 accepted candidate, the 28-variable NLP is solved as well (its polishes reach candidates near
                 the edge of what the arms can throw that the mirrored polish does not).
+            turns_deg: The default throw's arc directions, turned from the one towards the target [deg]
+                (:func:`toss_start.throw_velocities`; one arm).
+            max_candidates: The multi-start stops once this many distinct good candidates are accepted.
         """
         with_o = R_desired is not None and weights[1] > 0
         w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)
@@ -361,7 +370,7 @@ class ReleaseSolver:
                                           None if throw is not None else v_desired, throw,
                                           z_current if object_T_tool2 is not None else None,
                                           (PANDA_MIRROR, mirror_offset) if mirrored and mirror_offset is not None
-                                          else None):
+                                          else None, turns_deg):
             # deferred: the pool has room for one refused candidate, so the full budget goes to one more
             nlp = self.nlp(with_o, quick=len(good) + max(len(pending) - 1, 0) >= FULL_CANDIDATES, mirrored=mirrored)
             if closed_form and guess.on_arc:
@@ -412,7 +421,7 @@ class ReleaseSolver:
                         refusals.append(why)
                         continue
                     good.append(cand)
-                if len(good) >= MAX_CANDIDATES:
+                if len(good) >= max_candidates:
                     break
         if pending:  # the guesses ran out before the pool was full
             good = _first_accepted(pending, accept, inertia, refusals, checked)
@@ -428,7 +437,8 @@ class ReleaseSolver:
         solution = ReleaseSolution(tuple(distinct), best, tuple(refusals), solves, iterations)
         if mirrored and not distinct:  # the mirrored NLP found nothing accepted: the 28-variable one too
             full = self.solve(current, rng, tool_T_object, target, v_desired, weights, inertia, R_desired,
-                              object_T_tool2, n_random, throw, accept, mirror=False)
+                              object_T_tool2, n_random, throw, accept, mirror=False, turns_deg=turns_deg,
+                              max_candidates=max_candidates)
             closest = min((c for c in (best, full.best_attempt) if c is not None),
                           key=lambda c: c.position_error_m, default=None)
             solution = ReleaseSolution(full.candidates, closest, solution.refusals + full.refusals,

@@ -259,10 +259,14 @@ def motion_time(arm: Arm, q_now: np.ndarray, x0: np.ndarray) -> float:
     return run_up + float(np.max(np.abs(x0[n:]) / (BRAKE_FRACTION * arm.limits.a_max)))
 
 
-def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, throw: ThrowCriterion
-                     ) -> list[np.ndarray]:
+def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, throw: ThrowCriterion,
+                     turns_deg: Sequence[float] = (0.0,)) -> list[np.ndarray]:
     """Landing velocities meeting the default throw's criterion, thrown away from the arm towards the target:
-    horizontal speeds 1.0 and 1.5 m/s, descending 10 deg steeper than the criterion's angle (at least its speed)."""
+    horizontal speeds 1.0 and 1.5 m/s, descending 10 deg steeper than the criterion's angle (at least its speed).
+
+    ``turns_deg``: the horizontal directions, turned about the vertical from the one from the tool to the
+    target [deg], each with both speeds (the criterion does not depend on the direction, so the direction of
+    the arcs is the direction of the releases the solve finds from them)."""
     target = np.asarray(target, dtype=float)
     d = target[:2] - np.asarray(arm.fk(current_q).translation, dtype=float)[:2]
     if np.linalg.norm(d) < 1e-6:
@@ -270,9 +274,12 @@ def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, thr
     d = d / max(float(np.linalg.norm(d)), 1e-9)
     slope = np.tan(np.radians(min(throw.descent_deg + 10.0, 80.0)))
     out = []
-    for s in (1.0, 1.5):
-        vz = max(throw.descent_speed * 1.05, slope * s)
-        out.append(np.array([d[0] * s, d[1] * s, -vz]))
+    for turn in np.radians(np.asarray(turns_deg, dtype=float)):
+        c, s_ = np.cos(turn), np.sin(turn)
+        h = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
+        for s in (1.0, 1.5):
+            vz = max(throw.descent_speed * 1.05, slope * s)
+            out.append(np.array([h[0] * s, h[1] * s, -vz]))
     return out
 
 

@@ -7,11 +7,13 @@ import pytest
 
 from impactctl.errors import TaskFileError
 from impactctl.robot import load_robot
+from impactctl.skills.ballistics import Landing
 from impactctl.skills.base import ObjectState, Pose, SkillContext, WorldState
 from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.toss import TossSkill
-from impactctl.skills.toss_cycle import cycle_estimate
-from impactctl.skills.toss_release import GOOD_TOL_M
+from impactctl.skills.toss_cycle import RELEASE_DISTANCES_M, cycle_estimate, quickest_release
+from impactctl.skills.toss_nlp import ThrowCriterion
+from impactctl.skills.toss_release import GOOD_TOL_M, ReleaseCandidate, ReleaseSolution, ReleaseSolver
 from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
 
@@ -57,6 +59,28 @@ def test_the_cycle_objective_shortens_the_estimated_cycle_and_still_lands_on_tar
     assert np.linalg.norm(release[:2] - [0.05, 0.70]) >= 0.2 - 1e-6  # the throw's criterion still holds
 
 
+def test_turned_arcs_fill_a_farther_release_with_throws_towards_the_target_in_several_directions(cell):
+    """The farther releases' solves start from arcs turned by ``THROW_TURNS_DEG``: their candidates are found on
+    those arcs (thrown towards the target) before the aimed and random guesses are needed."""
+    arm = cell.arms["panda"]
+    q = np.array([0.0, 0.1, 0.0, -2.2, 0.0, 2.3, 0.785])
+    target = np.array([0.05, 0.70, 0.12])
+    tool = arm.fk(q).translation
+    straight = np.degrees(np.arctan2(target[1] - tool[1], target[0] - tool[0]))
+
+    def directions(turns: tuple[float, ...]) -> np.ndarray:
+        sol = ReleaseSolver([arm]).solve([q.copy()], np.random.default_rng(0), GRASP, target, np.zeros(3),
+                                         (1000.0, 0.0, 0.0), np.array([5e-4, 8e-4, 1.1e-3]), None,
+                                         throw=ThrowCriterion(30.0, 1.0, 0.3), turns_deg=turns, max_candidates=8)
+        assert len(sol.candidates) == 8 and all(c.position_error_m <= GOOD_TOL_M for c in sol.candidates)
+        v = np.array([c.landing.velocity for c in sol.candidates])
+        return (np.degrees(np.arctan2(v[:, 1], v[:, 0])) - straight + 180.0) % 360.0 - 180.0
+
+    alone, fanned = directions((0.0,)), directions((0.0, 20.0, -20.0, 40.0, -40.0))
+    assert np.all(np.abs(fanned) <= 45.0)  # every one from the arcs: thrown towards the target
+    assert np.count_nonzero(np.abs(alone) <= 45.0) < fanned.size  # alone, the random guesses fill the rest
+
+
 def test_cycle_estimate_grows_with_the_run_up(cell):
     lim = cell.limits(["panda"])
     start = JointState(np.array(cell.arms["panda"].home, dtype=float))
@@ -69,3 +93,28 @@ def test_validate_refuses_the_cycle_objective_with_a_landing_velocity():
     with pytest.raises(TaskFileError) as exc:
         parse_taskfile(TASK.format(extra=", objective: cycle, landing_velocity: [0.0, 1.0, -2.0]"))
     assert "steps[0].objective" in str(exc.value) and "remove landing_velocity" in str(exc.value)
+
+
+def _release_at(q: np.ndarray) -> ReleaseCandidate:
+    """A release candidate at rest at ``q`` (only its state matters to the cycle estimate)."""
+    zero = np.zeros(3)
+    return ReleaseCandidate(JointState(q, np.zeros(q.size)), 0.0, np.eye(4), np.zeros(6), (np.zeros(6),), (zero,),
+                            Landing(0.5, zero, zero), None, 0.0)
+
+
+def test_the_quickest_release_is_solved_again_around_the_best_scored_distance(cell):
+    """A cycle that is shortest between two of the 5 cm distances gets the throw solved 2.5 cm on either side
+    of the best-scored one, and the candidate found there is the one offered first."""
+    limits = cell.limits(["panda"])
+    start = JointState(np.array(cell.arms["panda"].home, dtype=float))
+    asked: list[float] = []
+
+    def solve(throw: ThrowCriterion) -> ReleaseSolution:  # the release's joint distance grows away from 0.33 m
+        asked.append(throw.release_distance_m)
+        return ReleaseSolution((_release_at(start.q + 0.2 + 2.0 * abs(throw.release_distance_m - 0.33)),), None)
+
+    first = solve(ThrowCriterion(30.0, 1.0, 0.2))
+    best = quickest_release(solve, first, ThrowCriterion(30.0, 1.0, 0.2), start, limits)
+    assert asked[1:7] == list(RELEASE_DISTANCES_M)
+    assert asked[7:] == pytest.approx([0.325, 0.375])  # around 0.35, the best of the 5 cm distances
+    np.testing.assert_allclose(best.candidates[0].state.q, start.q + 0.2 + 2.0 * 0.005)

@@ -63,6 +63,19 @@ def test_throw_velocities_meet_the_default_throw_criterion(panda):
         assert v[:2] @ (TARGET[:2] - panda.fk(panda.home).translation[:2]) > 0  # away from the arm, towards it
 
 
+def test_turned_throw_velocities_keep_the_criterion_and_turn_only_the_horizontal_direction(panda):
+    crit = ThrowCriterion(30.0, 1.0, 0.2)
+    straight = throw_velocities(panda, panda.home, TARGET, crit)
+    fan = throw_velocities(panda, panda.home, TARGET, crit, turns_deg=(0.0, 20.0, -40.0))
+    assert len(fan) == 3 * len(straight)
+    np.testing.assert_array_equal(np.array(fan[:len(straight)]), np.array(straight))  # no turn: the same bits
+    for k, turn in enumerate((0.0, 20.0, -40.0)):
+        for v, v0 in zip(fan[k * len(straight):(k + 1) * len(straight)], straight, strict=True):
+            assert v[2] == v0[2] and np.linalg.norm(v[:2]) == pytest.approx(np.linalg.norm(v0[:2]), rel=1e-12)
+            angle = np.degrees(np.arctan2(np.cross(v0[:2], v[:2]), v0[:2] @ v[:2]))  # counter-clockwise
+            assert angle == pytest.approx(turn, abs=1e-9)
+
+
 def test_solver_result_is_reproducible_and_lands(panda):
     """Same inputs, same generator seed: the same candidates (the starts draw nothing else at random)."""
     args = (GRASP, TARGET, V_LAND, (1000.0, 0.0, 1.0), np.array([5e-4, 8e-4, 1.1e-3]), None)

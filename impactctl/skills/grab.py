@@ -15,7 +15,8 @@
   safety factor ``HOLD_SAFETY``. A step that leaves ``squeeze_force`` out gets the force that holds its parcel
   (:func:`squeeze_force_for`): F = max(``DEFAULT_SQUEEZE_N``, ``HOLD_SAFETY`` m (g + a) / (2 μ)) rounded up
   to 0.5 N, refused only when even the pads' strongest squeeze (``MAX_SQUEEZE_N``) cannot hold it, or
-  when the squeeze's joint torques Jᵀ F n at the contact exceed the arms' torque budget.
+  when at every contact candidate the squeeze's joint torques Jᵀ F n at the contact exceed the arms' torque
+  budget or the lift's exceed their limits (:mod:`impactctl.skills.grab_lift`).
 * Then lift by ``lift_height``: the second via-point (event ``lift``); the leg to it is a dual-arm carry in
   the object's task space (:mod:`impactctl.skills.cooperative`), its goal in ``SkillPlan.carry_targets``.
 """
@@ -30,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
+from impactctl.planning.torque import TORQUE_FRACTION
 from impactctl.skills import grab_outcome
 from impactctl.skills.base import ObjectState, Skill, SkillContext, SkillPlan, StepIssue, StepModel, ViaPoint
 from impactctl.skills.cooperative import CarryLimits, ObjectTarget
@@ -42,7 +44,7 @@ from impactctl.skills.grab_impact import (
     object_velocity,
     velocity_cap,
 )
-from impactctl.skills.grab_lift import LiftChecks
+from impactctl.skills.grab_lift import LiftChecks, PadLoad
 from impactctl.skills.grab_mirror import MAX_MIRRORED, mirror_images, mirrored_pairs
 from impactctl.skills.grab_outcome import TRACKING_TOLERANCE_RAD
 from impactctl.skills.grip import HOLD_SAFETY
@@ -127,31 +129,6 @@ def squeeze_force_for(step: GrabStep, mass: float, friction: float) -> float:
     return max(DEFAULT_SQUEEZE_N, SQUEEZE_STEP_N * math.ceil(need / SQUEEZE_STEP_N - 1e-9))
 
 
-def _squeeze_torque_excess(step: GrabStep, ctx: SkillContext, force: float, cand: JointState,
-                           normals: tuple[np.ndarray, np.ndarray], grasps: dict[str, np.ndarray]
-                           ) -> tuple[float, str, str, float] | None:
-    """At the contact state ``cand`` (with the parcel in the tools' frames ``grasps``), the squeeze's largest joint
-    torque |Jᵀ F n| + |g(q)| over its budget (``TORQUE_FRACTION`` of the limit), g with the arm's share of the parcel
-    at its pad as the tracker carries it from the contact on (:func:`impactctl.planning.torque.held_loads`):
-    (ratio to the budget, arm, joint, torque [N m]); None when within it."""
-    from impactctl.planning.torque import TORQUE_FRACTION, held_loads, holding_torque, loaded_model
-
-    spec = ctx.task.objects[step.object]
-    shares = {ld.arm: ld for ld in held_loads(grasps, spec.mass, spec.principal_inertia(), spec.size, force)}
-    over = None
-    for name, q, n in zip(step.robots, np.split(cand.q, 2), normals, strict=True):
-        A = ctx.cell.arms[name]
-        if A.limits.tau_max is None:
-            continue
-        gravity = holding_torque(loaded_model(A, [shares[name]]), JointState(q))
-        tau = np.abs(A.jacobian(q)[:3].T @ (force * n)) + np.abs(gravity)
-        ratio = tau / (TORQUE_FRACTION * np.asarray(A.limits.tau_max, float))
-        k = int(np.argmax(ratio))
-        if ratio[k] > 1.0 and (over is None or ratio[k] > over[0]):
-            over = (float(ratio[k]), name, A.limits.names[k], float(tau[k]))
-    return over
-
-
 class GrabSkill(Skill[GrabStep]):
     name = "grab"
     summary = "two arms hit a parcel on opposite faces at the same instant and hold it (paper sec. V)"
@@ -215,15 +192,17 @@ class GrabSkill(Skill[GrabStep]):
                                        "pads (the links must clear what it stands on)")
         pairs, contact, tw0, tw1, v, cap, m_eff, warnings = found
         # Lift: the object raised by lift_height, each tool at its grasp pose, at rest. The leg is a carry in the
-        # object's task space, carried from a contact candidate when someone asks (skills/grab_lift.py): here in
-        # ranking order up to the first that lifts, by the planner for the candidate its contact leg reaches.
+        # object's task space, judged from a contact candidate when someone asks (skills/grab_lift.py: the lift, the
+        # squeeze's and the lift's torques): here in ranking order up to the first the step can go on from, by the
+        # planner for the candidate its contact leg reaches.
         T_lift = T_obj.copy()
         T_lift[2, 3] += step.lift_height
         grasps_of = [{a0: inverse(transform(c0[2], p0)) @ T_obj, a1: inverse(transform(c1[2], p1)) @ T_obj}
                      for c0, c1 in pairs]
-        lifts = LiftChecks(ctx.cell, (a0, a1), grasps_of, contact, T_obj, T_lift, ctx.rng)
         force = squeeze_force_for(step, spec.mass, spec.friction)
-        first = self._first_lift(step, ctx, lifts, contact, force, (n0, n1), T_lift, grasps_of)
+        load = PadLoad(spec.mass, np.asarray(spec.principal_inertia(), float), size, force, (n0, n1))
+        lifts = LiftChecks(ctx.cell, (a0, a1), grasps_of, contact, T_obj, T_lift, ctx.rng, load)
+        first = self._first_lift(step, lifts, force, T_lift)
         lifted = lifts.lift(first).state
         assert lifted is not None  # _first_lift returns a candidate that lifts
         grasps = grasps_of[first]
@@ -258,35 +237,38 @@ class GrabSkill(Skill[GrabStep]):
                          warnings=tuple(warnings), carry_targets=(ObjectTarget(T_lift, np.zeros(6)),))
 
     @staticmethod
-    def _first_lift(step: GrabStep, ctx: SkillContext, lifts: LiftChecks, contact: tuple[JointState, ...],
-                    force: float, normals: tuple[np.ndarray, np.ndarray], T_lift: np.ndarray,
-                    grasps_of: list[dict[str, np.ndarray]]) -> int:
-        """The best-ranked contact candidate the arms can lift the parcel from, its lift carried in ranking order
-        until a candidate lifts and the squeeze's joint torques Jᵀ F n plus gravity (with each arm's share of the
-        parcel, ``grasps_of``: per candidate, the parcel in the tools' frames) fit the arms' torque budget
-        (``TORQUE_FRACTION`` of the limits) at a candidate that lifts. Refused when no candidate lifts, or when
-        the squeeze is over the budget at every one that does."""
-        from impactctl.planning.torque import TORQUE_FRACTION
-
-        first = None
-        for j, cand in enumerate(contact):
-            if lifts.lift(j).state is None:
-                continue
-            first = j if first is None else first
-            if _squeeze_torque_excess(step, ctx, force, cand, normals, grasps_of[j]) is None:
-                return first
-        if first is None:  # every candidate was carried: none lifts
-            failure = next(f for f in (lifts.lift(j).failure for j in range(len(contact))) if f is not None)
+    def _first_lift(step: GrabStep, lifts: LiftChecks, force: float, T_lift: np.ndarray) -> int:
+        """The best-ranked contact candidate the step can go on from (:meth:`LiftChecks.choice`: the arms lift the
+        parcel, the squeeze's static torques fit the budget at the contact state and the lift leg's the budget, or
+        the limits when no candidate's lift fits the budget), judged in ranking order up to it. Refused when no
+        candidate lifts, when the squeeze is over the budget at every one that does, or else when every lift it
+        leaves asks a joint for more than its limit (naming the arm, joint and torque of the least excess)."""
+        first = lifts.choice()
+        if first is not None:
+            return first
+        judged = [lifts.lift(j) for j in range(len(lifts))]
+        lifting = [v for v in judged if v.state is not None]
+        if not lifting:
+            failure = next(v.failure for v in judged if v.failure is not None)
             raise UnreachableTarget(f"the arms cannot lift {step.object} by {step.lift_height} m from any of "
-                                    f"{len(contact)} grasp candidates: {failure}", closest=T_lift[:3, 3].tolist(),
+                                    f"{len(judged)} grasp candidates: {failure}", closest=T_lift[:3, 3].tolist(),
                                     hint="lower lift_height or place the parcel where both arms have room")
-        excess = [_squeeze_torque_excess(step, ctx, force, cand, normals, grasps_of[j])
-                  for j, cand in enumerate(contact) if lifts.lift(j).state is not None]
-        ratio, arm, joint, tau = min((e for e in excess if e is not None), key=lambda e: e[0])
-        raise InfeasibleSkill(f"squeezing {step.object} with {force:.1f} N per pad needs {tau:.0f} N m at "
-                              f"{joint} of {arm}, over its budget ({TORQUE_FRACTION:.0%} of the limit) "
-                              f"at every contact state", condition="squeeze torque", field="squeeze_force",
-                              hint="a smaller squeeze_force (with more friction), or the parcel nearer the arms")
+        held = [v.lift_limit for v in lifting if v.squeeze is None]
+        if not held:
+            squeeze = min((v.squeeze for v in lifting if v.squeeze is not None), key=lambda e: e.ratio)
+            raise InfeasibleSkill(f"squeezing {step.object} with {force:.1f} N per pad needs "
+                                  f"{squeeze.torque_nm:.0f} N m at {squeeze.joint} of {squeeze.arm}, over its budget "
+                                  f"({TORQUE_FRACTION:.0%} of the limit) at every contact state",
+                                  condition="squeeze torque", field="squeeze_force",
+                                  hint="a smaller squeeze_force (with more friction), or the parcel nearer the arms")
+        lift = min((e for e in held if e is not None), key=lambda e: e.ratio)
+        raise InfeasibleSkill(f"lifting {step.object} by {step.lift_height} m squeezed with "
+                              f"{force:.1f} N per pad needs {lift.torque_nm:.1f} N m at {lift.joint} "
+                              f"of {lift.arm}, over its limit of {lift.allowed_nm:.1f} N m, from every contact state "
+                              "whose squeeze fits the budget (the lift leg carried slower where that helps)",
+                              condition="lift torque", field="squeeze_force",
+                              hint="a lighter parcel (objects.<name>.mass), a smaller squeeze_force (with more "
+                                   "friction), a lower lift_height, or the parcel nearer the arms")
 
     def _contacts(self, step: GrabStep, ctx: SkillContext, spec: Any, face0: tuple[np.ndarray, np.ndarray],
                   face1: tuple[np.ndarray, np.ndarray], checker: Any, collisions: list[str]) -> Any:

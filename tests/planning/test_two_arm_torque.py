@@ -152,9 +152,11 @@ def test_a_squeeze_whose_hold_needs_the_parcels_share_past_the_budget_is_refused
 
 
 def _without_the_grabs_static_check(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The grab's own torque checks per contact candidate off (its LiftChecks without the pads' load: the lift only)."""
     import impactctl.skills.grab as grab
+    from impactctl.skills.grab_lift import LiftChecks
 
-    monkeypatch.setattr(grab, "_squeeze_torque_excess", lambda *args: None)
+    monkeypatch.setattr(grab, "LiftChecks", lambda *args: LiftChecks(*args[:7]))
 
 
 def test_a_lift_past_the_torque_limits_is_refused_naming_arm_joint_time_and_fix(

@@ -201,7 +201,7 @@ class LiftChecks:
         except (PlanningError, UnreachableTarget) as err:
             return Lifted(None, str(err))
         lifted = JointState(res.trajectory.end_state.q)
-        if load is None or loads is None:
+        if load is None or loads is None:  # no load given: only whether the arms can lift
             return Lifted(lifted, None)
         limit = None
         if res.torque is not None:  # over the budget after the slower re-plans: is it within the limits?

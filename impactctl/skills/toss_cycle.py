@@ -66,9 +66,6 @@ RELEASE_DISTANCES_M = (0.25, 0.3, 0.35, 0.4, 0.45, 0.5)
 THROW_TURNS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0)
 #: The multi-start of each farther release distance stops at this many distinct accepted candidates.
 CANDIDATES_PER_DISTANCE = 8
-#: Then the throw is solved again this much nearer to and farther from the target than the distance of the
-#: best-scored candidate [m] (0: not).
-REFINE_STEP_M = 0.025
 #: Candidates whose estimated cycle is within this fraction of the best one's are handed to the planner.
 CYCLE_SLACK = 0.03
 #: The free posture and joint velocities (:mod:`release_flow`) are chosen for the candidates whose estimate,
@@ -194,8 +191,8 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
     for it (:mod:`release_flow`); None: as solved. ``offered``: the states the next step will offer after each
     release (:func:`offered_after`), its way on's goals instead of ``goals`` when it offers any.
     """
-    distances = [throw.release_distance_m] + [d for d in RELEASE_DISTANCES_M if d > throw.release_distance_m]
-    options = [first] + [solve(replace(throw, release_distance_m=d)) for d in distances[1:]]
+    options = [first] + [solve(replace(throw, release_distance_m=d)) for d in RELEASE_DISTANCES_M
+                         if d > throw.release_distance_m]
     known: dict[bytes, tuple[JointState, ...]] = {}
 
     def ahead(c: ReleaseCandidate) -> Sequence[np.ndarray | JointState]:
@@ -213,15 +210,6 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
                        for k, c in enumerate(c for o in options for c in o.candidates)), key=lambda p: p[:2])
 
     scored = as_solved()
-    if REFINE_STEP_M > 0.0 and scored and np.isfinite(scored[0][0]):  # around the best-scored distance
-        solved_at = [d for d, o in zip(distances, options, strict=True) for _ in o.candidates]
-        d_best = solved_at[scored[0][1]]
-        nearer = [d for d in (d_best - REFINE_STEP_M, d_best + REFINE_STEP_M)
-                  if d > throw.release_distance_m + 1e-9 and min(abs(d - e) for e in distances) > 1e-9]
-        if nearer:
-            options += [solve(replace(throw, release_distance_m=d)) for d in nearer]
-            distances += nearer
-            scored = as_solved()
     if free is not None and scored and np.isfinite(scored[0][0]):
         window = scored[0][0] * (1.0 + FLOW_WINDOW)
         flowing = [flowing_release(c, free, flowing_estimate(start, limits, ahead(c)))
@@ -242,6 +230,6 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
 
 
 __all__ = ["CANDIDATES_PER_DISTANCE", "CYCLE_SLACK", "FLOW_CANDIDATES", "FLOW_WINDOW", "RELEASE_DISTANCES_M",
-           "REFINE_STEP_M", "THROW_TURNS_DEG", "OfferedFirstStates",
+           "THROW_TURNS_DEG", "OfferedFirstStates",
            "as_state", "cycle_estimate", "flowing_estimate", "next_goals", "offered_after", "quickest_release",
            "way_on_time"]

@@ -7,13 +7,12 @@ import pytest
 
 from impactctl.errors import TaskFileError
 from impactctl.robot import load_robot
-from impactctl.skills.ballistics import Landing
 from impactctl.skills.base import ObjectState, Pose, SkillContext, WorldState
 from impactctl.skills.geometry import se3_to_matrix
 from impactctl.skills.toss import TossSkill
-from impactctl.skills.toss_cycle import RELEASE_DISTANCES_M, cycle_estimate, quickest_release
+from impactctl.skills.toss_cycle import cycle_estimate
 from impactctl.skills.toss_nlp import ThrowCriterion
-from impactctl.skills.toss_release import GOOD_TOL_M, ReleaseCandidate, ReleaseSolution, ReleaseSolver
+from impactctl.skills.toss_release import GOOD_TOL_M, ReleaseSolver
 from impactctl.taskfile import parse_taskfile
 from impactctl.types import JointState
 
@@ -94,27 +93,3 @@ def test_validate_refuses_the_cycle_objective_with_a_landing_velocity():
         parse_taskfile(TASK.format(extra=", objective: cycle, landing_velocity: [0.0, 1.0, -2.0]"))
     assert "steps[0].objective" in str(exc.value) and "remove landing_velocity" in str(exc.value)
 
-
-def _release_at(q: np.ndarray) -> ReleaseCandidate:
-    """A release candidate at rest at ``q`` (only its state matters to the cycle estimate)."""
-    zero = np.zeros(3)
-    return ReleaseCandidate(JointState(q, np.zeros(q.size)), 0.0, np.eye(4), np.zeros(6), (np.zeros(6),), (zero,),
-                            Landing(0.5, zero, zero), None, 0.0)
-
-
-def test_the_quickest_release_is_solved_again_around_the_best_scored_distance(cell):
-    """A cycle that is shortest between two of the 5 cm distances gets the throw solved 2.5 cm on either side
-    of the best-scored one, and the candidate found there is the one offered first."""
-    limits = cell.limits(["panda"])
-    start = JointState(np.array(cell.arms["panda"].home, dtype=float))
-    asked: list[float] = []
-
-    def solve(throw: ThrowCriterion) -> ReleaseSolution:  # the release's joint distance grows away from 0.33 m
-        asked.append(throw.release_distance_m)
-        return ReleaseSolution((_release_at(start.q + 0.2 + 2.0 * abs(throw.release_distance_m - 0.33)),), None)
-
-    first = solve(ThrowCriterion(30.0, 1.0, 0.2))
-    best = quickest_release(solve, first, ThrowCriterion(30.0, 1.0, 0.2), start, limits)
-    assert asked[1:7] == list(RELEASE_DISTANCES_M)
-    assert asked[7:] == pytest.approx([0.325, 0.375])  # around 0.35, the best of the 5 cm distances
-    np.testing.assert_allclose(best.candidates[0].state.q, start.q + 0.2 + 2.0 * 0.005)

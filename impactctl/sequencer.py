@@ -33,7 +33,7 @@ from impactctl.robot import Cell
 from impactctl.robot.collision import BoxGeometry, CollisionChecker, fixture_geometries
 from impactctl.scene import ground_height
 from impactctl.skills import registry, toss_ahead
-from impactctl.skills.base import ObjectState, Pose, SkillContext, SkillPlan, ViaPoint, WorldState
+from impactctl.skills.base import ObjectState, Pose, Preference, SkillContext, SkillPlan, ViaPoint, WorldState
 from impactctl.skills.payloads import EventData, ReleaseData
 from impactctl.skills.pick import suction_grasp
 from impactctl.skills.release_motion import release_dispersion, release_on_tick
@@ -496,18 +496,29 @@ class Sequencer:
                        checker: CollisionChecker, loads: Sequence[HeldLoad]) -> tuple[PlanResult, int]:
         """The leg to one of ``vp``'s candidates that passes the skill's check of the candidate reached
         (``ViaPoint.goal_checks``, e.g. a grab's lift from it): a refused candidate is dropped and the leg planned
-        again to the others. Returns (the leg, the index of the candidate it reaches)."""
+        again to the others. A candidate refused only by a :class:`~impactctl.skills.base.Preference` is kept when the
+        leg reaches none of the others. Returns (the leg, the index of the candidate it reaches)."""
         label = vp.label or vp.event or "via-point"
         kept = list(range(len(vp.candidates)))
+        preferred_against: tuple[PlanResult, int] | None = None  # the first leg reached a merely dispreferred one
         while True:
-            res = self._birrt(i, k, label, start, [vp.candidates[j] for j in kept], arms, checker, loads)
+            try:
+                res = self._birrt(i, k, label, start, [vp.candidates[j] for j in kept], arms, checker, loads)
+            except PlanningError:
+                if preferred_against is not None:
+                    return preferred_against
+                raise
             assert res.goal_index is not None  # _birrt raises otherwise
             c = kept[res.goal_index]
             check = vp.goal_checks[c] if c < len(vp.goal_checks) else None
             refusal = check() if check is not None else None
             if refusal is None:
                 return res, c
+            if isinstance(refusal, Preference) and preferred_against is None:
+                preferred_against = (res, c)
             kept.remove(c)
+            if not kept and preferred_against is not None:
+                return preferred_against
             if not kept:
                 raise PlanningError(f"steps[{i}]: every state of {label} the leg reaches is refused: {refusal}",
                                     hint="check the skill's via-points (its candidates and their checks)")

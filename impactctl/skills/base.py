@@ -88,6 +88,14 @@ class WorldState:
     objects: dict[str, ObjectState]
 
 
+class Preference(str):
+    """A goal check's refusal that only prefers the via-point's other candidates (``ViaPoint.goal_checks``): the
+    planner keeps the candidate when its leg reaches none of the others (a grab's lift over the torque budget but
+    within the limits, while another contact state lifts within the budget)."""
+
+    __slots__ = ()
+
+
 @dataclass(frozen=True)
 class ViaPoint:
     """A joint-space via-point (position and velocity) for one or several arms.
@@ -123,7 +131,8 @@ class ViaPoint:
             touched on purpose).
         goal_checks: Optional, per candidate, a check the planner runs on the candidate its leg reaches (a
             grab's lift from that contact state, carried only when asked): why the candidate is refused, or
-            None; a refused candidate is dropped and the leg planned again to the others.
+            None; a refused candidate is dropped and the leg planned again to the others (a :class:`Preference`
+            only while the leg reaches another).
     """
 
     robots: tuple[str, ...]

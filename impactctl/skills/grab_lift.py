@@ -19,10 +19,12 @@ dual_panda) while the planner picks one. :class:`LiftChecks` carries a candidate
 about and keeps the answer:
 
 * the skill takes the best-ranked candidate that passes (:meth:`LiftChecks.choice`, the candidates judged in
-  ranking order up to it; its lifted state stands for the lift via-point and its grasp for the step's
+  ranking order up to it — and every one, once a candidate's lift is over the budget, to learn whether another
+  lifts within it; its lifted state stands for the lift via-point and its grasp for the step's
   ``tool_T_object``), and refuses the step when none does;
 * the planner asks about the candidate its contact leg reaches (``ViaPoint.goal_checks``) and, when that one
-  is refused, plans the leg again to the others.
+  is refused, plans the leg again to the others; a lift only over the budget is refused as a
+  :class:`~impactctl.skills.base.Preference`, kept when the leg reaches no other candidate.
 
 The candidates share one :class:`~impactctl.planning.carry.FollowMemo` (mirrored pairs share an arm's contact
 state, hence its followed path), so a carry asked for later is the carry the skill would have planned first.
@@ -50,6 +52,7 @@ from impactctl.planning.torque import (
     loaded_model,
     torque_excess,
 )
+from impactctl.skills.base import Preference
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -220,7 +223,7 @@ class LiftChecks:
         if over is not None:
             return f"the arms cannot hold the parcel from this contact state: {over}"
         if done.lift_budget is not None and self._some_fit():
-            return (f"another contact state lifts the parcel within the torque budget, this one not: "
+            return Preference(f"another contact state lifts the parcel within the torque budget, this one not: "
                     f"{done.lift_budget}")
         return None
 

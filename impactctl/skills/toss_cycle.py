@@ -5,11 +5,7 @@ release as close to the target as the throw's criterion allows (``release_distan
 swings most of the way to the container and back for the next parcel. With ``objective: cycle`` the same
 throw (descent angle and speed unchanged, every clearance check applied) is also solved released farther
 from the target, at each of ``RELEASE_DISTANCES_M`` — a longer, faster throw let go nearer the arm's start —
-and the candidates with the shortest estimated cycle are kept. The throw's criterion (descent, release distance,
-sensitivity) does not depend on the throw's horizontal direction, so each solve keeps the direction of its
-start; the closed-form starts (:mod:`toss_start`) aim from where the tool is at the step's start, which would
-let the pick's lift fix the throw's direction. The farther releases are therefore started from arcs turned by
-each of ``THROW_TURNS_DEG`` as well, and their multi-starts keep up to ``CANDIDATES_PER_DISTANCE`` candidates:
+and the candidates with the shortest estimated cycle are kept:
 
     cycle ≈ T(start → release) + min_g T(release → g)
 
@@ -31,6 +27,12 @@ posture and joint velocities that keep their CoM's release state and shorten the
 (:mod:`release_flow`: eq. 12 leaves four of each free). Candidates within ``CYCLE_SLACK`` of the best estimate
 go to the planner, which keeps the quickest run-up among them. The price is a larger landing dispersion (the
 flight is longer): the default stays ``objective: landing``.
+
+The throw's criterion (descent, release distance, sensitivity) does not depend on the throw's horizontal
+direction, so each solve keeps the direction of its start, and the closed-form starts (:mod:`toss_start`) aim
+from where the tool is at the step's start: the pick's lift would fix the throw's direction. The farther
+releases are therefore started from arcs turned by each of ``THROW_TURNS_DEG`` as well, and their multi-starts
+keep up to ``CANDIDATES_PER_DISTANCE`` candidates (docs/benchmarks.md, *Session 11: turned arcs*).
 """
 
 from __future__ import annotations
@@ -204,12 +206,8 @@ def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: 
             known[key] = offered(c.state)
         return known[key] or goals
 
-    def as_solved() -> list[tuple[float, int, ReleaseCandidate]]:
-        """Every option's candidates with their estimated cycle as solved, shortest first."""
-        return sorted(((cycle_estimate(start, c.state, limits, ahead(c)), k, c)
-                       for k, c in enumerate(c for o in options for c in o.candidates)), key=lambda p: p[:2])
-
-    scored = as_solved()
+    scored = sorted(((cycle_estimate(start, c.state, limits, ahead(c)), k, c)
+                     for k, c in enumerate(c for o in options for c in o.candidates)), key=lambda p: p[:2])
     if free is not None and scored and np.isfinite(scored[0][0]):
         window = scored[0][0] * (1.0 + FLOW_WINDOW)
         flowing = [flowing_release(c, free, flowing_estimate(start, limits, ahead(c)))

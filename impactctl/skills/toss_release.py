@@ -8,9 +8,9 @@ configurations from the caller's generator (a joint velocity throwing the CoM al
 target). Each guess is solved with the weighted problem of eq. 12, then, when it lands within
 ``POLISH_RADIUS_M``, polished with the landing position as an equality. Every result is re-checked with the
 arm's numeric (Pinocchio) kinematics and the numpy ballistics; the distinct ones landing within ``GOOD_TOL_M``
-are the candidates, best (lowest objective) first. The multi-start stops at ``MAX_CANDIDATES``; the guesses
-of the candidates after the first ``FULL_CANDIDATES`` (alternatives for the planner) are solved with
-IPOPT's quick iteration budget (``toss_nlp.QUICK_MAX_ITER``).
+are the candidates, best (lowest objective) first. The multi-start stops at ``MAX_CANDIDATES`` (by default);
+the guesses of the candidates after the first ``FULL_CANDIDATES`` (alternatives for the planner) are solved
+with IPOPT's quick iteration budget (``toss_nlp.QUICK_MAX_ITER``).
 
 Two arms: the alternatives are only the sequencer's fallbacks (it carries the parcel into the first
 candidate whose run-up it can use), and the clearance check of a candidate (its run-up, post-release legs
@@ -332,8 +332,10 @@ class ReleaseSolver:
                 accepted candidate, the 28-variable NLP is solved as well (its polishes reach candidates near
                 the edge of what the arms can throw that the mirrored polish does not).
             turns_deg: The default throw's arc directions, turned from the one towards the target [deg]
-                (:func:`toss_start.throw_velocities`; one arm).
-            max_candidates: The multi-start stops once this many distinct good candidates are accepted.
+                (:func:`toss_start.throw_velocities`; one arm and ``throw`` only: a desired landing velocity
+                fixes its arc, and two arms have their own starts).
+            max_candidates: The multi-start stops once this many distinct good candidates are accepted (one
+                arm; two arms check a pool of ``DEFERRED_POOL``, module doc).
         """
         with_o = R_desired is not None and weights[1] > 0
         w = np.array([weights[0], weights[1] if with_o else 0.0, weights[2]], dtype=float)

@@ -10,6 +10,7 @@ candidates differ by a few N m there (found by a search over squeeze force and p
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ import yaml
 
 import impactctl.skills.grab as grab
 import impactctl.skills.grab_lift as grab_lift
-from impactctl.errors import TaskFileError
+from impactctl.errors import PlanningError, TaskFileError
 from impactctl.pipeline import PlannedTask, plan_file
 from impactctl.planning.torque import (
     TORQUE_FRACTION,
@@ -28,7 +29,8 @@ from impactctl.planning.torque import (
     torque_excess,
 )
 from impactctl.robot import Cell, load_robot
-from impactctl.skills.base import SkillPlan
+from impactctl.sequencer import Sequencer
+from impactctl.skills.base import Preference, SkillPlan, ViaPoint
 from impactctl.skills.grab_lift import LiftChecks
 from impactctl.spatial import se3_to_matrix
 from impactctl.types import JointState
@@ -201,3 +203,36 @@ def test_a_grab_whose_lifts_are_over_the_limits_at_every_candidate_is_refused_na
     assert "steps[0].squeeze_force: lifting parcel by 0.15 m squeezed with 50.0 N per pad needs 13.4 N m" in text
     assert "at panda_joint6 of left, over its limit of 12.0 N m, from every contact state" in text
     assert "lighter parcel" in text and "smaller squeeze_force" in text
+
+
+def _legs_to(reached: list[int | None], checks: dict[int, str | None]) -> tuple[list[int], object]:
+    """A stub sequencer whose contact legs reach the candidates ``reached`` in turn (None: the leg fails), and the
+    via-point of three candidates with the goal ``checks``; returns (the candidates of each leg asked, stub)."""
+    asked: list[list[int]] = []
+
+    def birrt(i: int, k: int, label: str, start: JointState, goals: list[JointState], *rest: object) -> object:
+        asked.append([int(g.q[0]) for g in goals])
+        target = reached[len(asked) - 1]
+        if target is None:
+            raise PlanningError("steps[0]: no trajectory to contact", status="TIMEOUT")
+        return SimpleNamespace(goal_index=asked[-1].index(target))
+
+    vp = ViaPoint(("left", "right"), tuple(JointState(np.full(14, float(j))) for j in range(3)), "contact", "contact",
+                  goal_checks=tuple((lambda j=j: checks.get(j)) for j in range(3)))
+    return asked, SimpleNamespace(_birrt=birrt, vp=vp)
+
+
+def test_a_candidate_only_dispreferred_is_kept_when_the_leg_reaches_no_other() -> None:
+    """A lift over the budget but within the limits (a Preference) is dropped only while the contact leg reaches
+    another candidate; a hard refusal (a squeeze over the budget) is dropped for good."""
+    soft, hard = Preference("another contact state lifts the parcel within the torque budget"), "the squeeze needs"
+    start = JointState(np.zeros(14))
+    asked, stub = _legs_to([0, 1, None], {0: soft, 1: hard})
+    res, c = Sequencer._checked_birrt(stub, 0, 0, stub.vp, start, ("left", "right"), None, ())  # type: ignore[arg-type]
+    assert c == 0 and res.goal_index == 0 and asked == [[0, 1, 2], [1, 2], [2]]
+    asked, stub = _legs_to([0, 2], {0: soft})
+    _, c = Sequencer._checked_birrt(stub, 0, 0, stub.vp, start, ("left", "right"), None, ())  # type: ignore[arg-type]
+    assert c == 2 and asked == [[0, 1, 2], [1, 2]]  # another candidate reached: the preferred one
+    asked, stub = _legs_to([0, None], {0: hard})
+    with pytest.raises(PlanningError, match="no trajectory to contact"):
+        Sequencer._checked_birrt(stub, 0, 0, stub.vp, start, ("left", "right"), None, ())  # type: ignore[arg-type]

@@ -501,13 +501,17 @@ class Sequencer:
         label = vp.label or vp.event or "via-point"
         kept = list(range(len(vp.candidates)))
         preferred_against: tuple[PlanResult, int] | None = None  # the first leg reached a merely dispreferred one
+        refused: str | None = None  # the last refusal: why the candidates the legs reached were dropped
         while True:
             try:
                 res = self._birrt(i, k, label, start, [vp.candidates[j] for j in kept], arms, checker, loads)
-            except PlanningError:
+            except PlanningError as err:
                 if preferred_against is not None:
                     return preferred_against
-                raise
+                if refused is None:
+                    raise
+                raise PlanningError(f"{err.message}; the {label} states it reached before were refused: {refused}",
+                                    hint=err.hint, status=err.status) from err
             assert res.goal_index is not None  # _birrt raises otherwise
             c = kept[res.goal_index]
             check = vp.goal_checks[c] if c < len(vp.goal_checks) else None
@@ -516,6 +520,7 @@ class Sequencer:
                 return res, c
             if isinstance(refusal, Preference) and preferred_against is None:
                 preferred_against = (res, c)
+            refused = refusal
             kept.remove(c)
             if not kept and preferred_against is not None:
                 return preferred_against

@@ -234,5 +234,7 @@ def test_a_candidate_only_dispreferred_is_kept_when_the_leg_reaches_no_other() -
     _, c = Sequencer._checked_birrt(stub, 0, 0, stub.vp, start, ("left", "right"), None, ())  # type: ignore[arg-type]
     assert c == 2 and asked == [[0, 1, 2], [1, 2]]  # another candidate reached: the preferred one
     asked, stub = _legs_to([0, None], {0: hard})
-    with pytest.raises(PlanningError, match="no trajectory to contact"):
+    with pytest.raises(PlanningError, match="no trajectory to contact") as err:
         Sequencer._checked_birrt(stub, 0, 0, stub.vp, start, ("left", "right"), None, ())  # type: ignore[arg-type]
+    assert "the contact states it reached before were refused: the squeeze needs" in str(err.value)  # the cause
+    assert err.value.status == "TIMEOUT"

@@ -522,9 +522,9 @@ class Sequencer:
                 preferred_against = (res, c)
             refused = refusal
             kept.remove(c)
-            if not kept and preferred_against is not None:
-                return preferred_against
             if not kept:
+                if preferred_against is not None:
+                    return preferred_against
                 raise PlanningError(f"steps[{i}]: every state of {label} the leg reaches is refused: {refusal}",
                                     hint="check the skill's via-points (its candidates and their checks)")
 

@@ -224,7 +224,7 @@ class LiftChecks:
             return f"the arms cannot hold the parcel from this contact state: {over}"
         if done.lift_budget is not None and self._some_fit():
             return Preference(f"another contact state lifts the parcel within the torque budget, this one not: "
-                    f"{done.lift_budget}")
+                              f"{done.lift_budget}")
         return None
 
     def _some_fit(self) -> bool:

@@ -273,13 +273,12 @@ def throw_velocities(arm: Arm, current_q: np.ndarray, target: npt.ArrayLike, thr
         d = target[:2] - np.asarray(arm.base.translation, dtype=float)[:2]
     d = d / max(float(np.linalg.norm(d)), 1e-9)
     slope = np.tan(np.radians(min(throw.descent_deg + 10.0, 80.0)))
+    speeds = [(s, max(throw.descent_speed * 1.05, slope * s)) for s in (1.0, 1.5)]  # (horizontal, descent)
     out = []
     for turn in np.radians(np.asarray(turns_deg, dtype=float)):
         c, s_ = np.cos(turn), np.sin(turn)
         h = np.array([c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]])
-        for s in (1.0, 1.5):
-            vz = max(throw.descent_speed * 1.05, slope * s)
-            out.append(np.array([h[0] * s, h[1] * s, -vz]))
+        out += [np.array([h[0] * s, h[1] * s, -vz]) for s, vz in speeds]
     return out
 
 

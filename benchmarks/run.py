@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from host_speed import measure as host_speed
 
 from impactctl.judge import measurements
 from impactctl.planning.nlp_library import COMPILE_ENV, compiled_enabled
@@ -213,6 +214,7 @@ def main() -> None:
         os.environ[COMPILE_ENV] = "1"
     print(f"NLP functions: {'compiled' if compiled_enabled() else 'interpreted (CasADi)'}")
     print(f"load average (1, 5, 15 min): {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(host_speed(3).describe())
     if args.plan_only:
         print(f"{'task':28s} {'plan cpu[s]':>11s} {'plan[s]':>8s} {'motion[s]':>9s} {'cpu/motion':>10s} "
               f"{'best cpu[s]':>11s} {'best ratio':>10s}")

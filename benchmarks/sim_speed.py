@@ -38,6 +38,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "sim"))
+from host_speed import measure as host_speed  # noqa: E402
 from simkit import CosineMove, simple_plan, task_text  # noqa: E402
 
 from impactctl.robot import load_robot  # noqa: E402
@@ -207,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeat < 1:
         raise SystemExit("error: --repeat must be >= 1")
     os.chdir(ROOT)
+    print(host_speed(3).describe())
     for path in args.tasks:
         bench_task(path, args.repeat, args.parts)
     if args.cells:

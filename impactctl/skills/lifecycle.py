@@ -202,6 +202,20 @@ class Monitor(ABC):
         """The measured outcome (also when the monitor never finished)."""
 
 
+class AfterReleaseMonitor(Monitor):
+    """A monitor that measures its object from its release on (a toss, a place): :attr:`released_at` [s], None
+    until the release event (:meth:`~Monitor.on_event`) sets it; it ignores the samples before it and once
+    :attr:`~Monitor.done`."""
+
+    released_at: float | None
+
+    @property
+    def ignores_samples(self) -> bool:
+        """Not released yet (the release event starts the measurement) or done after it: :meth:`sample` ignores
+        the samples."""
+        return self.released_at is None or self.done
+
+
 def jsonable(value: Any) -> Any:
     """Plain JSON data of a measured value: numpy arrays → lists, numpy scalars → Python numbers."""
     if isinstance(value, np.ndarray):
@@ -239,6 +253,6 @@ def fmt(v: Any, digits: int = 3) -> str:
     return str(v)
 
 
-__all__ = ["VIA_POINT_TOLERANCE_M", "ArmView", "EventKind", "Monitor", "MonitorContext", "Outcome", "OutcomeFields",
-           "SimEvent", "SimView", "Status", "TrackingStats", "Verdict", "finite", "fmt", "jsonable",
-           "via_point_problems"]
+__all__ = ["VIA_POINT_TOLERANCE_M", "AfterReleaseMonitor", "ArmView", "EventKind", "Monitor", "MonitorContext",
+           "Outcome", "OutcomeFields", "SimEvent", "SimView", "Status", "TrackingStats", "Verdict", "finite", "fmt",
+           "jsonable", "via_point_problems"]

@@ -19,7 +19,7 @@ import numpy as np
 
 from impactctl.skills.geometry import matrix_to_rpy
 from impactctl.skills.lifecycle import (
-    Monitor,
+    AfterReleaseMonitor,
     MonitorContext,
     Outcome,
     OutcomeFields,
@@ -69,7 +69,7 @@ class PlaceOutcome:
         return {k: jsonable(getattr(self, k)) for k in FIELDS.measured}
 
 
-class PlaceMonitor(Monitor):
+class PlaceMonitor(AfterReleaseMonitor):
     """The release, then the object's CoM until it rests.
 
     Args:
@@ -90,13 +90,8 @@ class PlaceMonitor(Monitor):
 
     @property
     def done(self) -> bool:
+        """At rest after the release."""
         return self._rested_at is not None
-
-    @property
-    def ignores_samples(self) -> bool:
-        """Not released yet (the release event starts the measurement) or at rest after it: :meth:`sample`
-        ignores the samples."""
-        return self.released_at is None or self.done
 
     def on_event(self, event: SimEvent, view: SimView) -> None:
         if (event.kind == "release" and event.object == self.obj and event.step_index == self.step_index

@@ -31,7 +31,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from impactctl.skills.geometry import matrix_to_rpy, rpy_to_matrix
 from impactctl.skills.lifecycle import (
-    Monitor,
+    AfterReleaseMonitor,
     MonitorContext,
     Outcome,
     OutcomeFields,
@@ -102,7 +102,7 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-class TossMonitor(Monitor):
+class TossMonitor(AfterReleaseMonitor):
     """Release state, then the first descent of the CoM through the target plane.
 
     Args:
@@ -131,13 +131,8 @@ class TossMonitor(Monitor):
 
     @property
     def done(self) -> bool:
+        """At rest after the landing, or no landing to come (a touchdown below the plane)."""
         return self._rest is not None or self._gave_up
-
-    @property
-    def ignores_samples(self) -> bool:
-        """Not released yet (the release event starts the flight), at rest after the landing, or no landing to
-        come: :meth:`sample` ignores the samples."""
-        return self.released_at is None or self.done
 
     @property
     def landed(self) -> bool:

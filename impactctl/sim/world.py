@@ -485,18 +485,25 @@ class SimWorld:
 
 
 # ---------------------------------------------------------------------------------------------- build
-def _static_box(p: Any, c: int, half: Any, T: Any, friction: float, color: list[float]) -> int:
-    """A static box (mass 0) of half extents ``half`` [m] at pose ``T`` (:data:`STATIC_RIGID`)."""
+def static_box(p: Any, c: int, half: Any, T: Any, color: Collection[float] | None = None, *,
+               quaternion: Any = None) -> int:
+    """A static box (mass 0, friction and restitution 1) of half extents ``half`` [m] at pose ``T`` (4x4) in
+    client ``c``, as the world builds its fixtures and ground (:data:`STATIC_RIGID`) and the rest check's probe
+    its containers (:mod:`impactctl.skills.toss_probe`). ``color`` (RGBA) gives it a visual shape (None: none);
+    ``quaternion`` (x, y, z, w) is its orientation when the caller has its own (default: ``T``'s rotation,
+    :func:`~impactctl.spatial.quat_from_matrix`)."""
     half = check_finite("fixture half extents", half)
     T = check_finite("fixture pose", T)
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
-    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=color, physicsClientId=c)
-    body = p.createMultiBody(0.0, col, vis, T[:3, 3].tolist(), quat_from_matrix(T[:3, :3]).tolist(),
-                             useMaximalCoordinates=STATIC_RIGID, physicsClientId=c)
+    vis = (-1 if color is None
+           else p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=list(color), physicsClientId=c))
+    quat = quat_from_matrix(T[:3, :3]) if quaternion is None else check_finite("fixture orientation", quaternion)
+    body = p.createMultiBody(0.0, col, vis, T[:3, 3].tolist(), quat.tolist(), useMaximalCoordinates=STATIC_RIGID,
+                             physicsClientId=c)
     # Bullet multiplies the two bodies' coefficients: 1.0 here makes object-fixture contacts use the
     # object's friction and restitution (the "parcel-table" values the skills plan with).
     p.changeDynamics(body, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
-    return body
+    return int(body)
 
 
 def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
@@ -644,13 +651,13 @@ def _populate(world: SimWorld, task: TaskFile, cell: Cell, initial: WorldState |
     # the ground is the planner's ground box (top face at ground_z), not an infinite plane: a plane's AABB
     # overlaps every link of every arm, so each step ran a narrow-phase test of every link mesh against it
     gbox = scene.ground_box(world.ground_z)
-    world.ground = _static_box(p, c, gbox.half_extents, gbox.pose, 1.0, [0.9, 0.9, 0.9, 1.0])
+    world.ground = static_box(p, c, gbox.half_extents, gbox.pose, [0.9, 0.9, 0.9, 1.0])
 
     colours = {"container": [0.55, 0.45, 0.3, 1.0], "box": [0.7, 0.7, 0.7, 1.0]}
     for box in scene.scene_boxes(task.fixtures):  # the planner's decomposition (containers: floor + walls)
         fx = task.fixtures[box.fixture]
         world.fixtures.setdefault(box.fixture, []).append(
-            _static_box(p, c, box.half_extents, box.pose, fx.friction, colours[fx.kind]))
+            static_box(p, c, box.half_extents, box.pose, colours[fx.kind]))
 
     for name, arm in cell.arms.items():
         h = _add_arm(p, c, arm, visuals)

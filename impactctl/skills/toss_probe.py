@@ -120,17 +120,15 @@ class _Probe:
         reset_physics(p, c, PROBE_DT_S)  # the simulation's own set-up
 
     def static_box(self, half: np.ndarray, T: np.ndarray) -> int:
-        """A static box of half extents ``half`` [m] at pose ``T`` (4x4), friction and restitution 1, built as the
-        simulation builds its fixtures (a rigid body when :data:`impactctl.sim.world.STATIC_RIGID`)."""
-        from impactctl.sim.world import STATIC_RIGID
+        """A static box of half extents ``half`` [m] at pose ``T`` (4x4), built as the simulation builds its
+        fixtures (:func:`impactctl.sim.world.static_box`), without a visual shape. Its orientation is SciPy's
+        quaternion of ``T``'s rotation, as the probe has always given it: the simulation's own
+        (:func:`~impactctl.spatial.quat_from_matrix`) differs from it in the last bits for some turned boxes,
+        which moves a settling in a turned container by a few 1e-16 m."""
+        from impactctl.sim.world import static_box
 
-        p, c = self.p, self.client
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=np.asarray(half, float).tolist(), physicsClientId=c)
-        quat = Rotation.from_matrix(np.asarray(T, float)[:3, :3]).as_quat().tolist()
-        b = p.createMultiBody(0.0, shape, -1, np.asarray(T, float)[:3, 3].tolist(), quat,
-                              useMaximalCoordinates=STATIC_RIGID, physicsClientId=c)
-        p.changeDynamics(b, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
-        return int(b)
+        quat = Rotation.from_matrix(np.asarray(T, float)[:3, :3]).as_quat()
+        return static_box(self.p, self.client, half, T, quaternion=quat)
 
     def floor(self) -> None:
         """A floor plate, top at z = 0."""

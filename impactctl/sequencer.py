@@ -26,7 +26,7 @@ from impactctl.planning import BiRRT, PlannerOptions, PlanResult
 from impactctl.planning.braking import braking_trajectory
 from impactctl.planning.carry import carry
 from impactctl.planning.run_up import reuse_run_up
-from impactctl.planning.torque import HeldLoad, TorqueExcess, held_loads, slower, torque_excess
+from impactctl.planning.torque import HeldLoad, TorqueExcess, held_loads, limit_excess, slower, torque_excess
 from impactctl.planning.validity import accept_leg, leg_collision, require_clear
 from impactctl.planning.world_model import PLANNING_MARGIN, clear_checker_cache, planning_checker
 from impactctl.robot import Cell
@@ -456,21 +456,20 @@ class Sequencer:
 
             return accept_leg(plan, checker, f"steps[{i}]: the leg to {label}", self.options.edge_resolution_rad)
 
+        robots = [self.cell.arms[a] for a in arms]
         limits = self.planning_limits(arms)
         res = leg(limits)
-        over_budget = False  # whether the kept leg is over the torque budget
+        excess: TorqueExcess | None = None  # the kept leg's excess over the torque budget
         for attempt in range(TORQUE_REPLANS + 1):  # a leg over the budget: re-planned with slower accelerations
-            excess = (None if res.trajectory is None
-                      else torque_excess([self.cell.arms[a] for a in arms], res.trajectory, loads))
-            over_budget = excess is not None
+            excess = None if res.trajectory is None else torque_excess(robots, res.trajectory, loads)
             if excess is None or excess.scale <= 0.0 or attempt == TORQUE_REPLANS:
                 break  # within the budget, not even holding still fits, or the last re-plan is kept
             retry = leg(limits := slower(limits, excess))
             if not retry.found:
                 break
             res = retry
-        if over_budget and res.trajectory is not None:
-            limit = torque_excess([self.cell.arms[a] for a in arms], res.trajectory, loads, fraction=1.0)
+        if res.trajectory is not None:
+            limit = limit_excess(robots, res.trajectory, loads, excess)  # still over the budget: over the limits?
             kept = [j for j in range(len(goals)) if j != res.goal_index]
             if limit is not None and kept:
                 # the goal it reached asks too much even slower: the leg to another of the via-point's states
@@ -599,8 +598,8 @@ class Sequencer:
         least excess) when each asks a joint for more than its limit, which the tracker would cap."""
         robots = [self.cell.arms[a] for a in arms]
         worst = []
-        for leg, c, lower, _ in over:
-            limit = torque_excess(robots, leg, loads, fraction=1.0)
+        for leg, c, lower, excess in over:
+            limit = limit_excess(robots, leg, loads, excess)
             if limit is None:
                 return leg, c, lower
             worst.append(limit)

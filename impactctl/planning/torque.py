@@ -9,7 +9,10 @@ parcel is released off its planned state. :func:`torque_excess` evaluates, at ev
 
 and reports the worst ratio |τ_i| / (``TORQUE_FRACTION`` τ_max,i) above 1, with the acceleration scale that
 would bring that sample within the limit, s = min_i (τ_lim,i − |h_i|) / |(M q̈)_i| over the violated
-joints. The sequencer re-plans such a leg with the acceleration limits scaled by s (:func:`slower`).
+joints. The sequencer re-plans such a leg with the acceleration limits scaled by s (:func:`slower`); a leg still
+over the budget after its slower re-plans is asked whether it stays within the limits themselves
+(:func:`limit_excess`): the tracker caps a torque over the limit, while one over the budget only uses its
+feedback headroom.
 
 A load may also press on what it holds (:attr:`HeldLoad.tool_force`: a grab's pad squeezing the parcel with its
 force F along the face's inward normal n, constant in the tool frame); the joints then apply
@@ -42,7 +45,7 @@ if TYPE_CHECKING:
     from impactctl.types import JointLimits, JointState
 
 __all__ = ["TORQUE_FRACTION", "HeldLoad", "TorqueExcess", "batch_rnea", "face_normal", "held_loads", "holding_torque",
-           "loaded_model", "pad_share_pose", "slower", "tool_force_torque", "torque_excess"]
+           "limit_excess", "loaded_model", "pad_share_pose", "slower", "tool_force_torque", "torque_excess"]
 
 #: A leg may use this fraction of the torque limits (the rest is the tracker's feedback headroom).
 TORQUE_FRACTION = 0.9
@@ -133,6 +136,14 @@ def torque_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[H
     if worst is None:
         return None
     return TorqueExcess(worst[1], worst[2], worst[0], scale, worst[3], worst[4])
+
+
+def limit_excess(arms: Sequence[Arm], trajectory: Trajectory, loads: Sequence[HeldLoad],
+                 over_budget: TorqueExcess | None) -> TorqueExcess | None:
+    """Of a leg kept after its slower re-plans, ``over_budget`` its :func:`torque_excess` over the budget (None:
+    within it), the worst 1 ms sample over the torque limits themselves (``fraction`` 1), or None: a leg within
+    the budget is within the limits and is not evaluated again (module doc)."""
+    return None if over_budget is None else torque_excess(arms, trajectory, loads, fraction=1.0)
 
 
 def tool_force_torque(arm: Arm, data: pin.Data, q: np.ndarray, force: np.ndarray) -> np.ndarray:

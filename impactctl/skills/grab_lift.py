@@ -49,8 +49,8 @@ from impactctl.planning.torque import (
     TorqueExcess,
     held_loads,
     holding_torque,
+    limit_excess,
     loaded_model,
-    torque_excess,
 )
 from impactctl.skills.base import Preference
 from impactctl.types import JointState
@@ -206,10 +206,7 @@ class LiftChecks:
         lifted = JointState(res.trajectory.end_state.q)
         if load is None or loads is None:  # no load given: only whether the arms can lift
             return Lifted(lifted, None)
-        limit = None
-        if res.torque is not None:  # over the budget after the slower re-plans: is it within the limits?
-            robots = [self._cell.arms[a] for a in self._arms]
-            limit = torque_excess(robots, res.trajectory, loads, fraction=1.0)
+        limit = limit_excess([self._cell.arms[a] for a in self._arms], res.trajectory, loads, res.torque)
         return Lifted(lifted, None, squeeze_over(self._cell, self._arms, self._contact[j].q, grasps, load),
                       None if limit is None else TorqueOver.of_lift(limit, of_limit=True),
                       None if res.torque is None else TorqueOver.of_lift(res.torque, of_limit=False))

@@ -17,6 +17,7 @@ from impactctl.planning.torque import (
     HeldLoad,
     face_normal,
     held_loads,
+    limit_excess,
     pad_share_pose,
     tool_force_torque,
     torque_excess,
@@ -65,6 +66,28 @@ def test_the_lever_bound_gives_the_verdict_of_evaluating_every_sample(arm, fract
     full = torque_excess([arm], leg, [load], fraction=fraction)
     assert full is not None  # the squeeze puts this leg over these budgets
     assert bounded == full
+
+
+def test_a_leg_over_the_budget_is_judged_against_the_limits_and_one_within_it_is_not_evaluated_again(
+        arm, monkeypatch: pytest.MonkeyPatch) -> None:  # noqa: ANN001
+    """limit_excess, the question the sequencer's legs and a grab's lift ask after their slower re-plans: of a leg
+    over the budget, its worst sample over the torque limits themselves (None within them); of a leg within the
+    budget, None without evaluating it again."""
+    q = 0.5 * (arm.limits.q_min + arm.limits.q_max)
+    leg = braking_trajectory(JointState(q, np.full(7, 0.3)), 0.5 * arm.limits.a_max)
+
+    def pressing(force: float) -> list[HeldLoad]:
+        return [HeldLoad(arm.name, 1.0, np.array([0.01, 0.01, 0.01]), GRASP, np.array([force, 0.0, 0.0]))]
+
+    for force, within_limits in ((40.0, True), (80.0, False)):  # measured: 1.07 and 1.65 x the budget
+        over = torque_excess([arm], leg, pressing(force))
+        assert over is not None
+        limit = limit_excess([arm], leg, pressing(force), over)
+        assert limit == torque_excess([arm], leg, pressing(force), fraction=1.0)
+        assert (limit is None) == within_limits
+    calls: list[object] = []
+    monkeypatch.setattr(torque, "torque_excess", lambda *args, **kwargs: calls.append(args))
+    assert limit_excess([arm], leg, pressing(40.0), None) is None and calls == []
 
 
 def test_an_arm_pressing_needs_more_torque_than_one_only_carrying(arm) -> None:  # noqa: ANN001

@@ -351,10 +351,10 @@ class Tracker:
         return centre, half, v_c
 
     def _combined_bounds(self, q: np.ndarray, qd: np.ndarray,
-                         state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+                         state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
         """Intersection of :meth:`box_bounds`, the state bounds clamped into the acceleration ∩ jerk box
-        (lo, hi), whether the state is calm (the result is that box itself, never empty: q̈_prev lies in
-        ±a_max), and whether the box is empty somewhere (lo > hi + 1e-9 on some joint: an infeasible QP).
+        (lo, hi), and whether the box is empty somewhere (lo > hi + 1e-9 on some joint: an infeasible QP; never
+        in a calm state, whose result is that box itself: q̈_prev lies in ±a_max).
 
         The 1 kHz hot path. A joint away from its position and velocity limits (:meth:`_calm_box`, one test
         over all joints) has inactive state bounds: its entries are the acceleration ∩ jerk box itself (the
@@ -371,7 +371,7 @@ class Tracker:
         else:
             lo, hi = self._neg_a_max.copy(), self.a_max.copy()
         if all(inside):
-            return lo, hi, True, False
+            return lo, hi, False
         n, bound, empty = self.n, self._signed_state_bound, False
         for j in range(n):
             if inside[j] and inside[n + j]:
@@ -383,7 +383,7 @@ class Tracker:
             hi[j] = hi_j = min(max(up, h_lo), h_hi)
             lo[j] = lo_j = max(min(-down, h_hi), h_lo)
             empty = empty or lo_j > hi_j + 1e-9
-        return lo, hi, False, empty
+        return lo, hi, empty
 
     def _signed_state_bound(self, i: int, u: float, vel: float) -> float:
         """The state bound (position with its braking margin, velocity with its jerk room) of signed entry
@@ -500,7 +500,7 @@ class Tracker:
         np.multiply(stacked[:2 * n] - stacked[2 * n:4 * n] if error is None else error, self._gains, out=views.err)
         # Eq. 23 (posture task): q̈_d = q̈_ref − K_s (q − q_ref) − K_d (q̇ − q̇_ref)
         qdd_d = views.qdd_ref - views.err_q - views.err_qd
-        lo, hi, _, empty = self._combined_bounds(q, qd, views.state)
+        lo, hi, empty = self._combined_bounds(q, qd, views.state)
         if empty:
             self._raise_box_conflict(tick, self.box_bounds(q, qd), lo, hi)
 

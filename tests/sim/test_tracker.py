@@ -236,14 +236,23 @@ def test_braking_margin_at_the_plans_share_follows_a_plan_braking_near_a_limit(a
     assert early >= 5 * followed  # measured 4.7e-3 rad
 
 
-def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
+def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm, monkeypatch):
     """The calm-state shortcut of the bounds (state bounds inactive) and the per-joint formulas of the joints
     near a limit return exactly what the full position, velocity, acceleration and jerk formulas give on
-    every joint at once (the vector arithmetic), on random states near and far from the limits."""
+    every joint at once (the vector arithmetic), on random states near and far from the limits; the formulas
+    are evaluated for the joints that are not calm, and only for them (none in a calm state: the shortcut)."""
     rng = np.random.default_rng(11)
     fast, full = _tracker(arm), _tracker(arm)
     centre, half, v_c = full._calm
     lim = arm.limits
+    evaluated: list[int] = []  # the signed entries of the per-joint formulas evaluated ([:n] q̈, [n:] −q̈)
+    bound = fast._signed_state_bound
+
+    def counted(i: int, u: float, vel: float) -> float:
+        evaluated.append(i)
+        return bound(i, u, vel)
+
+    monkeypatch.setattr(fast, "_signed_state_bound", counted)
     calm = mixed = 0
     for k in range(2000):
         q = rng.uniform(lim.q_min, lim.q_max)
@@ -251,13 +260,15 @@ def test_bounds_away_from_the_limits_are_the_full_formulas_bit_for_bit(arm):
         prev = None if k % 7 == 0 else rng.uniform(-1, 1, 7) * lim.a_max
         fast.reset(prev)
         full.reset(prev)
-        lo, hi, shortcut, empty = fast._combined_bounds(q, qd)
+        evaluated.clear()
+        lo, hi, empty = fast._combined_bounds(q, qd)
         lo_ref, hi_ref = full._vector_bounds(q, qd)
         assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref)
         assert empty == bool((lo_ref > hi_ref + 1e-9).any())
         joint_calm = (np.abs(qd) <= v_c) & (np.abs(q - centre) <= half)
-        assert shortcut == bool(joint_calm.all())
-        calm += shortcut
+        restless = np.flatnonzero(~joint_calm).tolist()
+        assert sorted(evaluated) == restless + [7 + j for j in restless]  # calm state: nothing evaluated
+        calm += bool(joint_calm.all())
         mixed += 0 < joint_calm.sum() < 7
     assert 100 < calm < 1900 and mixed > 500  # every path is exercised
 
@@ -281,7 +292,7 @@ def test_per_joint_bounds_are_the_vector_formulas_bit_for_bit_beyond_the_limits(
         prev = None if k % 5 == 0 else rng.uniform(-1, 1, 14) * lim.a_max
         fast.reset(prev)
         full.reset(prev)
-        lo, hi, _, empty = fast._combined_bounds(q, qd)
+        lo, hi, empty = fast._combined_bounds(q, qd)
         lo_ref, hi_ref = full._vector_bounds(q, qd)
         assert np.array_equal(lo, lo_ref) and np.array_equal(hi, hi_ref), k
         assert empty == bool((lo_ref > hi_ref + 1e-9).any()), k

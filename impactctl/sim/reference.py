@@ -115,17 +115,20 @@ class ExecutionReference:
         b0, b1 = self.k1, min(self.k1 + REFERENCE_BLOCK, self.ticks)
         parts = self._smooth.block(b0, b1) if self._smooth is not None else self._rows.rows(b0, b1)
         self.k0, self.k1 = b0, b1
-        # rows [q; q̇; q̈] (fill_stacked: one copy a tick); q, q̇, q̈ are views of it (the block is held once)
+        # rows [q; q̇; q̈] (fill_stacked: one copy a tick); q, q̇, q̈ are views of it (the block is held once),
+        # read-only like it: at() hands out its rows, which no caller may write into
         n = self.n
         self._block = np.hstack(parts)
+        self._block.setflags(write=False)
         self.q, self.qd, self.qdd = self._block[:, :n], self._block[:, n:2 * n], self._block[:, 2 * n:]
         if b1 == self.ticks:
-            self._last = (self.q[-1].copy(), self.qd[-1].copy())
+            self._last = (self.q[-1], self.qd[-1])
             self._held = np.concatenate((self._last[0], self._last[1], np.zeros(n)))
 
     def at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, q̇, q̈) at tick ``k`` [rad, rad/s, rad/s²]: read-only rows of the current block (ticks are
-        meant to be read in order; going back restarts the evaluation from the start)."""
+        """(q, q̇, q̈) at tick ``k`` [rad, rad/s, rad/s²]: read-only rows of the current block (writing into one
+        raises ValueError; ticks are meant to be read in order; going back restarts the evaluation from the
+        start)."""
         k = max(k, 0)
         if k < self.k0:
             self._restart()

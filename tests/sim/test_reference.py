@@ -86,6 +86,30 @@ def test_the_reference_computed_in_blocks_is_the_one_computed_at_once(panda_cell
         assert np.array_equal(np.array([r[i] for r in rows]), whole[i])
 
 
+@pytest.mark.parametrize("jerk_limited", [True, False])
+def test_a_caller_cannot_write_into_the_reference(panda_cell, monkeypatch, jerk_limited):
+    """The rows at() hands out are read-only (within a block and after the end): writing raises and the
+    reference keeps its values; fill and fill_stacked still write the rows into the caller's vectors."""
+    monkeypatch.setattr(reference, "REFERENCE_BLOCK", 100)
+    plan, _, _ = _bang_bang(panda_cell)
+    lim = panda_cell.arms["panda"].limits
+    ref, again = (execution_reference(plan, ["panda"], lim, DT, jerk_limited) for _ in range(2))
+    for k in (0, 150, ref.ticks - 1, ref.ticks + 50):  # first block, a later one, the last row, the held end
+        rows = ref.at(k)
+        before = tuple(x.copy() for x in rows)
+        for x in rows[:2] if k >= ref.ticks else rows:  # (after the end q̈ is a fresh zero vector)
+            with pytest.raises(ValueError, match="read-only"):
+                x[0] = 1.0
+            with pytest.raises(ValueError, match="read-only"):
+                x += 1.0
+        assert all(np.array_equal(x, y) for x, y in zip(ref.at(k), before, strict=True))
+        q, qd, qdd = (np.full(7, np.nan) for _ in range(3))
+        row = np.full(21, np.nan)
+        again.fill(k * DT, q, qd, qdd)
+        ref.fill_stacked(k * DT, row)
+        assert np.array_equal(row, np.concatenate(before)) and np.array_equal(row, np.concatenate((q, qd, qdd)))
+
+
 def test_without_the_jerk_limit_the_reference_is_the_plan_on_the_ticks(panda_cell):
     plan, _, _ = _bang_bang(panda_cell)
     ref = execution_reference(plan, ["panda"], panda_cell.arms["panda"].limits, DT, jerk_limited=False)

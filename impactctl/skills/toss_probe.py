@@ -78,14 +78,12 @@ class Lying:
 @dataclass(frozen=True)
 class Settling:
     """A landing followed to rest (:func:`settle`): the tossed parcel's CoM positions (k, 3) [m], velocities
-    (k, 3) [m/s] and orientations (k, 3, 3) every step, the index of its first touchdown (its CoM first turned
-    upward; k when never), where each lying parcel ended (name -> CoM [m]) and whether all were still at the
-    end (False: the horizon ended first)."""
+    (k, 3) [m/s] and orientations (k, 3, 3) every step, where each lying parcel ended (name -> CoM [m]) and
+    whether all were still at the end (False: the horizon ended first)."""
 
     positions: np.ndarray
     velocities: np.ndarray
     rotations: np.ndarray
-    touchdown: int
     lying_ends: dict[str, np.ndarray]
     still: bool
 
@@ -218,13 +216,10 @@ def settle(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.
     p, c = probe.p, probe.client
     hold, still = int(round(STILL_HOLD_S / PROBE_DT_S)), 0
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    touchdown: int | None = None
-    for k in range(int(round(SETTLE_HORIZON_S / PROBE_DT_S))):
+    for _ in range(int(round(SETTLE_HORIZON_S / PROBE_DT_S))):
         p.stepSimulation(physicsClientId=c)
         pos, R, vel, w = probe.state(b)
         rows.append((pos, vel, R))
-        if touchdown is None and vel[2] > 0.0:
-            touchdown = k
         calm = all(np.linalg.norm(s[2]) < STILL_SPEED and np.linalg.norm(s[3]) < STILL_SPIN
                    for s in [(pos, R, vel, w)] + [probe.state(o) for _, o in others])
         still = still + 1 if calm else 0
@@ -232,7 +227,7 @@ def settle(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.
             break
     ends = {name: probe.state(o)[0] for name, o in others}
     return Settling(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-                    len(rows) if touchdown is None else touchdown, ends, still >= hold)
+                    ends, still >= hold)
 
 
 __all__ = ["PROBE_DT_S", "REBOUND_HORIZON_S", "SETTLE_HORIZON_S", "STILL_HOLD_S", "STILL_SPEED", "STILL_SPIN",

@@ -269,7 +269,7 @@ def test_settling_problem_names_what_keeps_a_landing_from_staying_in():
     inside = np.tile([0.0, 0.0, 0.035], (k, 1))
 
     def run(positions: np.ndarray, still: bool = True, ends: dict | None = None) -> toss_probe.Settling:
-        return toss_probe.Settling(positions, np.zeros((k, 3)), np.tile(np.eye(3), (k, 1, 1)), 0, ends or {}, still)
+        return toss_probe.Settling(positions, np.zeros((k, 3)), np.tile(np.eye(3), (k, 1, 1)), ends or {}, still)
 
     assert toss_rest.settling_problem(box, run(inside), SIZE, 0.025) is None
     assert "come to rest" in str(toss_rest.settling_problem(box, run(inside, still=False), SIZE, 0.025))
@@ -342,7 +342,7 @@ def test_the_probes_static_boxes_are_built_as_the_simulations_and_settle_alike(m
             monkeypatch.setattr(world, "STATIC_RIGID", rigid)
             runs.append(toss_probe.settle(BODY, p, v, np.eye(3), _bin_parts(), lying))
         a, b = runs
-        assert a.still == b.still and a.touchdown == b.touchdown
+        assert a.still == b.still
         assert np.array_equal(a.positions, b.positions) and np.array_equal(a.velocities, b.velocities)
         assert np.array_equal(a.rotations, b.rotations)
         assert a.lying_ends.keys() == b.lying_ends.keys()

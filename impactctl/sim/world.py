@@ -101,7 +101,6 @@ class ArmHandle:
         joints: PyBullet joint indices of the 7 arm joints, in Pinocchio order.
         last_link: PyBullet link index of the last arm link (parent of suction constraints).
         pad_links: Link indices of the hand and fingers (the tool surfaces).
-        links: Link indices of every link of the arm's body, the base (-1) first.
     """
 
     name: str
@@ -109,7 +108,6 @@ class ArmHandle:
     joints: list[int]
     last_link: int
     pad_links: tuple[int, ...]
-    links: tuple[int, ...] = (-1,)
 
 
 class SimWorld:
@@ -548,7 +546,7 @@ def _add_arm(p: Any, c: int, arm: Arm, visuals: bool = False) -> ArmHandle:
             p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=c)
     # Disable the default velocity motors (they act as joint friction), then the joints are torque driven.
     p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints), physicsClientId=c)
-    return ArmHandle(arm.name, body, joints, joints[-1], pads, links)
+    return ArmHandle(arm.name, body, joints, joints[-1], pads)
 
 
 #: The arm URDF texts :func:`_arm_urdf` made in this process, by what they are made of (a few arms at most).

@@ -342,29 +342,28 @@ def _touching(world):
     """The (arm, arm) pairs of links in contact after a collision pass (arm of link A, arm of link B)."""
     p = world.p
     p.performCollisionDetection(physicsClientId=world.client)
-    owner = {(h.body, link): name for name, h in world.arms.items() for link in h.links}
-    return {(owner.get((pt[1], pt[3])), owner.get((pt[2], pt[4])))
+    owner = {h.body: name for name, h in world.arms.items()}
+    return {(owner.get(pt[1]), owner.get(pt[2]))
             for pt in p.getContactPoints(physicsClientId=world.client)} - {(None, None)}
 
 
 def test_the_arms_collide_with_each_other_and_never_with_themselves(dual_cell):
-    """Each arm's links are listed (base first); its own link pairs are filtered out of the broad phase, which
-    leaves the collisions as PyBullet has them for a body's own links: none. Turning both arms' first joints
-    towards each other brings them into contact; folding one arm deep into itself makes none."""
+    """Each arm's own link pairs are filtered out of the broad phase, which leaves the collisions as PyBullet has
+    them for a body's own links: none. Turning both arms' first joints towards each other brings them into
+    contact; folding one arm deep into itself makes none."""
     task = parse_taskfile(task_text("dual_panda"))
     with build_world(task, dual_cell) as world:
         left, right = world.arms["left"], world.arms["right"]
         assert left.body != right.body
-        for h in (left, right):
-            assert h.links == tuple(range(-1, world.p.getNumJoints(h.body)))
-        assert set(left.joints) | set(left.pad_links) <= set(left.links)
+        links = tuple(range(-1, world.p.getNumJoints(left.body, physicsClientId=world.client)))  # the base first
+        assert set(left.joints) | set(left.pad_links) <= set(links)
         assert _touching(world) == set()
         world.set_arm_state("left", [-1.2, 0.6, 0.0, -1.5, 0.0, 1.5, 0.785])
         world.set_arm_state("right", [1.2, 0.6, 0.0, -1.5, 0.0, 1.5, 0.785])
         assert _touching(world) == {("left", "right")}
         world.set_arm_state("right", dual_cell.arms["right"].home)
         world.set_arm_state("left", [0.0, 1.5, 0.0, -3.0, 0.0, 0.2, 0.785])  # folded: links 5-7 into links 0-1
-        overlaps = [(a, b) for i, a in enumerate(left.links) for b in left.links[i + 2:]
+        overlaps = [(a, b) for i, a in enumerate(links) for b in links[i + 2:]
                     if world.p.getClosestPoints(left.body, left.body, -0.01, a, b, physicsClientId=world.client)]
         assert len(overlaps) >= 5  # measured: 6 pairs of the arm's links more than 1 cm deep in each other ...
         assert _touching(world) == set()  # ... and no contact

@@ -78,14 +78,12 @@ class Lying:
 @dataclass(frozen=True)
 class Settling:
     """A landing followed to rest (:func:`settle`): the tossed parcel's CoM positions (k, 3) [m], velocities
-    (k, 3) [m/s] and orientations (k, 3, 3) every step, the index of its first touchdown (its CoM first turned
-    upward; k when never), where each lying parcel ended (name -> CoM [m]) and whether all were still at the
-    end (False: the horizon ended first)."""
+    (k, 3) [m/s] and orientations (k, 3, 3) every step, where each lying parcel ended (name -> CoM [m]) and
+    whether all were still at the end (False: the horizon ended first)."""
 
     positions: np.ndarray
     velocities: np.ndarray
     rotations: np.ndarray
-    touchdown: int
     lying_ends: dict[str, np.ndarray]
     still: bool
 
@@ -120,17 +118,15 @@ class _Probe:
         reset_physics(p, c, PROBE_DT_S)  # the simulation's own set-up
 
     def static_box(self, half: np.ndarray, T: np.ndarray) -> int:
-        """A static box of half extents ``half`` [m] at pose ``T`` (4x4), friction and restitution 1, built as the
-        simulation builds its fixtures (a rigid body when :data:`impactctl.sim.world.STATIC_RIGID`)."""
-        from impactctl.sim.world import STATIC_RIGID
+        """A static box of half extents ``half`` [m] at pose ``T`` (4x4), built as the simulation builds its
+        fixtures (:func:`impactctl.sim.world.static_box`), without a visual shape. Its orientation is SciPy's
+        quaternion of ``T``'s rotation, as the probe has always given it: the simulation's own
+        (:func:`~impactctl.spatial.quat_from_matrix`) differs from it in the last bits for some turned boxes,
+        which moves a settling in a turned container by a few 1e-16 m."""
+        from impactctl.sim.world import static_box
 
-        p, c = self.p, self.client
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=np.asarray(half, float).tolist(), physicsClientId=c)
-        quat = Rotation.from_matrix(np.asarray(T, float)[:3, :3]).as_quat().tolist()
-        b = p.createMultiBody(0.0, shape, -1, np.asarray(T, float)[:3, 3].tolist(), quat,
-                              useMaximalCoordinates=STATIC_RIGID, physicsClientId=c)
-        p.changeDynamics(b, -1, lateralFriction=1.0, restitution=1.0, physicsClientId=c)
-        return int(b)
+        quat = Rotation.from_matrix(np.asarray(T, float)[:3, :3]).as_quat()
+        return static_box(self.p, self.client, half, T, quaternion=quat)
 
     def floor(self) -> None:
         """A floor plate, top at z = 0."""
@@ -220,13 +216,10 @@ def settle(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.
     p, c = probe.p, probe.client
     hold, still = int(round(STILL_HOLD_S / PROBE_DT_S)), 0
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    touchdown: int | None = None
-    for k in range(int(round(SETTLE_HORIZON_S / PROBE_DT_S))):
+    for _ in range(int(round(SETTLE_HORIZON_S / PROBE_DT_S))):
         p.stepSimulation(physicsClientId=c)
         pos, R, vel, w = probe.state(b)
         rows.append((pos, vel, R))
-        if touchdown is None and vel[2] > 0.0:
-            touchdown = k
         calm = all(np.linalg.norm(s[2]) < STILL_SPEED and np.linalg.norm(s[3]) < STILL_SPIN
                    for s in [(pos, R, vel, w)] + [probe.state(o) for _, o in others])
         still = still + 1 if calm else 0
@@ -234,7 +227,7 @@ def settle(spec: Body, position: np.ndarray, velocity: np.ndarray, rotation: np.
             break
     ends = {name: probe.state(o)[0] for name, o in others}
     return Settling(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-                    len(rows) if touchdown is None else touchdown, ends, still >= hold)
+                    ends, still >= hold)
 
 
 __all__ = ["PROBE_DT_S", "REBOUND_HORIZON_S", "SETTLE_HORIZON_S", "STILL_HOLD_S", "STILL_SPEED", "STILL_SPIN",

@@ -49,7 +49,8 @@ from impactctl.skills.approach import continues_with
 from impactctl.skills.release_flow import FreeRelease, flowing_release
 from impactctl.skills.toss_nlp import ThrowCriterion
 from impactctl.skills.toss_release import ReleaseCandidate, ReleaseSolution
-from impactctl.steering.dimit import goto_time, steer
+from impactctl.steering.dimit import goto_constants, goto_time, steer
+from impactctl.steering.goto_scalar import SCALAR_MAX_PAIRS, goto_lists
 from impactctl.steering.trajectory import Trajectory
 from impactctl.types import JointLimits, JointState
 
@@ -173,7 +174,23 @@ def flowing_estimate(start: JointState, limits: JointLimits, goals: Sequence[np.
         back = goto_time(release.q, release.qd, q_goal, qd_goal, limits)
         return float(run_up + np.min(back))
 
-    return estimate
+    if len(states) > SCALAR_MAX_PAIRS or any(s.dof != limits.dof for s in [start, *states]):
+        return estimate  # goto_time's chunked kernel, or its error
+    # goto_time's few-pair kernel on rows made once (the states are finite JointStates: its checks pass)
+    c = goto_constants(limits)
+    q0, v0, q1, v1 = [start.q.tolist()], [start.qd.tolist()], q_goal.tolist(), qd_goal.tolist()
+
+    def quick(release: JointState) -> float:
+        if release.dof != limits.dof:
+            return estimate(release)
+        q, qd = [release.q.tolist()], [release.qd.tolist()]
+        back = goto_lists(q, qd, q1, v1, c, True)
+        nearest = min(back)
+        if nearest == 0.0:  # np.min's choice among signed zeros
+            nearest = float(np.min(back))
+        return goto_lists(q0, v0, q, qd, c, True)[0] + nearest
+
+    return quick
 
 
 def quickest_release(solve: Callable[[ThrowCriterion], ReleaseSolution], first: ReleaseSolution,

@@ -5,7 +5,7 @@ Acceleration-limited, velocity-limited steering between joint states with non-ze
 * :func:`min_time` — 1-DoF minimum time (bang-coast-bang), numpy-broadcasting.
 * :func:`infeasible_interval` — the blocked durations of a DoF (Kunz & Stilman 2014, sec. IV-C).
 * :func:`sync_time` / :func:`goto_time` — smallest common duration of all DoFs (one state, or a batch
-  of tree nodes for nearest-neighbour search).
+  of tree nodes for nearest-neighbour search); :func:`goto_constants` — its few-pair kernel's constants.
 * :func:`steer` — the synchronised trajectory: each DoF's fixed-time minimum-acceleration profile.
 
 The math is in ``docs/steering.md``; the vectorised kernels are in :mod:`impactctl.steering.profile1d`.
@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from impactctl.errors import SteeringError
 from impactctl.steering.batch import goto_batch
-from impactctl.steering.goto_scalar import SCALAR_MAX_PAIRS, goto_scalar
+from impactctl.steering.goto_scalar import SCALAR_MAX_PAIRS, Constants, constants, goto_scalar
 from impactctl.steering.pieces import segment_from_profiles, segment_lists
 from impactctl.steering.profile1d import (
     extrema_lists,
@@ -172,6 +172,12 @@ def goto_time(q0: npt.ArrayLike, v0: npt.ArrayLike, q1: npt.ArrayLike, v1: npt.A
     kernel = goto_scalar if max(a.shape[0] for a in (q0r, v0r, q1r, v1r)) <= SCALAR_MAX_PAIRS else goto_batch
     t = kernel(q0r, v0r, q1r, v1r, limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL), synchronised)
     return t.reshape(shape)
+
+
+def goto_constants(limits: JointLimits) -> Constants:
+    """What :func:`goto_time` hands its few-pair kernel of ``limits``: the constants of
+    :func:`~impactctl.steering.goto_scalar.goto_lists` (whose rows skip :func:`goto_time`'s per-call checks)."""
+    return constants(limits.v_max, limits.a_max, limits.v_max * (1.0 + VEL_RTOL))
 
 
 def steer(start: JointState, goal: JointState, limits: JointLimits, *, duration: float | None = None,

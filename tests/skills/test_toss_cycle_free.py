@@ -10,6 +10,7 @@ from impactctl.skills.release_flow import FreeRelease, com_jacobian, flowing_rel
 from impactctl.skills.toss import DEFAULT_THROWS
 from impactctl.skills.toss_cycle import flowing_estimate
 from impactctl.skills.toss_release import ReleaseSolver
+from impactctl.steering.dimit import goto_time
 from impactctl.types import JointState
 
 GRASP = np.eye(4)
@@ -67,3 +68,35 @@ def test_the_bounds_are_the_release_nlps(arm, candidate):
     q = candidate.state.q
     assert violation(arm, q, candidate.state.qd) == 0.0
     assert violation(arm, q, np.full(7, arm.limits.v_max.max())) > 0.0  # beyond 0.9 of the speed limits
+
+
+def test_the_flowing_estimate_is_that_of_goto_time_bit_for_bit(limits):
+    """The estimate's rows made once (goto_lists) give goto_time's bits, for one to six goals (past
+    SCALAR_MAX_PAIRS: goto_time itself), at rest or moving, with releases beyond the speed limits (inf)."""
+    rng = np.random.default_rng(4)
+    lim = limits
+
+    def state(speed: float) -> JointState:
+        return JointState(rng.uniform(lim.q_min, lim.q_max), speed * rng.uniform(-1.0, 1.0, 7) * lim.v_max)
+
+    compared = infinite = 0
+    for n_goals in range(1, 7):
+        for _ in range(40):
+            start = state(float(rng.choice([0.0, 0.5])))
+            goals = tuple(state(float(rng.choice([0.0, 0.3]))) if rng.random() < 0.7
+                          else rng.uniform(lim.q_min, lim.q_max) for _ in range(n_goals))
+            estimate = flowing_estimate(start, lim, goals)
+            states = [g if isinstance(g, JointState) else JointState(g) for g in goals]
+            q_goal, qd_goal = np.array([s.q for s in states]), np.array([s.qd for s in states])
+            for speed in (0.2, 0.9, 1.0):
+                release = state(speed)
+                if speed == 1.0:  # one joint beyond its speed limit (VEL_RTOL): no profile, inf
+                    k = int(rng.integers(7))
+                    release = JointState(release.q, np.where(np.arange(7) == k, (1.0 + 1e-6) * lim.v_max, release.qd))
+                want = float(goto_time(start.q, start.qd, release.q, release.qd, lim)
+                             + np.min(goto_time(release.q, release.qd, q_goal, qd_goal, lim)))
+                got = estimate(release)
+                assert np.float64(got).tobytes() == np.float64(want).tobytes()
+                compared += 1
+                infinite += int(np.isinf(want))
+    assert compared == 720 and infinite > 0

@@ -30,13 +30,17 @@ the spin are part of eq. 12's objective.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 from scipy.optimize import minimize
 
+from impactctl.pinv import pinv
 from impactctl.skills.ballistics import landing
 from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION
 from impactctl.skills.toss_release import ReleaseCandidate, object_release_state, with_landing_rotation
@@ -81,10 +85,18 @@ class FreeRelease:
 
 def com_jacobian(arm: Arm, q: np.ndarray, tool_T_object: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(the CoM's position [m], its linear-velocity Jacobian ``J_o`` (3 × nq), module doc) at ``q``."""
-    T_tool = se3_to_matrix(arm.fk(q))
+    p_o, J_o, _ = _com_kinematics(arm, q, tool_T_object)
+    return p_o, J_o
+
+
+def _com_kinematics(arm: Arm, q: np.ndarray, tool_T_object: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(``p_o``, ``J_o``, the tool's Jacobian ``J`` (6 × nq) of :meth:`Arm.jacobian`) at ``q``: one kinematics
+    pass (the frame Jacobian's pass leaves the tool's pose in ``arm.data``, the bits of :meth:`Arm.fk`)."""
+    q = arm.check_q(q)
+    J = pin.computeFrameJacobian(arm.model, arm.data, q, arm.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    T_tool = se3_to_matrix(arm.data.oMf[arm.tool_frame_id])
     p_o = (T_tool @ tool_T_object)[:3, 3]
-    J = arm.jacobian(q)
-    return p_o, J[:3] - skew(p_o - T_tool[:3, 3]) @ J[3:]
+    return p_o, J[:3] - skew(p_o - T_tool[:3, 3]) @ J[3:], J
 
 
 def free_directions(arm: Arm, q: np.ndarray, tool_T_object: np.ndarray) -> np.ndarray:
@@ -98,13 +110,33 @@ def free_directions(arm: Arm, q: np.ndarray, tool_T_object: np.ndarray) -> np.nd
 def violation(arm: Arm, q: np.ndarray, qd: np.ndarray) -> float:
     """How far the release state (``q``, ``qd``) lies outside the release NLP's bounds (0 within;
     :mod:`toss_nlp`)."""
-    lim = arm.limits
-    room = qd * np.abs(qd) / (2.0 * ROOM_FRACTION * lim.a_max)
-    twist = arm.jacobian(q) @ qd
-    parts = [np.abs(qd) - QD_FRACTION * lim.v_max, q + room - (lim.q_max - Q_MARGIN),
-             (lim.q_min + Q_MARGIN) - (q - room),
-             np.array([np.linalg.norm(twist[:3]) - arm.ee_v_max, np.linalg.norm(twist[3:]) - arm.ee_w_max])]
-    return float(sum(np.sum(np.maximum(p - BOUND_TOL, 0.0) ** 2) for p in parts))
+    return _Bounds.of(arm).violation(q, qd, arm.jacobian(q))
+
+
+@dataclass(frozen=True)
+class _Bounds:
+    """The release NLP's bounds of an arm as :func:`violation` measures them, its constants computed once."""
+
+    arm: Arm
+    qd_max: np.ndarray  # QD_FRACTION v_max
+    two_a: np.ndarray  # 2 ROOM_FRACTION a_max: the braking room's deceleration, doubled
+    q_hi: np.ndarray  # q_max − Q_MARGIN
+    q_lo: np.ndarray  # q_min + Q_MARGIN
+
+    @staticmethod
+    def of(arm: Arm) -> _Bounds:
+        lim = arm.limits
+        return _Bounds(arm, QD_FRACTION * lim.v_max, 2.0 * ROOM_FRACTION * lim.a_max, lim.q_max - Q_MARGIN,
+                       lim.q_min + Q_MARGIN)
+
+    def violation(self, q: np.ndarray, qd: np.ndarray, J: np.ndarray) -> float:
+        """:func:`violation` of (``q``, ``qd``) given the tool's Jacobian ``J`` at ``q``."""
+        room = qd * np.abs(qd) / self.two_a
+        twist = J @ qd
+        parts = [np.abs(qd) - self.qd_max, q + room - self.q_hi, self.q_lo - (q - room),
+                 np.array([np.linalg.norm(twist[:3]) - self.arm.ee_v_max,
+                           np.linalg.norm(twist[3:]) - self.arm.ee_w_max])]
+        return float(sum(np.sum(np.maximum(p - BOUND_TOL, 0.0) ** 2) for p in parts))
 
 
 @dataclass(frozen=True)
@@ -122,19 +154,32 @@ class _SelfMotion:
 
     def state(self, x: np.ndarray) -> JointState | None:
         """The release state of ``x``, or None when the posture does not come back onto the CoM's position."""
+        found = self.state_and_jacobian(x)
+        return None if found is None else found[0]
+
+    def state_and_jacobian(self, x: np.ndarray) -> tuple[JointState, np.ndarray] | None:
+        """:meth:`state`, with the tool's Jacobian at its posture (6 × nq)."""
         k = self.N.shape[1]
         q = self.q0 + self.N @ x[:k]
         for _ in range(PROJECTION_STEPS):
-            p, J = com_jacobian(self.arm, q, self.tool_T_object)
+            p, J_o, J = _com_kinematics(self.arm, q, self.tool_T_object)
             err = p - self.p_o
-            if float(np.linalg.norm(err)) <= PROJECTION_TOL_M:
+            if math.sqrt(err.dot(err)) <= PROJECTION_TOL_M:  # np.linalg.norm's operations
                 break
-            q = q - np.linalg.pinv(J) @ err
+            q = q - pinv(J_o) @ err
         else:
             return None
-        J_pinv = np.linalg.pinv(J)
-        qd = J_pinv @ self.v_o + (np.eye(q.size) - J_pinv @ J) @ (self.N @ x[k:])
-        return JointState(q, qd)
+        J_pinv = pinv(J_o)
+        qd = J_pinv @ self.v_o + (_eye(q.size) - J_pinv @ J_o) @ (self.N @ x[k:])
+        return JointState(q, qd), J
+
+
+@cache
+def _eye(n: int) -> np.ndarray:
+    """The identity (n × n), made once (read-only)."""
+    eye = np.eye(n)
+    eye.setflags(write=False)
+    return eye
 
 
 def flowing_release(cand: ReleaseCandidate, free: FreeRelease,
@@ -150,12 +195,15 @@ def flowing_release(cand: ReleaseCandidate, free: FreeRelease,
     N = free_directions(free.arm, q0, free.tool_T_object)
     motion = _SelfMotion(free.arm, free.tool_T_object, q0, p_o, J_o @ qd0, N)
 
+    bounds, lim = _Bounds.of(free.arm), free.arm.limits
+
     def objective(x: np.ndarray) -> float:
-        s = motion.state(x)
-        if s is None:
+        found = motion.state_and_jacobian(x)
+        if found is None:
             return base + 2.0
-        bad = violation(free.arm, s.q, s.qd) + float(np.sum(np.maximum(
-            np.maximum(free.arm.limits.q_min - s.q, s.q - free.arm.limits.q_max), 0.0) ** 2))
+        s, J = found
+        bad = bounds.violation(s.q, s.qd, J) + float(np.sum(np.maximum(
+            np.maximum(lim.q_min - s.q, s.q - lim.q_max), 0.0) ** 2))
         if bad > 0.0:
             return base + 1.0 + 1e3 * bad
         return cost(s)

@@ -6,10 +6,23 @@ import numpy as np
 import pytest
 
 from impactctl.robot import load_robot
-from impactctl.skills.release_flow import FreeRelease, com_jacobian, flowing_release, free_directions, violation
+from impactctl.skills.release_flow import (
+    BOUND_TOL,
+    PROJECTION_STEPS,
+    PROJECTION_TOL_M,
+    FreeRelease,
+    _Bounds,
+    _SelfMotion,
+    com_jacobian,
+    flowing_release,
+    free_directions,
+    violation,
+)
 from impactctl.skills.toss import DEFAULT_THROWS
 from impactctl.skills.toss_cycle import flowing_estimate
+from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION
 from impactctl.skills.toss_release import ReleaseSolver
+from impactctl.spatial import se3_to_matrix, skew
 from impactctl.steering.dimit import goto_time
 from impactctl.types import JointState
 
@@ -68,6 +81,61 @@ def test_the_bounds_are_the_release_nlps(arm, candidate):
     q = candidate.state.q
     assert violation(arm, q, candidate.state.qd) == 0.0
     assert violation(arm, q, np.full(7, arm.limits.v_max.max())) > 0.0  # beyond 0.9 of the speed limits
+
+
+def _plain_com(arm, q):
+    """The CoM's position and ``J_o`` by the module doc's formulas with Arm.fk and Arm.jacobian."""
+    T_tool = se3_to_matrix(arm.fk(q))
+    p = (T_tool @ GRASP)[:3, 3]
+    J = arm.jacobian(q)
+    return p, J[:3] - skew(p - T_tool[:3, 3]) @ J[3:]
+
+
+def _plain_violation(arm, q, qd):
+    lim = arm.limits
+    room = qd * np.abs(qd) / (2.0 * ROOM_FRACTION * lim.a_max)
+    twist = arm.jacobian(q) @ qd
+    parts = [np.abs(qd) - QD_FRACTION * lim.v_max, q + room - (lim.q_max - Q_MARGIN),
+             (lim.q_min + Q_MARGIN) - (q - room),
+             np.array([np.linalg.norm(twist[:3]) - arm.ee_v_max, np.linalg.norm(twist[3:]) - arm.ee_w_max])]
+    return float(sum(np.sum(np.maximum(p - BOUND_TOL, 0.0) ** 2) for p in parts))
+
+
+def test_the_self_motion_is_that_of_the_plain_formulas_bit_for_bit(arm, candidate):
+    """One kinematics pass, the pinv replica and the Jacobian kept for the bounds give the bits of the module
+    doc's formulas with Arm.fk, Arm.jacobian and np.linalg.pinv (the choice must not move: it is a search)."""
+    q0, qd0 = candidate.state.q, candidate.state.qd
+    p_o, J_o = _plain_com(arm, q0)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(com_jacobian(arm, q0, GRASP), (p_o, J_o), strict=True))
+    N = free_directions(arm, q0, GRASP)
+    motion = _SelfMotion(arm, GRASP, q0, p_o, J_o @ qd0, N)
+    bounds = _Bounds.of(arm)
+    rng = np.random.default_rng(3)
+    x0 = np.concatenate([np.zeros(4), N.T @ qd0])
+    compared = missed = 0
+    for scale in (0.01, 0.1, 0.4, 1.5):
+        for _ in range(60):
+            x = x0 + scale * rng.normal(size=8)
+            q = q0 + N @ x[:4]
+            for _ in range(PROJECTION_STEPS):
+                p, J = _plain_com(arm, q)
+                if float(np.linalg.norm(p - p_o)) <= PROJECTION_TOL_M:
+                    break
+                q = q - np.linalg.pinv(J) @ (p - p_o)
+            else:
+                assert motion.state_and_jacobian(x) is None
+                missed += 1
+                continue
+            J_pinv = np.linalg.pinv(J)
+            qd = J_pinv @ (J_o @ qd0) + (np.eye(7) - J_pinv @ J) @ (N @ x[4:])
+            found = motion.state_and_jacobian(x)
+            assert found is not None
+            s, J_tool = found
+            assert s.q.tobytes() == q.tobytes() and s.qd.tobytes() == qd.tobytes()
+            assert J_tool.tobytes() == arm.jacobian(q).tobytes()
+            assert bounds.violation(s.q, s.qd, J_tool) == _plain_violation(arm, q, qd) == violation(arm, q, qd)
+            compared += 1
+    assert compared > 150 and missed > 0  # both ways out of the projection were taken
 
 
 def test_the_flowing_estimate_is_that_of_goto_time_bit_for_bit(limits):

@@ -71,6 +71,8 @@ FULL_CANDIDATES = 2  # the first ones get IPOPT's full iteration budget, the alt
 #: Two arms: the multi-start pools this many distinct good candidates (one more than ``MAX_CANDIDATES``: room
 #: for one the checks refuse), then checks them best first and keeps the first one they accept.
 DEFERRED_POOL = MAX_CANDIDATES + 1
+#: Up to this many IPOPT results are kept, by the exact bytes of their inputs (:func:`_solve`).
+SOLVES_KEPT = 4096
 
 
 @dataclass(frozen=True)
@@ -378,7 +380,7 @@ class ReleaseSolver:
             if closed_form and guess.on_arc:
                 res = toss_nlp.evaluated(nlp, guess.x0, params)
             else:
-                res = toss_nlp.solve(nlp, guess.x0, params, exact_position=False)
+                res = _solve(nlp, guess.x0, params, exact_position=False)
                 solves, iterations = solves + 1, iterations + res.iterations
                 if mirrored and res.success:  # mirror mode: a weighted optimum reached again (module doc)
                     again = [k for k, (x, _) in enumerate(optima) if np.max(np.abs(x - res.x)) <= DISTINCT_TOL]
@@ -390,13 +392,13 @@ class ReleaseSolver:
             cand = self._evaluate(nlp, res, tool_T_object, target, inertia)
             if cand is not None and 1e-4 < cand.position_error_m < POLISH_RADIUS_M:
                 weighted = res
-                res = toss_nlp.solve(nlp, weighted.x, params, exact_position=True, warm=weighted)
+                res = _solve(nlp, weighted.x, params, exact_position=True, warm=weighted)
                 solves, iterations = solves + 1, iterations + res.iterations
                 polished = self._evaluate(nlp, res, tool_T_object, target, inertia)
                 if polished is not None and polished.position_error_m <= cand.position_error_m:
                     cand = polished
                 if nlp.restorer is not None and cand.position_error_m > GOOD_TOL_M:  # ended off the landing
-                    res = toss_nlp.solve(nlp, weighted.x, params, exact_position=True, warm=weighted, restore=True)
+                    res = _solve(nlp, weighted.x, params, exact_position=True, warm=weighted, restore=True)
                     solves, iterations = solves + 1, iterations + res.iterations
                     restored = self._evaluate(nlp, res, tool_T_object, target, inertia)
                     if restored is not None and restored.position_error_m <= cand.position_error_m and \
@@ -477,6 +479,35 @@ class ReleaseSolver:
         tw_want = np.concatenate([cand.object_twist[:3] + np.cross(cand.object_twist[3:], want[:3, 3]
                                                                     - cand.object_pose[:3, 3]), cand.object_twist[3:]])
         return bool(np.abs(T2 - want).max() < 1e-6 and np.abs(self.arms[1].twist(q2, qd2) - tw_want).max() < 1e-6)
+
+
+_SOLVED: dict[int, tuple[toss_nlp.TossNLP, dict[tuple, toss_nlp.NLPResult]]] = {}  # id(NLP) -> (NLP, its results)
+
+
+def _solve(nlp: toss_nlp.TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool,
+           warm: toss_nlp.NLPResult | None = None, restore: bool = False) -> toss_nlp.NLPResult:
+    """:func:`toss_nlp.solve`, each distinct solve once: IPOPT from the same start with the same parameters (and
+    warm start) ends where it ended before, bit for bit, and the toss's multi-starts repeat solves (a pick
+    plans the toss after it from each of its IK branches, :mod:`toss_ahead`: the same throw's aimed guess
+    from home, or a polish of the same weighted optimum). Kept by the exact bytes of the inputs for the
+    (cached, :func:`toss_nlp.cached_nlp`) NLP, up to ``SOLVES_KEPT`` results (then forgotten); the results'
+    arrays are read-only."""
+    kept = _SOLVED.get(id(nlp))
+    if kept is None or kept[0] is not nlp:
+        kept = _SOLVED[id(nlp)] = (nlp, {})
+    key = (np.asarray(x0, float).tobytes(), np.asarray(params, float).tobytes(), exact_position, restore,
+           None if warm is None else tuple(None if a is None else np.asarray(a, float).tobytes()
+                                           for a in (warm.x, warm.lam_x, warm.lam_g)))
+    found = kept[1].get(key)
+    if found is None:
+        if sum(len(results) for _, results in _SOLVED.values()) >= SOLVES_KEPT:
+            _SOLVED.clear()
+            kept = _SOLVED[id(nlp)] = (nlp, {})
+        found = kept[1][key] = toss_nlp.solve(nlp, x0, params, exact_position, warm, restore)
+        for a in (found.x, found.lam_x, found.lam_g):
+            if a is not None:
+                a.setflags(write=False)
+    return found
 
 
 def _distinct(cand: ReleaseCandidate, others: Sequence[ReleaseCandidate]) -> bool:

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from impactctl.errors import InfeasibleSkill, UnreachableTarget
-from impactctl.skills import toss_cycle
+from impactctl.skills import toss_cycle, toss_release
 from impactctl.skills.approach import planning_limits
 from impactctl.skills.lookahead import WayOn
 
@@ -105,8 +105,11 @@ def planned_ahead(step: TossStep, ctx: SkillContext) -> SkillPlan | None:
 
 def forget() -> None:
     """Drop every kept plan (the sequencer does at the end of each plan: a kept plan serves that plan only, so
-    what a plan returns never depends on the plans run before it in the process)."""
+    what a plan returns never depends on the plans run before it in the process), and the release solves kept
+    for those plans (:func:`impactctl.skills.toss_release.forget_solves`: they change no result, but a plan's
+    cost must not depend on the plans before it either, nor must a repeated benchmark plan reuse them)."""
     _kept.clear()
+    toss_release.forget_solves()
 
 
 def same_world(a: WorldState, b: WorldState, tol: float = MATCH_TOL) -> bool:

@@ -56,6 +56,7 @@ __all__ = [
     "ReleaseCandidate",
     "ReleaseSolution",
     "ReleaseSolver",
+    "forget_solves",
     "object_release_state",
     "with_landing_rotation",
 ]
@@ -484,14 +485,20 @@ class ReleaseSolver:
 _SOLVED: dict[int, tuple[toss_nlp.TossNLP, dict[tuple, toss_nlp.NLPResult]]] = {}  # id(NLP) -> (NLP, its results)
 
 
+def forget_solves() -> None:
+    """Forget the kept IPOPT results (:func:`_solve`): for a caller that counts or replaces the solves."""
+    _SOLVED.clear()
+
+
 def _solve(nlp: toss_nlp.TossNLP, x0: np.ndarray, params: np.ndarray, exact_position: bool,
            warm: toss_nlp.NLPResult | None = None, restore: bool = False) -> toss_nlp.NLPResult:
     """:func:`toss_nlp.solve`, each distinct solve once: IPOPT from the same start with the same parameters (and
     warm start) ends where it ended before, bit for bit, and the toss's multi-starts repeat solves (a pick
     plans the toss after it from each of its IK branches, :mod:`toss_ahead`: the same throw's aimed guess
     from home, or a polish of the same weighted optimum). Kept by the exact bytes of the inputs for the
-    (cached, :func:`toss_nlp.cached_nlp`) NLP, up to ``SOLVES_KEPT`` results (then forgotten); the results'
-    arrays are read-only."""
+    (cached, :func:`toss_nlp.cached_nlp`) NLP, up to ``SOLVES_KEPT`` results, until :func:`forget_solves` (the
+    sequencer's end of each plan, :func:`impactctl.skills.toss_ahead.forget`); the results' arrays are
+    read-only."""
     kept = _SOLVED.get(id(nlp))
     if kept is None or kept[0] is not nlp:
         kept = _SOLVED[id(nlp)] = (nlp, {})

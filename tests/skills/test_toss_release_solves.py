@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from impactctl.robot import load_robot
-from impactctl.skills import toss_nlp, toss_release
+from impactctl.skills import toss_ahead, toss_nlp, toss_release
 from impactctl.skills.toss import DEFAULT_THROWS
 from impactctl.skills.toss_release import ReleaseSolver
 
@@ -18,7 +18,6 @@ TARGET = np.array([0.06, 0.72, 0.12])
 
 @pytest.fixture()
 def counted(monkeypatch):
-    monkeypatch.setattr(toss_release, "_SOLVED", {})  # nothing kept from other tests
     calls: list[bytes] = []
     solve = toss_nlp.solve
 
@@ -52,9 +51,20 @@ def test_a_repeated_multi_start_solves_nothing_again_and_finds_the_same(counted)
 def test_what_is_kept_is_what_ipopt_gives_again(counted):
     first = _solve()
     n = len(counted)
-    toss_release._SOLVED.clear()
+    toss_release.forget_solves()
     fresh = _solve()  # solved again by IPOPT
     assert len(counted) == 2 * n
     assert _bits(fresh) == _bits(first)
     kept = [r for _, results in toss_release._SOLVED.values() for r in results.values()]
     assert kept and all(not r.x.flags.writeable for r in kept)
+
+
+def test_the_kept_solves_serve_one_plan(counted):
+    """The sequencer's end-of-plan forget (toss_ahead.forget) drops them: a plan's cost never depends on the
+    plans run before it in the process (nor does a repeated benchmark plan reuse them)."""
+    _solve()
+    assert toss_release._SOLVED
+    toss_ahead.forget()
+    n = len(counted)
+    _solve()
+    assert len(counted) == 2 * n

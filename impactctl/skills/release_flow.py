@@ -44,7 +44,7 @@ from impactctl.pinv import pinv
 from impactctl.skills.ballistics import landing
 from impactctl.skills.toss_nlp import Q_MARGIN, QD_FRACTION, ROOM_FRACTION
 from impactctl.skills.toss_release import ReleaseCandidate, object_release_state, with_landing_rotation
-from impactctl.spatial import se3_to_matrix, skew
+from impactctl.spatial import skew
 from impactctl.types import JointState
 
 if TYPE_CHECKING:
@@ -94,7 +94,7 @@ def _com_kinematics(arm: Arm, q: np.ndarray, tool_T_object: np.ndarray) -> tuple
     pass (the frame Jacobian's pass leaves the tool's pose in ``arm.data``, the bits of :meth:`Arm.fk`)."""
     q = arm.check_q(q)
     J = pin.computeFrameJacobian(arm.model, arm.data, q, arm.tool_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-    T_tool = se3_to_matrix(arm.data.oMf[arm.tool_frame_id])
+    T_tool = arm.data.oMf[arm.tool_frame_id].homogeneous  # se3_to_matrix's entries (a C-ordered copy)
     p_o = (T_tool @ tool_T_object)[:3, 3]
     return p_o, J[:3] - skew(p_o - T_tool[:3, 3]) @ J[3:], J
 
@@ -133,10 +133,10 @@ class _Bounds:
         """:func:`violation` of (``q``, ``qd``) given the tool's Jacobian ``J`` at ``q``."""
         room = qd * np.abs(qd) / self.two_a
         twist = J @ qd
+        v, w = twist[:3], twist[3:]  # np.linalg.norm's operations: sqrt(x.dot(x))
         parts = [np.abs(qd) - self.qd_max, q + room - self.q_hi, self.q_lo - (q - room),
-                 np.array([np.linalg.norm(twist[:3]) - self.arm.ee_v_max,
-                           np.linalg.norm(twist[3:]) - self.arm.ee_w_max])]
-        return float(sum(np.sum(np.maximum(p - BOUND_TOL, 0.0) ** 2) for p in parts))
+                 np.array([math.sqrt(v.dot(v)) - self.arm.ee_v_max, math.sqrt(w.dot(w)) - self.arm.ee_w_max])]
+        return float(sum((np.maximum(p - BOUND_TOL, 0.0) ** 2).sum() for p in parts))
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ the reasoning of Python's ``timeit``):
 * **physics step** [µs]: ``pybullet.stepSimulation`` of the dual cell's world with the arms holding still under
   zero torque for 10 ms between resets (articulated-body passes, broad phase, the resting contacts).
 
-Printed by ``benchmarks/run.py`` and ``benchmarks/sim_speed.py`` before their timings (``host: ...``), and by
-itself:
+Printed by ``benchmarks/run.py`` and ``benchmarks/sim_speed.py`` before their timings (``host: ...``, least of 3
+runs each), and by itself (least of 5 by default):
 
     .venv/bin/python benchmarks/host_speed.py [--repeat 5]
 """
@@ -50,10 +50,12 @@ class HostSpeed:
     tracker_tick_us: float
     ik_iteration_us: float
     physics_step_us: float
+    repeat: int
 
     def describe(self) -> str:
         return (f"host: tracker tick {self.tracker_tick_us:.1f} µs, IK iteration {self.ik_iteration_us:.1f} µs, "
-                f"physics step {self.physics_step_us:.1f} µs (least CPU time, benchmarks/host_speed.py)")
+                f"physics step {self.physics_step_us:.1f} µs (least CPU time of {self.repeat} runs, "
+                "benchmarks/host_speed.py)")
 
 
 def _least(work: Callable[[], int], repeat: int) -> float:
@@ -111,7 +113,9 @@ def _ik_work() -> Callable[[], int]:
     return work
 
 
-def _physics_work() -> Callable[[], int]:
+def _physics_least(repeat: int) -> float:
+    """The physics workload's least CPU time per step [µs]; its world is closed afterwards (its PyBullet client
+    would otherwise stay connected in the calling benchmark)."""
     import pybullet as p
 
     from impactctl.sim.world import build_world
@@ -119,23 +123,23 @@ def _physics_work() -> Callable[[], int]:
 
     task = load_taskfile(ROOT / "tasks" / "box_grab_toss.yaml")
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
-    world = build_world(task, cell)
-    client = world.client
+    with build_world(task, cell) as world:
+        client = world.client
 
-    def work() -> int:
-        for k in range(PHYSICS_STEPS):
-            if k % 10 == 0:
-                for arm in cell.arm_names:
-                    world.set_arm_state(arm, cell.arms[arm].home)
-            p.stepSimulation(client)
-        return PHYSICS_STEPS
+        def work() -> int:
+            for k in range(PHYSICS_STEPS):
+                if k % 10 == 0:
+                    for arm in cell.arm_names:
+                        world.set_arm_state(arm, cell.arms[arm].home)
+                p.stepSimulation(client)
+            return PHYSICS_STEPS
 
-    return work
+        return _least(work, repeat)
 
 
 def measure(repeat: int = 5) -> HostSpeed:
     """Time the three workloads (module doc), least of ``repeat`` runs each."""
-    return HostSpeed(_least(_tracker_work(), repeat), _least(_ik_work(), repeat), _least(_physics_work(), repeat))
+    return HostSpeed(_least(_tracker_work(), repeat), _least(_ik_work(), repeat), _physics_least(repeat), repeat)
 
 
 def main(argv: list[str] | None = None) -> int:

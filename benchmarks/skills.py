@@ -20,9 +20,11 @@ def bench_toss(n_targets: int = 20) -> dict:
     The CPU time of this process (``*_cpu_*``) is reported too: on a shared machine the wall time grows
     with the load, the CPU time much less. Runs against older code too (``PYTHONPATH=/tmp/old``)."""
     from impactctl.robot import load_robot
-    from impactctl.skills import toss_nlp
+    from impactctl.skills import toss_nlp, toss_release
     from impactctl.skills.ballistics import landing, landing_time
     from impactctl.skills.toss_release import ReleaseSolver, object_release_state
+
+    forget_solves = getattr(toss_release, "forget_solves", lambda: None)  # (older code keeps no solves)
 
     arm = load_robot("panda").arms["panda"]
     grasp = np.eye(4)
@@ -49,6 +51,7 @@ def bench_toss(n_targets: int = 20) -> dict:
     warm_solver = ReleaseSolver([arm])
     for L in targets:
         args = (grasp, L.position, L.velocity, (1000.0, 0.0, 1.0), inertia, None)
+        forget_solves()  # IPOPT's own solves are timed, not the results kept from the solves before
         t0, c0 = time.perf_counter(), time.process_time()
         sol = ReleaseSolver([arm]).solve([arm.home.copy()], np.random.default_rng(1), *args)
         cold.append(time.perf_counter() - t0)
@@ -57,6 +60,7 @@ def bench_toss(n_targets: int = 20) -> dict:
         n_cands.append(len(sol.candidates))
         n_iter.append(getattr(sol, "iterations", np.nan))
         warm_solver.solve([arm.home.copy()], np.random.default_rng(1), *args)  # seeds `previous`
+        forget_solves()
         t0, c0 = time.perf_counter(), time.process_time()
         warm_solver.solve([arm.home.copy()], np.random.default_rng(1), *args)
         warm.append(time.perf_counter() - t0)
@@ -97,6 +101,7 @@ def bench_two_arm_toss(n_targets: int = 10) -> dict:
     alternating per target, in one process."""
     from impactctl.robot import load_robot
     from impactctl.sequencer import initial_world
+    from impactctl.skills import toss_release
     from impactctl.skills.base import SkillContext
     from impactctl.skills.grab import GrabSkill
     from impactctl.skills.toss_release import ReleaseSolver
@@ -119,8 +124,10 @@ def bench_two_arm_toss(n_targets: int = 10) -> dict:
     for mirror in (True, False):  # build both NLPs before timing
         ReleaseSolver(arms).solve([q_l.q, q_r.q], np.random.default_rng(1), grasps[0], *targets[0], (1000.0, 0.0, 1.0),
                                   inertia, None, np.linalg.inv(grasps[1]), accept=lambda c: None, mirror=mirror)
+    forget_solves = getattr(toss_release, "forget_solves", lambda: None)  # (older code keeps no solves)
     for target, v_land in targets:
         for mirror, label in ((True, "mirrored"), (False, "full")):
+            forget_solves()  # (the warm-up solved targets[0] already: its kept results would be timed)
             c0 = time.process_time()
             sol = ReleaseSolver(arms).solve([q_l.q, q_r.q], np.random.default_rng(1), grasps[0], target, v_land,
                                             (1000.0, 0.0, 1.0), inertia, None, np.linalg.inv(grasps[1]),

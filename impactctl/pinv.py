@@ -11,14 +11,24 @@ decomposition fails it hands the matrix to ``np.linalg.pinv``, which raises as i
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 import numpy as np
-from numpy.linalg import _umath_linalg  # the gufuncs behind np.linalg
 
-#: numpy 2's reduced-SVD gufunc, the one ``np.linalg.svd(a, full_matrices=False)`` calls (numpy 1.26 names it
-#: by the matrix's shape: there :func:`pinv` is ``np.linalg.pinv`` itself).
-_SVD_S: Any = getattr(_umath_linalg, "svd_s", None)
+
+def _reduced_svd() -> Any:
+    """The reduced-SVD gufunc ``np.linalg.svd(a, full_matrices=False)`` calls in recent NumPy 2 releases (2.4 has
+    it; 1.26 and 2.0 name it by the matrix's shape, ``svd_m_s`` / ``svd_n_s``), from NumPy's private gufunc module,
+    or None: then :func:`pinv` is ``np.linalg.pinv`` itself, the same result without the saving."""
+    try:
+        gufuncs = importlib.import_module("numpy.linalg._umath_linalg")
+    except ImportError:  # pragma: no cover - every NumPy of the supported range has the module
+        return None
+    return getattr(gufuncs, "svd_s", None)
+
+
+_SVD_S: Any = _reduced_svd()
 
 __all__ = ["RCOND", "pinv"]
 

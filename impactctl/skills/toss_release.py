@@ -143,7 +143,9 @@ def _within_bounds(nlp: toss_nlp.TossNLP, arms: Sequence[Arm], x: np.ndarray, tw
 @dataclass(frozen=True)
 class ReleaseSolution:
     """Result of :meth:`ReleaseSolver.solve`: the good candidates (best first), the best attempt and why
-    the good-but-refused ones were refused (by ``accept``), and the work it took (IPOPT solves, iterations)."""
+    the good-but-refused ones were refused (by ``accept``), and the work it asked for: the IPOPT solves and their
+    iterations, a solve answered from the results kept for the plan (:func:`_solve`) counted as the solve it
+    stands for (so the counts do not depend on what was solved before)."""
 
     candidates: tuple[ReleaseCandidate, ...]
     best_attempt: ReleaseCandidate | None  # lowest landing error, good or not (for "closest")

@@ -28,7 +28,7 @@ _FILTER_RTOL = 1e-9
 
 
 #: The per-DoF constants of :func:`goto_lists` (:func:`constants`).
-Constants = tuple[list[float], ...]
+Constants = tuple[tuple[float, ...], ...]
 #: A side of :func:`goto_lists`: one row of n floats, or N rows.
 Rows = list[list[float]]
 
@@ -36,14 +36,14 @@ _cache: dict[bytes, Constants] = {}
 
 
 def constants(vmax: np.ndarray, amax: np.ndarray, vlim: np.ndarray) -> Constants:
-    """Per-DoF constants as float lists, computed as :mod:`impactctl.steering.batch` computes them (kept per
+    """Per-DoF constants as float tuples, computed as :mod:`impactctl.steering.batch` computes them (kept per
     limits: the planner asks with the same limits every time)."""
     key = vmax.tobytes() + amax.tobytes() + vlim.tobytes()
     found = _cache.get(key)
     if found is None:
         if len(_cache) > 64:
             _cache.clear()
-        found = _cache[key] = tuple(x.tolist() for x in (
+        found = _cache[key] = tuple(tuple(x.tolist()) for x in (  # (tuples: the cached values cannot be changed)
             vmax, amax, vlim, 2.0 * amax, vmax * vmax, 1.0 / (amax * vmax), 1.0 / amax,
             16.0 * (1.0 + _FILTER_RTOL) / (amax * amax)))
     return found
@@ -111,8 +111,8 @@ def goto_lists(q0: Rows, v0: Rows, q1: Rows, v1: Rows, limits: Constants, synchr
     return out
 
 
-def _synchronised(P0: list[float], V0: list[float], P1: list[float], V1: list[float], vm: list[float],
-                  am: list[float], two_a: list[float], t: float) -> float:
+def _synchronised(P0: list[float], V0: list[float], P1: list[float], V1: list[float], vm: tuple[float, ...],
+                  am: tuple[float, ...], two_a: tuple[float, ...], t: float) -> float:
     """The smallest duration >= ``t`` outside every DoF's infeasible interval: what
     :func:`~impactctl.steering.profile1d.infeasible_core` and :func:`~impactctl.steering.profile1d.sync_core`
     give for one pair (the lower bound ``t`` on every DoF), their operations in their order on floats."""

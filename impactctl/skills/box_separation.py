@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, overload
 
 import numpy as np
 import pinocchio as pin
-from numpy.linalg import _umath_linalg  # numpy's LAPACK gufuncs (see _pinv)
 
+from impactctl.pinv import pinv
 from impactctl.planning.braking import braking_trajectory
 from impactctl.steering.trajectory import Segment, Trajectory
 from impactctl.types import JointState
@@ -30,9 +30,6 @@ from impactctl.types import JointState
 if TYPE_CHECKING:
     from impactctl.robot.model import Arm
     from impactctl.skills.box_outcome import FreeRotation
-
-#: numpy's thin-SVD gufunc (numpy 2; None where a numpy release names it otherwise: then ``np.linalg.svd``).
-_SVD_S = getattr(_umath_linalg, "svd_s", None)
 
 __all__ = ["IMPULSE_TICKS", "SEPARATION_DECEL_M_S2", "PostImpactLeg", "gap_ticks", "impulse_drop", "position_check",
            "post_impact_leg", "separation_gap", "separation_leg", "tool_poses"]
@@ -76,29 +73,6 @@ def _jacobian(arm: Arm, q: np.ndarray) -> np.ndarray:
                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED))
 
 
-def _pinv(J: np.ndarray) -> np.ndarray:
-    """``np.linalg.pinv(J)`` of a real 2-D float matrix (its default cut-off, 1e-15 of the largest singular
-    value), the same operations without its argument handling: the value to the bit. The thin SVD is numpy's
-    own LAPACK kernel (``np.linalg.svd(J, full_matrices=False)`` calls it after its checks); a decomposition
-    that does not converge (not finite) goes through ``np.linalg.svd`` itself, which raises as ``pinv`` does.
-    The singular values come sorted, the largest first; all above the cut-off (a Jacobian off a singularity):
-    1/s for each, as ``pinv``'s masked division gives."""
-    if _SVD_S is None:
-        u, s, vt = np.linalg.svd(J, full_matrices=False)
-    else:
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):  # as np.linalg.svd
-            u, s, vt = _SVD_S(J, signature="d->ddd")
-    if not np.isfinite(s).all():
-        u, s, vt = np.linalg.svd(J, full_matrices=False)
-    large = s > 1e-15 * s[0]
-    if large.all():
-        s = 1.0 / s
-    else:
-        s = np.divide(1.0, s, where=large, out=s)
-        s[~large] = 0.0
-    return np.asarray(vt.T @ (s[:, None] * u.T))
-
-
 def position_check(arm: Arm) -> Callable[[np.ndarray], bool]:
     """:meth:`Arm.within_limits` (no widening) for a finite float array of shape (nq,), the integration's own
     state: the same comparisons without its conversion and the limits' per-call arithmetic."""
@@ -140,7 +114,7 @@ def separation_leg(arm: Arm, state: JointState, a_max: np.ndarray,
         if speed < HANDOVER_SPEED_M_S:
             break
         a6 = np.concatenate([-SEPARATION_DECEL_M_S2 * v / speed, -ANGULAR_DAMPING * tw[3:]])
-        Jp = _pinv(J)
+        Jp = pinv(J)  # np.linalg.pinv's value to the bit (impactctl.pinv)
         qdd = Jp @ (a6 - _jdot_qd(arm, q, qd, J)) - NULL_DAMPING * (eye - Jp @ J) @ qd
         over = float((np.abs(qdd) / a_max).max())
         if over > 1.0:

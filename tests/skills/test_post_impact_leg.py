@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from impactctl import pinv as pinv_module
 from impactctl.planning.braking import braking_trajectory
 from impactctl.robot import load_robot
 from impactctl.skills import box_separation
@@ -178,12 +179,12 @@ def test_the_separation_leg_stops_at_the_first_tick_outside(arm, impact):
 @pytest.mark.parametrize("kernel", ["numpy's gufunc", "np.linalg.svd (a numpy without svd_s)"])
 def test_the_integrations_pinv_is_numpys_to_the_bit(kernel, monkeypatch):
     if kernel.startswith("np.linalg"):
-        monkeypatch.setattr(box_separation, "_SVD_S", None)
+        monkeypatch.setattr(pinv_module, "_SVD_S", None)
     else:
-        assert box_separation._SVD_S is not None  # this numpy has the kernel
+        assert pinv_module._SVD_S is not None  # this numpy has the kernel
     rng = np.random.default_rng(3)
     for J in (rng.normal(size=(6, 7)), np.vstack([rng.normal(size=(5, 7)), np.zeros((1, 7))])):
-        np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
+        np.testing.assert_array_equal(pinv_module.pinv(J), np.linalg.pinv(J))
 
 
 def test_the_integrations_pinv_is_numpys_to_the_bit_on_the_arms_jacobians(arm):
@@ -193,9 +194,9 @@ def test_the_integrations_pinv_is_numpys_to_the_bit_on_the_arms_jacobians(arm):
     lo, hi = arm.limits.q_min, arm.limits.q_max
     for _ in range(300):
         J = arm.jacobian(rng.uniform(lo, hi))
-        np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
+        np.testing.assert_array_equal(pinv_module.pinv(J), np.linalg.pinv(J))
         J[2] = 0.0
-        np.testing.assert_array_equal(box_separation._pinv(J), np.linalg.pinv(J))
+        np.testing.assert_array_equal(pinv_module.pinv(J), np.linalg.pinv(J))
 
 
 def test_the_position_check_is_within_limits(arm):

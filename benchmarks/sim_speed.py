@@ -17,7 +17,13 @@ Two parts:
 into the ticks on which the pads squeeze an object (the squeeze regulator active) and the others, each
 skill monitor on its own.
 
-Run: .venv/bin/python benchmarks/sim_speed.py [--tasks FILE ...] [--repeat 3] [--parts] [--cells]
+``--floor`` adds, per task, the loop's PyBullet floor: one run with every PyBullet call the world makes from
+the first tick on logged (function and arguments), then those calls alone replayed on a freshly built world,
+``--repeat`` times — the same physics to the bit (every joint-state read of the replay equals the run's,
+checked), with no controller, monitor or loop around it. Its real-time factor is what the simulation would
+reach with every line of the tick's own code free: the ceiling of any faster controller on this host.
+
+Run: .venv/bin/python benchmarks/sim_speed.py [--tasks FILE ...] [--repeat 3] [--parts] [--floor] [--cells]
 """
 
 from __future__ import annotations
@@ -166,7 +172,69 @@ def print_parts(acc: PartTimes, loop_cpu_s: float) -> None:
     print(f"    {'the rest of the loop':34s} {'':8s} {'':8s} {1e6 * rest / max(total, 1):8.1f}")
 
 
-def bench_task(path: str, repeat: int, parts: bool) -> None:
+class LoggedPyBullet:
+    """The pybullet module as a :class:`~impactctl.sim.world.SimWorld` sees it: every call passed through and
+    logged as (function, positional arguments, keyword arguments), with the joint-state reads' results."""
+
+    def __init__(self, module: Any) -> None:
+        self.module = module
+        self.calls: list[tuple[Callable[..., Any], tuple, dict]] = []
+        self.joint_states: list[Any] = []
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self.module, name)
+        if not callable(value):
+            return value
+        calls, reads = self.calls, self.joint_states
+
+        def logged(*a: Any, **k: Any) -> Any:
+            a = tuple(x.copy() if isinstance(x, np.ndarray) else x for x in a)
+            calls.append((value, a, k))
+            out = value(*a, **k)
+            if value is self.module.getJointStates:
+                reads.append(out)
+            return out
+        return logged
+
+
+def physics_floor(task: Any, cell: Any, plan: Any, repeat: int) -> tuple[list[float], int, int]:
+    """(CPU times [s] of the replays, PyBullet calls replayed, ticks): one run of ``plan`` with the world's
+    PyBullet calls logged from the first tick on, then the calls alone replayed ``repeat`` times, each on a
+    freshly built world (module doc, ``--floor``)."""
+    def build() -> Any:
+        return world.build_world(task, cell, plan.initial, dt=1.0 / task.controller.rate_hz)
+
+    recorded = build()
+    log = LoggedPyBullet(recorded.p)
+    client = recorded.client
+    recorded.p = log
+    try:
+        ticks = runner._Run(task, cell, plan, recorded, None, None).run().ticks
+    finally:
+        recorded.p = log.module
+        recorded.close()
+    read = log.module.getJointStates
+    cpus = []
+    for _ in range(repeat):
+        replay = build()
+        try:
+            if replay.client != client:
+                raise SystemExit(f"error: the replay's PyBullet client is {replay.client}, the run's {client}")
+            reads = []
+            c0 = time.process_time()
+            for f, a, k in log.calls:
+                out = f(*a, **k)
+                if f is read:
+                    reads.append(out)
+            cpus.append(time.process_time() - c0)
+        finally:
+            replay.close()
+        if reads != log.joint_states:
+            raise SystemExit("error: the replayed PyBullet calls did not reproduce the run's joint states")
+    return cpus, len(log.calls), ticks
+
+
+def bench_task(path: str, repeat: int, parts: bool, floor: bool = False) -> None:
     task = load_taskfile(path)
     cell = load_robot(task.cell_path_or_name(), base_dir=task.base_dir)
     plan = plan_task(task, cell)
@@ -196,6 +264,12 @@ def bench_task(path: str, repeat: int, parts: bool) -> None:
         with timed_parts() as acc:
             res = runner.run_sequence(task, cell, plan)
         print_parts(acc, res.cpu_time_s)
+    if floor:
+        cpus_floor, n_calls, ticks = physics_floor(task, cell, plan, repeat)
+        best = min(cpus_floor)
+        print(f"  PyBullet floor: its {n_calls} calls ({n_calls / ticks:.1f} a tick) alone, replayed: CPU "
+              f"{statistics.median(cpus_floor):.2f} s median, {best:.2f} s best ({sim / best:.1f}x real time, "
+              f"{1e6 * best / ticks:.0f} µs/tick; the run's loop: {1e6 * min(loop_cpus) / res.ticks:.0f} µs/tick best)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -203,6 +277,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", nargs="*", default=list(DEFAULT_TASKS), help="task files to plan and simulate")
     ap.add_argument("--repeat", type=int, default=3, help="simulations per task file (medians are reported)")
     ap.add_argument("--parts", action="store_true", help="also break the loop's CPU time down by part")
+    ap.add_argument("--floor", action="store_true",
+                    help="also replay each run's PyBullet calls alone: the physics' own ceiling on this host")
     ap.add_argument("--cells", action="store_true", help="also run the synthetic smooth move on both cells")
     args = ap.parse_args(argv)
     if args.repeat < 1:
@@ -210,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     os.chdir(ROOT)
     print(host_speed(3).describe())
     for path in args.tasks:
-        bench_task(path, args.repeat, args.parts)
+        bench_task(path, args.repeat, args.parts, args.floor)
     if args.cells:
         for name in ("panda", "dual_panda"):
             for skip in (True, False):
